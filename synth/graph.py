@@ -1,0 +1,470 @@
+"""The bounce visibility graph of P' with exact safe-action intervals on its arcs.
+
+Nodes are the segments of P' (:mod:`synth.partition`). An arc (i, j) exists when some point
+of open segment i sees some point of open segment j through the interior (Def. 5). Each arc
+carries the maximal whole-segment safe intervals: the actions θ with which the robot lands on
+j from *anywhere* on i (Def. 7). They come from DESIGN §3's linear constraints in cotangent
+coordinates, one interval per homotopy class of the beam around holes, and every one is
+certified by :func:`synth.transition.beam_is_safe` and rounded inward before it is stored.
+
+How arcs are found (per source segment, vectorised over targets and edges): from a point p
+on s, segment j is visible iff the angular range of j seen from p is not covered by the angular
+intervals of the other edges clipped to the region between s's line and j's line. The coverage
+pattern changes only where p is collinear with a vertex inside conv(s ∪ j) and an endpoint of j
+(the partition removes vertex-vertex events from open segments), so one test between
+consecutive such events decides the whole segment exactly.
+
+Attribute names are module constants (units: radians and model length units):
+
+- node: ``start``, ``end`` (2-tuples), ``length``, ``edge`` (original edge), ``ring``
+- arc: ``side`` ("left" / "right" / "parallel", Def. 8, by where j's line meets s's line:
+  before s's midpoint is left), ``psi`` (direction of j relative to s, in (−π, π]),
+  ``intervals`` (tuple of (lo, hi), widest first; empty when no safe action), ``interval``
+  (the widest or None), ``width`` (its width or 0.0).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from synth.environment import Environment
+from synth.partition import Partition, partition
+from synth.transition import beam_is_safe
+
+__all__ = [
+    "bounce_graph",
+    "safe_intervals",
+    "safe_graph",
+    "GraphStats",
+    "graph_stats",
+    "ROUNDING",
+    "SIDE",
+    "PSI",
+    "INTERVALS",
+    "INTERVAL",
+    "WIDTH",
+]
+
+log = logging.getLogger(__name__)
+
+SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", "width"
+
+#: Every stored interval is shrunk by this many radians at both ends (rounded inward), so a
+#: robot executing any action inside it keeps a margin from the exact boundary of safety.
+ROUNDING = 1e-6
+_ANG_EPS = 1e-11  # angular gap that counts as a sightline
+
+
+def _local(origin, t, nrm, pts):
+    rel = pts - origin
+    return np.stack([rel @ t, rel @ nrm], axis=-1)
+
+
+def _in_triangle(p, a, b, c, tol):
+    """Closed point-in-triangle test, p (k, n, 2), a/b/c (k, 1, 2); orientation-free."""
+    def cr(o, u, v):
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
+            v[..., 0] - o[..., 0])
+    d1, d2, d3 = cr(a, b, p), cr(b, c, p), cr(c, a, p)
+    s = tol * tol
+    neg = (d1 < -s) | (d2 < -s) | (d3 < -s)
+    pos = (d1 > s) | (d2 > s) | (d3 > s)
+    return ~(neg & pos)
+
+
+def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
+               t_u0: np.ndarray, t_u1: np.ndarray):
+    """Visible target pieces of a source piece, with safe-interval candidates.
+
+    The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
+    are pieces [t_u0, t_u1] of original edges ``t_edge``.  Returns ``(T, (ct, c_lo, c_hi))``:
+    the indices of visible targets and candidate maximal intervals in cot coordinates
+    (c_lo = cot lo, c_hi = cot hi) for target ``T[ct]``.
+    """
+    tol = env.tolerance
+    o = env.edge_start[e_s]
+    t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
+    nrm = np.array([-t[1], t[0]])
+    te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
+    P0 = env.edge_start[t_edge] + te * t_u0[:, None]
+    P1 = env.edge_start[t_edge] + te * t_u1[:, None]
+    J0 = _local(o, t, nrm, P0)
+    J1 = _local(o, t, nrm, P1)
+    # Only the part of a target above s's line can be reached: clip it there.
+    for P, Q in ((J0, J1), (J1, J0)):
+        cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
+        if cut.any():
+            w = P[cut, 1] / (P[cut, 1] - Q[cut, 1])
+            P[cut] = P[cut] + w[:, None] * (Q[cut] - P[cut])
+            P[cut, 1] = 0.0
+    dj = J1 - J0
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    # j must rise above s's line, and s must lie on j's free (left) side.
+    front = (J0[:, 1] > tol) | (J1[:, 1] > tol)
+    gs0 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_lo - J0[:, 0])
+    gs1 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_hi - J0[:, 0])
+    with np.errstate(invalid="ignore"):
+        front &= (np.maximum(gs0, gs1) > tol * lj) & (t_edge != e_s) & (lj > tol)
+    T = np.nonzero(front)[0]
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+    if len(T) == 0:
+        return T, empty
+    W = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
+    A = _local(o, t, nrm, env.edge_start)
+    B = _local(o, t, nrm, env.edge_end)
+    j0, j1 = J0[T], J1[T]
+    k = len(T)
+    # Vertices inside conv(s ∪ j) that can block: above s, not on j's line.
+    s0 = np.zeros((k, 1, 2))
+    s1 = np.zeros((k, 1, 2))
+    s0[..., 0] = x_lo
+    s1[..., 0] = x_hi
+    Wk = W[None]
+    inh = np.zeros((k, len(W)), dtype=bool)
+    for a, b, c in ((s0, s1, j0[:, None]), (s0, j0[:, None], j1[:, None]),
+                    (s0, s1, j1[:, None]), (s1, j0[:, None], j1[:, None])):
+        inh |= _in_triangle(Wk, a, b, c, tol)
+    djT = dj[T]
+    ljT = lj[T]
+    gw = (djT[:, None, 0] * (W[None, :, 1] - j0[:, None, 1])
+          - djT[:, None, 1] * (W[None, :, 0] - j0[:, None, 0])) / ljT[:, None]
+    inh &= (W[None, :, 1] > tol) & (gw > tol)
+    # --- visibility: sample positions between events (p, vertex in hull, endpoint of j) ---
+    crit = []
+    for J in (j0, j1):
+        jy = J[:, None, 1]
+        wy = W[None, :, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = J[:, None, 0] + (W[None, :, 0] - J[:, None, 0]) * jy / (jy - wy)
+        ok = inh & (wy < jy - tol) & (xc > x_lo + tol) & (xc < x_hi - tol)
+        crit.append(np.where(ok, xc, np.inf))
+    crit = np.sort(np.concatenate(crit, axis=1), axis=1)
+    ncrit = int(np.isfinite(crit).sum(axis=1).max())
+    knots = np.concatenate([np.full((k, 1), x_lo), crit[:, :ncrit], np.full((k, 1), np.inf)],
+                           axis=1)
+    knots = np.where(np.isfinite(knots), knots, x_hi)
+    mids = 0.5 * (knots[:, :-1] + knots[:, 1:])
+    valid = (knots[:, 1:] - knots[:, :-1]) > tol
+    valid[:, 0] |= ~valid.any(axis=1)
+    st, sc = np.nonzero(valid)
+    xs = mids[st, sc]
+    vis = _visible_from(xs, j0[st], j1[st], A, B, e_s, t_edge[T[st]], tol)
+    seen = np.zeros(k, dtype=bool)
+    np.logical_or.at(seen, st, vis)
+    T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
+    if len(T) == 0:
+        return T, empty
+    # --- safe intervals: blockers with forced sides (same ring) or free (other rings) ---
+    ring_i = env.edge_ring[e_s]
+    off = env.ring_offsets
+    vring = env.edge_ring
+    N = np.diff(off)[vring]                      # ring size per vertex
+    kw = np.arange(len(W)) - off[vring]           # local index per vertex
+    es = e_s - off[ring_i]
+    ej = t_edge[T] - off[vring[t_edge[T]]]
+    same = (vring[t_edge[T]] == ring_i)[:, None] & (vring[None] == ring_i)
+    Nr = N[None]
+    dw = (kw[None] - es) % Nr
+    dj_ = (ej[:, None] - es) % Nr
+    right = same & (dw > 0) & (dw <= dj_)
+    left = same & ~right
+    free = ~same
+    wy = np.where(W[:, 1] > tol, W[:, 1], np.nan)
+    r_w = (W[:, 0] - x_hi) / wy
+    l_w = (W[:, 0] - x_lo) / wy
+    inf = np.inf
+    y0 = np.where(j0[:, 1] > tol, j0[:, 1], 1.0)
+    y1 = np.where(j1[:, 1] > tol, j1[:, 1], 1.0)
+    rj = np.where(j0[:, 1] > tol, (j0[:, 0] - x_hi) / y0,
+                  np.where(j0[:, 0] > x_hi - tol, inf, -inf))
+    lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
+                   np.where(j1[:, 0] < x_lo + tol, -inf, inf))
+    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1))
+    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1))
+    fr = inh & free
+    # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
+    # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
+    rr = np.where(fr, r_w[None], -inf)
+    ll = np.where(fr, l_w[None], -inf)
+    below = rr < R[:, None]
+    cand_t = [np.arange(len(T))]
+    cand_lo = [R]
+    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1))]
+    if fr.any():
+        order = np.argsort(-rr, axis=1)
+        rs = np.take_along_axis(rr, order, axis=1)
+        ls = np.take_along_axis(ll, order, axis=1)
+        # suffix max of l over positions strictly after q (their r lies below rs[q])
+        suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
+        suf = np.concatenate([suf[:, 1:], np.full((len(T), 1), -inf)], axis=1)
+        q_t, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]))
+        cand_t.append(q_t)
+        cand_lo.append(rs[q_t, q_c])
+        cand_hi.append(np.maximum(L[q_t], suf[q_t, q_c]))
+    ct = np.concatenate(cand_t)
+    clo = np.concatenate(cand_lo)
+    chi = np.concatenate(cand_hi)
+    good = clo > chi
+    return T, (ct[good], clo[good], chi[good])
+
+
+def _visible_from(xs, j0, j1, A, B, edge_i, edge_j, tol):
+    """Whether open segment j is visible from (x, 0) for each sample (vectorised)."""
+    S = len(xs)
+    if S == 0:
+        return np.zeros(0, dtype=bool)
+    px = xs[:, None]
+    th_s = np.arctan2(j0[:, 1], j0[:, 0] - xs)
+    th_e = np.arctan2(j1[:, 1], j1[:, 0] - xs)
+    d = j1 - j0
+    # Clip every edge to y >= 0 and to the near side of j's line, g >= 0.
+    a = np.broadcast_to(A[None], (S,) + A.shape).copy()
+    b = np.broadcast_to(B[None], (S,) + B.shape).copy()
+    keep = np.ones(a.shape[:2], dtype=bool)
+    keep[np.arange(S), edge_i] = False
+    keep[np.arange(S), edge_j] = False
+
+    def clip(a, b, fa, fb):
+        both_out = (fa < 0) & (fb < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = np.where(fa != fb, fa / (fa - fb), 0.0)
+        pt = a + tt[..., None] * (b - a)
+        a2 = np.where((fa < 0)[..., None], pt, a)
+        b2 = np.where((fb < 0)[..., None], pt, b)
+        return a2, b2, ~both_out
+
+    a, b, k1 = clip(a, b, a[..., 1], b[..., 1])
+    ga = d[:, None, 0] * (a[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (a[..., 0] - j0[:, None, 0])
+    gb = d[:, None, 0] * (b[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (b[..., 0] - j0[:, None, 0])
+    a, b, k2 = clip(a, b, ga, gb)
+    keep &= k1 & k2
+    ta = np.arctan2(np.maximum(a[..., 1], 0.0), a[..., 0] - px)
+    tb = np.arctan2(np.maximum(b[..., 1], 0.0), b[..., 0] - px)
+    lo = np.maximum(np.minimum(ta, tb), th_s[:, None])
+    hi = np.minimum(np.maximum(ta, tb), th_e[:, None])
+    keep &= hi > lo
+    lo = np.where(keep, lo, np.inf)
+    hi = np.where(keep, hi, -np.inf)
+    order = np.argsort(lo, axis=1)
+    lo = np.take_along_axis(lo, order, axis=1)
+    hi = np.take_along_axis(hi, order, axis=1)
+    reach = np.maximum.accumulate(hi, axis=1)
+    before = np.concatenate([th_s[:, None], np.maximum(reach[:, :-1], th_s[:, None])], axis=1)
+    gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
+    gap |= np.maximum(reach[:, -1], th_s) < th_e - _ANG_EPS
+    return gap & (th_e > th_s + _ANG_EPS)
+
+
+def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi):
+    """Angles from cot bounds, rounded inward, and the exact beam check of each candidate."""
+    lo = np.arctan2(1.0, c_lo) + ROUNDING
+    hi = np.arctan2(1.0, c_hi) - ROUNDING
+    cert = hi > lo
+    step = 2048
+    idx = np.nonzero(cert)[0]
+    for c0 in range(0, len(idx), step):
+        sl = idx[c0 : c0 + step]
+        cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl], tu1[sl],
+                                lo[sl], hi[sl])
+    return lo, hi, cert
+
+
+def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
+    """Maximal safe action intervals from a piece of one edge to a piece of another.
+
+    Parameters
+    ----------
+    env : Environment
+    source, target : (edge, lo, hi)
+        Pieces of original edges as arc lengths from the edge's start vertex. The robot may
+        be anywhere in the source piece; every action of a returned interval lands it inside
+        the target piece.
+
+    Returns
+    -------
+    tuple of (lo, hi)
+        Certified, inward-rounded intervals, widest first (one per homotopy class); empty
+        when no safe action exists.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> [round(v, 4) for v in safe_intervals(env, (0, 0.0, L), (1, 0.0, L))[0]]
+    [0.0, 0.7854]
+    """
+    e_s, x0, x1 = int(source[0]), float(source[1]), float(source[2])
+    e_t, u0, u1 = int(target[0]), float(target[1]), float(target[2])
+    T, (ct, clo, chi) = _arcs_from(env, e_s, x0, x1, np.array([e_t]), np.array([u0]),
+                                   np.array([u1]))
+    if len(ct) == 0:
+        return ()
+    k = len(ct)
+    lo, hi, cert = _certify(env, np.full(k, e_s), np.full(k, x0), np.full(k, x1),
+                            np.full(k, e_t), np.full(k, u0), np.full(k, u1), clo, chi)
+    ivs = _pareto([(float(a), float(b)) for a, b, c in zip(lo, hi, cert) if c])
+    return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
+
+
+def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -> nx.DiGraph:
+    """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
+
+    Parameters
+    ----------
+    env : Environment or Partition
+        An environment (partitioned here) or an existing partition.
+    timings : dict, optional
+        Filled with seconds per stage: ``partition``, ``arcs``, ``certify``, ``graph``.
+
+    Returns
+    -------
+    networkx.DiGraph
+        ``G.graph["partition"]``, ``G.graph["environment"]``; attributes as in the module doc.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> sorted(G.successors(0))
+    [1, 2, 3]
+    >>> G[0][1]["side"], [round(x, 4) for x in G[0][1]["interval"]]
+    ('right', [0.0, 0.7854])
+    """
+    t0 = time.perf_counter()
+    part = env if isinstance(env, Partition) else partition(env)
+    env = part.env
+    t1 = time.perf_counter()
+    m = part.n_segments
+    e_all = part.seg_edge
+    u0_all = part.seg_offset
+    u1_all = part.seg_offset + part.seg_length
+    arcs_i, arcs_j, cands = [], [], []
+    for i in range(m):
+        T, (ct, clo, chi) = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
+                                       e_all, u0_all, u1_all)
+        arcs_i.append(np.full(len(T), i))
+        arcs_j.append(T)
+        if len(ct):
+            cands.append((np.full(len(ct), i), T[ct], clo, chi))
+    ai = np.concatenate(arcs_i).astype(np.int64)
+    aj = np.concatenate(arcs_j).astype(np.int64)
+    t2 = time.perf_counter()
+    if cands:
+        ci = np.concatenate([c[0] for c in cands])
+        cj = np.concatenate([c[1] for c in cands])
+        lo, hi, cert = _certify(env, e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj],
+                                u1_all[cj], np.concatenate([c[2] for c in cands]),
+                                np.concatenate([c[3] for c in cands]))
+        if not cert.all():
+            log.debug("graph: %d of %d candidate intervals failed certification",
+                      int((~cert).sum()), len(cert))
+        ci, cj, lo, hi = ci[cert], cj[cert], lo[cert], hi[cert]
+    else:
+        ci = cj = np.zeros(0, dtype=np.int64)
+        lo = hi = np.zeros(0)
+    t3 = time.perf_counter()
+    intervals: dict[tuple[int, int], list] = {}
+    for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist()):
+        intervals.setdefault((a, b), []).append((x, y))
+    G = nx.DiGraph(partition=part, environment=part.env)
+    for s in range(m):
+        G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
+                   length=float(part.seg_length[s]), edge=int(part.seg_edge[s]),
+                   ring=int(part.seg_ring[s]))
+    d = part.seg_end - part.seg_start
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    psi = np.angle(np.exp(1j * (ang[aj] - ang[ai])))
+    # side: where j's line meets s's line, in s's frame
+    t_i = d[ai] / part.seg_length[ai][:, None]
+    n_i = np.stack([-t_i[:, 1], t_i[:, 0]], -1)
+    rel = part.seg_start[aj] - part.seg_start[ai]
+    jx = np.einsum("kd,kd->k", rel, t_i)
+    jy = np.einsum("kd,kd->k", rel, n_i)
+    djx = np.einsum("kd,kd->k", d[aj], t_i)
+    djy = np.einsum("kd,kd->k", d[aj], n_i)
+    par = np.abs(np.sin(psi)) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xstar = jx - jy * djx / djy
+    side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
+    edges = []
+    for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist()):
+        iv = sorted(_pareto(intervals.get((a, b), [])), key=lambda v: v[0] - v[1])
+        edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv),
+                             INTERVAL: iv[0] if iv else None,
+                             WIDTH: (iv[0][1] - iv[0][0]) if iv else 0.0}))
+    G.add_edges_from(edges)
+    t4 = time.perf_counter()
+    if timings is not None:
+        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
+    return G
+
+
+def _pareto(ivs):
+    """Drop intervals contained in another (each kept one is a separate homotopy class)."""
+    out = []
+    for a in ivs:
+        if not any(b[0] <= a[0] and a[1] <= b[1] and b != a for b in ivs) and a not in out:
+            out.append(a)
+    return out
+
+
+def safe_graph(G: nx.DiGraph) -> nx.DiGraph:
+    """View of the arcs that carry a safe interval (never a copy).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> safe_graph(G).number_of_edges() <= G.number_of_edges()
+    True
+    """
+    return nx.subgraph_view(G, filter_edge=lambda u, v: G[u][v][INTERVAL] is not None)
+
+
+@dataclass(frozen=True)
+class GraphStats:
+    """Reachability and connectivity figures of the safe graph (paper §§7.3-7.4)."""
+
+    n_vertices: int
+    n_segments: int
+    n_arcs: int
+    n_safe_arcs: int
+    unreachable: tuple       # segments with no incoming safe arc
+    unreachable_fraction: float  # their length over the perimeter (Fig. 15)
+    sinks: tuple             # segments with no outgoing safe arc
+    scc: int
+    wcc: int
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def graph_stats(G: nx.DiGraph) -> GraphStats:
+    """Fig. 15/16 figures of a bounce graph's safe view."""
+    S = safe_graph(G)
+    part: Partition = G.graph["partition"]
+    unreach = tuple(int(v) for v in S.nodes if S.in_degree(v) == 0)
+    sinks = tuple(int(v) for v in S.nodes if S.out_degree(v) == 0)
+    frac = float(part.seg_length[list(unreach)].sum() / part.seg_length.sum()) if unreach else 0.0
+    return GraphStats(
+        n_vertices=part.env.n_edges,
+        n_segments=part.n_segments,
+        n_arcs=G.number_of_edges(),
+        n_safe_arcs=S.number_of_edges(),
+        unreachable=unreach,
+        unreachable_fraction=frac,
+        sinks=sinks,
+        scc=nx.number_strongly_connected_components(S),
+        wcc=nx.number_weakly_connected_components(S),
+    )
+
+
+def _deg(x):
+    return math.degrees(x)

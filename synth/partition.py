@@ -1,0 +1,315 @@
+"""Algorithm 1 (PARTITIONPOLY): split the boundary where the visibility structure changes.
+
+For every reflex vertex r and every vertex v that sees r, the ray from v through r is
+continued past r; where it continues into free space, its first boundary hit is inserted as a
+new vertex. The result P' is a list of directed segments, each a piece of one original edge,
+numbered in boundary order (outer ring from the first input vertex, then each hole), so that
+segment ids follow the paper's figures.
+
+Visibility here is closed visibility: the segment rv may run along the boundary and through
+other vertices (collinear and axis-aligned input is normal input), as long as it never leaves
+the closed polygon. A ray that grazes a further vertex stops there (no point is inserted; the
+pair of v and that vertex continues the line if it is reflex).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synth.environment import Environment, raise_position
+from synth.errors import InvalidQueryError
+from synth.geometry import orient, ray_shoot
+
+__all__ = ["Partition", "partition", "inside_wedge"]
+
+log = logging.getLogger(__name__)
+
+
+def _ro(a, dtype=float):
+    a = np.ascontiguousarray(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+def inside_wedge(env: Environment, vertex: np.ndarray, direction: np.ndarray, *,
+                 strict: bool) -> np.ndarray:
+    """Whether ``direction`` at each vertex points into the free-space wedge there.
+
+    Parameters
+    ----------
+    env : Environment
+    vertex : (K,) int
+        Vertex ids (a vertex id is the id of the edge that starts there).
+    direction : (K, 2) float
+        Directions leaving the vertex.
+    strict : bool
+        Open wedge (strictly into free space) or closed wedge (along an edge allowed).
+
+    Examples
+    --------
+    >>> env = Environment([[0, 0], [2, 0], [2, 2], [0, 2]])
+    >>> inside_wedge(env, np.array([0, 0]), np.array([[1.0, 1.0], [-1.0, 1.0]]), strict=True)
+    array([ True, False])
+    """
+    w = env.vertices[vertex]
+    a = env.vertices[env.edge_prev[vertex]]
+    b = env.edge_end[vertex]
+    tip = w + direction
+    # Free space is left of a->w and left of w->b.  orient(w, b, tip) >= 0: left of outgoing.
+    o_out = orient(w, b, tip)
+    o_in = orient(a, w, w + direction)  # left of incoming edge direction
+    convex = orient(a, w, b) > 0
+    if strict:
+        in_conv = (o_out > 0) & (o_in > 0)
+        in_refl = (o_out > 0) | (o_in > 0)
+    else:
+        in_conv = (o_out >= 0) & (o_in >= 0)
+        in_refl = (o_out >= 0) | (o_in >= 0)
+    # Collinear vertex (straight angle): free space is the open/closed left half-plane.
+    straight = orient(a, w, b) == 0
+    in_str = (o_out > 0) if strict else (o_out >= 0)
+    return np.where(straight, in_str, np.where(convex, in_conv, in_refl))
+
+
+@dataclass(frozen=True, eq=False)
+class Partition:
+    """The partitioned boundary P': directed segments, each on one original edge.
+
+    Attributes
+    ----------
+    env : Environment
+    seg_start, seg_end : (m, 2) float
+    seg_length : (m,) float
+    seg_edge : (m,) int, the original edge containing the segment
+    seg_offset : (m,) float, arc length of the segment start along its original edge
+    seg_ring : (m,) int
+    seg_next, seg_prev : (m,) int, neighbouring segments in boundary order
+    inserted : (k, 2) float, the points Algorithm 1 added
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> p = partition(load_environment("two_rooms"))
+    >>> p.n_segments
+    27
+    """
+
+    env: Environment
+    seg_start: np.ndarray
+    seg_end: np.ndarray
+    seg_length: np.ndarray
+    seg_edge: np.ndarray
+    seg_offset: np.ndarray
+    seg_ring: np.ndarray
+    seg_next: np.ndarray
+    seg_prev: np.ndarray
+    inserted: np.ndarray
+    start_inserted: np.ndarray = field(repr=False)  # (m,) bool: segment starts at a new vertex
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.seg_length)
+
+    @property
+    def scale(self) -> float:
+        return self.env.scale
+
+    def check_segment(self, seg) -> int:
+        """Validate a segment id, raising InvalidQueryError naming the valid range."""
+        if not isinstance(seg, (int, np.integer)) or not 0 <= seg < self.n_segments:
+            raise InvalidQueryError(
+                f"segment {seg!r} does not exist (segments are 0..{self.n_segments - 1})"
+            )
+        return int(seg)
+
+    def point_at(self, seg: int, s: float) -> np.ndarray:
+        """The point at arc length ``s`` from the start of segment ``seg``."""
+        seg = self.check_segment(seg)
+        ln = self.seg_length[seg]
+        if not (-self.env.tolerance <= s <= ln + self.env.tolerance):
+            raise_position(s, ln, f"segment {seg}")
+        return self.seg_start[seg] + (self.seg_end[seg] - self.seg_start[seg]) * (s / ln)
+
+    def locate_many(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Segments and arc lengths of the boundary points nearest to ``points`` (N, 2).
+
+        A point at a vertex belongs to the segment that starts there.
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        d = self.seg_end - self.seg_start
+        rel = p[:, None, :] - self.seg_start[None]
+        t = np.clip(np.einsum("nmk,mk->nm", rel, d) / self.seg_length**2, 0.0, 1.0)
+        proj = self.seg_start[None] + t[..., None] * d[None]
+        dist = np.hypot(*(proj - p[:, None, :]).transpose(2, 0, 1))
+        # A vertex is shared by the end of one segment and the start of the next: prefer the
+        # start, by charging an ending projection a tiny extra distance.
+        dist = dist + (t >= 1.0) * self.env.tolerance * 1e-3
+        k = np.argmin(dist, axis=1)
+        s = t[np.arange(len(p)), k] * self.seg_length[k]
+        at_end = s >= self.seg_length[k] - 1e-12 * self.scale
+        k = np.where(at_end, self.seg_next[k], k)
+        s = np.where(at_end, 0.0, s)
+        return k.astype(np.int64), s
+
+    def locate(self, point) -> tuple[int, float]:
+        """Segment and arc length of the boundary point nearest to ``point``."""
+        k, s = self.locate_many(point)
+        return int(k[0]), float(s[0])
+
+    def segments_of_edge(self, edge: int) -> np.ndarray:
+        """Ids of the segments of original edge ``edge``, in boundary order."""
+        self.env._check_edge(edge)
+        return np.nonzero(self.seg_edge == edge)[0]
+
+    def edge_position(self, seg: int, s: float) -> float:
+        """Arc length along the original edge of the point at ``s`` on segment ``seg``."""
+        return float(self.seg_offset[seg] + s)
+
+    def from_edge_positions(self, edges: np.ndarray, positions: np.ndarray):
+        """Convert (original edge, arc length) pairs to (segment, arc length) pairs."""
+        edges = np.asarray(edges, dtype=np.int64)
+        positions = np.asarray(positions, dtype=float)
+        order = np.lexsort((self.seg_offset, self.seg_edge))
+        keys = self.seg_edge[order] * 0 + self.seg_edge[order]
+        # Segments of one edge are contiguous in id order; find the last with offset <= pos.
+        first = np.searchsorted(keys, edges, side="left")
+        last = np.searchsorted(keys, edges, side="right") - 1
+        seg = np.empty(len(edges), dtype=np.int64)
+        for k in np.unique(edges):  # one pass per distinct edge, vectorised inside
+            m = edges == k
+            ids = order[first[m][0] : last[m][0] + 1]
+            j = np.searchsorted(self.seg_offset[ids], positions[m], side="right") - 1
+            seg[m] = ids[np.clip(j, 0, len(ids) - 1)]
+        return seg, positions - self.seg_offset[seg]
+
+
+def _visible_pairs(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Closed visibility between vertex pairs (r[k], v[k]): the segment stays in closed P."""
+    P = env.vertices
+    a, b = P[r], P[v]
+    ok = inside_wedge(env, r, b - a, strict=False) & inside_wedge(env, v, a - b, strict=False)
+    idx = np.nonzero(ok)[0]
+    if len(idx) == 0:
+        return ok
+    E0, E1 = env.edge_start, env.edge_end
+    n = env.n_edges
+    chunk = max(1, int(2e6 // n))
+    for c0 in range(0, len(idx), chunk):
+        sel = idx[c0 : c0 + chunk]
+        A, B = a[sel][:, None, :], b[sel][:, None, :]
+        o1 = orient(A, B, E0[None])
+        o2 = orient(A, B, E1[None])
+        o3 = orient(E0[None], E1[None], A)
+        o4 = orient(E0[None], E1[None], B)
+        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+        blocked = proper.any(axis=1)
+        # Vertices lying on the open segment: the segment must stay inside at each of them.
+        d = (B - A)[:, 0, :]
+        w = P[None] - a[sel][:, None, :]
+        t = np.einsum("kij,kj->ki", w, d) / np.einsum("kj,kj->k", d, d)[:, None]
+        on = (o1 == 0) & (t > 0) & (t < 1)
+        on[np.arange(len(sel)), r[sel]] = False
+        on[np.arange(len(sel)), v[sel]] = False
+        kk, ww = np.nonzero(on & ~blocked[:, None])
+        if len(kk):
+            fwd = inside_wedge(env, ww, d[kk], strict=False)
+            back = inside_wedge(env, ww, -d[kk], strict=False)
+            bad = np.zeros(len(sel), dtype=bool)
+            np.logical_or.at(bad, kk, ~(fwd & back))
+            blocked |= bad
+        ok[sel] = ~blocked
+    return ok
+
+
+def partition(env: Environment) -> Partition:
+    """Partition the boundary at visibility events (paper Algorithm 1), holes included.
+
+    Parameters
+    ----------
+    env : Environment
+
+    Returns
+    -------
+    Partition
+        The segments of P' in boundary order; a convex polygon gets no new vertex.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> partition(load_environment("square")).n_segments
+    4
+    """
+    n = env.n_edges
+    reflex = np.nonzero(env.reflex())[0]
+    tol = env.tolerance
+    cuts = [np.empty(0, dtype=np.int64)], [np.empty(0)]  # (edge, arc length) of new points
+    if len(reflex):
+        r = np.repeat(reflex, n)
+        v = np.tile(np.arange(n), len(reflex))
+        keep = r != v
+        r, v = r[keep], v[keep]
+        vis = _visible_pairs(env, r, v)
+        r, v = r[vis], v[vis]
+        d = env.vertices[r] - env.vertices[v]
+        cont = inside_wedge(env, r, d, strict=True)
+        r, d = r[cont], d[cont]
+        if len(r):
+            # The ray starts at r: its two incident edges are touched at distance 0, which
+            # ray_shoot ignores (hits closer than tol).
+            hits = ray_shoot(env.edge_start, env.edge_end, env.vertices[r], d,
+                             next_index=env.edge_next, tol=tol)
+            got = hits.segment >= 0
+            e, s = hits.segment[got], hits.position[got]
+            inner = (s > tol) & (s < env.edge_length[e] - tol)
+            cuts[0].append(e[inner])
+            cuts[1].append(s[inner])
+    ce = np.concatenate(cuts[0])
+    cs = np.concatenate(cuts[1])
+    starts, ends, edge_of, offs, ins = [], [], [], [], []
+    inserted = []
+    for k in range(n):  # one pass over edges to lay out segments in boundary order
+        s = np.sort(cs[ce == k])
+        if len(s):
+            # merge cuts closer than the tolerance (several rays hitting one point)
+            s = s[np.concatenate([[True], np.diff(s) > tol])]
+        ln = env.edge_length[k]
+        knots = np.concatenate([[0.0], s, [ln]])
+        p0, p1 = env.edge_start[k], env.edge_end[k]
+        pts = p0 + (p1 - p0) * (knots / ln)[:, None]
+        pts[-1] = p1  # exact original vertices at both ends
+        starts.append(pts[:-1])
+        ends.append(pts[1:])
+        edge_of.append(np.full(len(knots) - 1, k))
+        offs.append(knots[:-1])
+        ins.append(np.arange(len(knots) - 1) > 0)
+        inserted.append(pts[1:-1])
+    seg_start = np.concatenate(starts)
+    seg_end = np.concatenate(ends)
+    seg_edge = np.concatenate(edge_of)
+    m = len(seg_start)
+    ring = env.edge_ring[seg_edge]
+    idx = np.arange(m)
+    nxt = idx + 1
+    prv = idx - 1
+    for g in range(len(env.rings)):
+        ids = np.nonzero(ring == g)[0]
+        nxt[ids[-1]] = ids[0]
+        prv[ids[0]] = ids[-1]
+    length = np.hypot(*(seg_end - seg_start).T)
+    log.debug("partition: %d edges, %d reflex, %d segments", n, len(reflex), m)
+    return Partition(
+        env=env,
+        seg_start=_ro(seg_start),
+        seg_end=_ro(seg_end),
+        seg_length=_ro(length),
+        seg_edge=_ro(seg_edge, np.int64),
+        seg_offset=_ro(np.concatenate(offs)),
+        seg_ring=_ro(ring, np.int64),
+        seg_next=_ro(nxt, np.int64),
+        seg_prev=_ro(prv, np.int64),
+        inserted=_ro(np.concatenate(inserted) if inserted else np.empty((0, 2))),
+        start_inserted=_ro(np.concatenate(ins), bool),
+    )

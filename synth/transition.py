@@ -1,0 +1,248 @@
+"""One transition between two boundary segments: frame, beam, hit map, contraction.
+
+Frame (DESIGN §3): the source segment s lies on the x-axis from (0, 0) to (ℓ, 0), free space
+above. A ray leaving (x, 0) with heading θ has direction ∝ (cot θ, 1); with c = cot θ the
+landing arc length on a target segment j (measured from j's start) is affine in x:
+
+    u(x) = (x + c·J0_y − J0_x) / (cos ψ − c·sin ψ),
+
+where J0 is j's start in the frame and ψ the direction of j relative to s. Its slope
+m = 1 / (cos ψ − c·sin ψ) is the contraction coefficient's signed version (Def. 11).
+
+The beam of positions [x_lo, x_hi] and actions [lo, hi] is the quadrilateral
+Q = (x_lo, x_hi, hit(x_hi, lo), hit(x_lo, hi)). :func:`beam_is_safe` is the exact test used to
+certify every interval synth reports: both corner hits on j, no vertex of P in Q (sides
+included), no edge crossing Q's sides.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Frame",
+    "segment_frames",
+    "hit_affine",
+    "contraction",
+    "landing_interval",
+    "beam_is_safe",
+    "compose_affine",
+]
+
+
+#: Relative length margin of the beam certificate: with the graph's inward rounding of 1e-6
+#: rad, a ray passes a binding vertex at distance d with clearance ~1e-6 d, well above it.
+CERTIFY_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Frames of segments: ``origin`` (k, 2), unit ``tangent`` (k, 2), ``normal`` (k, 2)."""
+
+    origin: np.ndarray
+    tangent: np.ndarray
+    normal: np.ndarray
+
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """Points (..., 2) expressed in every frame: shape (k, ..., 2) (or broadcast)."""
+        rel = np.asarray(points, dtype=float) - self.origin
+        return np.stack(
+            [np.sum(rel * self.tangent, axis=-1), np.sum(rel * self.normal, axis=-1)], axis=-1
+        )
+
+
+def segment_frames(start: np.ndarray, end: np.ndarray) -> Frame:
+    """Frames of directed segments given by their endpoints (k, 2)."""
+    start = np.asarray(start, dtype=float)
+    d = np.asarray(end, dtype=float) - start
+    t = d / np.hypot(d[..., 0], d[..., 1])[..., None]
+    nrm = np.stack([-t[..., 1], t[..., 0]], axis=-1)
+    return Frame(start, t, nrm)
+
+
+def _local_target(part, i, j):
+    f = segment_frames(part.seg_start[i], part.seg_end[i])
+    j0 = f.to_local(part.seg_start[j])
+    j1 = f.to_local(part.seg_end[j])
+    return j0, j1
+
+
+def hit_affine(part, i, j, theta):
+    """Affine landing map of heading ``theta`` from segment i onto segment j's line.
+
+    Returns ``(slope, intercept)`` with landing arc length ``u = intercept + slope * x`` for a
+    departure at arc length x on segment i. Broadcasts over i, j, theta.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.partition import partition
+    >>> p = partition(load_environment("square"))
+    >>> slope, icpt = hit_affine(p, 0, 1, np.pi / 4)   # 45° in the unit-free square
+    >>> round(float(slope), 12)
+    -1.0
+    """
+    j0, j1 = _local_target(part, np.asarray(i), np.asarray(j))
+    d = j1 - j0
+    psi = np.arctan2(d[..., 1], d[..., 0])
+    c = 1.0 / np.tan(theta)
+    m = 1.0 / (np.cos(psi) - c * np.sin(psi))
+    return m, (c * j0[..., 1] - j0[..., 0]) * m
+
+
+def contraction(psi, theta):
+    """Contraction coefficient |m| = |1 / (cos ψ − cot θ · sin ψ)| (Def. 11, DESIGN §3).
+
+    Examples
+    --------
+    >>> phi = np.pi / 2                               # square corner, right transition
+    >>> float(contraction(np.pi - phi, 0.3)) == abs(np.sin(0.3) / np.sin(0.3 + phi))
+    True
+    """
+    c = 1.0 / np.tan(theta)
+    return np.abs(1.0 / (np.cos(psi) - c * np.sin(psi)))
+
+
+def compose_affine(maps):
+    """Compose affine maps [(slope, intercept), ...] applied in order: (slope, intercept)."""
+    a, b = 1.0, 0.0
+    for m, q in maps:
+        a, b = m * a, m * b + q
+    return a, b
+
+
+def landing_interval(part, i, j, x_lo, x_hi, lo, hi):
+    """Arc-length interval on segment j reached from positions [x_lo, x_hi] on segment i with
+    actions [lo, hi]: bounded by the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4).
+
+    Only meaningful for a safe beam (see :func:`beam_is_safe`). Broadcasts.
+    """
+    m1, q1 = hit_affine(part, i, j, lo)
+    m2, q2 = hit_affine(part, i, j, hi)
+    a = q1 + m1 * x_hi
+    b = q2 + m2 * x_lo
+    return np.minimum(a, b), np.maximum(a, b)
+
+
+def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
+                 tol=None) -> np.ndarray:
+    """Test that every ray of a beam lands on the target piece first (vectorised).
+
+    Every ray leaving positions [x_lo, x_hi] of original edge ``src_edge`` with a heading in
+    [lo, hi] hits the piece [u_lo, u_hi] of edge ``dst_edge`` before any other boundary point
+    iff both corner rays land inside the piece, no vertex of P lies in the beam quadrilateral Q
+    (its sides included, up to ``tol``), and no edge of P crosses Q's sides.  Touching counts as
+    failing, so an interval that passes is safe with a margin of ``tol``.
+
+    Parameters
+    ----------
+    env : Environment
+    src_edge, dst_edge : (K,) int
+        Original edges; positions are arc lengths along them from their start vertices.
+    x_lo, x_hi, u_lo, u_hi, lo, hi : (K,) float
+    tol : float, optional
+        Length tolerance, default ``CERTIFY_TOL * env.scale``.
+
+    Returns
+    -------
+    (K,) bool
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> beam_is_safe(env, [0, 0], 0.0, L, [1, 1], 0.0, L, [0.1, 0.1], [0.7, 0.9]).tolist()
+    [True, False]
+    """
+    tol = CERTIFY_TOL * env.scale if tol is None else tol
+    i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
+    j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
+    K = max(len(i), len(j))
+    i, j = np.broadcast_to(i, (K,)), np.broadcast_to(j, (K,))
+    x_lo, x_hi, u_lo, u_hi, lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (K,))
+                                      for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
+    ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    le = env.edge_length[j]
+    te = (env.edge_end[j] - env.edge_start[j]) / le[:, None]
+    j0 = f.to_local(env.edge_start[j] + te * u_lo[:, None])
+    j1 = f.to_local(env.edge_start[j] + te * u_hi[:, None])
+    lj = u_hi - u_lo
+    tj = (j1 - j0) / lj[:, None]
+    psi = np.arctan2(tj[:, 1], tj[:, 0])
+    u_r = _landing(j0, psi, lo, x_hi)
+    u_l = _landing(j0, psi, hi, x_lo)
+    # A corner of the beam that is also the target's endpoint (adjacent pieces sharing a
+    # vertex) degenerates: every heading from it "lands" on that shared vertex.
+    deg_r = np.hypot(j0[:, 0] - x_hi, j0[:, 1]) <= tol
+    deg_l = np.hypot(j1[:, 0] - x_lo, j1[:, 1]) <= tol
+    u_r = np.where(deg_r, 0.0, u_r)
+    u_l = np.where(deg_l, lj, u_l)
+    ok &= ((u_r > tol) | deg_r) & (u_r < lj - tol) & (u_l > tol) & ((u_l < lj - tol) | deg_l)
+    h_r = j0 + u_r[:, None] * tj
+    h_l = j0 + u_l[:, None] * tj
+    # Forward rays only: the hits must lie above the source edge.
+    ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
+    a = np.stack([x_lo, np.zeros(K)], axis=-1)
+    b = np.stack([x_hi, np.zeros(K)], axis=-1)
+    quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
+    verts = _to_frames(f, env.vertices)        # (K, n, 2)
+    # Vertex inside the closed quadrilateral, but not on s (y <= tol) nor on j's line.
+    inside = np.ones(verts.shape[:2], dtype=bool)
+    for e in range(4):
+        p0 = quad[:, e][:, None, :]
+        d = quad[:, (e + 1) % 4][:, None, :] - p0
+        ln = np.hypot(d[..., 0], d[..., 1])
+        cross = d[..., 0] * (verts[..., 1] - p0[..., 1]) - d[..., 1] * (verts[..., 0] - p0[..., 0])
+        inside &= cross >= -tol * ln
+    nj = np.stack([-tj[:, 1], tj[:, 0]], -1)[:, None, :]
+    off_j = np.abs(np.sum((verts - j0[:, None, :]) * nj, axis=-1)) > tol
+    inside &= (verts[..., 1] > tol) & off_j
+    ok &= ~inside.any(axis=1)
+    # Edges crossing the two side segments (the edges carrying s and j excepted).
+    E0 = _to_frames(f, env.edge_start)
+    E1 = _to_frames(f, env.edge_end)
+    skip = np.zeros(E0.shape[:2], dtype=bool)
+    skip[np.arange(K), i] = True
+    skip[np.arange(K), j] = True
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p0, p1, deg in ((b, h_r, deg_r), (a, h_l, deg_l)):
+            crosses = _proper_cross(p0[:, None, :], p1[:, None, :], E0, E1, tol)
+            ok &= ~(crosses & ~skip).any(axis=1) | deg
+    return ok
+
+
+def _landing(j0, psi, theta, x):
+    """Arc length along the target line (from j0) hit by the ray from (x, 0) at theta."""
+    c = 1.0 / np.tan(theta)
+    return (x + c * j0[..., 1] - j0[..., 0]) / (np.cos(psi) - c * np.sin(psi))
+
+
+def _to_frames(f: Frame, pts: np.ndarray) -> np.ndarray:
+    """Points (n, 2) in each of K frames: (K, n, 2)."""
+    rel = pts[None] - f.origin[:, None]
+    return np.stack([np.einsum("knd,kd->kn", rel, f.tangent),
+                     np.einsum("knd,kd->kn", rel, f.normal)], -1)
+
+
+def _cross2(o, a, b):
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
+
+
+def _proper_cross(P0, P1, E0, E1, tol):
+    """Segments P0P1 and E0E1 cross at a point interior to both (tolerant: near-touch counts)."""
+    lp = np.hypot(*(P1 - P0).transpose(-1, *range(P0.ndim - 1)))
+    le = np.hypot(*(E1 - E0).transpose(-1, *range(E0.ndim - 1)))
+    d1 = _cross2(P0, P1, E0) / lp
+    d2 = _cross2(P0, P1, E1) / lp
+    d3 = _cross2(E0, E1, P0) / np.maximum(le, 1e-300)
+    d4 = _cross2(E0, E1, P1) / np.maximum(le, 1e-300)
+    # Edge endpoints strictly on both sides of the side segment, side endpoints on both sides
+    # of the edge; the side's own start (on s) is allowed to touch.
+    return (d1 * d2 < 0) & (d3 * d4 < 0) & (np.abs(d3) > tol) & (np.abs(d4) > tol)
