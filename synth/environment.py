@@ -72,20 +72,28 @@ def _clean_ring(coords, what: str) -> np.ndarray:
     ring = ring[keep]
     while len(ring) > 1 and np.array_equal(ring[0], ring[-1]):
         ring = ring[:-1]
-    if len(ring) < 3:
+    distinct = len(np.unique(ring, axis=0))
+    if distinct < 3:
         raise InvalidEnvironmentError(
-            f"{what}: needs at least 3 distinct vertices, has {len(ring)}"
+            f"{what}: needs at least 3 distinct vertices, has {distinct}"
         )
     return ring
 
 
+def _all_collinear(ring: np.ndarray) -> bool:
+    """True when every vertex lies on one line (decided exactly with orient)."""
+    from synth.geometry import orient
+
+    far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
+    return bool(np.all(orient(ring[0], ring[far], ring) == 0))
+
+
 def _check_simple(ring: np.ndarray, what: str) -> None:
-    lr = LinearRing(ring)
-    flat = abs(_signed_area(ring)) <= 1e-14 * float(np.ptp(ring, axis=0).max()) ** 2
-    if lr.is_simple and not flat:
-        return
-    if lr.is_simple:
+    if _all_collinear(ring):
         raise InvalidEnvironmentError(f"{what}: has zero area (all vertices collinear)")
+    lr = LinearRing(ring)
+    if lr.is_simple and _signed_area(ring) != 0:
+        return
     reason = explain_validity(Polygon(ring))
     # explain_validity reports e.g. "Self-intersection[3 4]": name the point in our words.
     where = ""
@@ -391,7 +399,10 @@ def load_environment(source: str | Path) -> Environment:
         raise ModelFileError(f"{where}: cannot read ({exc.__class__.__name__})") from None
     name = path.stem
     if path.suffix.lower() == ".wkt" or text.lstrip()[:7].upper() in {"POLYGON", "MULTIPO"}:
-        env = _from_wkt(text, where)
+        try:
+            env = _from_wkt(text, where)
+        except InvalidEnvironmentError as exc:
+            raise InvalidEnvironmentError(f"{where}: {exc}") from None
     else:
         try:
             data = json.loads(text)

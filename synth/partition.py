@@ -34,19 +34,23 @@ def _ro(a, dtype=float):
     return a
 
 
-def inside_wedge(env: Environment, vertex: np.ndarray, direction: np.ndarray, *,
-                 strict: bool) -> np.ndarray:
-    """Whether ``direction`` at each vertex points into the free-space wedge there.
+def inside_wedge(env: Environment, vertex: np.ndarray, toward: np.ndarray, *,
+                 strict: bool, away: bool = False) -> np.ndarray:
+    """Whether the direction from each vertex toward a point enters free space there.
 
     Parameters
     ----------
     env : Environment
     vertex : (K,) int
         Vertex ids (a vertex id is the id of the edge that starts there).
-    direction : (K, 2) float
-        Directions leaving the vertex.
+    toward : (K, 2) float
+        Points giving the directions ``toward - vertex`` (or ``vertex - toward`` with
+        ``away``). Points, not direction vectors, so that the test is exact: no rounded
+        ``vertex + direction`` is ever formed.
     strict : bool
         Open wedge (strictly into free space) or closed wedge (along an edge allowed).
+    away : bool
+        Test the direction pointing away from ``toward`` (a ray continued past the vertex).
 
     Examples
     --------
@@ -57,21 +61,22 @@ def inside_wedge(env: Environment, vertex: np.ndarray, direction: np.ndarray, *,
     w = env.vertices[vertex]
     a = env.vertices[env.edge_prev[vertex]]
     b = env.edge_end[vertex]
-    tip = w + direction
-    # Free space is left of a->w and left of w->b.  orient(w, b, tip) >= 0: left of outgoing.
-    o_out = orient(w, b, tip)
-    o_in = orient(a, w, w + direction)  # left of incoming edge direction
-    convex = orient(a, w, b) > 0
+    sign = -1 if away else 1
+    # Free space is left of a->w and left of w->b; orient(a, w, q) is the side of the
+    # direction q - w relative to the incoming edge, and 2w - q flips it exactly.
+    o_out = sign * orient(w, b, toward)
+    o_in = sign * orient(a, w, toward)
+    turn = orient(a, w, b)
     if strict:
         in_conv = (o_out > 0) & (o_in > 0)
         in_refl = (o_out > 0) | (o_in > 0)
+        in_str = o_out > 0
     else:
         in_conv = (o_out >= 0) & (o_in >= 0)
         in_refl = (o_out >= 0) | (o_in >= 0)
-    # Collinear vertex (straight angle): free space is the open/closed left half-plane.
-    straight = orient(a, w, b) == 0
-    in_str = (o_out > 0) if strict else (o_out >= 0)
-    return np.where(straight, in_str, np.where(convex, in_conv, in_refl))
+        in_str = o_out >= 0
+    # A collinear vertex (straight angle): free space is the left half-plane.
+    return np.where(turn == 0, in_str, np.where(turn > 0, in_conv, in_refl))
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,7 +195,7 @@ def _visible_pairs(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray
     """Closed visibility between vertex pairs (r[k], v[k]): the segment stays in closed P."""
     P = env.vertices
     a, b = P[r], P[v]
-    ok = inside_wedge(env, r, b - a, strict=False) & inside_wedge(env, v, a - b, strict=False)
+    ok = inside_wedge(env, r, b, strict=False) & inside_wedge(env, v, a, strict=False)
     idx = np.nonzero(ok)[0]
     if len(idx) == 0:
         return ok
@@ -215,8 +220,8 @@ def _visible_pairs(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray
         on[np.arange(len(sel)), v[sel]] = False
         kk, ww = np.nonzero(on & ~blocked[:, None])
         if len(kk):
-            fwd = inside_wedge(env, ww, d[kk], strict=False)
-            back = inside_wedge(env, ww, -d[kk], strict=False)
+            fwd = inside_wedge(env, ww, b[sel][kk], strict=False)
+            back = inside_wedge(env, ww, a[sel][kk], strict=False)
             bad = np.zeros(len(sel), dtype=bool)
             np.logical_or.at(bad, kk, ~(fwd & back))
             blocked |= bad
@@ -253,9 +258,9 @@ def partition(env: Environment) -> Partition:
         r, v = r[keep], v[keep]
         vis = _visible_pairs(env, r, v)
         r, v = r[vis], v[vis]
+        cont = inside_wedge(env, r, env.vertices[v], strict=True, away=True)
+        r, v = r[cont], v[cont]
         d = env.vertices[r] - env.vertices[v]
-        cont = inside_wedge(env, r, d, strict=True)
-        r, d = r[cont], d[cont]
         if len(r):
             # The ray starts at r: its two incident edges are touched at distance 0, which
             # ray_shoot ignores (hits closer than tol).

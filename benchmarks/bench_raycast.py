@@ -1,0 +1,115 @@
+"""Throughput of synth.geometry.ray_shoot beside a plain per-ray Python loop over edges.
+
+Run: ``python benchmarks/bench_raycast.py [--rays N] [--seed S] [--loop-rays K]``
+
+For random star polygons with 100 and 1,000 edges (built here from a seeded numpy
+generator), 100,000 rays leave uniform random boundary points with a uniform heading in
+(0, pi). The loop baseline is timed on the first K rays only and extrapolated to the full
+count (it is said so in the output); its answers are compared with the fast path's on those
+rays, so the figures are for the same work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+# Run from a checkout without installing: the package lives one folder up.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from synth.environment import Environment  # noqa: E402
+from synth.geometry import ray_shoot  # noqa: E402
+
+
+def star_polygon(n: int, rng: np.random.Generator) -> Environment:
+    ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+    r = rng.uniform(2.0, 5.0, n)
+    return Environment(np.column_stack([r * np.cos(ang), r * np.sin(ang)]), name=f"star{n}")
+
+
+def boundary_rays(env: Environment, n: int, rng: np.random.Generator):
+    k = rng.integers(env.n_edges, size=n)
+    x = rng.uniform(0.0, 1.0, size=n)
+    s, e = env.edge_start[k], env.edge_end[k]
+    theta = rng.uniform(1e-3, np.pi - 1e-3, size=n)
+    t = e - s
+    c, sn = np.cos(theta), np.sin(theta)
+    d = np.column_stack([c * t[:, 0] - sn * t[:, 1], sn * t[:, 0] + c * t[:, 1]])
+    return s + x[:, None] * t, d, k
+
+
+def loop_shoot(env: Environment, origins, directions, exclude, tol: float):
+    """The straightforward way: for each ray, for each edge, intersect and keep the nearest."""
+    starts, ends, nxt = env.edge_start.tolist(), env.edge_end.tolist(), env.edge_next.tolist()
+    out = []
+    for (ox, oy), (dx, dy), ex in zip(origins.tolist(), directions.tolist(), exclude.tolist(),
+                                      strict=True):
+        dn = math.hypot(dx, dy)
+        best, seg = math.inf, -1
+        for k, ((sx, sy), (qx, qy)) in enumerate(zip(starts, ends, strict=True)):
+            if k == ex:
+                continue
+            fx, fy = qx - sx, qy - sy
+            den = dx * fy - dy * fx
+            if den == 0.0:
+                continue
+            wx, wy = sx - ox, sy - oy
+            t = (wx * fy - wy * fx) / den
+            u = (wx * dy - wy * dx) / den
+            if t * dn > tol and -1e-12 <= u <= 1 + 1e-12 and t * dn < best:
+                best = t * dn
+                seg = nxt[k] if u >= 1 - 1e-12 else k
+        out.append(seg)
+    return np.array(out)
+
+
+def timed(fn, repeat: int = 3) -> tuple[float, object]:
+    best, result = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rays", type=int, default=100_000)
+    ap.add_argument("--loop-rays", type=int, default=2_000)
+    ap.add_argument("--seed", type=int, default=20240601)
+    ap.add_argument("--edges", type=int, nargs="+", default=[100, 1000])
+    args = ap.parse_args()
+    print("synth ray_shoot benchmark")
+    print(f"  numpy {np.__version__}, python {platform.python_version()}, "
+          f"{platform.machine()} {platform.processor() or ''}".rstrip())
+    print(f"  machine: {platform.node()} / {platform.platform()}")
+    print(f"  seed {args.seed}; timings are the best of 3 runs (fast path), 1 run (loop)")
+    for n_edges in args.edges:
+        rng = np.random.default_rng([args.seed, n_edges])
+        env = star_polygon(n_edges, rng)
+        o, d, k = boundary_rays(env, args.rays, rng)
+        t_fast, hits = timed(lambda: ray_shoot(env.edge_start, env.edge_end, o, d,  # noqa: B023
+                                               next_index=env.edge_next, exclude=k))
+        m = min(args.loop_rays, args.rays)
+        t_loop, loop_seg = timed(lambda: loop_shoot(env, o[:m], d[:m], k[:m],  # noqa: B023
+                                                    env.tolerance), repeat=1)
+        agree = float(np.mean(loop_seg == hits.segment[:m]))
+        fast_rate = args.rays / t_fast
+        loop_rate = m / t_loop
+        print(f"\n{n_edges}-edge star polygon, {args.rays:,} rays")
+        print(f"  ray_shoot : {t_fast:8.3f} s   {fast_rate:12,.0f} rays/s")
+        print(f"  loop      : {t_loop:8.3f} s on {m:,} rays, extrapolated "
+              f"{args.rays / loop_rate:8.1f} s   {loop_rate:12,.0f} rays/s")
+        print(f"  speedup   : {fast_rate / loop_rate:8.1f}x   "
+              f"(same segment on {100 * agree:.2f}% of the loop's rays)")
+        print(f"  missed    : {int((hits.segment < 0).sum())} rays hit nothing")
+
+
+if __name__ == "__main__":
+    main()

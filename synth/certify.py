@@ -1,0 +1,260 @@
+"""Validation of navigation plans, independent of the planner that found them.
+
+:func:`certify_plan` re-checks a plan from its own coordinates only: it rebuilds the
+environment stored in the plan, finds the original edge under every stage's source and target
+pieces, and runs the exact beam test :func:`synth.transition.beam_is_safe` on every stage
+(DESIGN §3). It never looks at a partition or a bounce graph.
+
+:func:`simulate_plan` flies robots through the plan with :func:`synth.simulate.run_schedule`
+(ray shooting against the original edges) and counts how many end in the goal set.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.environment import Environment, environment_from_dict
+from synth.errors import InvalidQueryError, ModelFileError
+from synth.plan import Plan
+from synth.transition import beam_is_safe
+
+__all__ = ["certify_plan", "simulate_plan", "PlanSimulation", "edge_piece"]
+
+log = logging.getLogger(__name__)
+
+
+def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float]:
+    """The original edge under a line segment and a piece of it, in edge arc lengths.
+
+    Parameters
+    ----------
+    env : Environment
+    endpoints : ((x, y), (x, y))
+        A line segment lying on one edge, in the edge's direction.
+    interval : (lo, hi)
+        Arc lengths along ``endpoints`` from its first point.
+
+    Returns
+    -------
+    (edge, lo, hi)
+        Arc lengths along the edge from its start vertex.
+
+    Raises
+    ------
+    InvalidQueryError
+        The segment does not lie on one edge in its direction.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("two_rooms")
+    >>> edge_piece(env, ((200.0, 0.0), (800.0, 0.0)), (0.0, 100.0))
+    (0, 200.0, 300.0)
+    """
+    p = np.asarray(endpoints, dtype=float).reshape(2, 2)
+    d = env.edge_end - env.edge_start
+    ln = env.edge_length
+    rel = p[:, None, :] - env.edge_start[None]                    # (2, n, 2)
+    t = np.einsum("knd,nd->kn", rel, d) / ln                       # arc length along each edge
+    off = np.abs(rel[..., 0] * d[:, 1] - rel[..., 1] * d[:, 0]) / ln
+    tol = 1e3 * env.tolerance  # coordinates written to JSON and read back: a little slack
+    on = (off <= tol) & (t >= -tol) & (t <= ln + tol)
+    ok = on.all(axis=0) & (t[1] > t[0])
+    if not ok.any():
+        raise InvalidQueryError(
+            f"line segment {p[0].tolist()} -> {p[1].tolist()} does not lie on one edge "
+            "in its direction"
+        )
+    e = int(np.argmin(np.where(ok, off.sum(axis=0), np.inf)))
+    length = math.hypot(*(p[1] - p[0]))
+    lo, hi = (float(v) for v in interval)
+    scale = (t[1, e] - t[0, e]) / length
+    return e, float(t[0, e] + lo * scale), float(t[0, e] + hi * scale)
+
+
+def _as_dict(plan) -> dict:
+    return plan.to_dict() if isinstance(plan, Plan) else plan
+
+
+def _close(p, q, tol) -> bool:
+    return bool(np.hypot(*(np.asarray(p, float) - np.asarray(q, float)).T).max() <= tol)
+
+
+def certify_plan(plan: Plan | dict) -> list[str]:
+    """Re-check a plan geometrically from its own coordinates; the list of failures.
+
+    Checks: the environment rebuilds; stage 0 starts from the start set and the last stage
+    ends in the goal set; consecutive stages chain (each target is the next source); every
+    action interval lies inside (0, π) and is non-empty; a constant plan uses one interval;
+    the recorded narrowest width and required accuracy match the stages; and every stage's
+    beam is safe (:func:`synth.transition.beam_is_safe`), the first stage from the start set's
+    interval and the last into the goal set's interval.
+
+    Parameters
+    ----------
+    plan : Plan or dict
+        A plan or its plan-file object (DESIGN §1).
+
+    Returns
+    -------
+    list of str
+        One line per failure; empty when the plan is certified. An infeasible plan (no stages)
+        is certified when its record is consistent.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> from synth.navigate import plan_navigation
+    >>> d = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16).to_dict()
+    >>> certify_plan(d)
+    []
+    >>> d["stages"][1]["actions"] = [2.0, 2.6]       # wider than the safe interval
+    >>> certify_plan(d)
+    ['stage 1: the beam is not safe (a ray of actions [2, 2.6] misses the target)']
+    """
+    d = _as_dict(plan)
+    try:
+        env = environment_from_dict(d["environment"], where="plan environment")
+    except (KeyError, TypeError, ModelFileError, ValueError) as exc:
+        return [f"environment: cannot rebuild ({exc})"]
+    stages = d.get("stages") or []
+    fail: list[str] = []
+    if not stages:
+        if d.get("status") in ("optimal", "inaccurate", "limit"):
+            fail.append(f"status {d.get('status')!r} but the plan has no stage")
+        return fail
+    tol = 1e3 * env.tolerance
+    start, goal = d["start"], d["goal"]
+    if not _close(stages[0]["from_endpoints"], start["endpoints"], tol):
+        fail.append("stage 0 does not start on the start set's line segment")
+    if not _close(stages[-1]["to_endpoints"], goal["endpoints"], tol):
+        fail.append(f"stage {len(stages) - 1} does not end on the goal set's line segment")
+    for k in range(len(stages) - 1):
+        if not _close(stages[k]["to_endpoints"], stages[k + 1]["from_endpoints"], tol):
+            fail.append(f"stage {k} ends where stage {k + 1} does not start")
+    acts = np.array([s["actions"] for s in stages], dtype=float)
+    bad = ~((acts[:, 0] > 0) & (acts[:, 1] < math.pi) & (acts[:, 0] < acts[:, 1]))
+    for k in np.nonzero(bad)[0]:
+        fail.append(f"stage {k}: actions {acts[k].tolist()} are not an interval inside (0, pi)")
+    if d.get("constant") and not np.allclose(acts, acts[0], rtol=0, atol=1e-12):
+        fail.append("constant plan uses more than one action interval")
+    narrow = float((acts[:, 1] - acts[:, 0]).min())
+    rec = d.get("narrowest_width")
+    if rec is not None and abs(rec - narrow) > 1e-12:
+        fail.append(f"narrowest_width {rec:g} is not the narrowest stage width {narrow:g}")
+    acc = d.get("required_accuracy")
+    if acc is None or abs(acc - narrow / 2) > 1e-12:
+        fail.append(f"required_accuracy {acc} is not half the narrowest width {narrow / 2:g}")
+    # Pieces in edge coordinates: whole line segments, except the start and goal intervals.
+    src, dst = [], []
+    for k, s in enumerate(stages):
+        try:
+            fe = s["from_endpoints"]
+            te = s["to_endpoints"]
+            fl = math.dist(*np.asarray(fe, float))
+            tl = math.dist(*np.asarray(te, float))
+            src.append(edge_piece(env, fe, start["interval"] if k == 0 else (0.0, fl)))
+            dst.append(edge_piece(env, te, goal["interval"] if k == len(stages) - 1
+                                  else (0.0, tl)))
+        except (InvalidQueryError, KeyError, TypeError, ValueError) as exc:
+            fail.append(f"stage {k}: {exc}")
+            return fail
+    src_a, dst_a = np.array(src), np.array(dst)
+    safe = beam_is_safe(env, src_a[:, 0].astype(int), src_a[:, 1], src_a[:, 2],
+                        dst_a[:, 0].astype(int), dst_a[:, 1], dst_a[:, 2],
+                        acts[:, 0], acts[:, 1])
+    for k in np.nonzero(~safe & ~bad)[0]:
+        fail.append(f"stage {k}: the beam is not safe (a ray of actions "
+                    f"[{acts[k, 0]:.3g}, {acts[k, 1]:.3g}] misses the target)")
+    return fail
+
+
+@dataclass(frozen=True, eq=False)
+class PlanSimulation:
+    """Outcome of :func:`simulate_plan`.
+
+    Attributes
+    ----------
+    rollout : synth.simulate.Rollout
+    reached : (M,) bool
+        The robot's last contact lies in the goal set.
+    on_plan : (M,) bool
+        Every contact lies in the stage's target piece (the robot followed the plan).
+    goal : (edge, lo, hi)
+        The goal set in original-edge coordinates.
+    """
+
+    rollout: object
+    reached: np.ndarray
+    on_plan: np.ndarray
+    goal: tuple[int, float, float]
+
+    @property
+    def robots(self) -> int:
+        return len(self.reached)
+
+    @property
+    def failures(self) -> int:
+        return int((~self.reached).sum())
+
+
+def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimulation:
+    """Fly ``robots`` robots through a plan and check where they end (Monte Carlo).
+
+    Robots start uniformly in the start set; at each stage each draws an action uniformly
+    from the stage's interval (one draw kept for all stages when the plan is constant). The
+    simulator, :func:`synth.simulate.run_schedule`, knows only the original edges.
+
+    Parameters
+    ----------
+    plan : Plan or dict
+    robots : int
+    seed : int
+
+    Returns
+    -------
+    PlanSimulation
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> from synth.navigate import plan_navigation
+    >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
+    >>> simulate_plan(plan, robots=500, seed=1).failures
+    0
+    """
+    from synth.simulate import run_schedule  # the validation stage's simulator
+
+    d = _as_dict(plan)
+    stages = d.get("stages") or []
+    if not stages:
+        raise InvalidQueryError("plan has no stage to simulate (status "
+                                f"{d.get('status')!r}: {d.get('reason', '')})")
+    env = environment_from_dict(d["environment"], where="plan environment")
+    s_edge, s_lo, s_hi = edge_piece(env, d["start"]["endpoints"], d["start"]["interval"])
+    g_edge, g_lo, g_hi = edge_piece(env, d["goal"]["endpoints"], d["goal"]["interval"])
+    acts = [tuple(s["actions"]) for s in stages]
+    roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
+                        intervals=acts, robots=int(robots), seed=int(seed),
+                        constant=bool(d.get("constant")))
+    tol = 10 * env.tolerance
+    on_plan = np.ones(roll.robots, dtype=bool)
+    n = len(stages)
+    for k, s in enumerate(stages):
+        e, lo, hi = (g_edge, g_lo, g_hi) if k == n - 1 else edge_piece(
+            env, s["to_endpoints"], (0.0, math.dist(*np.asarray(s["to_endpoints"], float))))
+        pos = roll.positions[:, k + 1]
+        on_plan &= (roll.edges[:, k + 1] == e) & (pos >= lo - tol) & (pos <= hi + tol)
+    last = roll.positions[:, -1]
+    reached = (roll.edges[:, -1] == g_edge) & (last >= g_lo - tol) & (last <= g_hi + tol)
+    if not reached.all():
+        log.info("simulate_plan: %d of %d robots missed the goal", int((~reached).sum()),
+                 roll.robots)
+    return PlanSimulation(rollout=roll, reached=reached, on_plan=on_plan,
+                          goal=(g_edge, g_lo, g_hi))

@@ -1,0 +1,358 @@
+"""The ``synth`` command line.
+
+Each subcommand is one ``_add_NAME(subparsers) -> parser`` and ``_run_NAME(args) -> int``
+pair, registered in :data:`COMMANDS`; :func:`main` builds the parser from that list. To add
+a command, write the pair and append it to the list.
+
+Every failure (bad input file, unknown model, out-of-range segment, bad argument) prints one
+line ``synth: error: <what and where>`` to stderr and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from synth.environment import Environment, load_environment
+from synth.errors import InvalidQueryError, SynthError
+
+__all__ = ["main", "COMMANDS"]
+
+log = logging.getLogger(__name__)
+
+EXIT_ERROR = 2
+
+
+class _UsageError(Exception):
+    """An argparse error, turned into one line by :func:`main`."""
+
+
+class _Parser(argparse.ArgumentParser):
+    # argparse prints the usage and exits; we want one line and a return code instead.
+    def error(self, message: str):  # type: ignore[override]
+        where = self.prog.partition(" ")[2]  # "synth simulate" -> "simulate"
+        raise _UsageError(f"{where}: {message}" if where else message)
+
+
+# ------------------------------------------------------------------------ helpers
+def _angle(text: str) -> float:
+    """argparse type: a float strictly inside (0, π)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and 0.0 < value < math.pi):
+        raise argparse.ArgumentTypeError(f"angle {text} is not in (0, pi) radians")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be a positive integer")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be a non-negative integer")
+    return value
+
+
+def _write_json(path: str, data: dict) -> None:
+    try:
+        Path(path).write_text(json.dumps(data, indent=1) + "\n")
+    except OSError as exc:
+        raise InvalidQueryError(f"{path}: cannot write ({exc.strerror or exc})") from None
+
+
+def _check_plot_path(path: str | None) -> None:
+    """Refuse an unknown figure suffix before any work is done."""
+    if path is not None and Path(path).suffix.lower() not in {".png", ".svg"}:
+        raise InvalidQueryError(
+            f"{path}: cannot write a figure with suffix {Path(path).suffix or '(none)'!r} "
+            "(use .png or .svg)"
+        )
+
+
+def _save_plot(path: str, draw: Callable) -> None:
+    from synth.plot import save_figure
+
+    ax = draw()
+    save_figure(ax.figure, path)
+
+
+def _parse_start(text: str, part) -> tuple[int, float | None]:
+    """``SEG:POS`` (a point) or ``SEG`` (the whole segment) on the partition P'."""
+    seg_text, _, pos_text = text.partition(":")
+    try:
+        seg = int(seg_text)
+    except ValueError:
+        raise InvalidQueryError(f"--start {text!r}: SEG must be an integer segment id") from None
+    try:
+        seg = part.check_segment(seg)
+    except InvalidQueryError as exc:
+        raise InvalidQueryError(f"--start {text}: {exc}") from None
+    if not pos_text:
+        return seg, None
+    try:
+        pos = float(pos_text)
+    except ValueError:
+        raise InvalidQueryError(f"--start {text!r}: POS must be a number") from None
+    length = float(part.seg_length[seg])
+    if not (math.isfinite(pos) and 0.0 <= pos <= length):
+        raise InvalidQueryError(
+            f"--start {text}: position {pos:g} is outside segment {seg} (length {length:g})"
+        )
+    return seg, pos
+
+
+# --------------------------------------------------------------------------- show
+def _add_show(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("show", help="describe an environment (a model file or built-in name)")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of P' (.png or .svg)")
+    p.add_argument("--json", metavar="OUT", help="write the oriented environment as JSON")
+    return p
+
+
+def _run_show(args) -> int:
+    _check_plot_path(args.plot)
+    env = load_environment(args.model)
+    print(f"name: {env.name}")
+    if env.description:
+        print(f"description: {env.description}")
+    if env.source:
+        print(f"source: {env.source}")
+    print(f"vertices: {len(env.vertices)}")
+    print(f"edges: {env.n_edges}")
+    print(f"holes: {len(env.holes)}")
+    print(f"reflex vertices: {int(env.reflex().sum())}")
+    print(f"perimeter: {env.perimeter:.6g}")
+    if args.json:
+        _write_json(args.json, env.to_dict())
+        print(f"wrote {args.json}")
+    if args.plot:
+        from synth.partition import partition
+        from synth.plot import plot_environment
+
+        part = partition(env)
+        _save_plot(args.plot, lambda: plot_environment(env, partition=part))
+        print(f"wrote {args.plot}")
+    return 0
+
+
+# ----------------------------------------------------------------------- simulate
+def _add_simulate(sub) -> argparse.ArgumentParser:
+    from synth.rules import RULE_KINDS
+
+    p = sub.add_parser("simulate", help="Monte Carlo rollout of a bounce rule")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    p.add_argument("--rule", required=True, choices=RULE_KINDS)
+    p.add_argument("--theta", type=_angle, metavar="T", help="rule angle in (0, pi), radians")
+    p.add_argument("--interval", type=_angle, nargs=2, metavar=("LO", "HI"),
+                   help="non-deterministic rule: draw theta uniformly from [LO, HI] per bounce")
+    p.add_argument("--start", required=True, metavar="SEG:POS",
+                   help="segment id of P' and arc length on it; SEG alone spreads the "
+                        "robots uniformly over the segment")
+    p.add_argument("--heading", type=_angle, metavar="H",
+                   help="launch heading in (0, pi) relative to the start segment "
+                        "(default: drawn from the rule)")
+    p.add_argument("--bounces", type=_nonneg_int, required=True, metavar="K")
+    p.add_argument("--robots", type=_positive_int, default=1, metavar="M")
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S")
+    p.add_argument("--json", metavar="OUT", help="write all contacts as JSON")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts")
+    return p
+
+
+def _run_simulate(args) -> int:
+    from synth.partition import partition
+    from synth.rules import Rule
+    from synth.simulate import rollout
+
+    _check_plot_path(args.plot)
+    env = load_environment(args.model)
+    part = partition(env)
+    seg, pos = _parse_start(args.start, part)
+    if args.rule == "specular":
+        if args.interval is not None:
+            raise InvalidQueryError("--interval: the specular rule takes no interval")
+        rule = Rule("specular")
+        heading = args.heading if args.heading is not None else args.theta
+        if heading is None:
+            raise InvalidQueryError("--rule specular needs --heading (or --theta) to launch")
+    else:
+        if (args.theta is None) == (args.interval is None):
+            raise InvalidQueryError(f"--rule {args.rule} needs exactly one of --theta, --interval")
+        interval = tuple(args.interval) if args.interval is not None else None
+        if interval is not None and interval[0] > interval[1]:
+            raise InvalidQueryError(f"--interval {interval[0]:g} {interval[1]:g}: LO > HI")
+        rule = Rule(args.rule, theta=args.theta, interval=interval)
+        heading = args.heading
+    rng = np.random.default_rng(args.seed)
+    length = float(part.seg_length[seg])
+    seg_pos = (np.full(args.robots, pos) if pos is not None
+               else rng.uniform(0.0, length, args.robots))
+    edge = int(part.seg_edge[seg])
+    result = rollout(env, rule, start_edge=edge,
+                     start_positions=part.seg_offset[seg] + seg_pos,
+                     first_heading=heading, bounces=args.bounces, seed=args.seed)
+    _print_rollout(env, part, result)
+    if args.json:
+        _write_json(args.json, _rollout_json(env, part, result, args, rule, seg, seg_pos))
+        print(f"wrote {args.json}")
+    if args.plot:
+        from synth.plot import plot_rollouts
+
+        _save_plot(args.plot, lambda: plot_rollouts(env, result, partition=part))
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _segments_of(part, rollout) -> tuple[np.ndarray, np.ndarray]:
+    """Segments of P' and positions on them for every live contact (-1 / NaN otherwise)."""
+    m, k1 = rollout.edges.shape
+    segs = np.full((m, k1), -1, dtype=np.int64)
+    spos = np.full((m, k1), np.nan)
+    live = rollout.edges >= 0
+    if live.any():
+        s, p = part.from_edge_positions(rollout.edges[live], rollout.positions[live])
+        segs[live], spos[live] = s, p
+    return segs, spos
+
+
+def _print_rollout(env: Environment, part, rollout) -> None:
+    segs, spos = _segments_of(part, rollout)
+    print(f"robot 0: {rollout.bounces} bounces")
+    print(f"{'k':>4} {'seg':>5} {'pos':>11} {'edge':>5} {'x':>12} {'y':>12} {'heading':>9}")
+    for k in range(rollout.bounces + 1):
+        if rollout.edges[0, k] < 0:
+            print(f"{k:>4}  (escaped)")
+            break
+        x, y = rollout.points[0, k]
+        h = rollout.headings[0, k]
+        print(f"{k:>4} {segs[0, k]:>5} {spos[0, k]:>11.5g} {rollout.edges[0, k]:>5} "
+              f"{x:>12.6g} {y:>12.6g} {h:>9.5f}")
+    alive = int(rollout.alive.sum())
+    print(f"robots: {rollout.robots}, alive: {alive}, escaped: {rollout.robots - alive}")
+    final = Counter(segs[rollout.alive, -1].tolist())
+    common = ", ".join(f"{s}: {c}" for s, c in final.most_common(5))
+    print(f"final segment (count): {common if common else '-'}")
+
+
+def _rollout_json(env, part, rollout, args, rule, seg, seg_pos) -> dict:
+    segs, spos = _segments_of(part, rollout)
+
+    def clean(a):  # JSON has no NaN: use null
+        return [[None if not np.isfinite(v) else float(v) for v in row] for row in a]
+
+    return {
+        "kind": "rollout",
+        "environment": env.to_dict(),
+        "rule": {"kind": rule.kind, "theta": rule.theta,
+                 "interval": list(rule.interval) if rule.interval else None},
+        "start": {"segment": seg, "positions": [float(p) for p in seg_pos],
+                  "heading": args.heading},
+        "bounces": rollout.bounces,
+        "robots": rollout.robots,
+        "seed": args.seed,
+        "alive": rollout.alive.tolist(),
+        "segments": segs.tolist(),
+        "segment_positions": clean(spos),
+        "edges": rollout.edges.tolist(),
+        "edge_positions": clean(rollout.positions),
+        "headings": clean(rollout.headings),
+        "points": [clean(p) for p in rollout.points],
+    }
+
+
+# ----------------------------------------------------------------------- generate
+def _add_generate(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("generate", help="write a random or worst-case environment")
+    p.add_argument("kind", choices=("star", "rooms", "worst-case"))
+    p.add_argument("--n", type=_positive_int, default=20, metavar="N", help="star: vertices")
+    p.add_argument("--irregularity", type=float, default=0.5, metavar="I")
+    p.add_argument("--spikiness", type=float, default=0.3, metavar="S")
+    p.add_argument("--rooms", type=_positive_int, default=3, metavar="R")
+    p.add_argument("--vertices-per-room", type=_positive_int, default=8, metavar="V")
+    p.add_argument("--t", type=_positive_int, default=4, metavar="T", help="worst-case: t")
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S")
+    p.add_argument("--out", required=True, metavar="FILE", help="model file to write (.json)")
+    return p
+
+
+def _run_generate(args) -> int:
+    from synth import generate
+
+    if args.kind == "star":
+        env = generate.random_star(args.n, irregularity=args.irregularity,
+                                   spikiness=args.spikiness, seed=args.seed)
+    elif args.kind == "rooms":
+        env = generate.rooms_and_corridors(args.rooms, seed=args.seed,
+                                           vertices_per_room=args.vertices_per_room)
+    else:
+        env = generate.worst_case(args.t)
+    _write_json(args.out, env.to_dict())
+    print(f"{env.name}: {env.n_edges} vertices, {int(env.reflex().sum())} reflex, "
+          f"{len(env.holes)} holes")
+    print(f"wrote {args.out}")
+    return 0
+
+
+#: The subcommands: (add, run) pairs. Append new commands here.
+COMMANDS: list[tuple[Callable, Callable]] = [
+    (_add_show, _run_show),
+    (_add_simulate, _run_simulate),
+    (_add_generate, _run_generate),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = _Parser(prog="synth", description="Bouncing-robot strategy synthesis.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add, run in COMMANDS:
+        add(sub).set_defaults(_run=run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``synth`` command; returns the exit status (0 ok, 2 error).
+
+    Examples
+    --------
+    >>> main(["show", "square"])  # doctest: +ELLIPSIS
+    name: square
+    ...
+    0
+    """
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args._run(args) or 0)
+    except _UsageError as exc:
+        print(f"synth: error: {exc}", file=sys.stderr)
+    except SynthError as exc:
+        print(f"synth: error: {exc}", file=sys.stderr)
+    except SystemExit as exc:  # --help, --version: argparse's own exits
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_ERROR
+    return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,671 @@
+"""Navigation queries: guaranteed plans from a start set to a goal set (paper §7.1, Def. 14).
+
+A plan is a walk S -> v_1 -> ... -> v_{L-1} -> G of L >= 1 stages through the safe bounce
+graph; stage k uses an action interval with which *every* robot anywhere in its source lands
+in its target. Intermediate sources are whole segments (the paper's safe planning); the first
+stage starts from the start set S and the last ends in the goal set G, each a segment, a
+sub-interval of a segment or a whole original edge (:class:`BoundarySet`). For sets that are
+not whole segments the first and last stages' intervals are the exact safe sets of DESIGN §3
+(:func:`synth.graph.safe_intervals`), which may be wider than, or exist where, the
+whole-segment ones do not.
+
+Every objective is exact over this model within ``max_bounces`` = k stages:
+
+- ``fewest``: fewest stages (breadth-first by layers); ties broken by the wider narrowest
+  interval (a bottleneck recursion within the layer).
+- ``constant``: one action interval used at every stage (Algorithm 2,
+  SAFECONSTANTFIXEDNAVIGATE), the widest such; the search runs over (segment, interval)
+  states and keeps, per segment, only intervals not contained in one found with as few or
+  fewer stages, which loses nothing because intersecting can only shrink an interval.
+- ``widest``: maximise the narrowest interval (max-min width), by the bottleneck recursion
+  over the number of stages; ties broken by fewer stages.
+- ``total-width``: maximise the sum of interval widths over walks of at most k stages. Walks
+  may revisit segments (a wide loop adds width every lap), so this optimum usually uses all k
+  stages; ties broken by fewer stages.
+- ``min_width`` W (any objective): only stages at least W wide.
+
+An arc carrying several intervals (homotopy classes around holes) offers each as an
+alternative. The graph is read, never copied: its arcs are gathered once into arrays cached
+per graph (:func:`arc_table`), and the pieces a query adds (first and last stages of sets
+that are not whole segments) are cached per set.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import weakref
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from synth.errors import InvalidQueryError
+from synth.graph import INTERVALS, safe_intervals
+from synth.partition import Partition
+from synth.plan import Plan, PlanSet, Stage
+
+__all__ = ["OBJECTIVES", "BoundarySet", "ArcTable", "arc_table", "plan_navigation"]
+
+log = logging.getLogger(__name__)
+
+#: Objectives :func:`plan_navigation` accepts.
+OBJECTIVES = ("fewest", "constant", "widest", "total-width")
+
+_NEG = -np.inf
+#: Objective values closer than this (radians) are ties, decided by fewer stages.
+_TIE = 1e-9
+
+
+# --------------------------------------------------------------------------- query sets
+@dataclass(frozen=True)
+class BoundarySet:
+    """A start or goal set: a segment of P', a piece of one, or a whole original edge.
+
+    Attributes
+    ----------
+    kind : str
+        ``"segment"``, ``"piece"`` or ``"edge"``.
+    index : int
+        Segment id (segment, piece) or original edge id (edge).
+    lo, hi : float or None
+        For a piece: arc lengths on the segment from its start vertex.
+
+    Examples
+    --------
+    >>> BoundarySet.parse("12:100:120")
+    BoundarySet(kind='piece', index=12, lo=100.0, hi=120.0)
+    >>> BoundarySet.of(("edge", 3)) == BoundarySet.parse("e3")
+    True
+    """
+
+    kind: str
+    index: int
+    lo: float | None = None
+    hi: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> BoundarySet:
+        """Parse ``"12"`` (segment), ``"12:100:120"`` (piece) or ``"e3"`` (original edge)."""
+        t = str(text).strip()
+        try:
+            if t[:1] in ("e", "E"):
+                return cls("edge", int(t[1:]))
+            parts = t.split(":")
+            if len(parts) == 1:
+                return cls("segment", int(parts[0]))
+            if len(parts) == 3:
+                return cls("piece", int(parts[0]), float(parts[1]), float(parts[2]))
+        except ValueError:
+            pass
+        raise InvalidQueryError(
+            f"boundary set {text!r}: write SEG, SEG:LO:HI (arc lengths on SEG) or eEDGE"
+        )
+
+    @classmethod
+    def of(cls, value) -> BoundarySet:
+        """Coerce an int, ``(seg, lo, hi)``, ``("edge", e)``, a string or a BoundarySet."""
+        if isinstance(value, BoundarySet):
+            return value
+        if isinstance(value, str):
+            return cls.parse(value)
+        if isinstance(value, (int, np.integer)):
+            return cls("segment", int(value))
+        if isinstance(value, tuple) and len(value) == 2 and value[0] == "edge":
+            return cls("edge", int(value[1]))
+        if isinstance(value, tuple) and len(value) == 3:
+            return cls("piece", int(value[0]), float(value[1]), float(value[2]))
+        raise InvalidQueryError(
+            f"boundary set {value!r}: use a segment id, (segment, lo, hi) or ('edge', e)"
+        )
+
+    def __str__(self) -> str:
+        if self.kind == "edge":
+            return f"e{self.index}"
+        if self.kind == "piece":
+            return f"{self.index}:{self.lo:g}:{self.hi:g}"
+        return str(self.index)
+
+
+@dataclass(frozen=True)
+class _Resolved:
+    """A boundary set located on the partition."""
+
+    segments: tuple[int, ...]
+    edge: int
+    edge_lo: float                # arc lengths along the original edge
+    edge_hi: float
+    whole_segment: int            # the segment id when the set is exactly one segment, else -1
+    record: PlanSet
+
+
+def _resolve(part: Partition, bs: BoundarySet, what: str) -> _Resolved:
+    env = part.env
+    try:
+        if bs.kind == "edge":
+            e = env._check_edge(bs.index)
+            segs = tuple(int(s) for s in part.segments_of_edge(e))
+            ln = float(env.edge_length[e])
+            ends = (tuple(map(float, env.edge_start[e])), tuple(map(float, env.edge_end[e])))
+            whole = segs[0] if len(segs) == 1 else -1
+            return _Resolved(segs, e, 0.0, ln, whole, PlanSet(segs, e, ends, (0.0, ln)))
+        s = part.check_segment(bs.index)
+    except InvalidQueryError as exc:
+        raise InvalidQueryError(f"{what} {bs}: {exc}") from None
+    ln = float(part.seg_length[s])
+    lo, hi = (0.0, ln) if bs.kind == "segment" else (float(bs.lo), float(bs.hi))
+    ok = math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo and hi <= ln + env.tolerance
+    ok &= (lo <= hi) if what == "start" else (lo < hi)
+    if not ok:
+        raise InvalidQueryError(
+            f"{what} {bs}: [{lo:g}, {hi:g}] is not an interval inside segment {s} "
+            f"(length {ln:g})"
+        )
+    lo, hi = max(lo, 0.0), min(hi, ln)
+    e = int(part.seg_edge[s])
+    off = float(part.seg_offset[s])
+    ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
+    whole = s if (lo <= 0.0 and hi >= ln) else -1
+    return _Resolved((s,), e, off + lo, off + hi, whole, PlanSet((s,), e, ends, (lo, hi)))
+
+
+# --------------------------------------------------------------------------- arc arrays
+@dataclass(frozen=True, eq=False)
+class ArcTable:
+    """The safe arcs of a bounce graph as arrays, one row per (arc, interval) alternative.
+
+    Rows are sorted by source; ``offsets[u]:offsets[u+1]`` are the rows leaving segment u.
+
+    Attributes
+    ----------
+    u, v : (E,) int
+    lo, hi, width : (E,) float
+    offsets : (m + 1,) int
+    m : int
+        Number of segments.
+    """
+
+    u: np.ndarray
+    v: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    width: np.ndarray
+    offsets: np.ndarray
+    m: int
+
+
+_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SET_CACHE_SIZE = 4096
+
+
+def _ro(a, dtype):
+    a = np.ascontiguousarray(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+def arc_table(G: nx.DiGraph) -> ArcTable:
+    """The safe arcs of ``G`` as arrays (gathered once per graph, then cached).
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> t = arc_table(bounce_graph(load_environment("two_rooms")))
+    >>> len(t.u), t.m
+    (130, 27)
+    """
+    entry = _TABLES.get(G)
+    if entry is not None and entry[0] == (G.number_of_nodes(), G.number_of_edges()):
+        return entry[1]
+    rows = [(a, b, lo, hi) for a, b, ivs in G.edges(data=INTERVALS, default=())
+            for lo, hi in ivs]
+    arr = np.array(rows, dtype=float).reshape(-1, 4)
+    order = np.lexsort((arr[:, 1], arr[:, 0]))
+    arr = arr[order]
+    m = G.number_of_nodes()
+    u = arr[:, 0].astype(np.int64)
+    table = ArcTable(
+        u=_ro(u, np.int64), v=_ro(arr[:, 1], np.int64), lo=_ro(arr[:, 2], float),
+        hi=_ro(arr[:, 3], float), width=_ro(arr[:, 3] - arr[:, 2], float),
+        offsets=_ro(np.searchsorted(u, np.arange(m + 1)), np.int64), m=m,
+    )
+    # The set cache lives beside the table: both die with the graph.
+    _TABLES[G] = ((G.number_of_nodes(), G.number_of_edges()), table, {})
+    return table
+
+
+def _set_cache(G) -> dict:
+    arc_table(G)
+    return _TABLES[G][2]
+
+
+@dataclass(frozen=True, eq=False)
+class _Block:
+    """A group of arcs of the search (graph rows or query rows), sorted by source."""
+
+    u: np.ndarray
+    v: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    width: np.ndarray
+    ids: np.ndarray        # global arc ids
+    offsets: np.ndarray    # CSR over nodes 0..m+1
+
+    @classmethod
+    def make(cls, u, v, lo, hi, first_id: int, n_nodes: int) -> _Block:
+        u = np.asarray(u, dtype=np.int64)
+        order = np.argsort(u, kind="stable")
+        u = u[order]
+        lo = np.asarray(lo, float)[order]
+        hi = np.asarray(hi, float)[order]
+        return cls(u, np.asarray(v, dtype=np.int64)[order], lo, hi, hi - lo,
+                   first_id + np.arange(len(u)), np.searchsorted(u, np.arange(n_nodes + 1)))
+
+    def select(self, keep: np.ndarray, n_nodes: int) -> _Block:
+        if keep.all():
+            return self
+        u = self.u[keep]
+        return _Block(u, self.v[keep], self.lo[keep], self.hi[keep], self.width[keep],
+                      self.ids[keep], np.searchsorted(u, np.arange(n_nodes + 1)))
+
+
+def _query_rows(G, part: Partition, S: _Resolved, T: _Resolved):
+    """First-stage, last-stage and direct rows for sets that are not whole segments.
+
+    Returns a list of (u, v, lo, hi) with S = m and G = m + 1 as virtual nodes. Rows that the
+    graph holds (whole-segment sets) are taken from the arc table, not recomputed.
+    """
+    table = arc_table(G)
+    m = table.m
+    SN, GN = m, m + 1
+    cache = _set_cache(G)
+    env = part.env
+
+    def seg_piece(j):
+        return (int(part.seg_edge[j]), float(part.seg_offset[j]),
+                float(part.seg_offset[j] + part.seg_length[j]))
+
+    def first_rows():
+        if S.whole_segment >= 0:
+            a, b = table.offsets[S.whole_segment], table.offsets[S.whole_segment + 1]
+            return [(SN, int(v), lo, hi) for v, lo, hi in
+                    zip(table.v[a:b], table.lo[a:b], table.hi[a:b])]
+        key = ("first", S.edge, S.edge_lo, S.edge_hi)
+        if key not in cache:
+            cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
+            rows = []
+            for j in cand:
+                for lo, hi in safe_intervals(env, (S.edge, S.edge_lo, S.edge_hi), seg_piece(j)):
+                    rows.append((j, lo, hi))
+            _store(cache, key, rows)
+        return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
+
+    def last_rows():
+        if T.whole_segment >= 0:
+            sel = np.nonzero(table.v == T.whole_segment)[0]
+            return [(int(table.u[r]), GN, float(table.lo[r]), float(table.hi[r])) for r in sel]
+        key = ("last", T.edge, T.edge_lo, T.edge_hi)
+        if key not in cache:
+            cand = sorted({int(i) for t in T.segments for i in G.predecessors(t)})
+            rows = []
+            for i in cand:
+                for lo, hi in safe_intervals(env, seg_piece(i), (T.edge, T.edge_lo, T.edge_hi)):
+                    rows.append((i, lo, hi))
+            _store(cache, key, rows)
+        return [(i, GN, lo, hi) for i, lo, hi in cache[key]]
+
+    first, last = first_rows(), last_rows()
+    if S.whole_segment >= 0:
+        direct = [(SN, GN, lo, hi) for i, _, lo, hi in last if i == S.whole_segment]
+    elif T.whole_segment >= 0:
+        direct = [(SN, GN, lo, hi) for _, j, lo, hi in first if j == T.whole_segment]
+    else:
+        key = ("direct", S.edge, S.edge_lo, S.edge_hi, T.edge, T.edge_lo, T.edge_hi)
+        if key not in cache:
+            _store(cache, key, list(safe_intervals(env, (S.edge, S.edge_lo, S.edge_hi),
+                                                   (T.edge, T.edge_lo, T.edge_hi))))
+        direct = [(SN, GN, lo, hi) for lo, hi in cache[key]]
+    return first + last + direct
+
+
+def _store(cache: dict, key, rows) -> None:
+    if len(cache) >= _SET_CACHE_SIZE:
+        cache.pop(next(iter(cache)))  # oldest first: a bounded cache, not a memory leak
+    cache[key] = rows
+
+
+# --------------------------------------------------------------------------- searches
+def _blocks(G, part, S, T, min_width):
+    table = arc_table(G)
+    n = table.m + 2
+    graph = _Block(table.u, table.v, table.lo, table.hi, table.width,
+                   np.arange(len(table.u)), np.append(table.offsets,
+                                                      [len(table.u)] * 2))
+    rows = _query_rows(G, part, S, T)
+    arr = np.array(rows, dtype=float).reshape(-1, 4)
+    query = _Block.make(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], len(table.u), n)
+    blocks = [graph, query]
+    if min_width > 0:
+        blocks = [b.select(b.width >= min_width, n) for b in blocks]
+    return blocks, n
+
+
+def _arc(blocks, aid: int):
+    """(u, v, lo, hi) of a global arc id."""
+    for b in blocks:
+        k = np.searchsorted(b.ids, aid)
+        if k < len(b.ids) and b.ids[k] == aid:
+            return int(b.u[k]), int(b.v[k]), float(b.lo[k]), float(b.hi[k])
+    raise AssertionError(f"arc {aid} not found")  # pragma: no cover - internal invariant
+
+
+def _layers(blocks, n, src, k, combine, init):
+    """Best value of walks with exactly L arcs from ``src`` to every node, L = 0..k.
+
+    ``combine(value_at_u, width)`` is min (bottleneck) or + (sum); the best is the max.
+    Returns values (k+1, n) and parents (k+1, n) (global arc ids, -1 for none).
+    """
+    val = np.full((k + 1, n), _NEG)
+    par = np.full((k + 1, n), -1, dtype=np.int64)
+    val[0, src] = init
+    big = np.iinfo(np.int64).max
+    for L in range(1, k + 1):
+        prev = val[L - 1]
+        cur = val[L]
+        cands = []
+        for b in blocks:
+            c = combine(prev[b.u], b.width)
+            live = np.isfinite(c)
+            c, v, ids = c[live], b.v[live], b.ids[live]
+            np.maximum.at(cur, v, c)
+            cands.append((c, v, ids))
+        if not np.isfinite(cur).any():
+            break
+        best = np.full(n, big, dtype=np.int64)
+        for c, v, ids in cands:
+            hit = c == cur[v]
+            np.minimum.at(best, v[hit], ids[hit])  # smallest arc id: deterministic ties
+        par[L] = np.where(best == big, -1, best)
+    return val, par
+
+
+def _walk(blocks, par, goal, L):
+    arcs = []
+    node = goal
+    for layer in range(L, 0, -1):
+        u, v, lo, hi = _arc(blocks, int(par[layer, node]))
+        arcs.append((u, v, lo, hi))
+        node = u
+    return arcs[::-1]
+
+
+def _bottleneck(a, w):
+    return np.minimum(a, w)
+
+
+def _sum(a, w):
+    return a + w
+
+
+def _search_layers(blocks, n, objective, k):
+    SN, GN = n - 2, n - 1
+    if objective == "total-width":
+        val, par = _layers(blocks, n, SN, k, _sum, 0.0)
+    else:
+        val, par = _layers(blocks, n, SN, k, _bottleneck, np.inf)
+    goal = val[1:, GN]
+    if not np.isfinite(goal).any():
+        return None
+    if objective == "fewest":
+        # The bottleneck recursion already picked the widest walk of each length.
+        L = int(np.argmax(np.isfinite(goal))) + 1
+    else:
+        # Fewest stages among ties; widths equal to rounding (two arcs bounded by the same
+        # angle, say) count as ties, so a longer walk must be wider by more than _TIE.
+        L = int(np.argmax(goal >= goal.max() - _TIE)) + 1
+    arcs = _walk(blocks, par, GN, L)
+    value = float(L) if objective == "fewest" else float(goal[L - 1])
+    return arcs, value
+
+
+def _expand(frontier_nodes, b: _Block):
+    """All (frontier index, row of b) pairs with the row leaving the frontier's node."""
+    a = b.offsets[frontier_nodes]
+    cnt = b.offsets[frontier_nodes + 1] - a
+    tot = int(cnt.sum())
+    if tot == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    fi = np.repeat(np.arange(len(frontier_nodes)), cnt)
+    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    rows = np.repeat(a, cnt) + (np.arange(tot) - first)
+    return fi, rows
+
+
+def _search_constant(blocks, n, k, min_width):
+    """Widest single interval usable at every stage of a walk S -> G of <= k stages.
+
+    States (node, lo, hi) per layer; a new state is dropped when an earlier or equal-layer
+    state at the same node contains its interval (it can only do worse from there).
+    """
+    SN, GN = n - 2, n - 1
+    eps = max(min_width, 0.0)
+    node = np.array([SN], np.int64)
+    lo = np.array([0.0])
+    hi = np.array([math.pi])
+    layer = np.array([0], np.int64)
+    parent = np.array([-1], np.int64)
+    arc = np.array([-1], np.int64)
+    frontier = np.array([0], np.int64)
+    for L in range(1, k + 1):
+        fnode = node[frontier]
+        new = []
+        for b in blocks:
+            fi, rows = _expand(fnode, b)
+            if len(fi) == 0:
+                continue
+            st = frontier[fi]
+            nlo = np.maximum(lo[st], b.lo[rows])
+            nhi = np.minimum(hi[st], b.hi[rows])
+            ok = (nhi > nlo) & (nhi - nlo >= eps)
+            new.append((b.v[rows][ok], nlo[ok], nhi[ok], st[ok], b.ids[rows][ok]))
+        if not new:
+            break
+        nv = np.concatenate([x[0] for x in new])
+        nlo = np.concatenate([x[1] for x in new])
+        nhi = np.concatenate([x[2] for x in new])
+        nst = np.concatenate([x[3] for x in new])
+        nid = np.concatenate([x[4] for x in new])
+        if len(nv) == 0:
+            break
+        # Dominance: sort all states (old first on ties) by node, lo ascending, hi descending;
+        # a state is dominated when an earlier one at its node reaches at least its hi.
+        all_node = np.concatenate([node, nv])
+        all_lo = np.concatenate([lo, nlo])
+        all_hi = np.concatenate([hi, nhi])
+        is_new = np.concatenate([np.zeros(len(node), bool), np.ones(len(nv), bool)])
+        order = np.lexsort((is_new, -all_hi, all_lo, all_node))
+        key = all_node[order] * 10.0 + all_hi[order]     # hi < 10: groups never mix
+        run = np.maximum.accumulate(key)
+        prev = np.concatenate([[-np.inf], run[:-1]])
+        dominated = np.zeros(len(order), bool)
+        dominated[order] = prev >= key
+        keep_new = ~dominated[len(node):]
+        if not keep_new.any():
+            break
+        base = len(node)
+        node = np.concatenate([node, nv[keep_new]])
+        lo = np.concatenate([lo, nlo[keep_new]])
+        hi = np.concatenate([hi, nhi[keep_new]])
+        layer = np.concatenate([layer, np.full(int(keep_new.sum()), L)])
+        parent = np.concatenate([parent, nst[keep_new]])
+        arc = np.concatenate([arc, nid[keep_new]])
+        added = base + np.arange(int(keep_new.sum()))
+        frontier = added[node[added] != GN]   # the goal is absorbing
+        if len(frontier) == 0:
+            break
+    at_goal = np.nonzero(node == GN)[0]
+    if len(at_goal) == 0:
+        return None
+    w = hi[at_goal] - lo[at_goal]
+    near = at_goal[w >= w.max() - _TIE]
+    best = near[np.lexsort((near, layer[near]))[0]]
+    iv = (float(lo[best]), float(hi[best]))
+    arcs = []
+    s = best
+    while parent[s] >= 0:
+        u, v, _, _ = _arc(blocks, int(arc[s]))
+        arcs.append((u, v, *iv))
+        s = parent[s]
+    return arcs[::-1], iv[1] - iv[0]
+
+
+def _fewest_unbounded(blocks, n) -> int | None:
+    """Fewest stages S -> G with no bound on their number (breadth-first over nodes)."""
+    SN, GN = n - 2, n - 1
+    seen = np.zeros(n, bool)
+    seen[SN] = True
+    frontier = np.array([SN])
+    L = 0
+    while len(frontier):
+        L += 1
+        nxt = []
+        for b in blocks:
+            _, rows = _expand(frontier, b)
+            nxt.append(b.v[rows])
+        nodes = np.unique(np.concatenate(nxt)) if nxt else np.zeros(0, np.int64)
+        if GN in nodes:
+            return L
+        nodes = nodes[~seen[nodes]]
+        seen[nodes] = True
+        frontier = nodes
+    return None
+
+
+def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width) -> str:
+    if _fewest_unbounded(blocks_all, n) is None:
+        return "no strategy: goal not reachable by safe arcs from S"
+    L = _fewest_unbounded(blocks_w, n)
+    if L is None:
+        return f"no strategy: no stage at least {min_width:g} rad wide"
+    if objective == "constant":
+        if min_width > 0 and _search_constant(blocks_all, n, k, 0.0) is not None:
+            return (f"no strategy: no constant interval at least {min_width:g} rad wide "
+                    f"within {k} bounces")
+        return f"no strategy: no constant interval reaches the goal within {k} bounces"
+    if L > k:
+        wide = f" with stages at least {min_width:g} rad wide" if min_width > 0 else ""
+        return f"no strategy: goal not within {k} bounces{wide} (the fewest needs {L})"
+    return "no strategy"  # pragma: no cover - a plan within k exists when L <= k
+
+
+# --------------------------------------------------------------------------- the query
+def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
+                    max_bounces: int = 10, min_width: float = 0.0) -> Plan:
+    """The optimal guaranteed plan from ``start`` to ``goal`` for one objective.
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        A bounce graph (:func:`synth.graph.bounce_graph`); read, never copied.
+    start, goal : int, (segment, lo, hi), ("edge", e), str or BoundarySet
+        A segment of P', a piece of one (arc lengths from its start vertex), or a whole
+        original edge; strings as :meth:`BoundarySet.parse`.
+    objective : {"fewest", "constant", "widest", "total-width"}
+        See the module docstring; every one is exact over the safe graph.
+    max_bounces : int
+        k, the largest number of stages (bounces) a plan may have; at least 1.
+    min_width : float
+        W: only stages whose action interval is at least W radians wide.
+
+    Returns
+    -------
+    Plan
+        Status ``optimal`` with the stages, or ``infeasible`` with the reason. Every
+        returned plan has been re-checked by :func:`synth.certify.certify_plan`; a plan that
+        fails that check is returned with status ``solver_error``.
+
+    Raises
+    ------
+    InvalidQueryError
+        Unknown objective, bad bound, or a set that does not exist.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("two_rooms"))
+    >>> p = plan_navigation(G, 0, 16)
+    >>> p.path, [tuple(round(x, 4) for x in iv) for iv in p.intervals]
+    ((0, 17, 6, 16), [(0.3218, 0.3419), (2.4669, 2.695), (1.0383, 1.3941)])
+    >>> w = plan_navigation(G, 0, 16, objective="widest")
+    >>> w.narrowest_width > p.narrowest_width
+    True
+    """
+    from synth.certify import certify_plan  # validation runs after the query (pipeline)
+
+    t0 = time.perf_counter()
+    if objective not in OBJECTIVES:
+        raise InvalidQueryError(
+            f"objective {objective!r} is not one of {', '.join(OBJECTIVES)}"
+        )
+    if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
+        raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
+    if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
+            and 0.0 <= min_width < math.pi):
+        raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+    part: Partition = G.graph["partition"]
+    S = _resolve(part, BoundarySet.of(start), "start")
+    T = _resolve(part, BoundarySet.of(goal), "goal")
+    k = int(max_bounces)
+    blocks_all, n = _blocks(G, part, S, T, 0.0)
+    n_nodes = n
+    blocks = ([b.select(b.width >= min_width, n_nodes) for b in blocks_all] if min_width > 0
+              else blocks_all)
+    t1 = time.perf_counter()
+    if objective == "constant":
+        found = _search_constant(blocks, n, k, min_width)
+    else:
+        found = _search_layers(blocks, n, objective, k)
+    t2 = time.perf_counter()
+    common = dict(environment=part.env, start=S.record, goal=T.record,
+                  constant=objective == "constant", objective=objective,
+                  max_bounces=k, min_width=float(min_width))
+    if found is None:
+        reason = _infeasible_reason(blocks_all, blocks, n, objective, k, min_width)
+        t3 = time.perf_counter()
+        return Plan(stages=(), value=None, status="infeasible", reason=reason, certified=False,
+                    timings=(("prepare", t1 - t0), ("search", t2 - t1),
+                             ("certify", 0.0), ("total", t3 - t0)), **common)
+    arcs, value = found
+    stages = tuple(_stage(part, S, T, u, v, lo, hi, n) for u, v, lo, hi in arcs)
+    plan = Plan(stages=stages, value=value, status="optimal", certified=False,
+                timings=(), **common)
+    failures = certify_plan(plan)
+    t3 = time.perf_counter()
+    timings = (("prepare", t1 - t0), ("search", t2 - t1), ("certify", t3 - t2),
+               ("total", t3 - t0))
+    if failures:
+        log.error("plan %s -> %s (%s) failed its certificate: %s", S.record.segments,
+                  T.record.segments, objective, "; ".join(failures))
+        return Plan(stages=stages, value=value, status="solver_error",
+                    reason="certificate failed: " + "; ".join(failures), certified=False,
+                    timings=timings, **common)
+    return Plan(stages=stages, value=value, status="optimal", certified=True,
+                timings=timings, **common)
+
+
+def _stage(part: Partition, S: _Resolved, T: _Resolved, u, v, lo, hi, n) -> Stage:
+    SN, GN = n - 2, n - 1
+
+    def ends(node):
+        if node == SN:
+            return S.record.segments, S.record.endpoints
+        if node == GN:
+            return T.record.segments, T.record.endpoints
+        return (node,), (tuple(map(float, part.seg_start[node])),
+                         tuple(map(float, part.seg_end[node])))
+
+    (src, se), (dst, de) = ends(u), ends(v)
+    return Stage(src, dst, se, de, (float(lo), float(hi)))

@@ -1,0 +1,1000 @@
+"""Patrol synthesis: stable bounce cycles that visit a sequence of walls (paper §6.1, §7.2).
+
+A patrol request (Def. 15) names original edges (or segments of P') to visit cyclically. The
+query is answered in three steps:
+
+1. **Candidate cycles** (:func:`candidate_cycles`): closed walks of the safe graph whose
+   original edges follow the request (nodes coloured by edge; a walk may bounce on
+   unrequested edges in between when ``max_bounces`` allows), enumerated shortest first up
+   to a cap.
+2. **Optimisation** (:mod:`synth.optimize`): every stage of a candidate is safe from its whole
+   segment, so a candidate is only its per-stage ``psi`` and safe interval; the best widths
+   or contraction come from convex programs compiled once per cycle length.
+3. **The cycle** (:func:`cycle_data`): for the chosen nominal headings, the fixed point of the
+   affine return map and the contact points of the limit cycle (Theorem 1 for any segment
+   cycle), the contraction per lap, the interval each contact is confined to when the actions
+   vary inside their intervals, and the laps and bounces to reach ε (Corollary 4).
+
+Convex polygons have closed forms: :func:`lemma3_range` (Lemma 3's fixed-angle range),
+:func:`theorem1_fixed_point` (Theorem 1's d_FP) and :func:`convex_patrol` (the constant
+fixed-angle patrol of all edges in counter-clockwise order).
+
+Examples
+--------
+>>> from synth.environment import load_environment
+>>> from synth.graph import bounce_graph
+>>> G = bounce_graph(load_environment("square"))
+>>> res = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3), rho=0.5))
+>>> res.status, res.segments, round(res.width, 4)
+('optimal', (0, 1, 2, 3), 0.6892)
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import networkx as nx
+import numpy as np
+
+from synth.environment import Environment
+from synth.errors import InvalidQueryError
+from synth.graph import INTERVAL, PSI, safe_graph
+from synth.optimize import (
+    DEFAULT_MARGIN,
+    CycleSolution,
+    ModelBank,
+    Stages,
+    max_width,
+    min_contraction,
+)
+from synth.partition import Partition
+from synth.transition import beam_is_safe, compose_affine, hit_affine
+
+__all__ = [
+    "OBJECTIVES",
+    "PatrolQuery",
+    "CandidateSet",
+    "CycleData",
+    "PatrolResult",
+    "candidate_cycles",
+    "cycle_stages",
+    "cycle_data",
+    "plan_patrol",
+    "patrol_report",
+    "lemma3_range",
+    "theorem1_fixed_point",
+    "convex_patrol",
+]
+
+log = logging.getLogger(__name__)
+
+OBJECTIVES = ("width", "contraction", "tradeoff")
+
+#: Budgets of the default tradeoff curve (contraction per lap).
+DEFAULT_RHOS = (0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+
+
+def _ro(a, dtype=float) -> np.ndarray:
+    a = np.array(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+# ----------------------------------------------------------------------------- query
+@dataclass(frozen=True)
+class PatrolQuery:
+    """A patrol request: plain data, validated against a graph by :func:`plan_patrol`.
+
+    Parameters
+    ----------
+    edges : sequence of int, optional
+        Original edges to visit in this cyclic order (exactly one of ``edges``/``segments``).
+    segments : sequence of int, optional
+        Segments of P' to visit in this cyclic order.
+    objective : {"width", "contraction", "tradeoff"}
+        ``width``: widest narrowest interval with worst-case contraction per lap <= ``rho``;
+        ``contraction``: least contraction per lap (with intervals of at least ``width``
+        around the nominal headings); ``tradeoff``: best width for each budget in ``rhos``
+        (the result's cycle is the one for ``rho``).
+    rho : float
+        Contraction budget per lap, in (0, 1).
+    width : float
+        Required interval width (radians) for the ``contraction`` objective; 0 = fixed angles.
+    min_bounces, max_bounces : int, optional
+        Bounds on the stages per lap. Default: exactly one bounce per requested wall; a larger
+        ``max_bounces`` allows intermediate bounces on walls that are not requested.
+    constant : bool
+        One action interval serves every stage (a single mechanical bounce angle).
+    epsilon : float, optional
+        Position accuracy (model units) for the laps-to-ε counts; default 1e-3 of the first
+        segment's length.
+    cap : int
+        Most candidate cycles enumerated (shortest first).
+    rhos : sequence of float
+        Budgets of the tradeoff curve.
+    margin : float
+        Headings stay inside [margin, π − margin].
+
+    Examples
+    --------
+    >>> PatrolQuery(edges=[0, 1, 2]).sequence
+    (0, 1, 2)
+    """
+
+    edges: tuple | None = None
+    segments: tuple | None = None
+    objective: str = "width"
+    rho: float = 0.9
+    width: float = 0.0
+    min_bounces: int | None = None
+    max_bounces: int | None = None
+    constant: bool = False
+    epsilon: float | None = None
+    cap: int = 100
+    rhos: tuple = DEFAULT_RHOS
+    margin: float = DEFAULT_MARGIN
+
+    def __post_init__(self) -> None:
+        if (self.edges is None) == (self.segments is None):
+            raise InvalidQueryError("patrol: give exactly one of edges or segments to visit")
+        seq = self.edges if self.edges is not None else self.segments
+        try:
+            seq = tuple(int(v) for v in seq)
+        except (TypeError, ValueError):
+            raise InvalidQueryError(f"patrol: {seq!r} is not a sequence of integers") from None
+        if not seq:
+            raise InvalidQueryError("patrol: the sequence to visit is empty")
+        object.__setattr__(self, "edges" if self.edges is not None else "segments", seq)
+        if self.objective not in OBJECTIVES:
+            raise InvalidQueryError(
+                f"patrol: objective {self.objective!r} is not one of {', '.join(OBJECTIVES)}"
+            )
+        if not (0.0 < float(self.rho) < 1.0):
+            raise InvalidQueryError(f"patrol: rho {self.rho!r} must lie in (0, 1)")
+        rhos = tuple(float(r) for r in self.rhos)
+        if not rhos or not all(0.0 < r < 1.0 for r in rhos):
+            raise InvalidQueryError("patrol: every tradeoff budget in rhos must lie in (0, 1)")
+        object.__setattr__(self, "rhos", tuple(sorted(rhos)))
+        if not (0.0 <= float(self.width) < math.pi and math.isfinite(self.width)):
+            raise InvalidQueryError(f"patrol: width {self.width!r} must be in [0, π)")
+        if not (0.0 < float(self.margin) < 0.5):
+            raise InvalidQueryError(f"patrol: margin {self.margin!r} must be in (0, 0.5) rad")
+        if self.epsilon is not None and not (float(self.epsilon) > 0):
+            raise InvalidQueryError(f"patrol: epsilon {self.epsilon!r} must be positive")
+        if not isinstance(self.cap, (int, np.integer)) or self.cap < 1:
+            raise InvalidQueryError(f"patrol: cap {self.cap!r} must be a positive integer")
+        lo = len(seq) if self.min_bounces is None else int(self.min_bounces)
+        hi = max(lo, len(seq)) if self.max_bounces is None else int(self.max_bounces)
+        if lo < 1 or hi < lo:
+            raise InvalidQueryError(
+                f"patrol: bounces per lap must satisfy 1 <= min ({lo}) <= max ({hi})"
+            )
+        object.__setattr__(self, "min_bounces", max(lo, len(seq)))
+        object.__setattr__(self, "max_bounces", hi)
+
+    @property
+    def sequence(self) -> tuple:
+        return self.edges if self.edges is not None else self.segments
+
+    @property
+    def by_segment(self) -> bool:
+        return self.segments is not None
+
+
+# ------------------------------------------------------------------------ candidates
+@dataclass(frozen=True)
+class CandidateSet:
+    """Candidate cycles of a request, shortest first.
+
+    Attributes
+    ----------
+    cycles : tuple of tuple of int
+        Segment cycles (first segment first; the last stage returns to it).
+    cap : int
+        Most cycles enumerated.
+    truncated : bool
+        True when the cap stopped the enumeration (longer or equally long cycles exist).
+    reason : str
+        Why there is no cycle, when there is none.
+    """
+
+    cycles: tuple
+    cap: int
+    truncated: bool
+    reason: str = ""
+
+    @property
+    def count(self) -> int:
+        return len(self.cycles)
+
+
+def _allowed(part: Partition, query: PatrolQuery) -> list[np.ndarray]:
+    if query.by_segment:
+        return [np.array([part.check_segment(s)]) for s in query.segments]
+    env = part.env
+    for e in query.edges:
+        env._check_edge(e)
+    return [part.segments_of_edge(e) for e in query.edges]
+
+
+def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
+    """Segment cycles of the safe graph that visit the requested walls in order.
+
+    Nodes are coloured by their original edge (or are themselves, for a segment request).
+    A cycle starts on a segment of the first requested wall, visits one segment of each
+    requested wall in order and returns to its first segment; between requested walls it may
+    bounce on walls that are not requested, as long as a lap has between ``min_bounces`` and
+    ``max_bounces`` stages. Cycles are enumerated shortest first (ties in segment order) by a
+    depth-first search pruned by the exact distance to closing the cycle.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> G = bounce_graph(load_environment("square"))
+    >>> candidate_cycles(G, PatrolQuery(edges=(0, 1, 2, 3))).cycles
+    ((0, 1, 2, 3),)
+    >>> candidate_cycles(G, PatrolQuery(edges=(0, 2), max_bounces=4)).cycles
+    ((0, 1, 2, 1), (0, 1, 2, 3), (0, 3, 2, 1), (0, 3, 2, 3))
+    """
+    part: Partition = G.graph["partition"]
+    S = safe_graph(G)
+    allowed = _allowed(part, query)
+    k = len(allowed)
+    seq = query.sequence
+    for a in range(k):
+        if seq[a] == seq[(a + 1) % k] and k > 1:
+            what = "segment" if query.by_segment else "edge"
+            return CandidateSet((), query.cap, False,
+                                f"{what} {seq[a]} follows itself: a robot cannot bounce from a "
+                                "wall to the same wall")
+    if query.by_segment:
+        requested = set(int(s) for s in query.segments)
+        inter = np.array([s not in requested for s in range(part.n_segments)])
+    else:
+        inter = ~np.isin(part.seg_edge, np.array(seq))
+    member = np.full((k, part.n_segments), False)
+    for a, segs in enumerate(allowed):
+        member[a, segs] = True
+    succ = {v: sorted(S.successors(v)) for v in S.nodes}
+    pred = {v: sorted(S.predecessors(v)) for v in S.nodes}
+    use_inter = query.max_bounces > k
+
+    def step(a, w, s0):
+        """Automaton move onto segment w from index a: the new index, or None."""
+        if a + 1 == k:
+            if w == s0:
+                return k  # the lap closes on its first segment
+        elif member[a + 1, w]:
+            return a + 1
+        if use_inter and inter[w]:
+            return a
+        return None
+
+    def closing_distance(s0):
+        """Exact number of arcs from each state (v, a) to the closed lap: backward BFS."""
+        dist = {(s0, k): 0}
+        queue = deque([(s0, k)])
+        while queue:
+            w, b = queue.popleft()
+            back = []
+            if b == k:
+                back.append(k - 1)
+            elif b >= 1 and member[b, w]:
+                back.append(b - 1)
+            if b < k and use_inter and inter[w]:
+                back.append(b)
+            for a in back:
+                for v in pred.get(w, ()):
+                    if (v, a) not in dist:
+                        dist[(v, a)] = dist[(w, b)] + 1
+                        queue.append((v, a))
+        return dist
+
+    starts = [int(s) for s in allowed[0]]
+    dists = {s0: closing_distance(s0) for s0 in starts}
+    lengths = [d[(s0, 0)] for s0, d in dists.items() if (s0, 0) in d]
+    cycles: list = []
+    truncated = False
+    if lengths:
+        for length in range(max(query.min_bounces, min(lengths)), query.max_bounces + 1):
+            for s0 in starts:
+                d = dists[s0]
+                if d.get((s0, 0), math.inf) > length:
+                    continue
+                _dfs(s0, k, length, succ, step, d, cycles, query.cap + 1)
+            if len(cycles) > query.cap:
+                truncated = True
+                break
+    cycles = cycles[: query.cap]
+    result = tuple(cycles)
+    reason = ""
+    if not result:
+        what = "segments" if query.by_segment else "edges"
+        reason = (f"no cycle of the safe graph visits {what} "
+                  f"{', '.join(map(str, seq))} in this order within {query.max_bounces} "
+                  "bounces per lap")
+    return CandidateSet(result, query.cap, truncated, reason)
+
+
+def _dfs(s0, k, length, succ, step, dist, out, cap):
+    """Append to ``out`` the closed walks from (s0, 0) to (s0, k) of exactly ``length`` arcs,
+    in lexicographic order, until ``out`` holds ``cap`` walks."""
+    path = [s0]
+
+    def rec(v, a, depth):
+        remaining = length - depth
+        for w in succ.get(v, ()):
+            if len(out) >= cap:
+                return
+            b = step(a, w, s0)
+            if b is None:
+                continue
+            if b == k:
+                if remaining == 1:
+                    out.append(tuple(path))
+                continue
+            dw = dist.get((w, b))
+            if dw is None or dw > remaining - 1:
+                continue
+            path.append(w)
+            rec(w, b, depth + 1)
+            path.pop()
+
+    rec(s0, 0, 0)
+
+
+# ------------------------------------------------------------------------- the cycle
+def cycle_stages(G: nx.DiGraph, cycle) -> Stages:
+    """The optimiser's view of a segment cycle: per stage ``psi`` and widest safe interval.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> G = bounce_graph(load_environment("square"))
+    >>> st = cycle_stages(G, (0, 1, 2, 3))
+    >>> np.round(st.psi, 6).tolist(), np.round(st.hi, 4).tolist()
+    ([1.570796, 1.570796, 1.570796, 1.570796], [0.7854, 0.7854, 0.7854, 0.7854])
+    """
+    cyc = tuple(int(s) for s in cycle)
+    psi, lo, hi = [], [], []
+    for a, b in zip(cyc, cyc[1:] + cyc[:1], strict=True):
+        if not G.has_edge(a, b) or G[a][b][INTERVAL] is None:
+            raise InvalidQueryError(f"stage {a} -> {b} has no safe action in the graph")
+        d = G[a][b]
+        psi.append(d[PSI])
+        lo.append(d[INTERVAL][0])
+        hi.append(d[INTERVAL][1])
+    return Stages(psi=psi, lo=lo, hi=hi)
+
+
+@dataclass(frozen=True, eq=False)
+class CycleData:
+    """The limit cycle of a segment cycle under fixed nominal headings, and its funnel.
+
+    Attributes
+    ----------
+    segments : tuple of int
+        The cycle (the last stage returns to ``segments[0]``).
+    headings : (L,) float
+        Nominal heading of each stage.
+    positions : (L,) float
+        Contact arc lengths of the limit cycle (``positions[0]`` is the fixed point of the
+        return map on the first segment).
+    points : (L, 2) float
+        Contact points of the limit cycle.
+    slope, offset : float
+        The return map on the first segment, ``x -> slope * x + offset``.
+    contraction : float
+        ``|slope|``: per-lap contraction at the nominal headings (Def. 12).
+    worst_contraction : float
+        Largest per-lap contraction over actions inside the intervals.
+    confinement : (L, 2) float
+        Interval of arc lengths on each stage's segment that the robot is confined to after
+        convergence when its actions vary inside their intervals (the invariant interval of
+        the interval-valued return map); ``[p, p]`` for fixed headings.
+    epsilon : float
+        The accuracy of the counts below (model units).
+    laps_to_epsilon, bounces_to_epsilon : int
+        Corollary 4 at the nominal headings: laps ``⌈log(ε / 2ℓ) / log C⌉`` after which the
+        possible positions on the first segment span less than ε, and the bounces they take.
+    laps_to_confinement : int
+        Laps after which every possible position is within ε/2 of the confinement interval
+        when the actions vary in their intervals (Hausdorff contraction by the worst case).
+    """
+
+    segments: tuple
+    headings: np.ndarray
+    positions: np.ndarray
+    points: np.ndarray
+    slope: float
+    offset: float
+    contraction: float
+    worst_contraction: float
+    confinement: np.ndarray
+    epsilon: float
+    laps_to_epsilon: int
+    bounces_to_epsilon: int
+    laps_to_confinement: int
+
+    def to_dict(self, part: Partition | None = None) -> dict:
+        """The plan file's ``cycle`` object (DESIGN §1)."""
+        out = {
+            "segments": list(self.segments),
+            "contact_points": self.points.tolist(),
+            "positions": self.positions.tolist(),
+            "headings": self.headings.tolist(),
+            "return_map": [self.slope, self.offset],
+            "contraction": self.contraction,
+            "worst_contraction": self.worst_contraction,
+            "confinement": [{"segment": int(s), "interval": list(map(float, iv))}
+                            for s, iv in zip(self.segments, self.confinement, strict=True)],
+            "epsilon": self.epsilon,
+            "laps_to_epsilon": self.laps_to_epsilon,
+            "bounces_to_epsilon": self.bounces_to_epsilon,
+            "laps_to_confinement": self.laps_to_confinement,
+        }
+        return out
+
+
+def _laps(ratio: float, eps: float, spread: float) -> int:
+    """Laps k with ratio**k * spread <= eps (0 when already there; -1 when never)."""
+    if spread <= eps:
+        return 0
+    if not (0.0 <= ratio < 1.0):
+        return -1
+    if ratio == 0.0:
+        return 1
+    return int(math.ceil(math.log(eps / spread) / math.log(ratio) - 1e-12))
+
+
+def cycle_data(part: Partition, cycle, headings, intervals=None, *,
+               epsilon: float | None = None, max_laps: int = 100_000) -> CycleData:
+    """Fixed point, contact points, contraction and confinement of a segment cycle.
+
+    Parameters
+    ----------
+    part : Partition
+    cycle : sequence of int
+        Segments ``s_0, ..., s_{L-1}``; stage k flies from ``s_k`` to ``s_{k+1}`` (cyclic).
+    headings : (L,) float
+        Nominal heading of each stage.
+    intervals : (L, 2) float, optional
+        Action intervals (default: the fixed headings).
+    epsilon : float, optional
+        Accuracy for the lap counts, default 1e-3 of the first segment's length.
+    max_laps : int
+        Iteration cap of the confinement interval (reached only when the worst case barely
+        contracts).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.partition import partition
+    >>> p = partition(load_environment("square"))
+    >>> c = cycle_data(p, (0, 1, 2, 3), [math.atan(0.5)] * 4)
+    >>> round(float(c.positions[0]), 9), round(c.contraction, 9)    # 100 tan θ / (1 + tan θ)
+    (33.333333333, 0.0625)
+    """
+    cyc = tuple(int(s) for s in cycle)
+    L = len(cyc)
+    src = np.array(cyc)
+    dst = np.roll(src, -1)
+    th = np.broadcast_to(np.asarray(headings, dtype=float), (L,))
+    iv = (np.column_stack([th, th]) if intervals is None
+          else np.asarray(intervals, dtype=float).reshape(L, 2))
+    m, b = hit_affine(part, src, dst, th)
+    m, b = np.atleast_1d(m), np.atleast_1d(b)
+    slope, offset = compose_affine(zip(m.tolist(), b.tolist(), strict=True))
+    ell0 = float(part.seg_length[cyc[0]])
+    eps = 1e-3 * ell0 if epsilon is None else float(epsilon)
+    if abs(slope) >= 1.0:
+        raise InvalidQueryError(
+            f"cycle {cyc} does not contract at these headings (|slope| = {abs(slope):.6g})"
+        )
+    x = offset / (1.0 - slope)
+    pos = np.empty(L)
+    pos[0] = x
+    for k in range(L - 1):
+        pos[k + 1] = m[k] * pos[k] + b[k]
+    t = (part.seg_end[src] - part.seg_start[src]) / part.seg_length[src][:, None]
+    pts = part.seg_start[src] + t * pos[:, None]
+    # Corner rays bound the reachable interval (DESIGN §4): (x_hi, lo) and (x_lo, hi).
+    m_lo, b_lo = (np.atleast_1d(v) for v in hit_affine(part, src, dst, iv[:, 0]))
+    m_hi, b_hi = (np.atleast_1d(v) for v in hit_affine(part, src, dst, iv[:, 1]))
+    worst = float(np.prod(np.maximum(np.abs(m_lo), np.abs(m_hi))))
+    conf = _confinement(m_lo.tolist(), b_lo.tolist(), m_hi.tolist(), b_hi.tolist(), ell0,
+                        worst, part.seg_length[src], max_laps)
+    C = abs(slope)
+    laps = _laps(C, eps, 2.0 * ell0)  # Corollary 4: C^k ℓ <= ε/2
+    d0 = max(conf[0, 0], ell0 - conf[0, 1])
+    laps_c = _laps(worst, eps / 2.0, d0)
+    return CycleData(cyc, _ro(th), _ro(pos), _ro(pts), float(slope), float(offset), C, worst,
+                     _ro(conf), eps, laps, laps * L if laps >= 0 else -1, laps_c)
+
+
+def _confinement(m_lo, b_lo, m_hi, b_hi, ell0, worst, lengths, max_laps) -> np.ndarray:
+    """Invariant interval of the interval-valued return map, per stage (fixed-point iteration
+    from the whole first segment; the map contracts in the Hausdorff metric by ``worst``)."""
+    L = len(m_lo)
+    lo, hi = 0.0, ell0
+    tol = 1e-13 * max(ell0, 1.0)
+    out = np.empty((L, 2))
+    for _ in range(max_laps):
+        a, b = lo, hi
+        for k in range(L):
+            out[k] = (a, b)
+            u = m_lo[k] * b + b_lo[k]
+            v = m_hi[k] * a + b_hi[k]
+            a, b = (u, v) if u <= v else (v, u)
+        done = abs(a - lo) <= tol and abs(b - hi) <= tol
+        lo, hi = a, b
+        if done:
+            break
+    else:
+        log.warning("confinement interval not converged after %d laps (worst case %.6g)",
+                    max_laps, worst)
+    return np.clip(out, 0.0, np.asarray(lengths, dtype=float)[:, None])
+
+
+# ---------------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False)
+class PatrolResult:
+    """The answer to a patrol request (a record: infeasible is an answer, not an error).
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`synth.optimize.STATUSES`.
+    reason : str
+        Why, when no cycle is returned (or what limited the answer).
+    query : PatrolQuery
+    segments, edges : tuple of int
+        The chosen cycle and its original edges (empty when none).
+    intervals : (L, 2) float
+        Action interval of each stage (radians).
+    nominal : (L,) float
+        Nominal heading of each stage.
+    objective : float
+        The objective value: width (rad) for width/tradeoff, contraction for contraction.
+    width : float
+        Narrowest interval width (rad); ``required_accuracy`` is half of it.
+    cycle : CycleData or None
+    curve : (K, 2) float
+        The tradeoff curve ``(rho, best width)`` (nan: no cycle contracts by rho); empty
+        unless the objective is "tradeoff".
+    candidates : int
+        Candidate cycles enumerated; ``cap`` and ``truncated`` say whether the cap bound.
+    candidates_tried : int
+        Candidates whose optimisation problem was solved (the others were pruned by bounds).
+    solves : int
+        Convex problems solved.
+    verified : bool
+        Every stage re-checked by :func:`synth.transition.beam_is_safe` over its interval.
+    timings : mapping
+        Seconds: ``candidates``, ``optimise``, ``cycle``, ``total``.
+    """
+
+    status: str
+    reason: str
+    query: PatrolQuery
+    segments: tuple = ()
+    edges: tuple = ()
+    intervals: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
+    nominal: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0)))
+    objective: float = math.nan
+    width: float = math.nan
+    cycle: CycleData | None = None
+    curve: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
+    candidates: int = 0
+    cap: int = 0
+    truncated: bool = False
+    candidates_tried: int = 0
+    solves: int = 0
+    verified: bool = False
+    timings: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    partition: Partition | None = field(default=None, repr=False)
+
+    @property
+    def found(self) -> bool:
+        return self.cycle is not None
+
+    @property
+    def required_accuracy(self) -> float:
+        return 0.5 * self.width if self.found else math.nan
+
+    def to_plan_dict(self) -> dict:
+        """The plan-file object of DESIGN §1 (kind "patrol", with a "cycle" object).
+
+        Examples
+        --------
+        >>> from synth.environment import load_environment
+        >>> from synth.graph import bounce_graph
+        >>> G = bounce_graph(load_environment("square"))
+        >>> d = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3))).to_plan_dict()
+        >>> d["kind"], d["stages"][-1]["to"] == d["stages"][0]["from"]
+        ('patrol', True)
+        """
+        part = self.partition
+        q = self.query
+        out = {
+            "kind": "patrol",
+            "environment": ({"outer": part.env.outer.tolist(),
+                             "holes": [h.tolist() for h in part.env.holes]}
+                            if part is not None else None),
+            "request": {"edges" if not q.by_segment else "segments": list(q.sequence),
+                        "min_bounces": q.min_bounces, "max_bounces": q.max_bounces},
+            "constant": bool(q.constant),
+            "objective": {"name": q.objective, "value": _num(self.objective),
+                          "rho": q.rho},
+            "required_accuracy": _num(self.required_accuracy),
+            "status": self.status,
+            "reason": self.reason,
+            "certified": False,  # set by synth.certify, not by the planner
+            "verified": bool(self.verified),
+            "candidates": {"count": self.candidates, "cap": self.cap,
+                           "truncated": self.truncated, "tried": self.candidates_tried},
+            "stages": [],
+        }
+        if q.objective == "tradeoff":
+            out["tradeoff"] = [[float(r), _num(w)] for r, w in self.curve]
+        if not self.found or part is None:
+            return out
+        segs = self.segments
+        s0 = segs[0]
+        out["start"] = {"segment": int(s0), "endpoints": _ends(part, s0),
+                        "interval": [0.0, float(part.seg_length[s0])]}
+        for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
+            out["stages"].append({
+                "from": int(a), "to": int(b),
+                "from_endpoints": _ends(part, a), "to_endpoints": _ends(part, b),
+                "actions": [float(v) for v in self.intervals[k]],
+                "nominal": float(self.nominal[k]),
+            })
+        out["cycle"] = self.cycle.to_dict(part)
+        return out
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _ends(part: Partition, s: int) -> list:
+    return [part.seg_start[s].tolist(), part.seg_end[s].tolist()]
+
+
+def patrol_report(result: PatrolResult) -> str:
+    """The table ``synth patrol`` prints: cycle, intervals, limit cycle, confinement.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> G = bounce_graph(load_environment("square"))
+    >>> print(patrol_report(plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)))).splitlines()[0])
+    patrol of edges 0, 1, 2, 3: optimal
+    """
+    q = result.query
+    what = "segments" if q.by_segment else "edges"
+    lines = [f"patrol of {what} {', '.join(map(str, q.sequence))}: {result.status}"]
+    cand = f"candidates: {result.candidates} (cap {result.cap}"
+    cand += ", truncated)" if result.truncated else ")"
+    cand += f", solved {result.candidates_tried}, {result.solves} convex solves"
+    lines.append(cand)
+    if result.reason:
+        lines.append(f"reason: {result.reason}")
+    if q.objective == "tradeoff" and len(result.curve):
+        lines.append("tradeoff:    rho   best width (deg)")
+        for r, w in result.curve:
+            ws = f"{math.degrees(w):10.4f}" if math.isfinite(w) else "      none"
+            lines.append(f"          {r:6.3f}   {ws}")
+    if not result.found:
+        return "\n".join(lines)
+    c = result.cycle
+    lines.append(f"objective {q.objective}: {result.objective:.6g}   narrowest width "
+                 f"{math.degrees(result.width):.4f} deg   required accuracy "
+                 f"{math.degrees(result.required_accuracy):.4f} deg")
+    lines.append(f"contraction per lap: {c.contraction:.6g} nominal, "
+                 f"{c.worst_contraction:.6g} worst case")
+    lines.append(f"laps to eps={c.epsilon:.4g}: {c.laps_to_epsilon} ({c.bounces_to_epsilon} "
+                 f"bounces); laps to confinement: {c.laps_to_confinement}")
+    head = (f"{'stage':>5} {'from':>5} {'to':>5} {'edge':>5} {'lo deg':>9} {'hi deg':>9} "
+            f"{'contact':>22} {'confined to':>22}")
+    lines.append(head)
+    segs = result.segments
+    for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
+        lo, hi = np.degrees(result.intervals[k])
+        px, py = c.points[k]
+        cl, ch = c.confinement[k]
+        lines.append(f"{k:>5} {a:>5} {b:>5} {result.edges[k]:>5} {lo:9.4f} {hi:9.4f} "
+                     f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
+    t = result.timings
+    lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- planner
+def _verify(part: Partition, cycle, intervals) -> bool:
+    src = np.array(cycle)
+    dst = np.roll(src, -1)
+    iv = np.asarray(intervals)
+    # beam_is_safe speaks original edges: a segment is the piece [offset, offset + length].
+    off, ln = part.seg_offset, part.seg_length
+    ok = beam_is_safe(part.env, part.seg_edge[src], off[src], off[src] + ln[src],
+                      part.seg_edge[dst], off[dst], off[dst] + ln[dst], iv[:, 0], iv[:, 1])
+    return bool(np.all(ok))
+
+
+def _solve_candidate(st: Stages, query: PatrolQuery, bank: ModelBank, rho: float):
+    if query.objective == "contraction":
+        sol = min_contraction(st, width=query.width, constant=query.constant,
+                              margin=query.margin, bank=bank)
+        if sol.found and not sol.worst_contraction < 1.0:
+            return CycleSolution("infeasible", sol.objective, sol.intervals[:0], sol.nominal[:0],
+                                 math.nan, math.nan, math.nan, sol.solves, sol.solve_time,
+                                 f"least contraction per lap is {sol.worst_contraction:.6g} "
+                                 ">= 1: no stable cycle")
+        return sol
+    return max_width(st, rho=rho, constant=query.constant, margin=query.margin, bank=bank)
+
+
+def _score(sol: CycleSolution, objective: str) -> float:
+    """Larger is better."""
+    if objective == "contraction":
+        return -math.log(sol.worst_contraction) if sol.worst_contraction > 0 else math.inf
+    return sol.width
+
+
+def _upper_bound(st: Stages, query: PatrolQuery) -> float:
+    lo = np.maximum(st.lo, query.margin)
+    hi = np.minimum(st.hi, math.pi - query.margin)
+    if query.constant:
+        return float(hi.min() - lo.max())
+    return float((hi - lo).min())
+
+
+def _best(G, cands, query, bank, rho, stages_of):
+    """Best candidate for one budget: (index, solution, tried, solves, reasons)."""
+    best_i, best, tried, solves, reasons = None, None, 0, 0, []
+    for i, cyc in enumerate(cands.cycles):
+        st = stages_of(i)
+        if query.objective != "contraction" and best is not None:
+            # Width cannot exceed the narrowest safe interval: skip hopeless candidates.
+            if _upper_bound(st, query) <= best.width:
+                continue
+        sol = _solve_candidate(st, query, bank, rho)
+        tried += 1
+        solves += sol.solves
+        if not sol.found:
+            reasons.append(sol.reason)
+            continue
+        if not _verify(G.graph["partition"], cyc, sol.intervals):
+            reasons.append(f"cycle {cyc}: intervals failed the geometric re-check")
+            log.warning("patrol: candidate %s failed beam_is_safe; dropped", cyc)
+            continue
+        if best is None or _score(sol, query.objective) > _score(best, query.objective) + 1e-12:
+            best_i, best = i, sol
+    return best_i, best, tried, solves, reasons
+
+
+def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> PatrolResult:
+    """Answer a patrol request on a bounce graph (paper Def. 15).
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        From :func:`synth.graph.bounce_graph` (built once, reused, never copied).
+    query : PatrolQuery, optional
+        The request; or give its fields as keyword ``options``.
+
+    Returns
+    -------
+    PatrolResult
+        Status "infeasible" with a reason when no candidate cycle exists or none can be made
+        safe and contracting; the reported intervals were re-checked geometrically.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> G = bounce_graph(load_environment("pentagon"))
+    >>> r = plan_patrol(G, edges=(0, 1, 2, 3, 4), objective="contraction", width=0.1)
+    >>> r.status, r.cycle.worst_contraction < 1
+    ('optimal', True)
+    """
+    if query is None:
+        query = PatrolQuery(**options)
+    elif options:
+        raise InvalidQueryError("plan_patrol: give a PatrolQuery or keyword options, not both")
+    t0 = time.perf_counter()
+    part: Partition = G.graph["partition"]
+    cands = candidate_cycles(G, query)
+    t1 = time.perf_counter()
+    base = dict(query=query, candidates=cands.count, cap=cands.cap, truncated=cands.truncated,
+                partition=part)
+    if not cands.cycles:
+        return PatrolResult("infeasible", cands.reason, timings=_times(t0, t1, t1, t1), **base)
+    bank = ModelBank()
+    cache: dict[int, Stages] = {}
+
+    def stages_of(i):
+        if i not in cache:
+            cache[i] = cycle_stages(G, cands.cycles[i])
+        return cache[i]
+
+    curve = np.zeros((0, 2))
+    tried = solves = 0
+    reasons: list[str] = []
+    if query.objective == "tradeoff":
+        rows = []
+        for r in query.rhos:
+            _, sol, tr, sv, _ = _best(G, cands, query, bank, r, stages_of)
+            tried, solves = tried + tr, solves + sv
+            rows.append((r, sol.width if sol is not None else math.nan))
+        curve = np.array(rows)
+    best_i, best, tr, sv, reasons = _best(G, cands, query, bank, query.rho, stages_of)
+    tried, solves = tried + tr, solves + sv
+    t2 = time.perf_counter()
+    if best is None:
+        reason = _summarise(reasons, cands)
+        return PatrolResult("infeasible", reason, curve=_ro(curve), candidates_tried=tried,
+                            solves=solves, timings=_times(t0, t1, t2, t2), **base)
+    cyc = cands.cycles[best_i]
+    data = cycle_data(part, cyc, best.nominal, best.intervals, epsilon=query.epsilon)
+    t3 = time.perf_counter()
+    value = best.worst_contraction if query.objective == "contraction" else best.width
+    return PatrolResult(
+        best.status, best.reason, segments=cyc,
+        edges=tuple(int(part.seg_edge[s]) for s in cyc), intervals=best.intervals,
+        nominal=best.nominal, objective=float(value), width=float(best.width), cycle=data,
+        curve=_ro(curve), candidates_tried=tried, solves=solves, verified=True,
+        timings=_times(t0, t1, t2, t3), **base)
+
+
+def _summarise(reasons: list[str], cands: CandidateSet) -> str:
+    if not reasons:
+        return "no candidate cycle could be solved"
+    uniq = list(dict.fromkeys(reasons))
+    head = f"none of the {cands.count} candidate cycles works: "
+    return head + uniq[0] + (f" (and {len(uniq) - 1} other reasons)" if len(uniq) > 1 else "")
+
+
+def _times(t0, t1, t2, t3) -> MappingProxyType:
+    return MappingProxyType({"candidates": t1 - t0, "optimise": t2 - t1, "cycle": t3 - t2,
+                             "total": t3 - t0})
+
+
+# --------------------------------------------------------------------- convex polygons
+def _convex_ring(env: Environment) -> np.ndarray:
+    if env.holes:
+        raise InvalidQueryError(f"{env.name or 'environment'}: has holes; Lemma 3 and "
+                                "Theorem 1 need a convex polygon")
+    v = env.outer
+    a = np.roll(v, 1, axis=0)
+    b = np.roll(v, -1, axis=0)
+    cross = (v[:, 0] - a[:, 0]) * (b[:, 1] - v[:, 1]) - (v[:, 1] - a[:, 1]) * (b[:, 0] - v[:, 0])
+    if np.any(cross <= 1e-12 * env.scale**2):
+        k = int(np.argmax(cross <= 1e-12 * env.scale**2))
+        raise InvalidQueryError(
+            f"{env.name or 'environment'}: vertex {k} is not strictly convex; Lemma 3 and "
+            "Theorem 1 need a strictly convex polygon"
+        )
+    return v
+
+
+def _interior_angles(v: np.ndarray) -> np.ndarray:
+    """φ_i, the interior angle at vertex i (between edges i-1 and i)."""
+    a = np.roll(v, 1, axis=0) - v
+    b = np.roll(v, -1, axis=0) - v
+    return np.arctan2(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b, axis=1))
+
+
+def lemma3_range(env: Environment) -> tuple[float, float]:
+    """Lemma 3: fixed angles θ in ``(0, θ_max)`` give a counter-clockwise cycle visiting
+    every edge of a convex polygon in order, from any start.
+
+    ``θ_max = min(min_i ∠v_{i+2} v_i v_{i+1}, min_i (π/2 − φ_i / 2))``: the first term keeps
+    every bounce on the next edge, the second makes every bounce contract (Lemma 2). The
+    clockwise cycle is the mirror image, θ in ``(π − θ_max, π)``.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> lo, hi = lemma3_range(load_environment("square"))
+    >>> lo, round(hi / math.pi, 12)
+    (0.0, 0.25)
+    """
+    v = _convex_ring(env)
+    v1 = np.roll(v, -1, axis=0)
+    v2 = np.roll(v, -2, axis=0)
+    a, b = v1 - v, v2 - v
+    reach = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1))
+    phi = _interior_angles(v)
+    return 0.0, float(min(reach.min(), (0.5 * math.pi - 0.5 * phi).min()))
+
+
+def theorem1_fixed_point(env: Environment, theta: float) -> float:
+    """Theorem 1's ``d_FP``: distance from ``v_0`` of the limit cycle's contact on edge 0 under
+    the fixed rule ``θ`` (counter-clockwise cycle, θ in Lemma 3's range).
+
+    ``d_FP = Σ_j (−1)^{n−j−1} ℓ_j Π_{k=j}^{n−1} C_k / (1 − (−1)^n Π_k C_k)`` with
+    ``C_k = sin θ / sin(θ + φ_{k+1})`` (Def. 11, right transition at vertex ``k + 1``).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> round(theorem1_fixed_point(load_environment("square"), math.atan(0.5)), 9)
+    33.333333333
+    """
+    v = _convex_ring(env)
+    n = len(v)
+    if not (0.0 < theta <= 0.5 * math.pi):
+        raise InvalidQueryError(f"theta {theta!r} must lie in (0, π/2] (Theorem 1)")
+    phi = _interior_angles(v)
+    ell = env.edge_length
+    C = np.sin(theta) / np.sin(theta + np.roll(phi, -1))  # C_k for the bounce k -> k+1
+    tail = np.cumprod(C[::-1])[::-1]                      # Π_{k=j}^{n-1} C_k
+    sign = (-1.0) ** (n - np.arange(n) - 1)
+    return float(np.sum(sign * ell * tail) / (1.0 - (-1.0) ** n * np.prod(C)))
+
+
+def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str = "width",
+                  rho: float = 0.9, epsilon: float | None = None,
+                  margin: float = DEFAULT_MARGIN) -> PatrolResult:
+    """The constant fixed-angle patrol of every edge of a convex polygon, counter-clockwise.
+
+    With ``theta`` the robot uses that one angle at every bounce (checked against the safe
+    intervals); otherwise one interval for every stage is optimised (``objective`` "width"
+    within the budget ``rho``, or "contraction").
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> G = bounce_graph(load_environment("square"))
+    >>> r = convex_patrol(G, theta=math.atan(0.5))
+    >>> round(float(r.cycle.positions[0]), 6), round(r.cycle.contraction, 6)
+    (33.333333, 0.0625)
+    """
+    part: Partition = G.graph["partition"]
+    env = part.env
+    _convex_ring(env)
+    edges = tuple(range(env.n_edges))
+    if theta is None:
+        return plan_patrol(G, PatrolQuery(edges=edges, objective=objective, rho=rho,
+                                          constant=True, epsilon=epsilon, margin=margin))
+    t0 = time.perf_counter()
+    query = PatrolQuery(edges=edges, objective="contraction", constant=True, epsilon=epsilon,
+                        margin=margin)
+    cands = candidate_cycles(G, query)
+    base = dict(query=query, candidates=cands.count, cap=cands.cap, truncated=cands.truncated,
+                partition=part)
+    if not cands.cycles:
+        return PatrolResult("infeasible", cands.reason, **base)
+    cyc = cands.cycles[0]
+    st = cycle_stages(G, cyc)
+    if not np.all((st.lo <= theta) & (theta <= st.hi)):
+        k = int(np.argmax(~((st.lo <= theta) & (theta <= st.hi))))
+        return PatrolResult("infeasible", f"theta {theta:.6g} is not safe for stage {k} "
+                            f"(safe [{st.lo[k]:.6g}, {st.hi[k]:.6g}])", **base)
+    th = np.full(len(cyc), float(theta))
+    m, _ = hit_affine(part, np.array(cyc), np.roll(np.array(cyc), -1), th)
+    C = float(np.prod(np.abs(m)))
+    if not C < 1.0:
+        return PatrolResult("infeasible", f"theta {theta:.6g} does not contract: C = {C:.6g}",
+                            **base)
+    data = cycle_data(part, cyc, th, epsilon=epsilon)
+    t1 = time.perf_counter()
+    return PatrolResult("optimal", "", segments=cyc,
+                        edges=tuple(int(part.seg_edge[s]) for s in cyc),
+                        intervals=_ro(np.column_stack([th, th])), nominal=_ro(th),
+                        objective=C, width=0.0, cycle=data,
+                        verified=_verify(part, cyc, np.column_stack([th, th])),
+                        timings=_times(t0, t0, t0, t1), **base)

@@ -1,0 +1,356 @@
+"""Plan records: the answer to a navigation query, and its self-contained JSON file.
+
+A :class:`Plan` is frozen and carries everything an independent checker needs (DESIGN §1):
+the environment as oriented by synth, the start and goal sets as coordinates, and for every
+stage the endpoints of its source and target pieces and its action interval. An infeasible
+query is a plan too, with no stages, status ``infeasible`` and a ``reason``.
+
+The JSON object of :meth:`Plan.to_dict` is the DESIGN §1 plan-file format; the keys it adds
+(``narrowest_width``, ``bounces``, ``max_bounces``, ``min_width``, ``reason``, ``timings``,
+``start.edge``, ``goal.edge``) only add information.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from synth.environment import Environment, environment_from_dict
+from synth.errors import ModelFileError
+
+__all__ = ["STATUSES", "PlanSet", "Stage", "Plan", "load_plan"]
+
+#: The status vocabulary (the same words as :mod:`synth.optimize`): a graph search is exact,
+#: so navigation plans are ``optimal`` or ``infeasible``; ``solver_error`` marks a plan whose
+#: geometric re-check failed (a bug, reported rather than hidden).
+STATUSES = ("optimal", "inaccurate", "infeasible", "limit", "solver_error")
+
+Point = tuple[float, float]
+
+
+def _pt(p) -> Point:
+    return (float(p[0]), float(p[1]))
+
+
+def _pair(v, what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in v)
+    except (TypeError, ValueError):
+        raise ModelFileError(f"plan: {what} must be a pair of numbers, got {v!r}") from None
+    return (a, b)
+
+
+def _endpoints(v, what: str) -> tuple[Point, Point]:
+    try:
+        p, q = v
+        return (_pair(p, what), _pair(q, what))
+    except (TypeError, ValueError):
+        raise ModelFileError(f"plan: {what} must be two [x, y] points, got {v!r}") from None
+
+
+def _ids(v) -> tuple[int, ...]:
+    return tuple(int(x) for x in v) if isinstance(v, (list, tuple)) else (int(v),)
+
+
+def _ids_json(ids: tuple[int, ...]):
+    return ids[0] if len(ids) == 1 else list(ids)
+
+
+@dataclass(frozen=True)
+class PlanSet:
+    """A start or goal set as stored in a plan: a piece of one line segment of the boundary.
+
+    Attributes
+    ----------
+    segments : tuple of int
+        The segments of P' the set covers (one, or all segments of an original edge).
+    edge : int
+        The original edge the set lies on.
+    endpoints : ((x, y), (x, y))
+        Start and end of the line segment the set lies on: the segment's, or the edge's when
+        the set spans several segments.
+    interval : (lo, hi)
+        Arc lengths along ``endpoints`` from its first point.
+
+    Examples
+    --------
+    >>> s = PlanSet((0,), 0, ((0.0, 0.0), (200.0, 0.0)), (0.0, 200.0))
+    >>> s.to_dict()["segment"], PlanSet.from_dict(s.to_dict()) == s
+    (0, True)
+    """
+
+    segments: tuple[int, ...]
+    edge: int
+    endpoints: tuple[Point, Point]
+    interval: tuple[float, float]
+
+    @property
+    def length(self) -> float:
+        """Length of the line segment ``endpoints``."""
+        (x0, y0), (x1, y1) = self.endpoints
+        return math.hypot(x1 - x0, y1 - y0)
+
+    @property
+    def whole(self) -> bool:
+        """True when the set is the whole line segment (not a sub-interval)."""
+        return self.interval[0] <= 0.0 and self.interval[1] >= self.length * (1 - 1e-12)
+
+    def to_dict(self) -> dict:
+        d: dict = {}
+        if len(self.segments) == 1:
+            d["segment"] = self.segments[0]
+        else:
+            d["segments"] = list(self.segments)
+        d["edge"] = self.edge
+        d["endpoints"] = [list(self.endpoints[0]), list(self.endpoints[1])]
+        d["interval"] = list(self.interval)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, what: str = "set") -> PlanSet:
+        if not isinstance(d, dict):
+            raise ModelFileError(f"plan: {what} must be an object")
+        if "segment" in d:
+            segs = (int(d["segment"]),)
+        elif "segments" in d:
+            segs = _ids(d["segments"])
+        else:
+            raise ModelFileError(f"plan: {what} has neither 'segment' nor 'segments'")
+        return cls(segs, int(d.get("edge", -1)),
+                   _endpoints(d.get("endpoints"), f"{what}.endpoints"),
+                   _pair(d.get("interval"), f"{what}.interval"))
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: from anywhere in the source piece, any action in ``actions`` lands the robot
+    in the target piece.
+
+    Attributes
+    ----------
+    source, target : tuple of int
+        Segment ids (several when the piece is a whole original edge of several segments).
+    source_endpoints, target_endpoints : ((x, y), (x, y))
+        The line segments the source and target lie on (segment, or edge for a whole edge).
+    actions : (lo, hi)
+        Action interval in radians, CCW from the source's direction (DESIGN §1).
+    """
+
+    source: tuple[int, ...]
+    target: tuple[int, ...]
+    source_endpoints: tuple[Point, Point]
+    target_endpoints: tuple[Point, Point]
+    actions: tuple[float, float]
+
+    @property
+    def width(self) -> float:
+        return self.actions[1] - self.actions[0]
+
+    def to_dict(self) -> dict:
+        return {
+            "from": _ids_json(self.source),
+            "to": _ids_json(self.target),
+            "from_endpoints": [list(p) for p in self.source_endpoints],
+            "to_endpoints": [list(p) for p in self.target_endpoints],
+            "actions": list(self.actions),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, k: int = 0) -> Stage:
+        what = f"stage {k}"
+        if not isinstance(d, dict):
+            raise ModelFileError(f"plan: {what} must be an object")
+        try:
+            src, dst = _ids(d["from"]), _ids(d["to"])
+        except (KeyError, TypeError, ValueError):
+            raise ModelFileError(f"plan: {what} needs integer 'from' and 'to'") from None
+        return cls(src, dst, _endpoints(d.get("from_endpoints"), f"{what}.from_endpoints"),
+                   _endpoints(d.get("to_endpoints"), f"{what}.to_endpoints"),
+                   _pair(d.get("actions"), f"{what}.actions"))
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A navigation plan (or the record that none exists), immutable.
+
+    Attributes
+    ----------
+    environment : Environment
+    start, goal : PlanSet
+    stages : tuple of Stage
+        Empty when infeasible.
+    constant : bool
+        One action interval serves every stage.
+    objective : str
+        ``fewest``, ``constant``, ``widest`` or ``total-width``.
+    value : float or None
+        The objective's value: bounces (fewest), interval width (constant), narrowest width
+        (widest), sum of widths (total-width); None when infeasible.
+    status : str
+        One of :data:`STATUSES`.
+    reason : str
+        Why the plan is infeasible (or failed its check); empty otherwise.
+    certified : bool
+        True when :func:`synth.certify.certify_plan` found no failure.
+    max_bounces : int
+    min_width : float
+    timings : tuple of (name, seconds)
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> from synth.navigate import plan_navigation
+    >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
+    >>> plan.status, plan.path, round(plan.required_accuracy, 4)
+    ('optimal', (0, 17, 6, 16), 0.0101)
+    >>> Plan.from_dict(plan.to_dict()).to_dict() == plan.to_dict()
+    True
+    """
+
+    environment: Environment
+    start: PlanSet
+    goal: PlanSet
+    stages: tuple[Stage, ...]
+    constant: bool
+    objective: str
+    value: float | None
+    status: str
+    reason: str = ""
+    certified: bool = False
+    max_bounces: int = 0
+    min_width: float = 0.0
+    timings: tuple[tuple[str, float], ...] = field(default=(), repr=False)
+    kind: str = "navigation"
+
+    # ------------------------------------------------------------------ derived facts
+    @property
+    def feasible(self) -> bool:
+        return len(self.stages) > 0 and self.status in ("optimal", "inaccurate", "limit")
+
+    @property
+    def bounces(self) -> int:
+        return len(self.stages)
+
+    @property
+    def intervals(self) -> tuple[tuple[float, float], ...]:
+        return tuple(s.actions for s in self.stages)
+
+    @property
+    def path(self) -> tuple[int, ...]:
+        """Segment sequence (the first segment of a multi-segment start or goal)."""
+        if not self.stages:
+            return ()
+        return (self.stages[0].source[0], *(s.target[0] for s in self.stages))
+
+    @property
+    def narrowest_width(self) -> float | None:
+        return min(s.width for s in self.stages) if self.stages else None
+
+    @property
+    def required_accuracy(self) -> float | None:
+        """ε = narrowest width / 2: the robot may err by ε from each interval's midpoint."""
+        w = self.narrowest_width
+        return None if w is None else 0.5 * w
+
+    @property
+    def timing(self) -> dict[str, float]:
+        return dict(self.timings)
+
+    # ------------------------------------------------------------------ conversion
+    def to_dict(self) -> dict:
+        """The DESIGN §1 plan-file object (JSON-ready)."""
+        env = self.environment
+        return {
+            "kind": self.kind,
+            "environment": {"name": env.name, "outer": env.outer.tolist(),
+                            "holes": [h.tolist() for h in env.holes]},
+            "start": self.start.to_dict(),
+            "goal": self.goal.to_dict(),
+            "stages": [s.to_dict() for s in self.stages],
+            "constant": self.constant,
+            "objective": {"name": self.objective, "value": self.value},
+            "required_accuracy": self.required_accuracy,
+            "narrowest_width": self.narrowest_width,
+            "bounces": self.bounces,
+            "max_bounces": self.max_bounces,
+            "min_width": self.min_width,
+            "status": self.status,
+            "reason": self.reason,
+            "certified": self.certified,
+            "timings": dict(self.timings),
+        }
+
+    def to_json(self, path=None) -> str:
+        """The plan as JSON text; also written to ``path`` when given."""
+        text = json.dumps(self.to_dict(), indent=1) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Plan:
+        """Rebuild a plan from its plan-file object (raises ModelFileError when malformed)."""
+        if not isinstance(d, dict):
+            raise ModelFileError("plan: expected a JSON object")
+        for key in ("environment", "start", "goal", "stages", "status"):
+            if key not in d:
+                raise ModelFileError(f"plan: missing key {key!r}")
+        if d.get("kind", "navigation") != "navigation":
+            raise ModelFileError(f"plan: kind {d.get('kind')!r} is not a navigation plan")
+        if d["status"] not in STATUSES:
+            raise ModelFileError(f"plan: unknown status {d['status']!r}")
+        env = environment_from_dict(d["environment"], where="plan environment")
+        obj = d.get("objective") or {}
+        stages = d["stages"]
+        if not isinstance(stages, list):
+            raise ModelFileError("plan: 'stages' must be a list")
+        value = obj.get("value")
+        return cls(
+            environment=env,
+            start=PlanSet.from_dict(d["start"], "start"),
+            goal=PlanSet.from_dict(d["goal"], "goal"),
+            stages=tuple(Stage.from_dict(s, k) for k, s in enumerate(stages)),
+            constant=bool(d.get("constant", False)),
+            objective=str(obj.get("name", "")),
+            value=None if value is None else float(value),
+            status=str(d["status"]),
+            reason=str(d.get("reason", "")),
+            certified=bool(d.get("certified", False)),
+            max_bounces=int(d.get("max_bounces", len(stages))),
+            min_width=float(d.get("min_width", 0.0)),
+            timings=tuple((str(k), float(v)) for k, v in (d.get("timings") or {}).items()),
+        )
+
+
+def load_plan(path) -> Plan:
+    """Read a plan file written by :meth:`Plan.to_json`.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> from synth.navigate import plan_navigation
+    >>> plan = plan_navigation(bounce_graph(load_environment("square")), 0, 2)
+    >>> out = os.path.join(tempfile.mkdtemp(), "p.json")
+    >>> load_plan(plan.to_json(out) and out).path == plan.path
+    True
+    """
+    where = str(path)
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"{where}: cannot read plan ({exc.__class__.__name__})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(
+            f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+        ) from None
+    try:
+        return Plan.from_dict(data)
+    except ModelFileError as exc:
+        raise ModelFileError(f"{where}: {exc}") from None

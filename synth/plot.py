@@ -1,0 +1,200 @@
+"""Figures: environments, partitions, trajectories and rollouts (matplotlib, Agg backend).
+
+Functions draw on a given ``Axes`` (or a new figure) and return the ``Axes``; nothing here
+shows a window. :func:`save_figure` writes PNG or SVG, chosen by the file suffix.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are files; never open a window (CI, servers)
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
+
+from synth.environment import Environment  # noqa: E402
+from synth.errors import InvalidQueryError  # noqa: E402
+
+__all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "save_figure"]
+
+_SUFFIXES = {".png": "png", ".svg": "svg"}
+
+
+def _axes(ax: Axes | None) -> Axes:
+    if ax is not None:
+        return ax
+    fig = Figure(figsize=(7, 7))  # not pyplot: no global figure registry to leak into
+    return fig.add_subplot()
+
+
+def _ring_path(env: Environment) -> MplPath:
+    verts, codes = [], []
+    for ring in env.rings:
+        verts += [*ring.tolist(), ring[0].tolist()]
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(ring) - 1) + [MplPath.CLOSEPOLY]
+    return MplPath(np.array(verts), codes)
+
+
+def plot_environment(
+    env: Environment,
+    *,
+    partition=None,
+    ax: Axes | None = None,
+    label_segments: bool = True,
+    fontsize: float = 7.0,
+) -> Axes:
+    """Draw the free space, the boundary and the segment (or edge) ids.
+
+    Parameters
+    ----------
+    env : Environment
+    partition : synth.partition.Partition, optional
+        When given, the ids of the segments of P' are drawn at their midpoints and the
+        vertices Algorithm 1 inserted are marked; otherwise the original edge ids.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure by default.
+    label_segments : bool
+        Draw the ids.
+    fontsize : float
+        Size of the id labels.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> ax = plot_environment(load_environment("l_shape"))
+    >>> len(ax.texts)
+    6
+    """
+    ax = _axes(ax)
+    ax.add_patch(PathPatch(_ring_path(env), facecolor="#eef3f8", edgecolor="#1f2d3d", lw=1.4))
+    ax.plot(*env.vertices.T, "o", color="#1f2d3d", ms=2.5)
+    if partition is not None:
+        starts, ends = partition.seg_start, partition.seg_end
+        inserted = np.asarray(partition.inserted).reshape(-1, 2)
+        if len(inserted):
+            ax.plot(*inserted.T, "D", color="#d1495b", ms=3.5, label="inserted vertex")
+    else:
+        starts, ends = env.edge_start, env.edge_end
+    if label_segments:
+        mid = 0.5 * (starts + ends)
+        d = ends - starts
+        normal = np.c_[-d[:, 1], d[:, 0]] / np.hypot(*d.T)[:, None]
+        # Labels sit just inside the free space (left of each directed segment).
+        where = mid + normal * 0.015 * env.scale
+        for k, (x, y) in enumerate(where):
+            ax.text(x, y, str(k), fontsize=fontsize, ha="center", va="center", color="#00507a")
+    ax.set_aspect("equal")
+    pad = 0.04 * env.scale
+    lo, hi = env.vertices.min(axis=0) - pad, env.vertices.max(axis=0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    if env.name:
+        ax.set_title(env.name)
+    return ax
+
+
+def plot_trajectory(
+    env: Environment,
+    points,
+    *,
+    ax: Axes | None = None,
+    color: str = "#e07a1f",
+    lw: float = 1.0,
+    alpha: float = 1.0,
+    markers: bool = True,
+    draw_environment: bool = True,
+) -> Axes:
+    """Draw one trajectory: a polyline through its contact points (K+1, 2).
+
+    NaN rows (after a robot died) are skipped. The start is a filled circle.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> ax = plot_trajectory(load_environment("square"), [[50, 0], [100, 50], [50, 100]])
+    >>> len(ax.lines) >= 2
+    True
+    """
+    ax = _axes(ax)
+    if draw_environment:
+        plot_environment(env, ax=ax, label_segments=False)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    ax.plot(*pts.T, "-", color=color, lw=lw, alpha=alpha)
+    if markers and len(pts):
+        ax.plot(*pts[1:].T, ".", color=color, ms=4, alpha=alpha)
+        ax.plot(*pts[0], "o", color=color, ms=5)
+    return ax
+
+
+def plot_rollouts(
+    env: Environment,
+    rollout,
+    *,
+    ax: Axes | None = None,
+    max_robots: int = 200,
+    color: str = "#e07a1f",
+    alpha: float | None = None,
+    partition=None,
+) -> Axes:
+    """Draw the trajectories of (at most ``max_robots``) robots of a rollout.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.simulate import run_schedule
+    >>> env = load_environment("square")
+    >>> r = run_schedule(env, start_edge=0, start_positions=(10, 90), intervals=[(0.2, 0.4)],
+    ...                  robots=5)
+    >>> ax = plot_rollouts(env, r)
+    """
+    ax = _axes(ax)
+    plot_environment(env, ax=ax, partition=partition, label_segments=partition is not None)
+    m = min(rollout.robots, int(max_robots))
+    a = alpha if alpha is not None else max(0.05, min(1.0, 3.0 / max(m, 1)))
+    for i in range(m):
+        plot_trajectory(env, rollout.points[i], ax=ax, color=color, alpha=a, lw=0.8,
+                        markers=m <= 5, draw_environment=False)
+    starts = rollout.points[:m, 0]
+    ax.plot(*starts.T, "o", color="#2a9d8f", ms=3, label="start")
+    return ax
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` as PNG or SVG, chosen by the suffix of ``path``; returns the path.
+
+    Raises
+    ------
+    InvalidQueryError
+        The suffix is neither .png nor .svg, or the file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> from synth.environment import load_environment
+    >>> ax = plot_environment(load_environment("square"))
+    >>> out = save_figure(ax.figure, os.path.join(tempfile.mkdtemp(), "square.svg"))
+    >>> out.suffix
+    '.svg'
+    """
+    path = Path(path)
+    fmt = _SUFFIXES.get(path.suffix.lower())
+    if fmt is None:
+        raise InvalidQueryError(
+            f"{path}: cannot write a figure with suffix {path.suffix or '(none)'!r} "
+            "(use .png or .svg)"
+        )
+    try:
+        fig.savefig(path, format=fmt, dpi=150, bbox_inches="tight")
+    except OSError as exc:
+        raise InvalidQueryError(f"{path}: cannot write figure ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)  # harmless for Figure() objects, frees pyplot ones
+    return path

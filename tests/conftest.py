@@ -1,0 +1,63 @@
+"""Shared fixtures: built-in models by name, and the reference corpus outside the repository."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from synth.environment import Environment, load_environment, model_names
+
+#: The repository's parent folder holds ``shared/`` (paper, design notes, reference corpus).
+SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"
+
+#: Built-in models that must be convex (Lemma 3 / Theorem 1 tests run on them).
+CONVEX_MODELS = ("square", "pentagon", "heptagon")
+
+
+@pytest.fixture(scope="session")
+def load_model():
+    """Factory: ``load_model(name)`` returns the built-in model ``name`` (cached)."""
+    cache: dict[str, Environment] = {}
+
+    def load(name: str) -> Environment:
+        if name not in cache:
+            cache[name] = load_environment(name)
+        return cache[name]
+
+    return load
+
+
+@pytest.fixture(scope="session", params=model_names())
+def any_model(request, load_model) -> Environment:
+    """Every built-in model, one test case each."""
+    return load_model(request.param)
+
+
+@pytest.fixture(scope="session", params=CONVEX_MODELS)
+def convex_model(request, load_model) -> Environment:
+    """The convex built-in models."""
+    return load_model(request.param)
+
+
+@pytest.fixture(scope="session")
+def two_rooms(load_model) -> Environment:
+    """The paper's two rooms and corridor (Figs. 11-13)."""
+    return load_model("two_rooms")
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """``../shared`` next to the repository; skips when absent (e.g. a bare checkout)."""
+    if not SHARED_DIR.is_dir():
+        pytest.skip(f"shared folder not present at {SHARED_DIR}")
+    return SHARED_DIR
+
+
+@pytest.fixture(scope="session")
+def reference_dir(shared_dir) -> Path:
+    """The reference corpus ``../shared/corpus`` (models + reference figures), or skip."""
+    corpus = shared_dir / "corpus"
+    if not (corpus / "models").is_dir():
+        pytest.skip(f"reference corpus not present at {corpus}")
+    return corpus

@@ -1,0 +1,311 @@
+"""Bounce visibility graph: arcs and safe intervals against brute force and known answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString
+
+from synth.environment import Environment
+from synth.geometry import ray_shoot
+from synth.graph import ROUNDING, bounce_graph, graph_stats, safe_graph, safe_intervals
+from synth.partition import partition
+
+SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two_rooms",
+         "two_holes", "doorway"]
+
+
+@pytest.fixture(scope="module")
+def graphs(load_model):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = bounce_graph(load_model(name))
+        return cache[name]
+
+    return get
+
+
+# ------------------------------------------------------------------- brute force helpers
+def _inward(env, seg_pts, part, segs):
+    """Move boundary points a hair into free space (float rounding must not leave P)."""
+    t = (part.seg_end[segs] - part.seg_start[segs]) / part.seg_length[segs][:, None]
+    return seg_pts + 1e-9 * env.scale * np.stack([-t[:, 1], t[:, 0]], -1)
+
+
+def _collinear(part, i, j):
+    a, b = part.seg_start[i], part.seg_end[i]
+    d = b - a
+    cr = [d[0] * (q[1] - a[1]) - d[1] * (q[0] - a[0]) for q in (part.seg_start[j], part.seg_end[j])]
+    return max(abs(c) for c in cr) <= 1e-12 * part.scale * part.seg_length[i]
+
+
+def brute_arcs(env, part, samples=24):
+    """Arcs by dense sampling: some sampled pair of points sees each other through the
+    interior (the open segment lies in the interior of P).  `samples` interior points per
+    segment, evenly spaced, excluding the endpoints."""
+    poly = env.polygon()
+    shapely.prepare(poly)
+    frac = (np.arange(samples) + 0.5) / samples
+    m = part.n_segments
+    pts = part.seg_start[:, None] + frac[None, :, None] * (part.seg_end - part.seg_start)[:, None]
+    segs = np.repeat(np.arange(m), samples)
+    pts = _inward(env, pts.reshape(-1, 2), part, segs).reshape(m, samples, 2)
+    arcs = set()
+    for i in range(m):
+        for j in range(i + 1, m):
+            if _collinear(part, i, j):
+                continue  # the only sightlines run along the common line: boundary, not interior
+            a = np.repeat(pts[i], samples, axis=0)
+            b = np.tile(pts[j], (samples, 1))
+            lines = shapely.linestrings(np.stack([a, b], 1))
+            if shapely.contains_properly(poly, lines).any():
+                arcs |= {(i, j), (j, i)}
+    return arcs
+
+
+def sample_rays(env, part, i, lo, hi, nx=41, nt=21, clip=1e-3):
+    """Segments of P' hit first by rays from nx points across segment i (endpoints
+    included) at nt headings across [lo, hi] (ends included): the simulator's ray shooter on
+    the ORIGINAL edges, mapped to segments; shares nothing with the safe-interval code.
+    The segment's endpoints are vertices, where heading is ill-posed (the paper excludes
+    trajectories through vertices): the outermost samples sit 1e-3 of the length inside, and
+    the shooter's vertex tolerance is 1e-13 of the size, so that a ray from near a corner
+    shared with the target (which lands within ~x * 1e-6 of that corner) is not snapped onto
+    the vertex."""
+    x = np.clip(np.linspace(0.0, 1.0, nx), clip, 1 - clip) * part.seg_length[i]
+    th = np.linspace(lo, hi, nt)
+    X, TH = np.meshgrid(x, th)
+    t = (part.seg_end[i] - part.seg_start[i]) / part.seg_length[i]
+    n = np.array([-t[1], t[0]])
+    o = part.seg_start[i] + X.reshape(-1, 1) * t
+    d = np.cos(TH).reshape(-1, 1) * t + np.sin(TH).reshape(-1, 1) * n
+    h = ray_shoot(env.edge_start, env.edge_end, o, d, next_index=env.edge_next,
+                  exclude=np.full(len(o), part.seg_edge[i]), tol=1e-13 * env.scale)
+    seg, _ = part.locate_many(h.point)
+    return seg
+
+
+# -------------------------------------------------------------------------------- arcs
+@pytest.mark.parametrize("name", SMALL)
+def test_arcs_equal_dense_sampling(load_model, graphs, name):
+    env = load_model(name)
+    G = graphs(name)
+    part = G.graph["partition"]
+    brute = brute_arcs(env, part)
+    mine = set(G.edges)
+    assert brute <= mine, f"missed arcs {sorted(brute - mine)[:10]}"
+    # Arcs the sampling misses must be thin visibility windows: re-sample those pairs densely.
+    extra = sorted(mine - brute)
+    if extra:
+        sub = brute_arcs_pairs(env, part, extra, samples=400)
+        assert sub == set(extra), f"arcs not confirmed by dense sampling: {sorted(set(extra) - sub)}"
+
+
+def brute_arcs_pairs(env, part, pairs, samples):
+    poly = env.polygon()
+    shapely.prepare(poly)
+    frac = (np.arange(samples) + 0.5) / samples
+    found = set()
+    for i, j in pairs:
+        pi = part.seg_start[i] + frac[:, None] * (part.seg_end[i] - part.seg_start[i])
+        pj = part.seg_start[j] + frac[:, None] * (part.seg_end[j] - part.seg_start[j])
+        pi = _inward(env, pi, part, np.full(samples, i))
+        pj = _inward(env, pj, part, np.full(samples, j))
+        lines = shapely.linestrings(np.stack([np.repeat(pi, samples, 0),
+                                              np.tile(pj, (samples, 1))], 1))
+        if shapely.contains_properly(poly, lines).any():
+            found.add((i, j))
+    return found
+
+
+@pytest.mark.parametrize("name", ["square", "pentagon", "heptagon"])
+def test_convex_polygon_every_pair_is_an_arc(graphs, name):
+    G = graphs(name)
+    n = G.number_of_nodes()
+    assert G.number_of_edges() == n * (n - 1)
+
+
+def test_arc_attributes(graphs):
+    G = graphs("square")
+    a = G[0][1]
+    assert a["side"] == "right" and G[0][3]["side"] == "left" and G[0][2]["side"] == "parallel"
+    assert math.isclose(a["psi"], math.pi / 2)
+    assert a["interval"] == a["intervals"][0]
+    assert math.isclose(a["width"], a["interval"][1] - a["interval"][0])
+
+
+# ---------------------------------------------------------------------- safe intervals
+def prop2(part, i, j):
+    """Prop. 2: theta_r = pi - angle(v_j, v_{i+1}, v_i), theta_l = angle(v_{j+1}, v_i, v_{i+1})."""
+    vi, vi1 = part.seg_start[i], part.seg_end[i]
+    vj, vj1 = part.seg_start[j], part.seg_end[j]
+
+    def ang(a, b, c):  # angle at b between ba and bc
+        u, v = a - b, c - b
+        return math.atan2(abs(u[0] * v[1] - u[1] * v[0]), float(u @ v))
+
+    th_r = 0.0 if np.allclose(vj, vi1) else math.pi - ang(vj, vi1, vi)
+    th_l = math.pi if np.allclose(vj1, vi) else ang(vj1, vi, vi1)
+    return th_r, th_l
+
+
+@pytest.mark.parametrize("name", ["square", "pentagon", "heptagon"])
+def test_intervals_equal_prop2_on_entirely_visible_pairs(graphs, name):
+    G = graphs(name)
+    part = G.graph["partition"]
+    for i, j, d in G.edges(data=True):
+        th_r, th_l = prop2(part, i, j)
+        if th_l - th_r > 4 * ROUNDING:
+            assert d["interval"] is not None, (i, j)
+            lo, hi = d["interval"]
+            assert lo == pytest.approx(th_r + ROUNDING, abs=1e-9)
+            assert hi == pytest.approx(th_l - ROUNDING, abs=1e-9)
+        else:
+            assert d["interval"] is None, (i, j)
+
+
+@pytest.mark.parametrize("name", SMALL + ["office_walls"])
+def test_every_interval_confirmed_by_ray_sampling(load_model, graphs, name):
+    env = load_model(name)
+    G = graphs(name)
+    part = G.graph["partition"]
+    # 41 x 21 rays per interval; 15 x 9 on the 1,100-arc office_walls to keep the run short.
+    dens = {"nx": 15, "nt": 9} if name == "office_walls" else {}
+    checked = 0
+    for i, j, d in G.edges(data=True):
+        for lo, hi in d["intervals"]:
+            seg = sample_rays(env, part, i, lo, hi, **dens)
+            assert np.all(seg == j), f"{name} arc {i}->{j} [{lo}, {hi}] lands on {set(seg)}"
+            checked += 1
+            if len(d["intervals"]) > 1:
+                continue
+            # Maximality: just outside either end some ray fails (unless the end is 0 or π);
+            # the binding rays leave from (next to) the segment's ends: sample there.
+            delta = 1e-3
+            if lo - delta > 0:
+                seg = sample_rays(env, part, i, lo - delta, lo - delta, nt=1, clip=1e-6)
+                assert np.any(seg != j), (name, i, j, "lo not maximal")
+            if hi + delta < math.pi:
+                seg = sample_rays(env, part, i, hi + delta, hi + delta, nt=1, clip=1e-6)
+                assert np.any(seg != j), (name, i, j, "hi not maximal")
+    assert checked >= safe_graph(G).number_of_edges() > 0
+
+
+def test_two_rooms_matches_reference_safe_arcs(graphs, shared_dir):
+    path = shared_dir / "reference" / "bounce_viz" / "paper_two_rooms_example.json"
+    if not path.exists():
+        pytest.skip("reference example absent")
+    ref = json.loads(path.read_text())["strategies_branch"]["safe_arcs_i_j_thetar_thetal"]
+    G = graphs("two_rooms")
+    for i, j, th_r, th_l in ref:
+        assert G.has_edge(i, j) and G[i][j]["interval"] is not None, (i, j)
+        lo, hi = G[i][j]["interval"]
+        assert lo == pytest.approx(max(th_r, 0.0) + ROUNDING, abs=1e-7)
+        assert hi == pytest.approx(min(th_l, math.pi) - ROUNDING, abs=1e-7)
+    # synth finds more: arcs between segments visible but not entirely visible, where
+    # Prop. 2 does not apply; each is confirmed by the ray-sampling test above.
+    assert safe_graph(G).number_of_edges() > len(ref)
+
+
+def test_paper_fewest_bounce_arcs(graphs):
+    """The intervals of the paper's §7.1.2 plan 0 -> 17 -> 6 -> 16."""
+    G = graphs("two_rooms")
+    paper = {(0, 17): (0.3217, 0.3419), (17, 6): (2.4668, 2.6949), (6, 16): (1.0382, 1.3940)}
+    for (i, j), (lo, hi) in paper.items():
+        got = G[i][j]["interval"]
+        assert got[0] == pytest.approx(lo, abs=1e-4) and got[1] == pytest.approx(hi, abs=1e-4)
+
+
+def test_one_interval_per_homotopy_class_around_a_hole():
+    # A pillar between a short piece of the floor and the whole ceiling: the beam can pass
+    # left or right of it, never through it.
+    env = Environment([[0, 0], [400, 0], [400, 100], [0, 100]],
+                      holes=[[[190, 40], [210, 40], [210, 60], [190, 60]]])
+    ivs = safe_intervals(env, (0, 195.0, 205.0), (2, 0.0, 400.0))
+    assert len(ivs) == 2
+    (a0, a1), (b0, b1) = sorted(ivs)
+    # Right of the pillar: from x = 205 the ray must land before the far corner (400, 100),
+    # and from x = 195 pass right of the pillar's corner (210, 40).
+    assert a0 == pytest.approx(math.atan2(100, 195) + ROUNDING, abs=1e-9)
+    assert a1 == pytest.approx(math.atan2(40, 15) - ROUNDING, abs=1e-9)
+    # Left of the pillar: mirror image.
+    assert b0 == pytest.approx(math.pi - math.atan2(40, 15) + ROUNDING, abs=1e-9)
+    assert b1 == pytest.approx(math.pi - math.atan2(100, 195) - ROUNDING, abs=1e-9)
+    assert a1 < b0  # the headings in between hit the pillar
+
+
+def test_sub_interval_source_can_be_wider(load_model):
+    env = load_model("two_rooms")
+    part = partition(env)
+    e, off, ln = int(part.seg_edge[0]), part.seg_offset[0], part.seg_length[0]
+    whole = safe_intervals(env, (e, off, off + ln), (7, 0.0, float(env.edge_length[7])))
+    half = safe_intervals(env, (e, off, off + ln / 2), (7, 0.0, float(env.edge_length[7])))
+    w = lambda ivs: max((b - a for a, b in ivs), default=0.0)  # noqa: E731
+    assert w(half) > w(whole)
+
+
+# ------------------------------------------------------------- propositions and stats
+@pytest.mark.parametrize("name", SMALL + ["office", "office_walls"])
+def test_prop3_two_outgoing_safe_arcs(graphs, name):
+    S = safe_graph(graphs(name))
+    assert min(S.out_degree(v) for v in S) >= 2
+
+
+def test_simple_bit_has_unreachable_segment(graphs):
+    """Prop. 5 / Fig. 10: node 10 (edge v10 v11 of P') has no incoming safe arc."""
+    stats = graph_stats(graphs("simple_bit"))
+    assert stats.unreachable == (10,)
+    part = graphs("simple_bit").graph["partition"]
+    assert stats.unreachable_fraction == pytest.approx(part.seg_length[10] / part.seg_length.sum())
+
+
+def test_two_rooms_stats_match_reference(graphs):
+    stats = graph_stats(graphs("two_rooms"))
+    # The reference's master pipeline: unreachable nodes [7, 14], fraction 0.0078894, 3 SCC,
+    # 1 WCC (paper_two_rooms_example.json).
+    assert stats.unreachable == (7, 14)
+    assert stats.unreachable_fraction == pytest.approx(0.007889443217585335, rel=1e-9)
+    assert (stats.scc, stats.wcc) == (3, 1)
+
+
+@st.composite
+def star_polygons(draw):
+    n = draw(st.integers(5, 14))
+    steps = np.array(draw(st.lists(st.floats(0.5, 1.5), min_size=n, max_size=n)))
+    ang = np.cumsum(steps) / steps.sum() * 2 * np.pi
+    r = np.array(draw(st.lists(st.floats(20.0, 100.0), min_size=n, max_size=n)))
+    return np.c_[r * np.cos(ang), r * np.sin(ang)]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(star_polygons())
+def test_prop3_on_random_polygons(ring):
+    try:
+        env = Environment(ring)
+    except ValueError:
+        return  # a draw that is not a simple polygon
+    S = safe_graph(bounce_graph(env))
+    assert min(S.out_degree(v) for v in S) >= 2
+
+
+def test_graph_invariant_under_similarity(load_model, graphs):
+    env = load_model("two_rooms")
+    G = graphs("two_rooms")
+    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
+    for kw in ({"offset": (1234.5, -77.0)}, {"matrix": rot}, {"matrix": -np.eye(2)},
+               {"scale": 1e-3}, {"scale": 1e6}):
+        H = bounce_graph(env.transformed(**kw))
+        assert set(H.edges) == set(G.edges), kw
+        for i, j, d in G.edges(data=True):
+            e = H[i][j]
+            assert len(e["intervals"]) == len(d["intervals"]), (kw, i, j)
+            for a, b in zip(e["intervals"], d["intervals"]):
+                assert np.allclose(a, b, atol=1e-9), (kw, i, j)

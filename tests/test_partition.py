@@ -1,0 +1,164 @@
+"""Algorithm 1: known answers, and the defining property checked by brute force."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import LineString
+
+from synth.environment import Environment
+from synth.partition import partition
+
+
+def _has_point(points, target, tol=1e-9):
+    return bool((np.hypot(*(np.asarray(points) - target).T) < tol).any())
+
+
+@pytest.mark.parametrize("name", ["square", "pentagon", "heptagon"])
+def test_convex_models_get_no_new_vertex(load_model, name):
+    env = load_model(name)
+    p = partition(env)
+    assert p.n_segments == env.n_edges
+    assert len(p.inserted) == 0
+
+
+def test_l_shape_inserted_points_by_hand(load_model):
+    # Reflex vertex r = (80, 80).  Rays from the vertices that see r, continued past r:
+    #   (200, 80) -> (0, 80);  (80, 200) -> (80, 0);
+    #   (200, 0) -> slope -2/3 past r meets x = 0 at y = 80 + 80 * 2/3 = 133.33;
+    #   (0, 200) -> by symmetry meets y = 0 at x = 133.33;
+    #   (0, 0) -> past r the ray enters the exterior notch: no point.
+    p = partition(load_model("l_shape"))
+    expected = [(0, 80), (80, 0), (0, 400 / 3), (400 / 3, 0)]
+    assert len(p.inserted) == 4
+    for q in expected:
+        assert _has_point(p.inserted, q), q
+    assert p.n_segments == 10
+
+
+def test_comb_inserted_points_by_hand(load_model):
+    # Six reflex corners on y = 80.  The line y = 80 runs through all of them and along the
+    # gap bottoms; continued past the outermost corners it meets the side walls at (0, 80) and
+    # (420, 80).  From (420, 200) through (360, 80) (slope 2) the ray meets y = 0 at x = 320;
+    # from (0, 200) through (60, 80) it meets y = 0 at x = 100.  From (300, 200) through
+    # (240, 80) it meets y = 0 at x = 200.
+    p = partition(load_model("comb"))
+    for q in [(0, 80), (420, 80), (320, 0), (100, 0), (200, 0)]:
+        assert _has_point(p.inserted, q), q
+    # Aligned events give no duplicate vertex and no zero-length segment.
+    assert p.seg_length.min() > 1e-6
+    pts = np.round(p.seg_start, 9)
+    assert len(np.unique(pts, axis=0)) == len(pts)
+
+
+def test_inserted_points_lie_on_their_edges(any_model):
+    env = any_model
+    p = partition(env)
+    a = env.edge_start[p.seg_edge]
+    b = env.edge_end[p.seg_edge]
+    for q in (p.seg_start, p.seg_end):
+        cross = (b[:, 0] - a[:, 0]) * (q[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (q[:, 0] - a[:, 0])
+        assert np.all(np.abs(cross) / env.edge_length[p.seg_edge] <= 1e-9 * env.scale)
+    # Segments chain: each ends where the next starts, and lengths add up to the perimeter.
+    assert np.allclose(p.seg_end, p.seg_start[p.seg_next], atol=1e-9 * env.scale)
+    assert np.isclose(p.seg_length.sum(), env.perimeter)
+    # Offsets along each original edge are increasing and start at 0.
+    for e in range(env.n_edges):
+        ids = p.segments_of_edge(e)
+        assert p.seg_offset[ids[0]] == 0.0
+        assert np.all(np.diff(p.seg_offset[ids]) > 0)
+
+
+def test_two_rooms_has_27_segments_in_paper_order(two_rooms):
+    p = partition(two_rooms)
+    assert p.n_segments == 27
+    assert np.allclose(p.seg_start[0], (0, 0))
+    # (200, 0): the ray from the reflex vertex (1700, 500) through the reflex vertex (800, 200)
+    # (slope 1/3) meets the floor at x = 800 - 600 = 200, so segment 1 starts there.
+    assert np.allclose(p.seg_start[1], (200, 0))
+    # Segment 17 starts at the corridor's upper right corner and segment 16 ends there.
+    assert np.allclose(p.seg_start[17], (1700, 500))
+    assert np.allclose(p.seg_end[16], (1700, 500))
+
+
+def test_two_rooms_matches_paper_figure_labels(two_rooms, shared_dir):
+    """The reference implementation's vertex labels are the paper's Fig. 11 labels."""
+    path = shared_dir / "reference" / "bounce_viz" / "paper_two_rooms_example.json"
+    if not path.exists():
+        pytest.skip("reference example absent")
+    ref = np.array(json.loads(path.read_text())["partitioned_polygon_vertices"])
+    p = partition(two_rooms)
+    assert p.seg_start.shape == ref.shape
+    assert np.allclose(p.seg_start, ref, atol=1e-6)
+
+
+def test_two_holes_partition(load_model):
+    env = load_model("two_holes")
+    p = partition(env)
+    # Every ring keeps its own segments, in ring order, and holes are partitioned too.
+    for g in range(len(env.rings)):
+        ids = np.nonzero(p.seg_ring == g)[0]
+        assert len(ids) >= len(env.rings[g])
+        assert np.all(np.diff(ids) == 1)
+    assert (p.seg_ring > 0).sum() > sum(len(h) for h in env.holes)
+
+
+# --------------------------------------------------------------- defining property
+def _visible_vertex_sets(env: Environment, points: np.ndarray) -> list[frozenset]:
+    """Brute force: vertex v is visible from q when the segment qv lies in closed P.
+
+    Each boundary point is first moved 1e-7 of the environment's size into free space (the
+    inward normal of the nearest edge) so that floating-point rounding cannot put it outside.
+    """
+    poly = env.polygon()
+    shapely.prepare(poly)
+    out = []
+    for q in points:
+        e, _ = env.locate(q)
+        t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
+        q = q + 1e-7 * env.scale * np.array([-t[1], t[0]])
+        lines = [LineString([q, v]) for v in env.vertices]
+        vis = shapely.covers(poly, lines)
+        out.append(frozenset(np.nonzero(vis)[0].tolist()))
+    return out
+
+
+@pytest.mark.parametrize("name", ["l_shape", "comb", "simple_bit", "two_rooms", "two_holes",
+                                  "doorway"])
+def test_visible_vertex_set_constant_inside_each_segment(load_model, name):
+    env = load_model(name)
+    p = partition(env)
+    frac = np.linspace(0.03, 0.97, 9)
+    for s in range(p.n_segments):
+        pts = p.seg_start[s] + frac[:, None] * (p.seg_end[s] - p.seg_start[s])
+        sets = _visible_vertex_sets(env, pts)
+        assert len(set(sets)) == 1, f"{name}: segment {s} sees different vertex sets"
+
+
+@pytest.mark.parametrize("name", ["l_shape", "comb", "simple_bit", "two_rooms", "two_holes"])
+def test_visible_vertex_set_changes_at_inserted_vertices(load_model, name):
+    env = load_model(name)
+    p = partition(env)
+    h = 1e-4 * env.scale
+    for s in np.nonzero(p.start_inserted)[0]:
+        q = p.seg_start[s]
+        before = q - h * (p.seg_end[p.seg_prev[s]] - p.seg_start[p.seg_prev[s]]) / p.seg_length[
+            p.seg_prev[s]]
+        after = q + h * (p.seg_end[s] - p.seg_start[s]) / p.seg_length[s]
+        a, b = _visible_vertex_sets(env, np.array([before, after]))
+        assert a != b, f"{name}: no visibility change at inserted vertex {q}"
+
+
+def test_partition_invariant_under_similarity(load_model):
+    env = load_model("two_rooms")
+    base = partition(env)
+    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
+    for kw in ({"offset": (1234.5, -77.0)}, {"matrix": rot}, {"scale": 1e-3}, {"scale": 1e6}):
+        moved = env.transformed(**kw)
+        p = partition(moved)
+        assert p.n_segments == base.n_segments
+        s = kw.get("scale", 1.0)
+        assert np.allclose(p.seg_length, s * base.seg_length, rtol=1e-9)
