@@ -66,26 +66,52 @@ def _local(origin, t, nrm, pts):
     return np.stack([rel @ t, rel @ nrm], axis=-1)
 
 
-def _in_triangle(p, a, b, c, tol):
-    """Closed point-in-triangle test, p (k, n, 2), a/b/c (k, 1, 2); orientation-free."""
-    def cr(o, u, v):
-        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
-            v[..., 0] - o[..., 0])
-    d1, d2, d3 = cr(a, b, p), cr(b, c, p), cr(c, a, p)
-    s = tol * tol
-    neg = (d1 < -s) | (d2 < -s) | (d3 < -s)
-    pos = (d1 > s) | (d2 > s) | (d3 > s)
-    return ~(neg & pos)
+def _in_hull(W, x_lo, x_hi, j0, j1, tol):
+    """Closed test of vertices W (n, 2), all above s's line, against conv(s ∪ j) per target.
+
+    conv{s0, s1, j0, j1} is the union of the four triangles on its points (Carathéodory);
+    their edges use five distinct directed lines, since every W lies left of s0 -> s1.
+    Returns (k, n) bool.
+    """
+    wx, wy = W[None, :, 0], W[None, :, 1]
+
+    def D(px, py, qx, qy):  # > 0 where w is left of p -> q
+        return (qx - px)[:, None] * (wy - py[:, None]) - (qy - py)[:, None] * (wx - px[:, None])
+
+    k = len(j0)
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    s1j0 = D(zx1, zy, a, b)
+    s0j0 = D(zx0, zy, a, b)
+    j0j1 = D(a, b, c, d)
+    s0j1 = D(zx0, zy, c, d)
+    s1j1 = D(zx1, zy, c, d)
+    e = tol * tol
+
+    def tri(*vals):  # all of one sign (zeros allowed)
+        neg = np.zeros(vals[0].shape, dtype=bool)
+        pos = np.zeros(vals[0].shape, dtype=bool)
+        for v in vals:
+            neg |= v < -e
+            pos |= v > e
+        return ~(neg & pos)
+
+    one = np.ones_like(s1j0)
+    return (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
+            | tri(s1j0, j0j1, -s1j1))
 
 
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
-               t_u0: np.ndarray, t_u1: np.ndarray):
+               t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
+               candidates: bool = True):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
     are pieces [t_u0, t_u1] of original edges ``t_edge``.  Returns ``(T, (ct, c_lo, c_hi))``:
     the indices of visible targets and candidate maximal intervals in cot coordinates
-    (c_lo = cot lo, c_hi = cot hi) for target ``T[ct]``.
+    (c_lo = cot lo, c_hi = cot hi) for target ``T[ct]``.  ``assume_visible`` skips the
+    visibility test (the caller knows the pairs are arcs: visibility is symmetric, so the
+    graph tests each unordered pair once); ``candidates=False`` skips the intervals.
     """
     tol = env.tolerance
     o = env.edge_start[e_s]
@@ -115,27 +141,37 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
     if len(T) == 0:
         return T, empty
+    # Only vertices above s's line can block, and only edges reaching above it: cull the
+    # rest once per source (about half of them).
     W = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
+    vsel = np.nonzero(W[:, 1] > tol)[0]
+    W = W[vsel]
     A = _local(o, t, nrm, env.edge_start)
     B = _local(o, t, nrm, env.edge_end)
+    esel = np.nonzero((np.maximum(A[:, 1], B[:, 1]) > tol))[0]
+    esel = esel[esel != e_s]
+    A, B = A[esel], B[esel]
+    emap = np.full(env.n_edges, -1)
+    emap[esel] = np.arange(len(esel))
     j0, j1 = J0[T], J1[T]
     k = len(T)
-    # Vertices inside conv(s ∪ j) that can block: above s, not on j's line.
-    s0 = np.zeros((k, 1, 2))
-    s1 = np.zeros((k, 1, 2))
-    s0[..., 0] = x_lo
-    s1[..., 0] = x_hi
-    Wk = W[None]
-    inh = np.zeros((k, len(W)), dtype=bool)
-    for a, b, c in ((s0, s1, j0[:, None]), (s0, j0[:, None], j1[:, None]),
-                    (s0, s1, j1[:, None]), (s1, j0[:, None], j1[:, None])):
-        inh |= _in_triangle(Wk, a, b, c, tol)
+    inh = _in_hull(W, x_lo, x_hi, j0, j1, tol)
     djT = dj[T]
     ljT = lj[T]
     gw = (djT[:, None, 0] * (W[None, :, 1] - j0[:, None, 1])
           - djT[:, None, 1] * (W[None, :, 0] - j0[:, None, 0])) / ljT[:, None]
     inh &= (W[None, :, 1] > tol) & (gw > tol)
-    # --- visibility: sample positions between events (p, vertex in hull, endpoint of j) ---
+    if not assume_visible:
+        seen = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
+        T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
+    if len(T) == 0 or not candidates:
+        return T, empty
+    return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)
+
+
+def _visibility(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
+    """Sample positions between events (p, vertex in hull, endpoint of j): exact per target."""
+    k = len(j0)
     crit = []
     for J in (j0, j1):
         jy = J[:, None, 1]
@@ -154,21 +190,23 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     valid[:, 0] |= ~valid.any(axis=1)
     st, sc = np.nonzero(valid)
     xs = mids[st, sc]
-    vis = _visible_from(xs, j0[st], j1[st], A, B, e_s, t_edge[T[st]], tol)
+    vis = _visible_from(xs, j0[st], j1[st], A, B, emap[t_edge[st]], tol)
     seen = np.zeros(k, dtype=bool)
     np.logical_or.at(seen, st, vis)
-    T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
-    if len(T) == 0:
-        return T, empty
-    # --- safe intervals: blockers with forced sides (same ring) or free (other rings) ---
+    return seen
+
+
+def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
+    """Pareto-maximal safe intervals in cot coordinates: blockers with forced sides (same
+    ring: the chains of DESIGN §3) or free (other rings: either side, one class each)."""
     ring_i = env.edge_ring[e_s]
     off = env.ring_offsets
     vring = env.edge_ring
-    N = np.diff(off)[vring]                      # ring size per vertex
-    kw = np.arange(len(W)) - off[vring]           # local index per vertex
+    N = np.diff(off)[vring[vsel]]                 # ring size per vertex
+    kw = vsel - off[vring[vsel]]                  # local index per vertex
     es = e_s - off[ring_i]
     ej = t_edge[T] - off[vring[t_edge[T]]]
-    same = (vring[t_edge[T]] == ring_i)[:, None] & (vring[None] == ring_i)
+    same = (vring[t_edge[T]] == ring_i)[:, None] & (vring[vsel][None] == ring_i)
     Nr = N[None]
     dw = (kw[None] - es) % Nr
     dj_ = (ej[:, None] - es) % Nr
@@ -211,10 +249,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     clo = np.concatenate(cand_lo)
     chi = np.concatenate(cand_hi)
     good = clo > chi
-    return T, (ct[good], clo[good], chi[good])
+    return ct[good], clo[good], chi[good]
 
 
-def _visible_from(xs, j0, j1, A, B, edge_i, edge_j, tol):
+def _visible_from(xs, j0, j1, A, B, edge_j, tol):
     """Whether open segment j is visible from (x, 0) for each sample (vectorised)."""
     S = len(xs)
     if S == 0:
@@ -227,8 +265,8 @@ def _visible_from(xs, j0, j1, A, B, edge_i, edge_j, tol):
     a = np.broadcast_to(A[None], (S,) + A.shape).copy()
     b = np.broadcast_to(B[None], (S,) + B.shape).copy()
     keep = np.ones(a.shape[:2], dtype=bool)
-    keep[np.arange(S), edge_i] = False
-    keep[np.arange(S), edge_j] = False
+    has = edge_j >= 0
+    keep[np.nonzero(has)[0], edge_j[has]] = False
 
     def clip(a, b, fa, fb):
         both_out = (fa < 0) & (fb < 0)
@@ -345,10 +383,23 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
     e_all = part.seg_edge
     u0_all = part.seg_offset
     u1_all = part.seg_offset + part.seg_length
+    # Pass 1: visibility is symmetric (Def. 5), so test each unordered pair once.
+    partners: list[list[np.ndarray]] = [[] for _ in range(m)]
+    for i in range(m - 1):
+        rest = np.arange(i + 1, m)
+        T, _ = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
+                          e_all[rest], u0_all[rest], u1_all[rest], candidates=False)
+        T = rest[T]
+        partners[i].append(T)
+        for j in T.tolist():
+            partners[j].append(np.array([i]))
+    # Pass 2: safe-interval candidates of every arc, in its source's frame.
     arcs_i, arcs_j, cands = [], [], []
     for i in range(m):
+        P = np.sort(np.concatenate(partners[i])) if partners[i] else np.zeros(0, np.int64)
         T, (ct, clo, chi) = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
-                                       e_all, u0_all, u1_all)
+                                       e_all[P], u0_all[P], u1_all[P], assume_visible=True)
+        T = P[T]
         arcs_i.append(np.full(len(T), i))
         arcs_j.append(T)
         if len(ct):

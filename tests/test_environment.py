@@ -248,7 +248,8 @@ def test_reference_corpus_loads_unchanged(reference_dir):
     for path in files:
         data = json.loads(path.read_text())
         env = load_environment(path)
-        np.testing.assert_array_equal(env.outer, np.asarray(data["outer"], float), err_msg=path.name)
+        given = np.asarray(data["outer"], float)
+        np.testing.assert_array_equal(env.outer, given, err_msg=path.name)
         assert len(env.holes) == len(data.get("holes") or [])
         for h, given in zip(env.holes, data.get("holes") or [], strict=True):
             np.testing.assert_array_equal(h, np.asarray(given, float), err_msg=path.name)
