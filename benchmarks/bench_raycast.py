@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -90,15 +92,19 @@ def main() -> None:
           f"{platform.machine()} {platform.processor() or ''}".rstrip())
     print(f"  machine: {platform.node()} / {platform.platform()}")
     print(f"  seed {args.seed}; timings are the best of 3 runs (fast path), 1 run (loop)")
+    print(f"  load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus "
+          "(other jobs make both figures noisy)")
+    print("  loop = plain intersection per ray and edge, without the tolerance/vertex rules "
+          "(cheaper than the real semantics, so the speedup is conservative)")
     for n_edges in args.edges:
         rng = np.random.default_rng([args.seed, n_edges])
         env = star_polygon(n_edges, rng)
         o, d, k = boundary_rays(env, args.rays, rng)
-        t_fast, hits = timed(lambda: ray_shoot(env.edge_start, env.edge_end, o, d,  # noqa: B023
-                                               next_index=env.edge_next, exclude=k))
+        t_fast, hits = timed(partial(ray_shoot, env.edge_start, env.edge_end, o, d,
+                                     next_index=env.edge_next, exclude=k))
         m = min(args.loop_rays, args.rays)
-        t_loop, loop_seg = timed(lambda: loop_shoot(env, o[:m], d[:m], k[:m],  # noqa: B023
-                                                    env.tolerance), repeat=1)
+        t_loop, loop_seg = timed(partial(loop_shoot, env, o[:m], d[:m], k[:m], env.tolerance),
+                                 repeat=1)
         agree = float(np.mean(loop_seg == hits.segment[:m]))
         fast_rate = args.rays / t_fast
         loop_rate = m / t_loop

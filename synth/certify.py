@@ -113,9 +113,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     >>> d = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16).to_dict()
     >>> certify_plan(d)
     []
-    >>> d["stages"][1]["actions"] = [2.0, 2.6]       # wider than the safe interval
+    >>> d["stages"][2]["actions"] = [1.0, 1.9]       # wider than the safe interval
     >>> certify_plan(d)
-    ['stage 1: the beam is not safe (a ray of actions [2, 2.6] misses the target)']
+    ['stage 2: the beam is not safe (a ray of actions [1, 1.9] misses the target)']
     """
     d = _as_dict(plan)
     try:

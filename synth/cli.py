@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synth import __version__
 from synth.environment import Environment, load_environment
 from synth.errors import InvalidQueryError, SynthError
 
@@ -205,7 +206,9 @@ def _run_simulate(args) -> int:
             raise InvalidQueryError(f"--interval {interval[0]:g} {interval[1]:g}: LO > HI")
         rule = Rule(args.rule, theta=args.theta, interval=interval)
         heading = args.heading
-    rng = np.random.default_rng(args.seed)
+    # A stream of its own for the start positions: the rollout draws its angles from
+    # default_rng(seed), and sharing it would tie each robot's position to its first angle.
+    rng = np.random.default_rng([args.seed, 1])
     length = float(part.seg_length[seg])
     seg_pos = (np.full(args.robots, pos) if pos is not None
                else rng.uniform(0.0, length, args.robots))
@@ -264,6 +267,7 @@ def _rollout_json(env, part, rollout, args, rule, seg, seg_pos) -> dict:
 
     return {
         "kind": "rollout",
+        "synth_version": __version__,
         "environment": env.to_dict(),
         "rule": {"kind": rule.kind, "theta": rule.theta,
                  "interval": list(rule.interval) if rule.interval else None},

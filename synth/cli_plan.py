@@ -84,7 +84,7 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
     rows = max(len(b) for b in blocks)
     out = []
     for r in range(rows):
-        cells = [(b[r] if r < len(b) else "").ljust(w) for b, w in zip(blocks, widths)]
+        cells = [(b[r] if r < len(b) else "").ljust(w) for b, w in zip(blocks, widths, strict=True)]
         out.append(gap.join(cells).rstrip())
     return "\n".join(out)
 
@@ -166,7 +166,7 @@ def run_plan(args) -> int:
                              min_width=args.min_width) for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
     if args.json:
-        for plan, path in zip(plans, _json_paths(args.json, objectives)):
+        for plan, path in zip(plans, _json_paths(args.json, objectives), strict=True):
             try:
                 plan.to_json(path)
             except OSError as exc:
@@ -186,7 +186,7 @@ def _plot_plans(plans, part, out, *, robots: int, seed: int) -> None:
 
     fig = Figure(figsize=(7 * len(plans), 7))
     axes = fig.subplots(1, len(plans), squeeze=False)[0]
-    for ax, plan in zip(axes, plans):
+    for ax, plan in zip(axes, plans, strict=True):
         if plan.feasible:
             sim = simulate_plan(plan, robots=robots, seed=seed)
             plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=part)

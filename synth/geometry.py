@@ -7,13 +7,19 @@ certify are re-decided exactly with :class:`fractions.Fraction` on the float inp
 converts to a Fraction exactly, so the re-decision is the true sign for the given numbers).
 
 Ray shooting works on any set of directed segments (the edges of an
-:class:`~synth.environment.Environment` or the partitioned boundary of Algorithm 1). Rays are
-processed in chunks of dense ``(rays x vertices)`` arrays; the only Python loops are the
-chunk loop and the rare exact re-decisions.
+:class:`~synth.environment.Environment` or the partitioned boundary of Algorithm 1). One
+kernel evaluates (ray, segment) pairs as flat arrays. For few pairs it sees every pair at
+once (one dense block); otherwise the segments are binned in a uniform grid and all rays of
+a chunk walk it together, cell by cell (a vectorised DDA with empty-space skipping), each
+stopping once its best contact lies before the cell it is leaving. Cells list every segment
+within ``tol`` plus a rounding margin, so both ways give identical answers (tested). The
+only Python loops are the chunk loop, the walk's steps (about the grid's width) and the rare
+exact re-decisions. The prepared grid is cached by the segments' content.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass
 from fractions import Fraction
@@ -36,20 +42,27 @@ _ERR = (3.0 + 16.0 * _EPS) * _EPS
 # Absolute slack for products that underflow into the subnormal range, where the relative
 # bound above no longer holds; generous, it only sends microscopic values to the exact path.
 _TINY = 2.0**-1000
-# Entries per dense (rays x vertices) block: ~8 MB per float array, a few dozen arrays live.
+# Ray-segment pairs per step of a chunk (bounds memory: a few dozen float arrays this long).
 _DEFAULT_CHUNK_ENTRIES = 1 << 18
+# Below this many ray-segment pairs one dense block is cheaper than the grid walk.
+_DENSE_ENTRIES = 1 << 16
 
 
 # ---------------------------------------------------------------------------- predicates
-def _exact_cross_sign(ux, uy, vx, vy, px, py, qx, qy) -> int:
-    """Exact sign of (ux - vx) * (py - qy) - (uy - vy) * (px - qx) for float inputs."""
+def _exact_cross(ux, uy, vx, vy, px, py, qx, qy) -> Fraction:
+    """Exact (ux - vx) * (py - qy) - (uy - vy) * (px - qx) for float inputs."""
     try:
         f = [Fraction(float(z)) for z in (ux, uy, vx, vy, px, py, qx, qy)]
     except (OverflowError, ValueError):
         raise InvalidQueryError(
             f"orientation of non-finite coordinates {[ux, uy, vx, vy, px, py, qx, qy]}"
         ) from None
-    det = (f[0] - f[2]) * (f[5] - f[7]) - (f[1] - f[3]) * (f[4] - f[6])
+    return (f[0] - f[2]) * (f[5] - f[7]) - (f[1] - f[3]) * (f[4] - f[6])
+
+
+def _exact_cross_sign(ux, uy, vx, vy, px, py, qx, qy) -> int:
+    """Exact sign of (ux - vx) * (py - qy) - (uy - vy) * (px - qx) for float inputs."""
+    det = _exact_cross(ux, uy, vx, vy, px, py, qx, qy)
     return (det > 0) - (det < 0)
 
 
@@ -88,13 +101,17 @@ def orient(a, b, c) -> np.ndarray:
     a, b, c = np.broadcast_arrays(a, b, c)
     if a.shape[-1:] != (2,):
         raise InvalidQueryError(f"orient: points must have shape (..., 2), got {a.shape}")
-    left = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
-    right = (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+    ux, uy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    vx, vy = c[..., 0] - a[..., 0], c[..., 1] - a[..., 1]
+    left = ux * vy
+    right = uy * vx
     det = left - right
     bound = _ERR * (np.abs(left) + np.abs(right)) + _TINY
     out = np.array(np.sign(det), dtype=np.int8)  # an ndarray even for 0-d results
-    # "not >" also catches nan from overflowing products.
-    unsure = ~(np.abs(det) > bound)
+    # "not >" also catches nan from overflowing products. A float difference is 0 only for
+    # equal inputs, so a zero factor in both products certifies an exact 0 (axis-aligned
+    # collinear points, the common degenerate case) without the exact path.
+    unsure = ~(np.abs(det) > bound) & ~(((ux == 0) | (vy == 0)) & ((uy == 0) | (vx == 0)))
     if unsure.any():
         fa, fb, fc = (p.reshape(-1, 2) for p in (a, b, c))
         for k in np.flatnonzero(unsure).tolist():
@@ -210,20 +227,7 @@ class _Boundary:
 
 def _prepare(starts, ends, next_index, tol) -> _Boundary:
     m = len(starts)
-    if next_index is None:
-        nxt = _successors(starts, ends, tol)
-    else:
-        nxt = np.asarray(next_index)
-        if nxt.shape != (m,) or not np.issubdtype(nxt.dtype, np.integer):
-            raise InvalidQueryError(
-                f"ray_shoot: next_index must be ({m},) integers, got {nxt.shape} {nxt.dtype}"
-            )
-        nxt = nxt.astype(np.int64)
-        if ((nxt < -1) | (nxt >= m)).any():
-            k = int(np.argmax((nxt < -1) | (nxt >= m)))
-            raise InvalidQueryError(
-                f"ray_shoot: next_index[{k}] = {nxt[k]} is not a segment (0..{m - 1}) or -1"
-            )
+    nxt = _successors(starts, ends, tol) if next_index is None else next_index
     dangling = np.nonzero(nxt < 0)[0]
     end_vertex = nxt.copy()
     end_vertex[dangling] = m + np.arange(len(dangling))
@@ -243,11 +247,13 @@ def _prepare(starts, ends, next_index, tol) -> _Boundary:
 
 
 def _exact_sides(cr, idx, ox, oy, dx, dy, vx, vy) -> None:
-    """Overwrite cr[idx] by a value with the exact sign of cross(d, v - o)."""
+    """Overwrite cr[idx] by cross(d, v - o) computed exactly, then rounded (sign kept)."""
     for k in idx.tolist():
-        sgn = _exact_cross_sign(dx[k], dy[k], 0.0, 0.0, vx[k], vy[k], ox[k], oy[k])
-        # The float magnitude is below the error bound anyway; keep only the exact sign.
-        cr[k] = float(sgn) * _TINY
+        det = _exact_cross(dx[k], dy[k], 0.0, 0.0, vx[k], vy[k], ox[k], oy[k])
+        val = float(det)
+        if val == 0.0 and det != 0:
+            val = 5e-324 if det > 0 else -5e-324  # underflow: keep the sign
+        cr[k] = val
 
 
 def _sides(ox, oy, dx, dy, vx, vy):
@@ -258,7 +264,9 @@ def _sides(ox, oy, dx, dy, vx, vy):
     p1 = dx * ry
     p2 = dy * rx
     cr = p1 - p2
-    unsure = np.flatnonzero(np.abs(cr) <= _ERR * (np.abs(p1) + np.abs(p2)) + _TINY)
+    # As in orient: a zero factor in both products is an exact 0 (axis-aligned cases).
+    unsure = np.flatnonzero((np.abs(cr) <= _ERR * (np.abs(p1) + np.abs(p2)) + _TINY)
+                            & ~(((dx == 0) | (ry == 0)) & ((dy == 0) | (rx == 0))))
     if len(unsure):
         _exact_sides(cr, unsure, ox, oy, dx, dy, vx, vy)
     return cr, dx * rx + dy * ry, rx, ry
@@ -335,6 +343,25 @@ class _Grid:
     shape: tuple  # (gx, gy)
     off: np.ndarray
     items: np.ndarray
+    clear: np.ndarray  # (gx * gy,) Chebyshev distance in cells to the nearest listed cell
+
+
+def _clearance(count: np.ndarray, gx: int, gy: int) -> np.ndarray:
+    """Chebyshev distance (in cells) from every cell to the nearest non-empty one."""
+    occ = (count > 0).reshape(gx, gy)
+    dist = np.where(occ, 0, gx + gy).astype(np.int64)
+    reach = occ.copy()
+    for r in range(1, max(gx, gy)):
+        if reach.all():
+            break
+        grown = reach.copy()
+        grown[1:, :] |= reach[:-1, :]
+        grown[:-1, :] |= reach[1:, :]
+        grown[:, 1:] |= grown[:, :-1].copy()
+        grown[:, :-1] |= grown[:, 1:].copy()
+        dist[grown & ~reach] = r
+        reach = grown
+    return dist.reshape(-1)
 
 
 def _build_grid(b: _Boundary, margin: float, cells: int | None) -> _Grid:
@@ -369,8 +396,10 @@ def _build_grid(b: _Boundary, margin: float, cells: int | None) -> _Grid:
     cell = (cx * gy + cy)[keep]
     seg = seg[keep]
     order = np.argsort(cell, kind="stable")
-    off = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=gx * gy))])
-    return _Grid(lo=lo, h=h, shape=(gx, gy), off=off.astype(np.int64), items=seg[order])
+    count = np.bincount(cell, minlength=gx * gy)
+    off = np.concatenate([[0], np.cumsum(count)])
+    return _Grid(lo=lo, h=h, shape=(gx, gy), off=off.astype(np.int64), items=seg[order],
+                 clear=_clearance(count, gx, gy))
 
 
 def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol):
@@ -396,12 +425,20 @@ def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol):
     ox, oy = o[rid, 0], o[rid, 1]
     dx, dy = d[rid, 0], d[rid, 1]
     dd2 = dx * dx + dy * dy
-    tol_d = tol * np.hypot(dx, dy)
+    dn = np.hypot(dx, dy)
+    tol_d = tol * dn
     ex = np.full(len(rid), -2, dtype=np.int64) if excl is None else excl[rid]
     t1 = t1[rid]
+    tc = t0[rid]  # where each ray is now
     cx, cy = cell[rid, 0], cell[rid, 1]
     sx, sy = np.where(dx > 0, 1, -1), np.where(dy > 0, 1, -1)
-    fx, fy = (dx > 0).astype(np.int64), (dy > 0).astype(np.int64)
+    # Exit parameters are (c h + a) / d with a = lo + (d > 0) h - o; a zero component
+    # never exits through that side (a huge offset times an infinite inverse).
+    with np.errstate(divide="ignore"):
+        idx, idy = 1.0 / np.abs(dx), 1.0 / np.abs(dy)
+    ax = np.where(dx > 0, lox + g.h - ox, np.where(dx < 0, ox - lox, 1e300))
+    ay = np.where(dy > 0, loy + g.h - oy, np.where(dy < 0, oy - loy, 1e300))
+    hx, hy = np.where(dx < 0, -1.0, 1.0), np.where(dy < 0, -1.0, 1.0)
     bv = np.full(len(rid), np.inf)
     bvert = np.zeros(len(rid), dtype=np.int64)
     bi = np.full(len(rid), np.inf)
@@ -413,6 +450,7 @@ def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol):
     res_seg = np.zeros(n, dtype=np.int64)
     res_u = np.zeros(n)
     gcount = np.diff(g.off)
+    gclear = g.clear
     while len(rid):
         cid = cx * gy + cy
         cnt = gcount[cid]
@@ -437,23 +475,34 @@ def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol):
             bseg[grp[up]] = seg[ji[up]]
             bu[grp[up]] = u[ji[up]]
         # Leave the cell through its nearer side; stop once the best contact is behind it.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tx = np.where(dx != 0, (lox + (cx + fx) * g.h - ox) / dx, np.inf)
-            ty = np.where(dy != 0, (loy + (cy + fy) * g.h - oy) / dy, np.inf)
+        tx = (hx * cx * g.h + ax) * idx
+        ty = (hy * cy * g.h + ay) * idy
         go_x = tx <= ty
         t_exit = np.where(go_x, tx, ty)
         cx = np.where(go_x, cx + sx, cx)
         cy = np.where(go_x, cy, cy + sy)
         stop = ((np.minimum(bv, bi) <= t_exit * dd2) | (t_exit > t1)
                 | (cx < 0) | (cx >= gx) | (cy < 0) | (cy >= gy))
+        # Empty-space skipping: from an empty cell at Chebyshev clearance K, every cell
+        # within K - 1 rings is empty, so the ray may jump (K - 1) cell sizes at once.
+        jump = tc + (gclear[cid] - 1) * g.h / dn
+        far = (jump > t_exit) & ~stop
+        tc = np.where(far, jump, t_exit)
+        if far.any():
+            fi = np.flatnonzero(far)
+            cx[fi] = np.floor((ox[fi] + jump[fi] * dx[fi] - lox) / g.h).astype(np.int64)
+            cy[fi] = np.floor((oy[fi] + jump[fi] * dy[fi] - loy) / g.h).astype(np.int64)
+            stop[fi] = ((jump[fi] > t1[fi]) | (cx[fi] < 0) | (cx[fi] >= gx) | (cy[fi] < 0)
+                        | (cy[fi] >= gy))
         if stop.any():
             r = rid[stop]
             res_v[r], res_vert[r], res_i[r] = bv[stop], bvert[stop], bi[stop]
             res_seg[r], res_u[r] = bseg[stop], bu[stop]
             keep = ~stop
-            rid, ox, oy, dx, dy, dd2, tol_d, ex, t1, cx, cy, sx, sy, fx, fy = (
-                z[keep] for z in (rid, ox, oy, dx, dy, dd2, tol_d, ex, t1, cx, cy, sx, sy,
-                                  fx, fy))
+            rid, ox, oy, dx, dy, dd2, dn, tol_d, ex, t1, tc = (
+                z[keep] for z in (rid, ox, oy, dx, dy, dd2, dn, tol_d, ex, t1, tc))
+            cx, cy, sx, sy, ax, ay, idx, idy, hx, hy = (
+                z[keep] for z in (cx, cy, sx, sy, ax, ay, idx, idy, hx, hy))
             bv, bvert, bi, bseg, bu = (z[keep] for z in (bv, bvert, bi, bseg, bu))
 
     use_v = res_v <= res_i  # a tie is the same point: report it as the vertex
@@ -506,12 +555,15 @@ def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=Non
         :class:`~synth.environment.Environment` pass ``env.edge_next``). When None it is found
         by matching endpoints (exactly, then the nearest start within ``tol``).
     exclude : array_like of int, shape (N,) or int, optional
-        Segment to ignore per ray (the one the ray leaves from), -1 for none.
+        Segment to ignore per ray (the one the ray leaves from), -1 for none. Its interior
+        is never hit; its endpoints are vertices shared with its neighbours and still count
+        (only a ray running back along it, heading ~pi, can touch them).
     tol : float, optional
         Absolute length tolerance >= 0; default ``1e-9`` times the bounding-box size of the
         segments.
     chunk : int, optional
-        Rays per dense block (default: about 2.6e5 ray-vertex entries a block).
+        Rays processed together (default: about 2.6e5 ray-segment pairs per step). Only
+        memory and speed depend on it, never the answer.
 
     Returns
     -------
@@ -522,6 +574,12 @@ def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=Non
     ------
     InvalidQueryError
         On malformed shapes, non-finite input, a zero direction or bad indices.
+
+    Notes
+    -----
+    Cost is O(N M) for one dense block, and about O(N (sqrt(M) + k)) with the grid (k the
+    segments in the cells a ray visits): 3e5 to 6e5 rays/s for 100 or 1,000 edges on one core
+    (``benchmarks/bench_raycast.py``).
 
     Examples
     --------
@@ -568,7 +626,39 @@ def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=Non
             )
         excl = excl.astype(np.int64)
 
+    if next_index is not None:
+        nxt = np.asarray(next_index)
+        if nxt.shape != (m,) or not np.issubdtype(nxt.dtype, np.integer):
+            raise InvalidQueryError(
+                f"ray_shoot: next_index must be ({m},) integers, got {nxt.shape} {nxt.dtype}"
+            )
+        bad = (nxt < -1) | (nxt >= m)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InvalidQueryError(
+                f"ray_shoot: next_index[{k}] = {nxt[k]} is not a segment (0..{m - 1}) or -1"
+            )
+        next_index = nxt.astype(np.int64)
     return _shoot(starts, ends, origins, directions, next_index, excl, tol, chunk, cells=None)
+
+
+@functools.lru_cache(maxsize=16)
+def _prepared(starts: bytes, ends: bytes, next_index: bytes | None, tol: float,
+              cells: int | None) -> tuple[_Boundary, _Grid]:
+    """Vertex table and grid of a segment set, cached by content: a simulation shoots
+    against the same boundary again and again."""
+    st = np.frombuffer(starts, dtype=float).reshape(-1, 2)
+    en = np.frombuffer(ends, dtype=float).reshape(-1, 2)
+    nxt = None if next_index is None else np.frombuffer(next_index, dtype=np.int64)
+    b = _prepare(st, en, nxt, tol)
+    span = float(np.ptp(b.verts, axis=0).max())
+    # Cells list every segment passing within this margin, so a contact up to tol off
+    # the ray, or a cell boundary misplaced by rounding, is never missed.
+    g = _build_grid(b, tol + 1e-7 * max(span, 1e-300), cells)
+    for arr in (*vars(b).values(), *vars(g).values()):
+        if isinstance(arr, np.ndarray):
+            arr.setflags(write=False)
+    return b, g
 
 
 def _shoot(starts, ends, origins, directions, next_index, excl, tol, chunk, *, cells):
@@ -579,11 +669,11 @@ def _shoot(starts, ends, origins, directions, next_index, excl, tol, chunk, *, c
     distance = np.full(n, np.inf)
     point = np.full((n, 2), np.nan)
     if m and n:
-        b = _prepare(starts, ends, next_index, tol)
-        span = float(np.ptp(b.verts, axis=0).max())
-        # Cells list every segment passing within this margin, so a contact up to tol off
-        # the ray, or a cell boundary misplaced by rounding, is never missed.
-        g = _build_grid(b, tol + 1e-7 * max(span, 1e-300), cells)
+        if cells is None and n * m <= _DENSE_ENTRIES:
+            cells = 1  # few rays: one dense block beats walking the grid step by step
+        nxt = None if next_index is None else np.ascontiguousarray(next_index, dtype=np.int64)
+        b, g = _prepared(starts.tobytes(), ends.tobytes(),
+                         None if nxt is None else nxt.tobytes(), float(tol), cells)
         if chunk is None:
             chunk = max(1, _DEFAULT_CHUNK_ENTRIES // max(1, int(np.diff(g.off).max())))
         chunk = int(chunk)

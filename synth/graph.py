@@ -58,6 +58,8 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 #: Every stored interval is shrunk by this many radians at both ends (rounded inward), so a
 #: robot executing any action inside it keeps a margin from the exact boundary of safety.
 ROUNDING = 1e-6
+#: Wider inward margins tried, in order, for a candidate that fails certification at ROUNDING.
+MARGINS = (ROUNDING, 1e-5, 1e-4, 1e-3)
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 
 
@@ -300,16 +302,27 @@ def _visible_from(xs, j0, j1, A, B, edge_j, tol):
 
 
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi):
-    """Angles from cot bounds, rounded inward, and the exact beam check of each candidate."""
-    lo = np.arctan2(1.0, c_lo) + ROUNDING
-    hi = np.arctan2(1.0, c_hi) - ROUNDING
-    cert = hi > lo
-    step = 2048
-    idx = np.nonzero(cert)[0]
-    for c0 in range(0, len(idx), step):
-        sl = idx[c0 : c0 + step]
-        cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl], tu1[sl],
-                                lo[sl], hi[sl])
+    """Angles from cot bounds, rounded inward, and the exact beam check of each candidate.
+
+    A candidate that fails at the standard rounding is retried with wider inward margins
+    (MARGINS): near-degenerate geometry (a tiny collinear segment between the source and a
+    target corner) needs an angular clearance of ~tol / distance for the corner ray to clear
+    the corner by the length tolerance. Shrinking an interval only makes it more conservative.
+    """
+    lo0 = np.arctan2(1.0, c_lo)
+    hi0 = np.arctan2(1.0, c_hi)
+    lo = lo0 + ROUNDING
+    hi = hi0 - ROUNDING
+    cert = np.zeros(len(lo), dtype=bool)
+    for margin in MARGINS:
+        todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
+        lo[todo] = lo0[todo] + margin
+        hi[todo] = hi0[todo] - margin
+        step = 2048
+        for c0 in range(0, len(todo), step):
+            sl = todo[c0 : c0 + step]
+            cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl], tu1[sl],
+                                    lo[sl], hi[sl])
     return lo, hi, cert
 
 

@@ -155,7 +155,8 @@ def _resolve(part: Partition, bs: BoundarySet, what: str) -> _Resolved:
         raise InvalidQueryError(f"{what} {bs}: {exc}") from None
     ln = float(part.seg_length[s])
     lo, hi = (0.0, ln) if bs.kind == "segment" else (float(bs.lo), float(bs.hi))
-    ok = math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo and hi <= ln + env.tolerance
+    ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
+          and hi <= ln + env.tolerance)
     ok &= (lo <= hi) if what == "start" else (lo < hi)
     if not ok:
         raise InvalidQueryError(
@@ -291,7 +292,7 @@ def _query_rows(G, part: Partition, S: _Resolved, T: _Resolved):
         if S.whole_segment >= 0:
             a, b = table.offsets[S.whole_segment], table.offsets[S.whole_segment + 1]
             return [(SN, int(v), lo, hi) for v, lo, hi in
-                    zip(table.v[a:b], table.lo[a:b], table.hi[a:b])]
+                    zip(table.v[a:b], table.lo[a:b], table.hi[a:b], strict=True)]
         key = ("first", S.edge, S.edge_lo, S.edge_hi)
         if key not in cache:
             cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
@@ -598,10 +599,11 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     >>> G = bounce_graph(load_environment("two_rooms"))
     >>> p = plan_navigation(G, 0, 16)
     >>> p.path, [tuple(round(x, 4) for x in iv) for iv in p.intervals]
-    ((0, 17, 6, 16), [(0.3218, 0.3419), (2.4669, 2.695), (1.0383, 1.3941)])
-    >>> w = plan_navigation(G, 0, 16, objective="widest")
-    >>> w.narrowest_width > p.narrowest_width
-    True
+    ((0, 18, 9, 16), [(0.3906, 0.6435), (3.0073, 3.1416), (1.5494, 1.9696)])
+    >>> f = plan_navigation(G, 13, 6)
+    >>> w = plan_navigation(G, 13, 6, objective="widest")
+    >>> f.path, w.path, round(f.narrowest_width, 4), round(w.narrowest_width, 4)
+    ((13, 6), (13, 5, 6), 0.092, 0.4636)
     """
     from synth.certify import certify_plan  # validation runs after the query (pipeline)
 

@@ -236,6 +236,16 @@ def _sign(stages: Stages, lo, hi) -> np.ndarray:
     return np.where(s == 0, 1.0, s)
 
 
+def _slope_coefficients(psi, sig):
+    """``(σ cos ψ, σ sin ψ)``, with parallel targets (ψ = 0 or ±π) made exactly parallel:
+    their slope is ±1 for every heading, and a rounding-level ``sin ψ`` only makes the
+    solver chase a flat direction."""
+    p = sig * np.cos(psi)
+    q = sig * np.sin(psi)
+    q = np.where(np.abs(q) < 1e-12, 0.0, q)
+    return p, q
+
+
 def _box(stages: Stages, constant: bool, margin: float):
     lo = np.maximum(stages.lo, margin)
     hi = np.minimum(stages.hi, math.pi - margin)
@@ -304,8 +314,7 @@ class WidthModel:
         w = np.broadcast_to(np.asarray(width, dtype=float), (k,))
         self.ub.value = 1.0 / np.tan(lo[:k])
         self.lb.value = 1.0 / np.tan(hi[:k])
-        self.p.value = sig * np.cos(stages.psi)
-        self.q.value = sig * np.sin(stages.psi)
+        self.p.value, self.q.value = _slope_coefficients(stages.psi, sig)
         self.cot_w.value = 1.0 / np.tan(w)
         self.csc2_w.value = 1.0 / np.sin(w) ** 2
 
@@ -332,7 +341,10 @@ class WidthModel:
                 return status, None, None, dt
             lo = np.clip(_arccot(np.broadcast_to(self.c_lo.value, (self.n,))), lo_box, hi_box)
             hi = np.clip(_arccot(np.broadcast_to(self.c_hi.value, (self.n,))), lo_box, hi_box)
-            hi = np.maximum(hi, lo)
+            # The solver meets the width only to its tolerance: widen inside the box so the
+            # reported width is exact (the worst case is re-evaluated by the caller).
+            hi = np.minimum(np.maximum(hi, lo + width), hi_box)
+            lo = np.maximum(np.minimum(lo, hi - width), lo_box)
         if pinned.any():
             if self.constant:
                 lo, hi = _place_constant(stages, lo_box[0], hi_box[0], width)
@@ -403,8 +415,7 @@ class NominalModel:
             lo, hi = lo[:1], hi[:1]
         self.ub.value = 1.0 / np.tan(lo)
         self.lb.value = 1.0 / np.tan(hi)
-        self.p.value = sig * np.cos(stages.psi)
-        self.q.value = sig * np.sin(stages.psi)
+        self.p.value, self.q.value = _slope_coefficients(stages.psi, sig)
         status, dt = _solve(self.problem)
         self.solves += 1
         if status not in ("optimal", "inaccurate") or self.c.value is None:

@@ -319,6 +319,14 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
         reason = (f"no cycle of the safe graph visits {what} "
                   f"{', '.join(map(str, seq))} in this order within {query.max_bounces} "
                   "bounces per lap")
+        if not use_inter:
+            # Name the first consecutive pair with no safe bounce at all: the usual culprit.
+            for a in range(k):
+                b = (a + 1) % k
+                if not any(member[b, w] for v in allowed[a] for w in succ.get(int(v), ())):
+                    one = what[:-1]
+                    reason += (f": no safe bounce from {one} {seq[a]} to {one} {seq[b]}")
+                    break
     return CandidateSet(result, query.cap, truncated, reason)
 
 
@@ -423,9 +431,9 @@ class CycleData:
     bounces_to_epsilon: int
     laps_to_confinement: int
 
-    def to_dict(self, part: Partition | None = None) -> dict:
+    def to_dict(self) -> dict:
         """The plan file's ``cycle`` object (DESIGN §1)."""
-        out = {
+        return {
             "segments": list(self.segments),
             "contact_points": self.points.tolist(),
             "positions": self.positions.tolist(),
@@ -440,7 +448,6 @@ class CycleData:
             "bounces_to_epsilon": self.bounces_to_epsilon,
             "laps_to_confinement": self.laps_to_confinement,
         }
-        return out
 
 
 def _laps(ratio: float, eps: float, spread: float) -> int:
@@ -657,7 +664,7 @@ class PatrolResult:
                 "actions": [float(v) for v in self.intervals[k]],
                 "nominal": float(self.nominal[k]),
             })
-        out["cycle"] = self.cycle.to_dict(part)
+        out["cycle"] = self.cycle.to_dict()
         return out
 
 
@@ -863,7 +870,8 @@ def _summarise(reasons: list[str], cands: CandidateSet) -> str:
         return "no candidate cycle could be solved"
     uniq = list(dict.fromkeys(reasons))
     head = f"none of the {cands.count} candidate cycles works: "
-    return head + uniq[0] + (f" (and {len(uniq) - 1} other reasons)" if len(uniq) > 1 else "")
+    more = len(reasons) - 1
+    return head + uniq[0] + (f" ({more} more candidates fail too)" if more else "")
 
 
 def _times(t0, t1, t2, t3) -> MappingProxyType:

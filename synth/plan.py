@@ -205,7 +205,7 @@ class Plan:
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
     >>> plan.status, plan.path, round(plan.required_accuracy, 4)
-    ('optimal', (0, 17, 6, 16), 0.0101)
+    ('optimal', (0, 18, 9, 16), 0.0672)
     >>> Plan.from_dict(plan.to_dict()).to_dict() == plan.to_dict()
     True
     """

@@ -25,6 +25,8 @@ __all__ = ["Rollout", "rollout", "run_schedule"]
 
 log = logging.getLogger(__name__)
 
+RAY_TOL = 0.0
+
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
@@ -121,7 +123,7 @@ def _simulate(
             break
         d = heading_vectors(tangents[cur_edge[idx]], u[idx])
         hits = ray_shoot(env.edge_start, env.edge_end, cur_pt[idx], d,
-                         next_index=env.edge_next, exclude=cur_edge[idx])
+                         next_index=env.edge_next, exclude=cur_edge[idx], tol=RAY_TOL)
         escaped = np.asarray(hits.segment) < 0
         if escaped.any():
             log.warning("%d ray(s) escaped the environment at bounce %d", int(escaped.sum()), k)

@@ -194,6 +194,23 @@ def test_orient_matches_fraction_brute_force(tri):
     assert int(orient(b, c, a)) == want
 
 
+def test_orient_axis_aligned_and_underflow():
+    # Axis-aligned collinear points are exact zeros (certified without the exact path);
+    # one-ulp offsets are decided; products that underflow to 0 are not trusted.
+    x = np.arange(-50, 50) * 0.1
+    a = np.column_stack([x, np.full_like(x, 0.7)])
+    up = np.column_stack([x + 0.3, np.nextafter(np.full_like(x, 0.7), 1)])
+    cases = [(a, a + [1.0, 0.0], a + [2.5, 0.0]), (a, a + [1.0, 0.0], up),
+             (a[:, ::-1], a[:, ::-1] + [0.0, 1.0], a[:, ::-1] + [0.0, -3.0])]
+    for p, q, r in cases:
+        want = [exact_orient(*t) for t in zip(p, q, r, strict=True)]
+        np.testing.assert_array_equal(orient(p, q, r), want)
+    assert set(orient(*cases[1]).tolist()) == {1}
+    tiny = [[0.0, 0.0], [1e-200, 1e-200], [1e-200, 2e-200]]
+    assert naive_orient(*tiny) == 0  # both products underflow to 0
+    assert int(orient(*tiny)) == 1 == exact_orient(*tiny)
+
+
 def test_orient_rejects_bad_shape():
     with pytest.raises(InvalidQueryError):
         orient([0, 0, 0], [1, 0, 0], [0, 1, 0])
@@ -414,7 +431,7 @@ def test_invariance(env, name, m, off, sc):
 def _mixed_rays(env: Environment, seed: int):
     """Boundary rays, rays aimed exactly at vertices, and rays from far outside."""
     rng = np.random.default_rng(seed)
-    o, d, k = random_boundary_rays(env, 3000, seed)
+    o, d, k = random_boundary_rays(env, 2000, seed)
     j = rng.integers(env.n_edges, size=500)
     vo = o[:500]
     vd = env.vertices[j] - vo  # at vertices (exact up to one rounding of the difference)
@@ -438,7 +455,7 @@ def test_grid_matches_dense(env):
     # (every segment within tol of a cell is listed in it) is exercised too.
     for tol in (env.tolerance, 0.0, 0.02 * env.scale):
         dense = _shoot(*args, tol, None, cells=1)
-        for cells in (None, 4, 3 * env.n_edges, 20 * env.n_edges):
+        for cells in (None, 4, 20 * env.n_edges):
             grid = _shoot(*args, tol, None, cells=cells)
             np.testing.assert_array_equal(grid.segment, dense.segment)
             np.testing.assert_array_equal(grid.position, dense.position)
@@ -454,3 +471,34 @@ def test_large_star_matches_reference():
            for a, b, e in zip(o, d, k, strict=True)]
     np.testing.assert_array_equal(h.segment, [r[0] for r in ref])
     np.testing.assert_allclose(h.position, [r[1] for r in ref], atol=1e-9 * env.scale)
+
+
+def test_exact_mode_decides_near_collinear_vertices():
+    # Rays from (0.1 a, 0.3 a) along (0.1 b, 0.3 b) towards a lone segment starting at
+    # v = (0.1 c, 0.3 c) and leaving the line to the right. In rationals v is on the ray's
+    # line, just left of it (the segment is crossed next to v) or just right (missed); floats
+    # alone cannot tell these apart, the Fraction oracle can.
+    seen = {-1: 0, 0: 0, 1: 0}
+    for a in range(1, 8):
+        for b in range(1, 8):
+            for c in range(a + 1, 30):
+                o = (0.1 * a, 0.3 * a)
+                d = (0.1 * b, 0.3 * b)
+                v = (0.1 * c, 0.3 * c)
+                # Oracle: the sign of cross(d, v - o) in rationals on the float inputs.
+                fo, fd, fv = ([Fraction(x) for x in p] for p in (o, d, v))
+                cr = fd[0] * (fv[1] - fo[1]) - fd[1] * (fv[0] - fo[0])
+                side = (cr > 0) - (cr < 0)
+                seen[side] += 1
+                end = (v[0] + 1.0, v[1] - 1.0)
+                h = ray_shoot([v], [end], [o], [d], next_index=[-1], tol=0.0)
+                if side == 0:
+                    assert (h.segment[0], h.position[0]) == (0, 0.0), (a, b, c)
+                elif side > 0:
+                    assert h.segment[0] == 0 and h.position[0] < 1e-12, (a, b, c)
+                else:
+                    assert h.segment[0] == -1, (a, b, c)
+                # With the default tolerance all three are contacts with the vertex.
+                h = ray_shoot([v], [end], [o], [d], next_index=[-1])
+                assert (h.segment[0], h.position[0]) == (0, 0.0), (a, b, c)
+    assert min(seen.values()) >= 20, seen

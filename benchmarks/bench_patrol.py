@@ -1,0 +1,196 @@
+"""Patrol synthesis: compiled (parameterised) convex problems vs rebuilding them, a whole
+request on the office model, and the width / contraction tradeoff figure.
+
+Run: ``python benchmarks/bench_patrol.py [--solves N] [--seed S] [--out DIR]``
+
+1. Per-candidate solve time. For cycles of the office model's room patrol (4 stages) the
+   width model h(w) is solved ``N`` times at random widths, (a) re-using one compiled cvxpy
+   problem (parameters only change: DPP, the way synth.patrol works) and (b) building and
+   compiling a new problem for every solve. The same is timed for a whole candidate (the
+   bisection of :func:`synth.optimize.max_width`) with and without a shared ModelBank.
+2. The total time of patrol requests on the office model (graph built once, timed apart).
+3. The tradeoff curve (best narrowest width against the contraction budget rho) for the
+   pentagon, the heptagon (per-stage and constant intervals) and the office room, written to
+   ``reports/patrol_tradeoff.png`` (matplotlib Agg) with a provenance JSON beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+# Run from a checkout without installing: the package lives one folder up.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from synth.environment import load_environment  # noqa: E402
+from synth.graph import bounce_graph  # noqa: E402
+from synth.optimize import ModelBank, WidthModel, max_width  # noqa: E402
+from synth.patrol import PatrolQuery, cycle_stages, patrol_report, plan_patrol  # noqa: E402
+
+ROOM = (3, 4, 5, 6)  # the office's first room below the corridor: left, floor, right, top
+
+
+def _versions() -> dict:
+    import cvxpy
+    import matplotlib
+    import networkx
+
+    return {"python": platform.python_version(), "numpy": np.__version__,
+            "cvxpy": cvxpy.__version__, "networkx": networkx.__version__,
+            "matplotlib": matplotlib.__version__, "machine": platform.machine(),
+            "processor": platform.processor() or platform.uname().machine,
+            "system": platform.platform()}
+
+
+def bench_solves(G, n_solves: int, rng: np.random.Generator) -> dict:
+    res = plan_patrol(G, edges=ROOM, rho=0.5)
+    st = cycle_stages(G, res.segments)
+    w_top = float((np.minimum(st.hi, math.pi - 0.01) - np.maximum(st.lo, 0.01)).min())
+    widths = rng.uniform(0.05 * w_top, 0.9 * w_top, n_solves)
+    model = WidthModel(st.n)
+    model.solve(st, float(widths[0]))  # first solve compiles; not counted
+    t0 = time.perf_counter()
+    for w in widths:
+        model.solve(st, float(w))
+    compiled = (time.perf_counter() - t0) / n_solves
+    t0 = time.perf_counter()
+    for w in widths:
+        WidthModel(st.n).solve(st, float(w))
+    rebuilt = (time.perf_counter() - t0) / n_solves
+    # A whole candidate: the bisection on the width, with a budget that binds.
+    rho = 1e-3
+    bank = ModelBank()
+    max_width(st, rho=rho, bank=bank)
+    reps = max(3, n_solves // 10)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        sol = max_width(st, rho=rho, bank=bank)
+    cand_compiled = (time.perf_counter() - t0) / reps
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        max_width(st, rho=rho)
+    cand_rebuilt = (time.perf_counter() - t0) / reps
+    return {"cycle": list(res.segments), "stages": st.n, "solve_compiled_s": compiled,
+            "solve_rebuilt_s": rebuilt, "candidate_compiled_s": cand_compiled,
+            "candidate_rebuilt_s": cand_rebuilt, "candidate_solves": sol.solves,
+            "candidate_status": sol.status, "candidate_rho": rho}
+
+
+def bench_requests(G) -> list[dict]:
+    rows = []
+    for label, q in [
+        ("room 3,4,5,6 width rho=0.5", PatrolQuery(edges=ROOM, rho=0.5)),
+        ("room 3,4,5,6 width rho=0.02", PatrolQuery(edges=ROOM, rho=0.02)),
+        ("room 3,4,5,6 contraction w=0.05", PatrolQuery(edges=ROOM, objective="contraction",
+                                                        width=0.05)),
+        ("room 3,4,5 <=5 bounces", PatrolQuery(edges=(3, 4, 5), max_bounces=5, rho=0.3)),
+        ("room 3,4,5,6 tradeoff", PatrolQuery(edges=ROOM, objective="tradeoff")),
+        ("room 2..6 (impossible)", PatrolQuery(edges=(2, 3, 4, 5, 6))),
+    ]:
+        t0 = time.perf_counter()
+        r = plan_patrol(G, q)
+        dt = time.perf_counter() - t0
+        rows.append({"request": label, "status": r.status, "seconds": dt,
+                     "candidates": r.candidates, "truncated": r.truncated,
+                     "tried": r.candidates_tried, "solves": r.solves,
+                     "width_deg": math.degrees(r.width) if r.found else None,
+                     "reason": r.reason})
+    return rows
+
+
+def tradeoff_figure(graphs: dict, out: Path, rhos) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    curves = {}
+    for label, (G, edges, constant) in graphs.items():
+        r = plan_patrol(G, edges=edges, objective="tradeoff", rhos=rhos, constant=constant)
+        w = np.degrees(r.curve[:, 1])
+        curves[label] = {"rho": r.curve[:, 0].tolist(), "width_deg": w.tolist(),
+                         "cycle": list(r.segments)}
+        ax.plot(r.curve[:, 0], w, marker="o", ms=3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("contraction budget per lap  rho")
+    ax.set_ylabel("best narrowest action interval (deg)")
+    ax.set_title("patrol: tolerance of turning error vs contraction")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return curves
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--solves", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "reports")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+
+    t0 = time.perf_counter()
+    office = bounce_graph(load_environment("office"))
+    t_graph = time.perf_counter() - t0
+    print(f"office graph: {office.number_of_nodes()} segments, {office.number_of_edges()} arcs, "
+          f"built in {t_graph:.2f} s (once per environment, not part of a request)")
+
+    s = bench_solves(office, args.solves, rng)
+    print(f"\nper-candidate solve, {s['stages']}-stage cycle {s['cycle']} ({args.solves} solves):")
+    print(f"  compiled (parameters only):  {s['solve_compiled_s'] * 1e3:8.2f} ms / solve"
+          f"   (target < 20 ms)")
+    print(f"  rebuilt every time:          {s['solve_rebuilt_s'] * 1e3:8.2f} ms / solve"
+          f"   ({s['solve_rebuilt_s'] / s['solve_compiled_s']:.1f}x slower)")
+    print(f"  whole candidate, rho={s['candidate_rho']} ({s['candidate_solves']} solves, "
+          f"{s['candidate_status']}): {s['candidate_compiled_s'] * 1e3:.1f} ms compiled, "
+          f"{s['candidate_rebuilt_s'] * 1e3:.1f} ms rebuilt")
+
+    rows = bench_requests(office)
+    print("\nrequests on the office model (graph reused):")
+    print(f"  {'request':34s} {'status':11s} {'ms':>8s} {'cands':>6s} {'tried':>6s} "
+          f"{'solves':>6s} {'width deg':>9s}")
+    for r in rows:
+        wd = f"{r['width_deg']:9.3f}" if r["width_deg"] is not None else "        -"
+        cand = f"{r['candidates']}{'+' if r['truncated'] else ''}"
+        print(f"  {r['request']:34s} {r['status']:11s} {r['seconds'] * 1e3:8.1f} {cand:>6s} "
+              f"{r['tried']:6d} {r['solves']:6d} {wd}")
+    imp = rows[-1]
+    print(f"  impossible request reason: {imp['reason']}")
+    print("\n" + patrol_report(plan_patrol(office, edges=ROOM, rho=0.5)))
+
+    rhos = tuple(float(r) for r in np.geomspace(1e-3, 0.99, 15))
+    pent = bounce_graph(load_environment("pentagon"))
+    hept = bounce_graph(load_environment("heptagon"))
+    fig_path = args.out / "patrol_tradeoff.png"
+    t0 = time.perf_counter()
+    curves = tradeoff_figure({
+        "pentagon, all edges": (pent, (0, 1, 2, 3, 4), False),
+        "heptagon, all edges": (hept, tuple(range(7)), False),
+        "heptagon, all edges, constant": (hept, tuple(range(7)), True),
+        "office room 3,4,5,6": (office, ROOM, False),
+    }, fig_path, rhos)
+    t_fig = time.perf_counter() - t0
+    print(f"\ntradeoff curves ({len(rhos)} budgets each) in {t_fig:.2f} s -> {fig_path}")
+    for label, c in curves.items():
+        w = c["width_deg"]
+        print(f"  {label:32s} width {w[0]:7.3f} deg at rho={rhos[0]:.3g} .. "
+              f"{w[-1]:7.3f} deg at rho={rhos[-1]:.3g}")
+    prov = {"seed": args.seed, "solves": args.solves, "versions": _versions(),
+            "graph_seconds": t_graph, "solve": s, "requests": rows, "tradeoff": curves}
+    (args.out / "patrol_tradeoff.json").write_text(json.dumps(prov, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

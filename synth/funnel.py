@@ -1,0 +1,892 @@
+"""Contraction-aware strategies: tracked position sets, funnel plans, reach beyond the safe graph.
+
+The paper's planner lets the robot be anywhere on its current segment at every stage. Here the
+set of possible positions is *tracked*: stage k starts from an interval X_k of arc lengths on an
+original edge, and with actions [lo_k, hi_k] the robot lands in X_{k+1}, bounded by the hits of
+the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4). Small sets pass where whole segments
+cannot (the paper's Fig. 14: a wide start set funnelled through a narrow doorway).
+
+Three layers:
+
+- **Set propagation** (:func:`propagate_sets`, :func:`propagate_path`): the exact beam test of
+  :func:`synth.transition.beam_is_safe` plus the exact landing interval, composed along a path.
+  Every reported set is padded outward by :data:`SET_PAD` × scale, so rounding can only make a
+  plan more conservative.
+- **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
+  paths, shortest first, whose first stage is safe from the start set), a smooth nonconvex NLP
+  in cotangent coordinates (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per
+  path length with ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``)
+  or minimise the final position interval (``objective="localize"``); the linear safety
+  constraints of DESIGN §3 are kept exact; the best candidate is re-checked by exact
+  propagation and returned as a :class:`synth.plan.Plan` with objective ``funnel`` (or
+  ``funnel-localize``).
+- **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
+  against reachability in the whole-segment safe graph.
+
+Plan records: a funnel stage starts from the tracked set, not from a whole segment, so its
+``from_endpoints`` / ``to_endpoints`` are the endpoints of the tracked sets X_k, X_{k+1} (the
+first stage's source and last stage's target are the start and goal sets, as usual). Read that
+way :func:`synth.certify.certify_plan` checks exactly the funnel's claims.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+
+from synth.environment import Environment
+from synth.errors import InvalidQueryError
+from synth.graph import INTERVAL, ROUNDING, _arcs_from, _certify, _in_hull, safe_graph
+from synth.partition import Partition
+from synth.plan import Plan, PlanSet, Stage
+from synth.transition import _landing, beam_is_safe, segment_frames
+
+__all__ = [
+    "SET_PAD",
+    "FUNNEL_OBJECTIVES",
+    "propagate_sets",
+    "propagate_path",
+    "PathSets",
+    "candidate_paths",
+    "FunnelModel",
+    "FunnelSolution",
+    "solve_path",
+    "plan_funnel",
+    "Reach",
+    "tracked_reach",
+]
+
+log = logging.getLogger(__name__)
+
+#: Tracked sets are widened by this fraction of the environment's scale at both ends (outward
+#: rounding), ten times the beam certificate's margin so a padded set still certifies.
+SET_PAD = 1e-8
+#: Objectives of :func:`plan_funnel`.
+FUNNEL_OBJECTIVES = ("widest", "localize")
+#: Default narrowest interval of the ``localize`` objective (radians): without one, zero-width
+#: actions would localise perfectly and be useless to a real robot.
+LOCALIZE_MIN_WIDTH = 0.01
+#: Cotangent bound of the NLP: θ stays in [0.005, π − 0.005].
+_CMAX = 1.0 / math.tan(0.005)
+#: Denominators cos ψ − c sin ψ of the hit map stay below −_DEN (the landing is a hit).
+_DEN = 1e-6
+_STATUS = {
+    "Solve_Succeeded": "optimal",
+    "Solved_To_Acceptable_Level": "inaccurate",
+    "Feasible_Point_Found": "inaccurate",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Maximum_Iterations_Exceeded": "limit",
+    "Maximum_CpuTime_Exceeded": "limit",
+    "Maximum_WallTime_Exceeded": "limit",
+}
+
+
+# --------------------------------------------------------------------------- propagation
+def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi):
+    """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
+
+    Parameters
+    ----------
+    env : Environment
+    src_edge, dst_edge : (K,) int
+        Original edges of the source set and of the target piece.
+    x_lo, x_hi : (K,) float
+        Source positions (arc lengths along ``src_edge``).
+    u_lo, u_hi : (K,) float
+        The target piece on ``dst_edge`` the robot must land in.
+    lo, hi : (K,) float
+        Action intervals (radians).
+
+    Returns
+    -------
+    safe : (K,) bool
+        :func:`synth.transition.beam_is_safe`.
+    land_lo, land_hi : (K,) float
+        Exact landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
+    >>> bool(ok[0]), round(float(a[0]), 9), round(float(b[0]), 9)
+    (True, 0.0, 50.0)
+    """
+    i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
+    j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
+    arrs = np.broadcast_arrays(i, j, *(np.asarray(v, dtype=float)
+                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi)))
+    i, j = arrs[0].astype(np.int64), arrs[1].astype(np.int64)
+    x_lo, x_hi, u_lo, u_hi, lo, hi = arrs[2:]
+    safe = beam_is_safe(env, i, x_lo, x_hi, j, u_lo, u_hi, lo, hi)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    e0 = f.to_local(env.edge_start[j])
+    e1 = f.to_local(env.edge_end[j])
+    psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = _landing(e0, psi, lo, x_hi)
+        b = _landing(e0, psi, hi, x_lo)
+    return safe, np.minimum(a, b), np.maximum(a, b)
+
+
+@dataclass(frozen=True)
+class PathSets:
+    """Tracked sets along a path: ``sets[k]`` = (edge, lo, hi) before stage k (k = 0..K).
+
+    ``safe`` is False when stage ``failed`` is not certified (``sets`` then stops there).
+    """
+
+    sets: tuple[tuple[int, float, float], ...]
+    safe: bool
+    failed: int = -1
+
+    @property
+    def final(self) -> tuple[int, float, float]:
+        return self.sets[-1]
+
+
+def propagate_path(env: Environment, start, targets, actions, *, pad: float | None = None
+                   ) -> PathSets:
+    """Compose exact set propagation along a path of target pieces.
+
+    Parameters
+    ----------
+    env : Environment
+    start : (edge, lo, hi)
+        The start set, arc lengths along an original edge.
+    targets : sequence of (edge, lo, hi)
+        The piece stage k must land in (a segment in edge coordinates, or the goal set).
+    actions : sequence of (lo, hi)
+    pad : float, optional
+        Outward padding of every landing set, default ``SET_PAD * env.scale``; the padded
+        set, clipped to its piece, is the next stage's source.
+
+    Returns
+    -------
+    PathSets
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> ps = propagate_path(env, (0, 50.0, 100.0), [(1, 0.0, 100.0), (2, 0.0, 100.0)],
+    ...                     [(0.78, 0.79), (0.78, 0.79)])
+    >>> ps.safe, [round(v, 1) for v in ps.final[1:]]
+    (True, [49.0, 98.5])
+    """
+    pad = SET_PAD * env.scale if pad is None else float(pad)
+    sets = [(int(start[0]), float(start[1]), float(start[2]))]
+    for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions)):
+        s = sets[-1]
+        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi)
+        if not ok[0]:
+            return PathSets(tuple(sets), False, k)
+        sets.append((int(e), max(float(a[0]) - pad, float(t0)), min(float(b[0]) + pad, float(t1))))
+    return PathSets(tuple(sets), True)
+
+
+# --------------------------------------------------------------------------- query sets
+@dataclass(frozen=True)
+class _Set:
+    """A start or goal set located on the partition (edge coordinates)."""
+
+    segments: tuple[int, ...]
+    edge: int
+    lo: float
+    hi: float
+    record: PlanSet
+
+
+def _resolve(part: Partition, value, what: str) -> _Set:
+    from synth.navigate import BoundarySet, _resolve as nav_resolve  # the set parser lives there
+
+    r = nav_resolve(part, BoundarySet.of(value), what)
+    return _Set(r.segments, r.edge, r.edge_lo, r.edge_hi, r.record)
+
+
+def _seg_piece(part: Partition, s: int) -> tuple[int, float, float]:
+    off = float(part.seg_offset[s])
+    return int(part.seg_edge[s]), off, off + float(part.seg_length[s])
+
+
+def _first_stage_intervals(env, part, S: _Set, targets: np.ndarray):
+    """Certified safe intervals from the whole start set into each target segment."""
+    te = part.seg_edge[targets]
+    tu0 = part.seg_offset[targets]
+    tu1 = tu0 + part.seg_length[targets]
+    T, (ct, clo, chi) = _arcs_from(env, S.edge, S.lo, S.hi, te, tu0, tu1)
+    out: dict[int, list] = {}
+    if len(ct) == 0:
+        return out
+    tt = targets[T[ct]]
+    k = len(ct)
+    lo, hi, cert = _certify(env, np.full(k, S.edge), np.full(k, S.lo), np.full(k, S.hi),
+                            part.seg_edge[tt], part.seg_offset[tt],
+                            part.seg_offset[tt] + part.seg_length[tt], clo, chi)
+    for t, a, b, c in zip(tt.tolist(), lo.tolist(), hi.tolist(), cert.tolist()):
+        if c:
+            out.setdefault(t, []).append((a, b))
+    return out
+
+
+def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
+                    max_candidates: int = 40) -> list[tuple[int, ...]]:
+    """Candidate segment paths for funnel plans, shortest first.
+
+    A candidate is a path s_0 -> ... -> s_K of graph arcs (each stage feasible for some
+    position sub-interval, Def. 5) with K <= ``max_bounces``, whose first stage is safe from
+    the whole start set (the start set is given, so that stage's source cannot shrink).
+    Paths from every first target are merged by length (Yen's algorithm per first target).
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> candidate_paths(G, 0, 2)[:2]
+    [(0, 2), (0, 1, 2)]
+    """
+    part: Partition = G.graph["partition"]
+    env = part.env
+    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
+    first = _first_stage_intervals(env, part, S, np.array(succ, dtype=np.int64)) if succ else {}
+    goals = set(T.segments)
+    gens = []
+    order = sorted(first, key=lambda t: -max(b - a for a, b in first[t]))
+    for rank, t in enumerate(order):
+        if t in goals:
+            gens.append(iter([[t]]))
+            continue
+        for g in T.segments:
+            gens.append(nx.shortest_simple_paths(G, t, g))
+
+    def keyed(gen, rank):
+        for p in gen:
+            if len(p) > max_bounces:
+                return
+            yield (len(p), rank, tuple(p))
+
+    out, seen = [], set()
+    s0 = S.segments[0]
+    merged = heapq.merge(*(keyed(g, r) for r, g in enumerate(gens)))
+    for _, _, p in merged:
+        if any(v in S.segments for v in p) or any(v in goals for v in p[:-1]):
+            continue
+        key = p[:-1]  # the last node only names the goal (one piece)
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append((s0, *p))
+        if len(out) >= max_candidates:
+            break
+    return out
+
+
+# --------------------------------------------------------------------------- stage data
+@dataclass(frozen=True)
+class _StageGeom:
+    """One stage in its source edge's frame: hit-map data and blockers (model units)."""
+
+    src_edge: int
+    dst_edge: int
+    e0: np.ndarray          # target edge start in the source frame
+    cpsi: float
+    spsi: float
+    t_lo: float             # target piece on the target edge
+    t_hi: float
+    right: np.ndarray       # (r, 2) right blockers (w_x, w_y)
+    left: np.ndarray        # (l, 2) left blockers
+    free: np.ndarray        # (f, 2) blockers of other rings, side decided later
+
+
+def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
+    """Blockers of a stage from the source piece ``src`` into the target piece ``dst``.
+
+    The blockers are the vertices inside conv(source piece ∪ target piece) on the near side
+    of the target's line (DESIGN §3); same-ring vertices have forced sides (the boundary chain
+    from the source's end to the target's start lies right of the beam), the rest are free.
+    Vertices of the hull of the whole source piece that leave the hull of a smaller X only add
+    implied constraints, so one blocker set serves every sub-interval.
+    """
+    tol = env.tolerance
+    es, x0, x1 = int(src[0]), float(src[1]), float(src[2])
+    ej, u0, u1 = int(dst[0]), float(dst[1]), float(dst[2])
+    f = segment_frames(env.edge_start[es], env.edge_end[es])
+    te = (env.edge_end[ej] - env.edge_start[ej]) / env.edge_length[ej]
+    e0 = f.to_local(env.edge_start[ej])
+    j0 = f.to_local(env.edge_start[ej] + te * u0)
+    j1 = f.to_local(env.edge_start[ej] + te * u1)
+    d = j1 - j0
+    psi = math.atan2(d[1], d[0])
+    W = f.to_local(env.vertices)
+    inh = _in_hull(W, x0, x1, j0[None], j1[None], tol)[0]
+    gw = (d[0] * (W[:, 1] - j0[1]) - d[1] * (W[:, 0] - j0[0])) / math.hypot(*d)
+    inh &= (W[:, 1] > tol) & (gw > tol)
+    off = env.ring_offsets
+    ring = env.edge_ring
+    vid = np.arange(len(W))
+    N = np.diff(off)[ring[vid]]
+    same = (ring[vid] == ring[es]) & (ring[ej] == ring[es])
+    dw = (vid - off[ring[vid]] - (es - off[ring[es]])) % N
+    dj = (ej - off[ring[ej]] - (es - off[ring[es]])) % N
+    right = inh & same & (dw > 0) & (dw <= dj)
+    left = inh & same & ~((dw > 0) & (dw <= dj))
+    free = inh & ~same
+    R = [W[right]]
+    L = [W[left]]
+    # The target piece's ends block too (unless they sit on the source's line: adjacent).
+    if j0[1] > tol:
+        R.append(j0[None])
+    if j1[1] > tol:
+        L.append(j1[None])
+    return _StageGeom(es, ej, e0, math.cos(psi), math.sin(psi), u0, u1,
+                      np.concatenate(R), np.concatenate(L), W[free])
+
+
+# --------------------------------------------------------------------------- the NLP
+def _pow2(n: int) -> int:
+    return max(4, 1 << max(0, int(n) - 1).bit_length())
+
+
+@dataclass(frozen=True)
+class FunnelSolution:
+    """Raw outcome of one candidate solve (before the exact re-check).
+
+    ``actions`` are the NLP's intervals in radians (not rounded), ``sets`` the NLP's X_1..X_K
+    (edge coordinates), ``value`` the objective (narrowest width, or final set length).
+    """
+
+    status: str
+    return_status: str
+    actions: tuple[tuple[float, float], ...]
+    sets: tuple[tuple[float, float], ...]
+    value: float
+    seconds: float
+
+
+class FunnelModel:
+    """The chained funnel NLP for paths of K stages, compiled once (CasADi ``Opti``, IPOPT).
+
+    Variables (positions divided by the environment scale): cot bounds c_lo_k > c_hi_k of the
+    actions, sets X_k = [a_k, b_k] for k = 1..K, and the narrowest width t. Constraints per
+    stage: right blockers ``c_lo·w_y + x_hi <= w_x``, left blockers ``c_hi·w_y + x_lo >= w_x``
+    (linear, exact); hit-map denominators ``cos ψ − c sin ψ <= −δ``; ``a_{k+1}`` below the hit
+    of the corner ray (x_hi, c_lo) and ``b_{k+1}`` above that of (x_lo, c_hi) (the set contains
+    the landing); ``t_lo <= a_{k+1} <= b_{k+1} <= t_hi`` (inside the target piece);
+    ``atan(c_lo) − atan(c_hi) >= t >= w_min``. Objective ``widest``: maximise t; ``localize``:
+    minimise b_K − a_K. Blocker lists are padded to ``nb`` rows with inactive rows.
+
+    Examples
+    --------
+    >>> m = FunnelModel(2, 4, "widest")
+    >>> m.n_stages, m.n_blockers
+    (2, 4)
+    """
+
+    def __init__(self, n_stages: int, n_blockers: int, objective: str = "widest"):
+        import casadi as ca
+
+        if objective not in FUNNEL_OBJECTIVES:
+            raise InvalidQueryError(f"objective {objective!r} is not one of "
+                                    f"{', '.join(FUNNEL_OBJECTIVES)}")
+        K, nb = int(n_stages), int(n_blockers)
+        self.n_stages, self.n_blockers, self.objective = K, nb, objective
+        opti = ca.Opti()
+        c_lo = opti.variable(K)
+        c_hi = opti.variable(K)
+        a = opti.variable(K)
+        b = opti.variable(K)
+        t = opti.variable()
+        x0 = opti.parameter(2)
+        geo = opti.parameter(K, 6)      # e0x, e0y, cos ψ, sin ψ, t_lo, t_hi
+        Rx = opti.parameter(K, nb)
+        Ry = opti.parameter(K, nb)
+        Lx = opti.parameter(K, nb)
+        Ly = opti.parameter(K, nb)
+        wmin = opti.parameter()
+        for k in range(K):
+            xl, xh = (x0[0], x0[1]) if k == 0 else (a[k - 1], b[k - 1])
+            e0x, e0y, cp, sp, tl, th = (geo[k, q] for q in range(6))
+            den_lo = cp - c_lo[k] * sp
+            den_hi = cp - c_hi[k] * sp
+            opti.subject_to(den_lo <= -_DEN)
+            opti.subject_to(den_hi <= -_DEN)
+            opti.subject_to(a[k] <= (xh + c_lo[k] * e0y - e0x) / den_lo)
+            opti.subject_to(b[k] >= (xl + c_hi[k] * e0y - e0x) / den_hi)
+            opti.subject_to(opti.bounded(tl, a[k], th))
+            opti.subject_to(opti.bounded(tl, b[k], th))
+            opti.subject_to(a[k] <= b[k])
+            opti.subject_to(c_lo[k] * Ry[k, :].T + xh <= Rx[k, :].T)
+            opti.subject_to(c_hi[k] * Ly[k, :].T + xl >= Lx[k, :].T)
+            opti.subject_to(ca.atan(c_lo[k]) - ca.atan(c_hi[k]) >= t)
+            opti.subject_to(opti.bounded(-_CMAX, c_lo[k], _CMAX))
+            opti.subject_to(opti.bounded(-_CMAX, c_hi[k], _CMAX))
+        opti.subject_to(t >= wmin)
+        if objective == "widest":
+            opti.minimize(-t)
+        else:
+            # A little width reward keeps the actions off the minimum when it costs nothing.
+            opti.minimize(b[K - 1] - a[K - 1] - 1e-4 * t)
+        opti.solver("ipopt", {"print_time": False, "error_on_fail": False},
+                    {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-9})
+        self._fn = opti.to_function(
+            f"funnel_{objective}_{K}_{nb}",
+            [x0, geo, Rx, Ry, Lx, Ly, wmin, c_lo, c_hi, a, b, t],
+            [c_lo, c_hi, a, b, t])
+
+    def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init) -> tuple[str, str, list]:
+        """Run the compiled solver; returns (status, IPOPT return status, outputs)."""
+        try:
+            out = self._fn(x0, geo, Rx, Ry, Lx, Ly, wmin, *init)
+            ret = str(self._fn.stats().get("return_status", "unknown"))
+        except RuntimeError as exc:  # a NaN in the model or a crashed solve
+            log.debug("funnel NLP raised: %s", exc)
+            return "solver_error", "exception", []
+        return _STATUS.get(ret, "solver_error"), ret, [np.asarray(v).ravel() for v in out]
+
+
+_MODELS: dict[tuple[int, int, str], FunnelModel] = {}
+
+
+def _model(K: int, nb: int, objective: str) -> FunnelModel:
+    """The compiled model for (K, nb, objective): built once per process (prepare once)."""
+    key = (K, _pow2(nb), objective)
+    if key not in _MODELS:
+        _MODELS[key] = FunnelModel(K, key[1], objective)
+    return _MODELS[key]
+
+
+def _stages_of(env, part, S: _Set, T: _Set, path) -> list:
+    """Stage geometry for a path: sources are whole segments (the start set for stage 0)."""
+    sources = [(S.edge, S.lo, S.hi)] + [_seg_piece(part, s) for s in path[1:-1]]
+    targets = [_seg_piece(part, s) for s in path[1:-1]] + [(T.edge, T.lo, T.hi)]
+    return [_stage_geom(env, a, b) for a, b in zip(sources, targets)], targets
+
+
+def _heading_c(x, tgt_local):
+    """cot of the heading from (x, 0) to a point in the source frame."""
+    return (tgt_local[0] - x) / max(tgt_local[1], 1e-12)
+
+
+def _warm_start(env, G, part, S: _Set, path, geoms, targets, min_width):
+    """A start point: whole-segment arc intervals where the graph has them, else a greedy
+    exact choice (the middle of the safe interval from the propagated set), else a thin beam
+    toward the target's middle. Returns (actions, sets, whole) with ``whole`` True when the
+    whole-segment plan applies to every stage after the first."""
+    actions, sets = [], []
+    cur = (S.edge, S.lo, S.hi)
+    whole = True
+    for k, g in enumerate(geoms):
+        tgt = targets[k]
+        iv = None
+        if k > 0:
+            iv = G[path[k]][path[k + 1]][INTERVAL] if k < len(path) - 1 else None
+            if k == len(geoms) - 1:
+                ivs = _safe_from(env, cur, tgt)
+                iv = ivs[0] if ivs else None
+        else:
+            ivs = _safe_from(env, cur, tgt)
+            iv = ivs[0] if ivs else None
+        if iv is None or (k > 0 and iv[1] - iv[0] < min_width):
+            whole = whole and k == 0
+            ivs = _safe_from(env, cur, tgt)
+            if ivs:
+                lo, hi = ivs[0]
+                w = hi - lo
+                iv = (lo + w / 3, hi - w / 3)
+        if iv is None:
+            f = segment_frames(env.edge_start[g.src_edge], env.edge_end[g.src_edge])
+            te = (env.edge_end[g.dst_edge] - env.edge_start[g.dst_edge]) / env.edge_length[
+                g.dst_edge]
+            mid = f.to_local(env.edge_start[g.dst_edge] + te * 0.5 * (tgt[1] + tgt[2]))
+            c = _heading_c(0.5 * (cur[1] + cur[2]), mid)
+            th = math.atan2(1.0, c)
+            iv = (max(th - 1e-3, 1e-3), min(th + 1e-3, math.pi - 1e-3))
+        actions.append(iv)
+        ok, a, b = propagate_sets(env, cur[0], cur[1], cur[2], tgt[0], tgt[1], tgt[2], *iv)
+        a0 = float(np.clip(a[0], tgt[1], tgt[2])) if np.isfinite(a[0]) else tgt[1]
+        b0 = float(np.clip(b[0], tgt[1], tgt[2])) if np.isfinite(b[0]) else tgt[2]
+        if a0 > b0:
+            a0 = b0 = 0.5 * (a0 + b0)
+        cur = (tgt[0], a0, b0)
+        sets.append((a0, b0))
+    return actions, sets, whole
+
+
+def _safe_from(env, src, dst) -> tuple:
+    from synth.graph import safe_intervals
+
+    if src[2] - src[1] < 0:
+        return ()
+    return safe_intervals(env, src, dst)
+
+
+def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
+               min_width: float = 0.0, init=None) -> FunnelSolution:
+    """Solve the funnel NLP on one candidate path (no exact re-check: see :func:`plan_funnel`).
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+    start, goal : boundary sets (see :func:`synth.navigate.plan_navigation`)
+    path : sequence of int
+        Segments s_0 .. s_K (s_0 a segment of the start set, s_K one of the goal set).
+    objective : {"widest", "localize"}
+    min_width : float
+        Narrowest allowed interval (radians).
+    init : sequence of (lo, hi), optional
+        Warm-start actions; default :func:`_warm_start`'s.
+
+    Returns
+    -------
+    FunnelSolution
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> sol = solve_path(G, (0, 20.0, 80.0), (2, 40.0, 60.0), (0, 1, 2))
+    >>> sol.status, round(sol.value, 3) > 0
+    ('optimal', True)
+    """
+    t0 = time.perf_counter()
+    part: Partition = G.graph["partition"]
+    env = part.env
+    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    path = tuple(int(p) for p in path)
+    K = len(path) - 1
+    if K < 1:
+        raise InvalidQueryError("a funnel path needs at least two segments")
+    geoms, targets = _stages_of(env, part, S, T, path)
+    acts, sets, _ = _warm_start(env, G, part, S, path, geoms, targets, min_width)
+    if init is not None:
+        acts = [tuple(map(float, v)) for v in init]
+    sc = env.scale
+    # Free blockers take the side of the warm start's central ray.
+    R, L = [], []
+    cur = (S.lo, S.hi)
+    for k, g in enumerate(geoms):
+        right, left = [g.right], [g.left]
+        if len(g.free):
+            cm = 1.0 / math.tan(0.5 * (acts[k][0] + acts[k][1]))
+            xm = 0.5 * (cur[0] + cur[1])
+            on_right = g.free[:, 0] >= xm + cm * g.free[:, 1]
+            right.append(g.free[on_right])
+            left.append(g.free[~on_right])
+        R.append(np.concatenate(right))
+        L.append(np.concatenate(left))
+        cur = sets[k]
+    nb = max(max(len(r) for r in R), max(len(q) for q in L), 1)
+    model = _model(K, nb, objective)
+    nbp = model.n_blockers
+    Rx = np.full((K, nbp), 1e6)
+    Ry = np.ones((K, nbp))
+    Lx = np.full((K, nbp), -1e6)
+    Ly = np.ones((K, nbp))
+    geo = np.zeros((K, 6))
+    for k, g in enumerate(geoms):
+        Rx[k, :len(R[k])], Ry[k, :len(R[k])] = R[k][:, 0] / sc, R[k][:, 1] / sc
+        Lx[k, :len(L[k])], Ly[k, :len(L[k])] = L[k][:, 0] / sc, L[k][:, 1] / sc
+        geo[k] = (g.e0[0] / sc, g.e0[1] / sc, g.cpsi, g.spsi, g.t_lo / sc, g.t_hi / sc)
+    wmin = float(min_width)
+    if objective == "localize":
+        wmin = max(wmin, LOCALIZE_MIN_WIDTH) if min_width <= 0 else wmin
+    ca_lo = np.array([1.0 / math.tan(lo) for lo, _ in acts])
+    ca_hi = np.array([1.0 / math.tan(hi) for _, hi in acts])
+    a0 = np.array([s[0] for s in sets]) / sc
+    b0 = np.array([s[1] for s in sets]) / sc
+    t_init = float(min(hi - lo for lo, hi in acts))
+    status, ret, out = model.solve([S.lo / sc, S.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
+                                   [ca_lo, ca_hi, a0, b0, t_init])
+    dt = time.perf_counter() - t0
+    if not out:
+        return FunnelSolution(status, ret, (), (), math.nan, dt)
+    c_lo, c_hi, a, b, t = out
+    actions = tuple((float(math.atan2(1.0, x)), float(math.atan2(1.0, y)))
+                    for x, y in zip(c_lo, c_hi))
+    sets_out = tuple((float(x * sc), float(y * sc)) for x, y in zip(a, b))
+    if objective == "widest":
+        value = float(min(h - lo for lo, h in actions))
+    else:
+        value = float(sets_out[-1][1] - sets_out[-1][0])
+    return FunnelSolution(status, ret, actions, sets_out, value, dt)
+
+
+# --------------------------------------------------------------------------- the query
+def _round_in(actions, r):
+    return [(lo + r, hi - r) for lo, hi in actions]
+
+
+def _check(env, S: _Set, targets, actions):
+    """Exact re-check with inward rounding: the tracked sets, or None."""
+    for r in (ROUNDING, 10 * ROUNDING, 100 * ROUNDING):
+        acts = _round_in(actions, r)
+        if any(hi <= lo for lo, hi in acts):
+            return None
+        ps = propagate_path(env, (S.edge, S.lo, S.hi), targets, acts)
+        if ps.safe:
+            return acts, ps
+    return None
+
+
+def _edge_endpoints(env, e, lo, hi):
+    t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
+    p = env.edge_start[e] + t * lo
+    q = env.edge_start[e] + t * hi
+    return (float(p[0]), float(p[1])), (float(q[0]), float(q[1]))
+
+
+def _plan(part, S: _Set, T: _Set, path, acts, ps: PathSets, *, objective, value, status,
+          max_bounces, min_width, timings) -> Plan:
+    env = part.env
+    stages = []
+    K = len(acts)
+    for k in range(K):
+        src = S.record.segments if k == 0 else (path[k],)
+        dst = T.record.segments if k == K - 1 else (path[k + 1],)
+        se = S.record.endpoints if k == 0 else _edge_endpoints(env, *ps.sets[k])
+        de = T.record.endpoints if k == K - 1 else _edge_endpoints(env, *ps.sets[k + 1])
+        stages.append(Stage(src, dst, se, de, (float(acts[k][0]), float(acts[k][1]))))
+    plan = Plan(environment=env, start=S.record, goal=T.record, stages=tuple(stages),
+                constant=False, objective=objective, value=value, status=status,
+                max_bounces=max_bounces, min_width=min_width, timings=timings)
+    from synth.certify import certify_plan  # validation runs after the query (pipeline)
+
+    fails = certify_plan(plan)
+    return Plan(environment=env, start=S.record, goal=T.record, stages=tuple(stages),
+                constant=False, objective=objective, value=value,
+                status=status if not fails else "solver_error",
+                reason="" if not fails else "certificate failed: " + "; ".join(fails),
+                certified=not fails, max_bounces=max_bounces, min_width=min_width,
+                timings=timings)
+
+
+def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bounces: int = 6,
+                min_width: float = 0.0, max_candidates: int = 40) -> Plan:
+    """A contraction-aware (funnel) plan from ``start`` to ``goal``, tracking position sets.
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        A bounce graph; read, never copied.
+    start, goal : int, (segment, lo, hi), ("edge", e), str or BoundarySet
+    objective : {"widest", "localize"}
+        ``widest``: maximise the narrowest action interval (plan objective ``funnel``);
+        ``localize``: minimise the final position interval (``funnel-localize``), with
+        intervals at least ``min_width`` (default :data:`LOCALIZE_MIN_WIDTH`) wide.
+    max_bounces : int
+        Longest candidate path (stages).
+    min_width : float
+        Narrowest allowed action interval (radians).
+    max_candidates : int
+        How many candidate paths (shortest first) get an NLP solve.
+
+    Returns
+    -------
+    Plan
+        Status ``optimal`` (or ``inaccurate``: the best solve was IPOPT's acceptable level)
+        with stages re-checked by exact set propagation and :func:`synth.certify.certify_plan`;
+        ``infeasible`` when no candidate gives a certified plan. ``timings`` has the NLP time
+        per candidate (``nlp_mean``) and the count (``candidates``).
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> p = plan_funnel(G, (0, 20.0, 80.0), (2, 40.0, 60.0), max_bounces=2)
+    >>> p.status, p.objective, p.certified
+    ('optimal', 'funnel', True)
+    """
+    t0 = time.perf_counter()
+    if objective not in FUNNEL_OBJECTIVES:
+        raise InvalidQueryError(f"objective {objective!r} is not one of "
+                                f"{', '.join(FUNNEL_OBJECTIVES)}")
+    if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
+        raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
+    if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
+            and 0.0 <= min_width < math.pi):
+        raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+    part: Partition = G.graph["partition"]
+    env = part.env
+    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    name = "funnel" if objective == "widest" else "funnel-localize"
+    paths = candidate_paths(G, start, goal, max_bounces=int(max_bounces),
+                            max_candidates=int(max_candidates))
+    t1 = time.perf_counter()
+    best = None
+    nlp_times, statuses = [], []
+    for path in paths:
+        sol = solve_path(G, start, goal, path, objective=objective, min_width=min_width)
+        nlp_times.append(sol.seconds)
+        statuses.append(sol.status)
+        if sol.status not in ("optimal", "inaccurate"):
+            continue
+        _, targets = _stages_of(env, part, S, T, path)
+        got = _check(env, S, targets, sol.actions)
+        if got is None:
+            log.debug("funnel: candidate %s failed the exact re-check", path)
+            continue
+        acts, ps = got
+        w = min(hi - lo for lo, hi in acts)
+        if w < min_width - 1e-12:
+            continue
+        fin = ps.final
+        value = w if objective == "widest" else fin[2] - fin[1]
+        better = (best is None or (value > best[0] + 1e-9 if objective == "widest"
+                                   else value < best[0] - 1e-9 * env.scale))
+        if better:
+            best = (value, path, acts, ps, sol.status)
+    t2 = time.perf_counter()
+    timings = (("candidates", float(len(paths))),
+               ("nlp_mean", float(np.mean(nlp_times)) if nlp_times else 0.0),
+               ("prepare", t1 - t0), ("search", t2 - t1))
+    if best is None:
+        why = ("no candidate path: no stage is safe from the start set"
+               if not paths else f"no certified funnel over {len(paths)} candidate path(s) "
+               f"(solver statuses: {', '.join(sorted(set(statuses)))})")
+        return Plan(environment=env, start=S.record, goal=T.record, stages=(), constant=False,
+                    objective=name, value=None, status="infeasible", reason=why,
+                    max_bounces=int(max_bounces), min_width=float(min_width),
+                    timings=timings + (("total", time.perf_counter() - t0),))
+    value, path, acts, ps, status = best
+    return _plan(part, S, T, path, acts, ps, objective=name, value=float(value),
+                 status=status, max_bounces=int(max_bounces), min_width=float(min_width),
+                 timings=timings + (("total", time.perf_counter() - t0),))
+
+
+# --------------------------------------------------------------------------- reach
+@dataclass(frozen=True)
+class Reach:
+    """Segments reachable from a start set with tracked sets, against the safe graph.
+
+    Attributes
+    ----------
+    tracked : frozenset of int
+        Segments reached when position sets are tracked.
+    safe : frozenset of int
+        Segments reached through whole-segment safe arcs (the first stage from the start set).
+    witness : dict
+        For every tracked segment: ``(segments, actions, sets)``, a certified chain of stages
+        (segment path, action intervals, tracked sets (edge, lo, hi) before every stage).
+    tracked_length, safe_length : float
+        Boundary length of the two sets of segments.
+    """
+
+    tracked: frozenset
+    safe: frozenset
+    witness: dict = field(repr=False)
+    tracked_length: float
+    safe_length: float
+
+    @property
+    def gained(self) -> frozenset:
+        """Segments reached only when sets are tracked."""
+        return self.tracked - self.safe
+
+
+def _windows(lo, hi, width):
+    """Sub-intervals of [lo, hi] tried for tracking: both ends and the middle."""
+    if hi - lo <= width:
+        return [(lo, hi)]
+    m = 0.5 * (lo + hi)
+    return [(lo, lo + width), (m - width / 2, m + width / 2), (hi - width, hi)]
+
+
+def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float = 0.02,
+                  keep: int = 3) -> Reach:
+    """Segments reachable from ``start`` when the robot's position set is tracked.
+
+    Breadth-first over states (segment, tracked set): from a state, every successor segment
+    with a certified safe interval from the *tracked* set (DESIGN §3 with x_lo, x_hi) is
+    reached; the new set is the exact landing of a sub-window (``window`` radians: both ends
+    and the middle of each safe interval), padded outward. Each segment keeps at most ``keep``
+    sets, none containing another. Whole-segment safe arcs are valid from every subset, so the
+    tracked set contains the safe graph's reach within ``max_bounces``.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> r = tracked_reach(bounce_graph(load_environment("doorway")), 0, max_bounces=3)
+    >>> r.safe <= r.tracked
+    True
+    """
+    part: Partition = G.graph["partition"]
+    env = part.env
+    S = _resolve(part, start, "start")
+    pad = SET_PAD * env.scale
+    # Safe-graph reach: the first stage from the start set, then whole-segment safe arcs.
+    succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
+    first = _first_stage_intervals(env, part, S, np.array(succ, dtype=np.int64)) if succ else {}
+    SG = safe_graph(G)
+    safe = set(first)
+    for t in list(first):
+        safe |= nx.descendants(SG, t)
+    # Tracked reach.
+    stored: dict[int, list] = {}
+    witness: dict[int, tuple] = {}
+    queue = [((S.segments[0],), (), ((S.edge, S.lo, S.hi),))]
+    depth = 0
+    while queue and depth < max_bounces:
+        nxt = []
+        for segs, acts, sets in queue:
+            cur = sets[-1]
+            here = segs[-1] if len(segs) > 1 else None
+            src_nodes = S.segments if here is None else (here,)
+            cand = np.array(sorted({int(j) for s in src_nodes for j in G.successors(s)}),
+                            dtype=np.int64)
+            if len(cand) == 0:
+                continue
+            te = part.seg_edge[cand]
+            tu0 = part.seg_offset[cand]
+            tu1 = tu0 + part.seg_length[cand]
+            T_, (ct, clo, chi) = _arcs_from(env, cur[0], cur[1], cur[2], te, tu0, tu1)
+            if len(ct) == 0:
+                continue
+            tt = cand[T_[ct]]
+            k = len(ct)
+            lo, hi, cert = _certify(env, np.full(k, cur[0]), np.full(k, cur[1]),
+                                    np.full(k, cur[2]), part.seg_edge[tt], part.seg_offset[tt],
+                                    part.seg_offset[tt] + part.seg_length[tt], clo, chi)
+            rows = []
+            for j, a, b in zip(tt[cert].tolist(), lo[cert].tolist(), hi[cert].tolist()):
+                for w in _windows(a, b, window):
+                    rows.append((j, w))
+            if not rows:
+                continue
+            js = np.array([r[0] for r in rows])
+            wl = np.array([r[1][0] for r in rows])
+            wh = np.array([r[1][1] for r in rows])
+            ok, la, lb = propagate_sets(env, cur[0], cur[1], cur[2], part.seg_edge[js],
+                                        part.seg_offset[js],
+                                        part.seg_offset[js] + part.seg_length[js], wl, wh)
+            for r in np.nonzero(ok)[0].tolist():
+                j = int(js[r])
+                e, t0_, t1_ = _seg_piece(part, j)
+                new = (e, max(float(la[r]) - pad, t0_), min(float(lb[r]) + pad, t1_))
+                have = stored.setdefault(j, [])
+                # A set containing a stored one reaches nothing more: skip it.
+                if any(new[1] <= h[1] + 1e-12 and h[2] <= new[2] + 1e-12 for h in have):
+                    continue
+                if len(have) >= keep:
+                    continue
+                have.append(new)
+                state = (segs + (j,), acts + ((float(wl[r]), float(wh[r])),), sets + (new,))
+                witness.setdefault(j, (state[0], state[1], state[2]))
+                nxt.append(state)
+        queue = nxt
+        depth += 1
+    tracked = frozenset(witness)
+    length = part.seg_length
+    return Reach(tracked=frozenset(tracked), safe=frozenset(safe), witness=witness,
+                 tracked_length=float(length[list(tracked)].sum()) if tracked else 0.0,
+                 safe_length=float(length[list(safe)].sum()) if safe else 0.0)

@@ -1,0 +1,501 @@
+"""Navigation queries (issue 4): the paper's numbers, brute-force optimality, simulation.
+
+Known answers come from the paper (§7.1.2) and from the reference implementation's measured
+output (``../shared/reference/bounce_viz/paper_two_rooms_example.json``, quoted below as
+numbers). synth rounds every interval inward by ``graph.ROUNDING`` = 1e-6 rad, so the paper's
+4-decimal figures are compared with an absolute tolerance of 1e-4.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from synth.certify import certify_plan, simulate_plan
+from synth.environment import load_environment, model_names
+from synth.errors import InvalidQueryError
+from synth.graph import INTERVALS, ROUNDING, bounce_graph, safe_graph, safe_intervals
+from synth.navigate import OBJECTIVES, BoundarySet, arc_table, plan_navigation
+
+PAPER_TOL = 1e-4
+LEFT_ROOM = (0, 1, 2, 19, 20, 21, 22, 23, 24, 25, 26)
+CORRIDOR = (3, 4, 17, 18)
+RIGHT_ROOM = tuple(range(5, 17))
+# The walls of the rooms as original edges of two_rooms (edge -> its segments of P').
+LEFT_WALLS = (0, 1, 8, 9, 10)
+RIGHT_WALLS = (4, 5, 6)
+
+
+@pytest.fixture(scope="module")
+def graphs():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = bounce_graph(load_environment(name))
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def G2(graphs):
+    return graphs("two_rooms")
+
+
+def _ivs(plan):
+    return [tuple(iv) for iv in plan.intervals]
+
+
+# --------------------------------------------------------------------------- brute force
+def _walks(G, first, last, direct, k, min_width=0.0):
+    """Every walk S -> ... -> G of 1..k stages with one interval alternative per stage.
+
+    ``first[j]`` / ``last[i]`` / ``direct`` are the interval lists of the first stage into
+    segment j, of the last stage out of segment i and of a one-stage plan. Middle stages use
+    the graph's arcs directly (nx API, nothing shared with the planner). Yields
+    (segments, intervals).
+    """
+    S = safe_graph(G)
+
+    def ok(iv):
+        return iv[1] - iv[0] >= min_width
+
+    for iv in direct:
+        if ok(iv):
+            yield ("S", "G"), (iv,)
+
+    def dfs(node, segs, ivs):
+        if len(ivs) + 1 <= k:
+            for iv in last.get(node, ()):
+                if ok(iv):
+                    yield (*segs, "G"), (*ivs, iv)
+        if len(ivs) + 2 <= k:
+            for nxt in S.successors(node):
+                for iv in S[node][nxt][INTERVALS]:
+                    if ok(iv):
+                        yield from dfs(nxt, (*segs, nxt), (*ivs, iv))
+
+    for j, ivs in first.items():
+        for iv in ivs:
+            if ok(iv):
+                yield from dfs(j, ("S", j), (iv,))
+
+
+def _whole_segment_sets(G, s, g):
+    first = {j: list(G[s][j][INTERVALS]) for j in G.successors(s)}
+    last = {i: list(G[i][g][INTERVALS]) for i in G.predecessors(g)}
+    direct = list(G[s][g][INTERVALS]) if G.has_edge(s, g) else []
+    return first, last, direct
+
+
+def _brute_optima(walks):
+    """Optimum value of every objective over an iterable of walks (None when no walk)."""
+    best = {"fewest": None, "widest": None, "total-width": None, "constant": None}
+    fewest_key = None
+    for _, ivs in walks:
+        w = [b - a for a, b in ivs]
+        key = (len(ivs), -min(w))
+        if fewest_key is None or key < fewest_key:
+            fewest_key = key
+        best["widest"] = max(best["widest"] or -1.0, min(w))
+        best["total-width"] = max(best["total-width"] or -1.0, sum(w))
+        lo, hi = max(a for a, _ in ivs), min(b for _, b in ivs)
+        if hi > lo:
+            best["constant"] = max(best["constant"] or -1.0, hi - lo)
+    if fewest_key is not None:
+        best["fewest"] = fewest_key
+    return best
+
+
+def _check_against_brute(plan, objective, brute):
+    if brute is None:
+        assert plan.status == "infeasible", (objective, plan.path, plan.intervals)
+        return
+    assert plan.status == "optimal" and plan.certified, (objective, plan.reason)
+    w = [b - a for a, b in plan.intervals]
+    if objective == "fewest":
+        L, neg_bottleneck = brute
+        assert plan.bounces == L
+        assert min(w) == pytest.approx(-neg_bottleneck, abs=1e-12)
+    elif objective == "constant":
+        assert len(set(plan.intervals)) == 1
+        assert plan.value == pytest.approx(brute, abs=1e-12)
+    elif objective == "widest":
+        assert plan.value == pytest.approx(brute, abs=1e-12) == min(w)
+    else:
+        assert plan.value == pytest.approx(brute, abs=1e-12)
+        assert sum(w) == pytest.approx(brute, abs=1e-12)
+
+
+# --------------------------------------------------------------------------- the paper
+def test_paper_fewest_bounce_plan_two_rooms(G2):
+    """Paper §7.1.2: fewest-bounce plan e0 -> e16 is 0 -> 17 -> 6 -> 16 with intervals
+    (0.3217, 0.3419), (2.4668, 2.6949), (1.0382, 1.3940).
+
+    Difference, explained: there are four 3-bounce plans (the reference lists the same four);
+    the paper's breadth-first search returns the first it meets, synth breaks the tie by the
+    wider narrowest interval, as the issue asks, and returns 0 -> 18 -> 9 -> 16 (narrowest
+    0.1343 rad instead of 0.0202). The paper's plan is one of the four, with its numbers.
+    """
+    walks = list(_walks(G2, *_whole_segment_sets(G2, 0, 16), k=3))
+    paths = {tuple(int(x) for x in p[1:-1]): ivs for p, ivs in walks}
+    assert min(len(ivs) for ivs in paths.values()) == 3
+    assert set(paths) == {(17, 6), (17, 8), (17, 9), (18, 9)}   # the reference's four
+    paper = [(0.3217, 0.3419), (2.4668, 2.6949), (1.0382, 1.3940)]
+    for got, want in zip(paths[(17, 6)], paper, strict=True):
+        assert got == pytest.approx(want, abs=PAPER_TOL)
+    plan = plan_navigation(G2, 0, 16, objective="fewest")
+    assert plan.status == "optimal" and plan.certified and plan.bounces == 3
+    assert plan.path == (0, 18, 9, 16)
+    widths = {k: min(b - a for a, b in v) for k, v in paths.items()}
+    assert plan.narrowest_width == pytest.approx(max(widths.values()), abs=1e-12)
+    assert plan.narrowest_width > 6 * widths[(17, 6)]
+    # Reference (strategies branch) endpoints of 0 -> 18 -> 9 -> 16, rounded inward by 1e-6.
+    ref = [(0.39060704369768695, 0.6435011087932844), (3.007271211636824, 3.141592653589793),
+           (1.549371034346361, 1.9696380572525098)]
+    for got, (a, b) in zip(plan.intervals, ref, strict=True):
+        assert got[0] == pytest.approx(a + ROUNDING, abs=1e-8)
+        assert got[1] == pytest.approx(b - ROUNDING, abs=1e-8)
+
+
+def test_paper_constant_strategy_5_to_4(G2):
+    """Paper: constant strategy e5 -> e4 with θ ∈ (0.0363, 0.1767), found along 5,6,12,16,4.
+
+    synth returns the widest constant strategy: the same one. The reference's exhaustive
+    search also finds (1.5e-8, 0.0214) along 5,6,11,16,4, narrower; brute force here sees
+    both.
+    """
+    plan = plan_navigation(G2, 5, 4, objective="constant")
+    assert plan.status == "optimal" and plan.certified and plan.constant
+    assert plan.path == (5, 6, 12, 16, 4)
+    assert len(set(plan.intervals)) == 1
+    assert plan.intervals[0] == pytest.approx((0.0363, 0.1767), abs=PAPER_TOL)
+    consts = {}
+    for segs, ivs in _walks(G2, *_whole_segment_sets(G2, 5, 4), k=4):
+        lo, hi = max(a for a, _ in ivs), min(b for _, b in ivs)
+        if hi > lo:
+            consts[tuple(segs[1:-1])] = (lo, hi)
+    assert consts[(6, 11, 16)] == pytest.approx((1.5e-8, 0.0214), abs=PAPER_TOL)
+    assert max(b - a for a, b in consts.values()) == pytest.approx(plan.value, abs=1e-12)
+
+
+def test_paper_no_constant_strategy_between_rooms(G2):
+    """Paper: "you cannot reach either room from the other under a constant strategy".
+
+    What synth finds, and how it reads the claim:
+
+    - Segment to segment, the claim is false as stated. One-stage plans cross the corridor
+      (23 -> 9 and 25 -> 12, the reference's exhaustive search finds exactly these, with
+      these intervals); a one-stage plan is trivially constant. synth's graph has six safe
+      arcs more than the reference (pairs visible but not entirely visible, confirmed by
+      ray sampling and here by simulation), and with them there are also one-stage
+      crossings 23 -> 8, 25 -> 13, 10 -> 24, 11 -> 24 and two-stage constant crossings
+      23 -> 8 -> 16 and 25 -> 13 -> 5. So "multi-stage only" does not rescue the claim
+      either on synth's (larger, still certified) graph.
+    - Room to room with whole walls (original edges as start and goal sets, which is what a
+      robot placed anywhere in a room faces), the claim holds: no constant strategy crosses
+      between the rooms in either direction within 10 bounces, although non-constant plans
+      do (checked below for every pair of walls).
+    """
+    crossing = {}
+    for a, b in [(LEFT_ROOM, RIGHT_ROOM), (RIGHT_ROOM, LEFT_ROOM)]:
+        for s in a:
+            for g in b:
+                p = plan_navigation(G2, s, g, objective="constant", max_bounces=10)
+                if p.feasible:
+                    crossing[(s, g)] = p
+    one_stage = {k: p.intervals[0] for k, p in crossing.items() if p.bounces == 1}
+    multi = {k: p.path for k, p in crossing.items() if p.bounces > 1}
+    assert one_stage[(23, 9)] == pytest.approx((1.3767, 1.4601), abs=PAPER_TOL)
+    assert one_stage[(25, 12)] == pytest.approx((1.6815, 1.7649), abs=PAPER_TOL)
+    assert set(one_stage) == {(23, 9), (25, 12), (23, 8), (25, 13), (10, 24), (11, 24)}
+    assert multi == {(23, 16): (23, 8, 16), (25, 5): (25, 13, 5)}
+    for p in crossing.values():  # every crossing is real: the simulator agrees
+        assert simulate_plan(p, robots=2000, seed=3).failures == 0
+    for a, b in [(LEFT_WALLS, RIGHT_WALLS), (RIGHT_WALLS, LEFT_WALLS)]:
+        for s in a:
+            for g in b:
+                const = plan_navigation(G2, ("edge", s), ("edge", g), objective="constant")
+                assert const.status == "infeasible", (s, g, const.path)
+                assert "constant" in const.reason
+                assert plan_navigation(G2, ("edge", s), ("edge", g)).feasible
+
+
+def test_widest_strictly_wider_than_fewest(G2):
+    """Issue: widest beats the fewest-bounce plan's 0.02 rad (accuracy 0.01 rad).
+
+    On 0 -> 16 the widest plan of any length <= 10 has narrowest width 0.1343 rad
+    (accuracy 0.0672 rad), strictly wider than the paper's fewest-bounce plan (0.0202 rad).
+    synth's own fewest plan already breaks ties by width and happens to be that widest plan
+    (so the two are equal there); on 13 -> 6 the widest plan is strictly wider than synth's
+    fewest plan too: the direct arc is 0.092 rad wide, the 2-stage detour 0.4636 rad.
+    """
+    widest = plan_navigation(G2, 0, 16, objective="widest")
+    paper_fewest_width = 0.3419 - 0.3217
+    assert widest.narrowest_width > paper_fewest_width + 0.1
+    assert widest.required_accuracy == pytest.approx(widest.narrowest_width / 2)
+    assert widest.required_accuracy == pytest.approx(0.0672, abs=PAPER_TOL)
+    print(f"0 -> 16: widest narrowest {widest.narrowest_width:.4f} rad, "
+          f"accuracy {widest.required_accuracy:.4f} rad; paper fewest {paper_fewest_width:.4f}")
+    f = plan_navigation(G2, 13, 6, objective="fewest")
+    w = plan_navigation(G2, 13, 6, objective="widest")
+    assert f.path == (13, 6) and w.path == (13, 5, 6)
+    assert w.narrowest_width > f.narrowest_width + 0.3
+    assert w.narrowest_width == pytest.approx(math.atan(0.5), abs=2 * ROUNDING + 1e-12)
+
+
+# --------------------------------------------------------------------------- brute force
+@pytest.mark.parametrize("name,k,stride", [("square", 6, 1), ("l_shape", 5, 1),
+                                           ("two_rooms", 3, 2), ("two_rooms", 4, 5)])
+def test_every_objective_matches_brute_force(graphs, name, k, stride):
+    """On small models, enumerating every safe walk of <= k stages gives each optimum."""
+    G = graphs(name)
+    m = G.number_of_nodes()
+    for s in range(0, m, stride):
+        for g in range(m):
+            walks = list(_walks(G, *_whole_segment_sets(G, s, g), k=k))
+            brute = _brute_optima(walks)
+            for obj in OBJECTIVES:
+                plan = plan_navigation(G, s, g, objective=obj, max_bounces=k)
+                _check_against_brute(plan, obj, brute[obj])
+
+
+@pytest.mark.parametrize("min_width", [0.05, 0.2])
+def test_min_width_matches_brute_force(graphs, min_width):
+    G = graphs("two_rooms")
+    k = 3
+    for s in range(0, 27, 3):
+        for g in range(27):
+            sets = _whole_segment_sets(G, s, g)
+            brute = _brute_optima(_walks(G, *sets, k=k, min_width=min_width))
+            # constant: the common interval itself must be at least W wide
+            const = [iv for _, iv in _walks(G, *sets, k=k)]
+            cw = [min(b for _, b in ivs) - max(a for a, _ in ivs) for ivs in const]
+            cw = [w for w in cw if w >= min_width]
+            brute["constant"] = max(cw) if cw else None
+            for obj in OBJECTIVES:
+                plan = plan_navigation(G, s, g, objective=obj, max_bounces=k,
+                                       min_width=min_width)
+                _check_against_brute(plan, obj, brute[obj])
+                assert all(b - a >= min_width for a, b in plan.intervals)
+
+
+def _set_rows(G, S, T):
+    """First / last / direct intervals of edge or piece sets, straight from safe_intervals."""
+    part = G.graph["partition"]
+    env = part.env
+
+    def piece(x):
+        if x[0] == "edge":
+            e = x[1]
+            return (e, 0.0, float(env.edge_length[e])), tuple(part.segments_of_edge(e))
+        s, lo, hi = x
+        off = float(part.seg_offset[s])
+        return (int(part.seg_edge[s]), off + lo, off + hi), (s,)
+
+    def seg(j):
+        return (int(part.seg_edge[j]), float(part.seg_offset[j]),
+                float(part.seg_offset[j] + part.seg_length[j]))
+
+    ps, segs_s = piece(S)
+    pt, segs_t = piece(T)
+    first = {j: list(safe_intervals(env, ps, seg(j))) for j in range(G.number_of_nodes())}
+    last = {i: list(safe_intervals(env, seg(i), pt)) for i in range(G.number_of_nodes())}
+    return first, last, list(safe_intervals(env, ps, pt))
+
+
+@pytest.mark.parametrize("S,T", [(("edge", 0), ("edge", 4)), (("edge", 10), ("edge", 6)),
+                                 ((0, 0.0, 100.0), ("edge", 2)), ((4, 0.0, 56.0), (14, 5, 9)),
+                                 (("edge", 4), (16, 10.0, 200.0))])
+def test_edge_and_piece_sets_match_brute_force(graphs, S, T):
+    G = graphs("two_rooms")
+    k = 4
+    brute = _brute_optima(_walks(G, *_set_rows(G, S, T), k=k))
+    for obj in OBJECTIVES:
+        _check_against_brute(plan_navigation(G, S, T, objective=obj, max_bounces=k), obj,
+                             brute[obj])
+
+
+# --------------------------------------------------------------------------- simulation
+def _fixed_pairs(G, n_pairs=2):
+    """Deterministic start/goal pairs with some plan within 6 bounces, plus edge 0 -> last."""
+    m = G.number_of_nodes()
+    rng = np.random.default_rng(4)
+    pairs = []
+    for s, g in rng.permutation([(s, g) for s in range(m) for g in range(m)]):
+        if len(pairs) == n_pairs:
+            break
+        if plan_navigation(G, int(s), int(g), max_bounces=6).feasible:
+            pairs.append((int(s), int(g)))
+    env = G.graph["environment"]
+    pairs.append((("edge", 0), ("edge", env.n_edges - 1)))
+    return pairs
+
+
+#: ray_shoot's tolerance used to validate plans, relative to the environment's size.
+FINE_TOL = 1e-13
+
+
+@pytest.fixture
+def fine_simulator(monkeypatch):
+    """The simulator with ray_shoot's vertex tolerance at float resolution (1e-13 x size).
+
+    Why: by default ray_shoot counts a ray passing within 1e-9 x size of a vertex as touching
+    it (deliberately conservative). A whole-segment safe interval bordering a wall (θ near 0
+    or π, Prop. 3) passes a reflex endpoint at clearance d·sin θ, which tends to 0 for starts
+    at distance d -> 0 from it, and a loop between two adjacent segments (total-width walks)
+    drives robots geometrically into the corner; so about 1e-4 of the robots of such plans
+    graze a vertex within 1e-9 x size. :func:`test_default_tolerance_failures_only_graze`
+    pins down that this is the only way they fail.
+    """
+    import synth.geometry as geometry
+
+    original = geometry.ray_shoot
+
+    def fine(starts, ends, origins, directions, **kw):
+        if kw.get("tol") is None:
+            pts = np.asarray(starts, dtype=float)
+            kw["tol"] = FINE_TOL * float(np.ptp(pts, axis=0).max())
+        return original(starts, ends, origins, directions, **kw)
+
+    monkeypatch.setattr(geometry, "ray_shoot", fine)
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_every_plan_succeeds_in_simulation(graphs, name, fine_simulator):
+    """Every plan of every objective, 10,000 seeded robots each, zero failures."""
+    G = graphs(name)
+    n_sim = 0
+    for s, g in _fixed_pairs(G):
+        for obj in OBJECTIVES:
+            plan = plan_navigation(G, s, g, objective=obj, max_bounces=6)
+            if not plan.feasible:
+                assert plan.status == "infeasible" and plan.reason.startswith("no strategy")
+                continue
+            assert plan.certified and certify_plan(plan.to_dict()) == []
+            sim = simulate_plan(plan, robots=10_000, seed=11)
+            assert sim.failures == 0, (name, s, g, obj, plan.path)
+            assert sim.on_plan.all()
+            n_sim += 1
+    assert n_sim >= 1
+
+
+@pytest.mark.parametrize("name,s,g,obj", [("doorway", 22, 1, "fewest"),
+                                          ("two_rooms", 20, 19, "total-width")])
+def test_default_tolerance_failures_only_graze(graphs, name, s, g, obj):
+    """With the simulator's default (conservative) tolerance, the few robots that fail do so
+    at a vertex: their first contact off the plan is a vertex, or the ray escaped from one."""
+    G = graphs(name)
+    env = G.graph["environment"]
+    plan = plan_navigation(G, s, g, objective=obj, max_bounces=6)
+    sim = simulate_plan(plan, robots=10_000, seed=11)
+    bad = np.nonzero(~sim.on_plan)[0]
+    assert sim.failures <= 20
+    tol = 1e-9 * env.scale
+    for r in bad:
+        e, pos = sim.rollout.edges[r], sim.rollout.positions[r]
+        for k in range(1, len(e)):
+            if e[k] < 0:
+                break
+            at_vertex = pos[k] <= tol or pos[k] >= env.edge_length[e[k]] - tol
+            if at_vertex:
+                break
+        else:
+            pytest.fail(f"robot {r} failed away from any vertex: {e.tolist()} {pos.tolist()}")
+
+
+def test_sub_interval_start_wider_and_only_way(G2, fine_simulator):
+    """A start set smaller than a segment: its first-stage interval is the exact safe set.
+
+    From the first 100 units of segment 0 the robot reaches segment 17 with (0.3029, 0.3419),
+    wider than the whole-segment (0.3217, 0.3419); a robot
+    reaches segment 14 from the first quarter of segment 4, which no whole-segment plan
+    reaches at all. Both are confirmed by
+    10,000 simulated robots, and the wider interval does fail from the whole segment.
+    """
+    whole = plan_navigation(G2, 0, 17, objective="widest", max_bounces=1)
+    piece = plan_navigation(G2, (0, 0.0, 100.0), 17, objective="widest", max_bounces=1)
+    assert piece.path == whole.path == (0, 17)
+    assert piece.intervals[0][1] == pytest.approx(whole.intervals[0][1], abs=1e-12)
+    assert piece.intervals[0][0] < whole.intervals[0][0] - 0.018
+    assert simulate_plan(piece, robots=10_000, seed=5).failures == 0
+    d = piece.to_dict()
+    d["start"]["interval"] = [0.0, float(G2.nodes[0]["length"])]   # same actions, whole seg
+    assert simulate_plan(d, robots=10_000, seed=5).failures > 0
+    assert certify_plan(d)
+
+    quarter = float(G2.nodes[4]["length"]) / 4
+    assert plan_navigation(G2, 4, 14).reason == ("no strategy: goal not reachable by safe "
+                                                 "arcs from S")
+    p = plan_navigation(G2, (4, 0.0, quarter), 14)
+    assert p.feasible and p.certified and p.path == (4, 14)
+    sim = simulate_plan(p, robots=10_000, seed=6)
+    assert sim.failures == 0 and sim.on_plan.all()
+
+
+# --------------------------------------------------------------------------- records, errors
+def test_infeasible_reasons(G2):
+    assert plan_navigation(G2, 0, 7).reason == (
+        "no strategy: goal not reachable by safe arcs from S")
+    r = plan_navigation(G2, 0, 16, max_bounces=2)
+    assert r.status == "infeasible" and r.stages == () and r.value is None
+    assert r.reason == "no strategy: goal not within 2 bounces (the fewest needs 3)"
+    r = plan_navigation(G2, 0, 16, objective="widest", min_width=0.5)
+    assert r.reason == "no strategy: no stage at least 0.5 rad wide"
+    r = plan_navigation(G2, 0, 16, objective="constant")
+    assert r.reason == "no strategy: no constant interval reaches the goal within 10 bounces"
+    assert r.narrowest_width is None and r.required_accuracy is None
+    assert certify_plan(r) == []
+
+
+def test_total_width_walks_revisit(G2):
+    """total-width maximises over walks: with more bounces allowed it never gets smaller."""
+    vals = [plan_navigation(G2, 0, 16, objective="total-width", max_bounces=k).value
+            for k in range(3, 9)]
+    assert all(b >= a for a, b in zip(vals, vals[1:], strict=False))
+    p = plan_navigation(G2, 0, 16, objective="total-width", max_bounces=10)
+    assert len(set(p.path)) < len(p.path)  # a segment is visited twice
+
+
+def test_boundary_set_parsing():
+    assert BoundarySet.parse("12") == BoundarySet("segment", 12)
+    assert BoundarySet.parse(" e3 ") == BoundarySet("edge", 3)
+    assert BoundarySet.parse("12:100:120") == BoundarySet("piece", 12, 100.0, 120.0)
+    assert BoundarySet.of(5) == BoundarySet("segment", 5)
+    assert BoundarySet.of((5, 1, 2)) == BoundarySet("piece", 5, 1.0, 2.0)
+    assert str(BoundarySet.parse("12:100:120")) == "12:100:120"
+    for bad in ["", "x", "1:2", "e", "1:a:3", "e1.5"]:
+        with pytest.raises(InvalidQueryError, match="boundary set"):
+            BoundarySet.parse(bad)
+    with pytest.raises(InvalidQueryError):
+        BoundarySet.of([1, 2])
+
+
+def test_bad_queries(G2):
+    with pytest.raises(InvalidQueryError, match="objective 'best'"):
+        plan_navigation(G2, 0, 16, objective="best")
+    with pytest.raises(InvalidQueryError, match="max_bounces"):
+        plan_navigation(G2, 0, 16, max_bounces=0)
+    with pytest.raises(InvalidQueryError, match="min_width"):
+        plan_navigation(G2, 0, 16, min_width=-1.0)
+    with pytest.raises(InvalidQueryError, match="start 99: segment 99 does not exist"):
+        plan_navigation(G2, 99, 16)
+    with pytest.raises(InvalidQueryError, match="goal e40: edge 40 does not exist"):
+        plan_navigation(G2, 0, "e40")
+    with pytest.raises(InvalidQueryError, match=r"goal 16:5:5: \[5, 5\] is not an interval"):
+        plan_navigation(G2, 0, (16, 5.0, 5.0))
+    with pytest.raises(InvalidQueryError, match="not an interval inside segment 0"):
+        plan_navigation(G2, (0, 0.0, 1e6), 16)
+
+
+def test_graph_is_read_not_copied(G2):
+    """The planner caches one array table per graph and never changes the graph."""
+    before = (G2.number_of_nodes(), G2.number_of_edges(), dict(G2.graph))
+    t1 = arc_table(G2)
+    plan_navigation(G2, "e0", "e4", objective="widest")
+    assert arc_table(G2) is t1
+    assert (G2.number_of_nodes(), G2.number_of_edges(), dict(G2.graph)) == before
+    assert len(t1.u) == sum(len(d[INTERVALS]) for *_, d in G2.edges(data=True))
