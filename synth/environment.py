@@ -225,11 +225,10 @@ class Environment:
         return Polygon(self.outer, [h for h in self.holes])
 
     def reflex(self) -> np.ndarray:
-        """Boolean mask of reflex vertices (interior angle > π)."""
-        d_in = self.edge_start - self.edge_start[self.edge_prev]
-        d_out = self.edge_end - self.edge_start
-        cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
-        return cross < -1e-12 * self.scale**2
+        """Boolean mask of reflex vertices (interior angle > π), decided exactly."""
+        from synth.geometry import orient
+
+        return orient(self.edge_start[self.edge_prev], self.edge_start, self.edge_end) < 0
 
     # ------------------------------------------------------------ boundary coordinates
     def point_at(self, edge: int, s: float) -> np.ndarray:

@@ -25,6 +25,10 @@ __all__ = ["Rollout", "rollout", "run_schedule"]
 
 log = logging.getLogger(__name__)
 
+#: Tolerance passed to ``ray_shoot``. Zero (exact decisions): contracting plans drive robots
+#: geometrically into corners, and a positive tolerance (1e-9 x size by default) would drop
+#: the hit on the neighbouring edge once a robot is closer than that to the vertex, letting
+#: the ray leave the polygon. Exact "t > 0" keeps following them down to float resolution.
 RAY_TOL = 0.0
 
 

@@ -336,3 +336,27 @@ def test_schedule_bad_input(load_model, kwargs, words):
             "robots": 5} | kwargs
     with pytest.raises(InvalidQueryError, match=words):
         run_schedule(load_model("square"), **args)
+
+
+def test_robots_driven_into_a_corner_stay_alive(load_model):
+    """A plan alternating e0 -> e3 -> e0 of the square contracts the robots into the corner
+    v0 = (0, 0): by the law of sines the distance x to v0 becomes x·tan(π − θ) on the left
+    transition e0 -> e3 and x·tan θ on the right one e3 -> e0. After 20 stages the robots
+    are ~1e-11 from the corner, far below the environment tolerance (1e-7 here) but above
+    float resolution (~1e-14 at coordinates of size 100): the simulator must still follow
+    them (with a tolerance-based ray shooter they were lost as "escaped")."""
+    env = load_model("square")
+    ivals = [(2.8, 3.0), (0.15, 0.3)] * 10
+    r = run_schedule(env, start_edge=0, start_positions=(20.0, 80.0), intervals=ivals,
+                     robots=400, seed=6)
+    assert r.alive.all()
+    assert (r.edges == np.r_[[0, 3] * 10, 0]).all()
+    x = r.positions[:, 0].copy()
+    for k in range(len(ivals)):
+        th = r.headings[:, k]
+        x = x * (np.tan(math.pi - th) if k % 2 == 0 else np.tan(th))
+        # Absolute float error ~1e-14·scale per contact (positions are measured from a
+        # segment's start vertex, which for e3 is the far end).
+        np.testing.assert_allclose(np.hypot(*r.points[:, k + 1].T), x, rtol=1e-9,
+                                   atol=1e-14 * env.scale)
+    assert x.max() < 1e-9 * env.scale
