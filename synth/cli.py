@@ -162,20 +162,24 @@ def _run_show(args) -> int:
 def _add_simulate(sub) -> argparse.ArgumentParser:
     from synth.rules import RULE_KINDS
 
-    p = sub.add_parser("simulate", help="Monte Carlo rollout of a bounce rule")
-    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
-    p.add_argument("--rule", required=True, choices=RULE_KINDS)
+    p = sub.add_parser("simulate", help="Monte Carlo rollout of a bounce rule, or of a plan file",
+                       description="synth simulate MODEL --rule ... runs a bounce rule; "
+                                   "synth simulate PLAN.json [--robots M] validates a plan.")
+    p.add_argument("model", metavar="MODEL|PLAN.json",
+                   help="model file or built-in model name, or a plan file")
+    p.add_argument("--rule", choices=RULE_KINDS)
     p.add_argument("--theta", type=_angle, metavar="T", help="rule angle in (0, pi), radians")
     p.add_argument("--interval", type=_angle, nargs=2, metavar=("LO", "HI"),
                    help="non-deterministic rule: draw theta uniformly from [LO, HI] per bounce")
-    p.add_argument("--start", required=True, metavar="SEG:POS",
+    p.add_argument("--start", metavar="SEG:POS",
                    help="segment id of P' and arc length on it; SEG alone spreads the "
                         "robots uniformly over the segment")
     p.add_argument("--heading", type=_angle, metavar="H",
                    help="launch heading in (0, pi) relative to the start segment "
                         "(default: drawn from the rule)")
-    p.add_argument("--bounces", type=_nonneg_int, required=True, metavar="K")
-    p.add_argument("--robots", type=_positive_int, default=1, metavar="M")
+    p.add_argument("--bounces", type=_nonneg_int, metavar="K")
+    p.add_argument("--robots", type=_positive_int, default=None, metavar="M",
+                   help="robots (default 1 for a rule, 10000 for a plan)")
     p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S")
     p.add_argument("--json", metavar="OUT", help="write all contacts as JSON")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts")
@@ -187,7 +191,18 @@ def _run_simulate(args) -> int:
     from synth.rules import Rule
     from synth.simulate import rollout
 
+    from synth.cli_plan import is_plan_file, run_simulate_plan
+
     _check_plot_path(args.plot)
+    if is_plan_file(args.model):
+        if args.json:
+            raise InvalidQueryError("simulate PLAN.json: --json is for rule rollouts")
+        return run_simulate_plan(args)
+    for flag, value in (("--rule", args.rule), ("--start", args.start),
+                        ("--bounces", args.bounces)):
+        if value is None:
+            raise InvalidQueryError(f"simulate {args.model}: {flag} is required for a model")
+    args.robots = args.robots or 1
     env = load_environment(args.model)
     part = partition(env)
     seg, pos = _parse_start(args.start, part)
@@ -319,10 +334,122 @@ def _run_generate(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------ analyze
+def _add_analyze(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("analyze", help="partition, bounce graph and safe-graph figures")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    p.add_argument("--json", metavar="OUT", help="write segments and every arc with its "
+                   "side, psi and safe intervals")
+    p.add_argument("--plot", metavar="OUT", help="figure: partition (Fig. 11) and safe graph "
+                   "(Fig. 10)")
+    return p
+
+
+def _run_analyze(args) -> int:
+    import time
+
+    from synth.graph import bounce_graph
+    from synth.partition import partition
+    from synth.report import format_graph_report, graph_report
+
+    _check_plot_path(args.plot)
+    env = load_environment(args.model)
+    t0 = time.perf_counter()
+    part = partition(env)
+    timings = {"partition": time.perf_counter() - t0}
+    stages: dict = {}
+    G = bounce_graph(part, timings=stages)
+    timings.update({k: v for k, v in stages.items() if k != "partition"})
+    rep = graph_report(G, timings)
+    print(format_graph_report(rep))
+    if args.json:
+        _write_json(args.json, rep)
+        print(f"wrote {args.json}")
+    if args.plot:
+        from synth.plot import plot_analysis
+
+        _save_plot(args.plot, lambda: plot_analysis(G))
+        print(f"wrote {args.plot}")
+    return 0
+
+
+# ------------------------------------------------------------------------- patrol
+def _add_patrol(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("patrol", help="stable patrol cycle visiting walls in order")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--edges", metavar="I,J,K", help="original edges to visit cyclically")
+    g.add_argument("--segments", metavar="I,J,K", help="segments of P' to visit cyclically")
+    p.add_argument("--objective", choices=("width", "contraction", "tradeoff"), default="width")
+    p.add_argument("--rho", type=float, default=0.9, metavar="R",
+                   help="worst-case contraction per lap, in (0, 1)")
+    p.add_argument("--constant", action="store_true", help="one action interval for every stage")
+    p.add_argument("--max-bounces", type=_positive_int, default=None, metavar="K",
+                   help="bounces per lap (more than the walls allows intermediate bounces)")
+    p.add_argument("--epsilon", type=float, default=None, metavar="E",
+                   help="position accuracy for the laps-to-epsilon count (model units)")
+    p.add_argument("--json", metavar="OUT", help="write the patrol plan file")
+    p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots")
+    return p
+
+
+def _id_list(text: str, what: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise InvalidQueryError(f"{what} {text!r}: expected comma-separated integers") from None
+    if not ids:
+        raise InvalidQueryError(f"{what}: empty list")
+    return ids
+
+
+def _run_patrol(args) -> int:
+    from synth.graph import bounce_graph
+    from synth.patrol import PatrolQuery, patrol_report, plan_patrol
+
+    _check_plot_path(args.plot)
+    if not 0.0 < args.rho < 1.0:
+        raise InvalidQueryError(f"--rho {args.rho:g} is not in (0, 1)")
+    if args.epsilon is not None and not args.epsilon > 0:
+        raise InvalidQueryError(f"--epsilon {args.epsilon:g} must be positive")
+    env = load_environment(args.model)
+    G = bounce_graph(env)
+    kw = {"edges": _id_list(args.edges, "--edges")} if args.edges else {
+        "segments": _id_list(args.segments, "--segments")}
+    query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
+                        max_bounces=args.max_bounces, epsilon=args.epsilon)
+    result = plan_patrol(G, query)
+    print(patrol_report(result))
+    if args.json:
+        _write_json(args.json, result.to_plan_dict())
+        print(f"wrote {args.json}")
+    if args.plot and result.cycle is not None:
+        from synth.plot import plot_patrol
+
+        _save_plot(args.plot, lambda: plot_patrol(G, result))
+        print(f"wrote {args.plot}")
+    return 0 if result.cycle is not None else 1
+
+
+def _add_plan(sub) -> argparse.ArgumentParser:
+    from synth.cli_plan import add_plan_parser
+
+    return add_plan_parser(sub)
+
+
+def _run_plan(args) -> int:
+    from synth.cli_plan import run_plan
+
+    return run_plan(args)
+
+
 #: The subcommands: (add, run) pairs. Append new commands here.
 COMMANDS: list[tuple[Callable, Callable]] = [
+    (_add_plan, _run_plan),
     (_add_show, _run_show),
+    (_add_analyze, _run_analyze),
     (_add_simulate, _run_simulate),
+    (_add_patrol, _run_patrol),
     (_add_generate, _run_generate),
 ]
 

@@ -22,7 +22,8 @@ from matplotlib.path import Path as MplPath  # noqa: E402
 from synth.environment import Environment  # noqa: E402
 from synth.errors import InvalidQueryError  # noqa: E402
 
-__all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "save_figure"]
+__all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_graph",
+           "plot_analysis", "plot_patrol", "save_figure"]
 
 _SUFFIXES = {".png": "png", ".svg": "svg"}
 
@@ -164,6 +165,89 @@ def plot_rollouts(
                         markers=m <= 5, draw_environment=False)
     starts = rollout.points[:m, 0]
     ax.plot(*starts.T, "o", color="#2a9d8f", ms=3, label="start")
+    return ax
+
+
+def plot_safe_graph(G, *, ax: Axes | None = None, fontsize: float = 7.0) -> Axes:
+    """The safe bounce visibility graph drawn on the environment (paper Fig. 10).
+
+    Each node sits at its segment's midpoint, pulled a little into free space; each safe arc
+    is an arrow, coloured by its widest interval's width; segments with no incoming safe arc
+    (Prop. 5) are ringed in red.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> ax = plot_safe_graph(bounce_graph(load_environment("simple_bit")))
+    """
+    from matplotlib.collections import LineCollection
+
+    from synth.graph import INTERVAL, safe_graph
+
+    part = G.graph["partition"]
+    env = part.env
+    ax = _axes(ax)
+    plot_environment(env, partition=part, ax=ax, label_segments=True, fontsize=fontsize)
+    mid = 0.5 * (part.seg_start + part.seg_end)
+    d = part.seg_end - part.seg_start
+    pos = mid + np.c_[-d[:, 1], d[:, 0]] / np.hypot(*d.T)[:, None] * 0.04 * env.scale
+    S = safe_graph(G)
+    arcs = [(i, j, S[i][j][INTERVAL][1] - S[i][j][INTERVAL][0]) for i, j in S.edges]
+    if arcs:
+        seg = np.array([[pos[i], pos[j]] for i, j, _ in arcs])
+        w = np.array([a[2] for a in arcs])
+        lc = LineCollection(seg, array=w, cmap="viridis", linewidths=0.6, alpha=0.6)
+        ax.add_collection(lc)
+        ax.figure.colorbar(lc, ax=ax, shrink=0.7, label="safe interval width (rad)")
+    unreach = [v for v in S.nodes if S.in_degree(v) == 0]
+    if unreach:
+        ax.plot(*pos[unreach].T, "o", mfc="none", mec="#d1495b", ms=9, mew=1.5,
+                label="no incoming safe arc")
+        ax.legend(loc="best", fontsize=fontsize)
+    ax.set_title(f"{env.name}: safe graph, {S.number_of_edges()} arcs")
+    return ax
+
+
+def plot_analysis(G) -> Axes:
+    """Two panels: the partition P' with segment ids (Fig. 11) and the safe graph (Fig. 10).
+
+    Returns the first panel's Axes (``ax.figure`` is the whole figure).
+    """
+    fig = Figure(figsize=(14, 7))
+    a, b = fig.subplots(1, 2)
+    part = G.graph["partition"]
+    plot_environment(part.env, partition=part, ax=a)
+    a.set_title(f"{part.env.name}: partition, {part.n_segments} segments")
+    plot_safe_graph(G, ax=b)
+    return a
+
+
+def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) -> Axes:
+    """A patrol: robots simulated from random starts on the first segment, with random
+    actions inside the stage intervals, converging to the predicted cycle (as Fig. 9)."""
+    from synth.simulate import run_schedule
+
+    part = G.graph["partition"]
+    env = part.env
+    cyc = result.cycle
+    s0 = int(result.segments[0])
+    lo = float(part.seg_offset[s0])
+    hi = lo + float(part.seg_length[s0])
+    eps = 1e-6 * (hi - lo)
+    intervals = [tuple(map(float, iv)) for iv in result.intervals] * laps
+    roll = run_schedule(env, start_edge=int(part.seg_edge[s0]), start_positions=(lo + eps,
+                        hi - eps), intervals=intervals, robots=robots, seed=seed)
+    # Segment ids only where they stay readable.
+    ax = plot_rollouts(env, roll, partition=part if part.n_segments <= 60 else None,
+                       max_robots=robots)
+    pts = np.asarray(cyc.points)
+    closed = np.vstack([pts, pts[:1]])
+    ax.plot(*closed.T, "-", color="#264653", lw=1.2, label="predicted limit cycle")
+    ax.plot(*pts.T, "o", mfc="#f4d35e", mec="#264653", ms=8, label="predicted contacts")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title(f"{env.name}: patrol {', '.join(map(str, result.segments))}, "
+                 f"eps = {result.required_accuracy:.4f} rad, C = {cyc.contraction:.3g}/lap")
     return ax
 
 

@@ -1,0 +1,139 @@
+"""The pipeline commands: analyze, plan, simulate PLAN.json, patrol (in-process)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from synth.cli import main
+
+
+def _run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def _first_hit(rings, origin, direction):
+    """Plain-numpy ray cast against every ring edge (no synth code): (ring, edge, t)."""
+    best = (None, None, math.inf)
+    for g, ring in enumerate(rings):
+        a = np.asarray(ring, dtype=float)
+        b = np.roll(a, -1, axis=0)
+        d = b - a
+        den = direction[0] * d[:, 1] - direction[1] * d[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((a[:, 0] - origin[0]) * d[:, 1] - (a[:, 1] - origin[1]) * d[:, 0]) / den
+            u = ((a[:, 0] - origin[0]) * direction[1] - (a[:, 1] - origin[1]) * direction[0]) / den
+        ok = (np.abs(den) > 1e-15) & (t > 1e-9) & (u >= 0) & (u <= 1)
+        if ok.any():
+            k = int(np.argmin(np.where(ok, t, np.inf)))
+            if t[k] < best[2]:
+                best = (g, k, float(t[k]))
+    return best
+
+
+def test_analyze_json_is_self_contained(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    rc, text, _ = _run(capsys, "analyze", "two_rooms", "--json", str(out))
+    assert rc == 0
+    assert "segments of P'        27" in text and "safe arcs" in text and "time arcs" in text
+    rep = json.loads(out.read_text())
+    assert rep["summary"]["segments"] == 27 and rep["summary"]["unreachable"] == [7, 14]
+    segs = {s["id"]: s for s in rep["segments"]}
+    rings = [rep["environment"]["outer"], *rep["environment"]["holes"]]
+    # Check a few arcs' intervals from the file alone: rays from across the source segment at
+    # headings across the interval must hit the target segment's stretch of boundary first.
+    checked = 0
+    for arc in rep["arcs"]:
+        if not arc["intervals"] or checked >= 12:
+            continue
+        src, dst = segs[arc["from"]], segs[arc["to"]]
+        a, b = np.array(src["start"]), np.array(src["end"])
+        t = (b - a) / np.linalg.norm(b - a)
+        n = np.array([-t[1], t[0]])
+        p0, p1 = np.array(dst["start"]), np.array(dst["end"])
+        lo, hi = arc["intervals"][0]
+        for x in np.linspace(0.02, 0.98, 7):
+            for th in np.linspace(lo, hi, 5):
+                o = a + x * (b - a)
+                d = math.cos(th) * t + math.sin(th) * n
+                _, _, tt = _first_hit(rings, o, d)
+                q = o + tt * d
+                # q lies on the target segment
+                v = p1 - p0
+                s = np.dot(q - p0, v) / np.dot(v, v)
+                assert -1e-9 <= s <= 1 + 1e-9
+                assert abs(v[0] * (q - p0)[1] - v[1] * (q - p0)[0]) <= 1e-6 * np.dot(v, v)
+        checked += 1
+    assert checked == 12
+    assert {"side", "psi"} <= set(rep["arcs"][0])
+
+
+def test_analyze_plot(tmp_path, capsys):
+    out = tmp_path / "g.png"
+    rc, text, _ = _run(capsys, "analyze", "simple_bit", "--plot", str(out))
+    assert rc == 0 and out.stat().st_size > 10_000
+
+
+def test_plan_default_is_the_papers_query(capsys):
+    rc, text, _ = _run(capsys, "plan")
+    assert rc == 0
+    assert "fewest plan on two_rooms: 0 -> 16" in text and "widest plan on two_rooms" in text
+    assert "accuracy eps" in text and "certified: yes" in text
+
+
+def test_plan_file_round_trip_through_simulate(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    rc, _, _ = _run(capsys, "plan", "two_rooms", "--start", "5", "--goal", "4", "--objective",
+                    "constant", "--json", str(out))
+    assert rc == 0
+    plan = json.loads(out.read_text())
+    assert plan["kind"] == "navigation" and plan["constant"] is True
+    lo, hi = plan["stages"][0]["actions"]
+    assert lo == pytest.approx(0.0363, abs=1e-4) and hi == pytest.approx(0.1767, abs=1e-4)
+    rc, text, _ = _run(capsys, "simulate", str(out), "--robots", "3000", "--seed", "3")
+    assert rc == 0 and "failures 0" in text and "reached goal 3000" in text
+
+
+def test_plan_infeasible_is_an_answer(capsys):
+    rc, text, err = _run(capsys, "plan", "two_rooms", "--start", "0", "--goal", "16",
+                         "--max-bounces", "2")
+    assert rc == 1 and "no strategy" in text and err == ""
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["plan", "two_rooms", "--start", "99", "--goal", "1"], "segment 99 does not exist"),
+    (["plan", "two_rooms", "--start", "0", "--goal", "1:500:900"],
+     "[500, 900] is not an interval inside segment 1"),
+    (["plan", "nosuchmodel", "--start", "0", "--goal", "1"], "unknown model"),
+    (["simulate", "square", "--rule", "fixed", "--theta", "4", "--start", "0:1",
+      "--bounces", "3"], "not in (0, pi)"),
+    (["simulate", "square", "--start", "0:1", "--bounces", "3"], "--rule is required"),
+    (["patrol", "square", "--edges", "0,1,9"], "edge 9 does not exist"),
+    (["patrol", "square", "--edges", "0,1,2,3", "--rho", "1.5"], "not in (0, 1)"),
+    (["analyze", "square", "--plot", "x.pdf"], "suffix"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, argv, needle):
+    rc, out, err = _run(capsys, *argv)
+    assert rc == 2, (rc, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("synth: error:"), err
+    assert needle in lines[0]
+
+
+def test_patrol_command(tmp_path, capsys):
+    out = tmp_path / "patrol.json"
+    fig = tmp_path / "patrol.png"
+    rc, text, _ = _run(capsys, "patrol", "pentagon", "--edges", "0,1,2,3,4", "--json",
+                       str(out), "--plot", str(fig))
+    assert rc == 0 and "optimal" in text
+    plan = json.loads(out.read_text())
+    assert plan["kind"] == "patrol"
+    assert plan["stages"][-1]["to"] == plan["stages"][0]["from"]
+    assert "cycle" in plan and fig.stat().st_size > 10_000
+    rc, text, _ = _run(capsys, "patrol", "office", "--edges", "2,3,4,5,6")
+    assert rc == 1 and "infeasible" in text and "no safe bounce from edge 6 to edge 2" in text
