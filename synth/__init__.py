@@ -1,8 +1,23 @@
 """synth: guaranteed strategies for bouncing robots, from boundary visibility.
 
 The pipeline, one module a stage: environment -> partition -> graph -> queries
-(navigate, patrol, localize) -> validation (simulate, certify) -> report.
+(navigate, patrol, funnel/localize) -> validation (simulate, certify) -> report.
+
+The names below are the public API; the heavier stages (cvxpy, CasADi, matplotlib) are
+imported on first use, so ``import synth`` stays fast.
+
+Examples
+--------
+>>> import synth
+>>> G = synth.bounce_graph(synth.load_environment("two_rooms"))
+>>> plan = synth.plan_navigation(G, 0, 16, objective="widest")
+>>> plan.path, round(plan.required_accuracy, 4)
+((0, 18, 9, 16), 0.0672)
 """
+
+from __future__ import annotations
+
+import importlib
 
 from synth.environment import (
     Environment,
@@ -18,16 +33,36 @@ from synth.errors import (
     SynthError,
 )
 
+__version__ = "0.1.0"
+
+#: Public name -> module that defines it (imported lazily by __getattr__).
+_LAZY = {
+    "partition": "synth.partition", "Partition": "synth.partition",
+    "bounce_graph": "synth.graph", "safe_graph": "synth.graph",
+    "safe_intervals": "synth.graph", "graph_stats": "synth.graph",
+    "beam_is_safe": "synth.transition", "landing_interval": "synth.transition",
+    "contraction": "synth.transition",
+    "Rule": "synth.rules", "rollout": "synth.simulate", "run_schedule": "synth.simulate",
+    "plan_navigation": "synth.navigate", "BoundarySet": "synth.navigate",
+    "Plan": "synth.plan", "load_plan": "synth.plan",
+    "certify_plan": "synth.certify", "simulate_plan": "synth.certify",
+    "plan_patrol": "synth.patrol", "PatrolQuery": "synth.patrol",
+    "lemma3_range": "synth.patrol", "theorem1_fixed_point": "synth.patrol",
+    "random_star": "synth.generate", "rooms_and_corridors": "synth.generate",
+    "worst_case": "synth.generate",
+    "graph_report": "synth.report",
+}
+
 __all__ = [
-    "Environment",
-    "default_environment",
-    "environment_from_dict",
-    "load_environment",
-    "model_names",
-    "SynthError",
-    "InvalidEnvironmentError",
-    "InvalidQueryError",
-    "ModelFileError",
+    "Environment", "default_environment", "environment_from_dict", "load_environment",
+    "model_names", "SynthError", "InvalidEnvironmentError", "InvalidQueryError",
+    "ModelFileError", *_LAZY,
 ]
 
-__version__ = "0.1.0"
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'synth' has no attribute {name!r}")

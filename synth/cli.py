@@ -443,6 +443,18 @@ def _run_plan(args) -> int:
     return run_plan(args)
 
 
+def _add_localize(sub) -> argparse.ArgumentParser:
+    from synth.cli_funnel import add_localize_parser
+
+    return add_localize_parser(sub)
+
+
+def _run_localize(args) -> int:
+    from synth.cli_funnel import run_localize
+
+    return run_localize(args)
+
+
 #: The subcommands: (add, run) pairs. Append new commands here.
 COMMANDS: list[tuple[Callable, Callable]] = [
     (_add_plan, _run_plan),
@@ -450,6 +462,7 @@ COMMANDS: list[tuple[Callable, Callable]] = [
     (_add_analyze, _run_analyze),
     (_add_simulate, _run_simulate),
     (_add_patrol, _run_patrol),
+    (_add_localize, _run_localize),
     (_add_generate, _run_generate),
 ]
 

@@ -129,8 +129,10 @@ def add_plan_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
     p.add_argument("--start", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
     p.add_argument("--goal", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
-    p.add_argument("--objective", action="append", choices=OBJECTIVES, metavar="NAME",
-                   help=f"one of {', '.join(OBJECTIVES)}; repeat for several "
+    p.add_argument("--objective", action="append", choices=OBJECTIVES + FUNNEL_OBJECTIVES,
+                   metavar="NAME",
+                   help=f"one of {', '.join(OBJECTIVES + FUNNEL_OBJECTIVES)} (funnel: track "
+                        "the position set, contraction-aware); repeat for several "
                         "(default: fewest and widest)")
     p.add_argument("--max-bounces", type=_positive_int, default=10, metavar="K")
     p.add_argument("--min-width", type=_nonneg_float, default=0.0, metavar="W",
@@ -148,6 +150,21 @@ def _json_paths(out: str, objectives) -> list[Path]:
     return [path.with_name(f"{path.stem}.{name}{path.suffix or '.json'}") for name in objectives]
 
 
+#: Objectives answered by the tracked-set (funnel) planner rather than the graph search.
+FUNNEL_OBJECTIVES = ("funnel", "funnel-localize")
+
+
+def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
+    if name in FUNNEL_OBJECTIVES:
+        from synth.cli_funnel import funnel_plan
+
+        return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
+                           min_width=args.min_width)
+    return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
+                           objective=name, max_bounces=args.max_bounces,
+                           min_width=args.min_width)
+
+
 def run_plan(args) -> int:
     """Run ``synth plan``: 0 when every requested plan exists, 1 when one is infeasible."""
     from synth.graph import bounce_graph
@@ -161,9 +178,7 @@ def run_plan(args) -> int:
     env = load_environment(args.model or DEFAULT_MODEL)
     G = bounce_graph(env)
     objectives = list(dict.fromkeys(args.objective or DEFAULT_OBJECTIVES))
-    plans = [plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
-                             objective=name, max_bounces=args.max_bounces,
-                             min_width=args.min_width) for name in objectives]
+    plans = [_plan_one(G, start, goal, name, args) for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
     if args.json:
         for plan, path in zip(plans, _json_paths(args.json, objectives), strict=True):

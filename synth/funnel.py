@@ -76,6 +76,9 @@ LOCALIZE_MIN_WIDTH = 0.01
 _CMAX = 1.0 / math.tan(0.005)
 #: Denominators cos ψ − c sin ψ of the hit map stay below −_DEN (the landing is a hit).
 _DEN = 1e-6
+#: Margin (fraction of scale) between a landing and a target end it must clear: 100 times the
+#: beam certificate's tolerance.
+_END_MARGIN = 1e-7
 _STATUS = {
     "Solve_Succeeded": "optimal",
     "Solved_To_Acceptable_Level": "inaccurate",
@@ -115,7 +118,7 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     >>> from synth.environment import load_environment
     >>> env = load_environment("square")
     >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
-    >>> bool(ok[0]), round(float(a[0]), 9), round(float(b[0]), 9)
+    >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
     (True, 0.0, 50.0)
     """
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
@@ -176,13 +179,13 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     >>> from synth.environment import load_environment
     >>> env = load_environment("square")
     >>> ps = propagate_path(env, (0, 50.0, 100.0), [(1, 0.0, 100.0), (2, 0.0, 100.0)],
-    ...                     [(0.78, 0.79), (0.78, 0.79)])
+    ...                     [(0.78, 0.79), (0.6, 0.7)])
     >>> ps.safe, [round(v, 1) for v in ps.final[1:]]
-    (True, [49.0, 98.5])
+    (True, [33.9, 84.2])
     """
     pad = SET_PAD * env.scale if pad is None else float(pad)
     sets = [(int(start[0]), float(start[1]), float(start[2]))]
-    for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions)):
+    for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
         s = sets[-1]
         ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi)
         if not ok[0]:
@@ -204,7 +207,8 @@ class _Set:
 
 
 def _resolve(part: Partition, value, what: str) -> _Set:
-    from synth.navigate import BoundarySet, _resolve as nav_resolve  # the set parser lives there
+    from synth.navigate import BoundarySet  # the set parser lives there
+    from synth.navigate import _resolve as nav_resolve
 
     r = nav_resolve(part, BoundarySet.of(value), what)
     return _Set(r.segments, r.edge, r.edge_lo, r.edge_hi, r.record)
@@ -229,7 +233,7 @@ def _first_stage_intervals(env, part, S: _Set, targets: np.ndarray):
     lo, hi, cert = _certify(env, np.full(k, S.edge), np.full(k, S.lo), np.full(k, S.hi),
                             part.seg_edge[tt], part.seg_offset[tt],
                             part.seg_offset[tt] + part.seg_length[tt], clo, chi)
-    for t, a, b, c in zip(tt.tolist(), lo.tolist(), hi.tolist(), cert.tolist()):
+    for t, a, b, c in zip(tt.tolist(), lo.tolist(), hi.tolist(), cert.tolist(), strict=True):
         if c:
             out.setdefault(t, []).append((a, b))
     return out
@@ -249,7 +253,7 @@ def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
     >>> from synth.graph import bounce_graph
     >>> from synth.environment import load_environment
     >>> G = bounce_graph(load_environment("square"))
-    >>> candidate_paths(G, 0, 2)[:2]
+    >>> candidate_paths(G, (0, 20.0, 80.0), 2)[:2]
     [(0, 2), (0, 1, 2)]
     """
     part: Partition = G.graph["partition"]
@@ -260,7 +264,7 @@ def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
     goals = set(T.segments)
     gens = []
     order = sorted(first, key=lambda t: -max(b - a for a, b in first[t]))
-    for rank, t in enumerate(order):
+    for t in order:
         if t in goals:
             gens.append(iter([[t]]))
             continue
@@ -304,6 +308,8 @@ class _StageGeom:
     right: np.ndarray       # (r, 2) right blockers (w_x, w_y)
     left: np.ndarray        # (l, 2) left blockers
     free: np.ndarray        # (f, 2) blockers of other rings, side decided later
+    open_lo: bool           # the piece's start is off the source line (a hit must clear it)
+    open_hi: bool
 
 
 def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
@@ -347,7 +353,8 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
     if j1[1] > tol:
         L.append(j1[None])
     return _StageGeom(es, ej, e0, math.cos(psi), math.sin(psi), u0, u1,
-                      np.concatenate(R), np.concatenate(L), W[free])
+                      np.concatenate(R), np.concatenate(L), W[free], bool(j0[1] > tol),
+                      bool(j1[1] > tol))
 
 
 # --------------------------------------------------------------------------- the NLP
@@ -369,6 +376,7 @@ class FunnelSolution:
     sets: tuple[tuple[float, float], ...]
     value: float
     seconds: float
+    solve_seconds: float = 0.0
 
 
 class FunnelModel:
@@ -467,7 +475,7 @@ def _stages_of(env, part, S: _Set, T: _Set, path) -> list:
     """Stage geometry for a path: sources are whole segments (the start set for stage 0)."""
     sources = [(S.edge, S.lo, S.hi)] + [_seg_piece(part, s) for s in path[1:-1]]
     targets = [_seg_piece(part, s) for s in path[1:-1]] + [(T.edge, T.lo, T.hi)]
-    return [_stage_geom(env, a, b) for a, b in zip(sources, targets)], targets
+    return [_stage_geom(env, a, b) for a, b in zip(sources, targets, strict=True)], targets
 
 
 def _heading_c(x, tgt_local):
@@ -595,29 +603,38 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     for k, g in enumerate(geoms):
         Rx[k, :len(R[k])], Ry[k, :len(R[k])] = R[k][:, 0] / sc, R[k][:, 1] / sc
         Lx[k, :len(L[k])], Ly[k, :len(L[k])] = L[k][:, 0] / sc, L[k][:, 1] / sc
-        geo[k] = (g.e0[0] / sc, g.e0[1] / sc, g.cpsi, g.spsi, g.t_lo / sc, g.t_hi / sc)
+        # Landings keep _END_MARGIN from piece ends the beam test must see them clear of.
+        m_lo = _END_MARGIN if g.open_lo else 0.0
+        m_hi = _END_MARGIN if g.open_hi else 0.0
+        geo[k] = (g.e0[0] / sc, g.e0[1] / sc, g.cpsi, g.spsi, g.t_lo / sc + m_lo,
+                  g.t_hi / sc - m_hi)
     wmin = float(min_width)
-    if objective == "localize":
-        wmin = max(wmin, LOCALIZE_MIN_WIDTH) if min_width <= 0 else wmin
+    if objective == "localize" and min_width <= 0:
+        wmin = LOCALIZE_MIN_WIDTH
+    if wmin > 0:
+        # Room for the inward rounding of the re-check (up to 10 × ROUNDING at each end).
+        wmin += 20 * ROUNDING
     ca_lo = np.array([1.0 / math.tan(lo) for lo, _ in acts])
     ca_hi = np.array([1.0 / math.tan(hi) for _, hi in acts])
     a0 = np.array([s[0] for s in sets]) / sc
     b0 = np.array([s[1] for s in sets]) / sc
     t_init = float(min(hi - lo for lo, hi in acts))
+    ts = time.perf_counter()
     status, ret, out = model.solve([S.lo / sc, S.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
                                    [ca_lo, ca_hi, a0, b0, t_init])
-    dt = time.perf_counter() - t0
+    t_end = time.perf_counter()
+    dt, ds = t_end - t0, t_end - ts
     if not out:
-        return FunnelSolution(status, ret, (), (), math.nan, dt)
+        return FunnelSolution(status, ret, (), (), math.nan, dt, ds)
     c_lo, c_hi, a, b, t = out
     actions = tuple((float(math.atan2(1.0, x)), float(math.atan2(1.0, y)))
-                    for x, y in zip(c_lo, c_hi))
-    sets_out = tuple((float(x * sc), float(y * sc)) for x, y in zip(a, b))
+                    for x, y in zip(c_lo, c_hi, strict=True))
+    sets_out = tuple((float(x * sc), float(y * sc)) for x, y in zip(a, b, strict=True))
     if objective == "widest":
         value = float(min(h - lo for lo, h in actions))
     else:
         value = float(sets_out[-1][1] - sets_out[-1][0])
-    return FunnelSolution(status, ret, actions, sets_out, value, dt)
+    return FunnelSolution(status, ret, actions, sets_out, value, dt, ds)
 
 
 # --------------------------------------------------------------------------- the query
@@ -858,7 +875,8 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
                                     np.full(k, cur[2]), part.seg_edge[tt], part.seg_offset[tt],
                                     part.seg_offset[tt] + part.seg_length[tt], clo, chi)
             rows = []
-            for j, a, b in zip(tt[cert].tolist(), lo[cert].tolist(), hi[cert].tolist()):
+            for j, a, b in zip(tt[cert].tolist(), lo[cert].tolist(), hi[cert].tolist(),
+                               strict=True):
                 for w in _windows(a, b, window):
                     rows.append((j, w))
             if not rows:

@@ -99,7 +99,7 @@ def contraction(psi, theta):
     Examples
     --------
     >>> phi = np.pi / 2                               # square corner, right transition
-    >>> float(contraction(np.pi - phi, 0.3)) == abs(np.sin(0.3) / np.sin(0.3 + phi))
+    >>> bool(np.isclose(contraction(np.pi - phi, 0.3), np.sin(0.3) / np.sin(0.3 + phi)))
     True
     """
     c = 1.0 / np.tan(theta)

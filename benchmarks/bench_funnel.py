@@ -1,0 +1,82 @@
+"""Funnel NLP solve time per candidate and the reach gained over the safe graph.
+
+Prints (1) the compiled IPOPT solve time per candidate path (``opti.to_function``; target
+under 50 ms for paths of up to 8 stages) on ``doorway`` and ``two_rooms``, and (2) for the
+seeded random star polygons of the graph benchmark (``bench_graph.py``: irregularity 0.4,
+spikiness 0.3, seed 0), the boundary length reachable from segment 0 with tracked sets against
+the whole-segment safe graph. Provenance (seed, versions, machine) is printed first.
+
+Usage: ``python benchmarks/bench_funnel.py [--max-n 80]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import casadi
+import numpy as np
+
+import synth
+from synth.environment import load_environment
+from synth.funnel import candidate_paths, solve_path, tracked_reach
+from synth.generate import random_star
+from synth.graph import bounce_graph
+
+SEED = 0
+IRREGULARITY, SPIKINESS = 0.4, 0.3
+
+
+def nlp_times(name, start, goal, max_bounces=8, n=40):
+    G = bounce_graph(load_environment(name))
+    rows = {}
+    for p in candidate_paths(G, start, goal, max_bounces=max_bounces, max_candidates=n):
+        sol = solve_path(G, start, goal, p)  # first call per length compiles
+        sol = solve_path(G, start, goal, p)
+        rows.setdefault(len(p) - 1, []).append((sol.solve_seconds, sol.seconds, sol.status))
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--max-n", type=int, default=80)
+    args = ap.parse_args()
+    print(f"synth {getattr(synth, '__version__', '?')}, casadi {casadi.__version__}, "
+          f"numpy {np.__version__}, python {platform.python_version()}, "
+          f"{platform.machine()} x{os.cpu_count()}, seed {SEED}")
+    print("\nNLP solve time per candidate (compiled solver; total includes warm start)")
+    print("model      stages  cands  solve_ms(mean/max)  total_ms(mean)  statuses")
+    for name, s, g in (("doorway", "e0", "e6"), ("two_rooms", 0, 16)):
+        for K, rows in sorted(nlp_times(name, s, g).items()):
+            sv = np.array([r[0] for r in rows]) * 1e3
+            tv = np.array([r[1] for r in rows]) * 1e3
+            st = ",".join(sorted({r[2] for r in rows}))
+            print(f"{name:10s} {K:6d} {len(rows):6d}  {sv.mean():8.1f} / {sv.max():6.1f}"
+                  f"  {tv.mean():12.1f}    {st}")
+    # Longer paths: laps around the heptagon (segments may repeat), 5 to 8 stages.
+    G = bounce_graph(load_environment("heptagon"))
+    for K in range(5, 9):
+        p = [k % 7 for k in range(K + 1)]
+        start = (p[0], 10.0, 60.0)
+        solve_path(G, start, p[-1], p)  # compile
+        sol = solve_path(G, start, p[-1], p)
+        print(f"{'heptagon':10s} {K:6d} {1:6d}  {sol.solve_seconds * 1e3:8.1f} / "
+              f"{sol.solve_seconds * 1e3:6.1f}  {sol.seconds * 1e3:12.1f}    {sol.status}")
+    print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
+    print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
+    n = 10
+    while n <= args.max_n:
+        env = random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS, seed=SEED)
+        G = bounce_graph(env)
+        t0 = time.perf_counter()
+        r = tracked_reach(G, 0, max_bounces=6)
+        dt = time.perf_counter() - t0
+        print(f"{n:5d} {G.number_of_nodes():5d} {r.safe_length:9.1f} {r.tracked_length:12.1f}"
+              f" {r.tracked_length - r.safe_length:6.1f} {len(r.gained):11d} {dt:8.2f}")
+        n *= 2
+
+
+if __name__ == "__main__":
+    main()

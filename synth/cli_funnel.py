@@ -1,0 +1,127 @@
+"""CLI pieces for contraction-aware queries, as functions for :mod:`synth.cli`.
+
+``synth localize MODEL [--start SET] --epsilon E [--json OUT] [--plot OUT]`` prints a
+constant localising action interval, the worst-case bounces and the final pieces. SET is
+``all`` (default: the whole boundary), ``eK`` (original edge K), ``S`` (segment S of P') or
+``S:LO:HI`` (arc lengths on segment S).
+
+Registration in :mod:`synth.cli` (its ``COMMANDS`` list): ``(add_localize_parser,
+run_localize)``. ``synth plan --objective funnel`` (or ``funnel-localize``) calls
+:func:`funnel_plan`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from synth.environment import load_environment
+from synth.errors import InvalidQueryError
+
+__all__ = ["add_localize_parser", "run_localize", "funnel_plan", "FUNNEL_PLAN_OBJECTIVES",
+           "parse_start_pieces"]
+
+#: ``synth plan`` objective names served by :func:`funnel_plan`.
+FUNNEL_PLAN_OBJECTIVES = ("funnel", "funnel-localize")
+
+
+def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
+                min_width: float = 0.0):
+    """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> funnel_plan(G, "0:20:80", "2:40:60", max_bounces=2).objective
+    'funnel'
+    """
+    from synth.funnel import plan_funnel
+
+    if objective not in FUNNEL_PLAN_OBJECTIVES:
+        raise InvalidQueryError(f"objective {objective!r} is not one of "
+                                f"{', '.join(FUNNEL_PLAN_OBJECTIVES)}")
+    return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
+                       objective="widest" if objective == "funnel" else "localize")
+
+
+def parse_start_pieces(text: str | None, env):
+    """``all``/None, ``eK``, ``S`` or ``S:LO:HI`` as start pieces (edge, lo, hi), or None."""
+    if text is None or text.strip().lower() == "all":
+        return None
+    from synth.navigate import BoundarySet, _resolve
+    from synth.partition import partition
+
+    r = _resolve(partition(env), BoundarySet.parse(text), "start")
+    return ((r.edge, r.edge_lo, r.edge_hi),)
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
+    return v
+
+
+def add_localize_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``synth localize`` on an argparse subparsers object."""
+    p = subparsers.add_parser("localize", help="a constant action interval that localises")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    p.add_argument("--start", metavar="SET", default=None,
+                   help="all (default), eEDGE, SEG or SEG:LO:HI")
+    p.add_argument("--epsilon", type=_positive, required=True, metavar="E",
+                   help="final uncertainty, model length units")
+    p.add_argument("--max-bounces", type=int, default=200, metavar="K")
+    p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces")
+    return p
+
+
+def run_localize(args) -> int:
+    """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
+    from synth.localize import localize
+
+    if args.plot is not None and Path(args.plot).suffix.lower() not in {".png", ".svg"}:
+        raise InvalidQueryError(f"{args.plot}: cannot write a figure (use .png or .svg)")
+    env = load_environment(args.model)
+    loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
+                   max_bounces=int(args.max_bounces))
+    print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
+          f"epsilon {args.epsilon:g}  [{loc.status}]")
+    if loc.feasible:
+        lo, hi = loc.actions
+        print(f"constant actions [{lo:.4f}, {hi:.4f}] rad (accuracy {0.5 * (hi - lo):.4f})")
+        print(f"worst case {loc.bounces} bounce(s); then inside one of {len(loc.final)} "
+              "piece(s):")
+        for e, a, b in loc.final:
+            print(f"  edge {e:3d}  [{a:.4f}, {b:.4f}]  length {b - a:.4g}")
+    else:
+        print(f"  {loc.reason}")
+    if args.json:
+        try:
+            Path(args.json).write_text(json.dumps(loc.to_dict(), indent=1) + "\n")
+        except OSError as exc:
+            raise InvalidQueryError(f"{args.json}: cannot write ({exc.strerror or exc})") from None
+    if args.plot:
+        _plot(env, loc, args.plot)
+    return 0 if loc.feasible else 1
+
+
+def _plot(env, loc, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from synth.plot import plot_environment, save_figure
+
+    ax = plot_environment(env)
+    for e, a, b in loc.final:
+        t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
+        p, q = env.edge_start[e] + t * a, env.edge_start[e] + t * b
+        ax.plot([p[0], q[0]], [p[1], q[1]], color="crimson", lw=4)
+    save_figure(ax.figure, path)

@@ -1,0 +1,277 @@
+"""Localisation strategies: one constant action interval that shrinks any start set (§6.2).
+
+Proposition 4 builds a constant fixed-angle controller with actions close to the boundary
+tangent: from every segment such actions are safe and contracting, so every trajectory enters a
+stable limit cycle. Corollary 4 counts the laps of a cycle of contraction C needed to shrink an
+interval of length ℓ below ε: ⌈log(ε / 2ℓ) / log C⌉ (:func:`laps_to_epsilon`).
+
+:func:`localize` searches constant intervals [lo, hi] (narrow angles near 0 and near π, widest
+first) and *guarantees* the result by exact set propagation: the start set (up to the whole
+boundary) is a union of pieces (edge, lo, hi); each bounce maps every piece through the exact
+beam of :func:`synth.transition.beam_is_safe` onto one edge (a piece whose beam would split is
+bisected until every part lands on one edge), and overlapping images are merged. The strategy
+localises when, after N bounces, every piece is at most ε long: the robot is then, at bounce N,
+inside one of the known pieces (a phase of the limit cycle). N is the worst case over all
+starts and all action draws.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.environment import Environment
+from synth.errors import InvalidQueryError
+from synth.funnel import SET_PAD, propagate_sets
+from synth.transition import segment_frames
+
+__all__ = ["Localization", "localize", "propagate_pieces", "laps_to_epsilon", "whole_boundary"]
+
+log = logging.getLogger(__name__)
+
+#: Centres (radians from the tangent) tried by :func:`localize`, mirrored to π − θ as well.
+CENTRES = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
+#: Interval widths tried, widest first (radians).
+WIDTHS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002)
+_MAX_SPLIT = 10
+
+
+def laps_to_epsilon(contraction: float, length: float, epsilon: float) -> int:
+    """Corollary 4: laps of a cycle with contraction C until an interval of length ℓ < ε.
+
+    Examples
+    --------
+    >>> laps_to_epsilon(0.5, 100.0, 1.0)
+    8
+    """
+    if not 0 < contraction < 1:
+        raise InvalidQueryError(f"contraction {contraction!r} must be in (0, 1)")
+    if epsilon <= 0 or length <= 0:
+        raise InvalidQueryError("length and epsilon must be positive")
+    return max(0, math.ceil(math.log(epsilon / (2 * length)) / math.log(contraction)))
+
+
+def whole_boundary(env: Environment) -> tuple[tuple[int, float, float], ...]:
+    """Every edge as a piece (edge, 0, length): the largest start set."""
+    return tuple((e, 0.0, float(env.edge_length[e])) for e in range(env.n_edges))
+
+
+def _merge(pieces):
+    """Union of pieces per edge (overlapping or touching intervals merged)."""
+    out = []
+    for e in sorted({p[0] for p in pieces}):
+        ivs = sorted((p[1], p[2]) for p in pieces if p[0] == e)
+        cur = list(ivs[0])
+        for a, b in ivs[1:]:
+            if a <= cur[1]:
+                cur[1] = max(cur[1], b)
+            else:
+                out.append((e, cur[0], cur[1]))
+                cur = [a, b]
+        out.append((e, cur[0], cur[1]))
+    return out
+
+
+def _target_edges(env, pieces, lo, hi):
+    """Edge hit by the middle ray of each piece (the candidate target of its beam)."""
+    from synth.geometry import ray_shoot  # the geometry stage
+
+    e = np.array([p[0] for p in pieces])
+    x = np.array([0.5 * (p[1] + p[2]) for p in pieces])
+    f = segment_frames(env.edge_start[e], env.edge_end[e])
+    th = 0.5 * (lo + hi)
+    d = math.cos(th) * f.tangent + math.sin(th) * f.normal
+    hits = ray_shoot(env.edge_start, env.edge_end, f.origin + f.tangent * x[:, None], d,
+                     next_index=env.edge_next, exclude=e)
+    return np.asarray(hits.segment)
+
+
+def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
+    """One bounce of a set of pieces under actions [lo, hi]: the merged image, or None.
+
+    Every piece's beam must land entirely on one edge (a piece is bisected up to
+    ``2**10`` parts until each part's does); None when some part cannot be certified.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> [tuple(round(v, 3) for v in p[1:]) for p in propagate_pieces(env, [(0, 0.0, 100.0)],
+    ...                                                               0.6, 0.6)]
+    [(0.0, 68.414)]
+    """
+    pad = SET_PAD * env.scale
+    todo = [tuple(p) for p in pieces]
+    out = []
+    for _ in range(_MAX_SPLIT + 1):
+        if not todo:
+            return _merge(out)
+        tgt = _target_edges(env, todo, lo, hi)
+        e = np.array([p[0] for p in todo])
+        ok = tgt >= 0
+        tg = np.where(ok, tgt, 0)
+        safe, a, b = propagate_sets(env, e, [p[1] for p in todo], [p[2] for p in todo], tg,
+                                    0.0, env.edge_length[tg], lo, hi)
+        safe &= ok
+        nxt = []
+        for k in range(len(todo)):
+            if safe[k]:
+                ln = float(env.edge_length[tg[k]])
+                out.append((int(tg[k]), max(float(a[k]) - pad, 0.0), min(float(b[k]) + pad, ln)))
+            else:
+                p = todo[k]
+                m = 0.5 * (p[1] + p[2])
+                nxt += [(p[0], p[1], m), (p[0], m, p[2])]
+        todo = nxt
+    return None
+
+
+@dataclass(frozen=True)
+class Localization:
+    """A localisation strategy and its guarantee (or the record that none was found).
+
+    Attributes
+    ----------
+    environment : Environment
+    start : tuple of (edge, lo, hi)
+    epsilon : float
+    actions : (lo, hi) or None
+        The constant action interval (radians).
+    bounces : int or None
+        Worst-case bounces N after which every robot lies in one of ``final``.
+    final : tuple of (edge, lo, hi)
+        The pieces after N bounces, each at most ε long.
+    lap : int
+        Pieces (edges) of the final set: the bounces of one lap of the limit cycle.
+    widths : tuple of float
+        Largest piece after each bounce (worst-case uncertainty, model units).
+    status : str
+        ``optimal`` or ``infeasible``.
+    reason : str
+    seconds : float
+    """
+
+    environment: Environment
+    start: tuple
+    epsilon: float
+    actions: tuple | None
+    bounces: int | None
+    final: tuple
+    lap: int
+    widths: tuple
+    status: str
+    reason: str = ""
+    seconds: float = 0.0
+
+    @property
+    def feasible(self) -> bool:
+        return self.actions is not None
+
+    def to_dict(self) -> dict:
+        """JSON-ready record (plan-file style, kind ``localization``)."""
+        env = self.environment
+        return {
+            "kind": "localization",
+            "environment": {"name": env.name, "outer": env.outer.tolist(),
+                            "holes": [h.tolist() for h in env.holes]},
+            "start": [{"edge": e, "interval": [lo, hi]} for e, lo, hi in self.start],
+            "constant": True,
+            "actions": None if self.actions is None else list(self.actions),
+            "required_accuracy": None if self.actions is None
+            else 0.5 * (self.actions[1] - self.actions[0]),
+            "epsilon": self.epsilon,
+            "bounces": self.bounces,
+            "lap": self.lap,
+            "final": [{"edge": e, "interval": [lo, hi]} for e, lo, hi in self.final],
+            "worst_width": list(self.widths),
+            "status": self.status,
+            "reason": self.reason,
+            "certified": self.actions is not None,
+        }
+
+
+def _run(env, start, lo, hi, epsilon, max_bounces, margin):
+    """Propagate until every piece is below margin·ε; (N at ε, pieces at N, widths) or None."""
+    cur = _merge(start)
+    stall = 2 * env.n_edges + 2
+    widths = [max(p[2] - p[1] for p in cur)]
+    hit = None
+    for k in range(1, max_bounces + 1):
+        cur = propagate_pieces(env, cur, lo, hi)
+        if cur is None:
+            return None
+        w = max(p[2] - p[1] for p in cur)
+        widths.append(w)
+        if hit is None and w <= epsilon:
+            hit = (k, tuple(cur))
+        if w <= margin * epsilon:
+            return hit[0], hit[1], tuple(widths[: hit[0] + 1])
+        # Stalled: no 1 % progress over a window of bounces (the limit set is too wide).
+        if k >= stall and w > 0.99 * widths[k - stall]:
+            return None
+    return None
+
+
+def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int = 200,
+             margin: float = 0.5, centres=CENTRES, widths=WIDTHS) -> Localization:
+    """A constant action interval that localises every start in ``start`` to within ε.
+
+    Parameters
+    ----------
+    env : Environment
+    start : sequence of (edge, lo, hi), optional
+        Start pieces (arc lengths along original edges); default the whole boundary.
+    epsilon : float
+        Required final uncertainty (model length units): every final piece is at most ε.
+    max_bounces : int
+        Bounces simulated by set propagation before a candidate is given up.
+    margin : float
+        A candidate is accepted only if its sets later shrink below ``margin``·ε, so the limit
+        cycle's own spread (from the action width) stays well inside ε.
+    centres, widths : sequences of float
+        Candidate intervals: centre θ (and π − θ) and width, widest tried first.
+
+    Returns
+    -------
+    Localization
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> loc = localize(load_environment("square"), epsilon=1.0)
+    >>> loc.status, loc.lap, loc.final[0][2] - loc.final[0][1] <= 1.0
+    ('optimal', 4, True)
+    """
+    t0 = time.perf_counter()
+    if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
+        raise InvalidQueryError(f"epsilon must be a positive length, got {epsilon!r}")
+    if not 0 < margin <= 1:
+        raise InvalidQueryError(f"margin must be in (0, 1], got {margin!r}")
+    pieces = whole_boundary(env) if start is None else tuple(
+        (env._check_edge(int(e)), float(a), float(b)) for e, a, b in start)
+    for e, a, b in pieces:
+        if not (0 <= a <= b <= env.edge_length[e] + env.tolerance):
+            raise InvalidQueryError(f"start piece ({e}, {a:g}, {b:g}) is not inside edge {e}")
+    for w in widths:
+        found = []
+        for c in centres:
+            for th in (c, math.pi - c):
+                lo, hi = th - w / 2, th + w / 2
+                if lo <= 0 or hi >= math.pi:
+                    continue
+                got = _run(env, pieces, lo, hi, float(epsilon), int(max_bounces), margin)
+                if got is not None:
+                    found.append((got[0], (lo, hi), got))
+        if found:
+            n, acts, (N, fin, ws) = min(found, key=lambda f: f[0])
+            return Localization(env, pieces, float(epsilon), (float(acts[0]), float(acts[1])),
+                                int(N), fin, len(fin), ws, "optimal",
+                                seconds=time.perf_counter() - t0)
+    return Localization(env, pieces, float(epsilon), None, None, (), 0, (), "infeasible",
+                        reason=f"no constant interval (widths down to {min(widths):g} rad) "
+                        f"localises within {max_bounces} bounces",
+                        seconds=time.perf_counter() - t0)
