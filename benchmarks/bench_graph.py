@@ -94,7 +94,7 @@ def main() -> None:
             slope = np.polyfit(a, t, 1)[0]
             print(f"# {fam}: fitted exponent of graph time vs arcs: {slope:.2f} "
                   f"(1.0 = linear in arcs)")
-    for name, n, r in rows:
+    for name, _n, r in rows:
         if name == "star n=80":
             ok = r["partition_s"] + r["graph_s"] < 1.0
             print(f"# target n=80 under 1 s: {r['partition_s'] + r['graph_s']:.2f} s "

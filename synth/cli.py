@@ -187,11 +187,10 @@ def _add_simulate(sub) -> argparse.ArgumentParser:
 
 
 def _run_simulate(args) -> int:
+    from synth.cli_plan import is_plan_file, run_simulate_plan
     from synth.partition import partition
     from synth.rules import Rule
     from synth.simulate import rollout
-
-    from synth.cli_plan import is_plan_file, run_simulate_plan
 
     _check_plot_path(args.plot)
     if is_plan_file(args.model):

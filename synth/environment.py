@@ -388,9 +388,9 @@ def load_environment(source: str | Path) -> Environment:
         else:
             if path.suffix or "/" in str(source):
                 raise ModelFileError(f"{source}: no such file")
+            known = ", ".join(model_names())
             raise ModelFileError(
-                f"unknown model {str(source)!r}: not a file, and not one of {', '.join(model_names())}"
-            )
+                f"unknown model {str(source)!r}: not a file, and not one of {known}")
     where = str(path)
     try:
         text = path.read_text()

@@ -150,13 +150,12 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     W = W[vsel]
     A = _local(o, t, nrm, env.edge_start)
     B = _local(o, t, nrm, env.edge_end)
-    esel = np.nonzero((np.maximum(A[:, 1], B[:, 1]) > tol))[0]
+    esel = np.nonzero(np.maximum(A[:, 1], B[:, 1]) > tol)[0]
     esel = esel[esel != e_s]
     A, B = A[esel], B[esel]
     emap = np.full(env.n_edges, -1)
     emap[esel] = np.arange(len(esel))
     j0, j1 = J0[T], J1[T]
-    k = len(T)
     inh = _in_hull(W, x_lo, x_hi, j0, j1, tol)
     djT = dj[T]
     ljT = lj[T]
@@ -360,7 +359,7 @@ def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
     k = len(ct)
     lo, hi, cert = _certify(env, np.full(k, e_s), np.full(k, x0), np.full(k, x1),
                             np.full(k, e_t), np.full(k, u0), np.full(k, u1), clo, chi)
-    ivs = _pareto([(float(a), float(b)) for a, b, c in zip(lo, hi, cert) if c])
+    ivs = _pareto([(float(a), float(b)) for a, b, c in zip(lo, hi, cert, strict=True) if c])
     return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
 
 
@@ -435,7 +434,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
         lo = hi = np.zeros(0)
     t3 = time.perf_counter()
     intervals: dict[tuple[int, int], list] = {}
-    for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist()):
+    for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist(), strict=True):
         intervals.setdefault((a, b), []).append((x, y))
     G = nx.DiGraph(partition=part, environment=part.env)
     for s in range(m):
@@ -458,7 +457,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
         xstar = jx - jy * djx / djy
     side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
     edges = []
-    for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist()):
+    for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist(), strict=True):
         iv = sorted(_pareto(intervals.get((a, b), [])), key=lambda v: v[0] - v[1])
         edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv),
                              INTERVAL: iv[0] if iv else None,

@@ -10,7 +10,6 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import LineString
 
 from synth.environment import Environment
 from synth.geometry import ray_shoot
@@ -106,7 +105,8 @@ def test_arcs_equal_dense_sampling(load_model, graphs, name):
     extra = sorted(mine - brute)
     if extra:
         sub = brute_arcs_pairs(env, part, extra, samples=400)
-        assert sub == set(extra), f"arcs not confirmed by dense sampling: {sorted(set(extra) - sub)}"
+        missing = sorted(set(extra) - sub)
+        assert not missing, f"arcs not confirmed by dense sampling: {missing}"
 
 
 def brute_arcs_pairs(env, part, pairs, samples):
@@ -307,5 +307,5 @@ def test_graph_invariant_under_similarity(load_model, graphs):
         for i, j, d in G.edges(data=True):
             e = H[i][j]
             assert len(e["intervals"]) == len(d["intervals"]), (kw, i, j)
-            for a, b in zip(e["intervals"], d["intervals"]):
+            for a, b in zip(e["intervals"], d["intervals"], strict=True):
                 assert np.allclose(a, b, atol=1e-9), (kw, i, j)

@@ -60,7 +60,8 @@ def test_inserted_points_lie_on_their_edges(any_model):
     a = env.edge_start[p.seg_edge]
     b = env.edge_end[p.seg_edge]
     for q in (p.seg_start, p.seg_end):
-        cross = (b[:, 0] - a[:, 0]) * (q[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (q[:, 0] - a[:, 0])
+        d, r = b - a, q - a
+        cross = d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0]
         assert np.all(np.abs(cross) / env.edge_length[p.seg_edge] <= 1e-9 * env.scale)
     # Segments chain: each ends where the next starts, and lengths add up to the perimeter.
     assert np.allclose(p.seg_end, p.seg_start[p.seg_next], atol=1e-9 * env.scale)
