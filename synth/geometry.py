@@ -113,6 +113,12 @@ def orient(a, b, c) -> np.ndarray:
     # collinear points, the common degenerate case) without the exact path.
     unsure = ~(np.abs(det) > bound) & ~(((ux == 0) | (vy == 0)) & ((uy == 0) | (vx == 0)))
     if unsure.any():
+        # c equal to b (a point tested against a line through itself, e.g. a segment's own
+        # endpoint) is exactly collinear too: certify it without the exact path.
+        same = (b[..., 0] == c[..., 0]) & (b[..., 1] == c[..., 1])
+        out[unsure & same] = 0
+        unsure &= ~same
+    if unsure.any():
         fa, fb, fc = (p.reshape(-1, 2) for p in (a, b, c))
         for k in np.flatnonzero(unsure).tolist():
             out.flat[k] = _exact_cross_sign(fb[k, 0], fb[k, 1], fa[k, 0], fa[k, 1],

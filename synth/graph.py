@@ -105,7 +105,7 @@ def _in_hull(W, x_lo, x_hi, j0, j1, tol):
 
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
-               candidates: bool = True):
+               candidates: bool = True, clear_out: list | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -113,7 +113,9 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     the indices of visible targets and candidate maximal intervals in cot coordinates
     (c_lo = cot lo, c_hi = cot hi) for target ``T[ct]``.  ``assume_visible`` skips the
     visibility test (the caller knows the pairs are arcs: visibility is symmetric, so the
-    graph tests each unordered pair once); ``candidates=False`` skips the intervals.
+    graph tests each unordered pair once); ``candidates=False`` skips the intervals. When
+    ``clear_out`` is a list, the mask of visible targets that are *entirely* visible (nothing
+    of the boundary inside conv(s ∪ j)) is appended to it.
     """
     tol = env.tolerance
     o = env.edge_start[e_s]
@@ -145,11 +147,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
         return T, empty
     # Only vertices above s's line can block, and only edges reaching above it: cull the
     # rest once per source (about half of them).
-    W = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
-    vsel = np.nonzero(W[:, 1] > tol)[0]
-    W = W[vsel]
-    A = _local(o, t, nrm, env.edge_start)
-    B = _local(o, t, nrm, env.edge_end)
+    V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
+    A, B = V, V[env.edge_next]                       # edge k runs from vertex k to its next
+    vsel = np.nonzero(V[:, 1] > tol)[0]
+    W = V[vsel]
     esel = np.nonzero(np.maximum(A[:, 1], B[:, 1]) > tol)[0]
     esel = esel[esel != e_s]
     A, B = A[esel], B[esel]
@@ -163,14 +164,70 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
           - djT[:, None, 1] * (W[None, :, 0] - j0[:, None, 0])) / ljT[:, None]
     inh &= (W[None, :, 1] > tol) & (gw > tol)
     if not assume_visible:
-        seen = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
+        seen, clear = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
+        if clear_out is not None:
+            clear_out.append(clear[seen])
     if len(T) == 0 or not candidates:
         return T, empty
     return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)
 
 
+def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Edges crossing the hull's connecting sides (x_lo,0)-j1 and (x_hi,0)-j0, per target.
+
+    Returns ``(blocked, clear)``: some edge certainly crosses a side (beyond ``tol``), or no
+    edge crosses either side even in exact-zero-tolerance floats.  With no vertex in the hull,
+    an edge meeting its interior must cross a side, so ``clear`` means entirely visible and
+    ``blocked`` means separated; targets that are neither are decided by sampling.
+    """
+    k = len(j0)
+    keep = np.ones((k, len(A)), dtype=bool)
+    has = jedge >= 0
+    keep[np.nonzero(has)[0], jedge[has]] = False
+    blocked = np.zeros(k, dtype=bool)
+    touched = np.zeros(k, dtype=bool)
+    ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
+    le = np.hypot(bx - ax, by - ay)
+    for px, Q in ((x_lo, j1), (x_hi, j0)):
+        qx, qy = Q[:, None, 0], Q[:, None, 1]
+        lq = np.maximum(np.hypot(qx - px, qy), 1e-300)  # a side can be a single point
+        d1 = ((qx - px) * ay - qy * (ax - px)) / lq
+        d2 = ((qx - px) * by - qy * (bx - px)) / lq
+        d3 = ((bx - ax) * (0.0 - ay) - (by - ay) * (px - ax)) / le
+        d4 = ((bx - ax) * (qy - ay) - (by - ay) * (qx - ax)) / le
+        proper = (d1 * d2 < 0) & (d3 * d4 < 0) & keep
+        strict = proper & (np.minimum(np.abs(d1), np.abs(d2)) > tol) & (
+            np.minimum(np.abs(d3), np.abs(d4)) > tol)
+        blocked |= strict.any(axis=1)
+        touched |= proper.any(axis=1)
+    return blocked, ~touched
+
+
 def _visibility(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
+    """Which targets are visible, and which of those entirely visible (per target, exact).
+
+    Targets with no vertex in conv(s ∪ j) are decided by the side-crossing test; the others
+    by sampling positions between events (p, vertex in hull, endpoint of j).
+    """
+    k = len(j0)
+    seen = np.zeros(k, dtype=bool)
+    clear = np.zeros(k, dtype=bool)
+    todo = np.ones(k, dtype=bool)
+    empty = np.nonzero(~inh.any(axis=1))[0]
+    if len(empty):
+        blocked, clr = _sides_crossed(A, B, emap[t_edge[empty]], x_lo, x_hi, j0[empty],
+                                      j1[empty], tol)
+        clear[empty[clr]] = seen[empty[clr]] = True
+        todo[empty[clr | blocked]] = False
+    rows = np.nonzero(todo)[0]
+    if len(rows):
+        seen[rows] = _visibility_sampled(W, A, B, emap, j0[rows], j1[rows], inh[rows],
+                                         t_edge[rows], x_lo, x_hi, tol)
+    return seen, clear
+
+
+def _visibility_sampled(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
     """Sample positions between events (p, vertex in hull, endpoint of j): exact per target."""
     k = len(j0)
     crit = []
@@ -300,13 +357,15 @@ def _visible_from(xs, j0, j1, A, B, edge_j, tol):
     return gap & (th_e > th_s + _ANG_EPS)
 
 
-def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi):
+def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
     """Angles from cot bounds, rounded inward, and the exact beam check of each candidate.
 
     A candidate that fails at the standard rounding is retried with wider inward margins
     (MARGINS): near-degenerate geometry (a tiny collinear segment between the source and a
     target corner) needs an angular clearance of ~tol / distance for the corner ray to clear
     the corner by the length tolerance. Shrinking an interval only makes it more conservative.
+    ``corners_only`` marks entirely visible pairs (nothing of the boundary in conv(s ∪ j)):
+    their beams need only the corner-landing part of the test.
     """
     lo0 = np.arctan2(1.0, c_lo)
     hi0 = np.arctan2(1.0, c_hi)
@@ -318,10 +377,13 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi):
         lo[todo] = lo0[todo] + margin
         hi[todo] = hi0[todo] - margin
         step = 2048
-        for c0 in range(0, len(todo), step):
-            sl = todo[c0 : c0 + step]
-            cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl], tu1[sl],
-                                    lo[sl], hi[sl])
+        light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
+        for mask, full in ((light, False), (~light, True)):
+            sel = todo[mask[todo]]
+            for c0 in range(0, len(sel), step):
+                sl = sel[c0 : c0 + step]
+                cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl],
+                                        tu1[sl], lo[sl], hi[sl], blockers=full)
     return lo, hi, cert
 
 
@@ -395,36 +457,47 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
     e_all = part.seg_edge
     u0_all = part.seg_offset
     u1_all = part.seg_offset + part.seg_length
-    # Pass 1: visibility is symmetric (Def. 5), so test each unordered pair once.
-    partners: list[list[np.ndarray]] = [[] for _ in range(m)]
-    for i in range(m - 1):
-        rest = np.arange(i + 1, m)
-        T, _ = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
-                          e_all[rest], u0_all[rest], u1_all[rest], candidates=False)
-        T = rest[T]
-        partners[i].append(T)
-        for j in T.tolist():
-            partners[j].append(np.array([i]))
-    # Pass 2: safe-interval candidates of every arc, in its source's frame.
-    arcs_i, arcs_j, cands = [], [], []
-    for i in range(m):
-        P = np.sort(np.concatenate(partners[i])) if partners[i] else np.zeros(0, np.int64)
-        T, (ct, clo, chi) = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
-                                       e_all[P], u0_all[P], u1_all[P], assume_visible=True)
-        T = P[T]
+    # Pass 1: visibility is symmetric (Def. 5), so each unordered pair is tested once, from
+    # its lower id, together with that direction's safe-interval candidates.
+    lower: list[list[int]] = [[] for _ in range(m)]
+    arcs_i, arcs_j, cands, clear_keys = [], [], [], []
+
+    def record(i, T, ct, clo, chi):
         arcs_i.append(np.full(len(T), i))
         arcs_j.append(T)
         if len(ct):
             cands.append((np.full(len(ct), i), T[ct], clo, chi))
+
+    for i in range(m - 1):
+        rest = np.arange(i + 1, m)
+        clr: list = []
+        T, (ct, clo, chi) = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
+                                       e_all[rest], u0_all[rest], u1_all[rest], clear_out=clr)
+        T = rest[T]
+        record(i, T, ct, clo, chi)
+        for j in T.tolist():
+            lower[j].append(i)
+        if clr:
+            clear_keys.append(i * m + T[clr[0]])
+    # Pass 2: the other direction of every arc, in its own source's frame.
+    for j in range(1, m):
+        if not lower[j]:
+            continue
+        P = np.array(lower[j], dtype=np.int64)
+        T, (ct, clo, chi) = _arcs_from(env, int(e_all[j]), float(u0_all[j]), float(u1_all[j]),
+                                       e_all[P], u0_all[P], u1_all[P], assume_visible=True)
+        record(j, P[T], ct, clo, chi)
     ai = np.concatenate(arcs_i).astype(np.int64)
     aj = np.concatenate(arcs_j).astype(np.int64)
     t2 = time.perf_counter()
     if cands:
         ci = np.concatenate([c[0] for c in cands])
         cj = np.concatenate([c[1] for c in cands])
+        keys = np.minimum(ci, cj) * m + np.maximum(ci, cj)
+        corners_only = np.isin(keys, np.concatenate(clear_keys)) if clear_keys else None
         lo, hi, cert = _certify(env, e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj],
                                 u1_all[cj], np.concatenate([c[2] for c in cands]),
-                                np.concatenate([c[3] for c in cands]))
+                                np.concatenate([c[3] for c in cands]), corners_only)
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))
@@ -458,10 +531,14 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
     side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
     edges = []
     for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist(), strict=True):
-        iv = sorted(_pareto(intervals.get((a, b), [])), key=lambda v: v[0] - v[1])
-        edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv),
-                             INTERVAL: iv[0] if iv else None,
-                             WIDTH: (iv[0][1] - iv[0][0]) if iv else 0.0}))
+        iv = intervals.get((a, b))
+        if iv is None:
+            edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}))
+            continue
+        if len(iv) > 1:
+            iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
+        edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
+                             WIDTH: iv[0][1] - iv[0][0]}))
     G.add_edges_from(edges)
     t4 = time.perf_counter()
     if timings is not None:

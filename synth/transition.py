@@ -128,7 +128,7 @@ def landing_interval(part, i, j, x_lo, x_hi, lo, hi):
 
 
 def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
-                 tol=None) -> np.ndarray:
+                 tol=None, blockers: bool = True) -> np.ndarray:
     """Test that every ray of a beam lands on the target piece first (vectorised).
 
     Every ray leaving positions [x_lo, x_hi] of original edge ``src_edge`` with a heading in
@@ -145,6 +145,10 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
     x_lo, x_hi, u_lo, u_hi, lo, hi : (K,) float
     tol : float, optional
         Length tolerance, default ``CERTIFY_TOL * env.scale``.
+    blockers : bool
+        Also test vertices and edges against the beam (default). ``False`` checks only that
+        both corner rays land inside the target, which suffices when the caller knows that
+        nothing of the boundary lies in conv(source ∪ target).
 
     Returns
     -------
@@ -187,6 +191,8 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
     h_l = j0 + u_l[:, None] * tj
     # Forward rays only: the hits must lie above the source edge.
     ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
+    if not blockers:
+        return ok
     a = np.stack([x_lo, np.zeros(K)], axis=-1)
     b = np.stack([x_hi, np.zeros(K)], axis=-1)
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
