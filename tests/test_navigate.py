@@ -335,38 +335,13 @@ def _fixed_pairs(G, n_pairs=2):
     return pairs
 
 
-#: ray_shoot's tolerance used to validate plans, relative to the environment's size.
-FINE_TOL = 1e-13
-
-
-@pytest.fixture
-def fine_simulator(monkeypatch):
-    """The simulator with ray_shoot's vertex tolerance at float resolution (1e-13 x size).
-
-    Why: by default ray_shoot counts a ray passing within 1e-9 x size of a vertex as touching
-    it (deliberately conservative). A whole-segment safe interval bordering a wall (θ near 0
-    or π, Prop. 3) passes a reflex endpoint at clearance d·sin θ, which tends to 0 for starts
-    at distance d -> 0 from it, and a loop between two adjacent segments (total-width walks)
-    drives robots geometrically into the corner; so about 1e-4 of the robots of such plans
-    graze a vertex within 1e-9 x size. :func:`test_default_tolerance_failures_only_graze`
-    pins down that this is the only way they fail.
-    """
-    import synth.geometry as geometry
-
-    original = geometry.ray_shoot
-
-    def fine(starts, ends, origins, directions, **kw):
-        if kw.get("tol") is None:
-            pts = np.asarray(starts, dtype=float)
-            kw["tol"] = FINE_TOL * float(np.ptp(pts, axis=0).max())
-        return original(starts, ends, origins, directions, **kw)
-
-    monkeypatch.setattr(geometry, "ray_shoot", fine)
-
-
 @pytest.mark.parametrize("name", model_names())
-def test_every_plan_succeeds_in_simulation(graphs, name, fine_simulator):
-    """Every plan of every objective, 10,000 seeded robots each, zero failures."""
+def test_every_plan_succeeds_in_simulation(graphs, name):
+    """Every plan of every objective, 10,000 seeded robots each, zero failures.
+
+    The simulator (synth.simulate) shoots rays with exact decisions (RAY_TOL = 0), so a robot
+    passing a vertex at any clearance is followed as the geometry says.
+    """
     G = graphs(name)
     n_sim = 0
     for s, g in _fixed_pairs(G):
@@ -383,31 +358,7 @@ def test_every_plan_succeeds_in_simulation(graphs, name, fine_simulator):
     assert n_sim >= 1
 
 
-@pytest.mark.parametrize("name,s,g,obj", [("doorway", 22, 1, "fewest"),
-                                          ("two_rooms", 20, 19, "total-width")])
-def test_default_tolerance_failures_only_graze(graphs, name, s, g, obj):
-    """With the simulator's default (conservative) tolerance, the few robots that fail do so
-    at a vertex: their first contact off the plan is a vertex, or the ray escaped from one."""
-    G = graphs(name)
-    env = G.graph["environment"]
-    plan = plan_navigation(G, s, g, objective=obj, max_bounces=6)
-    sim = simulate_plan(plan, robots=10_000, seed=11)
-    bad = np.nonzero(~sim.on_plan)[0]
-    assert sim.failures <= 20
-    tol = 1e-9 * env.scale
-    for r in bad:
-        e, pos = sim.rollout.edges[r], sim.rollout.positions[r]
-        for k in range(1, len(e)):
-            if e[k] < 0:
-                break
-            at_vertex = pos[k] <= tol or pos[k] >= env.edge_length[e[k]] - tol
-            if at_vertex:
-                break
-        else:
-            pytest.fail(f"robot {r} failed away from any vertex: {e.tolist()} {pos.tolist()}")
-
-
-def test_sub_interval_start_wider_and_only_way(G2, fine_simulator):
+def test_sub_interval_start_wider_and_only_way(G2):
     """A start set smaller than a segment: its first-stage interval is the exact safe set.
 
     From the first 100 units of segment 0 the robot reaches segment 17 with (0.3029, 0.3419),
