@@ -7,7 +7,8 @@ least squares on log-log axes. Beside the vectorised builder it times a straight
 per-pair loop (one target at a time through the same exact predicates) on the small cases,
 so the gain from vectorising is measured in the same run.
 
-Targets (issue 3, 2-core machine): n = 80 in under 1 s, n = 320 in under 60 s.
+Targets (issue 3, 2-core machine): n = 80 in under 1 s, n = 320 in under 60 s. Peak memory is
+what tracemalloc sees of Python and numpy allocations, in a run of its own.
 
 Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1]``
 """
@@ -32,20 +33,24 @@ IRREGULARITY, SPIKINESS = 0.4, 0.3
 
 
 def measure(env, reps=1):
+    """Best-of-reps times of partition and graph, then a separate traced run for the peak
+    memory (tracemalloc slows numpy-heavy code several-fold, so it never overlaps timing)."""
     best = None
     for _ in range(reps):
-        tracemalloc.start()
         t0 = time.perf_counter()
         part = partition(env)
         t1 = time.perf_counter()
         G = bounce_graph(part)
         t2 = time.perf_counter()
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-        rec = (t1 - t0, t2 - t1, peak)
-        best = rec if best is None or rec[0] + rec[1] < best[0] + best[1] else best
+        rec = (t1 - t0, t2 - t1)
+        best = rec if best is None or sum(rec) < sum(best) else best
     st = graph_stats(G)
-    return {"partition_s": best[0], "graph_s": best[1], "peak_mb": best[2] / 2**20,
+    del G
+    tracemalloc.start()
+    bounce_graph(partition(env))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return {"partition_s": best[0], "graph_s": best[1], "peak_mb": peak / 2**20,
             "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
 
