@@ -71,10 +71,11 @@ def main() -> int:
             t = fmt.format(theirs) if theirs is not None else "-"
             return f"{fmt.format(mine)}/{t}"
 
+        fu = pair(st.unreachable_fraction, r.get("frac_unreachable") if ok else None, "{:.4f}")
         print(f"{name:<46} {env.n_edges:>4} {pair(st.n_segments, r.get('n_partitioned')):>9} "
               f"{pair(st.n_arcs, r.get('bvg_arcs') if ok else None):>13} "
               f"{pair(st.n_safe_arcs, r.get('safe_arcs') if ok else None):>13} "
-              f"{pair(st.unreachable_fraction, r.get('frac_unreachable') if ok else None, '{:.4f}'):>15} "
+              f"{fu:>15} "
               f"{pair(st.scc, r.get('scc') if ok else None):>7} "
               f"{pair(st.wcc, r.get('wcc') if ok else None):>5} "
               f"{pair(dt, rt, '{:.2f}'):>13}", flush=True)
