@@ -311,7 +311,9 @@ def _add_generate(sub) -> argparse.ArgumentParser:
     p.add_argument("--vertices-per-room", type=_positive_int, default=8, metavar="V")
     p.add_argument("--t", type=_positive_int, default=4, metavar="T", help="worst-case: t")
     p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S")
-    p.add_argument("--out", required=True, metavar="FILE", help="model file to write (.json)")
+    p.add_argument("--out", "--json", required=True, metavar="FILE", dest="out",
+                   help="model file to write (.json)")
+    p.add_argument("--plot", metavar="OUT", help="figure of the generated environment")
     return p
 
 
@@ -326,10 +328,16 @@ def _run_generate(args) -> int:
                                            vertices_per_room=args.vertices_per_room)
     else:
         env = generate.worst_case(args.t)
+    _check_plot_path(args.plot)
     _write_json(args.out, env.to_dict())
     print(f"{env.name}: {env.n_edges} vertices, {int(env.reflex().sum())} reflex, "
           f"{len(env.holes)} holes")
     print(f"wrote {args.out}")
+    if args.plot:
+        from synth.plot import plot_environment
+
+        _save_plot(args.plot, lambda: plot_environment(env))
+        print(f"wrote {args.plot}")
     return 0
 
 

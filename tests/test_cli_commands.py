@@ -137,3 +137,11 @@ def test_patrol_command(tmp_path, capsys):
     assert "cycle" in plan and fig.stat().st_size > 10_000
     rc, text, _ = _run(capsys, "patrol", "office", "--edges", "2,3,4,5,6")
     assert rc == 1 and "infeasible" in text and "no safe bounce from edge 6 to edge 2" in text
+
+
+def test_generate_writes_model_and_figure(tmp_path, capsys):
+    out, fig = tmp_path / "w.json", tmp_path / "w.svg"
+    rc, text, _ = _run(capsys, "generate", "worst-case", "--t", "3", "--out", str(out),
+                       "--plot", str(fig))
+    assert rc == 0 and "14 vertices, 6 reflex" in text
+    assert json.loads(out.read_text())["outer"] and fig.read_text().startswith("<?xml")
