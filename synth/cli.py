@@ -11,17 +11,21 @@ line ``synth: error: <what and where>`` to stderr and exits with status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import sys
 from collections import Counter
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
 from synth import __version__
+from synth.cli_args import angle as _angle
+from synth.cli_args import check_plot_path as _check_plot_path
+from synth.cli_args import nonneg_int as _nonneg_int
+from synth.cli_args import positive_int as _positive_int
+from synth.cli_args import save_plot as _save_plot
+from synth.cli_args import write_json as _write_json
 from synth.environment import Environment, load_environment
 from synth.errors import InvalidQueryError, SynthError
 
@@ -44,60 +48,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 # ------------------------------------------------------------------------ helpers
-def _angle(text: str) -> float:
-    """argparse type: a float strictly inside (0, π)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and 0.0 < value < math.pi):
-        raise argparse.ArgumentTypeError(f"angle {text} is not in (0, pi) radians")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be a positive integer")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} must be a non-negative integer")
-    return value
-
-
-def _write_json(path: str, data: dict) -> None:
-    try:
-        Path(path).write_text(json.dumps(data, indent=1) + "\n")
-    except OSError as exc:
-        raise InvalidQueryError(f"{path}: cannot write ({exc.strerror or exc})") from None
-
-
-def _check_plot_path(path: str | None) -> None:
-    """Refuse an unknown figure suffix before any work is done."""
-    if path is not None and Path(path).suffix.lower() not in {".png", ".svg"}:
-        raise InvalidQueryError(
-            f"{path}: cannot write a figure with suffix {Path(path).suffix or '(none)'!r} "
-            "(use .png or .svg)"
-        )
-
-
-def _save_plot(path: str, draw: Callable) -> None:
-    from synth.plot import save_figure
-
-    ax = draw()
-    save_figure(ax.figure, path)
-
-
 def _parse_start(text: str, part) -> tuple[int, float | None]:
     """``SEG:POS`` (a point) or ``SEG`` (the whole segment) on the partition P'."""
     seg_text, _, pos_text = text.partition(":")

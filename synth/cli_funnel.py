@@ -13,10 +13,9 @@ run_localize)``. ``synth plan --objective funnel`` (or ``funnel-localize``) call
 from __future__ import annotations
 
 import argparse
-import json
-import math
-from pathlib import Path
 
+from synth.cli_args import check_plot_path, nonneg_int, write_json
+from synth.cli_args import positive_float as _positive
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 
@@ -59,16 +58,6 @@ def parse_start_pieces(text: str | None, env):
     return ((r.edge, r.edge_lo, r.edge_hi),)
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
-    return v
-
-
 def add_localize_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``synth localize`` on an argparse subparsers object."""
     p = subparsers.add_parser("localize", help="a constant action interval that localises")
@@ -77,7 +66,7 @@ def add_localize_parser(subparsers) -> argparse.ArgumentParser:
                    help="all (default), eEDGE, SEG or SEG:LO:HI")
     p.add_argument("--epsilon", type=_positive, required=True, metavar="E",
                    help="final uncertainty, model length units")
-    p.add_argument("--max-bounces", type=int, default=200, metavar="K")
+    p.add_argument("--max-bounces", type=nonneg_int, default=200, metavar="K")
     p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces")
     return p
@@ -87,8 +76,7 @@ def run_localize(args) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
     from synth.localize import localize
 
-    if args.plot is not None and Path(args.plot).suffix.lower() not in {".png", ".svg"}:
-        raise InvalidQueryError(f"{args.plot}: cannot write a figure (use .png or .svg)")
+    check_plot_path(args.plot)
     env = load_environment(args.model)
     loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
                    max_bounces=int(args.max_bounces))
@@ -104,10 +92,7 @@ def run_localize(args) -> int:
     else:
         print(f"  {loc.reason}")
     if args.json:
-        try:
-            Path(args.json).write_text(json.dumps(loc.to_dict(), indent=1) + "\n")
-        except OSError as exc:
-            raise InvalidQueryError(f"{args.json}: cannot write ({exc.strerror or exc})") from None
+        write_json(args.json, loc.to_dict())
     if args.plot:
         _plot(env, loc, args.plot)
     return 0 if loc.feasible else 1

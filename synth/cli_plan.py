@@ -17,6 +17,9 @@ import json
 import math
 from pathlib import Path
 
+from synth.cli_args import nonneg_int as _nonneg_int
+from synth.cli_args import nonneg_width as _nonneg_float
+from synth.cli_args import positive_int as _positive_int
 from synth.environment import DEFAULT_MODEL, load_environment
 from synth.errors import InvalidQueryError
 from synth.navigate import OBJECTIVES, BoundarySet, plan_navigation
@@ -87,36 +90,6 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
         cells = [(b[r] if r < len(b) else "").ljust(w) for b, w in zip(blocks, widths, strict=True)]
         out.append(gap.join(cells).rstrip())
     return "\n".join(out)
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and 0.0 <= value < math.pi):
-        raise argparse.ArgumentTypeError(f"{text} is not a width in [0, pi) radians")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be a positive integer")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} must be a non-negative integer")
-    return value
 
 
 def add_plan_parser(subparsers) -> argparse.ArgumentParser:

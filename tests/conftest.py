@@ -28,6 +28,23 @@ def load_model():
     return load
 
 
+@pytest.fixture(scope="session")
+def graphs(load_model):
+    """Factory: ``graphs(name)`` is the bounce graph of built-in model ``name``, built once
+    per test session and shared (the queries never modify a graph; tests check that)."""
+    from synth.graph import bounce_graph
+
+    cache: dict = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = bounce_graph(load(name))
+        return cache[name]
+
+    load = load_model
+    return get
+
+
 @pytest.fixture(scope="session", params=model_names())
 def any_model(request, load_model) -> Environment:
     """Every built-in model, one test case each."""

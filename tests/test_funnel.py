@@ -28,18 +28,6 @@ from synth.navigate import plan_navigation
 from synth.simulate import run_schedule
 
 
-@pytest.fixture(scope="module")
-def graphs():
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = bounce_graph(load_environment(name))
-        return cache[name]
-
-    return get
-
-
 # --------------------------------------------------------------------------- propagation
 def test_landing_matches_square_closed_form():
     """Bottom wall -> right wall of the 100 square: hit height (100 - x) tan θ."""

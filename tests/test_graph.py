@@ -20,18 +20,6 @@ SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two
          "two_holes", "doorway"]
 
 
-@pytest.fixture(scope="module")
-def graphs(load_model):
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = bounce_graph(load_model(name))
-        return cache[name]
-
-    return get
-
-
 # ------------------------------------------------------------------- brute force helpers
 def _inward(env, seg_pts, part, segs):
     """Move boundary points a hair into free space (float rounding must not leave P)."""

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from synth.certify import certify_plan, simulate_plan
-from synth.environment import load_environment, model_names
+from synth.environment import model_names
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVALS, ROUNDING, bounce_graph, safe_graph, safe_intervals
+from synth.graph import INTERVALS, ROUNDING, safe_graph, safe_intervals
 from synth.navigate import OBJECTIVES, BoundarySet, arc_table, plan_navigation
 
 PAPER_TOL = 1e-4
@@ -26,18 +26,6 @@ RIGHT_ROOM = tuple(range(5, 17))
 # The walls of the rooms as original edges of two_rooms (edge -> its segments of P').
 LEFT_WALLS = (0, 1, 8, 9, 10)
 RIGHT_WALLS = (4, 5, 6)
-
-
-@pytest.fixture(scope="module")
-def graphs():
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = bounce_graph(load_environment(name))
-        return cache[name]
-
-    return get
 
 
 @pytest.fixture(scope="module")

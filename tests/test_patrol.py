@@ -36,18 +36,6 @@ from synth.simulate import rollout, run_schedule
 CONVEX = ("square", "pentagon", "heptagon")
 
 
-@pytest.fixture(scope="module")
-def graphs():
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = bounce_graph(load_environment(name))
-        return cache[name]
-
-    return get
-
-
 def interior_angles(v):
     """Interior angle at every vertex of a convex CCW ring, from dot products."""
     a = np.roll(v, 1, axis=0) - v
