@@ -363,6 +363,16 @@ def _from_wkt(text: str, where: str) -> Environment:
                        tuple(np.asarray(r.coords) for r in geom.interiors))
 
 
+def parse_json(text: str, where: str):
+    """JSON text of a file, with a one-line ModelFileError naming the file and the place."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(
+            f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+        ) from None
+
+
 def load_environment(source: str | Path) -> Environment:
     """Read a model file, or a built-in model by name.
 
@@ -403,12 +413,7 @@ def load_environment(source: str | Path) -> Environment:
         except InvalidEnvironmentError as exc:
             raise InvalidEnvironmentError(f"{where}: {exc}") from None
     else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ModelFileError(
-                f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-            ) from None
+        data = parse_json(text, where)
         try:
             env = environment_from_dict(data, where=where)
         except InvalidEnvironmentError as exc:

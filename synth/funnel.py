@@ -727,11 +727,9 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     if objective not in FUNNEL_OBJECTIVES:
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_OBJECTIVES)}")
-    if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
-        raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
-    if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
-            and 0.0 <= min_width < math.pi):
-        raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+    from synth.navigate import check_options
+
+    check_options(max_bounces, min_width)
     part: Partition = G.graph["partition"]
     env = part.env
     S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")

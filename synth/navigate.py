@@ -562,6 +562,15 @@ def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width) -> str:
 
 
 # --------------------------------------------------------------------------- the query
+def check_options(max_bounces, min_width) -> None:
+    """Validate the options every navigation query shares (bounce bound, minimum width)."""
+    if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
+        raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
+    if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
+            and 0.0 <= min_width < math.pi):
+        raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+
+
 def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                     max_bounces: int = 10, min_width: float = 0.0) -> Plan:
     """The optimal guaranteed plan from ``start`` to ``goal`` for one objective.
@@ -612,11 +621,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         raise InvalidQueryError(
             f"objective {objective!r} is not one of {', '.join(OBJECTIVES)}"
         )
-    if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
-        raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
-    if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
-            and 0.0 <= min_width < math.pi):
-        raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+    check_options(max_bounces, min_width)
     part: Partition = G.graph["partition"]
     S = _resolve(part, BoundarySet.of(start), "start")
     T = _resolve(part, BoundarySet.of(goal), "goal")

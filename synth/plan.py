@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from synth.environment import Environment, environment_from_dict
+from synth.environment import Environment, environment_from_dict, parse_json
 from synth.errors import ModelFileError
 
 __all__ = ["STATUSES", "PlanSet", "Stage", "Plan", "load_plan"]
@@ -344,12 +344,7 @@ def load_plan(path) -> Plan:
         text = Path(path).read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{where}: cannot read plan ({exc.__class__.__name__})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(
-            f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from None
+    data = parse_json(text, where)
     try:
         return Plan.from_dict(data)
     except ModelFileError as exc:
