@@ -73,7 +73,7 @@ def per_pair_loop_seconds(env) -> tuple[float, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=320)
-    ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--reps", type=int, default=3, help="timed repetitions; the best is kept")
     args = ap.parse_args()
     print(f"# synth {synth.__version__}, numpy {np.__version__}, python {platform.python_version()}"
           f", {platform.machine()}, {os.cpu_count()} cores; star polygons seed={SEED} "

@@ -25,8 +25,11 @@ Attribute names are module constants (units: radians and model length units):
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
+import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass
 
@@ -105,7 +108,8 @@ def _in_hull(W, x_lo, x_hi, j0, j1, tol):
 
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
-               candidates: bool = True, clear_out: list | None = None):
+               candidates: bool = True, clear_out: list | None = None,
+               known_clear: np.ndarray | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -115,7 +119,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     visibility test (the caller knows the pairs are arcs: visibility is symmetric, so the
     graph tests each unordered pair once); ``candidates=False`` skips the intervals. When
     ``clear_out`` is a list, the mask of visible targets that are *entirely* visible (nothing
-    of the boundary inside conv(s ∪ j)) is appended to it.
+    of the boundary inside conv(s ∪ j)) is appended to it; ``known_clear`` (per target) marks
+    pairs already known to be entirely visible, whose hull test is skipped.
     """
     tol = env.tolerance
     o = env.edge_start[e_s]
@@ -157,12 +162,14 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     emap = np.full(env.n_edges, -1)
     emap[esel] = np.arange(len(esel))
     j0, j1 = J0[T], J1[T]
-    inh = _in_hull(W, x_lo, x_hi, j0, j1, tol)
-    djT = dj[T]
-    ljT = lj[T]
-    gw = (djT[:, None, 0] * (W[None, :, 1] - j0[:, None, 1])
-          - djT[:, None, 1] * (W[None, :, 0] - j0[:, None, 0])) / ljT[:, None]
-    inh &= (W[None, :, 1] > tol) & (gw > tol)
+    inh = np.zeros((len(T), len(W)), dtype=bool)
+    rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
+    if len(rows):
+        r0, r1 = j0[rows], j1[rows]
+        djT = dj[T[rows]]
+        gw = (djT[:, None, 0] * (W[None, :, 1] - r0[:, None, 1])
+              - djT[:, None, 1] * (W[None, :, 0] - r0[:, None, 0])) / lj[T[rows]][:, None]
+        inh[rows] = _in_hull(W, x_lo, x_hi, r0, r1, tol) & (W[None, :, 1] > tol) & (gw > tol)
     if not assume_visible:
         seen, clear = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
@@ -248,10 +255,50 @@ def _visibility_sampled(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
     valid[:, 0] |= ~valid.any(axis=1)
     st, sc = np.nonzero(valid)
     xs = mids[st, sc]
-    vis = _visible_from(xs, j0[st], j1[st], A, B, emap[t_edge[st]], tol)
+    Ar, Br, ok = _relevant_edges(A, B, emap[t_edge], x_lo, x_hi, j0, j1, tol)
+    vis = _visible_from(xs, j0[st], j1[st], Ar[st], Br[st], ok[st], tol)
     seen = np.zeros(k, dtype=bool)
     np.logical_or.at(seen, st, vis)
     return seen
+
+
+def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Per target, the edges that can meet conv(s ∪ j), gathered into (k, K, 2) arrays.
+
+    An edge is dropped when both its endpoints lie strictly outside one side of the hull
+    (below s, beyond j, or — when the quadrilateral s0 s1 j0 j1 is convex — outside one of
+    its connecting sides); such an edge cannot block a sightline from s to j.  Returns the
+    gathered endpoints and a validity mask (padding is invalid).
+    """
+    k = len(j0)
+    ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
+    drop = np.broadcast_to((ay <= tol) & (by <= tol), (k, len(A))).copy()
+
+    def side(px, py, qx, qy):  # > 0 left of p -> q, per target and edge endpoint
+        return ((qx - px)[:, None] * (ay - py[:, None]) - (qy - py)[:, None] * (ax - px[:, None]),
+                (qx - px)[:, None] * (by - py[:, None]) - (qy - py)[:, None] * (bx - px[:, None]))
+
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    ga, gb = side(j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1])   # j's line: > 0 on s's side
+    drop |= (ga < 0) & (gb < 0)
+    ra, rb = side(zx1, zy, j0[:, 0], j0[:, 1])                # right side s1 -> j0
+    la, lb = side(j1[:, 0], j1[:, 1], zx0, zy)                # left side j1 -> s0
+
+    def cross(o, p, q):
+        return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+
+    s0, s1 = (zx0, zy), (zx1, zy)
+    J0, J1 = (j0[:, 0], j0[:, 1]), (j1[:, 0], j1[:, 1])
+    convex = ((cross(s0, s1, J0) >= 0) & (cross(s1, J0, J1) >= 0) & (cross(J0, J1, s0) >= 0)
+              & (cross(J1, s0, s1) >= 0))[:, None]
+    drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
+    has = jedge >= 0
+    drop[np.nonzero(has)[0], jedge[has]] = True
+    keep = ~drop
+    K = max(int(keep.sum(axis=1).max()), 1)
+    order = np.argsort(drop, axis=1, kind="stable")[:, :K]
+    ok = np.take_along_axis(keep, order, axis=1)
+    return A[order], B[order], ok
 
 
 def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
@@ -310,8 +357,12 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     return ct[good], clo[good], chi[good]
 
 
-def _visible_from(xs, j0, j1, A, B, edge_j, tol):
-    """Whether open segment j is visible from (x, 0) for each sample (vectorised)."""
+def _visible_from(xs, j0, j1, a, b, keep, tol):
+    """Whether open segment j is visible from (x, 0) for each sample (vectorised).
+
+    ``a``, ``b`` (S, K, 2) are the endpoints of the edges that may block sample s, ``keep``
+    (S, K) marks the real ones (the rest is padding).
+    """
     S = len(xs)
     if S == 0:
         return np.zeros(0, dtype=bool)
@@ -320,11 +371,7 @@ def _visible_from(xs, j0, j1, A, B, edge_j, tol):
     th_e = np.arctan2(j1[:, 1], j1[:, 0] - xs)
     d = j1 - j0
     # Clip every edge to y >= 0 and to the near side of j's line, g >= 0.
-    a = np.broadcast_to(A[None], (S,) + A.shape).copy()
-    b = np.broadcast_to(B[None], (S,) + B.shape).copy()
-    keep = np.ones(a.shape[:2], dtype=bool)
-    has = edge_j >= 0
-    keep[np.nonzero(has)[0], edge_j[has]] = False
+    keep = keep.copy()
 
     def clip(a, b, fa, fb):
         both_out = (fa < 0) & (fb < 0)
@@ -425,7 +472,69 @@ def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
     return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
 
 
-def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -> nx.DiGraph:
+#: Inputs of the per-source passes, set by bounce_graph for the duration of a build (worker
+#: processes inherit it when they fork, so nothing large is pickled).
+_SHARED = None
+#: Graphs with fewer segments are built in one process (forking costs more than it saves).
+PARALLEL_MIN_SEGMENTS = 250
+
+
+def _pass1(i: int):
+    env, e, u0, u1 = _SHARED
+    rest = np.arange(i + 1, len(e))
+    clr: list = []
+    T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
+                         u1[rest], clear_out=clr)
+    return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
+
+
+def _pass2(task):
+    j, P, clear = task
+    env, e, u0, u1 = _SHARED
+    T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
+                         assume_visible=True, known_clear=clear)
+    return j, P[T], cand, None
+
+
+def _workers(workers: int | None, m: int) -> int:
+    if workers is not None:
+        return max(1, int(workers))
+    if m < PARALLEL_MIN_SEGMENTS or "fork" not in mp.get_all_start_methods():
+        return 1
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+class _Sources:
+    """Runs a per-source function over sources, in forked worker processes when asked.
+
+    One pool serves both passes (a fork costs ~20 ms); the workers inherit the build's
+    inputs through the module global set before the pool starts, so only source ids and
+    small result arrays cross process boundaries.
+    """
+
+    def __init__(self, n_workers: int):
+        self.n = n_workers
+        self.pool = None
+
+    def __enter__(self):
+        if self.n > 1:
+            self.pool = mp.get_context("fork").Pool(self.n)
+        return self
+
+    def __exit__(self, *exc):
+        if self.pool is not None:
+            self.pool.terminate()
+        return False
+
+    def __call__(self, fn, sources) -> list:
+        sources = list(sources)
+        if self.pool is None or len(sources) < 2 * self.n:
+            return [fn(s) for s in sources]
+        return self.pool.map(fn, sources, chunksize=max(1, len(sources) // (8 * self.n)))
+
+
+def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
+                 workers: int | None = None) -> nx.DiGraph:
     """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
 
     Parameters
@@ -434,6 +543,10 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
         An environment (partitioned here) or an existing partition.
     timings : dict, optional
         Filled with seconds per stage: ``partition``, ``arcs``, ``certify``, ``graph``.
+    workers : int, optional
+        Processes for the per-source passes. Default: one per core (at most 8) for graphs of
+        at least ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1.
+        The result does not depend on it.
 
     Returns
     -------
@@ -458,35 +571,34 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
     u0_all = part.seg_offset
     u1_all = part.seg_offset + part.seg_length
     # Pass 1: visibility is symmetric (Def. 5), so each unordered pair is tested once, from
-    # its lower id, together with that direction's safe-interval candidates.
-    lower: list[list[int]] = [[] for _ in range(m)]
+    # its lower id, together with that direction's safe-interval candidates.  Pass 2: the
+    # other direction of every arc, in its own source's frame.  Both passes split their
+    # sources over worker processes on large graphs (the 2-core machines we target).
+    n_workers = _workers(workers, m)
+    global _SHARED
+    _SHARED = (env, e_all, u0_all, u1_all)
+    try:
+        with _Sources(n_workers) as run:
+            res1 = run(_pass1, range(m - 1))
+            lower: list[list[int]] = [[] for _ in range(m)]
+            lower_clear: list[list[bool]] = [[] for _ in range(m)]
+            for i, T, _c, clear in res1:
+                for j, c in zip(T.tolist(), clear.tolist(), strict=True):
+                    lower[j].append(i)
+                    lower_clear[j].append(c)
+            res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
+                                 np.array(lower_clear[j], dtype=bool))
+                                for j in range(1, m) if lower[j]])
+    finally:
+        _SHARED = None
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
-
-    def record(i, T, ct, clo, chi):
+    for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))
         arcs_j.append(T)
         if len(ct):
             cands.append((np.full(len(ct), i), T[ct], clo, chi))
-
-    for i in range(m - 1):
-        rest = np.arange(i + 1, m)
-        clr: list = []
-        T, (ct, clo, chi) = _arcs_from(env, int(e_all[i]), float(u0_all[i]), float(u1_all[i]),
-                                       e_all[rest], u0_all[rest], u1_all[rest], clear_out=clr)
-        T = rest[T]
-        record(i, T, ct, clo, chi)
-        for j in T.tolist():
-            lower[j].append(i)
-        if clr:
-            clear_keys.append(i * m + T[clr[0]])
-    # Pass 2: the other direction of every arc, in its own source's frame.
-    for j in range(1, m):
-        if not lower[j]:
-            continue
-        P = np.array(lower[j], dtype=np.int64)
-        T, (ct, clo, chi) = _arcs_from(env, int(e_all[j]), float(u0_all[j]), float(u1_all[j]),
-                                       e_all[P], u0_all[P], u1_all[P], assume_visible=True)
-        record(j, P[T], ct, clo, chi)
+        if clear is not None:
+            clear_keys.append(i * m + T[clear])
     ai = np.concatenate(arcs_i).astype(np.int64)
     aj = np.concatenate(arcs_j).astype(np.int64)
     t2 = time.perf_counter()
@@ -506,6 +618,24 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
         ci = cj = np.zeros(0, dtype=np.int64)
         lo = hi = np.zeros(0)
     t3 = time.perf_counter()
+    # Tens of thousands of small dicts: the cyclic garbage collector would rescan them all
+    # several times while they are made, for nothing (none of them forms a cycle).
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        G = _assemble(part, ai, aj, ci, cj, lo, hi)
+    finally:
+        if gc_was:
+            gc.enable()
+    t4 = time.perf_counter()
+    if timings is not None:
+        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
+    return G
+
+
+def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
+    """The networkx graph from arc and certified-interval arrays."""
+    m = part.n_segments
     intervals: dict[tuple[int, int], list] = {}
     for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist(), strict=True):
         intervals.setdefault((a, b), []).append((x, y))
@@ -540,9 +670,6 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None) -
         edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
                              WIDTH: iv[0][1] - iv[0][0]}))
     G.add_edges_from(edges)
-    t4 = time.perf_counter()
-    if timings is not None:
-        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
 
 
