@@ -189,25 +189,31 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     ``blocked`` means separated; targets that are neither are decided by sampling.
     """
     k = len(j0)
-    keep = np.ones((k, len(A)), dtype=bool)
-    has = jedge >= 0
-    keep[np.nonzero(has)[0], jedge[has]] = False
     blocked = np.zeros(k, dtype=bool)
     touched = np.zeros(k, dtype=bool)
     ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
-    le = np.hypot(bx - ax, by - ay)
     for px, Q in ((x_lo, j1), (x_hi, j0)):
         qx, qy = Q[:, None, 0], Q[:, None, 1]
-        lq = np.maximum(np.hypot(qx - px, qy), 1e-300)  # a side can be a single point
-        d1 = ((qx - px) * ay - qy * (ax - px)) / lq
-        d2 = ((qx - px) * by - qy * (bx - px)) / lq
-        d3 = ((bx - ax) * (0.0 - ay) - (by - ay) * (px - ax)) / le
-        d4 = ((bx - ax) * (qy - ay) - (by - ay) * (qx - ax)) / le
-        proper = (d1 * d2 < 0) & (d3 * d4 < 0) & keep
-        strict = proper & (np.minimum(np.abs(d1), np.abs(d2)) > tol) & (
-            np.minimum(np.abs(d3), np.abs(d4)) > tol)
-        blocked |= strict.any(axis=1)
-        touched |= proper.any(axis=1)
+        # Which edges straddle the side's line (cheap, dense); the rest of the test only on
+        # those few (sparse).
+        d1 = (qx - px) * ay - qy * (ax - px)
+        d2 = (qx - px) * by - qy * (bx - px)
+        r, e = np.nonzero(d1 * d2 < 0)
+        keep = jedge[r] != e
+        r, e = r[keep], e[keep]
+        if len(r) == 0:
+            continue
+        Ax, Ay, Bx, By = A[e, 0], A[e, 1], B[e, 0], B[e, 1]
+        Qx, Qy = Q[r, 0], Q[r, 1]
+        d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (px - Ax)
+        d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+        proper = d3 * d4 < 0
+        lq = np.hypot(Qx - px, Qy)
+        le = np.hypot(Bx - Ax, By - Ay)
+        strict = proper & (np.minimum(np.abs(d1[r, e]), np.abs(d2[r, e])) > tol * lq) & (
+            np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+        np.logical_or.at(blocked, r[strict], True)
+        np.logical_or.at(touched, r[proper], True)
     return blocked, ~touched
 
 
@@ -479,9 +485,25 @@ _SHARED = None
 PARALLEL_MIN_SEGMENTS = 250
 
 
+def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
+    """Targets among ``rest`` that segment i faces and that face it (both have a point on
+    the other's free side): a necessary condition for an arc, as one cheap array test."""
+    a, b = part.seg_start, part.seg_end
+    d = b[i] - a[i]
+    dj = b[rest] - a[rest]
+
+    def left(p0, dv, q):  # q strictly left of the line p0 + t dv, scaled by |dv|
+        return dv[..., 0] * (q[..., 1] - p0[..., 1]) - dv[..., 1] * (q[..., 0] - p0[..., 0])
+
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    j_above = np.maximum(left(a[i], d, a[rest]), left(a[i], d, b[rest])) > tol * np.hypot(*d)
+    i_above = np.maximum(left(a[rest], dj, a[i]), left(a[rest], dj, b[i])) > tol * lj
+    return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
+
+
 def _pass1(i: int):
-    env, e, u0, u1 = _SHARED
-    rest = np.arange(i + 1, len(e))
+    env, e, u0, u1 = _SHARED[:4]
+    rest = _facing(_SHARED[4], i, np.arange(i + 1, len(e)), env.tolerance)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
                          u1[rest], clear_out=clr)
@@ -490,7 +512,7 @@ def _pass1(i: int):
 
 def _pass2(task):
     j, P, clear = task
-    env, e, u0, u1 = _SHARED
+    env, e, u0, u1 = _SHARED[:4]
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear)
     return j, P[T], cand, None
@@ -576,7 +598,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     # sources over worker processes on large graphs (the 2-core machines we target).
     n_workers = _workers(workers, m)
     global _SHARED
-    _SHARED = (env, e_all, u0_all, u1_all)
+    _SHARED = (env, e_all, u0_all, u1_all, part)
     try:
         with _Sources(n_workers) as run:
             res1 = run(_pass1, range(m - 1))
