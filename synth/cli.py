@@ -144,8 +144,6 @@ def _run_simulate(args) -> int:
 
     _check_plot_path(args.plot)
     if is_plan_file(args.model):
-        if args.json:
-            raise InvalidQueryError("simulate PLAN.json: --json is for rule rollouts")
         return run_simulate_plan(args)
     for flag, value in (("--rule", args.rule), ("--start", args.start),
                         ("--bounces", args.bounces)):

@@ -236,6 +236,14 @@ def run_simulate_plan(args) -> int:
     print(f"robots {sim.robots}, seed {seed}: reached goal {reached} "
           f"({reached / sim.robots:.2%}), followed the plan {int(sim.on_plan.sum())}, "
           f"failures {sim.failures}")
+    out = getattr(args, "json", None)
+    if out:
+        from synth.cli_args import write_json
+
+        write_json(out, {"plan": str(path), "robots": int(sim.robots), "seed": int(seed),
+                         "reached_goal": reached, "followed_plan": int(sim.on_plan.sum()),
+                         "failures": int(sim.failures), "certificate": failures})
+        print(f"wrote {out}")
     plot = getattr(args, "plot", None)
     if plot:
         from synth.plot import plot_rollouts, save_figure

@@ -95,8 +95,12 @@ def test_plan_file_round_trip_through_simulate(tmp_path, capsys):
     assert plan["kind"] == "navigation" and plan["constant"] is True
     lo, hi = plan["stages"][0]["actions"]
     assert lo == pytest.approx(0.0363, abs=1e-4) and hi == pytest.approx(0.1767, abs=1e-4)
-    rc, text, _ = _run(capsys, "simulate", str(out), "--robots", "3000", "--seed", "3")
+    summary = tmp_path / "sim.json"
+    rc, text, _ = _run(capsys, "simulate", str(out), "--robots", "3000", "--seed", "3",
+                       "--json", str(summary))
     assert rc == 0 and "failures 0" in text and "reached goal 3000" in text
+    rec = json.loads(summary.read_text())
+    assert rec["reached_goal"] == 3000 and rec["failures"] == 0 and rec["certificate"] == []
 
 
 def test_plan_infeasible_is_an_answer(capsys):
