@@ -228,6 +228,11 @@ def test_on_segment():
 
 
 # ---------------------------------------------------------------------- ray_shoot
+def test_random_rays_match_reference_in_every_model(any_model):
+    """The same check on every built-in model file (models/)."""
+    test_random_rays_match_reference(any_model)
+
+
 @pytest.mark.parametrize("env", POLYGONS, ids=lambda e: e.name)
 def test_random_rays_match_reference(env):
     n = 10_000
