@@ -99,6 +99,13 @@ def test_two_rooms_matches_paper_figure_labels(two_rooms, shared_dir):
 def test_two_holes_partition(load_model):
     env = load_model("two_holes")
     p = partition(env)
+    # The square hole [60, 120]^2: its sides, continued past its corners (reflex as seen
+    # from free space), meet the walls at x = 60, x = 120 (floor and ceiling) and y = 60,
+    # y = 120 (left wall); to the right, y = 60 and y = 120 meet the triangle's edge from
+    # (180, 50) to (220, 150) at x = 180 + 40 * (y - 50) / 100, i.e. 184 and 208.
+    for q in [(60, 0), (60, 200), (120, 0), (120, 200), (0, 60), (0, 120), (184, 60),
+              (208, 120)]:
+        assert _has_point(p.inserted, q), q
     # Every ring keeps its own segments, in ring order, and holes are partitioned too.
     for g in range(len(env.rings)):
         ids = np.nonzero(p.seg_ring == g)[0]
