@@ -57,13 +57,21 @@ def main():
                   f"  {tv.mean():12.1f}    {st}")
     # Longer paths: laps around the heptagon (segments may repeat), 5 to 8 stages.
     G = bounce_graph(load_environment("heptagon"))
+    # Each K: laps started from five start pieces of segment 0 and of segment 3.
+    starts = [(s, lo, lo + w) for s in (0, 3) for lo, w in ((5, 40), (10, 50), (20, 30),
+                                                              (30, 40), (40, 20))]
     for K in range(5, 9):
-        p = [k % 7 for k in range(K + 1)]
-        start = (p[0], 10.0, 60.0)
-        solve_path(G, start, p[-1], p)  # compile
-        sol = solve_path(G, start, p[-1], p)
-        print(f"{'heptagon':10s} {K:6d} {1:6d}  {sol.solve_seconds * 1e3:8.1f} / "
-              f"{sol.solve_seconds * 1e3:6.1f}  {sol.seconds * 1e3:12.1f}    {sol.status}")
+        rows = []
+        for s0, lo, hi in starts:
+            p = [(s0 + k) % 7 for k in range(K + 1)]
+            solve_path(G, (s0, lo, hi), p[-1], p)  # first call per length compiles
+            sol = solve_path(G, (s0, lo, hi), p[-1], p)
+            rows.append((sol.solve_seconds, sol.seconds, sol.status))
+        sv = np.array([r[0] for r in rows]) * 1e3
+        tv = np.array([r[1] for r in rows]) * 1e3
+        st = ",".join(sorted({r[2] for r in rows}))
+        print(f"{'heptagon':10s} {K:6d} {len(rows):6d}  {sv.mean():8.1f} / {sv.max():6.1f}"
+              f"  {tv.mean():12.1f}    {st}")
     print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
     print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
     n = 10

@@ -442,8 +442,8 @@ class FunnelModel:
         else:
             # A little width reward keeps the actions off the minimum when it costs nothing.
             opti.minimize(b[K - 1] - a[K - 1] - 1e-4 * t)
-        opti.solver("ipopt", {"print_time": False, "error_on_fail": False},
-                    {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-9})
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-9}
+        opti.solver("ipopt", {"print_time": False, "error_on_fail": False}, ipopt)
         self._fn = opti.to_function(
             f"funnel_{objective}_{K}_{nb}",
             [x0, geo, Rx, Ry, Lx, Ly, wmin, c_lo, c_hi, a, b, t],
