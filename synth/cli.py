@@ -425,6 +425,7 @@ COMMANDS: list[tuple[Callable, Callable]] = [
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     parser = _Parser(prog="synth", description="Bouncing-robot strategy synthesis.")
+    parser.add_argument("--version", action="version", version=f"synth {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add, run in COMMANDS:
         add(sub).set_defaults(_run=run)
