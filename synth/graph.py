@@ -189,31 +189,32 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     ``blocked`` means separated; targets that are neither are decided by sampling.
     """
     k = len(j0)
+    # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
+    px = np.array([x_lo, x_hi])[:, None, None]
+    Q = np.stack([j1, j0])[:, :, None, :]                       # (2, k, 1, 2)
+    qx, qy = Q[..., 0], Q[..., 1]
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    # Which edges straddle a side's line (cheap, dense); the rest only on those (sparse).
+    d1 = (qx - px) * ay - qy * (ax - px)
+    d2 = (qx - px) * by - qy * (bx - px)
+    sd, r, e = np.nonzero(d1 * d2 < 0)
+    keep = jedge[r] != e
+    sd, r, e = sd[keep], r[keep], e[keep]
     blocked = np.zeros(k, dtype=bool)
     touched = np.zeros(k, dtype=bool)
-    ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
-    for px, Q in ((x_lo, j1), (x_hi, j0)):
-        qx, qy = Q[:, None, 0], Q[:, None, 1]
-        # Which edges straddle the side's line (cheap, dense); the rest of the test only on
-        # those few (sparse).
-        d1 = (qx - px) * ay - qy * (ax - px)
-        d2 = (qx - px) * by - qy * (bx - px)
-        r, e = np.nonzero(d1 * d2 < 0)
-        keep = jedge[r] != e
-        r, e = r[keep], e[keep]
-        if len(r) == 0:
-            continue
-        Ax, Ay, Bx, By = A[e, 0], A[e, 1], B[e, 0], B[e, 1]
-        Qx, Qy = Q[r, 0], Q[r, 1]
-        d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (px - Ax)
-        d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
-        proper = d3 * d4 < 0
-        lq = np.hypot(Qx - px, Qy)
-        le = np.hypot(Bx - Ax, By - Ay)
-        strict = proper & (np.minimum(np.abs(d1[r, e]), np.abs(d2[r, e])) > tol * lq) & (
-            np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
-        np.logical_or.at(blocked, r[strict], True)
-        np.logical_or.at(touched, r[proper], True)
+    if len(r) == 0:
+        return blocked, ~touched
+    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
+    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, 0, 0]
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    proper = d3 * d4 < 0
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = proper & (np.minimum(np.abs(d1[sd, r, e]), np.abs(d2[sd, r, e])) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    blocked[r[strict]] = True
+    touched[r[proper]] = True
     return blocked, ~touched
 
 
