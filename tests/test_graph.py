@@ -114,6 +114,13 @@ def brute_arcs_pairs(env, part, pairs, samples):
     return found
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["office", "office_walls"])
+def test_arcs_equal_dense_sampling_large_models(load_model, graphs, name):
+    """The same brute-force check on the large plans (minutes: run with -m slow)."""
+    test_arcs_equal_dense_sampling(load_model, graphs, name)
+
+
 @pytest.mark.parametrize("name", ["square", "pentagon", "heptagon"])
 def test_convex_polygon_every_pair_is_an_arc(graphs, name):
     G = graphs(name)
