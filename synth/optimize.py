@@ -45,6 +45,7 @@ import cvxpy as cp
 import numpy as np
 
 from synth.errors import InvalidQueryError
+from synth.plan import STATUSES  # the one status vocabulary of every synth result
 from synth.transition import contraction
 
 __all__ = [
@@ -62,9 +63,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-#: The one status vocabulary of every synth result.
-STATUSES = ("optimal", "inaccurate", "infeasible", "limit", "solver_error")
 
 #: Default distance (radians) kept from the grazing headings 0 and π: a heading along the
 #: wall is neither executable nor bounded in cot coordinates, and cot(0.01) = 100 keeps
