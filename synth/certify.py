@@ -129,7 +129,13 @@ def certify_plan(plan: Plan | dict) -> list[str]:
             fail.append(f"status {d.get('status')!r} but the plan has no stage")
         return fail
     tol = 1e3 * env.tolerance
-    start, goal = d["start"], d["goal"]
+    start = d["start"]
+    # A patrol's stages form a cycle: it returns to its start set, which is also its goal.
+    goal = d.get("goal") or (start if d.get("kind") == "patrol" else None)
+    if goal is None:
+        return ["plan has no goal set"]
+    if d.get("kind") == "patrol" and stages[-1].get("to") != stages[0].get("from"):
+        fail.append("patrol stages do not close a cycle")
     if not _close(stages[0]["from_endpoints"], start["endpoints"], tol):
         fail.append("stage 0 does not start on the start set's line segment")
     if not _close(stages[-1]["to_endpoints"], goal["endpoints"], tol):

@@ -136,8 +136,15 @@ def test_patrol_command(tmp_path, capsys):
                        str(out), "--plot", str(fig))
     assert rc == 0 and "optimal" in text
     plan = json.loads(out.read_text())
-    assert plan["kind"] == "patrol"
+    assert plan["kind"] == "patrol" and plan["certified"] is True
     assert plan["stages"][-1]["to"] == plan["stages"][0]["from"]
+    # The certificate is independent of the planner: widen one stage and it fails.
+    from synth.certify import certify_plan
+
+    assert certify_plan(plan) == []
+    lo, hi = plan["stages"][1]["actions"]
+    plan["stages"][1]["actions"] = [lo, min(hi + 0.5, 3.1)]
+    assert any("not safe" in f for f in certify_plan(plan))
     assert "cycle" in plan and fig.stat().st_size > 10_000
     rc, text, _ = _run(capsys, "patrol", "office", "--edges", "2,3,4,5,6")
     assert rc == 1 and "infeasible" in text and "no safe bounce from edge 6 to edge 2" in text
