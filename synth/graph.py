@@ -520,6 +520,8 @@ def _pass2(task):
 
 
 def _workers(workers: int | None, m: int) -> int:
+    if workers is None and os.environ.get("SYNTH_WORKERS"):
+        workers = int(os.environ["SYNTH_WORKERS"])  # e.g. SYNTH_WORKERS=1: never fork
     if workers is not None:
         return max(1, int(workers))
     if m < PARALLEL_MIN_SEGMENTS or "fork" not in mp.get_all_start_methods():
@@ -567,9 +569,10 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     timings : dict, optional
         Filled with seconds per stage: ``partition``, ``arcs``, ``certify``, ``graph``.
     workers : int, optional
-        Processes for the per-source passes. Default: one per core (at most 8) for graphs of
-        at least ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1.
-        The result does not depend on it.
+        Processes for the per-source passes. Default: the environment variable
+        ``SYNTH_WORKERS`` if set, else one per core (at most 8) for graphs of at least
+        ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1. The result
+        does not depend on it.
 
     Returns
     -------

@@ -291,6 +291,15 @@ def test_prop3_on_random_polygons(ring):
     assert min(S.out_degree(v) for v in S) >= 2
 
 
+def test_parallel_build_equals_serial(load_model, graphs):
+    """The office plan (285 segments) is built in worker processes by default; one process
+    gives the same arcs and intervals."""
+    G = graphs("office")
+    H = bounce_graph(load_model("office"), workers=1)
+    assert set(H.edges) == set(G.edges)
+    assert all(H[i][j]["intervals"] == d["intervals"] for i, j, d in G.edges(data=True))
+
+
 def test_graph_invariant_under_similarity(load_model, graphs):
     env = load_model("two_rooms")
     G = graphs("two_rooms")
