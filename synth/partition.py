@@ -174,21 +174,29 @@ class Partition:
         return float(self.seg_offset[seg] + s)
 
     def from_edge_positions(self, edges: np.ndarray, positions: np.ndarray):
-        """Convert (original edge, arc length) pairs to (segment, arc length) pairs."""
+        """Convert (original edge, arc length) pairs to (segment, arc length) pairs.
+
+        A point at an inserted vertex belongs to the segment that starts there.
+
+        Examples
+        --------
+        >>> from synth.environment import load_environment
+        >>> p = partition(load_environment("l_shape"))
+        >>> seg, s = p.from_edge_positions([0, 0], [10.0, 100.0])
+        >>> seg.tolist(), s.tolist()
+        ([0, 1], [10.0, 20.0])
+        """
         edges = np.asarray(edges, dtype=np.int64)
         positions = np.asarray(positions, dtype=float)
-        order = np.lexsort((self.seg_offset, self.seg_edge))
-        keys = self.seg_edge[order] * 0 + self.seg_edge[order]
-        # Segments of one edge are contiguous in id order; find the last with offset <= pos.
-        first = np.searchsorted(keys, edges, side="left")
-        last = np.searchsorted(keys, edges, side="right") - 1
-        seg = np.empty(len(edges), dtype=np.int64)
-        for k in np.unique(edges):  # one pass per distinct edge, vectorised inside
-            m = edges == k
-            ids = order[first[m][0] : last[m][0] + 1]
-            j = np.searchsorted(self.seg_offset[ids], positions[m], side="right") - 1
-            seg[m] = ids[np.clip(j, 0, len(ids) - 1)]
-        return seg, positions - self.seg_offset[seg]
+        # Segment ids already run in (edge, offset) order, so one lexicographic search finds
+        # the last segment starting at or before each position.
+        key = np.dtype([("e", np.int64), ("s", float)])
+        table = np.rec.fromarrays([self.seg_edge, self.seg_offset], dtype=key)
+        query = np.rec.fromarrays([edges, positions], dtype=key)
+        seg = np.searchsorted(table, query, side="right") - 1
+        # a position a hair below 0 stays on its own edge's first segment
+        seg = np.maximum(seg, np.searchsorted(self.seg_edge, edges, side="left"))
+        return seg.astype(np.int64), positions - self.seg_offset[seg]
 
 
 def _visible_pairs(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
