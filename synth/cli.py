@@ -301,20 +301,13 @@ def _add_analyze(sub) -> argparse.ArgumentParser:
 
 
 def _run_analyze(args) -> int:
-    import time
-
     from synth.graph import bounce_graph
-    from synth.partition import partition
     from synth.report import format_graph_report, graph_report
 
     _check_plot_path(args.plot)
     env = load_environment(args.model)
-    t0 = time.perf_counter()
-    part = partition(env)
-    timings = {"partition": time.perf_counter() - t0}
-    stages: dict = {}
-    G = bounce_graph(part, timings=stages)
-    timings.update({k: v for k, v in stages.items() if k != "partition"})
+    timings: dict = {}
+    G = bounce_graph(env, timings=timings)  # times the partition too
     rep = graph_report(G, timings)
     print(format_graph_report(rep))
     if args.json:

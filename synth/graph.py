@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import math
 import multiprocessing as mp
 import os
 import time
@@ -758,6 +757,3 @@ def graph_stats(G: nx.DiGraph) -> GraphStats:
         wcc=nx.number_weakly_connected_components(S),
     )
 
-
-def _deg(x):
-    return math.degrees(x)

@@ -170,3 +170,20 @@ def test_partition_invariant_under_similarity(load_model):
         assert p.n_segments == base.n_segments
         s = kw.get("scale", 1.0)
         assert np.allclose(p.seg_length, s * base.seg_length, rtol=1e-9)
+
+
+def test_edge_positions_map_to_the_nearest_segment(any_model):
+    """from_edge_positions agrees with locate_many (nearest boundary point) everywhere,
+    including exactly at every segment start."""
+    env = any_model
+    p = partition(env)
+    rng = np.random.default_rng(0)
+    e = rng.integers(0, env.n_edges, 5000)
+    pos = rng.uniform(0, 1, 5000) * env.edge_length[e]
+    e, pos = np.r_[e, p.seg_edge], np.r_[pos, p.seg_offset]
+    seg, s = p.from_edge_positions(e, pos)
+    pts = env.edge_start[e] + (env.edge_end[e] - env.edge_start[e]) * (
+        pos / env.edge_length[e])[:, None]
+    ref, ref_s = p.locate_many(pts)
+    np.testing.assert_array_equal(seg, ref)
+    np.testing.assert_allclose(s, ref_s, atol=1e-9 * env.scale)
