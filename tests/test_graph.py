@@ -300,6 +300,21 @@ def test_parallel_build_equals_serial(load_model, graphs):
     assert all(H[i][j]["intervals"] == d["intervals"] for i, j, d in G.edges(data=True))
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(star_polygons())
+def test_intervals_confirmed_by_ray_sampling_on_random_polygons(ring):
+    try:
+        env = Environment(ring)
+    except ValueError:
+        return  # a draw that is not a simple polygon
+    G = bounce_graph(env)
+    part = G.graph["partition"]
+    for i, j, d in G.edges(data=True):
+        for lo, hi in d["intervals"]:
+            seg = sample_rays(env, part, i, lo, hi, nx=11, nt=7)
+            assert np.all(seg == j), (i, j, lo, hi, set(seg.tolist()))
+
+
 def test_graph_invariant_under_similarity(load_model, graphs):
     env = load_model("two_rooms")
     G = graphs("two_rooms")
