@@ -478,9 +478,9 @@ def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
     return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
 
 
-#: Inputs of the per-source passes, set by bounce_graph for the duration of a build (worker
-#: processes inherit it when they fork, so nothing large is pickled).
-_SHARED = None
+#: The build's inputs inside a worker process, set once by the pool's initializer (the
+#: parent never touches it, so concurrent builds in one process cannot interfere).
+_WORKER_CTX = None
 #: Graphs with fewer segments are built in one process (forking costs more than it saves).
 PARALLEL_MIN_SEGMENTS = 250
 
@@ -501,18 +501,18 @@ def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray
     return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
 
 
-def _pass1(i: int):
-    env, e, u0, u1 = _SHARED[:4]
-    rest = _facing(_SHARED[4], i, np.arange(i + 1, len(e)), env.tolerance)
+def _pass1(ctx, i: int):
+    part, env, e, u0, u1 = ctx
+    rest = _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
                          u1[rest], clear_out=clr)
     return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
 
 
-def _pass2(task):
+def _pass2(ctx, task):
     j, P, clear = task
-    env, e, u0, u1 = _SHARED[:4]
+    _, env, e, u0, u1 = ctx
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear)
     return j, P[T], cand, None
@@ -528,21 +528,33 @@ def _workers(workers: int | None, m: int) -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
 
-class _Sources:
-    """Runs a per-source function over sources, in forked worker processes when asked.
+def _set_worker_ctx(ctx) -> None:
+    global _WORKER_CTX
+    _WORKER_CTX = ctx
 
-    One pool serves both passes (a fork costs ~20 ms); the workers inherit the build's
-    inputs through the module global set before the pool starts, so only source ids and
+
+def _in_worker(job):
+    fn, source = job
+    return fn(_WORKER_CTX, source)
+
+
+class _Sources:
+    """Runs ``fn(ctx, source)`` over sources, in forked worker processes when asked.
+
+    One pool serves both passes (a fork costs ~20 ms). The workers receive ``ctx`` through
+    the pool initializer, inherited by the fork rather than pickled, so only source ids and
     small result arrays cross process boundaries.
     """
 
-    def __init__(self, n_workers: int):
+    def __init__(self, n_workers: int, ctx):
         self.n = n_workers
+        self.ctx = ctx
         self.pool = None
 
     def __enter__(self):
         if self.n > 1:
-            self.pool = mp.get_context("fork").Pool(self.n)
+            self.pool = mp.get_context("fork").Pool(self.n, initializer=_set_worker_ctx,
+                                                    initargs=(self.ctx,))
         return self
 
     def __exit__(self, *exc):
@@ -553,8 +565,9 @@ class _Sources:
     def __call__(self, fn, sources) -> list:
         sources = list(sources)
         if self.pool is None or len(sources) < 2 * self.n:
-            return [fn(s) for s in sources]
-        return self.pool.map(fn, sources, chunksize=max(1, len(sources) // (8 * self.n)))
+            return [fn(self.ctx, s) for s in sources]
+        return self.pool.map(_in_worker, [(fn, s) for s in sources],
+                             chunksize=max(1, len(sources) // (8 * self.n)))
 
 
 def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
@@ -600,22 +613,17 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     # other direction of every arc, in its own source's frame.  Both passes split their
     # sources over worker processes on large graphs (the 2-core machines we target).
     n_workers = _workers(workers, m)
-    global _SHARED
-    _SHARED = (env, e_all, u0_all, u1_all, part)
-    try:
-        with _Sources(n_workers) as run:
-            res1 = run(_pass1, range(m - 1))
-            lower: list[list[int]] = [[] for _ in range(m)]
-            lower_clear: list[list[bool]] = [[] for _ in range(m)]
-            for i, T, _c, clear in res1:
-                for j, c in zip(T.tolist(), clear.tolist(), strict=True):
-                    lower[j].append(i)
-                    lower_clear[j].append(c)
-            res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
-                                 np.array(lower_clear[j], dtype=bool))
-                                for j in range(1, m) if lower[j]])
-    finally:
-        _SHARED = None
+    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all)) as run:
+        res1 = run(_pass1, range(m - 1))
+        lower: list[list[int]] = [[] for _ in range(m)]
+        lower_clear: list[list[bool]] = [[] for _ in range(m)]
+        for i, T, _c, clear in res1:
+            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
+                lower[j].append(i)
+                lower_clear[j].append(c)
+        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
+                             np.array(lower_clear[j], dtype=bool))
+                            for j in range(1, m) if lower[j]])
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
     for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))
