@@ -1,12 +1,22 @@
-"""Throughput of synth.geometry.ray_shoot beside a plain per-ray Python loop over edges.
+"""Throughput of synth.geometry.ray_shoot beside plain per-ray Python loops over edges.
 
 Run: ``python benchmarks/bench_raycast.py [--rays N] [--seed S] [--loop-rays K]``
 
 For random star polygons with 100 and 1,000 edges (built here from a seeded numpy
 generator), 100,000 rays leave uniform random boundary points with a uniform heading in
-(0, pi). The loop baseline is timed on the first K rays only and extrapolated to the full
-count (it is said so in the output); its answers are compared with the fast path's on those
-rays, so the figures are for the same work.
+(0, pi). Two loop baselines are timed on the first K rays only and extrapolated to the full
+count (it is said so in the output):
+
+- the bare intersection loop: nearest parametric crossing per ray, nothing else (less
+  logic than ray_shoot's semantics, though not faster in practice: it divides twice per
+  edge where the same-semantics loop can stop after one; compared by segment only);
+- the same-semantics loop: ray_shoot's documented conventions (tolerance, the vertex rule,
+  vertices grazed within tol, the origin segment's interior excluded, collinear and parallel
+  segments skipped) in plain Python floats; its answers are compared by segment and by
+  position (within 1e-9 times the polygon's size).
+
+Both are written the way one would by hand: coordinates as Python lists up front, local
+variables, no numpy inside the per-edge loop.
 """
 
 from __future__ import annotations
@@ -71,6 +81,53 @@ def loop_shoot(env: Environment, origins, directions, exclude, tol: float):
     return np.array(out)
 
 
+def same_semantics_shoot(env: Environment, origins, directions, exclude, tol: float):
+    """ray_shoot's conventions, one ray and one edge at a time, in floats.
+
+    Per edge: its start vertex is a contact if it lies within tol of the ray's line and more
+    than tol ahead; unless the edge is the ray's own, a crossing more than tol ahead is a
+    contact, folded onto the edge's start (position 0) or onto the next edge's start when
+    within tol of an endpoint. Collinear and parallel edges give no crossing (their vertices
+    still count). The nearest contact wins. Returns (segment, position) arrays.
+    """
+    edges = [(sx, sy, ex - sx, ey - sy, math.hypot(ex - sx, ey - sy), nk)
+             for (sx, sy), (ex, ey), nk in zip(env.edge_start.tolist(), env.edge_end.tolist(),
+                                              env.edge_next.tolist(), strict=True)]
+    hypot = math.hypot
+    inf = math.inf
+    segs, poss = [], []
+    for (ox, oy), (dx, dy), own in zip(origins.tolist(), directions.tolist(), exclude.tolist(),
+                                       strict=True):
+        dn = hypot(dx, dy)
+        ux, uy = dx / dn, dy / dn
+        best, seg, pos = inf, -1, math.nan
+        for k, (sx, sy, fx, fy, ln, nk) in enumerate(edges):
+            wx, wy = sx - ox, sy - oy
+            along = ux * wx + uy * wy
+            if tol < along < best and abs(ux * wy - uy * wx) <= tol:
+                best, seg, pos = along, k, 0.0
+            if k == own:
+                continue
+            den = ux * fy - uy * fx
+            if abs(den) <= 1e-13 * ln:
+                continue  # parallel or collinear
+            dist = (wx * fy - wy * fx) / den
+            if dist <= tol or dist >= best:
+                continue
+            p = (wx * uy - wy * ux) / den * ln
+            if p < -tol or p > ln + tol:
+                continue
+            if p <= tol:
+                best, seg, pos = dist, k, 0.0
+            elif p >= ln - tol:
+                best, seg, pos = dist, nk, 0.0
+            else:
+                best, seg, pos = dist, k, p
+        segs.append(seg)
+        poss.append(pos)
+    return np.array(segs), np.array(poss)
+
+
 def timed(fn, repeat: int = 3) -> tuple[float, object]:
     best, result = math.inf, None
     for _ in range(repeat):
@@ -91,11 +148,12 @@ def main() -> None:
     print(f"  numpy {np.__version__}, python {platform.python_version()}, "
           f"{platform.machine()} {platform.processor() or ''}".rstrip())
     print(f"  machine: {platform.node()} / {platform.platform()}")
-    print(f"  seed {args.seed}; timings are the best of 3 runs (fast path), 1 run (loop)")
+    print(f"  seed {args.seed}; timings are the best of 3 runs (ray_shoot), 1 run (loops)")
     print(f"  load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus "
           "(other jobs make both figures noisy)")
-    print("  loop = plain intersection per ray and edge, without the tolerance/vertex rules "
-          "(cheaper than the real semantics, so the speedup is conservative)")
+    print("  bare intersection loop = nearest crossing per ray and edge, without the "
+          "tolerance/vertex rules")
+    print("  same-semantics loop    = ray_shoot's conventions per ray and edge in plain floats")
     for n_edges in args.edges:
         rng = np.random.default_rng([args.seed, n_edges])
         env = star_polygon(n_edges, rng)
@@ -103,18 +161,27 @@ def main() -> None:
         t_fast, hits = timed(partial(ray_shoot, env.edge_start, env.edge_end, o, d,
                                      next_index=env.edge_next, exclude=k))
         m = min(args.loop_rays, args.rays)
-        t_loop, loop_seg = timed(partial(loop_shoot, env, o[:m], d[:m], k[:m], env.tolerance),
+        t_bare, bare_seg = timed(partial(loop_shoot, env, o[:m], d[:m], k[:m], env.tolerance),
                                  repeat=1)
-        agree = float(np.mean(loop_seg == hits.segment[:m]))
+        t_same, (same_seg, same_pos) = timed(
+            partial(same_semantics_shoot, env, o[:m], d[:m], k[:m], env.tolerance), repeat=1)
+        bare_agree = float(np.mean(bare_seg == hits.segment[:m]))
+        same_agree = float(np.mean((same_seg == hits.segment[:m])
+                                   & (np.abs(same_pos - hits.position[:m])
+                                      <= 1e-9 * env.scale)))
         fast_rate = args.rays / t_fast
-        loop_rate = m / t_loop
         print(f"\n{n_edges}-edge star polygon, {args.rays:,} rays")
-        print(f"  ray_shoot : {t_fast:8.3f} s   {fast_rate:12,.0f} rays/s")
-        print(f"  loop      : {t_loop:8.3f} s on {m:,} rays, extrapolated "
-              f"{args.rays / loop_rate:8.1f} s   {loop_rate:12,.0f} rays/s")
-        print(f"  speedup   : {fast_rate / loop_rate:8.1f}x   "
-              f"(same segment on {100 * agree:.2f}% of the loop's rays)")
-        print(f"  missed    : {int((hits.segment < 0).sum())} rays hit nothing")
+        print(f"  ray_shoot              : {t_fast:8.3f} s   {fast_rate:12,.0f} rays/s")
+        for name, t_loop in (("bare intersection loop", t_bare),
+                             ("same-semantics loop   ", t_same)):
+            rate = m / t_loop
+            print(f"  {name} : {t_loop:8.3f} s on {m:,} rays, extrapolated "
+                  f"{args.rays / rate:6.1f} s   {rate:10,.0f} rays/s")
+        print(f"  speedup vs bare intersection loop : {fast_rate * t_bare / m:7.1f}x   "
+              f"(same segment on {100 * bare_agree:.2f}% of its rays)")
+        print(f"  speedup vs same-semantics loop    : {fast_rate * t_same / m:7.1f}x   "
+              f"(same segment and position on {100 * same_agree:.2f}% of its rays)")
+        print(f"  missed : {int((hits.segment < 0).sum())} rays hit nothing")
 
 
 if __name__ == "__main__":

@@ -8,13 +8,16 @@ converts to a Fraction exactly, so the re-decision is the true sign for the give
 
 Ray shooting works on any set of directed segments (the edges of an
 :class:`~synth.environment.Environment` or the partitioned boundary of Algorithm 1). One
-kernel evaluates (ray, segment) pairs as flat arrays. For few pairs it sees every pair at
-once (one dense block); otherwise the segments are binned in a uniform grid and all rays of
-a chunk walk it together, cell by cell (a vectorised DDA with empty-space skipping), each
-stopping once its best contact lies before the cell it is leaving. Cells list every segment
-within ``tol`` plus a rounding margin, so both ways give identical answers (tested). The
-only Python loops are the chunk loop, the walk's steps (about the grid's width) and the rare
-exact re-decisions. The prepared grid is cached by the segments' content.
+kernel evaluates (ray, segment) pairs as flat arrays, rejecting most of them with one float
+comparison per endpoint that is exact in effect (both sides certified, same sign, beyond
+tol). For few pairs it sees every pair at once (one dense block); otherwise the segments are
+binned in a uniform grid and a pool of a few thousand rays walks it together, cell by cell
+(a vectorised DDA with empty-space skipping), each stopping once its best contact lies before
+the cell it is leaving, and a waiting ray taking its place. A ray stepping into a cell skips
+the segments the cell it left also lists. Cells list every segment within ``tol`` plus a
+rounding margin, so both ways give identical answers (tested). The only Python loops are the
+batch loop, the walk's steps and the rare exact re-decisions. The prepared grid is cached by
+the segments' content.
 """
 
 from __future__ import annotations
@@ -44,8 +47,13 @@ _ERR = (3.0 + 16.0 * _EPS) * _EPS
 _TINY = 2.0**-1000
 # Ray-segment pairs per step of a chunk (bounds memory: a few dozen float arrays this long).
 _DEFAULT_CHUNK_ENTRIES = 1 << 18
+# Rays walking the grid together by default: arrays this short stay in a core's cache
+# (measured on benchmarks/bench_raycast.py: 4k to 8k rays beat 16k to 43k by 10 to 25%).
+_POOL_RAYS = 1 << 13
 # Below this many ray-segment pairs one dense block is cheaper than the grid walk.
 _DENSE_ENTRIES = 1 << 16
+# Rays set up together (the walking pool is refilled from them).
+_BATCH_RAYS = 1 << 17
 
 
 # ---------------------------------------------------------------------------- predicates
@@ -253,9 +261,10 @@ def _prepare(starts, ends, next_index, tol) -> _Boundary:
 
 
 def _exact_sides(cr, idx, ox, oy, dx, dy, vx, vy) -> None:
-    """Overwrite cr[idx] by cross(d, v - o) computed exactly, then rounded (sign kept)."""
-    for k in idx.tolist():
-        det = _exact_cross(dx[k], dy[k], 0.0, 0.0, vx[k], vy[k], ox[k], oy[k])
+    """Overwrite cr[idx[j]] by cross(d, v - o) computed exactly, then rounded (sign kept);
+    the other arguments are aligned with idx (entry j belongs to cr[idx[j]])."""
+    for j, k in enumerate(idx.tolist()):
+        det = _exact_cross(dx[j], dy[j], 0.0, 0.0, vx[j], vy[j], ox[j], oy[j])
         val = float(det)
         if val == 0.0 and det != 0:
             val = 5e-324 if det > 0 else -5e-324  # underflow: keep the sign
@@ -263,19 +272,27 @@ def _exact_sides(cr, idx, ox, oy, dx, dy, vx, vy) -> None:
 
 
 def _sides(ox, oy, dx, dy, vx, vy):
-    """For pair arrays: |d| times the signed distance of v to the ray's line (its sign
-    exact), |d| times the distance of v along the ray, and v - o."""
+    """For pair arrays: cross(d, v - o) in floats (|d| times the signed distance of v to the
+    ray's line; its sign is made exact by :func:`_uncertain_sides`), and v - o."""
     rx = vx - ox
     ry = vy - oy
-    p1 = dx * ry
-    p2 = dy * rx
-    cr = p1 - p2
-    # As in orient: a zero factor in both products is an exact 0 (axis-aligned cases).
-    unsure = np.flatnonzero((np.abs(cr) <= _ERR * (np.abs(p1) + np.abs(p2)) + _TINY)
-                            & ~(((dx == 0) | (ry == 0)) & ((dy == 0) | (rx == 0))))
-    if len(unsure):
-        _exact_sides(cr, unsure, ox, oy, dx, dy, vx, vy)
-    return cr, dx * rx + dy * ry, rx, ry
+    return dx * ry - dy * rx, rx, ry
+
+
+def _uncertain_sides(cr, rx, ry, dx, dy, cert):
+    """Indices of the entries of cr (from :func:`_sides`) whose sign floats cannot certify.
+
+    ``cert`` bounds Shewchuk's per-entry bound from above (it is per ray, see
+    :func:`_shoot_chunk`), so one comparison clears nearly every entry; the few left get the
+    per-entry bound, exactly as :func:`orient` applies it."""
+    k = np.flatnonzero(~(np.abs(cr) > cert))  # "not >" also catches nan
+    if len(k):
+        dxk, dyk, rxk, ryk = dx[k], dy[k], rx[k], ry[k]
+        p1, p2 = dxk * ryk, dyk * rxk
+        # As in orient: a zero factor in both products is an exact 0 (axis-aligned cases).
+        k = k[(np.abs(cr[k]) <= _ERR * (np.abs(p1) + np.abs(p2)) + _TINY)
+              & ~(((dxk == 0) | (ryk == 0)) & ((dyk == 0) | (rxk == 0)))]
+    return k
 
 
 def _vertex_contact(cr, al, rx, ry, dx, dy, tol_d, tol):
@@ -288,48 +305,74 @@ def _vertex_contact(cr, al, rx, ry, dx, dy, tol_d, tol):
     return (cr == 0) & ahead
 
 
-def _pair_candidates(b: _Boundary, ox, oy, dx, dy, tol_d, seg, excl_pair, tol):
-    """Contacts of P (ray, segment) pairs, given as 1-d arrays (the pair's ray and segment).
+def _pair_candidates(b: _Boundary, ox, oy, dx, dy, tol_d, thr, cert, excl, rep, seg, tol):
+    """Contacts of P (ray, segment) pairs: pair j is ray rep[j] (an index into the per-ray
+    arrays ox ... excl) and segment seg[j]; rep is nondecreasing.
 
-    Returns (key_v, vert, key_i, u): the best vertex contact the pair provides (its key and
-    vertex index: the segment's start vertex, its dangling end, or a crossing folded onto an
-    endpoint by the vertex rule) and the interior crossing (key, parameter u). Keys are |d|
-    times the distance along the ray, inf where there is no contact.
+    Returns (pair_ray, key, is_vertex, ident, u) for the pairs with a contact only, in pair
+    order: the pair's ray, its best contact's key (|d| times the distance along the ray),
+    whether that contact is a vertex (the segment's start vertex, its dangling end, or a
+    crossing folded onto an endpoint by the vertex rule; ident is then the vertex index) or
+    an interior crossing (ident is the segment, u the parameter along it). A vertex wins a
+    tie with the pair's own crossing (the same point).
     """
-    ev = b.end_vertex[seg]
-    cra, ala, rxa, rya = _sides(ox, oy, dx, dy, b.vx[seg], b.vy[seg])
-    crb, alb, rxb, ryb = _sides(ox, oy, dx, dy, b.vx[ev], b.vy[ev])
+    ev = b.end_vertex.take(seg)
+    pdx, pdy = dx.take(rep), dy.take(rep)
+    pox, poy = ox.take(rep), oy.take(rep)
+    cra, rxa, rya = _sides(pox, poy, pdx, pdy, b.vx.take(seg), b.vy.take(seg))
+    crb, rxb, ryb = _sides(pox, poy, pdx, pdy, b.vx.take(ev), b.vy.take(ev))
+    # Cheap rejection, exact in effect: where both float sides exceed thr = max(tol_d, cert)
+    # with one sign, both signs are certified and equal (no crossing) and both ends are
+    # beyond tol of the line (no vertex contact), so the pair has no contact; the full
+    # evaluation below would compute the same values and agree. fmin/fmax skip a nan side
+    # (overflow) as the full evaluation does. Typically about half the pairs go on.
+    t = thr.take(rep)
+    c = np.flatnonzero((np.fmin(cra, crb) <= t) & (np.fmax(cra, crb) >= -t))
+    rep, seg, ev = rep.take(c), seg.take(c), ev.take(c)
+    pdx, pdy = pdx.take(c), pdy.take(c)
+    cra, rxa, rya = cra.take(c), rxa.take(c), rya.take(c)
+    crb, rxb, ryb = crb.take(c), rxb.take(c), ryb.take(c)
+    pc = cert.take(rep)
+    for cr, rx, ry, vid in ((cra, rxa, rya, seg), (crb, rxb, ryb, ev)):
+        k = _uncertain_sides(cr, rx, ry, pdx, pdy, pc)
+        if len(k):
+            r = rep[k]
+            _exact_sides(cr, k, ox[r], oy[r], pdx[k], pdy[k], b.vx[vid[k]], b.vy[vid[k]])
+    ptol = tol_d.take(rep)
+    ala = pdx * rxa + pdy * rya
+    alb = pdx * rxb + pdy * ryb
     inf = np.inf
-    key_v = np.where(_vertex_contact(cra, ala, rxa, rya, dx, dy, tol_d, tol), ala, inf)
+    key_v = np.where(_vertex_contact(cra, ala, rxa, rya, pdx, pdy, ptol, tol), ala, inf)
     vert = seg
     dangling = ev >= len(b.starts)
     if dangling.any():
-        kd = np.where(dangling & _vertex_contact(crb, alb, rxb, ryb, dx, dy, tol_d, tol),
+        kd = np.where(dangling & _vertex_contact(crb, alb, rxb, ryb, pdx, pdy, ptol, tol),
                       alb, inf)
         better = kd < key_v
         key_v = np.where(better, kd, key_v)
         vert = np.where(better, ev, vert)
     # Endpoints strictly on opposite sides of the line (exact signs): the line crosses the
     # segment inside it; collinear and parallel segments never qualify.
-    straddle = (np.sign(cra) * np.sign(crb) < 0) & (seg != excl_pair)
+    straddle = (((cra < 0) & (crb > 0)) | ((cra > 0) & (crb < 0))) & (seg != excl.take(rep))
     with np.errstate(invalid="ignore", divide="ignore"):
         # |cra - crb| = |cra| + |crb| on a straddle: no cancellation.
         u = np.where(straddle, cra / (cra - crb), 0.0)
     alc = ala + u * (alb - ala)
     if tol > 0:
-        ok = straddle & (alc > tol_d)
+        ok = straddle & (alc > ptol)
     else:
         ok = straddle.copy()
         si = np.flatnonzero(straddle)
         if len(si):
             # sign(t) = orient(o, s, e) * sign(crb) exactly on a strict straddle.
-            o = np.column_stack([ox[si], oy[si]])
+            r = rep[si]
+            o = np.column_stack([ox[r], oy[r]])
             ts = orient(o, b.verts[seg[si]], b.verts[ev[si]]) * np.sign(crb[si])
             ok[si[ts <= 0]] = False
     key_i = np.where(ok, alc, inf)
     # The vertex rule: a crossing within tol of an endpoint is a contact with that vertex.
     # (A vertex that close is within tol of the line, so this only guards rounding.)
-    length = b.length[seg]
+    length = b.length.take(seg)
     pos = u * length
     for near, vid in ((ok & (pos <= tol), seg), (ok & (pos >= length - tol), ev)):
         if near.any():
@@ -337,7 +380,11 @@ def _pair_candidates(b: _Boundary, ox, oy, dx, dy, tol_d, seg, excl_pair, tol):
             key_v = np.where(fold, key_i, key_v)
             vert = np.where(fold, vid, vert)
             key_i = np.where(near, inf, key_i)
-    return key_v, vert, key_i, u
+    is_v = key_v <= key_i
+    key = np.minimum(key_v, key_i)
+    f = np.flatnonzero(key < inf)
+    return (rep.take(f), key.take(f), is_v.take(f), np.where(is_v, vert, seg).take(f),
+            u.take(f))
 
 
 @dataclass(frozen=True)
@@ -350,6 +397,11 @@ class _Grid:
     off: np.ndarray
     items: np.ndarray
     clear: np.ndarray  # (gx * gy,) Chebyshev distance in cells to the nearest listed cell
+    # The same lists minus what the neighbour a ray came from lists: entry list s of cell c
+    # is new_items[new_off[s * gx * gy + c]:...], s = 0 (entered moving +x), 1 (-x), 2 (+y),
+    # 3 (-y); s = 4 is the whole list (first cell, or after a jump).
+    new_off: np.ndarray
+    new_items: np.ndarray
 
 
 def _clearance(count: np.ndarray, gx: int, gy: int) -> np.ndarray:
@@ -402,127 +454,199 @@ def _build_grid(b: _Boundary, margin: float, cells: int | None) -> _Grid:
     cell = (cx * gy + cy)[keep]
     seg = seg[keep]
     order = np.argsort(cell, kind="stable")
-    count = np.bincount(cell, minlength=gx * gy)
+    cell, seg = cell[order], seg[order]
+    nc = gx * gy
+    count = np.bincount(cell, minlength=nc)
     off = np.concatenate([[0], np.cumsum(count)])
-    return _Grid(lo=lo, h=h, shape=(gx, gy), off=off.astype(np.int64), items=seg[order],
-                 clear=_clearance(count, gx, gy))
+    # A ray stepping into a cell has just evaluated its pairs with the cell it left: skip the
+    # segments listed in both (repeating a pair cannot change the best contact).
+    key = cell * m + seg
+    known = np.sort(key)
+    cx, cy = cell // gy, cell % gy
+    lists = []
+    for prev, valid in ((cell - gy, cx > 0), (cell + gy, cx < gx - 1),
+                        (cell - 1, cy > 0), (cell + 1, cy < gy - 1)):
+        pk = prev * m + seg
+        at = np.clip(np.searchsorted(known, pk), 0, len(known) - 1)
+        lists.append(~(valid & (known[at] == pk)))
+    lists.append(np.ones(len(cell), dtype=bool))
+    new_cell = np.concatenate([s * nc + cell[f] for s, f in enumerate(lists)])
+    new_items = np.concatenate([seg[f] for f in lists])
+    new_off = np.concatenate([[0], np.cumsum(np.bincount(new_cell, minlength=5 * nc))])
+    return _Grid(lo=lo, h=h, shape=(gx, gy), off=off.astype(np.int64), items=seg,
+                 clear=_clearance(count, gx, gy), new_off=new_off.astype(np.int64),
+                 new_items=new_items)
 
 
-def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol):
-    """Shoot one chunk of rays by walking each through the grid cells it crosses (DDA),
-    all rays in step; a ray stops once its best contact lies before the current cell's exit."""
-    n = len(o)
+def _walk_start(g: _Grid, ox, oy, dx, dy, dn, lo: int):
+    """Walking state of the rays ox[lo:] ... that meet the grid box (the others touch
+    nothing): chunk index, cell, where each ray is now (t), where it leaves the box (t1),
+    and the constants of its steps. Returned as a tuple in the order _shoot_chunk uses."""
     gx, gy = g.shape
+    h = g.h
     lox, loy = float(g.lo[0]), float(g.lo[1])
-    hi = g.lo + np.array([gx, gy]) * g.h
+    hix, hiy = lox + gx * h, loy + gy * h
     # Parameter interval of each ray inside the grid box (slab method), from t = 0.
     with np.errstate(divide="ignore", invalid="ignore"):
-        ta = (g.lo - o) / d
-        tb = (hi - o) / d
-    tmin = np.where(d != 0, np.minimum(ta, tb), -np.inf)
-    tmax = np.where(d != 0, np.maximum(ta, tb), np.inf)
-    inside = ((d != 0) | ((o >= g.lo) & (o <= hi))).all(axis=1)
-    t0 = np.maximum(tmin.max(axis=1), 0.0)
-    t1 = tmax.min(axis=1)
-    cell = np.clip(np.floor((o + t0[:, None] * d - g.lo) / g.h).astype(np.int64), 0,
-                   [gx - 1, gy - 1])
-    # State of the rays still walking, compacted as they finish.
-    rid = np.flatnonzero(inside & (t0 <= t1))
-    ox, oy = o[rid, 0], o[rid, 1]
-    dx, dy = d[rid, 0], d[rid, 1]
-    dd2 = dx * dx + dy * dy
-    dn = np.hypot(dx, dy)
-    tol_d = tol * dn
-    ex = np.full(len(rid), -2, dtype=np.int64) if excl is None else excl[rid]
-    t1 = t1[rid]
-    tc = t0[rid]  # where each ray is now
-    cx, cy = cell[rid, 0], cell[rid, 1]
-    sx, sy = np.where(dx > 0, 1, -1), np.where(dy > 0, 1, -1)
+        tax, tbx = (lox - ox) / dx, (hix - ox) / dx
+        tay, tby = (loy - oy) / dy, (hiy - oy) / dy
+    nzx, nzy = dx != 0, dy != 0
+    t0 = np.maximum(np.maximum(np.where(nzx, np.minimum(tax, tbx), -np.inf),
+                               np.where(nzy, np.minimum(tay, tby), -np.inf)), 0.0)
+    t1 = np.minimum(np.where(nzx, np.maximum(tax, tbx), np.inf),
+                    np.where(nzy, np.maximum(tay, tby), np.inf))
+    inside = ((nzx | ((ox >= lox) & (ox <= hix))) & (nzy | ((oy >= loy) & (oy <= hiy)))
+              & (t0 <= t1))
+    w = np.flatnonzero(inside)
+    if len(w) < len(ox):
+        ox, oy, dx, dy, dn, t0, t1 = (z.take(w) for z in (ox, oy, dx, dy, dn, t0, t1))
+    cx = np.clip(np.floor((ox + t0 * dx - lox) / h).astype(np.int64), 0, gx - 1)
+    cy = np.clip(np.floor((oy + t0 * dy - loy) / h).astype(np.int64), 0, gy - 1)
     # Exit parameters are (c h + a) / d with a = lo + (d > 0) h - o; a zero component
     # never exits through that side (a huge offset times an infinite inverse).
     with np.errstate(divide="ignore"):
         idx, idy = 1.0 / np.abs(dx), 1.0 / np.abs(dy)
-    ax = np.where(dx > 0, lox + g.h - ox, np.where(dx < 0, ox - lox, 1e300))
-    ay = np.where(dy > 0, loy + g.h - oy, np.where(dy < 0, oy - loy, 1e300))
-    hx, hy = np.where(dx < 0, -1.0, 1.0), np.where(dy < 0, -1.0, 1.0)
-    bv = np.full(len(rid), np.inf)
-    bvert = np.zeros(len(rid), dtype=np.int64)
-    bi = np.full(len(rid), np.inf)
-    bseg = np.zeros(len(rid), dtype=np.int64)
-    bu = np.zeros(len(rid))
-    res_v = np.full(n, np.inf)
-    res_vert = np.zeros(n, dtype=np.int64)
-    res_i = np.full(n, np.inf)
-    res_seg = np.zeros(n, dtype=np.int64)
+    px, py = dx > 0, dy > 0
+    return (w + lo, cx, cy, t0, t1, dx * dx + dy * dy, h / dn,
+            np.where(px, 1, -1), np.where(py, 1, -1),
+            np.where(px, lox + h - ox, np.where(dx < 0, ox - lox, 1e300)),
+            np.where(py, loy + h - oy, np.where(dy < 0, oy - loy, 1e300)),
+            idx, idy, np.where(dx < 0, -h, h), np.where(dy < 0, -h, h),
+            np.full(len(w), 4, dtype=np.int64))
+
+
+def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol, pool):
+    """Shoot one chunk of rays by walking each through the grid cells it crosses (DDA),
+    at most ``pool`` rays in step; a ray stops once its best contact lies before the
+    current cell's exit, and the rays waiting take its place."""
+    n = len(o)
+    gx, gy = g.shape
+    lox, loy = float(g.lo[0]), float(g.lo[1])
+    # Per-ray constants, indexed by ray in the chunk (the pairs gather them).
+    ox_all, oy_all = np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1])
+    dx_all, dy_all = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
+    dn_all = np.hypot(dx_all, dy_all)
+    tol_all = tol * dn_all
+    # An upper bound, per ray, of Shewchuk's bound on every cross(d, v - o) with v a vertex:
+    # |d_x (v_y - o_y)| + |d_y (v_x - o_x)| <= (|d_x| + |d_y|) (max |v| + max |o|), with
+    # slack for the roundings on both sides. It certifies nearly all signs with one
+    # comparison; see _uncertain_sides.
+    vmax = float(max(np.abs(b.vx).max(), np.abs(b.vy).max()))
+    cert_all = (_ERR * (1.0 + 1e-6) * (np.abs(dx_all) + np.abs(dy_all))
+                * (vmax + np.maximum(np.abs(ox_all), np.abs(oy_all))) + 2 * _TINY)
+    thr_all = np.maximum(tol_all, cert_all)
+    ex_all = np.full(n, -2, dtype=np.int64) if excl is None else excl
+    # The best contact per ray: key, vertex or not, vertex or segment index, parameter u.
+    res_key = np.full(n, np.inf)
+    res_isv = np.zeros(n, dtype=bool)
+    res_id = np.zeros(n, dtype=np.int64)
     res_u = np.zeros(n)
-    gcount = np.diff(g.off)
+    # At most `pool` rays walk at once, and finished ones are replaced by waiting ones: short
+    # arrays stay in cache, and the many rays that stop within a few cells leave no long
+    # tail of nearly empty steps (a fixed batch runs as long as its longest walk).
+    admitted = 0
+    state = _walk_start(g, *(z[:0] for z in (ox_all, oy_all, dx_all, dy_all, dn_all)), 0)
+    bkey = np.zeros(0)
+    gcount = np.diff(g.new_off)
     gclear = g.clear
-    while len(rid):
+    while True:
+        # Top up once a quarter of the pool has finished (fewer, larger copies). Rays that
+        # miss the grid box are dropped here, so a batch may add none.
+        if admitted < n and len(state[0]) <= pool - max(1, pool // 4):
+            lo, admitted = admitted, min(n, admitted + pool - len(state[0]))
+            new = _walk_start(g, *(z[lo:admitted] for z in (ox_all, oy_all, dx_all, dy_all,
+                                                           dn_all)), lo)
+            state = tuple(np.concatenate([z, w]) for z, w in zip(state, new, strict=True))
+            bkey = np.concatenate([bkey, np.full(len(new[0]), np.inf)])
+        if not len(state[0]):
+            if admitted < n:
+                continue
+            break
+        rid, cx, cy, tc, t1, dd2, hdn, sx, sy, ax, ay, idx, idy, hxh, hyh, side = state
         cid = cx * gy + cy
-        cnt = gcount[cid]
+        code = side * (gx * gy) + cid
+        cnt = gcount.take(code)
         grp = np.flatnonzero(cnt)
         if len(grp):
-            cg = cnt[grp]
-            rep = np.repeat(grp, cg)
+            cg = cnt.take(grp)
+            rep = np.repeat(rid.take(grp), cg)  # the pair's ray, by index into the chunk
             first = np.cumsum(cg) - cg
-            seg = g.items[np.repeat(g.off[cid[grp]] - first, cg) + np.arange(len(rep))]
-            kv, vert, ki, u = _pair_candidates(b, ox[rep], oy[rep], dx[rep], dy[rep],
-                                               tol_d[rep], seg, ex[rep], tol)
-            ar = np.arange(len(rep))
-            mv = np.minimum.reduceat(kv, first)
-            jv = np.minimum.reduceat(np.where(kv == np.repeat(mv, cg), ar, len(ar)), first)
-            up = mv < bv[grp]
-            bv[grp[up]] = mv[up]
-            bvert[grp[up]] = vert[jv[up]]
-            mi = np.minimum.reduceat(ki, first)
-            ji = np.minimum.reduceat(np.where(ki == np.repeat(mi, cg), ar, len(ar)), first)
-            up = mi < bi[grp]
-            bi[grp[up]] = mi[up]
-            bseg[grp[up]] = seg[ji[up]]
-            bu[grp[up]] = u[ji[up]]
+            seg = g.new_items.take(np.repeat(g.new_off.take(code.take(grp)) - first, cg)
+                                   + np.arange(len(rep)))
+            pr, key, is_v, ident, u = _pair_candidates(b, ox_all, oy_all, dx_all, dy_all,
+                                                       tol_all, thr_all, cert_all, ex_all,
+                                                       rep, seg, tol)
+            if len(pr):
+                # Best contact per ray among this cell's: the smallest key, a vertex before a
+                # crossing at the same key (the same point), else the first listed.
+                st = np.flatnonzero(np.concatenate([[True], pr[1:] != pr[:-1]]))
+                mk = np.minimum.reduceat(key, st)
+                m = len(key)
+                at_min = key == np.repeat(mk, np.diff(np.append(st, m)))
+                order = np.arange(m) + m * ~is_v
+                j = np.minimum.reduceat(np.where(at_min, order, 2 * m), st) % m
+                r = pr.take(st)
+                cur = res_key.take(r)
+                jv = is_v.take(j)
+                up = np.flatnonzero((mk < cur) | ((mk == cur) & jv & ~res_isv.take(r)))
+                if len(up):
+                    r, j = r.take(up), j.take(up)
+                    res_key[r] = mk.take(up)
+                    res_isv[r] = jv.take(up)
+                    res_id[r] = ident.take(j)
+                    res_u[r] = u.take(j)
+                    bkey = res_key.take(rid)
         # Leave the cell through its nearer side; stop once the best contact is behind it.
-        tx = (hx * cx * g.h + ax) * idx
-        ty = (hy * cy * g.h + ay) * idy
+        tx = (hxh * cx + ax) * idx
+        ty = (hyh * cy + ay) * idy
         go_x = tx <= ty
-        t_exit = np.where(go_x, tx, ty)
-        cx = np.where(go_x, cx + sx, cx)
-        cy = np.where(go_x, cy, cy + sy)
-        stop = ((np.minimum(bv, bi) <= t_exit * dd2) | (t_exit > t1)
-                | (cx < 0) | (cx >= gx) | (cy < 0) | (cy >= gy))
+        t_exit = np.minimum(tx, ty)
+        cx = cx + sx * go_x
+        cy = cy + sy * ~go_x
+        side = np.where(go_x, (1 - sx) >> 1, (5 - sy) >> 1)  # 0 +x, 1 -x, 2 +y, 3 -y
+        # A negative index seen as unsigned is huge: one comparison per axis for both ends.
+        stop = ((bkey <= t_exit * dd2) | (t_exit > t1)
+                | (cx.view(np.uint64) >= gx) | (cy.view(np.uint64) >= gy))
         # Empty-space skipping: from an empty cell at Chebyshev clearance K, every cell
         # within K - 1 rings is empty, so the ray may jump (K - 1) cell sizes at once.
-        jump = tc + (gclear[cid] - 1) * g.h / dn
-        far = (jump > t_exit) & ~stop
-        tc = np.where(far, jump, t_exit)
-        if far.any():
-            fi = np.flatnonzero(far)
-            cx[fi] = np.floor((ox[fi] + jump[fi] * dx[fi] - lox) / g.h).astype(np.int64)
-            cy[fi] = np.floor((oy[fi] + jump[fi] * dy[fi] - loy) / g.h).astype(np.int64)
-            stop[fi] = ((jump[fi] > t1[fi]) | (cx[fi] < 0) | (cx[fi] >= gx) | (cy[fi] < 0)
-                        | (cy[fi] >= gy))
+        jump = tc + (gclear.take(cid) - 1) * hdn
+        fi = np.flatnonzero((jump > t_exit) & ~stop)
+        tc = t_exit
+        if len(fi):
+            jf, rf = jump[fi], rid[fi]
+            tc[fi] = jf
+            side[fi] = 4
+            cx[fi] = np.floor((ox_all[rf] + jf * dx_all[rf] - lox) / g.h).astype(np.int64)
+            cy[fi] = np.floor((oy_all[rf] + jf * dy_all[rf] - loy) / g.h).astype(np.int64)
+            stop[fi] = ((jf > t1[fi]) | (cx[fi].view(np.uint64) >= gx)
+                        | (cy[fi].view(np.uint64) >= gy))
+        state = (rid, cx, cy, tc, t1, dd2, hdn, sx, sy, ax, ay, idx, idy, hxh, hyh, side)
         if stop.any():
-            r = rid[stop]
-            res_v[r], res_vert[r], res_i[r] = bv[stop], bvert[stop], bi[stop]
-            res_seg[r], res_u[r] = bseg[stop], bu[stop]
-            keep = ~stop
-            rid, ox, oy, dx, dy, dd2, dn, tol_d, ex, t1, tc = (
-                z[keep] for z in (rid, ox, oy, dx, dy, dd2, dn, tol_d, ex, t1, tc))
-            cx, cy, sx, sy, ax, ay, idx, idy, hx, hy = (
-                z[keep] for z in (cx, cy, sx, sy, ax, ay, idx, idy, hx, hy))
-            bv, bvert, bi, bseg, bu = (z[keep] for z in (bv, bvert, bi, bseg, bu))
+            keep = np.flatnonzero(~stop)
+            state = tuple(z.take(keep) for z in state)
+            bkey = bkey.take(keep)
 
-    use_v = res_v <= res_i  # a tie is the same point: report it as the vertex
-    found = np.minimum(res_v, res_i) < np.inf
-    seg = np.where(use_v, b.owner[res_vert], res_seg)
-    st, en = b.starts[res_seg], b.ends[res_seg]
-    pt_i = st + res_u[:, None] * (en - st)
-    point = np.where(use_v[:, None], b.verts[res_vert], pt_i)
-    ln = b.length[res_seg]
-    position = np.where(use_v, b.owner_pos[res_vert], np.clip(res_u * ln, 0.0, ln))
-    seg = np.where(found, seg, -1)
-    position = np.where(found, position, np.nan)
-    point = np.where(found[:, None], point, np.nan)
-    distance = np.where(found, np.hypot(*(point - o).T), np.inf)
+    # Report each ray's best contact: a vertex on the segment that starts there (owner), a
+    # crossing at its parameter on the segment.
+    seg = np.full(n, -1, dtype=np.int64)
+    position = np.full(n, np.nan)
+    point = np.full((n, 2), np.nan)
+    distance = np.full(n, np.inf)
+    found = res_key < np.inf
+    iv = np.flatnonzero(found & res_isv)
+    vert = res_id[iv]
+    seg[iv] = b.owner[vert]
+    position[iv] = b.owner_pos[vert]
+    point[iv] = b.verts[vert]
+    ii = np.flatnonzero(found & ~res_isv)
+    s, ui = res_id[ii], res_u[ii]
+    st = b.starts[s]
+    point[ii] = st + ui[:, None] * (b.ends[s] - st)
+    ln = b.length[s]
+    seg[ii] = s
+    position[ii] = np.clip(ui * ln, 0.0, ln)
+    fi = np.flatnonzero(found)
+    distance[fi] = np.hypot(*(point[fi] - o[fi]).T)
     return seg, position, distance, point
 
 
@@ -568,8 +692,9 @@ def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=Non
         Absolute length tolerance >= 0; default ``1e-9`` times the bounding-box size of the
         segments.
     chunk : int, optional
-        Rays processed together (default: about 2.6e5 ray-segment pairs per step). Only
-        memory and speed depend on it, never the answer.
+        Rays walking the grid together (default 8192, fewer where cells list many
+        segments: at most about 2.6e5 ray-segment pairs per step). Only memory and speed
+        depend on it, never the answer.
 
     Returns
     -------
@@ -584,8 +709,8 @@ def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=Non
     Notes
     -----
     Cost is O(N M) for one dense block, and about O(N (sqrt(M) + k)) with the grid (k the
-    segments in the cells a ray visits): 3e5 to 6e5 rays/s for 100 or 1,000 edges on one core
-    (``benchmarks/bench_raycast.py``).
+    segments in the cells a ray visits): 7e5 to 1.1e6 rays/s for 100 edges and 6e5 to 7e5
+    for 1,000 edges on one (shared, busy) core (``benchmarks/bench_raycast.py``).
 
     Examples
     --------
@@ -681,14 +806,17 @@ def _shoot(starts, ends, origins, directions, next_index, excl, tol, chunk, *, c
         b, g = _prepared(starts.tobytes(), ends.tobytes(),
                          None if nxt is None else nxt.tobytes(), float(tol), cells)
         if chunk is None:
-            chunk = max(1, _DEFAULT_CHUNK_ENTRIES // max(1, int(np.diff(g.off).max())))
+            chunk = max(1, min(_POOL_RAYS,
+                               _DEFAULT_CHUNK_ENTRIES // max(1, int(np.diff(g.off).max()))))
         chunk = int(chunk)
         if chunk < 1:
             raise InvalidQueryError(f"ray_shoot: chunk must be >= 1, got {chunk}")
-        for lo in range(0, n, chunk):
-            sl = slice(lo, min(n, lo + chunk))
+        # A batch's set-up arrays are a few dozen times its length; `chunk` rays walk at once.
+        batch = max(chunk, _BATCH_RAYS)
+        for lo in range(0, n, batch):
+            sl = slice(lo, min(n, lo + batch))
             out = _shoot_chunk(b, g, origins[sl], directions[sl],
-                               None if excl is None else excl[sl], tol)
+                               None if excl is None else excl[sl], tol, chunk)
             seg[sl], position[sl], distance[sl], point[sl] = out
     for arr in (seg, position, distance, point):
         arr.setflags(write=False)

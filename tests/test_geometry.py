@@ -468,6 +468,22 @@ def test_grid_matches_dense(env):
     assert (dense.segment == -1).sum() > 50  # some far rays miss everything
 
 
+@pytest.mark.parametrize("env", [_star(300, 2), TWO_HOLES], ids=lambda e: e.name
+                         + str(e.n_edges))
+def test_small_walking_pool_matches_default(env):
+    # ray_shoot walks `chunk` rays at a time and refills the pool from the waiting rays as
+    # others stop; rays that miss the grid box entirely (from far outside) are dropped at
+    # admission. Any bookkeeping slip there (a ray's index, its state) shows up as a
+    # different answer for some later ray.
+    o, d, k = _mixed_rays(env, 11)
+    base = shoot_env(env, o, d, k)
+    assert (base.segment == -1).sum() > 50
+    for chunk in (1, 7, 300):
+        h = shoot_env(env, o, d, k, chunk=chunk)
+        for name in ("segment", "position", "distance", "point"):
+            np.testing.assert_array_equal(getattr(h, name), getattr(base, name))
+
+
 def test_large_star_matches_reference():
     env = _star(300, 4)
     o, d, k = random_boundary_rays(env, 1500, seed=8)
