@@ -1,7 +1,9 @@
 """Funnel NLP solve time per candidate and the reach gained over the safe graph.
 
 Prints (1) the compiled IPOPT solve time per candidate path (``opti.to_function``; target
-under 50 ms for paths of up to 8 stages) on ``doorway`` and ``two_rooms``, and (2) for the
+under 50 ms for paths of up to 8 stages) for both objectives on every candidate path of
+``doorway`` and ``two_rooms`` (up to 4 stages) and on laps of 5 to 8 stages around the
+``heptagon``, and (2) for the
 seeded random star polygons of the graph benchmark (``bench_graph.py``: irregularity 0.4,
 spikiness 0.3, seed 0), the boundary length reachable from segment 0 with tracked sets against
 the whole-segment safe graph. Provenance (seed, versions, machine) is printed first.
@@ -21,7 +23,7 @@ import numpy as np
 
 import synth
 from synth.environment import load_environment
-from synth.funnel import candidate_paths, solve_path, tracked_reach
+from synth.funnel import FUNNEL_OBJECTIVES, candidate_paths, solve_path, tracked_reach
 from synth.generate import random_star
 from synth.graph import bounce_graph
 
@@ -29,14 +31,42 @@ SEED = 0
 IRREGULARITY, SPIKINESS = 0.4, 0.3
 
 
-def nlp_times(name, start, goal, max_bounces=8, n=40):
+def nlp_times(name, start, goal, objective, max_bounces=8, n=40):
     G = bounce_graph(load_environment(name))
     rows = {}
     for p in candidate_paths(G, start, goal, max_bounces=max_bounces, max_candidates=n):
-        sol = solve_path(G, start, goal, p)  # first call per length compiles
-        sol = solve_path(G, start, goal, p)
+        solve_path(G, start, goal, p, objective=objective)  # first call per length compiles
+        sol = solve_path(G, start, goal, p, objective=objective)
         rows.setdefault(len(p) - 1, []).append((sol.solve_seconds, sol.seconds, sol.status))
     return rows
+
+
+def heptagon_laps(objective):
+    """Laps around the heptagon (segments repeat), 5 to 8 stages, from ten start pieces."""
+    G = bounce_graph(load_environment("heptagon"))
+    starts = [(s, lo, lo + w) for s in (0, 3) for lo, w in ((5, 40), (10, 50), (20, 30),
+                                                              (30, 40), (40, 20))]
+    rows = {}
+    for K in range(5, 9):
+        for s0, lo, hi in starts:
+            p = [(s0 + k) % 7 for k in range(K + 1)]
+            solve_path(G, (s0, lo, hi), p[-1], p, objective=objective)  # compiles
+            sol = solve_path(G, (s0, lo, hi), p[-1], p, objective=objective)
+            rows.setdefault(K, []).append((sol.solve_seconds, sol.seconds, sol.status))
+    return rows
+
+
+def print_rows(name, objective, rows, every):
+    for K, rr in sorted(rows.items()):
+        sv = np.array([r[0] for r in rr]) * 1e3
+        tv = np.array([r[1] for r in rr]) * 1e3
+        ok = np.array([r[2] == "optimal" for r in rr])
+        every.extend(sv)
+        st = ",".join(f"{s}:{sum(r[2] == s for r in rr)}" for s in sorted({r[2] for r in rr}))
+        opt = f"{sv[ok].mean():6.1f}" if ok.any() else "     -"
+        rest = f"{sv[~ok].mean():6.1f}" if (~ok).any() else "     -"
+        print(f"{name:10s} {objective:8s} {K:3d} {len(rr):5d}  {sv.mean():6.1f} "
+              f"{np.percentile(sv, 95):6.1f} {sv.max():6.1f}  {opt} {rest}  {tv.mean():7.1f}  {st}")
 
 
 def main():
@@ -46,32 +76,19 @@ def main():
     print(f"synth {getattr(synth, '__version__', '?')}, casadi {casadi.__version__}, "
           f"numpy {np.__version__}, python {platform.python_version()}, "
           f"{platform.machine()} x{os.cpu_count()}, seed {SEED}")
-    print("\nNLP solve time per candidate (compiled solver; total includes warm start)")
-    print("model      stages  cands  solve_ms(mean/max)  total_ms(mean)  statuses")
-    for name, s, g in (("doorway", "e0", "e6"), ("two_rooms", 0, 16)):
-        for K, rows in sorted(nlp_times(name, s, g).items()):
-            sv = np.array([r[0] for r in rows]) * 1e3
-            tv = np.array([r[1] for r in rows]) * 1e3
-            st = ",".join(sorted({r[2] for r in rows}))
-            print(f"{name:10s} {K:6d} {len(rows):6d}  {sv.mean():8.1f} / {sv.max():6.1f}"
-                  f"  {tv.mean():12.1f}    {st}")
-    # Longer paths: laps around the heptagon (segments may repeat), 5 to 8 stages.
-    G = bounce_graph(load_environment("heptagon"))
-    # Each K: laps started from five start pieces of segment 0 and of segment 3.
-    starts = [(s, lo, lo + w) for s in (0, 3) for lo, w in ((5, 40), (10, 50), (20, 30),
-                                                              (30, 40), (40, 20))]
-    for K in range(5, 9):
-        rows = []
-        for s0, lo, hi in starts:
-            p = [(s0 + k) % 7 for k in range(K + 1)]
-            solve_path(G, (s0, lo, hi), p[-1], p)  # first call per length compiles
-            sol = solve_path(G, (s0, lo, hi), p[-1], p)
-            rows.append((sol.solve_seconds, sol.seconds, sol.status))
-        sv = np.array([r[0] for r in rows]) * 1e3
-        tv = np.array([r[1] for r in rows]) * 1e3
-        st = ",".join(sorted({r[2] for r in rows}))
-        print(f"{'heptagon':10s} {K:6d} {len(rows):6d}  {sv.mean():8.1f} / {sv.max():6.1f}"
-              f"  {tv.mean():12.1f}    {st}")
+    print("\nNLP solve time per candidate, ms (compiled solver; second solve of each candidate,")
+    print("the first compiles; 'opt'/'other' = mean over optimal / other outcomes; total adds")
+    print("the warm start and blocker set-up)")
+    print("model      objective  K  cands    mean    p95    max     opt  other    total  statuses")
+    every = []
+    for objective in FUNNEL_OBJECTIVES:
+        for name, s, g in (("doorway", "e0", "e6"), ("two_rooms", 0, 16)):
+            print_rows(name, objective, nlp_times(name, s, g, objective), every)
+        print_rows("heptagon", objective, heptagon_laps(objective), every)
+    every = np.array(every)
+    print(f"all {len(every)} solves: mean {every.mean():.1f} ms, p95 "
+          f"{np.percentile(every, 95):.1f} ms, max {every.max():.1f} ms; "
+          f"{(every < 50).mean():.1%} under 50 ms")
     print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
     print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
     n = 10

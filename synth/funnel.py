@@ -14,10 +14,10 @@ Three layers:
   plan more conservative.
 - **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
   paths, shortest first, whose first stage is safe from the start set), a smooth nonconvex NLP
-  in cotangent coordinates (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per
-  path length with ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``)
-  or minimise the final position interval (``objective="localize"``); the linear safety
-  constraints of DESIGN §3 are kept exact; the best candidate is re-checked by exact
+  (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per path length with
+  ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``) or minimise
+  the final position interval (``objective="localize"``); the safety constraints of DESIGN §3
+  are kept exact (multiplied through by sin θ); the best candidate is re-checked by exact
   propagation and returned as a :class:`synth.plan.Plan` with objective ``funnel`` (or
   ``funnel-localize``).
 - **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
@@ -72,9 +72,9 @@ FUNNEL_OBJECTIVES = ("widest", "localize")
 #: Default narrowest interval of the ``localize`` objective (radians): without one, zero-width
 #: actions would localise perfectly and be useless to a real robot.
 LOCALIZE_MIN_WIDTH = 0.01
-#: Cotangent bound of the NLP: θ stays in [0.005, π − 0.005].
-_CMAX = 1.0 / math.tan(0.005)
-#: Denominators cos ψ − c sin ψ of the hit map stay below −_DEN (the landing is a hit).
+#: Heading bound of the NLP: θ stays in [0.005, π − 0.005] (|cot θ| <= 200).
+_THMIN = 0.005
+#: Denominators cos ψ − cot θ sin ψ of the hit map stay below −_DEN (the landing is a hit).
 _DEN = 1e-6
 #: Margin (fraction of scale) between a landing and a target end it must clear: 100 times the
 #: beam certificate's tolerance.
@@ -382,14 +382,16 @@ class FunnelSolution:
 class FunnelModel:
     """The chained funnel NLP for paths of K stages, compiled once (CasADi ``Opti``, IPOPT).
 
-    Variables (positions divided by the environment scale): cot bounds c_lo_k > c_hi_k of the
-    actions, sets X_k = [a_k, b_k] for k = 1..K, and the narrowest width t. Constraints per
-    stage: right blockers ``c_lo·w_y + x_hi <= w_x``, left blockers ``c_hi·w_y + x_lo >= w_x``
-    (linear, exact); hit-map denominators ``cos ψ − c sin ψ <= −δ``; ``a_{k+1}`` below the hit
-    of the corner ray (x_hi, c_lo) and ``b_{k+1}`` above that of (x_lo, c_hi) (the set contains
-    the landing); ``t_lo <= a_{k+1} <= b_{k+1} <= t_hi`` (inside the target piece);
-    ``atan(c_lo) − atan(c_hi) >= t >= w_min``. Objective ``widest``: maximise t; ``localize``:
-    minimise b_K − a_K. Blocker lists are padded to ``nb`` rows with inactive rows.
+    Variables (positions divided by the environment scale): the action bounds θ_lo_k <
+    θ_hi_k, sets X_k = [a_k, b_k] for k = 1..K, and the narrowest width t. The constraints are
+    DESIGN §3's cotangent constraints (c = cot θ) multiplied by sin θ > 0, which keeps the
+    feasible set and makes every term bounded: right blockers ``c_lo·w_y + x_hi <= w_x``,
+    left blockers ``c_hi·w_y + x_lo >= w_x``; hit-map denominators ``cos ψ − c sin ψ <= −δ``;
+    ``a_{k+1}`` below the hit of the corner ray (x_hi, θ_lo) and ``b_{k+1}`` above that of
+    (x_lo, θ_hi) (the set contains the landing), without division; ``t_lo <= a_{k+1} <=
+    b_{k+1} <= t_hi`` (inside the target piece); ``θ_hi − θ_lo >= t >= w_min``. Objective
+    ``widest``: maximise t; ``localize``: minimise b_K − a_K. Blocker lists are padded to
+    ``nb`` rows with inactive rows.
 
     Examples
     --------
@@ -407,8 +409,8 @@ class FunnelModel:
         K, nb = int(n_stages), int(n_blockers)
         self.n_stages, self.n_blockers, self.objective = K, nb, objective
         opti = ca.Opti()
-        c_lo = opti.variable(K)
-        c_hi = opti.variable(K)
+        th_lo = opti.variable(K)
+        th_hi = opti.variable(K)
         a = opti.variable(K)
         b = opti.variable(K)
         t = opti.variable()
@@ -422,32 +424,45 @@ class FunnelModel:
         for k in range(K):
             xl, xh = (x0[0], x0[1]) if k == 0 else (a[k - 1], b[k - 1])
             e0x, e0y, cp, sp, tl, th = (geo[k, q] for q in range(6))
-            den_lo = cp - c_lo[k] * sp
-            den_hi = cp - c_hi[k] * sp
-            opti.subject_to(den_lo <= -_DEN)
-            opti.subject_to(den_hi <= -_DEN)
-            opti.subject_to(a[k] <= (xh + c_lo[k] * e0y - e0x) / den_lo)
-            opti.subject_to(b[k] >= (xl + c_hi[k] * e0y - e0x) / den_hi)
+            s_lo, c_lo = ca.sin(th_lo[k]), ca.cos(th_lo[k])
+            s_hi, c_hi = ca.sin(th_hi[k]), ca.cos(th_hi[k])
+            # DESIGN §3's cotangent constraints multiplied through by sin θ > 0: the same
+            # feasible set, but bounded trigonometric terms instead of cot θ (up to 200) and
+            # no division by the hit map's denominator. IPOPT needs far fewer iterations on
+            # long chains this way (benchmarks/bench_funnel.py).
+            d_lo = s_lo * cp - c_lo * sp    # sin(θ − ψ) = sin θ (cos ψ − cot θ sin ψ)
+            d_hi = s_hi * cp - c_hi * sp
+            opti.subject_to(d_lo <= -_DEN * s_lo)
+            opti.subject_to(d_hi <= -_DEN * s_hi)
+            # a_{k+1} <= hit(x_hi, θ_lo) and b_{k+1} >= hit(x_lo, θ_hi), times d < 0.
+            opti.subject_to(a[k] * d_lo >= (xh - e0x) * s_lo + e0y * c_lo)
+            opti.subject_to(b[k] * d_hi <= (xl - e0x) * s_hi + e0y * c_hi)
             opti.subject_to(opti.bounded(tl, a[k], th))
             opti.subject_to(opti.bounded(tl, b[k], th))
             opti.subject_to(a[k] <= b[k])
-            opti.subject_to(c_lo[k] * Ry[k, :].T + xh <= Rx[k, :].T)
-            opti.subject_to(c_hi[k] * Ly[k, :].T + xl >= Lx[k, :].T)
-            opti.subject_to(ca.atan(c_lo[k]) - ca.atan(c_hi[k]) >= t)
-            opti.subject_to(opti.bounded(-_CMAX, c_lo[k], _CMAX))
-            opti.subject_to(opti.bounded(-_CMAX, c_hi[k], _CMAX))
+            opti.subject_to(c_lo * Ry[k, :].T + (xh - Rx[k, :].T) * s_lo <= 0)
+            opti.subject_to(c_hi * Ly[k, :].T + (xl - Lx[k, :].T) * s_hi >= 0)
+            opti.subject_to(th_hi[k] - th_lo[k] >= t)
+            opti.subject_to(opti.bounded(_THMIN, th_lo[k], math.pi - _THMIN))
+            opti.subject_to(opti.bounded(_THMIN, th_hi[k], math.pi - _THMIN))
         opti.subject_to(t >= wmin)
         if objective == "widest":
             opti.minimize(-t)
         else:
             # A little width reward keeps the actions off the minimum when it costs nothing.
             opti.minimize(b[K - 1] - a[K - 1] - 1e-4 * t)
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-9}
-        opti.solver("ipopt", {"print_time": False, "error_on_fail": False}, ipopt)
+        # Many candidates are infeasible; IPOPT's restoration phase proves that in a tenth of
+        # the iterations when told to expect it, and feasible solves are unaffected (measured
+        # on every bench_funnel candidate, both objectives). In 2,332 solves over the models
+        # no optimal solve needed more than 112 iterations; the cap of 200 only cuts the tail
+        # of infeasible candidates IPOPT cannot prove infeasible (reported as "limit").
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-9,
+                 "expect_infeasible_problem": "yes"}
+        opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "expand": True}, ipopt)
         self._fn = opti.to_function(
             f"funnel_{objective}_{K}_{nb}",
-            [x0, geo, Rx, Ry, Lx, Ly, wmin, c_lo, c_hi, a, b, t],
-            [c_lo, c_hi, a, b, t])
+            [x0, geo, Rx, Ry, Lx, Ly, wmin, th_lo, th_hi, a, b, t],
+            [th_lo, th_hi, a, b, t])
 
     def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init) -> tuple[str, str, list]:
         """Run the compiled solver; returns (status, IPOPT return status, outputs)."""
@@ -611,24 +626,24 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     wmin = float(min_width)
     if objective == "localize" and min_width <= 0:
         wmin = LOCALIZE_MIN_WIDTH
-    if wmin > 0:
-        # Room for the inward rounding of the re-check (up to 10 × ROUNDING at each end).
-        wmin += 20 * ROUNDING
-    ca_lo = np.array([1.0 / math.tan(lo) for lo, _ in acts])
-    ca_hi = np.array([1.0 / math.tan(hi) for _, hi in acts])
+    # Room for the inward rounding of the re-check (up to 10 × ROUNDING at each end). Also
+    # when no minimum is asked: a narrower interval cannot be certified, and without a floor
+    # IPOPT crawls toward a degenerate zero-width optimum instead of reporting infeasibility.
+    wmin += 20 * ROUNDING
+    th_lo = np.clip([lo for lo, _ in acts], _THMIN, math.pi - _THMIN)
+    th_hi = np.clip([hi for _, hi in acts], _THMIN, math.pi - _THMIN)
     a0 = np.array([s[0] for s in sets]) / sc
     b0 = np.array([s[1] for s in sets]) / sc
     t_init = float(min(hi - lo for lo, hi in acts))
     ts = time.perf_counter()
     status, ret, out = model.solve([S.lo / sc, S.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
-                                   [ca_lo, ca_hi, a0, b0, t_init])
+                                   [th_lo, th_hi, a0, b0, t_init])
     t_end = time.perf_counter()
     dt, ds = t_end - t0, t_end - ts
     if not out:
         return FunnelSolution(status, ret, (), (), math.nan, dt, ds)
-    c_lo, c_hi, a, b, t = out
-    actions = tuple((float(math.atan2(1.0, x)), float(math.atan2(1.0, y)))
-                    for x, y in zip(c_lo, c_hi, strict=True))
+    lo, hi, a, b, t = out
+    actions = tuple((float(x), float(y)) for x, y in zip(lo, hi, strict=True))
     sets_out = tuple((float(x * sc), float(y * sc)) for x, y in zip(a, b, strict=True))
     if objective == "widest":
         value = float(min(h - lo for lo, h in actions))
