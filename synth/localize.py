@@ -13,6 +13,12 @@ bisected until every part lands on one edge), and overlapping images are merged.
 localises when, after N bounces, every piece is at most ε long: the robot is then, at bounce N,
 inside one of the known pieces (a phase of the limit cycle). N is the worst case over all
 starts and all action draws.
+
+One piece per edge is the best any strategy can promise from the whole boundary of a polygon
+with a rotational symmetry: the bounce rules are defined relative to the contact edge, so the
+set of possible positions stays invariant under the symmetry, and no single interval shorter
+than an edge is (tested on the square and the pentagon). A start set on one edge, as in
+Corollary 4, ends in one piece.
 """
 
 from __future__ import annotations

@@ -79,6 +79,29 @@ def test_deterministic_square_matches_closed_form_and_corollary_4():
     assert got[0][0] == 1 and got[0][2] == pytest.approx(100 * math.tan(theta), abs=1e-5)
 
 
+@pytest.mark.parametrize("name", ["square", "pentagon"])
+def test_whole_boundary_in_a_regular_polygon_ends_in_one_piece_per_edge(name):
+    """Why a whole-boundary start ends in several pieces, not one interval: every bounce rule
+    is defined relative to the contact edge, so a rotation that maps a regular polygon to
+    itself maps the set of possible positions to itself, at every bounce and under every
+    strategy. A single interval shorter than an edge is never rotation invariant, so from the
+    whole boundary no strategy localises to one interval; the best possible answer is one
+    piece per edge, each a rotation of the others. Set propagation keeps that symmetry."""
+    env = load_environment(name)
+    n = env.n_edges
+    loc = localize(env, epsilon=2.0)
+    assert loc.feasible
+    assert sorted(e for e, _, _ in loc.final) == list(range(n))
+    lo = np.array([p[1] for p in loc.final])
+    hi = np.array([p[2] for p in loc.final])
+    tol = 1e-6 * env.scale
+    assert np.ptp(lo) <= tol and np.ptp(hi) <= tol
+    assert (hi - lo).max() <= 2.0
+    # A one-edge start has no such symmetry to keep: it ends in a single piece.
+    one = localize(env, [(0, 0.0, float(env.edge_length[0]))], epsilon=2.0)
+    assert one.feasible and len(one.final) == 1
+
+
 def test_start_piece_and_errors():
     env = load_environment("pentagon")
     loc = localize(env, [(2, 10.0, 60.0)], epsilon=2.0)
