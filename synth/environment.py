@@ -149,7 +149,11 @@ class Environment:
         holes = []
         outer_poly = Polygon(outer)
         outer_ring = LinearRing(outer)
-        for h, coords in enumerate(self.holes):
+        given = () if self.holes is None else self.holes
+        if isinstance(given, (str, bytes)) or not hasattr(given, "__iter__"):
+            raise InvalidEnvironmentError(
+                f"holes must be a sequence of rings, got {type(given).__name__}")
+        for h, coords in enumerate(given):
             what = f"hole {h}"
             ring = _clean_ring(coords, what)
             _check_simple(ring, what)

@@ -241,6 +241,13 @@ def test_environment_from_dict_rejects_non_objects():
         environment_from_dict([1, 2], where="here")
 
 
+def test_holes_none_means_no_holes_and_a_non_sequence_is_an_error():
+    env = Environment([[0, 0], [4, 0], [4, 3]], holes=None)
+    assert env.holes == () and env.n_edges == 3
+    with pytest.raises(InvalidEnvironmentError, match="holes must be a sequence of rings"):
+        Environment([[0, 0], [4, 0], [4, 3]], holes=3)
+
+
 def test_reference_corpus_loads_unchanged(reference_dir):
     """The 112 corpus polygons are valid and already oriented: synth keeps them as given."""
     files = sorted((reference_dir / "models").glob("*.json"))
