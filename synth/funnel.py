@@ -17,9 +17,10 @@ Three layers:
   (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per path length with
   ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``) or minimise
   the final position interval (``objective="localize"``); the safety constraints of DESIGN §3
-  are kept exact (multiplied through by sin θ); the best candidate is re-checked by exact
-  propagation and returned as a :class:`synth.plan.Plan` with objective ``funnel`` (or
-  ``funnel-localize``).
+  are kept exact (multiplied through by sin θ); a hole in a stage's way is passed on the warm
+  start's side and, in further solves, on the other (:data:`MAX_FLIPS`); the best is
+  re-checked by exact propagation and returned as a :class:`synth.plan.Plan` with objective
+  ``funnel`` (or ``funnel-localize``).
 - **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
   against reachability in the whole-segment safe graph.
 
@@ -67,6 +68,8 @@ log = logging.getLogger(__name__)
 #: Tracked sets are widened by this fraction of the environment's scale at both ends (outward
 #: rounding), ten times the beam certificate's margin so a padded set still certifies.
 SET_PAD = 1e-8
+#: Homotopy classes tried per candidate path beyond the default (one hole flipped at a time).
+MAX_FLIPS = 4
 #: Objectives of :func:`plan_funnel`.
 FUNNEL_OBJECTIVES = ("widest", "localize")
 #: Default narrowest interval of the ``localize`` objective (radians): without one, zero-width
@@ -308,6 +311,7 @@ class _StageGeom:
     right: np.ndarray       # (r, 2) right blockers (w_x, w_y)
     left: np.ndarray        # (l, 2) left blockers
     free: np.ndarray        # (f, 2) blockers of other rings, side decided later
+    free_ring: np.ndarray   # (f,) their ring, -1 on the source's or the target's ring
     open_lo: bool           # the piece's start is off the source line (a hit must clear it)
     open_hi: bool
 
@@ -352,8 +356,13 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
         R.append(j0[None])
     if j1[1] > tol:
         L.append(j1[None])
+    # A ring that holds neither the source nor the target lies on one side of the beam as a
+    # whole (its boundary would cross the beam otherwise): its side is one choice, a homotopy
+    # class. Vertices of the source's or the target's ring may sit on both sides.
+    fr = ring[vid][free]
+    fr = np.where((fr == ring[es]) | (fr == ring[ej]), -1, fr)
     return _StageGeom(es, ej, e0, math.cos(psi), math.sin(psi), u0, u1,
-                      np.concatenate(R), np.concatenate(L), W[free], bool(j0[1] > tol),
+                      np.concatenate(R), np.concatenate(L), W[free], fr, bool(j0[1] > tol),
                       bool(j1[1] > tol))
 
 
@@ -368,6 +377,8 @@ class FunnelSolution:
 
     ``actions`` are the NLP's intervals in radians (not rounded), ``sets`` the NLP's X_1..X_K
     (edge coordinates), ``value`` the objective (narrowest width, or final set length).
+    ``classes`` lists the (stage, ring) choices of the path: holes a stage's beam may pass on
+    either side (see ``flip`` of :func:`solve_path`).
     """
 
     status: str
@@ -377,6 +388,7 @@ class FunnelSolution:
     value: float
     seconds: float
     solve_seconds: float = 0.0
+    classes: tuple[tuple[int, int], ...] = ()
 
 
 class FunnelModel:
@@ -552,7 +564,7 @@ def _safe_from(env, src, dst) -> tuple:
 
 
 def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
-               min_width: float = 0.0, init=None) -> FunnelSolution:
+               min_width: float = 0.0, init=None, flip=()) -> FunnelSolution:
     """Solve the funnel NLP on one candidate path (no exact re-check: see :func:`plan_funnel`).
 
     Parameters
@@ -566,6 +578,10 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
         Narrowest allowed interval (radians).
     init : sequence of (lo, hi), optional
         Warm-start actions; default :func:`_warm_start`'s.
+    flip : iterable of (stage, ring), optional
+        Homotopy classes: a hole in a stage's way is passed on the side where most of its
+        vertices lie from the warm start's central ray, unless (stage, ring) is listed here,
+        then on the other side. The solution's ``classes`` lists the pairs that apply.
 
     Returns
     -------
@@ -593,8 +609,11 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     if init is not None:
         acts = [tuple(map(float, v)) for v in init]
     sc = env.scale
-    # Free blockers take the side of the warm start's central ray.
+    # Free blockers take the side of the warm start's central ray; a whole hole takes the
+    # side of most of its vertices (or the other one, when flipped).
+    flip = {(int(k), int(r)) for k, r in flip}
     R, L = [], []
+    classes = []
     cur = (S.lo, S.hi)
     for k, g in enumerate(geoms):
         right, left = [g.right], [g.left]
@@ -602,11 +621,17 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
             cm = 1.0 / math.tan(0.5 * (acts[k][0] + acts[k][1]))
             xm = 0.5 * (cur[0] + cur[1])
             on_right = g.free[:, 0] >= xm + cm * g.free[:, 1]
+            for r in np.unique(g.free_ring[g.free_ring >= 0]).tolist():
+                mine = g.free_ring == r
+                side = 2 * on_right[mine].sum() >= mine.sum()
+                on_right[mine] = side != ((k, r) in flip)
+                classes.append((k, r))
             right.append(g.free[on_right])
             left.append(g.free[~on_right])
         R.append(np.concatenate(right))
         L.append(np.concatenate(left))
         cur = sets[k]
+    classes = tuple(classes)
     nb = max(max(len(r) for r in R), max(len(q) for q in L), 1)
     model = _model(K, nb, objective)
     nbp = model.n_blockers
@@ -641,7 +666,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     t_end = time.perf_counter()
     dt, ds = t_end - t0, t_end - ts
     if not out:
-        return FunnelSolution(status, ret, (), (), math.nan, dt, ds)
+        return FunnelSolution(status, ret, (), (), math.nan, dt, ds, classes)
     lo, hi, a, b, t = out
     actions = tuple((float(x), float(y)) for x, y in zip(lo, hi, strict=True))
     sets_out = tuple((float(x * sc), float(y * sc)) for x, y in zip(a, b, strict=True))
@@ -649,7 +674,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
         value = float(min(h - lo for lo, h in actions))
     else:
         value = float(sets_out[-1][1] - sets_out[-1][0])
-    return FunnelSolution(status, ret, actions, sets_out, value, dt, ds)
+    return FunnelSolution(status, ret, actions, sets_out, value, dt, ds, classes)
 
 
 # --------------------------------------------------------------------------- the query
@@ -755,26 +780,33 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     best = None
     nlp_times, statuses = [], []
     for path in paths:
-        sol = solve_path(G, start, goal, path, objective=objective, min_width=min_width)
-        nlp_times.append(sol.seconds)
-        statuses.append(sol.status)
-        if sol.status not in ("optimal", "inaccurate"):
-            continue
-        _, targets = _stages_of(env, part, S, T, path)
-        got = _check(env, S, targets, sol.actions)
-        if got is None:
-            log.debug("funnel: candidate %s failed the exact re-check", path)
-            continue
-        acts, ps = got
-        w = min(hi - lo for lo, hi in acts)
-        if w < min_width - 1e-12:
-            continue
-        fin = ps.final
-        value = w if objective == "widest" else fin[2] - fin[1]
-        better = (best is None or (value > best[0] + 1e-9 if objective == "widest"
-                                   else value < best[0] - 1e-9 * env.scale))
-        if better:
-            best = (value, path, acts, ps, sol.status)
+        flips = [()]
+        for flip in flips:
+            sol = solve_path(G, start, goal, path, objective=objective, min_width=min_width,
+                             flip=flip)
+            nlp_times.append(sol.seconds)
+            statuses.append(sol.status)
+            if not flip:
+                # The other homotopy classes: each hole in a stage's way passed on its other
+                # side, one at a time (the default side is the warm start's).
+                flips.extend((c,) for c in sol.classes[:MAX_FLIPS])
+            if sol.status not in ("optimal", "inaccurate"):
+                continue
+            _, targets = _stages_of(env, part, S, T, path)
+            got = _check(env, S, targets, sol.actions)
+            if got is None:
+                log.debug("funnel: candidate %s %s failed the exact re-check", path, flip)
+                continue
+            acts, ps = got
+            w = min(hi - lo for lo, hi in acts)
+            if w < min_width - 1e-12:
+                continue
+            fin = ps.final
+            value = w if objective == "widest" else fin[2] - fin[1]
+            better = (best is None or (value > best[0] + 1e-9 if objective == "widest"
+                                       else value < best[0] - 1e-9 * env.scale))
+            if better:
+                best = (value, path, acts, ps, sol.status)
     t2 = time.perf_counter()
     timings = (("candidates", float(len(paths))),
                ("nlp_mean", float(np.mean(nlp_times)) if nlp_times else 0.0),

@@ -201,3 +201,29 @@ def test_reach_beyond_the_safe_graph(graphs):
             assert part.seg_edge[seg] == sets[-1][0]
     print("reach gains (length, segments):", gains)
     assert any(g[0] > 0 for g in gains.values())
+
+
+def test_other_homotopy_class_around_a_pillar(monkeypatch):
+    """A hole in a stage's way may be passed on either side. The warm start picks one side;
+    plan_funnel also tries the other, one hole at a time. Here the best plan passes the
+    pillar on the side the warm start did not choose: strictly wider than the best plan
+    without the flips, certified exactly and flown by simulation."""
+    import synth.funnel as funnel
+    from synth.environment import Environment
+
+    env = Environment([[0, 0], [400, 0], [400, 100], [0, 100]],
+                      holes=[[[185, 40], [205, 40], [205, 60], [185, 60]]])
+    G = bounce_graph(env)
+    plan = plan_funnel(G, 22, 14, max_bounces=3, max_candidates=15)
+    monkeypatch.setattr(funnel, "MAX_FLIPS", 0)
+    default_only = plan_funnel(G, 22, 14, max_bounces=3, max_candidates=15)
+    print("with flips", plan.value, "default side only", default_only.value)
+    assert plan.status == default_only.status == "optimal"
+    assert plan.value > default_only.value + 0.01
+    path = tuple(s.source[0] for s in plan.stages) + (plan.stages[-1].target[0],)
+    sol = solve_path(G, 22, 14, path)
+    assert sol.classes  # the pillar is in some stage's way on this path
+    flipped = [solve_path(G, 22, 14, path, flip=(c,)) for c in sol.classes]
+    assert max(f.value for f in flipped if f.status == "optimal") >= plan.value - 1e-6
+    assert plan.certified and certify_plan(plan.to_dict()) == []
+    assert simulate_plan(plan, robots=3000, seed=8).failures == 0
