@@ -236,6 +236,8 @@ class _Boundary:
     owner_pos: np.ndarray  # (V,) its position there (0, or the length for a dangling end)
     starts: np.ndarray
     ends: np.ndarray
+    ex: np.ndarray  # (M,) columns of ends, contiguous
+    ey: np.ndarray
     length: np.ndarray
 
 
@@ -256,6 +258,8 @@ def _prepare(starts, ends, next_index, tol) -> _Boundary:
         owner_pos=np.concatenate([np.zeros(m), length[dangling]]),
         starts=starts,
         ends=ends,
+        ex=np.ascontiguousarray(ends[:, 0]),
+        ey=np.ascontiguousarray(ends[:, 1]),
         length=length,
     )
 
@@ -628,26 +632,25 @@ def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol, pool):
 
     # Report each ray's best contact: a vertex on the segment that starts there (owner), a
     # crossing at its parameter on the segment.
-    seg = np.full(n, -1, dtype=np.int64)
-    position = np.full(n, np.nan)
-    point = np.full((n, 2), np.nan)
-    distance = np.full(n, np.inf)
+    # Whole-array selects on contiguous columns: several times faster than scattering
+    # into (n, 2) arrays through index lists, with the same float operations.
     found = res_key < np.inf
-    iv = np.flatnonzero(found & res_isv)
-    vert = res_id[iv]
-    seg[iv] = b.owner[vert]
-    position[iv] = b.owner_pos[vert]
-    point[iv] = b.verts[vert]
-    ii = np.flatnonzero(found & ~res_isv)
-    s, ui = res_id[ii], res_u[ii]
-    st = b.starts[s]
-    point[ii] = st + ui[:, None] * (b.ends[s] - st)
-    ln = b.length[s]
-    seg[ii] = s
-    position[ii] = np.clip(ui * ln, 0.0, ln)
-    fi = np.flatnonzero(found)
-    distance[fi] = np.hypot(*(point[fi] - o[fi]).T)
-    return seg, position, distance, point
+    isv = found & res_isv
+    vert = np.where(isv, res_id, 0)
+    s = np.where(isv, 0, res_id)
+    sx, sy = b.vx.take(s), b.vy.take(s)  # segment starts are the first M vertices
+    ui = res_u
+    px = np.where(isv, b.vx.take(vert), sx + ui * (b.ex.take(s) - sx))
+    py = np.where(isv, b.vy.take(vert), sy + ui * (b.ey.take(s) - sy))
+    ln = b.length.take(s)
+    seg = np.where(isv, b.owner.take(vert), s)
+    position = np.where(isv, b.owner_pos.take(vert), np.clip(ui * ln, 0.0, ln))
+    nan = np.nan
+    seg = np.where(found, seg, -1)
+    position = np.where(found, position, nan)
+    px, py = np.where(found, px, nan), np.where(found, py, nan)
+    distance = np.where(found, np.hypot(px - ox_all, py - oy_all), np.inf)
+    return seg, position, distance, np.column_stack([px, py])
 
 
 def ray_shoot(starts, ends, origins, directions, *, next_index=None, exclude=None,
