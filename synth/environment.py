@@ -393,13 +393,17 @@ def load_environment(source: str | Path) -> Environment:
     4
     """
     path = Path(source)
-    if not path.exists():
+    # Only a file shadows a built-in name: a folder called "office" in the working directory
+    # must not hide the built-in office plan.
+    if not path.is_file():
         for ext in (".json", ".geojson", ".wkt"):
             cand = models_dir() / f"{source}{ext}"
             if cand.exists():
                 path = cand
                 break
         else:
+            if path.is_dir():
+                raise ModelFileError(f"{source}: is a folder, not a model file")
             if path.suffix or "/" in str(source):
                 raise ModelFileError(f"{source}: no such file")
             known = ", ".join(model_names())

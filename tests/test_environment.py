@@ -209,9 +209,13 @@ def test_bad_files_raise_model_file_error_naming_the_file(tmp_path, name, conten
 
 def test_unreadable_file_is_model_file_error(tmp_path):
     folder = tmp_path / "folder.json"
-    folder.mkdir()  # exists but cannot be read as a file (root ignores chmod, so a folder)
-    with pytest.raises(ModelFileError, match="folder.json: cannot read"):
+    folder.mkdir()
+    with pytest.raises(ModelFileError, match="folder.json: is a folder, not a model file"):
         load_environment(folder)
+    binary = tmp_path / "binary.json"
+    binary.write_bytes(b"\xff\xfe\x00{")  # not UTF-8 (root ignores chmod)
+    with pytest.raises(ModelFileError, match="binary.json: cannot read"):
+        load_environment(binary)
 
 
 def test_missing_file_and_unknown_model_name():
@@ -220,6 +224,18 @@ def test_missing_file_and_unknown_model_name():
     with pytest.raises(ModelFileError) as info:
         load_environment("no_such_model")
     assert "no_such_model" in str(info.value) and "square" in str(info.value)
+
+
+def test_a_folder_does_not_shadow_a_built_in_model(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "square").mkdir()
+    (tmp_path / "plans").mkdir()
+    assert load_environment("square").n_edges == 4
+    with pytest.raises(ModelFileError, match="plans: is a folder, not a model file"):
+        load_environment("plans")
+    # A file of that name is the user's own model and wins.
+    (tmp_path / "pentagon").write_text(json.dumps({"outer": [[0, 0], [4, 0], [4, 3]]}))
+    assert load_environment("pentagon").n_edges == 3
 
 
 def test_invalid_polygon_in_json_file_names_the_file(tmp_path):
