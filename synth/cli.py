@@ -369,11 +369,7 @@ def _run_patrol(args) -> int:
     result = plan_patrol(G, query)
     print(patrol_report(result))
     if args.json:
-        from synth.certify import certify_plan
-
-        plan = result.to_plan_dict()
-        plan["certified"] = bool(plan["stages"]) and not certify_plan(plan)
-        _write_json(args.json, plan)
+        _write_json(args.json, result.to_plan_dict())
         print(f"wrote {args.json}")
     if args.plot and result.cycle is not None:
         from synth.plot import plot_patrol

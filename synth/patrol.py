@@ -616,8 +616,12 @@ class PatrolResult:
     def required_accuracy(self) -> float:
         return 0.5 * self.width if self.found else math.nan
 
-    def to_plan_dict(self) -> dict:
+    def to_plan_dict(self, *, certify: bool = True) -> dict:
         """The plan-file object of DESIGN §1 (kind "patrol", with a "cycle" object).
+
+        ``certified`` is the verdict of :func:`synth.certify.certify_plan` on the record
+        (False when ``certify`` is False or there is no cycle): the planner does not vouch
+        for itself.
 
         Examples
         --------
@@ -625,8 +629,8 @@ class PatrolResult:
         >>> from synth.graph import bounce_graph
         >>> G = bounce_graph(load_environment("square"))
         >>> d = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3))).to_plan_dict()
-        >>> d["kind"], d["stages"][-1]["to"] == d["stages"][0]["from"]
-        ('patrol', True)
+        >>> d["kind"], d["stages"][-1]["to"] == d["stages"][0]["from"], d["certified"]
+        ('patrol', True, True)
         """
         part = self.partition
         q = self.query
@@ -643,7 +647,7 @@ class PatrolResult:
             "required_accuracy": _num(self.required_accuracy),
             "status": self.status,
             "reason": self.reason,
-            "certified": False,  # set by synth.certify, not by the planner
+            "certified": False,  # set below by synth.certify, not by the planner
             "verified": bool(self.verified),
             "candidates": {"count": self.candidates, "cap": self.cap,
                            "truncated": self.truncated, "tried": self.candidates_tried},
@@ -665,6 +669,10 @@ class PatrolResult:
                 "nominal": float(self.nominal[k]),
             })
         out["cycle"] = self.cycle.to_dict()
+        if certify:
+            from synth.certify import certify_plan  # the checking stage, after planning
+
+            out["certified"] = not certify_plan(out)
         return out
 
 

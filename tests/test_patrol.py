@@ -351,7 +351,7 @@ def test_office_impossible_requests_say_why(graphs):
     assert res.status == "infeasible" and not res.found
     assert "no safe bounce from edge 6 to edge 2" in res.reason
     d = res.to_plan_dict()
-    assert d["status"] == "infeasible" and "cycle" not in d
+    assert d["status"] == "infeasible" and "cycle" not in d and d["certified"] is False
     # A contraction budget no cycle can meet.
     res = plan_patrol(G, edges=(3, 4, 5, 6), rho=1e-30)
     assert res.status == "infeasible"
@@ -418,6 +418,7 @@ def test_plan_dict_is_the_design_format(graphs):
     res = plan_patrol(G, edges=(3, 4, 5, 6), rho=0.5)
     d = json.loads(json.dumps(res.to_plan_dict()))
     assert d["kind"] == "patrol" and d["status"] == "optimal"
+    assert d["certified"] is True and res.to_plan_dict(certify=False)["certified"] is False
     assert d["environment"]["outer"] == part.env.outer.tolist()
     st = d["stages"]
     assert [s["from"] for s in st] == list(res.segments)
