@@ -43,7 +43,7 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVAL, ROUNDING, _arcs_from, _certify, _in_hull, safe_graph
+from synth.graph import INTERVAL, ROUNDING, _in_hull, certified_arcs, safe_graph
 from synth.partition import Partition
 from synth.plan import Plan, PlanSet, Stage
 from synth.transition import _landing, beam_is_safe, segment_frames
@@ -224,21 +224,12 @@ def _seg_piece(part: Partition, s: int) -> tuple[int, float, float]:
 
 def _first_stage_intervals(env, part, S: _Set, targets: np.ndarray):
     """Certified safe intervals from the whole start set into each target segment."""
-    te = part.seg_edge[targets]
     tu0 = part.seg_offset[targets]
-    tu1 = tu0 + part.seg_length[targets]
-    T, (ct, clo, chi) = _arcs_from(env, S.edge, S.lo, S.hi, te, tu0, tu1)
+    t, lo, hi = certified_arcs(env, (S.edge, S.lo, S.hi), part.seg_edge[targets], tu0,
+                               tu0 + part.seg_length[targets])
     out: dict[int, list] = {}
-    if len(ct) == 0:
-        return out
-    tt = targets[T[ct]]
-    k = len(ct)
-    lo, hi, cert = _certify(env, np.full(k, S.edge), np.full(k, S.lo), np.full(k, S.hi),
-                            part.seg_edge[tt], part.seg_offset[tt],
-                            part.seg_offset[tt] + part.seg_length[tt], clo, chi)
-    for t, a, b, c in zip(tt.tolist(), lo.tolist(), hi.tolist(), cert.tolist(), strict=True):
-        if c:
-            out.setdefault(t, []).append((a, b))
+    for j, a, b in zip(targets[t].tolist(), lo.tolist(), hi.tolist(), strict=True):
+        out.setdefault(j, []).append((a, b))
     return out
 
 
@@ -908,20 +899,11 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
                             dtype=np.int64)
             if len(cand) == 0:
                 continue
-            te = part.seg_edge[cand]
             tu0 = part.seg_offset[cand]
-            tu1 = tu0 + part.seg_length[cand]
-            T_, (ct, clo, chi) = _arcs_from(env, cur[0], cur[1], cur[2], te, tu0, tu1)
-            if len(ct) == 0:
-                continue
-            tt = cand[T_[ct]]
-            k = len(ct)
-            lo, hi, cert = _certify(env, np.full(k, cur[0]), np.full(k, cur[1]),
-                                    np.full(k, cur[2]), part.seg_edge[tt], part.seg_offset[tt],
-                                    part.seg_offset[tt] + part.seg_length[tt], clo, chi)
+            t, lo, hi = certified_arcs(env, cur, part.seg_edge[cand], tu0,
+                                       tu0 + part.seg_length[cand])
             rows = []
-            for j, a, b in zip(tt[cert].tolist(), lo[cert].tolist(), hi[cert].tolist(),
-                               strict=True):
+            for j, a, b in zip(cand[t].tolist(), lo.tolist(), hi.tolist(), strict=True):
                 for w in _windows(a, b, window):
                     rows.append((j, w))
             if not rows:

@@ -42,6 +42,7 @@ from synth.transition import beam_is_safe
 __all__ = [
     "bounce_graph",
     "safe_intervals",
+    "certified_arcs",
     "safe_graph",
     "GraphStats",
     "graph_stats",
@@ -465,17 +466,49 @@ def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
     >>> [round(v, 4) for v in safe_intervals(env, (0, 0.0, L), (1, 0.0, L))[0]]
     [0.0, 0.7854]
     """
-    e_s, x0, x1 = int(source[0]), float(source[1]), float(source[2])
     e_t, u0, u1 = int(target[0]), float(target[1]), float(target[2])
-    T, (ct, clo, chi) = _arcs_from(env, e_s, x0, x1, np.array([e_t]), np.array([u0]),
-                                   np.array([u1]))
-    if len(ct) == 0:
-        return ()
-    k = len(ct)
-    lo, hi, cert = _certify(env, np.full(k, e_s), np.full(k, x0), np.full(k, x1),
-                            np.full(k, e_t), np.full(k, u0), np.full(k, u1), clo, chi)
-    ivs = _pareto([(float(a), float(b)) for a, b, c in zip(lo, hi, cert, strict=True) if c])
+    _, lo, hi = certified_arcs(env, source, np.array([e_t]), np.array([u0]), np.array([u1]))
+    ivs = _pareto([(float(a), float(b)) for a, b in zip(lo, hi, strict=True)])
     return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
+
+
+def certified_arcs(env: Environment, source: tuple, edges, lo, hi):
+    """Certified safe intervals from one source piece into many target pieces at once.
+
+    Parameters
+    ----------
+    env : Environment
+    source : (edge, lo, hi)
+        The source piece (arc lengths along an original edge).
+    edges, lo, hi : array_like, shape (T,)
+        Target pieces: original edge and arc-length interval of each.
+
+    Returns
+    -------
+    (target, lo, hi) : numpy arrays
+        One row per certified interval (several per target: one per homotopy class):
+        the target's index into ``edges`` and the inward-rounded interval.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> t, lo, hi = certified_arcs(env, (0, 0.0, L), [1, 2, 3], [0.0] * 3, [L] * 3)
+    >>> t.tolist(), [round(float(v), 4) for v in lo], [round(float(v), 4) for v in hi]
+    ([0, 2], [0.0, 2.3562], [0.7854, 3.1416])
+    """
+    e_s, x0, x1 = int(source[0]), float(source[1]), float(source[2])
+    te = np.asarray(edges, dtype=np.int64)
+    tu0, tu1 = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    T, (ct, clo, chi) = _arcs_from(env, e_s, x0, x1, te, tu0, tu1)
+    if len(ct) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    tt = T[ct]
+    k = len(ct)
+    a, b, cert = _certify(env, np.full(k, e_s), np.full(k, x0), np.full(k, x1), te[tt],
+                          tu0[tt], tu1[tt], clo, chi)
+    return tt[cert], a[cert], b[cert]
 
 
 #: The build's inputs inside a worker process, set once by the pool's initializer (the
