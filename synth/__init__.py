@@ -51,6 +51,14 @@ _LAZY = {
     "random_star": "synth.generate", "rooms_and_corridors": "synth.generate",
     "worst_case": "synth.generate",
     "graph_report": "synth.report",
+    "ray_shoot": "synth.geometry", "orient": "synth.geometry",
+    "certified_arcs": "synth.graph",
+    "plan_funnel": "synth.funnel", "tracked_reach": "synth.funnel",
+    "propagate_sets": "synth.funnel", "propagate_path": "synth.funnel",
+    "localize": "synth.localize", "laps_to_epsilon": "synth.localize",
+    "plot_environment": "synth.plot", "plot_trajectory": "synth.plot",
+    "plot_rollouts": "synth.plot", "plot_safe_graph": "synth.plot",
+    "plot_patrol": "synth.plot", "save_figure": "synth.plot",
 }
 
 __all__ = [

@@ -1,0 +1,42 @@
+"""The public API: every advertised name resolves, and the README's Python example runs and
+prints what the README says it prints."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+import synth
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+@pytest.mark.parametrize("name", synth.__all__)
+def test_every_public_name_resolves(name):
+    assert getattr(synth, name) is not None
+
+
+def test_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        synth.nope  # noqa: B018
+
+
+def test_readme_python_example_runs_as_documented(capsys):
+    """Each ``print(...)  # expected`` line of the README's Python blocks prints the text
+    after the comment (a trailing ``...`` matches any continuation)."""
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks, "the README has no Python example"
+    for block in blocks:
+        expected = [m.group(1).strip() for m in re.finditer(r"print\(.*\)\s+#\s*(.+)$",
+                                                            block, flags=re.M)]
+        capsys.readouterr()
+        exec(compile(block, str(README), "exec"), {})
+        got = capsys.readouterr().out.strip().splitlines()
+        assert len(got) == len(expected)
+        for line, want in zip(got, expected, strict=True):
+            if want.endswith("..."):
+                assert line.startswith(want[:-3]), (line, want)
+            else:
+                assert line == want, (line, want)
