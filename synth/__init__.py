@@ -18,6 +18,8 @@ Examples
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 
 from synth.environment import (
     Environment,
@@ -66,6 +68,23 @@ __all__ = [
     "model_names", "SynthError", "InvalidEnvironmentError", "InvalidQueryError",
     "ModelFileError", *_LAZY,
 ]
+
+
+#: Public functions named like the stage module that defines them. Importing a submodule
+#: binds it as an attribute of its package, which would hide the function after any
+#: ``import synth.localize``; the package keeps the function instead. (The modules stay
+#: importable: ``from synth.localize import ...``, ``importlib.import_module``.)
+_SHADOWED = frozenset({"partition", "localize"})
+
+
+class _Package(types.ModuleType):
+    def __setattr__(self, name: str, value) -> None:
+        if name in _SHADOWED and isinstance(value, types.ModuleType):
+            value = getattr(value, name)  # the submodule has finished loading here
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):

@@ -40,3 +40,22 @@ def test_readme_python_example_runs_as_documented(capsys):
                 assert line.startswith(want[:-3]), (line, want)
             else:
                 assert line == want, (line, want)
+
+
+def test_functions_named_like_their_modules_stay_functions():
+    """``synth.partition`` and ``synth.localize`` are functions even after their modules are
+    imported (the import system binds a loaded submodule on its package)."""
+    import subprocess
+    import sys
+
+    code = ("import synth.localize, synth.partition, synth\n"
+            "from synth.localize import localize\n"
+            "from synth.partition import partition\n"
+            "assert synth.localize is localize and synth.partition is partition\n"
+            "env = synth.load_environment('square')\n"
+            "assert synth.partition(env).n_segments == 4\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    from synth.localize import localize
+    from synth.partition import partition
+
+    assert synth.localize is localize and synth.partition is partition
