@@ -18,7 +18,7 @@ Three layers:
   ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``) or minimise
   the final position interval (``objective="localize"``); the safety constraints of DESIGN §3
   are kept exact (multiplied through by sin θ); a hole in a stage's way is passed on the warm
-  start's side and, in further solves, on the other (:data:`MAX_FLIPS`); the best is
+  start's side and, in further solves, wholly on the other (:data:`MAX_FLIPS`); the best is
   re-checked by exact propagation and returned as a :class:`synth.plan.Plan` with objective
   ``funnel`` (or ``funnel-localize``).
 - **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
@@ -68,7 +68,7 @@ log = logging.getLogger(__name__)
 #: Tracked sets are widened by this fraction of the environment's scale at both ends (outward
 #: rounding), ten times the beam certificate's margin so a padded set still certifies.
 SET_PAD = 1e-8
-#: Homotopy classes tried per candidate path beyond the default (one hole flipped at a time).
+#: Homotopy classes tried per candidate path beyond the default (one hole moved at a time).
 MAX_FLIPS = 4
 #: Objectives of :func:`plan_funnel`.
 FUNNEL_OBJECTIVES = ("widest", "localize")
@@ -368,8 +368,9 @@ class FunnelSolution:
 
     ``actions`` are the NLP's intervals in radians (not rounded), ``sets`` the NLP's X_1..X_K
     (edge coordinates), ``value`` the objective (narrowest width, or final set length).
-    ``classes`` lists the (stage, ring) choices of the path: holes a stage's beam may pass on
-    either side (see ``flip`` of :func:`solve_path`).
+    ``classes`` lists the other homotopy classes of the path, as ``sides`` entries of
+    :func:`solve_path` (stage, ring, right): a hole in a stage's way passed wholly on the
+    side the default assignment did not use.
     """
 
     status: str
@@ -555,7 +556,7 @@ def _safe_from(env, src, dst) -> tuple:
 
 
 def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
-               min_width: float = 0.0, init=None, flip=()) -> FunnelSolution:
+               min_width: float = 0.0, init=None, sides=()) -> FunnelSolution:
     """Solve the funnel NLP on one candidate path (no exact re-check: see :func:`plan_funnel`).
 
     Parameters
@@ -569,10 +570,11 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
         Narrowest allowed interval (radians).
     init : sequence of (lo, hi), optional
         Warm-start actions; default :func:`_warm_start`'s.
-    flip : iterable of (stage, ring), optional
-        Homotopy classes: a hole in a stage's way is passed on the side where most of its
-        vertices lie from the warm start's central ray, unless (stage, ring) is listed here,
-        then on the other side. The solution's ``classes`` lists the pairs that apply.
+    sides : iterable of (stage, ring, right), optional
+        Homotopy classes. By default every vertex of another ring in a stage's way is kept
+        on the side of the warm start's central ray; an entry here puts all of that ring's
+        vertices on the right (``right`` True) or on the left of the beam instead. The
+        solution's ``classes`` lists the entries that give other classes.
 
     Returns
     -------
@@ -600,9 +602,11 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     if init is not None:
         acts = [tuple(map(float, v)) for v in init]
     sc = env.scale
-    # Free blockers take the side of the warm start's central ray; a whole hole takes the
-    # side of most of its vertices (or the other one, when flipped).
-    flip = {(int(k), int(r)) for k, r in flip}
+    # Free blockers take the side of the warm start's central ray, unless ``sides`` puts a
+    # whole hole on one side. A hole that holds neither the stage's source nor its target is
+    # passed wholly on one side, so "all right" and "all left" are its classes (a central
+    # ray through the hole splits it: then both are alternatives).
+    forced = {(int(k), int(r)): bool(right) for k, r, right in sides}
     R, L = [], []
     classes = []
     cur = (S.lo, S.hi)
@@ -614,9 +618,10 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
             on_right = g.free[:, 0] >= xm + cm * g.free[:, 1]
             for r in np.unique(g.free_ring[g.free_ring >= 0]).tolist():
                 mine = g.free_ring == r
-                side = 2 * on_right[mine].sum() >= mine.sum()
-                on_right[mine] = side != ((k, r) in flip)
-                classes.append((k, r))
+                classes.extend((k, r, side) for side in (True, False)
+                               if not (on_right[mine] == side).all())
+                if (k, r) in forced:
+                    on_right[mine] = forced[k, r]
             right.append(g.free[on_right])
             left.append(g.free[~on_right])
         R.append(np.concatenate(right))
@@ -771,22 +776,22 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     best = None
     nlp_times, statuses = [], []
     for path in paths:
-        flips = [()]
-        for flip in flips:
+        variants = [()]
+        for sides in variants:
             sol = solve_path(G, start, goal, path, objective=objective, min_width=min_width,
-                             flip=flip)
+                             sides=sides)
             nlp_times.append(sol.seconds)
             statuses.append(sol.status)
-            if not flip:
-                # The other homotopy classes: each hole in a stage's way passed on its other
-                # side, one at a time (the default side is the warm start's).
-                flips.extend((c,) for c in sol.classes[:MAX_FLIPS])
+            if not sides:
+                # The other homotopy classes: each hole in a stage's way passed wholly on
+                # the side the warm start did not take, one hole at a time.
+                variants.extend((c,) for c in sol.classes[:MAX_FLIPS])
             if sol.status not in ("optimal", "inaccurate"):
                 continue
             _, targets = _stages_of(env, part, S, T, path)
             got = _check(env, S, targets, sol.actions)
             if got is None:
-                log.debug("funnel: candidate %s %s failed the exact re-check", path, flip)
+                log.debug("funnel: candidate %s %s failed the exact re-check", path, sides)
                 continue
             acts, ps = got
             w = min(hi - lo for lo, hi in acts)

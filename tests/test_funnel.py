@@ -223,7 +223,7 @@ def test_other_homotopy_class_around_a_pillar(monkeypatch):
     path = tuple(s.source[0] for s in plan.stages) + (plan.stages[-1].target[0],)
     sol = solve_path(G, 22, 14, path)
     assert sol.classes  # the pillar is in some stage's way on this path
-    flipped = [solve_path(G, 22, 14, path, flip=(c,)) for c in sol.classes]
+    flipped = [solve_path(G, 22, 14, path, sides=(c,)) for c in sol.classes]
     assert max(f.value for f in flipped if f.status == "optimal") >= plan.value - 1e-6
     assert plan.certified and certify_plan(plan.to_dict()) == []
     assert simulate_plan(plan, robots=3000, seed=8).failures == 0
