@@ -5,8 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from synth.environment import Environment, load_environment, model_names
+
+# The default run draws the same examples every time, so CI on a fresh checkout cannot turn
+# red by luck; `pytest --hypothesis-profile=explore` draws new ones each run to look for
+# failures, which then belong in an @example.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("repeatable")
 
 #: The repository's parent folder holds ``shared/`` (paper, design notes, reference corpus).
 SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"

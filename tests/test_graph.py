@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from synth.environment import Environment
@@ -64,9 +64,9 @@ def sample_rays(env, part, i, lo, hi, nx=41, nt=21, clip=1e-3):
     the ORIGINAL edges, mapped to segments; shares nothing with the safe-interval code.
     The segment's endpoints are vertices, where heading is ill-posed (the paper excludes
     trajectories through vertices): the outermost samples sit 1e-3 of the length inside, and
-    the shooter's vertex tolerance is 1e-13 of the size, so that a ray from near a corner
-    shared with the target (which lands within ~x * 1e-6 of that corner) is not snapped onto
-    the vertex."""
+    the shooter decides exactly (tol 0, as the simulator does), so that a ray from near a
+    corner shared with the target, which lands within ~x * 1e-6 of that corner (1e-11 on
+    hypothesis' sharpest spikes), is not snapped onto the vertex."""
     x = np.clip(np.linspace(0.0, 1.0, nx), clip, 1 - clip) * part.seg_length[i]
     th = np.linspace(lo, hi, nt)
     X, TH = np.meshgrid(x, th)
@@ -75,9 +75,12 @@ def sample_rays(env, part, i, lo, hi, nx=41, nt=21, clip=1e-3):
     o = part.seg_start[i] + X.reshape(-1, 1) * t
     d = np.cos(TH).reshape(-1, 1) * t + np.sin(TH).reshape(-1, 1) * n
     h = ray_shoot(env.edge_start, env.edge_end, o, d, next_index=env.edge_next,
-                  exclude=np.full(len(o), part.seg_edge[i]), tol=1e-13 * env.scale)
-    seg, _ = part.locate_many(h.point)
-    return seg
+                  exclude=np.full(len(o), part.seg_edge[i]), tol=0.0)
+    # Map the shooter's own (edge, arc length), not its hit point: a crossing a hair before
+    # the end of an edge has a point that rounds onto the corner, which belongs to the next
+    # edge (a hypothesis polygon found one, 1e-11 from a corner).
+    seg, _ = part.from_edge_positions(h.segment, h.position)
+    return np.where(h.segment >= 0, seg, -1)
 
 
 # -------------------------------------------------------------------------------- arcs
@@ -300,8 +303,24 @@ def test_parallel_build_equals_serial(load_model, graphs):
     assert all(H[i][j]["intervals"] == d["intervals"] for i, j, d in G.edges(data=True))
 
 
+#: Draws that once failed: crossings 1e-11 before a corner (a sharp spike), from segments
+#: 0.017 and 0.0033 long, which a vertex tolerance or the rounded hit point put on the corner.
+_CORNER_RINGS = [np.array([
+    [16.3823304, 11.4725434], [10.7496484, 16.8654991], [4.00835571, 19.5942105],
+    [-3.61437902, 19.6706956], [-15.4946299, 12.6458073], [-19.8994138, 2.00332987],
+    [-18.4281492, -7.77195704], [-12.869032, -15.309736], [-4.57454233, -19.4698116],
+    [6.07846626, -19.05393], [57.1887728, -47.746144], [19.1910012, -5.6307613],
+    [20.0, -4.8985872e-15]]), np.array([
+    [16.4138628, 11.4273841], [8.25028074, 18.2190249], [-2.90055585, 25.7433596],
+    [-13.7028156, 14.5682135], [-17.8154841, 9.08892325], [-31.1423215, -7.35906314],
+    [-57.4168601, -38.1534151], [-9.4953124, -17.6022454], [4.74822764, -19.428184],
+    [16.1923263, -11.7391894], [19.116461, -5.87885352], [32.0, -7.83773951e-15]])]
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(star_polygons())
+@example(_CORNER_RINGS[0])
+@example(_CORNER_RINGS[1])
 def test_intervals_confirmed_by_ray_sampling_on_random_polygons(ring):
     try:
         env = Environment(ring)
