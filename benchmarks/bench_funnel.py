@@ -61,7 +61,7 @@ def print_rows(name, objective, rows, every):
         sv = np.array([r[0] for r in rr]) * 1e3
         tv = np.array([r[1] for r in rr]) * 1e3
         ok = np.array([r[2] == "optimal" for r in rr])
-        every.extend(sv)
+        every.extend(zip(sv, ok, strict=True))
         st = ",".join(f"{s}:{sum(r[2] == s for r in rr)}" for s in sorted({r[2] for r in rr}))
         opt = f"{sv[ok].mean():6.1f}" if ok.any() else "     -"
         rest = f"{sv[~ok].mean():6.1f}" if (~ok).any() else "     -"
@@ -85,10 +85,12 @@ def main():
         for name, s, g in (("doorway", "e0", "e6"), ("two_rooms", 0, 16)):
             print_rows(name, objective, nlp_times(name, s, g, objective), every)
         print_rows("heptagon", objective, heptagon_laps(objective), every)
-    every = np.array(every)
-    print(f"all {len(every)} solves: mean {every.mean():.1f} ms, p95 "
-          f"{np.percentile(every, 95):.1f} ms, max {every.max():.1f} ms; "
-          f"{(every < 50).mean():.1%} under 50 ms")
+    ms = np.array([e[0] for e in every])
+    ok = np.array([e[1] for e in every])
+    print(f"all {len(ms)} solves: mean {ms.mean():.1f} ms, p95 {np.percentile(ms, 95):.1f} ms, "
+          f"max {ms.max():.1f} ms; {(ms < 50).mean():.1%} under 50 ms")
+    print(f"  optimal solves: {ok.sum()}, max {ms[ok].max():.1f} ms; other outcomes "
+          f"(infeasible, limit): {(~ok).sum()}, max {ms[~ok].max():.1f} ms")
     print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
     print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
     n = 10
