@@ -51,11 +51,10 @@ def parse_start_pieces(text: str | None, env):
     """``all``/None, ``eK``, ``S`` or ``S:LO:HI`` as start pieces (edge, lo, hi), or None."""
     if text is None or text.strip().lower() == "all":
         return None
-    from synth.navigate import BoundarySet, _resolve
+    from synth.navigate import resolve_set
     from synth.partition import partition
 
-    r = _resolve(partition(env), BoundarySet.parse(text), "start")
-    return ((r.edge, r.edge_lo, r.edge_hi),)
+    return (resolve_set(partition(env), text, "start").piece,)
 
 
 def add_localize_parser(subparsers) -> argparse.ArgumentParser:

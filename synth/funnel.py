@@ -43,10 +43,11 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVAL, ROUNDING, _in_hull, certified_arcs, safe_graph
+from synth.graph import INTERVAL, ROUNDING, certified_arcs, in_hull, safe_graph
+from synth.navigate import ResolvedSet, resolve_set
 from synth.partition import Partition
-from synth.plan import Plan, PlanSet, Stage
-from synth.transition import _landing, beam_is_safe, segment_frames
+from synth.plan import Plan, Stage
+from synth.transition import beam_is_safe, landing_position, segment_frames
 
 __all__ = [
     "SET_PAD",
@@ -136,8 +137,8 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     e1 = f.to_local(env.edge_end[j])
     psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = _landing(e0, psi, lo, x_hi)
-        b = _landing(e0, psi, hi, x_lo)
+        a = landing_position(e0, psi, lo, x_hi)
+        b = landing_position(e0, psi, hi, x_lo)
     return safe, np.minimum(a, b), np.maximum(a, b)
 
 
@@ -197,35 +198,16 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     return PathSets(tuple(sets), True)
 
 
-# --------------------------------------------------------------------------- query sets
-@dataclass(frozen=True)
-class _Set:
-    """A start or goal set located on the partition (edge coordinates)."""
-
-    segments: tuple[int, ...]
-    edge: int
-    lo: float
-    hi: float
-    record: PlanSet
-
-
-def _resolve(part: Partition, value, what: str) -> _Set:
-    from synth.navigate import BoundarySet  # the set parser lives there
-    from synth.navigate import _resolve as nav_resolve
-
-    r = nav_resolve(part, BoundarySet.of(value), what)
-    return _Set(r.segments, r.edge, r.edge_lo, r.edge_hi, r.record)
-
-
+# --------------------------------------------------------------------------- stage pieces
 def _seg_piece(part: Partition, s: int) -> tuple[int, float, float]:
     off = float(part.seg_offset[s])
     return int(part.seg_edge[s]), off, off + float(part.seg_length[s])
 
 
-def _first_stage_intervals(env, part, S: _Set, targets: np.ndarray):
+def _first_stage_intervals(env, part, S: ResolvedSet, targets: np.ndarray):
     """Certified safe intervals from the whole start set into each target segment."""
     tu0 = part.seg_offset[targets]
-    t, lo, hi = certified_arcs(env, (S.edge, S.lo, S.hi), part.seg_edge[targets], tu0,
+    t, lo, hi = certified_arcs(env, S.piece, part.seg_edge[targets], tu0,
                                tu0 + part.seg_length[targets])
     out: dict[int, list] = {}
     for j, a, b in zip(targets[t].tolist(), lo.tolist(), hi.tolist(), strict=True):
@@ -252,7 +234,7 @@ def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
     """
     part: Partition = G.graph["partition"]
     env = part.env
-    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    S, T = resolve_set(part, start, "start"), resolve_set(part, goal, "goal")
     succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
     first = _first_stage_intervals(env, part, S, np.array(succ, dtype=np.int64)) if succ else {}
     goals = set(T.segments)
@@ -327,7 +309,7 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
     d = j1 - j0
     psi = math.atan2(d[1], d[0])
     W = f.to_local(env.vertices)
-    inh = _in_hull(W, x0, x1, j0[None], j1[None], tol)[0]
+    inh = in_hull(W, x0, x1, j0[None], j1[None], tol)[0]
     gw = (d[0] * (W[:, 1] - j0[1]) - d[1] * (W[:, 0] - j0[0])) / math.hypot(*d)
     inh &= (W[:, 1] > tol) & (gw > tol)
     off = env.ring_offsets
@@ -490,10 +472,10 @@ def _model(K: int, nb: int, objective: str) -> FunnelModel:
     return _MODELS[key]
 
 
-def _stages_of(env, part, S: _Set, T: _Set, path) -> list:
+def _stages_of(env, part, S: ResolvedSet, T: ResolvedSet, path) -> list:
     """Stage geometry for a path: sources are whole segments (the start set for stage 0)."""
-    sources = [(S.edge, S.lo, S.hi)] + [_seg_piece(part, s) for s in path[1:-1]]
-    targets = [_seg_piece(part, s) for s in path[1:-1]] + [(T.edge, T.lo, T.hi)]
+    sources = [S.piece] + [_seg_piece(part, s) for s in path[1:-1]]
+    targets = [_seg_piece(part, s) for s in path[1:-1]] + [T.piece]
     return [_stage_geom(env, a, b) for a, b in zip(sources, targets, strict=True)], targets
 
 
@@ -502,13 +484,13 @@ def _heading_c(x, tgt_local):
     return (tgt_local[0] - x) / max(tgt_local[1], 1e-12)
 
 
-def _warm_start(env, G, part, S: _Set, path, geoms, targets, min_width):
+def _warm_start(env, G, part, S: ResolvedSet, path, geoms, targets, min_width):
     """A start point: whole-segment arc intervals where the graph has them, else a greedy
     exact choice (the middle of the safe interval from the propagated set), else a thin beam
     toward the target's middle. Returns (actions, sets, whole) with ``whole`` True when the
     whole-segment plan applies to every stage after the first."""
     actions, sets = [], []
-    cur = (S.edge, S.lo, S.hi)
+    cur = S.piece
     whole = True
     for k, g in enumerate(geoms):
         tgt = targets[k]
@@ -592,7 +574,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     t0 = time.perf_counter()
     part: Partition = G.graph["partition"]
     env = part.env
-    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    S, T = resolve_set(part, start, "start"), resolve_set(part, goal, "goal")
     path = tuple(int(p) for p in path)
     K = len(path) - 1
     if K < 1:
@@ -609,7 +591,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     forced = {(int(k), int(r)): bool(right) for k, r, right in sides}
     R, L = [], []
     classes = []
-    cur = (S.lo, S.hi)
+    cur = (S.edge_lo, S.edge_hi)
     for k, g in enumerate(geoms):
         right, left = [g.right], [g.left]
         if len(g.free):
@@ -657,7 +639,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     b0 = np.array([s[1] for s in sets]) / sc
     t_init = float(min(hi - lo for lo, hi in acts))
     ts = time.perf_counter()
-    status, ret, out = model.solve([S.lo / sc, S.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
+    status, ret, out = model.solve([S.edge_lo / sc, S.edge_hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
                                    [th_lo, th_hi, a0, b0, t_init])
     t_end = time.perf_counter()
     dt, ds = t_end - t0, t_end - ts
@@ -678,13 +660,13 @@ def _round_in(actions, r):
     return [(lo + r, hi - r) for lo, hi in actions]
 
 
-def _check(env, S: _Set, targets, actions):
+def _check(env, S: ResolvedSet, targets, actions):
     """Exact re-check with inward rounding: the tracked sets, or None."""
     for r in (ROUNDING, 10 * ROUNDING, 100 * ROUNDING):
         acts = _round_in(actions, r)
         if any(hi <= lo for lo, hi in acts):
             return None
-        ps = propagate_path(env, (S.edge, S.lo, S.hi), targets, acts)
+        ps = propagate_path(env, S.piece, targets, acts)
         if ps.safe:
             return acts, ps
     return None
@@ -697,8 +679,8 @@ def _edge_endpoints(env, e, lo, hi):
     return (float(p[0]), float(p[1])), (float(q[0]), float(q[1]))
 
 
-def _plan(part, S: _Set, T: _Set, path, acts, ps: PathSets, *, objective, value, status,
-          max_bounces, min_width, timings) -> Plan:
+def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, objective, value,
+          status, max_bounces, min_width, timings) -> Plan:
     env = part.env
     stages = []
     K = len(acts)
@@ -768,7 +750,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     check_options(max_bounces, min_width)
     part: Partition = G.graph["partition"]
     env = part.env
-    S, T = _resolve(part, start, "start"), _resolve(part, goal, "goal")
+    S, T = resolve_set(part, start, "start"), resolve_set(part, goal, "goal")
     name = "funnel" if objective == "widest" else "funnel-localize"
     paths = candidate_paths(G, start, goal, max_bounces=int(max_bounces),
                             max_candidates=int(max_candidates))
@@ -880,7 +862,7 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
     """
     part: Partition = G.graph["partition"]
     env = part.env
-    S = _resolve(part, start, "start")
+    S = resolve_set(part, start, "start")
     pad = SET_PAD * env.scale
     # Safe-graph reach: the first stage from the start set, then whole-segment safe arcs.
     succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
@@ -892,7 +874,7 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
     # Tracked reach.
     stored: dict[int, list] = {}
     witness: dict[int, tuple] = {}
-    queue = [((S.segments[0],), (), ((S.edge, S.lo, S.hi),))]
+    queue = [((S.segments[0],), (), (S.piece,))]
     depth = 0
     while queue and depth < max_bounces:
         nxt = []

@@ -43,6 +43,7 @@ __all__ = [
     "bounce_graph",
     "safe_intervals",
     "certified_arcs",
+    "in_hull",
     "safe_graph",
     "GraphStats",
     "graph_stats",
@@ -71,12 +72,20 @@ def _local(origin, t, nrm, pts):
     return np.stack([rel @ t, rel @ nrm], axis=-1)
 
 
-def _in_hull(W, x_lo, x_hi, j0, j1, tol):
-    """Closed test of vertices W (n, 2), all above s's line, against conv(s ∪ j) per target.
+def in_hull(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
+    """Closed test of points W against conv(source piece ∪ target piece), per target.
 
-    conv{s0, s1, j0, j1} is the union of the four triangles on its points (Carathéodory);
-    their edges use five distinct directed lines, since every W lies left of s0 -> s1.
-    Returns (k, n) bool.
+    All in the source's frame: the source piece is [x_lo, x_hi] on the x axis, target k runs
+    from j0[k] to j1[k], and every point of W (n, 2) lies on or above the x axis (the free
+    side). conv{s0, s1, j0, j1} is the union of the four triangles on its points
+    (Carathéodory); their edges use five distinct directed lines, since every point lies
+    left of s0 -> s1. Returns (k, n) bool; within ``tol`` counts as inside.
+
+    Examples
+    --------
+    >>> W = np.array([[0.5, 0.5], [3.0, 0.5]])
+    >>> in_hull(W, 0.0, 1.0, np.array([[0.0, 1.0]]), np.array([[1.0, 1.0]]), 1e-9).tolist()
+    [[True, False]]
     """
     wx, wy = W[None, :, 0], W[None, :, 1]
 
@@ -169,7 +178,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
         djT = dj[T[rows]]
         gw = (djT[:, None, 0] * (W[None, :, 1] - r0[:, None, 1])
               - djT[:, None, 1] * (W[None, :, 0] - r0[:, None, 0])) / lj[T[rows]][:, None]
-        inh[rows] = _in_hull(W, x_lo, x_hi, r0, r1, tol) & (W[None, :, 1] > tol) & (gw > tol)
+        inh[rows] = in_hull(W, x_lo, x_hi, r0, r1, tol) & (W[None, :, 1] > tol) & (gw > tol)
     if not assume_visible:
         seen, clear = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]

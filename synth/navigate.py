@@ -46,7 +46,8 @@ from synth.graph import INTERVALS, safe_intervals
 from synth.partition import Partition
 from synth.plan import Plan, PlanSet, Stage
 
-__all__ = ["OBJECTIVES", "BoundarySet", "ArcTable", "arc_table", "plan_navigation"]
+__all__ = ["OBJECTIVES", "BoundarySet", "ResolvedSet", "resolve_set", "ArcTable", "arc_table",
+           "plan_navigation"]
 
 log = logging.getLogger(__name__)
 
@@ -129,18 +130,55 @@ class BoundarySet:
 
 
 @dataclass(frozen=True)
-class _Resolved:
-    """A boundary set located on the partition."""
+class ResolvedSet:
+    """A boundary set located on the partition.
+
+    Attributes
+    ----------
+    segments : tuple of int
+        The segments of P' it covers.
+    edge : int
+        The original edge it lies on.
+    edge_lo, edge_hi : float
+        Arc lengths along that edge.
+    whole_segment : int
+        The segment id when the set is exactly one segment, else -1.
+    record : PlanSet
+        The set as a plan file stores it.
+    """
 
     segments: tuple[int, ...]
     edge: int
-    edge_lo: float                # arc lengths along the original edge
+    edge_lo: float
     edge_hi: float
-    whole_segment: int            # the segment id when the set is exactly one segment, else -1
+    whole_segment: int
     record: PlanSet
 
+    @property
+    def piece(self) -> tuple[int, float, float]:
+        """(edge, lo, hi): the form :func:`synth.graph.safe_intervals` and set propagation
+        take."""
+        return self.edge, self.edge_lo, self.edge_hi
 
-def _resolve(part: Partition, bs: BoundarySet, what: str) -> _Resolved:
+
+def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
+    """Locate a boundary set (anything :meth:`BoundarySet.of` accepts) on the partition.
+
+    Raises
+    ------
+    InvalidQueryError
+        When the segment or edge does not exist or the piece is not inside it; the message
+        starts with ``what`` and the set.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.partition import partition
+    >>> part = partition(load_environment("square"))
+    >>> resolve_set(part, "e1").piece, resolve_set(part, (0, 10.0, 20.0)).piece
+    ((1, 0.0, 100.0), (0, 10.0, 20.0))
+    """
+    bs = BoundarySet.of(value)
     env = part.env
     try:
         if bs.kind == "edge":
@@ -149,7 +187,7 @@ def _resolve(part: Partition, bs: BoundarySet, what: str) -> _Resolved:
             ln = float(env.edge_length[e])
             ends = (tuple(map(float, env.edge_start[e])), tuple(map(float, env.edge_end[e])))
             whole = segs[0] if len(segs) == 1 else -1
-            return _Resolved(segs, e, 0.0, ln, whole, PlanSet(segs, e, ends, (0.0, ln)))
+            return ResolvedSet(segs, e, 0.0, ln, whole, PlanSet(segs, e, ends, (0.0, ln)))
         s = part.check_segment(bs.index)
     except InvalidQueryError as exc:
         raise InvalidQueryError(f"{what} {bs}: {exc}") from None
@@ -168,7 +206,8 @@ def _resolve(part: Partition, bs: BoundarySet, what: str) -> _Resolved:
     off = float(part.seg_offset[s])
     ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
     whole = s if (lo <= 0.0 and hi >= ln) else -1
-    return _Resolved((s,), e, off + lo, off + hi, whole, PlanSet((s,), e, ends, (lo, hi)))
+    return ResolvedSet((s,), e, off + lo, off + hi, whole,
+                       PlanSet((s,), e, ends, (lo, hi)))
 
 
 # --------------------------------------------------------------------------- arc arrays
@@ -272,7 +311,7 @@ class _Block:
                       self.ids[keep], np.searchsorted(u, np.arange(n_nodes + 1)))
 
 
-def _query_rows(G, part: Partition, S: _Resolved, T: _Resolved):
+def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
     """First-stage, last-stage and direct rows for sets that are not whole segments.
 
     Returns a list of (u, v, lo, hi) with S = m and G = m + 1 as virtual nodes. Rows that the
@@ -623,8 +662,8 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         )
     check_options(max_bounces, min_width)
     part: Partition = G.graph["partition"]
-    S = _resolve(part, BoundarySet.of(start), "start")
-    T = _resolve(part, BoundarySet.of(goal), "goal")
+    S = resolve_set(part, start, "start")
+    T = resolve_set(part, goal, "goal")
     k = int(max_bounces)
     blocks_all, n = _blocks(G, part, S, T, 0.0)
     n_nodes = n
@@ -663,7 +702,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                 timings=timings, **common)
 
 
-def _stage(part: Partition, S: _Resolved, T: _Resolved, u, v, lo, hi, n) -> Stage:
+def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, lo, hi, n) -> Stage:
     SN, GN = n - 2, n - 1
 
     def ends(node):

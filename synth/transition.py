@@ -28,6 +28,7 @@ __all__ = [
     "hit_affine",
     "contraction",
     "landing_interval",
+    "landing_position",
     "beam_is_safe",
     "compose_affine",
 ]
@@ -178,8 +179,8 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
     lj = u_hi - u_lo
     tj = (j1 - j0) / lj[:, None]
     psi = np.arctan2(tj[:, 1], tj[:, 0])
-    u_r = _landing(j0, psi, lo, x_hi)
-    u_l = _landing(j0, psi, hi, x_lo)
+    u_r = landing_position(j0, psi, lo, x_hi)
+    u_l = landing_position(j0, psi, hi, x_lo)
     # A corner of the beam that is also the target's endpoint (adjacent pieces sharing a
     # vertex) degenerates: every heading from it "lands" on that shared vertex.
     deg_r = np.hypot(j0[:, 0] - x_hi, j0[:, 1]) <= tol
@@ -222,8 +223,17 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
     return ok
 
 
-def _landing(j0, psi, theta, x):
-    """Arc length along the target line (from j0) hit by the ray from (x, 0) at theta."""
+def landing_position(j0, psi, theta, x):
+    """Arc length along the target line (from j0) hit by the ray from (x, 0) at theta.
+
+    In the source's frame: the target line passes through j0 with direction angle psi; the
+    ray leaves the source line at x with heading theta in (0, π). Vectorised over arrays.
+
+    Examples
+    --------
+    >>> round(float(landing_position(np.array([0.0, 1.0]), 0.0, np.pi / 4, 0.0)), 12)
+    1.0
+    """
     c = 1.0 / np.tan(theta)
     return (x + c * j0[..., 1] - j0[..., 0]) / (np.cos(psi) - c * np.sin(psi))
 
