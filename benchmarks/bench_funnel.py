@@ -3,7 +3,7 @@
 Prints (1) the compiled IPOPT solve time per candidate path (``opti.to_function``; target
 under 50 ms for paths of up to 8 stages) for both objectives on every candidate path of
 ``doorway`` and ``two_rooms`` (up to 4 stages) and on laps of 5 to 8 stages around the
-``heptagon``, and (2) for the
+``heptagon``, (2) whole ``plan_funnel`` queries end to end, and (3) for the
 seeded random star polygons of the graph benchmark (``bench_graph.py``: irregularity 0.4,
 spikiness 0.3, seed 0), the boundary length reachable from segment 0 with tracked sets against
 the whole-segment safe graph. Provenance (seed, versions, machine) is printed first.
@@ -14,6 +14,7 @@ Usage: ``python benchmarks/bench_funnel.py [--max-n 80]``
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import time
@@ -23,11 +24,19 @@ import numpy as np
 
 import synth
 from synth.environment import load_environment
-from synth.funnel import FUNNEL_OBJECTIVES, candidate_paths, solve_path, tracked_reach
+from synth.funnel import (
+    FUNNEL_OBJECTIVES,
+    candidate_paths,
+    plan_funnel,
+    solve_path,
+    tracked_reach,
+)
 from synth.generate import random_star
 from synth.graph import bounce_graph
 
 SEED = 0
+#: plan_funnel queries timed end to end: the paper's doorway and rooms, a model with holes.
+QUERIES = (("doorway", "e0", "e6"), ("two_rooms", 0, 16), ("two_holes", 6, 13))
 IRREGULARITY, SPIKINESS = 0.4, 0.3
 
 
@@ -91,6 +100,19 @@ def main():
           f"max {ms.max():.1f} ms; {(ms < 50).mean():.1%} under 50 ms")
     print(f"  optimal solves: {ok.sum()}, max {ms[ok].max():.1f} ms; other outcomes "
           f"(infeasible, limit): {(~ok).sum()}, max {ms[~ok].max():.1f} ms")
+    print("\nplan_funnel queries, seconds (second run: solvers already compiled; up to 40")
+    print("candidate paths, plus the other homotopy classes on models with holes)")
+    print("model      query       objective  status     value      seconds  candidates")
+    for name, s, g in QUERIES:
+        G = bounce_graph(load_environment(name))
+        for objective in FUNNEL_OBJECTIVES:
+            plan_funnel(G, s, g, objective=objective)
+            t0 = time.perf_counter()
+            p = plan_funnel(G, s, g, objective=objective)
+            dt = time.perf_counter() - t0
+            print(f"{name:10s} {f'{s}->{g}':10s}  {objective:9s}  {p.status:9s} "
+                  f"{p.value if p.value is not None else math.nan:8.4f}  {dt:9.2f}  "
+                  f"{int(dict(p.timings)['candidates']):10d}")
     print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
     print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
     n = 10
