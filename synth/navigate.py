@@ -332,12 +332,12 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
             a, b = table.offsets[S.whole_segment], table.offsets[S.whole_segment + 1]
             return [(SN, int(v), lo, hi) for v, lo, hi in
                     zip(table.v[a:b], table.lo[a:b], table.hi[a:b], strict=True)]
-        key = ("first", S.edge, S.edge_lo, S.edge_hi)
+        key = ("first", *S.piece)
         if key not in cache:
             cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
             rows = []
             for j in cand:
-                for lo, hi in safe_intervals(env, (S.edge, S.edge_lo, S.edge_hi), seg_piece(j)):
+                for lo, hi in safe_intervals(env, S.piece, seg_piece(j)):
                     rows.append((j, lo, hi))
             _store(cache, key, rows)
         return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
@@ -346,12 +346,12 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
         if T.whole_segment >= 0:
             sel = np.nonzero(table.v == T.whole_segment)[0]
             return [(int(table.u[r]), GN, float(table.lo[r]), float(table.hi[r])) for r in sel]
-        key = ("last", T.edge, T.edge_lo, T.edge_hi)
+        key = ("last", *T.piece)
         if key not in cache:
             cand = sorted({int(i) for t in T.segments for i in G.predecessors(t)})
             rows = []
             for i in cand:
-                for lo, hi in safe_intervals(env, seg_piece(i), (T.edge, T.edge_lo, T.edge_hi)):
+                for lo, hi in safe_intervals(env, seg_piece(i), T.piece):
                     rows.append((i, lo, hi))
             _store(cache, key, rows)
         return [(i, GN, lo, hi) for i, lo, hi in cache[key]]
@@ -362,10 +362,9 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
     elif T.whole_segment >= 0:
         direct = [(SN, GN, lo, hi) for _, j, lo, hi in first if j == T.whole_segment]
     else:
-        key = ("direct", S.edge, S.edge_lo, S.edge_hi, T.edge, T.edge_lo, T.edge_hi)
+        key = ("direct", *S.piece, *T.piece)
         if key not in cache:
-            _store(cache, key, list(safe_intervals(env, (S.edge, S.edge_lo, S.edge_hi),
-                                                   (T.edge, T.edge_lo, T.edge_hi))))
+            _store(cache, key, list(safe_intervals(env, S.piece, T.piece)))
         direct = [(SN, GN, lo, hi) for lo, hi in cache[key]]
     return first + last + direct
 
