@@ -97,14 +97,12 @@ def _run_show(args) -> int:
     print(f"perimeter: {env.perimeter:.6g}")
     if args.json:
         _write_json(args.json, env.to_dict())
-        print(f"wrote {args.json}")
     if args.plot:
         from synth.partition import partition
         from synth.plot import plot_environment
 
         part = partition(env)
         _save_plot(args.plot, lambda: plot_environment(env, partition=part))
-        print(f"wrote {args.plot}")
     return 0
 
 
@@ -181,12 +179,10 @@ def _run_simulate(args) -> int:
     _print_rollout(env, part, result)
     if args.json:
         _write_json(args.json, _rollout_json(env, part, result, args, rule, seg, seg_pos))
-        print(f"wrote {args.json}")
     if args.plot:
         from synth.plot import plot_rollouts
 
         _save_plot(args.plot, lambda: plot_rollouts(env, result, partition=part))
-        print(f"wrote {args.plot}")
     return 0
 
 
@@ -277,15 +273,13 @@ def _run_generate(args) -> int:
     else:
         env = generate.worst_case(args.t)
     _check_plot_path(args.plot)
-    _write_json(args.out, env.to_dict())
     print(f"{env.name}: {env.n_edges} vertices, {int(env.reflex().sum())} reflex, "
           f"{len(env.holes)} holes")
-    print(f"wrote {args.out}")
+    _write_json(args.out, env.to_dict())
     if args.plot:
         from synth.plot import plot_environment
 
         _save_plot(args.plot, lambda: plot_environment(env))
-        print(f"wrote {args.plot}")
     return 0
 
 
@@ -312,12 +306,10 @@ def _run_analyze(args) -> int:
     print(format_graph_report(rep))
     if args.json:
         _write_json(args.json, rep)
-        print(f"wrote {args.json}")
     if args.plot:
         from synth.plot import plot_analysis
 
         _save_plot(args.plot, lambda: plot_analysis(G))
-        print(f"wrote {args.plot}")
     return 0
 
 
@@ -370,12 +362,10 @@ def _run_patrol(args) -> int:
     print(patrol_report(result))
     if args.json:
         _write_json(args.json, result.to_plan_dict())
-        print(f"wrote {args.json}")
     if args.plot and result.cycle is not None:
         from synth.plot import plot_patrol
 
         _save_plot(args.plot, lambda: plot_patrol(G, result))
-        print(f"wrote {args.plot}")
     return 0 if result.cycle is not None else 1
 
 

@@ -74,11 +74,12 @@ def nonneg_int(text: str) -> int:
 
 
 def write_json(path: str, data: dict) -> None:
-    """Write ``data`` as indented JSON; an unwritable path is a one-line error."""
+    """Write ``data`` as indented JSON and say so; an unwritable path is a one-line error."""
     try:
         Path(path).write_text(json.dumps(data, indent=1) + "\n")
     except OSError as exc:
         raise InvalidQueryError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    print(f"wrote {path}")
 
 
 def check_plot_path(path: str | None) -> None:
@@ -91,8 +92,9 @@ def check_plot_path(path: str | None) -> None:
 
 
 def save_plot(path: str, draw: Callable) -> None:
-    """Call ``draw()`` (which returns an Axes) and save its figure to ``path``."""
+    """Call ``draw()`` (which returns an Axes) and save its figure to ``path``; say so."""
     from synth.plot import save_figure
 
     ax = draw()
     save_figure(ax.figure, path)
+    print(f"wrote {path}")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from synth.cli_args import check_plot_path, nonneg_int, write_json
+from synth.cli_args import check_plot_path, nonneg_int, save_plot, write_json
 from synth.cli_args import positive_float as _positive
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
@@ -93,19 +93,17 @@ def run_localize(args) -> int:
     if args.json:
         write_json(args.json, loc.to_dict())
     if args.plot:
-        _plot(env, loc, args.plot)
+        save_plot(args.plot, lambda: _draw_pieces(env, loc))
     return 0 if loc.feasible else 1
 
 
-def _plot(env, loc, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from synth.plot import plot_environment, save_figure
+def _draw_pieces(env, loc):
+    """The environment with the final pieces in red; returns the Axes."""
+    from synth.plot import plot_environment
 
     ax = plot_environment(env)
     for e, a, b in loc.final:
         t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
         p, q = env.edge_start[e] + t * a, env.edge_start[e] + t * b
         ax.plot([p[0], q[0]], [p[1], q[1]], color="crimson", lw=4)
-    save_figure(ax.figure, path)
+    return ax

@@ -20,6 +20,7 @@ from pathlib import Path
 from synth.cli_args import nonneg_int as _nonneg_int
 from synth.cli_args import nonneg_width as _nonneg_float
 from synth.cli_args import positive_int as _positive_int
+from synth.cli_args import save_plot, write_json
 from synth.environment import DEFAULT_MODEL, load_environment
 from synth.errors import InvalidQueryError
 from synth.navigate import OBJECTIVES, BoundarySet, plan_navigation
@@ -155,22 +156,19 @@ def run_plan(args) -> int:
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
     if args.json:
         for plan, path in zip(plans, _json_paths(args.json, objectives), strict=True):
-            try:
-                plan.to_json(path)
-            except OSError as exc:
-                raise InvalidQueryError(f"{path}: cannot write ({exc.strerror or exc})") from None
-            print(f"wrote {path}")
+            write_json(path, plan.to_dict())
     if args.plot:
-        _plot_plans(plans, G.graph["partition"], args.plot, robots=100, seed=0)
-        print(f"wrote {args.plot}")
+        save_plot(args.plot, lambda: _plot_plans(plans, G.graph["partition"], robots=100,
+                                                 seed=0))
     return 0 if all(p.feasible for p in plans) else 1
 
 
-def _plot_plans(plans, part, out, *, robots: int, seed: int) -> None:
+def _plot_plans(plans, part, *, robots: int, seed: int):
+    """One panel per plan, side by side; returns the first panel's Axes."""
     from matplotlib.figure import Figure
 
     from synth.certify import simulate_plan
-    from synth.plot import plot_environment, plot_rollouts, save_figure
+    from synth.plot import plot_environment, plot_rollouts
 
     fig = Figure(figsize=(7 * len(plans), 7))
     axes = fig.subplots(1, len(plans), squeeze=False)[0]
@@ -183,7 +181,7 @@ def _plot_plans(plans, part, out, *, robots: int, seed: int) -> None:
         else:
             plot_environment(plan.environment, partition=part, ax=ax)
             ax.set_title(f"{plan.objective}: infeasible")
-    save_figure(fig, out)
+    return axes[0]
 
 
 def add_simulate_plan_parser(subparsers, name: str = "simulate-plan") -> argparse.ArgumentParser:
@@ -238,18 +236,17 @@ def run_simulate_plan(args) -> int:
           f"failures {sim.failures}")
     out = getattr(args, "json", None)
     if out:
-        from synth.cli_args import write_json
-
         write_json(out, {"plan": str(path), "robots": int(sim.robots), "seed": int(seed),
                          "reached_goal": reached, "followed_plan": int(sim.on_plan.sum()),
                          "failures": int(sim.failures), "certificate": failures})
-        print(f"wrote {out}")
     plot = getattr(args, "plot", None)
     if plot:
-        from synth.plot import plot_rollouts, save_figure
+        from synth.plot import plot_rollouts
 
-        ax = plot_rollouts(plan.environment, sim.rollout)
-        ax.set_title(f"{plan.objective}: {reached}/{sim.robots} robots reach the goal")
-        save_figure(ax.figure, plot)
-        print(f"wrote {plot}")
+        def draw():
+            ax = plot_rollouts(plan.environment, sim.rollout)
+            ax.set_title(f"{plan.objective}: {reached}/{sim.robots} robots reach the goal")
+            return ax
+
+        save_plot(plot, draw)
     return 0 if sim.failures == 0 else 1
