@@ -100,16 +100,18 @@ def main():
           f"max {ms.max():.1f} ms; {(ms < 50).mean():.1%} under 50 ms")
     print(f"  optimal solves: {ok.sum()}, max {ms[ok].max():.1f} ms; other outcomes "
           f"(infeasible, limit): {(~ok).sum()}, max {ms[~ok].max():.1f} ms")
-    print("\nplan_funnel queries, seconds (second run: solvers already compiled; up to 40")
+    print("\nplan_funnel queries, seconds (best of 3 after a first run that compiles; up to 40")
     print("candidate paths, plus the other homotopy classes on models with holes)")
     print("model      query       objective  status     value      seconds  candidates")
     for name, s, g in QUERIES:
         G = bounce_graph(load_environment(name))
         for objective in FUNNEL_OBJECTIVES:
             plan_funnel(G, s, g, objective=objective)
-            t0 = time.perf_counter()
-            p = plan_funnel(G, s, g, objective=objective)
-            dt = time.perf_counter() - t0
+            dt = math.inf
+            for _ in range(3):
+                t0 = time.perf_counter()
+                p = plan_funnel(G, s, g, objective=objective)
+                dt = min(dt, time.perf_counter() - t0)
             print(f"{name:10s} {f'{s}->{g}':10s}  {objective:9s}  {p.status:9s} "
                   f"{p.value if p.value is not None else math.nan:8.4f}  {dt:9.2f}  "
                   f"{int(dict(p.timings)['candidates']):10d}")

@@ -472,10 +472,15 @@ def _model(K: int, nb: int, objective: str) -> FunnelModel:
     return _MODELS[key]
 
 
+def _targets_of(part, T: ResolvedSet, path) -> list:
+    """Each stage's target piece: the path's segments, then the goal set."""
+    return [_seg_piece(part, s) for s in path[1:-1]] + [T.piece]
+
+
 def _stages_of(env, part, S: ResolvedSet, T: ResolvedSet, path) -> list:
     """Stage geometry for a path: sources are whole segments (the start set for stage 0)."""
     sources = [S.piece] + [_seg_piece(part, s) for s in path[1:-1]]
-    targets = [_seg_piece(part, s) for s in path[1:-1]] + [T.piece]
+    targets = _targets_of(part, T, path)
     return [_stage_geom(env, a, b) for a, b in zip(sources, targets, strict=True)], targets
 
 
@@ -573,16 +578,38 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     """
     t0 = time.perf_counter()
     part: Partition = G.graph["partition"]
-    env = part.env
     S, T = resolve_set(part, start, "start"), resolve_set(part, goal, "goal")
     path = tuple(int(p) for p in path)
-    K = len(path) - 1
-    if K < 1:
+    if len(path) < 2:
         raise InvalidQueryError("a funnel path needs at least two segments")
+    prep = _prepare_path(G, S, T, path, min_width, init)
+    return _solve_prepared(prep, objective, min_width, sides, t0)
+
+
+@dataclass(frozen=True)
+class _PathPrep:
+    """What every solve of one candidate path shares, whatever its homotopy class."""
+
+    env: Environment
+    S: ResolvedSet
+    geoms: list
+    acts: list
+    sets: list
+
+
+def _prepare_path(G, S: ResolvedSet, T: ResolvedSet, path, min_width, init=None) -> _PathPrep:
+    part: Partition = G.graph["partition"]
+    env = part.env
     geoms, targets = _stages_of(env, part, S, T, path)
     acts, sets, _ = _warm_start(env, G, part, S, path, geoms, targets, min_width)
     if init is not None:
         acts = [tuple(map(float, v)) for v in init]
+    return _PathPrep(env, S, geoms, acts, sets)
+
+
+def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelSolution:
+    env, S, geoms, acts, sets = prep.env, prep.S, prep.geoms, prep.acts, prep.sets
+    K = len(geoms)
     sc = env.scale
     # Free blockers take the side of the warm start's central ray, unless ``sides`` puts a
     # whole hole on one side. A hole that holds neither the stage's source nor its target is
@@ -758,10 +785,13 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     best = None
     nlp_times, statuses = [], []
     for path in paths:
+        t_path = time.perf_counter()  # the first solve's time includes the shared set-up
+        prep = _prepare_path(G, S, T, path, min_width)
+        targets = _targets_of(part, T, path)
         variants = [()]
         for sides in variants:
-            sol = solve_path(G, start, goal, path, objective=objective, min_width=min_width,
-                             sides=sides)
+            sol = _solve_prepared(prep, objective, min_width, sides,
+                                  t_path if not sides else time.perf_counter())
             nlp_times.append(sol.seconds)
             statuses.append(sol.status)
             if not sides:
@@ -770,7 +800,6 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
                 variants.extend((c,) for c in sol.classes[:MAX_FLIPS])
             if sol.status not in ("optimal", "inaccurate"):
                 continue
-            _, targets = _stages_of(env, part, S, T, path)
             got = _check(env, S, targets, sol.actions)
             if got is None:
                 log.debug("funnel: candidate %s %s failed the exact re-check", path, sides)
