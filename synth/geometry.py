@@ -393,15 +393,14 @@ def _pair_candidates(b: _Boundary, ox, oy, dx, dy, tol_d, thr, cert, excl, rep, 
 
 @dataclass(frozen=True)
 class _Grid:
-    """Uniform grid over the segments' bounding box; cell c lists items[off[c]:off[c+1]]."""
+    """Uniform grid over the segments' bounding box, listing the segments near each cell."""
 
     lo: np.ndarray  # (2,) lower corner
     h: float  # cell size
     shape: tuple  # (gx, gy)
-    off: np.ndarray
-    items: np.ndarray
+    max_list: int  # the longest cell list
     clear: np.ndarray  # (gx * gy,) Chebyshev distance in cells to the nearest listed cell
-    # The same lists minus what the neighbour a ray came from lists: entry list s of cell c
+    # Cell c's list minus what the neighbour a ray came from lists: entry list s of cell c
     # is new_items[new_off[s * gx * gy + c]:...], s = 0 (entered moving +x), 1 (-x), 2 (+y),
     # 3 (-y); s = 4 is the whole list (first cell, or after a jump).
     new_off: np.ndarray
@@ -461,7 +460,6 @@ def _build_grid(b: _Boundary, margin: float, cells: int | None) -> _Grid:
     cell, seg = cell[order], seg[order]
     nc = gx * gy
     count = np.bincount(cell, minlength=nc)
-    off = np.concatenate([[0], np.cumsum(count)])
     # A ray stepping into a cell has just evaluated its pairs with the cell it left: skip the
     # segments listed in both (repeating a pair cannot change the best contact).
     key = cell * m + seg
@@ -477,7 +475,7 @@ def _build_grid(b: _Boundary, margin: float, cells: int | None) -> _Grid:
     new_cell = np.concatenate([s * nc + cell[f] for s, f in enumerate(lists)])
     new_items = np.concatenate([seg[f] for f in lists])
     new_off = np.concatenate([[0], np.cumsum(np.bincount(new_cell, minlength=5 * nc))])
-    return _Grid(lo=lo, h=h, shape=(gx, gy), off=off.astype(np.int64), items=seg,
+    return _Grid(lo=lo, h=h, shape=(gx, gy), max_list=int(count.max(initial=0)),
                  clear=_clearance(count, gx, gy), new_off=new_off.astype(np.int64),
                  new_items=new_items)
 
@@ -810,7 +808,7 @@ def _shoot(starts, ends, origins, directions, next_index, excl, tol, chunk, *, c
                          None if nxt is None else nxt.tobytes(), float(tol), cells)
         if chunk is None:
             chunk = max(1, min(_POOL_RAYS,
-                               _DEFAULT_CHUNK_ENTRIES // max(1, int(np.diff(g.off).max()))))
+                               _DEFAULT_CHUNK_ENTRIES // max(1, g.max_list)))
         chunk = int(chunk)
         if chunk < 1:
             raise InvalidQueryError(f"ray_shoot: chunk must be >= 1, got {chunk}")
