@@ -24,6 +24,7 @@ from shapely.geometry import LinearRing, Point, Polygon
 from shapely.validation import explain_validity
 
 from synth.errors import InvalidEnvironmentError, ModelFileError
+from synth.tolerance import Tolerances
 
 __all__ = [
     "Environment",
@@ -220,9 +221,14 @@ class Environment:
         return float(self.edge_length.sum())
 
     @property
+    def tolerances(self) -> Tolerances:
+        """The environment's tolerance record (:mod:`synth.tolerance`), scaled to its size."""
+        return Tolerances(scale=self.scale)
+
+    @property
     def tolerance(self) -> float:
         """Absolute length tolerance used by the geometric predicates (scaled to the size)."""
-        return 1e-9 * self.scale
+        return self.tolerances.length
 
     def polygon(self) -> Polygon:
         """The environment as a shapely polygon."""

@@ -1,0 +1,87 @@
+"""One tolerance policy: every numeric tolerance synth decides with, in one frozen record.
+
+Lengths are relative to the environment's scale (the larger side of its bounding box), so
+answers do not change under uniform scaling; angles are absolute radians. An environment makes
+its record once (:attr:`synth.environment.Environment.tolerances`); the stage entry points take
+it explicitly (``tolerances=``, default the environment's) and every result records the one it
+was made with (:meth:`Tolerances.to_dict`).
+
+What is decided *exactly* (rational arithmetic on the float inputs): orientation and
+on-segment predicates, the ray-shooting sign tests the float filter cannot decide, and the
+exact re-decisions of the certificate. What is decided in floats *with a tolerance*: the
+graph's visibility passes and :func:`synth.transition.beam_is_safe`'s beam test (touching
+within ``certify`` counts as failing, so a pass keeps that margin).
+
+Examples
+--------
+>>> tol = Tolerances(scale=100.0)
+>>> f"{tol.length:.0e} {tol.feature:.0e} {tol.rounding:.0e}"
+'1e-07 1e-04 1e-06'
+>>> Tolerances(scale=100.0, length_rel=1e-8).length
+1e-06
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+__all__ = ["Tolerances"]
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Numeric tolerances of one environment.
+
+    Parameters
+    ----------
+    scale : float
+        The environment's length scale (model units), > 0.
+    length_rel : float
+        Length tolerance of the float predicates and visibility passes, relative to ``scale``.
+    certify_rel : float
+        Margin, relative to ``scale``, by which a certified beam must clear every blocker and
+        land inside its target (touching within it fails).
+    feature_rel : float
+        The smallest feature the geometry resolves, relative to ``scale``: a hole closer to
+        the outer ring or to another hole, a vertex closer to a non-adjacent edge, or an edge
+        shorter than this is refused at load with a one-line error.
+    rounding : float
+        Radians: every reported action interval is shrunk by this at both ends.
+    grazing : float
+        Radians: the smallest angle between a planned heading and its wall (no stage leaves
+        within this of the wall, whatever the planner).
+    """
+
+    scale: float = 1.0
+    length_rel: float = 1e-9
+    certify_rel: float = 1e-9
+    feature_rel: float = 1e-6
+    rounding: float = 1e-6
+    grazing: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"tolerance {name} must be a positive finite number, got {value}")
+
+    @property
+    def length(self) -> float:
+        """Absolute length tolerance (model units)."""
+        return self.length_rel * self.scale
+
+    @property
+    def certify(self) -> float:
+        """Absolute certificate margin (model units)."""
+        return self.certify_rel * self.scale
+
+    @property
+    def feature(self) -> float:
+        """Absolute smallest resolved feature (model units)."""
+        return self.feature_rel * self.scale
+
+    def to_dict(self) -> dict:
+        """The record as plain JSON data (relative values, the scale and the absolute ones)."""
+        d = asdict(self)
+        d.update(length=self.length, certify=self.certify, feature=self.feature)
+        return d
