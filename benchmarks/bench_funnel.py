@@ -114,7 +114,7 @@ def main():
                 dt = min(dt, time.perf_counter() - t0)
             print(f"{name:10s} {f'{s}->{g}':10s}  {objective:9s}  {p.status:9s} "
                   f"{p.value if p.value is not None else math.nan:8.4f}  {dt:9.2f}  "
-                  f"{int(dict(p.timings)['candidates']):10d}")
+                  f"{p.candidates:10d}")
     print("\nreach from segment 0: tracked sets vs safe graph (random stars)")
     print("    n  segs  safe_len  tracked_len  gain  gained_segs  seconds")
     n = 10

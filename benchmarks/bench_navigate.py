@@ -57,8 +57,8 @@ def latency(n_queries: int) -> None:
                 t = time.perf_counter()
                 p = plan_navigation(G, int(s), int(g), objective=obj, max_bounces=k)
                 times.append(1e3 * (time.perf_counter() - t))
-                search.append(1e3 * p.timing["search"])
-                ok += p.feasible
+                search.append(1e3 * p.timings["search"])
+                ok += p.found
             print(f"{obj:12s} {k:3d} {statistics.median(times):10.2f} {max(times):8.2f} "
                   f"{statistics.median(search):10.2f} {ok:5d}/{len(pairs)}")
 
@@ -69,7 +69,7 @@ def paper_query() -> None:
           " accuracy 0.0101 rad)")
     for obj in OBJECTIVES:
         p = plan_navigation(G, 0, 16, objective=obj)
-        if p.feasible:
+        if p.found:
             print(f"  {obj:12s} path {'->'.join(map(str, p.path)):28s} narrowest "
                   f"{p.narrowest_width:.4f} rad, accuracy {p.required_accuracy:.4f} rad, "
                   f"value {p.value:.4f}")
@@ -96,7 +96,7 @@ def robustness(models, k: int) -> None:
             found = False
             for obj in OBJECTIVES:
                 p = plan_navigation(G, ("edge", a), ("edge", b), objective=obj, max_bounces=k)
-                if p.feasible:
+                if p.found:
                     widths[obj].append(p.narrowest_width)
                     found = True
             any_plan += found

@@ -20,6 +20,7 @@ import numpy as np
 from synth.environment import Environment, environment_from_dict
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.plan import Plan
+from synth.status import SOLVED
 from synth.transition import beam_is_safe
 
 __all__ = ["certify_plan", "simulate_plan", "PlanSimulation", "edge_piece"]
@@ -125,7 +126,7 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     stages = d.get("stages") or []
     fail: list[str] = []
     if not stages:
-        if d.get("status") in ("optimal", "inaccurate", "limit"):
+        if d.get("status") in SOLVED:
             fail.append(f"status {d.get('status')!r} but the plan has no stage")
         return fail
     tol = 1e3 * env.tolerance

@@ -81,7 +81,7 @@ def run_localize(args) -> int:
                    max_bounces=int(args.max_bounces))
     print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
           f"epsilon {args.epsilon:g}  [{loc.status}]")
-    if loc.feasible:
+    if loc.found:
         lo, hi = loc.actions
         print(f"constant actions [{lo:.4f}, {hi:.4f}] rad (accuracy {0.5 * (hi - lo):.4f})")
         print(f"worst case {loc.bounces} bounce(s); then inside one of {len(loc.final)} "
@@ -94,7 +94,7 @@ def run_localize(args) -> int:
         write_json(args.json, loc.to_dict())
     if args.plot:
         save_plot(args.plot, lambda: _draw_pieces(env, loc))
-    return 0 if loc.feasible else 1
+    return 0 if loc.found else 1
 
 
 def _draw_pieces(env, loc):

@@ -63,7 +63,7 @@ def format_plan_table(plan: Plan) -> str:
     env = plan.environment
     head = (f"{plan.objective} plan on {env.name or 'environment'}: "
             f"{_set_text(plan.start)} -> {_set_text(plan.goal)}  [{plan.status}]")
-    if not plan.feasible:
+    if not plan.found:
         return "\n".join([head, f"  {plan.reason or 'no plan'}",
                           f"  (max bounces {plan.max_bounces}, min width {plan.min_width:g})"])
     lines = [head, f"{plan.bounces} bounce(s){', constant' if plan.constant else ''}",
@@ -160,7 +160,7 @@ def run_plan(args) -> int:
     if args.plot:
         save_plot(args.plot, lambda: _plot_plans(plans, G.graph["partition"], robots=100,
                                                  seed=0))
-    return 0 if all(p.feasible for p in plans) else 1
+    return 0 if all(p.found for p in plans) else 1
 
 
 def _plot_plans(plans, part, *, robots: int, seed: int):
@@ -173,7 +173,7 @@ def _plot_plans(plans, part, *, robots: int, seed: int):
     fig = Figure(figsize=(7 * len(plans), 7))
     axes = fig.subplots(1, len(plans), squeeze=False)[0]
     for ax, plan in zip(axes, plans, strict=True):
-        if plan.feasible:
+        if plan.found:
             sim = simulate_plan(plan, robots=robots, seed=seed)
             plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=part)
             ax.set_title(f"{plan.objective}: {' -> '.join(map(str, plan.path))}, "
@@ -221,7 +221,7 @@ def run_simulate_plan(args) -> int:
     if path is None:
         raise InvalidQueryError("simulate: name a PLAN.json file")
     plan = load_plan(path)
-    if not plan.feasible:
+    if not plan.found:
         raise InvalidQueryError(f"{path}: the plan has no stage (status {plan.status}: "
                                 f"{plan.reason})")
     robots = getattr(args, "robots", None) or 10000

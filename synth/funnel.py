@@ -36,17 +36,19 @@ import heapq
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
 
+from synth.certify import certify_plan
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL, ROUNDING, certified_arcs, in_hull, safe_graph
-from synth.navigate import ResolvedSet, resolve_set
+from synth.navigate import ResolvedSet, check_options, resolve_set
 from synth.partition import Partition
 from synth.plan import Plan, Stage
+from synth.status import Status, from_ipopt, timings
 from synth.transition import beam_is_safe, landing_position, segment_frames
 
 __all__ = [
@@ -83,15 +85,6 @@ _DEN = 1e-6
 #: Margin (fraction of scale) between a landing and a target end it must clear: 100 times the
 #: beam certificate's tolerance.
 _END_MARGIN = 1e-7
-_STATUS = {
-    "Solve_Succeeded": "optimal",
-    "Solved_To_Acceptable_Level": "inaccurate",
-    "Feasible_Point_Found": "inaccurate",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Maximum_Iterations_Exceeded": "limit",
-    "Maximum_CpuTime_Exceeded": "limit",
-    "Maximum_WallTime_Exceeded": "limit",
-}
 
 
 # --------------------------------------------------------------------------- propagation
@@ -355,7 +348,7 @@ class FunnelSolution:
     side the default assignment did not use.
     """
 
-    status: str
+    status: Status
     return_status: str
     actions: tuple[tuple[float, float], ...]
     sets: tuple[tuple[float, float], ...]
@@ -450,15 +443,15 @@ class FunnelModel:
             [x0, geo, Rx, Ry, Lx, Ly, wmin, th_lo, th_hi, a, b, t],
             [th_lo, th_hi, a, b, t])
 
-    def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init) -> tuple[str, str, list]:
+    def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init) -> tuple[Status, str, list]:
         """Run the compiled solver; returns (status, IPOPT return status, outputs)."""
         try:
             out = self._fn(x0, geo, Rx, Ry, Lx, Ly, wmin, *init)
             ret = str(self._fn.stats().get("return_status", "unknown"))
         except RuntimeError as exc:  # a NaN in the model or a crashed solve
             log.debug("funnel NLP raised: %s", exc)
-            return "solver_error", "exception", []
-        return _STATUS.get(ret, "solver_error"), ret, [np.asarray(v).ravel() for v in out]
+            return Status.SOLVER_ERROR, "exception", []
+        return from_ipopt(ret), ret, [np.asarray(v).ravel() for v in out]
 
 
 _MODELS: dict[tuple[int, int, str], FunnelModel] = {}
@@ -707,7 +700,7 @@ def _edge_endpoints(env, e, lo, hi):
 
 
 def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, objective, value,
-          status, max_bounces, min_width, timings) -> Plan:
+          reason, max_bounces, min_width, times, candidates) -> Plan:
     env = part.env
     stages = []
     K = len(acts)
@@ -717,18 +710,17 @@ def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, obj
         se = S.record.endpoints if k == 0 else _edge_endpoints(env, *ps.sets[k])
         de = T.record.endpoints if k == K - 1 else _edge_endpoints(env, *ps.sets[k + 1])
         stages.append(Stage(src, dst, se, de, (float(acts[k][0]), float(acts[k][1]))))
+    # A local NLP optimum over a finite set of candidate paths: a certified strategy, not a
+    # proven optimum, hence "feasible" (the reason says what was searched).
     plan = Plan(environment=env, start=S.record, goal=T.record, stages=tuple(stages),
-                constant=False, objective=objective, value=value, status=status,
-                max_bounces=max_bounces, min_width=min_width, timings=timings)
-    from synth.certify import certify_plan  # validation runs after the query (pipeline)
-
+                constant=False, objective=objective, value=value, status=Status.FEASIBLE,
+                reason=reason, max_bounces=max_bounces, min_width=min_width, timings=times,
+                candidates=candidates)
     fails = certify_plan(plan)
-    return Plan(environment=env, start=S.record, goal=T.record, stages=tuple(stages),
-                constant=False, objective=objective, value=value,
-                status=status if not fails else "solver_error",
-                reason="" if not fails else "certificate failed: " + "; ".join(fails),
-                certified=not fails, max_bounces=max_bounces, min_width=min_width,
-                timings=timings)
+    if not fails:
+        return replace(plan, certified=True)
+    return replace(plan, status=Status.SOLVER_ERROR,
+                   reason="certificate failed: " + "; ".join(fails))
 
 
 def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bounces: int = 6,
@@ -754,10 +746,11 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     Returns
     -------
     Plan
-        Status ``optimal`` (or ``inaccurate``: the best solve was IPOPT's acceptable level)
-        with stages re-checked by exact set propagation and :func:`synth.certify.certify_plan`;
-        ``infeasible`` when no candidate gives a certified plan. ``timings`` has the NLP time
-        per candidate (``nlp_mean``) and the count (``candidates``).
+        Status ``feasible``: the best of the candidate paths' local NLP optima (IPOPT), with
+        stages re-checked by exact set propagation and :func:`synth.certify.certify_plan`; not
+        proven globally optimal, and ``reason`` says how many candidates were searched.
+        ``infeasible`` when no candidate gives a certified plan. ``timings`` has the mean NLP
+        time per candidate solve (``nlp_mean``); ``candidates`` counts the candidate paths.
 
     Examples
     --------
@@ -765,15 +758,13 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     >>> from synth.environment import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> p = plan_funnel(G, (0, 20.0, 80.0), (2, 40.0, 60.0), max_bounces=2)
-    >>> p.status, p.objective, p.certified
-    ('optimal', 'funnel', True)
+    >>> p.status, p.objective, p.certified, p.found
+    ('feasible', 'funnel', True, True)
     """
     t0 = time.perf_counter()
     if objective not in FUNNEL_OBJECTIVES:
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_OBJECTIVES)}")
-    from synth.navigate import check_options
-
     check_options(max_bounces, min_width)
     part: Partition = G.graph["partition"]
     env = part.env
@@ -798,7 +789,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
                 # The other homotopy classes: each hole in a stage's way passed wholly on
                 # the side the warm start did not take, one hole at a time.
                 variants.extend((c,) for c in sol.classes[:MAX_FLIPS])
-            if sol.status not in ("optimal", "inaccurate"):
+            if sol.status not in (Status.OPTIMAL, Status.INACCURATE):
                 continue
             got = _check(env, S, targets, sol.actions)
             if got is None:
@@ -813,23 +804,28 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
             better = (best is None or (value > best[0] + 1e-9 if objective == "widest"
                                        else value < best[0] - 1e-9 * env.scale))
             if better:
-                best = (value, path, acts, ps, sol.status)
+                best = (value, path, acts, ps)
     t2 = time.perf_counter()
-    timings = (("candidates", float(len(paths))),
-               ("nlp_mean", float(np.mean(nlp_times)) if nlp_times else 0.0),
-               ("prepare", t1 - t0), ("search", t2 - t1))
+
+    def times():
+        return timings(prepare=t1 - t0, search=t2 - t1,
+                       nlp_mean=float(np.mean(nlp_times)) if nlp_times else 0.0,
+                       total=time.perf_counter() - t0)
+
     if best is None:
         why = ("no candidate path: no stage is safe from the start set"
                if not paths else f"no certified funnel over {len(paths)} candidate path(s) "
                f"(solver statuses: {', '.join(sorted(set(statuses)))})")
         return Plan(environment=env, start=S.record, goal=T.record, stages=(), constant=False,
-                    objective=name, value=None, status="infeasible", reason=why,
+                    objective=name, value=None, status=Status.INFEASIBLE, reason=why,
                     max_bounces=int(max_bounces), min_width=float(min_width),
-                    timings=timings + (("total", time.perf_counter() - t0),))
-    value, path, acts, ps, status = best
-    return _plan(part, S, T, path, acts, ps, objective=name, value=float(value),
-                 status=status, max_bounces=int(max_bounces), min_width=float(min_width),
-                 timings=timings + (("total", time.perf_counter() - t0),))
+                    candidates=len(paths), timings=times())
+    value, path, acts, ps = best
+    reason = (f"best of {len(paths)} candidate path(s) of at most {int(max_bounces)} bounces, "
+              "each a local optimum of the funnel NLP (IPOPT): not proven globally optimal")
+    return _plan(part, S, T, path, acts, ps, objective=name, value=float(value), reason=reason,
+                 max_bounces=int(max_bounces), min_width=float(min_width), times=times(),
+                 candidates=len(paths))
 
 
 # --------------------------------------------------------------------------- reach

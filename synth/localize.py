@@ -26,13 +26,15 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.funnel import SET_PAD, propagate_sets
+from synth.status import Outcome, Status, timings
 from synth.transition import segment_frames
 
 __all__ = ["Localization", "localize", "propagate_pieces", "laps_to_epsilon", "whole_boundary"]
@@ -137,7 +139,7 @@ def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
 
 
 @dataclass(frozen=True)
-class Localization:
+class Localization(Outcome):
     """A localisation strategy and its guarantee (or the record that none was found).
 
     Attributes
@@ -155,10 +157,12 @@ class Localization:
         Pieces (edges) of the final set: the bounces of one lap of the limit cycle.
     widths : tuple of float
         Largest piece after each bounce (worst-case uncertainty, model units).
-    status : str
-        ``optimal`` or ``infeasible``.
+    status : Status
+        ``feasible`` (the quickest of a finite grid of constant intervals: not proven
+        optimal; ``reason`` says what was searched) or ``infeasible``.
     reason : str
-    seconds : float
+    timings : mapping
+        Stage name -> seconds (``search``, ``total``).
     """
 
     environment: Environment
@@ -169,12 +173,14 @@ class Localization:
     final: tuple
     lap: int
     widths: tuple
-    status: str
+    status: Status
     reason: str = ""
-    seconds: float = 0.0
+    timings: Mapping[str, float] = field(default_factory=timings)
 
-    @property
-    def feasible(self) -> bool:
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    def _has_strategy(self) -> bool:
         return self.actions is not None
 
     def to_dict(self) -> dict:
@@ -249,8 +255,8 @@ def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int =
     --------
     >>> from synth.environment import load_environment
     >>> loc = localize(load_environment("square"), epsilon=1.0)
-    >>> loc.status, loc.lap, loc.final[0][2] - loc.final[0][1] <= 1.0
-    ('optimal', 4, True)
+    >>> loc.status, loc.found, loc.lap, loc.final[0][2] - loc.final[0][1] <= 1.0
+    ('feasible', True, 4, True)
     """
     t0 = time.perf_counter()
     if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
@@ -262,6 +268,7 @@ def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int =
     for e, a, b in pieces:
         if not (0 <= a <= b <= env.edge_length[e] + env.tolerance):
             raise InvalidQueryError(f"start piece ({e}, {a:g}, {b:g}) is not inside edge {e}")
+    tried = 0
     for w in widths:
         found = []
         for c in centres:
@@ -269,15 +276,21 @@ def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int =
                 lo, hi = th - w / 2, th + w / 2
                 if lo <= 0 or hi >= math.pi:
                     continue
+                tried += 1
                 got = _run(env, pieces, lo, hi, float(epsilon), int(max_bounces), margin)
                 if got is not None:
                     found.append((got[0], (lo, hi), got))
         if found:
             n, acts, (N, fin, ws) = min(found, key=lambda f: f[0])
+            dt = time.perf_counter() - t0
             return Localization(env, pieces, float(epsilon), (float(acts[0]), float(acts[1])),
-                                int(N), fin, len(fin), ws, "optimal",
-                                seconds=time.perf_counter() - t0)
-    return Localization(env, pieces, float(epsilon), None, None, (), 0, (), "infeasible",
-                        reason=f"no constant interval (widths down to {min(widths):g} rad) "
-                        f"localises within {max_bounces} bounces",
-                        seconds=time.perf_counter() - t0)
+                                int(N), fin, len(fin), ws, Status.FEASIBLE,
+                                reason=f"fewest bounces over a grid of {tried} constant "
+                                f"intervals (widths {', '.join(f'{x:g}' for x in widths)} "
+                                "rad, widest first): not proven optimal",
+                                timings=timings(search=dt, total=dt))
+    dt = time.perf_counter() - t0
+    return Localization(env, pieces, float(epsilon), None, None, (), 0, (), Status.INFEASIBLE,
+                        reason=f"no constant interval of a grid of {tried} (widths down to "
+                        f"{min(widths):g} rad) localises within {max_bounces} bounces",
+                        timings=timings(search=dt, total=dt))

@@ -41,10 +41,12 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
+from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS, safe_intervals
 from synth.partition import Partition
 from synth.plan import Plan, PlanSet, Stage
+from synth.status import Status, timings
 
 __all__ = ["OBJECTIVES", "BoundarySet", "ResolvedSet", "resolve_set", "ArcTable", "arc_table",
            "plan_navigation"]
@@ -652,8 +654,6 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     >>> f.path, w.path, round(f.narrowest_width, 4), round(w.narrowest_width, 4)
     ((13, 6), (13, 5, 6), 0.092, 0.4636)
     """
-    from synth.certify import certify_plan  # validation runs after the query (pipeline)
-
     t0 = time.perf_counter()
     if objective not in OBJECTIVES:
         raise InvalidQueryError(
@@ -680,25 +680,23 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     if found is None:
         reason = _infeasible_reason(blocks_all, blocks, n, objective, k, min_width)
         t3 = time.perf_counter()
-        return Plan(stages=(), value=None, status="infeasible", reason=reason, certified=False,
-                    timings=(("prepare", t1 - t0), ("search", t2 - t1),
-                             ("certify", 0.0), ("total", t3 - t0)), **common)
+        return Plan(stages=(), value=None, status=Status.INFEASIBLE, reason=reason,
+                    certified=False, timings=timings(prepare=t1 - t0, search=t2 - t1,
+                                                     certify=0.0, total=t3 - t0), **common)
     arcs, value = found
     stages = tuple(_stage(part, S, T, u, v, lo, hi, n) for u, v, lo, hi in arcs)
-    plan = Plan(stages=stages, value=value, status="optimal", certified=False,
-                timings=(), **common)
+    plan = Plan(stages=stages, value=value, status=Status.OPTIMAL, certified=False, **common)
     failures = certify_plan(plan)
     t3 = time.perf_counter()
-    timings = (("prepare", t1 - t0), ("search", t2 - t1), ("certify", t3 - t2),
-               ("total", t3 - t0))
+    times = timings(prepare=t1 - t0, search=t2 - t1, certify=t3 - t2, total=t3 - t0)
     if failures:
         log.error("plan %s -> %s (%s) failed its certificate: %s", S.record.segments,
                   T.record.segments, objective, "; ".join(failures))
-        return Plan(stages=stages, value=value, status="solver_error",
+        return Plan(stages=stages, value=value, status=Status.SOLVER_ERROR,
                     reason="certificate failed: " + "; ".join(failures), certified=False,
-                    timings=timings, **common)
-    return Plan(stages=stages, value=value, status="optimal", certified=True,
-                timings=timings, **common)
+                    timings=times, **common)
+    return Plan(stages=stages, value=value, status=Status.OPTIMAL, certified=True,
+                timings=times, **common)
 
 
 def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, lo, hi, n) -> Stage:

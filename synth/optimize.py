@@ -18,8 +18,8 @@ convex program, and ``h`` is nondecreasing in ``w`` (shrinking an interval never
 worst case). The widest cycle within a contraction budget ``rho`` is the largest ``w`` with
 ``h(w) <= log rho``, found by a bracketing root search on ``w`` (bisection safeguarded
 regula falsi). Each model is compiled once per cycle length with cvxpy parameters (DPP) and
-re-solved for every candidate. Solver outcomes are translated into :data:`STATUSES`; no solver
-exception escapes.
+re-solved for every candidate. Solver outcomes are translated into
+:class:`synth.status.Status`; no solver exception escapes.
 
 Examples
 --------
@@ -45,11 +45,10 @@ import cvxpy as cp
 import numpy as np
 
 from synth.errors import InvalidQueryError
-from synth.plan import STATUSES  # the one status vocabulary of every synth result
+from synth.status import SOLVED, Status, from_cvxpy
 from synth.transition import contraction
 
 __all__ = [
-    "STATUSES",
     "Stages",
     "CycleSolution",
     "WidthModel",
@@ -153,8 +152,7 @@ class CycleSolution:
 
     Attributes
     ----------
-    status : str
-        One of :data:`STATUSES`.
+    status : Status
     objective : str
         "width", "contraction" or "nominal".
     intervals : (n, 2) float
@@ -176,7 +174,7 @@ class CycleSolution:
         Why the answer is what it is, when not optimal.
     """
 
-    status: str
+    status: Status
     objective: str
     intervals: np.ndarray
     nominal: np.ndarray
@@ -189,28 +187,15 @@ class CycleSolution:
 
     @property
     def found(self) -> bool:
-        return self.status in ("optimal", "inaccurate", "limit") and len(self.intervals) > 0
+        return self.status in SOLVED and len(self.intervals) > 0
 
 
-def _empty(objective: str, status: str, reason: str, solves=0, solve_time=0.0):
+def _empty(objective: str, status: Status, reason: str, solves=0, solve_time=0.0):
     return CycleSolution(status, objective, _ro(np.zeros((0, 2))), _ro(np.zeros(0)),
                          math.nan, math.nan, math.nan, solves, solve_time, reason)
 
 
-def _translate(problem: cp.Problem) -> str:
-    s = problem.status
-    if s == cp.OPTIMAL:
-        return "optimal"
-    if s == cp.OPTIMAL_INACCURATE:
-        return "inaccurate"
-    if s in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-        return "infeasible"
-    if s == cp.USER_LIMIT:
-        return "limit"
-    return "solver_error"
-
-
-def _solve(problem: cp.Problem) -> tuple[str, float]:
+def _solve(problem: cp.Problem) -> tuple[Status, float]:
     """Solve with Clarabel; return (status, seconds). Never raises on solver trouble."""
     t0 = time.perf_counter()
     try:
@@ -218,12 +203,12 @@ def _solve(problem: cp.Problem) -> tuple[str, float]:
             # cvxpy warns on inaccurate solutions; the status says so already.
             warnings.simplefilter("ignore", UserWarning)
             problem.solve(solver=_SOLVER)
-        status = _translate(problem)
+        status = from_cvxpy(problem.status)
     except (cp.error.SolverError, ArithmeticError, ValueError) as exc:
         # Clarabel reports numerical breakdown as SolverError; bad parameter values (nan) as
         # ValueError. Both are outcomes of this candidate, not bugs of the caller.
         log.debug("solver failed: %s", exc)
-        status = "solver_error"
+        status = Status.SOLVER_ERROR
     return status, time.perf_counter() - t0
 
 
@@ -326,7 +311,7 @@ class WidthModel:
         k = 1 if self.constant else self.n
         slack = (hi_box - lo_box)[:k] - width
         pinned = slack < PIN_BAND
-        status, dt = "optimal", 0.0
+        status, dt = Status.OPTIMAL, 0.0
         lo = np.empty(self.n)
         hi = np.empty(self.n)
         if not pinned.all():
@@ -335,7 +320,7 @@ class WidthModel:
             self.set(stages, w, margin=margin)
             status, dt = _solve(self.problem)
             self.solves += 1
-            if status not in ("optimal", "inaccurate") or self.c_lo.value is None:
+            if status not in (Status.OPTIMAL, Status.INACCURATE) or self.c_lo.value is None:
                 return status, None, None, dt
             lo = np.clip(_arccot(np.broadcast_to(self.c_lo.value, (self.n,))), lo_box, hi_box)
             hi = np.clip(_arccot(np.broadcast_to(self.c_hi.value, (self.n,))), lo_box, hi_box)
@@ -416,7 +401,7 @@ class NominalModel:
         self.p.value, self.q.value = _slope_coefficients(stages.psi, sig)
         status, dt = _solve(self.problem)
         self.solves += 1
-        if status not in ("optimal", "inaccurate") or self.c.value is None:
+        if status not in (Status.OPTIMAL, Status.INACCURATE) or self.c.value is None:
             return status, None, dt
         lo_box, hi_box = _box(stages, self.constant, margin)
         theta = np.clip(_arccot(np.broadcast_to(self.c.value, (self.n,))), lo_box, hi_box)
@@ -508,7 +493,7 @@ def max_width(stages: Stages, *, rho: float, constant: bool = False,
         blo, bhi = _box(stages, constant, margin)
         why = ("no single action is safe for every stage" if constant else
                f"stage {int(np.argmin(bhi - blo))} has no safe action")
-        return _empty("width", "infeasible", why)
+        return _empty("width", Status.INFEASIBLE, why)
     log_rho = math.log(rho)
     wm = bank.width(stages.n, constant)
     solves, dt_total, statuses = 0, 0.0, []
@@ -528,7 +513,7 @@ def max_width(stages: Stages, *, rho: float, constant: bool = False,
     # then every stage keeps its whole box, the widest answer there is.
     box = _box(stages, constant, margin)
     if worst_log_contraction(*box, stages.psi) <= log_rho:
-        return _solution("width", "optimal", stages, *box, 0, 0.0)
+        return _solution("width", Status.OPTIMAL, stages, *box, 0, 0.0)
     # The widest width next (a pinned stage keeps its whole box, the others are solved).
     val, sol = h(w_max)
     if sol is not None and val <= log_rho:
@@ -543,7 +528,7 @@ def max_width(stages: Stages, *, rho: float, constant: bool = False,
         return _empty("width", st0, "the fixed-heading problem failed", solves, dt_total)
     h0 = float(log_contraction(theta, stages.psi).sum())
     if h0 > log_rho:
-        return _empty("width", "infeasible",
+        return _empty("width", Status.INFEASIBLE,
                       f"no actions contract by rho={rho:g} per lap: the least contraction is "
                       f"{math.exp(h0):.6g}", solves, dt_total)
     # Bracket [a, b]: a feasible (h(a) <= log rho), b not. Regula falsi on h, with a
@@ -555,7 +540,7 @@ def max_width(stages: Stages, *, rho: float, constant: bool = False,
     status = None
     while b - a > tol:
         if solves >= max_solves:
-            status = "limit"
+            status = Status.LIMIT
             break
         if same < 2 and math.isfinite(fb) and fb > fa:
             w = b - fb * (b - a) / (fb - fa)
@@ -576,7 +561,7 @@ def max_width(stages: Stages, *, rho: float, constant: bool = False,
 
 def _agg(statuses) -> str:
     """Overall status of a search whose answer is verified: optimal unless a solve was not."""
-    return "optimal" if all(s == "optimal" for s in statuses) else "inaccurate"
+    return Status.OPTIMAL if all(s == Status.OPTIMAL for s in statuses) else Status.INACCURATE
 
 
 def min_contraction(stages: Stages, *, width: float = 0.0, constant: bool = False,
@@ -597,7 +582,7 @@ def min_contraction(stages: Stages, *, width: float = 0.0, constant: bool = Fals
     if not (width >= 0 and math.isfinite(width)):
         raise InvalidQueryError(f"width {width!r} must be a finite number >= 0")
     if w_max < width or w_max < 0:
-        return _empty("contraction", "infeasible",
+        return _empty("contraction", Status.INFEASIBLE,
                       f"required width {width:g} rad exceeds the widest safe interval "
                       f"{max(w_max, 0):g} rad")
     if width == 0:

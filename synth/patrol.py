@@ -35,8 +35,8 @@ import logging
 import math
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 
 import networkx as nx
 import numpy as np
@@ -53,6 +53,7 @@ from synth.optimize import (
     min_contraction,
 )
 from synth.partition import Partition
+from synth.status import Outcome, Status, timings
 from synth.transition import beam_is_safe, compose_affine, hit_affine
 
 __all__ = [
@@ -552,13 +553,14 @@ def _confinement(m_lo, b_lo, m_hi, b_hi, ell0, worst, lengths, max_laps) -> np.n
 
 # ---------------------------------------------------------------------------- result
 @dataclass(frozen=True, eq=False)
-class PatrolResult:
+class PatrolResult(Outcome):
     """The answer to a patrol request (a record: infeasible is an answer, not an error).
 
     Attributes
     ----------
-    status : str
-        One of :data:`synth.optimize.STATUSES`.
+    status : Status
+        ``optimal`` over the candidate cycles; ``limit`` when the candidate enumeration was
+        truncated at its cap (the best of those enumerated, not proven best).
     reason : str
         Why, when no cycle is returned (or what limited the answer).
     query : PatrolQuery
@@ -568,9 +570,12 @@ class PatrolResult:
         Action interval of each stage (radians).
     nominal : (L,) float
         Nominal heading of each stage.
-    objective : float
-        The objective value: width (rad) for width/tradeoff, contraction for contraction.
-    width : float
+    objective : str
+        The query's objective name ("width", "contraction" or "tradeoff").
+    value : float or None
+        The objective's value: width (rad) for width/tradeoff, contraction for contraction;
+        None when no cycle is found.
+    width : float or None
         Narrowest interval width (rad); ``required_accuracy`` is half of it.
     cycle : CycleData or None
     curve : (K, 2) float
@@ -595,8 +600,8 @@ class PatrolResult:
     edges: tuple = ()
     intervals: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
     nominal: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0)))
-    objective: float = math.nan
-    width: float = math.nan
+    value: float | None = None
+    width: float | None = None
     cycle: CycleData | None = None
     curve: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
     candidates: int = 0
@@ -605,16 +610,22 @@ class PatrolResult:
     candidates_tried: int = 0
     solves: int = 0
     verified: bool = False
-    timings: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    timings: Mapping[str, float] = field(default_factory=timings)
     partition: Partition | None = field(default=None, repr=False)
 
-    @property
-    def found(self) -> bool:
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    def _has_strategy(self) -> bool:
         return self.cycle is not None
 
     @property
-    def required_accuracy(self) -> float:
-        return 0.5 * self.width if self.found else math.nan
+    def objective(self) -> str:
+        return self.query.objective
+
+    @property
+    def required_accuracy(self) -> float | None:
+        return 0.5 * self.width if self.found and self.width is not None else None
 
     def to_plan_dict(self, *, certify: bool = True) -> dict:
         """The plan-file object of DESIGN §1 (kind "patrol", with a "cycle" object).
@@ -642,9 +653,8 @@ class PatrolResult:
             "request": {"edges" if not q.by_segment else "segments": list(q.sequence),
                         "min_bounces": q.min_bounces, "max_bounces": q.max_bounces},
             "constant": bool(q.constant),
-            "objective": {"name": q.objective, "value": _num(self.objective),
-                          "rho": q.rho},
-            "required_accuracy": _num(self.required_accuracy),
+            "objective": {"name": q.objective, "value": self.value, "rho": q.rho},
+            "required_accuracy": self.required_accuracy,
             "status": self.status,
             "reason": self.reason,
             "certified": False,  # set below by synth.certify, not by the planner
@@ -713,7 +723,7 @@ def patrol_report(result: PatrolResult) -> str:
     if not result.found:
         return "\n".join(lines)
     c = result.cycle
-    lines.append(f"objective {q.objective}: {result.objective:.6g}   narrowest width "
+    lines.append(f"objective {q.objective}: {result.value:.6g}   narrowest width "
                  f"{math.degrees(result.width):.4f} deg   required accuracy "
                  f"{math.degrees(result.required_accuracy):.4f} deg")
     lines.append(f"contraction per lap: {c.contraction:.6g} nominal, "
@@ -752,8 +762,9 @@ def _solve_candidate(st: Stages, query: PatrolQuery, bank: ModelBank, rho: float
         sol = min_contraction(st, width=query.width, constant=query.constant,
                               margin=query.margin, bank=bank)
         if sol.found and not sol.worst_contraction < 1.0:
-            return CycleSolution("infeasible", sol.objective, sol.intervals[:0], sol.nominal[:0],
-                                 math.nan, math.nan, math.nan, sol.solves, sol.solve_time,
+            return CycleSolution(Status.INFEASIBLE, sol.objective, sol.intervals[:0],
+                                 sol.nominal[:0], math.nan, math.nan, math.nan, sol.solves,
+                                 sol.solve_time,
                                  f"least contraction per lap is {sol.worst_contraction:.6g} "
                                  ">= 1: no stable cycle")
         return sol
@@ -835,7 +846,8 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     base = dict(query=query, candidates=cands.count, cap=cands.cap, truncated=cands.truncated,
                 partition=part)
     if not cands.cycles:
-        return PatrolResult("infeasible", cands.reason, timings=_times(t0, t1, t1, t1), **base)
+        return PatrolResult(Status.INFEASIBLE, cands.reason, timings=_times(t0, t1, t1, t1),
+                            **base)
     bank = ModelBank()
     cache: dict[int, Stages] = {}
 
@@ -859,16 +871,21 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     t2 = time.perf_counter()
     if best is None:
         reason = _summarise(reasons, cands)
-        return PatrolResult("infeasible", reason, curve=_ro(curve), candidates_tried=tried,
+        return PatrolResult(Status.INFEASIBLE, reason, curve=_ro(curve), candidates_tried=tried,
                             solves=solves, timings=_times(t0, t1, t2, t2), **base)
     cyc = cands.cycles[best_i]
     data = cycle_data(part, cyc, best.nominal, best.intervals, epsilon=query.epsilon)
     t3 = time.perf_counter()
     value = best.worst_contraction if query.objective == "contraction" else best.width
+    status, reason = best.status, best.reason
+    if cands.truncated and status == Status.OPTIMAL:
+        status = Status.LIMIT
+        reason = (f"best of the first {cands.cap} candidate cycles (the enumeration was "
+                  "truncated at its cap): not proven best over all cycles")
     return PatrolResult(
-        best.status, best.reason, segments=cyc,
+        status, reason, segments=cyc,
         edges=tuple(int(part.seg_edge[s]) for s in cyc), intervals=best.intervals,
-        nominal=best.nominal, objective=float(value), width=float(best.width), cycle=data,
+        nominal=best.nominal, value=float(value), width=float(best.width), cycle=data,
         curve=_ro(curve), candidates_tried=tried, solves=solves, verified=True,
         timings=_times(t0, t1, t2, t3), **base)
 
@@ -882,9 +899,8 @@ def _summarise(reasons: list[str], cands: CandidateSet) -> str:
     return head + uniq[0] + (f" ({more} more candidates fail too)" if more else "")
 
 
-def _times(t0, t1, t2, t3) -> MappingProxyType:
-    return MappingProxyType({"candidates": t1 - t0, "optimise": t2 - t1, "cycle": t3 - t2,
-                             "total": t3 - t0})
+def _times(t0, t1, t2, t3) -> Mapping[str, float]:
+    return timings(candidates=t1 - t0, optimise=t2 - t1, cycle=t3 - t2, total=t3 - t0)
 
 
 # --------------------------------------------------------------------- convex polygons
@@ -993,24 +1009,25 @@ def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str =
     base = dict(query=query, candidates=cands.count, cap=cands.cap, truncated=cands.truncated,
                 partition=part)
     if not cands.cycles:
-        return PatrolResult("infeasible", cands.reason, **base)
+        return PatrolResult(Status.INFEASIBLE, cands.reason, **base)
     cyc = cands.cycles[0]
     st = cycle_stages(G, cyc)
     if not np.all((st.lo <= theta) & (theta <= st.hi)):
         k = int(np.argmax(~((st.lo <= theta) & (theta <= st.hi))))
-        return PatrolResult("infeasible", f"theta {theta:.6g} is not safe for stage {k} "
+        return PatrolResult(Status.INFEASIBLE, f"theta {theta:.6g} is not safe for stage {k} "
                             f"(safe [{st.lo[k]:.6g}, {st.hi[k]:.6g}])", **base)
     th = np.full(len(cyc), float(theta))
     m, _ = hit_affine(part, np.array(cyc), np.roll(np.array(cyc), -1), th)
     C = float(np.prod(np.abs(m)))
     if not C < 1.0:
-        return PatrolResult("infeasible", f"theta {theta:.6g} does not contract: C = {C:.6g}",
+        return PatrolResult(Status.INFEASIBLE,
+                            f"theta {theta:.6g} does not contract: C = {C:.6g}",
                             **base)
     data = cycle_data(part, cyc, th, epsilon=epsilon)
     t1 = time.perf_counter()
-    return PatrolResult("optimal", "", segments=cyc,
+    return PatrolResult(Status.OPTIMAL, "", segments=cyc,
                         edges=tuple(int(part.seg_edge[s]) for s in cyc),
                         intervals=_ro(np.column_stack([th, th])), nominal=_ro(th),
-                        objective=C, width=0.0, cycle=data,
+                        value=C, width=0.0, cycle=data,
                         verified=_verify(part, cyc, np.column_stack([th, th])),
                         timings=_times(t0, t0, t0, t1), **base)

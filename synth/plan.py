@@ -14,18 +14,16 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from synth.environment import Environment, environment_from_dict, parse_json
 from synth.errors import ModelFileError
+from synth.status import Outcome, Status
+from synth.status import timings as as_timings
 
-__all__ = ["STATUSES", "PlanSet", "Stage", "Plan", "load_plan"]
-
-#: The status vocabulary (the same words as :mod:`synth.optimize`): a graph search is exact,
-#: so navigation plans are ``optimal`` or ``infeasible``; ``solver_error`` marks a plan whose
-#: geometric re-check failed (a bug, reported rather than hidden).
-STATUSES = ("optimal", "inaccurate", "infeasible", "limit", "solver_error")
+__all__ = ["PlanSet", "Stage", "Plan", "load_plan"]
 
 Point = tuple[float, float]
 
@@ -172,7 +170,7 @@ class Stage:
 
 
 @dataclass(frozen=True, eq=False)
-class Plan:
+class Plan(Outcome):
     """A navigation plan (or the record that none exists), immutable.
 
     Attributes
@@ -188,15 +186,21 @@ class Plan:
     value : float or None
         The objective's value: bounces (fewest), interval width (constant), narrowest width
         (widest), sum of widths (total-width); None when infeasible.
-    status : str
-        One of :data:`STATUSES`.
+    status : Status
+        A graph search is exact, so navigation plans are ``optimal`` or ``infeasible``; a
+        funnel plan (a local NLP optimum over candidate paths) is ``feasible``;
+        ``solver_error`` marks a plan whose geometric re-check failed (reported, not hidden).
     reason : str
-        Why the plan is infeasible (or failed its check); empty otherwise.
+        Why the plan is infeasible (or failed its check, or what its status means); may be
+        empty when optimal.
     certified : bool
         True when :func:`synth.certify.certify_plan` found no failure.
     max_bounces : int
     min_width : float
-    timings : tuple of (name, seconds)
+    candidates : int
+        Candidate paths searched (funnel plans; 0 for the exact graph searches).
+    timings : mapping
+        Stage name -> seconds.
 
     Examples
     --------
@@ -204,8 +208,8 @@ class Plan:
     >>> from synth.environment import load_environment
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
-    >>> plan.status, plan.path, round(plan.required_accuracy, 4)
-    ('optimal', (0, 18, 9, 16), 0.0672)
+    >>> plan.status, plan.found, plan.path, round(plan.required_accuracy, 4)
+    ('optimal', True, (0, 18, 9, 16), 0.0672)
     >>> Plan.from_dict(plan.to_dict()).to_dict() == plan.to_dict()
     True
     """
@@ -217,18 +221,22 @@ class Plan:
     constant: bool
     objective: str
     value: float | None
-    status: str
+    status: Status
     reason: str = ""
     certified: bool = False
     max_bounces: int = 0
     min_width: float = 0.0
-    timings: tuple[tuple[str, float], ...] = field(default=(), repr=False)
+    candidates: int = 0
+    timings: Mapping[str, float] = field(default_factory=as_timings, repr=False)
     kind: str = "navigation"
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+        object.__setattr__(self, "timings", as_timings(**dict(self.timings)))
+
     # ------------------------------------------------------------------ derived facts
-    @property
-    def feasible(self) -> bool:
-        return len(self.stages) > 0 and self.status in ("optimal", "inaccurate", "limit")
+    def _has_strategy(self) -> bool:
+        return len(self.stages) > 0
 
     @property
     def bounces(self) -> int:
@@ -255,10 +263,6 @@ class Plan:
         w = self.narrowest_width
         return None if w is None else 0.5 * w
 
-    @property
-    def timing(self) -> dict[str, float]:
-        return dict(self.timings)
-
     # ------------------------------------------------------------------ conversion
     def to_dict(self) -> dict:
         """The DESIGN §1 plan-file object (JSON-ready)."""
@@ -277,6 +281,7 @@ class Plan:
             "bounces": self.bounces,
             "max_bounces": self.max_bounces,
             "min_width": self.min_width,
+            "candidates": self.candidates,
             "status": self.status,
             "reason": self.reason,
             "certified": self.certified,
@@ -300,7 +305,7 @@ class Plan:
                 raise ModelFileError(f"plan: missing key {key!r}")
         if d.get("kind", "navigation") != "navigation":
             raise ModelFileError(f"plan: kind {d.get('kind')!r} is not a navigation plan")
-        if d["status"] not in STATUSES:
+        if d["status"] not in set(Status):
             raise ModelFileError(f"plan: unknown status {d['status']!r}")
         env = environment_from_dict(d["environment"], where="plan environment")
         obj = d.get("objective") or {}
@@ -316,12 +321,13 @@ class Plan:
             constant=bool(d.get("constant", False)),
             objective=str(obj.get("name", "")),
             value=None if value is None else float(value),
-            status=str(d["status"]),
+            status=Status(d["status"]),
             reason=str(d.get("reason", "")),
             certified=bool(d.get("certified", False)),
             max_bounces=int(d.get("max_bounces", len(stages))),
             min_width=float(d.get("min_width", 0.0)),
-            timings=tuple((str(k), float(v)) for k, v in (d.get("timings") or {}).items()),
+            candidates=int(d.get("candidates", 0)),
+            timings=as_timings(**{str(k): float(v) for k, v in (d.get("timings") or {}).items()}),
         )
 
 

@@ -15,7 +15,7 @@ Examples
 >>> Status.FEASIBLE in SOLVED, Status.INFEASIBLE in SOLVED
 (True, False)
 >>> from_ipopt("Infeasible_Problem_Detected"), from_cvxpy("optimal_inaccurate")
-(<Status.INFEASIBLE: 'infeasible'>, <Status.INACCURATE: 'inaccurate'>)
+('infeasible', 'inaccurate')
 """
 
 from __future__ import annotations
@@ -42,6 +42,9 @@ class Status(enum.StrEnum):
     LIMIT = "limit"
     #: The solver failed or its answer did not pass the geometric re-check.
     SOLVER_ERROR = "solver_error"
+
+    def __repr__(self) -> str:  # shown as the plain string it equals (and JSON writes)
+        return repr(self.value)
 
 
 #: Statuses that may carry a strategy (a record also needs a non-empty one to be ``found``).

@@ -74,7 +74,7 @@ def test_doorway_funnel_passes_where_whole_segments_cannot(graphs):
     assert whole.status == "infeasible"
     plan = plan_funnel(G, "e0", "e6", max_bounces=3, max_candidates=30)
     print("doorway funnel:", plan.path, plan.intervals, plan.value)
-    assert plan.status == "optimal" and plan.certified and plan.objective == "funnel"
+    assert plan.status == "feasible" and plan.certified and plan.objective == "funnel"
     assert certify_plan(plan.to_dict()) == []
     sim = simulate_plan(plan, robots=10_000, seed=14)
     assert sim.failures == 0 and sim.on_plan.all()
@@ -218,7 +218,7 @@ def test_other_homotopy_class_around_a_pillar(monkeypatch):
     monkeypatch.setattr(funnel, "MAX_FLIPS", 0)
     default_only = plan_funnel(G, 22, 14, max_bounces=3, max_candidates=15)
     print("with flips", plan.value, "default side only", default_only.value)
-    assert plan.status == default_only.status == "optimal"
+    assert plan.status == default_only.status == "feasible"
     assert plan.value > default_only.value + 0.01
     path = tuple(s.source[0] for s in plan.stages) + (plan.stages[-1].target[0],)
     sol = solve_path(G, 22, 14, path)

@@ -49,7 +49,7 @@ def test_localisation_guarantee_holds_in_simulation(name):
     env = load_environment(name)
     eps = 0.01 * env.scale
     loc = localize(env, epsilon=eps)
-    assert loc.status == "optimal" and loc.feasible
+    assert loc.status == "feasible" and loc.found
     assert all(b - a <= eps for _, a, b in loc.final)
     N = loc.bounces
     edges, pos = _simulate_whole_boundary(env, loc.actions, N + loc.lap, 10_000, seed=7)
@@ -90,7 +90,7 @@ def test_whole_boundary_in_a_regular_polygon_ends_in_one_piece_per_edge(name):
     env = load_environment(name)
     n = env.n_edges
     loc = localize(env, epsilon=2.0)
-    assert loc.feasible
+    assert loc.found
     assert sorted(e for e, _, _ in loc.final) == list(range(n))
     lo = np.array([p[1] for p in loc.final])
     hi = np.array([p[2] for p in loc.final])
@@ -99,13 +99,13 @@ def test_whole_boundary_in_a_regular_polygon_ends_in_one_piece_per_edge(name):
     assert (hi - lo).max() <= 2.0
     # A one-edge start has no such symmetry to keep: it ends in a single piece.
     one = localize(env, [(0, 0.0, float(env.edge_length[0]))], epsilon=2.0)
-    assert one.feasible and len(one.final) == 1
+    assert one.found and len(one.final) == 1
 
 
 def test_start_piece_and_errors():
     env = load_environment("pentagon")
     loc = localize(env, [(2, 10.0, 60.0)], epsilon=2.0)
-    assert loc.feasible and loc.widths[0] == pytest.approx(50.0)
+    assert loc.found and loc.widths[0] == pytest.approx(50.0)
     with pytest.raises(InvalidQueryError):
         localize(env, epsilon=0.0)
     with pytest.raises(InvalidQueryError):

@@ -193,7 +193,7 @@ def test_paper_no_constant_strategy_between_rooms(G2):
         for s in a:
             for g in b:
                 p = plan_navigation(G2, s, g, objective="constant", max_bounces=10)
-                if p.feasible:
+                if p.found:
                     crossing[(s, g)] = p
     one_stage = {k: p.intervals[0] for k, p in crossing.items() if p.bounces == 1}
     multi = {k: p.path for k, p in crossing.items() if p.bounces > 1}
@@ -209,7 +209,7 @@ def test_paper_no_constant_strategy_between_rooms(G2):
                 const = plan_navigation(G2, ("edge", s), ("edge", g), objective="constant")
                 assert const.status == "infeasible", (s, g, const.path)
                 assert "constant" in const.reason
-                assert plan_navigation(G2, ("edge", s), ("edge", g)).feasible
+                assert plan_navigation(G2, ("edge", s), ("edge", g)).found
 
 
 def test_widest_strictly_wider_than_fewest(G2):
@@ -316,7 +316,7 @@ def _fixed_pairs(G, n_pairs=2):
     for s, g in rng.permutation([(s, g) for s in range(m) for g in range(m)]):
         if len(pairs) == n_pairs:
             break
-        if plan_navigation(G, int(s), int(g), max_bounces=6).feasible:
+        if plan_navigation(G, int(s), int(g), max_bounces=6).found:
             pairs.append((int(s), int(g)))
     env = G.graph["environment"]
     pairs.append((("edge", 0), ("edge", env.n_edges - 1)))
@@ -335,7 +335,7 @@ def test_every_plan_succeeds_in_simulation(graphs, name):
     for s, g in _fixed_pairs(G):
         for obj in OBJECTIVES:
             plan = plan_navigation(G, s, g, objective=obj, max_bounces=6)
-            if not plan.feasible:
+            if not plan.found:
                 assert plan.status == "infeasible" and plan.reason.startswith("no strategy")
                 continue
             assert plan.certified and certify_plan(plan.to_dict()) == []
@@ -370,7 +370,7 @@ def test_sub_interval_start_wider_and_only_way(G2):
     assert plan_navigation(G2, 4, 14).reason == ("no strategy: goal not reachable by safe "
                                                  "arcs from S")
     p = plan_navigation(G2, (4, 0.0, quarter), 14)
-    assert p.feasible and p.certified and p.path == (4, 14)
+    assert p.found and p.certified and p.path == (4, 14)
     sim = simulate_plan(p, robots=10_000, seed=6)
     assert sim.failures == 0 and sim.on_plan.all()
 

@@ -15,7 +15,6 @@ import pytest
 
 from synth.errors import InvalidQueryError
 from synth.optimize import (
-    STATUSES,
     ModelBank,
     NominalModel,
     Stages,
@@ -25,6 +24,7 @@ from synth.optimize import (
     tradeoff_curve,
     worst_log_contraction,
 )
+from synth.status import Status
 
 MARGIN = 0.01
 
@@ -256,7 +256,7 @@ def test_solver_errors_become_statuses(monkeypatch):
     st = Stages(psi=[math.pi / 2] * 4, lo=[0.0] * 4, hi=[math.pi / 4] * 4)
     sol = max_width(st, rho=0.1)
     assert sol.status == "solver_error"
-    assert sol.status in STATUSES
+    assert sol.status in set(Status)
     sol = min_contraction(st)
     assert sol.status == "solver_error"
 

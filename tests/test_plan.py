@@ -93,7 +93,7 @@ def test_json_round_trip(plans, key, tmp_path):
     assert back.to_dict() == plan.to_dict()
     assert back.path == plan.path and back.intervals == plan.intervals
     assert back.required_accuracy == plan.required_accuracy
-    assert back.feasible == plan.feasible and back.reason == plan.reason
+    assert back.found == plan.found and back.reason == plan.reason
     assert is_plan_file(path)
 
 
