@@ -345,7 +345,8 @@ def _id_list(text: str, what: str) -> tuple[int, ...]:
 
 def _run_patrol(args) -> int:
     from synth.graph import bounce_graph
-    from synth.patrol import PatrolQuery, patrol_report, plan_patrol
+    from synth.patrol import PatrolQuery, plan_patrol
+    from synth.report import patrol_report
 
     _check_plot_path(args.plot)
     if not 0.0 < args.rho < 1.0:

@@ -3,7 +3,7 @@
 Proposition 4 builds a constant fixed-angle controller with actions close to the boundary
 tangent: from every segment such actions are safe and contracting, so every trajectory enters a
 stable limit cycle. Corollary 4 counts the laps of a cycle of contraction C needed to shrink an
-interval of length ℓ below ε: ⌈log(ε / 2ℓ) / log C⌉ (:func:`laps_to_epsilon`).
+interval of length ℓ below ε: ⌈log(ε / 2ℓ) / log C⌉ (:func:`synth.cycles.laps_to_epsilon`).
 
 :func:`localize` searches constant intervals [lo, hi] (narrow angles near 0 and near π, widest
 first) and *guarantees* the result by exact set propagation: the start set (up to the whole
@@ -37,7 +37,7 @@ from synth.funnel import SET_PAD, propagate_sets
 from synth.status import Outcome, Status, timings
 from synth.transition import segment_frames
 
-__all__ = ["Localization", "localize", "propagate_pieces", "laps_to_epsilon", "whole_boundary"]
+__all__ = ["Localization", "localize", "propagate_pieces", "whole_boundary"]
 
 log = logging.getLogger(__name__)
 
@@ -46,21 +46,6 @@ CENTRES = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
 #: Interval widths tried, widest first (radians).
 WIDTHS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002)
 _MAX_SPLIT = 10
-
-
-def laps_to_epsilon(contraction: float, length: float, epsilon: float) -> int:
-    """Corollary 4: laps of a cycle with contraction C until an interval of length ℓ < ε.
-
-    Examples
-    --------
-    >>> laps_to_epsilon(0.5, 100.0, 1.0)
-    8
-    """
-    if not 0 < contraction < 1:
-        raise InvalidQueryError(f"contraction {contraction!r} must be in (0, 1)")
-    if epsilon <= 0 or length <= 0:
-        raise InvalidQueryError("length and epsilon must be positive")
-    return max(0, math.ceil(math.log(epsilon / (2 * length)) / math.log(contraction)))
 
 
 def whole_boundary(env: Environment) -> tuple[tuple[int, float, float], ...]:

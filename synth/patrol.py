@@ -10,14 +10,12 @@ query is answered in three steps:
 2. **Optimisation** (:mod:`synth.optimize`): every stage of a candidate is safe from its whole
    segment, so a candidate is only its per-stage ``psi`` and safe interval; the best widths
    or contraction come from convex programs compiled once per cycle length.
-3. **The cycle** (:func:`cycle_data`): for the chosen nominal headings, the fixed point of the
-   affine return map and the contact points of the limit cycle (Theorem 1 for any segment
-   cycle), the contraction per lap, the interval each contact is confined to when the actions
-   vary inside their intervals, and the laps and bounces to reach ε (Corollary 4).
+3. **The cycle** (:func:`synth.cycles.cycle_data`): for the chosen nominal headings, the
+   limit cycle, its contraction and confinement, and the laps to reach ε (Corollary 4).
 
-Convex polygons have closed forms: :func:`lemma3_range` (Lemma 3's fixed-angle range),
-:func:`theorem1_fixed_point` (Theorem 1's d_FP) and :func:`convex_patrol` (the constant
-fixed-angle patrol of all edges in counter-clockwise order).
+:func:`convex_patrol` is the constant fixed-angle patrol of all edges of a convex polygon in
+counter-clockwise order (Lemma 3, Theorem 1: :mod:`synth.cycles`). The table ``synth patrol``
+prints is :func:`synth.report.patrol_report`.
 
 Examples
 --------
@@ -41,7 +39,7 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 
-from synth.environment import Environment
+from synth.cycles import CycleData, convex_ring, cycle_data
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL, PSI, safe_graph
 from synth.optimize import (
@@ -54,21 +52,16 @@ from synth.optimize import (
 )
 from synth.partition import Partition
 from synth.status import Outcome, Status, timings
-from synth.transition import beam_is_safe, compose_affine, hit_affine
+from synth.transition import beam_is_safe, hit_affine
 
 __all__ = [
     "OBJECTIVES",
     "PatrolQuery",
     "CandidateSet",
-    "CycleData",
     "PatrolResult",
     "candidate_cycles",
     "cycle_stages",
-    "cycle_data",
     "plan_patrol",
-    "patrol_report",
-    "lemma3_range",
-    "theorem1_fixed_point",
     "convex_patrol",
 ]
 
@@ -383,174 +376,6 @@ def cycle_stages(G: nx.DiGraph, cycle) -> Stages:
     return Stages(psi=psi, lo=lo, hi=hi)
 
 
-@dataclass(frozen=True, eq=False)
-class CycleData:
-    """The limit cycle of a segment cycle under fixed nominal headings, and its funnel.
-
-    Attributes
-    ----------
-    segments : tuple of int
-        The cycle (the last stage returns to ``segments[0]``).
-    headings : (L,) float
-        Nominal heading of each stage.
-    positions : (L,) float
-        Contact arc lengths of the limit cycle (``positions[0]`` is the fixed point of the
-        return map on the first segment).
-    points : (L, 2) float
-        Contact points of the limit cycle.
-    slope, offset : float
-        The return map on the first segment, ``x -> slope * x + offset``.
-    contraction : float
-        ``|slope|``: per-lap contraction at the nominal headings (Def. 12).
-    worst_contraction : float
-        Largest per-lap contraction over actions inside the intervals.
-    confinement : (L, 2) float
-        Interval of arc lengths on each stage's segment that the robot is confined to after
-        convergence when its actions vary inside their intervals (the invariant interval of
-        the interval-valued return map); ``[p, p]`` for fixed headings.
-    epsilon : float
-        The accuracy of the counts below (model units).
-    laps_to_epsilon, bounces_to_epsilon : int
-        Corollary 4 at the nominal headings: laps ``⌈log(ε / 2ℓ) / log C⌉`` after which the
-        possible positions on the first segment span less than ε, and the bounces they take.
-    laps_to_confinement : int
-        Laps after which every possible position is within ε/2 of the confinement interval
-        when the actions vary in their intervals (Hausdorff contraction by the worst case).
-    """
-
-    segments: tuple
-    headings: np.ndarray
-    positions: np.ndarray
-    points: np.ndarray
-    slope: float
-    offset: float
-    contraction: float
-    worst_contraction: float
-    confinement: np.ndarray
-    epsilon: float
-    laps_to_epsilon: int
-    bounces_to_epsilon: int
-    laps_to_confinement: int
-
-    def to_dict(self) -> dict:
-        """The plan file's ``cycle`` object (DESIGN §1)."""
-        return {
-            "segments": list(self.segments),
-            "contact_points": self.points.tolist(),
-            "positions": self.positions.tolist(),
-            "headings": self.headings.tolist(),
-            "return_map": [self.slope, self.offset],
-            "contraction": self.contraction,
-            "worst_contraction": self.worst_contraction,
-            "confinement": [{"segment": int(s), "interval": list(map(float, iv))}
-                            for s, iv in zip(self.segments, self.confinement, strict=True)],
-            "epsilon": self.epsilon,
-            "laps_to_epsilon": self.laps_to_epsilon,
-            "bounces_to_epsilon": self.bounces_to_epsilon,
-            "laps_to_confinement": self.laps_to_confinement,
-        }
-
-
-def _laps(ratio: float, eps: float, spread: float) -> int:
-    """Laps k with ratio**k * spread <= eps (0 when already there; -1 when never)."""
-    if spread <= eps:
-        return 0
-    if not (0.0 <= ratio < 1.0):
-        return -1
-    if ratio == 0.0:
-        return 1
-    return int(math.ceil(math.log(eps / spread) / math.log(ratio) - 1e-12))
-
-
-def cycle_data(part: Partition, cycle, headings, intervals=None, *,
-               epsilon: float | None = None, max_laps: int = 100_000) -> CycleData:
-    """Fixed point, contact points, contraction and confinement of a segment cycle.
-
-    Parameters
-    ----------
-    part : Partition
-    cycle : sequence of int
-        Segments ``s_0, ..., s_{L-1}``; stage k flies from ``s_k`` to ``s_{k+1}`` (cyclic).
-    headings : (L,) float
-        Nominal heading of each stage.
-    intervals : (L, 2) float, optional
-        Action intervals (default: the fixed headings).
-    epsilon : float, optional
-        Accuracy for the lap counts, default 1e-3 of the first segment's length.
-    max_laps : int
-        Iteration cap of the confinement interval (reached only when the worst case barely
-        contracts).
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> from synth.partition import partition
-    >>> p = partition(load_environment("square"))
-    >>> c = cycle_data(p, (0, 1, 2, 3), [math.atan(0.5)] * 4)
-    >>> round(float(c.positions[0]), 9), round(c.contraction, 9)    # 100 tan θ / (1 + tan θ)
-    (33.333333333, 0.0625)
-    """
-    cyc = tuple(int(s) for s in cycle)
-    L = len(cyc)
-    src = np.array(cyc)
-    dst = np.roll(src, -1)
-    th = np.broadcast_to(np.asarray(headings, dtype=float), (L,))
-    iv = (np.column_stack([th, th]) if intervals is None
-          else np.asarray(intervals, dtype=float).reshape(L, 2))
-    m, b = hit_affine(part, src, dst, th)
-    m, b = np.atleast_1d(m), np.atleast_1d(b)
-    slope, offset = compose_affine(zip(m.tolist(), b.tolist(), strict=True))
-    ell0 = float(part.seg_length[cyc[0]])
-    eps = 1e-3 * ell0 if epsilon is None else float(epsilon)
-    if abs(slope) >= 1.0:
-        raise InvalidQueryError(
-            f"cycle {cyc} does not contract at these headings (|slope| = {abs(slope):.6g})"
-        )
-    x = offset / (1.0 - slope)
-    pos = np.empty(L)
-    pos[0] = x
-    for k in range(L - 1):
-        pos[k + 1] = m[k] * pos[k] + b[k]
-    t = (part.seg_end[src] - part.seg_start[src]) / part.seg_length[src][:, None]
-    pts = part.seg_start[src] + t * pos[:, None]
-    # Corner rays bound the reachable interval (DESIGN §4): (x_hi, lo) and (x_lo, hi).
-    m_lo, b_lo = (np.atleast_1d(v) for v in hit_affine(part, src, dst, iv[:, 0]))
-    m_hi, b_hi = (np.atleast_1d(v) for v in hit_affine(part, src, dst, iv[:, 1]))
-    worst = float(np.prod(np.maximum(np.abs(m_lo), np.abs(m_hi))))
-    conf = _confinement(m_lo.tolist(), b_lo.tolist(), m_hi.tolist(), b_hi.tolist(), ell0,
-                        worst, part.seg_length[src], max_laps)
-    C = abs(slope)
-    laps = _laps(C, eps, 2.0 * ell0)  # Corollary 4: C^k ℓ <= ε/2
-    d0 = max(conf[0, 0], ell0 - conf[0, 1])
-    laps_c = _laps(worst, eps / 2.0, d0)
-    return CycleData(cyc, _ro(th), _ro(pos), _ro(pts), float(slope), float(offset), C, worst,
-                     _ro(conf), eps, laps, laps * L if laps >= 0 else -1, laps_c)
-
-
-def _confinement(m_lo, b_lo, m_hi, b_hi, ell0, worst, lengths, max_laps) -> np.ndarray:
-    """Invariant interval of the interval-valued return map, per stage (fixed-point iteration
-    from the whole first segment; the map contracts in the Hausdorff metric by ``worst``)."""
-    L = len(m_lo)
-    lo, hi = 0.0, ell0
-    tol = 1e-13 * max(ell0, 1.0)
-    out = np.empty((L, 2))
-    for _ in range(max_laps):
-        a, b = lo, hi
-        for k in range(L):
-            out[k] = (a, b)
-            u = m_lo[k] * b + b_lo[k]
-            v = m_hi[k] * a + b_hi[k]
-            a, b = (u, v) if u <= v else (v, u)
-        done = abs(a - lo) <= tol and abs(b - hi) <= tol
-        lo, hi = a, b
-        if done:
-            break
-    else:
-        log.warning("confinement interval not converged after %d laps (worst case %.6g)",
-                    max_laps, worst)
-    return np.clip(out, 0.0, np.asarray(lengths, dtype=float)[:, None])
-
-
 # ---------------------------------------------------------------------------- result
 @dataclass(frozen=True, eq=False)
 class PatrolResult(Outcome):
@@ -693,56 +518,6 @@ def _num(v):
 
 def _ends(part: Partition, s: int) -> list:
     return [part.seg_start[s].tolist(), part.seg_end[s].tolist()]
-
-
-def patrol_report(result: PatrolResult) -> str:
-    """The table ``synth patrol`` prints: cycle, intervals, limit cycle, confinement.
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> from synth.graph import bounce_graph
-    >>> G = bounce_graph(load_environment("square"))
-    >>> print(patrol_report(plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)))).splitlines()[0])
-    patrol of edges 0, 1, 2, 3: optimal
-    """
-    q = result.query
-    what = "segments" if q.by_segment else "edges"
-    lines = [f"patrol of {what} {', '.join(map(str, q.sequence))}: {result.status}"]
-    cand = f"candidates: {result.candidates} (cap {result.cap}"
-    cand += ", truncated)" if result.truncated else ")"
-    cand += f", solved {result.candidates_tried}, {result.solves} convex solves"
-    lines.append(cand)
-    if result.reason:
-        lines.append(f"reason: {result.reason}")
-    if q.objective == "tradeoff" and len(result.curve):
-        lines.append("tradeoff:    rho   best width (deg)")
-        for r, w in result.curve:
-            ws = f"{math.degrees(w):10.4f}" if math.isfinite(w) else "      none"
-            lines.append(f"          {r:6.3f}   {ws}")
-    if not result.found:
-        return "\n".join(lines)
-    c = result.cycle
-    lines.append(f"objective {q.objective}: {result.value:.6g}   narrowest width "
-                 f"{math.degrees(result.width):.4f} deg   required accuracy "
-                 f"{math.degrees(result.required_accuracy):.4f} deg")
-    lines.append(f"contraction per lap: {c.contraction:.6g} nominal, "
-                 f"{c.worst_contraction:.6g} worst case")
-    lines.append(f"laps to eps={c.epsilon:.4g}: {c.laps_to_epsilon} ({c.bounces_to_epsilon} "
-                 f"bounces); laps to confinement: {c.laps_to_confinement}")
-    head = (f"{'stage':>5} {'from':>5} {'to':>5} {'edge':>5} {'lo deg':>9} {'hi deg':>9} "
-            f"{'contact':>22} {'confined to':>22}")
-    lines.append(head)
-    segs = result.segments
-    for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
-        lo, hi = np.degrees(result.intervals[k])
-        px, py = c.points[k]
-        cl, ch = c.confinement[k]
-        lines.append(f"{k:>5} {a:>5} {b:>5} {result.edges[k]:>5} {lo:9.4f} {hi:9.4f} "
-                     f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
-    t = result.timings
-    lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
-    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- planner
@@ -903,80 +678,6 @@ def _times(t0, t1, t2, t3) -> Mapping[str, float]:
     return timings(candidates=t1 - t0, optimise=t2 - t1, cycle=t3 - t2, total=t3 - t0)
 
 
-# --------------------------------------------------------------------- convex polygons
-def _convex_ring(env: Environment) -> np.ndarray:
-    if env.holes:
-        raise InvalidQueryError(f"{env.name or 'environment'}: has holes; Lemma 3 and "
-                                "Theorem 1 need a convex polygon")
-    v = env.outer
-    a = np.roll(v, 1, axis=0)
-    b = np.roll(v, -1, axis=0)
-    cross = (v[:, 0] - a[:, 0]) * (b[:, 1] - v[:, 1]) - (v[:, 1] - a[:, 1]) * (b[:, 0] - v[:, 0])
-    if np.any(cross <= 1e-12 * env.scale**2):
-        k = int(np.argmax(cross <= 1e-12 * env.scale**2))
-        raise InvalidQueryError(
-            f"{env.name or 'environment'}: vertex {k} is not strictly convex; Lemma 3 and "
-            "Theorem 1 need a strictly convex polygon"
-        )
-    return v
-
-
-def _interior_angles(v: np.ndarray) -> np.ndarray:
-    """φ_i, the interior angle at vertex i (between edges i-1 and i)."""
-    a = np.roll(v, 1, axis=0) - v
-    b = np.roll(v, -1, axis=0) - v
-    return np.arctan2(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b, axis=1))
-
-
-def lemma3_range(env: Environment) -> tuple[float, float]:
-    """Lemma 3: fixed angles θ in ``(0, θ_max)`` give a counter-clockwise cycle visiting
-    every edge of a convex polygon in order, from any start.
-
-    ``θ_max = min(min_i ∠v_{i+2} v_i v_{i+1}, min_i (π/2 − φ_i / 2))``: the first term keeps
-    every bounce on the next edge, the second makes every bounce contract (Lemma 2). The
-    clockwise cycle is the mirror image, θ in ``(π − θ_max, π)``.
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> lo, hi = lemma3_range(load_environment("square"))
-    >>> lo, round(hi / math.pi, 12)
-    (0.0, 0.25)
-    """
-    v = _convex_ring(env)
-    v1 = np.roll(v, -1, axis=0)
-    v2 = np.roll(v, -2, axis=0)
-    a, b = v1 - v, v2 - v
-    reach = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1))
-    phi = _interior_angles(v)
-    return 0.0, float(min(reach.min(), (0.5 * math.pi - 0.5 * phi).min()))
-
-
-def theorem1_fixed_point(env: Environment, theta: float) -> float:
-    """Theorem 1's ``d_FP``: distance from ``v_0`` of the limit cycle's contact on edge 0 under
-    the fixed rule ``θ`` (counter-clockwise cycle, θ in Lemma 3's range).
-
-    ``d_FP = Σ_j (−1)^{n−j−1} ℓ_j Π_{k=j}^{n−1} C_k / (1 − (−1)^n Π_k C_k)`` with
-    ``C_k = sin θ / sin(θ + φ_{k+1})`` (Def. 11, right transition at vertex ``k + 1``).
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> round(theorem1_fixed_point(load_environment("square"), math.atan(0.5)), 9)
-    33.333333333
-    """
-    v = _convex_ring(env)
-    n = len(v)
-    if not (0.0 < theta <= 0.5 * math.pi):
-        raise InvalidQueryError(f"theta {theta!r} must lie in (0, π/2] (Theorem 1)")
-    phi = _interior_angles(v)
-    ell = env.edge_length
-    C = np.sin(theta) / np.sin(theta + np.roll(phi, -1))  # C_k for the bounce k -> k+1
-    tail = np.cumprod(C[::-1])[::-1]                      # Π_{k=j}^{n-1} C_k
-    sign = (-1.0) ** (n - np.arange(n) - 1)
-    return float(np.sum(sign * ell * tail) / (1.0 - (-1.0) ** n * np.prod(C)))
-
-
 def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str = "width",
                   rho: float = 0.9, epsilon: float | None = None,
                   margin: float = DEFAULT_MARGIN) -> PatrolResult:
@@ -997,7 +698,7 @@ def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str =
     """
     part: Partition = G.graph["partition"]
     env = part.env
-    _convex_ring(env)
+    convex_ring(env)
     edges = tuple(range(env.n_edges))
     if theta is None:
         return plan_patrol(G, PatrolQuery(edges=edges, objective=objective, rho=rho,

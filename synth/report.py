@@ -1,4 +1,4 @@
-"""Reports: the figures of a bounce graph as a printable table and a self-contained JSON.
+"""Reports: a bounce graph's figures and a patrol's table, as printable text and JSON.
 
 The JSON written by ``synth analyze --json`` holds the oriented environment, every segment
 (id, endpoints, original edge) and every arc with its side, ψ and safe interval(s), so that the
@@ -7,11 +7,15 @@ graph can be checked without the library.
 
 from __future__ import annotations
 
+import math
+
 import networkx as nx
+import numpy as np
 
 from synth.graph import INTERVALS, PSI, SIDE, graph_stats
+from synth.patrol import PatrolResult
 
-__all__ = ["graph_report", "format_graph_report"]
+__all__ = ["graph_report", "format_graph_report", "patrol_report"]
 
 
 def graph_report(G: nx.DiGraph, timings: dict | None = None) -> dict:
@@ -72,4 +76,55 @@ def format_graph_report(rep: dict) -> str:
     ]
     for k, v in rep["timings_s"].items():
         lines.append(f"time {k:<16} {v * 1e3:.1f} ms")
+    return "\n".join(lines)
+
+
+def patrol_report(result: PatrolResult) -> str:
+    """The table ``synth patrol`` prints: cycle, intervals, limit cycle, confinement.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> from synth.patrol import PatrolQuery, plan_patrol
+    >>> G = bounce_graph(load_environment("square"))
+    >>> print(patrol_report(plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)))).splitlines()[0])
+    patrol of edges 0, 1, 2, 3: optimal
+    """
+    q = result.query
+    what = "segments" if q.by_segment else "edges"
+    lines = [f"patrol of {what} {', '.join(map(str, q.sequence))}: {result.status}"]
+    cand = f"candidates: {result.candidates} (cap {result.cap}"
+    cand += ", truncated)" if result.truncated else ")"
+    cand += f", solved {result.candidates_tried}, {result.solves} convex solves"
+    lines.append(cand)
+    if result.reason:
+        lines.append(f"reason: {result.reason}")
+    if q.objective == "tradeoff" and len(result.curve):
+        lines.append("tradeoff:    rho   best width (deg)")
+        for r, w in result.curve:
+            ws = f"{math.degrees(w):10.4f}" if math.isfinite(w) else "      none"
+            lines.append(f"          {r:6.3f}   {ws}")
+    if not result.found:
+        return "\n".join(lines)
+    c = result.cycle
+    lines.append(f"objective {q.objective}: {result.value:.6g}   narrowest width "
+                 f"{math.degrees(result.width):.4f} deg   required accuracy "
+                 f"{math.degrees(result.required_accuracy):.4f} deg")
+    lines.append(f"contraction per lap: {c.contraction:.6g} nominal, "
+                 f"{c.worst_contraction:.6g} worst case")
+    lines.append(f"laps to eps={c.epsilon:.4g}: {c.laps_to_epsilon} ({c.bounces_to_epsilon} "
+                 f"bounces); laps to confinement: {c.laps_to_confinement}")
+    head = (f"{'stage':>5} {'from':>5} {'to':>5} {'edge':>5} {'lo deg':>9} {'hi deg':>9} "
+            f"{'contact':>22} {'confined to':>22}")
+    lines.append(head)
+    segs = result.segments
+    for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
+        lo, hi = np.degrees(result.intervals[k])
+        px, py = c.points[k]
+        cl, ch = c.confinement[k]
+        lines.append(f"{k:>5} {a:>5} {b:>5} {result.edges[k]:>5} {lo:9.4f} {hi:9.4f} "
+                     f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
+    t = result.timings
+    lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
     return "\n".join(lines)

@@ -32,6 +32,7 @@ ORDER = (
     "certify",
     "navigate",
     "optimize",
+    "cycles",
     "patrol",
     "funnel",
     "localize",

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from synth.cli_funnel import add_localize_parser, funnel_plan, run_localize
+from synth.cycles import laps_to_epsilon
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
-from synth.localize import laps_to_epsilon, localize, propagate_pieces
+from synth.localize import localize, propagate_pieces
 from synth.simulate import run_schedule
 
 

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from synth.cycles import cycle_data, lemma3_range, theorem1_fixed_point
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph, safe_graph
@@ -24,12 +25,9 @@ from synth.patrol import (
     PatrolQuery,
     candidate_cycles,
     convex_patrol,
-    cycle_data,
-    lemma3_range,
-    patrol_report,
     plan_patrol,
-    theorem1_fixed_point,
 )
+from synth.report import patrol_report
 from synth.rules import Rule
 from synth.simulate import rollout, run_schedule
 
