@@ -41,7 +41,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "partition": "synth.partition", "Partition": "synth.partition",
     "bounce_graph": "synth.graph", "safe_graph": "synth.graph",
-    "safe_intervals": "synth.graph", "graph_stats": "synth.graph",
+    "safe_intervals": "synth.safety", "graph_stats": "synth.graph",
     "beam_is_safe": "synth.transition", "landing_interval": "synth.transition",
     "contraction": "synth.transition",
     "Rule": "synth.rules", "rollout": "synth.simulate", "run_schedule": "synth.simulate",
@@ -54,7 +54,7 @@ _LAZY = {
     "worst_case": "synth.generate",
     "graph_report": "synth.report",
     "ray_shoot": "synth.geometry", "orient": "synth.geometry",
-    "certified_arcs": "synth.graph",
+    "certified_arcs": "synth.safety",
     "plan_funnel": "synth.funnel", "tracked_reach": "synth.funnel",
     "propagate_sets": "synth.funnel", "propagate_path": "synth.funnel",
     "localize": "synth.localize", "laps_to_epsilon": "synth.localize",

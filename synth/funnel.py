@@ -43,10 +43,11 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVAL, ROUNDING, certified_arcs, in_hull, safe_graph
+from synth.graph import INTERVAL, safe_graph
 from synth.navigate import ResolvedSet, resolve_set
 from synth.partition import Partition
 from synth.plan import Plan, Stage
+from synth.safety import ROUNDING, certified_arcs, in_hull, safe_intervals
 from synth.transition import beam_is_safe, landing_position, segment_frames
 
 __all__ = [
@@ -535,8 +536,6 @@ def _warm_start(env, G, part, S: ResolvedSet, path, geoms, targets, min_width):
 
 
 def _safe_from(env, src, dst) -> tuple:
-    from synth.graph import safe_intervals
-
     if src[2] - src[1] < 0:
         return ()
     return safe_intervals(env, src, dst)

@@ -6,7 +6,7 @@ in its target. Intermediate sources are whole segments (the paper's safe plannin
 stage starts from the start set S and the last ends in the goal set G, each a segment, a
 sub-interval of a segment or a whole original edge (:class:`BoundarySet`). For sets that are
 not whole segments the first and last stages' intervals are the exact safe sets of DESIGN §3
-(:func:`synth.graph.safe_intervals`), which may be wider than, or exist where, the
+(:func:`synth.safety.safe_intervals`), which may be wider than, or exist where, the
 whole-segment ones do not.
 
 Every objective is exact over this model within ``max_bounces`` = k stages:
@@ -42,9 +42,10 @@ import networkx as nx
 import numpy as np
 
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVALS, safe_intervals
+from synth.graph import INTERVALS
 from synth.partition import Partition
 from synth.plan import Plan, PlanSet, Stage
+from synth.safety import safe_intervals
 
 __all__ = ["OBJECTIVES", "BoundarySet", "ResolvedSet", "resolve_set", "ArcTable", "arc_table",
            "plan_navigation"]
@@ -156,7 +157,7 @@ class ResolvedSet:
 
     @property
     def piece(self) -> tuple[int, float, float]:
-        """(edge, lo, hi): the form :func:`synth.graph.safe_intervals` and set propagation
+        """(edge, lo, hi): the form :func:`synth.safety.safe_intervals` and set propagation
         take."""
         return self.edge, self.edge_lo, self.edge_hi
 

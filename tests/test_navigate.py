@@ -2,7 +2,7 @@
 
 Known answers come from the paper (§7.1.2) and from the reference implementation's measured
 output (``../shared/reference/bounce_viz/paper_two_rooms_example.json``, quoted below as
-numbers). synth rounds every interval inward by ``graph.ROUNDING`` = 1e-6 rad, so the paper's
+numbers). synth rounds every interval inward by ``safety.ROUNDING`` = 1e-6 rad, so the paper's
 4-decimal figures are compared with an absolute tolerance of 1e-4.
 """
 
@@ -16,8 +16,9 @@ import pytest
 from synth.certify import certify_plan, simulate_plan
 from synth.environment import model_names
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVALS, ROUNDING, safe_graph, safe_intervals
+from synth.graph import INTERVALS, safe_graph
 from synth.navigate import OBJECTIVES, BoundarySet, arc_table, plan_navigation
+from synth.safety import ROUNDING, safe_intervals
 
 PAPER_TOL = 1e-4
 LEFT_ROOM = (0, 1, 2, 19, 20, 21, 22, 23, 24, 25, 26)

@@ -15,8 +15,9 @@ from test_graph import _collinear, brute_arcs_pairs, sample_rays
 from test_partition import _visible_vertex_sets
 
 from synth.environment import load_environment
-from synth.graph import MARGINS, bounce_graph
+from synth.graph import bounce_graph
 from synth.partition import partition
+from synth.safety import MARGINS
 
 MASTER = "master_HEAD_152343e"
 #: Small hole-free polygons of the corpus that also have the reference's arc lists.

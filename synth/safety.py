@@ -1,0 +1,518 @@
+"""One stage's safe sets: blockers, certified safe intervals, and where a beam lands.
+
+Everything here is about a single transition from a *piece* of one original edge (the robot
+may be anywhere in [x_lo, x_hi]) to a piece of another, in the source's frame of DESIGN §3;
+nothing here touches the bounce graph. :mod:`synth.graph` runs these functions over every pair
+of segments and stores the answers on arcs; the queries (:mod:`synth.navigate`,
+:mod:`synth.funnel`, :mod:`synth.localize`) call them directly for start and goal sets that
+are not whole segments and for tracked position sets.
+
+- **Blockers** (:func:`in_hull`, :func:`blockers`, :func:`blocker_sides`): the boundary
+  vertices inside conv(source ∪ target) that a beam must pass, and the side of the beam each
+  one must lie on (the chains of DESIGN §3; vertices of other rings are free: one homotopy
+  class per side).
+- **Safe intervals** (:func:`safe_intervals`, :func:`certified_arcs`): the Pareto-maximal
+  intervals of DESIGN §3's linear constraints in cotangent coordinates, each certified by the
+  exact beam test :func:`synth.transition.beam_is_safe` after rounding inward by
+  :data:`ROUNDING` (wider :data:`MARGINS` where near-degenerate geometry needs them).
+- **Set propagation** (:func:`propagate_sets`): whether a beam is safe and the interval it
+  lands in, by the one corner-ray landing rule :func:`synth.transition.landing_interval`
+  (the certificate needs it too, so it lives one stage earlier), optionally padded outward
+  by :data:`SET_PAD` so that rounding can only make a tracked set larger.
+
+Positions are arc lengths along original edges from their start vertices; actions are
+radians in (0, π) from the edge's direction.
+
+How visibility of a target piece is decided (per source piece, vectorised over targets and
+edges): from a point p on s, piece j is visible iff the angular range of j seen from p is not
+covered by the angular intervals of the other edges clipped to the region between s's line
+and j's line. The coverage pattern changes only where p is collinear with a vertex inside
+conv(s ∪ j) and an endpoint of j (the partition removes vertex-vertex events from open
+segments), so one test between consecutive such events decides the whole piece exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synth.environment import Environment
+from synth.transition import beam_is_safe
+
+__all__ = [
+    "ROUNDING",
+    "MARGINS",
+    "in_hull",
+    "safe_intervals",
+    "certified_arcs",
+]
+
+#: Every stored interval is shrunk by this many radians at both ends (rounded inward), so a
+#: robot executing any action inside it keeps a margin from the exact boundary of safety.
+ROUNDING = 1e-6
+#: Wider inward margins tried, in order, for a candidate that fails certification at ROUNDING.
+MARGINS = (ROUNDING, 1e-5, 1e-4, 1e-3)
+_ANG_EPS = 1e-11  # angular gap that counts as a sightline
+
+
+def _local(origin, t, nrm, pts):
+    rel = pts - origin
+    return np.stack([rel @ t, rel @ nrm], axis=-1)
+
+
+def in_hull(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
+    """Closed test of points W against conv(source piece ∪ target piece), per target.
+
+    All in the source's frame: the source piece is [x_lo, x_hi] on the x axis, target k runs
+    from j0[k] to j1[k], and every point of W (n, 2) lies on or above the x axis (the free
+    side). conv{s0, s1, j0, j1} is the union of the four triangles on its points
+    (Carathéodory); their edges use five distinct directed lines, since every point lies
+    left of s0 -> s1. Returns (k, n) bool; within ``tol`` counts as inside.
+
+    Examples
+    --------
+    >>> W = np.array([[0.5, 0.5], [3.0, 0.5]])
+    >>> in_hull(W, 0.0, 1.0, np.array([[0.0, 1.0]]), np.array([[1.0, 1.0]]), 1e-9).tolist()
+    [[True, False]]
+    """
+    wx, wy = W[None, :, 0], W[None, :, 1]
+
+    def D(px, py, qx, qy):  # > 0 where w is left of p -> q
+        return (qx - px)[:, None] * (wy - py[:, None]) - (qy - py)[:, None] * (wx - px[:, None])
+
+    k = len(j0)
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    s1j0 = D(zx1, zy, a, b)
+    s0j0 = D(zx0, zy, a, b)
+    j0j1 = D(a, b, c, d)
+    s0j1 = D(zx0, zy, c, d)
+    s1j1 = D(zx1, zy, c, d)
+    e = tol * tol
+
+    def tri(*vals):  # all of one sign (zeros allowed)
+        neg = np.zeros(vals[0].shape, dtype=bool)
+        pos = np.zeros(vals[0].shape, dtype=bool)
+        for v in vals:
+            neg |= v < -e
+            pos |= v > e
+        return ~(neg & pos)
+
+    one = np.ones_like(s1j0)
+    return (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
+            | tri(s1j0, j0j1, -s1j1))
+
+
+def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
+               t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
+               candidates: bool = True, clear_out: list | None = None,
+               known_clear: np.ndarray | None = None):
+    """Visible target pieces of a source piece, with safe-interval candidates.
+
+    The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
+    are pieces [t_u0, t_u1] of original edges ``t_edge``.  Returns ``(T, (ct, c_lo, c_hi))``:
+    the indices of visible targets and candidate maximal intervals in cot coordinates
+    (c_lo = cot lo, c_hi = cot hi) for target ``T[ct]``.  ``assume_visible`` skips the
+    visibility test (the caller knows the pairs are arcs: visibility is symmetric, so the
+    graph tests each unordered pair once); ``candidates=False`` skips the intervals. When
+    ``clear_out`` is a list, the mask of visible targets that are *entirely* visible (nothing
+    of the boundary inside conv(s ∪ j)) is appended to it; ``known_clear`` (per target) marks
+    pairs already known to be entirely visible, whose hull test is skipped.
+    """
+    tol = env.tolerance
+    o = env.edge_start[e_s]
+    t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
+    nrm = np.array([-t[1], t[0]])
+    te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
+    P0 = env.edge_start[t_edge] + te * t_u0[:, None]
+    P1 = env.edge_start[t_edge] + te * t_u1[:, None]
+    J0 = _local(o, t, nrm, P0)
+    J1 = _local(o, t, nrm, P1)
+    # Only the part of a target above s's line can be reached: clip it there.
+    for P, Q in ((J0, J1), (J1, J0)):
+        cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
+        if cut.any():
+            w = P[cut, 1] / (P[cut, 1] - Q[cut, 1])
+            P[cut] = P[cut] + w[:, None] * (Q[cut] - P[cut])
+            P[cut, 1] = 0.0
+    dj = J1 - J0
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    # j must rise above s's line, and s must lie on j's free (left) side.
+    front = (J0[:, 1] > tol) | (J1[:, 1] > tol)
+    gs0 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_lo - J0[:, 0])
+    gs1 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_hi - J0[:, 0])
+    with np.errstate(invalid="ignore"):
+        front &= (np.maximum(gs0, gs1) > tol * lj) & (t_edge != e_s) & (lj > tol)
+    T = np.nonzero(front)[0]
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+    if len(T) == 0:
+        return T, empty
+    # Only vertices above s's line can block, and only edges reaching above it: cull the
+    # rest once per source (about half of them).
+    V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
+    A, B = V, V[env.edge_next]                       # edge k runs from vertex k to its next
+    vsel = np.nonzero(V[:, 1] > tol)[0]
+    W = V[vsel]
+    esel = np.nonzero(np.maximum(A[:, 1], B[:, 1]) > tol)[0]
+    esel = esel[esel != e_s]
+    A, B = A[esel], B[esel]
+    emap = np.full(env.n_edges, -1)
+    emap[esel] = np.arange(len(esel))
+    j0, j1 = J0[T], J1[T]
+    inh = np.zeros((len(T), len(W)), dtype=bool)
+    rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
+    if len(rows):
+        r0, r1 = j0[rows], j1[rows]
+        djT = dj[T[rows]]
+        gw = (djT[:, None, 0] * (W[None, :, 1] - r0[:, None, 1])
+              - djT[:, None, 1] * (W[None, :, 0] - r0[:, None, 0])) / lj[T[rows]][:, None]
+        inh[rows] = in_hull(W, x_lo, x_hi, r0, r1, tol) & (W[None, :, 1] > tol) & (gw > tol)
+    if not assume_visible:
+        seen, clear = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
+        T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
+        if clear_out is not None:
+            clear_out.append(clear[seen])
+    if len(T) == 0 or not candidates:
+        return T, empty
+    return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)
+
+
+def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Edges crossing the hull's connecting sides (x_lo,0)-j1 and (x_hi,0)-j0, per target.
+
+    Returns ``(blocked, clear)``: some edge certainly crosses a side (beyond ``tol``), or no
+    edge crosses either side even in exact-zero-tolerance floats.  With no vertex in the hull,
+    an edge meeting its interior must cross a side, so ``clear`` means entirely visible and
+    ``blocked`` means separated; targets that are neither are decided by sampling.
+    """
+    k = len(j0)
+    # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
+    px = np.array([x_lo, x_hi])[:, None, None]
+    Q = np.stack([j1, j0])[:, :, None, :]                       # (2, k, 1, 2)
+    qx, qy = Q[..., 0], Q[..., 1]
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    # Which edges straddle a side's line (cheap, dense); the rest only on those (sparse).
+    d1 = (qx - px) * ay - qy * (ax - px)
+    d2 = (qx - px) * by - qy * (bx - px)
+    sd, r, e = np.nonzero(d1 * d2 < 0)
+    keep = jedge[r] != e
+    sd, r, e = sd[keep], r[keep], e[keep]
+    blocked = np.zeros(k, dtype=bool)
+    touched = np.zeros(k, dtype=bool)
+    if len(r) == 0:
+        return blocked, ~touched
+    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
+    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, 0, 0]
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    proper = d3 * d4 < 0
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = proper & (np.minimum(np.abs(d1[sd, r, e]), np.abs(d2[sd, r, e])) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    blocked[r[strict]] = True
+    touched[r[proper]] = True
+    return blocked, ~touched
+
+
+def _visibility(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
+    """Which targets are visible, and which of those entirely visible (per target, exact).
+
+    Targets with no vertex in conv(s ∪ j) are decided by the side-crossing test; the others
+    by sampling positions between events (p, vertex in hull, endpoint of j).
+    """
+    k = len(j0)
+    seen = np.zeros(k, dtype=bool)
+    clear = np.zeros(k, dtype=bool)
+    todo = np.ones(k, dtype=bool)
+    empty = np.nonzero(~inh.any(axis=1))[0]
+    if len(empty):
+        blocked, clr = _sides_crossed(A, B, emap[t_edge[empty]], x_lo, x_hi, j0[empty],
+                                      j1[empty], tol)
+        clear[empty[clr]] = seen[empty[clr]] = True
+        todo[empty[clr | blocked]] = False
+    rows = np.nonzero(todo)[0]
+    if len(rows):
+        seen[rows] = _visibility_sampled(W, A, B, emap, j0[rows], j1[rows], inh[rows],
+                                         t_edge[rows], x_lo, x_hi, tol)
+    return seen, clear
+
+
+def _visibility_sampled(W, A, B, emap, j0, j1, inh, t_edge, x_lo, x_hi, tol):
+    """Sample positions between events (p, vertex in hull, endpoint of j): exact per target."""
+    k = len(j0)
+    crit = []
+    for J in (j0, j1):
+        jy = J[:, None, 1]
+        wy = W[None, :, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = J[:, None, 0] + (W[None, :, 0] - J[:, None, 0]) * jy / (jy - wy)
+        ok = inh & (wy < jy - tol) & (xc > x_lo + tol) & (xc < x_hi - tol)
+        crit.append(np.where(ok, xc, np.inf))
+    crit = np.sort(np.concatenate(crit, axis=1), axis=1)
+    ncrit = int(np.isfinite(crit).sum(axis=1).max())
+    knots = np.concatenate([np.full((k, 1), x_lo), crit[:, :ncrit], np.full((k, 1), np.inf)],
+                           axis=1)
+    knots = np.where(np.isfinite(knots), knots, x_hi)
+    mids = 0.5 * (knots[:, :-1] + knots[:, 1:])
+    valid = (knots[:, 1:] - knots[:, :-1]) > tol
+    valid[:, 0] |= ~valid.any(axis=1)
+    st, sc = np.nonzero(valid)
+    xs = mids[st, sc]
+    Ar, Br, ok = _relevant_edges(A, B, emap[t_edge], x_lo, x_hi, j0, j1, tol)
+    vis = _visible_from(xs, j0[st], j1[st], Ar[st], Br[st], ok[st], tol)
+    seen = np.zeros(k, dtype=bool)
+    np.logical_or.at(seen, st, vis)
+    return seen
+
+
+def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Per target, the edges that can meet conv(s ∪ j), gathered into (k, K, 2) arrays.
+
+    An edge is dropped when both its endpoints lie strictly outside one side of the hull
+    (below s, beyond j, or — when the quadrilateral s0 s1 j0 j1 is convex — outside one of
+    its connecting sides); such an edge cannot block a sightline from s to j.  Returns the
+    gathered endpoints and a validity mask (padding is invalid).
+    """
+    k = len(j0)
+    ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
+    drop = np.broadcast_to((ay <= tol) & (by <= tol), (k, len(A))).copy()
+
+    def side(px, py, qx, qy):  # > 0 left of p -> q, per target and edge endpoint
+        return ((qx - px)[:, None] * (ay - py[:, None]) - (qy - py)[:, None] * (ax - px[:, None]),
+                (qx - px)[:, None] * (by - py[:, None]) - (qy - py)[:, None] * (bx - px[:, None]))
+
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    ga, gb = side(j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1])   # j's line: > 0 on s's side
+    drop |= (ga < 0) & (gb < 0)
+    ra, rb = side(zx1, zy, j0[:, 0], j0[:, 1])                # right side s1 -> j0
+    la, lb = side(j1[:, 0], j1[:, 1], zx0, zy)                # left side j1 -> s0
+
+    def cross(o, p, q):
+        return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+
+    s0, s1 = (zx0, zy), (zx1, zy)
+    J0, J1 = (j0[:, 0], j0[:, 1]), (j1[:, 0], j1[:, 1])
+    convex = ((cross(s0, s1, J0) >= 0) & (cross(s1, J0, J1) >= 0) & (cross(J0, J1, s0) >= 0)
+              & (cross(J1, s0, s1) >= 0))[:, None]
+    drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
+    has = jedge >= 0
+    drop[np.nonzero(has)[0], jedge[has]] = True
+    keep = ~drop
+    K = max(int(keep.sum(axis=1).max()), 1)
+    order = np.argsort(drop, axis=1, kind="stable")[:, :K]
+    ok = np.take_along_axis(keep, order, axis=1)
+    return A[order], B[order], ok
+
+
+def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
+    """Pareto-maximal safe intervals in cot coordinates: blockers with forced sides (same
+    ring: the chains of DESIGN §3) or free (other rings: either side, one class each)."""
+    ring_i = env.edge_ring[e_s]
+    off = env.ring_offsets
+    vring = env.edge_ring
+    N = np.diff(off)[vring[vsel]]                 # ring size per vertex
+    kw = vsel - off[vring[vsel]]                  # local index per vertex
+    es = e_s - off[ring_i]
+    ej = t_edge[T] - off[vring[t_edge[T]]]
+    same = (vring[t_edge[T]] == ring_i)[:, None] & (vring[vsel][None] == ring_i)
+    Nr = N[None]
+    dw = (kw[None] - es) % Nr
+    dj_ = (ej[:, None] - es) % Nr
+    right = same & (dw > 0) & (dw <= dj_)
+    left = same & ~right
+    free = ~same
+    wy = np.where(W[:, 1] > tol, W[:, 1], np.nan)
+    r_w = (W[:, 0] - x_hi) / wy
+    l_w = (W[:, 0] - x_lo) / wy
+    inf = np.inf
+    y0 = np.where(j0[:, 1] > tol, j0[:, 1], 1.0)
+    y1 = np.where(j1[:, 1] > tol, j1[:, 1], 1.0)
+    rj = np.where(j0[:, 1] > tol, (j0[:, 0] - x_hi) / y0,
+                  np.where(j0[:, 0] > x_hi - tol, inf, -inf))
+    lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
+                   np.where(j1[:, 0] < x_lo + tol, -inf, inf))
+    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1))
+    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1))
+    fr = inh & free
+    # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
+    # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
+    rr = np.where(fr, r_w[None], -inf)
+    ll = np.where(fr, l_w[None], -inf)
+    below = rr < R[:, None]
+    cand_t = [np.arange(len(T))]
+    cand_lo = [R]
+    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1))]
+    if fr.any():
+        order = np.argsort(-rr, axis=1)
+        rs = np.take_along_axis(rr, order, axis=1)
+        ls = np.take_along_axis(ll, order, axis=1)
+        # suffix max of l over positions strictly after q (their r lies below rs[q])
+        suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
+        suf = np.concatenate([suf[:, 1:], np.full((len(T), 1), -inf)], axis=1)
+        q_t, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]))
+        cand_t.append(q_t)
+        cand_lo.append(rs[q_t, q_c])
+        cand_hi.append(np.maximum(L[q_t], suf[q_t, q_c]))
+    ct = np.concatenate(cand_t)
+    clo = np.concatenate(cand_lo)
+    chi = np.concatenate(cand_hi)
+    good = clo > chi
+    return ct[good], clo[good], chi[good]
+
+
+def _visible_from(xs, j0, j1, a, b, keep, tol):
+    """Whether open segment j is visible from (x, 0) for each sample (vectorised).
+
+    ``a``, ``b`` (S, K, 2) are the endpoints of the edges that may block sample s, ``keep``
+    (S, K) marks the real ones (the rest is padding).
+    """
+    S = len(xs)
+    if S == 0:
+        return np.zeros(0, dtype=bool)
+    px = xs[:, None]
+    th_s = np.arctan2(j0[:, 1], j0[:, 0] - xs)
+    th_e = np.arctan2(j1[:, 1], j1[:, 0] - xs)
+    d = j1 - j0
+    # Clip every edge to y >= 0 and to the near side of j's line, g >= 0.
+    keep = keep.copy()
+
+    def clip(a, b, fa, fb):
+        both_out = (fa < 0) & (fb < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = np.where(fa != fb, fa / (fa - fb), 0.0)
+        pt = a + tt[..., None] * (b - a)
+        a2 = np.where((fa < 0)[..., None], pt, a)
+        b2 = np.where((fb < 0)[..., None], pt, b)
+        return a2, b2, ~both_out
+
+    a, b, k1 = clip(a, b, a[..., 1], b[..., 1])
+    ga = d[:, None, 0] * (a[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (a[..., 0] - j0[:, None, 0])
+    gb = d[:, None, 0] * (b[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (b[..., 0] - j0[:, None, 0])
+    a, b, k2 = clip(a, b, ga, gb)
+    keep &= k1 & k2
+    ta = np.arctan2(np.maximum(a[..., 1], 0.0), a[..., 0] - px)
+    tb = np.arctan2(np.maximum(b[..., 1], 0.0), b[..., 0] - px)
+    lo = np.maximum(np.minimum(ta, tb), th_s[:, None])
+    hi = np.minimum(np.maximum(ta, tb), th_e[:, None])
+    keep &= hi > lo
+    lo = np.where(keep, lo, np.inf)
+    hi = np.where(keep, hi, -np.inf)
+    order = np.argsort(lo, axis=1)
+    lo = np.take_along_axis(lo, order, axis=1)
+    hi = np.take_along_axis(hi, order, axis=1)
+    reach = np.maximum.accumulate(hi, axis=1)
+    before = np.concatenate([th_s[:, None], np.maximum(reach[:, :-1], th_s[:, None])], axis=1)
+    gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
+    gap |= np.maximum(reach[:, -1], th_s) < th_e - _ANG_EPS
+    return gap & (th_e > th_s + _ANG_EPS)
+
+
+def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
+    """Angles from cot bounds, rounded inward, and the exact beam check of each candidate.
+
+    A candidate that fails at the standard rounding is retried with wider inward margins
+    (MARGINS): near-degenerate geometry (a tiny collinear segment between the source and a
+    target corner) needs an angular clearance of ~tol / distance for the corner ray to clear
+    the corner by the length tolerance. Shrinking an interval only makes it more conservative.
+    ``corners_only`` marks entirely visible pairs (nothing of the boundary in conv(s ∪ j)):
+    their beams need only the corner-landing part of the test.
+    """
+    lo0 = np.arctan2(1.0, c_lo)
+    hi0 = np.arctan2(1.0, c_hi)
+    lo = lo0 + ROUNDING
+    hi = hi0 - ROUNDING
+    cert = np.zeros(len(lo), dtype=bool)
+    for margin in MARGINS:
+        todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
+        lo[todo] = lo0[todo] + margin
+        hi[todo] = hi0[todo] - margin
+        step = 2048
+        light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
+        for mask, full in ((light, False), (~light, True)):
+            sel = todo[mask[todo]]
+            for c0 in range(0, len(sel), step):
+                sl = sel[c0 : c0 + step]
+                cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl],
+                                        tu1[sl], lo[sl], hi[sl], blockers=full)
+    return lo, hi, cert
+
+
+
+def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
+    """Maximal safe action intervals from a piece of one edge to a piece of another.
+
+    Parameters
+    ----------
+    env : Environment
+    source, target : (edge, lo, hi)
+        Pieces of original edges as arc lengths from the edge's start vertex. The robot may
+        be anywhere in the source piece; every action of a returned interval lands it inside
+        the target piece.
+
+    Returns
+    -------
+    tuple of (lo, hi)
+        Certified, inward-rounded intervals, widest first (one per homotopy class); empty
+        when no safe action exists.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> [round(v, 4) for v in safe_intervals(env, (0, 0.0, L), (1, 0.0, L))[0]]
+    [0.0, 0.7854]
+    """
+    e_t, u0, u1 = int(target[0]), float(target[1]), float(target[2])
+    _, lo, hi = certified_arcs(env, source, np.array([e_t]), np.array([u0]), np.array([u1]))
+    ivs = _pareto([(float(a), float(b)) for a, b in zip(lo, hi, strict=True)])
+    return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
+
+
+def certified_arcs(env: Environment, source: tuple, edges, lo, hi):
+    """Certified safe intervals from one source piece into many target pieces at once.
+
+    Parameters
+    ----------
+    env : Environment
+    source : (edge, lo, hi)
+        The source piece (arc lengths along an original edge).
+    edges, lo, hi : array_like, shape (T,)
+        Target pieces: original edge and arc-length interval of each.
+
+    Returns
+    -------
+    (target, lo, hi) : numpy arrays
+        One row per certified interval (several per target: one per homotopy class):
+        the target's index into ``edges`` and the inward-rounded interval.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> t, lo, hi = certified_arcs(env, (0, 0.0, L), [1, 2, 3], [0.0] * 3, [L] * 3)
+    >>> t.tolist(), [round(float(v), 4) for v in lo], [round(float(v), 4) for v in hi]
+    ([0, 2], [0.0, 2.3562], [0.7854, 3.1416])
+    """
+    e_s, x0, x1 = int(source[0]), float(source[1]), float(source[2])
+    te = np.asarray(edges, dtype=np.int64)
+    tu0, tu1 = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    T, (ct, clo, chi) = _arcs_from(env, e_s, x0, x1, te, tu0, tu1)
+    if len(ct) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    tt = T[ct]
+    k = len(ct)
+    a, b, cert = _certify(env, np.full(k, e_s), np.full(k, x0), np.full(k, x1), te[tt],
+                          tu0[tt], tu1[tt], clo, chi)
+    return tt[cert], a[cert], b[cert]
+
+
+
+def _pareto(ivs):
+    """Drop intervals contained in another (each kept one is a separate homotopy class)."""
+    out = []
+    for a in ivs:
+        if not any(b[0] <= a[0] and a[1] <= b[1] and b != a for b in ivs) and a not in out:
+            out.append(a)
+    return out
