@@ -56,7 +56,7 @@ _LAZY = {
     "ray_shoot": "synth.geometry", "orient": "synth.geometry",
     "certified_arcs": "synth.safety",
     "plan_funnel": "synth.funnel", "tracked_reach": "synth.funnel",
-    "propagate_sets": "synth.funnel", "propagate_path": "synth.funnel",
+    "propagate_sets": "synth.safety", "propagate_path": "synth.funnel",
     "localize": "synth.localize", "laps_to_epsilon": "synth.localize",
     "plot_environment": "synth.plot", "plot_trajectory": "synth.plot",
     "plot_rollouts": "synth.plot", "plot_safe_graph": "synth.plot",

@@ -8,8 +8,8 @@ cannot (the paper's Fig. 14: a wide start set funnelled through a narrow doorway
 
 Three layers:
 
-- **Set propagation** (:func:`propagate_sets`, :func:`propagate_path`): the exact beam test of
-  :func:`synth.transition.beam_is_safe` plus the exact landing interval, composed along a path.
+- **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
+  beam test plus the exact landing interval) composed along a path.
   Every reported set is padded outward by :data:`SET_PAD` × scale, so rounding can only make a
   plan more conservative.
 - **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
@@ -47,13 +47,12 @@ from synth.graph import INTERVAL, safe_graph
 from synth.navigate import ResolvedSet, resolve_set
 from synth.partition import Partition
 from synth.plan import Plan, Stage
-from synth.safety import ROUNDING, certified_arcs, in_hull, safe_intervals
-from synth.transition import beam_is_safe, landing_position, segment_frames
+from synth.safety import ROUNDING, certified_arcs, in_hull, propagate_sets, safe_intervals
+from synth.transition import segment_frames
 
 __all__ = [
     "SET_PAD",
     "FUNNEL_OBJECTIVES",
-    "propagate_sets",
     "propagate_path",
     "PathSets",
     "candidate_paths",
@@ -96,53 +95,6 @@ _STATUS = {
 
 
 # --------------------------------------------------------------------------- propagation
-def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi):
-    """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
-
-    Parameters
-    ----------
-    env : Environment
-    src_edge, dst_edge : (K,) int
-        Original edges of the source set and of the target piece.
-    x_lo, x_hi : (K,) float
-        Source positions (arc lengths along ``src_edge``).
-    u_lo, u_hi : (K,) float
-        The target piece on ``dst_edge`` the robot must land in.
-    lo, hi : (K,) float
-        Action intervals (radians).
-
-    Returns
-    -------
-    safe : (K,) bool
-        :func:`synth.transition.beam_is_safe`.
-    land_lo, land_hi : (K,) float
-        Exact landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> env = load_environment("square")
-    >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
-    >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
-    (True, 0.0, 50.0)
-    """
-    i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
-    j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
-    arrs = np.broadcast_arrays(i, j, *(np.asarray(v, dtype=float)
-                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi)))
-    i, j = arrs[0].astype(np.int64), arrs[1].astype(np.int64)
-    x_lo, x_hi, u_lo, u_hi, lo, hi = arrs[2:]
-    safe = beam_is_safe(env, i, x_lo, x_hi, j, u_lo, u_hi, lo, hi)
-    f = segment_frames(env.edge_start[i], env.edge_end[i])
-    e0 = f.to_local(env.edge_start[j])
-    e1 = f.to_local(env.edge_end[j])
-    psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = landing_position(e0, psi, lo, x_hi)
-        b = landing_position(e0, psi, hi, x_lo)
-    return safe, np.minimum(a, b), np.maximum(a, b)
-
-
 @dataclass(frozen=True)
 class PathSets:
     """Tracked sets along a path: ``sets[k]`` = (edge, lo, hi) before stage k (k = 0..K).

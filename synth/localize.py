@@ -32,7 +32,8 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.funnel import SET_PAD, propagate_sets
+from synth.funnel import SET_PAD
+from synth.safety import propagate_sets
 from synth.transition import segment_frames
 
 __all__ = ["Localization", "localize", "propagate_pieces", "laps_to_epsilon", "whole_boundary"]

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from synth.environment import Environment
-from synth.transition import beam_is_safe
+from synth.transition import beam_is_safe, landing_interval, segment_frames
 
 __all__ = [
     "ROUNDING",
@@ -44,6 +44,7 @@ __all__ = [
     "in_hull",
     "safe_intervals",
     "certified_arcs",
+    "propagate_sets",
 ]
 
 #: Every stored interval is shrunk by this many radians at both ends (rounded inward), so a
@@ -516,3 +517,51 @@ def _pareto(ivs):
         if not any(b[0] <= a[0] and a[1] <= b[1] and b != a for b in ivs) and a not in out:
             out.append(a)
     return out
+
+
+# --------------------------------------------------------------------------- propagation
+def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi):
+    """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
+
+    Parameters
+    ----------
+    env : Environment
+    src_edge, dst_edge : (K,) int
+        Original edges of the source set and of the target piece.
+    x_lo, x_hi : (K,) float
+        Source positions (arc lengths along ``src_edge``).
+    u_lo, u_hi : (K,) float
+        The target piece on ``dst_edge`` the robot must land in.
+    lo, hi : (K,) float
+        Action intervals (radians).
+
+    Returns
+    -------
+    safe : (K,) bool
+        :func:`synth.transition.beam_is_safe`.
+    land_lo, land_hi : (K,) float
+        Exact landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
+    >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
+    (True, 0.0, 50.0)
+    """
+    i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
+    j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
+    arrs = np.broadcast_arrays(i, j, *(np.asarray(v, dtype=float)
+                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi)))
+    i, j = arrs[0].astype(np.int64), arrs[1].astype(np.int64)
+    x_lo, x_hi, u_lo, u_hi, lo, hi = arrs[2:]
+    safe = beam_is_safe(env, i, x_lo, x_hi, j, u_lo, u_hi, lo, hi)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    e0 = f.to_local(env.edge_start[j])
+    e1 = f.to_local(env.edge_end[j])
+    psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = landing_interval(e0, psi, x_lo, x_hi, lo, hi)
+    # Sorted: a beam that does not land forward (unsafe) may give its corners either way.
+    return safe, np.minimum(a, b), np.maximum(a, b)

@@ -28,7 +28,6 @@ __all__ = [
     "hit_affine",
     "contraction",
     "landing_interval",
-    "landing_position",
     "beam_is_safe",
     "compose_affine",
 ]
@@ -115,17 +114,50 @@ def compose_affine(maps):
     return a, b
 
 
-def landing_interval(part, i, j, x_lo, x_hi, lo, hi):
-    """Arc-length interval on segment j reached from positions [x_lo, x_hi] on segment i with
-    actions [lo, hi]: bounded by the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4).
+def landing_interval(j0, psi, x_lo, x_hi, lo, hi):
+    """Where a beam lands on the target line: the hits of its two corner rays (DESIGN §4).
 
-    Only meaningful for a safe beam (see :func:`beam_is_safe`). Broadcasts.
+    The beam leaves positions [x_lo, x_hi] of the source with headings [lo, hi]. In the
+    source's frame every ray of it lies between the right corner ray (x_hi, lo) and the left
+    corner ray (x_lo, hi), so where every ray hits the target line forward, the beam lands in
+    the interval between those two hits. This is the one landing rule of synth: the beam
+    certificate (:func:`beam_is_safe`) and set propagation
+    (:func:`synth.safety.propagate_sets`) both use it.
+
+    Parameters
+    ----------
+    j0 : (..., 2) float
+        A point of the target line in the source's frame (arc lengths are measured from it).
+    psi : float or (...) float
+        Direction of the target line relative to the source (radians).
+    x_lo, x_hi : float or array
+        Source positions (arc lengths along the source line).
+    lo, hi : float or array
+        Headings in (0, π).
+
+    Returns
+    -------
+    right, left : float arrays
+        Arc lengths along the target line hit by the corner rays (x_hi, lo) and (x_lo, hi),
+        in this order (not sorted: for a beam that lands, ``right <= left``). Vectorised;
+        a ray parallel to the target gives ±inf, which callers must tolerate.
+
+    Examples
+    --------
+    The square's bottom edge to its right edge (ψ = π/2, the line x = 100): from [50, 100]
+    at 45° the beam lands on [0, 50].
+
+    >>> r, l = landing_interval(np.array([100.0, 0.0]), np.pi / 2, 50.0, 100.0, np.pi / 4,
+    ...                         np.pi / 4)
+    >>> round(float(r), 9) + 0.0, round(float(l), 9)
+    (0.0, 50.0)
     """
-    m1, q1 = hit_affine(part, i, j, lo)
-    m2, q2 = hit_affine(part, i, j, hi)
-    a = q1 + m1 * x_hi
-    b = q2 + m2 * x_lo
-    return np.minimum(a, b), np.maximum(a, b)
+
+    def hit(theta, x):  # arc length along the target line of the ray from (x, 0)
+        c = 1.0 / np.tan(theta)
+        return (x + c * j0[..., 1] - j0[..., 0]) / (np.cos(psi) - c * np.sin(psi))
+
+    return hit(lo, x_hi), hit(hi, x_lo)
 
 
 def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
@@ -179,8 +211,7 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
     lj = u_hi - u_lo
     tj = (j1 - j0) / lj[:, None]
     psi = np.arctan2(tj[:, 1], tj[:, 0])
-    u_r = landing_position(j0, psi, lo, x_hi)
-    u_l = landing_position(j0, psi, hi, x_lo)
+    u_r, u_l = landing_interval(j0, psi, x_lo, x_hi, lo, hi)
     # A corner of the beam that is also the target's endpoint (adjacent pieces sharing a
     # vertex) degenerates: every heading from it "lands" on that shared vertex.
     deg_r = np.hypot(j0[:, 0] - x_hi, j0[:, 1]) <= tol
@@ -221,21 +252,6 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
             crosses = _proper_cross(p0[:, None, :], p1[:, None, :], E0, E1, tol)
             ok &= ~(crosses & ~skip).any(axis=1) | deg
     return ok
-
-
-def landing_position(j0, psi, theta, x):
-    """Arc length along the target line (from j0) hit by the ray from (x, 0) at theta.
-
-    In the source's frame: the target line passes through j0 with direction angle psi; the
-    ray leaves the source line at x with heading theta in (0, π). Vectorised over arrays.
-
-    Examples
-    --------
-    >>> round(float(landing_position(np.array([0.0, 1.0]), 0.0, np.pi / 4, 0.0)), 12)
-    1.0
-    """
-    c = 1.0 / np.tan(theta)
-    return (x + c * j0[..., 1] - j0[..., 0]) / (np.cos(psi) - c * np.sin(psi))
 
 
 def _to_frames(f: Frame, pts: np.ndarray) -> np.ndarray:

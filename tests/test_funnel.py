@@ -19,12 +19,12 @@ from synth.funnel import (
     candidate_paths,
     plan_funnel,
     propagate_path,
-    propagate_sets,
     solve_path,
     tracked_reach,
 )
 from synth.graph import bounce_graph, graph_stats
 from synth.navigate import plan_navigation
+from synth.safety import propagate_sets
 from synth.simulate import run_schedule
 
 
