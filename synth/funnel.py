@@ -47,7 +47,14 @@ from synth.graph import INTERVAL, safe_graph
 from synth.navigate import ResolvedSet, resolve_set
 from synth.partition import Partition
 from synth.plan import Plan, Stage
-from synth.safety import ROUNDING, certified_arcs, in_hull, propagate_sets, safe_intervals
+from synth.safety import (
+    ROUNDING,
+    blocker_sides,
+    blockers,
+    certified_arcs,
+    propagate_sets,
+    safe_intervals,
+)
 from synth.transition import segment_frames
 
 __all__ = [
@@ -262,19 +269,10 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
     d = j1 - j0
     psi = math.atan2(d[1], d[0])
     W = f.to_local(env.vertices)
-    inh = in_hull(W, x0, x1, j0[None], j1[None], tol)[0]
-    gw = (d[0] * (W[:, 1] - j0[1]) - d[1] * (W[:, 0] - j0[0])) / math.hypot(*d)
-    inh &= (W[:, 1] > tol) & (gw > tol)
-    off = env.ring_offsets
+    inh = blockers(W, x0, x1, j0[None], j1[None], tol)[0]
     ring = env.edge_ring
     vid = np.arange(len(W))
-    N = np.diff(off)[ring[vid]]
-    same = (ring[vid] == ring[es]) & (ring[ej] == ring[es])
-    dw = (vid - off[ring[vid]] - (es - off[ring[es]])) % N
-    dj = (ej - off[ring[ej]] - (es - off[ring[es]])) % N
-    right = inh & same & (dw > 0) & (dw <= dj)
-    left = inh & same & ~((dw > 0) & (dw <= dj))
-    free = inh & ~same
+    right, left, free = (inh & side[0] for side in blocker_sides(env, es, [ej], vid))
     R = [W[right]]
     L = [W[left]]
     # The target piece's ends block too (unless they sit on the source's line: adjacent).

@@ -42,6 +42,8 @@ __all__ = [
     "ROUNDING",
     "MARGINS",
     "in_hull",
+    "blockers",
+    "blocker_sides",
     "safe_intervals",
     "certified_arcs",
     "propagate_sets",
@@ -103,6 +105,97 @@ def in_hull(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
             | tri(s1j0, j0j1, -s1j1))
 
 
+def blockers(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
+    """Which points can block a beam from a source piece into each target piece.
+
+    The blocker rule of DESIGN §3, in the source's frame: a point of W blocks target k when
+    it lies in the closed conv(source piece ∪ target piece) (:func:`in_hull`), strictly above
+    the source's line and strictly on the source's side of the target's line (beyond ``tol``):
+    points on the target's line or on the source's cannot stop a ray that lands.
+
+    Parameters
+    ----------
+    W : (n, 2) float
+        Candidate points (boundary vertices), in the source's frame.
+    x_lo, x_hi : float
+        The source piece on the x axis.
+    j0, j1 : (k, 2) float
+        Start and end of each target piece, in the source's frame.
+    tol : float
+        Length tolerance.
+
+    Returns
+    -------
+    (k, n) bool
+
+    Examples
+    --------
+    A vertex between the bottom and the top of a unit box blocks; one beside it does not,
+    nor one on the target itself.
+
+    >>> W = np.array([[0.5, 0.5], [3.0, 0.5], [0.5, 1.0]])
+    >>> blockers(W, 0.0, 1.0, np.array([[1.0, 1.0]]), np.array([[0.0, 1.0]]), 1e-9).tolist()
+    [[True, False, False]]
+    """
+    d = j1 - j0
+    lj = np.hypot(d[:, 0], d[:, 1])
+    gw = (d[:, None, 0] * (W[None, :, 1] - j0[:, None, 1])
+          - d[:, None, 1] * (W[None, :, 0] - j0[:, None, 0])) / lj[:, None]
+    return in_hull(W, x_lo, x_hi, j0, j1, tol) & (W[None, :, 1] > tol) & (gw > tol)
+
+
+def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices):
+    """The side of the beam each vertex must pass on, per target edge (DESIGN §3).
+
+    When the source and the target lie on one ring, the vertices of that ring's chain from the
+    source's end to the target's start lie right of every beam between them and the rest of
+    the ring lies left (the ring would cross the beam otherwise). Any other vertex (another
+    ring's, or every vertex when the target is on another ring than the source) may pass on
+    either side: each feasible choice is its own homotopy class. Only the vertices that are
+    :func:`blockers` matter; this rule is purely combinatorial (ring order).
+
+    Parameters
+    ----------
+    env : Environment
+    src_edge : int
+        The source's original edge.
+    dst_edges : (k,) int
+        Target edges.
+    vertices : (n,) int
+        Vertex ids (vertex v starts edge v).
+
+    Returns
+    -------
+    right, left, free : (k, n) bool
+        A partition of the (target, vertex) pairs.
+
+    Examples
+    --------
+    In the square, from the bottom edge 0 to the top edge 2, vertex 2 (the top right corner,
+    on the chain 0 -> 2) is right of the beam and vertex 3 left.
+
+    >>> from synth.environment import load_environment
+    >>> r, l, f = blocker_sides(load_environment("square"), 0, np.array([2]), np.array([2, 3]))
+    >>> r.tolist(), l.tolist(), f.tolist()
+    ([[True, False]], [[False, True]], [[False, False]])
+    """
+    dst_edges = np.asarray(dst_edges, dtype=np.int64)
+    vertices = np.asarray(vertices, dtype=np.int64)
+    ring_i = env.edge_ring[src_edge]
+    off = env.ring_offsets
+    vring = env.edge_ring                         # vertex v starts edge v: the same ring
+    N = np.diff(off)[vring[vertices]]             # ring size per vertex
+    kw = vertices - off[vring[vertices]]          # local index per vertex
+    es = src_edge - off[ring_i]
+    ej = dst_edges - off[vring[dst_edges]]
+    same = (vring[dst_edges] == ring_i)[:, None] & (vring[vertices][None] == ring_i)
+    Nr = N[None]
+    dw = (kw[None] - es) % Nr
+    dj_ = (ej[:, None] - es) % Nr
+    right = same & (dw > 0) & (dw <= dj_)
+    return right, same & ~right, ~same
+
+
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
@@ -162,11 +255,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     inh = np.zeros((len(T), len(W)), dtype=bool)
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     if len(rows):
-        r0, r1 = j0[rows], j1[rows]
-        djT = dj[T[rows]]
-        gw = (djT[:, None, 0] * (W[None, :, 1] - r0[:, None, 1])
-              - djT[:, None, 1] * (W[None, :, 0] - r0[:, None, 0])) / lj[T[rows]][:, None]
-        inh[rows] = in_hull(W, x_lo, x_hi, r0, r1, tol) & (W[None, :, 1] > tol) & (gw > tol)
+        inh[rows] = blockers(W, x_lo, x_hi, j0[rows], j1[rows], tol)
     if not assume_visible:
         seen, clear = _visibility(W, A, B, emap, j0, j1, inh, t_edge[T], x_lo, x_hi, tol)
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
@@ -308,20 +397,7 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
 def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     """Pareto-maximal safe intervals in cot coordinates: blockers with forced sides (same
     ring: the chains of DESIGN §3) or free (other rings: either side, one class each)."""
-    ring_i = env.edge_ring[e_s]
-    off = env.ring_offsets
-    vring = env.edge_ring
-    N = np.diff(off)[vring[vsel]]                 # ring size per vertex
-    kw = vsel - off[vring[vsel]]                  # local index per vertex
-    es = e_s - off[ring_i]
-    ej = t_edge[T] - off[vring[t_edge[T]]]
-    same = (vring[t_edge[T]] == ring_i)[:, None] & (vring[vsel][None] == ring_i)
-    Nr = N[None]
-    dw = (kw[None] - es) % Nr
-    dj_ = (ej[:, None] - es) % Nr
-    right = same & (dw > 0) & (dw <= dj_)
-    left = same & ~right
-    free = ~same
+    right, left, free = blocker_sides(env, e_s, t_edge[T], vsel)
     wy = np.where(W[:, 1] > tol, W[:, 1], np.nan)
     r_w = (W[:, 0] - x_hi) / wy
     l_w = (W[:, 0] - x_lo) / wy
