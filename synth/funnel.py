@@ -9,9 +9,9 @@ cannot (the paper's Fig. 14: a wide start set funnelled through a narrow doorway
 Three layers:
 
 - **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
-  beam test plus the exact landing interval) composed along a path.
-  Every reported set is padded outward by :data:`SET_PAD` × scale, so rounding can only make a
-  plan more conservative.
+  beam test plus the exact landing interval) composed along a path. Every reported set is
+  padded outward by :data:`synth.safety.SET_PAD` × scale, so rounding can only make a plan
+  more conservative.
 - **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
   paths, shortest first, whose first stage is safe from the start set), a smooth nonconvex NLP
   (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per path length with
@@ -49,6 +49,7 @@ from synth.partition import Partition
 from synth.plan import Plan, Stage
 from synth.safety import (
     ROUNDING,
+    SET_PAD,
     blocker_sides,
     blockers,
     certified_arcs,
@@ -58,7 +59,6 @@ from synth.safety import (
 from synth.transition import segment_frames
 
 __all__ = [
-    "SET_PAD",
     "FUNNEL_OBJECTIVES",
     "propagate_path",
     "PathSets",
@@ -73,9 +73,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Tracked sets are widened by this fraction of the environment's scale at both ends (outward
-#: rounding), ten times the beam certificate's margin so a padded set still certifies.
-SET_PAD = 1e-8
 #: Homotopy classes tried per candidate path beyond the default (one hole moved at a time).
 MAX_FLIPS = 4
 #: Objectives of :func:`plan_funnel`.
@@ -151,10 +148,10 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     sets = [(int(start[0]), float(start[1]), float(start[2]))]
     for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
         s = sets[-1]
-        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi)
+        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi, pad=pad)
         if not ok[0]:
             return PathSets(tuple(sets), False, k)
-        sets.append((int(e), max(float(a[0]) - pad, float(t0)), min(float(b[0]) + pad, float(t1))))
+        sets.append((int(e), float(a[0]), float(b[0])))
     return PathSets(tuple(sets), True)
 
 
@@ -878,11 +875,11 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
             wh = np.array([r[1][1] for r in rows])
             ok, la, lb = propagate_sets(env, cur[0], cur[1], cur[2], part.seg_edge[js],
                                         part.seg_offset[js],
-                                        part.seg_offset[js] + part.seg_length[js], wl, wh)
+                                        part.seg_offset[js] + part.seg_length[js], wl, wh,
+                                        pad=pad)
             for r in np.nonzero(ok)[0].tolist():
                 j = int(js[r])
-                e, t0_, t1_ = _seg_piece(part, j)
-                new = (e, max(float(la[r]) - pad, t0_), min(float(lb[r]) + pad, t1_))
+                new = (int(part.seg_edge[j]), float(la[r]), float(lb[r]))
                 have = stored.setdefault(j, [])
                 # A set containing a stored one reaches nothing more: skip it.
                 if any(new[1] <= h[1] + 1e-12 and h[2] <= new[2] + 1e-12 for h in have):

@@ -32,8 +32,7 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.funnel import SET_PAD
-from synth.safety import propagate_sets
+from synth.safety import SET_PAD, propagate_sets
 from synth.transition import segment_frames
 
 __all__ = ["Localization", "localize", "propagate_pieces", "laps_to_epsilon", "whole_boundary"]
@@ -122,13 +121,12 @@ def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
         ok = tgt >= 0
         tg = np.where(ok, tgt, 0)
         safe, a, b = propagate_sets(env, e, [p[1] for p in todo], [p[2] for p in todo], tg,
-                                    0.0, env.edge_length[tg], lo, hi)
+                                    0.0, env.edge_length[tg], lo, hi, pad=pad)
         safe &= ok
         nxt = []
         for k in range(len(todo)):
             if safe[k]:
-                ln = float(env.edge_length[tg[k]])
-                out.append((int(tg[k]), max(float(a[k]) - pad, 0.0), min(float(b[k]) + pad, ln)))
+                out.append((int(tg[k]), float(a[k]), float(b[k])))
             else:
                 p = todo[k]
                 m = 0.5 * (p[1] + p[2])

@@ -41,6 +41,7 @@ from synth.transition import beam_is_safe, landing_interval, segment_frames
 __all__ = [
     "ROUNDING",
     "MARGINS",
+    "SET_PAD",
     "in_hull",
     "blockers",
     "blocker_sides",
@@ -54,6 +55,9 @@ __all__ = [
 ROUNDING = 1e-6
 #: Wider inward margins tried, in order, for a candidate that fails certification at ROUNDING.
 MARGINS = (ROUNDING, 1e-5, 1e-4, 1e-3)
+#: Tracked position sets are widened by this fraction of the environment's scale at both ends
+#: (outward rounding), ten times the beam certificate's margin so a padded set still certifies.
+SET_PAD = 1e-8
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 
 
@@ -596,8 +600,15 @@ def _pareto(ivs):
 
 
 # --------------------------------------------------------------------------- propagation
-def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi):
+def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
+                   pad: float | None = None):
     """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
+
+    The landing interval is bounded by the hits of the corner rays (x_hi, lo) and (x_lo, hi)
+    (:func:`synth.transition.landing_interval`). A tracked position set is that interval
+    padded outward (``pad``, usually :data:`SET_PAD` × ``env.scale``) and clipped to the
+    target piece: padding makes rounding err on the side of a larger set, clipping keeps it
+    where the certificate says the robot is.
 
     Parameters
     ----------
@@ -610,13 +621,16 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
         The target piece on ``dst_edge`` the robot must land in.
     lo, hi : (K,) float
         Action intervals (radians).
+    pad : float, optional
+        Widen the landing interval by this length at both ends and clip it to
+        [u_lo, u_hi]. Default: the exact landing interval, not clipped.
 
     Returns
     -------
     safe : (K,) bool
         :func:`synth.transition.beam_is_safe`.
     land_lo, land_hi : (K,) float
-        Exact landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
+        Landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
 
     Examples
     --------
@@ -625,6 +639,10 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
     >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
     (True, 0.0, 50.0)
+    >>> _, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4,
+    ...                          pad=SET_PAD * env.scale)
+    >>> float(a[0]), round(float(b[0]), 9)                    # clipped at 0, widened at 50
+    (0.0, 50.000001)
     """
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
@@ -639,5 +657,8 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
     with np.errstate(divide="ignore", invalid="ignore"):
         a, b = landing_interval(e0, psi, x_lo, x_hi, lo, hi)
-    # Sorted: a beam that does not land forward (unsafe) may give its corners either way.
-    return safe, np.minimum(a, b), np.maximum(a, b)
+        # Sorted: a beam that does not land forward (unsafe) may give its corners either way.
+        a, b = np.minimum(a, b), np.maximum(a, b)
+        if pad is not None:
+            a, b = np.maximum(a - pad, u_lo), np.minimum(b + pad, u_hi)
+    return safe, a, b
