@@ -166,6 +166,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     Returns
     -------
     networkx.DiGraph
+        Frozen (:func:`networkx.freeze`): adding or removing nodes or arcs raises.
         ``G.graph["partition"]``, ``G.graph["environment"]``; attributes as in the module doc.
 
     Examples
@@ -237,6 +238,9 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     finally:
         if gc_was:
             gc.enable()
+    # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
+    # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
+    nx.freeze(G)
     t4 = time.perf_counter()
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import networkx as nx
 import numpy as np
 import pytest
 import shapely
@@ -293,6 +294,17 @@ def test_prop3_on_random_polygons(ring):
         return  # a draw that is not a simple polygon
     S = safe_graph(bounce_graph(env))
     assert min(S.out_degree(v) for v in S) >= 2
+
+
+def test_built_graph_is_frozen(graphs):
+    """Queries share one graph: it refuses structural changes (its G.graph dict stays open)."""
+    G = graphs("square")
+    assert nx.is_frozen(G)
+    with pytest.raises(nx.NetworkXError):
+        G.add_edge(0, 2)
+    with pytest.raises(nx.NetworkXError):
+        G.remove_node(0)
+    assert G.number_of_edges() == 12
 
 
 def test_parallel_build_equals_serial(load_model, graphs):
