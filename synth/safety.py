@@ -66,14 +66,29 @@ def _local(origin, t, nrm, pts):
     return np.stack([rel @ t, rel @ nrm], axis=-1)
 
 
-def in_hull(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
+def in_hull(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray,
+            tol: float) -> np.ndarray:
     """Closed test of points W against conv(source piece ∪ target piece), per target.
 
     All in the source's frame: the source piece is [x_lo, x_hi] on the x axis, target k runs
-    from j0[k] to j1[k], and every point of W (n, 2) lies on or above the x axis (the free
-    side). conv{s0, s1, j0, j1} is the union of the four triangles on its points
-    (Carathéodory); their edges use five distinct directed lines, since every point lies
-    left of s0 -> s1. Returns (k, n) bool; within ``tol`` counts as inside.
+    from j0[k] to j1[k], and every point of W lies on or above the x axis (the free side).
+    conv{s0, s1, j0, j1} is the union of the four triangles on its points (Carathéodory);
+    their edges use five distinct directed lines, since every point lies left of s0 -> s1.
+
+    Parameters
+    ----------
+    W : (n, 2) float
+        Points in the source's frame.
+    x_lo, x_hi : float
+        The source piece on the x axis.
+    j0, j1 : (k, 2) float
+        Start and end of each target piece, in the source's frame.
+    tol : float
+        Length tolerance: within it (squared, on the triangle tests) counts as inside.
+
+    Returns
+    -------
+    (k, n) bool
 
     Examples
     --------
@@ -109,7 +124,8 @@ def in_hull(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
             | tri(s1j0, j0j1, -s1j1))
 
 
-def blockers(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
+def blockers(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray,
+             tol: float) -> np.ndarray:
     """Which points can block a beam from a source piece into each target piece.
 
     The blocker rule of DESIGN §3, in the source's frame: a point of W blocks target k when
@@ -148,7 +164,8 @@ def blockers(W, x_lo, x_hi, j0, j1, tol) -> np.ndarray:
     return in_hull(W, x_lo, x_hi, j0, j1, tol) & (W[None, :, 1] > tol) & (gw > tol)
 
 
-def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices):
+def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The side of the beam each vertex must pass on, per target edge (DESIGN §3).
 
     When the source and the target lie on one ring, the vertices of that ring's chain from the
@@ -550,7 +567,8 @@ def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
     return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
 
 
-def certified_arcs(env: Environment, source: tuple, edges, lo, hi):
+def certified_arcs(env: Environment, source: tuple, edges, lo, hi
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Certified safe intervals from one source piece into many target pieces at once.
 
     Parameters
@@ -601,7 +619,7 @@ def _pareto(ivs):
 
 # --------------------------------------------------------------------------- propagation
 def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
-                   pad: float | None = None):
+                   pad: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
 
     The landing interval is bounded by the hits of the corner rays (x_hi, lo) and (x_lo, hi)
