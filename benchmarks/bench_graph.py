@@ -25,8 +25,9 @@ import numpy as np
 
 import synth
 from synth.generate import random_star, worst_case
-from synth.graph import _arcs_from, bounce_graph, graph_stats
+from synth.graph import bounce_graph, graph_stats
 from synth.partition import partition
+from synth.safety import _arcs_from
 
 SEED = 0
 IRREGULARITY, SPIKINESS = 0.4, 0.3

@@ -8,10 +8,10 @@ cannot (the paper's Fig. 14: a wide start set funnelled through a narrow doorway
 
 Three layers:
 
-- **Set propagation** (:func:`propagate_sets`, :func:`propagate_path`): the exact beam test of
-  :func:`synth.transition.beam_is_safe` plus the exact landing interval, composed along a path.
-  Every reported set is padded outward by :data:`SET_PAD` × scale, so rounding can only make a
-  plan more conservative.
+- **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
+  beam test plus the exact landing interval) composed along a path. Every reported set is
+  padded outward by :data:`synth.safety.SET_PAD` × scale, so rounding can only make a plan
+  more conservative.
 - **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
   paths, shortest first, whose first stage is safe from the start set), a smooth nonconvex NLP
   (:class:`FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per path length with
@@ -44,17 +44,24 @@ import numpy as np
 from synth.certify import certify_plan
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVAL, ROUNDING, certified_arcs, in_hull, safe_graph
+from synth.graph import INTERVAL, safe_graph
 from synth.navigate import ResolvedSet, check_options, resolve_set
 from synth.partition import Partition
 from synth.plan import Plan, Stage
+from synth.safety import (
+    ROUNDING,
+    SET_PAD,
+    blocker_sides,
+    blockers,
+    certified_arcs,
+    propagate_sets,
+    safe_intervals,
+)
 from synth.status import Status, from_ipopt, timings
-from synth.transition import beam_is_safe, landing_position, segment_frames
+from synth.transition import segment_frames
 
 __all__ = [
-    "SET_PAD",
     "FUNNEL_OBJECTIVES",
-    "propagate_sets",
     "propagate_path",
     "PathSets",
     "candidate_paths",
@@ -68,9 +75,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Tracked sets are widened by this fraction of the environment's scale at both ends (outward
-#: rounding), ten times the beam certificate's margin so a padded set still certifies.
-SET_PAD = 1e-8
 #: Homotopy classes tried per candidate path beyond the default (one hole moved at a time).
 MAX_FLIPS = 4
 #: Objectives of :func:`plan_funnel`.
@@ -88,53 +92,6 @@ _END_MARGIN = 1e-7
 
 
 # --------------------------------------------------------------------------- propagation
-def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi):
-    """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
-
-    Parameters
-    ----------
-    env : Environment
-    src_edge, dst_edge : (K,) int
-        Original edges of the source set and of the target piece.
-    x_lo, x_hi : (K,) float
-        Source positions (arc lengths along ``src_edge``).
-    u_lo, u_hi : (K,) float
-        The target piece on ``dst_edge`` the robot must land in.
-    lo, hi : (K,) float
-        Action intervals (radians).
-
-    Returns
-    -------
-    safe : (K,) bool
-        :func:`synth.transition.beam_is_safe`.
-    land_lo, land_hi : (K,) float
-        Exact landing interval on ``dst_edge`` (arc lengths; meaningful where ``safe``).
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> env = load_environment("square")
-    >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
-    >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
-    (True, 0.0, 50.0)
-    """
-    i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
-    j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
-    arrs = np.broadcast_arrays(i, j, *(np.asarray(v, dtype=float)
-                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi)))
-    i, j = arrs[0].astype(np.int64), arrs[1].astype(np.int64)
-    x_lo, x_hi, u_lo, u_hi, lo, hi = arrs[2:]
-    safe = beam_is_safe(env, i, x_lo, x_hi, j, u_lo, u_hi, lo, hi)
-    f = segment_frames(env.edge_start[i], env.edge_end[i])
-    e0 = f.to_local(env.edge_start[j])
-    e1 = f.to_local(env.edge_end[j])
-    psi = np.arctan2(e1[..., 1] - e0[..., 1], e1[..., 0] - e0[..., 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = landing_position(e0, psi, lo, x_hi)
-        b = landing_position(e0, psi, hi, x_lo)
-    return safe, np.minimum(a, b), np.maximum(a, b)
-
-
 @dataclass(frozen=True)
 class PathSets:
     """Tracked sets along a path: ``sets[k]`` = (edge, lo, hi) before stage k (k = 0..K).
@@ -184,10 +141,10 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     sets = [(int(start[0]), float(start[1]), float(start[2]))]
     for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
         s = sets[-1]
-        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi)
+        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi, pad=pad)
         if not ok[0]:
             return PathSets(tuple(sets), False, k)
-        sets.append((int(e), max(float(a[0]) - pad, float(t0)), min(float(b[0]) + pad, float(t1))))
+        sets.append((int(e), float(a[0]), float(b[0])))
     return PathSets(tuple(sets), True)
 
 
@@ -302,19 +259,10 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
     d = j1 - j0
     psi = math.atan2(d[1], d[0])
     W = f.to_local(env.vertices)
-    inh = in_hull(W, x0, x1, j0[None], j1[None], tol)[0]
-    gw = (d[0] * (W[:, 1] - j0[1]) - d[1] * (W[:, 0] - j0[0])) / math.hypot(*d)
-    inh &= (W[:, 1] > tol) & (gw > tol)
-    off = env.ring_offsets
+    inh = blockers(W, x0, x1, j0[None], j1[None], tol)[0]
     ring = env.edge_ring
     vid = np.arange(len(W))
-    N = np.diff(off)[ring[vid]]
-    same = (ring[vid] == ring[es]) & (ring[ej] == ring[es])
-    dw = (vid - off[ring[vid]] - (es - off[ring[es]])) % N
-    dj = (ej - off[ring[ej]] - (es - off[ring[es]])) % N
-    right = inh & same & (dw > 0) & (dw <= dj)
-    left = inh & same & ~((dw > 0) & (dw <= dj))
-    free = inh & ~same
+    right, left, free = (inh & side[0] for side in blocker_sides(env, es, [ej], vid))
     R = [W[right]]
     L = [W[left]]
     # The target piece's ends block too (unless they sit on the source's line: adjacent).
@@ -528,8 +476,6 @@ def _warm_start(env, G, part, S: ResolvedSet, path, geoms, targets, min_width):
 
 
 def _safe_from(env, src, dst) -> tuple:
-    from synth.graph import safe_intervals
-
     if src[2] - src[1] < 0:
         return ()
     return safe_intervals(env, src, dst)
@@ -925,11 +871,11 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
             wh = np.array([r[1][1] for r in rows])
             ok, la, lb = propagate_sets(env, cur[0], cur[1], cur[2], part.seg_edge[js],
                                         part.seg_offset[js],
-                                        part.seg_offset[js] + part.seg_length[js], wl, wh)
+                                        part.seg_offset[js] + part.seg_length[js], wl, wh,
+                                        pad=pad)
             for r in np.nonzero(ok)[0].tolist():
                 j = int(js[r])
-                e, t0_, t1_ = _seg_piece(part, j)
-                new = (e, max(float(la[r]) - pad, t0_), min(float(lb[r]) + pad, t1_))
+                new = (int(part.seg_edge[j]), float(la[r]), float(lb[r]))
                 have = stored.setdefault(j, [])
                 # A set containing a stored one reaches nothing more: skip it.
                 if any(new[1] <= h[1] + 1e-12 and h[2] <= new[2] + 1e-12 for h in have):

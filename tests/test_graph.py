@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import networkx as nx
 import numpy as np
 import pytest
 import shapely
@@ -13,8 +14,9 @@ from hypothesis import strategies as st
 
 from synth.environment import Environment
 from synth.geometry import ray_shoot
-from synth.graph import ROUNDING, bounce_graph, graph_stats, safe_graph, safe_intervals
+from synth.graph import bounce_graph, graph_stats, safe_graph
 from synth.partition import partition
+from synth.safety import ROUNDING, safe_intervals
 
 SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two_rooms",
          "two_holes", "doorway"]
@@ -292,6 +294,17 @@ def test_prop3_on_random_polygons(ring):
         return  # a draw that is not a simple polygon
     S = safe_graph(bounce_graph(env))
     assert min(S.out_degree(v) for v in S) >= 2
+
+
+def test_built_graph_is_frozen(graphs):
+    """Queries share one graph: it refuses structural changes (its G.graph dict stays open)."""
+    G = graphs("square")
+    assert nx.is_frozen(G)
+    with pytest.raises(nx.NetworkXError):
+        G.add_edge(0, 2)
+    with pytest.raises(nx.NetworkXError):
+        G.remove_node(0)
+    assert G.number_of_edges() == 12
 
 
 def test_parallel_build_equals_serial(load_model, graphs):

@@ -27,6 +27,7 @@ ORDER = (
     "generate",
     "partition",
     "transition",
+    "safety",
     "graph",
     "plan",
     "certify",
