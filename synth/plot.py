@@ -23,7 +23,8 @@ from synth.environment import Environment  # noqa: E402
 from synth.errors import InvalidQueryError  # noqa: E402
 
 __all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_graph",
-           "plot_analysis", "plot_patrol", "save_figure"]
+           "plot_analysis", "plot_patrol", "plot_plans", "plot_plan_simulation",
+           "plot_localization", "save_figure"]
 
 _SUFFIXES = {".png": "png", ".svg": "svg"}
 
@@ -248,6 +249,113 @@ def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) ->
     ax.legend(loc="best", fontsize=7)
     ax.set_title(f"{env.name}: patrol {', '.join(map(str, result.segments))}, "
                  f"eps = {result.required_accuracy:.4f} rad, C = {cyc.contraction:.3g}/lap")
+    return ax
+
+
+def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0) -> Axes:
+    """Navigation plans side by side, one panel each, with simulated robots executing them.
+
+    A feasible plan's panel shows ``robots`` rollouts of :func:`synth.certify.simulate_plan`
+    and is titled with its path and required accuracy; an infeasible plan's panel shows the
+    environment alone.
+
+    Parameters
+    ----------
+    plans : sequence of synth.plan.Plan
+        At least one plan; each panel is drawn on the plan's own environment.
+    partition : synth.partition.Partition, optional
+        When given, the segment ids of P' are drawn on every panel.
+    robots : int
+        Robots simulated per feasible plan.
+    seed : int
+        Seed of the simulation (the same for every plan).
+
+    Returns
+    -------
+    matplotlib Axes
+        The first panel; ``ax.figure`` is the whole figure.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> from synth.navigate import plan_navigation
+    >>> G = bounce_graph(load_environment("square"))
+    >>> ax = plot_plans([plan_navigation(G, 0, 2), plan_navigation(G, 0, 0)], robots=5)
+    >>> len(ax.figure.axes), ax.get_title().startswith("fewest: 0 -> ")
+    (2, True)
+    """
+    from synth.certify import simulate_plan  # the validation stage, only for figures
+
+    fig = Figure(figsize=(7 * len(plans), 7))
+    axes = fig.subplots(1, len(plans), squeeze=False)[0]
+    for ax, plan in zip(axes, plans, strict=True):
+        if plan.feasible:
+            sim = simulate_plan(plan, robots=robots, seed=seed)
+            plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=partition)
+            ax.set_title(f"{plan.objective}: {' -> '.join(map(str, plan.path))}, "
+                         f"eps = {plan.required_accuracy:.4f} rad")
+        else:
+            plot_environment(plan.environment, partition=partition, ax=ax)
+            ax.set_title(f"{plan.objective}: infeasible")
+    return axes[0]
+
+
+def plot_plan_simulation(plan, simulation, *, ax: Axes | None = None) -> Axes:
+    """The rollouts of a plan's simulation, titled with how many robots reached the goal.
+
+    Parameters
+    ----------
+    plan : synth.plan.Plan
+        The plan that was simulated (its environment and objective name are drawn).
+    simulation : synth.certify.PlanSimulation
+        The result of :func:`synth.certify.simulate_plan` for ``plan``.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure by default.
+
+    Examples
+    --------
+    >>> from synth.certify import simulate_plan
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> from synth.navigate import plan_navigation
+    >>> plan = plan_navigation(bounce_graph(load_environment("square")), 0, 2)
+    >>> plot_plan_simulation(plan, simulate_plan(plan, robots=20)).get_title()
+    'fewest: 20/20 robots reach the goal'
+    """
+    ax = plot_rollouts(plan.environment, simulation.rollout, ax=ax)
+    reached = int(simulation.reached.sum())
+    ax.set_title(f"{plan.objective}: {reached}/{simulation.robots} robots reach the goal")
+    return ax
+
+
+def plot_localization(env: Environment, localization, *, ax: Axes | None = None) -> Axes:
+    """The environment with a localisation's final pieces drawn thick in red.
+
+    Parameters
+    ----------
+    env : Environment
+        The environment the localisation was computed on.
+    localization : synth.localize.Localization
+        Its ``final`` pieces ``(edge, lo, hi)`` (arc lengths on original edges) are drawn.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure by default.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.localize import localize
+    >>> env = load_environment("square")
+    >>> loc = localize(env, [(0, 0.0, 100.0)], epsilon=1.0)
+    >>> ax = plot_localization(env, loc)
+    >>> len(ax.lines) - 1 == len(loc.final)  # one line is the vertex markers
+    True
+    """
+    ax = plot_environment(env, ax=ax)
+    for e, a, b in localization.final:
+        t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
+        p, q = env.edge_start[e] + t * a, env.edge_start[e] + t * b
+        ax.plot([p[0], q[0]], [p[1], q[1]], color="crimson", lw=4)
     return ax
 
 
