@@ -1,4 +1,4 @@
-"""The ``synth`` command line (synth/cli.py), run in-process."""
+"""The ``synth`` command line (the synth/cli/ package), run in-process."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from synth.cli import COMMANDS, build_parser, main
+from synth.cli import COMMANDS, build_parser, command_module, main
 from synth.environment import environment_from_dict, load_environment
 
 
@@ -226,10 +226,45 @@ def test_help_exits_zero(capsys):
 
 
 def test_commands_registry_shape():
-    # Each command is an (_add_NAME, _run_NAME) pair; the parser knows every one of them.
-    names = {add.__name__.removeprefix("_add_") for add, _ in COMMANDS}
-    assert names >= {"show", "simulate", "generate"}
-    for add, run in COMMANDS:
-        assert run.__name__ == add.__name__.replace("_add_", "_run_")
+    # Each command is a module with add_parser and run; the parser knows every one of them.
+    assert set(COMMANDS) >= {"show", "simulate", "generate"}
+    for name in COMMANDS:
+        module = command_module(name)
+        assert module.__name__ == f"synth.cli.{name}"
+        assert callable(module.add_parser) and callable(module.run)
     sub = next(a for a in build_parser()._actions if a.dest == "command")
-    assert set(sub.choices) == names
+    assert list(sub.choices) == list(COMMANDS)
+    assert all(sub.choices[name].get_default("_run") is command_module(name).run
+               for name in COMMANDS)
+
+
+def test_a_command_imports_only_its_own_module():
+    # `synth plan` must start about as fast as numpy + shapely + networkx: no other command
+    # module, no cvxpy/CasADi (patrol, funnel NLP) and no matplotlib unless a figure is written.
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from synth.cli import main\n"
+            "assert main(['plan', 'square', '--start', '0', '--goal', '2']) == 0\n"
+            "loaded = {m.split('.')[0] for m in sys.modules} | set(sys.modules)\n"
+            "bad = {'matplotlib', 'cvxpy', 'casadi', 'synth.plot', 'synth.cli.patrol',\n"
+            "       'synth.cli.show', 'synth.cli.localize'} & loaded\n"
+            "assert not bad, sorted(bad)\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_full_and_lean_parsers_agree(capsys):
+    # main() builds only the running command's parser; the errors and help that depend on the
+    # other commands must read as with the full parser.
+    _assert_one_line_error(*_run(capsys, "frobnicate"),
+                           "invalid choice: 'frobnicate' (choose from 'plan', 'show'")
+    assert main(["--help"]) == 0
+    text = capsys.readouterr().out
+    for name in COMMANDS:
+        assert name in text
+    assert "guaranteed navigation plan from a start set to a goal set" in text
+    assert "stable patrol cycle visiting walls in order" in text
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("synth ")

@@ -156,3 +156,25 @@ def test_generate_writes_model_and_figure(tmp_path, capsys):
                        "--plot", str(fig))
     assert rc == 0 and "14 vertices, 6 reflex" in text
     assert json.loads(out.read_text())["outer"] and fig.read_text().startswith("<?xml")
+
+
+def test_plan_and_localize_plots(tmp_path, capsys):
+    # Every --plot goes through synth.plot by name: each drawing function must exist and draw.
+    fig = tmp_path / "plans.png"
+    rc, text, _ = _run(capsys, "plan", "square", "--start", "0", "--goal", "2", "--objective",
+                       "fewest", "--objective", "constant", "--plot", str(fig))
+    assert rc == 0 and f"wrote {fig}" in text and fig.stat().st_size > 10_000
+    fig = tmp_path / "loc.svg"
+    rc, text, _ = _run(capsys, "localize", "square", "--epsilon", "1", "--start", "e0",
+                       "--plot", str(fig))
+    assert rc == 0 and f"wrote {fig}" in text and b"<svg" in fig.read_bytes()[:2000]
+
+
+def test_plan_objectives_come_from_the_library():
+    from synth.cli.plan import FUNNEL_ALIASES, PLAN_OBJECTIVES
+    from synth.funnel import FUNNEL_OBJECTIVES
+    from synth.navigate import OBJECTIVES
+
+    assert PLAN_OBJECTIVES[:len(OBJECTIVES)] == OBJECTIVES
+    assert sorted(FUNNEL_ALIASES.values()) == sorted(FUNNEL_OBJECTIVES)
+    assert FUNNEL_ALIASES == {"funnel": "widest", "funnel-localize": "localize"}

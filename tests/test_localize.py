@@ -10,7 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from synth.cli_funnel import add_localize_parser, funnel_plan, run_localize
+from synth.cli.localize import add_parser as add_localize_parser
+from synth.cli.localize import run as run_localize
+from synth.cli.plan import funnel_plan
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph

@@ -10,14 +10,12 @@ import numpy as np
 import pytest
 
 from synth.certify import certify_plan, edge_piece, simulate_plan
-from synth.cli_plan import (
-    add_plan_parser,
-    add_simulate_plan_parser,
-    format_plan_table,
-    is_plan_file,
-    run_plan,
-    run_simulate_plan,
-)
+from synth.cli.plan import add_parser as add_plan_parser
+from synth.cli.plan import format_plan_table
+from synth.cli.plan import run as run_plan
+from synth.cli.simulate import add_parser as add_simulate_parser
+from synth.cli.simulate import is_plan_file
+from synth.cli.simulate import run_plan_file as run_simulate_plan
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.graph import bounce_graph
@@ -213,7 +211,7 @@ def _parser():
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers(dest="command")
     add_plan_parser(sub)
-    add_simulate_plan_parser(sub)
+    add_simulate_parser(sub)
     return ap
 
 
@@ -256,7 +254,7 @@ def test_cli_simulate_plan(capsys, tmp_path, plans):
     path = tmp_path / "c.json"
     plans["constant"].to_json(path)
     fig = tmp_path / "c.png"
-    args = _parser().parse_args(["simulate-plan", str(path), "--robots", "3000", "--seed",
+    args = _parser().parse_args(["simulate", str(path), "--robots", "3000", "--seed",
                                  "2", "--plot", str(fig)])
     assert run_simulate_plan(args) == 0
     text = capsys.readouterr().out

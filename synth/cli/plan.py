@@ -1,4 +1,4 @@
-"""The ``synth plan`` command and ``synth simulate PLAN.json``, as functions for synth.cli.
+"""``synth plan``: guaranteed navigation plans, printed as stage tables.
 
 ``synth plan [MODEL] [--start SET] [--goal SET] [--objective NAME ...] [--max-bounces K]
 [--min-width W] [--json OUT] [--plot OUT]`` prints a stage table like the paper's (§7.1.2).
@@ -6,32 +6,40 @@ A SET is ``12`` (segment 12 of P'), ``12:100:120`` (arc lengths 100 to 120 on se
 ``e3`` (original edge 3). With no arguments it answers the paper's query on ``two_rooms``,
 segment 0 to segment 16, and prints the ``fewest`` and ``widest`` plans side by side.
 
-Registration in :mod:`synth.cli` (its ``COMMANDS`` list): ``(add_plan_parser, run_plan)``;
-``synth simulate PLAN.json`` is :func:`run_simulate_plan` (see its docstring).
+The objectives are the graph searches of :data:`synth.navigate.OBJECTIVES` and, under the
+names of :data:`FUNNEL_ALIASES`, the tracked-set planner's :data:`synth.funnel.FUNNEL_OBJECTIVES`.
+The stage table is also what ``synth simulate PLAN.json`` prints (:func:`format_plan_table`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
-from synth.cli_args import nonneg_int as _nonneg_int
-from synth.cli_args import nonneg_width as _nonneg_float
-from synth.cli_args import positive_int as _positive_int
-from synth.cli_args import save_plot, write_json
+from synth.cli.common import nonneg_width, positive_int, save_plot, write_json
 from synth.environment import DEFAULT_MODEL, load_environment
 from synth.errors import InvalidQueryError
+from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
+from synth.graph import bounce_graph
 from synth.navigate import OBJECTIVES, BoundarySet, plan_navigation
-from synth.plan import Plan, load_plan
+from synth.plan import Plan
 
-__all__ = ["add_plan_parser", "run_plan", "run_simulate_plan", "add_simulate_plan_parser",
-           "format_plan_table", "format_side_by_side", "is_plan_file"]
+__all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
+           "FUNNEL_ALIASES", "PLAN_OBJECTIVES", "DEFAULT_OBJECTIVES"]
 
 #: The paper's query (§7.1.2), answered when ``synth plan`` gets no arguments.
 DEFAULT_START, DEFAULT_GOAL = "0", "16"
 DEFAULT_OBJECTIVES = ("fewest", "widest")
+
+#: ``synth plan`` names of the funnel planner's objectives: its ``widest`` is ``funnel`` (a
+#: bare ``widest`` already names the graph search), every other one ``funnel-NAME``.
+FUNNEL_ALIASES: dict[str, str] = {
+    ("funnel" if name == "widest" else f"funnel-{name}"): name for name in FUNNEL_OBJECTIVES
+}
+
+#: Every ``--objective`` choice: the graph searches first, then the funnel's aliases.
+PLAN_OBJECTIVES: tuple[str, ...] = (*OBJECTIVES, *FUNNEL_ALIASES)
 
 
 def _set_text(s) -> str:
@@ -93,7 +101,44 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
     return "\n".join(out)
 
 
-def add_plan_parser(subparsers) -> argparse.ArgumentParser:
+def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
+                min_width: float = 0.0) -> Plan:
+    """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        The bounce visibility graph (:func:`synth.graph.bounce_graph`).
+    start, goal
+        Boundary sets, as :func:`synth.funnel.plan_funnel` takes them.
+    objective : str
+        One of :data:`FUNNEL_ALIASES`; the plan records this name as its objective.
+    max_bounces : int
+        Longest candidate path.
+    min_width : float
+        Narrowest stage interval allowed, radians.
+
+    Raises
+    ------
+    InvalidQueryError
+        ``objective`` is not a funnel alias.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.environment import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> funnel_plan(G, "0:20:80", "2:40:60", max_bounces=2).objective
+    'funnel'
+    """
+    if objective not in FUNNEL_ALIASES:
+        raise InvalidQueryError(f"objective {objective!r} is not one of "
+                                f"{', '.join(FUNNEL_ALIASES)}")
+    return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
+                       objective=FUNNEL_ALIASES[objective])
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``plan`` to an argparse subparsers object; returns its parser."""
     p = subparsers.add_parser(
         "plan", help="guaranteed navigation plan from a start set to a goal set",
@@ -103,13 +148,12 @@ def add_plan_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
     p.add_argument("--start", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
     p.add_argument("--goal", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
-    p.add_argument("--objective", action="append", choices=OBJECTIVES + FUNNEL_OBJECTIVES,
-                   metavar="NAME",
-                   help=f"one of {', '.join(OBJECTIVES + FUNNEL_OBJECTIVES)} (funnel: track "
+    p.add_argument("--objective", action="append", choices=PLAN_OBJECTIVES, metavar="NAME",
+                   help=f"one of {', '.join(PLAN_OBJECTIVES)} (funnel: track "
                         "the position set, contraction-aware); repeat for several "
                         "(default: fewest and widest)")
-    p.add_argument("--max-bounces", type=_positive_int, default=10, metavar="K")
-    p.add_argument("--min-width", type=_nonneg_float, default=0.0, metavar="W",
+    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K")
+    p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json)")
@@ -124,14 +168,8 @@ def _json_paths(out: str, objectives) -> list[Path]:
     return [path.with_name(f"{path.stem}.{name}{path.suffix or '.json'}") for name in objectives]
 
 
-#: Objectives answered by the tracked-set (funnel) planner rather than the graph search.
-FUNNEL_OBJECTIVES = ("funnel", "funnel-localize")
-
-
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
-    if name in FUNNEL_OBJECTIVES:
-        from synth.cli_funnel import funnel_plan
-
+    if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
                            min_width=args.min_width)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
@@ -139,10 +177,8 @@ def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
                            min_width=args.min_width)
 
 
-def run_plan(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run ``synth plan``: 0 when every requested plan exists, 1 when one is infeasible."""
-    from synth.graph import bounce_graph
-
     if args.model is None and args.start is None and args.goal is None:
         start, goal = DEFAULT_START, DEFAULT_GOAL
     elif args.start is None or args.goal is None:
@@ -158,95 +194,6 @@ def run_plan(args) -> int:
         for plan, path in zip(plans, _json_paths(args.json, objectives), strict=True):
             write_json(path, plan.to_dict())
     if args.plot:
-        save_plot(args.plot, lambda: _plot_plans(plans, G.graph["partition"], robots=100,
-                                                 seed=0))
+        save_plot(args.plot, "plot_plans", plans, partition=G.graph["partition"], robots=100,
+                  seed=0)
     return 0 if all(p.feasible for p in plans) else 1
-
-
-def _plot_plans(plans, part, *, robots: int, seed: int):
-    """One panel per plan, side by side; returns the first panel's Axes."""
-    from matplotlib.figure import Figure
-
-    from synth.certify import simulate_plan
-    from synth.plot import plot_environment, plot_rollouts
-
-    fig = Figure(figsize=(7 * len(plans), 7))
-    axes = fig.subplots(1, len(plans), squeeze=False)[0]
-    for ax, plan in zip(axes, plans, strict=True):
-        if plan.feasible:
-            sim = simulate_plan(plan, robots=robots, seed=seed)
-            plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=part)
-            ax.set_title(f"{plan.objective}: {' -> '.join(map(str, plan.path))}, "
-                         f"eps = {plan.required_accuracy:.4f} rad")
-        else:
-            plot_environment(plan.environment, partition=part, ax=ax)
-            ax.set_title(f"{plan.objective}: infeasible")
-    return axes[0]
-
-
-def add_simulate_plan_parser(subparsers, name: str = "simulate-plan") -> argparse.ArgumentParser:
-    """Add a stand-alone ``simulate-plan PLAN.json`` subcommand (an alternative to dispatching
-    from ``synth simulate``)."""
-    p = subparsers.add_parser(name, help="simulate robots executing a plan file")
-    p.add_argument("plan", metavar="PLAN.json")
-    p.add_argument("--robots", type=_positive_int, default=10000, metavar="M")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S")
-    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts (Figs. 12-13)")
-    return p
-
-
-def is_plan_file(path) -> bool:
-    """True when ``path`` is a JSON file holding a plan (``"kind"`` and ``"stages"`` keys):
-    how ``synth simulate`` can tell ``PLAN.json`` from a model."""
-    p = Path(str(path))
-    if p.suffix.lower() != ".json" or not p.is_file():
-        return False
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return False
-    return isinstance(data, dict) and "stages" in data and "kind" in data
-
-
-def run_simulate_plan(args) -> int:
-    """Run ``synth simulate PLAN.json --robots M [--seed S] [--plot OUT]``.
-
-    Reads ``args.plan`` (or ``args.model``, when dispatched from ``synth simulate``),
-    ``args.robots`` (default 10000), ``args.seed`` and ``args.plot``. Prints how many robots
-    reached the goal; returns 0 when all did, 1 otherwise.
-    """
-    from synth.certify import certify_plan, simulate_plan
-
-    path = getattr(args, "plan", None) or getattr(args, "model", None)
-    if path is None:
-        raise InvalidQueryError("simulate: name a PLAN.json file")
-    plan = load_plan(path)
-    if not plan.feasible:
-        raise InvalidQueryError(f"{path}: the plan has no stage (status {plan.status}: "
-                                f"{plan.reason})")
-    robots = getattr(args, "robots", None) or 10000
-    seed = getattr(args, "seed", None) or 0
-    failures = certify_plan(plan)
-    sim = simulate_plan(plan, robots=robots, seed=seed)
-    reached = int(sim.reached.sum())
-    print(format_plan_table(plan))
-    print(f"certificate: {'ok' if not failures else '; '.join(failures)}")
-    print(f"robots {sim.robots}, seed {seed}: reached goal {reached} "
-          f"({reached / sim.robots:.2%}), followed the plan {int(sim.on_plan.sum())}, "
-          f"failures {sim.failures}")
-    out = getattr(args, "json", None)
-    if out:
-        write_json(out, {"plan": str(path), "robots": int(sim.robots), "seed": int(seed),
-                         "reached_goal": reached, "followed_plan": int(sim.on_plan.sum()),
-                         "failures": int(sim.failures), "certificate": failures})
-    plot = getattr(args, "plot", None)
-    if plot:
-        from synth.plot import plot_rollouts
-
-        def draw():
-            ax = plot_rollouts(plan.environment, sim.rollout)
-            ax.set_title(f"{plan.objective}: {reached}/{sim.robots} robots reach the goal")
-            return ax
-
-        save_plot(plot, draw)
-    return 0 if sim.failures == 0 else 1

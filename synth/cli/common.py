@@ -3,6 +3,9 @@
 Every helper turns bad input into a one-line message (argparse's ``ArgumentTypeError`` or
 :class:`~synth.errors.InvalidQueryError`), which :func:`synth.cli.main` prints as
 ``synth: error: ...`` with exit status 2.
+
+Figures are drawn by :mod:`synth.plot`; a command names the drawing function and its
+arguments to :func:`save_plot`, which is the one place the CLI imports matplotlib.
 """
 
 from __future__ import annotations
@@ -10,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 
 from synth.errors import InvalidQueryError
@@ -91,10 +93,30 @@ def check_plot_path(path: str | None) -> None:
         )
 
 
-def save_plot(path: str, draw: Callable) -> None:
-    """Call ``draw()`` (which returns an Axes) and save its figure to ``path``; say so."""
-    from synth.plot import save_figure
+def save_plot(path: str, draw: str, /, *args, **kwargs) -> None:
+    """Draw a figure with ``synth.plot.<draw>(*args, **kwargs)``, save it to ``path``, say so.
 
-    ax = draw()
-    save_figure(ax.figure, path)
+    Parameters
+    ----------
+    path : str
+        Where to write: the suffix (.png or .svg) chooses the format.
+    draw : str
+        Name of a :mod:`synth.plot` function that returns an Axes (its figure is saved).
+    *args, **kwargs
+        Passed to that function.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from synth.environment import load_environment
+    >>> out = os.path.join(tempfile.mkdtemp(), "square.svg")
+    >>> save_plot(out, "plot_environment", load_environment("square"))  # doctest: +ELLIPSIS
+    wrote ....svg
+    """
+    # matplotlib takes longer to import than numpy, shapely and networkx together: only a
+    # command that writes a figure pays for it, so this is the one deferred import.
+    from synth import plot
+
+    ax = getattr(plot, draw)(*args, **kwargs)
+    plot.save_figure(ax.figure, path)
     print(f"wrote {path}")

@@ -1,0 +1,75 @@
+"""``synth localize``: a constant action interval that shrinks the position uncertainty.
+
+``synth localize MODEL [--start SET] --epsilon E [--max-bounces K] [--json OUT] [--plot OUT]``
+prints a constant localising action interval, the worst-case bounces and the final pieces.
+SET is ``all`` (default: the whole boundary), ``eK`` (original edge K), ``S`` (segment S of
+P') or ``S:LO:HI`` (arc lengths on segment S).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from synth.cli.common import check_plot_path, nonneg_int, positive_float, save_plot, write_json
+from synth.environment import Environment, load_environment
+from synth.localize import localize
+from synth.navigate import resolve_set
+from synth.partition import partition
+
+__all__ = ["add_parser", "run", "parse_start_pieces"]
+
+
+def parse_start_pieces(text: str | None, env: Environment) -> tuple | None:
+    """``all``/None, ``eK``, ``S`` or ``S:LO:HI`` as start pieces ``((edge, lo, hi),)``.
+
+    None (the whole boundary) for ``all`` or no text.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> parse_start_pieces("e0", load_environment("square"))
+    ((0, 0.0, 100.0),)
+    >>> parse_start_pieces("all", load_environment("square")) is None
+    True
+    """
+    if text is None or text.strip().lower() == "all":
+        return None
+    return (resolve_set(partition(env), text, "start").piece,)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``localize`` to an argparse subparsers object; returns its parser."""
+    p = subparsers.add_parser("localize", help="a constant action interval that localises")
+    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
+    p.add_argument("--start", metavar="SET", default=None,
+                   help="all (default), eEDGE, SEG or SEG:LO:HI")
+    p.add_argument("--epsilon", type=positive_float, required=True, metavar="E",
+                   help="final uncertainty, model length units")
+    p.add_argument("--max-bounces", type=nonneg_int, default=200, metavar="K")
+    p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
+    check_plot_path(args.plot)
+    env = load_environment(args.model)
+    loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
+                   max_bounces=int(args.max_bounces))
+    print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
+          f"epsilon {args.epsilon:g}  [{loc.status}]")
+    if loc.feasible:
+        lo, hi = loc.actions
+        print(f"constant actions [{lo:.4f}, {hi:.4f}] rad (accuracy {0.5 * (hi - lo):.4f})")
+        print(f"worst case {loc.bounces} bounce(s); then inside one of {len(loc.final)} "
+              "piece(s):")
+        for e, a, b in loc.final:
+            print(f"  edge {e:3d}  [{a:.4f}, {b:.4f}]  length {b - a:.4g}")
+    else:
+        print(f"  {loc.reason}")
+    if args.json:
+        write_json(args.json, loc.to_dict())
+    if args.plot:
+        save_plot(args.plot, "plot_localization", env, loc)
+    return 0 if loc.feasible else 1
