@@ -39,9 +39,6 @@ ORDER = (
     "localize",
     "report",
     "plot",
-    "cli_args",
-    "cli_funnel",
-    "cli_plan",
     "cli",
 )
 
