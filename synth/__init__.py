@@ -45,7 +45,7 @@ _LAZY = {
     "beam_is_safe": "synth.transition", "landing_interval": "synth.transition",
     "contraction": "synth.transition",
     "Rule": "synth.rules", "rollout": "synth.simulate", "run_schedule": "synth.simulate",
-    "plan_navigation": "synth.navigate", "BoundarySet": "synth.navigate",
+    "plan_navigation": "synth.navigate", "BoundarySet": "synth.sets",
     "Plan": "synth.plan", "load_plan": "synth.plan",
     "certify_plan": "synth.certify", "simulate_plan": "synth.certify",
     "plan_patrol": "synth.patrol", "PatrolQuery": "synth.patrol",

@@ -17,17 +17,20 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import shapely
 from shapely.geometry import LinearRing, Point, Polygon
 from shapely.validation import explain_validity
 
-from synth.errors import InvalidEnvironmentError, ModelFileError
+from synth.errors import InvalidEnvironmentError, InvalidQueryError, ModelFileError
+from synth.geometry import orient
 from synth.tolerance import Tolerances
 
 __all__ = [
     "Environment",
+    "Piece",
     "load_environment",
     "environment_from_dict",
     "default_environment",
@@ -83,8 +86,6 @@ def _clean_ring(coords, what: str) -> np.ndarray:
 
 def _all_collinear(ring: np.ndarray) -> bool:
     """True when every vertex lies on one line (decided exactly with orient)."""
-    from synth.geometry import orient
-
     far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
     return bool(np.all(orient(ring[0], ring[far], ring) == 0))
 
@@ -236,14 +237,12 @@ class Environment:
 
     def reflex(self) -> np.ndarray:
         """Boolean mask of reflex vertices (interior angle > π), decided exactly."""
-        from synth.geometry import orient
-
         return orient(self.edge_start[self.edge_prev], self.edge_start, self.edge_end) < 0
 
     # ------------------------------------------------------------ boundary coordinates
     def point_at(self, edge: int, s: float) -> np.ndarray:
         """The point at arc length ``s`` from the start vertex of ``edge``."""
-        edge = self._check_edge(edge)
+        edge = self.check_edge(edge)
         ln = self.edge_length[edge]
         if not (-self.tolerance <= s <= ln + self.tolerance):
             raise_position(s, ln, f"edge {edge}")
@@ -256,9 +255,8 @@ class Environment:
         """
         return _locate(self.edge_start, self.edge_end, self.edge_length, point)
 
-    def _check_edge(self, edge) -> int:
-        from synth.errors import InvalidQueryError
-
+    def check_edge(self, edge) -> int:
+        """Validate an original edge id, raising InvalidQueryError naming the valid range."""
         if not isinstance(edge, (int, np.integer)) or not 0 <= edge < self.n_edges:
             raise InvalidQueryError(
                 f"edge {edge!r} does not exist (edges are 0..{self.n_edges - 1})"
@@ -285,8 +283,6 @@ class Environment:
 
 
 def raise_position(s: float, length: float, where: str):
-    from synth.errors import InvalidQueryError
-
     raise InvalidQueryError(f"position {s:g} is outside {where} (length {length:g})")
 
 
@@ -441,3 +437,49 @@ def load_environment(source: str | Path) -> Environment:
 def angle_ok(theta: float) -> bool:
     """True when ``theta`` is a valid action: strictly inside (0, π)."""
     return math.isfinite(theta) and 0.0 < theta < math.pi
+
+
+# ------------------------------------------------------------------------ pieces
+class Piece(NamedTuple):
+    """Arc lengths ``[lo, hi]`` along original edge ``edge``: the one type for part of a wall.
+
+    Measured from the edge's start vertex (DESIGN §1). Every one-stage geometry function
+    (safe intervals, beam certificates, set propagation) takes pieces; a segment of the
+    partition P' is the piece ``Partition.piece(s)`` of its edge. Being a named tuple,
+    ``edge, lo, hi = piece`` works, and the fields may be equal-length arrays (many pieces)
+    for the vectorised functions.
+
+    Examples
+    --------
+    >>> env = load_environment("square")
+    >>> p = Piece(1, 25.0, 75.0)
+    >>> p.length, p.contains(30.0), p.endpoints(env)
+    (50.0, True, ((100.0, 25.0), (100.0, 75.0)))
+    >>> Piece.whole(env, 2)
+    Piece(edge=2, lo=0.0, hi=100.0)
+    """
+
+    edge: int
+    lo: float
+    hi: float
+
+    @classmethod
+    def whole(cls, env: Environment, edge: int) -> Piece:
+        """The whole original edge ``edge``."""
+        e = env.check_edge(edge)
+        return cls(e, 0.0, float(env.edge_length[e]))
+
+    @property
+    def length(self) -> float:
+        return self.hi - self.lo
+
+    def contains(self, x, tol: float = 0.0):
+        """Whether arc length(s) ``x`` lie in the piece, within ``tol``."""
+        return (self.lo - tol <= x) & (x <= self.hi + tol)
+
+    def endpoints(self, env: Environment) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The piece's first and last point (boundary direction)."""
+        a, b = env.edge_start[self.edge], env.edge_end[self.edge]
+        t = (b - a) / env.edge_length[self.edge]
+        p, q = a + t * self.lo, a + t * self.hi
+        return (float(p[0]), float(p[1])), (float(q[0]), float(q[1]))

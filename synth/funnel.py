@@ -45,7 +45,7 @@ from synth.certify import certify_plan
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL, safe_graph
-from synth.navigate import ResolvedSet, check_options, resolve_set
+from synth.navigate import check_options
 from synth.partition import Partition
 from synth.plan import Plan, Stage
 from synth.safety import (
@@ -57,6 +57,7 @@ from synth.safety import (
     propagate_sets,
     safe_intervals,
 )
+from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, from_ipopt, timings
 from synth.transition import segment_frames
 
@@ -149,11 +150,6 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
 
 
 # --------------------------------------------------------------------------- stage pieces
-def _seg_piece(part: Partition, s: int) -> tuple[int, float, float]:
-    off = float(part.seg_offset[s])
-    return int(part.seg_edge[s]), off, off + float(part.seg_length[s])
-
-
 def _first_stage_intervals(env, part, S: ResolvedSet, targets: np.ndarray):
     """Certified safe intervals from the whole start set into each target segment."""
     tu0 = part.seg_offset[targets]
@@ -415,12 +411,12 @@ def _model(K: int, nb: int, objective: str) -> FunnelModel:
 
 def _targets_of(part, T: ResolvedSet, path) -> list:
     """Each stage's target piece: the path's segments, then the goal set."""
-    return [_seg_piece(part, s) for s in path[1:-1]] + [T.piece]
+    return [part.piece(s) for s in path[1:-1]] + [T.piece]
 
 
 def _stages_of(env, part, S: ResolvedSet, T: ResolvedSet, path) -> list:
     """Stage geometry for a path: sources are whole segments (the start set for stage 0)."""
-    sources = [S.piece] + [_seg_piece(part, s) for s in path[1:-1]]
+    sources = [S.piece] + [part.piece(s) for s in path[1:-1]]
     targets = _targets_of(part, T, path)
     return [_stage_geom(env, a, b) for a, b in zip(sources, targets, strict=True)], targets
 
@@ -557,7 +553,7 @@ def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelS
     forced = {(int(k), int(r)): bool(right) for k, r, right in sides}
     R, L = [], []
     classes = []
-    cur = (S.edge_lo, S.edge_hi)
+    cur = (S.piece.lo, S.piece.hi)
     for k, g in enumerate(geoms):
         right, left = [g.right], [g.left]
         if len(g.free):
@@ -605,7 +601,7 @@ def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelS
     b0 = np.array([s[1] for s in sets]) / sc
     t_init = float(min(hi - lo for lo, hi in acts))
     ts = time.perf_counter()
-    status, ret, out = model.solve([S.edge_lo / sc, S.edge_hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
+    status, ret, out = model.solve([S.piece.lo / sc, S.piece.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
                                    [th_lo, th_hi, a0, b0, t_init])
     t_end = time.perf_counter()
     dt, ds = t_end - t0, t_end - ts

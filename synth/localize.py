@@ -248,7 +248,7 @@ def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int =
     if not 0 < margin <= 1:
         raise InvalidQueryError(f"margin must be in (0, 1], got {margin!r}")
     pieces = whole_boundary(env) if start is None else tuple(
-        (env._check_edge(int(e)), float(a), float(b)) for e, a, b in start)
+        (env.check_edge(int(e)), float(a), float(b)) for e, a, b in start)
     for e, a, b in pieces:
         if not (0 <= a <= b <= env.edge_length[e] + env.tolerance):
             raise InvalidQueryError(f"start piece ({e}, {a:g}, {b:g}) is not inside edge {e}")

@@ -45,11 +45,12 @@ from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS
 from synth.partition import Partition
-from synth.plan import Plan, PlanSet, Stage
+from synth.plan import Plan, Stage
 from synth.safety import safe_intervals
+from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
 
-__all__ = ["OBJECTIVES", "BoundarySet", "ResolvedSet", "resolve_set", "ArcTable", "arc_table",
+__all__ = ["OBJECTIVES", "ArcTable", "arc_table",
            "plan_navigation"]
 
 log = logging.getLogger(__name__)
@@ -60,157 +61,6 @@ OBJECTIVES = ("fewest", "constant", "widest", "total-width")
 _NEG = -np.inf
 #: Objective values closer than this (radians) are ties, decided by fewer stages.
 _TIE = 1e-9
-
-
-# --------------------------------------------------------------------------- query sets
-@dataclass(frozen=True)
-class BoundarySet:
-    """A start or goal set: a segment of P', a piece of one, or a whole original edge.
-
-    Attributes
-    ----------
-    kind : str
-        ``"segment"``, ``"piece"`` or ``"edge"``.
-    index : int
-        Segment id (segment, piece) or original edge id (edge).
-    lo, hi : float or None
-        For a piece: arc lengths on the segment from its start vertex.
-
-    Examples
-    --------
-    >>> BoundarySet.parse("12:100:120")
-    BoundarySet(kind='piece', index=12, lo=100.0, hi=120.0)
-    >>> BoundarySet.of(("edge", 3)) == BoundarySet.parse("e3")
-    True
-    """
-
-    kind: str
-    index: int
-    lo: float | None = None
-    hi: float | None = None
-
-    @classmethod
-    def parse(cls, text: str) -> BoundarySet:
-        """Parse ``"12"`` (segment), ``"12:100:120"`` (piece) or ``"e3"`` (original edge)."""
-        t = str(text).strip()
-        try:
-            if t[:1] in ("e", "E"):
-                return cls("edge", int(t[1:]))
-            parts = t.split(":")
-            if len(parts) == 1:
-                return cls("segment", int(parts[0]))
-            if len(parts) == 3:
-                return cls("piece", int(parts[0]), float(parts[1]), float(parts[2]))
-        except ValueError:
-            pass
-        raise InvalidQueryError(
-            f"boundary set {text!r}: write SEG, SEG:LO:HI (arc lengths on SEG) or eEDGE"
-        )
-
-    @classmethod
-    def of(cls, value) -> BoundarySet:
-        """Coerce an int, ``(seg, lo, hi)``, ``("edge", e)``, a string or a BoundarySet."""
-        if isinstance(value, BoundarySet):
-            return value
-        if isinstance(value, str):
-            return cls.parse(value)
-        if isinstance(value, (int, np.integer)):
-            return cls("segment", int(value))
-        if isinstance(value, tuple) and len(value) == 2 and value[0] == "edge":
-            return cls("edge", int(value[1]))
-        if isinstance(value, tuple) and len(value) == 3:
-            return cls("piece", int(value[0]), float(value[1]), float(value[2]))
-        raise InvalidQueryError(
-            f"boundary set {value!r}: use a segment id, (segment, lo, hi) or ('edge', e)"
-        )
-
-    def __str__(self) -> str:
-        if self.kind == "edge":
-            return f"e{self.index}"
-        if self.kind == "piece":
-            return f"{self.index}:{self.lo:g}:{self.hi:g}"
-        return str(self.index)
-
-
-@dataclass(frozen=True)
-class ResolvedSet:
-    """A boundary set located on the partition.
-
-    Attributes
-    ----------
-    segments : tuple of int
-        The segments of P' it covers.
-    edge : int
-        The original edge it lies on.
-    edge_lo, edge_hi : float
-        Arc lengths along that edge.
-    whole_segment : int
-        The segment id when the set is exactly one segment, else -1.
-    record : PlanSet
-        The set as a plan file stores it.
-    """
-
-    segments: tuple[int, ...]
-    edge: int
-    edge_lo: float
-    edge_hi: float
-    whole_segment: int
-    record: PlanSet
-
-    @property
-    def piece(self) -> tuple[int, float, float]:
-        """(edge, lo, hi): the form :func:`synth.safety.safe_intervals` and set propagation
-        take."""
-        return self.edge, self.edge_lo, self.edge_hi
-
-
-def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
-    """Locate a boundary set (anything :meth:`BoundarySet.of` accepts) on the partition.
-
-    Raises
-    ------
-    InvalidQueryError
-        When the segment or edge does not exist or the piece is not inside it; the message
-        starts with ``what`` and the set.
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> from synth.partition import partition
-    >>> part = partition(load_environment("square"))
-    >>> resolve_set(part, "e1").piece, resolve_set(part, (0, 10.0, 20.0)).piece
-    ((1, 0.0, 100.0), (0, 10.0, 20.0))
-    """
-    bs = BoundarySet.of(value)
-    env = part.env
-    try:
-        if bs.kind == "edge":
-            e = env._check_edge(bs.index)
-            segs = tuple(int(s) for s in part.segments_of_edge(e))
-            ln = float(env.edge_length[e])
-            ends = (tuple(map(float, env.edge_start[e])), tuple(map(float, env.edge_end[e])))
-            whole = segs[0] if len(segs) == 1 else -1
-            return ResolvedSet(segs, e, 0.0, ln, whole, PlanSet(segs, e, ends, (0.0, ln)))
-        s = part.check_segment(bs.index)
-    except InvalidQueryError as exc:
-        raise InvalidQueryError(f"{what} {bs}: {exc}") from None
-    ln = float(part.seg_length[s])
-    lo, hi = (0.0, ln) if bs.kind == "segment" else (float(bs.lo), float(bs.hi))
-    ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
-          and hi <= ln + env.tolerance)
-    ok &= (lo <= hi) if what == "start" else (lo < hi)
-    if not ok:
-        raise InvalidQueryError(
-            f"{what} {bs}: [{lo:g}, {hi:g}] is not an interval inside segment {s} "
-            f"(length {ln:g})"
-        )
-    lo, hi = max(lo, 0.0), min(hi, ln)
-    e = int(part.seg_edge[s])
-    off = float(part.seg_offset[s])
-    ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
-    whole = s if (lo <= 0.0 and hi >= ln) else -1
-    return ResolvedSet((s,), e, off + lo, off + hi, whole,
-                       PlanSet((s,), e, ends, (lo, hi)))
 
 
 # --------------------------------------------------------------------------- arc arrays
@@ -326,12 +176,8 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
     cache = _set_cache(G)
     env = part.env
 
-    def seg_piece(j):
-        return (int(part.seg_edge[j]), float(part.seg_offset[j]),
-                float(part.seg_offset[j] + part.seg_length[j]))
-
     def first_rows():
-        if S.whole_segment >= 0:
+        if S.whole_segment is not None:
             a, b = table.offsets[S.whole_segment], table.offsets[S.whole_segment + 1]
             return [(SN, int(v), lo, hi) for v, lo, hi in
                     zip(table.v[a:b], table.lo[a:b], table.hi[a:b], strict=True)]
@@ -340,13 +186,13 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
             cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
             rows = []
             for j in cand:
-                for lo, hi in safe_intervals(env, S.piece, seg_piece(j)):
+                for lo, hi in safe_intervals(env, S.piece, part.piece(j)):
                     rows.append((j, lo, hi))
             _store(cache, key, rows)
         return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
 
     def last_rows():
-        if T.whole_segment >= 0:
+        if T.whole_segment is not None:
             sel = np.nonzero(table.v == T.whole_segment)[0]
             return [(int(table.u[r]), GN, float(table.lo[r]), float(table.hi[r])) for r in sel]
         key = ("last", *T.piece)
@@ -354,15 +200,15 @@ def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
             cand = sorted({int(i) for t in T.segments for i in G.predecessors(t)})
             rows = []
             for i in cand:
-                for lo, hi in safe_intervals(env, seg_piece(i), T.piece):
+                for lo, hi in safe_intervals(env, part.piece(i), T.piece):
                     rows.append((i, lo, hi))
             _store(cache, key, rows)
         return [(i, GN, lo, hi) for i, lo, hi in cache[key]]
 
     first, last = first_rows(), last_rows()
-    if S.whole_segment >= 0:
+    if S.whole_segment is not None:
         direct = [(SN, GN, lo, hi) for i, _, lo, hi in last if i == S.whole_segment]
-    elif T.whole_segment >= 0:
+    elif T.whole_segment is not None:
         direct = [(SN, GN, lo, hi) for _, j, lo, hi in first if j == T.whole_segment]
     else:
         key = ("direct", *S.piece, *T.piece)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from synth.environment import Environment, raise_position
+from synth.environment import Environment, Piece, raise_position
 from synth.errors import InvalidQueryError
 from synth.geometry import orient, ray_shoot
 
@@ -166,8 +166,30 @@ class Partition:
 
     def segments_of_edge(self, edge: int) -> np.ndarray:
         """Ids of the segments of original edge ``edge``, in boundary order."""
-        self.env._check_edge(edge)
+        self.env.check_edge(edge)
         return np.nonzero(self.seg_edge == edge)[0]
+
+    def piece(self, seg) -> Piece:
+        """Segment(s) ``seg`` as the piece(s) of their original edge(s): the one conversion.
+
+        ``seg`` may be an int or an integer array (a Piece of arrays).
+
+        Examples
+        --------
+        >>> from synth.environment import load_environment
+        >>> p = partition(load_environment("l_shape"))
+        >>> p.piece(2)
+        Piece(edge=0, lo=133.33333333333331, hi=200.0)
+        >>> p.piece([0, 3]).edge.tolist()
+        [0, 1]
+        """
+        if np.ndim(seg) == 0:
+            s = self.check_segment(seg)
+            off = float(self.seg_offset[s])
+            return Piece(int(self.seg_edge[s]), off, off + float(self.seg_length[s]))
+        s = np.asarray(seg, dtype=np.int64)
+        return Piece(self.seg_edge[s], self.seg_offset[s],
+                     self.seg_offset[s] + self.seg_length[s])
 
     def edge_position(self, seg: int, s: float) -> float:
         """Arc length along the original edge of the point at ``s`` on segment ``seg``."""

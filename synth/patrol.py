@@ -212,7 +212,7 @@ def _allowed(part: Partition, query: PatrolQuery) -> list[np.ndarray]:
         return [np.array([part.check_segment(s)]) for s in query.segments]
     env = part.env
     for e in query.edges:
-        env._check_edge(e)
+        env.check_edge(e)
     return [part.segments_of_edge(e) for e in query.edges]
 
 

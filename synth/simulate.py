@@ -79,7 +79,7 @@ def _unit_tangents(env: Environment) -> np.ndarray:
 
 
 def _start_state(env: Environment, start_edge, start_positions) -> tuple[int, np.ndarray]:
-    edge = env._check_edge(start_edge)
+    edge = env.check_edge(start_edge)
     pos = np.atleast_1d(np.asarray(start_positions, dtype=float))
     if pos.ndim != 1 or len(pos) == 0:
         raise InvalidQueryError("start_positions must be a non-empty 1-D array")

@@ -30,6 +30,7 @@ ORDER = (
     "safety",
     "graph",
     "plan",
+    "sets",
     "certify",
     "navigate",
     "optimize",

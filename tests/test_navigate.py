@@ -17,8 +17,9 @@ from synth.certify import certify_plan, simulate_plan
 from synth.environment import model_names
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS, safe_graph
-from synth.navigate import OBJECTIVES, BoundarySet, arc_table, plan_navigation
+from synth.navigate import OBJECTIVES, arc_table, plan_navigation
 from synth.safety import ROUNDING, safe_intervals
+from synth.sets import BoundarySet
 
 PAPER_TOL = 1e-4
 LEFT_ROOM = (0, 1, 2, 19, 20, 21, 22, 23, 24, 25, 26)

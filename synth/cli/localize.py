@@ -13,14 +13,14 @@ import argparse
 from synth.cli.common import check_plot_path, nonneg_int, positive_float, save_plot, write_json
 from synth.environment import Environment, load_environment
 from synth.localize import localize
-from synth.navigate import resolve_set
 from synth.partition import partition
+from synth.sets import resolve_set
 
 __all__ = ["add_parser", "run", "parse_start_pieces"]
 
 
 def parse_start_pieces(text: str | None, env: Environment) -> tuple | None:
-    """``all``/None, ``eK``, ``S`` or ``S:LO:HI`` as start pieces ``((edge, lo, hi),)``.
+    """``all``/None, ``eK``, ``S`` or ``S:LO:HI`` as start pieces ``(Piece,)``.
 
     None (the whole boundary) for ``all`` or no text.
 
@@ -28,7 +28,7 @@ def parse_start_pieces(text: str | None, env: Environment) -> tuple | None:
     --------
     >>> from synth.environment import load_environment
     >>> parse_start_pieces("e0", load_environment("square"))
-    ((0, 0.0, 100.0),)
+    (Piece(edge=0, lo=0.0, hi=100.0),)
     >>> parse_start_pieces("all", load_environment("square")) is None
     True
     """

@@ -22,8 +22,9 @@ from synth.environment import DEFAULT_MODEL, load_environment
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.graph import bounce_graph
-from synth.navigate import OBJECTIVES, BoundarySet, plan_navigation
+from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
+from synth.sets import BoundarySet
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
            "FUNNEL_ALIASES", "PLAN_OBJECTIVES", "DEFAULT_OBJECTIVES"]

@@ -1,0 +1,166 @@
+"""Query sets: the start and goal sets a user names, located on the partition.
+
+A :class:`BoundarySet` is what a user writes for a start or goal set (``12``, ``12:100:120``,
+``e3``); :func:`resolve_set` locates it on the partition as a :class:`ResolvedSet`, whose
+:class:`synth.environment.Piece` is the form every one-stage geometry function takes.
+
+Examples
+--------
+>>> from synth.environment import load_environment
+>>> from synth.partition import partition
+>>> part = partition(load_environment("l_shape"))
+>>> resolve_set(part, "3:5:15").piece
+Piece(edge=1, lo=5.0, hi=15.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.environment import Piece
+from synth.errors import InvalidQueryError
+from synth.partition import Partition
+from synth.plan import PlanSet
+
+__all__ = ["BoundarySet", "ResolvedSet", "resolve_set"]
+
+
+@dataclass(frozen=True)
+class BoundarySet:
+    """A start or goal set as a user names it: a segment of P', a piece of one, or an edge.
+
+    Attributes
+    ----------
+    kind : str
+        ``"segment"``, ``"piece"`` or ``"edge"``.
+    index : int
+        Segment id (segment, piece) or original edge id (edge).
+    lo, hi : float or None
+        For a piece: arc lengths on the segment from its start vertex.
+
+    Examples
+    --------
+    >>> BoundarySet.parse("12:100:120")
+    BoundarySet(kind='piece', index=12, lo=100.0, hi=120.0)
+    >>> BoundarySet.of(("edge", 3)) == BoundarySet.parse("e3")
+    True
+    """
+
+    kind: str
+    index: int
+    lo: float | None = None
+    hi: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> BoundarySet:
+        """Parse ``"12"`` (segment), ``"12:100:120"`` (piece) or ``"e3"`` (original edge)."""
+        t = str(text).strip()
+        try:
+            if t[:1] in ("e", "E"):
+                return cls("edge", int(t[1:]))
+            parts = t.split(":")
+            if len(parts) == 1:
+                return cls("segment", int(parts[0]))
+            if len(parts) == 3:
+                return cls("piece", int(parts[0]), float(parts[1]), float(parts[2]))
+        except ValueError:
+            pass
+        raise InvalidQueryError(
+            f"boundary set {text!r}: write SEG, SEG:LO:HI (arc lengths on SEG) or eEDGE"
+        )
+
+    @classmethod
+    def of(cls, value) -> BoundarySet:
+        """Coerce an int, ``(seg, lo, hi)``, ``("edge", e)``, a string or a BoundarySet."""
+        if isinstance(value, BoundarySet):
+            return value
+        if isinstance(value, str):
+            return cls.parse(value)
+        if isinstance(value, (int, np.integer)):
+            return cls("segment", int(value))
+        if isinstance(value, tuple) and len(value) == 2 and value[0] == "edge":
+            return cls("edge", int(value[1]))
+        if isinstance(value, tuple) and len(value) == 3:
+            return cls("piece", int(value[0]), float(value[1]), float(value[2]))
+        raise InvalidQueryError(
+            f"boundary set {value!r}: use a segment id, (segment, lo, hi) or ('edge', e)"
+        )
+
+    def __str__(self) -> str:
+        if self.kind == "edge":
+            return f"e{self.index}"
+        if self.kind == "piece":
+            return f"{self.index}:{self.lo:g}:{self.hi:g}"
+        return str(self.index)
+
+
+@dataclass(frozen=True)
+class ResolvedSet:
+    """A boundary set located on the partition.
+
+    Attributes
+    ----------
+    segments : tuple of int
+        The segments of P' it covers.
+    piece : Piece
+        The set on its original edge.
+    whole_segment : int or None
+        The segment id when the set is exactly one segment.
+    record : PlanSet
+        The set as a plan file stores it.
+    """
+
+    segments: tuple[int, ...]
+    piece: Piece
+    whole_segment: int | None
+    record: PlanSet
+
+
+def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
+    """Locate a boundary set (anything :meth:`BoundarySet.of` accepts) on the partition.
+
+    Raises
+    ------
+    InvalidQueryError
+        When the segment or edge does not exist or the piece is not inside it; the message
+        starts with ``what`` and the set.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.partition import partition
+    >>> part = partition(load_environment("square"))
+    >>> tuple(resolve_set(part, "e1").piece), tuple(resolve_set(part, (0, 10.0, 20.0)).piece)
+    ((1, 0.0, 100.0), (0, 10.0, 20.0))
+    """
+    bs = BoundarySet.of(value)
+    env = part.env
+    try:
+        if bs.kind == "edge":
+            whole = Piece.whole(env, bs.index)
+            segs = tuple(int(s) for s in part.segments_of_edge(whole.edge))
+            return ResolvedSet(segs, whole, segs[0] if len(segs) == 1 else None,
+                               PlanSet(segs, whole.edge, whole.endpoints(env),
+                                       (0.0, whole.hi)))
+        s = part.check_segment(bs.index)
+    except InvalidQueryError as exc:
+        raise InvalidQueryError(f"{what} {bs}: {exc}") from None
+    ln = float(part.seg_length[s])
+    lo, hi = (0.0, ln) if bs.kind == "segment" else (float(bs.lo), float(bs.hi))
+    ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
+          and hi <= ln + env.tolerance)
+    ok &= (lo <= hi) if what == "start" else (lo < hi)
+    if not ok:
+        raise InvalidQueryError(
+            f"{what} {bs}: [{lo:g}, {hi:g}] is not an interval inside segment {s} "
+            f"(length {ln:g})"
+        )
+    lo, hi = max(lo, 0.0), min(hi, ln)
+    seg = part.piece(s)
+    ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
+    return ResolvedSet((s,), Piece(seg.edge, seg.lo + lo, seg.lo + hi),
+                       s if (lo <= 0.0 and hi >= ln) else None,
+                       PlanSet((s,), seg.edge, ends, (lo, hi)))
