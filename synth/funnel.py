@@ -248,10 +248,15 @@ def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
             gens.append(nx.shortest_simple_paths(G, t, g))
 
     def keyed(gen, rank):
-        for p in gen:
-            if len(p) > max_bounces:
-                return
-            yield (len(p), rank, tuple(p))
+        # A goal the first target cannot reach is no candidate, not an error: networkx's
+        # generator raises NetworkXNoPath on its first step then (no strategy is an answer).
+        try:
+            for p in gen:
+                if len(p) > max_bounces:
+                    return
+                yield (len(p), rank, tuple(p))
+        except nx.NetworkXNoPath:
+            return
 
     out, seen = [], set()
     s0 = S.segments[0]
