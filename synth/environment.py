@@ -56,6 +56,11 @@ def _fmt(p) -> str:
 
 def _clean_ring(coords, what: str) -> np.ndarray:
     """Finite float array, closing vertex and consecutive repeats merged, >= 3 vertices."""
+    return _clean_ring_indexed(coords, what)[0]
+
+
+def _clean_ring_indexed(coords, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_clean_ring` and, per kept vertex, its index in the ring as given."""
     try:
         ring = np.array(coords, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -78,7 +83,7 @@ def _clean_ring(coords, what: str) -> np.ndarray:
         raise InvalidEnvironmentError(
             f"{what}: needs at least 3 distinct vertices, has {distinct}"
         )
-    return ring
+    return ring, np.asarray(keep[: len(ring)], dtype=np.int64)
 
 
 def _all_collinear(ring: np.ndarray) -> bool:
@@ -101,6 +106,73 @@ def _check_simple(ring: np.ndarray, what: str) -> None:
     if "[" in reason:
         where = " at (" + reason[reason.index("[") + 1 : reason.index("]")].replace(" ", ", ") + ")"
     raise InvalidEnvironmentError(f"{what} crosses or touches itself{where}")
+
+
+def _ring_name(r: int) -> str:
+    return "outer ring" if r == 0 else f"hole {r - 1}"
+
+
+def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of: np.ndarray,
+                    length: np.ndarray, scale: float, given_index: list, flipped: list,
+                    n_given: list) -> None:
+    """Refuse features smaller than :attr:`Tolerances.feature` (one line naming the smallest).
+
+    Checked: every edge's length, and every vertex's distance to every edge not incident to
+    it (in any ring). The distance between two rings, or between two non-adjacent edges, is
+    always attained at a vertex of one of them, so this also bounds hole-to-ring and
+    hole-to-hole gaps. Vertex-edge pairs within the limit are found with a shapely STRtree
+    (``dwithin``), so the cost is O(n log n) plus the few close pairs. Features are named in
+    the user's numbering: vertex indices of the ring as given, and edge k of a ring running
+    from its given vertex k to the next (before synth re-orients or merges repeats).
+    """
+    limit = Tolerances(scale=scale).feature
+    rel = Tolerances(scale=scale).feature_rel
+    offsets = np.concatenate([[0], np.cumsum([len(g) for g in given_index])])
+    local = np.arange(len(verts)) - offsets[ring_of]
+
+    def vname(v: int) -> str:
+        r = int(ring_of[v])
+        return f"{_ring_name(r)} vertex {int(given_index[r][local[v]])}"
+
+    def ename(e: int) -> str:
+        # Synth edge e runs from its vertex e to nxt[e]; in the ring as given the same edge
+        # ends at the later of the two (reversed ring) or starts just before the next vertex.
+        r = int(ring_of[e])
+        gi = given_index[r]
+        k = int(gi[local[e]]) if flipped[r] else int(gi[local[nxt[e]]])
+        return f"{_ring_name(r)} edge {(k - 1) % n_given[r]}"
+
+    def refuse(what: str, size: float) -> None:
+        raise InvalidEnvironmentError(
+            f"{what} {size:.3g}; synth resolves no feature smaller than {limit:.3g} "
+            f"({rel:g} of the environment's size {scale:.6g}): move it apart or remove it"
+        )
+
+    short = np.flatnonzero(length < limit)
+    pairs_v, pairs_e = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if len(verts) >= 4:
+        lines = shapely.linestrings(np.stack([verts, verts[nxt]], axis=1))
+        tree = shapely.STRtree(lines)
+        pv, pe = tree.query(shapely.points(verts), predicate="dwithin", distance=limit)
+        keep = (pe != pv) & (pe != prv[pv])  # the two edges incident to the vertex
+        pairs_v, pairs_e = pv[keep], pe[keep]
+    dist = shapely.distance(shapely.points(verts[pairs_v]),
+                            shapely.linestrings(np.stack([verts[pairs_e],
+                                                          verts[nxt[pairs_e]]], axis=1)))
+    best_e = float(length[short].min()) if len(short) else math.inf
+    best_v = float(dist.min()) if len(dist) else math.inf
+    if best_v < limit and best_v <= best_e:
+        k = int(np.argmin(dist))
+        v, e = int(pairs_v[k]), int(pairs_e[k])
+        rv, re_ = int(ring_of[v]), int(ring_of[e])
+        if rv != re_:
+            near, far = (re_, rv) if rv == 0 or (re_ and re_ < rv) else (rv, re_)
+            refuse(f"{_ring_name(near)} is too close to {'the ' if far == 0 else ''}"
+                   f"{_ring_name(far)} ({vname(v)} to {ename(e)}): gap", best_v)
+        refuse(f"{vname(v)} is too close to {ename(e)}: distance", best_v)
+    if best_e < limit:
+        e = int(short[np.argmin(length[short])])
+        refuse(f"{ename(e)} is too short: length", best_e)
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,11 +214,16 @@ class Environment:
     scale: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        outer = _clean_ring(self.outer, "outer ring")
+        n_given = [len(self.outer)]
+        outer, idx = _clean_ring_indexed(self.outer, "outer ring")
         _check_simple(outer, "outer ring")
+        flipped = [False]
         if _signed_area(outer) < 0:
             outer = outer[::-1]
             outer = np.roll(outer, 1, axis=0)  # keep the first input vertex first
+            idx = np.roll(idx[::-1], 1)
+            flipped[0] = True
+        given_index = [idx]
         holes = []
         outer_poly = Polygon(outer)
         outer_ring = LinearRing(outer)
@@ -156,10 +233,12 @@ class Environment:
                 f"holes must be a sequence of rings, got {type(given).__name__}")
         for h, coords in enumerate(given):
             what = f"hole {h}"
-            ring = _clean_ring(coords, what)
+            ring, idx = _clean_ring_indexed(coords, what)
             _check_simple(ring, what)
-            if _signed_area(ring) > 0:
+            flip = _signed_area(ring) > 0
+            if flip:
                 ring = np.roll(ring[::-1], 1, axis=0)
+                idx = np.roll(idx[::-1], 1)
             hr = LinearRing(ring)
             if hr.intersects(outer_ring):
                 p = hr.intersection(outer_ring).representative_point()
@@ -177,6 +256,9 @@ class Environment:
                         f"{what} overlaps or touches hole {g} at {_fmt((p.x, p.y))}"
                     )
             holes.append(ring)
+            given_index.append(idx)
+            flipped.append(bool(flip))
+            n_given.append(len(coords))
         rings = [outer, *holes]
         sizes = [len(r) for r in rings]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -192,6 +274,8 @@ class Environment:
         end = verts[nxt]
         length = np.hypot(*(end - start).T)
         span = float(np.ptp(verts, axis=0).max())
+        _check_features(verts, nxt, prv, ring_of, length, span if span > 0 else 1.0,
+                        given_index, flipped, n_given)
         set_ = object.__setattr__
         set_(self, "outer", _readonly(outer))
         set_(self, "holes", tuple(_readonly(h) for h in holes))

@@ -16,7 +16,7 @@ Examples
 --------
 >>> tol = Tolerances(scale=100.0)
 >>> f"{tol.length:.0e} {tol.feature:.0e} {tol.rounding:.0e}"
-'1e-07 1e-04 1e-06'
+'1e-07 2e-04 1e-06'
 >>> Tolerances(scale=100.0, length_rel=1e-8).length
 1e-06
 """
@@ -45,7 +45,14 @@ class Tolerances:
     feature_rel : float
         The smallest feature the geometry resolves, relative to ``scale``: a hole closer to
         the outer ring or to another hole, a vertex closer to a non-adjacent edge, or an edge
-        shorter than this is refused at load with a one-line error.
+        shorter than this is refused at load with a one-line error. Why 2e-6: a vertex at
+        distance d from a beam's source is cleared by a ray rounded inward by a margin m with
+        clearance ~m d, and the certificate needs more than ``certify`` (1e-9 of the scale);
+        with the widest margin the graph tries (1e-3 rad) that needs d > 1e-6 of the scale.
+        Measured (a hole approaching a wall, two shapes, every arc against ray sampling):
+        false arcs up to gaps of 1e-8, missed arcs up to 3e-7, none from 1e-6 up. 2e-6 keeps
+        a factor 2 above that and 5 below the smallest feature of the reference corpus
+        (9.95e-6, a room-and-corridor polygon).
     rounding : float
         Radians: every reported action interval is shrunk by this at both ends.
     grazing : float
@@ -56,7 +63,7 @@ class Tolerances:
     scale: float = 1.0
     length_rel: float = 1e-9
     certify_rel: float = 1e-9
-    feature_rel: float = 1e-6
+    feature_rel: float = 2e-6
     rounding: float = 1e-6
     grazing: float = 1e-6
 
