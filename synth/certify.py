@@ -14,17 +14,25 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
+import shapely
 
 from synth.environment import Environment, environment_from_dict
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.plan import Plan
 from synth.transition import beam_is_safe
 
-__all__ = ["certify_plan", "simulate_plan", "PlanSimulation", "edge_piece"]
+__all__ = ["certify_plan", "simulate_plan", "PlanSimulation", "edge_piece", "beam_is_clear"]
 
 log = logging.getLogger(__name__)
+
+#: Radians by which the exact re-check widens a stage's action interval at both ends, and
+#: (times the scale) the length by which it widens the source piece: far above the rounding
+#: of a float heading or a float point on an edge (~1e-16), far below the graph's inward
+#: rounding (1e-6 rad), so it covers every ray a simulator draws and rejects no stored arc.
+EXACT_WIDEN = 1e-12
 
 
 def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float]:
@@ -82,6 +90,155 @@ def _as_dict(plan) -> dict:
 
 def _close(p, q, tol) -> bool:
     return bool(np.hypot(*(np.asarray(p, float) - np.asarray(q, float)).T).max() <= tol)
+
+
+def _q(p) -> tuple[Fraction, Fraction]:
+    return Fraction(float(p[0])), Fraction(float(p[1]))
+
+
+def _cross(o, a, b) -> Fraction:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _sgn(v: Fraction) -> int:
+    return (v > 0) - (v < 0)
+
+
+def _on_closed(p, a, b) -> bool:
+    """p on the closed segment [a, b], given that the three are collinear."""
+    return (min(a[0], b[0]) <= p[0] <= max(a[0], b[0])
+            and min(a[1], b[1]) <= p[1] <= max(a[1], b[1]))
+
+
+def _segments_meet(p0, p1, q0, q1) -> bool:
+    """Closed segments [p0, p1] and [q0, q1] share a point (exact)."""
+    d1, d2 = _sgn(_cross(q0, q1, p0)), _sgn(_cross(q0, q1, p1))
+    d3, d4 = _sgn(_cross(p0, p1, q0)), _sgn(_cross(p0, p1, q1))
+    if d1 * d2 < 0 and d3 * d4 < 0:
+        return True
+    return ((d1 == 0 and _on_closed(p0, q0, q1)) or (d2 == 0 and _on_closed(p1, q0, q1))
+            or (d3 == 0 and _on_closed(q0, p0, p1)) or (d4 == 0 and _on_closed(q1, p0, p1)))
+
+
+def _point_on_edge(a, b, t: float, snap: float):
+    """The point at parameter t of edge [a, b]; within ``snap`` (a parameter) of an end, that
+    end (arc lengths read back from a plan file differ from the edge's own by a rounding)."""
+    if t <= snap:
+        return a
+    if t >= 1.0 - snap:
+        return b
+    f = Fraction(t)
+    return a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])
+
+
+def beam_is_clear(env: Environment, src: tuple[int, float, float],
+                  dst: tuple[int, float, float], lo: float, hi: float) -> str | None:
+    """Exact re-decision of one beam: None when every ray lands on the target piece first.
+
+    The rays leave the source piece (edge, arc lengths) with headings in [lo, hi] widened by
+    :data:`EXACT_WIDEN`; their float direction vectors and the pieces' float points are
+    converted to :class:`fractions.Fraction` exactly, so every sign below is exact for
+    them. The beam is the convex quadrilateral Q = (A, B, H_r, H_l): the source piece and the
+    two corner rays' exact hits on the target line, which must lie strictly inside the
+    target piece (except a corner the two edges share; a target piece's end within the
+    widening of its edge's vertex is that vertex). Every edge but the source's and the
+    target's must miss the closed Q (touching fails, as the simulator's vertex rule counts a
+    grazed vertex as a hit); an edge that only shares a source vertex that is a corner of Q
+    must leave Q's cone there. A float filter (shapely ``dwithin`` by the length tolerance
+    plus a rounding bound) leaves out the edges certainly away from Q.
+
+    Parameters
+    ----------
+    env : Environment
+    src, dst : (edge, lo, hi)
+        Source and target pieces in original-edge arc lengths.
+    lo, hi : float
+        The action interval, radians.
+
+    Returns
+    -------
+    str or None
+        Why the beam is not safe, or None.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> beam_is_clear(env, (0, 0.0, L), (1, 0.0, L), 0.1, 0.7) is None
+    True
+    >>> beam_is_clear(env, (0, 0.0, L), (1, 0.0, L), 0.1, 0.9)
+    'the ray from the source start at the widest action misses the target piece'
+    """
+    es, x_lo, x_hi = int(src[0]), float(src[1]), float(src[2])
+    et, u_lo, u_hi = int(dst[0]), float(dst[1]), float(dst[2])
+    ls, lt = float(env.edge_length[es]), float(env.edge_length[et])
+    widen = EXACT_WIDEN * env.scale
+    s0, s1 = _q(env.edge_start[es]), _q(env.edge_end[es])
+    t0, t1 = _q(env.edge_start[et]), _q(env.edge_end[et])
+    A = _point_on_edge(s0, s1, (x_lo - widen) / ls, 0.0)
+    B = _point_on_edge(s0, s1, (x_hi + widen) / ls, 0.0)
+    C = _point_on_edge(t0, t1, u_lo / lt, widen / lt)
+    D = _point_on_edge(t0, t1, u_hi / lt, widen / lt)
+    tan = (env.edge_end[es] - env.edge_start[es]) / ls
+    nrm = np.array([-tan[1], tan[0]])
+
+    def direction(theta: float):
+        return _q(math.cos(theta) * tan + math.sin(theta) * nrm)
+
+    e = (D[0] - C[0], D[1] - C[1])
+    corners = {}
+    for name, P, theta, shared in (("H_r", B, lo - EXACT_WIDEN, C),
+                                   ("H_l", A, hi + EXACT_WIDEN, D)):
+        if P == shared:  # adjacent pieces meeting at this corner: the ray starts on it
+            corners[name] = P
+            continue
+        d = direction(theta)
+        den = d[0] * e[1] - d[1] * e[0]
+        cp = (C[0] - P[0], C[1] - P[1])
+        where = "end at the narrowest" if name == "H_r" else "start at the widest"
+        if den == 0:
+            return f"the ray from the source {where} action is parallel to the target"
+        s = (cp[0] * e[1] - cp[1] * e[0]) / den
+        w = (cp[0] * d[1] - cp[1] * d[0]) / den
+        if not (s > 0 and 0 < w < 1):
+            return f"the ray from the source {where} action misses the target piece"
+        corners[name] = (P[0] + s * d[0], P[1] + s * d[1])
+    quad = []
+    for p in (A, B, corners["H_r"], corners["H_l"]):
+        if not quad or quad[-1] != p:
+            quad.append(p)
+    if len(quad) > 1 and quad[-1] == quad[0]:
+        quad.pop()
+    k = len(quad)
+    if k >= 3 and any(_cross(quad[i], quad[(i + 1) % k], quad[(i + 2) % k]) < 0
+                      for i in range(k)):
+        return "the beam is not convex"
+    # Float filter: edges farther than the tolerance plus any rounding from Q cannot meet it.
+    hull = shapely.convex_hull(shapely.multipoints([[float(x), float(y)] for x, y in quad]))
+    big = float(np.abs(env.vertices).max()) + env.scale
+    lines = shapely.linestrings(np.stack([env.edge_start, env.edge_end], axis=1))
+    near = np.flatnonzero(shapely.dwithin(lines, hull, env.tolerance + 1e-12 * big))
+    src_vertices = {p for p in (A, B) if p in (s0, s1)}
+    for g in near.tolist():
+        if g in (es, et):
+            continue
+        p0, p1 = _q(env.edge_start[g]), _q(env.edge_end[g])
+        shared = [(p, q) for p, q in ((p0, p1), (p1, p0)) if p in src_vertices]
+        if shared:
+            x, other = shared[0]
+            i = quad.index(x)
+            nxt, prv = quad[(i + 1) % k], quad[(i - 1) % k]
+            if k < 3 or (_cross(x, nxt, other) >= 0 and _cross(prv, x, other) >= 0):
+                return f"edge {g} enters the beam at a corner of the source"
+            continue
+        inside = k >= 3 and any(all(_cross(quad[i], quad[(i + 1) % k], p) >= 0
+                                    for i in range(k)) for p in (p0, p1))
+        if inside or any(_segments_meet(p0, p1, quad[i], quad[(i + 1) % k])
+                         for i in range(k if k > 1 else 0)) or (
+                k == 1 and _segments_meet(p0, p1, quad[0], quad[0])):
+            return f"edge {g} meets the beam"
+    return None
 
 
 def certify_plan(plan: Plan | dict) -> list[str]:
@@ -177,6 +334,19 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     for k in np.nonzero(~safe & ~bad)[0]:
         fail.append(f"stage {k}: the beam is not safe (a ray of actions "
                     f"[{acts[k, 0]:.3g}, {acts[k, 1]:.3g}] misses the target)")
+    # beam_is_safe decides in floats with a tolerance (a vertex within it of the source or
+    # the target line is not a blocker, a crossing within it of a side's end is none):
+    # every stage it passes is re-decided exactly, and the pieces must chain exactly (the
+    # float check above allows 1e3 length tolerances between consecutive endpoints).
+    slack = EXACT_WIDEN * env.scale  # the source widening of beam_is_clear covers it
+    for k in np.nonzero(safe & ~bad)[0].tolist():
+        why = beam_is_clear(env, src[k], dst[k], float(acts[k, 0]), float(acts[k, 1]))
+        if why is not None:
+            fail.append(f"stage {k}: the beam is not safe ({why}, decided exactly)")
+    for k in range(len(stages) - 1):
+        (e0, a0, b0), (e1, a1, b1) = dst[k], src[k + 1]
+        if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
+            fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
     return fail
 
 

@@ -161,18 +161,18 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
                                                           verts[nxt[pairs_e]]], axis=1)))
     best_e = float(length[short].min()) if len(short) else math.inf
     best_v = float(dist.min()) if len(dist) else math.inf
-    if best_v < limit and best_v <= best_e:
+    if best_e < limit:  # a short edge first: it also puts its ends near the next edges
+        e = int(short[np.argmin(length[short])])
+        refuse(f"{ename(e)} is too short: length", best_e)
+    if best_v < limit:
         k = int(np.argmin(dist))
         v, e = int(pairs_v[k]), int(pairs_e[k])
         rv, re_ = int(ring_of[v]), int(ring_of[e])
         if rv != re_:
-            near, far = (re_, rv) if rv == 0 or (re_ and re_ < rv) else (rv, re_)
+            near, far = max(rv, re_), min(rv, re_)  # as "hole 1 overlaps hole 0" reads
             refuse(f"{_ring_name(near)} is too close to {'the ' if far == 0 else ''}"
                    f"{_ring_name(far)} ({vname(v)} to {ename(e)}): gap", best_v)
         refuse(f"{vname(v)} is too close to {ename(e)}: distance", best_v)
-    if best_e < limit:
-        e = int(short[np.argmin(length[short])])
-        refuse(f"{ename(e)} is too short: length", best_e)
 
 
 @dataclass(frozen=True, eq=False)
