@@ -117,13 +117,15 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
                     n_given: list) -> None:
     """Refuse features smaller than :attr:`Tolerances.feature` (one line naming the smallest).
 
-    Checked: every edge's length, and every vertex's distance to every edge not incident to
-    it (in any ring). The distance between two rings, or between two non-adjacent edges, is
-    always attained at a vertex of one of them, so this also bounds hole-to-ring and
-    hole-to-hole gaps. Vertex-edge pairs within the limit are found with a shapely STRtree
-    (``dwithin``), so the cost is O(n log n) plus the few close pairs. Features are named in
-    the user's numbering: vertex indices of the ring as given, and edge k of a ring running
-    from its given vertex k to the next (before synth re-orients or merges repeats).
+    Checked: every vertex's turn (one that is nonzero, decided exactly, and below
+    :attr:`Tolerances.turn` radians is refused), every edge's length, and every vertex's
+    distance to every edge not incident to it (in any ring). The distance between two rings, or
+    between two non-adjacent edges, is always attained at a vertex of one of them, so this also
+    bounds hole-to-ring and hole-to-hole gaps. Vertex-edge pairs within the limit are found with
+    a shapely STRtree (``dwithin``), so the cost is O(n log n) plus the few close pairs.
+    Features are named in the user's numbering: vertex indices of the ring as given, and edge k
+    of a ring running from its given vertex k to the next (before synth re-orients or merges
+    repeats).
     """
     limit = Tolerances(scale=scale).feature
     rel = Tolerances(scale=scale).feature_rel
@@ -148,6 +150,21 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
             f"({rel:g} of the environment's size {scale:.6g}): move it apart or remove it"
         )
 
+    from synth.geometry import orient
+
+    prev_pt, nxt_pt = verts[prv], verts[nxt]
+    u, w = verts - prev_pt, nxt_pt - verts
+    turn = np.abs(np.arctan2(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0], np.einsum("ij,ij->i", u, w)))
+    min_turn = Tolerances(scale=scale).turn
+    sharp = np.flatnonzero(turn < min_turn)
+    sharp = sharp[orient(prev_pt[sharp], verts[sharp], nxt_pt[sharp]) != 0]  # exact 0 is fine
+    if len(sharp):
+        v = int(sharp[np.argmin(turn[sharp])])
+        raise InvalidEnvironmentError(
+            f"{vname(v)} is nearly collinear with its neighbours: turn {turn[v]:.3g} rad; synth "
+            f"resolves no turn smaller than {min_turn:g} rad other than exactly 0: make the "
+            "three vertices collinear or move it"
+        )
     short = np.flatnonzero(length < limit)
     pairs_v, pairs_e = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     if len(verts) >= 4:

@@ -53,8 +53,13 @@ class Tolerances:
         false arcs up to gaps of 1e-8, missed arcs up to 3e-7, none from 1e-6 up. 2e-6 keeps
         a factor 2 above that and 5 below the smallest feature of the reference corpus
         (9.95e-6, a room-and-corridor polygon).
-    rounding : float
-        Radians: every reported action interval is shrunk by this at both ends.
+    turn : float
+        Radians: the smallest turn at a vertex other than exactly 0 (a collinear vertex, kept
+        and decided exactly). Intervals to an adjacent edge reach within ``rounding`` (1e-6)
+        of 0 or π, so a neighbour bent by less than that lies inside them: measured on star
+        polygons with one near-collinear vertex, arcs fail ray sampling for turns of 1e-8 to
+        1e-7 rad, none from 3e-7. 1e-5 keeps a factor 10 above the rounding; the smallest
+        nonzero turn of the corpus and the models is 7.5e-4.
     grazing : float
         Radians: the smallest angle between a planned heading and its wall (no stage leaves
         within this of the wall, whatever the planner).
@@ -64,6 +69,7 @@ class Tolerances:
     length_rel: float = 1e-9
     certify_rel: float = 1e-9
     feature_rel: float = 2e-6
+    turn: float = 1e-5
     rounding: float = 1e-6
     grazing: float = 1e-6
 

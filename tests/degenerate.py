@@ -10,6 +10,8 @@ from synth.geometry import ray_shoot
 
 #: The substring every feature refusal carries (the limit it names follows it).
 REFUSAL = "synth resolves no feature smaller than"
+#: ... and every refusal of a nearly collinear vertex.
+TURN_REFUSAL = "synth resolves no turn smaller than"
 
 
 def smallest_feature(env) -> float:
