@@ -94,8 +94,8 @@ def test_certificate_rejects_the_issue_plan_by_itself(unchecked):
     env = load_environment(DATA / "near_touch_100010.json")
     plan = plan_navigation(bounce_graph(env), 13, 1, objective="widest", max_bounces=1)
     d = plan.to_dict()
-    assert certify_plan(d) != [] or not plan.feasible
-    if plan.feasible:
+    assert certify_plan(d) != [] or not plan.found
+    if plan.found:
         assert simulate_plan(d, robots=2000, seed=1).failures > 0
 
 
@@ -111,7 +111,7 @@ def test_certified_plans_never_fail_in_simulation(unchecked, name):
             if s == g:
                 continue
             p = plan_navigation(G, s, g, objective="widest", max_bounces=2)
-            if p.feasible and certify_plan(p) == []:
+            if p.found and certify_plan(p) == []:
                 certified += 1
                 assert simulate_plan(p, robots=300, seed=s * m + g).failures == 0, (s, g)
     assert certified > 50
@@ -120,7 +120,7 @@ def test_certified_plans_never_fail_in_simulation(unchecked, name):
 def test_funnel_to_an_unreachable_goal_is_an_answer(unchecked, capsys):
     env = load_environment(DATA / "hole_gap_1e-9.json")
     r = plan_funnel(bounce_graph(env), 8, 16)
-    assert not r.feasible and r.reason
+    assert not r.found and r.reason
     code = main(["plan", str(DATA / "hole_gap_1e-9.json"), "--start", "8", "--goal", "16",
                  "--objective", "funnel"])
     out, err = capsys.readouterr()
@@ -146,7 +146,7 @@ def test_just_above_the_limit_every_arc_is_safe_and_the_gap_is_seen(rel):
         for g in under:
             if s != g:
                 p = plan_navigation(G, s, g, objective="widest", max_bounces=2)
-                if p.feasible:
+                if p.found:
                     assert certify_plan(p) == []
                     assert simulate_plan(p, robots=300, seed=s).failures == 0
     r = plan_funnel(G, 8, under[0])

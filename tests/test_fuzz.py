@@ -122,7 +122,7 @@ def _check(family: str, ring, holes) -> None:
         if s == g:
             continue
         p = plan_navigation(G, int(s), int(g), objective="widest", max_bounces=3)
-        if not p.feasible:
+        if not p.found:
             continue
         c["plans"] += 1
         if certify_plan(p) == []:
