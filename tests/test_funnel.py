@@ -15,7 +15,6 @@ from synth.certify import certify_plan, simulate_plan
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.funnel import (
-    FunnelModel,
     candidate_paths,
     plan_funnel,
     propagate_path,
@@ -24,6 +23,7 @@ from synth.funnel import (
 )
 from synth.graph import bounce_graph, graph_stats
 from synth.navigate import plan_navigation
+from synth.nlp import FunnelModel
 from synth.safety import propagate_sets
 from synth.simulate import run_schedule
 

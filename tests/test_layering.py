@@ -33,6 +33,7 @@ ORDER = (
     "certify",
     "navigate",
     "optimize",
+    "nlp",
     "cycles",
     "patrol",
     "funnel",
