@@ -24,15 +24,10 @@ import numpy as np
 
 import synth
 from synth.environment import load_environment
-from synth.funnel import (
-    FUNNEL_OBJECTIVES,
-    candidate_paths,
-    plan_funnel,
-    solve_path,
-    tracked_reach,
-)
+from synth.funnel import FUNNEL_OBJECTIVES, candidate_paths, plan_funnel, solve_path
 from synth.generate import random_star
 from synth.graph import bounce_graph
+from synth.reach import tracked_reach
 
 SEED = 0
 #: plan_funnel queries timed end to end: the paper's doorway and rooms, a model with holes.

@@ -1,28 +1,19 @@
-"""Contraction-aware strategies: tracked position sets, funnel plans, reach beyond the safe graph.
+"""Funnel plans: contraction-aware strategies over tracked position sets (DESIGN §4).
 
-The paper's planner lets the robot be anywhere on its current segment at every stage. Here the
-set of possible positions is *tracked*: stage k starts from an interval X_k of arc lengths on an
-original edge, and with actions [lo_k, hi_k] the robot lands in X_{k+1}, bounded by the hits of
-the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4). Small sets pass where whole segments
-cannot (the paper's Fig. 14: a wide start set funnelled through a narrow doorway).
-
-Three layers:
-
-- **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
-  beam test plus the exact landing interval) composed along a path. Every reported set is
-  padded outward by :data:`synth.safety.SET_PAD` × scale, so rounding can only make a plan
-  more conservative.
-- **Funnel plans** (:func:`plan_funnel`): over candidate segment paths from S to G (graph
-  paths, shortest first, whose first stage is safe from the start set), a smooth nonconvex NLP
-  (:class:`synth.nlp.FunnelModel`, CasADi ``Opti`` + IPOPT, compiled once per path length
-  with ``opti.to_function``): maximise the narrowest θ-width (``objective="widest"``) or minimise
-  the final position interval (``objective="localize"``); the safety constraints of DESIGN §3
-  are kept exact (multiplied through by sin θ); a hole in a stage's way is passed on the warm
-  start's side and, in further solves, wholly on the other (:data:`MAX_FLIPS`); the best is
-  re-checked by exact propagation and returned as a :class:`synth.plan.Plan` with objective
-  ``funnel`` (or ``funnel-localize``).
-- **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
-  against reachability in the whole-segment safe graph.
+A funnel stage starts from the tracked set X_k (:mod:`synth.reach`), not from a whole segment,
+so small sets pass where whole segments cannot (the paper's Fig. 14: a wide start set
+funnelled through a narrow doorway). :func:`plan_funnel` works over candidate segment paths
+from S to G (:func:`candidate_paths`: graph paths, shortest first, whose first stage is safe
+from the start set). For each it prepares the stage geometry (:func:`_stage_geom`: frames and
+blockers), a warm start (:func:`_warm_start`) and the blocker sides, then solves the smooth
+nonconvex NLP of :mod:`synth.nlp` (:class:`synth.nlp.FunnelModel`, CasADi ``Opti`` + IPOPT,
+compiled once per path length): maximise the narrowest θ-width (``objective="widest"``) or
+minimise the final position interval (``objective="localize"``). A hole in a stage's way is
+passed on the warm start's side and, in further solves, wholly on the other
+(:data:`MAX_FLIPS`); the best solution is re-checked by exact propagation
+(:func:`synth.reach.propagate_path`, intervals rounded inward) and returned as a
+:class:`synth.plan.Plan` with objective ``funnel`` (or ``funnel-localize``).
+:func:`solve_path` runs one candidate's solve and returns the raw :class:`FunnelSolution`.
 
 Plan records: a funnel stage starts from the tracked set, not from a whole segment, so its
 ``from_endpoints`` / ``to_endpoints`` are the endpoints of the tracked sets X_k, X_{k+1} (the
@@ -36,7 +27,7 @@ import heapq
 import logging
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
@@ -44,17 +35,16 @@ import numpy as np
 from synth.certify import certify_plan
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph import INTERVAL, safe_graph
+from synth.graph import INTERVAL
 from synth.navigate import ResolvedSet, check_options, resolve_set
 from synth.nlp import _THMIN, FUNNEL_OBJECTIVES, _model
 from synth.partition import Partition
 from synth.plan import Plan, Stage
+from synth.reach import PathSets, _first_stage_intervals, propagate_path
 from synth.safety import (
     ROUNDING,
-    SET_PAD,
     blocker_sides,
     blockers,
-    certified_arcs,
     propagate_sets,
     safe_intervals,
 )
@@ -63,14 +53,10 @@ from synth.transition import segment_frames
 
 __all__ = [
     "FUNNEL_OBJECTIVES",
-    "propagate_path",
-    "PathSets",
     "candidate_paths",
     "FunnelSolution",
     "solve_path",
     "plan_funnel",
-    "Reach",
-    "tracked_reach",
 ]
 
 log = logging.getLogger(__name__)
@@ -85,78 +71,10 @@ LOCALIZE_MIN_WIDTH = 0.01
 _END_MARGIN = 1e-7
 
 
-# --------------------------------------------------------------------------- propagation
-@dataclass(frozen=True)
-class PathSets:
-    """Tracked sets along a path: ``sets[k]`` = (edge, lo, hi) before stage k (k = 0..K).
-
-    ``safe`` is False when stage ``failed`` is not certified (``sets`` then stops there).
-    """
-
-    sets: tuple[tuple[int, float, float], ...]
-    safe: bool
-    failed: int = -1
-
-    @property
-    def final(self) -> tuple[int, float, float]:
-        return self.sets[-1]
-
-
-def propagate_path(env: Environment, start, targets, actions, *, pad: float | None = None
-                   ) -> PathSets:
-    """Compose exact set propagation along a path of target pieces.
-
-    Parameters
-    ----------
-    env : Environment
-    start : (edge, lo, hi)
-        The start set, arc lengths along an original edge.
-    targets : sequence of (edge, lo, hi)
-        The piece stage k must land in (a segment in edge coordinates, or the goal set).
-    actions : sequence of (lo, hi)
-    pad : float, optional
-        Outward padding of every landing set, default ``SET_PAD * env.scale``; the padded
-        set, clipped to its piece, is the next stage's source.
-
-    Returns
-    -------
-    PathSets
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> env = load_environment("square")
-    >>> ps = propagate_path(env, (0, 50.0, 100.0), [(1, 0.0, 100.0), (2, 0.0, 100.0)],
-    ...                     [(0.78, 0.79), (0.6, 0.7)])
-    >>> ps.safe, [round(v, 1) for v in ps.final[1:]]
-    (True, [33.9, 84.2])
-    """
-    pad = SET_PAD * env.scale if pad is None else float(pad)
-    sets = [(int(start[0]), float(start[1]), float(start[2]))]
-    for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
-        s = sets[-1]
-        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi, pad=pad)
-        if not ok[0]:
-            return PathSets(tuple(sets), False, k)
-        sets.append((int(e), float(a[0]), float(b[0])))
-    return PathSets(tuple(sets), True)
-
-
 # --------------------------------------------------------------------------- stage pieces
 def _seg_piece(part: Partition, s: int) -> tuple[int, float, float]:
     off = float(part.seg_offset[s])
     return int(part.seg_edge[s]), off, off + float(part.seg_length[s])
-
-
-def _first_stage_intervals(env, part, S: ResolvedSet, targets: np.ndarray):
-    """Certified safe intervals from the whole start set into each target segment."""
-    tu0 = part.seg_offset[targets]
-    t, lo, hi = certified_arcs(env, S.piece, part.seg_edge[targets], tu0,
-                               tu0 + part.seg_length[targets])
-    out: dict[int, list] = {}
-    for j, a, b in zip(targets[t].tolist(), lo.tolist(), hi.tolist(), strict=True):
-        out.setdefault(j, []).append((a, b))
-    return out
 
 
 def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
@@ -655,124 +573,3 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     return _plan(part, S, T, path, acts, ps, objective=name, value=float(value), reason=reason,
                  max_bounces=int(max_bounces), min_width=float(min_width), times=times(),
                  candidates=len(paths))
-
-
-# --------------------------------------------------------------------------- reach
-@dataclass(frozen=True)
-class Reach:
-    """Segments reachable from a start set with tracked sets, against the safe graph.
-
-    Attributes
-    ----------
-    tracked : frozenset of int
-        Segments reached when position sets are tracked.
-    safe : frozenset of int
-        Segments reached through whole-segment safe arcs (the first stage from the start set).
-    witness : dict
-        For every tracked segment: ``(segments, actions, sets)``, a certified chain of stages
-        (segment path, action intervals, tracked sets (edge, lo, hi) before every stage).
-    tracked_length, safe_length : float
-        Boundary length of the two sets of segments.
-    """
-
-    tracked: frozenset
-    safe: frozenset
-    witness: dict = field(repr=False)
-    tracked_length: float
-    safe_length: float
-
-    @property
-    def gained(self) -> frozenset:
-        """Segments reached only when sets are tracked."""
-        return self.tracked - self.safe
-
-
-def _windows(lo, hi, width):
-    """Sub-intervals of [lo, hi] tried for tracking: both ends and the middle."""
-    if hi - lo <= width:
-        return [(lo, hi)]
-    m = 0.5 * (lo + hi)
-    return [(lo, lo + width), (m - width / 2, m + width / 2), (hi - width, hi)]
-
-
-def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float = 0.02,
-                  keep: int = 3) -> Reach:
-    """Segments reachable from ``start`` when the robot's position set is tracked.
-
-    Breadth-first over states (segment, tracked set): from a state, every successor segment
-    with a certified safe interval from the *tracked* set (DESIGN §3 with x_lo, x_hi) is
-    reached; the new set is the exact landing of a sub-window (``window`` radians: both ends
-    and the middle of each safe interval), padded outward. Each segment keeps at most ``keep``
-    sets, none containing another. Whole-segment safe arcs are valid from every subset, so the
-    tracked set contains the safe graph's reach within ``max_bounces``.
-
-    Examples
-    --------
-    >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
-    >>> r = tracked_reach(bounce_graph(load_environment("doorway")), 0, max_bounces=3)
-    >>> r.safe <= r.tracked
-    True
-    """
-    part: Partition = G.graph["partition"]
-    env = part.env
-    S = resolve_set(part, start, "start")
-    pad = SET_PAD * env.scale
-    # Safe-graph reach: the first stage from the start set, then whole-segment safe arcs.
-    succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
-    first = _first_stage_intervals(env, part, S, np.array(succ, dtype=np.int64)) if succ else {}
-    SG = safe_graph(G)
-    safe = set(first)
-    for t in list(first):
-        safe |= nx.descendants(SG, t)
-    # Tracked reach.
-    stored: dict[int, list] = {}
-    witness: dict[int, tuple] = {}
-    queue = [((S.segments[0],), (), (S.piece,))]
-    depth = 0
-    while queue and depth < max_bounces:
-        nxt = []
-        for segs, acts, sets in queue:
-            cur = sets[-1]
-            here = segs[-1] if len(segs) > 1 else None
-            src_nodes = S.segments if here is None else (here,)
-            cand = np.array(sorted({int(j) for s in src_nodes for j in G.successors(s)}),
-                            dtype=np.int64)
-            if len(cand) == 0:
-                continue
-            tu0 = part.seg_offset[cand]
-            t, lo, hi = certified_arcs(env, cur, part.seg_edge[cand], tu0,
-                                       tu0 + part.seg_length[cand])
-            rows = []
-            for j, a, b in zip(cand[t].tolist(), lo.tolist(), hi.tolist(), strict=True):
-                for w in _windows(a, b, window):
-                    rows.append((j, w))
-            if not rows:
-                continue
-            js = np.array([r[0] for r in rows])
-            wl = np.array([r[1][0] for r in rows])
-            wh = np.array([r[1][1] for r in rows])
-            ok, la, lb = propagate_sets(env, cur[0], cur[1], cur[2], part.seg_edge[js],
-                                        part.seg_offset[js],
-                                        part.seg_offset[js] + part.seg_length[js], wl, wh,
-                                        pad=pad)
-            for r in np.nonzero(ok)[0].tolist():
-                j = int(js[r])
-                new = (int(part.seg_edge[j]), float(la[r]), float(lb[r]))
-                have = stored.setdefault(j, [])
-                # A set containing a stored one reaches nothing more: skip it.
-                if any(new[1] <= h[1] + 1e-12 and h[2] <= new[2] + 1e-12 for h in have):
-                    continue
-                if len(have) >= keep:
-                    continue
-                have.append(new)
-                state = (segs + (j,), acts + ((float(wl[r]), float(wh[r])),), sets + (new,))
-                witness.setdefault(j, (state[0], state[1], state[2]))
-                nxt.append(state)
-        queue = nxt
-        depth += 1
-    tracked = frozenset(witness)
-    length = part.seg_length
-    return Reach(tracked=frozenset(tracked), safe=frozenset(safe), witness=witness,
-                 tracked_length=float(length[list(tracked)].sum()) if tracked else 0.0,
-                 safe_length=float(length[list(safe)].sum()) if safe else 0.0)

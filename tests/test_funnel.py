@@ -14,16 +14,11 @@ import pytest
 from synth.certify import certify_plan, simulate_plan
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
-from synth.funnel import (
-    candidate_paths,
-    plan_funnel,
-    propagate_path,
-    solve_path,
-    tracked_reach,
-)
+from synth.funnel import candidate_paths, plan_funnel, solve_path
 from synth.graph import bounce_graph, graph_stats
 from synth.navigate import plan_navigation
 from synth.nlp import FunnelModel
+from synth.reach import propagate_path, tracked_reach
 from synth.safety import propagate_sets
 from synth.simulate import run_schedule
 

@@ -36,6 +36,7 @@ ORDER = (
     "nlp",
     "cycles",
     "patrol",
+    "reach",
     "funnel",
     "localize",
     "report",
