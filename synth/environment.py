@@ -389,7 +389,8 @@ def load_environment(source: str | Path) -> Environment:
     Parameters
     ----------
     source : str or Path
-        A path to a ``.json``, ``.geojson`` or ``.wkt`` file, or the name of a built-in
+        A path to a ``.json``, ``.geojson`` or ``.wkt`` file, a ROS map ``.yaml``
+        (:func:`synth.occupancy.load_map` with its defaults), or the name of a built-in
         model (see :func:`model_names`).
 
     Examples
@@ -416,6 +417,10 @@ def load_environment(source: str | Path) -> Environment:
             raise ModelFileError(
                 f"unknown model {str(source)!r}: not a file, and not one of {known}")
     where = str(path)
+    if path.suffix.lower() in (".yaml", ".yml"):  # a ROS occupancy-grid map
+        from synth.occupancy import load_map  # lazy: PyYAML and Pillow only when needed
+
+        return load_map(path)
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
