@@ -66,13 +66,15 @@ def grid_world(grid: OccupancyGrid, *, radius: float = 0.0, unknown: str = "wall
 
     Examples
     --------
-    One occupied pixel at the left of a row of six, 1 m pixels; the frame is a wall too:
+    One occupied pixel at the left of the middle row of a 5 x 6 map, 1 m pixels; the
+    frame is a wall too:
 
-    >>> g = OccupancyGrid(np.array([[1, 0, 0, 0, 0, 0]], np.uint8), 1.0, (0.0, 0.0, 0.0))
-    >>> grid_world(g).blocked[1, 1:-1].astype(int).tolist()
+    >>> cells = np.zeros((5, 6), np.uint8); cells[2, 0] = 1
+    >>> g = OccupancyGrid(cells, 1.0, (0.0, 0.0, 0.0))
+    >>> grid_world(g).blocked[3, 1:-1].astype(int).tolist()
     [1, 0, 0, 0, 0, 0]
-    >>> grid_world(g, radius=1.5).blocked[1, 1:-1].astype(int).tolist()
-    [1, 1, 1, 0, 1, 1]
+    >>> grid_world(g, radius=0.9).blocked[3, 1:-1].astype(int).tolist()
+    [1, 1, 0, 0, 0, 1]
     """
     if unknown not in ("wall", "free"):
         raise ValueError(f"unknown={unknown!r}: must be 'wall' or 'free'")
