@@ -712,25 +712,37 @@ def _largest_piece(region: np.ndarray) -> np.ndarray:
     return labels == int(np.argmax(area))
 
 
-def _erode(poly: Polygon, radius: float, bound: float, where: str):
+def _erode(poly: Polygon, radius: float, bound: float, min_area: float, at, where: str):
     """Erode by ``radius + bound`` with arcs whose chords stay within ``bound`` of the true
     circle: the result lies inside the exact ``radius`` erosion (chords cut inside the
-    circle, by at most ``bound``) and contains the exact ``radius + bound`` one."""
+    circle, by at most ``bound``) and contains the exact ``radius + bound`` one.
+
+    Pieces smaller than ``min_area`` are specks like any other; more than one piece left is
+    an error unless ``at`` picks one.
+    """
     r = radius + bound
     # Sagitta of a chord spanning pi / (2 q): r (1 - cos(pi / (4 q))) <= bound.
     q = max(1, math.ceil(math.pi / (4.0 * math.acos(max(-1.0, 1.0 - bound / r)))))
     eroded = poly.buffer(-r, quad_segs=q, join_style="round")
-    if eroded.is_empty:
+    pieces = [g for g in shapely.get_parts(eroded) if not g.is_empty]
+    if not pieces:
         raise InvalidEnvironmentError(f"{where}: radius {radius:g} m erodes the free region to "
                                       "nothing (no place is that far from every wall)")
-    if eroded.geom_type == "MultiPolygon":
-        areas = sorted((g.area for g in eroded.geoms), reverse=True)
+    if at is not None:
+        mine = [g for g in pieces if g.covers(shapely.Point(at))]
+        if not mine:
+            raise InvalidEnvironmentError(
+                f"{where}: at ({at[0]:g}, {at[1]:g}) is within radius {radius:g} m of a wall")
+        return mine[0], q
+    big = [g for g in pieces if g.area >= min_area] or pieces
+    if len(big) > 1:
+        areas = sorted((g.area for g in big), reverse=True)
         raise InvalidEnvironmentError(
-            f"{where}: radius {radius:g} m splits the free region into {len(areas)} pieces "
+            f"{where}: radius {radius:g} m splits the free region into {len(big)} pieces "
             f"(areas {', '.join(f'{a:.3g}' for a in areas[:4])}"
-            f"{', ...' if len(areas) > 4 else ''} m²); pass at=(x, y) inside one or a "
+            f"{', ...' if len(areas) > 4 else ''} m²); pass at=(x, y) inside one, or a "
             "smaller radius")
-    return eroded, q
+    return big[0], q
 
 
 def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: float | None = None,
@@ -755,7 +767,9 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
         Maximum deviation (m) of the simplified walls from the pixel boundary. Default one
         pixel; 0 keeps the exact pixel boundary.
     radius : float
-        Robot radius (m): the result is where the robot's centre may go.
+        Robot radius (m): the result is where the robot's centre may go. Should that be
+        in several pieces (of at least ``min_area``), ``at`` picks one; without ``at`` it is
+        an error naming how many.
     arc_bound : float, optional
         Largest chord-to-arc distance (m) of the erosion's arcs. Default a quarter pixel.
 
@@ -831,7 +845,7 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
     used = t * res
     q = 0
     if radius > 0:
-        eroded, q = _erode(env.polygon(), radius, arc_bound, where)
+        eroded, q = _erode(env.polygon(), radius, arc_bound, min_area, at, where)
         env = Environment(np.asarray(eroded.exterior.coords),
                           tuple(np.asarray(r.coords) for r in eroded.interiors),
                           name=env.name, description=env.description + f", radius {radius:g} m",

@@ -1,0 +1,145 @@
+"""``synth import MAP.yaml --out ENV.json|.geojson|.wkt``: a ROS map as a model file.
+
+Options: ``--unknown free`` (unknown pixels are free; default wall), ``--at X,Y`` (map
+metres: import the free component there), ``--min-area A`` (m²), ``--simplify D`` (m),
+``--radius R`` (m, erode for a disc robot), ``--plot OUT`` (the polygon over the map).
+
+Registration (the CLI's command list): ``(add_parser, run)``. The ``.json`` file is the one
+``synth generate --out`` writes (:meth:`Environment.to_dict` through
+:func:`synth.cli_args.write_json`), with the import's provenance under ``"import"``; every
+file written loads back with :func:`synth.load_environment`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from synth.cli_args import check_plot_path, save_plot, write_json
+from synth.errors import InvalidQueryError
+
+__all__ = ["add_parser", "run", "environment_text"]
+
+SUFFIXES = (".json", ".geojson", ".wkt")
+
+
+def _nonneg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a number >= 0")
+    return value
+
+
+def _point(text: str) -> tuple[float, float]:
+    """argparse type: ``X,Y`` in map metres.
+
+    Examples
+    --------
+    >>> _point("1.5,-2")
+    (1.5, -2.0)
+    """
+    parts = text.split(",")
+    try:
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y (two numbers)") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite point")
+    return x, y
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """Add ``import`` to an ``add_subparsers()`` object; returns its parser."""
+    p = sub.add_parser("import", help="turn a ROS occupancy-grid map (YAML + image) into a "
+                                      "model file")
+    p.add_argument("map", metavar="MAP.yaml", help="ROS map_server YAML file")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="model file to write (.json, .geojson or .wkt)")
+    p.add_argument("--unknown", choices=("wall", "free"), default="wall",
+                   help="how unknown pixels count (default: wall)")
+    p.add_argument("--at", type=_point, metavar="X,Y",
+                   help="a free point (map metres) in the region to import (default: the "
+                        "largest region enclosed by walls)")
+    p.add_argument("--min-area", type=_nonneg, metavar="A",
+                   help="drop holes and specks smaller than A m² (default 4.5 pixels)")
+    p.add_argument("--simplify", type=_nonneg, metavar="D",
+                   help="largest wall deviation in metres (default one pixel; 0: exact "
+                        "pixel boundary)")
+    p.add_argument("--radius", type=_nonneg, default=0.0, metavar="R",
+                   help="robot radius in metres: erode the free space by R")
+    p.add_argument("--plot", metavar="OUT", help="figure of the polygon over the map")
+    return p
+
+
+def environment_text(env, suffix: str, meta: dict | None = None) -> str:
+    """The model file text of ``env`` for a ``.json``, ``.geojson`` or ``.wkt`` suffix.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> environment_text(load_environment("square"), ".wkt")[:20]
+    'POLYGON ((0 0, 100 0'
+    """
+    suffix = suffix.lower()
+    if suffix == ".json":
+        data = env.to_dict()
+        if meta:
+            data["import"] = meta
+        return json.dumps(data, indent=1) + "\n"
+    if suffix == ".geojson":
+        close = lambda r: [*r.tolist(), r[0].tolist()]  # noqa: E731 (GeoJSON rings close)
+        props = {"name": env.name, "description": env.description, "source": env.source}
+        if meta:
+            props["import"] = meta
+        feature = {"type": "Feature", "properties": props,
+                   "geometry": {"type": "Polygon",
+                                "coordinates": [close(r) for r in env.rings]}}
+        return json.dumps(feature, indent=1) + "\n"
+    if suffix == ".wkt":
+        return env.polygon().wkt + "\n"
+    raise InvalidQueryError(f"cannot write a model file with suffix {suffix or '(none)'!r} "
+                            f"(use {', '.join(SUFFIXES)})")
+
+
+def run(args) -> int:
+    """Import the map, print what came out, write ``--out`` (and ``--plot``)."""
+    from synth.occupancy import import_map
+
+    out = Path(args.out)
+    if out.suffix.lower() not in SUFFIXES:
+        raise InvalidQueryError(f"{args.out}: cannot write a model file with suffix "
+                                f"{out.suffix or '(none)'!r} (use {', '.join(SUFFIXES)})")
+    check_plot_path(args.plot)
+    imp = import_map(args.map, unknown=args.unknown, at=args.at, min_area=args.min_area,
+                     simplify=args.simplify, radius=args.radius)
+    env = imp.env
+    print(f"{env.name}: {env.n_edges} vertices, {len(env.holes)} holes, "
+          f"{imp.grid.shape[1]}x{imp.grid.shape[0]} px at {imp.resolution:g} m/px")
+    print(f"simplify {imp.simplify:g} m, Hausdorff to the pixel boundary {imp.hausdorff:.4g} m"
+          f"; {imp.holes_dropped} holes below {imp.min_area:.3g} m² dropped"
+          + (f"; {imp.pinches_closed} corner pinches closed" if imp.pinches_closed else ""))
+    if imp.radius > 0:
+        print(f"eroded by radius {imp.radius:g} m (arcs within {imp.arc_bound:.3g} m, "
+              f"{imp.quad_segs} segments per quarter circle)")
+    if not imp.bounded:
+        print("note: the region reaches the image frame, which serves as its wall there")
+    if out.suffix.lower() == ".json":
+        data = env.to_dict()
+        data["import"] = imp.to_dict()
+        write_json(args.out, data)
+    else:
+        try:
+            out.write_text(environment_text(env, out.suffix, imp.to_dict()))
+        except OSError as exc:
+            raise InvalidQueryError(f"{args.out}: cannot write ({exc.strerror or exc})") from None
+        print(f"wrote {args.out}")
+    if args.plot:
+        from synth.occupancy import plot_map_import
+
+        save_plot(args.plot, lambda: plot_map_import(imp))
+    return 0
