@@ -27,8 +27,8 @@ import yaml
 
 import synth
 from synth.errors import SynthError
-from synth.occupancy import import_map, plot_map_import
-from synth.plot import save_figure
+from synth.map_import import import_map
+from synth.plot import plot_map_import, save_figure
 
 REPORTS = Path(__file__).resolve().parent / "reports"
 

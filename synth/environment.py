@@ -487,7 +487,7 @@ def load_environment(source: str | Path) -> Environment:
     ----------
     source : str or Path
         A path to a ``.json``, ``.geojson`` or ``.wkt`` file, a ROS map ``.yaml``
-        (:func:`synth.occupancy.load_map` with its defaults), or the name of a built-in
+        (:func:`synth.map_import.load_map` with its defaults), or the name of a built-in
         model (see :func:`model_names`).
 
     Examples
@@ -515,7 +515,10 @@ def load_environment(source: str | Path) -> Environment:
                 f"unknown model {str(source)!r}: not a file, and not one of {known}")
     where = str(path)
     if path.suffix.lower() in (".yaml", ".yml"):  # a ROS occupancy-grid map
-        from synth.occupancy import load_map  # lazy: PyYAML and Pillow only when needed
+        # The map-import stage comes after this one (it builds Environments): imported here,
+        # on use, so PyYAML and Pillow load only for maps (an allowed exception in the
+        # layering test).
+        from synth.map_import import load_map
 
         return load_map(path)
     try:

@@ -1,30 +1,29 @@
-"""Figures: environments, partitions, trajectories and rollouts (matplotlib, Agg backend).
+"""Figures: environments, partitions, trajectories, rollouts and imported maps (matplotlib).
 
-Functions draw on a given ``Axes`` (or a new figure) and return the ``Axes``; nothing here
-shows a window. :func:`save_figure` writes PNG or SVG, chosen by the file suffix.
+Functions draw on a given ``Axes`` (or a new :class:`matplotlib.figure.Figure`, not pyplot's
+global registry) and return the ``Axes``; nothing here shows a window, and importing this
+module selects no backend, so a notebook's own ``plt.show()`` keeps working.
+:func:`save_figure` writes PNG or SVG, chosen by the file suffix.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch
+from matplotlib.path import Path as MplPath
 
-matplotlib.use("Agg")  # figures are files; never open a window (CI, servers)
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import PathPatch  # noqa: E402
-from matplotlib.path import Path as MplPath  # noqa: E402
-
-from synth.environment import Environment  # noqa: E402
-from synth.errors import InvalidQueryError  # noqa: E402
+from synth.environment import Environment
+from synth.errors import InvalidQueryError
+from synth.map_import import MapImport
 
 __all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_graph",
            "plot_analysis", "plot_patrol", "plot_plans", "plot_plan_simulation",
-           "plot_localization", "save_figure"]
+           "plot_localization", "plot_map_import", "save_figure"]
 
 _SUFFIXES = {".png": "png", ".svg": "svg"}
 
@@ -390,3 +389,40 @@ def save_figure(fig: Figure, path) -> Path:
     finally:
         plt.close(fig)  # harmless for Figure() objects, frees pyplot ones
     return path
+
+
+def plot_map_import(imp: MapImport, *, ax=None, title: str | None = None):
+    """Draw the imported polygon over the map image, axes in map metres; returns the Axes.
+
+    Free pixels are white, unknown grey, occupied black; the outer ring is blue, holes red.
+    With a non-zero yaw the image is drawn unrotated (origin at its lower-left corner) and
+    the polygon is rotated back onto it, so the two always line up.
+    """
+    grid = imp.grid
+    h, w = grid.shape
+    if ax is None:
+        fig = Figure(figsize=(7, 7 * h / max(w, 1)))
+        ax = fig.add_subplot()
+    shade = np.array([255, 0, 205], dtype=np.uint8)[grid.cells]
+    x0, y0 = grid.origin[:2]
+    r = grid.resolution
+    yaw = grid.origin[2]
+    ax.imshow(shade, cmap="gray", vmin=0, vmax=255, extent=(x0, x0 + w * r, y0, y0 + h * r),
+              interpolation="nearest", origin="upper")
+
+    def draw(ring, color):
+        xy = np.asarray(ring, dtype=float)
+        if yaw != 0.0:  # the image is drawn unrotated: rotate the polygon back onto it
+            xy = grid.to_pixel(xy) * r + np.asarray([x0, y0])
+        xy = np.vstack([xy, xy[:1]])
+        ax.plot(xy[:, 0], xy[:, 1], color=color, lw=0.8)
+
+    draw(imp.env.outer, "tab:blue")
+    for hole in imp.env.holes:
+        draw(hole, "tab:red")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or (f"{imp.env.name}: {imp.env.n_edges} vertices, "
+                           f"{len(imp.env.holes)} holes, Hausdorff {imp.hausdorff:.3g} m"))
+    return ax

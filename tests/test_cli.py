@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from synth.cli import COMMANDS, build_parser, command_module, main
+from synth.cli import _MODULES, COMMANDS, build_parser, command_module, main
 from synth.environment import environment_from_dict, load_environment
 
 
@@ -230,7 +230,7 @@ def test_commands_registry_shape():
     assert set(COMMANDS) >= {"show", "simulate", "generate"}
     for name in COMMANDS:
         module = command_module(name)
-        assert module.__name__ == f"synth.cli.{name}"
+        assert module.__name__ == f"synth.cli.{_MODULES.get(name, name)}"
         assert callable(module.add_parser) and callable(module.run)
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert list(sub.choices) == list(COMMANDS)

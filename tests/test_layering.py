@@ -31,6 +31,9 @@ ORDER = (
     "graph",
     "plan",
     "sets",
+    "occupancy",
+    "map_import",
+    "grid_sim",
     "certify",
     "navigate",
     "optimize",
@@ -44,6 +47,14 @@ ORDER = (
     "plot",
     "cli",
 )
+
+
+#: Deliberate lazy imports of a later stage, each with its reason. Nothing else may.
+ALLOWED = {
+    # load_environment dispatches a ROS map file to the map-import stage, which builds
+    # Environments; the import happens on use so PyYAML and Pillow load only for maps.
+    ("environment", "map_import"),
+}
 
 
 def _module_name(path: Path) -> str:
@@ -90,7 +101,8 @@ def upward_imports(module: str, source: str, order=ORDER) -> list[str]:
     if top == "cli":
         return []  # the command package is the last stage
     mine = rank[top]
-    return sorted(m for m in synth_imports(source) if m != top and rank.get(m, -1) >= mine)
+    return sorted(m for m in synth_imports(source)
+                  if m != top and rank.get(m, -1) >= mine and (top, m) not in ALLOWED)
 
 
 def _modules():

@@ -6,7 +6,6 @@ shared maps in ``../shared/maps`` are used when present and skipped cleanly othe
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
@@ -16,18 +15,12 @@ import shapely
 from PIL import Image
 from shapely.geometry import Polygon
 
+from synth.cli import main
 from synth.environment import load_environment
 from synth.errors import InvalidEnvironmentError, ModelFileError
 from synth.grid_sim import cast_rays, grid_world
-from synth.occupancy import (
-    FREE,
-    OCCUPIED,
-    UNKNOWN,
-    import_map,
-    label_components,
-    load_map,
-    read_occupancy,
-)
+from synth.map_import import import_map, load_map
+from synth.occupancy import FREE, OCCUPIED, UNKNOWN, label_components, read_occupancy
 
 
 def _shared_maps() -> Path:
@@ -352,13 +345,9 @@ def test_label_components_against_flood_fill():
 
 @pytest.mark.parametrize("suffix", [".json", ".geojson", ".wkt"])
 def test_cli_import_writes_a_loadable_model(tmp_path, suffix, capsys):
-    from synth.cli_import import add_parser, run
-
     y = write_map(tmp_path, rasterise(room_with_holes(), 0.05, (80, 100)))
-    parser = argparse.ArgumentParser()
-    add_parser(parser.add_subparsers())
     out = tmp_path / f"env{suffix}"
-    assert run(parser.parse_args(["import", str(y), "--out", str(out)])) == 0
+    assert main(["import", str(y), "--out", str(out)]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
     env = load_environment(out)
     assert len(env.holes) == 2 and np.allclose(env.outer, load_map(y).outer)

@@ -28,7 +28,9 @@ __all__ = ["main", "build_parser", "COMMANDS", "command_module"]
 
 #: The subcommands, in ``synth --help`` order: each is the module ``synth.cli.NAME``.
 COMMANDS: tuple[str, ...] = ("plan", "show", "analyze", "simulate", "patrol", "localize",
-                             "generate")
+                             "generate", "import")
+#: Commands whose module is not named like the command (``import`` is a Python keyword).
+_MODULES = {"import": "import_map"}
 
 EXIT_ERROR = 2
 
@@ -54,7 +56,7 @@ def command_module(name: str) -> ModuleType:
     """
     if name not in COMMANDS:
         raise KeyError(f"no synth command {name!r}")
-    return importlib.import_module(f"{__name__}.{name}")
+    return importlib.import_module(f"{__name__}.{_MODULES.get(name, name)}")
 
 
 def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:

@@ -6,7 +6,7 @@ metres: import the free component there), ``--min-area A`` (m²), ``--simplify D
 
 Registration (the CLI's command list): ``(add_parser, run)``. The ``.json`` file is the one
 ``synth generate --out`` writes (:meth:`Environment.to_dict` through
-:func:`synth.cli_args.write_json`), with the import's provenance under ``"import"``; every
+:func:`synth.cli.common.write_json`), with the import's provenance under ``"import"``; every
 file written loads back with :func:`synth.load_environment`.
 """
 
@@ -17,8 +17,9 @@ import json
 import math
 from pathlib import Path
 
-from synth.cli_args import check_plot_path, save_plot, write_json
+from synth.cli.common import check_plot_path, save_plot, write_json
 from synth.errors import InvalidQueryError
+from synth.map_import import import_map
 
 __all__ = ["add_parser", "run", "environment_text"]
 
@@ -108,8 +109,6 @@ def environment_text(env, suffix: str, meta: dict | None = None) -> str:
 
 def run(args) -> int:
     """Import the map, print what came out, write ``--out`` (and ``--plot``)."""
-    from synth.occupancy import import_map
-
     out = Path(args.out)
     if out.suffix.lower() not in SUFFIXES:
         raise InvalidQueryError(f"{args.out}: cannot write a model file with suffix "
@@ -139,7 +138,5 @@ def run(args) -> int:
             raise InvalidQueryError(f"{args.out}: cannot write ({exc.strerror or exc})") from None
         print(f"wrote {args.out}")
     if args.plot:
-        from synth.occupancy import plot_map_import
-
-        save_plot(args.plot, lambda: plot_map_import(imp))
+        save_plot(args.plot, "plot_map_import", imp)
     return 0
