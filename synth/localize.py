@@ -172,8 +172,7 @@ class Localization(Outcome):
         env = self.environment
         return {
             "kind": "localization",
-            "environment": {"name": env.name, "outer": env.outer.tolist(),
-                            "holes": [h.tolist() for h in env.holes]},
+            "environment": env.to_dict(),
             "start": [{"edge": e, "interval": [lo, hi]} for e, lo, hi in self.start],
             "constant": True,
             "actions": None if self.actions is None else list(self.actions),

@@ -34,11 +34,12 @@ import math
 import time
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
 
+from synth.certify import certify_plan
 from synth.cycles import CycleData, convex_ring, cycle_data
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL, PSI, safe_graph
@@ -51,6 +52,7 @@ from synth.optimize import (
     min_contraction,
 )
 from synth.partition import Partition
+from synth.plan import Plan, PlanSet, Stage
 from synth.status import Outcome, Status, timings
 from synth.transition import beam_is_safe, hit_affine
 
@@ -452,8 +454,9 @@ class PatrolResult(Outcome):
     def required_accuracy(self) -> float | None:
         return 0.5 * self.width if self.found and self.width is not None else None
 
-    def to_plan_dict(self, *, certify: bool = True) -> dict:
-        """The plan-file object of DESIGN §1 (kind "patrol", with a "cycle" object).
+    def to_plan(self, *, certify: bool = True) -> Plan:
+        """The patrol as a plan record (kind "patrol": stages from the cycle's first segment
+        back to it, the ``cycle`` and ``request`` objects in ``extra``).
 
         ``certified`` is the verdict of :func:`synth.certify.certify_plan` on the record
         (False when ``certify`` is False or there is no cycle): the planner does not vouch
@@ -464,51 +467,45 @@ class PatrolResult(Outcome):
         >>> from synth.environment import load_environment
         >>> from synth.graph import bounce_graph
         >>> G = bounce_graph(load_environment("square"))
-        >>> d = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3))).to_plan_dict()
-        >>> d["kind"], d["stages"][-1]["to"] == d["stages"][0]["from"], d["certified"]
+        >>> p = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3))).to_plan()
+        >>> p.kind, p.stages[-1].target == p.stages[0].source, p.certified
         ('patrol', True, True)
         """
         part = self.partition
         q = self.query
-        out = {
-            "kind": "patrol",
-            "environment": ({"outer": part.env.outer.tolist(),
-                             "holes": [h.tolist() for h in part.env.holes]}
-                            if part is not None else None),
+        extra: dict = {
             "request": {"edges" if not q.by_segment else "segments": list(q.sequence),
                         "min_bounces": q.min_bounces, "max_bounces": q.max_bounces},
-            "constant": bool(q.constant),
             "objective": {"name": q.objective, "value": self.value, "rho": q.rho},
-            "required_accuracy": self.required_accuracy,
-            "status": self.status,
-            "reason": self.reason,
-            "certified": False,  # set below by synth.certify, not by the planner
             "verified": bool(self.verified),
             "candidates": {"count": self.candidates, "cap": self.cap,
                            "truncated": self.truncated, "tried": self.candidates_tried},
-            "stages": [],
         }
         if q.objective == "tradeoff":
-            out["tradeoff"] = [[float(r), _num(w)] for r, w in self.curve]
-        if not self.found or part is None:
-            return out
-        segs = self.segments
-        s0 = segs[0]
-        out["start"] = {"segment": int(s0), "endpoints": _ends(part, s0),
-                        "interval": [0.0, float(part.seg_length[s0])]}
-        for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
-            out["stages"].append({
-                "from": int(a), "to": int(b),
-                "from_endpoints": _ends(part, a), "to_endpoints": _ends(part, b),
-                "actions": [float(v) for v in self.intervals[k]],
-                "nominal": float(self.nominal[k]),
-            })
-        out["cycle"] = self.cycle.to_dict()
-        if certify:
-            from synth.certify import certify_plan  # the checking stage, after planning
+            extra["tradeoff"] = [[float(r), _num(w)] for r, w in self.curve]
+        start, stages = None, ()
+        if self.found:
+            segs = self.segments
+            start = PlanSet((segs[0],), int(part.seg_edge[segs[0]]), _ends(part, segs[0]),
+                            (0.0, float(part.seg_length[segs[0]])))
+            stages = tuple(
+                Stage((int(a),), (int(b),), _ends(part, a), _ends(part, b),
+                      (float(self.intervals[k][0]), float(self.intervals[k][1])),
+                      float(self.nominal[k]))
+                for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)))
+            extra["cycle"] = self.cycle.to_dict()
+        plan = Plan(environment=part.env, start=start, goal=start, stages=stages,
+                    constant=bool(q.constant), objective=q.objective, value=self.value,
+                    status=self.status, reason=self.reason, max_bounces=q.max_bounces or 0,
+                    candidates=self.candidates, timings=self.timings, kind="patrol",
+                    extra=extra)
+        if certify and stages:
+            plan = replace(plan, certified=not certify_plan(plan))
+        return plan
 
-            out["certified"] = not certify_plan(out)
-        return out
+    def to_plan_dict(self, *, certify: bool = True) -> dict:
+        """The plan-file object of DESIGN §1: ``self.to_plan(certify=certify).to_dict()``."""
+        return self.to_plan(certify=certify).to_dict()
 
 
 def _num(v):
@@ -516,8 +513,8 @@ def _num(v):
     return v if math.isfinite(v) else None
 
 
-def _ends(part: Partition, s: int) -> list:
-    return [part.seg_start[s].tolist(), part.seg_end[s].tolist()]
+def _ends(part: Partition, s: int) -> tuple:
+    return tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s]))
 
 
 # --------------------------------------------------------------------------- planner

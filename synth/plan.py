@@ -23,7 +23,14 @@ from synth.errors import ModelFileError
 from synth.status import Outcome, Status
 from synth.status import timings as as_timings
 
-__all__ = ["PlanSet", "Stage", "Plan", "load_plan"]
+__all__ = ["KINDS", "PlanSet", "Stage", "Plan", "load_plan"]
+
+#: The plan-file kinds :class:`Plan` reads and writes.
+KINDS = ("navigation", "patrol")
+#: Keys every stage plan file has (anything else is the kind's ``extra``).
+_COMMON = frozenset({"kind", "environment", "start", "goal", "stages", "constant", "objective",
+                     "required_accuracy", "narrowest_width", "bounces", "max_bounces",
+                     "min_width", "candidates", "status", "reason", "certified", "timings"})
 
 Point = tuple[float, float]
 
@@ -134,6 +141,8 @@ class Stage:
         The line segments the source and target lie on (segment, or edge for a whole edge).
     actions : (lo, hi)
         Action interval in radians, CCW from the source's direction (DESIGN §1).
+    nominal : float or None
+        The nominal heading inside ``actions`` (patrol stages), written when set.
     """
 
     source: tuple[int, ...]
@@ -141,19 +150,23 @@ class Stage:
     source_endpoints: tuple[Point, Point]
     target_endpoints: tuple[Point, Point]
     actions: tuple[float, float]
+    nominal: float | None = None
 
     @property
     def width(self) -> float:
         return self.actions[1] - self.actions[0]
 
     def to_dict(self) -> dict:
-        return {
+        d = {
             "from": _ids_json(self.source),
             "to": _ids_json(self.target),
             "from_endpoints": [list(p) for p in self.source_endpoints],
             "to_endpoints": [list(p) for p in self.target_endpoints],
             "actions": list(self.actions),
         }
+        if self.nominal is not None:
+            d["nominal"] = self.nominal
+        return d
 
     @classmethod
     def from_dict(cls, d: dict, k: int = 0) -> Stage:
@@ -164,19 +177,26 @@ class Stage:
             src, dst = _ids(d["from"]), _ids(d["to"])
         except (KeyError, TypeError, ValueError):
             raise ModelFileError(f"plan: {what} needs integer 'from' and 'to'") from None
+        nominal = d.get("nominal")
         return cls(src, dst, _endpoints(d.get("from_endpoints"), f"{what}.from_endpoints"),
                    _endpoints(d.get("to_endpoints"), f"{what}.to_endpoints"),
-                   _pair(d.get("actions"), f"{what}.actions"))
+                   _pair(d.get("actions"), f"{what}.actions"),
+                   None if nominal is None else float(nominal))
 
 
 @dataclass(frozen=True, eq=False)
 class Plan(Outcome):
-    """A navigation plan (or the record that none exists), immutable.
+    """A plan file's record (or the record that no strategy exists), immutable.
+
+    The one reader and writer of DESIGN §1's plan file for the stage plans: navigation and
+    funnel plans (kind ``navigation``) and patrols (kind ``patrol``: the stages form a cycle
+    from ``start`` back to it, and ``extra`` holds the ``cycle`` and ``request`` objects).
 
     Attributes
     ----------
     environment : Environment
-    start, goal : PlanSet
+    start, goal : PlanSet or None
+        None only for a patrol without a cycle. A patrol's goal is its start.
     stages : tuple of Stage
         Empty when infeasible.
     constant : bool
@@ -201,6 +221,10 @@ class Plan(Outcome):
         Candidate paths searched (funnel plans; 0 for the exact graph searches).
     timings : mapping
         Stage name -> seconds.
+    kind : str
+        ``navigation`` or ``patrol``.
+    extra : mapping
+        Kind-specific JSON objects written beside the common keys (and read back).
 
     Examples
     --------
@@ -215,8 +239,8 @@ class Plan(Outcome):
     """
 
     environment: Environment
-    start: PlanSet
-    goal: PlanSet
+    start: PlanSet | None
+    goal: PlanSet | None
     stages: tuple[Stage, ...]
     constant: bool
     objective: str
@@ -229,6 +253,7 @@ class Plan(Outcome):
     candidates: int = 0
     timings: Mapping[str, float] = field(default_factory=as_timings, repr=False)
     kind: str = "navigation"
+    extra: Mapping = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))
@@ -266,13 +291,11 @@ class Plan(Outcome):
     # ------------------------------------------------------------------ conversion
     def to_dict(self) -> dict:
         """The DESIGN §1 plan-file object (JSON-ready)."""
-        env = self.environment
-        return {
+        d = {
             "kind": self.kind,
-            "environment": {"name": env.name, "outer": env.outer.tolist(),
-                            "holes": [h.tolist() for h in env.holes]},
-            "start": self.start.to_dict(),
-            "goal": self.goal.to_dict(),
+            "environment": self.environment.to_dict(),
+            "start": None if self.start is None else self.start.to_dict(),
+            "goal": None if self.goal is None else self.goal.to_dict(),
             "stages": [s.to_dict() for s in self.stages],
             "constant": self.constant,
             "objective": {"name": self.objective, "value": self.value},
@@ -287,6 +310,8 @@ class Plan(Outcome):
             "certified": self.certified,
             "timings": dict(self.timings),
         }
+        d.update(self.extra)
+        return d
 
     def to_json(self, path=None) -> str:
         """The plan as JSON text; also written to ``path`` when given."""
@@ -300,11 +325,15 @@ class Plan(Outcome):
         """Rebuild a plan from its plan-file object (raises ModelFileError when malformed)."""
         if not isinstance(d, dict):
             raise ModelFileError("plan: expected a JSON object")
-        for key in ("environment", "start", "goal", "stages", "status"):
+        needed = ("environment", "stages", "status") + (
+            ("start", "goal") if d.get("kind", "navigation") == "navigation" else ())
+        for key in needed:
             if key not in d:
                 raise ModelFileError(f"plan: missing key {key!r}")
-        if d.get("kind", "navigation") != "navigation":
-            raise ModelFileError(f"plan: kind {d.get('kind')!r} is not a navigation plan")
+        kind = d.get("kind", "navigation")
+        if kind not in KINDS:
+            raise ModelFileError(f"plan: kind {kind!r} is not a stage plan "
+                                 f"({', '.join(KINDS)})")
         if d["status"] not in set(Status):
             raise ModelFileError(f"plan: unknown status {d['status']!r}")
         env = environment_from_dict(d["environment"], where="plan environment")
@@ -313,10 +342,13 @@ class Plan(Outcome):
         if not isinstance(stages, list):
             raise ModelFileError("plan: 'stages' must be a list")
         value = obj.get("value")
+        start = None if d.get("start") is None else PlanSet.from_dict(d["start"], "start")
+        goal = start if kind == "patrol" else PlanSet.from_dict(d["goal"], "goal")
+        count = d.get("candidates", 0)
         return cls(
             environment=env,
-            start=PlanSet.from_dict(d["start"], "start"),
-            goal=PlanSet.from_dict(d["goal"], "goal"),
+            start=start,
+            goal=goal,
             stages=tuple(Stage.from_dict(s, k) for k, s in enumerate(stages)),
             constant=bool(d.get("constant", False)),
             objective=str(obj.get("name", "")),
@@ -326,8 +358,10 @@ class Plan(Outcome):
             certified=bool(d.get("certified", False)),
             max_bounces=int(d.get("max_bounces", len(stages))),
             min_width=float(d.get("min_width", 0.0)),
-            candidates=int(d.get("candidates", 0)),
+            candidates=int(count["count"] if isinstance(count, dict) else count),
             timings=as_timings(**{str(k): float(v) for k, v in (d.get("timings") or {}).items()}),
+            kind=kind,
+            extra={k: v for k, v in d.items() if k not in _COMMON},
         )
 
 

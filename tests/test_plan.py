@@ -186,7 +186,7 @@ def test_load_plan_errors(tmp_path, plans):
     d = plans["fewest"].to_dict()
     for key, value, msg in [("stages", None, "missing key 'stages'"),
                             ("status", "great", "unknown status 'great'"),
-                            ("kind", "patrol", "not a navigation plan")]:
+                            ("kind", "localization", "not a stage plan")]:
         x = dict(d)
         if value is None:
             del x[key]
