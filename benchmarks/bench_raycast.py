@@ -1,4 +1,4 @@
-"""Throughput of synth.geometry.ray_shoot beside plain per-ray Python loops over edges.
+"""Throughput of synth.raycast.ray_shoot beside plain per-ray Python loops over edges.
 
 Run: ``python benchmarks/bench_raycast.py [--rays N] [--seed S] [--loop-rays K]``
 
@@ -36,7 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from synth.environment import Environment  # noqa: E402
-from synth.geometry import ray_shoot  # noqa: E402
+from synth.raycast import ray_shoot  # noqa: E402
 
 
 def star_polygon(n: int, rng: np.random.Generator) -> Environment:

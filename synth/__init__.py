@@ -53,7 +53,7 @@ _LAZY = {
     "random_star": "synth.generate", "rooms_and_corridors": "synth.generate",
     "worst_case": "synth.generate",
     "graph_report": "synth.report",
-    "ray_shoot": "synth.geometry", "orient": "synth.geometry",
+    "ray_shoot": "synth.raycast", "orient": "synth.geometry",
     "certified_arcs": "synth.safety",
     "plan_funnel": "synth.funnel", "tracked_reach": "synth.reach",
     "propagate_sets": "synth.safety", "propagate_path": "synth.reach",

@@ -71,7 +71,7 @@ def _merge(pieces):
 
 def _target_edges(env, pieces, lo, hi):
     """Edge hit by the middle ray of each piece (the candidate target of its beam)."""
-    from synth.geometry import ray_shoot  # the geometry stage
+    from synth.raycast import ray_shoot  # the ray-shooting stage
 
     e = np.array([p[0] for p in pieces])
     x = np.array([0.5 * (p[1] + p[2]) for p in pieces])

@@ -21,7 +21,8 @@ import numpy as np
 
 from synth.environment import Environment, Piece, raise_position
 from synth.errors import InvalidQueryError
-from synth.geometry import orient, ray_shoot
+from synth.geometry import orient
+from synth.raycast import ray_shoot
 
 __all__ = ["Partition", "partition", "inside_wedge"]
 

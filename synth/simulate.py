@@ -1,7 +1,7 @@
 """Vectorised Monte Carlo rollouts of bounce rules and of stage schedules (plans).
 
 The simulator shoots rays against the ORIGINAL edges of the environment with
-:func:`synth.geometry.ray_shoot`; it shares nothing with the planner's partition, graph or
+:func:`synth.raycast.ray_shoot`; it shares nothing with the planner's partition, graph or
 transition geometry, so a plan validated here is checked independently of how it was found.
 
 Angles follow :mod:`synth.rules`: a heading θ ∈ (0, π) is measured counter-clockwise from
@@ -104,7 +104,7 @@ def _simulate(
 ) -> Rollout:
     """Fly M robots for ``bounces`` bounces; ``choose(k, alpha, tangent, incoming, ids)`` gives
     the actions at contact k >= 1 of the live robots ``ids``."""
-    from synth.geometry import ray_shoot  # the geometry stage; imported late on purpose
+    from synth.raycast import ray_shoot  # an earlier stage; imported late on purpose
 
     if not isinstance(bounces, (int, np.integer)) or bounces < 0:
         raise InvalidQueryError(f"bounces must be a non-negative integer, got {bounces!r}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.geometry import ray_shoot
+from synth.raycast import ray_shoot
 
 #: The substring every feature refusal carries (the limit it names follows it).
 REFUSAL = "synth resolves no feature smaller than"

@@ -1,4 +1,4 @@
-"""Tests of synth.geometry: exact predicates and vectorised ray shooting.
+"""Tests of synth.geometry (exact predicates) and synth.raycast (vectorised ray shooting).
 
 Oracles: hand-derived known answers, Fraction brute force (orient) and a per-ray, per-edge
 Python reference written here from the documented conventions (ray_shoot).
@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.geometry import on_segment, orient, ray_shoot
+from synth.geometry import on_segment, orient
+from synth.raycast import ray_shoot
 
 
 # ------------------------------------------------------------------------ helpers
@@ -452,7 +453,7 @@ def _mixed_rays(env: Environment, seed: int):
 @pytest.mark.parametrize("env", [STAR, _star(300, 2), COMB, TWO_HOLES], ids=lambda e: e.name
                          + str(e.n_edges))
 def test_grid_matches_dense(env):
-    from synth.geometry import _shoot
+    from synth.raycast import _shoot
 
     o, d, k = _mixed_rays(env, 9)
     args = (env.edge_start, env.edge_end, o, d, env.edge_next, k)

@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from synth.environment import Environment
-from synth.geometry import ray_shoot
 from synth.graph import bounce_graph, graph_stats, safe_graph
 from synth.partition import partition
+from synth.raycast import ray_shoot
 from synth.safety import ROUNDING, safe_intervals
 
 SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two_rooms",

@@ -148,7 +148,7 @@ def test_doorway_cannot_be_passed_from_any_whole_wall(load_model):
     single heading θ do the rays from ALL points of a wall pass it: so no action interval
     (which contains some θ) is a safe whole-wall transition through the doorway.
     """
-    from synth.geometry import ray_shoot
+    from synth.raycast import ray_shoot
 
     env = load_model("doorway")
     assert env.outer[2].tolist() == [400, 300] and env.outer[10].tolist() == [190, 300]
