@@ -28,6 +28,7 @@ ORDER = (
     "generate",
     "partition",
     "transition",
+    "visibility",
     "safety",
     "graph",
     "plan",

@@ -1,0 +1,247 @@
+"""Which points of a source piece see which target pieces: segment-pair visibility.
+
+An arc of the bounce graph (Def. 5) needs some point of the source piece to see some point
+of the target piece through the interior. :func:`visible_targets` answers that for one source
+piece against many target pieces at once, in the source's frame of DESIGN §3 (the source is
+[x_lo, x_hi] on the x axis, free space above), and also says which targets are *entirely*
+visible (nothing of the boundary inside conv(s ∪ j)), whose beams need only the corner test.
+:mod:`synth.safety` prepares the inputs (frames, culled edges, the vertices inside each hull)
+and turns the visible pairs into certified safe intervals.
+
+How visibility of a target piece is decided (vectorised over targets and edges): from a point
+p on s, piece j is visible iff the angular range of j seen from p is not covered by the
+angular intervals of the other edges clipped to the region between s's line and j's line. The
+coverage pattern changes only where p is collinear with a vertex inside conv(s ∪ j) and an
+endpoint of j (the partition removes vertex-vertex events from open segments), so one test
+between consecutive such events decides the whole piece exactly. Targets with no vertex in
+the hull are decided without sampling: an edge meeting the hull must cross one of its two
+connecting sides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["visible_targets"]
+
+_ANG_EPS = 1e-11  # angular gap that counts as a sightline
+
+
+def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A: np.ndarray,
+                    B: np.ndarray, own: np.ndarray, W: np.ndarray, inside: np.ndarray,
+                    tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Which target pieces the source piece sees, and which it sees entirely (exact).
+
+    Everything is in the source's frame: the source piece is [x_lo, x_hi] on the x axis and
+    the free side is above it.
+
+    Parameters
+    ----------
+    x_lo, x_hi : float
+        The source piece on the x axis.
+    j0, j1 : (k, 2) float
+        Start and end of each target piece, on or above the x axis.
+    A, B : (e, 2) float
+        Endpoints of the boundary edges that may block a sightline (the source's own edge
+        left out; edges entirely on or below the x axis may be left out too).
+    own : (k,) int
+        Row of ``A``/``B`` holding each target's own edge (-1 when it is not there); a
+        target never blocks itself.
+    W : (n, 2) float
+        Boundary vertices that may block.
+    inside : (k, n) bool
+        The vertices of ``W`` inside conv(source piece ∪ target piece), strictly above the x
+        axis and strictly on the source's side of the target's line (the blocker rule of
+        DESIGN §3, :func:`synth.safety.blockers`): the events of the sampling.
+    tol : float
+        Length tolerance.
+
+    Returns
+    -------
+    seen, clear : (k,) bool
+        Some point of the source sees some point of the target; and, among those, no vertex
+        lies in the hull and no edge crosses it (the target is entirely visible).
+
+    Examples
+    --------
+    The top of a 4 x 4 box seen from its bottom, then with a wall across the middle:
+
+    >>> j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
+    >>> A = np.array([[4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])  # the other walls, from A to B
+    >>> B = np.array([[4.0, 4.0], [0.0, 4.0], [0.0, 0.0]])
+    >>> W, inside = np.array([[4.0, 4.0], [0.0, 4.0]]), np.zeros((1, 2), dtype=bool)
+    >>> seen, clear = visible_targets(0.0, 4.0, j0, j1, A, B, np.array([1]), W, inside, 1e-9)
+    >>> seen.tolist(), clear.tolist()
+    ([True], [True])
+    >>> A, B = np.vstack([A, [[-1.0, 2.0]]]), np.vstack([B, [[5.0, 2.0]]])
+    >>> visible_targets(0.0, 4.0, j0, j1, A, B, np.array([1]), W, inside, 1e-9)[0].tolist()
+    [False]
+    """
+    inh = inside
+    k = len(j0)
+    seen = np.zeros(k, dtype=bool)
+    clear = np.zeros(k, dtype=bool)
+    todo = np.ones(k, dtype=bool)
+    empty = np.nonzero(~inh.any(axis=1))[0]
+    if len(empty):
+        blocked, clr = _sides_crossed(A, B, own[empty], x_lo, x_hi, j0[empty],
+                                      j1[empty], tol)
+        clear[empty[clr]] = seen[empty[clr]] = True
+        todo[empty[clr | blocked]] = False
+    rows = np.nonzero(todo)[0]
+    if len(rows):
+        seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
+                                         x_lo, x_hi, tol)
+    return seen, clear
+
+
+def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Edges crossing the hull's connecting sides (x_lo,0)-j1 and (x_hi,0)-j0, per target.
+
+    Returns ``(blocked, clear)``: some edge certainly crosses a side (beyond ``tol``), or no
+    edge crosses either side even in exact-zero-tolerance floats.  With no vertex in the hull,
+    an edge meeting its interior must cross a side, so ``clear`` means entirely visible and
+    ``blocked`` means separated; targets that are neither are decided by sampling.
+    """
+    k = len(j0)
+    # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
+    px = np.array([x_lo, x_hi])[:, None, None]
+    Q = np.stack([j1, j0])[:, :, None, :]                       # (2, k, 1, 2)
+    qx, qy = Q[..., 0], Q[..., 1]
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    # Which edges straddle a side's line (cheap, dense); the rest only on those (sparse).
+    d1 = (qx - px) * ay - qy * (ax - px)
+    d2 = (qx - px) * by - qy * (bx - px)
+    sd, r, e = np.nonzero(d1 * d2 < 0)
+    keep = jedge[r] != e
+    sd, r, e = sd[keep], r[keep], e[keep]
+    blocked = np.zeros(k, dtype=bool)
+    touched = np.zeros(k, dtype=bool)
+    if len(r) == 0:
+        return blocked, ~touched
+    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
+    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, 0, 0]
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    proper = d3 * d4 < 0
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = proper & (np.minimum(np.abs(d1[sd, r, e]), np.abs(d2[sd, r, e])) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    blocked[r[strict]] = True
+    touched[r[proper]] = True
+    return blocked, ~touched
+
+
+def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol):
+    """Sample positions between events (p, vertex in hull, endpoint of j): exact per target."""
+    k = len(j0)
+    crit = []
+    for J in (j0, j1):
+        jy = J[:, None, 1]
+        wy = W[None, :, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = J[:, None, 0] + (W[None, :, 0] - J[:, None, 0]) * jy / (jy - wy)
+        ok = inh & (wy < jy - tol) & (xc > x_lo + tol) & (xc < x_hi - tol)
+        crit.append(np.where(ok, xc, np.inf))
+    crit = np.sort(np.concatenate(crit, axis=1), axis=1)
+    ncrit = int(np.isfinite(crit).sum(axis=1).max())
+    knots = np.concatenate([np.full((k, 1), x_lo), crit[:, :ncrit], np.full((k, 1), np.inf)],
+                           axis=1)
+    knots = np.where(np.isfinite(knots), knots, x_hi)
+    mids = 0.5 * (knots[:, :-1] + knots[:, 1:])
+    valid = (knots[:, 1:] - knots[:, :-1]) > tol
+    valid[:, 0] |= ~valid.any(axis=1)
+    st, sc = np.nonzero(valid)
+    xs = mids[st, sc]
+    Ar, Br, ok = _relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol)
+    vis = _visible_from(xs, j0[st], j1[st], Ar[st], Br[st], ok[st], tol)
+    seen = np.zeros(k, dtype=bool)
+    np.logical_or.at(seen, st, vis)
+    return seen
+
+
+def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+    """Per target, the edges that can meet conv(s ∪ j), gathered into (k, K, 2) arrays.
+
+    An edge is dropped when both its endpoints lie strictly outside one side of the hull
+    (below s, beyond j, or — when the quadrilateral s0 s1 j0 j1 is convex — outside one of
+    its connecting sides); such an edge cannot block a sightline from s to j.  Returns the
+    gathered endpoints and a validity mask (padding is invalid).
+    """
+    k = len(j0)
+    ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
+    drop = np.broadcast_to((ay <= tol) & (by <= tol), (k, len(A))).copy()
+
+    def side(px, py, qx, qy):  # > 0 left of p -> q, per target and edge endpoint
+        return ((qx - px)[:, None] * (ay - py[:, None]) - (qy - py)[:, None] * (ax - px[:, None]),
+                (qx - px)[:, None] * (by - py[:, None]) - (qy - py)[:, None] * (bx - px[:, None]))
+
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    ga, gb = side(j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1])   # j's line: > 0 on s's side
+    drop |= (ga < 0) & (gb < 0)
+    ra, rb = side(zx1, zy, j0[:, 0], j0[:, 1])                # right side s1 -> j0
+    la, lb = side(j1[:, 0], j1[:, 1], zx0, zy)                # left side j1 -> s0
+
+    def cross(o, p, q):
+        return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+
+    s0, s1 = (zx0, zy), (zx1, zy)
+    J0, J1 = (j0[:, 0], j0[:, 1]), (j1[:, 0], j1[:, 1])
+    convex = ((cross(s0, s1, J0) >= 0) & (cross(s1, J0, J1) >= 0) & (cross(J0, J1, s0) >= 0)
+              & (cross(J1, s0, s1) >= 0))[:, None]
+    drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
+    has = jedge >= 0
+    drop[np.nonzero(has)[0], jedge[has]] = True
+    keep = ~drop
+    K = max(int(keep.sum(axis=1).max()), 1)
+    order = np.argsort(drop, axis=1, kind="stable")[:, :K]
+    ok = np.take_along_axis(keep, order, axis=1)
+    return A[order], B[order], ok
+
+
+def _visible_from(xs, j0, j1, a, b, keep, tol):
+    """Whether open segment j is visible from (x, 0) for each sample (vectorised).
+
+    ``a``, ``b`` (S, K, 2) are the endpoints of the edges that may block sample s, ``keep``
+    (S, K) marks the real ones (the rest is padding).
+    """
+    S = len(xs)
+    if S == 0:
+        return np.zeros(0, dtype=bool)
+    px = xs[:, None]
+    th_s = np.arctan2(j0[:, 1], j0[:, 0] - xs)
+    th_e = np.arctan2(j1[:, 1], j1[:, 0] - xs)
+    d = j1 - j0
+    # Clip every edge to y >= 0 and to the near side of j's line, g >= 0.
+    keep = keep.copy()
+
+    def clip(a, b, fa, fb):
+        both_out = (fa < 0) & (fb < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = np.where(fa != fb, fa / (fa - fb), 0.0)
+        pt = a + tt[..., None] * (b - a)
+        a2 = np.where((fa < 0)[..., None], pt, a)
+        b2 = np.where((fb < 0)[..., None], pt, b)
+        return a2, b2, ~both_out
+
+    a, b, k1 = clip(a, b, a[..., 1], b[..., 1])
+    ga = d[:, None, 0] * (a[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (a[..., 0] - j0[:, None, 0])
+    gb = d[:, None, 0] * (b[..., 1] - j0[:, None, 1]) - d[:, None, 1] * (b[..., 0] - j0[:, None, 0])
+    a, b, k2 = clip(a, b, ga, gb)
+    keep &= k1 & k2
+    ta = np.arctan2(np.maximum(a[..., 1], 0.0), a[..., 0] - px)
+    tb = np.arctan2(np.maximum(b[..., 1], 0.0), b[..., 0] - px)
+    lo = np.maximum(np.minimum(ta, tb), th_s[:, None])
+    hi = np.minimum(np.maximum(ta, tb), th_e[:, None])
+    keep &= hi > lo
+    lo = np.where(keep, lo, np.inf)
+    hi = np.where(keep, hi, -np.inf)
+    order = np.argsort(lo, axis=1)
+    lo = np.take_along_axis(lo, order, axis=1)
+    hi = np.take_along_axis(hi, order, axis=1)
+    reach = np.maximum.accumulate(hi, axis=1)
+    before = np.concatenate([th_s[:, None], np.maximum(reach[:, :-1], th_s[:, None])], axis=1)
+    gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
+    gap |= np.maximum(reach[:, -1], th_s) < th_e - _ANG_EPS
+    return gap & (th_e > th_s + _ANG_EPS)
