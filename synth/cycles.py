@@ -20,6 +20,7 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.partition import Partition
 from synth.transition import compose_affine, hit_affine
 
@@ -34,12 +35,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-
-def _ro(a, dtype=float) -> np.ndarray:
-    a = np.array(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 def laps_to_epsilon(contraction: float, length: float, epsilon: float) -> int:
@@ -197,8 +192,8 @@ def cycle_data(part: Partition, cycle, headings, intervals=None, *,
     # contraction has shrunk the farthest start d0 below it: Corollary 4 with ℓ = d0.
     d0 = max(conf[0, 0], ell0 - conf[0, 1])
     laps_c = laps_to_epsilon(worst, d0, eps) if worst < 1.0 else None
-    return CycleData(cyc, _ro(th), _ro(pos), _ro(pts), float(slope), float(offset), C, worst,
-                     _ro(conf), eps, laps, laps * L, laps_c)
+    return CycleData(cyc, readonly(th), readonly(pos), readonly(pts), float(slope),
+                     float(offset), C, worst, readonly(conf), eps, laps, laps * L, laps_c)
 
 
 def _confinement(m_lo, b_lo, m_hi, b_hi, ell0, worst, lengths, max_laps) -> np.ndarray:

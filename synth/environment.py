@@ -25,7 +25,7 @@ from shapely.geometry import LinearRing, Point, Polygon
 from shapely.validation import explain_validity
 
 from synth.errors import InvalidEnvironmentError, InvalidQueryError, ModelFileError
-from synth.geometry import orient
+from synth.geometry import orient, readonly
 from synth.tolerance import Tolerances
 
 __all__ = [
@@ -40,12 +40,6 @@ __all__ = [
 
 #: The model the CLI uses when none is named: the paper's two rooms and corridor.
 DEFAULT_MODEL = "two_rooms"
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 def _signed_area(ring: np.ndarray) -> float:
@@ -295,17 +289,15 @@ class Environment:
         _check_features(verts, nxt, prv, ring_of, length, span if span > 0 else 1.0,
                         given_index, flipped, n_given)
         set_ = object.__setattr__
-        set_(self, "outer", _readonly(outer))
-        set_(self, "holes", tuple(_readonly(h) for h in holes))
-        set_(self, "vertices", _readonly(verts))
-        set_(self, "edge_start", _readonly(start))
-        set_(self, "edge_end", _readonly(end))
-        set_(self, "edge_length", _readonly(length))
+        set_(self, "outer", readonly(outer))
+        set_(self, "holes", tuple(readonly(h) for h in holes))
+        set_(self, "vertices", readonly(verts))
+        set_(self, "edge_start", readonly(start))
+        set_(self, "edge_end", readonly(end))
+        set_(self, "edge_length", readonly(length))
         for name, arr in (("edge_ring", ring_of), ("edge_next", nxt), ("edge_prev", prv),
                           ("ring_offsets", offsets)):
-            arr = np.asarray(arr, dtype=np.int64)
-            arr.setflags(write=False)
-            set_(self, name, arr)
+            set_(self, name, readonly(arr, np.int64))
         set_(self, "scale", span if span > 0 else 1.0)
 
     # ------------------------------------------------------------------ basic facts

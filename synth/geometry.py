@@ -9,6 +9,8 @@ converts to a Fraction exactly, so the re-decision is the true sign for the give
 Besides :func:`orient` and :func:`on_segment` for points, the same filter is kept here for
 the (ray, vertex) pair arrays of :mod:`synth.raycast` (``_sides``, ``_uncertain_sides``,
 ``_exact_sides``), so every error bound and every exact re-decision lives in this module.
+
+:func:`readonly` is the one way records of every stage freeze their arrays (STYLE "Data").
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 
 from synth.errors import InvalidQueryError
 
-__all__ = ["orient", "on_segment"]
+__all__ = ["orient", "on_segment", "readonly"]
 
 
 _EPS = 2.0**-53
@@ -29,6 +31,44 @@ _ERR = (3.0 + 16.0 * _EPS) * _EPS
 # Absolute slack for products that underflow into the subnormal range, where the relative
 # bound above no longer holds; generous, it only sends microscopic values to the exact path.
 _TINY = 2.0**-1000
+
+
+
+def readonly(a, dtype=float) -> np.ndarray:
+    """A read-only, C-contiguous array of ``a`` that nobody else can write to.
+
+    Records (environments, partitions, rollouts, solutions) freeze their arrays with this.
+    It copies, except when ``a`` already is a read-only, C-contiguous ndarray of ``dtype``
+    that owns its data (returned as it is). So the caller's array is never made read-only
+    (freezing it in place would surprise whoever still holds it), and a view of a writable
+    array never passes for frozen (writing the base would change the record).
+
+    Parameters
+    ----------
+    a : array_like
+    dtype : data-type or None
+        Default float; None keeps the input's type (as :func:`numpy.array` infers it).
+
+    Returns
+    -------
+    numpy.ndarray
+        With ``flags.writeable`` False.
+
+    Examples
+    --------
+    >>> x = np.arange(3)
+    >>> r = readonly(x, np.int64)
+    >>> r.flags.writeable, x.flags.writeable, readonly(r, np.int64) is r
+    (False, True, True)
+    >>> readonly([1, 2]).dtype, readonly([True], None).dtype
+    (dtype('float64'), dtype('bool'))
+    """
+    if (isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
+            and a.flags.c_contiguous and (dtype is None or a.dtype == np.dtype(dtype))):
+        return a
+    out = np.array(a, dtype=dtype, order="C")
+    out.setflags(write=False)
+    return out
 
 
 # ---------------------------------------------------------------------------- predicates

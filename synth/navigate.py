@@ -43,6 +43,7 @@ import numpy as np
 
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.graph import INTERVALS
 from synth.partition import Partition
 from synth.plan import Plan, Stage
@@ -92,12 +93,6 @@ _TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _SET_CACHE_SIZE = 4096
 
 
-def _ro(a, dtype):
-    a = np.ascontiguousarray(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
-
-
 def arc_table(G: nx.DiGraph) -> ArcTable:
     """The safe arcs of ``G`` as arrays (gathered once per graph, then cached).
 
@@ -120,9 +115,9 @@ def arc_table(G: nx.DiGraph) -> ArcTable:
     m = G.number_of_nodes()
     u = arr[:, 0].astype(np.int64)
     table = ArcTable(
-        u=_ro(u, np.int64), v=_ro(arr[:, 1], np.int64), lo=_ro(arr[:, 2], float),
-        hi=_ro(arr[:, 3], float), width=_ro(arr[:, 3] - arr[:, 2], float),
-        offsets=_ro(np.searchsorted(u, np.arange(m + 1)), np.int64), m=m,
+        u=readonly(u, np.int64), v=readonly(arr[:, 1], np.int64), lo=readonly(arr[:, 2], float),
+        hi=readonly(arr[:, 3], float), width=readonly(arr[:, 3] - arr[:, 2], float),
+        offsets=readonly(np.searchsorted(u, np.arange(m + 1)), np.int64), m=m,
     )
     # The set cache lives beside the table: both die with the graph.
     _TABLES[G] = ((G.number_of_nodes(), G.number_of_edges()), table, {})

@@ -45,6 +45,7 @@ import cvxpy as cp
 import numpy as np
 
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.status import SOLVED, Status, from_cvxpy
 from synth.transition import contraction
 
@@ -69,12 +70,6 @@ log = logging.getLogger(__name__)
 DEFAULT_MARGIN = 1e-2
 
 _SOLVER = cp.CLARABEL
-
-
-def _ro(a, dtype=float) -> np.ndarray:
-    a = np.array(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 def log_contraction(theta, psi):
@@ -139,7 +134,7 @@ class Stages:
                 f"stage {k}: safe interval [{lo[k]:.6g}, {hi[k]:.6g}] is not inside [0, π]"
             )
         for name, v in (("psi", psi), ("lo", lo), ("hi", hi)):
-            object.__setattr__(self, name, _ro(v))
+            object.__setattr__(self, name, readonly(v))
 
     @property
     def n(self) -> int:
@@ -191,7 +186,7 @@ class CycleSolution:
 
 
 def _empty(objective: str, status: Status, reason: str, solves=0, solve_time=0.0):
-    return CycleSolution(status, objective, _ro(np.zeros((0, 2))), _ro(np.zeros(0)),
+    return CycleSolution(status, objective, readonly(np.zeros((0, 2))), readonly(np.zeros(0)),
                          math.nan, math.nan, math.nan, solves, solve_time, reason)
 
 
@@ -446,7 +441,7 @@ def _solution(objective, status, stages, lo, hi, solves, dt, reason=""):
     nominal = 0.5 * (lo + hi)
     worst = math.exp(worst_log_contraction(lo, hi, stages.psi))
     nom = math.exp(float(log_contraction(nominal, stages.psi).sum()))
-    return CycleSolution(status, objective, _ro(np.column_stack([lo, hi])), _ro(nominal),
+    return CycleSolution(status, objective, readonly(np.column_stack([lo, hi])), readonly(nominal),
                          float((hi - lo).min()), worst, nom, solves, dt, reason)
 
 
@@ -616,4 +611,4 @@ def tradeoff_curve(stages: Stages, rhos, *, constant: bool = False,
     sols = [max_width(stages, rho=float(r), constant=constant, margin=margin, tol=tol,
                       bank=bank) for r in rhos]
     widths = np.array([s.width if s.found else math.nan for s in sols])
-    return _ro(rhos), _ro(widths), sols
+    return readonly(rhos), readonly(widths), sols

@@ -21,18 +21,12 @@ import numpy as np
 
 from synth.environment import Environment, Piece, raise_position
 from synth.errors import InvalidQueryError
-from synth.geometry import orient
+from synth.geometry import orient, readonly
 from synth.raycast import ray_shoot
 
 __all__ = ["Partition", "partition", "inside_wedge"]
 
 log = logging.getLogger(__name__)
-
-
-def _ro(a, dtype=float):
-    a = np.ascontiguousarray(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 def inside_wedge(env: Environment, vertex: np.ndarray, toward: np.ndarray, *,
@@ -338,14 +332,14 @@ def partition(env: Environment) -> Partition:
     log.debug("partition: %d edges, %d reflex, %d segments", n, len(reflex), m)
     return Partition(
         env=env,
-        seg_start=_ro(seg_start),
-        seg_end=_ro(seg_end),
-        seg_length=_ro(length),
-        seg_edge=_ro(seg_edge, np.int64),
-        seg_offset=_ro(np.concatenate(offs)),
-        seg_ring=_ro(ring, np.int64),
-        seg_next=_ro(nxt, np.int64),
-        seg_prev=_ro(prv, np.int64),
-        inserted=_ro(np.concatenate(inserted) if inserted else np.empty((0, 2))),
-        start_inserted=_ro(np.concatenate(ins), bool),
+        seg_start=readonly(seg_start),
+        seg_end=readonly(seg_end),
+        seg_length=readonly(length),
+        seg_edge=readonly(seg_edge, np.int64),
+        seg_offset=readonly(np.concatenate(offs)),
+        seg_ring=readonly(ring, np.int64),
+        seg_next=readonly(nxt, np.int64),
+        seg_prev=readonly(prv, np.int64),
+        inserted=readonly(np.concatenate(inserted) if inserted else np.empty((0, 2))),
+        start_inserted=readonly(np.concatenate(ins), bool),
     )

@@ -41,6 +41,7 @@ import numpy as np
 
 from synth.cycles import CycleData, convex_ring, cycle_data
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.graph import INTERVAL, PSI, safe_graph
 from synth.optimize import (
     DEFAULT_MARGIN,
@@ -71,12 +72,6 @@ OBJECTIVES = ("width", "contraction", "tradeoff")
 
 #: Budgets of the default tradeoff curve (contraction per lap).
 DEFAULT_RHOS = (0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
-
-
-def _ro(a, dtype=float) -> np.ndarray:
-    a = np.array(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 # ----------------------------------------------------------------------------- query
@@ -423,12 +418,12 @@ class PatrolResult(Outcome):
     query: PatrolQuery
     segments: tuple = ()
     edges: tuple = ()
-    intervals: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
-    nominal: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0)))
+    intervals: np.ndarray = field(default_factory=lambda: readonly(np.zeros((0, 2))))
+    nominal: np.ndarray = field(default_factory=lambda: readonly(np.zeros(0)))
     value: float | None = None
     width: float | None = None
     cycle: CycleData | None = None
-    curve: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
+    curve: np.ndarray = field(default_factory=lambda: readonly(np.zeros((0, 2))))
     candidates: int = 0
     cap: int = 0
     truncated: bool = False
@@ -646,8 +641,9 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     t2 = time.perf_counter()
     if best is None:
         reason = _summarise(reasons, cands)
-        return PatrolResult(Status.INFEASIBLE, reason, curve=_ro(curve), candidates_tried=tried,
-                            solves=solves, timings=_times(t0, t1, t2, t2), **base)
+        return PatrolResult(Status.INFEASIBLE, reason, curve=readonly(curve),
+                            candidates_tried=tried, solves=solves,
+                            timings=_times(t0, t1, t2, t2), **base)
     cyc = cands.cycles[best_i]
     data = cycle_data(part, cyc, best.nominal, best.intervals, epsilon=query.epsilon)
     t3 = time.perf_counter()
@@ -661,7 +657,7 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
         status, reason, segments=cyc,
         edges=tuple(int(part.seg_edge[s]) for s in cyc), intervals=best.intervals,
         nominal=best.nominal, value=float(value), width=float(best.width), cycle=data,
-        curve=_ro(curve), candidates_tried=tried, solves=solves, verified=True,
+        curve=readonly(curve), candidates_tried=tried, solves=solves, verified=True,
         timings=_times(t0, t1, t2, t3), **base)
 
 
@@ -728,7 +724,7 @@ def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str =
     t1 = time.perf_counter()
     return PatrolResult(Status.OPTIMAL, "", segments=cyc,
                         edges=tuple(int(part.seg_edge[s]) for s in cyc),
-                        intervals=_ro(np.column_stack([th, th])), nominal=_ro(th),
+                        intervals=readonly(np.column_stack([th, th])), nominal=readonly(th),
                         value=C, width=0.0, cycle=data,
                         verified=_verify(part, cyc, np.column_stack([th, th])),
                         timings=_times(t0, t0, t0, t1), **base)

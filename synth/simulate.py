@@ -19,6 +19,7 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.rules import Rule, heading_vectors, incoming_angle
 
 __all__ = ["Rollout", "rollout", "run_schedule"]
@@ -30,12 +31,6 @@ log = logging.getLogger(__name__)
 #: the hit on the neighbouring edge once a robot is closer than that to the vertex, letting
 #: the ray leave the polygon. Exact "t > 0" keeps following them down to float resolution.
 RAY_TOL = 0.0
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,9 +140,9 @@ def _simulate(
             u_new[ok] = choose(k, incoming_angle(t, d_ok), t, d_ok, ok)
             u = u_new
             headings[ok, k] = u[ok]
-    return Rollout(points=_readonly(points), edges=_readonly(edges),
-                   positions=_readonly(positions), headings=_readonly(headings),
-                   alive=_readonly(alive))
+    return Rollout(points=readonly(points), edges=readonly(edges, np.int64),
+                   positions=readonly(positions), headings=readonly(headings),
+                   alive=readonly(alive, bool))
 
 
 def rollout(

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.geometry import on_segment, orient
+from synth.geometry import on_segment, orient, readonly
 from synth.raycast import ray_shoot
 
 
@@ -226,6 +226,23 @@ def test_on_segment():
     assert bool(on_segment(p, a, b)) == (exact_orient(a, b, p) == 0)
     assert on_segment([[1, 1], [3, 3], [1, 1.5], [-1, -1]], [0, 0], [2, 2]).tolist() == [
         True, False, False, False]
+
+
+# ----------------------------------------------------------------------- readonly
+def test_readonly_never_freezes_the_callers_array():
+    x = np.arange(6.0)
+    r = readonly(x)
+    assert not r.flags.writeable and x.flags.writeable
+    x[0] = 99.0  # the caller may go on writing: the frozen copy does not change
+    assert r[0] == 0.0
+    v = readonly(x[::2])  # a view of a writable array is copied too
+    assert v.flags.c_contiguous and v.flags.owndata and not v.flags.writeable
+    assert readonly(r) is r  # already frozen and owning its data: no copy
+    assert readonly(r, np.int64) is not r and readonly(r, np.int64).dtype == np.int64
+    assert readonly(np.array([True, False]), None).dtype == bool
+    ring = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]])
+    env = Environment(ring)
+    assert ring.flags.writeable and not env.outer.flags.writeable
 
 
 # ---------------------------------------------------------------------- ray_shoot
