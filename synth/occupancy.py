@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from synth.errors import ModelFileError
+from synth.geometry import readonly
 
 __all__ = [
     "FREE", "OCCUPIED", "UNKNOWN", "MapInfo", "OccupancyGrid", "read_map_info",
@@ -87,9 +88,7 @@ class OccupancyGrid:
     source: str = ""
 
     def __post_init__(self) -> None:
-        cells = np.ascontiguousarray(self.cells, dtype=np.uint8)
-        cells.setflags(write=False)
-        object.__setattr__(self, "cells", cells)
+        object.__setattr__(self, "cells", readonly(self.cells, np.uint8))
 
     @property
     def shape(self) -> tuple[int, int]:
