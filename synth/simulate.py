@@ -1,7 +1,7 @@
 """Vectorised Monte Carlo rollouts of bounce rules and of stage schedules (plans).
 
 The simulator shoots rays against the ORIGINAL edges of the environment with
-:func:`synth.geometry.ray_shoot`; it shares nothing with the planner's partition, graph or
+:func:`synth.raycast.ray_shoot`; it shares nothing with the planner's partition, graph or
 transition geometry, so a plan validated here is checked independently of how it was found.
 
 Angles follow :mod:`synth.rules`: a heading θ ∈ (0, π) is measured counter-clockwise from
@@ -19,6 +19,7 @@ import numpy as np
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.geometry import readonly
 from synth.rules import Rule, heading_vectors, incoming_angle
 
 __all__ = ["Rollout", "rollout", "run_schedule"]
@@ -30,12 +31,6 @@ log = logging.getLogger(__name__)
 #: the hit on the neighbouring edge once a robot is closer than that to the vertex, letting
 #: the ray leave the polygon. Exact "t > 0" keeps following them down to float resolution.
 RAY_TOL = 0.0
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +99,7 @@ def _simulate(
 ) -> Rollout:
     """Fly M robots for ``bounces`` bounces; ``choose(k, alpha, tangent, incoming, ids)`` gives
     the actions at contact k >= 1 of the live robots ``ids``."""
-    from synth.geometry import ray_shoot  # the geometry stage; imported late on purpose
+    from synth.raycast import ray_shoot  # an earlier stage; imported late on purpose
 
     if not isinstance(bounces, (int, np.integer)) or bounces < 0:
         raise InvalidQueryError(f"bounces must be a non-negative integer, got {bounces!r}")
@@ -145,9 +140,9 @@ def _simulate(
             u_new[ok] = choose(k, incoming_angle(t, d_ok), t, d_ok, ok)
             u = u_new
             headings[ok, k] = u[ok]
-    return Rollout(points=_readonly(points), edges=_readonly(edges),
-                   positions=_readonly(positions), headings=_readonly(headings),
-                   alive=_readonly(alive))
+    return Rollout(points=readonly(points), edges=readonly(edges, np.int64),
+                   positions=readonly(positions), headings=readonly(headings),
+                   alive=readonly(alive, bool))
 
 
 def rollout(

@@ -1,4 +1,4 @@
-"""Tests of synth.geometry: exact predicates and vectorised ray shooting.
+"""Tests of synth.geometry (exact predicates) and synth.raycast (vectorised ray shooting).
 
 Oracles: hand-derived known answers, Fraction brute force (orient) and a per-ray, per-edge
 Python reference written here from the documented conventions (ray_shoot).
@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.geometry import on_segment, orient, ray_shoot
+from synth.geometry import on_segment, orient, readonly
+from synth.raycast import ray_shoot
 
 
 # ------------------------------------------------------------------------ helpers
@@ -225,6 +226,23 @@ def test_on_segment():
     assert bool(on_segment(p, a, b)) == (exact_orient(a, b, p) == 0)
     assert on_segment([[1, 1], [3, 3], [1, 1.5], [-1, -1]], [0, 0], [2, 2]).tolist() == [
         True, False, False, False]
+
+
+# ----------------------------------------------------------------------- readonly
+def test_readonly_never_freezes_the_callers_array():
+    x = np.arange(6.0)
+    r = readonly(x)
+    assert not r.flags.writeable and x.flags.writeable
+    x[0] = 99.0  # the caller may go on writing: the frozen copy does not change
+    assert r[0] == 0.0
+    v = readonly(x[::2])  # a view of a writable array is copied too
+    assert v.flags.c_contiguous and v.flags.owndata and not v.flags.writeable
+    assert readonly(r) is r  # already frozen and owning its data: no copy
+    assert readonly(r, np.int64) is not r and readonly(r, np.int64).dtype == np.int64
+    assert readonly(np.array([True, False]), None).dtype == bool
+    ring = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]])
+    env = Environment(ring)
+    assert ring.flags.writeable and not env.outer.flags.writeable
 
 
 # ---------------------------------------------------------------------- ray_shoot
@@ -452,7 +470,7 @@ def _mixed_rays(env: Environment, seed: int):
 @pytest.mark.parametrize("env", [STAR, _star(300, 2), COMB, TWO_HOLES], ids=lambda e: e.name
                          + str(e.n_edges))
 def test_grid_matches_dense(env):
-    from synth.geometry import _shoot
+    from synth.raycast import _shoot
 
     o, d, k = _mixed_rays(env, 9)
     args = (env.edge_start, env.edge_end, o, d, env.edge_next, k)
