@@ -145,8 +145,6 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
             f"({rel:g} of the environment's size {scale:.6g}): move it apart or remove it"
         )
 
-    from synth.geometry import orient
-
     prev_pt, nxt_pt = verts[prv], verts[nxt]
     u, w = verts - prev_pt, nxt_pt - verts
     turn = np.abs(np.arctan2(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0], np.einsum("ij,ij->i", u, w)))
