@@ -19,7 +19,7 @@ from fractions import Fraction
 import numpy as np
 import shapely
 
-from synth.environment import Environment, environment_from_dict
+from synth.environment import Environment, Piece, environment_from_dict
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.plan import Plan
 from synth.status import SOLVED
@@ -329,8 +329,8 @@ def certify_plan(plan: Plan | dict) -> list[str]:
             fail.append(f"stage {k}: {exc}")
             return fail
     src_a, dst_a = np.array(src), np.array(dst)
-    safe = beam_is_safe(env, src_a[:, 0].astype(int), src_a[:, 1], src_a[:, 2],
-                        dst_a[:, 0].astype(int), dst_a[:, 1], dst_a[:, 2],
+    safe = beam_is_safe(env, Piece(src_a[:, 0].astype(int), src_a[:, 1], src_a[:, 2]),
+                        Piece(dst_a[:, 0].astype(int), dst_a[:, 1], dst_a[:, 2]),
                         acts[:, 0], acts[:, 1])
     for k in np.nonzero(~safe & ~bad)[0]:
         fail.append(f"stage {k}: the beam is not safe (a ray of actions "

@@ -33,7 +33,7 @@ import networkx as nx
 import numpy as np
 
 from synth.certify import certify_plan
-from synth.environment import Environment
+from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL
 from synth.navigate import check_options
@@ -269,7 +269,7 @@ def _warm_start(env, G, part, S: ResolvedSet, path, geoms, targets, min_width):
             th = math.atan2(1.0, c)
             iv = (max(th - 1e-3, 1e-3), min(th + 1e-3, math.pi - 1e-3))
         actions.append(iv)
-        ok, a, b = propagate_sets(env, cur[0], cur[1], cur[2], tgt[0], tgt[1], tgt[2], *iv)
+        ok, a, b = propagate_sets(env, Piece(*cur), Piece(*tgt), *iv)
         a0 = float(np.clip(a[0], tgt[1], tgt[2])) if np.isfinite(a[0]) else tgt[1]
         b0 = float(np.clip(b[0], tgt[1], tgt[2])) if np.isfinite(b[0]) else tgt[2]
         if a0 > b0:

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from synth.environment import Environment
+from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError
 from synth.safety import SET_PAD, propagate_sets
 from synth.status import Outcome, Status, timings
@@ -107,8 +107,9 @@ def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
         e = np.array([p[0] for p in todo])
         ok = tgt >= 0
         tg = np.where(ok, tgt, 0)
-        safe, a, b = propagate_sets(env, e, [p[1] for p in todo], [p[2] for p in todo], tg,
-                                    0.0, env.edge_length[tg], lo, hi, pad=pad)
+        src = Piece(e, np.array([p[1] for p in todo]), np.array([p[2] for p in todo]))
+        safe, a, b = propagate_sets(env, src, Piece(tg, 0.0, env.edge_length[tg]), lo, hi,
+                                    pad=pad)
         safe &= ok
         nxt = []
         for k in range(len(todo)):

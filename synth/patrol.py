@@ -517,10 +517,7 @@ def _verify(part: Partition, cycle, intervals) -> bool:
     src = np.array(cycle)
     dst = np.roll(src, -1)
     iv = np.asarray(intervals)
-    # beam_is_safe speaks original edges: a segment is the piece [offset, offset + length].
-    off, ln = part.seg_offset, part.seg_length
-    ok = beam_is_safe(part.env, part.seg_edge[src], off[src], off[src] + ln[src],
-                      part.seg_edge[dst], off[dst], off[dst] + ln[dst], iv[:, 0], iv[:, 1])
+    ok = beam_is_safe(part.env, part.piece(src), part.piece(dst), iv[:, 0], iv[:, 1])
     return bool(np.all(ok))
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 
-from synth.environment import Environment
+from synth.environment import Environment, Piece
 from synth.graph import safe_graph
 from synth.partition import Partition
 from synth.safety import SET_PAD, certified_arcs, propagate_sets
@@ -86,7 +86,7 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     sets = [(int(start[0]), float(start[1]), float(start[2]))]
     for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
         s = sets[-1]
-        ok, a, b = propagate_sets(env, s[0], s[1], s[2], int(e), t0, t1, lo, hi, pad=pad)
+        ok, a, b = propagate_sets(env, Piece(*s), Piece(int(e), t0, t1), lo, hi, pad=pad)
         if not ok[0]:
             return PathSets(tuple(sets), False, k)
         sets.append((int(e), float(a[0]), float(b[0])))
@@ -219,10 +219,7 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
             js = np.array([r[0] for r in rows])
             wl = np.array([r[1][0] for r in rows])
             wh = np.array([r[1][1] for r in rows])
-            ok, la, lb = propagate_sets(env, cur[0], cur[1], cur[2], part.seg_edge[js],
-                                        part.seg_offset[js],
-                                        part.seg_offset[js] + part.seg_length[js], wl, wh,
-                                        pad=pad)
+            ok, la, lb = propagate_sets(env, Piece(*cur), part.piece(js), wl, wh, pad=pad)
             for r in np.nonzero(ok)[0].tolist():
                 j = int(js[r])
                 new = (int(part.seg_edge[j]), float(la[r]), float(lb[r]))

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.environment import Environment
+from synth.environment import Environment, Piece
 from synth.transition import beam_is_safe, landing_interval, segment_frames
 from synth.visibility import visible_targets
 
@@ -351,13 +351,14 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
             sel = todo[mask[todo]]
             for c0 in range(0, len(sel), step):
                 sl = sel[c0 : c0 + step]
-                cert[sl] = beam_is_safe(env, se[sl], sx0[sl], sx1[sl], te[sl], tu0[sl],
-                                        tu1[sl], lo[sl], hi[sl], blockers=full)
+                cert[sl] = beam_is_safe(env, Piece(se[sl], sx0[sl], sx1[sl]),
+                                        Piece(te[sl], tu0[sl], tu1[sl]), lo[sl], hi[sl],
+                                        blockers=full)
     return lo, hi, cert
 
 
 
-def safe_intervals(env: Environment, source: tuple, target: tuple) -> tuple:
+def safe_intervals(env: Environment, source: Piece, target: Piece) -> tuple:
     """Maximal safe action intervals from a piece of one edge to a piece of another.
 
     Parameters
@@ -439,7 +440,7 @@ def _pareto(ivs):
 
 
 # --------------------------------------------------------------------------- propagation
-def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
+def propagate_sets(env: Environment, source, target, lo, hi, *,
                    pad: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
 
@@ -452,12 +453,11 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     Parameters
     ----------
     env : Environment
-    src_edge, dst_edge : (K,) int
-        Original edges of the source set and of the target piece.
-    x_lo, x_hi : (K,) float
-        Source positions (arc lengths along ``src_edge``).
-    u_lo, u_hi : (K,) float
-        The target piece on ``dst_edge`` the robot must land in.
+    source : Piece
+        The source set ``(edge, x_lo, x_hi)`` (arc lengths along the edge); fields scalars
+        or (K,) arrays.
+    target : Piece
+        The target piece ``(edge, u_lo, u_hi)`` the robot must land in.
     lo, hi : (K,) float
         Action intervals (radians).
     pad : float, optional
@@ -475,21 +475,23 @@ def propagate_sets(env: Environment, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi,
     --------
     >>> from synth.environment import load_environment
     >>> env = load_environment("square")
-    >>> ok, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4)
+    >>> src, dst = Piece(0, 50.0, 100.0), Piece(1, 0.0, 100.0)
+    >>> ok, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4)
     >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
     (True, 0.0, 50.0)
-    >>> _, a, b = propagate_sets(env, 0, 50.0, 100.0, 1, 0.0, 100.0, np.pi / 4, np.pi / 4,
-    ...                          pad=SET_PAD * env.scale)
+    >>> _, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4, pad=SET_PAD * env.scale)
     >>> float(a[0]), round(float(b[0]), 9)                    # clipped at 0, widened at 50
     (0.0, 50.000001)
     """
+    src_edge, x_lo, x_hi = source
+    dst_edge, u_lo, u_hi = target
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
     arrs = np.broadcast_arrays(i, j, *(np.asarray(v, dtype=float)
                                        for v in (x_lo, x_hi, u_lo, u_hi, lo, hi)))
     i, j = arrs[0].astype(np.int64), arrs[1].astype(np.int64)
     x_lo, x_hi, u_lo, u_hi, lo, hi = arrs[2:]
-    safe = beam_is_safe(env, i, x_lo, x_hi, j, u_lo, u_hi, lo, hi)
+    safe = beam_is_safe(env, Piece(i, x_lo, x_hi), Piece(j, u_lo, u_hi), lo, hi)
     f = segment_frames(env.edge_start[i], env.edge_end[i])
     e0 = f.to_local(env.edge_start[j])
     e1 = f.to_local(env.edge_end[j])

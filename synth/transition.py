@@ -160,22 +160,24 @@ def landing_interval(j0, psi, x_lo, x_hi, lo, hi):
     return hit(lo, x_hi), hit(hi, x_lo)
 
 
-def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
-                 tol=None, blockers: bool = True) -> np.ndarray:
+def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True) -> np.ndarray:
     """Test that every ray of a beam lands on the target piece first (vectorised).
 
-    Every ray leaving positions [x_lo, x_hi] of original edge ``src_edge`` with a heading in
-    [lo, hi] hits the piece [u_lo, u_hi] of edge ``dst_edge`` before any other boundary point
-    iff both corner rays land inside the piece, no vertex of P lies in the beam quadrilateral Q
-    (its sides included, up to ``tol``), and no edge of P crosses Q's sides.  Touching counts as
-    failing, so an interval that passes is safe with a margin of ``tol``.
+    Every ray leaving the source piece (positions [x_lo, x_hi] of its original edge) with a
+    heading in [lo, hi] hits the target piece [u_lo, u_hi] of its edge before any other
+    boundary point iff both corner rays land inside the piece, no vertex of P lies in the beam
+    quadrilateral Q (its sides included, up to ``tol``), and no edge of P crosses Q's sides.
+    Touching counts as failing, so an interval that passes is safe with a margin of ``tol``.
+    Decided in floats with that tolerance (the plan certificate re-decides exactly).
 
     Parameters
     ----------
     env : Environment
-    src_edge, dst_edge : (K,) int
-        Original edges; positions are arc lengths along them from their start vertices.
-    x_lo, x_hi, u_lo, u_hi, lo, hi : (K,) float
+    source, target : Piece
+        ``(edge, lo, hi)`` in arc lengths along original edges
+        (:class:`synth.environment.Piece`); each field an int/float or a (K,) array.
+    lo, hi : float or (K,) float
+        Action intervals (radians).
     tol : float, optional
         Length tolerance, default ``CERTIFY_TOL * env.scale``.
     blockers : bool
@@ -189,12 +191,15 @@ def beam_is_safe(env, src_edge, x_lo, x_hi, dst_edge, u_lo, u_hi, lo, hi, *,
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.environment import Piece, load_environment
     >>> env = load_environment("square")
     >>> L = float(env.edge_length[0])
-    >>> beam_is_safe(env, [0, 0], 0.0, L, [1, 1], 0.0, L, [0.1, 0.1], [0.7, 0.9]).tolist()
+    >>> src, dst = Piece([0, 0], 0.0, L), Piece([1, 1], 0.0, L)
+    >>> beam_is_safe(env, src, dst, [0.1, 0.1], [0.7, 0.9]).tolist()
     [True, False]
     """
+    src_edge, x_lo, x_hi = source
+    dst_edge, u_lo, u_hi = target
     tol = CERTIFY_TOL * env.scale if tol is None else tol
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))

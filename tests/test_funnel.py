@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from synth.certify import certify_plan, simulate_plan
-from synth.environment import load_environment
+from synth.environment import Piece, load_environment
 from synth.errors import InvalidQueryError
 from synth.funnel import candidate_paths, plan_funnel, solve_path
 from synth.graph import bounce_graph, graph_stats
@@ -27,11 +27,12 @@ from synth.simulate import run_schedule
 def test_landing_matches_square_closed_form():
     """Bottom wall -> right wall of the 100 square: hit height (100 - x) tan θ."""
     env = load_environment("square")
-    ok, a, b = propagate_sets(env, 0, 30.0, 70.0, 1, 0.0, 100.0, 0.4, 0.9)
+    ok, a, b = propagate_sets(env, Piece(0, 30.0, 70.0), Piece(1, 0.0, 100.0), 0.4, 0.9)
     assert ok[0]
     assert a[0] == pytest.approx(30.0 * math.tan(0.4), abs=1e-9)
     assert b[0] == pytest.approx(70.0 * math.tan(0.9), abs=1e-9)
-    ok, _, _ = propagate_sets(env, 0, 30.0, 70.0, 1, 0.0, 100.0, 0.4, 1.0)  # 70 tan 1 > 100
+    ok, _, _ = propagate_sets(env, Piece(0, 30.0, 70.0), Piece(1, 0.0, 100.0), 0.4,
+                              1.0)  # 70 tan 1 > 100
     assert not ok[0]
 
 
