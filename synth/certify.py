@@ -22,10 +22,12 @@ import shapely
 from synth.environment import Environment, Piece, environment_from_dict
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.plan import Plan
+from synth.safety import merge_pieces, propagate_pieces
 from synth.status import SOLVED
 from synth.transition import beam_is_safe
 
-__all__ = ["certify_plan", "simulate_plan", "PlanSimulation", "edge_piece", "beam_is_clear"]
+__all__ = ["certify_plan", "certify_localization", "simulate_plan", "PlanSimulation",
+           "edge_piece", "beam_is_clear"]
 
 log = logging.getLogger(__name__)
 
@@ -348,6 +350,60 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         (e0, a0, b0), (e1, a1, b1) = dst[k], src[k + 1]
         if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
             fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
+    return fail
+
+
+def certify_localization(record: dict) -> list[str]:
+    """Re-check a localisation file (kind ``localization``): the failures, [] when sound.
+
+    From the file alone: the environment is rebuilt from its coordinates, the start pieces
+    are propagated ``bounces`` times under the constant interval ``actions`` by exact beam
+    tests (:func:`synth.safety.propagate_pieces`, every piece's beam certified onto one
+    edge), and then every resulting piece must be at most ``epsilon`` long and lie inside
+    one of the file's ``final`` pieces; ``required_accuracy`` must be half the interval.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.localize import localize
+    >>> d = localize(load_environment("square"), epsilon=1.0).to_dict()
+    >>> certify_localization(d)
+    []
+    >>> d["epsilon"] = 1e-6
+    >>> certify_localization(d)[0].startswith("after")
+    True
+    """
+    try:
+        env = environment_from_dict(record["environment"], where="plan environment")
+        acts = record.get("actions")
+        if acts is None:
+            return ([f"status {record.get('status')!r} but the file has no actions"]
+                    if record.get("status") in SOLVED else [])
+        lo, hi = (float(v) for v in acts)
+        n, eps = int(record["bounces"]), float(record["epsilon"])
+        start = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["start"]]
+        final = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["final"]]
+    except (KeyError, TypeError, ValueError, ModelFileError) as exc:
+        return [f"localization: cannot read the record ({exc})"]
+    fail = []
+    acc = record.get("required_accuracy")
+    if acc is None or not math.isclose(float(acc), 0.5 * (hi - lo), rel_tol=1e-9, abs_tol=1e-15):
+        fail.append(f"required_accuracy {acc} is not half the interval {0.5 * (hi - lo):g}")
+    cur = merge_pieces(start)
+    for k in range(1, n + 1):
+        cur = propagate_pieces(env, cur, lo, hi)
+        if cur is None:
+            return fail + [f"bounce {k}: a piece's beam under [{lo:.6g}, {hi:.6g}] does not "
+                           "land on one edge (not certified)"]
+    tol = 1e3 * env.tolerance  # the file's numbers went through JSON
+    for p in cur:
+        if p.length > eps + tol:
+            fail.append(f"after {n} bounces a piece on edge {p.edge} is {p.length:.6g} long, "
+                        f"more than epsilon {eps:g}")
+        elif not any(q.edge == p.edge and q.lo - tol <= p.lo and p.hi <= q.hi + tol
+                     for q in final):
+            fail.append(f"after {n} bounces the piece [{p.lo:.6g}, {p.hi:.6g}] of edge "
+                        f"{p.edge} is in no final piece of the file")
     return fail
 
 

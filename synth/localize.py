@@ -29,15 +29,13 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from synth.environment import Environment, Piece
+from synth.certify import certify_localization
+from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.safety import SET_PAD, propagate_sets
+from synth.safety import merge_pieces, propagate_pieces, whole_boundary
 from synth.status import Outcome, Status, timings
-from synth.transition import segment_frames
 
-__all__ = ["Localization", "localize", "propagate_pieces", "whole_boundary"]
+__all__ = ["Localization", "localize"]
 
 log = logging.getLogger(__name__)
 
@@ -45,82 +43,6 @@ log = logging.getLogger(__name__)
 CENTRES = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
 #: Interval widths tried, widest first (radians).
 WIDTHS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002)
-_MAX_SPLIT = 10
-
-
-def whole_boundary(env: Environment) -> tuple[tuple[int, float, float], ...]:
-    """Every edge as a piece (edge, 0, length): the largest start set."""
-    return tuple((e, 0.0, float(env.edge_length[e])) for e in range(env.n_edges))
-
-
-def _merge(pieces):
-    """Union of pieces per edge (overlapping or touching intervals merged)."""
-    out = []
-    for e in sorted({p[0] for p in pieces}):
-        ivs = sorted((p[1], p[2]) for p in pieces if p[0] == e)
-        cur = list(ivs[0])
-        for a, b in ivs[1:]:
-            if a <= cur[1]:
-                cur[1] = max(cur[1], b)
-            else:
-                out.append((e, cur[0], cur[1]))
-                cur = [a, b]
-        out.append((e, cur[0], cur[1]))
-    return out
-
-
-def _target_edges(env, pieces, lo, hi):
-    """Edge hit by the middle ray of each piece (the candidate target of its beam)."""
-    from synth.raycast import ray_shoot  # the ray-shooting stage
-
-    e = np.array([p[0] for p in pieces])
-    x = np.array([0.5 * (p[1] + p[2]) for p in pieces])
-    f = segment_frames(env.edge_start[e], env.edge_end[e])
-    th = 0.5 * (lo + hi)
-    d = math.cos(th) * f.tangent + math.sin(th) * f.normal
-    hits = ray_shoot(env.edge_start, env.edge_end, f.origin + f.tangent * x[:, None], d,
-                     next_index=env.edge_next, exclude=e)
-    return np.asarray(hits.segment)
-
-
-def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
-    """One bounce of a set of pieces under actions [lo, hi]: the merged image, or None.
-
-    Every piece's beam must land entirely on one edge (a piece is bisected up to
-    ``2**10`` parts until each part's does); None when some part cannot be certified.
-
-    Examples
-    --------
-    >>> from synth.environment import load_environment
-    >>> env = load_environment("square")
-    >>> [tuple(round(v, 3) for v in p[1:]) for p in propagate_pieces(env, [(0, 0.0, 100.0)],
-    ...                                                               0.6, 0.6)]
-    [(0.0, 68.414)]
-    """
-    pad = SET_PAD * env.scale
-    todo = [tuple(p) for p in pieces]
-    out = []
-    for _ in range(_MAX_SPLIT + 1):
-        if not todo:
-            return _merge(out)
-        tgt = _target_edges(env, todo, lo, hi)
-        e = np.array([p[0] for p in todo])
-        ok = tgt >= 0
-        tg = np.where(ok, tgt, 0)
-        src = Piece(e, np.array([p[1] for p in todo]), np.array([p[2] for p in todo]))
-        safe, a, b = propagate_sets(env, src, Piece(tg, 0.0, env.edge_length[tg]), lo, hi,
-                                    pad=pad)
-        safe &= ok
-        nxt = []
-        for k in range(len(todo)):
-            if safe[k]:
-                out.append((int(tg[k]), float(a[k]), float(b[k])))
-            else:
-                p = todo[k]
-                m = 0.5 * (p[1] + p[2])
-                nxt += [(p[0], p[1], m), (p[0], m, p[2])]
-        todo = nxt
-    return None
 
 
 @dataclass(frozen=True)
@@ -168,10 +90,14 @@ class Localization(Outcome):
     def _has_strategy(self) -> bool:
         return self.actions is not None
 
-    def to_dict(self) -> dict:
-        """JSON-ready record (plan-file style, kind ``localization``)."""
+    def to_dict(self, *, certify: bool = True) -> dict:
+        """JSON-ready record (plan-file style, kind ``localization``).
+
+        ``certified`` is the verdict of :func:`synth.certify.certify_localization` on the
+        record itself (False without a strategy, or when ``certify`` is False).
+        """
         env = self.environment
-        return {
+        d = {
             "kind": "localization",
             "environment": env.to_dict(),
             "start": [{"edge": e, "interval": [lo, hi]} for e, lo, hi in self.start],
@@ -186,13 +112,17 @@ class Localization(Outcome):
             "worst_width": list(self.widths),
             "status": self.status,
             "reason": self.reason,
-            "certified": self.actions is not None,
+            "certified": False,
+            "timings": dict(self.timings),
         }
+        if certify and self.found:
+            d["certified"] = not certify_localization(d)
+        return d
 
 
 def _run(env, start, lo, hi, epsilon, max_bounces, margin):
     """Propagate until every piece is below margin·ε; (N at ε, pieces at N, widths) or None."""
-    cur = _merge(start)
+    cur = merge_pieces(start)
     stall = 2 * env.n_edges + 2
     widths = [max(p[2] - p[1] for p in cur)]
     hit = None

@@ -29,13 +29,20 @@ prepares its inputs in the source's frame and turns the visible pairs into inter
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from synth.environment import Environment, Piece
+from synth.raycast import ray_shoot
 from synth.transition import beam_is_safe, landing_interval, segment_frames
 from synth.visibility import visible_targets
 
 __all__ = [
+    "whole_boundary",
+    "merge_pieces",
+    "propagate_pieces",
+    "MAX_SPLIT",
     "ROUNDING",
     "MARGINS",
     "SET_PAD",
@@ -503,3 +510,86 @@ def propagate_sets(env: Environment, source, target, lo, hi, *,
         if pad is not None:
             a, b = np.maximum(a - pad, u_lo), np.minimum(b + pad, u_hi)
     return safe, a, b
+
+
+# ------------------------------------------------------------------- sets of pieces
+#: A piece whose beam does not land on one edge is bisected at most this many times.
+MAX_SPLIT = 10
+
+
+def whole_boundary(env: Environment) -> tuple[Piece, ...]:
+    """Every edge as a piece: the largest start set."""
+    return tuple(Piece.whole(env, e) for e in range(env.n_edges))
+
+
+def merge_pieces(pieces) -> list[Piece]:
+    """Union of pieces per edge (overlapping or touching intervals merged).
+
+    >>> merge_pieces([(0, 5.0, 9.0), (0, 1.0, 6.0), (2, 0.0, 1.0)])
+    [Piece(edge=0, lo=1.0, hi=9.0), Piece(edge=2, lo=0.0, hi=1.0)]
+    """
+    out = []
+    for e in sorted({p[0] for p in pieces}):
+        ivs = sorted((p[1], p[2]) for p in pieces if p[0] == e)
+        cur = list(ivs[0])
+        for a, b in ivs[1:]:
+            if a <= cur[1]:
+                cur[1] = max(cur[1], b)
+            else:
+                out.append(Piece(e, cur[0], cur[1]))
+                cur = [a, b]
+        out.append(Piece(e, cur[0], cur[1]))
+    return out
+
+
+def _target_edges(env, pieces, lo, hi):
+    """Edge hit by the middle ray of each piece (the candidate target of its beam)."""
+    e = np.array([p[0] for p in pieces])
+    x = np.array([0.5 * (p[1] + p[2]) for p in pieces])
+    f = segment_frames(env.edge_start[e], env.edge_end[e])
+    th = 0.5 * (lo + hi)
+    d = math.cos(th) * f.tangent + math.sin(th) * f.normal
+    hits = ray_shoot(env.edge_start, env.edge_end, f.origin + f.tangent * x[:, None], d,
+                     next_index=env.edge_next, exclude=e)
+    return np.asarray(hits.segment)
+
+
+def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
+    """One bounce of a set of pieces under actions [lo, hi]: the merged image, or None.
+
+    Every piece's beam must land entirely on one edge (a piece is bisected up to
+    ``2**MAX_SPLIT`` parts until each part's does); None when some part cannot be certified.
+    The localisation planner and its certificate both propagate with this function.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> [tuple(round(v, 3) for v in p[1:]) for p in propagate_pieces(env, [(0, 0.0, 100.0)],
+    ...                                                               0.6, 0.6)]
+    [(0.0, 68.414)]
+    """
+    pad = SET_PAD * env.scale
+    todo = [tuple(p) for p in pieces]
+    out = []
+    for _ in range(MAX_SPLIT + 1):
+        if not todo:
+            return merge_pieces(out)
+        tgt = _target_edges(env, todo, lo, hi)
+        e = np.array([p[0] for p in todo])
+        ok = tgt >= 0
+        tg = np.where(ok, tgt, 0)
+        src = Piece(e, np.array([p[1] for p in todo]), np.array([p[2] for p in todo]))
+        safe, a, b = propagate_sets(env, src, Piece(tg, 0.0, env.edge_length[tg]), lo, hi,
+                                    pad=pad)
+        safe &= ok
+        nxt = []
+        for k in range(len(todo)):
+            if safe[k]:
+                out.append((int(tg[k]), float(a[k]), float(b[k])))
+            else:
+                p = todo[k]
+                m = 0.5 * (p[1] + p[2])
+                nxt += [(p[0], p[1], m), (p[0], m, p[2])]
+        todo = nxt
+    return None

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from synth.certify import certify_localization
 from synth.cli.localize import add_parser as add_localize_parser
 from synth.cli.localize import run as run_localize
 from synth.cli.plan import funnel_plan
@@ -17,7 +18,8 @@ from synth.cycles import laps_to_epsilon
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
-from synth.localize import localize, propagate_pieces
+from synth.localize import localize
+from synth.safety import propagate_pieces
 from synth.simulate import run_schedule
 
 
@@ -136,3 +138,20 @@ def test_funnel_plan_for_the_plan_cli():
     assert p.objective == "funnel-localize" and p.certified
     with pytest.raises(InvalidQueryError):
         funnel_plan(G, 0, 2, "widest")
+
+
+def test_localization_certificate_is_a_real_check():
+    # The record's "certified" is the certificate's verdict, and the certificate fails
+    # every tampered claim: a wider interval, fewer bounces, a final piece moved away.
+    env = load_environment("pentagon")
+    loc = localize(env, [(2, 10.0, 60.0)], epsilon=2.0)
+    d = loc.to_dict()
+    assert d["certified"] and certify_localization(d) == []
+    wide = dict(d, actions=[d["actions"][0], d["actions"][1] + 0.5],
+                required_accuracy=0.5 * (d["actions"][1] + 0.5 - d["actions"][0]))
+    assert certify_localization(wide) != []
+    assert certify_localization(dict(d, bounces=0)) != []
+    moved = [{"edge": (p["edge"] + 1) % env.n_edges, "interval": p["interval"]}
+             for p in d["final"]]
+    assert any("in no final piece" in f for f in certify_localization(dict(d, final=moved)))
+    assert not localize(env, epsilon=1e-9, widths=(0.2,), max_bounces=3).to_dict()["certified"]
