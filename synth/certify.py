@@ -31,12 +31,6 @@ __all__ = ["certify_plan", "certify_localization", "simulate_plan", "PlanSimulat
 
 log = logging.getLogger(__name__)
 
-#: Radians by which the exact re-check widens a stage's action interval at both ends, and
-#: (times the scale) the length by which it widens the source piece: far above the rounding
-#: of a float heading or a float point on an edge (~1e-16), far below the graph's inward
-#: rounding (1e-6 rad), so it covers every ray a simulator draws and rejects no stored arc.
-EXACT_WIDEN = 1e-12
-
 
 def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float]:
     """The original edge under a line segment and a piece of it, in edge arc lengths.
@@ -72,7 +66,7 @@ def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float
     rel = p[:, None, :] - env.edge_start[None]                    # (2, n, 2)
     t = np.einsum("knd,nd->kn", rel, d) / ln                       # arc length along each edge
     off = np.abs(rel[..., 0] * d[:, 1] - rel[..., 1] * d[:, 0]) / ln
-    tol = 1e3 * env.tolerance  # coordinates written to JSON and read back: a little slack
+    tol = env.tolerances.file  # coordinates written to JSON and read back: a little slack
     on = (off <= tol) & (t >= -tol) & (t <= ln + tol)
     ok = on.all(axis=0) & (t[1] > t[0])
     if not ok.any():
@@ -139,7 +133,7 @@ def beam_is_clear(env: Environment, src: tuple[int, float, float],
     """Exact re-decision of one beam: None when every ray lands on the target piece first.
 
     The rays leave the source piece (edge, arc lengths) with headings in [lo, hi] widened by
-    :data:`EXACT_WIDEN`; their float direction vectors and the pieces' float points are
+    ``env.tolerances.widen``; their float direction vectors and the pieces' float points are
     converted to :class:`fractions.Fraction` exactly, so every sign below is exact for
     them. The beam is the convex quadrilateral Q = (A, B, H_r, H_l): the source piece and the
     two corner rays' exact hits on the target line, which must lie strictly inside the
@@ -176,7 +170,7 @@ def beam_is_clear(env: Environment, src: tuple[int, float, float],
     es, x_lo, x_hi = int(src[0]), float(src[1]), float(src[2])
     et, u_lo, u_hi = int(dst[0]), float(dst[1]), float(dst[2])
     ls, lt = float(env.edge_length[es]), float(env.edge_length[et])
-    widen = EXACT_WIDEN * env.scale
+    widen = env.tolerances.widen * env.scale
     s0, s1 = _q(env.edge_start[es]), _q(env.edge_end[es])
     t0, t1 = _q(env.edge_start[et]), _q(env.edge_end[et])
     A = _point_on_edge(s0, s1, (x_lo - widen) / ls, 0.0)
@@ -191,8 +185,8 @@ def beam_is_clear(env: Environment, src: tuple[int, float, float],
 
     e = (D[0] - C[0], D[1] - C[1])
     corners = {}
-    for name, P, theta, shared in (("H_r", B, lo - EXACT_WIDEN, C),
-                                   ("H_l", A, hi + EXACT_WIDEN, D)):
+    for name, P, theta, shared in (("H_r", B, lo - env.tolerances.widen, C),
+                                   ("H_l", A, hi + env.tolerances.widen, D)):
         if P == shared:  # adjacent pieces meeting at this corner: the ray starts on it
             corners[name] = P
             continue
@@ -288,7 +282,7 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         if d.get("status") in SOLVED:
             fail.append(f"status {d.get('status')!r} but the plan has no stage")
         return fail
-    tol = 1e3 * env.tolerance
+    tol = env.tolerances.file
     start = d["start"]
     # A patrol's stages form a cycle: it returns to its start set, which is also its goal.
     goal = d.get("goal") or (start if d.get("kind") == "patrol" else None)
@@ -341,7 +335,7 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     # the target line is not a blocker, a crossing within it of a side's end is none):
     # every stage it passes is re-decided exactly, and the pieces must chain exactly (the
     # float check above allows 1e3 length tolerances between consecutive endpoints).
-    slack = EXACT_WIDEN * env.scale  # the source widening of beam_is_clear covers it
+    slack = env.tolerances.widen * env.scale  # the source widening of beam_is_clear covers it
     for k in np.nonzero(safe & ~bad)[0].tolist():
         why = beam_is_clear(env, src[k], dst[k], float(acts[k, 0]), float(acts[k, 1]))
         if why is not None:
@@ -395,7 +389,7 @@ def certify_localization(record: dict) -> list[str]:
         if cur is None:
             return fail + [f"bounce {k}: a piece's beam under [{lo:.6g}, {hi:.6g}] does not "
                            "land on one edge (not certified)"]
-    tol = 1e3 * env.tolerance  # the file's numbers went through JSON
+    tol = env.tolerances.file  # the file's numbers went through JSON
     for p in cur:
         if p.length > eps + tol:
             fail.append(f"after {n} bounces a piece on edge {p.edge} is {p.length:.6g} long, "

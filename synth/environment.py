@@ -12,6 +12,7 @@ Model files are JSON ``{"name", "description", "source", "outer", "holes"}``, Ge
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -108,7 +109,7 @@ def _ring_name(r: int) -> str:
 
 
 def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of: np.ndarray,
-                    length: np.ndarray, scale: float, given_index: list, flipped: list,
+                    length: np.ndarray, tol: Tolerances, given_index: list, flipped: list,
                     n_given: list) -> None:
     """Refuse features smaller than :attr:`Tolerances.feature` (one line naming the smallest).
 
@@ -122,8 +123,9 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
     of a ring running from its given vertex k to the next (before synth re-orients or merges
     repeats).
     """
-    limit = Tolerances(scale=scale).feature
-    rel = Tolerances(scale=scale).feature_rel
+    scale = tol.scale
+    limit = tol.feature
+    rel = tol.feature_rel
     offsets = np.concatenate([[0], np.cumsum([len(g) for g in given_index])])
     local = np.arange(len(verts)) - offsets[ring_of]
 
@@ -148,7 +150,7 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
     prev_pt, nxt_pt = verts[prv], verts[nxt]
     u, w = verts - prev_pt, nxt_pt - verts
     turn = np.abs(np.arctan2(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0], np.einsum("ij,ij->i", u, w)))
-    min_turn = Tolerances(scale=scale).turn
+    min_turn = tol.turn
     sharp = np.flatnonzero(turn < min_turn)
     sharp = sharp[orient(prev_pt[sharp], verts[sharp], nxt_pt[sharp]) != 0]  # exact 0 is fine
     if len(sharp):
@@ -197,6 +199,10 @@ class Environment:
         Hole rings, either orientation.
     name, description, source : str
         Provenance, kept in files and reports.
+    tolerances : Tolerances, optional
+        The tolerance policy (:mod:`synth.tolerance`): its relative values are kept, its
+        scale becomes this environment's. Default: the documented defaults. Every stage
+        decides with ``env.tolerances``; every file synth writes records it.
 
     Examples
     --------
@@ -212,6 +218,7 @@ class Environment:
     name: str = ""
     description: str = ""
     source: str = ""
+    tolerances: Tolerances | None = field(default=None, repr=False)
     # Derived arrays, filled in __post_init__ (immutable afterwards).
     vertices: np.ndarray = field(init=False, repr=False)
     edge_start: np.ndarray = field(init=False, repr=False)
@@ -284,8 +291,8 @@ class Environment:
         end = verts[nxt]
         length = np.hypot(*(end - start).T)
         span = float(np.ptp(verts, axis=0).max())
-        _check_features(verts, nxt, prv, ring_of, length, span if span > 0 else 1.0,
-                        given_index, flipped, n_given)
+        tol = dataclasses.replace(self.tolerances or Tolerances(), scale=span if span > 0 else 1.0)
+        _check_features(verts, nxt, prv, ring_of, length, tol, given_index, flipped, n_given)
         set_ = object.__setattr__
         set_(self, "outer", readonly(outer))
         set_(self, "holes", tuple(readonly(h) for h in holes))
@@ -296,7 +303,8 @@ class Environment:
         for name, arr in (("edge_ring", ring_of), ("edge_next", nxt), ("edge_prev", prv),
                           ("ring_offsets", offsets)):
             set_(self, name, readonly(arr, np.int64))
-        set_(self, "scale", span if span > 0 else 1.0)
+        set_(self, "scale", tol.scale)
+        set_(self, "tolerances", tol)
 
     # ------------------------------------------------------------------ basic facts
     @property
@@ -311,11 +319,6 @@ class Environment:
     @property
     def perimeter(self) -> float:
         return float(self.edge_length.sum())
-
-    @property
-    def tolerances(self) -> Tolerances:
-        """The environment's tolerance record (:mod:`synth.tolerance`), scaled to its size."""
-        return Tolerances(scale=self.scale)
 
     @property
     def tolerance(self) -> float:
@@ -363,6 +366,7 @@ class Environment:
             "source": self.source,
             "outer": self.outer.tolist(),
             "holes": [h.tolist() for h in self.holes],
+            "tolerances": self.tolerances.to_dict(),
         }
 
     def transformed(self, matrix=None, offset=(0.0, 0.0), scale: float = 1.0) -> Environment:
@@ -370,7 +374,8 @@ class Environment:
         m = np.eye(2) if matrix is None else np.asarray(matrix, dtype=float)
         f = lambda r: (scale * (np.asarray(r) @ m.T)) + np.asarray(offset)  # noqa: E731
         return Environment(f(self.outer), tuple(f(h) for h in self.holes), name=self.name,
-                           description=self.description, source=self.source)
+                           description=self.description, source=self.source,
+                           tolerances=self.tolerances)
 
 
 def raise_position(s: float, length: float, where: str):
@@ -442,9 +447,16 @@ def environment_from_dict(data: dict, *, where: str = "model") -> Environment:
     holes = data.get("holes") or []
     if not isinstance(holes, list):
         raise ModelFileError(f"{where}: 'holes' must be a list of rings")
+    tol = data.get("tolerances")
+    if tol is not None and not isinstance(tol, dict):
+        raise ModelFileError(f"{where}: 'tolerances' must be an object")
+    try:
+        tolerances = None if tol is None else Tolerances.from_dict(tol, scale=1.0)
+    except (TypeError, ValueError) as exc:
+        raise ModelFileError(f"{where}: tolerances: {exc}") from None
     return Environment(data["outer"], tuple(holes), name=str(data.get("name", "")),
                        description=str(data.get("description", "")),
-                       source=str(data.get("source", "")))
+                       source=str(data.get("source", "")), tolerances=tolerances)
 
 
 def _from_wkt(text: str, where: str) -> Environment:

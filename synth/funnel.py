@@ -42,7 +42,6 @@ from synth.partition import Partition
 from synth.plan import Plan, Stage
 from synth.reach import PathSets, _first_stage_intervals, propagate_path
 from synth.safety import (
-    ROUNDING,
     blocker_sides,
     blockers,
     propagate_sets,
@@ -67,9 +66,6 @@ MAX_FLIPS = 4
 #: Default narrowest interval of the ``localize`` objective (radians): without one, zero-width
 #: actions would localise perfectly and be useless to a real robot.
 LOCALIZE_MIN_WIDTH = 0.01
-#: Margin (fraction of scale) between a landing and a target end it must clear: 100 times the
-#: beam certificate's tolerance.
-_END_MARGIN = 1e-7
 
 
 # --------------------------------------------------------------------------- stage pieces
@@ -391,18 +387,18 @@ def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelS
     for k, g in enumerate(geoms):
         Rx[k, :len(R[k])], Ry[k, :len(R[k])] = R[k][:, 0] / sc, R[k][:, 1] / sc
         Lx[k, :len(L[k])], Ly[k, :len(L[k])] = L[k][:, 0] / sc, L[k][:, 1] / sc
-        # Landings keep _END_MARGIN from piece ends the beam test must see them clear of.
-        m_lo = _END_MARGIN if g.open_lo else 0.0
-        m_hi = _END_MARGIN if g.open_hi else 0.0
+        # Landings keep tolerances.end_rel from piece ends the beam test must see them clear of.
+        m_lo = env.tolerances.end_rel if g.open_lo else 0.0
+        m_hi = env.tolerances.end_rel if g.open_hi else 0.0
         geo[k] = (g.e0[0] / sc, g.e0[1] / sc, g.cpsi, g.spsi, g.t_lo / sc + m_lo,
                   g.t_hi / sc - m_hi)
     wmin = float(min_width)
     if objective == "localize" and min_width <= 0:
         wmin = LOCALIZE_MIN_WIDTH
-    # Room for the inward rounding of the re-check (up to 10 × ROUNDING at each end). Also
+    # Room for the inward rounding of the re-check (up to 10 × rounding at each end). Also
     # when no minimum is asked: a narrower interval cannot be certified, and without a floor
     # IPOPT crawls toward a degenerate zero-width optimum instead of reporting infeasibility.
-    wmin += 20 * ROUNDING
+    wmin += 20 * env.tolerances.rounding
     th_lo = np.clip([lo for lo, _ in acts], _THMIN, math.pi - _THMIN)
     th_hi = np.clip([hi for _, hi in acts], _THMIN, math.pi - _THMIN)
     a0 = np.array([s[0] for s in sets]) / sc
@@ -432,7 +428,7 @@ def _round_in(actions, r):
 
 def _check(env, S: ResolvedSet, targets, actions):
     """Exact re-check with inward rounding: the tracked sets, or None."""
-    for r in (ROUNDING, 10 * ROUNDING, 100 * ROUNDING):
+    for r in env.tolerances.margins[:3]:
         acts = _round_in(actions, r)
         if any(hi <= lo for lo, hi in acts):
             return None

@@ -7,7 +7,7 @@ the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4). No optimisation happens 
 
 - **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
   beam test plus the exact landing interval) composed along a path. Every reported set is
-  padded outward by :data:`synth.safety.SET_PAD` × scale, so rounding can only make a plan
+  padded outward by ``env.tolerances.pad``, so rounding can only make a plan
   more conservative. The funnel planner (:mod:`synth.funnel`) re-checks its NLP solutions
   with it.
 - **Reach** (:func:`tracked_reach`): which segments a start set reaches when sets are tracked,
@@ -24,7 +24,7 @@ import numpy as np
 from synth.environment import Environment, Piece
 from synth.graph import safe_graph
 from synth.partition import Partition
-from synth.safety import SET_PAD, certified_arcs, propagate_sets
+from synth.safety import certified_arcs, propagate_sets
 from synth.sets import ResolvedSet, resolve_set
 
 __all__ = [
@@ -66,7 +66,7 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
         The piece stage k must land in (a segment in edge coordinates, or the goal set).
     actions : sequence of (lo, hi)
     pad : float, optional
-        Outward padding of every landing set, default ``SET_PAD * env.scale``; the padded
+        Outward padding of every landing set, default ``env.tolerances.pad``; the padded
         set, clipped to its piece, is the next stage's source.
 
     Returns
@@ -82,7 +82,7 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
     >>> ps.safe, [round(v, 1) for v in ps.final[1:]]
     (True, [33.9, 84.2])
     """
-    pad = SET_PAD * env.scale if pad is None else float(pad)
+    pad = env.tolerances.pad if pad is None else float(pad)
     sets = [(int(start[0]), float(start[1]), float(start[2]))]
     for k, ((e, t0, t1), (lo, hi)) in enumerate(zip(targets, actions, strict=True)):
         s = sets[-1]
@@ -184,7 +184,7 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
     part: Partition = G.graph["partition"]
     env = part.env
     S = resolve_set(part, start, "start")
-    pad = SET_PAD * env.scale
+    pad = env.tolerances.pad
     # Safe-graph reach: the first stage from the start set, then whole-segment safe arcs.
     succ = sorted({int(j) for s in S.segments for j in G.successors(s)})
     first = _first_stage_intervals(env, part, S, np.array(succ, dtype=np.int64)) if succ else {}

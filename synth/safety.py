@@ -14,11 +14,12 @@ are not whole segments and for tracked position sets.
 - **Safe intervals** (:func:`safe_intervals`, :func:`certified_arcs`): the Pareto-maximal
   intervals of DESIGN §3's linear constraints in cotangent coordinates, each certified by the
   exact beam test :func:`synth.transition.beam_is_safe` after rounding inward by
-  :data:`ROUNDING` (wider :data:`MARGINS` where near-degenerate geometry needs them).
+  ``env.tolerances.rounding`` (wider ``env.tolerances.margins`` where near-degenerate
+  geometry needs them).
 - **Set propagation** (:func:`propagate_sets`): whether a beam is safe and the interval it
   lands in, by the one corner-ray landing rule :func:`synth.transition.landing_interval`
   (the certificate needs it too, so it lives one stage earlier), optionally padded outward
-  by :data:`SET_PAD` so that rounding can only make a tracked set larger.
+  by ``env.tolerances.pad`` so that rounding can only make a tracked set larger.
 
 Positions are arc lengths along original edges from their start vertices; actions are
 radians in (0, π) from the edge's direction.
@@ -43,9 +44,6 @@ __all__ = [
     "merge_pieces",
     "propagate_pieces",
     "MAX_SPLIT",
-    "ROUNDING",
-    "MARGINS",
-    "SET_PAD",
     "in_hull",
     "blockers",
     "blocker_sides",
@@ -54,14 +52,6 @@ __all__ = [
     "propagate_sets",
 ]
 
-#: Every stored interval is shrunk by this many radians at both ends (rounded inward), so a
-#: robot executing any action inside it keeps a margin from the exact boundary of safety.
-ROUNDING = 1e-6
-#: Wider inward margins tried, in order, for a candidate that fails certification at ROUNDING.
-MARGINS = (ROUNDING, 1e-5, 1e-4, 1e-3)
-#: Tracked position sets are widened by this fraction of the environment's scale at both ends
-#: (outward rounding), ten times the beam certificate's margin so a padded set still certifies.
-SET_PAD = 1e-8
 
 
 def _local(origin, t, nrm, pts):
@@ -336,19 +326,23 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
     """Angles from cot bounds, rounded inward, and the exact beam check of each candidate.
 
-    A candidate that fails at the standard rounding is retried with wider inward margins
-    (MARGINS): near-degenerate geometry (a tiny collinear segment between the source and a
-    target corner) needs an angular clearance of ~tol / distance for the corner ray to clear
-    the corner by the length tolerance. Shrinking an interval only makes it more conservative.
+    Every interval is shrunk at both ends by ``env.tolerances.rounding`` (rounded inward, so
+    a robot executing any action inside it keeps a margin from the exact boundary of
+    safety); a candidate that fails there is retried with the wider inward
+    ``env.tolerances.margins``: near-degenerate geometry (a tiny collinear segment between
+    the source and a target corner) needs an angular clearance of ~tol / distance for the
+    corner ray to clear the corner by the length tolerance. Shrinking an interval only makes
+    it more conservative.
     ``corners_only`` marks entirely visible pairs (nothing of the boundary in conv(s ∪ j)):
     their beams need only the corner-landing part of the test.
     """
     lo0 = np.arctan2(1.0, c_lo)
     hi0 = np.arctan2(1.0, c_hi)
-    lo = lo0 + ROUNDING
-    hi = hi0 - ROUNDING
+    tols = env.tolerances
+    lo = lo0 + tols.rounding
+    hi = hi0 - tols.rounding
     cert = np.zeros(len(lo), dtype=bool)
-    for margin in MARGINS:
+    for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
         lo[todo] = lo0[todo] + margin
         hi[todo] = hi0[todo] - margin
@@ -453,7 +447,7 @@ def propagate_sets(env: Environment, source, target, lo, hi, *,
 
     The landing interval is bounded by the hits of the corner rays (x_hi, lo) and (x_lo, hi)
     (:func:`synth.transition.landing_interval`). A tracked position set is that interval
-    padded outward (``pad``, usually :data:`SET_PAD` × ``env.scale``) and clipped to the
+    padded outward (``pad``, usually ``env.tolerances.pad``) and clipped to the
     target piece: padding makes rounding err on the side of a larger set, clipping keeps it
     where the certificate says the robot is.
 
@@ -486,7 +480,7 @@ def propagate_sets(env: Environment, source, target, lo, hi, *,
     >>> ok, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4)
     >>> bool(ok[0]), abs(round(float(a[0]), 9)), round(float(b[0]), 9)
     (True, 0.0, 50.0)
-    >>> _, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4, pad=SET_PAD * env.scale)
+    >>> _, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4, pad=env.tolerances.pad)
     >>> float(a[0]), round(float(b[0]), 9)                    # clipped at 0, widened at 50
     (0.0, 50.000001)
     """
@@ -569,7 +563,7 @@ def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
     ...                                                               0.6, 0.6)]
     [(0.0, 68.414)]
     """
-    pad = SET_PAD * env.scale
+    pad = env.tolerances.pad
     todo = [tuple(p) for p in pieces]
     out = []
     for _ in range(MAX_SPLIT + 1):

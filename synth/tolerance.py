@@ -60,9 +60,26 @@ class Tolerances:
         polygons with one near-collinear vertex, arcs fail ray sampling for turns of 1e-8 to
         1e-7 rad, none from 3e-7. 1e-5 keeps a factor 10 above the rounding; the smallest
         nonzero turn of the corpus and the models is 7.5e-4.
+    rounding : float
+        Radians: every reported action interval is shrunk by this at both ends; intervals
+        that fail the beam certificate at it are retried at :attr:`margins`.
     grazing : float
         Radians: the smallest angle between a planned heading and its wall (no stage leaves
         within this of the wall, whatever the planner).
+    pad_rel : float
+        Tracked position sets are widened by this fraction of ``scale`` at both ends
+        (outward rounding), ten times ``certify_rel`` so a padded set still certifies.
+    end_rel : float
+        The funnel NLP keeps a landing this fraction of ``scale`` from a target end the beam
+        test must see it clear of (100 times ``certify_rel``).
+    file_rel : float
+        Slack, relative to ``scale``, for coordinates a plan file wrote and the certificate
+        reads back (JSON round trips and re-derived arc lengths).
+    widen : float
+        The exact certificate widens a stage's actions by this many radians and its source
+        piece by this fraction of ``scale``: far above the rounding of a float heading or a
+        float point on an edge (~1e-16), far below the inward ``rounding``, so it covers every
+        ray a simulator can draw and rejects no stored arc.
     """
 
     scale: float = 1.0
@@ -72,6 +89,10 @@ class Tolerances:
     turn: float = 1e-5
     rounding: float = 1e-6
     grazing: float = 1e-6
+    pad_rel: float = 1e-8
+    end_rel: float = 1e-7
+    file_rel: float = 1e-6
+    widen: float = 1e-12
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
@@ -93,8 +114,33 @@ class Tolerances:
         """Absolute smallest resolved feature (model units)."""
         return self.feature_rel * self.scale
 
+    @property
+    def margins(self) -> tuple[float, ...]:
+        """Inward margins (radians) tried in order when certifying an interval."""
+        return tuple(self.rounding * f for f in (1.0, 10.0, 100.0, 1000.0))
+
+    @property
+    def pad(self) -> float:
+        """Absolute outward padding of tracked sets (model units)."""
+        return self.pad_rel * self.scale
+
+    @property
+    def file(self) -> float:
+        """Absolute slack for coordinates read back from a file (model units)."""
+        return self.file_rel * self.scale
+
+    @classmethod
+    def from_dict(cls, d: dict, *, scale: float) -> Tolerances:
+        """The record of :meth:`to_dict` (relative values) at ``scale``; unknown keys ignored.
+
+        >>> Tolerances.from_dict(Tolerances(rounding=1e-5).to_dict(), scale=2.0).rounding
+        1e-05
+        """
+        names = {f for f in asdict(cls()) if f != "scale"}
+        return cls(scale=scale, **{k: float(v) for k, v in d.items() if k in names})
+
     def to_dict(self) -> dict:
         """The record as plain JSON data (relative values, the scale and the absolute ones)."""
         d = asdict(self)
-        d.update(length=self.length, certify=self.certify, feature=self.feature)
+        d.update(length=self.length, certify=self.certify, feature=self.feature, pad=self.pad)
         return d

@@ -35,7 +35,6 @@ __all__ = [
 
 #: Relative length margin of the beam certificate: with the graph's inward rounding of 1e-6
 #: rad, a ray passes a binding vertex at distance d with clearance ~1e-6 d, well above it.
-CERTIFY_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -179,7 +178,7 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     lo, hi : float or (K,) float
         Action intervals (radians).
     tol : float, optional
-        Length tolerance, default ``CERTIFY_TOL * env.scale``.
+        Length tolerance, default ``env.tolerances.certify``.
     blockers : bool
         Also test vertices and edges against the beam (default). ``False`` checks only that
         both corner rays land inside the target, which suffices when the caller knows that
@@ -200,7 +199,7 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     """
     src_edge, x_lo, x_hi = source
     dst_edge, u_lo, u_hi = target
-    tol = CERTIFY_TOL * env.scale if tol is None else tol
+    tol = env.tolerances.certify if tol is None else tol
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
     K = max(len(i), len(j))

@@ -16,7 +16,10 @@ from synth.environment import Environment
 from synth.graph import bounce_graph, graph_stats, safe_graph
 from synth.partition import partition
 from synth.raycast import ray_shoot
-from synth.safety import ROUNDING, safe_intervals
+from synth.safety import safe_intervals
+from synth.tolerance import Tolerances
+
+ROUNDING = Tolerances().rounding  # the inward rounding of every stored interval
 
 SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two_rooms",
          "two_holes", "doorway"]

@@ -2,7 +2,7 @@
 
 Known answers come from the paper (§7.1.2) and from the reference implementation's measured
 output (``../shared/reference/bounce_viz/paper_two_rooms_example.json``, quoted below as
-numbers). synth rounds every interval inward by ``safety.ROUNDING`` = 1e-6 rad, so the paper's
+numbers). synth rounds every interval inward by ``Tolerances.rounding`` = 1e-6 rad, so the paper's
 4-decimal figures are compared with an absolute tolerance of 1e-4.
 """
 
@@ -18,8 +18,11 @@ from synth.environment import model_names
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS, safe_graph
 from synth.navigate import OBJECTIVES, arc_table, plan_navigation
-from synth.safety import ROUNDING, safe_intervals
+from synth.safety import safe_intervals
 from synth.sets import BoundarySet
+from synth.tolerance import Tolerances
+
+ROUNDING = Tolerances().rounding  # the inward rounding of every stored interval
 
 PAPER_TOL = 1e-4
 LEFT_ROOM = (0, 1, 2, 19, 20, 21, 22, 23, 24, 25, 26)

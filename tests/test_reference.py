@@ -17,7 +17,9 @@ from test_partition import _visible_vertex_sets
 from synth.environment import load_environment
 from synth.graph import bounce_graph
 from synth.partition import partition
-from synth.safety import MARGINS
+from synth.tolerance import Tolerances
+
+MARGINS = Tolerances().margins  # the inward margins the certificate may take
 
 MASTER = "master_HEAD_152343e"
 #: Small hole-free polygons of the corpus that also have the reference's arc lists.
