@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from synth.environment import load_environment  # noqa: E402
 from synth.graph import bounce_graph  # noqa: E402
 from synth.optimize import ModelBank, WidthModel, max_width  # noqa: E402
-from synth.patrol import PatrolQuery, cycle_stages, plan_patrol  # noqa: E402
+from synth.patrol import PatrolQuery, plan_patrol  # noqa: E402
+from synth.patrol_query import cycle_stages  # noqa: E402
 from synth.report import patrol_report  # noqa: E402
 
 ROOM = (3, 4, 5, 6)  # the office's first room below the corridor: left, floor, right, top

@@ -41,6 +41,7 @@ ORDER = (
     "optimize",
     "nlp",
     "cycles",
+    "patrol_query",
     "patrol",
     "reach",
     "funnel",

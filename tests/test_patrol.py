@@ -21,12 +21,8 @@ from synth.cycles import cycle_data, lemma3_range, theorem1_fixed_point
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph, safe_graph
-from synth.patrol import (
-    PatrolQuery,
-    candidate_cycles,
-    convex_patrol,
-    plan_patrol,
-)
+from synth.patrol import PatrolQuery, convex_patrol, plan_patrol
+from synth.patrol_query import candidate_cycles
 from synth.report import patrol_report
 from synth.rules import Rule
 from synth.simulate import rollout, run_schedule
