@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from degenerate import REFUSAL, smallest_feature, unsafe_arcs
+from oracles import REFUSAL, smallest_feature, unsafe_arcs
 
 import synth.environment as environment
 from synth.certify import certify_plan, simulate_plan

@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 import pytest
-from degenerate import REFUSAL, TURN_REFUSAL, unsafe_arcs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from oracles import REFUSAL, TURN_REFUSAL, unsafe_arcs
 
 from synth.certify import certify_plan, simulate_plan
 from synth.environment import Environment
@@ -65,7 +65,7 @@ def near_touch(draw):
 
 
 @st.composite
-def near_collinear(draw):
+def nearcollinear(draw):
     ring = _star(draw)
     k = draw(st.integers(0, len(ring) - 1))
     a, b, t, n = _frame(ring, k)
@@ -155,7 +155,7 @@ def test_fuzz_near_touching_holes(case):
 
 @pytest.mark.slow
 @_SETTINGS
-@given(near_collinear())
+@given(nearcollinear())
 def test_fuzz_near_collinear_vertices(case):
     _check("near_collinear", *case)
 

@@ -8,14 +8,13 @@ import math
 import networkx as nx
 import numpy as np
 import pytest
-import shapely
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from oracles import brute_arcs, brute_arcs_pairs, sample_rays
 
 from synth.environment import Environment
 from synth.graph import bounce_graph, graph_stats, safe_graph
 from synth.partition import partition
-from synth.raycast import ray_shoot
 from synth.safety import safe_intervals
 from synth.tolerance import Tolerances
 
@@ -23,69 +22,6 @@ ROUNDING = Tolerances().rounding  # the inward rounding of every stored interval
 
 SMALL = ["square", "pentagon", "heptagon", "l_shape", "comb", "simple_bit", "two_rooms",
          "two_holes", "doorway"]
-
-
-# ------------------------------------------------------------------- brute force helpers
-def _inward(env, seg_pts, part, segs):
-    """Move boundary points a hair into free space (float rounding must not leave P)."""
-    t = (part.seg_end[segs] - part.seg_start[segs]) / part.seg_length[segs][:, None]
-    return seg_pts + 1e-9 * env.scale * np.stack([-t[:, 1], t[:, 0]], -1)
-
-
-def _collinear(part, i, j):
-    a, b = part.seg_start[i], part.seg_end[i]
-    d = b - a
-    cr = [d[0] * (q[1] - a[1]) - d[1] * (q[0] - a[0]) for q in (part.seg_start[j], part.seg_end[j])]
-    return max(abs(c) for c in cr) <= 1e-12 * part.scale * part.seg_length[i]
-
-
-def brute_arcs(env, part, samples=24):
-    """Arcs by dense sampling: some sampled pair of points sees each other through the
-    interior (the open segment lies in the interior of P).  `samples` interior points per
-    segment, evenly spaced, excluding the endpoints."""
-    poly = env.polygon()
-    shapely.prepare(poly)
-    frac = (np.arange(samples) + 0.5) / samples
-    m = part.n_segments
-    pts = part.seg_start[:, None] + frac[None, :, None] * (part.seg_end - part.seg_start)[:, None]
-    segs = np.repeat(np.arange(m), samples)
-    pts = _inward(env, pts.reshape(-1, 2), part, segs).reshape(m, samples, 2)
-    arcs = set()
-    for i in range(m):
-        for j in range(i + 1, m):
-            if _collinear(part, i, j):
-                continue  # the only sightlines run along the common line: boundary, not interior
-            a = np.repeat(pts[i], samples, axis=0)
-            b = np.tile(pts[j], (samples, 1))
-            lines = shapely.linestrings(np.stack([a, b], 1))
-            if shapely.contains_properly(poly, lines).any():
-                arcs |= {(i, j), (j, i)}
-    return arcs
-
-
-def sample_rays(env, part, i, lo, hi, nx=41, nt=21, clip=1e-3):
-    """Segments of P' hit first by rays from nx points across segment i (endpoints
-    included) at nt headings across [lo, hi] (ends included): the simulator's ray shooter on
-    the ORIGINAL edges, mapped to segments; shares nothing with the safe-interval code.
-    The segment's endpoints are vertices, where heading is ill-posed (the paper excludes
-    trajectories through vertices): the outermost samples sit 1e-3 of the length inside, and
-    the shooter decides exactly (tol 0, as the simulator does), so that a ray from near a
-    corner shared with the target, which lands within ~x * 1e-6 of that corner (1e-11 on
-    hypothesis' sharpest spikes), is not snapped onto the vertex."""
-    x = np.clip(np.linspace(0.0, 1.0, nx), clip, 1 - clip) * part.seg_length[i]
-    th = np.linspace(lo, hi, nt)
-    X, TH = np.meshgrid(x, th)
-    t = (part.seg_end[i] - part.seg_start[i]) / part.seg_length[i]
-    n = np.array([-t[1], t[0]])
-    o = part.seg_start[i] + X.reshape(-1, 1) * t
-    d = np.cos(TH).reshape(-1, 1) * t + np.sin(TH).reshape(-1, 1) * n
-    h = ray_shoot(env.edge_start, env.edge_end, o, d, next_index=env.edge_next,
-                  exclude=np.full(len(o), part.seg_edge[i]), tol=0.0)
-    # Map the shooter's own (edge, arc length), not its hit point: a crossing a hair before
-    # the end of an edge has a point that rounds onto the corner, which belongs to the next
-    # edge (a hypothesis polygon found one, 1e-11 from a corner).
-    seg, _ = part.from_edge_positions(h.segment, h.position)
-    return np.where(h.segment >= 0, seg, -1)
 
 
 # -------------------------------------------------------------------------------- arcs
@@ -103,23 +39,6 @@ def test_arcs_equal_dense_sampling(load_model, graphs, name):
         sub = brute_arcs_pairs(env, part, extra, samples=400)
         missing = sorted(set(extra) - sub)
         assert not missing, f"arcs not confirmed by dense sampling: {missing}"
-
-
-def brute_arcs_pairs(env, part, pairs, samples):
-    poly = env.polygon()
-    shapely.prepare(poly)
-    frac = (np.arange(samples) + 0.5) / samples
-    found = set()
-    for i, j in pairs:
-        pi = part.seg_start[i] + frac[:, None] * (part.seg_end[i] - part.seg_start[i])
-        pj = part.seg_start[j] + frac[:, None] * (part.seg_end[j] - part.seg_start[j])
-        pi = _inward(env, pi, part, np.full(samples, i))
-        pj = _inward(env, pj, part, np.full(samples, j))
-        lines = shapely.linestrings(np.stack([np.repeat(pi, samples, 0),
-                                              np.tile(pj, (samples, 1))], 1))
-        if shapely.contains_properly(poly, lines).any():
-            found.add((i, j))
-    return found
 
 
 @pytest.mark.slow

@@ -6,10 +6,8 @@ import json
 
 import numpy as np
 import pytest
-import shapely
-from shapely.geometry import LineString
+from oracles import visible_vertex_sets
 
-from synth.environment import Environment
 from synth.partition import partition
 
 
@@ -115,25 +113,6 @@ def test_two_holes_partition(load_model):
 
 
 # --------------------------------------------------------------- defining property
-def _visible_vertex_sets(env: Environment, points: np.ndarray) -> list[frozenset]:
-    """Brute force: vertex v is visible from q when the segment qv lies in closed P.
-
-    Each boundary point is first moved 1e-7 of the environment's size into free space (the
-    inward normal of the nearest edge) so that floating-point rounding cannot put it outside.
-    """
-    poly = env.polygon()
-    shapely.prepare(poly)
-    out = []
-    for q in points:
-        e, _ = env.locate(q)
-        t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
-        q = q + 1e-7 * env.scale * np.array([-t[1], t[0]])
-        lines = [LineString([q, v]) for v in env.vertices]
-        vis = shapely.covers(poly, lines)
-        out.append(frozenset(np.nonzero(vis)[0].tolist()))
-    return out
-
-
 @pytest.mark.parametrize("name", ["l_shape", "comb", "simple_bit", "two_rooms", "two_holes",
                                   "doorway"])
 def test_visible_vertex_set_constant_inside_each_segment(load_model, name):
@@ -142,7 +121,7 @@ def test_visible_vertex_set_constant_inside_each_segment(load_model, name):
     frac = np.linspace(0.03, 0.97, 9)
     for s in range(p.n_segments):
         pts = p.seg_start[s] + frac[:, None] * (p.seg_end[s] - p.seg_start[s])
-        sets = _visible_vertex_sets(env, pts)
+        sets = visible_vertex_sets(env, pts)
         assert len(set(sets)) == 1, f"{name}: segment {s} sees different vertex sets"
 
 
@@ -156,7 +135,7 @@ def test_visible_vertex_set_changes_at_inserted_vertices(load_model, name):
         before = q - h * (p.seg_end[p.seg_prev[s]] - p.seg_start[p.seg_prev[s]]) / p.seg_length[
             p.seg_prev[s]]
         after = q + h * (p.seg_end[s] - p.seg_start[s]) / p.seg_length[s]
-        a, b = _visible_vertex_sets(env, np.array([before, after]))
+        a, b = visible_vertex_sets(env, np.array([before, after]))
         assert a != b, f"{name}: no visibility change at inserted vertex {q}"
 
 

@@ -11,8 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from test_graph import _collinear, brute_arcs_pairs, sample_rays
-from test_partition import _visible_vertex_sets
+from oracles import brute_arcs_pairs, collinear, sample_rays, visible_vertex_sets
 
 from synth.environment import load_environment
 from synth.graph import bounce_graph
@@ -74,7 +73,7 @@ def test_partition_points_agree_or_the_reference_is_wrong(reference_dir, corpus)
             e, _ = env.locate(q)
             t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
             h = 1e-4 * env.scale
-            a, b = _visible_vertex_sets(env, np.array([q - h * t, q + h * t]))
+            a, b = visible_vertex_sets(env, np.array([q - h * t, q + h * t]))
             assert a == b, f"{name}: reference point {q} is a real event synth missed"
     assert checked >= 60 and differ >= 1
 
@@ -111,7 +110,7 @@ def test_reference_extra_arcs_are_not_sightlines(reference_dir, ref_graphs):
     part = G.graph["partition"]
     ref = set(map(tuple, ref_graphs[name][MASTER]["bvg_arcs"]))
     mine = set(G.edges)
-    theirs = [k for k in sorted(ref - mine) if not _collinear(part, *k)]
+    theirs = [k for k in sorted(ref - mine) if not collinear(part, *k)]
     assert theirs and not brute_arcs_pairs(env, part, theirs[:40], samples=200)
     ours = sorted(mine - ref)[:40]
     assert brute_arcs_pairs(env, part, ours, samples=200) == set(ours)
