@@ -10,7 +10,7 @@ nonconvex NLP of :mod:`synth.nlp` (:class:`synth.nlp.FunnelModel`, CasADi ``Opti
 compiled once per path length): maximise the narrowest θ-width (``objective="widest"``) or
 minimise the final position interval (``objective="localize"``). A hole in a stage's way is
 passed on the warm start's side and, in further solves, wholly on the other
-(:data:`MAX_FLIPS`); the best solution is re-checked by exact propagation
+(:data:`MAX_FLIPS`); the best solution is re-checked by set propagation
 (:func:`synth.reach.propagate_path`, intervals rounded inward) and returned as a
 :class:`synth.plan.Plan` with objective ``funnel`` (or ``funnel-localize``).
 :func:`solve_path` runs one candidate's solve and returns the raw :class:`FunnelSolution`.
@@ -194,7 +194,7 @@ def _stage_geom(env: Environment, src: tuple, dst: tuple) -> _StageGeom:
 # --------------------------------------------------------------------------- one candidate
 @dataclass(frozen=True)
 class FunnelSolution:
-    """Raw outcome of one candidate solve (before the exact re-check).
+    """Raw outcome of one candidate solve (before the re-check).
 
     ``actions`` are the NLP's intervals in radians (not rounded), ``sets`` the NLP's X_1..X_K
     (edge coordinates), ``value`` the objective (narrowest width, or final set length).
@@ -283,7 +283,7 @@ def _safe_from(env, src, dst) -> tuple:
 
 def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
                min_width: float = 0.0, init=None, sides=()) -> FunnelSolution:
-    """Solve the funnel NLP on one candidate path (no exact re-check: see :func:`plan_funnel`).
+    """Solve the funnel NLP on one candidate path (no re-check: see :func:`plan_funnel`).
 
     Parameters
     ----------
@@ -427,7 +427,7 @@ def _round_in(actions, r):
 
 
 def _check(env, S: ResolvedSet, targets, actions):
-    """Exact re-check with inward rounding: the tracked sets, or None."""
+    """Re-check by set propagation with inward rounding: the tracked sets, or None."""
     for r in env.tolerances.margins[:3]:
         acts = _round_in(actions, r)
         if any(hi <= lo for lo, hi in acts):
@@ -493,7 +493,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     -------
     Plan
         Status ``feasible``: the best of the candidate paths' local NLP optima (IPOPT), with
-        stages re-checked by exact set propagation and :func:`synth.certify.certify_plan`; not
+        stages re-checked by set propagation and :func:`synth.certify.certify_plan`; not
         proven globally optimal, and ``reason`` says how many candidates were searched.
         ``infeasible`` when no candidate gives a certified plan. ``timings`` has the mean NLP
         time per candidate solve (``nlp_mean``); ``candidates`` counts the candidate paths.
@@ -539,7 +539,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
                 continue
             got = _check(env, S, targets, sol.actions)
             if got is None:
-                log.debug("funnel: candidate %s %s failed the exact re-check", path, sides)
+                log.debug("funnel: candidate %s %s failed the re-check", path, sides)
                 continue
             acts, ps = got
             w = min(hi - lo for lo, hi in acts)

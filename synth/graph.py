@@ -1,4 +1,4 @@
-"""The bounce visibility graph of P' with exact safe-action intervals on its arcs.
+"""The bounce visibility graph of P' with certified safe-action intervals on its arcs.
 
 Nodes are the segments of P' (:mod:`synth.partition`). An arc (i, j) exists when some point
 of open segment i sees some point of open segment j through the interior (Def. 5). Each arc

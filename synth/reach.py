@@ -1,12 +1,12 @@
-"""Tracked position sets: exact propagation along a path, and the reach of a start set.
+"""Tracked position sets: propagation along a path, and the reach of a start set.
 
 The paper's planner lets the robot be anywhere on its current segment at every stage. Here the
 set of possible positions is *tracked*: stage k starts from an interval X_k of arc lengths on an
 original edge, and with actions [lo_k, hi_k] the robot lands in X_{k+1}, bounded by the hits of
 the corner rays (x_hi, lo) and (x_lo, hi) (DESIGN §4). No optimisation happens here:
 
-- **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the exact
-  beam test plus the exact landing interval) composed along a path. Every reported set is
+- **Set propagation** (:func:`propagate_path`): :func:`synth.safety.propagate_sets` (the beam
+  test plus the landing interval, padded outward) composed along a path. Every reported set is
   padded outward by ``env.tolerances.pad``, so rounding can only make a plan
   more conservative. The funnel planner (:mod:`synth.funnel`) re-checks its NLP solutions
   with it.
@@ -55,7 +55,7 @@ class PathSets:
 
 def propagate_path(env: Environment, start, targets, actions, *, pad: float | None = None
                    ) -> PathSets:
-    """Compose exact set propagation along a path of target pieces.
+    """Compose set propagation along a path of target pieces.
 
     Parameters
     ----------

@@ -13,7 +13,8 @@ are not whole segments and for tracked position sets.
   class per side).
 - **Safe intervals** (:func:`safe_intervals`, :func:`certified_arcs`): the Pareto-maximal
   intervals of DESIGN §3's linear constraints in cotangent coordinates, each certified by the
-  exact beam test :func:`synth.transition.beam_is_safe` after rounding inward by
+  beam test :func:`synth.transition.beam_is_safe` (floats with a margin) after rounding
+  inward by
   ``env.tolerances.rounding`` (wider ``env.tolerances.margins`` where near-degenerate
   geometry needs them).
 - **Set propagation** (:func:`propagate_sets`): whether a beam is safe and the interval it
@@ -324,7 +325,7 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
 
 
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
-    """Angles from cot bounds, rounded inward, and the exact beam check of each candidate.
+    """Angles from cot bounds, rounded inward, and the beam check of each candidate.
 
     Every interval is shrunk at both ends by ``env.tolerances.rounding`` (rounded inward, so
     a robot executing any action inside it keeps a margin from the exact boundary of
@@ -443,7 +444,7 @@ def _pareto(ivs):
 # --------------------------------------------------------------------------- propagation
 def propagate_sets(env: Environment, source, target, lo, hi, *,
                    pad: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact safety and landing interval of stages (vectorised, original-edge coordinates).
+    """Safety (the beam test) and landing interval of stages (vectorised, edge coordinates).
 
     The landing interval is bounded by the hits of the corner rays (x_hi, lo) and (x_lo, hi)
     (:func:`synth.transition.landing_interval`). A tracked position set is that interval

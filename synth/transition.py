@@ -10,8 +10,8 @@ where J0 is j's start in the frame and ψ the direction of j relative to s. Its 
 m = 1 / (cos ψ − c·sin ψ) is the contraction coefficient's signed version (Def. 11).
 
 The beam of positions [x_lo, x_hi] and actions [lo, hi] is the quadrilateral
-Q = (x_lo, x_hi, hit(x_hi, lo), hit(x_lo, hi)). :func:`beam_is_safe` is the exact test used to
-certify every interval synth reports: both corner hits on j, no vertex of P in Q (sides
+Q = (x_lo, x_hi, hit(x_hi, lo), hit(x_lo, hi)). :func:`beam_is_safe` is the test (in floats,
+with a margin of ``env.tolerances.certify``) used to certify every interval synth reports: both corner hits on j, no vertex of P in Q (sides
 included), no edge crossing Q's sides.
 """
 

@@ -13,7 +13,8 @@ p on s, piece j is visible iff the angular range of j seen from p is not covered
 angular intervals of the other edges clipped to the region between s's line and j's line. The
 coverage pattern changes only where p is collinear with a vertex inside conv(s ∪ j) and an
 endpoint of j (the partition removes vertex-vertex events from open segments), so one test
-between consecutive such events decides the whole piece exactly. Targets with no vertex in
+between consecutive such events decides the whole piece (in floats with the length
+tolerance, not exactly). Targets with no vertex in
 the hull are decided without sampling: an edge meeting the hull must cross one of its two
 connecting sides.
 """
@@ -30,7 +31,7 @@ _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A: np.ndarray,
                     B: np.ndarray, own: np.ndarray, W: np.ndarray, inside: np.ndarray,
                     tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Which target pieces the source piece sees, and which it sees entirely (exact).
+    """Which target pieces the source piece sees, and which it sees entirely.
 
     Everything is in the source's frame: the source piece is [x_lo, x_hi] on the x axis and
     the free side is above it.
@@ -134,7 +135,7 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
 
 
 def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol):
-    """Sample positions between events (p, vertex in hull, endpoint of j): exact per target."""
+    """Sample positions between events (p, vertex in hull, endpoint of j): one per interval."""
     k = len(j0)
     crit = []
     for J in (j0, j1):
