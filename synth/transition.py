@@ -11,8 +11,8 @@ m = 1 / (cos ψ − c·sin ψ) is the contraction coefficient's signed version (
 
 The beam of positions [x_lo, x_hi] and actions [lo, hi] is the quadrilateral
 Q = (x_lo, x_hi, hit(x_hi, lo), hit(x_lo, hi)). :func:`beam_is_safe` is the test (in floats,
-with a margin of ``env.tolerances.certify``) used to certify every interval synth reports: both corner hits on j, no vertex of P in Q (sides
-included), no edge crossing Q's sides.
+with a margin of ``env.tolerances.certify``) used to certify every interval synth reports:
+both corner hits on j, no vertex of P in Q (sides included), no edge crossing Q's sides.
 """
 
 from __future__ import annotations
