@@ -9,8 +9,8 @@ interval of length ℓ below ε: ⌈log(ε / 2ℓ) / log C⌉ (:func:`synth.cycl
 first) and *guarantees* the result by set propagation (beam tests, outward padding): the
 start set (up to the whole boundary) is a union of pieces (edge, lo, hi); each bounce maps
 every piece through the beam of :func:`synth.transition.beam_is_safe` onto one edge (a piece
-whose beam would split is bisected until every part lands on one edge), and overlapping images are merged. The strategy
-localises when, after N bounces, every piece is at most ε long: the robot is then, at bounce N,
+whose beam would split is bisected until every part lands on one edge), and overlapping
+images are merged. The strategy localises when, after N bounces, every piece is at most ε long: the robot is then, at bounce N,
 inside one of the known pieces (a phase of the limit cycle). N is the worst case over all
 starts and all action draws.
 
