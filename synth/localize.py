@@ -10,9 +10,9 @@ first) and *guarantees* the result by set propagation (beam tests, outward paddi
 start set (up to the whole boundary) is a union of pieces (edge, lo, hi); each bounce maps
 every piece through the beam of :func:`synth.transition.beam_is_safe` onto one edge (a piece
 whose beam would split is bisected until every part lands on one edge), and overlapping
-images are merged. The strategy localises when, after N bounces, every piece is at most ε long: the robot is then, at bounce N,
-inside one of the known pieces (a phase of the limit cycle). N is the worst case over all
-starts and all action draws.
+images are merged. The strategy localises when, after N bounces, every piece is at most ε
+long: the robot is then, at bounce N, inside one of the known pieces (a phase of the limit
+cycle). N is the worst case over all starts and all action draws.
 
 One piece per edge is the best any strategy can promise from the whole boundary of a polygon
 with a rotational symmetry: the bounce rules are defined relative to the contact edge, so the
