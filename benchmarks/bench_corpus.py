@@ -27,7 +27,7 @@ import synth
 from synth.environment import load_environment
 from synth.errors import SynthError
 from synth.graph import bounce_graph, graph_stats
-from synth.partition import partition
+from synth.partitioning import partition
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"
 

@@ -26,7 +26,7 @@ import numpy as np
 import synth
 from synth.generate import random_star, worst_case
 from synth.graph import bounce_graph, graph_stats
-from synth.partition import partition
+from synth.partitioning import partition
 from synth.safety import _arcs_from
 
 SEED = 0

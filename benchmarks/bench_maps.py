@@ -42,7 +42,7 @@ def shared_maps() -> Path | None:
 
 def _graph_child(env, queue) -> None:
     from synth.graph import bounce_graph, graph_stats
-    from synth.partition import partition
+    from synth.partitioning import partition
 
     t0 = time.perf_counter()
     part = partition(env)

@@ -18,8 +18,6 @@ Examples
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 
 from synth.environment import (
     Environment,
@@ -39,7 +37,7 @@ __version__ = "0.1.0"
 
 #: Public name -> module that defines it (imported lazily by __getattr__).
 _LAZY = {
-    "partition": "synth.partition", "Partition": "synth.partition",
+    "partition": "synth.partitioning", "Partition": "synth.partitioning",
     "bounce_graph": "synth.graph", "safe_graph": "synth.graph",
     "safe_intervals": "synth.safety", "graph_stats": "synth.graph",
     "beam_is_safe": "synth.transition", "landing_interval": "synth.transition",
@@ -57,7 +55,7 @@ _LAZY = {
     "certified_arcs": "synth.safety",
     "plan_funnel": "synth.funnel", "tracked_reach": "synth.reach",
     "propagate_sets": "synth.safety", "propagate_path": "synth.reach",
-    "localize": "synth.localize", "laps_to_epsilon": "synth.cycles",
+    "localize": "synth.localization", "laps_to_epsilon": "synth.cycles",
     "plot_environment": "synth.plot", "plot_trajectory": "synth.plot",
     "plot_rollouts": "synth.plot", "plot_safe_graph": "synth.plot",
     "plot_patrol": "synth.plot", "save_figure": "synth.plot",
@@ -68,23 +66,6 @@ __all__ = [
     "model_names", "SynthError", "InvalidEnvironmentError", "InvalidQueryError",
     "ModelFileError", *_LAZY,
 ]
-
-
-#: Public functions named like the stage module that defines them. Importing a submodule
-#: binds it as an attribute of its package, which would hide the function after any
-#: ``import synth.localize``; the package keeps the function instead. (The modules stay
-#: importable: ``from synth.localize import ...``, ``importlib.import_module``.)
-_SHADOWED = frozenset({"partition", "localize"})
-
-
-class _Package(types.ModuleType):
-    def __setattr__(self, name: str, value) -> None:
-        if name in _SHADOWED and isinstance(value, types.ModuleType):
-            value = getattr(value, name)  # the submodule has finished loading here
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):

@@ -359,7 +359,7 @@ def certify_localization(record: dict) -> list[str]:
     Examples
     --------
     >>> from synth.environment import load_environment
-    >>> from synth.localize import localize
+    >>> from synth.localization import localize
     >>> d = localize(load_environment("square"), epsilon=1.0).to_dict()
     >>> certify_localization(d)
     []

@@ -21,7 +21,7 @@ import numpy as np
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.transition import compose_affine, hit_affine
 
 __all__ = [
@@ -151,7 +151,7 @@ def cycle_data(part: Partition, cycle, headings, intervals=None, *,
     Examples
     --------
     >>> from synth.environment import load_environment
-    >>> from synth.partition import partition
+    >>> from synth.partitioning import partition
     >>> p = partition(load_environment("square"))
     >>> c = cycle_data(p, (0, 1, 2, 3), [math.atan(0.5)] * 4)
     >>> round(float(c.positions[0]), 9), round(c.contraction, 9)    # 100 tan θ / (1 + tan θ)

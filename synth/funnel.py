@@ -38,7 +38,7 @@ from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL
 from synth.navigate import check_options
 from synth.nlp import _THMIN, FUNNEL_OBJECTIVES, _model
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.plan import Plan, Stage
 from synth.reach import PathSets, _first_stage_intervals, propagate_path
 from synth.safety import (

@@ -1,6 +1,6 @@
 """The bounce visibility graph of P' with certified safe-action intervals on its arcs.
 
-Nodes are the segments of P' (:mod:`synth.partition`). An arc (i, j) exists when some point
+Nodes are the segments of P' (:mod:`synth.partitioning`). An arc (i, j) exists when some point
 of open segment i sees some point of open segment j through the interior (Def. 5). Each arc
 carries the maximal whole-segment safe intervals: the actions θ with which the robot lands on
 j from *anywhere* on i (Def. 7). They come from DESIGN §3's linear constraints in cotangent
@@ -36,7 +36,7 @@ import networkx as nx
 import numpy as np
 
 from synth.environment import Environment
-from synth.partition import Partition, partition
+from synth.partitioning import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
 
 __all__ = [

@@ -45,7 +45,7 @@ from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.graph import INTERVALS
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.plan import Plan, Stage
 from synth.safety import safe_intervals
 from synth.sets import ResolvedSet, resolve_set

@@ -48,7 +48,7 @@ from synth.optimize import (
     max_width,
     min_contraction,
 )
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.patrol_query import (
     OBJECTIVES,
     CandidateSet,

@@ -20,7 +20,7 @@ import numpy as np
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL, PSI, safe_graph
 from synth.optimize import DEFAULT_MARGIN, Stages
-from synth.partition import Partition
+from synth.partitioning import Partition
 
 __all__ = ["OBJECTIVES", "DEFAULT_RHOS", "PatrolQuery", "CandidateSet", "candidate_cycles",
            "cycle_stages"]

@@ -56,7 +56,7 @@ def plot_environment(
     Parameters
     ----------
     env : Environment
-    partition : synth.partition.Partition, optional
+    partition : synth.partitioning.Partition, optional
         When given, the ids of the segments of P' are drawn at their midpoints and the
         vertices Algorithm 1 inserted are marked; otherwise the original edge ids.
     ax : matplotlib Axes, optional
@@ -262,7 +262,7 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0) -> Ax
     ----------
     plans : sequence of synth.plan.Plan
         At least one plan; each panel is drawn on the plan's own environment.
-    partition : synth.partition.Partition, optional
+    partition : synth.partitioning.Partition, optional
         When given, the segment ids of P' are drawn on every panel.
     robots : int
         Robots simulated per feasible plan.
@@ -335,7 +335,7 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
     ----------
     env : Environment
         The environment the localisation was computed on.
-    localization : synth.localize.Localization
+    localization : synth.localization.Localization
         Its ``final`` pieces ``(edge, lo, hi)`` (arc lengths on original edges) are drawn.
     ax : matplotlib Axes, optional
         Where to draw; a new figure by default.
@@ -343,7 +343,7 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
     Examples
     --------
     >>> from synth.environment import load_environment
-    >>> from synth.localize import localize
+    >>> from synth.localization import localize
     >>> env = load_environment("square")
     >>> loc = localize(env, [(0, 0.0, 100.0)], epsilon=1.0)
     >>> ax = plot_localization(env, loc)

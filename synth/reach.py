@@ -23,7 +23,7 @@ import numpy as np
 
 from synth.environment import Environment, Piece
 from synth.graph import safe_graph
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.safety import certified_arcs, propagate_sets
 from synth.sets import ResolvedSet, resolve_set
 

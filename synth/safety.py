@@ -4,7 +4,7 @@ Everything here is about a single transition from a *piece* of one original edge
 may be anywhere in [x_lo, x_hi]) to a piece of another, in the source's frame of DESIGN §3;
 nothing here touches the bounce graph. :mod:`synth.graph` runs these functions over every pair
 of segments and stores the answers on arcs; the queries (:mod:`synth.navigate`,
-:mod:`synth.funnel`, :mod:`synth.localize`) call them directly for start and goal sets that
+:mod:`synth.funnel`, :mod:`synth.localization`) call them directly for start and goal sets that
 are not whole segments and for tracked position sets.
 
 - **Blockers** (:func:`in_hull`, :func:`blockers`, :func:`blocker_sides`): the boundary

@@ -7,7 +7,7 @@ A :class:`BoundarySet` is what a user writes for a start or goal set (``12``, ``
 Examples
 --------
 >>> from synth.environment import load_environment
->>> from synth.partition import partition
+>>> from synth.partitioning import partition
 >>> part = partition(load_environment("l_shape"))
 >>> resolve_set(part, "3:5:15").piece
 Piece(edge=1, lo=5.0, hi=15.0)
@@ -22,7 +22,7 @@ import numpy as np
 
 from synth.environment import Piece
 from synth.errors import InvalidQueryError
-from synth.partition import Partition
+from synth.partitioning import Partition
 from synth.plan import PlanSet
 
 __all__ = ["BoundarySet", "ResolvedSet", "resolve_set"]
@@ -131,7 +131,7 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     Examples
     --------
     >>> from synth.environment import load_environment
-    >>> from synth.partition import partition
+    >>> from synth.partitioning import partition
     >>> part = partition(load_environment("square"))
     >>> tuple(resolve_set(part, "e1").piece), tuple(resolve_set(part, (0, 10.0, 20.0)).piece)
     ((1, 0.0, 100.0), (0, 10.0, 20.0))

@@ -78,7 +78,7 @@ def hit_affine(part, i, j, theta):
     Examples
     --------
     >>> from synth.environment import load_environment
-    >>> from synth.partition import partition
+    >>> from synth.partitioning import partition
     >>> p = partition(load_environment("square"))
     >>> slope, icpt = hit_affine(p, 0, 1, np.pi / 4)   # 45° in the unit-free square
     >>> round(float(slope), 12)

@@ -42,20 +42,23 @@ def test_readme_python_example_runs_as_documented(capsys):
                 assert line == want, (line, want)
 
 
-def test_functions_named_like_their_modules_stay_functions():
-    """``synth.partition`` and ``synth.localize`` are functions even after their modules are
-    imported (the import system binds a loaded submodule on its package)."""
+def test_no_module_shares_a_name_with_a_public_function():
+    """``synth.partition`` and ``synth.localize`` are functions, in a fresh process after every
+    stage module is imported too: stage modules have noun names (partitioning, localization),
+    so importing one cannot bind a module over a function of the package."""
+    import pkgutil
     import subprocess
     import sys
+    import types
 
-    code = ("import synth.localize, synth.partition, synth\n"
-            "from synth.localize import localize\n"
-            "from synth.partition import partition\n"
+    names = [m.name for m in pkgutil.iter_modules(synth.__path__)]
+    assert not set(names) & {n for n in synth.__all__ if callable(getattr(synth, n))}
+    code = ("import importlib, pkgutil, synth\n"
+            "for m in pkgutil.iter_modules(synth.__path__):\n"
+            "    importlib.import_module('synth.' + m.name)\n"
+            "from synth.localization import localize\n"
+            "from synth.partitioning import partition\n"
             "assert synth.localize is localize and synth.partition is partition\n"
-            "env = synth.load_environment('square')\n"
-            "assert synth.partition(env).n_segments == 4\n")
+            "assert synth.partition(synth.load_environment('square')).n_segments == 4\n")
     subprocess.run([sys.executable, "-c", code], check=True)
-    from synth.localize import localize
-    from synth.partition import partition
-
-    assert synth.localize is localize and synth.partition is partition
+    assert not isinstance(synth.partition, types.ModuleType)

@@ -92,7 +92,7 @@ def test_simulate_fixed_square_table(capsys, tmp_path):
 
 
 def test_simulate_segment_ids_are_those_of_the_partition(capsys, tmp_path):
-    from synth.partition import partition
+    from synth.partitioning import partition
 
     env = load_environment("l_shape")
     part = partition(env)

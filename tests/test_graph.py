@@ -14,7 +14,7 @@ from oracles import brute_arcs, brute_arcs_pairs, sample_rays
 
 from synth.environment import Environment
 from synth.graph import bounce_graph, graph_stats, safe_graph
-from synth.partition import partition
+from synth.partitioning import partition
 from synth.safety import safe_intervals
 from synth.tolerance import Tolerances
 

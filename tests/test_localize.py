@@ -18,7 +18,7 @@ from synth.cycles import laps_to_epsilon
 from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
-from synth.localize import localize
+from synth.localization import localize
 from synth.safety import propagate_pieces
 from synth.simulate import run_schedule
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from oracles import visible_vertex_sets
 
-from synth.partition import partition
+from synth.partitioning import partition
 
 
 def _has_point(points, target, tol=1e-9):

@@ -15,7 +15,7 @@ from oracles import brute_arcs_pairs, collinear, sample_rays, visible_vertex_set
 
 from synth.environment import load_environment
 from synth.graph import bounce_graph
-from synth.partition import partition
+from synth.partitioning import partition
 from synth.tolerance import Tolerances
 
 MARGINS = Tolerances().margins  # the inward margins the certificate may take

@@ -12,8 +12,8 @@ import argparse
 
 from synth.cli.common import check_plot_path, nonneg_int, positive_float, save_plot, write_json
 from synth.environment import Environment, load_environment
-from synth.localize import localize
-from synth.partition import partition
+from synth.localization import localize
+from synth.partitioning import partition
 from synth.sets import resolve_set
 
 __all__ = ["add_parser", "run", "parse_start_pieces"]

@@ -11,7 +11,7 @@ import argparse
 
 from synth.cli.common import check_plot_path, save_plot, write_json
 from synth.environment import load_environment
-from synth.partition import partition
+from synth.partitioning import partition
 
 __all__ = ["add_parser", "run"]
 

@@ -30,7 +30,7 @@ from synth.cli.common import (
 from synth.cli.plan import format_plan_table
 from synth.environment import Environment, load_environment
 from synth.errors import InvalidQueryError
-from synth.partition import partition
+from synth.partitioning import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
 from synth.simulate import rollout
