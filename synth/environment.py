@@ -1,12 +1,26 @@
 """Environments: a polygon with holes, validated and oriented once, then immutable.
 
-Conventions (DESIGN §1): the outer ring is counter-clockwise and every hole clockwise, so
-free space lies on the left of every directed boundary edge. Edge ``k`` runs from vertex
-``k`` to the next vertex of its ring; edges are numbered ring by ring, the outer ring first,
-starting at the first input vertex. Collinear vertices are kept (they are real vertices of
-the floor plan); repeated consecutive vertices are merged.
+Conventions (DESIGN §1): the outer ring is stored counter-clockwise and every hole clockwise,
+so free space lies on the left of every directed boundary edge. Internal edge ``k`` runs from
+stored vertex ``k`` to the next stored vertex of its ring; edges are numbered ring by ring, the
+outer ring first, starting at the first input vertex. Collinear vertices are kept (they are
+real vertices of the floor plan); repeated consecutive vertices are merged.
 
-Model files are JSON ``{"name", "description", "source", "outer", "holes"}``, GeoJSON
+Two numberings of the edges (:class:`EdgeNumbering`):
+
+- **the user's**: edge ``eK`` runs from input vertex ``K`` to input vertex ``K + 1`` of the
+  ring as written (a closing vertex equal to the first is not counted; a hole's ids continue
+  after the previous ring's). This is the only numbering the CLI shows and the one every
+  ``eK`` string means (:mod:`synth.sets`, ``synth patrol --edges``, ``synth show``).
+- **the internal one**: the index into :attr:`Environment.edge_start` and friends, after
+  re-orientation and merging; every algorithm and every integer ``edge`` field of a plan
+  file uses it (so a plan file's ``edge`` indexes the rings it stores).
+
+The two are the same for a ring given in synth's orientation without repeated vertices
+(every built-in model). :meth:`Environment.user_edge` and :meth:`Environment.edge_of_user`
+convert; the numbering travels in model and plan files as ``"numbering"``.
+
+Model files are JSON ``{"name", "description", "source", "units", "outer", "holes"}``, GeoJSON
 (Polygon, Feature or a FeatureCollection holding one polygon) or WKT.
 """
 
@@ -30,9 +44,13 @@ from synth.tolerance import Tolerances
 
 __all__ = [
     "Environment",
+    "EdgeNumbering",
+    "DEFAULT_UNITS",
     "Piece",
     "load_environment",
     "environment_from_dict",
+    "environment_from_text",
+    "environment_to_text",
     "default_environment",
     "model_names",
     "models_dir",
@@ -40,6 +58,10 @@ __all__ = [
 
 #: The model the CLI uses when none is named: the paper's two rooms and corridor.
 DEFAULT_MODEL = "two_rooms"
+#: The length unit of a model file that names none.
+DEFAULT_UNITS = "model units"
+#: Largest coordinate magnitude accepted: the geometry squares coordinate differences.
+MAX_COORDINATE = 1e150
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -62,8 +84,9 @@ def _clean_ring(coords, what: str) -> np.ndarray:
     return _clean_ring_indexed(coords, what)[0]
 
 
-def _clean_ring_indexed(coords, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_clean_ring` and, per kept vertex, its index in the ring as given."""
+def _clean_ring_indexed(coords, what: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`_clean_ring`, per kept vertex its index in the ring as given, and the number of
+    vertices as given without the closing repeats of the first vertex."""
     try:
         ring = np.array(coords, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -74,19 +97,102 @@ def _clean_ring_indexed(coords, what: str) -> tuple[np.ndarray, np.ndarray]:
     if bad.any():
         k = int(np.argmax(bad))
         raise InvalidEnvironmentError(f"{what}: vertex {k} is not finite: {ring[k].tolist()}")
+    big = np.abs(ring).max(axis=1) > MAX_COORDINATE
+    if big.any():
+        k = int(np.argmax(big))
+        raise InvalidEnvironmentError(
+            f"{what}: vertex {k} {ring[k].tolist()} is too large: synth squares coordinates, "
+            f"keep them below {MAX_COORDINATE:g} in magnitude (rescale the model)")
     keep = [0]
     for k in range(1, len(ring)):
         if not np.array_equal(ring[k], ring[keep[-1]]):
             keep.append(k)
+    n_given = len(ring)
     ring = ring[keep]
     while len(ring) > 1 and np.array_equal(ring[0], ring[-1]):
+        n_given = keep[len(ring) - 1]
         ring = ring[:-1]
     distinct = len(np.unique(ring, axis=0))
     if distinct < 3:
         raise InvalidEnvironmentError(
             f"{what}: needs at least 3 distinct vertices, has {distinct}"
         )
-    return ring, np.asarray(keep[: len(ring)], dtype=np.int64)
+    return ring, np.asarray(keep[: len(ring)], dtype=np.int64), int(n_given)
+
+
+def _user_ids(keep: np.ndarray, n_given: int, flipped: bool) -> np.ndarray:
+    """The ring's user edge ids (local to the ring) in synth's stored order.
+
+    ``keep`` is :func:`_clean_ring_indexed`'s, in the order given (before any flip).
+
+    In the order given, kept vertex ``j`` starts a run of equal input vertices; the real edge
+    leaving it is the user's edge from the run's last vertex, ``keep[j + 1] - 1`` (the ring's
+    last edge is ``n_given - 1``). A re-oriented ring stores its given edge ``n - 1 - i`` as
+    edge ``i`` (reversed, first input vertex kept first).
+    """
+    given_order = np.append(keep[1:] - 1, n_given - 1)
+    if not flipped:
+        return given_order
+    n = len(given_order)
+    return given_order[(n - 1 - np.arange(n)) % n]
+
+
+@dataclass(frozen=True)
+class EdgeNumbering:
+    """The user's edge ids of an environment's internal edges (see the module docstring).
+
+    Attributes
+    ----------
+    ids : tuple of int
+        ``ids[k]`` is the user's id of internal edge ``k``.
+    reversed : tuple of bool
+        Per ring (outer first): whether synth stores the ring reversed (given clockwise for
+        the outer ring, counter-clockwise for a hole).
+    counts : tuple of int
+        Per ring: how many user edge ids it has (its input vertices without the closing
+        repeat); ids that no internal edge has are zero-length edges between repeated
+        vertices, which synth merged.
+
+    Examples
+    --------
+    >>> env = Environment([[0, 0], [0, 3], [4, 3], [4, 0]])   # clockwise: stored reversed
+    >>> env.numbering.reversed, env.numbering.ids
+    ((True,), (3, 2, 1, 0))
+    >>> env.edge_of_user(0), env.edge_start[env.edge_of_user(0)].tolist()
+    (3, [0.0, 3.0])
+    """
+
+    ids: tuple[int, ...]
+    reversed: tuple[bool, ...]
+    counts: tuple[int, ...]
+
+    @property
+    def identity(self) -> bool:
+        """True when the user's ids are the internal ones (no re-orientation, no merge)."""
+        return (not any(self.reversed) and sum(self.counts) == len(self.ids)
+                and self.ids == tuple(range(len(self.ids))))
+
+    @property
+    def n_user(self) -> int:
+        """Number of user edge ids (zero-length ones included)."""
+        return int(sum(self.counts))
+
+    def to_dict(self) -> dict:
+        return {"edge_ids": list(self.ids), "reversed": list(self.reversed),
+                "counts": list(self.counts)}
+
+    @classmethod
+    def from_dict(cls, d, where: str = "model") -> EdgeNumbering:
+        """Read ``{"edge_ids", "reversed", "counts"}`` (raises ModelFileError)."""
+        try:
+            ids = tuple(int(x) for x in d["edge_ids"])
+            rev = tuple(bool(x) for x in d["reversed"])
+            counts = tuple(int(x) for x in d["counts"])
+        except (KeyError, TypeError, ValueError):
+            raise ModelFileError(f"{where}: 'numbering' needs integer lists 'edge_ids', "
+                                 "'counts' and a boolean list 'reversed'") from None
+        return cls(ids, rev, counts)
+
 
 
 def _all_collinear(ring: np.ndarray) -> bool:
@@ -114,8 +220,8 @@ def _ring_name(r: int) -> str:
 
 
 def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of: np.ndarray,
-                    length: np.ndarray, scale: float, given_index: list, flipped: list,
-                    n_given: list) -> None:
+                    length: np.ndarray, scale: float, given_index: list,
+                    local_ids: list) -> None:
     """Refuse features smaller than :attr:`Tolerances.feature` (one line naming the smallest).
 
     Checked: every vertex's turn (one that is nonzero, decided exactly, and below
@@ -138,12 +244,8 @@ def _check_features(verts: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ring_of
         return f"{_ring_name(r)} vertex {int(given_index[r][local[v]])}"
 
     def ename(e: int) -> str:
-        # Synth edge e runs from its vertex e to nxt[e]; in the ring as given the same edge
-        # ends at the later of the two (reversed ring) or starts just before the next vertex.
         r = int(ring_of[e])
-        gi = given_index[r]
-        k = int(gi[local[e]]) if flipped[r] else int(gi[local[nxt[e]]])
-        return f"{_ring_name(r)} edge {(k - 1) % n_given[r]}"
+        return f"{_ring_name(r)} edge {int(local_ids[r][local[e]])}"
 
     def refuse(what: str, size: float) -> None:
         raise InvalidEnvironmentError(
@@ -205,6 +307,12 @@ class Environment:
         Hole rings, either orientation.
     name, description, source : str
         Provenance, kept in files and reports.
+    units : str
+        The length unit of the coordinates, as the model file names it (``"m"``, ``"mm"``);
+        default :data:`DEFAULT_UNITS`. Only reported: synth never converts lengths.
+    numbering : EdgeNumbering, optional
+        The user's edge ids of rings already stored as synth orients them (read from a file
+        synth wrote); computed from the rings as given otherwise.
 
     Examples
     --------
@@ -220,6 +328,8 @@ class Environment:
     name: str = ""
     description: str = ""
     source: str = ""
+    units: str = DEFAULT_UNITS
+    numbering: EdgeNumbering | None = field(default=None, repr=False)
     # Derived arrays, filled in __post_init__ (immutable afterwards).
     vertices: np.ndarray = field(init=False, repr=False)
     edge_start: np.ndarray = field(init=False, repr=False)
@@ -230,10 +340,12 @@ class Environment:
     edge_prev: np.ndarray = field(init=False, repr=False)
     ring_offsets: np.ndarray = field(init=False, repr=False)
     scale: float = field(init=False, repr=False)
+    _internal_of_user: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        n_given = [len(self.outer)]
-        outer, idx = _clean_ring_indexed(self.outer, "outer ring")
+        outer, idx, m = _clean_ring_indexed(self.outer, "outer ring")
+        n_given = [m]
+        keeps = [idx]
         _check_simple(outer, "outer ring")
         flipped = [False]
         if _signed_area(outer) < 0:
@@ -251,7 +363,8 @@ class Environment:
                 f"holes must be a sequence of rings, got {type(given).__name__}")
         for h, coords in enumerate(given):
             what = f"hole {h}"
-            ring, idx = _clean_ring_indexed(coords, what)
+            ring, idx, m = _clean_ring_indexed(coords, what)
+            keeps.append(idx)
             _check_simple(ring, what)
             flip = _signed_area(ring) > 0
             if flip:
@@ -276,7 +389,7 @@ class Environment:
             holes.append(ring)
             given_index.append(idx)
             flipped.append(bool(flip))
-            n_given.append(len(coords))
+            n_given.append(m)
         rings = [outer, *holes]
         sizes = [len(r) for r in rings]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -292,8 +405,23 @@ class Environment:
         end = verts[nxt]
         length = np.hypot(*(end - start).T)
         span = float(np.ptp(verts, axis=0).max())
+        local_ids = [_user_ids(k, m, f) for k, m, f in zip(keeps, n_given, flipped,
+                                                             strict=True)]
         _check_features(verts, nxt, prv, ring_of, length, span if span > 0 else 1.0,
-                        given_index, flipped, n_given)
+                        given_index, local_ids)
+        user_offsets = np.concatenate([[0], np.cumsum(n_given)])
+        computed = EdgeNumbering(
+            tuple(int(i) for r, ids in enumerate(local_ids) for i in ids + user_offsets[r]),
+            tuple(flipped), tuple(int(m) for m in n_given))
+        numbering = self.numbering
+        if numbering is None:
+            numbering = computed
+        elif not computed.identity:
+            raise InvalidEnvironmentError(
+                "a stored numbering needs rings as synth stores them (outer counter-clockwise, "
+                "holes clockwise, no repeated vertices)")
+        else:
+            numbering = _check_numbering(numbering, len(verts), len(rings))
         set_ = object.__setattr__
         set_(self, "outer", _readonly(outer))
         set_(self, "holes", tuple(_readonly(h) for h in holes))
@@ -307,6 +435,12 @@ class Environment:
             arr.setflags(write=False)
             set_(self, name, arr)
         set_(self, "scale", span if span > 0 else 1.0)
+        set_(self, "numbering", numbering)
+        set_(self, "units", str(self.units or DEFAULT_UNITS))
+        user = np.full(numbering.n_user, -1, dtype=np.int64)
+        user[list(numbering.ids)] = np.arange(len(verts))
+        user.setflags(write=False)
+        set_(self, "_internal_of_user", user)
 
     # ------------------------------------------------------------------ basic facts
     @property
@@ -364,23 +498,134 @@ class Environment:
             )
         return int(edge)
 
+    # ------------------------------------------------------------ the user's numbering
+    def user_edge(self, edge: int) -> int:
+        """The user's id ``K`` (as in ``eK``) of internal edge ``edge``.
+
+        Examples
+        --------
+        >>> env = Environment([[0, 0], [0, 3], [4, 3], [4, 0]])   # given clockwise
+        >>> [env.user_edge(k) for k in range(env.n_edges)]
+        [3, 2, 1, 0]
+        """
+        return int(self.numbering.ids[self.check_edge(edge)])
+
+    def edge_name(self, edge: int) -> str:
+        """``"eK"``: internal edge ``edge`` in the user's words."""
+        return f"e{self.user_edge(edge)}"
+
+    def edge_of_user(self, user_edge, *, prefix: str = "e") -> int:
+        """The internal edge of the user's edge ``eK`` (from input vertex K to K + 1).
+
+        ``prefix`` is how the message writes the id (``"e"``: ``e3``; ``""`` for a plain
+        number list such as ``synth patrol --edges``).
+
+        Raises
+        ------
+        InvalidQueryError
+            No such edge, or a zero-length one (its two input vertices coincide; synth
+            merged them); the message names the user's range.
+
+        Examples
+        --------
+        >>> env = Environment([[0, 0], [4, 0], [4, 0], [4, 3], [0, 3]])   # vertex 2 repeats 1
+        >>> env.edge_of_user(2), env.edge_of_user(3)
+        (1, 2)
+        >>> env.edge_of_user(1)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        synth.errors.InvalidQueryError: edge e1 has zero length (input vertices 1 and 2 ...
+        """
+        n = self.numbering.n_user
+        if (not isinstance(user_edge, (int, np.integer)) or isinstance(user_edge, bool)
+                or not 0 <= user_edge < n):
+            raise InvalidQueryError(f"edge {prefix}{user_edge} does not exist (edges are "
+                                    f"{prefix}0..{prefix}{n - 1})")
+        k = int(self._internal_of_user[int(user_edge)])
+        if k < 0:
+            starts = np.concatenate([[0], np.cumsum(self.numbering.counts)])
+            r = int(np.searchsorted(starts, int(user_edge), side="right") - 1)
+            v = int(user_edge) - int(starts[r])
+            raise InvalidQueryError(
+                f"edge {prefix}{user_edge} has zero length (input vertices {v} and "
+                f"{(v + 1) % self.numbering.counts[r]} of the {_ring_name(r)} coincide; "
+                "synth merged them)")
+        return k
+
+    def user_reversed(self, edge: int) -> bool:
+        """Whether internal edge ``edge`` runs against the user's edge direction."""
+        return bool(self.numbering.reversed[int(self.edge_ring[self.check_edge(edge)])])
+
+    def user_interval(self, edge: int, lo: float, hi: float) -> tuple[float, float]:
+        """Arc lengths ``[lo, hi]`` on internal edge ``edge`` measured from the user's start
+        vertex of the edge (the same numbers unless the ring was stored reversed).
+
+        Examples
+        --------
+        >>> env = Environment([[0, 0], [0, 3], [4, 3], [4, 0]])
+        >>> env.user_interval(0, 0.0, 1.0)   # internal edge 0 is the user's e3, reversed
+        (3.0, 4.0)
+        """
+        if not self.user_reversed(edge):
+            return (float(lo), float(hi))
+        ln = float(self.edge_length[edge])
+        return (ln - float(hi), ln - float(lo))
+
+    def numbering_note(self) -> str:
+        """One sentence on how synth re-numbered the input, or ``""`` when it did not."""
+        nb = self.numbering
+        parts = []
+        for r, rev in enumerate(nb.reversed):
+            if rev:
+                given = "clockwise" if r == 0 else "counter-clockwise"
+                parts.append(f"{'the ' if r == 0 else ''}{_ring_name(r)} was given {given}, "
+                             "synth stores it reversed")
+        merged = nb.n_user - len(nb.ids)
+        if merged:
+            parts.append(f"{merged} repeated input vertex(es) merged (their zero-length edges "
+                         "do not exist)")
+        if not parts:
+            return ""
+        return ("; ".join(parts) + ". Edge ids eK are yours (input vertex K to K+1); "
+                "segment ids and plan files' 'edge' fields are synth's stored order.")
+
     # ------------------------------------------------------------------ conversion
     def to_dict(self) -> dict:
-        """The model-file JSON object (as oriented by synth)."""
-        return {
+        """The model-file JSON object (as oriented by synth).
+
+        ``"numbering"`` (:meth:`EdgeNumbering.to_dict`) is written only when the user's edge
+        ids differ from the stored order, so reading the file back keeps the user's ids.
+        """
+        d = {
             "name": self.name,
             "description": self.description,
             "source": self.source,
+            "units": self.units,
             "outer": self.outer.tolist(),
             "holes": [h.tolist() for h in self.holes],
         }
+        if not self.numbering.identity:
+            d["numbering"] = self.numbering.to_dict()
+        return d
 
     def transformed(self, matrix=None, offset=(0.0, 0.0), scale: float = 1.0) -> Environment:
         """A copy moved by ``x -> scale * matrix @ x + offset`` (for invariance tests)."""
         m = np.eye(2) if matrix is None else np.asarray(matrix, dtype=float)
         f = lambda r: (scale * (np.asarray(r) @ m.T)) + np.asarray(offset)  # noqa: E731
+        keep = np.linalg.det(m) * scale > 0  # a reflection re-orients: numbering anew
         return Environment(f(self.outer), tuple(f(h) for h in self.holes), name=self.name,
-                           description=self.description, source=self.source)
+                           description=self.description, source=self.source,
+                           units=self.units, numbering=self.numbering if keep else None)
+
+
+def _check_numbering(nb: EdgeNumbering, n_edges: int, n_rings: int) -> EdgeNumbering:
+    ids = nb.ids
+    if (len(ids) != n_edges or len(set(ids)) != n_edges or len(nb.reversed) != n_rings
+            or len(nb.counts) != n_rings or min(ids) < 0 or max(ids) >= nb.n_user):
+        raise InvalidEnvironmentError(
+            f"numbering does not fit the rings: needs {n_edges} distinct edge ids below the "
+            f"sum of 'counts' and one 'reversed' flag per ring ({n_rings})")
+    return nb
 
 
 def raise_position(s: float, length: float, where: str):
@@ -423,28 +668,72 @@ def default_environment() -> Environment:
     return load_environment(DEFAULT_MODEL)
 
 
-def environment_from_dict(data: dict, *, where: str = "model") -> Environment:
-    """Build an environment from a model-file object or a GeoJSON object."""
+_GEOGRAPHIC_CRS = ("4326", "CRS84", "4258", "4269", "WGS84", "WGS 84")
+
+
+def _check_not_geographic(data: dict, rings: list, where: str, units_given: bool) -> None:
+    """Refuse a GeoJSON polygon in longitude/latitude degrees (synth plans in lengths).
+
+    The rule (docs/formats.md): a ``crs`` member naming a geographic CRS (EPSG:4326, CRS84,
+    ...) is refused. Without one, RFC 7946 GeoJSON is WGS 84 lon/lat by definition, so a
+    polygon is refused when every coordinate is a valid lon/lat (|x| <= 180, |y| <= 90), its
+    extent is below 0.1 (degrees: about 11 km) and it lies farther from (0, 0) than its own
+    extent (a floor plan in metres starts near the origin; a geographic one does not). A
+    model that states its ``units`` in ``properties`` is taken at its word.
+    """
+    crs = data.get("crs")
+    name = ""
+    if isinstance(crs, dict):
+        name = str((crs.get("properties") or {}).get("name", ""))
+    elif crs is not None:
+        name = str(crs)
+    if name and any(tag in name.upper() for tag in _GEOGRAPHIC_CRS):
+        raise InvalidEnvironmentError(
+            f"{where}: coordinates are longitude/latitude degrees (crs {name}); synth needs "
+            "lengths: project the polygon to metres (e.g. a UTM zone) first")
+    if units_given or name:
+        return
+    try:
+        xy = np.concatenate([np.asarray(r, dtype=float).reshape(-1, 2) for r in rings])
+    except (TypeError, ValueError):
+        return  # the Environment explains malformed coordinates
+    if not len(xy) or not np.isfinite(xy).all():
+        return
+    extent = float(np.ptp(xy, axis=0).max())
+    lonlat = bool((np.abs(xy[:, 0]) <= 180).all() and (np.abs(xy[:, 1]) <= 90).all())
+    if lonlat and extent < 0.1 and float(np.abs(xy).max()) > extent:
+        raise InvalidEnvironmentError(
+            f"{where}: coordinates look like longitude/latitude degrees (all within lon/lat "
+            f"range, extent {extent:.3g}); synth needs lengths: project the polygon to metres "
+            "first, or state the length unit with properties.units")
+
+
+def environment_from_dict(data: dict, *, where: str = "model", name: str = "") -> Environment:
+    """Build an environment from a model-file object or a GeoJSON object.
+
+    ``name`` is used when the object names none (the file's stem, say).
+    """
     if not isinstance(data, dict):
         raise ModelFileError(f"{where}: expected a JSON object, got {type(data).__name__}")
     kind = data.get("type")
     if kind == "FeatureCollection":
         feats = data.get("features") or []
-        polys = [f for f in feats if (f.get("geometry") or {}).get("type") == "Polygon"]
+        polys = [f for f in feats if isinstance(f, dict)
+                 and (f.get("geometry") or {}).get("type") == "Polygon"]
         if len(polys) != 1:
             raise ModelFileError(f"{where}: a FeatureCollection must hold exactly one Polygon")
-        return environment_from_dict(polys[0], where=where)
+        feat = dict(polys[0])
+        if "crs" in data and "crs" not in feat:
+            feat["crs"] = data["crs"]
+        return environment_from_dict(feat, where=where, name=name)
     if kind == "Feature":
         props = data.get("properties") or {}
-        env = environment_from_dict(data.get("geometry") or {}, where=where)
-        return Environment(env.outer, env.holes, name=str(props.get("name", "")),
-                           description=str(props.get("description", "")),
-                           source=str(props.get("source", "")))
+        geom = dict(data.get("geometry") or {})
+        if "crs" in data and "crs" not in geom:
+            geom["crs"] = data["crs"]
+        return _from_geojson_polygon(geom, where, props, name)
     if kind == "Polygon":
-        rings = data.get("coordinates")
-        if not isinstance(rings, list) or not rings:
-            raise ModelFileError(f"{where}: GeoJSON Polygon has no coordinates")
-        return Environment(rings[0], tuple(rings[1:]))
+        return _from_geojson_polygon(data, where, {}, name)
     if kind is not None:
         raise ModelFileError(f"{where}: unsupported GeoJSON type {kind!r} (need a Polygon)")
     if "outer" not in data:
@@ -452,12 +741,30 @@ def environment_from_dict(data: dict, *, where: str = "model") -> Environment:
     holes = data.get("holes") or []
     if not isinstance(holes, list):
         raise ModelFileError(f"{where}: 'holes' must be a list of rings")
-    return Environment(data["outer"], tuple(holes), name=str(data.get("name", "")),
+    numbering = data.get("numbering")
+    if numbering is not None:
+        numbering = EdgeNumbering.from_dict(numbering, where)
+    return Environment(data["outer"], tuple(holes), name=str(data.get("name") or name),
                        description=str(data.get("description", "")),
-                       source=str(data.get("source", "")))
+                       source=str(data.get("source", "")),
+                       units=str(data.get("units") or DEFAULT_UNITS), numbering=numbering)
 
 
-def _from_wkt(text: str, where: str) -> Environment:
+def _from_geojson_polygon(geom: dict, where: str, props: dict, name: str) -> Environment:
+    if geom.get("type") != "Polygon":
+        raise ModelFileError(f"{where}: unsupported GeoJSON geometry "
+                             f"{geom.get('type')!r} (need a Polygon)")
+    rings = geom.get("coordinates")
+    if not isinstance(rings, list) or not rings:
+        raise ModelFileError(f"{where}: GeoJSON Polygon has no coordinates")
+    _check_not_geographic(geom, rings, where, bool(props.get("units")))
+    return Environment(rings[0], tuple(rings[1:]), name=str(props.get("name") or name),
+                       description=str(props.get("description", "")),
+                       source=str(props.get("source", "")),
+                       units=str(props.get("units") or DEFAULT_UNITS))
+
+
+def _from_wkt(text: str, where: str, name: str = "") -> Environment:
     try:
         geom = shapely.from_wkt(text.strip())
     except Exception as exc:  # shapely raises GEOSException with a parse message
@@ -467,7 +774,56 @@ def _from_wkt(text: str, where: str) -> Environment:
     if geom.geom_type != "Polygon":
         raise ModelFileError(f"{where}: WKT must be a POLYGON, got {geom.geom_type}")
     return Environment(np.asarray(geom.exterior.coords),
-                       tuple(np.asarray(r.coords) for r in geom.interiors))
+                       tuple(np.asarray(r.coords) for r in geom.interiors), name=name)
+
+
+def environment_from_text(text: str, *, where: str = "model", name: str = "",
+                          fmt: str | None = None) -> Environment:
+    """Build an environment from the text of a model file (JSON, GeoJSON or WKT).
+
+    ``fmt`` is ``"wkt"`` or ``"json"``; by default WKT is recognised by its first word.
+
+    Examples
+    --------
+    >>> environment_from_text("POLYGON ((0 0, 4 0, 4 3, 0 3, 0 0))").n_edges
+    4
+    """
+    try:
+        if fmt == "wkt" or (fmt is None and text.lstrip()[:7].upper() in {"POLYGON",
+                                                                         "MULTIPO"}):
+            return _from_wkt(text, where, name)
+        return environment_from_dict(parse_json(text, where), where=where, name=name)
+    except InvalidEnvironmentError as exc:
+        msg = str(exc)
+        raise InvalidEnvironmentError(msg if msg.startswith(where) else
+                                      f"{where}: {msg}") from None
+
+
+def environment_to_text(env: Environment, fmt: str) -> str:
+    """The model file text of ``env`` in format ``"json"``, ``"geojson"`` or ``"wkt"``.
+
+    Every format reads back with :func:`environment_from_text`; JSON keeps the user's edge
+    numbering and the provenance, GeoJSON keeps them in ``properties``, WKT keeps only the
+    rings (as synth stores them).
+
+    Examples
+    --------
+    >>> env = load_environment("square")
+    >>> environment_from_text(environment_to_text(env, "wkt")).n_edges
+    4
+    """
+    if fmt == "json":
+        return json.dumps(env.to_dict(), indent=1) + "\n"
+    if fmt == "geojson":
+        d = env.to_dict()
+        closed = [[*r, r[0]] for r in (d["outer"], *d["holes"])]
+        props = {k: d[k] for k in ("name", "description", "source", "units")}
+        return json.dumps({"type": "Feature", "properties": props,
+                           "geometry": {"type": "Polygon", "coordinates": closed}},
+                          indent=1) + "\n"
+    if fmt == "wkt":
+        return env.polygon().wkt + "\n"
+    raise InvalidQueryError(f"unknown model format {fmt!r} (json, geojson or wkt)")
 
 
 def parse_json(text: str, where: str):
@@ -525,22 +881,8 @@ def load_environment(source: str | Path) -> Environment:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{where}: cannot read ({exc.__class__.__name__})") from None
-    name = path.stem
-    if path.suffix.lower() == ".wkt" or text.lstrip()[:7].upper() in {"POLYGON", "MULTIPO"}:
-        try:
-            env = _from_wkt(text, where)
-        except InvalidEnvironmentError as exc:
-            raise InvalidEnvironmentError(f"{where}: {exc}") from None
-    else:
-        data = parse_json(text, where)
-        try:
-            env = environment_from_dict(data, where=where)
-        except InvalidEnvironmentError as exc:
-            raise InvalidEnvironmentError(f"{where}: {exc}") from None
-    if not env.name:
-        env = Environment(env.outer, env.holes, name=name, description=env.description,
-                          source=env.source)
-    return env
+    return environment_from_text(text, where=where, name=path.stem,
+                                 fmt="wkt" if path.suffix.lower() == ".wkt" else None)
 
 
 def angle_ok(theta: float) -> bool:

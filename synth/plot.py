@@ -3,7 +3,7 @@
 Functions draw on a given ``Axes`` (or a new :class:`matplotlib.figure.Figure`, not pyplot's
 global registry) and return the ``Axes``; nothing here shows a window, and importing this
 module selects no backend, so a notebook's own ``plt.show()`` keeps working.
-:func:`save_figure` writes PNG or SVG, chosen by the file suffix.
+:func:`save_figure` writes PNG, SVG or PDF, chosen by the file suffix.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ __all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_gr
            "plot_analysis", "plot_patrol", "plot_plans", "plot_plan_simulation",
            "plot_localization", "plot_map_import", "save_figure"]
 
-_SUFFIXES = {".png": "png", ".svg": "svg"}
+_SUFFIXES = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 
 
 def _axes(ax: Axes | None) -> Axes:
@@ -43,59 +43,130 @@ def _ring_path(env: Environment) -> MplPath:
     return MplPath(np.array(verts), codes)
 
 
+LABELS = ("edges", "segments", "none")
+
+
+def _set_line(env: Environment, planset) -> np.ndarray:
+    """The two end points of a plan's start or goal set (a :class:`synth.plan.PlanSet`)."""
+    (x0, y0), (x1, y1) = planset.endpoints
+    a, b = np.array([x0, y0]), np.array([x1, y1])
+    ln = float(np.hypot(*(b - a))) or 1.0
+    lo, hi = planset.interval
+    return np.array([a + (b - a) * (lo / ln), a + (b - a) * (hi / ln)])
+
+
+def _place_labels(ax: Axes, env: Environment, where: np.ndarray, texts: list[str],
+                  priority: np.ndarray, fontsize: float) -> int:
+    """Draw the labels that do not overlap one placed before (longest feature first).
+
+    Each label is taken as a box of its text's size (about 0.6 em per character, 1.2 em
+    high) in data units at the figure's size; returns how many were drawn.
+    """
+    fig_w = float(ax.figure.get_size_inches()[0]) * ax.get_position().width or 5.0
+    span = 1.08 * env.scale
+    em = fontsize / 72.0 / fig_w * span  # one em, in data units
+    half_w = np.array([0.3 * em * len(t) + 0.1 * em for t in texts])
+    half_h = 0.6 * em
+    placed: list[int] = []
+    for k in np.argsort(-priority, kind="stable"):
+        if placed:
+            p = np.asarray(placed)
+            dx = np.abs(where[p, 0] - where[k, 0])
+            dy = np.abs(where[p, 1] - where[k, 1])
+            if np.any((dx < half_w[p] + half_w[k]) & (dy < 2 * half_h)):
+                continue
+        placed.append(int(k))
+    for k in sorted(placed):
+        ax.text(*where[k], texts[k], fontsize=fontsize, ha="center", va="center",
+                color="#00507a")
+    return len(placed)
+
+
 def plot_environment(
     env: Environment,
     *,
     partition=None,
     ax: Axes | None = None,
-    label_segments: bool = True,
+    labels: str | None = None,
+    label_segments: bool | None = None,
     fontsize: float = 7.0,
+    start=None,
+    goal=None,
 ) -> Axes:
-    """Draw the free space, the boundary and the segment (or edge) ids.
+    """Draw the free space, the boundary, the edge (or segment) ids and the start/goal sets.
 
     Parameters
     ----------
     env : Environment
     partition : synth.partition.Partition, optional
-        When given, the ids of the segments of P' are drawn at their midpoints and the
-        vertices Algorithm 1 inserted are marked; otherwise the original edge ids.
+        When given, the vertices Algorithm 1 inserted are marked (and segment ids can be
+        drawn).
     ax : matplotlib Axes, optional
         Where to draw; a new figure by default.
-    label_segments : bool
-        Draw the ids.
+    labels : {"edges", "segments", "none"}, optional
+        ``edges`` (the default): the user's edge ids ``eK`` (input vertex K to K+1) at the
+        edges' midpoints; ``segments``: the ids of the segments of P' (needs ``partition``);
+        ``none``. Labels that would overlap are thinned (longest edge or segment first) and a
+        note says how many are shown.
+    label_segments : bool, optional
+        Older spelling: False means ``labels="none"``, True ``"segments"`` with a partition
+        and ``"edges"`` without.
     fontsize : float
         Size of the id labels.
+    start, goal : synth.plan.PlanSet, optional
+        Drawn as thick green (start) and red (goal) lines.
 
     Examples
     --------
     >>> from synth.environment import load_environment
     >>> ax = plot_environment(load_environment("l_shape"))
-    >>> len(ax.texts)
-    6
+    >>> len(ax.texts), ax.texts[0].get_text()
+    (6, 'e0')
     """
+    if labels is None:
+        labels = ("none" if label_segments is False else
+                  "segments" if (label_segments and partition is not None) else "edges")
+    if labels not in LABELS:
+        raise InvalidQueryError(f"labels {labels!r} is not one of {', '.join(LABELS)}")
+    if labels == "segments" and partition is None:
+        raise InvalidQueryError("labels 'segments' needs the partition")
     ax = _axes(ax)
     ax.add_patch(PathPatch(_ring_path(env), facecolor="#eef3f8", edgecolor="#1f2d3d", lw=1.4))
-    ax.plot(*env.vertices.T, "o", color="#1f2d3d", ms=2.5)
+    ax.plot(*env.vertices.T, "o", color="#1f2d3d", ms=2.5 if env.n_edges <= 300 else 1.0)
     if partition is not None:
-        starts, ends = partition.seg_start, partition.seg_end
         inserted = np.asarray(partition.inserted).reshape(-1, 2)
         if len(inserted):
-            ax.plot(*inserted.T, "D", color="#d1495b", ms=3.5, label="inserted vertex")
-    else:
-        starts, ends = env.edge_start, env.edge_end
-    if label_segments:
-        mid = 0.5 * (starts + ends)
-        d = ends - starts
-        normal = np.c_[-d[:, 1], d[:, 0]] / np.hypot(*d.T)[:, None]
-        # Labels sit just inside the free space (left of each directed segment).
-        where = mid + normal * 0.015 * env.scale
-        for k, (x, y) in enumerate(where):
-            ax.text(x, y, str(k), fontsize=fontsize, ha="center", va="center", color="#00507a")
+            ax.plot(*inserted.T, "D", color="#d1495b", ms=3.5 if len(inserted) <= 300 else 1.5,
+                    label="inserted vertex")
     ax.set_aspect("equal")
     pad = 0.04 * env.scale
     lo, hi = env.vertices.min(axis=0) - pad, env.vertices.max(axis=0) + pad
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
+    if labels != "none":
+        if labels == "segments":
+            starts, ends = partition.seg_start, partition.seg_end
+            texts = [str(k) for k in range(len(starts))]
+        else:
+            starts, ends = env.edge_start, env.edge_end
+            texts = [env.edge_name(k) for k in range(env.n_edges)]
+        mid = 0.5 * (starts + ends)
+        d = ends - starts
+        ln = np.hypot(*d.T)
+        normal = np.c_[-d[:, 1], d[:, 0]] / ln[:, None]
+        # Labels sit just inside the free space (left of each directed segment).
+        where = mid + normal * 0.015 * env.scale
+        shown = _place_labels(ax, env, where, texts, ln, fontsize)
+        if shown < len(texts):
+            ax.text(0.01, 0.01, f"{shown} of {len(texts)} {labels} labelled "
+                    "(the others would overlap)", transform=ax.transAxes, fontsize=fontsize,
+                    color="#555555", ha="left", va="bottom")
+    for which, planset, color in (("start", start, "#2a9d8f"), ("goal", goal, "#d1495b")):
+        if planset is not None:
+            ax.plot(*_set_line(env, planset).T, "-", color=color, lw=5, alpha=0.75,
+                    solid_capstyle="butt", label=f"{which} set", zorder=3)
+    if start is not None or goal is not None:
+        ax.legend(loc="best", fontsize=fontsize)
     if env.name:
         ax.set_title(env.name)
     return ax
@@ -125,7 +196,7 @@ def plot_trajectory(
     """
     ax = _axes(ax)
     if draw_environment:
-        plot_environment(env, ax=ax, label_segments=False)
+        plot_environment(env, ax=ax, labels="none")
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     pts = pts[np.isfinite(pts).all(axis=1)]
     ax.plot(*pts.T, "-", color=color, lw=lw, alpha=alpha)
@@ -144,8 +215,14 @@ def plot_rollouts(
     color: str = "#e07a1f",
     alpha: float | None = None,
     partition=None,
+    labels: str | None = None,
+    start=None,
+    goal=None,
 ) -> Axes:
     """Draw the trajectories of (at most ``max_robots``) robots of a rollout.
+
+    ``labels``, ``start`` and ``goal`` are :func:`plot_environment`'s (default: segment ids
+    with a partition, edge ids without).
 
     Examples
     --------
@@ -157,7 +234,9 @@ def plot_rollouts(
     >>> ax = plot_rollouts(env, r)
     """
     ax = _axes(ax)
-    plot_environment(env, ax=ax, partition=partition, label_segments=partition is not None)
+    if labels is None:
+        labels = "segments" if partition is not None else "edges"
+    plot_environment(env, ax=ax, partition=partition, labels=labels, start=start, goal=goal)
     m = min(rollout.robots, int(max_robots))
     a = alpha if alpha is not None else max(0.05, min(1.0, 3.0 / max(m, 1)))
     for i in range(m):
@@ -188,7 +267,7 @@ def plot_safe_graph(G, *, ax: Axes | None = None, fontsize: float = 7.0) -> Axes
     part = G.graph["partition"]
     env = part.env
     ax = _axes(ax)
-    plot_environment(env, partition=part, ax=ax, label_segments=True, fontsize=fontsize)
+    plot_environment(env, partition=part, ax=ax, labels="segments", fontsize=fontsize)
     mid = 0.5 * (part.seg_start + part.seg_end)
     d = part.seg_end - part.seg_start
     pos = mid + np.c_[-d[:, 1], d[:, 0]] / np.hypot(*d.T)[:, None] * 0.04 * env.scale
@@ -217,7 +296,7 @@ def plot_analysis(G) -> Axes:
     fig = Figure(figsize=(14, 7))
     a, b = fig.subplots(1, 2)
     part = G.graph["partition"]
-    plot_environment(part.env, partition=part, ax=a)
+    plot_environment(part.env, partition=part, ax=a, labels="segments")
     a.set_title(f"{part.env.name}: partition, {part.n_segments} segments")
     plot_safe_graph(G, ax=b)
     return a
@@ -238,20 +317,22 @@ def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) ->
     intervals = [tuple(map(float, iv)) for iv in result.intervals] * laps
     roll = run_schedule(env, start_edge=int(part.seg_edge[s0]), start_positions=(lo + eps,
                         hi - eps), intervals=intervals, robots=robots, seed=seed)
-    # Segment ids only where they stay readable.
-    ax = plot_rollouts(env, roll, partition=part if part.n_segments <= 60 else None,
-                       max_robots=robots)
+    ax = plot_rollouts(env, roll, partition=part, labels="edges", max_robots=robots)
     pts = np.asarray(cyc.points)
     closed = np.vstack([pts, pts[:1]])
     ax.plot(*closed.T, "-", color="#264653", lw=1.2, label="predicted limit cycle")
     ax.plot(*pts.T, "o", mfc="#f4d35e", mec="#264653", ms=8, label="predicted contacts")
     ax.legend(loc="best", fontsize=7)
-    ax.set_title(f"{env.name}: patrol {', '.join(map(str, result.segments))}, "
+    q = result.query
+    walls = (f"segments {', '.join(map(str, q.sequence))}" if q.by_segment else
+             f"edges {', '.join(env.edge_name(int(e)) for e in q.sequence)}")
+    ax.set_title(f"{env.name}: patrol of {walls}, "
                  f"eps = {result.required_accuracy:.4f} rad, C = {cyc.contraction:.3g}/lap")
     return ax
 
 
-def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0) -> Axes:
+def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
+               labels: str = "edges") -> Axes:
     """Navigation plans side by side, one panel each, with simulated robots executing them.
 
     A feasible plan's panel shows ``robots`` rollouts of :func:`synth.certify.simulate_plan`
@@ -263,11 +344,14 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0) -> Ax
     plans : sequence of synth.plan.Plan
         At least one plan; each panel is drawn on the plan's own environment.
     partition : synth.partition.Partition, optional
-        When given, the segment ids of P' are drawn on every panel.
+        The partition P' (marks inserted vertices; needed for ``labels="segments"``).
     robots : int
         Robots simulated per feasible plan.
     seed : int
         Seed of the simulation (the same for every plan).
+    labels : {"edges", "segments", "none"}
+        What the panels label (:func:`plot_environment`); the start and goal sets are marked
+        and the title names them in the query's notation.
 
     Returns
     -------
@@ -288,15 +372,21 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0) -> Ax
 
     fig = Figure(figsize=(7 * len(plans), 7))
     axes = fig.subplots(1, len(plans), squeeze=False)[0]
+    from synth.sets import plan_set_text
+
     for ax, plan in zip(axes, plans, strict=True):
+        query = f"{plan_set_text(plan, 'start')} -> {plan_set_text(plan, 'goal')}"
         if plan.found:
             sim = simulate_plan(plan, robots=robots, seed=seed)
-            plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=partition)
-            ax.set_title(f"{plan.objective}: {' -> '.join(map(str, plan.path))}, "
+            plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=partition,
+                          labels=labels, start=plan.start, goal=plan.goal)
+            ax.set_title(f"{plan.objective}: {query} via segments "
+                         f"{' -> '.join(map(str, plan.path))}, "
                          f"eps = {plan.required_accuracy:.4f} rad")
         else:
-            plot_environment(plan.environment, partition=partition, ax=ax)
-            ax.set_title(f"{plan.objective}: infeasible")
+            plot_environment(plan.environment, partition=partition, ax=ax, labels=labels,
+                             start=plan.start, goal=plan.goal)
+            ax.set_title(f"{plan.objective}: {query} infeasible")
     return axes[0]
 
 
@@ -322,7 +412,8 @@ def plot_plan_simulation(plan, simulation, *, ax: Axes | None = None) -> Axes:
     >>> plot_plan_simulation(plan, simulate_plan(plan, robots=20)).get_title()
     'fewest: 20/20 robots reach the goal'
     """
-    ax = plot_rollouts(plan.environment, simulation.rollout, ax=ax)
+    ax = plot_rollouts(plan.environment, simulation.rollout, ax=ax, start=plan.start,
+                       goal=plan.goal)
     reached = int(simulation.reached.sum())
     ax.set_title(f"{plan.objective}: {reached}/{simulation.robots} robots reach the goal")
     return ax
@@ -359,12 +450,12 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
 
 
 def save_figure(fig: Figure, path) -> Path:
-    """Write ``fig`` as PNG or SVG, chosen by the suffix of ``path``; returns the path.
+    """Write ``fig`` as PNG, SVG or PDF, chosen by the suffix of ``path``; returns the path.
 
     Raises
     ------
     InvalidQueryError
-        The suffix is neither .png nor .svg, or the file cannot be written.
+        The suffix is not .png, .svg or .pdf, or the file cannot be written.
 
     Examples
     --------
@@ -380,7 +471,7 @@ def save_figure(fig: Figure, path) -> Path:
     if fmt is None:
         raise InvalidQueryError(
             f"{path}: cannot write a figure with suffix {path.suffix or '(none)'!r} "
-            "(use .png or .svg)"
+            "(use .png, .svg or .pdf)"
         )
     try:
         fig.savefig(path, format=fmt, dpi=150, bbox_inches="tight")

@@ -1,7 +1,8 @@
 """Reports: a bounce graph's figures and a patrol's table, as printable text and JSON.
 
 The JSON written by ``synth analyze --json`` holds the oriented environment, every segment
-(id, endpoints, original edge) and every arc with its side, ψ and safe interval(s), so that the
+(id, endpoints, original edge in synth's stored order and the user's id ``user_edge``) and every
+arc with its side, ψ and safe interval(s), so that the
 graph can be checked without the library.
 """
 
@@ -47,7 +48,7 @@ def graph_report(G: nx.DiGraph, timings: dict | None = None) -> dict:
     }
     segments = [
         {"id": int(s), "start": part.seg_start[s].tolist(), "end": part.seg_end[s].tolist(),
-         "edge": int(part.seg_edge[s])}
+         "edge": int(part.seg_edge[s]), "user_edge": env.user_edge(int(part.seg_edge[s]))}
         for s in range(part.n_segments)
     ]
     arcs = [
@@ -79,8 +80,11 @@ def format_graph_report(rep: dict) -> str:
     return "\n".join(lines)
 
 
-def patrol_report(result: PatrolResult) -> str:
+def patrol_report(result: PatrolResult, env=None) -> str:
     """The table ``synth patrol`` prints: cycle, intervals, limit cycle, confinement.
+
+    With ``env`` (the environment patrolled), edges are written in the user's ids
+    (:meth:`synth.environment.Environment.user_edge`); otherwise in synth's stored order.
 
     Examples
     --------
@@ -93,7 +97,12 @@ def patrol_report(result: PatrolResult) -> str:
     """
     q = result.query
     what = "segments" if q.by_segment else "edges"
-    lines = [f"patrol of {what} {', '.join(map(str, q.sequence))}: {result.status}"]
+
+    def edge(e: int) -> int:
+        return int(e) if env is None else env.user_edge(int(e))
+
+    seq = q.sequence if q.by_segment else tuple(edge(e) for e in q.sequence)
+    lines = [f"patrol of {what} {', '.join(map(str, seq))}: {result.status}"]
     cand = f"candidates: {result.candidates} (cap {result.cap}"
     cand += ", truncated)" if result.truncated else ")"
     cand += f", solved {result.candidates_tried}, {result.solves} convex solves"
@@ -123,7 +132,7 @@ def patrol_report(result: PatrolResult) -> str:
         lo, hi = np.degrees(result.intervals[k])
         px, py = c.points[k]
         cl, ch = c.confinement[k]
-        lines.append(f"{k:>5} {a:>5} {b:>5} {result.edges[k]:>5} {lo:9.4f} {hi:9.4f} "
+        lines.append(f"{k:>5} {a:>5} {b:>5} {edge(result.edges[k]):>5} {lo:9.4f} {hi:9.4f} "
                      f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
     t = result.timings
     lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))

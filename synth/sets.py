@@ -25,7 +25,7 @@ from synth.errors import InvalidQueryError
 from synth.partition import Partition
 from synth.plan import PlanSet
 
-__all__ = ["BoundarySet", "ResolvedSet", "resolve_set"]
+__all__ = ["BoundarySet", "ResolvedSet", "resolve_set", "plan_set_text", "edge_text"]
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,9 @@ class BoundarySet:
     kind : str
         ``"segment"``, ``"piece"`` or ``"edge"``.
     index : int
-        Segment id (segment, piece) or original edge id (edge).
+        Segment id (segment, piece) or the user's original edge id (edge): ``eK`` is the edge
+        from input vertex K to K + 1 of the ring as written
+        (:meth:`synth.environment.Environment.edge_of_user`), whatever synth's stored order.
     lo, hi : float or None
         For a piece: arc lengths on the segment from its start vertex.
 
@@ -135,12 +137,19 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     >>> part = partition(load_environment("square"))
     >>> tuple(resolve_set(part, "e1").piece), tuple(resolve_set(part, (0, 10.0, 20.0)).piece)
     ((1, 0.0, 100.0), (0, 10.0, 20.0))
+
+    ``eK`` names the user's edge K; for a ring given clockwise it is not synth's edge K:
+
+    >>> from synth.environment import Environment
+    >>> cw = partition(Environment([[0, 0], [0, 3], [4, 3], [4, 0]]))   # e0: (0,0)->(0,3)
+    >>> resolve_set(cw, "e0").record.endpoints
+    ((0.0, 3.0), (0.0, 0.0))
     """
     bs = BoundarySet.of(value)
     env = part.env
     try:
         if bs.kind == "edge":
-            whole = Piece.whole(env, bs.index)
+            whole = Piece.whole(env, env.edge_of_user(bs.index))
             segs = tuple(int(s) for s in part.segments_of_edge(whole.edge))
             return ResolvedSet(segs, whole, segs[0] if len(segs) == 1 else None,
                                PlanSet(segs, whole.edge, whole.endpoints(env),
@@ -164,3 +173,40 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     return ResolvedSet((s,), Piece(seg.edge, seg.lo + lo, seg.lo + hi),
                        s if (lo <= 0.0 and hi >= ln) else None,
                        PlanSet((s,), seg.edge, ends, (lo, hi)))
+
+
+def edge_text(plan, edge: int) -> str:
+    """``eK``: the plan environment's internal edge ``edge`` in the user's id."""
+    try:
+        return plan.environment.edge_name(int(edge))
+    except Exception:  # noqa: BLE001 - a file without a valid edge field: say so, do not fail
+        return f"e?{edge}"
+
+
+def plan_set_text(plan, which: str) -> str:
+    """A plan's start or goal set (``which``) in the query's own notation.
+
+    The notation the query used when the plan records it (``extra["query"]``, written by
+    ``synth plan``); otherwise ``eK`` (the user's edge id) for a set spanning an edge's
+    segments, ``SEG`` for a whole segment and ``SEG:LO:HI`` for part of one.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.graph import bounce_graph
+    >>> from synth.navigate import plan_navigation
+    >>> plan = plan_navigation(bounce_graph(load_environment("square")), "e0", "2:10:20")
+    >>> plan_set_text(plan, "start"), plan_set_text(plan, "goal")
+    ('0', '2:10:20')
+    """
+    query = plan.extra.get("query")
+    if isinstance(query, dict) and isinstance(query.get(which), str):
+        return query[which]
+    s = plan.start if which == "start" else plan.goal
+    if s is None:
+        return "-"
+    if len(s.segments) > 1:
+        return edge_text(plan, s.edge)
+    if s.whole:
+        return str(s.segments[0])
+    return f"{s.segments[0]}:{s.interval[0]:g}:{s.interval[1]:g}"

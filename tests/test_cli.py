@@ -214,8 +214,9 @@ def test_unwritable_outputs_are_one_line_exit_2(capsys, tmp_path):
     missing_dir = tmp_path / "no" / "such" / "dir"
     _assert_one_line_error(*_run(capsys, "show", "square", "--json", str(missing_dir / "a.json")),
                            "cannot write")
-    _assert_one_line_error(*_run(capsys, "show", "square", "--plot", str(tmp_path / "a.pdf")),
-                           "a.pdf", ".png or .svg")
+    # PDF is a figure format now (issue 14); an unknown suffix is still refused.
+    _assert_one_line_error(*_run(capsys, "show", "square", "--plot", str(tmp_path / "a.gif")),
+                           "a.gif", ".png, .svg or .pdf")
     _assert_one_line_error(*_run(capsys, "generate", "worst-case", "--out",
                                  str(missing_dir / "w.json")), "cannot write")
 

@@ -119,7 +119,7 @@ def test_plan_infeasible_is_an_answer(capsys):
     (["simulate", "square", "--start", "0:1", "--bounces", "3"], "--rule is required"),
     (["patrol", "square", "--edges", "0,1,9"], "edge 9 does not exist"),
     (["patrol", "square", "--edges", "0,1,2,3", "--rho", "1.5"], "not in (0, 1)"),
-    (["analyze", "square", "--plot", "x.pdf"], "suffix"),
+    (["analyze", "square", "--plot", "x.gif"], "suffix"),  # .pdf is accepted since issue 14
 ])
 def test_bad_input_is_one_line_exit_2(capsys, argv, needle):
     rc, out, err = _run(capsys, *argv)

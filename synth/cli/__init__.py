@@ -9,14 +9,19 @@ A command module imports what it needs at its top level, and :func:`main` import
 module of the command that runs, so ``synth plan`` never loads cvxpy (patrol) and no command
 loads matplotlib unless it writes a figure.
 
-Every failure (bad input file, unknown model, out-of-range segment, bad argument) prints one
-line ``synth: error: <what and where>`` to stderr and exits with status 2.
+Exit statuses (docs/cli.md): 0 an answer, 1 no strategy (or a plan that fails its check),
+2 bad input (one line ``synth: error: <what and where>`` on stderr), 3 an internal error (one
+line and a request to report it), 130 interrupted (Ctrl-C). A closed output pipe (``| head``)
+ends the command quietly. Arguments and output paths are checked before any computation;
+``--json -`` writes the JSON to standard output and the command's text to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 from collections.abc import Iterable
 from types import ModuleType
@@ -32,7 +37,9 @@ COMMANDS: tuple[str, ...] = ("plan", "show", "analyze", "simulate", "patrol", "l
 #: Commands whose module is not named like the command (``import`` is a Python keyword).
 _MODULES = {"import": "import_map"}
 
-EXIT_ERROR = 2
+EXIT_OK, EXIT_NO_STRATEGY, EXIT_ERROR, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: Where to report an internal error.
+REPORT_URL = "the synth issue tracker"
 
 
 class _UsageError(Exception):
@@ -103,7 +110,8 @@ def _commands_needed(argv: list[str]) -> list[str] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the ``synth`` command; returns the exit status (0 ok, 2 error).
+    """Run the ``synth`` command; returns the exit status (0 answer, 1 no strategy, 2 bad
+    input, 3 internal error, 130 interrupted).
 
     Examples
     --------
@@ -113,13 +121,41 @@ def main(argv: list[str] | None = None) -> int:
     0
     """
     argv = sys.argv[1:] if argv is None else list(argv)
+    from synth.cli import common
+
     try:
         args = build_parser(_commands_needed(argv)).parse_args(argv)
-        return int(args._run(args) or 0)
+        common.check_outputs(args)
+        to_stdout = "-" in (getattr(args, "json", None), getattr(args, "out", None))
+        if not to_stdout:
+            return int(args._run(args) or 0)
+        # --json -: the file owns standard output, the command's own text goes to stderr.
+        common._stdout = sys.stdout
+        try:
+            with contextlib.redirect_stdout(sys.stderr):
+                return int(args._run(args) or 0)
+        finally:
+            common._stdout = None
     except _UsageError as exc:
         print(f"synth: error: {exc}", file=sys.stderr)
     except SynthError as exc:
         print(f"synth: error: {exc}", file=sys.stderr)
     except SystemExit as exc:  # --help, --version: argparse's own exits
         return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_ERROR
+    except KeyboardInterrupt:
+        print("synth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) closed the pipe: stop quietly. Point stdout at devnull so
+        # the interpreter's final flush does not raise again.
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
+    except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
+        first = (str(exc).splitlines() or [""])[0]
+        print(f"synth: internal error: {type(exc).__name__}: {first} (this is a bug in "
+              f"synth {__version__}: please report it to {REPORT_URL} with the command line)",
+              file=sys.stderr)
+        return EXIT_INTERNAL
     return EXIT_ERROR

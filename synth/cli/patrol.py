@@ -10,8 +10,15 @@ from __future__ import annotations
 
 import argparse
 
-from synth.cli.common import check_plot_path, positive_int, save_plot, write_json
-from synth.environment import load_environment
+from synth.cli.common import (
+    id_list,
+    load_model,
+    positive_float,
+    positive_int,
+    save_plot,
+    unit_interval,
+    write_json,
+)
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
@@ -25,48 +32,53 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("patrol", help="stable patrol cycle visiting walls in order")
     p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--edges", metavar="I,J,K", help="original edges to visit cyclically")
-    g.add_argument("--segments", metavar="I,J,K", help="segments of P' to visit cyclically")
-    p.add_argument("--objective", choices=OBJECTIVES, default="width")
-    p.add_argument("--rho", type=float, default=0.9, metavar="R",
-                   help="worst-case contraction per lap, in (0, 1)")
-    p.add_argument("--constant", action="store_true", help="one action interval for every stage")
+    g.add_argument("--edges", metavar="I,J,K", type=id_list,
+                   help="your edges to visit cyclically (edge K: input vertex K to K+1)")
+    g.add_argument("--segments", metavar="I,J,K", type=id_list,
+                   help="segments of P' to visit cyclically (ids as synth show lists them)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="width",
+                   help="width: widest narrowest interval within the contraction budget; "
+                        "contraction: least contraction per lap; tradeoff: best width per "
+                        "budget (default width)")
+    p.add_argument("--rho", type=unit_interval, default=0.9, metavar="R",
+                   help="worst-case contraction per lap, in (0, 1) (default 0.9)")
+    p.add_argument("--constant", action="store_true",
+                   help="one action interval for every stage (default: one per stage)")
     p.add_argument("--max-bounces", type=positive_int, default=None, metavar="K",
-                   help="bounces per lap (more than the walls allows intermediate bounces)")
-    p.add_argument("--epsilon", type=float, default=None, metavar="E",
-                   help="position accuracy for the laps-to-epsilon count (model units)")
-    p.add_argument("--json", metavar="OUT", help="write the patrol plan file")
-    p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots")
+                   help="bounces per lap; more than the walls allows intermediate bounces "
+                        "(default: one per wall)")
+    p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",
+                   help="position accuracy for the laps-to-epsilon count, model units "
+                        "(default 1e-3 of the first segment's length)")
+    p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout)")
+    p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
+                   "(.png, .svg or .pdf)")
     return p
-
-
-def _id_list(text: str, what: str) -> tuple[int, ...]:
-    try:
-        ids = tuple(int(t) for t in text.split(",") if t.strip())
-    except ValueError:
-        raise InvalidQueryError(f"{what} {text!r}: expected comma-separated integers") from None
-    if not ids:
-        raise InvalidQueryError(f"{what}: empty list")
-    return ids
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth patrol``: 0 when a cycle exists, 1 when none does."""
-    check_plot_path(args.plot)
-    if not 0.0 < args.rho < 1.0:
-        raise InvalidQueryError(f"--rho {args.rho:g} is not in (0, 1)")
-    if args.epsilon is not None and not args.epsilon > 0:
-        raise InvalidQueryError(f"--epsilon {args.epsilon:g} must be positive")
-    env = load_environment(args.model)
+    env = load_model(args.model)
+    if args.edges:
+        internal = []
+        for k in args.edges:
+            try:
+                internal.append(env.edge_of_user(k, prefix=""))
+            except InvalidQueryError as exc:
+                raise InvalidQueryError(f"--edges: {exc}") from None
+        kw = {"edges": tuple(internal)}
+    else:
+        kw = {"segments": args.segments}
     G = bounce_graph(env)
-    kw = {"edges": _id_list(args.edges, "--edges")} if args.edges else {
-        "segments": _id_list(args.segments, "--segments")}
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon)
     result = plan_patrol(G, query)
-    print(patrol_report(result))
+    print(patrol_report(result, env))
     if args.json:
-        write_json(args.json, result.to_plan_dict())
+        d = result.to_plan_dict()
+        d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
+                      else {"segments": list(args.segments)})
+        write_json(args.json, d, "patrol")
     if args.plot and result.cycle is not None:
         save_plot(args.plot, "plot_patrol", G, result)
     return 0 if result.cycle is not None else 1

@@ -14,20 +14,22 @@ The stage table is also what ``synth simulate PLAN.json`` prints (:func:`format_
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
-from synth.cli.common import nonneg_width, positive_int, save_plot, write_json
-from synth.environment import DEFAULT_MODEL, load_environment
+from synth.cli.common import load_model, nonneg_width, positive_int, save_plot, write_json
+from synth.environment import DEFAULT_MODEL
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.graph import bounce_graph
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
-from synth.sets import BoundarySet
+from synth.sets import BoundarySet, edge_text, plan_set_text
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
-           "FUNNEL_ALIASES", "PLAN_OBJECTIVES", "DEFAULT_OBJECTIVES"]
+           "set_text", "with_query", "FUNNEL_ALIASES", "PLAN_OBJECTIVES",
+           "DEFAULT_OBJECTIVES"]
 
 #: The paper's query (§7.1.2), answered when ``synth plan`` gets no arguments.
 DEFAULT_START, DEFAULT_GOAL = "0", "16"
@@ -43,17 +45,24 @@ FUNNEL_ALIASES: dict[str, str] = {
 PLAN_OBJECTIVES: tuple[str, ...] = (*OBJECTIVES, *FUNNEL_ALIASES)
 
 
-def _set_text(s) -> str:
-    segs = s.segments
-    if len(segs) > 1:
-        return f"e{s.edge}"
-    if s.whole:
-        return str(segs[0])
-    return f"{segs[0]}:{s.interval[0]:g}:{s.interval[1]:g}"
+def set_text(plan: Plan, which: str) -> str:
+    """The plan's start or goal set in the query's notation (:func:`synth.report.plan_set_text`)."""
+    return plan_set_text(plan, which)
+
+
+def _edge_text(plan: Plan, edge: int) -> str:
+    return edge_text(plan, edge)
 
 
 def _ids(ids) -> str:
     return str(ids[0]) if len(ids) == 1 else "e"  # an edge set: its id is in the header
+
+
+def with_query(plan: Plan, start: str, goal: str) -> Plan:
+    """``plan`` recording the query's own words for its start and goal (``extra["query"]``),
+    so its table, figure and file speak the user's notation."""
+    return dataclasses.replace(plan, extra={**dict(plan.extra),
+                                            "query": {"start": str(start), "goal": str(goal)}})
 
 
 def format_plan_table(plan: Plan) -> str:
@@ -71,15 +80,15 @@ def format_plan_table(plan: Plan) -> str:
     """
     env = plan.environment
     head = (f"{plan.objective} plan on {env.name or 'environment'}: "
-            f"{_set_text(plan.start)} -> {_set_text(plan.goal)}  [{plan.status}]")
+            f"{set_text(plan, 'start')} -> {set_text(plan, 'goal')}  [{plan.status}]")
     if not plan.found:
         return "\n".join([head, f"  {plan.reason or 'no plan'}",
                           f"  (max bounces {plan.max_bounces}, min width {plan.min_width:g})"])
     lines = [head, f"{plan.bounces} bounce(s){', constant' if plan.constant else ''}",
              "stage  from   to  interval (rad)    width"]
     for k, s in enumerate(plan.stages, 1):
-        src = _ids(s.source) if len(s.source) == 1 else f"e{plan.start.edge}"
-        dst = _ids(s.target) if len(s.target) == 1 else f"e{plan.goal.edge}"
+        src = _ids(s.source) if len(s.source) == 1 else _edge_text(plan, plan.start.edge)
+        dst = _ids(s.target) if len(s.target) == 1 else _edge_text(plan, plan.goal.edge)
         lines.append(f"{k:5d} {src:>5} {dst:>4}  [{s.actions[0]:.4f}, {s.actions[1]:.4f}]"
                      f"  {s.width:.4f}")
     eps = plan.required_accuracy
@@ -147,18 +156,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "fewest and widest plans side by side.")
     p.add_argument("model", metavar="MODEL", nargs="?", default=None,
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
-    p.add_argument("--start", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
-    p.add_argument("--goal", metavar="SET", help="SEG, SEG:LO:HI or eEDGE")
+    sets = ("SEG (segment of P', see synth show), SEG:LO:HI (arc lengths in model units "
+            "from the segment's start) or eK (your edge K: input vertex K to K+1)")
+    p.add_argument("--start", metavar="SET", help=f"start set: {sets}; default 0 on "
+                   f"{DEFAULT_MODEL} with no model")
+    p.add_argument("--goal", metavar="SET", help="goal set, as --start; default 16 on "
+                   f"{DEFAULT_MODEL} with no model")
     p.add_argument("--objective", action="append", choices=PLAN_OBJECTIVES, metavar="NAME",
                    help=f"one of {', '.join(PLAN_OBJECTIVES)} (funnel: track "
                         "the position set, contraction-aware); repeat for several "
                         "(default: fewest and widest)")
-    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K")
+    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K",
+                   help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
-                   help="only stages at least W radians wide")
+                   help="only stages at least W radians wide (default 0)")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
-                   "when several: OUT.NAME.json)")
-    p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots")
+                   "when several: OUT.NAME.json; - for standard output)")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
+                   "(.png, .svg or .pdf)")
     return p
 
 
@@ -186,14 +201,26 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidQueryError("plan: give both --start SET and --goal SET")
     else:
         start, goal = args.start, args.goal
-    env = load_environment(args.model or DEFAULT_MODEL)
-    G = bounce_graph(env)
     objectives = list(dict.fromkeys(args.objective or DEFAULT_OBJECTIVES))
-    plans = [_plan_one(G, start, goal, name, args) for name in objectives]
+    if args.json == "-" and len(objectives) > 1:
+        raise InvalidQueryError("--json -: one plan file at a time on standard output "
+                                "(give one --objective)")
+    sets = {"--start": BoundarySet.parse(start), "--goal": BoundarySet.parse(goal)}
+    env = load_model(args.model or DEFAULT_MODEL)
+    for flag, bs in sets.items():  # the user's edge ids exist: checked before the graph
+        if bs.kind == "edge":
+            try:
+                env.edge_of_user(bs.index)
+            except InvalidQueryError as exc:
+                raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
+    G = bounce_graph(env)
+    plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
+             for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
     if args.json:
-        for plan, path in zip(plans, _json_paths(args.json, objectives), strict=True):
-            write_json(path, plan.to_dict())
+        paths = [args.json] if args.json == "-" else _json_paths(args.json, objectives)
+        for plan, path in zip(plans, paths, strict=True):
+            write_json(path, plan.to_dict(), "navigation")
     if args.plot:
         save_plot(args.plot, "plot_plans", plans, partition=G.graph["partition"], robots=100,
                   seed=0)
