@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from synth.cli.common import check_plot_path, save_plot, write_json
-from synth.environment import load_environment
+from synth.cli.common import load_model, save_plot, write_json
 from synth.graph import bounce_graph
 from synth.report import format_graph_report, graph_report
 
@@ -21,24 +20,24 @@ __all__ = ["add_parser", "run"]
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``analyze`` to an argparse subparsers object; returns its parser."""
     p = subparsers.add_parser("analyze", help="partition, bounce graph and safe-graph figures")
-    p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
-    p.add_argument("--json", metavar="OUT", help="write segments and every arc with its "
-                   "side, psi and safe intervals")
+    p.add_argument("model", metavar="MODEL", help="model file, built-in model name or - "
+                   "(standard input)")
+    p.add_argument("--json", metavar="OUT", help="write segments (with your edge ids) and "
+                   "every arc with its side, psi and safe intervals (- for standard output)")
     p.add_argument("--plot", metavar="OUT", help="figure: partition (Fig. 11) and safe graph "
-                   "(Fig. 10)")
+                   "(Fig. 10) (.png, .svg or .pdf)")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth analyze``; returns 0."""
-    check_plot_path(args.plot)
-    env = load_environment(args.model)
+    env = load_model(args.model)
     timings: dict = {}
     G = bounce_graph(env, timings=timings)  # times the partition too
     rep = graph_report(G, timings)
     print(format_graph_report(rep))
     if args.json:
-        write_json(args.json, rep)
+        write_json(args.json, rep, "graph")
     if args.plot:
         save_plot(args.plot, "plot_analysis", G)
     return 0

@@ -17,7 +17,7 @@ import json
 import math
 from pathlib import Path
 
-from synth.cli.common import check_plot_path, save_plot, write_json
+from synth.cli.common import save_plot, write_json
 from synth.errors import InvalidQueryError
 from synth.map_import import import_map
 
@@ -113,7 +113,6 @@ def run(args) -> int:
     if out.suffix.lower() not in SUFFIXES:
         raise InvalidQueryError(f"{args.out}: cannot write a model file with suffix "
                                 f"{out.suffix or '(none)'!r} (use {', '.join(SUFFIXES)})")
-    check_plot_path(args.plot)
     imp = import_map(args.map, unknown=args.unknown, at=args.at, min_area=args.min_area,
                      simplify=args.simplify, radius=args.radius)
     env = imp.env
@@ -130,7 +129,7 @@ def run(args) -> int:
     if out.suffix.lower() == ".json":
         data = env.to_dict()
         data["import"] = imp.to_dict()
-        write_json(args.out, data)
+        write_json(args.out, data, "environment")
     else:
         try:
             out.write_text(environment_text(env, out.suffix, imp.to_dict()))

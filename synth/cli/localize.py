@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import argparse
 
-from synth.cli.common import check_plot_path, nonneg_int, positive_float, save_plot, write_json
-from synth.environment import Environment, load_environment
+from synth.cli.common import load_model, nonneg_int, positive_float, save_plot, write_json
+from synth.environment import Environment
 from synth.localize import localize
 from synth.partition import partition
 from synth.sets import resolve_set
@@ -42,19 +42,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("localize", help="a constant action interval that localises")
     p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
     p.add_argument("--start", metavar="SET", default=None,
-                   help="all (default), eEDGE, SEG or SEG:LO:HI")
+                   help="all (default: the whole boundary), eK (your edge K), SEG or "
+                        "SEG:LO:HI (arc lengths in model units on segment SEG)")
     p.add_argument("--epsilon", type=positive_float, required=True, metavar="E",
-                   help="final uncertainty, model length units")
-    p.add_argument("--max-bounces", type=nonneg_int, default=200, metavar="K")
-    p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON")
-    p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces")
+                   help="final uncertainty, model length units (required)")
+    p.add_argument("--max-bounces", type=nonneg_int, default=200, metavar="K",
+                   help="bounces tried per candidate interval (default 200)")
+    p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON "
+                   "(- for standard output)")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces "
+                   "(.png, .svg or .pdf)")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
-    check_plot_path(args.plot)
-    env = load_environment(args.model)
+    env = load_model(args.model)
     loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
                    max_bounces=int(args.max_bounces))
     print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
@@ -64,12 +67,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"constant actions [{lo:.4f}, {hi:.4f}] rad (accuracy {0.5 * (hi - lo):.4f})")
         print(f"worst case {loc.bounces} bounce(s); then inside one of {len(loc.final)} "
               "piece(s):")
-        for e, a, b in loc.final:
-            print(f"  edge {e:3d}  [{a:.4f}, {b:.4f}]  length {b - a:.4g}")
+        for e, a, b in loc.final:  # the user's edge, arc lengths from the user's start vertex
+            ua, ub = env.user_interval(e, a, b)
+            print(f"  {env.edge_name(e):>5}  [{ua:.4f}, {ub:.4f}]  length {b - a:.4g}")
     else:
         print(f"  {loc.reason}")
     if args.json:
-        write_json(args.json, loc.to_dict())
+        write_json(args.json, loc.to_dict(), "localization")
     if args.plot:
         save_plot(args.plot, "plot_localization", env, loc)
     return 0 if loc.found else 1

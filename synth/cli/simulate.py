@@ -10,6 +10,7 @@ bounce rule and prints robot 0's contacts. ``synth simulate PLAN.json [--robots 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from collections import Counter
@@ -21,21 +22,22 @@ from synth import __version__
 from synth.certify import certify_plan, simulate_plan
 from synth.cli.common import (
     angle,
-    check_plot_path,
+    load_model,
     nonneg_int,
     positive_int,
     save_plot,
     write_json,
 )
 from synth.cli.plan import format_plan_table
-from synth.environment import Environment, load_environment
+from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.partition import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
 from synth.simulate import rollout
 
-__all__ = ["add_parser", "run", "is_plan_file", "run_plan_file"]
+__all__ = ["add_parser", "run", "is_plan_file", "run_plan_file", "run_localization_file",
+           "FILE_KINDS"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -67,7 +69,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth simulate``: a plan file (:func:`run_plan_file`) or a rule rollout (0)."""
-    check_plot_path(args.plot)
     if is_plan_file(args.model):
         return run_plan_file(args)
     for flag, value in (("--rule", args.rule), ("--start", args.start),
@@ -75,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         if value is None:
             raise InvalidQueryError(f"simulate {args.model}: {flag} is required for a model")
     args.robots = args.robots or 1
-    env = load_environment(args.model)
+    env = load_model(args.model)
     part = partition(env)
     seg, pos = _parse_start(args.start, part)
     if args.rule == "specular":
@@ -194,9 +195,14 @@ def _rollout_json(env, part, rollout, args, rule, seg, seg_pos) -> dict:
     }
 
 
+#: The file kinds ``synth simulate FILE`` re-checks.
+FILE_KINDS = ("navigation", "patrol", "localization")
+
+
 def is_plan_file(path) -> bool:
-    """True when ``path`` is a JSON file holding a plan (``"kind"`` and ``"stages"`` keys):
-    how ``synth simulate`` tells ``PLAN.json`` from a model.
+    """True when ``path`` is a JSON file holding a plan, patrol or localisation record (a
+    ``"kind"`` key and ``"stages"`` or ``"final"``): how ``synth simulate`` tells ``PLAN.json``
+    from a model.
 
     Examples
     --------
@@ -210,17 +216,26 @@ def is_plan_file(path) -> bool:
         data = json.loads(p.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return False
-    return isinstance(data, dict) and "stages" in data and "kind" in data
+    return isinstance(data, dict) and "kind" in data and ("stages" in data or "final" in data)
 
 
 def run_plan_file(args: argparse.Namespace) -> int:
-    """Run ``synth simulate PLAN.json [--robots M] [--seed S] [--json OUT] [--plot OUT]``.
+    """Run ``synth simulate FILE [--robots M] [--seed S] [--json OUT] [--plot OUT]``.
 
-    Reads the plan file ``args.model``, ``args.robots`` (default 10000), ``args.seed``,
-    ``args.plot`` and, when present, ``args.json``. Prints the plan table, the certificate and
-    how many robots reached the goal; returns 0 when all did, 1 otherwise.
+    Re-certifies what the file says, never its ``certified`` field: prints the certificate's
+    verdict first, then the plan table (whose ``certified`` line is the verdict just
+    computed), then the simulation. Returns 0 when the certificate passes and every simulated
+    robot succeeds, 1 otherwise. Navigation, funnel and patrol files are stage plans
+    (:func:`synth.plan.load_plan`); a localisation file is checked by
+    :func:`run_localization_file`.
     """
     path = args.model
+    data = json.loads(Path(path).read_text())
+    if data.get("kind") == "localization":
+        return run_localization_file(args, data)
+    if data.get("kind") not in FILE_KINDS:
+        raise InvalidQueryError(f"{path}: kind {data.get('kind')!r} is not a file synth "
+                                f"simulate checks ({', '.join(FILE_KINDS)})")
     plan = load_plan(path)
     if not plan.found:
         raise InvalidQueryError(f"{path}: the plan has no stage (status {plan.status}: "
@@ -228,18 +243,131 @@ def run_plan_file(args: argparse.Namespace) -> int:
     robots = args.robots or 10000
     seed = args.seed or 0
     failures = certify_plan(plan)
+    claimed = bool(data.get("certified", False))
+    plan = dataclasses.replace(plan, certified=not failures)
+    print(f"certificate: {'ok' if not failures else 'FAILED: ' + '; '.join(failures)}"
+          + ("" if claimed == (not failures) else
+             f" (the file claims certified: {'yes' if claimed else 'no'})"))
+    print(format_plan_table(plan))
     sim = simulate_plan(plan, robots=robots, seed=seed)
     reached = int(sim.reached.sum())
-    print(format_plan_table(plan))
-    print(f"certificate: {'ok' if not failures else '; '.join(failures)}")
     print(f"robots {sim.robots}, seed {seed}: reached goal {reached} "
           f"({reached / sim.robots:.2%}), followed the plan {int(sim.on_plan.sum())}, "
           f"failures {sim.failures}")
+    ok = not failures and sim.failures == 0
+    print(f"verdict: {'ok' if ok else 'FAILED'}"
+          + ("" if ok else " (the certificate failed)" if failures
+             else " (simulated robots failed)"))
     out = getattr(args, "json", None)
     if out:
-        write_json(out, {"plan": str(path), "robots": int(sim.robots), "seed": int(seed),
+        write_json(out, {"kind": "simulation", "plan": str(path), "plan_kind": plan.kind,
+                         "robots": int(sim.robots), "seed": int(seed),
                          "reached_goal": reached, "followed_plan": int(sim.on_plan.sum()),
-                         "failures": int(sim.failures), "certificate": failures})
+                         "failures": int(sim.failures), "certificate": failures,
+                         "certified": not failures, "ok": ok,
+                         "units": plan.environment.units})
     if args.plot:
         save_plot(args.plot, "plot_plan_simulation", plan, sim)
-    return 0 if sim.failures == 0 else 1
+    return 0 if ok else 1
+
+
+def _pieces(items, env: Environment, what: str) -> list[tuple[int, float, float]]:
+    out = []
+    try:
+        for d in items:
+            e = env.check_edge(int(d["edge"]))
+            lo, hi = (float(x) for x in d["interval"])
+            if not (0.0 <= lo <= hi <= env.edge_length[e] + env.tolerance):
+                raise InvalidQueryError(f"{what}: [{lo:g}, {hi:g}] is not inside edge {e}")
+            out.append((e, lo, hi))
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, InvalidQueryError):
+            raise
+        raise InvalidQueryError(f"{what}: each piece needs an integer 'edge' and an "
+                                "'interval' [lo, hi]") from None
+    return out
+
+
+def run_localization_file(args: argparse.Namespace, data: dict) -> int:
+    """Check a localisation file (kind ``localization``, :meth:`Localization.to_dict`).
+
+    What it checks: (1) the certificate: the file's start pieces are propagated exactly
+    through ``bounces`` bounces with the file's constant action interval
+    (:func:`synth.localize.propagate_pieces`, the tracked-set map), and every resulting piece
+    must be at most ``epsilon`` long and inside one of the file's final pieces; (2) the
+    simulation: robots start uniformly on the start pieces, bounce ``bounces`` times with
+    actions drawn uniformly from the interval (:func:`synth.simulate.rollout`, which shares no
+    code with the propagation), and each must end inside one of the final pieces. Returns 0
+    when both pass, 1 otherwise.
+    """
+    from synth.localize import propagate_pieces
+
+    path = args.model
+    where = str(path)
+    from synth.environment import environment_from_dict
+
+    env = environment_from_dict(data.get("environment"), where=f"{where}: environment")
+    acts = data.get("actions")
+    if not acts:
+        raise InvalidQueryError(f"{where}: the localisation has no action interval "
+                                f"(status {data.get('status')}: {data.get('reason', '')})")
+    lo, hi = (float(x) for x in acts)
+    eps = float(data.get("epsilon", 0.0))
+    n = int(data.get("bounces") or 0)
+    start = _pieces(data.get("start") or [], env, f"{where}: start")
+    final = _pieces(data.get("final") or [], env, f"{where}: final")
+    tol = 1e3 * env.tolerance
+    failures = []
+    if not (0.0 < lo < hi < math.pi):
+        failures.append(f"actions [{lo:g}, {hi:g}] are not an interval inside (0, pi)")
+    cur = start
+    if not failures:
+        for k in range(n):
+            cur = propagate_pieces(env, cur, lo, hi)
+            if cur is None:
+                failures.append(f"bounce {k + 1}: the tracked sets cannot be propagated with "
+                                "these actions (a beam is not safe)")
+                break
+    if not failures:
+        for e, a, b in cur:
+            if b - a > eps + tol:
+                failures.append(f"after {n} bounces a piece of {env.edge_name(e)} is "
+                                f"{b - a:.4g} long, more than epsilon {eps:g}")
+                break
+            if not any(f == e and fa - tol <= a and b <= fb + tol for f, fa, fb in final):
+                failures.append(f"after {n} bounces the piece [{a:.4g}, {b:.4g}] of "
+                                f"{env.edge_name(e)} is in none of the file's final pieces")
+                break
+    print(f"certificate: {'ok' if not failures else 'FAILED: ' + '; '.join(failures)}")
+    print(f"localisation on {env.name or where}: constant actions [{lo:.4f}, {hi:.4f}] rad, "
+          f"{n} bounce(s), epsilon {eps:g} {env.units}, {len(final)} final piece(s)")
+    robots = args.robots or 10000
+    seed = args.seed or 0
+    rng = np.random.default_rng([seed, 2])
+    lengths = np.array([b - a for _, a, b in start])
+    pick = rng.choice(len(start), size=robots, p=lengths / lengths.sum()) if len(start) \
+        else np.zeros(0, dtype=int)
+    bad = 0
+    for k, (e, a, b) in enumerate(start):
+        idx = np.flatnonzero(pick == k)
+        if not len(idx):
+            continue
+        pos = rng.uniform(a, b, len(idx))
+        roll = rollout(env, Rule("fixed", interval=(lo, hi)), start_edge=e,
+                       start_positions=pos, bounces=n, seed=seed + k)
+        end_e, end_p = roll.edges[:, -1], roll.positions[:, -1]
+        inside = np.zeros(len(idx), dtype=bool)
+        for f, fa, fb in final:
+            inside |= (end_e == f) & (end_p >= fa - tol) & (end_p <= fb + tol)
+        bad += int((~inside | ~roll.alive).sum())
+    print(f"robots {robots}, seed {seed}: inside a final piece after {n} bounces "
+          f"{robots - bad}, failures {bad}")
+    ok = not failures and bad == 0
+    print(f"verdict: {'ok' if ok else 'FAILED'}")
+    out = getattr(args, "json", None)
+    if out:
+        write_json(out, {"kind": "simulation", "plan": where, "plan_kind": "localization",
+                         "robots": robots, "seed": int(seed), "failures": bad,
+                         "certificate": failures, "certified": not failures, "ok": ok,
+                         "units": env.units})
+    return 0 if ok else 1
