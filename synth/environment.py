@@ -589,6 +589,29 @@ class Environment:
         return ("; ".join(parts) + ". Edge ids eK are yours (input vertex K to K+1); "
                 "segment ids and plan files' 'edge' fields are synth's stored order.")
 
+    # ------------------------------------------------------------------ display
+    def _repr_png_(self) -> bytes:
+        """A notebook shows the environment with its edge ids (drawn by :mod:`synth.plot`)."""
+        from synth.plot import environment_png  # the figure stage, on use (see layering)
+
+        return environment_png(self)
+
+    def __repr__(self) -> str:
+        return (f"Environment({self.name or 'unnamed'!r}: {self.n_edges} edges, "
+                f"{len(self.holes)} holes, units {self.units!r})")
+
+    @property
+    def __geo_interface__(self) -> dict:
+        """GeoJSON Polygon (rings closed, as synth stores them): shapely and geopandas read it.
+
+        Examples
+        --------
+        >>> load_environment("square").__geo_interface__["coordinates"][0][-1]
+        [0.0, 0.0]
+        """
+        return {"type": "Polygon",
+                "coordinates": [[*r.tolist(), r[0].tolist()] for r in self.rings]}
+
     # ------------------------------------------------------------------ conversion
     def to_dict(self) -> dict:
         """The model-file JSON object (as oriented by synth).

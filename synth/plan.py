@@ -288,6 +288,28 @@ class Plan(Outcome):
         w = self.narrowest_width
         return None if w is None else 0.5 * w
 
+    # ------------------------------------------------------------------ display
+    def _repr_png_(self) -> bytes:
+        """A notebook shows the plan: environment, start and goal sets, simulated robots."""
+        from synth.plot import plan_png  # the figure stage, on use (see the layering test)
+
+        return plan_png(self)
+
+    @property
+    def __geo_interface__(self) -> dict:
+        """GeoJSON FeatureCollection: the environment polygon and each stage's source and
+        target line pieces (properties: stage, role, actions in radians)."""
+        feats = [{"type": "Feature", "properties": {"role": "environment"},
+                  "geometry": self.environment.__geo_interface__}]
+        for k, s in enumerate(self.stages):
+            for role, ends in (("from", s.source_endpoints), ("to", s.target_endpoints)):
+                feats.append({"type": "Feature",
+                              "properties": {"stage": k, "role": role,
+                                             "actions": list(s.actions)},
+                              "geometry": {"type": "LineString",
+                                           "coordinates": [list(p) for p in ends]}})
+        return {"type": "FeatureCollection", "features": feats}
+
     # ------------------------------------------------------------------ conversion
     def to_dict(self) -> dict:
         """The DESIGN §1 plan-file object (JSON-ready)."""

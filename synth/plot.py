@@ -23,7 +23,8 @@ from synth.map_import import MapImport
 
 __all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_graph",
            "plot_analysis", "plot_patrol", "plot_plans", "plot_plan_simulation",
-           "plot_localization", "plot_map_import", "save_figure"]
+           "plot_localization", "plot_map_import", "save_figure", "png_bytes",
+           "environment_png", "plan_png"]
 
 _SUFFIXES = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 
@@ -447,6 +448,41 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
         p, q = env.edge_start[e] + t * a, env.edge_start[e] + t * b
         ax.plot([p[0], q[0]], [p[1], q[1]], color="crimson", lw=4)
     return ax
+
+
+def png_bytes(ax: Axes, dpi: int = 80) -> bytes:
+    """The figure of ``ax`` as PNG bytes (what a notebook shows for ``_repr_png_``).
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> png_bytes(plot_environment(load_environment("square")))[:4]
+    b'\\x89PNG'
+    """
+    import io
+
+    buf = io.BytesIO()
+    ax.figure.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def environment_png(env: Environment) -> bytes:
+    """PNG of the environment with its edge ids (``Environment._repr_png_``)."""
+    return png_bytes(plot_environment(env))
+
+
+def plan_png(plan) -> bytes:
+    """PNG of a plan: its environment, start and goal sets and 50 simulated robots
+    (``Plan._repr_png_``)."""
+    if plan.found:
+        from synth.certify import simulate_plan
+
+        sim = simulate_plan(plan, robots=50, seed=0)
+        ax = plot_plan_simulation(plan, sim)
+    else:
+        ax = plot_environment(plan.environment, start=plan.start, goal=plan.goal)
+        ax.set_title(f"{plan.objective}: no strategy ({plan.status})")
+    return png_bytes(ax)
 
 
 def save_figure(fig: Figure, path) -> Path:

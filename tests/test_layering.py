@@ -54,6 +54,10 @@ ALLOWED = {
     # load_environment dispatches a ROS map file to the map-import stage, which builds
     # Environments; the import happens on use so PyYAML and Pillow load only for maps.
     ("environment", "map_import"),
+    # Notebook display (_repr_png_) of environments and plans draws with the figure stage,
+    # imported only when a notebook asks, so matplotlib never loads otherwise.
+    ("environment", "plot"),
+    ("plan", "plot"),
 }
 
 
