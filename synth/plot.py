@@ -66,8 +66,9 @@ def _place_labels(ax: Axes, env: Environment, where: np.ndarray, texts: list[str
     fig_w = float(ax.figure.get_size_inches()[0]) * ax.get_position().width or 5.0
     span = 1.08 * env.scale
     em = fontsize / 72.0 / fig_w * span  # one em, in data units
-    half_w = np.array([0.3 * em * len(t) + 0.1 * em for t in texts])
-    half_h = 0.6 * em
+    air = 1.0 if len(texts) <= 200 else 1.8  # dense boundaries: more air between labels
+    half_w = air * np.array([0.3 * em * len(t) + 0.1 * em for t in texts])
+    half_h = air * 0.6 * em
     placed: list[int] = []
     for k in np.argsort(-priority, kind="stable"):
         if placed:
@@ -132,7 +133,8 @@ def plot_environment(
     if labels == "segments" and partition is None:
         raise InvalidQueryError("labels 'segments' needs the partition")
     ax = _axes(ax)
-    ax.add_patch(PathPatch(_ring_path(env), facecolor="#eef3f8", edgecolor="#1f2d3d", lw=1.4))
+    ax.add_patch(PathPatch(_ring_path(env), facecolor="#eef3f8", edgecolor="#1f2d3d",
+                           lw=1.4 if env.n_edges <= 300 else 0.5))
     ax.plot(*env.vertices.T, "o", color="#1f2d3d", ms=2.5 if env.n_edges <= 300 else 1.0)
     if partition is not None:
         inserted = np.asarray(partition.inserted).reshape(-1, 2)
