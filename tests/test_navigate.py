@@ -424,7 +424,7 @@ def test_bad_queries(G2):
         plan_navigation(G2, 0, 16, min_width=-1.0)
     with pytest.raises(InvalidQueryError, match="start 99: segment 99 does not exist"):
         plan_navigation(G2, 99, 16)
-    with pytest.raises(InvalidQueryError, match="goal e40: edge 40 does not exist"):
+    with pytest.raises(InvalidQueryError, match="goal e40: edge e40 does not exist"):
         plan_navigation(G2, 0, "e40")
     with pytest.raises(InvalidQueryError, match=r"goal 16:5:5: \[5, 5\] is not an interval"):
         plan_navigation(G2, 0, (16, 5.0, 5.0))

@@ -159,7 +159,8 @@ def _print_rollout(env: Environment, part, rollout) -> None:
             break
         x, y = rollout.points[0, k]
         h = rollout.headings[0, k]
-        print(f"{k:>4} {segs[0, k]:>5} {spos[0, k]:>11.5g} {rollout.edges[0, k]:>5} "
+        edge = env.edge_name(int(rollout.edges[0, k]))  # the user's id
+        print(f"{k:>4} {segs[0, k]:>5} {spos[0, k]:>11.5g} {edge:>5} "
               f"{x:>12.6g} {y:>12.6g} {h:>9.5f}")
     alive = int(rollout.alive.sum())
     print(f"robots: {rollout.robots}, alive: {alive}, escaped: {rollout.robots - alive}")
