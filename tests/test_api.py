@@ -43,8 +43,8 @@ def test_readme_python_example_runs_as_documented(capsys):
 
 
 def test_no_module_shares_a_name_with_a_public_function():
-    """``synth.partition`` and ``synth.localize`` are functions, in a fresh process after every
-    stage module is imported too: stage modules have noun names (partitioning, localization),
+    """``synth.partition`` and ``synth.localize`` are functions, in a fresh process after
+    every stage module is imported too: stage modules have noun names (partitioning, localization),
     so importing one cannot bind a module over a function of the package."""
     import pkgutil
     import subprocess
