@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 import synth
-from synth.environment import load_environment
 from synth.errors import SynthError
 from synth.graph import bounce_graph, graph_stats
+from synth.model_files import load_environment
 from synth.partitioning import partition
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"

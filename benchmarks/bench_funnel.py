@@ -23,10 +23,10 @@ import casadi
 import numpy as np
 
 import synth
-from synth.environment import load_environment
 from synth.funnel import FUNNEL_OBJECTIVES, candidate_paths, plan_funnel, solve_path
 from synth.generate import random_star
 from synth.graph import bounce_graph
+from synth.model_files import load_environment
 from synth.reach import tracked_reach
 
 SEED = 0

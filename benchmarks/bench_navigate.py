@@ -24,9 +24,9 @@ import networkx as nx
 import numpy as np
 
 import synth
-from synth.environment import load_environment, model_names
 from synth.generate import random_star
 from synth.graph import bounce_graph
+from synth.model_files import load_environment, model_names
 from synth.navigate import OBJECTIVES, plan_navigation
 
 SEED = 0

@@ -29,8 +29,8 @@ import numpy as np
 # Run from a checkout without installing: the package lives one folder up.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from synth.environment import load_environment  # noqa: E402
 from synth.graph import bounce_graph  # noqa: E402
+from synth.model_files import load_environment  # noqa: E402
 from synth.optimize import ModelBank, WidthModel, max_width  # noqa: E402
 from synth.patrol import PatrolQuery, plan_patrol  # noqa: E402
 from synth.patrol_query import cycle_stages  # noqa: E402

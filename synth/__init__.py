@@ -19,18 +19,18 @@ from __future__ import annotations
 
 import importlib
 
-from synth.environment import (
-    Environment,
-    default_environment,
-    environment_from_dict,
-    load_environment,
-    model_names,
-)
+from synth.environment import Environment
 from synth.errors import (
     InvalidEnvironmentError,
     InvalidQueryError,
     ModelFileError,
     SynthError,
+)
+from synth.model_files import (
+    default_environment,
+    environment_from_dict,
+    load_environment,
+    model_names,
 )
 
 __version__ = "0.1.0"

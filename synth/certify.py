@@ -19,8 +19,9 @@ from fractions import Fraction
 import numpy as np
 import shapely
 
-from synth.environment import Environment, Piece, environment_from_dict
+from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError, ModelFileError
+from synth.model_files import environment_from_dict
 from synth.plan import Plan
 from synth.safety import merge_pieces, propagate_pieces
 from synth.status import SOLVED
@@ -55,7 +56,7 @@ def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("two_rooms")
     >>> edge_piece(env, ((200.0, 0.0), (800.0, 0.0)), (0.0, 100.0))
     (0, 200.0, 300.0)
@@ -159,7 +160,7 @@ def beam_is_clear(env: Environment, src: tuple[int, float, float],
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> L = float(env.edge_length[0])
     >>> beam_is_clear(env, (0, 0.0, L), (1, 0.0, L), 0.1, 0.7) is None
@@ -262,7 +263,7 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.navigate import plan_navigation
     >>> d = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16).to_dict()
     >>> certify_plan(d)
@@ -358,7 +359,7 @@ def certify_localization(record: dict) -> list[str]:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.localization import localize
     >>> d = localize(load_environment("square"), epsilon=1.0).to_dict()
     >>> certify_localization(d)
@@ -450,7 +451,7 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimul
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
     >>> simulate_plan(plan, robots=500, seed=1).failures

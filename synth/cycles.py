@@ -150,7 +150,7 @@ def cycle_data(part: Partition, cycle, headings, intervals=None, *,
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.partitioning import partition
     >>> p = partition(load_environment("square"))
     >>> c = cycle_data(p, (0, 1, 2, 3), [math.atan(0.5)] * 4)
@@ -226,7 +226,7 @@ def convex_ring(env: Environment) -> np.ndarray:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> convex_ring(load_environment("square")).shape
     (4, 2)
     """
@@ -263,7 +263,7 @@ def lemma3_range(env: Environment) -> tuple[float, float]:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> lo, hi = lemma3_range(load_environment("square"))
     >>> lo, round(hi / math.pi, 12)
     (0.0, 0.25)
@@ -286,7 +286,7 @@ def theorem1_fixed_point(env: Environment, theta: float) -> float:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> round(theorem1_fixed_point(load_environment("square"), math.atan(0.5)), 9)
     33.333333333
     """

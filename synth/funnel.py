@@ -83,7 +83,7 @@ def candidate_paths(G: nx.DiGraph, start, goal, *, max_bounces: int = 6,
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> candidate_paths(G, (0, 20.0, 80.0), 2)[:2]
     [(0, 2), (0, 1, 2)]
@@ -309,7 +309,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> sol = solve_path(G, (0, 20.0, 80.0), (2, 40.0, 60.0), (0, 1, 2))
     >>> sol.status, round(sol.value, 3) > 0
@@ -501,7 +501,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> p = plan_funnel(G, (0, 20.0, 80.0), (2, 40.0, 60.0), max_bounces=2)
     >>> p.status, p.objective, p.certified, p.found

@@ -172,7 +172,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> sorted(G.successors(0))
     [1, 2, 3]
@@ -295,7 +295,7 @@ def safe_graph(G: nx.DiGraph) -> nx.DiGraph:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> safe_graph(G).number_of_edges() <= G.number_of_edges()
     True

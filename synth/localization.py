@@ -167,7 +167,7 @@ def localize(env: Environment, start=None, *, epsilon: float, max_bounces: int =
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> loc = localize(load_environment("square"), epsilon=1.0)
     >>> loc.status, loc.found, loc.lap, loc.final[0][2] - loc.final[0][1] <= 1.0
     ('feasible', True, 4, True)

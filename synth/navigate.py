@@ -99,7 +99,7 @@ def arc_table(G: nx.DiGraph) -> ArcTable:
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> t = arc_table(bounce_graph(load_environment("two_rooms")))
     >>> len(t.u), t.m
     (130, 27)
@@ -486,7 +486,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("two_rooms"))
     >>> p = plan_navigation(G, 0, 16)
     >>> p.path, [tuple(round(x, 4) for x in iv) for iv in p.intervals]

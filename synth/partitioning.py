@@ -91,7 +91,7 @@ class Partition:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> p = partition(load_environment("two_rooms"))
     >>> p.n_segments
     27
@@ -171,7 +171,7 @@ class Partition:
 
         Examples
         --------
-        >>> from synth.environment import load_environment
+        >>> from synth.model_files import load_environment
         >>> p = partition(load_environment("l_shape"))
         >>> p.piece(2)
         Piece(edge=0, lo=133.33333333333331, hi=200.0)
@@ -197,7 +197,7 @@ class Partition:
 
         Examples
         --------
-        >>> from synth.environment import load_environment
+        >>> from synth.model_files import load_environment
         >>> p = partition(load_environment("l_shape"))
         >>> seg, s = p.from_edge_positions([0, 0], [10.0, 100.0])
         >>> seg.tolist(), s.tolist()
@@ -268,7 +268,7 @@ def partition(env: Environment) -> Partition:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> partition(load_environment("square")).n_segments
     4
     """

@@ -17,7 +17,7 @@ prints is :func:`synth.report.patrol_report`.
 
 Examples
 --------
->>> from synth.environment import load_environment
+>>> from synth.model_files import load_environment
 >>> from synth.graph import bounce_graph
 >>> G = bounce_graph(load_environment("square"))
 >>> res = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3), rho=0.5))
@@ -151,7 +151,7 @@ class PatrolResult(Outcome):
 
         Examples
         --------
-        >>> from synth.environment import load_environment
+        >>> from synth.model_files import load_environment
         >>> from synth.graph import bounce_graph
         >>> G = bounce_graph(load_environment("square"))
         >>> p = plan_patrol(G, PatrolQuery(edges=(0, 1, 2, 3))).to_plan()
@@ -284,7 +284,7 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> G = bounce_graph(load_environment("pentagon"))
     >>> r = plan_patrol(G, edges=(0, 1, 2, 3, 4), objective="contraction", width=0.1)
@@ -371,7 +371,7 @@ def convex_patrol(G: nx.DiGraph, *, theta: float | None = None, objective: str =
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> G = bounce_graph(load_environment("square"))
     >>> r = convex_patrol(G, theta=math.atan(0.5))

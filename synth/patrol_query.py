@@ -180,7 +180,7 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> G = bounce_graph(load_environment("square"))
     >>> candidate_cycles(G, PatrolQuery(edges=(0, 1, 2, 3))).cycles
@@ -309,7 +309,7 @@ def cycle_stages(G: nx.DiGraph, cycle) -> Stages:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> G = bounce_graph(load_environment("square"))
     >>> st = cycle_stages(G, (0, 1, 2, 3))

@@ -18,8 +18,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from synth.environment import Environment, environment_from_dict, parse_json
+from synth.environment import Environment
 from synth.errors import ModelFileError
+from synth.model_files import environment_from_dict, parse_json
 from synth.status import Outcome, Status
 from synth.status import timings as as_timings
 
@@ -229,7 +230,7 @@ class Plan(Outcome):
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
     >>> plan.status, plan.found, plan.path, round(plan.required_accuracy, 4)
@@ -394,7 +395,7 @@ def load_plan(path) -> Plan:
     --------
     >>> import tempfile, os
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("square")), 0, 2)
     >>> out = os.path.join(tempfile.mkdtemp(), "p.json")

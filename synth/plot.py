@@ -120,7 +120,7 @@ def plot_environment(
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> ax = plot_environment(load_environment("l_shape"))
     >>> len(ax.texts), ax.texts[0].get_text()
     (6, 'e0')
@@ -192,7 +192,7 @@ def plot_trajectory(
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> ax = plot_trajectory(load_environment("square"), [[50, 0], [100, 50], [50, 100]])
     >>> len(ax.lines) >= 2
     True
@@ -229,7 +229,7 @@ def plot_rollouts(
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.simulate import run_schedule
     >>> env = load_environment("square")
     >>> r = run_schedule(env, start_edge=0, start_positions=(10, 90), intervals=[(0.2, 0.4)],
@@ -259,7 +259,7 @@ def plot_safe_graph(G, *, ax: Axes | None = None, fontsize: float = 7.0) -> Axes
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> ax = plot_safe_graph(bounce_graph(load_environment("simple_bit")))
     """
@@ -363,7 +363,7 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> from synth.navigate import plan_navigation
     >>> G = bounce_graph(load_environment("square"))
@@ -408,7 +408,7 @@ def plot_plan_simulation(plan, simulation, *, ax: Axes | None = None) -> Axes:
     Examples
     --------
     >>> from synth.certify import simulate_plan
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("square")), 0, 2)
@@ -436,7 +436,7 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.localization import localize
     >>> env = load_environment("square")
     >>> loc = localize(env, [(0, 0.0, 100.0)], epsilon=1.0)
@@ -457,7 +457,7 @@ def png_bytes(ax: Axes, dpi: int = 80) -> bytes:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> png_bytes(plot_environment(load_environment("square")))[:4]
     b'\\x89PNG'
     """
@@ -498,7 +498,7 @@ def save_figure(fig: Figure, path) -> Path:
     Examples
     --------
     >>> import tempfile, os
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> ax = plot_environment(load_environment("square"))
     >>> out = save_figure(ax.figure, os.path.join(tempfile.mkdtemp(), "square.svg"))
     >>> out.suffix

@@ -75,7 +75,7 @@ def propagate_path(env: Environment, start, targets, actions, *, pad: float | No
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> ps = propagate_path(env, (0, 50.0, 100.0), [(1, 0.0, 100.0), (2, 0.0, 100.0)],
     ...                     [(0.78, 0.79), (0.6, 0.7)])
@@ -176,7 +176,7 @@ def tracked_reach(G: nx.DiGraph, start, *, max_bounces: int = 10, window: float 
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> r = tracked_reach(bounce_graph(load_environment("doorway")), 0, max_bounces=3)
     >>> r.safe <= r.tracked
     True

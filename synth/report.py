@@ -24,7 +24,7 @@ def graph_report(G: nx.DiGraph, timings: dict | None = None) -> dict:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> rep = graph_report(bounce_graph(load_environment("square")))
     >>> rep["summary"]["segments"], rep["summary"]["safe_arcs"]
@@ -88,7 +88,7 @@ def patrol_report(result: PatrolResult, env=None) -> str:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> from synth.patrol import PatrolQuery, plan_patrol
     >>> G = bounce_graph(load_environment("square"))

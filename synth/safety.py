@@ -189,7 +189,7 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
     In the square, from the bottom edge 0 to the top edge 2, vertex 2 (the top right corner,
     on the chain 0 -> 2) is right of the beam and vertex 3 left.
 
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> r, l, f = blocker_sides(load_environment("square"), 0, np.array([2]), np.array([2, 3]))
     >>> r.tolist(), l.tolist(), f.tolist()
     ([[True, False]], [[False, True]], [[False, False]])
@@ -379,7 +379,7 @@ def safe_intervals(env: Environment, source: Piece, target: Piece) -> tuple:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> L = float(env.edge_length[0])
     >>> [round(v, 4) for v in safe_intervals(env, (0, 0.0, L), (1, 0.0, L))[0]]
@@ -411,7 +411,7 @@ def certified_arcs(env: Environment, source: tuple, edges, lo, hi
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> L = float(env.edge_length[0])
     >>> t, lo, hi = certified_arcs(env, (0, 0.0, L), [1, 2, 3], [0.0] * 3, [L] * 3)
@@ -475,7 +475,7 @@ def propagate_sets(env: Environment, source, target, lo, hi, *,
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> src, dst = Piece(0, 50.0, 100.0), Piece(1, 0.0, 100.0)
     >>> ok, a, b = propagate_sets(env, src, dst, np.pi / 4, np.pi / 4)
@@ -558,7 +558,7 @@ def propagate_pieces(env: Environment, pieces, lo: float, hi: float):
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> [tuple(round(v, 3) for v in p[1:]) for p in propagate_pieces(env, [(0, 0.0, 100.0)],
     ...                                                               0.6, 0.6)]

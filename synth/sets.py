@@ -6,7 +6,7 @@ A :class:`BoundarySet` is what a user writes for a start or goal set (``12``, ``
 
 Examples
 --------
->>> from synth.environment import load_environment
+>>> from synth.model_files import load_environment
 >>> from synth.partitioning import partition
 >>> part = partition(load_environment("l_shape"))
 >>> resolve_set(part, "3:5:15").piece
@@ -132,7 +132,7 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.partitioning import partition
     >>> part = partition(load_environment("square"))
     >>> tuple(resolve_set(part, "e1").piece), tuple(resolve_set(part, (0, 10.0, 20.0)).piece)
@@ -192,7 +192,7 @@ def plan_set_text(plan, which: str) -> str:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.graph import bounce_graph
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("square")), "e0", "2:10:20")

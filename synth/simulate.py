@@ -181,7 +181,7 @@ def rollout(
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> r = rollout(env, Rule("fixed", theta=0.3), start_edge=0, start_positions=[50.0],
     ...             bounces=4)
@@ -243,7 +243,7 @@ def run_schedule(
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> r = run_schedule(env, start_edge=0, start_positions=(10.0, 90.0),
     ...                  intervals=[(0.2, 0.4)] * 3, robots=50, seed=1)

@@ -77,7 +77,7 @@ def hit_affine(part, i, j, theta):
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.partitioning import partition
     >>> p = partition(load_environment("square"))
     >>> slope, icpt = hit_affine(p, 0, 1, np.pi / 4)   # 45° in the unit-free square
@@ -190,7 +190,8 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
 
     Examples
     --------
-    >>> from synth.environment import Piece, load_environment
+    >>> from synth.environment import Piece
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("square")
     >>> L = float(env.edge_length[0])
     >>> src, dst = Piece([0, 0], 0.0, L), Piece([1, 1], 0.0, L)

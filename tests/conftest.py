@@ -7,9 +7,11 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from synth.environment import Environment, load_environment, model_names
+from synth.environment import Environment
 
 # The default run draws the same examples every time, so CI on a fresh checkout cannot turn
+from synth.model_files import load_environment, model_names
+
 # red by luck; `pytest --hypothesis-profile=explore` draws new ones each run to look for
 # failures, which then belong in an @example.
 settings.register_profile("repeatable", derandomize=True, database=None)

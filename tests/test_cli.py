@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from synth.cli import _MODULES, COMMANDS, build_parser, command_module, main
-from synth.environment import environment_from_dict, load_environment
+from synth.model_files import environment_from_dict, load_environment
 
 
 def _run(capsys, *argv):

@@ -12,7 +12,7 @@ import pytest
 
 import synth.cli as cli
 from synth.cli import main
-from synth.environment import load_environment
+from synth.model_files import load_environment
 
 
 def _run(capsys, *argv):
@@ -153,7 +153,7 @@ def test_models_lists_the_builtins(capsys):
     code, out, _ = _run(capsys, "models")
     assert code == 0
     names = [line.split()[0] for line in out.splitlines()[1:]]
-    from synth.environment import model_names
+    from synth.model_files import model_names
 
     assert names == model_names()
 

@@ -19,10 +19,11 @@ from oracles import REFUSAL, smallest_feature, unsafe_arcs
 import synth.environment as environment
 from synth.certify import certify_plan, simulate_plan
 from synth.cli import main
-from synth.environment import Environment, load_environment
+from synth.environment import Environment
 from synth.errors import InvalidEnvironmentError
 from synth.funnel import plan_funnel
 from synth.graph import bounce_graph, safe_graph
+from synth.model_files import load_environment
 from synth.navigate import plan_navigation
 from synth.tolerance import Tolerances
 
@@ -87,7 +88,7 @@ def test_cli_refuses_with_one_line(capsys, argv):
 def unchecked(monkeypatch):
     """Load environments without the feature check: what synth did before issue 16, to show
     that the certificate and the queries hold up on their own."""
-    monkeypatch.setattr(environment, "_check_features", lambda *a, **k: None)
+    monkeypatch.setattr(environment, "check_features", lambda *a, **k: None)
 
 
 def test_certificate_rejects_the_issue_plan_by_itself(unchecked):
@@ -209,7 +210,7 @@ def test_refusal_agrees_with_brute_force(seed, monkeypatch):
         refused = True
         assert REFUSAL in str(exc)
     with monkeypatch.context() as mp:
-        mp.setattr(environment, "_check_features", lambda *a, **k: None)
+        mp.setattr(environment, "check_features", lambda *a, **k: None)
         env = Environment(ring)
     small, lim = smallest_feature(env), env.tolerances.feature
     if abs(small - lim) > 1e-9 * lim:

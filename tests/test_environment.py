@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from synth.environment import Environment, environment_from_dict, load_environment
+from synth.environment import Environment
 from synth.errors import InvalidEnvironmentError, ModelFileError, SynthError
+from synth.model_files import environment_from_dict, load_environment
 
 SQUARE = [(0, 0), (10, 0), (10, 10), (0, 10)]
 

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from synth.certify import certify_plan, simulate_plan
-from synth.environment import Piece, load_environment
+from synth.environment import Piece
 from synth.errors import InvalidQueryError
 from synth.funnel import candidate_paths, plan_funnel, solve_path
 from synth.graph import bounce_graph, graph_stats
+from synth.model_files import load_environment
 from synth.navigate import plan_navigation
 from synth.nlp import FunnelModel
 from synth.reach import propagate_path, tracked_reach

@@ -22,7 +22,11 @@ ORDER = (
     "tolerance",
     "geometry",
     "raycast",
+    "rings",
     "environment",
+    "occupancy",
+    "map_import",
+    "model_files",
     "rules",
     "simulate",
     "generate",
@@ -33,8 +37,6 @@ ORDER = (
     "graph",
     "plan",
     "sets",
-    "occupancy",
-    "map_import",
     "grid_sim",
     "certify",
     "navigate",
@@ -54,9 +56,6 @@ ORDER = (
 
 #: Deliberate lazy imports of a later stage, each with its reason. Nothing else may.
 ALLOWED = {
-    # load_environment dispatches a ROS map file to the map-import stage, which builds
-    # Environments; the import happens on use so PyYAML and Pillow load only for maps.
-    ("environment", "map_import"),
     # Notebook display (_repr_png_) of environments and plans draws with the figure stage,
     # imported only when a notebook asks, so matplotlib never loads otherwise.
     ("environment", "plot"),

@@ -15,10 +15,10 @@ from synth.cli.localize import add_parser as add_localize_parser
 from synth.cli.localize import run as run_localize
 from synth.cli.plan import funnel_plan
 from synth.cycles import laps_to_epsilon
-from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
 from synth.localization import localize
+from synth.model_files import load_environment
 from synth.safety import propagate_pieces
 from synth.simulate import run_schedule
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from shapely.geometry import Point
 
-from synth.environment import environment_from_dict, model_names, models_dir
+from synth.model_files import environment_from_dict, model_names, models_dir
 
 EXPECTED_MODELS = {"square", "pentagon", "heptagon", "l_shape", "two_holes", "comb", "office",
                    "office_walls", "simple_bit", "two_rooms", "doorway"}

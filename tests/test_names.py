@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from synth.cli import main
-from synth.environment import Environment, environment_from_dict, load_environment
+from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph
+from synth.model_files import environment_from_dict, load_environment
 from synth.navigate import plan_navigation
 from synth.partitioning import partition
 from synth.plan import load_plan
@@ -67,7 +68,7 @@ def test_zero_length_and_missing_user_edges_are_explained():
 
 def test_identity_for_every_builtin_model():
     # The built-in models are written in synth's orientation without repeats: nothing changes.
-    from synth.environment import model_names
+    from synth.model_files import model_names
 
     for name in model_names():
         env = load_environment(name)

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from synth.certify import certify_plan, simulate_plan
-from synth.environment import model_names
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS, safe_graph
+from synth.model_files import model_names
 from synth.navigate import OBJECTIVES, arc_table, plan_navigation
 from synth.safety import safe_intervals
 from synth.sets import BoundarySet

@@ -16,10 +16,10 @@ from PIL import Image
 from shapely.geometry import Polygon
 
 from synth.cli import main
-from synth.environment import load_environment
 from synth.errors import InvalidEnvironmentError, ModelFileError
 from synth.grid_sim import cast_rays, grid_world
 from synth.map_import import import_map, load_map
+from synth.model_files import load_environment
 from synth.occupancy import FREE, OCCUPIED, UNKNOWN, label_components, read_occupancy
 
 

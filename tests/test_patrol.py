@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from synth.cycles import cycle_data, lemma3_range, theorem1_fixed_point
-from synth.environment import load_environment
 from synth.errors import InvalidQueryError
 from synth.graph import bounce_graph, safe_graph
+from synth.model_files import load_environment
 from synth.patrol import PatrolQuery, convex_patrol, plan_patrol
 from synth.patrol_query import candidate_cycles
 from synth.report import patrol_report

@@ -16,9 +16,9 @@ from synth.cli.plan import run as run_plan
 from synth.cli.simulate import add_parser as add_simulate_parser
 from synth.cli.simulate import is_plan_file
 from synth.cli.simulate import run_plan_file as run_simulate_plan
-from synth.environment import load_environment
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.graph import bounce_graph
+from synth.model_files import load_environment
 from synth.navigate import plan_navigation
 from synth.plan import Plan, load_plan
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from oracles import brute_arcs_pairs, collinear, sample_rays, visible_vertex_sets
 
-from synth.environment import load_environment
 from synth.graph import bounce_graph
+from synth.model_files import load_environment
 from synth.partitioning import partition
 from synth.tolerance import Tolerances
 

@@ -6,8 +6,9 @@ import dataclasses
 
 import pytest
 
-from synth.environment import Environment, environment_from_dict, load_environment
+from synth.environment import Environment
 from synth.graph import INTERVALS, bounce_graph
+from synth.model_files import environment_from_dict, load_environment
 from synth.navigate import plan_navigation
 from synth.plan import Plan
 from synth.tolerance import Tolerances

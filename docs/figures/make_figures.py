@@ -6,8 +6,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Arc
 
-from synth.environment import load_environment
 from synth.generate import random_star
+from synth.model_files import load_environment
 from synth.plot import plot_environment, save_figure
 
 HERE = Path(__file__).resolve().parent

@@ -18,8 +18,9 @@ import sys
 from pathlib import Path
 
 from synth import __version__
-from synth.environment import Environment, environment_from_text, load_environment
+from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.model_files import environment_from_text, load_environment
 
 __all__ = ["angle", "positive_int", "nonneg_int", "nonneg_width", "positive_float",
            "unit_interval", "id_list", "load_model", "write_json", "write_text",
@@ -247,7 +248,7 @@ def save_plot(path: str, draw: str, /, *args, **kwargs) -> None:
     Examples
     --------
     >>> import os, tempfile
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> out = os.path.join(tempfile.mkdtemp(), "square.svg")
     >>> save_plot(out, "plot_environment", load_environment("square"))  # doctest: +ELLIPSIS
     wrote ....svg

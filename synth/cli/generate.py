@@ -12,8 +12,8 @@ from pathlib import Path
 
 from synth import generate
 from synth.cli.common import nonneg_int, positive_int, save_plot, write_json, write_text
-from synth.environment import environment_to_text
 from synth.errors import InvalidQueryError
+from synth.model_files import environment_to_text
 
 #: Model formats ``--out`` writes, by suffix (``-``: JSON on standard output).
 FORMATS = {".json": "json", ".geojson": "geojson", ".wkt": "wkt"}

@@ -82,7 +82,7 @@ def environment_text(env, suffix: str, meta: dict | None = None) -> str:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> environment_text(load_environment("square"), ".wkt")[:20]
     'POLYGON ((0 0, 100 0'
     """

@@ -26,7 +26,7 @@ def parse_start_pieces(text: str | None, env: Environment) -> tuple | None:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> parse_start_pieces("e0", load_environment("square"))
     (Piece(edge=0, lo=0.0, hi=100.0),)
     >>> parse_start_pieces("all", load_environment("square")) is None

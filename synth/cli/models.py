@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from synth.environment import load_environment, model_names, models_dir
+from synth.model_files import load_environment, model_names, models_dir
 
 __all__ = ["add_parser", "run"]
 

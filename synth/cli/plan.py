@@ -19,10 +19,10 @@ import math
 from pathlib import Path
 
 from synth.cli.common import load_model, nonneg_width, positive_int, save_plot, write_json
-from synth.environment import DEFAULT_MODEL
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.graph import bounce_graph
+from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
 from synth.sets import BoundarySet, edge_text, plan_set_text
@@ -71,7 +71,7 @@ def format_plan_table(plan: Plan) -> str:
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> from synth.navigate import plan_navigation
     >>> p = plan_navigation(bounce_graph(load_environment("two_rooms")), 5, 4,
     ...                     objective="constant")
@@ -136,7 +136,7 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
     Examples
     --------
     >>> from synth.graph import bounce_graph
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> G = bounce_graph(load_environment("square"))
     >>> funnel_plan(G, "0:20:80", "2:40:60", max_bounces=2).objective
     'funnel'

@@ -47,7 +47,7 @@ def edge_table(env: Environment, part: Partition) -> list[dict]:
 
     Examples
     --------
-    >>> from synth.environment import load_environment
+    >>> from synth.model_files import load_environment
     >>> env = load_environment("l_shape")
     >>> rows = edge_table(env, partition(env))
     >>> rows[0]["edge"], [s["id"] for s in rows[0]["segments"]]

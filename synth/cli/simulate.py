@@ -29,8 +29,9 @@ from synth.cli.common import (
     write_json,
 )
 from synth.cli.plan import format_plan_table
-from synth.environment import Environment, environment_from_dict
+from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.model_files import environment_from_dict
 from synth.partitioning import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
