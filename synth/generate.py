@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import random
 
 import numpy as np
 from shapely.geometry import Polygon, box
@@ -18,7 +19,8 @@ from shapely.ops import unary_union
 from synth.environment import Environment
 from synth.errors import InvalidEnvironmentError, InvalidQueryError
 
-__all__ = ["random_star", "rooms_and_corridors", "worst_case", "MAX_DRAWS"]
+__all__ = ["random_star", "paper_star", "paper_star_ring", "rooms_and_corridors", "worst_case",
+           "MAX_DRAWS"]
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +114,117 @@ def random_star(
             log.debug("random_star draw %d invalid: %s", attempt, exc)
     raise InvalidQueryError(
         f"random_star: no valid polygon in {MAX_DRAWS} draws (n={n}, irregularity={irregularity})"
+    )
+
+
+# ------------------------------------------------------- the paper's star polygons (§7.3)
+def paper_star_ring(rng: random.Random, n: int, irregularity: float, spikiness: float, *,
+                    centre: tuple[float, float] = (250.0, 250.0),
+                    radius: float = 100.0) -> list[tuple[float, float]]:
+    """One draw of the star generator the paper's experiments used, from ``rng``'s state.
+
+    The authors' variant of Ounsworth's generator: ``n`` angular steps uniform in
+    ``2π/n ± irregularity`` (irregularity *in radians*, not a fraction, and not clipped, so
+    steps can be negative and the ring can cross itself), rescaled to sum to 2π; a start
+    angle uniform in [0, 2π); then per vertex a radius ``gauss(radius, s * radius)`` with
+    ``s = spikiness`` clipped to [0, 1], the radius clipped to [0, 2 * radius]. The calls
+    on ``rng`` (n ``uniform``, one ``uniform``, n ``gauss``) are those of the original, so
+    the same state gives the same polygon to the last bit.
+
+    Parameters
+    ----------
+    rng : random.Random
+        Advanced by the draw (the paper's experiment draws its polygons from one stream).
+    n : int
+    irregularity : float
+        Half-width of the step range, radians.
+    spikiness : float
+        Standard deviation of the radii as a fraction of ``radius`` (clipped to [0, 1]).
+    centre, radius : optional
+        The authors' values are (250, 250) and 100.
+
+    Returns
+    -------
+    list of (x, y)
+        The ring as drawn, not validated (see :func:`paper_star`).
+
+    Examples
+    --------
+    >>> ring = paper_star_ring(random.Random(0), 10, 0.1, 0.1)
+    >>> len(ring), [round(c, 4) for c in ring[0]]
+    (10, [326.9763, 199.8593])
+    """
+    def clip(x, lo, hi):
+        return min(hi, max(lo, x))
+
+    sigma = clip(spikiness, 0.0, 1.0) * radius
+    mean = 2.0 * math.pi / n
+    steps = [rng.uniform(mean - irregularity, mean + irregularity) for _ in range(n)]
+    k = sum(steps) / (2.0 * math.pi)
+    steps = [s / k for s in steps]
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    ring = []
+    for step in steps:
+        r = clip(rng.gauss(radius, sigma), 0.0, 2.0 * radius)
+        ring.append((centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle)))
+        angle += step
+    return ring
+
+
+def paper_star(n: int, *, irregularity: float, spikiness: float, seed: int | None = None,
+               rng: random.Random | None = None) -> Environment:
+    """A star polygon exactly as the paper's experiments drew it, or an error if invalid.
+
+    ``random.seed(seed)`` then one :func:`paper_star_ring` draw (``seed``), or one draw from
+    a caller's stream (``rng``, for the experiment's sequence of polygons). Unlike
+    :func:`random_star` an invalid draw is *not* redrawn, because a redraw would change
+    every later polygon of the experiment: it is rejected with
+    :class:`~synth.errors.InvalidEnvironmentError` and the caller counts it (at large
+    irregularity many draws cross themselves, which the authors' code did not check).
+
+    Parameters
+    ----------
+    n : int
+        Number of vertices, at least 3.
+    irregularity : float
+        Radians (the authors' convention), at least 0.
+    spikiness : float
+        Fraction of the mean radius 100, at least 0.
+    seed : int, optional
+        Seed of a fresh ``random.Random`` (exactly one of ``seed`` and ``rng``).
+    rng : random.Random, optional
+
+    Examples
+    --------
+    >>> env = paper_star(20, irregularity=0.1, spikiness=0.1, seed=0)
+    >>> env.n_edges, env.outer[0].round(4).tolist()
+    (20, [214.0996, 340.4291])
+    >>> paper_star(20, irregularity=0.4, spikiness=0.5, seed=1)
+    Traceback (most recent call last):
+    ...
+    synth.errors.InvalidEnvironmentError: ...
+    """
+    if (seed is None) == (rng is None):
+        raise InvalidQueryError("paper_star: give exactly one of seed and rng")
+    if seed is not None:
+        seed = _check_seed(seed)
+        rng = random.Random(seed)
+    if not isinstance(n, (int, np.integer)) or n < 3:
+        raise InvalidQueryError(f"paper_star: n must be an integer >= 3, got {n!r}")
+    if not (irregularity >= 0.0 and math.isfinite(irregularity)):
+        raise InvalidQueryError(f"paper_star: irregularity {irregularity} must be >= 0")
+    if not (spikiness >= 0.0 and math.isfinite(spikiness)):
+        raise InvalidQueryError(f"paper_star: spikiness {spikiness} must be >= 0")
+    ring = paper_star_ring(rng, int(n), float(irregularity), float(spikiness))
+    how = f"seed={seed}" if seed is not None else "rng=<stream>"
+    return Environment(
+        np.array(ring),
+        name=f"paper_star_n{n}_i{irregularity:g}_s{spikiness:g}"
+             + (f"_seed{seed}" if seed is not None else ""),
+        description=f"random star polygon, {n} vertices (the paper's generator)",
+        source=(f"synth.generate.paper_star(n={n}, irregularity={irregularity!r}, "
+                f"spikiness={spikiness!r}, {how}): generatePolygon(ctrX=250, ctrY=250, "
+                f"aveRadius=100, ...) after random.seed"),
     )
 
 
