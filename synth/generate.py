@@ -217,8 +217,14 @@ def paper_star(n: int, *, irregularity: float, spikiness: float, seed: int | Non
         raise InvalidQueryError(f"paper_star: spikiness {spikiness} must be >= 0")
     ring = paper_star_ring(rng, int(n), float(irregularity), float(spikiness))
     how = f"seed={seed}" if seed is not None else "rng=<stream>"
+    try:
+        env = Environment(np.array(ring), name="paper_star")
+    except InvalidEnvironmentError as exc:
+        raise InvalidEnvironmentError(f"paper_star(n={n}, irregularity={irregularity:g}, "
+                                      f"spikiness={spikiness:g}, {how}): invalid draw "
+                                      f"rejected: {exc}") from None
     return Environment(
-        np.array(ring),
+        env.outer,
         name=f"paper_star_n{n}_i{irregularity:g}_s{spikiness:g}"
              + (f"_seed{seed}" if seed is not None else ""),
         description=f"random star polygon, {n} vertices (the paper's generator)",

@@ -646,7 +646,10 @@ def run_sweep(spec: str, out, *, options: SweepOptions | None = None, workers: i
     env_rows, query_rows = [], []
     for it, key in zip(items, keys, strict=True):
         data = json.loads(_cache_path(out, key).read_text())
-        row = dict(data["environment"], index=it.index, label=it.label)
+        # The grid coordinates come from the item: equal polygons (or equal rejections)
+        # share one stored result, but each row says where in the SPEC it came from.
+        meta = {k: v for k, v in it.payload.get("meta", {}).items() if k in ENV_COLUMNS}
+        row = dict(data["environment"], **meta, index=it.index, label=it.label)
         env_rows.append(row)
         for q in data["queries"]:
             query_rows.append(dict(q, index=it.index, label=it.label))

@@ -45,6 +45,9 @@ ORDER = (
     "localize",
     "report",
     "plot",
+    "sweep",
+    "sweep_plot",
+    "sweep_report",
     "cli",
 )
 

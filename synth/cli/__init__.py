@@ -28,7 +28,7 @@ __all__ = ["main", "build_parser", "COMMANDS", "command_module"]
 
 #: The subcommands, in ``synth --help`` order: each is the module ``synth.cli.NAME``.
 COMMANDS: tuple[str, ...] = ("plan", "show", "analyze", "simulate", "patrol", "localize",
-                             "generate", "import")
+                             "generate", "import", "sweep", "report")
 #: Commands whose module is not named like the command (``import`` is a Python keyword).
 _MODULES = {"import": "import_map"}
 

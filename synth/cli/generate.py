@@ -26,6 +26,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--vertices-per-room", type=positive_int, default=8, metavar="V")
     p.add_argument("--t", type=positive_int, default=4, metavar="T", help="worst-case: t")
     p.add_argument("--seed", type=nonneg_int, default=0, metavar="S")
+    p.add_argument("--convention", choices=("synth", "paper"), default="synth",
+                   help="star: synth (irregularity a fraction of 2pi/n, invalid draws "
+                        "redrawn) or paper (the authors' generator: radians, random.seed, "
+                        "an invalid draw is an error)")
     p.add_argument("--out", "--json", required=True, metavar="FILE", dest="out",
                    help="model file to write (.json)")
     p.add_argument("--plot", metavar="OUT", help="figure of the generated environment")
@@ -34,7 +38,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth generate``; returns 0."""
-    if args.kind == "star":
+    if args.kind == "star" and args.convention == "paper":
+        env = generate.paper_star(args.n, irregularity=args.irregularity,
+                                  spikiness=args.spikiness, seed=args.seed)
+    elif args.kind == "star":
         env = generate.random_star(args.n, irregularity=args.irregularity,
                                    spikiness=args.spikiness, seed=args.seed)
     elif args.kind == "rooms":
