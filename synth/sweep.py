@@ -705,7 +705,7 @@ def _run_dask(todo: dict, options, task, workers, scheduler, finished) -> tuple[
             else:
                 n = workers if workers else (os.cpu_count() or 1)
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
                 client = Client(cluster)
         except (OSError, TimeoutError) as exc:
             if cluster is not None:
@@ -717,8 +717,8 @@ def _run_dask(todo: dict, options, task, workers, scheduler, finished) -> tuple[
             keys = list(todo)
             # retries=1: an exception in the task is retried once; pure=False and our own
             # keys, because the content hash already says which results are the same.
-            futures = client.map(task, [todo[k] for k in keys], options=options, key=keys,
-                                 retries=1, pure=False)
+            futures = client.map(task, [todo[k] for k in keys], [options] * len(keys), keys,
+                                 key=keys, retries=1, pure=False)
             by_future = {f.key: k for f, k in zip(futures, keys, strict=True)}
             n_workers = len(client.scheduler_info().get("workers", {}))
             for fut in as_completed(futures):
