@@ -17,8 +17,16 @@ import pytest
 from synth.cli import main
 from synth.errors import InvalidEnvironmentError
 from synth.generate import paper_star, paper_star_ring
-from synth.sweep import (SweepError, SweepOptions, compared_columns, expand_spec, parse_values,
-                         read_table, run_environment, run_sweep)
+from synth.sweep import (
+    SweepError,
+    SweepOptions,
+    compared_columns,
+    expand_spec,
+    parse_values,
+    read_table,
+    run_environment,
+    run_sweep,
+)
 
 SMALL = "star:convention=paper:n=10:irregularity=0.1,0.4:spikiness=0.1,0.5:seeds=0..2"
 OPTS = SweepOptions(queries="pairs=2:seed=3", objectives=("fewest", "widest", "constant"))
