@@ -89,7 +89,11 @@ def paper(folder: Path) -> None:
                      f"polygons both processed.")
         print(notes[-1])
     out = HERE / "reports" / "sweep_paper"
-    for path in write_report(folder, out, reference=reference):
+    notes.append("The paper's Figs. 15/16 are images; its text says at least 95 % of the "
+                 "boundary is reachable on average in every cell and usually less than 5 % is "
+                 "unreachable. The reference grid shown is the authors' code run on this "
+                 "stream's first 10 polygons per cell.")
+    for path in write_report(folder, out, reference=reference, notes=tuple(notes)):
         print(f"wrote {path}")
     prov = dict(res.provenance, notes=notes)
     (out / "sweep.json").write_text(json.dumps(prov, indent=1) + "\n")

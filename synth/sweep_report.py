@@ -150,7 +150,8 @@ def _grid_table(grid: dict, name: str, fmt: str) -> list[list[str]]:
     return [head] + rows
 
 
-def write_report(folder, out=None, *, reference: dict | None = None) -> list[Path]:
+def write_report(folder, out=None, *, reference: dict | None = None,
+                 notes: tuple[str, ...] = ()) -> list[Path]:
     """Write ``report.html``, ``report.md`` and ``fig_*.png`` for a sweep; the paths.
 
     Parameters
@@ -162,6 +163,8 @@ def write_report(folder, out=None, *, reference: dict | None = None) -> list[Pat
     reference : dict, optional
         Figures to show beside the sweep's: ``title``, ``irregularity``, ``spikiness`` and
         grids ``mean_unreachable``, ``mean_scc``, ``mean_wcc`` (e.g. the authors' own run).
+    notes : tuple of str
+        Sentences added to the report's first section.
     """
     from synth import sweep_plot
 
@@ -203,9 +206,11 @@ def write_report(folder, out=None, *, reference: dict | None = None) -> list[Pat
         f"SPEC `{prov['spec']}`; {c['environments']} environments: "
         + ", ".join(f"{k} {v}" for k, v in c.items() if k != "environments") + ".",
         f"Options: {json.dumps({k: v for k, v in prov['options'].items() if k != 'query_sets'})}."
-        f" Execution: {json.dumps(prov['execution'])}; wall {prov['wall_s']:.0f} s.",
+        f" Execution: {json.dumps(prov['execution'])}; this run: wall {prov['wall_s']:.0f} s, "
+        f"{prov['counts']['computed']} computed, {prov['counts']['cached']} resumed.",
         f"synth {prov['versions']['synth']}, Python {prov['versions']['python']}, "
         f"{prov['machine']['cpus']} CPUs ({prov['machine']['platform']}).",
+        *notes,
     ]))
     for key, g in s["grids"].items():
         blocks: list = [f"Star polygons, n = {key}. Rows irregularity, columns spikiness."]
