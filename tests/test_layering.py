@@ -50,6 +50,9 @@ ORDER = (
     "localization",
     "report",
     "plot",
+    "sweep",
+    "sweep_plot",
+    "sweep_report",
     "cli",
 )
 

@@ -39,6 +39,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="worst-case: the construction's t (default 4)")
     p.add_argument("--seed", type=nonneg_int, default=0, metavar="S",
                    help="random seed (default 0)")
+    p.add_argument("--convention", choices=("synth", "paper"), default="synth",
+                   help="star: synth (irregularity a fraction of 2pi/n, invalid draws "
+                        "redrawn; default) or paper (the authors' generator: radians, "
+                        "random.seed, an invalid draw is an error)")
     p.add_argument("--out", "--json", required=True, metavar="FILE", dest="out",
                    help="model file to write: .json, .geojson or .wkt by suffix; - for JSON "
                         "on standard output")
@@ -54,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidQueryError(f"--out {args.out}: cannot write a model file with suffix "
                                 f"{Path(args.out).suffix or '(none)'!r} (use "
                                 f"{', '.join(FORMATS)}, or - for standard output)")
-    if args.kind == "star":
+    if args.kind == "star" and args.convention == "paper":
+        env = generate.paper_star(args.n, irregularity=args.irregularity,
+                                  spikiness=args.spikiness, seed=args.seed)
+    elif args.kind == "star":
         env = generate.random_star(args.n, irregularity=args.irregularity,
                                    spikiness=args.spikiness, seed=args.seed)
     elif args.kind == "rooms":
