@@ -50,6 +50,7 @@ ORDER = (
     "localization",
     "report",
     "plot",
+    "sweep_spec",
     "sweep",
     "sweep_plot",
     "sweep_report",
