@@ -30,8 +30,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from synth.certify import certify_localization
-from synth.environment import Environment
-from synth.errors import InvalidQueryError
+from synth.environment import Environment, Piece
+from synth.errors import InvalidQueryError, ModelFileError
+from synth.model_files import environment_from_dict
 from synth.safety import merge_pieces, propagate_pieces, whole_boundary
 from synth.status import Outcome, Status, timings
 
@@ -118,6 +119,54 @@ class Localization(Outcome):
         if certify and self.found:
             d["certified"] = not certify_localization(d)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict, *, where: str = "localization") -> Localization:
+        """Rebuild a record from :meth:`to_dict`'s object (the one reader of the kind).
+
+        Raises ModelFileError naming the key when the object is malformed.
+
+        Examples
+        --------
+        >>> from synth.model_files import load_environment
+        >>> loc = localize(load_environment("square"), epsilon=1.0)
+        >>> back = Localization.from_dict(loc.to_dict())
+        >>> back.actions == loc.actions and back.final == loc.final and back.found
+        True
+        """
+        if not isinstance(d, dict) or d.get("kind") != "localization":
+            raise ModelFileError(f"{where}: not a localisation record (kind 'localization')")
+
+        def pieces(key, env):
+            try:
+                out = tuple(Piece(env.check_edge(int(p["edge"])),
+                                  *(float(v) for v in p["interval"]))
+                            for p in d.get(key) or [])
+            except (KeyError, TypeError, ValueError, InvalidQueryError):
+                raise ModelFileError(f"{where}: '{key}' must be a list of "
+                                     "{edge, interval: [lo, hi]} on existing edges") from None
+            for p in out:
+                if not (0.0 <= p.lo <= p.hi <= env.edge_length[p.edge] + env.tolerance):
+                    raise ModelFileError(f"{where}: {key} [{p.lo:g}, {p.hi:g}] is not inside "
+                                         f"edge {p.edge}")
+            return out
+
+        try:
+            acts = d.get("actions")
+            env = environment_from_dict(d["environment"], where=f"{where} environment")
+            return cls(
+                environment=env,
+                start=pieces("start", env), epsilon=float(d["epsilon"]),
+                actions=None if acts is None else (float(acts[0]), float(acts[1])),
+                bounces=None if d.get("bounces") is None else int(d["bounces"]),
+                final=pieces("final", env), lap=int(d.get("lap", 0)),
+                widths=tuple(float(w) for w in d.get("worst_width") or ()),
+                status=Status(d["status"]), reason=str(d.get("reason", "")),
+                timings=timings(**{str(k): float(v) for k, v in (d.get("timings") or {}).items()}))
+        except KeyError as exc:
+            raise ModelFileError(f"{where}: missing key {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ModelFileError(f"{where}: {exc}") from None
 
 
 def _run(env, start, lo, hi, epsilon, max_bounces, margin):

@@ -31,7 +31,7 @@ from synth.cli.common import (
 from synth.cli.plan import format_plan_table
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.model_files import environment_from_dict
+from synth.localization import Localization
 from synth.partitioning import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
@@ -273,23 +273,6 @@ def run_plan_file(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _pieces(items, env: Environment, what: str) -> list[tuple[int, float, float]]:
-    out = []
-    try:
-        for d in items:
-            e = env.check_edge(int(d["edge"]))
-            lo, hi = (float(x) for x in d["interval"])
-            if not (0.0 <= lo <= hi <= env.edge_length[e] + env.tolerance):
-                raise InvalidQueryError(f"{what}: [{lo:g}, {hi:g}] is not inside edge {e}")
-            out.append((e, lo, hi))
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, InvalidQueryError):
-            raise
-        raise InvalidQueryError(f"{what}: each piece needs an integer 'edge' and an "
-                                "'interval' [lo, hi]") from None
-    return out
-
-
 def run_localization_file(args: argparse.Namespace, data: dict) -> int:
     """Check a localisation file (kind ``localization``, :meth:`Localization.to_dict`).
 
@@ -303,16 +286,14 @@ def run_localization_file(args: argparse.Namespace, data: dict) -> int:
     """
     path = args.model
     where = str(path)
-    env = environment_from_dict(data.get("environment"), where=f"{where}: environment")
-    acts = data.get("actions")
-    if not acts:
+    loc = Localization.from_dict(data, where=where)
+    env = loc.environment
+    if loc.actions is None:
         raise InvalidQueryError(f"{where}: the localisation has no action interval "
-                                f"(status {data.get('status')}: {data.get('reason', '')})")
-    lo, hi = (float(x) for x in acts)
-    eps = float(data.get("epsilon", 0.0))
-    n = int(data.get("bounces") or 0)
-    start = _pieces(data.get("start") or [], env, f"{where}: start")
-    final = _pieces(data.get("final") or [], env, f"{where}: final")
+                                f"(status {loc.status}: {loc.reason})")
+    lo, hi = loc.actions
+    eps, n = loc.epsilon, loc.bounces or 0
+    start, final = loc.start, loc.final
     tol = env.tolerances.file
     failures = []
     if not (0.0 < lo < hi < math.pi):
