@@ -21,6 +21,7 @@ ORDER = (
     "status",
     "tolerance",
     "geometry",
+    "raycast_grid",
     "raycast",
     "rings",
     "environment",
