@@ -34,13 +34,14 @@ from synth.raycast_grid import (
     prepare,
     walk_start,
 )
+from synth.tolerance import Tolerances
 
 __all__ = ["RayHits", "ray_shoot", "DEFAULT_RELATIVE_TOLERANCE"]
 
 log = logging.getLogger(__name__)
 
 #: Default length tolerance of :func:`ray_shoot`, relative to the segments' bounding box.
-DEFAULT_RELATIVE_TOLERANCE = 1e-9
+DEFAULT_RELATIVE_TOLERANCE = Tolerances().length_rel
 
 # Ray-segment pairs per step of a chunk (bounds memory: a few dozen float arrays this long).
 _DEFAULT_CHUNK_ENTRIES = 1 << 18

@@ -12,6 +12,16 @@ exact re-decisions of the certificate. What is decided in floats *with a toleran
 graph's visibility passes and :func:`synth.transition.beam_is_safe`'s beam test (touching
 within ``certify`` counts as failing, so a pass keeps that margin).
 
+Numbers that are *not* in this record, because they are model parameters rather than
+tolerances (each documented where it is defined): the planners' grazing margins and heading
+bounds (``optimize.DEFAULT_MARGIN`` = 0.01 rad for patrols, ``nlp._THMIN`` = 0.005 rad and
+``nlp._DEN`` for the funnel NLP, ``funnel.LOCALIZE_MIN_WIDTH``), the convex models'
+``optimize.PIN_BAND``, navigation's objective tie ``navigate._TIE`` (1e-9 rad), the
+visibility pass's angular sightline gap ``visibility._ANG_EPS`` (1e-11 rad), the map importer's
+component fractions, and the simulator's exact ray decisions (``simulate.RAY_TOL`` = 0).
+:func:`synth.raycast.ray_shoot` takes segment arrays, not an environment: its default relative
+tolerance equals ``Tolerances().length_rel``.
+
 Examples
 --------
 >>> tol = Tolerances(scale=100.0)
