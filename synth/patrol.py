@@ -57,7 +57,7 @@ from synth.patrol_query import (
     cycle_stages,
 )
 from synth.plan import Plan, PlanSet, Stage
-from synth.status import Outcome, Status, timings
+from synth.status import Outcome, Status, accuracy_warnings, timings
 from synth.transition import beam_is_safe, hit_affine
 
 # The request type and its objective names are the planner's too (re-exported).
@@ -141,6 +141,23 @@ class PatrolResult(Outcome):
     def required_accuracy(self) -> float | None:
         return 0.5 * self.width if self.found and self.width is not None else None
 
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Why a found cycle is degenerate: accuracy below the floor, a stage grazing its
+        wall, or a limit cycle collapsed onto a vertex (every contact at a segment end)."""
+        if not self.found:
+            return ()
+        tol = self.partition.env.tolerances
+        out = list(accuracy_warnings(self.required_accuracy, tol.accuracy_floor,
+                                     [tuple(iv) for iv in self.intervals]))
+        ln = self.partition.seg_length[list(self.segments)]
+        pos = np.asarray(self.cycle.positions)
+        near = np.minimum(pos, ln - pos) <= tol.feature
+        if near.all():
+            out.append("the limit cycle collapses onto the corners of its segments (every "
+                       "contact within the feature size of a vertex): degenerate")
+        return tuple(out)
+
     def to_plan(self, *, certify: bool = True) -> Plan:
         """The patrol as a plan record (kind "patrol": stages from the cycle's first segment
         back to it, the ``cycle`` and ``request`` objects in ``extra``).
@@ -165,6 +182,7 @@ class PatrolResult(Outcome):
                         "min_bounces": q.min_bounces, "max_bounces": q.max_bounces},
             "objective": {"name": q.objective, "value": self.value, "rho": q.rho},
             "verified": bool(self.verified),
+            "warnings": list(self.warnings),
             "candidates": {"count": self.candidates, "cap": self.cap,
                            "truncated": self.truncated, "tried": self.candidates_tried},
         }

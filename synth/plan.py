@@ -21,7 +21,7 @@ from pathlib import Path
 from synth.environment import Environment
 from synth.errors import ModelFileError
 from synth.model_files import environment_from_dict, parse_json
-from synth.status import Outcome, Status
+from synth.status import Outcome, Status, accuracy_warnings
 from synth.status import timings as as_timings
 
 __all__ = ["KINDS", "PlanSet", "Stage", "Plan", "load_plan"]
@@ -31,7 +31,8 @@ KINDS = ("navigation", "patrol")
 #: Keys every stage plan file has (anything else is the kind's ``extra``).
 _COMMON = frozenset({"kind", "environment", "start", "goal", "stages", "constant", "objective",
                      "required_accuracy", "narrowest_width", "bounces", "max_bounces",
-                     "min_width", "candidates", "status", "reason", "certified", "timings"})
+                     "min_width", "candidates", "status", "reason", "certified", "timings",
+                     "warnings"})
 
 Point = tuple[float, float]
 
@@ -284,6 +285,15 @@ class Plan(Outcome):
         return min(s.width for s in self.stages) if self.stages else None
 
     @property
+    def warnings(self) -> tuple[str, ...]:
+        """Why a found plan is degenerate (accuracy below the floor, a stage grazing its wall);
+        empty when it is not (:func:`synth.status.accuracy_warnings`)."""
+        if not self.found:
+            return ()
+        return accuracy_warnings(self.required_accuracy,
+                                 self.environment.tolerances.accuracy_floor, self.intervals)
+
+    @property
     def required_accuracy(self) -> float | None:
         """ε = narrowest width / 2: the robot may err by ε from each interval's midpoint."""
         w = self.narrowest_width
@@ -331,6 +341,7 @@ class Plan(Outcome):
             "status": self.status,
             "reason": self.reason,
             "certified": self.certified,
+            "warnings": list(self.warnings),
             "timings": dict(self.timings),
         }
         d.update(self.extra)

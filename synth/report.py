@@ -134,6 +134,7 @@ def patrol_report(result: PatrolResult, env=None) -> str:
         cl, ch = c.confinement[k]
         lines.append(f"{k:>5} {a:>5} {b:>5} {edge(result.edges[k]):>5} {lo:9.4f} {hi:9.4f} "
                      f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
+    lines += [f"warning: {w}" for w in result.warnings]
     t = result.timings
     lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
     return "\n".join(lines)

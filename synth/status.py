@@ -21,10 +21,12 @@ Examples
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Mapping
 from types import MappingProxyType
 
-__all__ = ["Status", "SOLVED", "from_cvxpy", "from_ipopt", "timings", "Outcome"]
+__all__ = ["Status", "SOLVED", "from_cvxpy", "from_ipopt", "timings", "Outcome",
+           "accuracy_warnings"]
 
 
 class Status(enum.StrEnum):
@@ -107,3 +109,25 @@ class Outcome:
     def found(self) -> bool:
         """Whether the record holds a strategy (a solved status and a non-empty payload)."""
         return Status(self.status) in SOLVED and self._has_strategy()
+
+
+def accuracy_warnings(accuracy: float | None, floor: float,
+                      intervals=()) -> tuple[str, ...]:
+    """What makes a found strategy degenerate: ε below ``floor``, or an action interval that
+    starts or ends on a wall (heading 0 or π within ``floor``: driving along the wall).
+
+    >>> accuracy_warnings(0.05, 1e-4, [(0.0, 0.3)])
+    ('stage 1 leaves within 0 rad of its wall (heading [0, 0.3] rad): it grazes the wall',)
+    >>> accuracy_warnings(1e-6, 1e-4)[0].startswith("needs turning accuracy")
+    True
+    """
+    out = []
+    if accuracy is not None and accuracy < floor:
+        out.append(f"needs turning accuracy {accuracy:.3g} rad, below the floor {floor:g} rad: "
+                   "no real robot executes it (degenerate)")
+    for k, (lo, hi) in enumerate(intervals, 1):
+        gap = min(lo, math.pi - hi)
+        if gap < floor:
+            out.append(f"stage {k} leaves within {gap:.2g} rad of its wall (heading "
+                       f"[{lo:.3g}, {hi:.3g}] rad): it grazes the wall")
+    return tuple(out)

@@ -85,6 +85,9 @@ class Tolerances:
     file_rel : float
         Slack, relative to ``scale``, for coordinates a plan file wrote and the certificate
         reads back (JSON round trips and re-derived arc lengths).
+    accuracy_floor : float
+        Radians: an answer needing a turning accuracy ε below this is still returned, but
+        with a warning that no real robot executes it (1e-4 rad is 0.0057°).
     widen : float
         The exact certificate widens a stage's actions by this many radians and its source
         piece by this fraction of ``scale``: far above the rounding of a float heading or a
@@ -103,6 +106,7 @@ class Tolerances:
     end_rel: float = 1e-7
     file_rel: float = 1e-6
     widen: float = 1e-12
+    accuracy_floor: float = 1e-4
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():

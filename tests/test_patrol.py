@@ -479,3 +479,14 @@ def test_query_validation(graphs):
         lemma3_range(load_environment("office"))
     res = plan_patrol(G, edges=(1, 1))
     assert res.status == "infeasible" and "follows itself" in res.reason
+
+
+def test_degenerate_answers_are_named(graphs):
+    # Two adjacent walls of the square: the cycle collapses into their shared corner, and the
+    # record says so instead of a plain "optimal"; the four-wall lap is not degenerate.
+    corner = plan_patrol(graphs("square"), edges=(0, 1))
+    assert corner.found and any("collapses onto the corners" in w for w in corner.warnings)
+    assert corner.to_plan_dict()["warnings"] == list(corner.warnings)
+    assert "warning: the limit cycle collapses" in patrol_report(corner)
+    lap = plan_patrol(graphs("square"), edges=(0, 1, 2, 3))
+    assert lap.found and lap.warnings == ()

@@ -274,9 +274,27 @@ def test_format_plan_table(plans):
     t = format_plan_table(plans["fewest"]).splitlines()
     assert t[0] == "fewest plan on two_rooms: 0 -> 16  [optimal]"
     assert t[2] == "stage  from   to  interval (rad)    width"
-    assert len(t) == 3 + 3 + 2
+    # head, bounces, header, 3 stages, 2 summary lines, then one line per warning
+    assert len(t) == 3 + 3 + 2 + len(plans["fewest"].warnings)
+    assert all(line.startswith("warning: ") for line in t[8:])
     e = format_plan_table(plans["edge"])
     assert "e0 -> e4" in e.splitlines()[0]
     inf = format_plan_table(plans["infeasible"]).splitlines()
     assert inf[0].endswith("[infeasible]")
     assert inf[1] == "  no strategy: goal not reachable by safe arcs from S"
+
+
+def test_plans_that_graze_a_wall_or_need_absurd_accuracy_say_so():
+    from synth.graph import bounce_graph
+    from synth.model_files import load_environment
+    from synth.navigate import plan_navigation
+    from synth.status import accuracy_warnings
+
+    G = bounce_graph(load_environment("two_rooms"))
+    plan = plan_navigation(G, 0, 16, objective="widest")
+    # stage 2's safe interval reaches heading pi (rounded inward by 1e-6 only): it grazes
+    assert plan.intervals[1][1] > math.pi - 1e-4
+    assert [w.split(" leaves")[0] for w in plan.warnings] == ["stage 2"]
+    assert plan.to_dict()["warnings"] == list(plan.warnings)
+    assert accuracy_warnings(5e-5, 1e-4)[0].startswith("needs turning accuracy 5e-05 rad")
+    assert accuracy_warnings(0.1, 1e-4, [(0.2, 0.4)]) == ()

@@ -96,6 +96,7 @@ def format_plan_table(plan: Plan) -> str:
                  f"({math.degrees(eps):.2f} deg)")
     lines.append(f"objective {plan.objective} = {plan.value:.6g}, "
                  f"certified: {'yes' if plan.certified else 'NO'}")
+    lines += [f"warning: {w}" for w in plan.warnings]
     return "\n".join(lines)
 
 
