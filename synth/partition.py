@@ -217,7 +217,82 @@ class Partition:
 
 
 def _visible_pairs(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Closed visibility between vertex pairs (r[k], v[k]): the segment stays in closed P."""
+    """Closed visibility between vertex pairs (r[k], v[k]): the segment stays in closed P.
+
+    Output-sensitive and exact, with the same answer as :func:`_visible_pairs_all`: one ray
+    from r toward v (:func:`synth.raycast.ray_shoot`, a grid walk) finds the first boundary
+    contact; when it is a crossing of an edge's interior well before v, confirmed by the exact
+    proper-crossing test on that one edge, the pair is blocked. Every other pair (the visible
+    ones and the grazing ones) gets the exact test, but only against the edges whose bounding
+    box meets the pair's: an edge that does not cannot cross the segment nor put a vertex on
+    it (float comparisons of input coordinates, no rounding).
+    """
+    P = env.vertices
+    a, b = P[r], P[v]
+    ok = inside_wedge(env, r, b, strict=False) & inside_wedge(env, v, a, strict=False)
+    idx = np.nonzero(ok)[0]
+    if len(idx) == 0:
+        return ok
+    E0, E1 = env.edge_start, env.edge_end
+    tol = env.tolerance
+    hits = ray_shoot(E0, E1, a[idx], b[idx] - a[idx], next_index=env.edge_next, tol=tol)
+    e = hits.segment
+    ln = np.hypot(*(b[idx] - a[idx]).T)
+    eln = env.edge_length[np.maximum(e, 0)]
+    early = ((e >= 0) & (hits.distance < ln - 2 * tol) & (hits.position > 2 * tol)
+             & (hits.position < eln - 2 * tol))
+    k = np.nonzero(early)[0]
+    sure = np.zeros(len(idx), dtype=bool)
+    if len(k):
+        A, B, ek = a[idx[k]], b[idx[k]], e[k]
+        sure[k] = ((orient(A, B, E0[ek]) * orient(A, B, E1[ek]) < 0)
+                   & (orient(E0[ek], E1[ek], A) * orient(E0[ek], E1[ek], B) < 0))
+    ok[idx[sure]] = False
+    rest = idx[~sure]
+    if len(rest):
+        ok[rest] = ~_blocked_near(env, r[rest], v[rest])
+    return ok
+
+
+def _blocked_near(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The exact blocking test of :func:`_visible_pairs_all` on the (pair, edge) couples whose
+    bounding boxes meet, for pairs whose end wedges are already known to be open."""
+    P = env.vertices
+    a, b = P[r], P[v]
+    E0, E1 = env.edge_start, env.edge_end
+    elo, ehi = np.minimum(E0, E1), np.maximum(E0, E1)
+    slo, shi = np.minimum(a, b), np.maximum(a, b)
+    blocked = np.zeros(len(r), dtype=bool)
+    n = env.n_edges
+    chunk = max(1, int(4e6 // n))
+    for c0 in range(0, len(r), chunk):
+        sl = slice(c0, c0 + chunk)
+        meet = ((elo[None, :, 0] <= shi[sl, None, 0]) & (ehi[None, :, 0] >= slo[sl, None, 0])
+                & (elo[None, :, 1] <= shi[sl, None, 1]) & (ehi[None, :, 1] >= slo[sl, None, 1]))
+        kk, ee = np.nonzero(meet)
+        kk = kk + c0
+        A, B = a[kk], b[kk]
+        o1 = orient(A, B, E0[ee])
+        o2 = orient(A, B, E1[ee])
+        proper = (o1 * o2 < 0) & (orient(E0[ee], E1[ee], A) * orient(E0[ee], E1[ee], B) < 0)
+        np.logical_or.at(blocked, kk[proper], True)
+        # Vertex ee (edge ee starts there) on the open segment: it must stay inside there.
+        d = B - A
+        w = E0[ee] - A
+        t = (w[:, 0] * d[:, 0] + w[:, 1] * d[:, 1]) / (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        on = (o1 == 0) & (t > 0) & (t < 1) & (ee != r[kk]) & (ee != v[kk]) & ~blocked[kk]
+        if on.any():
+            ko, wo = kk[on], ee[on]
+            fwd = inside_wedge(env, wo, b[ko], strict=False)
+            back = inside_wedge(env, wo, a[ko], strict=False)
+            np.logical_or.at(blocked, ko, ~(fwd & back))
+    return blocked
+
+
+def _visible_pairs_all(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Closed visibility between vertex pairs, every pair against every edge (the pre-issue-12
+    test, O(pairs x edges)): kept as the oracle of :func:`_visible_pairs` and for the
+    benchmark's comparison."""
     P = env.vertices
     a, b = P[r], P[v]
     ok = inside_wedge(env, r, b, strict=False) & inside_wedge(env, v, a, strict=False)
@@ -272,6 +347,12 @@ def partition(env: Environment) -> Partition:
     >>> partition(load_environment("square")).n_segments
     4
     """
+    return _partition(env, _visible_pairs)
+
+
+def _partition(env: Environment, visible_pairs) -> Partition:
+    """:func:`partition` with a chosen vertex-pair visibility test (``_visible_pairs`` or the
+    all-pairs oracle ``_visible_pairs_all``, for tests and the benchmark's comparison)."""
     n = env.n_edges
     reflex = np.nonzero(env.reflex())[0]
     tol = env.tolerance
@@ -281,7 +362,7 @@ def partition(env: Environment) -> Partition:
         v = np.tile(np.arange(n), len(reflex))
         keep = r != v
         r, v = r[keep], v[keep]
-        vis = _visible_pairs(env, r, v)
+        vis = visible_pairs(env, r, v)
         r, v = r[vis], v[vis]
         cont = inside_wedge(env, r, env.vertices[v], strict=True, away=True)
         r, v = r[cont], v[cont]

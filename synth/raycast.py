@@ -459,8 +459,12 @@ def _shoot_chunk(b: _Boundary, g: _Grid, o, d, excl, tol, pool):
                 | (cx.view(np.uint64) >= gx) | (cy.view(np.uint64) >= gy))
         # Empty-space skipping: from an empty cell at Chebyshev clearance K, every cell
         # within K - 1 rings is empty, so the ray may jump (K - 1) cell sizes at once.
-        jump = tc + (gclear.take(cid) - 1) * hdn
-        fi = np.flatnonzero((jump > t_exit) & ~stop)
+        # Clearance 1 means no jump: tc + 0 can still exceed a t_exit rounded below tc (a
+        # ray entering its cell exactly at a corner), and that zero-length "jump" back onto
+        # the same corner looped forever.
+        clear = gclear.take(cid)
+        jump = tc + (clear - 1) * hdn
+        fi = np.flatnonzero((jump > t_exit) & (clear > 1) & ~stop)
         tc = t_exit
         if len(fi):
             jf, rf = jump[fi], rid[fi]

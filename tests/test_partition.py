@@ -187,3 +187,62 @@ def test_edge_positions_map_to_the_nearest_segment(any_model):
     ref, ref_s = p.locate_many(pts)
     np.testing.assert_array_equal(seg, ref)
     np.testing.assert_allclose(s, ref_s, atol=1e-9 * env.scale)
+
+
+# ------------------------------------------------ issue 12: output-sensitive visibility
+def _same_partition(env):
+    from synth.partition import _partition, _visible_pairs_all
+
+    fast, brute = partition(env), _partition(env, _visible_pairs_all)
+    assert fast.n_segments == brute.n_segments
+    for name in ("seg_start", "seg_end", "seg_edge", "seg_offset", "seg_next", "seg_prev",
+                 "inserted", "start_inserted"):
+        assert np.array_equal(getattr(fast, name), getattr(brute, name)), name
+
+
+def test_partition_equals_all_pairs_oracle_on_models(any_model):
+    """The ray-shooting visibility gives the same P' as every pair against every edge."""
+    _same_partition(any_model)
+
+
+def test_vertex_visibility_equals_all_pairs_oracle(any_model):
+    """Pair by pair, not only through the partition: every (reflex, vertex) pair."""
+    from synth.partition import _visible_pairs, _visible_pairs_all
+
+    env = any_model
+    n = env.n_edges
+    r = np.repeat(np.arange(n), n)
+    v = np.tile(np.arange(n), n)
+    keep = r != v
+    r, v = r[keep], v[keep]
+    assert np.array_equal(_visible_pairs(env, r, v), _visible_pairs_all(env, r, v))
+
+
+def test_partition_equals_all_pairs_oracle_on_corpus(reference_dir):
+    paths = sorted((reference_dir / "models").glob("*.json"))
+    assert paths
+    for path in paths:
+        from synth.environment import load_environment
+
+        _same_partition(load_environment(path))
+
+
+def test_warehouse_grid_walk_terminates(shared_dir):
+    """A ray entering a grid cell exactly at its corner once looped forever in the grid walk
+    (clearance-1 'jumps' of length zero); the warehouse map's partition hit it."""
+    from synth.environment import load_environment
+    from synth.raycast import ray_shoot
+
+    path = shared_dir / "maps" / "warehouse.yaml"
+    if not path.exists():
+        pytest.skip("warehouse map absent")
+    full = load_environment(path)
+    env = Environment(full.outer, full.holes[:15])
+    o = np.repeat([[3.11, 17.0]], 200, axis=0)
+    d = np.repeat([[-3.37 - 3.11, 12.14 - 17.0]], 200, axis=0)
+    hits = ray_shoot(env.edge_start, env.edge_end, o, d, next_index=env.edge_next,
+                     tol=env.tolerance)
+    dense = ray_shoot(env.edge_start, env.edge_end, o[:1], d[:1], next_index=env.edge_next,
+                      tol=env.tolerance)
+    assert (hits.segment == dense.segment[0]).all()
+    assert np.allclose(hits.distance, dense.distance[0])
