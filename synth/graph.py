@@ -38,6 +38,7 @@ import numpy as np
 from synth.environment import Environment
 from synth.partition import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
+from synth.visibility import candidate_pairs
 
 __all__ = [
     "bounce_graph",
@@ -80,8 +81,13 @@ def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray
 
 
 def _pass1(ctx, i: int):
-    part, env, e, u0, u1 = ctx
-    rest = _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
+    part, env, e, u0, u1, cand = ctx
+    if cand is None:
+        rest = np.arange(i + 1, len(e))
+    else:
+        row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
+        rest = np.sort(row[row > i]).astype(np.int64)
+    rest = _facing(part, i, rest, env.tolerance)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
                          u1[rest], clear_out=clr)
@@ -90,7 +96,7 @@ def _pass1(ctx, i: int):
 
 def _pass2(ctx, task):
     j, P, clear = task
-    _, env, e, u0, u1 = ctx
+    _, env, e, u0, u1, _cand = ctx
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear)
     return j, P[T], cand, None
@@ -99,11 +105,21 @@ def _pass2(ctx, task):
 def _workers(workers: int | None, m: int) -> int:
     if workers is None and os.environ.get("SYNTH_WORKERS"):
         workers = int(os.environ["SYNTH_WORKERS"])  # e.g. SYNTH_WORKERS=1: never fork
+    if mp.current_process().daemon:
+        return 1  # a daemonic process (multiprocessing, Dask, joblib workers) may not fork
     if workers is not None:
         return max(1, int(workers))
     if m < PARALLEL_MIN_SEGMENTS or "fork" not in mp.get_all_start_methods():
         return 1
-    return max(1, min(os.cpu_count() or 1, 8))
+    return max(1, min(_cpus(), 8))
+
+
+def _cpus() -> int:
+    """CPUs this process may run on (affinity, cgroup-pinned containers), not the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def _set_worker_ctx(ctx) -> None:
@@ -179,6 +195,12 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     >>> G[0][1]["side"], [round(x, 4) for x in G[0][1]["interval"]]
     ('right', [0.0, 0.7854])
     """
+    return _bounce_graph(env, timings=timings, workers=workers, sweep=True)
+
+
+def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
+    """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
+    kept for the tests' and the benchmark's comparison)."""
     t0 = time.perf_counter()
     part = env if isinstance(env, Partition) else partition(env)
     env = part.env
@@ -192,7 +214,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     # other direction of every arc, in its own source's frame.  Both passes split their
     # sources over worker processes on large graphs (the 2-core machines we target).
     n_workers = _workers(workers, m)
-    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all)) as run:
+    cand = candidate_pairs(part) if sweep else None
+    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all, cand)) as run:
         res1 = run(_pass1, range(m - 1))
         lower: list[list[int]] = [[] for _ in range(m)]
         lower_clear: list[list[bool]] = [[] for _ in range(m)]

@@ -21,8 +21,11 @@ connecting sides.
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 
-__all__ = ["visible_targets"]
+from synth.raycast import ray_shoot
+
+__all__ = ["visible_targets", "seen_edges", "candidate_pairs"]
 
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 
@@ -93,6 +96,105 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
         seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
                                          x_lo, x_hi, tol)
     return seen, clear
+
+
+def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.ndarray,
+               chunk: int = 4096) -> sparse.csr_matrix:
+    """Original edges seen from boundary points, by one ray per angular gap (a sweep).
+
+    From a point, the first edge hit is constant between consecutive directions toward
+    vertices (the events of an angular sweep), so one ray through the middle of every gap
+    of the free half-plane (left of the tangent) finds every edge seen over an open range
+    of directions. A contact at a vertex counts for both edges that meet there.
+
+    Parameters
+    ----------
+    env : Environment
+    origins, tangents : (k, 2) float
+        Boundary points and the unit direction of the boundary there (free space left).
+    exclude : (k,) int
+        The edge each point lies on (never reported).
+    chunk : int
+        Points whose directions are sorted together (memory only).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of bool, shape (k, n_edges)
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> t = np.array([[1.0, 0.0]])
+    >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
+    [1, 2, 3]
+    """
+    tol = env.tolerance
+    V = env.vertices
+    rows_all, cols_all = [], []
+    for c0 in range(0, len(origins), chunk):
+        o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
+        rel = V[None] - o[:, None]
+        x = rel[..., 0] * t[:, None, 0] + rel[..., 1] * t[:, None, 1]
+        y = rel[..., 1] * t[:, None, 0] - rel[..., 0] * t[:, None, 1]
+        ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+        k = len(o)
+        knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+        gap = np.diff(knots, axis=1) > 1e-13
+        r, c = np.nonzero(gap)
+        mid = 0.5 * (knots[r, c] + knots[r, c + 1])
+        cs, sn = np.cos(mid), np.sin(mid)
+        d = cs[:, None] * t[r] + sn[:, None] * np.stack([-t[r, 1], t[r, 0]], axis=1)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[r], d, next_index=env.edge_next,
+                         exclude=exclude[c0 + r], tol=tol)
+        e = hits.segment
+        got = e >= 0
+        r, e, pos = r[got], e[got], hits.position[got]
+        at0 = pos <= 2 * tol
+        at1 = pos >= env.edge_length[e] - 2 * tol
+        rows_all += [c0 + r, c0 + r[at0], c0 + r[at1]]
+        cols_all += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+    rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
+    cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
+    out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
+                            shape=(len(origins), env.n_edges))
+    out.sum_duplicates()
+    return out
+
+
+def candidate_pairs(part) -> sparse.csr_matrix:
+    """Segment pairs that may see each other: a superset of the arcs, found by a sweep.
+
+    After Algorithm 1 every point of an open segment sees the same set of original edges
+    (paper §4), so segment i can see segment j only if the midpoint of i sees j's original
+    edge and the midpoint of j sees i's (:func:`seen_edges`). The cost follows the visible
+    edges, not the pairs; the exact test (:func:`visible_targets`) then runs only on these.
+
+    Parameters
+    ----------
+    part : Partition
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of bool, shape (m, m), symmetric
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> from synth.partition import partition
+    >>> candidate_pairs(partition(load_environment("square"))).nnz
+    12
+    """
+    env = part.env
+    d = part.seg_end - part.seg_start
+    t = d / part.seg_length[:, None]
+    mid = 0.5 * (part.seg_start + part.seg_end)
+    A = seen_edges(env, mid, t, exclude=np.asarray(part.seg_edge))
+    m = part.n_segments
+    S = sparse.csr_matrix((np.ones(m, dtype=bool), (np.asarray(part.seg_edge), np.arange(m))),
+                          shape=(env.n_edges, m))
+    C = (A.astype(np.int32) @ S.astype(np.int32)) > 0
+    return C.multiply(C.T).tocsr()
 
 
 def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):

@@ -1,0 +1,90 @@
+"""Issue 12: the sweep-pruned graph equals the all-pairs graph; workers inside workers.
+
+The sweep (:func:`synth.visibility.candidate_pairs`) only decides which pairs reach the exact
+test, so the graphs must be identical: nodes, arcs, sides, and intervals to 1e-12.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+
+from synth.environment import load_environment, model_names
+from synth.graph import INTERVALS, PSI, SIDE, _bounce_graph, bounce_graph
+
+
+def assert_same_graph(G0, G1):
+    assert list(G0.nodes) == list(G1.nodes)
+    assert set(G0.edges) == set(G1.edges)
+    for u, v, a in G0.edges(data=True):
+        b = G1[u][v]
+        assert a[SIDE] == b[SIDE]
+        assert abs(a[PSI] - b[PSI]) <= 1e-12
+        assert len(a[INTERVALS]) == len(b[INTERVALS]), (u, v)
+        for p, q in zip(a[INTERVALS], b[INTERVALS], strict=True):
+            assert np.allclose(p, q, rtol=0, atol=1e-12), (u, v, p, q)
+
+
+def _old(env):
+    return _bounce_graph(env, timings=None, workers=1, sweep=False)
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_sweep_graph_equals_all_pairs_on_models(name):
+    env = load_environment(name)
+    assert_same_graph(_old(env), bounce_graph(env, workers=1))
+
+
+def _corpus(reference_dir, small: bool):
+    from synth.partition import partition
+
+    out = []
+    for path in sorted((reference_dir / "models").glob("*.json")):
+        env = load_environment(path)
+        if (partition(env).n_segments <= 300) == small:
+            out.append(env)
+    return out
+
+
+def test_sweep_graph_equals_all_pairs_on_small_corpus(reference_dir):
+    envs = _corpus(reference_dir, small=True)
+    assert len(envs) > 50
+    for env in envs:
+        assert_same_graph(_old(env), bounce_graph(env, workers=1))
+
+
+@pytest.mark.slow
+def test_sweep_graph_equals_all_pairs_on_large_corpus(reference_dir):
+    for env in _corpus(reference_dir, small=False):
+        assert_same_graph(_old(env), bounce_graph(env, workers=1))
+
+
+def _arcs_in_child(name):
+    G = bounce_graph(load_environment(name), workers=2)
+    return sorted(G.edges), [G[u][v][INTERVALS] for u, v in sorted(G.edges)]
+
+
+def _daemon_target(name, q):
+    q.put(_arcs_in_child(name))
+
+
+def test_graph_inside_a_daemonic_multiprocessing_worker():
+    """A daemonic process may not fork a pool: the build falls back to one process."""
+    ref = _arcs_in_child("office")
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_daemon_target, args=("office", q), daemon=True)
+    p.start()
+    got = q.get(timeout=600)
+    p.join(timeout=60)
+    assert got == ref
+
+
+def test_graph_inside_a_process_pool_executor():
+    ref = _arcs_in_child("office")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as ex:
+        got = ex.submit(_arcs_in_child, "office").result(timeout=600)
+    assert got == ref
