@@ -1,16 +1,18 @@
-"""Speed and size of the partition and the bounce visibility graph.
+"""Speed and size of the partition and the bounce visibility graph (issue 12 targets).
 
-Prints, for seeded random star polygons with n = 10 ... 320 and for the paper's worst-case
-family (§4.0.1), the time of Algorithm 1 and of the graph, the numbers of segments, arcs and
-safe arcs, peak traced memory, and the growth exponent of graph time against arcs fitted by
-least squares on log-log axes. Beside the vectorised builder it times a straightforward
-per-pair loop (one target at a time through the same exact predicates) on the small cases,
-so the gain from vectorising is measured in the same run.
+Prints, per case (seeded random star polygons n = 10 ... 320, the paper's worst-case family
+§4.0.1, a 253-vertex ``map_bigpoly`` from the reference corpus or a generated rooms polygon of
+that size when the corpus is absent, and the shared warehouse map when present): the time of
+Algorithm 1 and of the graph on one worker, the numbers of segments, arcs and safe arcs, the
+cost per arc, peak traced memory per arc, today's time (the pre-issue-12 all-pairs partition
+and graph, ``synth.partition._visible_pairs_all`` and ``synth.graph._bounce_graph(sweep=False)``)
+in the same run, and the speed-up of 2 workers over 1. Then the growth exponents of graph time
+fitted against arcs and against segments (log-log least squares).
 
-Targets (issue 3, 2-core machine): n = 80 in under 1 s, n = 320 in under 60 s. Peak memory is
-what tracemalloc sees of Python and numpy allocations, in a run of its own.
+Targets (single worker): map_bigpoly-sized input under 1.5 s, star n = 80 under 0.5 s,
+n = 320 under 8 s, the warehouse under 10 s.
 
-Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1]``
+Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]``
 """
 
 from __future__ import annotations
@@ -20,105 +22,109 @@ import os
 import platform
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
 import synth
-from synth.generate import random_star, worst_case
-from synth.graph import bounce_graph, graph_stats
-from synth.partition import partition
-from synth.safety import _arcs_from
+from synth.environment import load_environment
+from synth.generate import random_star, rooms_and_corridors, worst_case
+from synth.graph import _bounce_graph, bounce_graph, graph_stats
+from synth.partition import _partition, _visible_pairs_all, partition
 
 SEED = 0
 IRREGULARITY, SPIKINESS = 0.4, 0.3
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+TARGETS = {"bigpoly": 1.5, "star n=80": 0.5, "star n=320": 8.0, "warehouse": 10.0}
 
 
-def measure(env, reps=1):
-    """Best-of-reps times of partition and graph, then a separate traced run for the peak
-    memory (tracemalloc slows numpy-heavy code several-fold, so it never overlaps timing)."""
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def measure(env, reps, old_max_segments, memory):
     best = None
     for _ in range(reps):
-        t0 = time.perf_counter()
-        part = partition(env)
-        t1 = time.perf_counter()
-        G = bounce_graph(part)
-        t2 = time.perf_counter()
-        rec = (t1 - t0, t2 - t1)
-        best = rec if best is None or sum(rec) < sum(best) else best
+        part, tp = timed(lambda: partition(env))
+        G, tg = timed(lambda p=part: bounce_graph(p, workers=1, max_arcs=None))
+        best = (tp, tg) if best is None or tp + tg < sum(best) else best
     st = graph_stats(G)
     del G
-    tracemalloc.start()
-    bounce_graph(partition(env))
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return {"partition_s": best[0], "graph_s": best[1], "peak_mb": peak / 2**20,
-            "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
+    _, t2 = timed(lambda: bounce_graph(part, workers=2, max_arcs=None))
+    old = None
+    if part.n_segments <= old_max_segments:
+        p_old, tpo = timed(lambda: _partition(env, _visible_pairs_all))
+        _, tgo = timed(lambda: _bounce_graph(p_old, timings=None, workers=1, sweep=False))
+        old = tpo + tgo
+    peak = None
+    if memory:
+        tracemalloc.start()
+        bounce_graph(partition(env), workers=1, max_arcs=None)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    return {"partition_s": best[0], "graph_s": best[1], "two_s": t2, "old_s": old,
+            "peak_mb": None if peak is None else peak / 2**20, "segments": st.n_segments,
+            "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
 
-def per_pair_loop_seconds(env) -> tuple[float, int]:
-    """The straightforward version: every ordered pair through the exact test on its own."""
-    part = partition(env)
-    e, u0 = part.seg_edge, part.seg_offset
-    u1 = u0 + part.seg_length
-    t0 = time.perf_counter()
-    arcs = 0
-    for i in range(part.n_segments):
-        for j in range(part.n_segments):
-            if i != j:
-                T, _ = _arcs_from(part.env, int(e[i]), float(u0[i]), float(u1[i]),
-                                  e[j : j + 1], u0[j : j + 1], u1[j : j + 1])
-                arcs += len(T)
-    return time.perf_counter() - t0, arcs
+def bigpoly():
+    path = SHARED / "corpus" / "models" / "map_bigpoly.json"
+    if path.exists():
+        return "bigpoly", load_environment(path)
+    return "bigpoly (generated)", rooms_and_corridors(19, seed=SEED, vertices_per_room=10)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=320)
-    ap.add_argument("--reps", type=int, default=3, help="timed repetitions; the best is kept")
+    ap.add_argument("--reps", type=int, default=1, help="timed repetitions; the best is kept")
+    ap.add_argument("--old-max-segments", type=int, default=2000,
+                    help="time today's all-pairs path only up to this many segments")
+    ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc runs")
+    ap.add_argument("--no-warehouse", action="store_true")
     args = ap.parse_args()
-    print(f"# synth {synth.__version__}, numpy {np.__version__}, python {platform.python_version()}"
-          f", {platform.machine()}, {os.cpu_count()} cores; star polygons seed={SEED} "
-          f"irregularity={IRREGULARITY} spikiness={SPIKINESS}")
-    rows = []
-    print(f"{'case':>16} {'n':>4} {'segments':>8} {'arcs':>8} {'safe':>7} {'part s':>7} "
-          f"{'graph s':>8} {'peak MB':>8}")
+    print(f"# synth {synth.__version__}, numpy {np.__version__}, python "
+          f"{platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores "
+          f"(affinity {len(os.sched_getaffinity(0))}); stars seed={SEED} "
+          f"irregularity={IRREGULARITY} spikiness={SPIKINESS}; times on 1 worker")
     cases = [(f"star n={n}", random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS,
                                          seed=SEED))
              for n in (10, 20, 40, 80, 160, 320) if n <= args.max_n]
-    cases += [(f"worst t={t}", worst_case(t)) for t in (2, 4, 6, 8, 12)
-              if 4 * t + 2 <= args.max_n]
+    cases += [(f"worst t={t}", worst_case(t)) for t in (2, 4, 8, 12) if 4 * t + 2 <= args.max_n]
+    cases.append(bigpoly())
+    wh = SHARED / "maps" / "warehouse.yaml"
+    if wh.exists() and not args.no_warehouse:
+        cases.append(("warehouse", load_environment(wh)))
+    print(f"{'case':>20} {'n':>5} {'segs':>6} {'arcs':>8} {'safe':>7} {'part s':>7} "
+          f"{'graph s':>8} {'us/arc':>7} {'peak MB':>8} {'B/arc':>6} {'today s':>8} "
+          f"{'x2 wrk':>6}")
+    rows = []
     for name, env in cases:
-        r = measure(env, args.reps)
-        rows.append((name, env.n_edges, r))
-        print(f"{name:>16} {env.n_edges:>4} {r['segments']:>8} {r['arcs']:>8} {r['safe_arcs']:>7}"
-              f" {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} {r['peak_mb']:>8.1f}", flush=True)
-    for fam in ("star", "worst"):
-        pts = [(r["arcs"], r["graph_s"]) for name, _, r in rows if name.startswith(fam)
-               and r["arcs"] > 1000]
-        if len(pts) >= 2:
-            a, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
-            slope = np.polyfit(a, t, 1)[0]
-            print(f"# {fam}: fitted exponent of graph time vs arcs: {slope:.2f} "
-                  f"(1.0 = linear in arcs)")
-    for name, _n, r in rows:
-        if name == "star n=80":
-            ok = r["partition_s"] + r["graph_s"] < 1.0
-            print(f"# target n=80 under 1 s: {r['partition_s'] + r['graph_s']:.2f} s "
-                  f"({'met' if ok else 'MISSED'})")
-        if name == "star n=320":
-            ok = r["partition_s"] + r["graph_s"] < 60.0
-            print(f"# target n=320 under 60 s: {r['partition_s'] + r['graph_s']:.2f} s "
-                  f"({'met' if ok else 'MISSED'})")
-    print("# straightforward per-pair loop (same predicates, one target per call):")
-    for n in (10, 20):
-        env = random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS, seed=SEED)
-        loop_s, loop_arcs = per_pair_loop_seconds(env)
-        t0 = time.perf_counter()
-        G = bounce_graph(env)
-        fast = time.perf_counter() - t0
-        assert loop_arcs == G.number_of_edges(), (loop_arcs, G.number_of_edges())
-        print(f"#   star n={n}: loop {loop_s:.3f} s, vectorised {fast:.3f} s, "
-              f"speed-up {loop_s / fast:.1f}x, same {loop_arcs} arcs")
+        r = measure(env, args.reps, args.old_max_segments, not args.no_memory)
+        rows.append((name, env, r))
+        tot = r["partition_s"] + r["graph_s"]
+        old = f"{r['old_s']:8.2f}" if r["old_s"] is not None else f"{'-':>8}"
+        mem = (f"{r['peak_mb']:8.1f} {r['peak_mb'] * 2**20 / max(r['arcs'], 1):6.0f}"
+               if r["peak_mb"] is not None else f"{'-':>8} {'-':>6}")
+        print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {r['arcs']:>8} "
+              f"{r['safe_arcs']:>7} {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} "
+              f"{1e6 * tot / max(r['arcs'], 1):>7.1f} {mem} {old} "
+              f"{r['graph_s'] / r['two_s']:>6.2f}", flush=True)
+    big = [(r["arcs"], r["segments"], r["partition_s"] + r["graph_s"]) for _, _, r in rows
+           if r["arcs"] > 1000]
+    if len(big) >= 2:
+        a, s, t = (np.log([b[k] for b in big]) for k in range(3))
+        print(f"# fitted exponent of build time vs arcs: {np.polyfit(a, t, 1)[0]:.2f}, "
+              f"vs segments: {np.polyfit(s, t, 1)[0]:.2f} (over {len(big)} cases)")
+    for name, _env, r in rows:
+        key = "bigpoly" if name.startswith("bigpoly") else name
+        if key in TARGETS:
+            tot = r["partition_s"] + r["graph_s"]
+            old = "" if r["old_s"] is None else f", today {r['old_s']:.2f} s"
+            print(f"# target {name} under {TARGETS[key]} s: {tot:.2f} s "
+                  f"({'met' if tot < TARGETS[key] else 'MISSED'}){old}")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ import networkx as nx
 import numpy as np
 
 from synth.environment import Environment
+from synth.errors import InvalidQueryError
 from synth.partition import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
 from synth.visibility import candidate_pairs
@@ -62,6 +63,9 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 _WORKER_CTX = None
 #: Graphs with fewer segments are built in one process (forking costs more than it saves).
 PARALLEL_MIN_SEGMENTS = 250
+#: Default bound on the arcs of one build: about 24 GiB at the ~2 KiB per arc a built graph
+#: takes (networkx attribute dicts and interval tuples; ``benchmarks/bench_graph.py``).
+DEFAULT_MAX_ARCS = 12_000_000
 
 
 def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
@@ -156,16 +160,33 @@ class _Sources:
             self.pool.terminate()
         return False
 
-    def __call__(self, fn, sources) -> list:
+    def __call__(self, fn, sources, stage: str = "", progress=None) -> list:
         sources = list(sources)
-        if self.pool is None or len(sources) < 2 * self.n:
-            return [fn(self.ctx, s) for s in sources]
-        return self.pool.map(_in_worker, [(fn, s) for s in sources],
-                             chunksize=max(1, len(sources) // (8 * self.n)))
+        total = len(sources)
+        step = max(1, total // 50)
+        t0 = time.perf_counter()
+
+        def tick(done):
+            if progress is not None and (done % step == 0 or done == total):
+                progress(stage, done, total, done / max(time.perf_counter() - t0, 1e-9))
+
+        out = []
+        if self.pool is None or total < 2 * self.n:
+            for k, src in enumerate(sources, 1):
+                out.append(fn(self.ctx, src))
+                tick(k)
+            return out
+        it = self.pool.imap(_in_worker, [(fn, s) for s in sources],
+                            chunksize=max(1, min(64, total // (8 * self.n))))
+        for k, res in enumerate(it, 1):
+            out.append(res)
+            tick(k)
+        return out
 
 
 def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
-                 workers: int | None = None) -> nx.DiGraph:
+                 workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
+                 progress=None) -> nx.DiGraph:
     """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
 
     Parameters
@@ -179,6 +200,13 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         ``SYNTH_WORKERS`` if set, else one per core (at most 8) for graphs of at least
         ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1. The result
         does not depend on it.
+    max_arcs : int or None
+        Refuse (``InvalidQueryError``, before the expensive passes) when the sweep's estimate
+        of the arcs (the candidate pairs, an upper bound) exceeds this; None: no limit. The
+        default is sized for 24 GiB of memory.
+    progress : callable, optional
+        Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
+        50 times per pass, stages ``"arcs"`` and ``"reverse arcs"``: for a progress bar.
 
     Returns
     -------
@@ -195,10 +223,12 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     >>> G[0][1]["side"], [round(x, 4) for x in G[0][1]["interval"]]
     ('right', [0.0, 0.7854])
     """
-    return _bounce_graph(env, timings=timings, workers=workers, sweep=True)
+    return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
+                         progress=progress)
 
 
-def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
+def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
+                  progress=None, arrays_out: dict | None = None) -> nx.DiGraph:
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
     kept for the tests' and the benchmark's comparison)."""
     t0 = time.perf_counter()
@@ -215,8 +245,14 @@ def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
     # sources over worker processes on large graphs (the 2-core machines we target).
     n_workers = _workers(workers, m)
     cand = candidate_pairs(part) if sweep else None
+    estimate = cand.nnz if cand is not None else m * (m - 1)
+    log.debug("graph: %d segments, at most %d arcs", m, estimate)
+    if max_arcs is not None and estimate > max_arcs:
+        raise InvalidQueryError(
+            f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
+            f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
     with _Sources(n_workers, (part, env, e_all, u0_all, u1_all, cand)) as run:
-        res1 = run(_pass1, range(m - 1))
+        res1 = run(_pass1, range(m - 1), "arcs", progress)
         lower: list[list[int]] = [[] for _ in range(m)]
         lower_clear: list[list[bool]] = [[] for _ in range(m)]
         for i, T, _c, clear in res1:
@@ -225,7 +261,7 @@ def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
                 lower_clear[j].append(c)
         res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
                              np.array(lower_clear[j], dtype=bool))
-                            for j in range(1, m) if lower[j]])
+                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
     for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))
@@ -253,6 +289,18 @@ def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
         ci = cj = np.zeros(0, dtype=np.int64)
         lo = hi = np.zeros(0)
     t3 = time.perf_counter()
+    if arrays_out is not None:
+        arrays_out.update(ai=ai, aj=aj, ci=ci, cj=cj, lo=lo, hi=hi)
+    G = graph_from_arrays(part, ai, aj, ci, cj, lo, hi)
+    t4 = time.perf_counter()
+    if timings is not None:
+        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
+    return G
+
+
+def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
+    """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,
+    hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from."""
     # Tens of thousands of small dicts: the cyclic garbage collector would rescan them all
     # several times while they are made, for nothing (none of them forms a cycle).
     gc_was = gc.isenabled()
@@ -265,9 +313,6 @@ def _bounce_graph(env, *, timings, workers, sweep: bool) -> nx.DiGraph:
     # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
     # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
     nx.freeze(G)
-    t4 = time.perf_counter()
-    if timings is not None:
-        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
 
 

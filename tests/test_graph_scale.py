@@ -88,3 +88,68 @@ def test_graph_inside_a_process_pool_executor():
     with concurrent.futures.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as ex:
         got = ex.submit(_arcs_in_child, "office").result(timeout=600)
     assert got == ref
+
+
+def test_max_arcs_refuses_with_the_estimate():
+    from synth.errors import InvalidQueryError
+
+    env = load_environment("two_rooms")
+    n = bounce_graph(env).number_of_edges()
+    with pytest.raises(InvalidQueryError, match="max_arcs=10"):
+        bounce_graph(env, max_arcs=10)
+    assert bounce_graph(env, max_arcs=None).number_of_edges() == n
+
+
+def test_progress_reports_every_stage_to_the_end():
+    seen = []
+    bounce_graph(load_environment("two_rooms"), workers=1,
+                 progress=lambda stage, done, total, rate: seen.append((stage, done, total)))
+    stages = {s for s, _, _ in seen}
+    assert stages == {"arcs", "reverse arcs"}
+    for st in stages:
+        last = [x for x in seen if x[0] == st][-1]
+        assert last[1] == last[2] > 0
+
+
+# ---------------------------------------------------------------------------- disk cache
+def test_cache_round_trip_gives_the_same_graph(tmp_path):
+    from synth.cache import cached_bounce_graph
+
+    env = load_environment("office")
+    a = cached_bounce_graph(env, directory=tmp_path)
+    b = cached_bounce_graph(env, directory=tmp_path)
+    assert (a.graph["cache"], b.graph["cache"]) == ("stored", "hit")
+    assert_same_graph(bounce_graph(env), b)
+    assert_same_graph(a, b)
+
+
+def test_cache_rebuilds_a_corrupt_or_stale_entry(tmp_path):
+    from synth.cache import cached_bounce_graph, graph_key
+
+    env = load_environment("two_rooms")
+    ref = bounce_graph(env)
+    cached_bounce_graph(env, directory=tmp_path)
+    path = tmp_path / f"{graph_key(env)}.npz"
+    path.write_bytes(path.read_bytes()[:200])            # truncated
+    G = cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "stored"
+    assert_same_graph(ref, G)
+    # An entry of another environment under this key (stale or tampered): never trusted.
+    other = tmp_path / "other"
+    cached_bounce_graph(load_environment("office"), directory=other)
+    (other / f"{graph_key(load_environment('office'))}.npz").replace(path)
+    G = cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "stored"
+    assert_same_graph(ref, G)
+    assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
+
+
+def test_cache_off_and_environment_variable(tmp_path, monkeypatch):
+    from synth.cache import cache_dir, cached_bounce_graph
+
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "c"))
+    assert cache_dir() == tmp_path / "c"
+    env = load_environment("square")
+    assert cached_bounce_graph(env, cache=False).graph["cache"] == "off"
+    assert not (tmp_path / "c").exists()
+    assert cached_bounce_graph(env).graph["cache"] == "stored"

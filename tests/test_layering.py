@@ -31,6 +31,7 @@ ORDER = (
     "visibility",
     "safety",
     "graph",
+    "cache",
     "plan",
     "sets",
     "occupancy",

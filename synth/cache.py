@@ -1,0 +1,160 @@
+"""Bounce graphs stored on disk, keyed by the environment's content and synth's version.
+
+A graph is stored as arrays (``.npz``: its arcs and certified intervals, plus the partition's
+segment endpoints as a check) and one JSON header (format, synth version, key), never as a
+pickle. Loading rebuilds the ``networkx`` graph with :func:`synth.graph.graph_from_arrays` from
+a fresh partition of the environment; an entry that fails any check (unreadable, another
+version or key, shapes, index ranges, segments that differ from the partition) is rebuilt and
+overwritten, never trusted.
+
+The folder is ``$SYNTH_CACHE`` if set, else ``~/.cache/synth``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+import synth
+from synth.environment import Environment
+from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, graph_from_arrays
+from synth.partition import partition
+
+__all__ = ["cached_bounce_graph", "cache_dir", "graph_key"]
+
+log = logging.getLogger(__name__)
+
+FORMAT = 1
+_ARRAYS = ("ai", "aj", "ci", "cj", "lo", "hi")
+
+
+def cache_dir() -> Path:
+    """``$SYNTH_CACHE`` or ``~/.cache/synth``."""
+    env = os.environ.get("SYNTH_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "synth"
+
+
+def graph_key(env: Environment) -> str:
+    """Hex digest of the environment's geometry, its tolerance and synth's version.
+
+    Examples
+    --------
+    >>> from synth.environment import load_environment
+    >>> len(graph_key(load_environment("square")))
+    64
+    """
+    blob = json.dumps({"format": FORMAT, "version": synth.__version__,
+                       "outer": env.outer.tolist(), "holes": [h.tolist() for h in env.holes],
+                       "tolerance": float(env.tolerance)}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
+                        workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
+                        progress=None) -> nx.DiGraph:
+    """:func:`synth.graph.bounce_graph`, read from the disk cache when a valid entry exists.
+
+    Parameters
+    ----------
+    env : Environment
+    cache : bool
+        False: build and neither read nor write (``--no-cache``).
+    directory : path, optional
+        Cache folder (default :func:`cache_dir`).
+    workers, max_arcs, progress
+        As for :func:`synth.graph.bounce_graph` (used when building).
+
+    Returns
+    -------
+    networkx.DiGraph
+        Equal to ``bounce_graph(env)``; ``G.graph["cache"]`` is ``"hit"``, ``"stored"`` or
+        ``"off"``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from synth.environment import load_environment
+    >>> env = load_environment("square")
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     a = cached_bounce_graph(env, directory=d)
+    ...     b = cached_bounce_graph(env, directory=d)
+    >>> a.graph["cache"], b.graph["cache"], sorted(a.edges) == sorted(b.edges)
+    ('stored', 'hit', True)
+    """
+    if not cache:
+        G = _bounce_graph(env, timings=None, workers=workers, sweep=True, max_arcs=max_arcs,
+                          progress=progress)
+        G.graph["cache"] = "off"
+        return G
+    folder = Path(directory) if directory is not None else cache_dir()
+    key = graph_key(env)
+    path = folder / f"{key}.npz"
+    part = partition(env)
+    if path.exists():
+        try:
+            G = _load(path, key, part)
+            G.graph["cache"] = "hit"
+            return G
+        except Exception as exc:  # noqa: BLE001 - any defect means: rebuild, never trust
+            log.warning("graph cache entry %s unusable (%s): rebuilding", path, exc)
+    arrays: dict = {}
+    G = _bounce_graph(part, timings=None, workers=workers, sweep=True, max_arcs=max_arcs,
+                      progress=progress, arrays_out=arrays)
+    try:
+        _store(path, key, part, arrays)
+        G.graph["cache"] = "stored"
+    except OSError as exc:
+        log.warning("graph cache: could not write %s (%s)", path, exc)
+        G.graph["cache"] = "off"
+    return G
+
+
+def _header(key: str, part) -> dict:
+    return {"format": FORMAT, "version": synth.__version__, "key": key,
+            "segments": int(part.n_segments)}
+
+
+def _store(path: Path, key: str, part, arrays: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = np.frombuffer(json.dumps(_header(key, part)).encode(), dtype=np.uint8)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, header=header, seg_start=np.asarray(part.seg_start),
+                     seg_end=np.asarray(part.seg_end), **{k: arrays[k] for k in _ARRAYS})
+        os.replace(tmp, path)  # atomic: a reader sees the old entry or the new one
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _load(path: Path, key: str, part) -> nx.DiGraph:
+    with np.load(path, allow_pickle=False) as z:
+        header = json.loads(bytes(z["header"]).decode())
+        if header != _header(key, part):
+            raise ValueError(f"stale header {header}")
+        if not (np.array_equal(z["seg_start"], part.seg_start)
+                and np.array_equal(z["seg_end"], part.seg_end)):
+            raise ValueError("segments differ from the partition")
+        a = {k: z[k] for k in _ARRAYS}
+    m = part.n_segments
+    n_arcs, n_iv = len(a["ai"]), len(a["ci"])
+    ints = [a[k] for k in ("ai", "aj", "ci", "cj")]
+    if (len(a["aj"]) != n_arcs or any(len(a[k]) != n_iv for k in ("cj", "lo", "hi"))
+            or any(x.dtype.kind != "i" or x.ndim != 1 for x in ints)
+            or any(len(x) and (x.min() < 0 or x.max() >= m) for x in ints)
+            or any(a[k].dtype.kind != "f" or not np.isfinite(a[k]).all() for k in ("lo", "hi"))
+            or (a["lo"] > a["hi"]).any()):
+        raise ValueError("malformed arrays")
+    arcs = set(zip(a["ai"].tolist(), a["aj"].tolist(), strict=True))
+    if len(arcs) != n_arcs or not set(zip(a["ci"].tolist(), a["cj"].tolist(),
+                                          strict=True)) <= arcs:
+        raise ValueError("intervals on arcs that do not exist")
+    return graph_from_arrays(part, *(a[k] for k in _ARRAYS))
