@@ -18,10 +18,10 @@ import math
 from pathlib import Path
 
 from synth.cli.common import nonneg_width, positive_int, save_plot, write_json
+from synth.cli.graph_options import add_graph_options, graph_for
 from synth.environment import DEFAULT_MODEL, load_environment
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
-from synth.graph import bounce_graph
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
 from synth.sets import BoundarySet
@@ -158,6 +158,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="only stages at least W radians wide")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json)")
+    add_graph_options(p)
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots")
     return p
 
@@ -187,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         start, goal = args.start, args.goal
     env = load_environment(args.model or DEFAULT_MODEL)
-    G = bounce_graph(env)
+    G = graph_for(env, args)
     objectives = list(dict.fromkeys(args.objective or DEFAULT_OBJECTIVES))
     plans = [_plan_one(G, start, goal, name, args) for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
