@@ -61,8 +61,10 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 #: The build's inputs inside a worker process, set once by the pool's initializer (the
 #: parent never touches it, so concurrent builds in one process cannot interfere).
 _WORKER_CTX = None
-#: Graphs with fewer segments are built in one process (forking costs more than it saves).
-PARALLEL_MIN_SEGMENTS = 250
+#: Graphs with fewer segments are built in one process (forking costs more than it saves:
+#: benchmarks/bench_graph.py measured 2 workers at 0.3-0.95x of one below ~500 segments on
+#: a shared 2-core machine, 1.1-1.4x above).
+PARALLEL_MIN_SEGMENTS = 500
 #: Default bound on the arcs of one build: about 24 GiB at the ~2 KiB per arc a built graph
 #: takes (networkx attribute dicts and interval tuples; ``benchmarks/bench_graph.py``).
 DEFAULT_MAX_ARCS = 12_000_000
