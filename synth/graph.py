@@ -36,8 +36,10 @@ import networkx as nx
 import numpy as np
 
 from synth.environment import Environment
+from synth.errors import InvalidQueryError
 from synth.partitioning import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
+from synth.visibility import candidate_pairs
 
 __all__ = [
     "bounce_graph",
@@ -59,8 +61,13 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 #: The build's inputs inside a worker process, set once by the pool's initializer (the
 #: parent never touches it, so concurrent builds in one process cannot interfere).
 _WORKER_CTX = None
-#: Graphs with fewer segments are built in one process (forking costs more than it saves).
-PARALLEL_MIN_SEGMENTS = 250
+#: Graphs with fewer segments are built in one process (forking costs more than it saves:
+#: benchmarks/bench_graph.py measured 2 workers at 0.3-0.95x of one below ~500 segments on
+#: a shared 2-core machine, 1.1-1.4x above).
+PARALLEL_MIN_SEGMENTS = 500
+#: Default bound on the arcs of one build: about 24 GiB at the ~2 KiB per arc a built graph
+#: takes (networkx attribute dicts and interval tuples; ``benchmarks/bench_graph.py``).
+DEFAULT_MAX_ARCS = 12_000_000
 
 
 def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
@@ -80,8 +87,13 @@ def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray
 
 
 def _pass1(ctx, i: int):
-    part, env, e, u0, u1 = ctx
-    rest = _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
+    part, env, e, u0, u1, cand = ctx
+    if cand is None:
+        rest = np.arange(i + 1, len(e))
+    else:
+        row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
+        rest = np.sort(row[row > i]).astype(np.int64)
+    rest = _facing(part, i, rest, env.tolerance)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
                          u1[rest], clear_out=clr)
@@ -90,7 +102,7 @@ def _pass1(ctx, i: int):
 
 def _pass2(ctx, task):
     j, P, clear = task
-    _, env, e, u0, u1 = ctx
+    _, env, e, u0, u1, _cand = ctx
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear)
     return j, P[T], cand, None
@@ -99,11 +111,21 @@ def _pass2(ctx, task):
 def _workers(workers: int | None, m: int) -> int:
     if workers is None and os.environ.get("SYNTH_WORKERS"):
         workers = int(os.environ["SYNTH_WORKERS"])  # e.g. SYNTH_WORKERS=1: never fork
+    if mp.current_process().daemon:
+        return 1  # a daemonic process (multiprocessing, Dask, joblib workers) may not fork
     if workers is not None:
         return max(1, int(workers))
     if m < PARALLEL_MIN_SEGMENTS or "fork" not in mp.get_all_start_methods():
         return 1
-    return max(1, min(os.cpu_count() or 1, 8))
+    return max(1, min(_cpus(), 8))
+
+
+def _cpus() -> int:
+    """CPUs this process may run on (affinity, cgroup-pinned containers), not the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def _set_worker_ctx(ctx) -> None:
@@ -140,16 +162,33 @@ class _Sources:
             self.pool.terminate()
         return False
 
-    def __call__(self, fn, sources) -> list:
+    def __call__(self, fn, sources, stage: str = "", progress=None) -> list:
         sources = list(sources)
-        if self.pool is None or len(sources) < 2 * self.n:
-            return [fn(self.ctx, s) for s in sources]
-        return self.pool.map(_in_worker, [(fn, s) for s in sources],
-                             chunksize=max(1, len(sources) // (8 * self.n)))
+        total = len(sources)
+        step = max(1, total // 50)
+        t0 = time.perf_counter()
+
+        def tick(done):
+            if progress is not None and (done % step == 0 or done == total):
+                progress(stage, done, total, done / max(time.perf_counter() - t0, 1e-9))
+
+        out = []
+        if self.pool is None or total < 2 * self.n:
+            for k, src in enumerate(sources, 1):
+                out.append(fn(self.ctx, src))
+                tick(k)
+            return out
+        it = self.pool.imap(_in_worker, [(fn, s) for s in sources],
+                            chunksize=max(1, min(64, total // (8 * self.n))))
+        for k, res in enumerate(it, 1):
+            out.append(res)
+            tick(k)
+        return out
 
 
 def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
-                 workers: int | None = None) -> nx.DiGraph:
+                 workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
+                 progress=None) -> nx.DiGraph:
     """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
 
     Parameters
@@ -163,6 +202,13 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         ``SYNTH_WORKERS`` if set, else one per core (at most 8) for graphs of at least
         ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1. The result
         does not depend on it.
+    max_arcs : int or None
+        Refuse (``InvalidQueryError``, before the expensive passes) when the sweep's estimate
+        of the arcs (the candidate pairs, an upper bound) exceeds this; None: no limit. The
+        default is sized for 24 GiB of memory.
+    progress : callable, optional
+        Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
+        50 times per pass, stages ``"arcs"`` and ``"reverse arcs"``: for a progress bar.
 
     Returns
     -------
@@ -179,6 +225,14 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     >>> G[0][1]["side"], [round(x, 4) for x in G[0][1]["interval"]]
     ('right', [0.0, 0.7854])
     """
+    return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
+                         progress=progress)
+
+
+def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
+                  progress=None, arrays_out: dict | None = None) -> nx.DiGraph:
+    """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
+    kept for the tests' and the benchmark's comparison)."""
     t0 = time.perf_counter()
     part = env if isinstance(env, Partition) else partition(env)
     env = part.env
@@ -192,8 +246,15 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     # other direction of every arc, in its own source's frame.  Both passes split their
     # sources over worker processes on large graphs (the 2-core machines we target).
     n_workers = _workers(workers, m)
-    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all)) as run:
-        res1 = run(_pass1, range(m - 1))
+    cand = candidate_pairs(part) if sweep else None
+    estimate = cand.nnz if cand is not None else m * (m - 1)
+    log.debug("graph: %d segments, at most %d arcs", m, estimate)
+    if max_arcs is not None and estimate > max_arcs:
+        raise InvalidQueryError(
+            f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
+            f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
+    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all, cand)) as run:
+        res1 = run(_pass1, range(m - 1), "arcs", progress)
         lower: list[list[int]] = [[] for _ in range(m)]
         lower_clear: list[list[bool]] = [[] for _ in range(m)]
         for i, T, _c, clear in res1:
@@ -202,7 +263,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                 lower_clear[j].append(c)
         res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
                              np.array(lower_clear[j], dtype=bool))
-                            for j in range(1, m) if lower[j]])
+                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
     for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))
@@ -230,6 +291,18 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         ci = cj = np.zeros(0, dtype=np.int64)
         lo = hi = np.zeros(0)
     t3 = time.perf_counter()
+    if arrays_out is not None:
+        arrays_out.update(ai=ai, aj=aj, ci=ci, cj=cj, lo=lo, hi=hi)
+    G = graph_from_arrays(part, ai, aj, ci, cj, lo, hi)
+    t4 = time.perf_counter()
+    if timings is not None:
+        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
+    return G
+
+
+def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
+    """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,
+    hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from."""
     # Tens of thousands of small dicts: the cyclic garbage collector would rescan them all
     # several times while they are made, for nothing (none of them forms a cycle).
     gc_was = gc.isenabled()
@@ -242,9 +315,6 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
     # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
     nx.freeze(G)
-    t4 = time.perf_counter()
-    if timings is not None:
-        timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -17,6 +19,9 @@ from synth.model_files import load_environment, model_names
 settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("repeatable")
+
+# Graphs the CLI caches go to a folder of this run, never to the user's ~/.cache/synth.
+os.environ["SYNTH_CACHE"] = tempfile.mkdtemp(prefix="synth-test-cache-")
 
 #: The repository's parent folder holds ``shared/`` (paper, design notes, reference corpus).
 SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"

@@ -36,6 +36,7 @@ ORDER = (
     "visibility",
     "safety",
     "graph",
+    "cache",
     "plan",
     "sets",
     "grid_sim",

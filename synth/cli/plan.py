@@ -19,9 +19,9 @@ import math
 from pathlib import Path
 
 from synth.cli.common import load_model, nonneg_width, positive_int, save_plot, write_json
+from synth.cli.graph_options import add_graph_options, graph_for
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
-from synth.graph import bounce_graph
 from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
@@ -175,6 +175,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
                    "(.png, .svg or .pdf)")
+    add_graph_options(p)
     return p
 
 
@@ -214,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
                 env.edge_of_user(bs.index)
             except InvalidQueryError as exc:
                 raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
-    G = bounce_graph(env)
+    G = graph_for(env, args)
     plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
              for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
