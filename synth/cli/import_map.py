@@ -13,15 +13,15 @@ file written loads back with :func:`synth.load_environment`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 from synth.cli.common import save_plot, write_json
 from synth.errors import InvalidQueryError
 from synth.map_import import import_map
+from synth.model_files import environment_to_text
 
-__all__ = ["add_parser", "run", "environment_text"]
+__all__ = ["add_parser", "run"]
 
 SUFFIXES = (".json", ".geojson", ".wkt")
 
@@ -77,36 +77,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
-def environment_text(env, suffix: str, meta: dict | None = None) -> str:
-    """The model file text of ``env`` for a ``.json``, ``.geojson`` or ``.wkt`` suffix.
-
-    Examples
-    --------
-    >>> from synth.model_files import load_environment
-    >>> environment_text(load_environment("square"), ".wkt")[:20]
-    'POLYGON ((0 0, 100 0'
-    """
-    suffix = suffix.lower()
-    if suffix == ".json":
-        data = env.to_dict()
-        if meta:
-            data["import"] = meta
-        return json.dumps(data, indent=1) + "\n"
-    if suffix == ".geojson":
-        close = lambda r: [*r.tolist(), r[0].tolist()]  # noqa: E731 (GeoJSON rings close)
-        props = {"name": env.name, "description": env.description, "source": env.source}
-        if meta:
-            props["import"] = meta
-        feature = {"type": "Feature", "properties": props,
-                   "geometry": {"type": "Polygon",
-                                "coordinates": [close(r) for r in env.rings]}}
-        return json.dumps(feature, indent=1) + "\n"
-    if suffix == ".wkt":
-        return env.polygon().wkt + "\n"
-    raise InvalidQueryError(f"cannot write a model file with suffix {suffix or '(none)'!r} "
-                            f"(use {', '.join(SUFFIXES)})")
-
-
 def run(args) -> int:
     """Import the map, print what came out, write ``--out`` (and ``--plot``)."""
     out = Path(args.out)
@@ -132,7 +102,9 @@ def run(args) -> int:
         write_json(args.out, data, "environment")
     else:
         try:
-            out.write_text(environment_text(env, out.suffix, imp.to_dict()))
+            # GeoJSON and WKT carry the rings (and GeoJSON the provenance); the import record
+            # goes into the JSON form only.
+            out.write_text(environment_to_text(env, out.suffix.lower().lstrip(".")))
         except OSError as exc:
             raise InvalidQueryError(f"{args.out}: cannot write ({exc.strerror or exc})") from None
         print(f"wrote {args.out}")
