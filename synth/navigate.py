@@ -151,6 +151,15 @@ class _Block:
         return cls(u, np.asarray(v, dtype=np.int64)[order], lo, hi, hi - lo,
                    first_id + np.arange(len(u)), np.searchsorted(u, np.arange(n_nodes + 1)))
 
+    def clip(self, angle: float, n_nodes: int) -> _Block:
+        """Every interval cut to [angle, π − angle] (a sub-interval of a safe one is safe);
+        arcs left empty are dropped."""
+        lo, hi = np.maximum(self.lo, angle), np.minimum(self.hi, math.pi - angle)
+        keep = hi > lo
+        u = self.u[keep]
+        return _Block(u, self.v[keep], lo[keep], hi[keep], (hi - lo)[keep], self.ids[keep],
+                      np.searchsorted(u, np.arange(n_nodes + 1)))
+
     def select(self, keep: np.ndarray, n_nodes: int) -> _Block:
         if keep.all():
             return self
@@ -454,7 +463,8 @@ def check_options(max_bounces, min_width) -> None:
 
 
 def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
-                    max_bounces: int = 10, min_width: float = 0.0) -> Plan:
+                    max_bounces: int = 10, min_width: float = 0.0,
+                    min_incidence: float = 0.0) -> Plan:
     """The optimal guaranteed plan from ``start`` to ``goal`` for one objective.
 
     Parameters
@@ -470,6 +480,11 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         k, the largest number of stages (bounces) a plan may have; at least 1.
     min_width : float
         W: only stages whose action interval is at least W radians wide.
+    min_incidence : float
+        A: no stage leaves within A radians of its wall: every interval is cut to
+        [A, π − A] before the search (default 0: the safe intervals as certified, rounded
+        inward by ``env.tolerances.rounding``; a plan that still grazes says so in
+        ``Plan.warnings``).
 
     Returns
     -------
@@ -502,11 +517,16 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
             f"objective {objective!r} is not one of {', '.join(OBJECTIVES)}"
         )
     check_options(max_bounces, min_width)
+    if not (isinstance(min_incidence, (int, float)) and 0.0 <= min_incidence < 0.5 * math.pi):
+        raise InvalidQueryError(f"min_incidence must be in [0, pi/2) radians, got "
+                                f"{min_incidence!r}")
     part: Partition = G.graph["partition"]
     S = resolve_set(part, start, "start")
     T = resolve_set(part, goal, "goal")
     k = int(max_bounces)
     blocks_all, n = _blocks(G, part, S, T, 0.0)
+    if min_incidence > 0:
+        blocks_all = [b.clip(float(min_incidence), n) for b in blocks_all]
     n_nodes = n
     blocks = ([b.select(b.width >= min_width, n_nodes) for b in blocks_all] if min_width > 0
               else blocks_all)
@@ -521,6 +541,8 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                   max_bounces=k, min_width=float(min_width))
     if found is None:
         reason = _infeasible_reason(blocks_all, blocks, n, objective, k, min_width)
+        if min_incidence > 0:
+            reason += f" (every interval cut to [{min_incidence:g}, pi - {min_incidence:g}])"
         t3 = time.perf_counter()
         return Plan(stages=(), value=None, status=Status.INFEASIBLE, reason=reason,
                     certified=False, timings=timings(prepare=t1 - t0, search=t2 - t1,

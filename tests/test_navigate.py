@@ -443,3 +443,26 @@ def test_graph_is_read_not_copied(G2):
     assert arc_table(G2) is t1
     assert (G2.number_of_nodes(), G2.number_of_edges(), dict(G2.graph)) == before
     assert len(t1.u) == sum(len(d[INTERVALS]) for *_, d in G2.edges(data=True))
+
+
+def test_min_incidence_keeps_every_stage_off_its_wall(G2):
+    # The widest 0 -> 16 plan's stage 2 reaches heading pi (it grazes its wall); with a
+    # minimum incidence A every interval lies in [A, pi - A], the plan is certified and
+    # no wider plan of at most 4 bounces exists under it (brute force over clipped walks).
+    free = plan_navigation(G2, 0, 16, objective="widest")
+    assert free.warnings
+    A = 0.05
+    cut = plan_navigation(G2, 0, 16, objective="widest", min_incidence=A, max_bounces=4)
+    assert cut.found and cut.certified and cut.warnings == ()
+    assert all(A <= lo < hi <= math.pi - A for lo, hi in cut.intervals)
+    assert cut.narrowest_width <= free.narrowest_width
+    best = 0.0
+    for _segs, ivs in _walks(G2, *_whole_segment_sets(G2, 0, 16), k=4):
+        clipped = [(max(a, A), min(b, math.pi - A)) for a, b in ivs]
+        if all(b > a for a, b in clipped):
+            best = max(best, min(b - a for a, b in clipped))
+    assert cut.narrowest_width == pytest.approx(best, abs=1e-12)
+    none = plan_navigation(G2, 0, 16, objective="widest", min_incidence=1.5)
+    assert not none.found and "cut to [1.5" in none.reason
+    with pytest.raises(InvalidQueryError, match="min_incidence"):
+        plan_navigation(G2, 0, 16, min_incidence=2.0)

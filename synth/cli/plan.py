@@ -171,6 +171,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide (default 0)")
+    p.add_argument("--min-incidence", type=nonneg_width, default=0.0, metavar="A",
+                   help="no stage leaves within A radians of its wall: intervals cut to "
+                        "[A, pi - A] (default 0: as certified; funnel plans keep their own "
+                        "bound of 0.005 rad)")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
@@ -192,7 +196,7 @@ def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
                            min_width=args.min_width)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
-                           min_width=args.min_width)
+                           min_width=args.min_width, min_incidence=args.min_incidence)
 
 
 def run(args: argparse.Namespace) -> int:
