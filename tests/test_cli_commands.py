@@ -178,3 +178,16 @@ def test_plan_objectives_come_from_the_library():
     assert PLAN_OBJECTIVES[:len(OBJECTIVES)] == OBJECTIVES
     assert sorted(FUNNEL_ALIASES.values()) == sorted(FUNNEL_OBJECTIVES)
     assert FUNNEL_ALIASES == {"funnel": "widest", "funnel-localize": "localize"}
+
+
+def test_patrol_min_incidence_bounds_every_stage(tmp_path):
+    import json
+
+    from synth.cli import main
+
+    out = tmp_path / "p.json"
+    assert main(["patrol", "square", "--edges", "0,1,2,3", "--min-incidence", "0.1",
+                 "--json", str(out), "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert d["certified"] and all(0.1 - 1e-9 <= s["actions"][0] < s["actions"][1]
+                                  <= math.pi - 0.1 + 1e-9 for s in d["stages"])

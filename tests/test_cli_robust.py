@@ -50,7 +50,7 @@ def test_unwritable_json_is_refused_before_the_graph_is_built(capsys, tmp_path, 
     import synth.cli.patrol as patrol_cli
 
     called = []
-    monkeypatch.setattr(patrol_cli, "bounce_graph", lambda env: called.append(1))
+    monkeypatch.setattr(patrol_cli, "graph_for", lambda env, args: called.append(1))
     code, _, err = _run(capsys, "patrol", "square", "--edges", "0,1,2,3", "--json",
                         str(tmp_path / "missing" / "p.json"))
     _one_line(code, err, "cannot write: folder")

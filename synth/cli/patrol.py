@@ -19,8 +19,9 @@ from synth.cli.common import (
     unit_interval,
     write_json,
 )
+from synth.cli.graph_options import add_graph_options, graph_for
 from synth.errors import InvalidQueryError
-from synth.graph import bounce_graph
+from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
 
@@ -47,12 +48,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-bounces", type=positive_int, default=None, metavar="K",
                    help="bounces per lap; more than the walls allows intermediate bounces "
                         "(default: one per wall)")
+    p.add_argument("--min-incidence", type=positive_float, default=DEFAULT_MARGIN,
+                   metavar="A", help="no stage leaves within A radians of its wall "
+                   f"(default {DEFAULT_MARGIN:g})")
     p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",
                    help="position accuracy for the laps-to-epsilon count, model units "
                         "(default 1e-3 of the first segment's length)")
     p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout)")
     p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
                    "(.png, .svg or .pdf)")
+    add_graph_options(p)
     return p
 
 
@@ -69,9 +74,10 @@ def run(args: argparse.Namespace) -> int:
         kw = {"edges": tuple(internal)}
     else:
         kw = {"segments": args.segments}
-    G = bounce_graph(env)
+    G = graph_for(env, args)
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
-                        max_bounces=args.max_bounces, epsilon=args.epsilon)
+                        max_bounces=args.max_bounces, epsilon=args.epsilon,
+                        margin=args.min_incidence)
     result = plan_patrol(G, query)
     print(patrol_report(result, env))
     if args.json:
