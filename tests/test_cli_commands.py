@@ -191,3 +191,22 @@ def test_patrol_min_incidence_bounds_every_stage(tmp_path):
     d = json.loads(out.read_text())
     assert d["certified"] and all(0.1 - 1e-9 <= s["actions"][0] < s["actions"][1]
                                   <= math.pi - 0.1 + 1e-9 for s in d["stages"])
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["plan", "two_rooms", "--start", "0", "--goal", "16", "--min-incidence", "2"],
+     "--min-incidence: 2 is not an angle in [0, 1.571) radians"),
+    (["patrol", "square", "--edges", "0,1,2,3", "--min-incidence", "0"],
+     "--min-incidence: 0 is not an angle in (0, 0.5) radians"),
+])
+def test_min_incidence_out_of_range_is_refused_before_any_work(argv, msg, capsys, monkeypatch):
+    import synth.cli.patrol as patrol_cli
+    import synth.cli.plan as plan_cli
+    from synth.cli import main
+
+    built = []
+    for mod in (plan_cli, patrol_cli):
+        monkeypatch.setattr(mod, "graph_for", lambda env, args: built.append(1))
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert msg in err and len(err.splitlines()) == 1 and built == []

@@ -69,6 +69,25 @@ def nonneg_width(text: str) -> float:
     return value
 
 
+def incidence(upper: float, *, zero: bool = True):
+    """argparse type factory: a minimum incidence angle in [0, upper) radians ((0, upper)
+    when ``zero`` is False), checked before any computation.
+
+    >>> incidence(0.5, zero=False)("0.1")
+    0.1
+    """
+    def parse(text: str) -> float:
+        value = _number(text, float)
+        ok = math.isfinite(value) and (value >= 0 if zero else value > 0) and value < upper
+        if not ok:
+            lo = "[0" if zero else "(0"
+            raise argparse.ArgumentTypeError(f"{text} is not an angle in {lo}, {upper:.4g}) "
+                                             "radians")
+        return value
+
+    return parse
+
+
 def positive_float(text: str) -> float:
     """argparse type: a finite float > 0."""
     value = _number(text, float)

@@ -12,6 +12,7 @@ import argparse
 
 from synth.cli.common import (
     id_list,
+    incidence,
     load_model,
     positive_float,
     positive_int,
@@ -48,7 +49,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-bounces", type=positive_int, default=None, metavar="K",
                    help="bounces per lap; more than the walls allows intermediate bounces "
                         "(default: one per wall)")
-    p.add_argument("--min-incidence", type=positive_float, default=DEFAULT_MARGIN,
+    p.add_argument("--min-incidence", type=incidence(0.5, zero=False), default=DEFAULT_MARGIN,
                    metavar="A", help="no stage leaves within A radians of its wall "
                    f"(default {DEFAULT_MARGIN:g})")
     p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",

@@ -18,7 +18,14 @@ import dataclasses
 import math
 from pathlib import Path
 
-from synth.cli.common import load_model, nonneg_width, positive_int, save_plot, write_json
+from synth.cli.common import (
+    incidence,
+    load_model,
+    nonneg_width,
+    positive_int,
+    save_plot,
+    write_json,
+)
 from synth.cli.graph_options import add_graph_options, graph_for
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
@@ -171,7 +178,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide (default 0)")
-    p.add_argument("--min-incidence", type=nonneg_width, default=0.0, metavar="A",
+    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=0.0, metavar="A",
                    help="no stage leaves within A radians of its wall: intervals cut to "
                         "[A, pi - A] (default 0: as certified; funnel plans keep their own "
                         "bound of 0.005 rad)")
