@@ -143,3 +143,14 @@ def test_the_check_fails_on_an_upward_import():
     assert upward_imports("graph", src + "\nfrom synth.navigate import plan_navigation\n") == [
         "navigate"]
     assert upward_imports("graph", src + "\ndef f():\n    import synth.cli\n") == ["cli"]
+
+
+def test_readme_module_table_lists_every_stage_in_pipeline_order():
+    import re
+
+    readme = (PACKAGE.parent / "README.md").read_text()
+    table = readme[readme.index("| module | stage |"):]
+    table = table[: table.index("\n\n")]
+    names = [m.group(1) for m in re.finditer(r"`([a-z_]+)(?:\.py|/)`", table)]
+    assert sorted(names) == sorted(ORDER), "README table and ORDER list different modules"
+    assert names == [m for m in ORDER if m in names], "README table is not in pipeline order"
