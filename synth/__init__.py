@@ -12,7 +12,7 @@ Examples
 >>> G = synth.bounce_graph(synth.load_environment("two_rooms"))
 >>> plan = synth.plan_navigation(G, 0, 16, objective="widest")
 >>> plan.path, round(plan.required_accuracy, 4)
-((0, 18, 9, 16), 0.0672)
+((0, 18, 9, 16), 0.0622)
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVAL
 from synth.navigate import check_options
-from synth.nlp import _THMIN, FUNNEL_OBJECTIVES, _model
+from synth.nlp import FUNNEL_OBJECTIVES, _model
 from synth.partitioning import Partition
 from synth.plan import Plan, Stage
 from synth.reach import PathSets, _first_stage_intervals, propagate_path
@@ -49,6 +49,7 @@ from synth.safety import (
 )
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
+from synth.tolerance import MIN_INCIDENCE
 from synth.transition import segment_frames
 
 __all__ = [
@@ -282,7 +283,8 @@ def _safe_from(env, src, dst) -> tuple:
 
 
 def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
-               min_width: float = 0.0, init=None, sides=()) -> FunnelSolution:
+               min_width: float = 0.0, init=None, sides=(),
+               min_incidence: float = MIN_INCIDENCE) -> FunnelSolution:
     """Solve the funnel NLP on one candidate path (no re-check: see :func:`plan_funnel`).
 
     Parameters
@@ -301,6 +303,8 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
         on the side of the warm start's central ray; an entry here puts all of that ring's
         vertices on the right (``right`` True) or on the left of the beam instead. The
         solution's ``classes`` lists the entries that give other classes.
+    min_incidence : float
+        Grazing margin (radians): every heading stays in [min_incidence, π − min_incidence].
 
     Returns
     -------
@@ -322,7 +326,7 @@ def solve_path(G: nx.DiGraph, start, goal, path, *, objective: str = "widest",
     if len(path) < 2:
         raise InvalidQueryError("a funnel path needs at least two segments")
     prep = _prepare_path(G, S, T, path, min_width, init)
-    return _solve_prepared(prep, objective, min_width, sides, t0)
+    return _solve_prepared(prep, objective, min_width, sides, t0, min_incidence)
 
 
 @dataclass(frozen=True)
@@ -346,7 +350,8 @@ def _prepare_path(G, S: ResolvedSet, T: ResolvedSet, path, min_width, init=None)
     return _PathPrep(env, S, geoms, acts, sets)
 
 
-def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelSolution:
+def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0,
+                    min_incidence: float = MIN_INCIDENCE) -> FunnelSolution:
     env, S, geoms, acts, sets = prep.env, prep.S, prep.geoms, prep.acts, prep.sets
     K = len(geoms)
     sc = env.scale
@@ -399,14 +404,14 @@ def _solve_prepared(prep: _PathPrep, objective, min_width, sides, t0) -> FunnelS
     # when no minimum is asked: a narrower interval cannot be certified, and without a floor
     # IPOPT crawls toward a degenerate zero-width optimum instead of reporting infeasibility.
     wmin += 20 * env.tolerances.rounding
-    th_lo = np.clip([lo for lo, _ in acts], _THMIN, math.pi - _THMIN)
-    th_hi = np.clip([hi for _, hi in acts], _THMIN, math.pi - _THMIN)
+    th_lo = np.clip([lo for lo, _ in acts], min_incidence, math.pi - min_incidence)
+    th_hi = np.clip([hi for _, hi in acts], min_incidence, math.pi - min_incidence)
     a0 = np.array([s[0] for s in sets]) / sc
     b0 = np.array([s[1] for s in sets]) / sc
     t_init = float(min(hi - lo for lo, hi in acts))
     ts = time.perf_counter()
     status, ret, out = model.solve([S.piece.lo / sc, S.piece.hi / sc], geo, Rx, Ry, Lx, Ly, wmin,
-                                   [th_lo, th_hi, a0, b0, t_init])
+                                   [th_lo, th_hi, a0, b0, t_init], min_incidence=min_incidence)
     t_end = time.perf_counter()
     dt, ds = t_end - t0, t_end - ts
     if not out:
@@ -446,7 +451,7 @@ def _edge_endpoints(env, e, lo, hi):
 
 
 def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, objective, value,
-          reason, max_bounces, min_width, times, candidates) -> Plan:
+          reason, max_bounces, min_width, times, candidates, min_incidence) -> Plan:
     env = part.env
     stages = []
     K = len(acts)
@@ -461,7 +466,7 @@ def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, obj
     plan = Plan(environment=env, start=S.record, goal=T.record, stages=tuple(stages),
                 constant=False, objective=objective, value=value, status=Status.FEASIBLE,
                 reason=reason, max_bounces=max_bounces, min_width=min_width, timings=times,
-                candidates=candidates)
+                candidates=candidates, min_incidence=float(min_incidence))
     fails = certify_plan(plan)
     if not fails:
         return replace(plan, certified=True)
@@ -470,7 +475,8 @@ def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, obj
 
 
 def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bounces: int = 6,
-                min_width: float = 0.0, max_candidates: int = 40) -> Plan:
+                min_width: float = 0.0, max_candidates: int = 40,
+                min_incidence: float = MIN_INCIDENCE) -> Plan:
     """A contraction-aware (funnel) plan from ``start`` to ``goal``, tracking position sets.
 
     Parameters
@@ -488,6 +494,9 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
         Narrowest allowed action interval (radians).
     max_candidates : int
         How many candidate paths (shortest first) get an NLP solve.
+    min_incidence : float
+        Grazing margin in [0, π/2) radians, default :data:`synth.tolerance.MIN_INCIDENCE`:
+        no stage leaves within it of its wall.
 
     Returns
     -------
@@ -511,7 +520,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     if objective not in FUNNEL_OBJECTIVES:
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_OBJECTIVES)}")
-    check_options(max_bounces, min_width)
+    check_options(max_bounces, min_width, min_incidence)
     part: Partition = G.graph["partition"]
     env = part.env
     S, T = resolve_set(part, start, "start"), resolve_set(part, goal, "goal")
@@ -528,7 +537,7 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
         variants = [()]
         for sides in variants:
             sol = _solve_prepared(prep, objective, min_width, sides,
-                                  t_path if not sides else time.perf_counter())
+                                  t_path if not sides else time.perf_counter(), min_incidence)
             nlp_times.append(sol.seconds)
             statuses.append(sol.status)
             if not sides:
@@ -565,10 +574,10 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
         return Plan(environment=env, start=S.record, goal=T.record, stages=(), constant=False,
                     objective=name, value=None, status=Status.INFEASIBLE, reason=why,
                     max_bounces=int(max_bounces), min_width=float(min_width),
-                    candidates=len(paths), timings=times())
+                    min_incidence=float(min_incidence), candidates=len(paths), timings=times())
     value, path, acts, ps = best
     reason = (f"best of {len(paths)} candidate path(s) of at most {int(max_bounces)} bounces, "
               "each a local optimum of the funnel NLP (IPOPT): not proven globally optimal")
     return _plan(part, S, T, path, acts, ps, objective=name, value=float(value), reason=reason,
                  max_bounces=int(max_bounces), min_width=float(min_width), times=times(),
-                 candidates=len(paths))
+                 candidates=len(paths), min_incidence=min_incidence)

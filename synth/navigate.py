@@ -50,6 +50,7 @@ from synth.plan import Plan, Stage
 from synth.safety import safe_intervals
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
+from synth.tolerance import MIN_INCIDENCE
 
 __all__ = ["OBJECTIVES", "ArcTable", "arc_table",
            "plan_navigation"]
@@ -453,18 +454,35 @@ def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width) -> str:
 
 
 # --------------------------------------------------------------------------- the query
-def check_options(max_bounces, min_width) -> None:
-    """Validate the options every navigation query shares (bounce bound, minimum width)."""
+def _wide(blocks, n, min_width):
+    """Only the arcs at least ``min_width`` wide."""
+    return [b.select(b.width >= min_width, n) for b in blocks] if min_width > 0 else blocks
+
+
+def _search(blocks, n, objective, k, min_width):
+    """The optimum of ``objective`` over all arcs (narrow ones dropped here), or None."""
+    if objective == "constant":
+        return _search_constant(_wide(blocks, n, min_width), n, k, min_width)
+    return _search_layers(_wide(blocks, n, min_width), n, objective, k)
+
+
+def check_options(max_bounces, min_width, min_incidence: float = 0.0) -> None:
+    """Validate the options every navigation query shares (bounce bound, minimum width,
+    grazing margin)."""
     if not isinstance(max_bounces, (int, np.integer)) or max_bounces < 1:
         raise InvalidQueryError(f"max_bounces must be a positive integer, got {max_bounces!r}")
     if not (isinstance(min_width, (int, float)) and math.isfinite(min_width)
             and 0.0 <= min_width < math.pi):
         raise InvalidQueryError(f"min_width must be in [0, pi) radians, got {min_width!r}")
+    if not (isinstance(min_incidence, (int, float)) and math.isfinite(min_incidence)
+            and 0.0 <= min_incidence < 0.5 * math.pi):
+        raise InvalidQueryError(f"min_incidence must be in [0, pi/2) radians, got "
+                                f"{min_incidence!r}")
 
 
 def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                     max_bounces: int = 10, min_width: float = 0.0,
-                    min_incidence: float = 0.0) -> Plan:
+                    min_incidence: float = MIN_INCIDENCE) -> Plan:
     """The optimal guaranteed plan from ``start`` to ``goal`` for one objective.
 
     Parameters
@@ -482,9 +500,10 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         W: only stages whose action interval is at least W radians wide.
     min_incidence : float
         A: no stage leaves within A radians of its wall: every interval is cut to
-        [A, π − A] before the search (default 0: the safe intervals as certified, rounded
-        inward by ``env.tolerances.rounding``; a plan that still grazes says so in
-        ``Plan.warnings``).
+        [A, π − A] before the search. Default :data:`synth.tolerance.MIN_INCIDENCE`, the one
+        grazing margin of every planner; 0 searches the safe intervals as certified (rounded
+        inward by ``env.tolerances.rounding``), and a plan that then grazes says so in
+        ``Plan.warnings``.
 
     Returns
     -------
@@ -505,7 +524,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     >>> G = bounce_graph(load_environment("two_rooms"))
     >>> p = plan_navigation(G, 0, 16)
     >>> p.path, [tuple(round(x, 4) for x in iv) for iv in p.intervals]
-    ((0, 18, 9, 16), [(0.3906, 0.6435), (3.0073, 3.1416), (1.5494, 1.9696)])
+    ((0, 18, 9, 16), [(0.3906, 0.6435), (3.0073, 3.1316), (1.5494, 1.9696)])
     >>> f = plan_navigation(G, 13, 6)
     >>> w = plan_navigation(G, 13, 6, objective="widest")
     >>> f.path, w.path, round(f.narrowest_width, 4), round(w.narrowest_width, 4)
@@ -516,33 +535,29 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         raise InvalidQueryError(
             f"objective {objective!r} is not one of {', '.join(OBJECTIVES)}"
         )
-    check_options(max_bounces, min_width)
-    if not (isinstance(min_incidence, (int, float)) and 0.0 <= min_incidence < 0.5 * math.pi):
-        raise InvalidQueryError(f"min_incidence must be in [0, pi/2) radians, got "
-                                f"{min_incidence!r}")
+    check_options(max_bounces, min_width, min_incidence)
     part: Partition = G.graph["partition"]
     S = resolve_set(part, start, "start")
     T = resolve_set(part, goal, "goal")
     k = int(max_bounces)
-    blocks_all, n = _blocks(G, part, S, T, 0.0)
+    uncut, n = _blocks(G, part, S, T, 0.0)
+    blocks_all = uncut
     if min_incidence > 0:
-        blocks_all = [b.clip(float(min_incidence), n) for b in blocks_all]
-    n_nodes = n
-    blocks = ([b.select(b.width >= min_width, n_nodes) for b in blocks_all] if min_width > 0
-              else blocks_all)
+        blocks_all = [b.clip(float(min_incidence), n) for b in uncut]
     t1 = time.perf_counter()
-    if objective == "constant":
-        found = _search_constant(blocks, n, k, min_width)
-    else:
-        found = _search_layers(blocks, n, objective, k)
+    found = _search(blocks_all, n, objective, k, min_width)
     t2 = time.perf_counter()
     common = dict(environment=part.env, start=S.record, goal=T.record,
                   constant=objective == "constant", objective=objective,
-                  max_bounces=k, min_width=float(min_width))
+                  max_bounces=k, min_width=float(min_width),
+                  min_incidence=float(min_incidence))
     if found is None:
-        reason = _infeasible_reason(blocks_all, blocks, n, objective, k, min_width)
-        if min_incidence > 0:
-            reason += f" (every interval cut to [{min_incidence:g}, pi - {min_incidence:g}])"
+        reason = _infeasible_reason(blocks_all, _wide(blocks_all, n, min_width), n, objective,
+                                    k, min_width)
+        if min_incidence > 0 and _search(uncut, n, objective, k, min_width) is not None:
+            # Only worth saying when the cut is what made it infeasible.
+            reason += (f" with every interval cut to [{min_incidence:g}, pi - "
+                       f"{min_incidence:g}] (min_incidence); plans grazing a wall exist")
         t3 = time.perf_counter()
         return Plan(stages=(), value=None, status=Status.INFEASIBLE, reason=reason,
                     certified=False, timings=timings(prepare=t1 - t0, search=t2 - t1,

@@ -22,6 +22,7 @@ import numpy as np
 
 from synth.errors import InvalidQueryError
 from synth.status import Status, from_ipopt
+from synth.tolerance import MIN_INCIDENCE
 
 __all__ = [
     "FUNNEL_OBJECTIVES",
@@ -32,8 +33,6 @@ log = logging.getLogger(__name__)
 
 #: Objectives of the model and of :func:`synth.funnel.plan_funnel`.
 FUNNEL_OBJECTIVES = ("widest", "localize")
-#: Heading bound of the NLP: θ stays in [0.005, π − 0.005] (|cot θ| <= 200).
-_THMIN = 0.005
 #: Denominators cos ψ − cot θ sin ψ of the hit map stay below −_DEN (the landing is a hit).
 _DEN = 1e-6
 
@@ -97,6 +96,7 @@ class FunnelModel:
         Lx = opti.parameter(K, nb)
         Ly = opti.parameter(K, nb)
         wmin = opti.parameter()
+        thmin = opti.parameter()    # the grazing margin: θ in [thmin, π − thmin]
         for k in range(K):
             xl, xh = (x0[0], x0[1]) if k == 0 else (a[k - 1], b[k - 1])
             e0x, e0y, cp, sp, tl, th = (geo[k, q] for q in range(6))
@@ -119,8 +119,8 @@ class FunnelModel:
             opti.subject_to(c_lo * Ry[k, :].T + (xh - Rx[k, :].T) * s_lo <= 0)
             opti.subject_to(c_hi * Ly[k, :].T + (xl - Lx[k, :].T) * s_hi >= 0)
             opti.subject_to(th_hi[k] - th_lo[k] >= t)
-            opti.subject_to(opti.bounded(_THMIN, th_lo[k], math.pi - _THMIN))
-            opti.subject_to(opti.bounded(_THMIN, th_hi[k], math.pi - _THMIN))
+            opti.subject_to(opti.bounded(thmin, th_lo[k], math.pi - thmin))
+            opti.subject_to(opti.bounded(thmin, th_hi[k], math.pi - thmin))
         opti.subject_to(t >= wmin)
         if objective == "widest":
             opti.minimize(-t)
@@ -137,10 +137,11 @@ class FunnelModel:
         opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "expand": True}, ipopt)
         self._fn = opti.to_function(
             f"funnel_{objective}_{K}_{nb}",
-            [x0, geo, Rx, Ry, Lx, Ly, wmin, th_lo, th_hi, a, b, t],
+            [x0, geo, Rx, Ry, Lx, Ly, wmin, thmin, th_lo, th_hi, a, b, t],
             [th_lo, th_hi, a, b, t])
 
-    def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init) -> tuple[Status, str, list]:
+    def solve(self, x0, geo, Rx, Ry, Lx, Ly, wmin, init, *, min_incidence: float = MIN_INCIDENCE
+              ) -> tuple[Status, str, list]:
         """Run the compiled solver from a warm start.
 
         Parameters
@@ -157,6 +158,8 @@ class FunnelModel:
             Narrowest allowed action interval (radians).
         init : sequence
             Warm start ``[θ_lo, θ_hi, a, b, t]`` (arrays of K, and a float).
+        min_incidence : float
+            The grazing margin: every heading stays in [min_incidence, π − min_incidence].
 
         Returns
         -------
@@ -165,7 +168,7 @@ class FunnelModel:
             b, t]`` as flat arrays (empty when the solver raised).
         """
         try:
-            out = self._fn(x0, geo, Rx, Ry, Lx, Ly, wmin, *init)
+            out = self._fn(x0, geo, Rx, Ry, Lx, Ly, wmin, min_incidence, *init)
             ret = str(self._fn.stats().get("return_status", "unknown"))
         except RuntimeError as exc:  # a NaN in the model or a crashed solve
             log.debug("funnel NLP raised: %s", exc)

@@ -47,6 +47,7 @@ import numpy as np
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.status import SOLVED, Status, from_cvxpy
+from synth.tolerance import MIN_INCIDENCE
 from synth.transition import contraction
 
 __all__ = [
@@ -64,10 +65,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Default distance (radians) kept from the grazing headings 0 and π: a heading along the
-#: wall is neither executable nor bounded in cot coordinates, and cot(0.01) = 100 keeps
-#: Clarabel accurate (a margin of 1e-3 made it report "inaccurate" on regular polygons).
-DEFAULT_MARGIN = 1e-2
+#: Default distance (radians) kept from the grazing headings 0 and π: the planners' one
+#: grazing margin, :data:`synth.tolerance.MIN_INCIDENCE`.
+DEFAULT_MARGIN = MIN_INCIDENCE
 
 _SOLVER = cp.CLARABEL
 

@@ -31,8 +31,8 @@ KINDS = ("navigation", "patrol")
 #: Keys every stage plan file has (anything else is the kind's ``extra``).
 _COMMON = frozenset({"kind", "environment", "start", "goal", "stages", "constant", "objective",
                      "required_accuracy", "narrowest_width", "bounces", "max_bounces",
-                     "min_width", "candidates", "status", "reason", "certified", "timings",
-                     "warnings"})
+                     "min_width", "min_incidence", "candidates", "status", "reason", "certified",
+                     "timings", "warnings"})
 
 Point = tuple[float, float]
 
@@ -219,6 +219,9 @@ class Plan(Outcome):
         True when :func:`synth.certify.certify_plan` found no failure.
     max_bounces : int
     min_width : float
+    min_incidence : float
+        The grazing margin the plan was made with (radians): no stage leaves within it of
+        its wall (0 for files written before it was recorded).
     candidates : int
         Candidate paths searched (funnel plans; 0 for the exact graph searches).
     timings : mapping
@@ -235,7 +238,7 @@ class Plan(Outcome):
     >>> from synth.navigate import plan_navigation
     >>> plan = plan_navigation(bounce_graph(load_environment("two_rooms")), 0, 16)
     >>> plan.status, plan.found, plan.path, round(plan.required_accuracy, 4)
-    ('optimal', True, (0, 18, 9, 16), 0.0672)
+    ('optimal', True, (0, 18, 9, 16), 0.0622)
     >>> Plan.from_dict(plan.to_dict()).to_dict() == plan.to_dict()
     True
     """
@@ -252,6 +255,7 @@ class Plan(Outcome):
     certified: bool = False
     max_bounces: int = 0
     min_width: float = 0.0
+    min_incidence: float = 0.0
     candidates: int = 0
     timings: Mapping[str, float] = field(default_factory=as_timings, repr=False)
     kind: str = "navigation"
@@ -337,6 +341,7 @@ class Plan(Outcome):
             "bounces": self.bounces,
             "max_bounces": self.max_bounces,
             "min_width": self.min_width,
+            "min_incidence": self.min_incidence,
             "candidates": self.candidates,
             "status": self.status,
             "reason": self.reason,
@@ -392,6 +397,7 @@ class Plan(Outcome):
             certified=bool(d.get("certified", False)),
             max_bounces=int(d.get("max_bounces", len(stages))),
             min_width=float(d.get("min_width", 0.0)),
+            min_incidence=float(d.get("min_incidence", 0.0)),
             candidates=int(count["count"] if isinstance(count, dict) else count),
             timings=as_timings(**{str(k): float(v) for k, v in (d.get("timings") or {}).items()}),
             kind=kind,

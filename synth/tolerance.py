@@ -13,9 +13,10 @@ graph's visibility passes and :func:`synth.transition.beam_is_safe`'s beam test 
 within ``certify`` counts as failing, so a pass keeps that margin).
 
 Numbers that are *not* in this record, because they are model parameters rather than
-tolerances (each documented where it is defined): the planners' grazing margins and heading
-bounds (``optimize.DEFAULT_MARGIN`` = 0.01 rad for patrols, ``nlp._THMIN`` = 0.005 rad and
-``nlp._DEN`` for the funnel NLP, ``funnel.LOCALIZE_MIN_WIDTH``), the convex models'
+tolerances (each documented where it is defined): the one default grazing margin of every
+planner, :data:`MIN_INCIDENCE` (0.01 rad: no stage leaves within it of its wall unless the
+query asks for another ``min_incidence``), ``nlp._DEN`` for the funnel NLP,
+``funnel.LOCALIZE_MIN_WIDTH``, the convex models'
 ``optimize.PIN_BAND``, navigation's objective tie ``navigate._TIE`` (1e-9 rad), the
 visibility pass's angular sightline gap ``visibility._ANG_EPS`` (1e-11 rad), the map importer's
 component fractions, and the simulator's exact ray decisions (``simulate.RAY_TOL`` = 0).
@@ -36,7 +37,14 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-__all__ = ["Tolerances"]
+__all__ = ["MIN_INCIDENCE", "Tolerances"]
+
+#: The default grazing margin (radians) of every planner (navigation, funnel, patrol): no stage
+#: leaves within it of its wall, so no plan drives along a wall. 0.01 rad is 0.57 degrees; a
+#: heading along the wall is neither executable nor bounded in cot coordinates (cot 0.01 = 100
+#: keeps the convex patrol models accurate, where 1e-3 made Clarabel report "inaccurate").
+#: Queries take ``min_incidence`` (CLI ``--min-incidence``) to ask for another margin.
+MIN_INCIDENCE = 0.01
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from synth.model_files import model_names
 from synth.navigate import OBJECTIVES, arc_table, plan_navigation
 from synth.safety import safe_intervals
 from synth.sets import BoundarySet
-from synth.tolerance import Tolerances
+from synth.tolerance import MIN_INCIDENCE, Tolerances
 
 ROUNDING = Tolerances().rounding  # the inward rounding of every stored interval
 
@@ -43,38 +43,38 @@ def _ivs(plan):
 
 
 # --------------------------------------------------------------------------- brute force
-def _walks(G, first, last, direct, k, min_width=0.0):
+def _walks(G, first, last, direct, k, min_width=0.0, min_incidence=MIN_INCIDENCE):
     """Every walk S -> ... -> G of 1..k stages with one interval alternative per stage.
 
     ``first[j]`` / ``last[i]`` / ``direct`` are the interval lists of the first stage into
     segment j, of the last stage out of segment i and of a one-stage plan. Middle stages use
-    the graph's arcs directly (nx API, nothing shared with the planner). Yields
-    (segments, intervals).
+    the graph's arcs directly (nx API, nothing shared with the planner). Every interval is
+    cut to [min_incidence, pi - min_incidence] (the planners' default grazing margin) and
+    dropped when that leaves nothing. Yields (segments, intervals).
     """
     S = safe_graph(G)
 
-    def ok(iv):
-        return iv[1] - iv[0] >= min_width
+    def cut(ivs):
+        for a, b in ivs:
+            a, b = max(a, min_incidence), min(b, math.pi - min_incidence)
+            if b - a >= min_width and (b > a or min_incidence <= 0):
+                yield (a, b)
 
-    for iv in direct:
-        if ok(iv):
-            yield ("S", "G"), (iv,)
+    for iv in cut(direct):
+        yield ("S", "G"), (iv,)
 
     def dfs(node, segs, ivs):
         if len(ivs) + 1 <= k:
-            for iv in last.get(node, ()):
-                if ok(iv):
-                    yield (*segs, "G"), (*ivs, iv)
+            for iv in cut(last.get(node, ())):
+                yield (*segs, "G"), (*ivs, iv)
         if len(ivs) + 2 <= k:
             for nxt in S.successors(node):
-                for iv in S[node][nxt][INTERVALS]:
-                    if ok(iv):
-                        yield from dfs(nxt, (*segs, nxt), (*ivs, iv))
+                for iv in cut(S[node][nxt][INTERVALS]):
+                    yield from dfs(nxt, (*segs, nxt), (*ivs, iv))
 
     for j, ivs in first.items():
-        for iv in ivs:
-            if ok(iv):
-                yield from dfs(j, ("S", j), (iv,))
+        for iv in cut(ivs):
+            yield from dfs(j, ("S", j), (iv,))
 
 
 def _whole_segment_sets(G, s, g):
@@ -132,15 +132,16 @@ def test_paper_fewest_bounce_plan_two_rooms(G2):
     the paper's breadth-first search returns the first it meets, synth breaks the tie by the
     wider narrowest interval, as the issue asks, and returns 0 -> 18 -> 9 -> 16 (narrowest
     0.1343 rad instead of 0.0202). The paper's plan is one of the four, with its numbers.
+    The paper has no grazing margin: these are asked with ``min_incidence=0``.
     """
-    walks = list(_walks(G2, *_whole_segment_sets(G2, 0, 16), k=3))
+    walks = list(_walks(G2, *_whole_segment_sets(G2, 0, 16), k=3, min_incidence=0.0))
     paths = {tuple(int(x) for x in p[1:-1]): ivs for p, ivs in walks}
     assert min(len(ivs) for ivs in paths.values()) == 3
     assert set(paths) == {(17, 6), (17, 8), (17, 9), (18, 9)}   # the reference's four
     paper = [(0.3217, 0.3419), (2.4668, 2.6949), (1.0382, 1.3940)]
     for got, want in zip(paths[(17, 6)], paper, strict=True):
         assert got == pytest.approx(want, abs=PAPER_TOL)
-    plan = plan_navigation(G2, 0, 16, objective="fewest")
+    plan = plan_navigation(G2, 0, 16, objective="fewest", min_incidence=0.0)
     assert plan.status == "optimal" and plan.certified and plan.bounces == 3
     assert plan.path == (0, 18, 9, 16)
     widths = {k: min(b - a for a, b in v) for k, v in paths.items()}
@@ -160,14 +161,15 @@ def test_paper_constant_strategy_5_to_4(G2):
     synth returns the widest constant strategy: the same one. The reference's exhaustive
     search also finds (1.5e-8, 0.0214) along 5,6,11,16,4, narrower; brute force here sees
     both.
+    The paper has no grazing margin: these are asked with ``min_incidence=0``.
     """
-    plan = plan_navigation(G2, 5, 4, objective="constant")
+    plan = plan_navigation(G2, 5, 4, objective="constant", min_incidence=0.0)
     assert plan.status == "optimal" and plan.certified and plan.constant
     assert plan.path == (5, 6, 12, 16, 4)
     assert len(set(plan.intervals)) == 1
     assert plan.intervals[0] == pytest.approx((0.0363, 0.1767), abs=PAPER_TOL)
     consts = {}
-    for segs, ivs in _walks(G2, *_whole_segment_sets(G2, 5, 4), k=4):
+    for segs, ivs in _walks(G2, *_whole_segment_sets(G2, 5, 4), k=4, min_incidence=0.0):
         lo, hi = max(a for a, _ in ivs), min(b for _, b in ivs)
         if hi > lo:
             consts[tuple(segs[1:-1])] = (lo, hi)
@@ -225,16 +227,17 @@ def test_widest_strictly_wider_than_fewest(G2):
     synth's own fewest plan already breaks ties by width and happens to be that widest plan
     (so the two are equal there); on 13 -> 6 the widest plan is strictly wider than synth's
     fewest plan too: the direct arc is 0.092 rad wide, the 2-stage detour 0.4636 rad.
+    The paper has no grazing margin: these are asked with ``min_incidence=0``.
     """
-    widest = plan_navigation(G2, 0, 16, objective="widest")
+    widest = plan_navigation(G2, 0, 16, objective="widest", min_incidence=0.0)
     paper_fewest_width = 0.3419 - 0.3217
     assert widest.narrowest_width > paper_fewest_width + 0.1
     assert widest.required_accuracy == pytest.approx(widest.narrowest_width / 2)
     assert widest.required_accuracy == pytest.approx(0.0672, abs=PAPER_TOL)
     print(f"0 -> 16: widest narrowest {widest.narrowest_width:.4f} rad, "
           f"accuracy {widest.required_accuracy:.4f} rad; paper fewest {paper_fewest_width:.4f}")
-    f = plan_navigation(G2, 13, 6, objective="fewest")
-    w = plan_navigation(G2, 13, 6, objective="widest")
+    f = plan_navigation(G2, 13, 6, objective="fewest", min_incidence=0.0)
+    w = plan_navigation(G2, 13, 6, objective="widest", min_incidence=0.0)
     assert f.path == (13, 6) and w.path == (13, 5, 6)
     assert w.narrowest_width > f.narrowest_width + 0.3
     assert w.narrowest_width == pytest.approx(math.atan(0.5), abs=2 * ROUNDING + 1e-12)
@@ -449,15 +452,23 @@ def test_min_incidence_keeps_every_stage_off_its_wall(G2):
     # The widest 0 -> 16 plan's stage 2 reaches heading pi (it grazes its wall); with a
     # minimum incidence A every interval lies in [A, pi - A], the plan is certified and
     # no wider plan of at most 4 bounces exists under it (brute force over clipped walks).
-    free = plan_navigation(G2, 0, 16, objective="widest")
-    assert free.warnings
+    free = plan_navigation(G2, 0, 16, objective="widest", min_incidence=0.0)
+    assert free.warnings and free.min_incidence == 0.0
+    assert max(hi for _, hi in free.intervals) > math.pi - 1e-5
+    # The default is the planners' one grazing margin: the same query no longer grazes.
+    default = plan_navigation(G2, 0, 16, objective="widest")
+    assert default.min_incidence == MIN_INCIDENCE and default.warnings == ()
+    assert all(MIN_INCIDENCE <= lo < hi <= math.pi - MIN_INCIDENCE
+               for lo, hi in default.intervals)
+    assert default.narrowest_width < free.narrowest_width
+    assert certify_plan(default) == []
     A = 0.05
     cut = plan_navigation(G2, 0, 16, objective="widest", min_incidence=A, max_bounces=4)
     assert cut.found and cut.certified and cut.warnings == ()
     assert all(A <= lo < hi <= math.pi - A for lo, hi in cut.intervals)
     assert cut.narrowest_width <= free.narrowest_width
     best = 0.0
-    for _segs, ivs in _walks(G2, *_whole_segment_sets(G2, 0, 16), k=4):
+    for _segs, ivs in _walks(G2, *_whole_segment_sets(G2, 0, 16), k=4, min_incidence=0.0):
         clipped = [(max(a, A), min(b, math.pi - A)) for a, b in ivs]
         if all(b > a for a, b in clipped):
             best = max(best, min(b - a for a, b in clipped))

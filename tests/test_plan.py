@@ -111,7 +111,7 @@ def test_certificate_accepts_and_rejects(plans):
         x["narrowest_width"], x["required_accuracy"] = narrow, narrow / 2
 
     assert broken(widen) == ["stage 1: the beam is not safe (a ray of actions "
-                             "[2.81, 3.14] misses the target)"]
+                             "[2.81, 3.13] misses the target)"]
 
     def unchain(x):
         x["stages"][0]["to_endpoints"] = x["stages"][2]["to_endpoints"]
@@ -222,7 +222,9 @@ def test_cli_plan_default_is_the_papers_query(capsys, tmp_path):
     text = capsys.readouterr().out
     first = text.splitlines()[0]
     assert "fewest plan on two_rooms: 0 -> 16" in first and "widest plan" in first
-    assert "accuracy eps = 0.0672 rad" in text
+    # The paper's query: the widest interval of stage 2 is [3.0073, pi] (0.1343 rad) cut by
+    # the default grazing margin 0.01 to 0.1243 rad, so eps = 0.0622 rad.
+    assert "accuracy eps = 0.0622 rad" in text
     assert "    1     0   18  [0.3906, 0.6435]  0.2529" in text
     for name in ("fewest", "widest"):
         back = load_plan(tmp_path / f"p.{name}.json")
@@ -291,7 +293,7 @@ def test_plans_that_graze_a_wall_or_need_absurd_accuracy_say_so():
     from synth.status import accuracy_warnings
 
     G = bounce_graph(load_environment("two_rooms"))
-    plan = plan_navigation(G, 0, 16, objective="widest")
+    plan = plan_navigation(G, 0, 16, objective="widest", min_incidence=0.0)
     # stage 2's safe interval reaches heading pi (rounded inward by 1e-6 only): it grazes
     assert plan.intervals[1][1] > math.pi - 1e-4
     assert [w.split(" leaves")[0] for w in plan.warnings] == ["stage 2"]

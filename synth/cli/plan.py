@@ -33,6 +33,7 @@ from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
 from synth.sets import BoundarySet, edge_text, plan_set_text
+from synth.tolerance import MIN_INCIDENCE
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
            "set_text", "with_query", "FUNNEL_ALIASES", "PLAN_OBJECTIVES",
@@ -120,7 +121,7 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
 
 
 def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
-                min_width: float = 0.0) -> Plan:
+                min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE) -> Plan:
     """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
 
     Parameters
@@ -135,6 +136,8 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         Longest candidate path.
     min_width : float
         Narrowest stage interval allowed, radians.
+    min_incidence : float
+        Grazing margin, radians (default :data:`synth.tolerance.MIN_INCIDENCE`).
 
     Raises
     ------
@@ -153,7 +156,7 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_ALIASES)}")
     return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
-                       objective=FUNNEL_ALIASES[objective])
+                       objective=FUNNEL_ALIASES[objective], min_incidence=min_incidence)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -178,10 +181,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide (default 0)")
-    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=0.0, metavar="A",
-                   help="no stage leaves within A radians of its wall: intervals cut to "
-                        "[A, pi - A] (default 0: as certified; funnel plans keep their own "
-                        "bound of 0.005 rad)")
+    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=MIN_INCIDENCE,
+                   metavar="A", help="no stage leaves within A radians of its wall: intervals "
+                   f"cut to [A, pi - A] (default {MIN_INCIDENCE:g} rad, every planner's "
+                   "grazing margin; 0: the safe intervals as certified)")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
@@ -200,7 +203,7 @@ def _json_paths(out: str, objectives) -> list[Path]:
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width)
+                           min_width=args.min_width, min_incidence=args.min_incidence)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
                            min_width=args.min_width, min_incidence=args.min_incidence)
