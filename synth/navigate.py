@@ -19,9 +19,10 @@ Every objective is exact over this model within ``max_bounces`` = k stages:
   fewer stages, which loses nothing because intersecting can only shrink an interval.
 - ``widest``: maximise the narrowest interval (max-min width), by the bottleneck recursion
   over the number of stages; ties broken by fewer stages.
-- ``total-width``: maximise the sum of interval widths over walks of at most k stages. Walks
-  may revisit segments (a wide loop adds width every lap), so this optimum usually uses all k
-  stages; ties broken by fewer stages.
+- ``total-width``: maximise the sum of interval widths over plans of at most k stages that
+  visit no segment twice (an exact branch and bound over simple walks; ``revisits=True``
+  allows walks that revisit, where a wide loop adds width every lap, so that optimum usually
+  uses all k stages); ties broken by fewer stages.
 - ``min_width`` W (any objective): only stages at least W wide.
 
 An arc carrying several intervals (homotopy classes around holes) offers each as an
@@ -323,6 +324,82 @@ def _search_layers(blocks, n, objective, k):
     return arcs, value
 
 
+#: Node expansions after which the simple-path total-width search stops (it then returns the
+#: best plan found, status ``feasible``: not proven optimal).
+SIMPLE_SEARCH_CAP = 200_000
+
+
+def _search_simple_total(blocks, n, k, forbidden: frozenset):
+    """Maximise the sum of widths over *simple* walks S -> G of at most k stages.
+
+    No segment is visited twice, and no intermediate stage lands on a segment of
+    ``forbidden`` (the start and goal sets' segments). Longest simple path is NP-hard in
+    general, so this is a depth-first branch and bound: the bound at a node with r stages
+    left is the best *walk* sum from it to G in at most r stages (a relaxation, so the bound
+    never cuts the optimum), and children are tried best bound first. Returns
+    ``(arcs, value, proven)`` or None; ``proven`` is False when :data:`SIMPLE_SEARCH_CAP`
+    expansions did not finish the search.
+    """
+    SN, GN = n - 2, n - 1
+    u = np.concatenate([b.u for b in blocks])
+    v = np.concatenate([b.v for b in blocks])
+    w = np.concatenate([b.width for b in blocks])
+    ids = np.concatenate([b.ids for b in blocks])
+    # back[r, x]: best walk sum from x to G with at most r arcs.
+    back = np.full((k + 1, n), _NEG)
+    back[0, GN] = 0.0
+    for r in range(1, k + 1):
+        cur = back[r - 1].copy()
+        np.maximum.at(cur, u, w + back[r - 1][v])
+        back[r] = cur
+    if not np.isfinite(back[k, SN]):
+        return None
+    order = np.lexsort((-w, u))
+    u, v, w, ids = u[order], v[order], w[order], ids[order]
+    offs = np.searchsorted(u, np.arange(n + 1))
+    best = {"value": _NEG, "arcs": None, "len": 0}
+    expansions = 0
+    visited = set(forbidden)
+
+    def dfs(node, depth, total, path):
+        nonlocal expansions
+        expansions += 1
+        if expansions > SIMPLE_SEARCH_CAP:
+            return False
+        a, b = offs[node], offs[node + 1]
+        left = k - depth - 1
+        cand = []
+        for j in range(a, b):
+            x = int(v[j])
+            if x == GN:
+                val = total + float(w[j])
+                if val > best["value"] + _TIE or (val > best["value"] - _TIE
+                                                  and depth + 1 < best["len"]):
+                    best.update(value=val, arcs=(*path, int(ids[j])), len=depth + 1)
+                continue
+            if left <= 0 or x in visited:
+                continue
+            bound = total + float(w[j]) + back[left, x]
+            if bound > best["value"] + _TIE:
+                cand.append((bound, j))
+        cand.sort(reverse=True)
+        for bound, j in cand:
+            if bound <= best["value"] + _TIE:
+                break
+            x = int(v[j])
+            visited.add(x)
+            ok = dfs(x, depth + 1, total + float(w[j]), (*path, int(ids[j])))
+            visited.discard(x)
+            if not ok:
+                return False
+        return True
+
+    proven = dfs(SN, 0, 0.0, ())
+    if best["arcs"] is None:
+        return None
+    return [_arc(blocks, a) for a in best["arcs"]], float(best["value"]), proven
+
+
 def _expand(frontier_nodes, b: _Block):
     """All (frontier index, row of b) pairs with the row leaving the frontier's node."""
     a = b.offsets[frontier_nodes]
@@ -459,11 +536,18 @@ def _wide(blocks, n, min_width):
     return [b.select(b.width >= min_width, n) for b in blocks] if min_width > 0 else blocks
 
 
-def _search(blocks, n, objective, k, min_width):
-    """The optimum of ``objective`` over all arcs (narrow ones dropped here), or None."""
-    if objective == "constant":
-        return _search_constant(_wide(blocks, n, min_width), n, k, min_width)
-    return _search_layers(_wide(blocks, n, min_width), n, objective, k)
+def _search(blocks, n, objective, k, min_width, simple: frozenset | None = None):
+    """The optimum of ``objective`` over all arcs (narrow ones dropped here), or None.
+
+    Returns ``(arcs, value, proven)``. ``simple`` (total-width only): the segments a
+    simple walk may not use as intermediate stops; None allows walks that revisit.
+    """
+    blocks = _wide(blocks, n, min_width)
+    if objective == "total-width" and simple is not None:
+        return _search_simple_total(blocks, n, k, simple)
+    found = (_search_constant(blocks, n, k, min_width) if objective == "constant"
+             else _search_layers(blocks, n, objective, k))
+    return None if found is None else (*found, True)
 
 
 def check_options(max_bounces, min_width, min_incidence: float = 0.0) -> None:
@@ -482,7 +566,7 @@ def check_options(max_bounces, min_width, min_incidence: float = 0.0) -> None:
 
 def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                     max_bounces: int = 10, min_width: float = 0.0,
-                    min_incidence: float = MIN_INCIDENCE) -> Plan:
+                    min_incidence: float = MIN_INCIDENCE, revisits: bool = False) -> Plan:
     """The optimal guaranteed plan from ``start`` to ``goal`` for one objective.
 
     Parameters
@@ -504,6 +588,10 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         grazing margin of every planner; 0 searches the safe intervals as certified (rounded
         inward by ``env.tolerances.rounding``), and a plan that then grazes says so in
         ``Plan.warnings``.
+    revisits : bool
+        ``total-width`` only: allow walks that visit a segment more than once (a wide loop
+        then adds width every lap, which is rarely what a user wants). By default a plan's
+        segments are distinct and no intermediate stage lands on the start or goal set.
 
     Returns
     -------
@@ -544,8 +632,10 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     blocks_all = uncut
     if min_incidence > 0:
         blocks_all = [b.clip(float(min_incidence), n) for b in uncut]
+    simple = (None if revisits or objective != "total-width"
+              else frozenset(S.record.segments) | frozenset(T.record.segments))
     t1 = time.perf_counter()
-    found = _search(blocks_all, n, objective, k, min_width)
+    found = _search(blocks_all, n, objective, k, min_width, simple)
     t2 = time.perf_counter()
     common = dict(environment=part.env, start=S.record, goal=T.record,
                   constant=objective == "constant", objective=objective,
@@ -554,7 +644,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     if found is None:
         reason = _infeasible_reason(blocks_all, _wide(blocks_all, n, min_width), n, objective,
                                     k, min_width)
-        if min_incidence > 0 and _search(uncut, n, objective, k, min_width) is not None:
+        if min_incidence > 0 and _search(uncut, n, objective, k, min_width, simple) is not None:
             # Only worth saying when the cut is what made it infeasible.
             reason += (f" with every interval cut to [{min_incidence:g}, pi - "
                        f"{min_incidence:g}] (min_incidence); plans grazing a wall exist")
@@ -562,9 +652,13 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         return Plan(stages=(), value=None, status=Status.INFEASIBLE, reason=reason,
                     certified=False, timings=timings(prepare=t1 - t0, search=t2 - t1,
                                                      certify=0.0, total=t3 - t0), **common)
-    arcs, value = found
+    arcs, value, proven = found
     stages = tuple(_stage(part, S, T, u, v, lo, hi, n) for u, v, lo, hi in arcs)
-    plan = Plan(stages=stages, value=value, status=Status.OPTIMAL, certified=False, **common)
+    status = Status.OPTIMAL if proven else Status.FEASIBLE
+    why = ("" if proven else f"the simple-walk search stopped after {SIMPLE_SEARCH_CAP} "
+           "expansions: the best plan found, not proven optimal")
+    plan = Plan(stages=stages, value=value, status=status, reason=why, certified=False,
+                **common)
     failures = certify_plan(plan)
     t3 = time.perf_counter()
     times = timings(prepare=t1 - t0, search=t2 - t1, certify=t3 - t2, total=t3 - t0)
@@ -574,7 +668,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
         return Plan(stages=stages, value=value, status=Status.SOLVER_ERROR,
                     reason="certificate failed: " + "; ".join(failures), certified=False,
                     timings=times, **common)
-    return Plan(stages=stages, value=value, status=Status.OPTIMAL, certified=True,
+    return Plan(stages=stages, value=value, status=status, reason=why, certified=True,
                 timings=times, **common)
 
 

@@ -255,7 +255,9 @@ def test_every_objective_matches_brute_force(graphs, name, k, stride):
             walks = list(_walks(G, *_whole_segment_sets(G, s, g), k=k))
             brute = _brute_optima(walks)
             for obj in OBJECTIVES:
-                plan = plan_navigation(G, s, g, objective=obj, max_bounces=k)
+                # total-width over all walks here; simple walks (the default) are
+                # checked by test_total_width_plans_visit_no_segment_twice.
+                plan = plan_navigation(G, s, g, objective=obj, max_bounces=k, revisits=True)
                 _check_against_brute(plan, obj, brute[obj])
 
 
@@ -274,7 +276,7 @@ def test_min_width_matches_brute_force(graphs, min_width):
             brute["constant"] = max(cw) if cw else None
             for obj in OBJECTIVES:
                 plan = plan_navigation(G, s, g, objective=obj, max_bounces=k,
-                                       min_width=min_width)
+                                       min_width=min_width, revisits=True)
                 _check_against_brute(plan, obj, brute[obj])
                 assert all(b - a >= min_width for a, b in plan.intervals)
 
@@ -311,7 +313,8 @@ def test_edge_and_piece_sets_match_brute_force(graphs, S, T):
     k = 4
     brute = _brute_optima(_walks(G, *_set_rows(G, S, T), k=k))
     for obj in OBJECTIVES:
-        _check_against_brute(plan_navigation(G, S, T, objective=obj, max_bounces=k), obj,
+        _check_against_brute(plan_navigation(G, S, T, objective=obj, max_bounces=k,
+                                             revisits=True), obj,
                              brute[obj])
 
 
@@ -398,13 +401,36 @@ def test_infeasible_reasons(G2):
     assert certify_plan(r) == []
 
 
-def test_total_width_walks_revisit(G2):
-    """total-width maximises over walks: with more bounces allowed it never gets smaller."""
-    vals = [plan_navigation(G2, 0, 16, objective="total-width", max_bounces=k).value
-            for k in range(3, 9)]
-    assert all(b >= a for a, b in zip(vals, vals[1:], strict=False))
-    p = plan_navigation(G2, 0, 16, objective="total-width", max_bounces=10)
-    assert len(set(p.path)) < len(p.path)  # a segment is visited twice
+def test_total_width_plans_visit_no_segment_twice(G2):
+    """total-width: by default the best *simple* walk (brute force over every walk of at most
+    4 stages, keeping those whose intermediate segments are distinct and off the start and
+    goal segments); ``revisits=True`` is the best walk of all, which ping-pongs."""
+    k = 4
+    for s in range(0, 27, 4):
+        for g in range(0, 27, 3):
+            best_simple, best_any = None, None
+            for segs, ivs in _walks(G2, *_whole_segment_sets(G2, s, g), k=k):
+                total = sum(b - a for a, b in ivs)
+                best_any = total if best_any is None else max(best_any, total)
+                mid = [x for x in segs[1:-1]]
+                if len(set(mid)) == len(mid) and not {s, g} & set(mid):
+                    best_simple = total if best_simple is None else max(best_simple, total)
+            p = plan_navigation(G2, s, g, objective="total-width", max_bounces=k)
+            r = plan_navigation(G2, s, g, objective="total-width", max_bounces=k,
+                                revisits=True)
+            if best_simple is None:
+                assert not p.found, (s, g)
+            else:
+                assert p.status == "optimal" and p.certified, (s, g)
+                assert p.value == pytest.approx(best_simple, abs=1e-9), (s, g)
+                mid = p.path[1:-1]
+                assert len(set(mid)) == len(mid) and not {s, g} & set(mid), (s, g, p.path)
+            if best_any is not None:
+                assert r.value == pytest.approx(best_any, abs=1e-9), (s, g)
+    walk = plan_navigation(G2, 0, 16, objective="total-width", max_bounces=10, revisits=True)
+    assert len(set(walk.path)) < len(walk.path)  # the unrestricted optimum revisits
+    simple = plan_navigation(G2, 0, 16, objective="total-width", max_bounces=10)
+    assert len(set(simple.path)) == len(simple.path) and simple.value < walk.value
 
 
 def test_boundary_set_parsing():

@@ -185,6 +185,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    metavar="A", help="no stage leaves within A radians of its wall: intervals "
                    f"cut to [A, pi - A] (default {MIN_INCIDENCE:g} rad, every planner's "
                    "grazing margin; 0: the safe intervals as certified)")
+    p.add_argument("--revisits", action="store_true",
+                   help="total-width only: allow plans that visit a segment more than once "
+                        "(default: no segment twice, no intermediate stop on the start or "
+                        "goal set)")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
@@ -203,10 +207,12 @@ def _json_paths(out: str, objectives) -> list[Path]:
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width, min_incidence=args.min_incidence)
+                           min_width=args.min_width, min_incidence=args.min_incidence,
+                           revisits=args.revisits)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
-                           min_width=args.min_width, min_incidence=args.min_incidence)
+                           min_width=args.min_width, min_incidence=args.min_incidence,
+                           revisits=args.revisits)
 
 
 def run(args: argparse.Namespace) -> int:
