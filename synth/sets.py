@@ -1,7 +1,7 @@
 """Query sets: the start and goal sets a user names, located on the partition.
 
 A :class:`BoundarySet` is what a user writes for a start or goal set (``12``, ``12:100:120``,
-``e3``); :func:`resolve_set` locates it on the partition as a :class:`ResolvedSet`, whose
+``e3``, ``e3:0.5:2``); :func:`resolve_set` locates it on the partition as a :class:`ResolvedSet`, whose
 :class:`synth.environment.Piece` is the form every one-stage geometry function takes.
 
 Examples
@@ -41,7 +41,9 @@ class BoundarySet:
         from input vertex K to K + 1 of the ring as written
         (:meth:`synth.environment.Environment.edge_of_user`), whatever synth's stored order.
     lo, hi : float or None
-        For a piece: arc lengths on the segment from its start vertex.
+        For a piece: arc lengths on the segment from its start vertex. For an edge, None (the
+        whole edge) or a part of it (``eK:LO:HI``): arc lengths from the user's vertex K,
+        in model units.
 
     Examples
     --------
@@ -49,6 +51,8 @@ class BoundarySet:
     BoundarySet(kind='piece', index=12, lo=100.0, hi=120.0)
     >>> BoundarySet.of(("edge", 3)) == BoundarySet.parse("e3")
     True
+    >>> str(BoundarySet.parse("e3:0.5:2"))
+    'e3:0.5:2'
     """
 
     kind: str
@@ -58,11 +62,17 @@ class BoundarySet:
 
     @classmethod
     def parse(cls, text: str) -> BoundarySet:
-        """Parse ``"12"`` (segment), ``"12:100:120"`` (piece) or ``"e3"`` (original edge)."""
+        """Parse ``"12"`` (segment), ``"12:100:120"`` (piece), ``"e3"`` (original edge) or
+        ``"e3:0.5:2"`` (part of an original edge, arc lengths from the user's vertex 3)."""
         t = str(text).strip()
         try:
             if t[:1] in ("e", "E"):
-                return cls("edge", int(t[1:]))
+                parts = t[1:].split(":")
+                if len(parts) == 1:
+                    return cls("edge", int(parts[0]))
+                if len(parts) == 3:
+                    return cls("edge", int(parts[0]), float(parts[1]), float(parts[2]))
+                raise ValueError(t)
             parts = t.split(":")
             if len(parts) == 1:
                 return cls("segment", int(parts[0]))
@@ -71,7 +81,8 @@ class BoundarySet:
         except ValueError:
             pass
         raise InvalidQueryError(
-            f"boundary set {text!r}: write SEG, SEG:LO:HI (arc lengths on SEG) or eEDGE"
+            f"boundary set {text!r}: write SEG, SEG:LO:HI (arc lengths on SEG), eEDGE or "
+            "eEDGE:LO:HI (arc lengths on your edge from its first vertex)"
         )
 
     @classmethod
@@ -93,7 +104,8 @@ class BoundarySet:
 
     def __str__(self) -> str:
         if self.kind == "edge":
-            return f"e{self.index}"
+            return (f"e{self.index}" if self.lo is None
+                    else f"e{self.index}:{self.lo:g}:{self.hi:g}")
         if self.kind == "piece":
             return f"{self.index}:{self.lo:g}:{self.hi:g}"
         return str(self.index)
@@ -151,9 +163,11 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
         if bs.kind == "edge":
             whole = Piece.whole(env, env.edge_of_user(bs.index))
             segs = tuple(int(s) for s in part.segments_of_edge(whole.edge))
-            return ResolvedSet(segs, whole, segs[0] if len(segs) == 1 else None,
-                               PlanSet(segs, whole.edge, whole.endpoints(env),
-                                       (0.0, whole.hi)))
+            if bs.lo is None:
+                return ResolvedSet(segs, whole, segs[0] if len(segs) == 1 else None,
+                                   PlanSet(segs, whole.edge, whole.endpoints(env),
+                                           (0.0, whole.hi)))
+            return _edge_part(part, bs, whole, segs, what)
         s = part.check_segment(bs.index)
     except InvalidQueryError as exc:
         raise InvalidQueryError(f"{what} {bs}: {exc}") from None
@@ -175,6 +189,33 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
                        PlanSet((s,), seg.edge, ends, (lo, hi)))
 
 
+def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) -> ResolvedSet:
+    """``eK:LO:HI``: the part of the user's edge K from LO to HI (measured from vertex K)."""
+    env = part.env
+    ln = float(whole.hi)
+    lo, hi = float(bs.lo), float(bs.hi)
+    ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
+          and hi <= ln + env.tolerance)
+    ok &= (lo <= hi) if what == "start" else (lo < hi)
+    if not ok:
+        raise InvalidQueryError(f"{what} {bs}: [{lo:g}, {hi:g}] is not an interval inside "
+                                f"edge e{bs.index} (length {ln:g})")
+    # The user measures from input vertex K; synth's edge may run the other way.
+    a, b = env.user_interval(whole.edge, max(lo, 0.0), min(hi, ln))
+    seg = part.piece(np.asarray(segs))
+    touch = (seg.hi > a) & (seg.lo < b) if b > a else (seg.lo <= a) & (seg.hi >= a)
+    mine = tuple(int(s) for s, t in zip(segs, touch, strict=True) if t)
+    piece = Piece(whole.edge, a, b)
+    if len(mine) == 1:
+        s = mine[0]
+        s0 = float(part.seg_offset[s])
+        full = a <= s0 + env.tolerance and b >= s0 + float(part.seg_length[s]) - env.tolerance
+        ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
+        return ResolvedSet(mine, piece, s if full else None,
+                           PlanSet(mine, whole.edge, ends, (a - s0, b - s0)))
+    return ResolvedSet(mine, piece, None, PlanSet(mine, whole.edge, whole.endpoints(env), (a, b)))
+
+
 def edge_text(plan, edge: int) -> str:
     """``eK``: the plan environment's internal edge ``edge`` in the user's id."""
     try:
@@ -188,7 +229,8 @@ def plan_set_text(plan, which: str) -> str:
 
     The notation the query used when the plan records it (``extra["query"]``, written by
     ``synth plan``); otherwise ``eK`` (the user's edge id) for a set spanning an edge's
-    segments, ``SEG`` for a whole segment and ``SEG:LO:HI`` for part of one.
+    segments (``eK:LO:HI`` for part of the edge), ``SEG`` for a whole segment and
+    ``SEG:LO:HI`` for part of one.
 
     Examples
     --------
@@ -206,7 +248,13 @@ def plan_set_text(plan, which: str) -> str:
     if s is None:
         return "-"
     if len(s.segments) > 1:
-        return edge_text(plan, s.edge)
+        if s.whole:
+            return edge_text(plan, s.edge)
+        try:
+            lo, hi = plan.environment.user_interval(s.edge, *s.interval)
+        except Exception:  # noqa: BLE001 - a file without a valid edge field
+            lo, hi = s.interval
+        return f"{edge_text(plan, s.edge)}:{lo:g}:{hi:g}"
     if s.whole:
         return str(s.segments[0])
     return f"{s.segments[0]}:{s.interval[0]:g}:{s.interval[1]:g}"

@@ -108,6 +108,49 @@ def test_a_plan_from_e0_starts_on_the_users_wall_0():
     assert _same_line(c, d, *plan.goal.endpoints)
 
 
+def _point_on(rec, t):
+    """The point at arc length t of a plan-file set's line segment (its endpoints)."""
+    p, q = (np.array(e, float) for e in rec.endpoints)
+    return p + (q - p) * (t / np.linalg.norm(q - p))
+
+
+def test_eK_LO_HI_is_measured_from_the_users_vertex_K():
+    """``e0:1:3`` on a clockwise ring: the part of the user's edge 0 from 1 to 3 units past
+    its first input vertex (0, 0), although synth stores that edge the other way round."""
+    env = environment_from_dict(CW_ROOM)
+    part = partition(env)
+    rec = resolve_set(part, "e0:1:3", "start").record
+    got = sorted(tuple(np.round(_point_on(rec, t), 9)) for t in rec.interval)
+    assert got == [(0.0, 1.0), (0.0, 3.0)]   # user's vertex 0 is (0, 0), vertex 1 (0, 10)
+    with pytest.raises(InvalidQueryError, match=r"start e0:4:12: \[4, 12\] is not an "
+                                                 r"interval inside edge e0 \(length 10\)"):
+        resolve_set(part, "e0:4:12", "start")
+    for bad in ("e0:1", "e0:a:2", "e0:1:2:3"):
+        with pytest.raises(InvalidQueryError, match="eEDGE:LO:HI"):
+            resolve_set(part, bad, "start")
+
+
+def test_part_of_an_edge_spanning_segments_is_planned_and_holds():
+    """A start set over two segments of one edge (two_rooms e0 = segments 0 and 1): the
+    plan is certified, 5,000 robots drawn on the set all reach the goal, and it is at least
+    as tolerant as the plan from the whole edge (a smaller start set can only widen the safe
+    actions)."""
+    from synth.certify import simulate_plan
+    from synth.sets import plan_set_text
+
+    G = bounce_graph(load_environment("two_rooms"))
+    part = G.graph["partition"]
+    S = resolve_set(part, "e0:100:400", "start")
+    assert S.segments == (0, 1) and S.whole_segment is None
+    assert tuple(S.piece) == (part.seg_edge[0], 100.0, 400.0)
+    part_plan = plan_navigation(G, "e0:100:400", "e6", objective="widest")
+    whole = plan_navigation(G, "e0", "e6", objective="widest")
+    assert part_plan.found and part_plan.certified
+    assert part_plan.narrowest_width >= whole.narrowest_width - 1e-12
+    assert simulate_plan(part_plan, robots=5000, seed=2).failures == 0
+    assert plan_set_text(part_plan, "start") == "e0:100:400"
+
+
 def test_cli_plan_file_keeps_users_names_and_stays_checkable(tmp_path, capsys):
     model = tmp_path / "cw.json"
     model.write_text(json.dumps(CW_ROOM))

@@ -168,7 +168,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", nargs="?", default=None,
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
     sets = ("SEG (segment of P', see synth show), SEG:LO:HI (arc lengths in model units "
-            "from the segment's start) or eK (your edge K: input vertex K to K+1)")
+            "from the segment's start), eK (your edge K: input vertex K to K+1) or eK:LO:HI "
+            "(arc lengths on your edge K from vertex K)")
     p.add_argument("--start", metavar="SET", help=f"start set: {sets}; default 0 on "
                    f"{DEFAULT_MODEL} with no model")
     p.add_argument("--goal", metavar="SET", help="goal set, as --start; default 16 on "
