@@ -1,8 +1,9 @@
 """Query sets: the start and goal sets a user names, located on the partition.
 
 A :class:`BoundarySet` is what a user writes for a start or goal set (``12``, ``12:100:120``,
-``e3``, ``e3:0.5:2``); :func:`resolve_set` locates it on the partition as a :class:`ResolvedSet`, whose
-:class:`synth.environment.Piece` is the form every one-stage geometry function takes.
+``e3``, ``e3:0.5:2``); :func:`resolve_set` locates it on the partition as a
+:class:`ResolvedSet`, whose :class:`synth.environment.Piece` is the form every one-stage
+geometry function takes.
 
 Examples
 --------
