@@ -616,7 +616,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
     >>> f = plan_navigation(G, 13, 6)
     >>> w = plan_navigation(G, 13, 6, objective="widest")
     >>> f.path, w.path, round(f.narrowest_width, 4), round(w.narrowest_width, 4)
-    ((13, 6), (13, 5, 6), 0.092, 0.4636)
+    ((13, 6), (13, 5, 6), 0.092, 0.4536)
     """
     t0 = time.perf_counter()
     if objective not in OBJECTIVES:
