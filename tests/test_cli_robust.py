@@ -211,3 +211,30 @@ def test_simulate_patrol_and_localization_files(capsys, tmp_path):
 def test_exit_codes_are_documented_constants():
     assert (cli.EXIT_OK, cli.EXIT_NO_STRATEGY, cli.EXIT_ERROR, cli.EXIT_INTERNAL,
             cli.EXIT_INTERRUPTED) == (0, 1, 2, 3, 130)
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal, so progress bars are drawn into it."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("command", [["analyze", "office"], ["plan", "office", "--start", "e3",
+                                                              "--goal", "e6", "--no-cache"]])
+def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, monkeypatch,
+                                                                 capsys):
+    """Graph builds show their stages on stderr when it is a terminal, never on stdout;
+    ``--quiet`` draws nothing."""
+    from synth.cli import main
+
+    fake = _Terminal()
+    monkeypatch.setattr(sys, "stderr", fake)
+    assert main(command) == 0
+    out = capsys.readouterr().out
+    assert "arcs" in fake.getvalue() and "/s" in fake.getvalue()
+    assert "/s)" not in out
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    assert main([*command, "--quiet"]) == 0
+    assert quiet.getvalue() == ""

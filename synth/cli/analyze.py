@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from synth.cli.common import load_model, save_plot, write_json
+from synth.cli.graph_options import add_graph_options, progress_for
 from synth.graph import bounce_graph
 from synth.report import format_graph_report, graph_report
 
@@ -26,6 +27,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "every arc with its side, psi and safe intervals (- for standard output)")
     p.add_argument("--plot", metavar="OUT", help="figure: partition (Fig. 11) and safe graph "
                    "(Fig. 10) (.png, .svg or .pdf)")
+    # Always a fresh build: the report prints the build's own timings.
+    add_graph_options(p, cache=False)
     return p
 
 
@@ -33,7 +36,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``synth analyze``; returns 0."""
     env = load_model(args.model)
     timings: dict = {}
-    G = bounce_graph(env, timings=timings)  # times the partition too
+    cb, stop = progress_for(args)
+    try:
+        G = bounce_graph(env, timings=timings, max_arcs=args.max_arcs, progress=cb)
+    finally:
+        stop()
     rep = graph_report(G, timings)
     print(format_graph_report(rep))
     if args.json:

@@ -12,25 +12,41 @@ import sys
 from synth.cache import cached_bounce_graph
 from synth.graph import DEFAULT_MAX_ARCS
 
-__all__ = ["add_graph_options", "graph_for"]
+__all__ = ["add_graph_options", "add_quiet", "graph_for", "progress_for"]
 
 
-def add_graph_options(p: argparse.ArgumentParser) -> None:
-    """``--no-cache``, ``--max-arcs N``, ``--quiet``."""
-    p.add_argument("--no-cache", action="store_true",
-                   help="build the graph even if a stored one exists, and do not store it "
-                        "(cache: $SYNTH_CACHE or ~/.cache/synth)")
+def add_graph_options(p: argparse.ArgumentParser, *, cache: bool = True) -> None:
+    """``--no-cache`` (when ``cache``), ``--max-arcs N``, ``--quiet``."""
+    if cache:
+        p.add_argument("--no-cache", action="store_true",
+                       help="build the graph even if a stored one exists, and do not store it "
+                            "(cache: $SYNTH_CACHE or ~/.cache/synth)")
     p.add_argument("--max-arcs", type=int, default=DEFAULT_MAX_ARCS, metavar="N",
                    help=f"refuse environments whose graph would exceed N arcs "
                         f"(default {DEFAULT_MAX_ARCS:,}, about 24 GiB)")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_quiet(p)
+
+
+def add_quiet(p: argparse.ArgumentParser) -> None:
+    """``--quiet``: no progress bars (they are drawn only when stderr is a terminal)."""
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (default: progress bars when stderr is a "
+                        "terminal)")
+
+
+def progress_for(args: argparse.Namespace):
+    """``(callback, stop)`` for ``args.quiet``: see :func:`_progress`."""
+    return _progress(getattr(args, "quiet", False))
 
 
 def _progress(quiet: bool):
-    """A progress callback drawing on stderr when it is a terminal (rich if installed)."""
+    """A progress callback ``cb(stage, done, total, rate)`` drawing on stderr when it is a
+    terminal (rich if installed), and the function that stops drawing; ``(None, no-op)``
+    when quiet or not a terminal."""
     if quiet or not sys.stderr.isatty():
         return None, lambda: None
     try:
+        from rich.console import Console
         from rich.progress import Progress
     except ImportError:
         def plain(stage, done, total, rate):
@@ -38,7 +54,8 @@ def _progress(quiet: bool):
             print(f"\r{stage}: {done}/{total} ({100 * done / total:.0f} %, {rate:.0f}/s)",
                   end=end, file=sys.stderr, flush=True)
         return plain, lambda: None
-    bar = Progress(transient=True)
+    # rich draws on standard output unless told: progress belongs on stderr.
+    bar = Progress(console=Console(stderr=True), transient=True)
     bar.start()
     tasks: dict = {}
 
