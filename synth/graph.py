@@ -42,6 +42,7 @@ from synth.safety import _arcs_from, _certify, _pareto
 from synth.visibility import candidate_pairs
 
 __all__ = [
+    "BounceGraph",
     "bounce_graph",
     "safe_graph",
     "GraphStats",
@@ -300,6 +301,34 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     return G
 
 
+class BounceGraph(nx.DiGraph):
+    """The bounce visibility graph: a :class:`networkx.DiGraph` that a notebook can draw.
+
+    Nothing but display is added: every query reads it as a plain ``DiGraph``.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> isinstance(G, nx.DiGraph), G._repr_png_()[:4]
+    (True, b'\\x89PNG')
+    """
+
+    def _repr_png_(self) -> bytes | None:
+        """The partition and the safe graph (Figs. 11 and 10), drawn by :mod:`synth.plot`."""
+        if "partition" not in self.graph:   # an empty graph made by networkx itself
+            return None
+        from synth.plot import graph_png  # the figure stage, on use (see the layering test)
+
+        return graph_png(self)
+
+    def __repr__(self) -> str:
+        part = self.graph.get("partition")
+        name = part.env.name if part is not None else ""
+        return (f"BounceGraph({name!r}: {self.number_of_nodes()} segments, "
+                f"{self.number_of_edges()} arcs)")
+
+
 def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,
     hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from."""
@@ -324,7 +353,7 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     intervals: dict[tuple[int, int], list] = {}
     for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist(), strict=True):
         intervals.setdefault((a, b), []).append((x, y))
-    G = nx.DiGraph(partition=part, environment=part.env)
+    G = BounceGraph(partition=part, environment=part.env)
     for s in range(m):
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
                    length=float(part.seg_length[s]), edge=int(part.seg_edge[s]),

@@ -473,6 +473,11 @@ def environment_png(env: Environment) -> bytes:
     return png_bytes(plot_environment(env))
 
 
+def graph_png(G) -> bytes:
+    """PNG of a bounce graph: its partition and safe graph (``BounceGraph._repr_png_``)."""
+    return png_bytes(plot_analysis(G), dpi=60)
+
+
 def plan_png(plan) -> bytes:
     """PNG of a plan: its environment, start and goal sets and 50 simulated robots
     (``Plan._repr_png_``)."""

@@ -62,9 +62,10 @@ ORDER = (
 
 #: Deliberate lazy imports of a later stage, each with its reason. Nothing else may.
 ALLOWED = {
-    # Notebook display (_repr_png_) of environments and plans draws with the figure stage,
+    # Notebook display (_repr_png_) of environments, graphs and plans draws with the figure stage,
     # imported only when a notebook asks, so matplotlib never loads otherwise.
     ("environment", "plot"),
+    ("graph", "plot"),
     ("plan", "plot"),
 }
 
