@@ -24,9 +24,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", help="model file, built-in model name or - "
                    "(standard input)")
     p.add_argument("--json", metavar="OUT", help="write segments (with your edge ids) and "
-                   "every arc with its side, psi and safe intervals (- for standard output)")
+                   "every arc with its side, psi and safe intervals (- for standard output; "
+                   "default: not written)")
     p.add_argument("--plot", metavar="OUT", help="figure: partition (Fig. 11) and safe graph "
-                   "(Fig. 10) (.png, .svg or .pdf)")
+                   "(Fig. 10) (.png, .svg or .pdf; default: not drawn)")
     # Always a fresh build: the report prints the build's own timings.
     add_graph_options(p, cache=False)
     return p

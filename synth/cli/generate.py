@@ -47,7 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="model file to write: .json, .geojson or .wkt by suffix; - for JSON "
                         "on standard output")
     p.add_argument("--plot", metavar="OUT", help="figure of the generated environment "
-                   "(.png, .svg or .pdf)")
+                   "(.png, .svg or .pdf; default: not drawn)")
     return p
 
 

@@ -72,8 +72,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="largest wall deviation in metres (default one pixel; 0: exact "
                         "pixel boundary)")
     p.add_argument("--radius", type=_nonneg, default=0.0, metavar="R",
-                   help="robot radius in metres: erode the free space by R")
-    p.add_argument("--plot", metavar="OUT", help="figure of the polygon over the map")
+                   help="robot radius in metres: erode the free space by R (default 0: a "
+                        "point robot)")
+    p.add_argument("--plot", metavar="OUT", help="figure of the polygon over the map (.png, "
+                   ".svg or .pdf; default: not drawn)")
     return p
 
 

@@ -23,7 +23,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("report", help="HTML and Markdown report of a sweep")
     p.add_argument("dir", metavar="DIR", help="folder written by synth sweep")
     p.add_argument("--out", metavar="OUT", help="where to write (default: DIR)")
-    p.add_argument("--reference", metavar="FILE", help="JSON figures to show beside")
+    p.add_argument("--reference", metavar="FILE", help="JSON figures to show beside (default: "
+                   "none)")
     return p
 
 

@@ -26,12 +26,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL",
                    help="model file (.json, .geojson, .wkt), built-in model name (synth "
                         "models lists them) or - for standard input")
-    p.add_argument("--plot", metavar="OUT", help="write a figure (.png, .svg or .pdf)")
+    p.add_argument("--plot", metavar="OUT", help="write a figure (.png, .svg or .pdf; "
+                   "default: not drawn)")
     p.add_argument("--labels", choices=("edges", "segments", "none"), default="edges",
                    help="what the figure labels: your edge ids eK, the segment ids of P', or "
                         "nothing (default edges)")
     p.add_argument("--json", metavar="OUT", help="write the environment as synth stores it "
-                   "and the edge table (- for standard output)")
+                   "and the edge table (- for standard output; default: not written)")
     return p
 
 

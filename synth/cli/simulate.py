@@ -49,22 +49,34 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "synth simulate PLAN.json [--robots M] validates a plan.")
     p.add_argument("model", metavar="MODEL|PLAN.json",
                    help="model file or built-in model name, or a plan file")
-    p.add_argument("--rule", choices=RULE_KINDS)
-    p.add_argument("--theta", type=angle, metavar="T", help="rule angle in (0, pi), radians")
+    p.add_argument("--rule", choices=RULE_KINDS,
+                   help="bounce rule (docs/queries.md); required for a model, no default; "
+                        "ignored for a plan file")
+    p.add_argument("--theta", type=angle, metavar="T",
+                   help="rule angle in (0, pi), radians from the wall's direction (no "
+                        "default: give --theta or --interval)")
     p.add_argument("--interval", type=angle, nargs=2, metavar=("LO", "HI"),
-                   help="non-deterministic rule: draw theta uniformly from [LO, HI] per bounce")
+                   help="non-deterministic rule: draw theta uniformly from [LO, HI] radians "
+                        "per bounce (no default: give --theta or --interval)")
     p.add_argument("--start", metavar="SEG:POS",
-                   help="segment id of P' and arc length on it; SEG alone spreads the "
-                        "robots uniformly over the segment")
+                   help="segment id of P' and arc length on it in model units; SEG alone "
+                        "spreads the robots uniformly over the segment (required for a "
+                        "model, no default)")
     p.add_argument("--heading", type=angle, metavar="H",
                    help="launch heading in (0, pi) relative to the start segment "
                         "(default: drawn from the rule)")
-    p.add_argument("--bounces", type=nonneg_int, metavar="K")
+    p.add_argument("--bounces", type=nonneg_int, metavar="K",
+                   help="bounces to simulate (required for a model, no default; a plan file "
+                        "runs its own stages)")
     p.add_argument("--robots", type=positive_int, default=None, metavar="M",
                    help="robots (default 1 for a rule, 10000 for a plan)")
-    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S")
-    p.add_argument("--json", metavar="OUT", help="write all contacts as JSON")
-    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts")
+    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S",
+                   help="random seed of positions and actions (default 0)")
+    p.add_argument("--json", metavar="OUT", help="write all contacts (a rule) or the "
+                   "verdict (a plan file) as JSON (default: not written; - for standard "
+                   "output)")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts (.png, .svg "
+                   "or .pdf; default: not drawn)")
     return p
 
 

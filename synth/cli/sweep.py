@@ -28,15 +28,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--queries", default="none", metavar="Q",
                    help="none, all-pairs, pairs=K[:seed=S] (original edges) or a JSON file "
-                        "of [start, goal] sets")
+                        "of [start, goal] sets (default none: graph figures only)")
     p.add_argument("--objectives", default="fewest,widest,constant", metavar="LIST",
-                   help=f"comma-separated among {', '.join(OBJECTIVES)}")
-    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K")
-    p.add_argument("--funnel-bounces", type=positive_int, default=3, metavar="K")
-    p.add_argument("--funnel-candidates", type=positive_int, default=10, metavar="C")
+                   help=f"comma-separated among {', '.join(OBJECTIVES)} (default "
+                        "fewest,widest,constant)")
+    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K",
+                   help="longest plan in bounces (default 10)")
+    p.add_argument("--funnel-bounces", type=positive_int, default=3, metavar="K",
+                   help="longest funnel plan in bounces (default 3)")
+    p.add_argument("--funnel-candidates", type=positive_int, default=10, metavar="C",
+                   help="candidate paths per funnel query (default 10)")
     p.add_argument("--workers", type=nonneg_int, default=None, metavar="N",
                    help="Dask LocalCluster workers (default: one per core; 0: in-process)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: "
+                   "a LocalCluster, or in-process with --workers 0)")
     p.add_argument("--resume", action="store_true",
                    help="keep finished environments from an earlier run into DIR")
     return p
