@@ -229,12 +229,20 @@ def test_in_process_task_failure_is_retried_once_then_recorded(tmp_path):
 
 # ------------------------------------------------------------------ Dask
 def _kill_once(payload, options, key):
-    """Kill this worker process the first time any task runs (a marker file remembers)."""
+    """Kill this worker process the first time any task runs (a marker file remembers).
+
+    Created atomically (O_EXCL): with a check-then-write, two workers starting tasks at the
+    same moment could both see no marker and both die, and a task on two dead workers is
+    (rightly) a failure with one allowed retry.
+    """
     marker = Path(os.environ["SWEEP_TEST_MARKER"])  # workers inherit the test's environment
-    if not marker.exists():
-        marker.write_text(str(os.getpid()))
-        os._exit(1)
-    return run_environment(payload, options, key)
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return run_environment(payload, options, key)
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    os._exit(1)
 
 
 @pytest.fixture
