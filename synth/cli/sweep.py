@@ -3,7 +3,8 @@
 ``synth sweep SPEC --out DIR [--queries Q] [--objectives LIST] [--workers N | --scheduler
 ADDRESS] [--resume]`` runs :func:`synth.sweep.run_sweep` and writes
 ``DIR/environments.{parquet,csv}``, ``DIR/queries.{parquet,csv}`` and ``DIR/sweep.json``.
-Progress (done / total, rate, ETA) goes to stderr, only when stderr is a terminal.
+Progress (done / total, rate, ETA) goes to stderr, only when stderr is a terminal and
+``--quiet`` is not given.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import sys
 
 from synth.cli.common import nonneg_int, positive_int
+from synth.cli.graph_options import add_quiet
 from synth.sweep import OBJECTIVES, SweepError, SweepOptions, run_sweep
 
 __all__ = ["add_parser", "run"]
@@ -44,6 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "a LocalCluster, or in-process with --workers 0)")
     p.add_argument("--resume", action="store_true",
                    help="keep finished environments from an earlier run into DIR")
+    add_quiet(p)
     return p
 
 
@@ -71,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                            funnel_candidates=args.funnel_candidates)
     if args.scheduler is not None and args.workers:
         raise SweepError("give --workers or --scheduler, not both")
-    progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
+    progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.quiet else None
     res = run_sweep(args.spec, args.out, options=options, workers=args.workers,
                     scheduler=args.scheduler, resume=args.resume, progress=progress)
     counts = res.provenance["counts"]
