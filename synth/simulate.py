@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -96,9 +97,11 @@ def _simulate(
     choose: Callable[..., np.ndarray],
     *,
     last_action: bool,
+    progress: Callable[[str, int, int, float], None] | None = None,
 ) -> Rollout:
     """Fly M robots for ``bounces`` bounces; ``choose(k, alpha, tangent, incoming, ids)`` gives
-    the actions at contact k >= 1 of the live robots ``ids``."""
+    the actions at contact k >= 1 of the live robots ``ids``. ``progress(stage, done, total,
+    rate)`` (rate in bounces per second) is called after every bounce, for a progress bar."""
     from synth.raycast import ray_shoot  # an earlier stage; imported late on purpose
 
     if not isinstance(bounces, (int, np.integer)) or bounces < 0:
@@ -116,7 +119,10 @@ def _simulate(
     cur_pt = env.edge_start[edge] + tangents[edge] * pos[:, None]
     u = np.asarray(first, dtype=float)
     points[:, 0], edges[:, 0], positions[:, 0], headings[:, 0] = cur_pt, cur_edge, cur_pos, u
+    t0 = time.perf_counter()
     for k in range(1, bounces + 1):
+        if progress is not None and k > 1:
+            progress("bounces", k - 1, bounces, (k - 1) / max(time.perf_counter() - t0, 1e-9))
         idx = np.nonzero(alive)[0]
         if len(idx) == 0:
             break
@@ -140,6 +146,8 @@ def _simulate(
             u_new[ok] = choose(k, incoming_angle(t, d_ok), t, d_ok, ok)
             u = u_new
             headings[ok, k] = u[ok]
+    if progress is not None and bounces:
+        progress("bounces", bounces, bounces, bounces / max(time.perf_counter() - t0, 1e-9))
     return Rollout(points=readonly(points), edges=readonly(edges, np.int64),
                    positions=readonly(positions), headings=readonly(headings),
                    alive=readonly(alive, bool))
@@ -154,6 +162,7 @@ def rollout(
     first_heading=None,
     bounces: int,
     seed: int = 0,
+    progress: Callable[[str, int, int, float], None] | None = None,
 ) -> Rollout:
     """Simulate M robots that follow one bounce rule for K bounces.
 
@@ -173,6 +182,8 @@ def rollout(
         K, the number of bounces simulated.
     seed : int
         Seed of the generator that draws non-deterministic θ.
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` after every bounce (for a progress bar).
 
     Returns
     -------
@@ -204,7 +215,8 @@ def rollout(
     def choose(k, alpha, tangent, incoming, ok):
         return rule.apply(alpha, tangent, incoming, rng)
 
-    return _simulate(env, edge, pos, first, bounces, choose, last_action=True)
+    return _simulate(env, edge, pos, first, bounces, choose, last_action=True,
+                     progress=progress)
 
 
 def run_schedule(
@@ -216,6 +228,7 @@ def run_schedule(
     robots: int | None = None,
     seed: int = 0,
     constant: bool = False,
+    progress: Callable[[str, int, int, float], None] | None = None,
 ) -> Rollout:
     """Simulate a stage schedule: at stage k the action is drawn uniformly from intervals[k].
 
@@ -240,6 +253,8 @@ def run_schedule(
     constant : bool
         Draw one θ per robot from ``intervals[0]`` and use it at every stage (a constant
         strategy), instead of a fresh draw per stage.
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` after every stage (for a progress bar).
 
     Examples
     --------
@@ -281,4 +296,5 @@ def run_schedule(
     def choose(k, alpha, tangent, incoming, ok):
         return draw(k, ok)
 
-    return _simulate(env, edge, pos, first, len(ivals), choose, last_action=False)
+    return _simulate(env, edge, pos, first, len(ivals), choose, last_action=False,
+                     progress=progress)

@@ -220,19 +220,23 @@ class _Terminal(io.StringIO):
         return True
 
 
-@pytest.mark.parametrize("command", [["analyze", "office"], ["plan", "office", "--start", "e3",
-                                                              "--goal", "e6", "--no-cache"]])
-def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, monkeypatch,
+@pytest.mark.parametrize(("command", "stage"), [
+    (["analyze", "office"], "arcs"),
+    (["plan", "office", "--start", "e3", "--goal", "e6", "--no-cache"], "arcs"),
+    (["simulate", "square", "--rule", "fixed", "--interval", "0.2", "0.4", "--start", "0",
+      "--bounces", "30", "--robots", "500"], "bounces"),
+])
+def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, stage, monkeypatch,
                                                                  capsys):
-    """Graph builds show their stages on stderr when it is a terminal, never on stdout;
-    ``--quiet`` draws nothing."""
+    """Graph builds and simulations show their stages on stderr when it is a terminal, never
+    on stdout; ``--quiet`` draws nothing."""
     from synth.cli import main
 
     fake = _Terminal()
     monkeypatch.setattr(sys, "stderr", fake)
     assert main(command) == 0
     out = capsys.readouterr().out
-    assert "arcs" in fake.getvalue() and "/s" in fake.getvalue()
+    assert stage in fake.getvalue() and "/s" in fake.getvalue()
     assert "/s)" not in out
     quiet = _Terminal()
     monkeypatch.setattr(sys, "stderr", quiet)

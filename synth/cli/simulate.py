@@ -28,6 +28,7 @@ from synth.cli.common import (
     save_plot,
     write_json,
 )
+from synth.cli.graph_options import add_quiet, progress_for
 from synth.cli.plan import format_plan_table
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
@@ -77,6 +78,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts (.png, .svg "
                    "or .pdf; default: not drawn)")
+    add_quiet(p)
     return p
 
 
@@ -114,9 +116,14 @@ def run(args: argparse.Namespace) -> int:
     seg_pos = (np.full(args.robots, pos) if pos is not None
                else rng.uniform(0.0, length, args.robots))
     edge = int(part.seg_edge[seg])
-    result = rollout(env, rule, start_edge=edge,
-                     start_positions=part.seg_offset[seg] + seg_pos,
-                     first_heading=heading, bounces=args.bounces, seed=args.seed)
+    cb, stop = progress_for(args)
+    try:
+        result = rollout(env, rule, start_edge=edge,
+                         start_positions=part.seg_offset[seg] + seg_pos,
+                         first_heading=heading, bounces=args.bounces, seed=args.seed,
+                         progress=cb)
+    finally:
+        stop()
     _print_rollout(env, part, result)
     if args.json:
         write_json(args.json, _rollout_json(env, part, result, args, rule, seg, seg_pos))
