@@ -373,17 +373,22 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     with np.errstate(divide="ignore", invalid="ignore"):
         xstar = jx - jy * djx / djy
     side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
-    edges = []
+    # The adjacency dicts are filled directly: add_edges_from's per-arc checks and dict
+    # merges cost a third of the assembly on tens of thousands of arcs, for arcs that are
+    # new, distinct and between existing nodes by construction. The insertion order is the
+    # same, so the graph equals the add_edges_from one (tested against it).
+    succ, pred, get = G._succ, G._pred, intervals.get
     for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist(), strict=True):
-        iv = intervals.get((a, b))
+        iv = get((a, b))
         if iv is None:
-            edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}))
-            continue
-        if len(iv) > 1:
-            iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
-        edges.append((a, b, {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
-                             WIDTH: iv[0][1] - iv[0][0]}))
-    G.add_edges_from(edges)
+            data = {SIDE: sd, PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
+        else:
+            if len(iv) > 1:
+                iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
+            data = {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
+                    WIDTH: iv[0][1] - iv[0][0]}
+        succ[a][b] = data
+        pred[b][a] = data
     return G
 
 

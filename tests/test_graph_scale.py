@@ -153,3 +153,24 @@ def test_cache_off_and_environment_variable(tmp_path, monkeypatch):
     assert cached_bounce_graph(env, cache=False).graph["cache"] == "off"
     assert not (tmp_path / "c").exists()
     assert cached_bounce_graph(env).graph["cache"] == "stored"
+
+
+def test_directly_filled_adjacency_is_what_networkx_would_build():
+    """The graph's adjacency is filled without add_edges_from: it must be the graph
+    add_edges_from builds from the same arcs (same successor and predecessor order, one
+    shared data dict per arc), and networkx's own algorithms must agree on it."""
+    import networkx as nx
+
+    G = bounce_graph(load_environment("office"))
+    H = nx.DiGraph()
+    H.add_nodes_from(G.nodes(data=True))
+    H.add_edges_from((u, v, dict(d)) for u, v, d in G.edges(data=True))
+    for n in G:
+        assert list(G.successors(n)) == list(H.successors(n))
+        assert list(G.predecessors(n)) == list(H.predecessors(n))
+        for p in G.predecessors(n):
+            assert G.pred[n][p] is G.succ[p][n]
+    assert dict(G.in_degree()) == dict(H.in_degree())
+    assert nx.number_strongly_connected_components(G) == \
+        nx.number_strongly_connected_components(H)
+    assert sorted(nx.reverse_view(G).edges()) == sorted(H.reverse(copy=True).edges())
