@@ -28,7 +28,7 @@ from synth.status import SOLVED
 from synth.transition import beam_is_safe
 
 __all__ = ["certify_plan", "certify_localization", "simulate_plan", "PlanSimulation",
-           "edge_piece", "beam_is_clear"]
+           "edge_piece", "beam_is_clear", "propagate_localization", "coalesce_pieces"]
 
 log = logging.getLogger(__name__)
 
@@ -348,20 +348,99 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     return fail
 
 
+def coalesce_pieces(pieces, within: float) -> list[Piece]:
+    """Merged pieces, and pieces of one edge whose hull is at most ``within`` long as that hull.
+
+    Sound for a tracked position set: the hull contains both pieces. ``within`` 0 merges only
+    pieces that overlap or touch (:func:`synth.safety.merge_pieces`).
+
+    >>> coalesce_pieces([(0, 1.0, 2.0), (0, 2.5, 3.0), (0, 9.0, 9.5), (1, 0.0, 1.0)], 2.5)
+    [Piece(edge=0, lo=1.0, hi=3.0), Piece(edge=0, lo=9.0, hi=9.5), Piece(edge=1, lo=0.0, hi=1.0)]
+    """
+    out: list[Piece] = []
+    for p in merge_pieces(pieces):
+        q = out[-1] if out else None
+        if q is not None and q.edge == p.edge and max(p.hi, q.hi) - q.lo <= within:
+            out[-1] = Piece(q.edge, q.lo, max(p.hi, q.hi))
+        else:
+            out.append(p)
+    return out
+
+
+#: Halvings of the action interval allowed for one piece whose beam lands on several edges.
+MAX_ACTION_SPLIT = 8
+
+
+def propagate_localization(env: Environment, pieces, lo: float, hi: float, *,
+                           merge_within: float = 0.0, _depth: int = MAX_ACTION_SPLIT):
+    """One certified bounce of a position set under actions [lo, hi]; None if not certified.
+
+    :func:`synth.safety.propagate_pieces` bisects a piece whose beam lands on several edges,
+    but a small piece whose beam straddles a vertex because of the action spread alone cannot
+    be bisected into single-edge beams. Here such a piece's *action interval* is halved
+    instead (the robot draws its action from one of the halves, so the union of the halves'
+    images is the image), up to :data:`MAX_ACTION_SPLIT` times. The result is
+    :func:`coalesce_pieces` with ``merge_within``. Where ``propagate_pieces`` succeeds the
+    result is its answer (then coalesced). The localisation planner and its certificate both
+    step with this function.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> [tuple(round(v, 3) for v in p[1:])
+    ...  for p in propagate_localization(env, [(0, 0.0, 100.0)], 0.6, 0.6)]
+    [(0.0, 68.414)]
+    >>> from synth.safety import propagate_pieces   # a beam onto corner (100, 100):
+    >>> propagate_pieces(env, [(0, 50.0, 50.0)], 0.7, 0.9) is None
+    True
+    >>> sorted(p.edge for p in propagate_localization(env, [(0, 50.0, 50.0)], 0.7, 0.9))
+    [1, 2]
+    """
+    got = propagate_pieces(env, pieces, lo, hi)
+    if got is None:
+        got = []
+        for p in pieces:
+            one = propagate_pieces(env, [p], lo, hi)
+            if one is None:
+                mid = 0.5 * (lo + hi)
+                if _depth <= 0 or not lo < mid < hi:
+                    return None
+                one = []
+                for a, b in ((lo, mid), (mid, hi)):
+                    part = propagate_localization(env, [p], a, b, _depth=_depth - 1)
+                    if part is None:
+                        return None
+                    one += part
+            got += one
+    return coalesce_pieces(got, merge_within)
+
+
+def _schedule_of(record: dict) -> list[tuple[float, float]]:
+    """The per-bounce action intervals of a localisation record (constant or sequenced)."""
+    if record.get("constant", True) is False or record.get("schedule") is not None:
+        return [(float(a), float(b)) for a, b in record["schedule"]]
+    lo, hi = (float(v) for v in record["actions"])
+    return [(lo, hi)] * int(record["bounces"])
+
+
 def certify_localization(record: dict) -> list[str]:
     """Re-check a localisation file (kind ``localization``): the failures, [] when sound.
 
     From the file alone: the environment is rebuilt from its coordinates, the start pieces
-    are propagated ``bounces`` times under the constant interval ``actions`` by exact beam
-    tests (:func:`synth.safety.propagate_pieces`, every piece's beam certified onto one
-    edge), and then every resulting piece must be at most ``epsilon`` long and lie inside
-    one of the file's ``final`` pieces; ``required_accuracy`` must be half the interval.
+    are propagated through the file's actions by exact beam tests
+    (:func:`propagate_localization`: every piece's beam certified onto one edge, pieces of
+    one edge within ``merge_within`` replaced by their hull) — ``bounces`` times under the
+    constant interval ``actions``, or once per entry of ``schedule`` for a sequenced
+    strategy (then ``bounces`` must be its length) — and then every resulting piece must lie
+    inside one of the file's ``final`` pieces, and every final piece must be at most
+    ``epsilon`` long; ``required_accuracy`` must be half the narrowest interval.
 
     Examples
     --------
     >>> from synth.model_files import load_environment
     >>> from synth.localization import localize
-    >>> d = localize(load_environment("square"), epsilon=1.0).to_dict()
+    >>> d = localize(load_environment("square"), epsilon=1.0, constant=True).to_dict()
     >>> certify_localization(d)
     []
     >>> d["epsilon"] = 1e-6
@@ -370,23 +449,32 @@ def certify_localization(record: dict) -> list[str]:
     """
     try:
         env = environment_from_dict(record["environment"], where="plan environment")
-        acts = record.get("actions")
-        if acts is None:
+        if record.get("actions") is None and record.get("schedule") is None:
             return ([f"status {record.get('status')!r} but the file has no actions"]
                     if record.get("status") in SOLVED else [])
-        lo, hi = (float(v) for v in acts)
+        sched = _schedule_of(record)
         n, eps = int(record["bounces"]), float(record["epsilon"])
+        within = float(record.get("merge_within") or 0.0)
         start = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["start"]]
         final = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["final"]]
     except (KeyError, TypeError, ValueError, ModelFileError) as exc:
         return [f"localization: cannot read the record ({exc})"]
     fail = []
+    if len(sched) != n:
+        fail.append(f"bounces {n} but the schedule has {len(sched)} action intervals")
+    bad = [k for k, (lo, hi) in enumerate(sched) if not 0.0 < lo <= hi < math.pi]
+    if bad:
+        return fail + [f"bounce {bad[0] + 1}: actions {list(sched[bad[0]])} are not an "
+                       "interval inside (0, pi)"]
+    if not 0.0 <= within <= eps:
+        fail.append(f"merge_within {within:g} is not in [0, epsilon]")
     acc = record.get("required_accuracy")
-    if acc is None or not math.isclose(float(acc), 0.5 * (hi - lo), rel_tol=1e-9, abs_tol=1e-15):
-        fail.append(f"required_accuracy {acc} is not half the interval {0.5 * (hi - lo):g}")
+    half = min((0.5 * (hi - lo) for lo, hi in sched), default=0.0)
+    if acc is None or not math.isclose(float(acc), half, rel_tol=1e-9, abs_tol=1e-15):
+        fail.append(f"required_accuracy {acc} is not half the narrowest interval {half:g}")
     cur = merge_pieces(start)
-    for k in range(1, n + 1):
-        cur = propagate_pieces(env, cur, lo, hi)
+    for k, (lo, hi) in enumerate(sched, start=1):
+        cur = propagate_localization(env, cur, lo, hi, merge_within=within)
         if cur is None:
             return fail + [f"bounce {k}: a piece's beam under [{lo:.6g}, {hi:.6g}] does not "
                            "land on one edge (not certified)"]
@@ -399,6 +487,10 @@ def certify_localization(record: dict) -> list[str]:
                      for q in final):
             fail.append(f"after {n} bounces the piece [{p.lo:.6g}, {p.hi:.6g}] of edge "
                         f"{p.edge} is in no final piece of the file")
+    for q in final:
+        if q.length > eps + tol:
+            fail.append(f"the final piece [{q.lo:.6g}, {q.hi:.6g}] of edge {q.edge} is longer "
+                        f"than epsilon {eps:g}")
     return fail
 
 
