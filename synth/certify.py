@@ -367,22 +367,13 @@ def coalesce_pieces(pieces, within: float) -> list[Piece]:
     return out
 
 
-#: Halvings of the action interval allowed for one piece whose beam lands on several edges.
-MAX_ACTION_SPLIT = 8
-
-
 def propagate_localization(env: Environment, pieces, lo: float, hi: float, *,
-                           merge_within: float = 0.0, _depth: int = MAX_ACTION_SPLIT):
+                           merge_within: float = 0.0):
     """One certified bounce of a position set under actions [lo, hi]; None if not certified.
 
-    :func:`synth.safety.propagate_pieces` bisects a piece whose beam lands on several edges,
-    but a small piece whose beam straddles a vertex because of the action spread alone cannot
-    be bisected into single-edge beams. Here such a piece's *action interval* is halved
-    instead (the robot draws its action from one of the halves, so the union of the halves'
-    images is the image), up to :data:`MAX_ACTION_SPLIT` times. The result is
-    :func:`coalesce_pieces` with ``merge_within``. Where ``propagate_pieces`` succeeds the
-    result is its answer (then coalesced). The localisation planner and its certificate both
-    step with this function.
+    :func:`synth.safety.propagate_pieces` (every piece's beam certified onto one edge), then
+    :func:`coalesce_pieces` with ``merge_within``. The localisation planner and its
+    certificate both step with this function.
 
     Examples
     --------
@@ -391,35 +382,15 @@ def propagate_localization(env: Environment, pieces, lo: float, hi: float, *,
     >>> [tuple(round(v, 3) for v in p[1:])
     ...  for p in propagate_localization(env, [(0, 0.0, 100.0)], 0.6, 0.6)]
     [(0.0, 68.414)]
-    >>> from synth.safety import propagate_pieces   # a beam onto corner (100, 100):
-    >>> propagate_pieces(env, [(0, 50.0, 50.0)], 0.7, 0.9) is None
-    True
-    >>> sorted(p.edge for p in propagate_localization(env, [(0, 50.0, 50.0)], 0.7, 0.9))
-    [1, 2]
     """
     got = propagate_pieces(env, pieces, lo, hi)
-    if got is None:
-        got = []
-        for p in pieces:
-            one = propagate_pieces(env, [p], lo, hi)
-            if one is None:
-                mid = 0.5 * (lo + hi)
-                if _depth <= 0 or not lo < mid < hi:
-                    return None
-                one = []
-                for a, b in ((lo, mid), (mid, hi)):
-                    part = propagate_localization(env, [p], a, b, _depth=_depth - 1)
-                    if part is None:
-                        return None
-                    one += part
-            got += one
-    return coalesce_pieces(got, merge_within)
+    return None if got is None else coalesce_pieces(got, merge_within)
 
 
 def _schedule_of(record: dict) -> list[tuple[float, float]]:
     """The per-bounce action intervals of a localisation record (constant or sequenced)."""
     if record.get("constant", True) is False or record.get("schedule") is not None:
-        return [(float(a), float(b)) for a, b in record["schedule"]]
+        return [(float(a), float(b)) for a, b in record.get("schedule") or ()]
     lo, hi = (float(v) for v in record["actions"])
     return [(lo, hi)] * int(record["bounces"])
 
@@ -449,7 +420,8 @@ def certify_localization(record: dict) -> list[str]:
     """
     try:
         env = environment_from_dict(record["environment"], where="plan environment")
-        if record.get("actions") is None and record.get("schedule") is None:
+        if record.get("actions") is None and record.get("schedule") is None \
+                and record.get("bounces") != 0:
             return ([f"status {record.get('status')!r} but the file has no actions"]
                     if record.get("status") in SOLVED else [])
         sched = _schedule_of(record)
@@ -470,7 +442,8 @@ def certify_localization(record: dict) -> list[str]:
         fail.append(f"merge_within {within:g} is not in [0, epsilon]")
     acc = record.get("required_accuracy")
     half = min((0.5 * (hi - lo) for lo, hi in sched), default=0.0)
-    if acc is None or not math.isclose(float(acc), half, rel_tol=1e-9, abs_tol=1e-15):
+    if sched and (acc is None
+                  or not math.isclose(float(acc), half, rel_tol=1e-9, abs_tol=1e-15)):
         fail.append(f"required_accuracy {acc} is not half the narrowest interval {half:g}")
     cur = merge_pieces(start)
     for k, (lo, hi) in enumerate(sched, start=1):

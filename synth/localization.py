@@ -53,7 +53,7 @@ from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.model_files import environment_from_dict
 from synth.raycast import ray_shoot
-from synth.safety import merge_pieces, whole_boundary
+from synth.safety import merge_pieces, propagate_pieces, whole_boundary
 from synth.status import Outcome, Status, timings
 from synth.transition import segment_frames
 
@@ -133,12 +133,13 @@ class Localization(Outcome):
         object.__setattr__(self, "status", Status(self.status))
 
     def _has_strategy(self) -> bool:
-        return self.actions is not None or bool(self.schedule)
+        return self.actions is not None or bool(self.schedule) or (
+            self.bounces == 0 and bool(self.final))
 
     @property
     def constant(self) -> bool:
         """True for a constant strategy (one interval for every bounce)."""
-        return not self.schedule
+        return self.actions is not None
 
     @property
     def intervals(self) -> tuple:
@@ -299,7 +300,7 @@ def _run(env, start, lo, hi, epsilon, max_bounces, margin):
     widths = [max(p[2] - p[1] for p in cur)]
     hit = None
     for k in range(1, max_bounces + 1):
-        cur = propagate_localization(env, cur, lo, hi)
+        cur = propagate_pieces(env, cur, lo, hi)
         if cur is None:
             return None
         w = max(p[2] - p[1] for p in cur)
@@ -437,6 +438,7 @@ def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12,
     # bounces (robots sit near the phases of their limit cycles; merging does the rest).
     best, since = len(cur), 0
     window = 10
+    wide = [max(p.length for p in cur)]
     while len(sched) < max_bounces:
         nxt = _apply(env, cur, [contract], within)
         if nxt is None:
@@ -444,7 +446,10 @@ def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12,
                    f"its certificate after {len(sched)} bounces"
         cur = nxt
         sched.append(contract)
-        small = max(p.length for p in cur) <= 0.25 * eps
+        wide.append(max(p.length for p in cur))
+        # small, or no longer shrinking (a limit cycle wider than ε/4: merging may still work)
+        small = wide[-1] <= 0.25 * eps or (len(wide) > window
+                                           and wide[-1] > 0.99 * wide[-1 - window])
         since = 0 if len(cur) < best else since + 1
         best = min(best, len(cur))
         if small and (len(cur) == 1 or since >= window):
@@ -584,6 +589,9 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
     # every piece to a quarter of ε, hence the smaller target.
     target = eps if constant else 0.25 * eps
     found, tried, used = _grid_search(env, pieces, target, int(max_bounces), margin, grids)
+    if found is None and not constant:  # a contracting phase that reaches ε will do
+        found, more, _ = _grid_search(env, pieces, eps, int(max_bounces), margin, grids)
+        tried += more
     grid_text = f"{tried} constant intervals ({_grid_text(used)})"
     if found is None:
         return done(Status.INFEASIBLE,

@@ -1,9 +1,11 @@
-"""``synth localize``: a constant action interval that shrinks the position uncertainty.
+"""``synth localize``: a bounce strategy that shrinks the position uncertainty below ε.
 
-``synth localize MODEL [--start SET] --epsilon E [--max-bounces K] [--json OUT] [--plot OUT]``
-prints a constant localising action interval, the worst-case bounces and the final pieces.
-SET is ``all`` (default: the whole boundary), ``eK`` (original edge K), ``S`` (segment S of
-P') or ``S:LO:HI`` (arc lengths on segment S).
+``synth localize MODEL [--start SET] --epsilon E [--constant] [--max-bounces K] [--json OUT]
+[--plot OUT]`` prints a sequenced strategy (one action interval per bounce) after which every
+robot lies in a single piece at most E long, with the worst-case bounces; ``--constant`` asks
+for one interval for every bounce instead (the robot then ends in one of the pieces of a limit
+cycle). SET is ``all`` (default: the whole boundary), ``eK`` (original edge K), ``S`` (segment
+S of P') or ``S:LO:HI`` (arc lengths on segment S).
 """
 
 from __future__ import annotations
@@ -39,15 +41,20 @@ def parse_start_pieces(text: str | None, env: Environment) -> tuple | None:
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``localize`` to an argparse subparsers object; returns its parser."""
-    p = subparsers.add_parser("localize", help="a constant action interval that localises")
+    p = subparsers.add_parser("localize", help="a bounce strategy that localises the robot")
     p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
     p.add_argument("--start", metavar="SET", default=None,
                    help="all (default: the whole boundary), eK (your edge K), SEG or "
                         "SEG:LO:HI (arc lengths in model units on segment SEG)")
     p.add_argument("--epsilon", type=positive_float, required=True, metavar="E",
                    help="final uncertainty, model length units (required)")
+    p.add_argument("--constant", action="store_true",
+                   help="one action interval for every bounce (ends in one piece per edge "
+                        "of a limit cycle); default off: a sequenced strategy ending in a "
+                        "single piece")
     p.add_argument("--max-bounces", type=nonneg_int, default=200, metavar="K",
-                   help="bounces tried per candidate interval (default 200)")
+                   help="bounces, a count (default 200): the schedule's length at most, or "
+                        "with --constant the bounces tried per candidate interval")
     p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON "
                    "(- for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces "
@@ -59,19 +66,24 @@ def run(args: argparse.Namespace) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
     env = load_model(args.model)
     loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
-                   max_bounces=int(args.max_bounces))
+                   max_bounces=int(args.max_bounces), constant=bool(args.constant))
     print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
           f"epsilon {args.epsilon:g}  [{loc.status}]")
-    if loc.found:
+    if loc.found and loc.constant:
         lo, hi = loc.actions
         print(f"constant actions [{lo:.4f}, {hi:.4f}] rad (accuracy {0.5 * (hi - lo):.4f})")
-        print(f"worst case {loc.bounces} bounce(s); then inside one of {len(loc.final)} "
-              "piece(s):")
+    elif loc.found and loc.schedule:
+        print(f"sequenced actions: {len(loc.schedule)} intervals ("
+              + ", ".join(f"{k} {n}" for n, k in loc.phases) + f"), accuracy "
+              f"{min(0.5 * (b - a) for a, b in loc.schedule):.4f} rad; the schedule is in "
+              "--json")
+    if loc.found:
+        print(f"worst case {loc.bounces} bounce(s); then inside "
+              + ("one of " if len(loc.final) > 1 else "") + f"{len(loc.final)} piece(s):")
         for e, a, b in loc.final:  # the user's edge, arc lengths from the user's start vertex
             ua, ub = env.user_interval(e, a, b)
             print(f"  {env.edge_name(e):>5}  [{ua:.4f}, {ub:.4f}]  length {b - a:.4g}")
-    else:
-        print(f"  {loc.reason}")
+    print(f"  {loc.reason}")
     if args.json:
         write_json(args.json, loc.to_dict(), "localization")
     if args.plot:

@@ -35,7 +35,7 @@ from synth.localization import Localization
 from synth.partitioning import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
-from synth.simulate import rollout
+from synth.simulate import rollout, run_schedule
 
 __all__ = ["add_parser", "run", "is_plan_file", "run_plan_file", "run_localization_file",
            "FILE_KINDS"]
@@ -277,31 +277,35 @@ def run_localization_file(args: argparse.Namespace, data: dict) -> int:
     """Check a localisation file (kind ``localization``, :meth:`Localization.to_dict`).
 
     What it checks: (1) the certificate, :func:`synth.certify.certify_localization` (the
-    file's start pieces propagated through ``bounces`` bounces with its constant interval,
-    every resulting piece at most ``epsilon`` and inside a final piece); (2) the simulation:
-    robots start uniformly on the start pieces, bounce ``bounces`` times with actions drawn
-    uniformly from the interval (:func:`synth.simulate.rollout`, which shares no code with
-    the propagation), and each must end inside one of the final pieces. Returns 0 when both
-    pass, 1 otherwise.
+    file's start pieces propagated through its ``bounces`` action intervals, constant or
+    sequenced, every resulting piece at most ``epsilon`` and inside a final piece); (2) the
+    simulation: robots start uniformly on the start pieces, bounce ``bounces`` times with
+    actions drawn uniformly from each bounce's interval (:func:`synth.simulate.run_schedule`,
+    which shares no code with the propagation), and each must end inside one of the final
+    pieces. Returns 0 when both pass, 1 otherwise.
     """
     path = args.model
     where = str(path)
     loc = Localization.from_dict(data, where=where)
     env = loc.environment
-    if loc.actions is None:
+    if not loc.found:
         raise InvalidQueryError(f"{where}: the localisation has no action interval "
                                 f"(status {loc.status}: {loc.reason})")
-    lo, hi = loc.actions
+    ivs = loc.intervals  # one per bounce: constant or sequenced
     eps, n = loc.epsilon, loc.bounces or 0
     start, final = loc.start, loc.final
     tol = env.tolerances.file
     failures = []
-    if not (0.0 < lo < hi < math.pi):
-        failures.append(f"actions [{lo:g}, {hi:g}] are not an interval inside (0, pi)")
+    bad_iv = [(lo, hi) for lo, hi in ivs if not 0.0 < lo < hi < math.pi]
+    if bad_iv:
+        failures.append(f"actions [{bad_iv[0][0]:g}, {bad_iv[0][1]:g}] are not an interval "
+                        "inside (0, pi)")
     else:
         failures = certify_localization(data)
     print(f"certificate: {'ok' if not failures else 'FAILED: ' + '; '.join(failures)}")
-    print(f"localisation on {env.name or where}: constant actions [{lo:.4f}, {hi:.4f}] rad, "
+    what = (f"constant actions [{loc.actions[0]:.4f}, {loc.actions[1]:.4f}] rad" if loc.constant
+            else f"sequenced actions ({len(ivs)} intervals)")
+    print(f"localisation on {env.name or where}: {what}, "
           f"{n} bounce(s), epsilon {eps:g} {env.units}, {len(final)} final piece(s)")
     robots = args.robots or 10000
     seed = args.seed or 0
@@ -315,13 +319,16 @@ def run_localization_file(args: argparse.Namespace, data: dict) -> int:
         if not len(idx):
             continue
         pos = rng.uniform(a, b, len(idx))
-        roll = rollout(env, Rule("fixed", interval=(lo, hi)), start_edge=e,
-                       start_positions=pos, bounces=n, seed=seed + k)
-        end_e, end_p = roll.edges[:, -1], roll.positions[:, -1]
+        if n == 0:
+            end_e, end_p, alive = np.full(len(idx), e), pos, np.ones(len(idx), dtype=bool)
+        else:
+            roll = run_schedule(env, start_edge=e, start_positions=pos, intervals=ivs,
+                                seed=seed + k)
+            end_e, end_p, alive = roll.edges[:, -1], roll.positions[:, -1], roll.alive
         inside = np.zeros(len(idx), dtype=bool)
         for f, fa, fb in final:
             inside |= (end_e == f) & (end_p >= fa - tol) & (end_p <= fb + tol)
-        bad += int((~inside | ~roll.alive).sum())
+        bad += int((~inside | ~alive).sum())
     print(f"robots {robots}, seed {seed}: inside a final piece after {n} bounces "
           f"{robots - bad}, failures {bad}")
     ok = not failures and bad == 0
