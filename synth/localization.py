@@ -360,7 +360,8 @@ def _model_step(env, e, lo, hi, th, w):
     seg = np.asarray(hits.segment).reshape(4, len(e))
     pos = np.asarray(hits.position).reshape(4, len(e))
     ok = (seg == seg[0]).all(axis=0) & (seg[0] >= 0)
-    return seg[0], np.nanmin(pos, axis=0), np.nanmax(pos, axis=0), ok
+    # fmin/fmax skip the NaN of a ray that hit nothing (that row is not ok anyway)
+    return seg[0], np.fmin.reduce(pos, axis=0), np.fmax.reduce(pos, axis=0), ok
 
 
 def _pair_word(env, a, b, centres, w, target, max_depth, cap, seed):
@@ -457,6 +458,11 @@ def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12,
     n_contract = len(sched)
     searched = 0
     w = MERGE_WIDTH
+    # The contracting angle joins the grid: in a thin wedge only angles that close to the
+    # tangent slide a robot into the corner.
+    c = 0.5 * (contract[0] + contract[1])
+    centres = tuple(sorted({*MERGE_CENTRES, *(t for t in (c, math.pi - c)
+                                               if w / 2 < t < math.pi - w / 2)}))
     while len(cur) > 1 or cur[0].length > eps:
         if len(cur) == 1:  # one piece, still too long: contract it
             nxt = _apply(env, cur, [contract], within)
@@ -470,7 +476,7 @@ def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12,
         pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
         for i, j in pairs[: 4 * n]:
             searched += 1
-            word = _pair_word(env, cur[i], cur[j], MERGE_CENTRES, w, 0.25 * eps, max_depth,
+            word = _pair_word(env, cur[i], cur[j], centres, w, 0.25 * eps, max_depth,
                               cap, seed=searched)
             if word is None:
                 continue
@@ -494,7 +500,7 @@ def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12,
         if not done:
             break
     phases = (("contract", n_contract), ("merge", len(sched) - n_contract))
-    return sched, cur, phases, searched
+    return sched, cur, phases, (searched, len(centres))
 
 
 def localize(env: Environment, start=None, *, epsilon: float, constant: bool = False,
@@ -610,10 +616,10 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
     got = _sequenced(env, pieces, eps, int(max_bounces), margin, acts)
     if isinstance(got, str):
         return done(Status.LIMIT, got)
-    sched, cur, phases, searched = got
+    sched, cur, phases, (searched, n_letters) = got
     searched_text = (f"contracting interval [{acts[0]:.4g}, {acts[1]:.4g}] from {grid_text}; "
                      f"{searched} pair searches (breadth-first, depth <= 12, <= 4000 states "
-                     f"a level) over {len(MERGE_CENTRES)} intervals {MERGE_WIDTH:g} rad wide")
+                     f"a level) over {n_letters} intervals {MERGE_WIDTH:g} rad wide")
     widths_seq = _widths_along(env, pieces, sched, 0.5 * eps)
     if len(cur) == 1 and cur[0].length <= eps:
         dt = time.perf_counter() - t0

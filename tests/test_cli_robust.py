@@ -198,7 +198,8 @@ def test_simulate_patrol_and_localization_files(capsys, tmp_path):
     code, text, _ = _run(capsys, "simulate", str(patrol), "--robots", "200")
     assert code == 0 and text.startswith("certificate: ok")
     loc = tmp_path / "loc.json"
-    assert _run(capsys, "localize", "square", "--epsilon", "1", "--json", str(loc))[0] == 0
+    assert _run(capsys, "localize", "square", "--epsilon", "1", "--constant", "--json",
+                str(loc))[0] == 0
     code, text, _ = _run(capsys, "simulate", str(loc), "--robots", "300")
     assert code == 0 and text.startswith("certificate: ok") and "failures 0" in text
     data = json.loads(loc.read_text())

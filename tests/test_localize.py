@@ -334,3 +334,36 @@ def test_cli_localize_sequenced_and_constant(tmp_path, capsys):
     assert "constant actions" in capsys.readouterr().out
     assert main(["localize", "square", "--epsilon", "1"]) == 1
     assert "proof" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ the reference corpus
+#: Corpus polygons where the coarse constant grid alone finds nothing at ε = 0.01 × size
+#: (issue 15.4: they were reported "infeasible"); smaller angles localise them.
+COARSE_FAILS = ["map_hallway", "map_thintriangle", "map_thintriangle2", "map_tworooms",
+                "map_tworooms2", "map_tworoomsgp", "rand_star_literal_n10_irr0.1_spk0.1_seed0",
+                "rand_star_scaled_n10_irr0.1_spk0.1_seed0"]
+
+
+def _corpus_case(reference_dir, name, sequenced):
+    env = load_environment(reference_dir / "models" / f"{name}.json")
+    eps = 0.01 * env.scale
+    coarse = localize(env, epsilon=eps, constant=True, refine=False)
+    assert coarse.status == "infeasible" and "not a proof" in coarse.reason
+    loc = localize(env, epsilon=eps, constant=True)
+    assert loc.found and loc.status == "feasible" and all(p.length <= eps for p in loc.final)
+    edges, pos = _simulate_schedule(env, whole_boundary(env), loc.intervals, 5_000, seed=9)
+    assert _inside(env, edges, pos, loc.final).all()
+    if sequenced:
+        _check_single_piece(env, localize(env, epsilon=eps), eps, 5_000, seed=11)
+
+
+def test_corpus_case_the_coarse_grid_missed(reference_dir):
+    """map_tworooms: coarse grid finds nothing, the finer one localises (constant, one piece
+    per edge of the cycle), and a sequenced strategy ends in one piece; all by simulation."""
+    _corpus_case(reference_dir, "map_tworooms", sequenced=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", COARSE_FAILS)
+def test_every_corpus_case_the_coarse_grid_missed(reference_dir, name):
+    _corpus_case(reference_dir, name, sequenced=True)
