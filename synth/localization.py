@@ -560,14 +560,10 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
         raise InvalidQueryError("the start set is empty")
     eps = float(epsilon)
 
-    def done(status, reason, **kw):
+    def done(status, reason, *, final=(), bounces=None, widths=(), **kw):
         dt = time.perf_counter() - t0
-        kw.setdefault("actions", None)
-        kw.setdefault("bounces", None)
-        kw.setdefault("final", ())
-        kw.setdefault("widths", ())
-        return Localization(env, pieces, eps, kw.pop("actions"), kw.pop("bounces"),
-                            tuple(kw["final"]), len(kw.pop("final")), kw.pop("widths"), status, reason=reason,
+        return Localization(env, pieces, eps, None, bounces, tuple(final), len(final),
+                            tuple(widths), status, reason=reason,
                             timings=timings(search=dt, total=dt), **kw)
 
     if not constant:
@@ -583,8 +579,8 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
         one = merge_pieces(pieces)
         if len(one) == 1 and one[0].length <= eps:
             return done(Status.OPTIMAL, "the start set is already one piece within epsilon",
-                        bounces=0, final=tuple(one), schedule=(), merge_within=0.5 * eps,
-                        actions=None, widths=(one[0].length,))
+                        bounces=0, final=tuple(one), merge_within=0.5 * eps,
+                        widths=(one[0].length,))
 
     grids = [(tuple(centres), tuple(widths))]
     if not constant:
