@@ -430,8 +430,12 @@ def _apply(env, cur, word, within):
     return cur
 
 
-def _sequenced(env, pieces, eps, max_bounces, margin, contract, *, max_depth=12, cap=4000):
-    """Contract, then merge pairs: (schedule, pieces, phases, searched words) or a reason."""
+def _sequenced(env, pieces, eps, max_bounces, contract, *, max_depth=12, cap=4000):
+    """Contract, then merge pairs of pieces.
+
+    Returns (schedule, final pieces, phases, (pair searches, merge intervals)), or a
+    sentence saying why the contracting phase failed.
+    """
     within = 0.5 * eps
     cur = [Piece(*p) for p in merge_pieces(pieces)]
     sched: list[tuple[float, float]] = []
@@ -609,7 +613,7 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
                             reason=f"fewest bounces over a grid of {grid_text}, widest "
                             "first: not proven optimal",
                             timings=timings(search=dt, total=dt))
-    got = _sequenced(env, pieces, eps, int(max_bounces), margin, acts)
+    got = _sequenced(env, pieces, eps, int(max_bounces), acts)
     if isinstance(got, str):
         return done(Status.LIMIT, got)
     sched, cur, phases, (searched, n_letters) = got
