@@ -310,7 +310,7 @@ def test_sequenced_certificate_is_a_real_check():
     e, (a, b) = d["final"][0]["edge"], d["final"][0]["interval"]
     moved = [{"edge": (e + 1) % env.n_edges, "interval": [a, b]}]
     assert any("in no final piece" in f for f in certify_localization(dict(d, final=moved)))
-    long = [{"edge": e, "interval": [max(0.0, a - 5.0), b]}]
+    long = [{"edge": e, "interval": [b - 1.5, b] if b >= 1.5 else [a, a + 1.5]}]  # ε = 1
     assert any("longer than epsilon" in f for f in certify_localization(dict(d, final=long)))
     assert certify_localization(dict(d, merge_within=10.0)) != []
     back = Localization.from_dict(d)
