@@ -208,8 +208,7 @@ def _json_paths(out: str, objectives) -> list[Path]:
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width, min_incidence=args.min_incidence,
-                           revisits=args.revisits)
+                           min_width=args.min_width, min_incidence=args.min_incidence)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
                            min_width=args.min_width, min_incidence=args.min_incidence,
