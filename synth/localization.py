@@ -315,9 +315,11 @@ def _run(env, start, lo, hi, epsilon, max_bounces, margin):
     return None
 
 
-def _grid_search(env, pieces, epsilon, max_bounces, margin, grids):
+def _grid_search(env, pieces, epsilon, max_bounces, margin, grids, progress=None):
     """Fewest-bounce constant interval over the grids in turn: (found, tried, grids used)."""
     tried, used = 0, []
+    t0 = time.perf_counter()
+    total = sum(2 * len(cs) * len(ws) for cs, ws in grids)
     for centres, widths in grids:
         used.append((centres, widths))
         for w in widths:
@@ -328,6 +330,9 @@ def _grid_search(env, pieces, epsilon, max_bounces, margin, grids):
                     if lo <= 0 or hi >= math.pi:
                         continue
                     tried += 1
+                    if progress is not None:
+                        progress("constant intervals", tried, total,
+                                 tried / max(time.perf_counter() - t0, 1e-9))
                     got = _run(env, pieces, lo, hi, epsilon, max_bounces, margin)
                     if got is not None:
                         found.append(((lo, hi), got))
@@ -430,7 +435,8 @@ def _apply(env, cur, word, within):
     return cur
 
 
-def _sequenced(env, pieces, eps, max_bounces, contract, *, max_depth=12, cap=4000):
+def _sequenced(env, pieces, eps, max_bounces, contract, *, max_depth=12, cap=4000,
+               progress=None):
     """Contract, then merge pairs of pieces.
 
     Returns (schedule, final pieces, phases, (pair searches, merge intervals)), or a
@@ -467,7 +473,11 @@ def _sequenced(env, pieces, eps, max_bounces, contract, *, max_depth=12, cap=400
     c = 0.5 * (contract[0] + contract[1])
     centres = tuple(sorted({*MERGE_CENTRES, *(t for t in (c, math.pi - c)
                                                if w / 2 < t < math.pi - w / 2)}))
+    n0, t_merge = len(cur), time.perf_counter()
     while len(cur) > 1 or cur[0].length > eps:
+        if progress is not None and n0 > 1:
+            progress("merging pieces", n0 - len(cur), n0 - 1,
+                     (n0 - len(cur)) / max(time.perf_counter() - t_merge, 1e-9))
         if len(cur) == 1:  # one piece, still too long: contract it
             nxt = _apply(env, cur, [contract], within)
             if nxt is None or len(sched) >= max_bounces:
@@ -509,7 +519,7 @@ def _sequenced(env, pieces, eps, max_bounces, contract, *, max_depth=12, cap=400
 
 def localize(env: Environment, start=None, *, epsilon: float, constant: bool = False,
              max_bounces: int = 200, margin: float = 0.5, centres=CENTRES, widths=WIDTHS,
-             refine: bool = True) -> Localization:
+             refine: bool = True, progress=None) -> Localization:
     """A strategy that brings every start in ``start`` into one piece at most ε long.
 
     Parameters
@@ -533,6 +543,9 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
     refine : bool
         When the coarse grid finds nothing, search :data:`FINE_CENTRES` × :data:`FINE_WIDTHS`
         before answering "infeasible".
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` during the searches (stages ``"constant
+        intervals"`` and ``"merging pieces"``), for a progress bar.
 
     Returns
     -------
@@ -594,9 +607,11 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
     # The sequenced strategy's contracting phase wants a constant interval that shrinks
     # every piece to a quarter of ε, hence the smaller target.
     target = eps if constant else 0.25 * eps
-    found, tried, used = _grid_search(env, pieces, target, int(max_bounces), margin, grids)
+    found, tried, used = _grid_search(env, pieces, target, int(max_bounces), margin, grids,
+                                      progress)
     if found is None and not constant:  # a contracting phase that reaches ε will do
-        found, more, _ = _grid_search(env, pieces, eps, int(max_bounces), margin, grids)
+        found, more, _ = _grid_search(env, pieces, eps, int(max_bounces), margin, grids,
+                                      progress)
         tried += more
     grid_text = f"{tried} constant intervals ({_grid_text(used)})"
     if found is None:
@@ -613,7 +628,7 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
                             reason=f"fewest bounces over a grid of {grid_text}, widest "
                             "first: not proven optimal",
                             timings=timings(search=dt, total=dt))
-    got = _sequenced(env, pieces, eps, int(max_bounces), acts)
+    got = _sequenced(env, pieces, eps, int(max_bounces), acts, progress=progress)
     if isinstance(got, str):
         return done(Status.LIMIT, got)
     sched, cur, phases, (searched, n_letters) = got

@@ -226,6 +226,7 @@ class _Terminal(io.StringIO):
     (["plan", "office", "--start", "e3", "--goal", "e6", "--no-cache"], "arcs"),
     (["simulate", "square", "--rule", "fixed", "--interval", "0.2", "0.4", "--start", "0",
       "--bounces", "30", "--robots", "500"], "bounces"),
+    (["localize", "l_shape", "--epsilon", "1"], "merging pieces"),
 ])
 def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, stage, monkeypatch,
                                                                  capsys):

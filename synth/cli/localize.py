@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 
 from synth.cli.common import load_model, nonneg_int, positive_float, save_plot, write_json
+from synth.cli.graph_options import add_quiet, progress_for
 from synth.environment import Environment
 from synth.localization import localize
 from synth.partitioning import partition
@@ -44,7 +45,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("localize", help="a bounce strategy that localises the robot")
     p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
     p.add_argument("--start", metavar="SET", default=None,
-                   help="all (default: the whole boundary), eK (your edge K), SEG or "
+                   help="all (default: the whole boundary), eK (your edge K), eK:LO:HI (arc "
+                        "lengths in model units on your edge K from vertex K), SEG or "
                         "SEG:LO:HI (arc lengths in model units on segment SEG)")
     p.add_argument("--epsilon", type=positive_float, required=True, metavar="E",
                    help="final uncertainty, model length units (required)")
@@ -56,17 +58,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="bounces, a count (default 200): the schedule's length at most, or "
                         "with --constant the bounces tried per candidate interval")
     p.add_argument("--json", metavar="OUT", help="write the localisation record as JSON "
-                   "(- for standard output)")
+                   "(- for standard output; default: not written)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces "
-                   "(.png, .svg or .pdf)")
+                   "(.png, .svg or .pdf; default: not drawn)")
+    add_quiet(p)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
     env = load_model(args.model)
-    loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
-                   max_bounces=int(args.max_bounces), constant=bool(args.constant))
+    cb, stop = progress_for(args)
+    try:
+        loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
+                       max_bounces=int(args.max_bounces), constant=bool(args.constant),
+                       progress=cb)
+    finally:
+        stop()
     print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
           f"epsilon {args.epsilon:g}  [{loc.status}]")
     if loc.found and loc.constant:
