@@ -302,9 +302,21 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     bad = ~((acts[:, 0] > 0) & (acts[:, 1] < math.pi) & (acts[:, 0] < acts[:, 1]))
     for k in np.nonzero(bad)[0]:
         fail.append(f"stage {k}: actions {acts[k].tolist()} are not an interval inside (0, pi)")
-    if d.get("constant") and not np.allclose(acts, acts[0], rtol=0, atol=1e-12):
-        fail.append("constant plan uses more than one action interval")
-    narrow = float((acts[:, 1] - acts[:, 0]).min())
+    rule, commands, rule_fail = _rule_commands(d, len(stages))
+    fail += rule_fail
+    if rule != "fixed":
+        # The stage actions are the rule's effect; the robot executes the commands.
+        given = [c for c in commands if c is not None]
+        narrow = min(c[1] - c[0] for c in given) if given else 0.0
+        shared = commands[1:] if rule == "relative" else commands
+        if d.get("constant") and any(c is not None and not np.allclose(c, shared[0], rtol=0,
+                                                                       atol=1e-12)
+                                     for c in shared):
+            fail.append(f"constant {rule} plan uses more than one rule interval")
+    else:
+        if d.get("constant") and not np.allclose(acts, acts[0], rtol=0, atol=1e-12):
+            fail.append("constant plan uses more than one action interval")
+        narrow = float((acts[:, 1] - acts[:, 0]).min())
     rec = d.get("narrowest_width")
     if rec is not None and abs(rec - narrow) > 1e-12:
         fail.append(f"narrowest_width {rec:g} is not the narrowest stage width {narrow:g}")
@@ -345,6 +357,74 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         (e0, a0, b0), (e1, a1, b1) = dst[k], src[k + 1]
         if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
             fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
+    if rule != "fixed" and not rule_fail:
+        fail += _rule_failures(env, rule, commands, stages, acts, src, dst)
+    return fail
+
+
+# --------------------------------------------------------------------------- other rules
+def _rule_commands(d: dict, n: int):
+    """(rule name, per-stage commands, failures) of a plan file's ``rule`` object."""
+    from synth.rules import RULE_KINDS
+
+    r = d.get("rule")
+    if r is None:
+        return "fixed", [], []
+    name = r.get("name") if isinstance(r, dict) else None
+    if name not in RULE_KINDS:
+        return "fixed", [], [f"rule {name!r} is not one of {', '.join(RULE_KINDS)}"]
+    if name == "fixed":
+        return name, [], []
+    cmds = r.get("commands")
+    if not isinstance(cmds, list) or len(cmds) != n:
+        return name, [], [f"the {name} rule needs one command per stage ({n})"]
+    out, fail = [], []
+    for k, c in enumerate(cmds):
+        if c is None and (k == 0 or name != "specular"):
+            fail.append(f"stage {k}: the {name} rule needs a command interval")
+            out.append(None)
+            continue
+        if c is not None and name == "specular" and k > 0:
+            fail.append(f"stage {k}: the specular rule takes no command")
+        if c is None:
+            out.append(None)
+            continue
+        lo, hi = float(c[0]), float(c[1])
+        if not (0.0 < lo <= hi < math.pi):
+            fail.append(f"stage {k}: command [{lo:g}, {hi:g}] is not an interval in (0, pi)")
+        out.append((lo, hi))
+    return name, out, fail
+
+
+def _rule_failures(env: Environment, rule: str, commands, stages, acts, src, dst) -> list[str]:
+    """Recompute, from the commands alone, the headings each stage leaves with under the
+    rule (:func:`synth.rules.departure_interval`, a superset of the true set), and decide
+    each of those beams exactly (:func:`beam_is_clear`). The stored stage actions must
+    contain the recomputed headings (they are what the file shows)."""
+    from synth.rules import departure_interval
+
+    fail = []
+    tangent = []
+    for k in range(len(stages)):
+        (x0, y0), (x1, y1) = np.asarray(stages[k]["from_endpoints"], float)
+        tangent.append(math.atan2(y1 - y0, x1 - x0))
+    eff = commands[0]
+    for k in range(len(stages)):
+        if k > 0:
+            incoming = (tangent[k - 1] + eff[0], tangent[k - 1] + eff[1])
+            eff = departure_interval(rule, tangent[k], incoming, commands[k])
+        lo, hi = eff
+        if not (0.0 < lo <= hi < math.pi):
+            fail.append(f"stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}], not a heading interval inside (0, pi)")
+            return fail
+        if lo < acts[k, 0] - 1e-9 or hi > acts[k, 1] + 1e-9:
+            fail.append(f"stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}], outside the stage's actions")
+        why = beam_is_clear(env, src[k], dst[k], lo, hi)
+        if why is not None:
+            fail.append(f"stage {k}: under the {rule} rule the beam is not safe ({why}, "
+                        "decided exactly)")
     return fail
 
 
@@ -468,9 +548,23 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimul
     s_edge, s_lo, s_hi = edge_piece(env, d["start"]["endpoints"], d["start"]["interval"])
     g_edge, g_lo, g_hi = edge_piece(env, d["goal"]["endpoints"], d["goal"]["interval"])
     acts = [tuple(s["actions"]) for s in stages]
-    roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
-                        intervals=acts, robots=int(robots), seed=int(seed),
-                        constant=bool(d.get("constant")))
+    rule, commands, bad = _rule_commands(d, len(stages))
+    if bad:
+        raise InvalidQueryError("plan: " + "; ".join(bad))
+    if rule != "fixed":
+        # The robots run the rule itself (synth.rules.Rule.apply), not the stage actions.
+        from synth.rules import Rule
+        from synth.simulate import run_rule_schedule
+
+        rules = [Rule("specular") if c is None else Rule(rule, interval=c)
+                 for c in commands[1:]]
+        roll = run_rule_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
+                                 launch=commands[0], rules=rules, robots=int(robots),
+                                 seed=int(seed))
+    else:
+        roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
+                            intervals=acts, robots=int(robots), seed=int(seed),
+                            constant=bool(d.get("constant")))
     tol = 10 * env.tolerance
     on_plan = np.ones(roll.robots, dtype=bool)
     n = len(stages)

@@ -282,7 +282,33 @@ class Plan(Outcome):
 
     @property
     def narrowest_width(self) -> float | None:
-        return min(s.width for s in self.stages) if self.stages else None
+        """Narrowest interval the robot must execute: a stage's actions under the fixed rule;
+        under another rule (``extra["rule"]``) the narrowest of its commands (the launch and
+        the rule's parameter intervals), since the stage actions are then their effect."""
+        if not self.stages:
+            return None
+        cmds = [c for c in self.rule_commands if c is not None]
+        if cmds:
+            return min(c[1] - c[0] for c in cmds)
+        return min(s.width for s in self.stages)
+
+    @property
+    def rule(self) -> str:
+        """The bounce rule the plan is executed with (DESIGN §1); ``fixed`` unless the file's
+        ``rule`` object names another."""
+        r = self.extra.get("rule")
+        return str(r.get("name", "fixed")) if isinstance(r, Mapping) else "fixed"
+
+    @property
+    def rule_commands(self) -> tuple:
+        """Per stage, what the robot is told under a non-fixed rule: the launch interval at
+        stage 0, then the rule's parameter interval at each bounce (None for ``specular``).
+        Empty for the fixed rule, whose commands are the stage actions."""
+        r = self.extra.get("rule")
+        if not isinstance(r, Mapping) or r.get("name", "fixed") == "fixed":
+            return ()
+        return tuple(None if c is None else (float(c[0]), float(c[1]))
+                     for c in r.get("commands", ()))
 
     @property
     def warnings(self) -> tuple[str, ...]:

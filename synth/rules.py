@@ -175,3 +175,171 @@ class Rule:
         out = u >= np.pi
         steps = np.floor((u - np.pi) / theta) + 1.0
         return np.where(out, u - steps * theta, u)
+
+
+# --------------------------------------------------------------------------- interval images
+# What a whole set of robots does at one bounce: the headings u they may leave with, as an
+# interval (a hull when the exact set is not one), given the interval of their incoming
+# travel directions. Planners and the certificate use these to turn a rule's parameter into
+# the fixed-heading interval the bounce graph's safe sets are written in (DESIGN §3).
+
+#: Angles this close (radians) to a sign change of a direction's x component are treated as
+#: undecided: both signs are assumed, so every image below is a superset of the true one.
+SIGN_SLACK = 1e-9
+
+
+def arrival_interval(tangent_angle: float,
+                     incoming: tuple[float, float]) -> tuple[float, float]:
+    """α interval of robots arriving with global travel directions in ``incoming``.
+
+    Parameters
+    ----------
+    tangent_angle : float
+        Direction of the wall reached (global angle of its tangent), radians.
+    incoming : (lo, hi)
+        Global angles of the incoming travel directions, lo <= hi, hi - lo < π.
+
+    Returns
+    -------
+    (lo, hi)
+        α = angle of the reversed incoming direction, CCW from the tangent (see
+        :func:`incoming_angle`), continuous over the interval; inside (0, π) for robots that
+        really arrive from free space.
+
+    Examples
+    --------
+    >>> [round(a, 4) for a in arrival_interval(0.0, (-2.0, -1.0))]
+    [1.1416, 2.1416]
+    """
+    lo, hi = float(incoming[0]), float(incoming[1])
+    a = math.fmod(lo + math.pi - tangent_angle, _TWO_PI)
+    a += _TWO_PI if a < 0 else 0.0
+    return a, a + (hi - lo)
+
+
+def _hull(pieces) -> tuple[float, float]:
+    return min(p[0] for p in pieces), max(p[1] for p in pieces)
+
+
+def _x_signs(incoming: tuple[float, float]) -> set[int]:
+    """Signs the x component of a direction in the closed angle interval may take."""
+    lo, hi = float(incoming[0]), float(incoming[1])
+    signs = {int(np.sign(math.cos(lo))), int(np.sign(math.cos(hi)))}
+    # A zero of cos (π/2 + jπ) inside [lo - slack, hi + slack]: all three signs possible.
+    j = math.ceil((lo - SIGN_SLACK - 0.5 * math.pi) / math.pi)
+    if 0.5 * math.pi + j * math.pi <= hi + SIGN_SLACK:
+        signs |= {-1, 0, 1}
+    return signs
+
+
+def monotonic_flips(tangent_angle: float, theta: float, sign: int) -> bool:
+    """Whether the monotonic rule takes π − θ (not θ) for an incoming x sign ``sign``.
+
+    The same decision as :meth:`Rule.apply` for one robot, written out for one angle.
+
+    Examples
+    --------
+    >>> monotonic_flips(0.0, 0.5, -1), monotonic_flips(0.0, 0.5, 1)
+    (True, False)
+    """
+    hx = int(np.sign(math.cos(tangent_angle + theta)))
+    mx = int(np.sign(math.cos(tangent_angle + math.pi - theta)))
+    return hx != sign and mx == sign
+
+
+def monotonic_breaks(tangent_angle: float) -> list[float]:
+    """θ ∈ (0, π) where the monotonic rule's decision may change on this wall: the zeros of
+    the x components of the headings θ and π − θ.
+
+    Examples
+    --------
+    >>> [round(b, 4) for b in monotonic_breaks(0.0)]
+    [1.5708]
+    """
+    out = set()
+    for z in (0.5 * math.pi - tangent_angle, 0.5 * math.pi + tangent_angle):
+        z = math.fmod(z, math.pi)
+        z += math.pi if z < 0 else 0.0
+        if SIGN_SLACK < z < math.pi - SIGN_SLACK:
+            out.add(z)
+    return sorted(out)
+
+
+def _monotonic_image(tangent_angle, command, signs) -> tuple[float, float]:
+    lo, hi = float(command[0]), float(command[1])
+    cuts = [b for b in monotonic_breaks(tangent_angle) if lo < b < hi]
+    edges = [lo, *cuts, hi]
+    pieces = []
+    for s in signs:
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            flip = monotonic_flips(tangent_angle, 0.5 * (a + b), s)
+            pieces.append((math.pi - b, math.pi - a) if flip else (a, b))
+        # An end of the command at a break: the robot there may be decided either way.
+        for end in (lo, hi):
+            if any(abs(end - b) <= SIGN_SLACK for b in monotonic_breaks(tangent_angle)):
+                pieces += [(end, end), (math.pi - end, math.pi - end)]
+    return _hull(pieces)
+
+
+def _relative_image(alpha, command) -> tuple[float, float]:
+    a_lo, a_hi = alpha
+    r_lo, r_hi = float(command[0]), float(command[1])
+    pieces = []
+    if a_hi > r_lo:                # some α − θ_r > 0: u = α − θ_r, no extra rotation
+        pieces.append((max(a_lo - r_hi, 0.0), a_hi - r_lo))
+    if a_lo <= r_hi:               # some α − θ_r <= 0: rotated n times, u in (π − θ_r, π)
+        n_lo = math.floor((a_lo + math.pi) / r_hi) + 1
+        n_hi = math.floor((a_hi + math.pi) / r_lo) + 1
+        if n_hi - n_lo > 64:
+            pieces.append((math.pi - r_hi, math.pi))
+        for n in range(n_lo, min(n_hi, n_lo + 64) + 1):
+            pieces.append((max(a_lo + _TWO_PI - n * r_hi, math.pi - r_hi),
+                           min(a_hi + _TWO_PI - n * r_lo, math.pi)))
+        pieces = [p for p in pieces if p[0] <= p[1]] or [(math.pi - r_hi, math.pi)]
+    return _hull(pieces)
+
+
+def departure_interval(kind: str, tangent_angle: float, incoming: tuple[float, float],
+                       command: tuple[float, float] | None) -> tuple[float, float]:
+    """Headings u (relative to the wall's tangent) the rule may choose for every robot.
+
+    Parameters
+    ----------
+    kind : {"fixed", "monotonic", "relative", "specular"}
+    tangent_angle : float
+        Global angle of the tangent of the wall the robots reached.
+    incoming : (lo, hi)
+        Global angles of their incoming travel directions (hi - lo < π).
+    command : (lo, hi) or None
+        The rule's parameter interval (θ, θ_m or θ_r); None for ``specular``.
+
+    Returns
+    -------
+    (lo, hi)
+        An interval that contains every heading the rule produces for every incoming direction
+        and parameter in the intervals: the exact image for ``fixed``, ``specular`` and for
+        ``relative`` without a wrap (α − θ_r > 0 throughout), a hull otherwise.
+
+    Examples
+    --------
+    A robot falling onto a floor (tangent angle 0) at global angles -2.0 to -1.9:
+
+    >>> departure_interval("specular", 0.0, (-2.0, -1.9), None)
+    (1.9, 2.0)
+    >>> [round(x, 4) for x in departure_interval("relative", 0.0, (-2.0, -1.9), (0.2, 0.3))]
+    [0.8416, 1.0416]
+    >>> departure_interval("monotonic", 0.0, (-0.5, -0.4), (2.0, 2.5))
+    (0.6415926535897931, 1.1415926535897931)
+    """
+    if kind not in RULE_KINDS:
+        raise InvalidQueryError(f"unknown bounce rule {kind!r}")
+    if kind == "specular":
+        a_lo, a_hi = arrival_interval(tangent_angle, incoming)
+        return math.pi - a_hi, math.pi - a_lo
+    if command is None:
+        raise InvalidQueryError(f"the {kind} rule needs a parameter interval")
+    if kind == "fixed":
+        return float(command[0]), float(command[1])
+    if kind == "monotonic":
+        return _monotonic_image(tangent_angle, command, _x_signs(incoming))
+    return _relative_image(arrival_interval(tangent_angle, incoming), command)

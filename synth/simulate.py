@@ -22,7 +22,7 @@ from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.rules import Rule, heading_vectors, incoming_angle
 
-__all__ = ["Rollout", "rollout", "run_schedule"]
+__all__ = ["Rollout", "rollout", "run_schedule", "run_rule_schedule"]
 
 log = logging.getLogger(__name__)
 
@@ -282,3 +282,62 @@ def run_schedule(
         return draw(k, ok)
 
     return _simulate(env, edge, pos, first, len(ivals), choose, last_action=False)
+
+
+def run_rule_schedule(
+    env: Environment,
+    *,
+    start_edge: int,
+    start_positions,
+    launch: tuple[float, float],
+    rules: Sequence[Rule],
+    robots: int | None = None,
+    seed: int = 0,
+) -> Rollout:
+    """Simulate a plan under bounce rules: a launch interval, then one rule per bounce.
+
+    Each robot leaves the start edge with a heading drawn uniformly from ``launch``; at
+    contact k (1 <= k <= len(rules)) it applies ``rules[k - 1]`` (:meth:`Rule.apply`: a
+    non-deterministic rule draws a fresh θ per robot and bounce). The rollout has
+    ``len(rules) + 1`` stages and no action at its last contact.
+
+    Parameters
+    ----------
+    env : Environment
+    start_edge : int
+        Original edge of the start set.
+    start_positions : (M,) float, or (lo, hi) with ``robots``
+        As in :func:`run_schedule`.
+    launch : (lo, hi)
+        Launch headings θ ∈ (0, π) relative to the start edge.
+    rules : sequence of Rule
+        The rule applied at each bounce before the last contact.
+    robots : int, optional
+    seed : int
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> r = run_rule_schedule(env, start_edge=0, start_positions=(10.0, 90.0),
+    ...                       launch=(0.2, 0.4), rules=[Rule("specular")] * 2, robots=50)
+    >>> r.edges[:, 1].tolist() == [1] * 50, r.bounces
+    (True, 3)
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = (float(v) for v in launch)
+    if not (0.0 < lo <= hi < math.pi):
+        raise InvalidQueryError(f"launch interval ({lo:g}, {hi:g}) is not inside (0, pi)")
+    rules = list(rules)
+    if robots is not None:
+        if not isinstance(robots, (int, np.integer)) or robots < 1:
+            raise InvalidQueryError(f"robots must be a positive integer, got {robots!r}")
+        p_lo, p_hi = np.asarray(start_positions, dtype=float).reshape(2)
+        start_positions = rng.uniform(p_lo, p_hi, int(robots))
+    edge, pos = _start_state(env, start_edge, start_positions)
+    first = rng.uniform(lo, hi, len(pos))
+
+    def choose(k, alpha, tangent, incoming, ok):
+        return rules[k - 1].apply(alpha, tangent, incoming, rng)
+
+    return _simulate(env, edge, pos, first, len(rules) + 1, choose, last_action=False)

@@ -47,6 +47,7 @@ ORDER = (
     "cycles",
     "patrol_query",
     "patrol",
+    "rule_plans",
     "reach",
     "funnel",
     "localization",

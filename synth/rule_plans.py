@@ -1,0 +1,619 @@
+"""Navigation plans under every bounce rule of DESIGN §1 (fixed, monotonic, relative, specular).
+
+The bounce graph's safe intervals are written for the fixed rule: the headings, relative to
+the wall a robot leaves, with which it lands on the next segment from anywhere on the wall.
+Under another rule a robot does not choose that heading directly: the rule turns its
+incoming direction and a parameter into it. A plan under rule R is therefore a path in the
+graph plus one command per stage (the launch interval at stage 0, the rule's parameter
+interval at each bounce) whose *effective* heading interval at every stage lies inside the
+arc's safe interval. Per rule, along a path of tangent angles φ_0, φ_1, ... (α = e + π − ψ
+with ψ = φ_{k+1} − φ_k is the arrival angle of a departure e, :func:`synth.rules.incoming_angle`):
+
+- ``specular``: u = π − α = ψ − e, a reflection. The width is preserved and no error is
+  added: the launch is the only command, and the widest plan is pure interval intersection
+  (each safe interval mapped back to the launch frame).
+- ``relative``: u = α − θ_r over θ_r ∈ [a, b]: a Minkowski difference, so the effective
+  width grows by the parameter's width at every bounce. Only plans in which α − θ_r > 0 for
+  every robot (no "repeat until into free space" rotation) are searched; the certificate
+  handles the rotation too. With all commands w wide (shrinking a command never hurts), the
+  reachable lower ends of the effective intervals form intervals that propagate exactly, so
+  the widest w is found by bisection; a constant θ_r interval is one linear program in
+  (launch position, b, w) per path.
+- ``monotonic``: u = θ or π − θ by the sign of the incoming x direction. Plans keep every
+  departure on one side of the vertical (so the next sign is known) and command only headings
+  the rule keeps for that sign (then the effective interval is the command); the widest plan
+  is a small dynamic programme over the sign along the path. A constant θ_m interval may also
+  use the headings the rule mirrors (its effect is then π − θ).
+
+Searches run over candidate paths: the simple paths of the safe graph from S to G with at most
+``max_bounces`` stages, fewest stages first (:func:`networkx.shortest_simple_paths`), at most
+``max_candidates`` of them. A plan is ``optimal`` when every such path was examined (exact for
+the model above over simple paths), ``feasible`` when the budget ran out first. The fixed rule
+is answered by :func:`synth.navigate.plan_navigation` (an exact graph search over walks). Every
+plan is re-checked by :func:`synth.certify.certify_plan`, which recomputes each stage's
+effective interval from the commands alone and decides its beam exactly.
+
+Plan files store, as each stage's ``actions``, the headings the robot may leave with (what
+every fixed-rule tool reads), and in ``rule`` the name and the ``commands``; the required
+accuracy is half the narrowest command.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+from scipy.optimize import linprog
+
+from synth.certify import certify_plan
+from synth.errors import InvalidQueryError
+from synth.navigate import _query_rows, arc_table, check_options, plan_navigation
+from synth.partitioning import Partition
+from synth.plan import Plan, Stage
+from synth.rules import RULE_KINDS, departure_interval, monotonic_breaks, monotonic_flips
+from synth.sets import ResolvedSet, resolve_set
+from synth.status import Status, timings
+
+__all__ = ["RULE_OBJECTIVES", "DEFAULT_MAX_CANDIDATES", "plan_rule_navigation",
+           "PathStage", "path_stages", "evaluate_path"]
+
+log = logging.getLogger(__name__)
+
+#: Objectives :func:`plan_rule_navigation` accepts for a rule other than ``fixed``.
+RULE_OBJECTIVES = ("fewest", "widest", "constant")
+#: Candidate paths examined per query unless told otherwise.
+DEFAULT_MAX_CANDIDATES = 500
+#: Radians kept between every effective interval and its safe interval's ends (and (0, π)),
+#: so that recomputing an interval in floats cannot leave the certified set.
+MARGIN = 1e-9
+#: Radians kept between a departure and the vertical direction (monotonic rule), larger than
+#: :data:`synth.rules.SIGN_SLACK` so the certificate sees one incoming sign too.
+SIGN_MARGIN = 1e-7
+#: Objective values closer than this are ties, decided by fewer stages.
+_TIE = 1e-9
+_BISECTIONS = 48
+
+Interval = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PathStage:
+    """One stage of a candidate path: its safe intervals and the two walls' tangent angles.
+
+    Attributes
+    ----------
+    alts : tuple of (lo, hi)
+        Safe fixed-heading intervals of the arc (one per homotopy class), radians.
+    phi, phi_next : float
+        Global angles of the source's and the target's tangents.
+    """
+
+    alts: tuple[Interval, ...]
+    phi: float
+    phi_next: float
+
+    def shift(self, mid: float) -> float:
+        """c with α = e + c in (0, π) for departures e near ``mid`` (α continuous in e)."""
+        a = math.fmod(mid + self.phi + math.pi - self.phi_next, 2 * math.pi)
+        a += 2 * math.pi if a < 0 else 0.0
+        return a - mid
+
+
+@dataclass(frozen=True)
+class PathPlan:
+    """The best commands found along one path: objective value, commands and effects."""
+
+    value: float
+    commands: tuple
+    effective: tuple[Interval, ...]
+
+
+# --------------------------------------------------------------------------- intervals
+def _prune(items: list) -> list:
+    """Drop every (lo, hi, ...) contained in another one (it can only do worse later)."""
+    items = sorted(items, key=lambda t: (t[0], -t[1]))
+    out, reach = [], -math.inf
+    for t in items:
+        if t[1] > reach:
+            out.append(t)
+            reach = t[1]
+    return out
+
+
+def _cap(ivs, lo: float, hi: float) -> list[Interval]:
+    return [(max(a, lo), min(b, hi)) for a, b in ivs if min(b, hi) > max(a, lo)]
+
+
+def _meet(xs: list[Interval], ys: list[Interval]) -> list[Interval]:
+    return [(max(a, c), min(b, d)) for a, b in xs for c, d in ys if min(b, d) > max(a, c)]
+
+
+def _where(phi: float, pred) -> list[Interval]:
+    """Parts of (0, π) where ``pred(θ)`` holds, split at the monotonic breaks of a wall with
+    tangent angle ``phi``, each end at a break pulled in by SIGN_MARGIN; adjacent parts
+    merged."""
+    cuts = [0.0, *monotonic_breaks(phi), math.pi]
+    out: list[list[float]] = []
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        if not pred(0.5 * (a + b)):
+            continue
+        if out and out[-1][1] == a:
+            out[-1][1] = b
+        else:
+            out.append([a, b])
+    return [(a + (SIGN_MARGIN if a > 0 else 0.0), b - (SIGN_MARGIN if b < math.pi else 0.0))
+            for a, b in out if b - a > 2 * SIGN_MARGIN]
+
+
+def _kept(phi: float, s: int) -> list[Interval]:
+    return _where(phi, lambda t: not monotonic_flips(phi, t, s))
+
+
+def _flipped(phi: float, s: int) -> list[Interval]:
+    return _where(phi, lambda t: monotonic_flips(phi, t, s))
+
+
+def _out(phi: float, s: int) -> list[Interval]:
+    """Headings θ whose global x direction has sign ``s``."""
+    return _where(phi, lambda t: np.sign(math.cos(phi + t)) == s)
+
+
+def _mirror(ivs: list[Interval]) -> list[Interval]:
+    return [(math.pi - b, math.pi - a) for a, b in ivs]
+
+
+def _union(ivs: list[Interval]) -> list[Interval]:
+    out: list[list[float]] = []
+    for a, b in sorted(ivs):
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def _widest(ivs: list[Interval]) -> Interval | None:
+    return max(ivs, key=lambda v: v[1] - v[0]) if ivs else None
+
+
+def _reflect(iv: Interval, psi: float) -> Interval:
+    """Specular image ψ − e of the departures e in ``iv``, taken into (0, π) by 2π turns."""
+    lo, hi = psi - iv[1], psi - iv[0]
+    mid = 0.5 * (lo + hi)
+    turn = math.floor(mid / (2 * math.pi)) * 2 * math.pi
+    return lo - turn, hi - turn
+
+
+# --------------------------------------------------------------------------- per path
+def _fixed(stages, wmin: float, constant: bool) -> PathPlan | None:
+    if not constant:
+        best = [_widest(list(st.alts)) for st in stages]
+        if any(b is None or b[1] - b[0] < wmin for b in best):
+            return None
+        return PathPlan(min(b[1] - b[0] for b in best), tuple(best), tuple(best))
+    cur = [(0.0, math.pi)]
+    for st in stages:
+        cur = [v for v in _prune(_meet(cur, list(st.alts))) if v[1] - v[0] >= wmin]
+        if not cur:
+            return None
+    iv = _widest(cur)
+    return PathPlan(iv[1] - iv[0], (iv,) * len(stages), (iv,) * len(stages))
+
+
+def _specular(stages, wmin: float) -> PathPlan | None:
+    layers = [[(a + MARGIN, b - MARGIN, -1) for a, b in stages[0].alts
+               if b - a - 2 * MARGIN >= max(wmin, 0.0) and b - a > 2 * MARGIN]]
+    for k in range(1, len(stages)):
+        psi = stages[k - 1].phi_next - stages[k - 1].phi
+        nxt = []
+        for i, (lo, hi, _) in enumerate(layers[-1]):
+            d_lo, d_hi = _reflect((lo, hi), psi)
+            for a, b in stages[k].alts:
+                x, y = max(d_lo, a + MARGIN), min(d_hi, b - MARGIN)
+                if y > x and y - x >= wmin:
+                    nxt.append((x, y, i))
+        if not nxt:
+            return None
+        layers.append(_prune(nxt))
+    if not layers[-1]:
+        return None
+    n = len(stages)
+    j = max(range(len(layers[-1])), key=lambda i: layers[-1][i][1] - layers[-1][i][0])
+    eff = [None] * n
+    eff[-1] = layers[-1][j][:2]
+    for k in range(n - 1, 0, -1):
+        eff[k - 1] = _reflect(eff[k], stages[k - 1].phi_next - stages[k - 1].phi)
+    w = eff[-1][1] - eff[-1][0]
+    return PathPlan(w, (eff[0],) + (None,) * (n - 1), tuple(eff))
+
+
+def _relative_layers(stages, w: float):
+    """Reachable lower ends d_k of the effective intervals [d_k, d_k + (k + 1) w] when every
+    command is w wide: per stage, (p, q, parent, c) with c the arrival shift into stage k."""
+    layers = [[(a + MARGIN, b - MARGIN - w, -1, 0.0) for a, b in stages[0].alts
+               if b - MARGIN - w >= a + MARGIN]]
+    for k in range(1, len(stages)):
+        nxt = []
+        for i, (p, q, _, _) in enumerate(layers[-1]):
+            c = stages[k - 1].shift(0.5 * (p + q + k * w))
+            for a, b in stages[k].alts:
+                # θ_r = α_lo − d_k must satisfy w + MARGIN <= θ_r <= π − MARGIN.
+                x = max(a + MARGIN, p + c - math.pi + MARGIN)
+                y = min(b - MARGIN - (k + 1) * w, q + c - w - MARGIN)
+                if x <= y:
+                    nxt.append((x, y, i, c))
+        if not nxt:
+            return None
+        layers.append(_prune(nxt))
+    return layers
+
+
+def _relative(stages, wmin: float, floor: float) -> PathPlan | None:
+    n = len(stages)
+    hi = min(max((b - a for a, b in st.alts), default=0.0) / (k + 1)
+             for k, st in enumerate(stages))
+    lo = max(wmin, 1e-9)
+    if hi <= max(lo, floor) or _relative_layers(stages, lo) is None:
+        return None
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if _relative_layers(stages, mid) is None:
+            hi = mid
+        else:
+            lo = mid
+    w = lo
+    layers = _relative_layers(stages, w)
+    idx = max(range(len(layers[-1])), key=lambda i: layers[-1][i][1] - layers[-1][i][0])
+    d = [0.0] * n
+    d[-1] = 0.5 * (layers[-1][idx][0] + layers[-1][idx][1])
+    cs = [0.0] * n
+    for k in range(n - 1, 0, -1):
+        _, _, par, c = layers[k][idx]
+        cs[k] = c
+        pp, qq = layers[k - 1][par][:2]
+        x, y = max(pp, d[k] - c + w + MARGIN), min(qq, d[k] - c + math.pi - MARGIN)
+        d[k - 1] = 0.5 * (x + y) if x <= y else min(max(d[k] - c + w + MARGIN, pp), qq)
+        idx = par
+    commands = [(d[0], d[0] + w)]
+    for k in range(1, n):
+        b = d[k - 1] + cs[k] - d[k]
+        commands.append((b - w, b))
+    eff = tuple((d[k], d[k] + (k + 1) * w) for k in range(n))
+    return PathPlan(w, tuple(commands), eff)
+
+
+def _relative_constant(stages, wmin: float) -> PathPlan | None:
+    """One θ_r interval [b − w, b] at every bounce and a launch w wide: max w by LP."""
+    n = len(stages)
+    choices = [sorted(st.alts, key=lambda v: v[0] - v[1]) for st in stages]
+    combos = itertools.product(*choices) if math.prod(map(len, choices)) <= 16 else [
+        tuple(c[0] for c in choices)]
+    best = None
+    for combo in combos:
+        cs = [stages[i].shift(0.5 * (combo[i][0] + combo[i][1])) for i in range(n)]
+        C = np.concatenate([[0.0], np.cumsum(cs[:-1])])
+        A, ub = [], []
+        for k, (lo, hi) in enumerate(combo):
+            # d_k = d_0 + C_k − k b;  lo <= d_k  and  d_k + (k + 1) w <= hi
+            A.append([-1.0, k, 0.0])
+            ub.append(C[k] - lo - MARGIN)
+            A.append([1.0, -k, k + 1.0])
+            ub.append(hi - MARGIN - C[k])
+        A.append([0.0, -1.0, 1.0])          # b − w >= MARGIN: θ_r > 0
+        ub.append(-MARGIN)
+        res = linprog([0.0, 0.0, -1.0], A_ub=np.array(A), b_ub=np.array(ub),
+                      bounds=[(0.0, math.pi), (0.0, math.pi - MARGIN), (max(wmin, 0.0), math.pi)],
+                      method="highs")
+        if res.status != 0 or res.x[2] <= 0:
+            continue
+        d0, b, w = (float(v) for v in res.x)
+        if best is not None and w <= best.value:
+            continue
+        eff = tuple((d0 + C[k] - k * b, d0 + C[k] - k * b + (k + 1) * w) for k in range(n))
+        best = PathPlan(w, ((d0, d0 + w),) + ((b - w, b),) * (n - 1), eff)
+    return best
+
+
+def _monotonic(stages, wmin: float) -> PathPlan | None:
+    """Max-min width over sign sequences: each departure keeps to one side of the vertical."""
+    n = len(stages)
+    states = {None: (math.inf, ())}
+    final = None
+    for k, st in enumerate(stages):
+        nxt: dict = {}
+        for s_in, (val, hist) in states.items():
+            allowed = [(a + MARGIN, b - MARGIN) for a, b in st.alts if b - a > 2 * MARGIN]
+            if s_in is not None:
+                allowed = _meet(allowed, _kept(st.phi, s_in))
+            outs = [(None, allowed)] if k == n - 1 else [
+                (s, _meet(allowed, _out(st.phi, s))) for s in (-1, 1)]
+            for s_out, ivs in outs:
+                iv = _widest([v for v in ivs if v[1] - v[0] >= wmin])
+                if iv is None:
+                    continue
+                cand = (min(val, iv[1] - iv[0]), hist + (iv,))
+                if s_out is None:
+                    if final is None or cand[0] > final[0]:
+                        final = cand
+                elif s_out not in nxt or cand[0] > nxt[s_out][0]:
+                    nxt[s_out] = cand
+        states = nxt
+    if final is None:
+        return None
+    return PathPlan(final[0], final[1], final[1])
+
+
+def _monotonic_constant(stages, wmin: float) -> PathPlan | None:
+    """One θ_m interval for the launch and every bounce (kept or mirrored per stage)."""
+    n = len(stages)
+    states: dict = {None: [(0.0, math.pi)]}
+    final: list[Interval] = []
+    for k, st in enumerate(stages):
+        nxt: dict = {}
+        for s_in, ivs in states.items():
+            for s_out in ((None,) if k == n - 1 else (-1, 1)):
+                cmds = []
+                for a, b in st.alts:
+                    if b - a <= 2 * MARGIN:
+                        continue
+                    target = [(a + MARGIN, b - MARGIN)]
+                    if s_out is not None:
+                        target = _meet(target, _out(st.phi, s_out))
+                    if s_in is None:
+                        cmds += target
+                    else:
+                        cmds += _union(_meet(target, _kept(st.phi, s_in))
+                                       + _meet(_mirror(target), _flipped(st.phi, s_in)))
+                got = [v for v in _meet(ivs, cmds) if v[1] - v[0] >= wmin]
+                if s_out is None:
+                    final += got
+                elif got:
+                    nxt[s_out] = _prune(nxt.get(s_out, []) + got)
+        states = nxt
+    iv = _widest(final)
+    if iv is None:
+        return None
+    eff = [iv]
+    for k in range(1, n):
+        p = stages[k - 1]
+        eff.append(departure_interval("monotonic", stages[k].phi,
+                                      (p.phi + eff[-1][0], p.phi + eff[-1][1]), iv))
+    return PathPlan(iv[1] - iv[0], (iv,) * n, tuple(eff))
+
+
+def evaluate_path(stages: list[PathStage], rule: str, objective: str, *,
+                  min_width: float = 0.0, floor: float = 0.0) -> PathPlan | None:
+    """The best commands along one path under ``rule``, or None when it has none.
+
+    Parameters
+    ----------
+    stages : list of PathStage
+    rule : {"fixed", "monotonic", "relative", "specular"}
+    objective : {"fewest", "widest", "constant"}
+        ``fewest`` and ``widest`` both maximise the narrowest command along the path.
+    min_width : float
+        Narrowest command allowed, radians.
+    floor : float
+        Skip the path (None) unless it can beat this value (an upper bound prunes it).
+
+    Examples
+    --------
+    A right-angle corner of a square, floor (tangent 0) to right wall (tangent π/2), safe
+    headings (0, π/4) on the floor and (0, π) on the wall, then back to the floor:
+
+    >>> st = [PathStage(((0.0, 0.785),), 0.0, 0.5 * math.pi),
+    ...       PathStage(((0.0, 3.14),), 0.5 * math.pi, math.pi)]
+    >>> p = evaluate_path(st, "specular", "widest")
+    >>> round(p.value, 3), p.commands[1]
+    (0.785, None)
+    """
+    if objective == "constant":
+        run = {"fixed": lambda: _fixed(stages, min_width, True),
+               "specular": lambda: _specular(stages, min_width),
+               "relative": lambda: _relative_constant(stages, min_width),
+               "monotonic": lambda: _monotonic_constant(stages, min_width)}
+    else:
+        run = {"fixed": lambda: _fixed(stages, min_width, False),
+               "specular": lambda: _specular(stages, min_width),
+               "relative": lambda: _relative(stages, min_width, floor),
+               "monotonic": lambda: _monotonic(stages, min_width)}
+    bound = min(max((b - a for a, b in st.alts), default=0.0) for st in stages)
+    if bound <= floor + _TIE:
+        return None
+    return run[rule]()
+
+
+# --------------------------------------------------------------------------- the query
+def _angles(part: Partition) -> np.ndarray:
+    d = part.seg_end - part.seg_start
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def _rows_graph(G, part: Partition, S: ResolvedSet, T: ResolvedSet, min_width: float,
+                min_incidence: float) -> nx.DiGraph:
+    """The safe arcs (graph and query rows) as a plain DiGraph with interval lists; S and G
+    are the virtual nodes m and m + 1."""
+    table = arc_table(G)
+    m = table.m
+    rows = [(int(u), int(v), float(lo), float(hi)) for u, v, lo, hi in
+            zip(table.u, table.v, table.lo, table.hi, strict=True)]
+    rows += [(int(u), int(v), float(lo), float(hi))
+             for u, v, lo, hi in _query_rows(G, part, S, T)]
+    H = nx.DiGraph()
+    H.add_nodes_from([m, m + 1])
+    for u, v, lo, hi in rows:
+        lo, hi = max(lo, min_incidence), min(hi, math.pi - min_incidence)
+        if hi - lo < max(min_width, 0.0) or hi <= lo:
+            continue
+        if H.has_edge(u, v):
+            H[u][v]["alts"].append((lo, hi))
+        else:
+            H.add_edge(u, v, alts=[(lo, hi)])
+    return H
+
+
+def path_stages(H: nx.DiGraph, path, angle_of) -> list[PathStage]:
+    """The :class:`PathStage` list of a node path of the rows graph."""
+    return [PathStage(tuple(H[u][v]["alts"]), angle_of(u), angle_of(v))
+            for u, v in zip(path[:-1], path[1:], strict=True)]
+
+
+def _paths(H, src, dst, k: int, limit: int, out: dict) -> Iterator[list]:
+    """Simple paths src -> dst, fewest arcs first, at most k arcs and ``limit`` paths;
+    ``out["complete"]`` says whether every such path was produced."""
+    out["complete"], out["count"] = True, 0
+    try:
+        for path in nx.shortest_simple_paths(H, src, dst):
+            if len(path) - 1 > k:
+                return
+            if out["count"] >= limit:
+                out["complete"] = False
+                return
+            out["count"] += 1
+            yield path
+    except nx.NetworkXNoPath:
+        return
+
+
+def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
+                         objective: str = "fewest", max_bounces: int = 10,
+                         min_width: float = 0.0, min_incidence: float = 0.0,
+                         max_candidates: int = DEFAULT_MAX_CANDIDATES) -> Plan:
+    """The best guaranteed plan from ``start`` to ``goal`` for robots following ``rule``.
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        A bounce graph (:func:`synth.graph.bounce_graph`); read, never copied.
+    start, goal
+        Boundary sets, as :func:`synth.navigate.plan_navigation` takes them.
+    rule : {"fixed", "monotonic", "relative", "specular"}
+        The bounce rule (DESIGN §1). ``fixed`` is :func:`synth.navigate.plan_navigation`.
+    objective : {"fewest", "widest", "constant"}
+        Fewest stages (ties: wider), widest narrowest command (ties: fewer stages), or one
+        rule parameter interval for every bounce (monotonic: for the launch too; relative:
+        the launch is its own interval; specular: the same as ``widest``).
+    max_bounces : int
+        Longest plan, in stages.
+    min_width : float
+        Narrowest command allowed, radians.
+    min_incidence : float
+        No effective heading within this many radians of its wall.
+    max_candidates : int
+        Candidate paths examined at most (see the module docstring).
+
+    Returns
+    -------
+    Plan
+        ``extra["rule"]`` holds the rule and the per-stage commands; the stage actions are
+        the headings the robots may leave with. Status ``optimal`` (every candidate path
+        examined), ``feasible`` (budget reached), ``infeasible`` or ``limit`` (no plan among
+        the candidates examined); ``solver_error`` if the certificate failed.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.model_files import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> p = plan_rule_navigation(G, 0, 2, rule="specular", objective="widest")
+    >>> p.status, p.rule, p.certified, p.path
+    ('optimal', 'specular', True, (0, 2))
+    """
+    t0 = time.perf_counter()
+    if rule not in RULE_KINDS:
+        raise InvalidQueryError(f"rule {rule!r} is not one of {', '.join(RULE_KINDS)}")
+    if rule == "fixed":
+        return plan_navigation(G, start, goal, objective=objective, max_bounces=max_bounces,
+                               min_width=min_width, min_incidence=min_incidence)
+    if objective not in RULE_OBJECTIVES:
+        raise InvalidQueryError(f"objective {objective!r} is not one of "
+                                f"{', '.join(RULE_OBJECTIVES)} for the {rule} rule")
+    check_options(max_bounces, min_width)
+    if not (isinstance(min_incidence, (int, float)) and 0.0 <= min_incidence < 0.5 * math.pi):
+        raise InvalidQueryError(f"min_incidence must be in [0, pi/2) radians, got "
+                                f"{min_incidence!r}")
+    if not isinstance(max_candidates, (int, np.integer)) or max_candidates < 1:
+        raise InvalidQueryError(f"max_candidates must be a positive integer, got "
+                                f"{max_candidates!r}")
+    part: Partition = G.graph["partition"]
+    S = resolve_set(part, start, "start")
+    T = resolve_set(part, goal, "goal")
+    m = part.n_segments
+    SN, GN = m, m + 1
+    ang = _angles(part)
+
+    def angle_of(node: int) -> float:
+        if node == SN:
+            return float(ang[S.segments[0]])
+        if node == GN:
+            return float(ang[T.segments[0]])
+        return float(ang[node])
+
+    H = _rows_graph(G, part, S, T, min_width, min_incidence)
+    t1 = time.perf_counter()
+    info: dict = {}
+    best, best_path = None, None
+    for path in _paths(H, SN, GN, int(max_bounces), int(max_candidates), info):
+        if objective == "fewest" and best is not None and len(path) > len(best_path):
+            info["complete"] = True  # every path of the fewest length was examined
+            break
+        floor = best.value + _TIE if best is not None else -math.inf
+        got = evaluate_path(path_stages(H, path, angle_of), rule, objective,
+                            min_width=min_width, floor=floor)
+        if got is not None and (best is None or got.value > best.value + _TIE):
+            best, best_path = got, path
+    t2 = time.perf_counter()
+    common = dict(environment=part.env, start=S.record, goal=T.record,
+                  constant=objective == "constant", objective=objective,
+                  max_bounces=int(max_bounces), min_width=float(min_width),
+                  candidates=int(info.get("count", 0)))
+    if best is None:
+        status = Status.INFEASIBLE if info.get("complete", True) else Status.LIMIT
+        reason = (f"no strategy under the {rule} rule within {max_bounces} bounces"
+                  + ("" if info.get("complete", True) else
+                     f" among the first {info['count']} candidate paths"))
+        return Plan(stages=(), value=None, status=status, reason=reason, certified=False,
+                    timings=timings(prepare=t1 - t0, search=t2 - t1, certify=0.0,
+                                    total=time.perf_counter() - t0),
+                    extra={"rule": {"name": rule}}, **common)
+    stages = tuple(_stage(part, S, T, u, v, iv, SN, GN) for (u, v), iv in
+                   zip(zip(best_path[:-1], best_path[1:]), best.effective, strict=True))
+    value = float(len(stages)) if objective == "fewest" else float(best.value)
+    extra = {"rule": {"name": rule, "commands": [None if c is None else [float(c[0]),
+                                                                         float(c[1])]
+                                                 for c in best.commands]}}
+    status = Status.OPTIMAL if info.get("complete", True) else Status.FEASIBLE
+    reason = "" if status == Status.OPTIMAL else (
+        f"best of the first {info['count']} candidate paths (raise max_candidates)")
+    plan = Plan(stages=stages, value=value, status=status, reason=reason, extra=extra,
+                **common)
+    failures = certify_plan(plan)
+    t3 = time.perf_counter()
+    times = timings(prepare=t1 - t0, search=t2 - t1, certify=t3 - t2, total=t3 - t0)
+    if failures:
+        log.error("%s plan %s -> %s failed its certificate: %s", rule, S.record.segments,
+                  T.record.segments, "; ".join(failures))
+        return Plan(stages=stages, value=value, status=Status.SOLVER_ERROR,
+                    reason="certificate failed: " + "; ".join(failures), extra=extra,
+                    timings=times, **common)
+    return Plan(stages=stages, value=value, status=status, reason=reason, certified=True,
+                extra=extra, timings=times, **common)
+
+
+def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, iv, SN, GN) -> Stage:
+    def ends(node):
+        if node == SN:
+            return S.record.segments, S.record.endpoints
+        if node == GN:
+            return T.record.segments, T.record.endpoints
+        return (node,), (tuple(map(float, part.seg_start[node])),
+                         tuple(map(float, part.seg_end[node])))
+
+    (src, se), (dst, de) = ends(u), ends(v)
+    return Stage(src, dst, se, de, (float(iv[0]), float(iv[1])))
