@@ -61,7 +61,8 @@ from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
 
 __all__ = ["RULE_OBJECTIVES", "DEFAULT_MAX_CANDIDATES", "plan_rule_navigation",
-           "PathStage", "path_stages", "evaluate_path"]
+           "PathStage", "PathPlan", "path_stages", "evaluate_path", "search_paths",
+           "rows_graph"]
 
 log = logging.getLogger(__name__)
 
@@ -251,7 +252,7 @@ def _relative_layers(stages, w: float):
         if not nxt:
             return None
         layers.append(_prune(nxt))
-    return layers
+    return layers if layers[-1] else None
 
 
 def _relative(stages, wmin: float, floor: float) -> PathPlan | None:
@@ -435,10 +436,38 @@ def _angles(part: Partition) -> np.ndarray:
     return np.arctan2(d[:, 1], d[:, 0])
 
 
-def _rows_graph(G, part: Partition, S: ResolvedSet, T: ResolvedSet, min_width: float,
-                min_incidence: float) -> nx.DiGraph:
-    """The safe arcs (graph and query rows) as a plain DiGraph with interval lists; S and G
-    are the virtual nodes m and m + 1."""
+def rows_graph(G: nx.DiGraph, start, goal, *, min_width: float = 0.0,
+               min_incidence: float = 0.0):
+    """The safe arcs of a query as a plain DiGraph, and the tangent angle of every node.
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        A bounce graph.
+    start, goal
+        Boundary sets (:func:`synth.sets.resolve_set`).
+    min_width, min_incidence : float
+        Intervals are cut to [A, π − A] and those narrower than W dropped (radians).
+
+    Returns
+    -------
+    (H, angle_of, S, T)
+        ``H`` has the segments as nodes plus S = m and G = m + 1 (m segments), and an
+        ``alts`` list of (lo, hi) per arc (graph arcs and the query's first and last stages);
+        ``angle_of(node)`` is the global angle of the node's tangent; ``S``, ``T`` are the
+        resolved sets.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.model_files import load_environment
+    >>> H, angle_of, S, T = rows_graph(bounce_graph(load_environment("square")), 0, 1)
+    >>> [round(x, 4) for x in H[4][5]["alts"][0]], round(angle_of(5), 4)
+    ([0.0, 0.7854], 1.5708)
+    """
+    part: Partition = G.graph["partition"]
+    S = resolve_set(part, start, "start")
+    T = resolve_set(part, goal, "goal")
     table = arc_table(G)
     m = table.m
     rows = [(int(u), int(v), float(lo), float(hi)) for u, v, lo, hi in
@@ -455,7 +484,13 @@ def _rows_graph(G, part: Partition, S: ResolvedSet, T: ResolvedSet, min_width: f
             H[u][v]["alts"].append((lo, hi))
         else:
             H.add_edge(u, v, alts=[(lo, hi)])
-    return H
+    ang = _angles(part)
+
+    def angle_of(node: int) -> float:
+        seg = S.segments[0] if node == m else T.segments[0] if node == m + 1 else node
+        return float(ang[seg])
+
+    return H, angle_of, S, T
 
 
 def path_stages(H: nx.DiGraph, path, angle_of) -> list[PathStage]:
@@ -479,6 +514,29 @@ def _paths(H, src, dst, k: int, limit: int, out: dict) -> Iterator[list]:
             yield path
     except nx.NetworkXNoPath:
         return
+
+
+def search_paths(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objective: str, *,
+                 max_bounces: int, max_candidates: int, min_width: float = 0.0):
+    """The best :class:`PathPlan` over the candidate paths of a rows graph.
+
+    Returns ``(best, path, info)``: the best plan (None when none), its node path, and
+    ``info`` with ``count`` (paths examined) and ``complete`` (every simple path of at most
+    ``max_bounces`` arcs examined, or, for ``fewest``, every one of the fewest length).
+    Ties (within 1e-9 rad) go to the path found first, i.e. the one with fewer stages.
+    """
+    info: dict = {}
+    best, best_path = None, None
+    for path in _paths(H, src, dst, max_bounces, max_candidates, info):
+        if objective == "fewest" and best is not None and len(path) > len(best_path):
+            info["complete"] = True  # every path of the fewest length was examined
+            break
+        floor = best.value + _TIE if best is not None else -math.inf
+        got = evaluate_path(path_stages(H, path, angle_of), rule, objective,
+                            min_width=min_width, floor=floor)
+        if got is not None and (best is None or got.value > best.value + _TIE):
+            best, best_path = got, path
+    return best, best_path, info
 
 
 def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
@@ -520,10 +578,10 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
     --------
     >>> from synth.graph import bounce_graph
     >>> from synth.model_files import load_environment
-    >>> G = bounce_graph(load_environment("square"))
-    >>> p = plan_rule_navigation(G, 0, 2, rule="specular", objective="widest")
-    >>> p.status, p.rule, p.certified, p.path
-    ('optimal', 'specular', True, (0, 2))
+    >>> G = bounce_graph(load_environment("two_rooms"))
+    >>> p = plan_rule_navigation(G, 0, 16, rule="specular")
+    >>> p.status, p.rule, p.certified, p.path, p.rule_commands[1:]
+    ('optimal', 'specular', True, (0, 17, 6, 16), (None, None))
     """
     t0 = time.perf_counter()
     if rule not in RULE_KINDS:
@@ -542,32 +600,14 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
         raise InvalidQueryError(f"max_candidates must be a positive integer, got "
                                 f"{max_candidates!r}")
     part: Partition = G.graph["partition"]
-    S = resolve_set(part, start, "start")
-    T = resolve_set(part, goal, "goal")
-    m = part.n_segments
-    SN, GN = m, m + 1
-    ang = _angles(part)
-
-    def angle_of(node: int) -> float:
-        if node == SN:
-            return float(ang[S.segments[0]])
-        if node == GN:
-            return float(ang[T.segments[0]])
-        return float(ang[node])
-
-    H = _rows_graph(G, part, S, T, min_width, min_incidence)
+    H, angle_of, S, T = rows_graph(G, start, goal, min_width=min_width,
+                                   min_incidence=min_incidence)
+    SN, GN = part.n_segments, part.n_segments + 1
     t1 = time.perf_counter()
-    info: dict = {}
-    best, best_path = None, None
-    for path in _paths(H, SN, GN, int(max_bounces), int(max_candidates), info):
-        if objective == "fewest" and best is not None and len(path) > len(best_path):
-            info["complete"] = True  # every path of the fewest length was examined
-            break
-        floor = best.value + _TIE if best is not None else -math.inf
-        got = evaluate_path(path_stages(H, path, angle_of), rule, objective,
-                            min_width=min_width, floor=floor)
-        if got is not None and (best is None or got.value > best.value + _TIE):
-            best, best_path = got, path
+    best, best_path, info = search_paths(H, SN, GN, angle_of, rule, objective,
+                                         max_bounces=int(max_bounces),
+                                         max_candidates=int(max_candidates),
+                                         min_width=min_width)
     t2 = time.perf_counter()
     common = dict(environment=part.env, start=S.record, goal=T.record,
                   constant=objective == "constant", objective=objective,
@@ -583,7 +623,7 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                                     total=time.perf_counter() - t0),
                     extra={"rule": {"name": rule}}, **common)
     stages = tuple(_stage(part, S, T, u, v, iv, SN, GN) for (u, v), iv in
-                   zip(zip(best_path[:-1], best_path[1:]), best.effective, strict=True))
+                   zip(itertools.pairwise(best_path), best.effective, strict=True))
     value = float(len(stages)) if objective == "fewest" else float(best.value)
     extra = {"rule": {"name": rule, "commands": [None if c is None else [float(c[0]),
                                                                          float(c[1])]

@@ -32,6 +32,8 @@ from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
+from synth.rule_plans import DEFAULT_MAX_CANDIDATES, RULE_OBJECTIVES, plan_rule_navigation
+from synth.rules import RULE_KINDS
 from synth.sets import BoundarySet, edge_text, plan_set_text
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
@@ -86,18 +88,25 @@ def format_plan_table(plan: Plan) -> str:
         1     5    6  [0.0363, 0.1767]  0.1404
     """
     env = plan.environment
-    head = (f"{plan.objective} plan on {env.name or 'environment'}: "
+    rule = "" if plan.rule == "fixed" else f" ({plan.rule} rule)"
+    head = (f"{plan.objective} plan{rule} on {env.name or 'environment'}: "
             f"{set_text(plan, 'start')} -> {set_text(plan, 'goal')}  [{plan.status}]")
     if not plan.found:
         return "\n".join([head, f"  {plan.reason or 'no plan'}",
                           f"  (max bounces {plan.max_bounces}, min width {plan.min_width:g})"])
     lines = [head, f"{plan.bounces} bounce(s){', constant' if plan.constant else ''}",
-             "stage  from   to  interval (rad)    width"]
-    for k, s in enumerate(plan.stages, 1):
+             "stage  from   to  interval (rad)    width"
+             + ("  command (launch, then rule)" if plan.rule_commands else "")]
+    cmds = plan.rule_commands or (None,) * plan.bounces
+    for k, (s, c) in enumerate(zip(plan.stages, cmds, strict=True), 1):
         src = _ids(s.source) if len(s.source) == 1 else _edge_text(plan, plan.start.edge)
         dst = _ids(s.target) if len(s.target) == 1 else _edge_text(plan, plan.goal.edge)
+        # Under another rule the interval is the headings the robot leaves with; the
+        # command is what it is told (the launch, then the rule's parameter; - for specular).
+        cmd = "" if not plan.rule_commands else (
+            "  -" if c is None else f"  [{c[0]:.4f}, {c[1]:.4f}]")
         lines.append(f"{k:5d} {src:>5} {dst:>4}  [{s.actions[0]:.4f}, {s.actions[1]:.4f}]"
-                     f"  {s.width:.4f}")
+                     f"  {s.width:.4f}{cmd}")
     eps = plan.required_accuracy
     lines.append(f"narrowest {plan.narrowest_width:.4f} rad, accuracy eps = {eps:.4f} rad "
                  f"({math.degrees(eps):.2f} deg)")
@@ -182,6 +191,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="no stage leaves within A radians of its wall: intervals cut to "
                         "[A, pi - A] (default 0: as certified; funnel plans keep their own "
                         "bound of 0.005 rad)")
+    p.add_argument("--rule", choices=RULE_KINDS, default="fixed",
+                   help="bounce rule the robot follows (DESIGN 1): fixed, monotonic, relative "
+                        f"or specular (default fixed); other rules take the objectives "
+                        f"{', '.join(RULE_OBJECTIVES)}")
+    p.add_argument("--max-candidates", type=positive_int, default=DEFAULT_MAX_CANDIDATES,
+                   metavar="N", help="rules other than fixed: candidate paths examined at "
+                   f"most, a count (default {DEFAULT_MAX_CANDIDATES})")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
@@ -198,6 +214,13 @@ def _json_paths(out: str, objectives) -> list[Path]:
 
 
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
+    rule = getattr(args, "rule", "fixed")
+    if rule != "fixed":
+        return plan_rule_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
+                                    rule=rule, objective=name, max_bounces=args.max_bounces,
+                                    min_width=args.min_width,
+                                    min_incidence=args.min_incidence,
+                                    max_candidates=args.max_candidates)
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
                            min_width=args.min_width)
@@ -215,6 +238,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         start, goal = args.start, args.goal
     objectives = list(dict.fromkeys(args.objective or DEFAULT_OBJECTIVES))
+    bad = [o for o in objectives if o not in RULE_OBJECTIVES]
+    if getattr(args, "rule", "fixed") != "fixed" and bad:
+        raise InvalidQueryError(f"--objective {bad[0]}: the {args.rule} rule takes "
+                                f"{', '.join(RULE_OBJECTIVES)}")
     if args.json == "-" and len(objectives) > 1:
         raise InvalidQueryError("--json -: one plan file at a time on standard output "
                                 "(give one --objective)")

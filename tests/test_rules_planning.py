@@ -1,0 +1,232 @@
+"""Plans under the monotonic, relative and specular rules (synth.rule_plans, issue #15 item 3).
+
+The checks do not trust the planner: effective intervals are compared with the simulator's own
+rule implementation (``Rule.apply`` on sampled robots), plans are flown by
+``run_rule_schedule`` (ray shooting on the original edges, the rule applied at every
+contact), closed forms on the square fix the widths, and the fixed-rule path search is
+compared with the exact graph search of ``synth.navigate``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from synth.certify import certify_plan, simulate_plan
+from synth.cli import main
+from synth.graph import bounce_graph
+from synth.model_files import load_environment
+from synth.navigate import plan_navigation
+from synth.plan import Plan
+from synth.rule_plans import plan_rule_navigation, rows_graph, search_paths
+from synth.rules import Rule, departure_interval, heading_vectors, incoming_angle
+
+
+@pytest.fixture(scope="module")
+def two_rooms():
+    return bounce_graph(load_environment("two_rooms"))
+
+
+@pytest.fixture(scope="module")
+def square():
+    return bounce_graph(load_environment("square"))
+
+
+# --------------------------------------------------------------------------- one bounce
+def _sampled_departures(kind, phi, incoming, command, n=20000, seed=0):
+    """Headings Rule.apply gives robots arriving at directions drawn from ``incoming``."""
+    rng = np.random.default_rng(seed)
+    h = rng.uniform(incoming[0], incoming[1], n)
+    h[:2] = incoming                       # the ends too
+    d = np.stack([np.cos(h), np.sin(h)], -1)
+    t = np.tile([math.cos(phi), math.sin(phi)], (n, 1))
+    rule = Rule("specular") if kind == "specular" else Rule(kind, interval=command)
+    return rule.apply(incoming_angle(t, d), t, d, rng)
+
+
+@pytest.mark.parametrize("kind, phi, incoming, command", [
+    ("specular", 0.0, (-2.0, -1.2), None),
+    ("specular", 0.9, (-1.5, -0.4), None),
+    ("relative", 0.0, (-2.0, -1.6), (0.2, 0.5)),
+    ("relative", 2.0, (-0.3, 0.4), (0.1, 0.3)),
+    ("relative", 0.0, (-2.9, -2.5), (0.4, 0.8)),      # α < θ_r: the rotation wraps
+    ("monotonic", 0.0, (-0.9, -0.4), (2.0, 2.6)),     # mirrored on a floor
+    ("monotonic", 0.0, (-2.9, -2.4), (0.3, 2.6)),     # split at the vertical
+    ("monotonic", 0.5 * math.pi, (-0.5, 0.5), (0.4, 1.2)),  # vertical wall: kept
+    ("monotonic", 0.3, (-1.4, -1.0), (1.0, 1.6)),
+])
+def test_departure_interval_contains_every_simulated_heading(kind, phi, incoming, command):
+    lo, hi = departure_interval(kind, phi, incoming, command)
+    u = _sampled_departures(kind, phi, incoming, command)
+    assert u.min() >= lo - 1e-12 and u.max() <= hi + 1e-12
+    if kind == "specular" or (kind == "relative" and incoming != (-2.9, -2.5)):
+        # exact images there: the samples fill the interval
+        assert u.min() < lo + 1e-2 and u.max() > hi - 1e-2
+
+
+def test_specular_departure_is_the_mirror_image():
+    # floor, arriving from the upper left at global angle -pi/3: leaves at pi/3
+    lo, hi = departure_interval("specular", 0.0, (-math.pi / 3, -math.pi / 3), None)
+    assert lo == pytest.approx(math.pi / 3) and hi == pytest.approx(math.pi / 3)
+    v = heading_vectors(np.array([[1.0, 0.0]]), np.array([lo]))[0]
+    assert v == pytest.approx([0.5, math.sqrt(3) / 2])
+
+
+# --------------------------------------------------------------------------- closed forms
+def test_square_two_stage_widths_closed_form(square):
+    # Bottom (0) -> right (1) -> top (2) of the square, at most 2 stages. Whole-segment safe
+    # headings are (0, pi/4] at both stages. Fixed and monotonic (the right wall is vertical:
+    # nothing is mirrored) reach pi/4. Relative: the launch [d, d + w] and theta_r w wide
+    # give an effective [., . + 2w] inside (0, pi/4], so w = pi/8. Specular: a launch theta
+    # leaves the right wall at pi/2 - theta >= pi/4: only theta = pi/4, width 0, infeasible.
+    q = dict(max_bounces=2, objective="widest")
+    rnd = 3e-6  # the graph rounds safe intervals inward by 1e-6 rad at each end
+    fixed = plan_rule_navigation(square, 0, 2, rule="fixed", **q)
+    mono = plan_rule_navigation(square, 0, 2, rule="monotonic", **q)
+    rel = plan_rule_navigation(square, 0, 2, rule="relative", **q)
+    spec = plan_rule_navigation(square, 0, 2, rule="specular", **q)
+    assert fixed.narrowest_width == pytest.approx(math.pi / 4, abs=rnd)
+    assert mono.narrowest_width == pytest.approx(math.pi / 4, abs=rnd)
+    assert rel.narrowest_width == pytest.approx(math.pi / 8, abs=rnd)
+    assert rel.required_accuracy == pytest.approx(math.pi / 16, abs=rnd)
+    assert not spec.found and spec.status == "infeasible"
+    assert mono.certified and rel.certified and rel.status == "optimal"
+    # the relative plan's second stage leaves with an interval twice its commands' width
+    assert rel.stages[1].width == pytest.approx(2 * rel.narrowest_width, rel=1e-6)
+
+
+# --------------------------------------------------------------------------- vs navigate
+PAIRS = [(0, 16), (13, 6), (5, 4), (2, 20), (9, 1), (25, 11), (14, 3), (7, 22)]
+
+
+@pytest.mark.parametrize("objective", ["fewest", "widest", "constant"])
+def test_fixed_path_search_matches_exact_graph_search(two_rooms, objective):
+    # The candidate-path machinery run for the fixed rule must give navigate's exact optimum
+    # whenever its enumeration is complete (navigate searches walks; the optimum of these
+    # objectives never needs to revisit a segment). Few bounces keep enumeration complete.
+    m = two_rooms.number_of_nodes()
+    checked = 0
+    for s, g in PAIRS:
+        exact = plan_navigation(two_rooms, s, g, objective=objective, max_bounces=4)
+        H, angle_of, _, _ = rows_graph(two_rooms, s, g)
+        best, path, info = search_paths(H, m, m + 1, angle_of, "fixed", objective,
+                                        max_bounces=4, max_candidates=100000)
+        assert info["complete"]
+        assert (best is None) == (not exact.found)
+        if best is None:
+            continue
+        checked += 1
+        if objective == "fewest":
+            assert len(path) - 1 == exact.bounces
+        else:
+            assert best.value == pytest.approx(exact.value, abs=1e-9)
+    assert checked >= 3
+
+
+def test_other_rules_never_beat_fixed_on_widest(two_rooms):
+    # Every rule's effective intervals form a fixed-rule plan as wide as its commands, so the
+    # fixed rule's (exact) widest bounds them all.
+    for s, g in PAIRS[:4]:
+        fixed = plan_navigation(two_rooms, s, g, objective="widest", max_bounces=4)
+        for rule in ("monotonic", "relative", "specular"):
+            p = plan_rule_navigation(two_rooms, s, g, rule=rule, objective="widest",
+                                     max_bounces=4)
+            if p.found:
+                assert fixed.found and p.narrowest_width <= fixed.narrowest_width + 1e-9
+
+
+# --------------------------------------------------------------------------- simulation
+@pytest.mark.parametrize("rule, objective", [
+    ("specular", "fewest"), ("specular", "widest"), ("relative", "fewest"),
+    ("relative", "widest"), ("monotonic", "widest"), ("monotonic", "fewest"),
+])
+def test_rule_plans_hold_for_ten_thousand_simulated_robots(two_rooms, rule, objective):
+    p = plan_rule_navigation(two_rooms, 0, 16, rule=rule, objective=objective,
+                             max_candidates=200)
+    assert p.found and p.certified and p.rule == rule
+    sim = simulate_plan(p, robots=10_000, seed=3)
+    assert sim.failures == 0 and sim.on_plan.all()
+    # the robots really ran the rule: at bounce 1 a specular robot leaves at pi - alpha
+    roll = sim.rollout
+    if rule == "specular":
+        t = np.array(p.stages[1].source_endpoints)
+        tan = (t[1] - t[0]) / np.linalg.norm(t[1] - t[0])
+        d = roll.points[:, 1] - roll.points[:, 0]
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        alpha = incoming_angle(np.tile(tan, (len(d), 1)), d)
+        assert roll.headings[:, 1] == pytest.approx(math.pi - alpha, abs=1e-9)
+
+
+def test_relative_plan_of_a_sub_interval_start(two_rooms):
+    p = plan_rule_navigation(two_rooms, "0:50:150", "e8", rule="relative", objective="fewest",
+                             max_candidates=200)
+    assert p.found and p.certified
+    assert simulate_plan(p, robots=10_000, seed=5).failures == 0
+
+
+# --------------------------------------------------------------------------- a family wins
+def test_specular_is_strictly_better_than_constant_fixed(two_rooms):
+    # Two rooms, segment 0 to 16, one rule parameter for every bounce: no constant fixed
+    # interval reaches the goal within 10 bounces (navigate's constant search is exact over
+    # walks), while a specular robot, told only its launch interval, does; 10,000 simulated
+    # robots confirm it.
+    fixed = plan_navigation(two_rooms, 0, 16, objective="constant", max_bounces=10)
+    spec = plan_rule_navigation(two_rooms, 0, 16, rule="specular", objective="constant",
+                                max_bounces=10, max_candidates=200)
+    assert not fixed.found and fixed.status == "infeasible"
+    assert spec.found and spec.certified and spec.narrowest_width > 0.005
+    assert simulate_plan(spec, robots=10_000, seed=7).failures == 0
+
+
+# --------------------------------------------------------------------------- plan files
+def test_rule_plan_round_trip_and_certificate_catches_tampering(two_rooms):
+    p = plan_rule_navigation(two_rooms, 0, 16, rule="relative", objective="fewest")
+    d = json.loads(p.to_json())
+    assert d["rule"]["name"] == "relative" and len(d["rule"]["commands"]) == p.bounces
+    again = Plan.from_dict(d)
+    assert again.rule == "relative" and again.to_dict() == p.to_dict()
+    cmds = [c for c in d["rule"]["commands"] if c is not None]
+    assert d["required_accuracy"] == pytest.approx(0.5 * min(b - a for a, b in cmds))
+    assert certify_plan(d) == []
+    wide = json.loads(json.dumps(d))
+    wide["rule"]["commands"][1][0] -= 0.05            # a wider theta_r at bounce 1
+    wide["narrowest_width"] = wide["required_accuracy"] = None
+    fails = certify_plan(wide)
+    assert any("under the relative rule" in f for f in fails)
+    other = json.loads(json.dumps(d))
+    other["rule"]["name"] = "specular"                 # same numbers, other rule
+    assert certify_plan(other)
+    spec = plan_rule_navigation(two_rooms, 0, 16, rule="specular").to_dict()
+    spec["stages"][0]["actions"] = [spec["stages"][0]["actions"][0] - 0.02,
+                                    spec["stages"][0]["actions"][1]]
+    spec["rule"]["commands"][0] = spec["stages"][0]["actions"]
+    spec["narrowest_width"] = None
+    spec["required_accuracy"] = 0.5 * (spec["rule"]["commands"][0][1]
+                                       - spec["rule"]["commands"][0][0])
+    assert any("under the specular rule" in f or "not safe" in f for f in certify_plan(spec))
+
+
+def test_bad_rule_and_objective_are_refused(two_rooms):
+    with pytest.raises(ValueError, match="rule"):
+        plan_rule_navigation(two_rooms, 0, 16, rule="bouncy")
+    with pytest.raises(ValueError, match="total-width"):
+        plan_rule_navigation(two_rooms, 0, 16, rule="specular", objective="total-width")
+
+
+# --------------------------------------------------------------------------- CLI
+def test_cli_plan_rule_writes_and_simulates_with_the_rule(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    code = main(["plan", "two_rooms", "--start", "0", "--goal", "16", "--rule", "specular",
+                 "--objective", "constant", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0 and "specular" in text
+    d = json.loads(out.read_text())
+    assert d["rule"]["name"] == "specular" and d["certified"]
+    assert main(["simulate", str(out), "--robots", "2000"]) == 0
+    assert "specular" in capsys.readouterr().out
+    assert main(["plan", "two_rooms", "--start", "0", "--goal", "16", "--objective",
+                 "constant"]) == 1  # fixed: no constant plan
+    capsys.readouterr()
