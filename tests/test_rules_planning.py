@@ -230,3 +230,22 @@ def test_cli_plan_rule_writes_and_simulates_with_the_rule(tmp_path, capsys):
     assert main(["plan", "two_rooms", "--start", "0", "--goal", "16", "--objective",
                  "constant"]) == 1  # fixed: no constant plan
     capsys.readouterr()
+
+
+def test_monotonic_constant_plan_uses_the_mirror_and_beats_fixed(two_rooms):
+    # Two rooms, segment 3 to 10 within 5 bounces, one interval for launch and every bounce:
+    # none exists for the fixed rule (exact), while a monotonic robot, whose rule mirrors the
+    # command at the second wall (it leaves at pi - theta there), gets through.
+    fixed = plan_navigation(two_rooms, 3, 10, objective="constant", max_bounces=5)
+    mono = plan_rule_navigation(two_rooms, 3, 10, rule="monotonic", objective="constant",
+                                max_bounces=5)
+    assert not fixed.found
+    assert mono.found and mono.certified and mono.status == "optimal"
+    (c0, c1) = mono.rule_commands[0], mono.rule_commands[1]
+    assert c0 == c1
+    lo, hi = mono.stages[1].actions
+    assert lo == pytest.approx(math.pi - c1[1]) and hi == pytest.approx(math.pi - c1[0])
+    sim = simulate_plan(mono, robots=10_000, seed=11)
+    assert sim.failures == 0
+    u = sim.rollout.headings[:, 1]
+    assert (u >= lo - 1e-12).all() and (u <= hi + 1e-12).all()

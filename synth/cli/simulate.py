@@ -253,7 +253,8 @@ def run_plan_file(args: argparse.Namespace) -> int:
     print(format_plan_table(plan))
     sim = simulate_plan(plan, robots=robots, seed=seed)
     reached = int(sim.reached.sum())
-    print(f"robots {sim.robots} ({plan.rule} rule), seed {seed}: reached goal {reached} "
+    ruled = "" if plan.rule == "fixed" else f" ({plan.rule} rule)"
+    print(f"robots {sim.robots}{ruled}, seed {seed}: reached goal {reached} "
           f"({reached / sim.robots:.2%}), followed the plan {int(sim.on_plan.sum())}, "
           f"failures {sim.failures}")
     ok = not failures and sim.failures == 0
