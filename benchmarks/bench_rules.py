@@ -1,7 +1,7 @@
 """Which bounce rule family does better where (paper §8.2), over a subset of the corpus.
 
-For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20 vertices) (outside the repository; the script
-exits cleanly when it is absent) it builds the bounce graph once and asks, for a seeded sample
+For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20 vertices;
+outside the repository, the script exits cleanly when it is absent) it builds the bounce graph once and asks, for a seeded sample
 of ordered pairs of original edges (whole-edge start and goal sets), the ``widest`` and the
 ``constant`` plan under each rule (fixed: the exact graph search of synth.navigate; monotonic,
 relative, specular: synth.rule_plans over candidate paths). Per rule and objective it prints
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
