@@ -1,8 +1,8 @@
 """Which bounce rule family does better where (paper §8.2), over a subset of the corpus.
 
 For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20 vertices;
-outside the repository, the script exits cleanly when it is absent) it builds the bounce graph once and asks, for a seeded sample
-of ordered pairs of original edges (whole-edge start and goal sets), the ``widest`` and the
+outside the repository, the script exits cleanly when it is absent) it builds the bounce
+graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge start and goal sets), the ``widest`` and the
 ``constant`` plan under each rule (fixed: the exact graph search of synth.navigate; monotonic,
 relative, specular: synth.rule_plans over candidate paths). Per rule and objective it prints
 the reachable fraction of the pairs, the distribution of the required accuracy ε (half the
