@@ -2,8 +2,8 @@
 
 For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20 vertices;
 outside the repository, the script exits cleanly when it is absent) it builds the bounce
-graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge start and goal sets), the ``widest`` and the
-``constant`` plan under each rule (fixed: the exact graph search of synth.navigate; monotonic,
+graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge start
+and goal sets), the ``widest`` and the ``constant`` plan under each rule (fixed: the exact graph search of synth.navigate; monotonic,
 relative, specular: synth.rule_plans over candidate paths). Per rule and objective it prints
 the reachable fraction of the pairs, the distribution of the required accuracy ε (half the
 narrowest command) over the pairs reached, how many plans are proven optimal (every candidate
