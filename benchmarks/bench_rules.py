@@ -2,14 +2,15 @@
 
 For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20 vertices;
 outside the repository, the script exits cleanly when it is absent) it builds the bounce
-graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge start
-and goal sets), the ``widest`` and the ``constant`` plan under each rule (fixed: the exact graph search of synth.navigate; monotonic,
-relative, specular: synth.rule_plans over candidate paths). Per rule and objective it prints
-the reachable fraction of the pairs, the distribution of the required accuracy ε (half the
-narrowest command) over the pairs reached, how many plans are proven optimal (every candidate
-path examined) and how many pairs the rule answers strictly better than the fixed rule (it has
-a plan where fixed has none, or a wider one). Every plan found is certified by the planner;
-the count of plans whose certificate failed is printed too (it should be 0).
+graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge
+start and goal sets), the ``widest`` and the ``constant`` plan under each rule (fixed: the
+exact graph search of synth.navigate; monotonic, relative, specular: synth.rule_plans over
+candidate paths). Per rule and objective it prints the reachable fraction of the pairs, the
+distribution of the required accuracy ε (half the narrowest command) over the pairs reached,
+how many plans are proven optimal (every candidate path examined) and how many pairs the rule
+answers strictly better than the fixed rule (it has a plan where fixed has none, or a wider
+one). Every plan found is certified by the planner; the count of plans whose certificate
+failed is printed too (it should be 0).
 
 Usage: ``python benchmarks/bench_rules.py [--models N] [--min-n A] [--max-n B] [--pairs P]
 [--max-bounces K] [--candidates C] [--out FILE]`` (defaults 12, 5, 20, 24, 6, 100,
