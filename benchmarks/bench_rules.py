@@ -13,7 +13,7 @@ one). Every plan found is certified by the planner; the count of plans whose cer
 failed is printed too (it should be 0).
 
 Usage: ``python benchmarks/bench_rules.py [--models N] [--min-n A] [--max-n B] [--pairs P]
-[--max-bounces K] [--candidates C] [--out FILE]`` (defaults 12, 5, 20, 24, 6, 100,
+[--max-bounces K] [--candidates C] [--out FILE]`` (defaults 16, 5, 20, 30, 6, 100,
 benchmarks/reports/bench_rules.txt).
 """
 
@@ -49,11 +49,11 @@ def _quantiles(xs) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--models", type=int, default=12,
-                    help="polygons, evenly spread over the eligible sizes (default 12)")
+    ap.add_argument("--models", type=int, default=16,
+                    help="polygons, evenly spread over the eligible sizes (default 16)")
     ap.add_argument("--min-n", type=int, default=5, help="fewest vertices (default 5)")
     ap.add_argument("--max-n", type=int, default=20, help="most vertices (default 20)")
-    ap.add_argument("--pairs", type=int, default=24, help="edge pairs per polygon (default 24)")
+    ap.add_argument("--pairs", type=int, default=30, help="edge pairs per polygon (default 30)")
     ap.add_argument("--max-bounces", type=int, default=6, help="longest plan (default 6)")
     ap.add_argument("--candidates", type=int, default=100,
                     help="candidate paths per query, other rules (default 100)")

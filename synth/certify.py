@@ -358,7 +358,8 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
             fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
     if rule != "fixed" and not rule_fail:
-        fail += _rule_failures(env, rule, commands, stages, acts, src, dst)
+        fail += _rule_failures(env, rule, commands, stages, acts, src, dst,
+                               patrol=d.get("kind") == "patrol")
     return fail
 
 
@@ -396,14 +397,23 @@ def _rule_commands(d: dict, n: int):
     return name, out, fail
 
 
-def _rule_failures(env: Environment, rule: str, commands, stages, acts, src, dst) -> list[str]:
+def _rule_failures(env: Environment, rule: str, commands, stages, acts, src, dst, *,
+                   patrol: bool = False) -> list[str]:
     """Recompute, from the commands alone, the headings each stage leaves with under the
     rule (:func:`synth.rules.departure_interval`, a superset of the true set), and decide
     each of those beams exactly (:func:`beam_is_clear`). The stored stage actions must
-    contain the recomputed headings (they are what the file shows)."""
-    from synth.rules import departure_interval
+    contain the recomputed headings (they are what the file shows).
+
+    A patrol's laps are followed on (the first segment's command is the rule's parameter
+    there after the launch; none for ``specular``) until the headings leaving the first
+    segment lie inside those of an earlier lap (up to ``LAP_TOL``): the images are monotone
+    under inclusion, so every later lap is then inside one already decided."""
+    from synth.rules import LAP_TOL, PATROL_LAPS, departure_interval
 
     fail = []
+    if patrol:
+        fail += _lap_failures(env, rule, commands, stages, src, dst, departure_interval,
+                              LAP_TOL, PATROL_LAPS)
     tangent = []
     for k in range(len(stages)):
         (x0, y0), (x1, y1) = np.asarray(stages[k]["from_endpoints"], float)
@@ -580,3 +590,36 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimul
                  roll.robots)
     return PlanSimulation(rollout=roll, reached=reached, on_plan=on_plan,
                           goal=(g_edge, g_lo, g_hi))
+
+
+def _lap_failures(env, rule, commands, stages, src, dst, departure_interval, lap_tol,
+                  laps) -> list[str]:
+    if rule == "relative":
+        return ["a relative patrol has no rule parameter at the first segment after the "
+                "launch (and widens its headings every bounce)"]
+    n = len(stages)
+    tangent = []
+    for k in range(n):
+        (x0, y0), (x1, y1) = np.asarray(stages[k]["from_endpoints"], float)
+        tangent.append(math.atan2(y1 - y0, x1 - x0))
+    at_first = [commands[0]]
+    eff = commands[0]
+    for k in range(1, n):
+        eff = departure_interval(rule, tangent[k], (tangent[k - 1] + eff[0],
+                                                    tangent[k - 1] + eff[1]), commands[k])
+    for lap in range(2, laps + 2):
+        for k in range(n):
+            prev = tangent[k - 1]  # k = 0: the last stage of the previous lap
+            cmd = None if (rule == "specular" and k == 0) else commands[k]
+            eff = departure_interval(rule, tangent[k], (prev + eff[0], prev + eff[1]), cmd)
+            if k == 0:
+                if any(a - lap_tol <= eff[0] and eff[1] <= b + lap_tol for a, b in at_first):
+                    return []
+                at_first.append(eff)
+            lo, hi = eff
+            why = (None if 0.0 < lo <= hi < math.pi else "not a heading interval") or \
+                beam_is_clear(env, src[k], dst[k], lo, hi)
+            if why is not None:
+                return [f"lap {lap}, stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}] and the beam is not safe ({why})"]
+    return [f"the headings leaving the first segment do not repeat within {laps} laps"]

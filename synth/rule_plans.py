@@ -45,7 +45,7 @@ import logging
 import math
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
@@ -53,16 +53,25 @@ from scipy.optimize import linprog
 
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
+from synth.graph import INTERVALS
 from synth.navigate import _query_rows, arc_table, check_options, plan_navigation
 from synth.partitioning import Partition
-from synth.plan import Plan, Stage
-from synth.rules import RULE_KINDS, departure_interval, monotonic_breaks, monotonic_flips
+from synth.patrol import plan_patrol
+from synth.patrol_query import PatrolQuery, candidate_cycles
+from synth.plan import Plan, PlanSet, Stage
+from synth.rules import (
+    LAP_TOL,
+    RULE_KINDS,
+    departure_interval,
+    monotonic_breaks,
+    monotonic_flips,
+)
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
 
 __all__ = ["RULE_OBJECTIVES", "DEFAULT_MAX_CANDIDATES", "plan_rule_navigation",
            "PathStage", "PathPlan", "path_stages", "evaluate_path", "search_paths",
-           "rows_graph"]
+           "rows_graph", "plan_rule_patrol"]
 
 log = logging.getLogger(__name__)
 
@@ -321,10 +330,15 @@ def _relative_constant(stages, wmin: float) -> PathPlan | None:
     return best
 
 
-def _monotonic(stages, wmin: float) -> PathPlan | None:
-    """Max-min width over sign sequences: each departure keeps to one side of the vertical."""
+def _monotonic(stages, wmin: float, *, first_sign: int | None = None,
+               last_sign: int | None = None) -> PathPlan | None:
+    """Max-min width over sign sequences: each departure keeps to one side of the vertical.
+
+    ``first_sign``: the first stage is also entered with this x sign (a patrol's later
+    laps), so its command must be kept for it; ``last_sign``: the last stage leaves with it.
+    """
     n = len(stages)
-    states = {None: (math.inf, ())}
+    states = {first_sign: (math.inf, ())}
     final = None
     for k, st in enumerate(stages):
         nxt: dict = {}
@@ -332,8 +346,12 @@ def _monotonic(stages, wmin: float) -> PathPlan | None:
             allowed = [(a + MARGIN, b - MARGIN) for a, b in st.alts if b - a > 2 * MARGIN]
             if s_in is not None:
                 allowed = _meet(allowed, _kept(st.phi, s_in))
-            outs = [(None, allowed)] if k == n - 1 else [
-                (s, _meet(allowed, _out(st.phi, s))) for s in (-1, 1)]
+            if k < n - 1:
+                outs = [(s, _meet(allowed, _out(st.phi, s))) for s in (-1, 1)]
+            elif last_sign is not None:
+                outs = [(None, _meet(allowed, _out(st.phi, last_sign)))]
+            else:
+                outs = [(None, allowed)]
             for s_out, ivs in outs:
                 iv = _widest([v for v in ivs if v[1] - v[0] >= wmin])
                 if iv is None:
@@ -350,10 +368,13 @@ def _monotonic(stages, wmin: float) -> PathPlan | None:
     return PathPlan(final[0], final[1], final[1])
 
 
-def _monotonic_constant(stages, wmin: float) -> PathPlan | None:
-    """One θ_m interval for the launch and every bounce (kept or mirrored per stage)."""
+def _monotonic_constant(stages, wmin: float, *, first_sign: int | None = None,
+                        last_sign: int | None = None) -> PathPlan | None:
+    """One θ_m interval for the launch and every bounce (kept or mirrored per stage); the
+    signs as in :func:`_monotonic` (with ``first_sign`` the first command must be kept, so
+    that the launch and the later laps' bounce there leave alike)."""
     n = len(stages)
-    states: dict = {None: [(0.0, math.pi)]}
+    states: dict = {first_sign: [(0.0, math.pi)]}
     final: list[Interval] = []
     for k, st in enumerate(stages):
         nxt: dict = {}
@@ -364,10 +385,13 @@ def _monotonic_constant(stages, wmin: float) -> PathPlan | None:
                     if b - a <= 2 * MARGIN:
                         continue
                     target = [(a + MARGIN, b - MARGIN)]
-                    if s_out is not None:
-                        target = _meet(target, _out(st.phi, s_out))
+                    sign = s_out if s_out is not None else last_sign
+                    if sign is not None:
+                        target = _meet(target, _out(st.phi, sign))
                     if s_in is None:
                         cmds += target
+                    elif k == 0:
+                        cmds += _meet(target, _kept(st.phi, s_in))
                     else:
                         cmds += _union(_meet(target, _kept(st.phi, s_in))
                                        + _meet(_mirror(target), _flipped(st.phi, s_in)))
@@ -657,3 +681,188 @@ def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, iv, SN, GN) ->
 
     (src, se), (dst, de) = ends(u), ends(v)
     return Stage(src, dst, se, de, (float(iv[0]), float(iv[1])))
+
+
+# --------------------------------------------------------------------------- patrols
+
+
+def _lap_closing_specular(stages, wmin: float) -> PathPlan | None:
+    """Widest launch E at the cycle's first segment whose laps stay safe for ever.
+
+    One lap maps a departure e at the first segment to T(e) = ±e + C (a composition of
+    reflections). With an odd number of stages T is itself a reflection, an involution, so
+    the departures of every lap lie in E ∪ T(E): E must lie in F ∩ T(F), F the launches
+    whose first lap is safe. With an even number T is a shift by C and only C = 0 (in the
+    float arithmetic the certificate repeats) leaves a set invariant.
+    """
+    n = len(stages)
+    psi = [st.phi_next - st.phi for st in stages]
+    # F: every final interval of the layered intersection, mapped back to the launch frame.
+    layers = [[(a + MARGIN, b - MARGIN, -1) for a, b in stages[0].alts if b - a > 2 * MARGIN]]
+    for k in range(1, n):
+        nxt = []
+        for i, (lo, hi, _) in enumerate(layers[-1]):
+            d_lo, d_hi = _reflect((lo, hi), psi[k - 1])
+            for a, b in stages[k].alts:
+                x, y = max(d_lo, a + MARGIN), min(d_hi, b - MARGIN)
+                if y > x:
+                    nxt.append((x, y, i))
+        if not nxt:
+            return None
+        layers.append(nxt)
+    F = []
+    for lo, hi, _ in layers[-1]:
+        iv = (lo, hi)
+        for k in range(n - 1, 0, -1):  # back to the launch frame (each map is its own inverse)
+            iv = _reflect(iv, psi[k - 1])
+        F.append(iv)
+
+    def lap(iv):
+        for k in range(n):
+            iv = _reflect(iv, psi[k])
+        return iv
+
+    if n % 2 == 1:
+        cand = _meet(F, [lap(v) for v in F])
+    else:
+        cand = [v for v in F if abs(lap(v)[0] - v[0]) <= LAP_TOL]
+    iv = _widest([v for v in cand if v[1] - v[0] >= max(wmin, 1e-12)])
+    if iv is None:
+        return None
+    eff = [iv]
+    for k in range(1, n):
+        eff.append(_reflect(eff[-1], psi[k - 1]))
+    return PathPlan(iv[1] - iv[0], (iv,) + (None,) * (n - 1), tuple(eff))
+
+
+def _lap_closing_monotonic(stages, wmin: float, constant: bool) -> PathPlan | None:
+    """Monotonic patrol: the x sign entering the first segment is fixed and the last stage
+    must leave with it, so every lap repeats the first (commands kept, or mirrored under
+    ``constant``); the launch is the first segment's command."""
+    best = None
+    for s0 in (-1, 1):
+        got = (_monotonic_constant if constant else _monotonic)(
+            stages, wmin, first_sign=s0, last_sign=s0)
+        if got is not None and (best is None or got.value > best.value):
+            best = got
+    return best
+
+
+def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") -> Plan:
+    """A patrol (kind ``patrol`` plan) for robots following ``rule``: the widest commands
+    whose heading sets repeat lap after lap, over the request's candidate cycles.
+
+    Every stage starts from a whole segment, so a lap is safe wherever the robot is on its
+    segments; what must repeat is the set of headings. Per rule:
+
+    - ``specular``: the lap map is ±e + C; odd cycles repeat every two laps (the launch must
+      lie in F ∩ T(F)), even ones only when C = 0.
+    - ``monotonic``: the x sign entering the first segment is the one the last stage leaves
+      with, so every lap is the first again.
+    - ``relative``: every bounce widens the heading set by the command's width, so no set of
+      positive width repeats: no patrol exists (reported as infeasible, not searched).
+    - ``fixed``: :func:`synth.patrol.plan_patrol` (limit cycles, contraction budget).
+
+    Parameters
+    ----------
+    G : networkx.DiGraph
+        A bounce graph.
+    query : PatrolQuery
+        The request; other rules than fixed take objective ``width`` (``rho`` and the
+        contraction objectives are the fixed planner's), ``constant``, ``margin``, ``cap``
+        and the bounce bounds.
+    rule : {"fixed", "monotonic", "relative", "specular"}
+
+    Returns
+    -------
+    Plan
+        ``extra["rule"]["commands"]``: the launch on the first segment (monotonic: also the
+        parameter at every later bounce there), then per stage; certified by
+        :func:`synth.certify.certify_plan`, which follows the laps until the heading sets
+        repeat.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.model_files import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> p = plan_rule_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)), rule="monotonic")
+    >>> p.kind, p.status, p.certified, p.path
+    ('patrol', 'optimal', True, (0, 1, 2, 3, 0))
+    >>> plan_rule_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)), rule="relative").status
+    'infeasible'
+    """
+    t0 = time.perf_counter()
+    if rule not in RULE_KINDS:
+        raise InvalidQueryError(f"rule {rule!r} is not one of {', '.join(RULE_KINDS)}")
+    if not isinstance(query, PatrolQuery):
+        raise InvalidQueryError("plan_rule_patrol takes a PatrolQuery")
+    if rule == "fixed":
+        return plan_patrol(G, query).to_plan()
+    if query.objective != "width":
+        raise InvalidQueryError(f"patrol objective {query.objective!r}: the {rule} rule takes "
+                                "width only (contraction objectives are the fixed rule's)")
+    part: Partition = G.graph["partition"]
+    ang = _angles(part)
+    cands = candidate_cycles(G, query)
+    best, best_cycle = None, None
+    reason = cands.reason
+    if rule == "relative":
+        cycles = ()
+        reason = ("no strategy: under the relative rule every bounce widens the set of "
+                  "headings by the command's width, so no heading interval of positive "
+                  "width repeats lap after lap")
+    else:
+        cycles = cands.cycles
+    a = float(query.margin)
+    for cyc in cycles:
+        stages = []
+        for u, v in zip(cyc, cyc[1:] + cyc[:1], strict=True):
+            alts = tuple((max(lo, a), min(hi, math.pi - a)) for lo, hi in G[u][v][INTERVALS]
+                         if min(hi, math.pi - a) > max(lo, a))
+            stages.append(PathStage(alts, float(ang[u]), float(ang[v])))
+        if any(not st.alts for st in stages):
+            continue
+        got = (_lap_closing_specular(stages, 0.0) if rule == "specular"
+               else _lap_closing_monotonic(stages, 0.0, bool(query.constant)))
+        if got is not None and (best is None or got.value > best.value + _TIE):
+            best, best_cycle = got, cyc
+    t1 = time.perf_counter()
+    extra: dict = {"request": {"edges" if not query.by_segment else "segments":
+                               list(query.sequence), "min_bounces": query.min_bounces,
+                               "max_bounces": query.max_bounces},
+                   "rule": {"name": rule}}
+    common = dict(environment=part.env, constant=bool(query.constant), objective="width",
+                  max_bounces=int(query.max_bounces or 0), candidates=len(cycles),
+                  kind="patrol")
+    if best is None:
+        status = Status.LIMIT if cands.truncated and rule != "relative" else Status.INFEASIBLE
+        if not reason:
+            reason = (f"no strategy: no heading interval repeats under the {rule} rule on "
+                      f"the {len(cycles)} candidate cycle(s)")
+        return Plan(start=None, goal=None, stages=(), value=None, status=status,
+                    reason=reason, extra=extra,
+                    timings=timings(search=t1 - t0, total=time.perf_counter() - t0), **common)
+
+    def ends(s):
+        return tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s]))
+
+    cyc = best_cycle
+    start = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]),
+                    (0.0, float(part.seg_length[cyc[0]])))
+    stages = tuple(Stage((int(u),), (int(v),), ends(u), ends(v), (float(e[0]), float(e[1])))
+                   for (u, v), e in zip(zip(cyc, cyc[1:] + cyc[:1], strict=True),
+                                        best.effective, strict=True))
+    extra["rule"]["commands"] = [None if c is None else [float(c[0]), float(c[1])]
+                                 for c in best.commands]
+    status = Status.FEASIBLE if cands.truncated else Status.OPTIMAL
+    plan = Plan(start=start, goal=start, stages=stages, value=float(best.value),
+                status=status, reason="" if status == Status.OPTIMAL else
+                f"best of the first {len(cycles)} candidate cycles", extra=extra, **common)
+    failures = certify_plan(plan)
+    t2 = time.perf_counter()
+    times = timings(search=t1 - t0, certify=t2 - t1, total=t2 - t0)
+    if failures:
+        return replace(plan, status=Status.SOLVER_ERROR,
+                       reason="certificate failed: " + "; ".join(failures), timings=times)
+    return replace(plan, certified=True, timings=times)

@@ -28,7 +28,9 @@ import numpy as np
 
 from synth.errors import InvalidQueryError
 
-__all__ = ["Rule", "RULE_KINDS", "incoming_angle", "heading_vectors"]
+__all__ = ["Rule", "RULE_KINDS", "incoming_angle", "heading_vectors", "arrival_interval",
+           "departure_interval", "monotonic_flips", "monotonic_breaks", "SIGN_SLACK",
+           "PATROL_LAPS", "LAP_TOL"]
 
 #: The rule names the library and the CLI accept.
 RULE_KINDS = ("fixed", "monotonic", "relative", "specular")
@@ -182,6 +184,12 @@ class Rule:
 # interval (a hull when the exact set is not one), given the interval of their incoming
 # travel directions. Planners and the certificate use these to turn a rule's parameter into
 # the fixed-heading interval the bounce graph's safe sets are written in (DESIGN §3).
+
+#: Laps a patrol certificate follows, at most, before a lap's heading set must repeat.
+PATROL_LAPS = 4
+#: Radians by which a lap's heading set may exceed an earlier lap's and still count as the
+#: same set: the float rounding of the lap map (a composition of exact reflections).
+LAP_TOL = 1e-12
 
 #: Angles this close (radians) to a sign change of a direction's x component are treated as
 #: undecided: both signs are assumed, so every image below is a superset of the true one.

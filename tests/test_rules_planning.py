@@ -20,9 +20,11 @@ from synth.cli import main
 from synth.graph import bounce_graph
 from synth.model_files import load_environment
 from synth.navigate import plan_navigation
+from synth.patrol import PatrolQuery
 from synth.plan import Plan
-from synth.rule_plans import plan_rule_navigation, rows_graph, search_paths
+from synth.rule_plans import plan_rule_navigation, plan_rule_patrol, rows_graph, search_paths
 from synth.rules import Rule, departure_interval, heading_vectors, incoming_angle
+from synth.simulate import run_rule_schedule
 
 
 @pytest.fixture(scope="module")
@@ -249,3 +251,54 @@ def test_monotonic_constant_plan_uses_the_mirror_and_beats_fixed(two_rooms):
     assert sim.failures == 0
     u = sim.rollout.headings[:, 1]
     assert (u >= lo - 1e-12).all() and (u <= hi + 1e-12).all()
+
+
+# --------------------------------------------------------------------------- patrols
+def test_square_rule_patrols_closed_form_and_many_laps(square):
+    # Square, walls 0,1,2,3 counter-clockwise. Whole-segment safe headings are (0, pi/4] at
+    # every stage, cut to [margin, pi/4] (margin 0.01 rad, the patrol default). Monotonic:
+    # nothing is mirrored on this cycle, so the width is pi/4 - 0.01 (the graph's 1e-6
+    # rounding aside). Specular: theta leaves the next wall at pi/2 - theta, inside
+    # (0, pi/4] only for theta = pi/4: none. Relative: widens every bounce: none.
+    q = PatrolQuery(edges=(0, 1, 2, 3))
+    mono = plan_rule_patrol(square, q, rule="monotonic")
+    assert mono.found and mono.certified and mono.kind == "patrol"
+    assert mono.narrowest_width == pytest.approx(math.pi / 4 - 0.01, abs=3e-6)
+    assert not plan_rule_patrol(square, q, rule="specular").found
+    rel = plan_rule_patrol(square, q, rule="relative")
+    assert not rel.found and "widens" in rel.reason
+    # 10,000 robots launched once, then 20 laps under the monotonic rule: every contact on
+    # the next wall of the cycle.
+    env = square.graph["environment"]
+    cmd = mono.rule_commands
+    laps = 20
+    rules = [Rule("monotonic", interval=cmd[(k + 1) % 4]) for k in range(4 * laps - 1)]
+    roll = run_rule_schedule(env, start_edge=0, start_positions=(0.0, 100.0), launch=cmd[0],
+                             rules=rules, robots=10_000, seed=2)
+    expected = np.tile([0, 1, 2, 3], laps + 1)[: 4 * laps + 1]
+    assert (roll.edges == expected).all()
+
+
+def test_patrol_certificate_follows_the_laps(square):
+    d = plan_rule_patrol(square, PatrolQuery(edges=(0, 1, 2, 3)), rule="monotonic").to_dict()
+    assert certify_plan(d) == []
+    spec = json.loads(json.dumps(d))
+    spec["rule"] = {"name": "specular", "commands": [d["rule"]["commands"][0]] + [None] * 3}
+    assert certify_plan(spec)                          # the same launch does not repeat
+    rel = json.loads(json.dumps(d))
+    rel["rule"]["name"] = "relative"
+    assert any("relative" in f for f in certify_plan(rel))
+
+
+def test_cli_patrol_rule(tmp_path, capsys):
+    out = tmp_path / "patrol.json"
+    assert main(["patrol", "square", "--edges", "0,1,2,3", "--rule", "monotonic",
+                 "--json", str(out)]) == 0
+    assert "monotonic rule" in capsys.readouterr().out
+    d = json.loads(out.read_text())
+    assert d["kind"] == "patrol" and d["rule"]["name"] == "monotonic" and d["certified"]
+    assert main(["patrol", "square", "--edges", "0,1,2,3", "--rule", "relative"]) == 1
+    assert main(["patrol", "square", "--edges", "0,1,2,3", "--rule", "specular",
+                 "--objective", "contraction"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "width only" in err

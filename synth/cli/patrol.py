@@ -25,6 +25,8 @@ from synth.errors import InvalidQueryError
 from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
+from synth.rule_plans import plan_rule_patrol
+from synth.rules import RULE_KINDS
 
 __all__ = ["add_parser", "run"]
 
@@ -55,6 +57,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",
                    help="position accuracy for the laps-to-epsilon count, model units "
                         "(default 1e-3 of the first segment's length)")
+    p.add_argument("--rule", choices=RULE_KINDS, default="fixed",
+                   help="bounce rule the robot follows (DESIGN 1): fixed, monotonic, relative "
+                        "or specular (default fixed); other rules than fixed keep a heading "
+                        "set that repeats lap after lap, objective width only, no --rho")
     p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout)")
     p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
                    "(.png, .svg or .pdf)")
@@ -79,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon,
                         margin=args.min_incidence)
+    if args.rule != "fixed":
+        return _run_rule(G, query, args)
     result = plan_patrol(G, query)
     print(patrol_report(result, env))
     if args.json:
@@ -89,3 +97,20 @@ def run(args: argparse.Namespace) -> int:
     if args.plot and result.cycle is not None:
         save_plot(args.plot, "plot_patrol", G, result)
     return 0 if result.cycle is not None else 1
+
+
+def _run_rule(G, query: PatrolQuery, args: argparse.Namespace) -> int:
+    """``synth patrol --rule R`` for a rule other than fixed: the plan table, 0 or 1."""
+    from synth.cli.plan import format_plan_table  # the stage table both commands print
+
+    if args.objective != "width":
+        raise InvalidQueryError(f"--objective {args.objective}: the {args.rule} rule takes "
+                                "width only")
+    plan = plan_rule_patrol(G, query, rule=args.rule)
+    print(format_plan_table(plan))
+    if args.json:
+        d = plan.to_dict()
+        d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
+                      else {"segments": list(args.segments)})
+        write_json(args.json, d, "patrol")
+    return 0 if plan.found else 1
