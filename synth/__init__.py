@@ -47,6 +47,8 @@ _LAZY = {
     "Plan": "synth.plan", "load_plan": "synth.plan",
     "certify_plan": "synth.certify", "simulate_plan": "synth.certify",
     "plan_patrol": "synth.patrol", "PatrolQuery": "synth.patrol",
+    "plan_rule_navigation": "synth.rule_plans", "plan_rule_patrol": "synth.rule_plans",
+    "run_rule_schedule": "synth.simulate",
     "lemma3_range": "synth.cycles", "theorem1_fixed_point": "synth.cycles",
     "random_star": "synth.generate", "rooms_and_corridors": "synth.generate",
     "worst_case": "synth.generate",
