@@ -235,15 +235,19 @@ def test_cli_plan_rule_writes_and_simulates_with_the_rule(tmp_path, capsys):
 
 
 def test_monotonic_constant_plan_uses_the_mirror_and_beats_fixed(two_rooms):
-    # Two rooms, segment 3 to 10 within 5 bounces, one interval for launch and every bounce:
-    # none exists for the fixed rule (exact), while a monotonic robot, whose rule mirrors the
-    # command at the second wall (it leaves at pi - theta there), gets through.
-    fixed = plan_navigation(two_rooms, 3, 10, objective="constant", max_bounces=5)
-    mono = plan_rule_navigation(two_rooms, 3, 10, rule="monotonic", objective="constant",
-                                max_bounces=5)
-    assert not fixed.found
-    assert mono.found and mono.certified and mono.status == "optimal"
-    (c0, c1) = mono.rule_commands[0], mono.rule_commands[1]
+    # Two rooms, your edge 2 to your edge 4, one interval for the launch and every bounce,
+    # no heading within 0.05 rad of its wall: none exists for the fixed rule, even within 10
+    # bounces and with no incidence bound (exact searches), while a monotonic robot, whose
+    # rule mirrors the command at the second wall (it leaves at pi - theta there), gets
+    # through in 2 bounces.
+    for k, inc in ((10, 0.05), (10, 0.0)):
+        assert not plan_navigation(two_rooms, "e2", "e4", objective="constant",
+                                   max_bounces=k, min_incidence=inc).found
+    mono = plan_rule_navigation(two_rooms, "e2", "e4", rule="monotonic", objective="constant",
+                                max_bounces=6, min_incidence=0.05)
+    assert mono.found and mono.certified and mono.status == "optimal" and not mono.warnings
+    assert mono.bounces == 2 and mono.narrowest_width > 0.08
+    (c0, c1) = mono.rule_commands
     assert c0 == c1
     lo, hi = mono.stages[1].actions
     assert lo == pytest.approx(math.pi - c1[1]) and hi == pytest.approx(math.pi - c1[0])
@@ -251,6 +255,22 @@ def test_monotonic_constant_plan_uses_the_mirror_and_beats_fixed(two_rooms):
     assert sim.failures == 0
     u = sim.rollout.headings[:, 1]
     assert (u >= lo - 1e-12).all() and (u <= hi + 1e-12).all()
+
+
+def test_relative_constant_plan_is_wider_than_constant_fixed(two_rooms):
+    # Your edge 2 to your edge 0, constant strategies, headings kept 0.05 rad off the walls:
+    # the fixed rule's best constant interval (exact, within 10 bounces) is narrower than a
+    # relative robot's: launch and theta_r intervals each wider than it.
+    fixed = plan_navigation(two_rooms, "e2", "e0", objective="constant", max_bounces=10,
+                            min_incidence=0.05)
+    rel = plan_rule_navigation(two_rooms, "e2", "e0", rule="relative", objective="constant",
+                               max_bounces=6, min_incidence=0.05)
+    assert fixed.found and rel.found and rel.certified and rel.status == "optimal"
+    assert rel.narrowest_width > fixed.narrowest_width + 0.05
+    assert rel.required_accuracy == pytest.approx(0.5 * rel.narrowest_width)
+    # the second stage's headings are the Minkowski difference: twice as wide
+    assert rel.stages[1].width == pytest.approx(2 * rel.narrowest_width, rel=1e-6)
+    assert simulate_plan(rel, robots=10_000, seed=13).failures == 0
 
 
 # --------------------------------------------------------------------------- patrols

@@ -113,4 +113,7 @@ def _run_rule(G, query: PatrolQuery, args: argparse.Namespace) -> int:
         d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
                       else {"segments": list(args.segments)})
         write_json(args.json, d, "patrol")
+    if args.plot and plan.found:  # one lap of robots running the rule (synth.certify)
+        save_plot(args.plot, "plot_plans", [plan], partition=G.graph["partition"],
+                  robots=100, seed=0)
     return 0 if plan.found else 1
