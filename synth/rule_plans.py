@@ -855,6 +855,16 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
                                         best.effective, strict=True))
     extra["rule"]["commands"] = [None if c is None else [float(c[0]), float(c[1])]
                                  for c in best.commands]
+    # What repeats is the set of headings leaving the first segment (no limit cycle of
+    # positions is claimed: every stage is safe from its whole segment).
+    first = [best.effective[0]]
+    if rule == "specular":  # an odd lap reflects the set: it comes back every second lap
+        again = _reflect(best.effective[-1], float(ang[cyc[0]] - ang[cyc[-1]]))
+        if max(abs(again[0] - first[0][0]), abs(again[1] - first[0][1])) > LAP_TOL:
+            first.append(again)
+    extra["cycle"] = {"kind": "heading-invariant", "segments": [int(c) for c in cyc],
+                      "period_laps": len(first),
+                      "first_segment_headings": [[float(a), float(b)] for a, b in first]}
     status = Status.FEASIBLE if cands.truncated else Status.OPTIMAL
     plan = Plan(start=start, goal=start, stages=stages, value=float(best.value),
                 status=status, reason="" if status == Status.OPTIMAL else

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from test_schemas import SCHEMAS, validate
 
 from synth.certify import certify_plan, simulate_plan
 from synth.cli import main
@@ -227,6 +228,7 @@ def test_cli_plan_rule_writes_and_simulates_with_the_rule(tmp_path, capsys):
     assert code == 0 and "specular" in text
     d = json.loads(out.read_text())
     assert d["rule"]["name"] == "specular" and d["certified"]
+    assert validate(d, json.loads((SCHEMAS / "navigation.schema.json").read_text())) == []
     assert main(["simulate", str(out), "--robots", "2000"]) == 0
     assert "specular" in capsys.readouterr().out
     assert main(["plan", "two_rooms", "--start", "0", "--goal", "16", "--objective",
@@ -317,8 +319,56 @@ def test_cli_patrol_rule(tmp_path, capsys):
     assert "monotonic rule" in capsys.readouterr().out
     d = json.loads(out.read_text())
     assert d["kind"] == "patrol" and d["rule"]["name"] == "monotonic" and d["certified"]
+    assert validate(d, json.loads((SCHEMAS / "patrol.schema.json").read_text())) == []
     assert main(["patrol", "square", "--edges", "0,1,2,3", "--rule", "relative"]) == 1
     assert main(["patrol", "square", "--edges", "0,1,2,3", "--rule", "specular",
                  "--objective", "contraction"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "width only" in err
+
+
+def _specular_laps_ok(phis, alts, e, laps=6):
+    """Brute force: launch at e, reflect with Rule('specular') wall after wall; all inside?"""
+    rng = np.random.default_rng(0)
+    u = np.asarray(e, dtype=float)
+    ok = np.ones(len(u), bool)
+    n = len(phis)
+    for k in range(laps * n):
+        a, b = alts[k % n]
+        ok &= (u >= a) & (u <= b)
+        phi, nxt = phis[k % n], phis[(k + 1) % n]
+        h = phi + u
+        d = np.stack([np.cos(h), np.sin(h)], -1)
+        t = np.tile([math.cos(nxt), math.sin(nxt)], (len(u), 1))
+        u = Rule("specular").apply(incoming_angle(t, d), t, d, rng)
+    return ok
+
+
+@pytest.mark.parametrize("alts", [
+    [(0.2, 1.2), (0.3, 1.0), (0.1, 0.9)],
+    [(0.5, 1.6), (0.2, 1.9), (0.9, 1.4)],
+    [(0.2, 0.6), (0.2, 0.6), (0.2, 0.6)],
+])
+def test_odd_specular_lap_matches_brute_force(alts):
+    # A 3-stage cycle with the tangent angles of an equilateral triangle: the lap map is a
+    # reflection, so the widest launch whose laps all stay safe is the widest run of launches
+    # that brute-force iteration (6 laps) keeps inside every interval.
+    from synth.rule_plans import PathStage, _lap_closing_specular
+
+    phis = [0.0, 2 * math.pi / 3, 4 * math.pi / 3]
+    st = [PathStage((alts[k],), phis[k], phis[(k + 1) % 3]) for k in range(3)]
+    got = _lap_closing_specular(st, 0.0)
+    grid = np.linspace(1e-4, math.pi - 1e-4, 40001)
+    ok = _specular_laps_ok(phis, alts, grid)
+    # widest run of consecutive feasible grid points
+    best = run = 0
+    for v in ok:
+        run = run + 1 if v else 0
+        best = max(best, run)
+    width = max(best - 1, 0) * (grid[1] - grid[0])
+    if got is None:
+        assert width < 2 * (grid[1] - grid[0])
+        return
+    assert got.value == pytest.approx(width, abs=3 * (grid[1] - grid[0]))
+    inside = np.linspace(got.commands[0][0], got.commands[0][1], 2001)
+    assert _specular_laps_ok(phis, alts, inside).all()
