@@ -25,13 +25,17 @@ with ψ = φ_{k+1} − φ_k is the arrival angle of a departure e, :func:`synth.
   is a small dynamic programme over the sign along the path. A constant θ_m interval may also
   use the headings the rule mirrors (its effect is then π − θ).
 
-Searches run over candidate paths: the simple paths of the safe graph from S to G with at most
-``max_bounces`` stages, fewest stages first (:func:`networkx.shortest_simple_paths`), at most
-``max_candidates`` of them. A plan is ``optimal`` when every such path was examined (exact for
-the model above over simple paths), ``feasible`` when the budget ran out first. The fixed rule
-is answered by :func:`synth.navigate.plan_navigation` (an exact graph search over walks). Every
-plan is re-checked by :func:`synth.certify.certify_plan`, which recomputes each stage's
-effective interval from the commands alone and decides its beam exactly.
+The specular and monotonic rules are answered by graph searches over every walk of at most
+``max_bounces`` stages (:func:`search_walks`): the bottleneck recursion over (segment, entering
+x sign) states for monotonic fewest/widest, interval labels with dominance for specular and for
+monotonic constant (``optimal`` unless :data:`MAX_LABELS` labels did not suffice). The relative
+rule runs over candidate paths (:func:`search_paths`): the simple paths of the safe graph from
+S to G, fewest stages first (:func:`networkx.shortest_simple_paths`), at most
+``max_candidates`` of them; its plan is ``optimal`` when every such path was examined,
+``feasible`` when the budget ran out first. The fixed rule is answered by
+:func:`synth.navigate.plan_navigation` (an exact graph search over walks). Every plan is
+re-checked by :func:`synth.certify.certify_plan`, which recomputes each stage's effective
+interval from the commands alone and decides its beam exactly.
 
 Plan files store, as each stage's ``actions``, the headings the robot may leave with (what
 every fixed-rule tool reads), and in ``rule`` the name and the ``commands``; the required
@@ -71,7 +75,7 @@ from synth.status import Status, timings
 
 __all__ = ["RULE_OBJECTIVES", "DEFAULT_MAX_CANDIDATES", "plan_rule_navigation",
            "PathStage", "PathPlan", "path_stages", "evaluate_path", "search_paths",
-           "rows_graph", "plan_rule_patrol"]
+           "rows_graph", "plan_rule_patrol", "search_walks", "MAX_LABELS"]
 
 log = logging.getLogger(__name__)
 
@@ -540,6 +544,150 @@ def _paths(H, src, dst, k: int, limit: int, out: dict) -> Iterator[list]:
         return
 
 
+#: Interval labels a walk search keeps at most before it reports a budget limit.
+MAX_LABELS = 200_000
+
+
+def _label_walk(H, src: int, dst: int, k: int, step, objective: str, wmin: float,
+                max_labels: int):
+    """Best walk src -> dst of at most k arcs over interval labels (node, key, interval).
+
+    ``step(u, key, iv, v, alts)`` yields ``(key', iv')``: the label after arc u -> v (at
+    ``dst``, the interval whose width is the objective). Widths only shrink along a walk, so
+    a label contained in an earlier one at the same (node, key) is dropped (it has no more
+    bounces left and no wider future), and so is any label no wider than the best plan
+    found. Returns ``(walk or None, complete)``.
+    """
+    labels = [(src, None, 0.0, math.pi, -1)]
+    seen: dict = {}
+    frontier = [0]
+    best = None          # (width, layer, parent label)
+    complete = True
+    for layer in range(1, k + 1):
+        nxt = []
+        for li in frontier:
+            u, key, lo, hi, _ = labels[li]
+            for v in H.successors(u):
+                for nkey, (a, b) in step(u, key, (lo, hi), v, H[u][v]["alts"]):
+                    w = b - a
+                    if w <= 0 or w < wmin or (best is not None and w <= best[0] + _TIE):
+                        continue
+                    if v == dst:
+                        best = (w, layer, li)
+                        continue
+                    have = seen.setdefault((v, nkey), [])
+                    if any(x <= a and b <= y for x, y in have):
+                        continue
+                    have.append((a, b))
+                    labels.append((v, nkey, a, b, li))
+                    nxt.append(len(labels) - 1)
+            if len(labels) > max_labels:
+                complete = False
+                break
+        if not complete or (objective == "fewest" and best is not None):
+            break
+        frontier = nxt
+        if not frontier:
+            break
+    if best is None:
+        return None, complete
+    walk, li = [dst], best[2]
+    while li >= 0:
+        walk.append(labels[li][0])
+        li = labels[li][4]
+    return walk[::-1], complete
+
+
+def _walk_specular(H, src, dst, k, angle_of, objective, wmin, max_labels):
+    def step(u, key, iv, v, alts):
+        psi = angle_of(v) - angle_of(u)
+        for a, b in alts:
+            x, y = max(iv[0], a + MARGIN), min(iv[1], b - MARGIN)
+            if y > x:
+                yield None, ((x, y) if v == dst else _reflect((x, y), psi))
+
+    return _label_walk(H, src, dst, k, step, objective, wmin, max_labels)
+
+
+def _walk_monotonic_constant(H, src, dst, k, angle_of, objective, wmin, max_labels):
+    cache: dict = {}
+
+    def commands(u, s_in, s_out, alt):
+        """Command intervals at u (entered with x sign s_in) that leave inside ``alt`` with
+        x sign s_out (None: any), kept or mirrored by the rule."""
+        key = (u, s_in, s_out, alt)
+        if key not in cache:
+            phi = angle_of(u)
+            target = [(alt[0] + MARGIN, alt[1] - MARGIN)] if alt[1] - alt[0] > 2 * MARGIN else []
+            if s_out is not None:
+                target = _meet(target, _out(phi, s_out))
+            if s_in is None:
+                cache[key] = target
+            else:
+                cache[key] = _union(_meet(target, _kept(phi, s_in))
+                                    + _meet(_mirror(target), _flipped(phi, s_in)))
+        return cache[key]
+
+    def step(u, s_in, iv, v, alts):
+        for s_out in ((None,) if v == dst else (-1, 1)):
+            for alt in alts:
+                for c in _meet([iv], commands(u, s_in, s_out, tuple(alt))):
+                    yield s_out, c
+
+    return _label_walk(H, src, dst, k, step, objective, wmin, max_labels)
+
+
+def _walk_monotonic(H, src, dst, k, angle_of, objective, wmin):
+    """Widest (max-min) or fewest walk over (segment, entering x sign) states: the
+    bottleneck recursion by number of stages, exact over walks of at most k stages."""
+    cache: dict = {}
+
+    def width(u, s_in, v, s_out):
+        key = (u, s_in, v, s_out)
+        if key not in cache:
+            phi = angle_of(u)
+            allowed = [(a + MARGIN, b - MARGIN) for a, b in H[u][v]["alts"]
+                       if b - a > 2 * MARGIN]
+            if s_in is not None:
+                allowed = _meet(allowed, _kept(phi, s_in))
+            if s_out is not None:
+                allowed = _meet(allowed, _out(phi, s_out))
+            iv = _widest(allowed)
+            cache[key] = 0.0 if iv is None else iv[1] - iv[0]
+        return cache[key]
+
+    layers = [{(src, None): (math.inf, None)}]
+    finals = []           # (value, layer, state)
+    for layer in range(1, k + 1):
+        new: dict = {}
+        for (u, s), (val, _) in layers[-1].items():
+            for v in H.successors(u):
+                for s_out in ((None,) if v == dst else (-1, 1)):
+                    w = width(u, s, v, s_out)
+                    y = min(val, w)
+                    if w <= 0 or y < wmin:
+                        continue
+                    if v == dst:
+                        finals.append((y, layer, (u, s)))
+                    elif (v, s_out) not in new or y > new[(v, s_out)][0]:
+                        new[(v, s_out)] = (y, (u, s))
+        layers.append(new)
+        if (objective == "fewest" and finals) or not new:
+            break
+    if not finals:
+        return None, True
+    if objective == "fewest":
+        top = min(f[1] for f in finals)
+        finals = [f for f in finals if f[1] == top]
+    best_val = max(f[0] for f in finals)
+    y, layer, state = min((f for f in finals if f[0] >= best_val - _TIE), key=lambda f: f[1])
+    walk = [dst]
+    for L in range(layer - 1, -1, -1):
+        walk.append(state[0])
+        state = layers[L][state][1]
+    return walk[::-1], True
+
+
 def search_paths(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objective: str, *,
                  max_bounces: int, max_candidates: int, min_width: float = 0.0):
     """The best :class:`PathPlan` over the candidate paths of a rows graph.
@@ -561,6 +709,33 @@ def search_paths(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
         if got is not None and (best is None or got.value > best.value + _TIE):
             best, best_path = got, path
     return best, best_path, info
+
+
+def search_walks(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objective: str, *,
+                 max_bounces: int, min_width: float = 0.0, max_labels: int = MAX_LABELS):
+    """The best :class:`PathPlan` over every walk of at most ``max_bounces`` arcs, for the
+    ``specular`` and ``monotonic`` rules (graph searches, not candidate paths).
+
+    ``monotonic`` fewest/widest: the bottleneck recursion over (segment, entering x sign);
+    ``monotonic`` constant and ``specular``: interval labels with dominance
+    (:func:`_label_walk`). The walk found is then evaluated by :func:`evaluate_path`,
+    which gives its commands. Returns ``(best, walk, info)`` as :func:`search_paths`;
+    ``info["complete"]`` is False when ``max_labels`` stopped the label search.
+    """
+    args = (H, src, dst, max_bounces, angle_of, objective, min_width)
+    if rule == "specular":
+        walk, complete = _walk_specular(*args, max_labels)
+    elif rule == "monotonic" and objective == "constant":
+        walk, complete = _walk_monotonic_constant(*args, max_labels)
+    elif rule == "monotonic":
+        walk, complete = _walk_monotonic(*args)
+    else:
+        raise InvalidQueryError(f"search_walks: no walk search for the {rule} rule")
+    info = {"complete": complete, "count": 0}
+    if walk is None:
+        return None, None, info
+    best = evaluate_path(path_stages(H, walk, angle_of), rule, objective, min_width=min_width)
+    return best, walk, info
 
 
 def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
@@ -588,7 +763,7 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
     min_incidence : float
         No effective heading within this many radians of its wall.
     max_candidates : int
-        Candidate paths examined at most (see the module docstring).
+        Candidate paths examined at most, relative rule only (see the module docstring).
 
     Returns
     -------
@@ -628,10 +803,15 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                                    min_incidence=min_incidence)
     SN, GN = part.n_segments, part.n_segments + 1
     t1 = time.perf_counter()
-    best, best_path, info = search_paths(H, SN, GN, angle_of, rule, objective,
-                                         max_bounces=int(max_bounces),
-                                         max_candidates=int(max_candidates),
-                                         min_width=min_width)
+    if rule == "relative":
+        best, best_path, info = search_paths(H, SN, GN, angle_of, rule, objective,
+                                             max_bounces=int(max_bounces),
+                                             max_candidates=int(max_candidates),
+                                             min_width=min_width)
+    else:
+        best, best_path, info = search_walks(H, SN, GN, angle_of, rule, objective,
+                                             max_bounces=int(max_bounces),
+                                             min_width=min_width)
     t2 = time.perf_counter()
     common = dict(environment=part.env, start=S.record, goal=T.record,
                   constant=objective == "constant", objective=objective,

@@ -23,7 +23,13 @@ from synth.model_files import load_environment
 from synth.navigate import plan_navigation
 from synth.patrol import PatrolQuery
 from synth.plan import Plan
-from synth.rule_plans import plan_rule_navigation, plan_rule_patrol, rows_graph, search_paths
+from synth.rule_plans import (
+    plan_rule_navigation,
+    plan_rule_patrol,
+    rows_graph,
+    search_paths,
+    search_walks,
+)
 from synth.rules import Rule, departure_interval, heading_vectors, incoming_angle
 from synth.simulate import run_rule_schedule
 
@@ -127,6 +133,40 @@ def test_fixed_path_search_matches_exact_graph_search(two_rooms, objective):
         else:
             assert best.value == pytest.approx(exact.value, abs=1e-9)
     assert checked >= 3
+
+
+@pytest.mark.parametrize("rule, objective", [
+    ("specular", "widest"), ("specular", "fewest"), ("monotonic", "widest"),
+    ("monotonic", "fewest"), ("monotonic", "constant"),
+])
+def test_walk_searches_agree_with_exhaustive_path_enumeration(two_rooms, rule, objective):
+    # Two searches written apart: the graph search over walks (bottleneck recursion, or
+    # interval labels with dominance) and the evaluation of every simple path of at most 4
+    # stages. A walk may revisit a segment, so it can only do as well or better; when the
+    # best walk is a simple path the values agree.
+    m = two_rooms.number_of_nodes()
+    agree = 0
+    for s, g in PAIRS:
+        H, angle_of, _, _ = rows_graph(two_rooms, s, g)
+        pb, path, info = search_paths(H, m, m + 1, angle_of, rule, objective, max_bounces=4,
+                                      max_candidates=100000)
+        wb, walk, winfo = search_walks(H, m, m + 1, angle_of, rule, objective, max_bounces=4)
+        assert info["complete"] and winfo["complete"]
+        if pb is not None:
+            assert wb is not None
+        if wb is None or pb is None:
+            continue
+        if objective == "fewest":
+            assert len(walk) <= len(path)
+        else:
+            assert wb.value >= pb.value - 1e-9
+        if len(set(walk)) == len(walk):
+            if objective == "fewest":
+                assert len(walk) == len(path)
+            else:
+                assert wb.value == pytest.approx(pb.value, abs=1e-9)
+            agree += 1
+    assert agree >= 3
 
 
 def test_other_rules_never_beat_fixed_on_widest(two_rooms):
