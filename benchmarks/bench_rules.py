@@ -4,13 +4,14 @@ For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20
 outside the repository, the script exits cleanly when it is absent) it builds the bounce
 graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge
 start and goal sets), the ``widest`` and the ``constant`` plan under each rule (fixed: the
-exact graph search of synth.navigate; monotonic and specular: synth.rule_plans's walk searches;
-relative: its candidate paths). Per rule and objective it prints the reachable fraction of the pairs, the
-distribution of the required accuracy ε (half the narrowest command) over the pairs reached,
-how many plans are proven optimal (exact searches; relative: every candidate path examined) and how many pairs the rule
-answers strictly better than the fixed rule (it has a plan where fixed has none, or a wider
-one). Every plan found is certified by the planner; the count of plans whose certificate
-failed is printed too (it should be 0).
+exact graph search of synth.navigate; monotonic and specular: the walk searches of
+synth.rule_plans; relative: its candidate paths). Per rule and objective it prints the
+reachable fraction of the pairs, the distribution of the required accuracy ε (half the
+narrowest command) over the pairs reached, how many plans are proven optimal (exact searches;
+relative: every candidate path examined) and how many pairs the rule answers strictly better
+than the fixed rule (it has a plan where fixed has none, or a wider one). Every plan found is
+certified by the planner; the count of plans whose certificate failed is printed too (it
+should be 0).
 
 Usage: ``python benchmarks/bench_rules.py [--models N] [--min-n A] [--max-n B] [--pairs P]
 [--max-bounces K] [--candidates C] [--out FILE]`` (defaults 16, 5, 20, 30, 6, 100,
