@@ -4,14 +4,14 @@ For polygons of ``../shared/corpus/models`` (evenly spread over those of 5 to 20
 outside the repository, the script exits cleanly when it is absent) it builds the bounce
 graph once and asks, for a seeded sample of ordered pairs of original edges (whole-edge
 start and goal sets), the ``widest`` and the ``constant`` plan under each rule (fixed: the
-exact graph search of synth.navigate; monotonic and specular: the walk searches of
-synth.rule_plans; relative: its candidate paths). Per rule and objective it prints the
+exact graph search of synth.navigate; the others: the walk searches of synth.rule_plans,
+except relative constant: its candidate paths). Per rule and objective it prints the
 reachable fraction of the pairs, the distribution of the required accuracy ε (half the
-narrowest command) over the pairs reached, how many plans are proven optimal (exact searches;
-relative: every candidate path examined) and how many pairs the rule answers strictly better
-than the fixed rule (it has a plan where fixed has none, or a wider one). Every plan found is
-certified by the planner; the count of plans whose certificate failed is printed too (it
-should be 0).
+narrowest command) over the pairs reached, how many plans are proven optimal (exact
+searches; relative constant: every candidate path examined) and how many pairs the rule
+answers strictly better than the fixed rule (it has a plan where fixed has none, or a wider
+one). Every plan found is certified by the planner; the count of plans whose certificate
+failed is printed too (it should be 0).
 
 Usage: ``python benchmarks/bench_rules.py [--models N] [--min-n A] [--max-n B] [--pairs P]
 [--max-bounces K] [--candidates C] [--out FILE]`` (defaults 16, 5, 20, 30, 6, 100,
@@ -57,7 +57,7 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=30, help="edge pairs per polygon (default 30)")
     ap.add_argument("--max-bounces", type=int, default=6, help="longest plan (default 6)")
     ap.add_argument("--candidates", type=int, default=100,
-                    help="candidate paths per query, relative rule (default 100)")
+                    help="candidate paths per query, relative constant (default 100)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "reports" / "bench_rules.txt"))
     args = ap.parse_args()
     models_dir = CORPUS / "models"
@@ -74,7 +74,7 @@ def main() -> int:
         f"python {platform.python_version()}, {platform.machine()}, seed {SEED}")
     out(f"bench_rules: {args.models} corpus polygons of {args.min_n}-{args.max_n} vertices, "
         f"{args.pairs} ordered edge pairs each (whole edges), k = {args.max_bounces}, "
-        f"{args.candidates} candidate paths (relative)")
+        f"{args.candidates} candidate paths (relative constant)")
     files = sorted(models_dir.glob("*.json"))
     sizes = []
     for f in files:
@@ -131,8 +131,8 @@ def main() -> int:
                 f"{opt:8d} {better:7d} {fails:9d} {secs[(rule, obj)] / max(len(rows), 1):8.3f}")
     out()
     out("reached: pairs with a plan; eps: required accuracy (rad) over the pairs reached; "
-        "optimal: plans proven best (graph searches over walks; relative: over every candidate "
-        "path); "
+        "optimal: plans proven best (graph searches over walks; relative constant: over every "
+        "candidate path); "
         "better: pairs where the rule has a plan and fixed none, or a larger eps.")
     wins = [(rule, r["model"], r["pair"], r["eps"]) for rule in RULE_KINDS if rule != "fixed"
             for r, f0 in zip(res[(rule, "constant")], res[("fixed", "constant")], strict=True)

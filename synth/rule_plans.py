@@ -25,17 +25,19 @@ with ψ = φ_{k+1} − φ_k is the arrival angle of a departure e, :func:`synth.
   is a small dynamic programme over the sign along the path. A constant θ_m interval may also
   use the headings the rule mirrors (its effect is then π − θ).
 
-The specular and monotonic rules are answered by graph searches over every walk of at most
-``max_bounces`` stages (:func:`search_walks`): the bottleneck recursion over (segment, entering
-x sign) states for monotonic fewest/widest, interval labels with dominance for specular and for
-monotonic constant (``optimal`` unless :data:`MAX_LABELS` labels did not suffice). The relative
-rule runs over candidate paths (:func:`search_paths`): the simple paths of the safe graph from
-S to G, fewest stages first (:func:`networkx.shortest_simple_paths`), at most
-``max_candidates`` of them; its plan is ``optimal`` when every such path was examined,
-``feasible`` when the budget ran out first. The fixed rule is answered by
-:func:`synth.navigate.plan_navigation` (an exact graph search over walks). Every plan is
-re-checked by :func:`synth.certify.certify_plan`, which recomputes each stage's effective
-interval from the commands alone and decides its beam exactly.
+Searches run over every walk of at most ``max_bounces`` stages (:func:`search_walks`): the
+bottleneck recursion over (segment, entering x sign) states for monotonic fewest/widest,
+interval labels with dominance for specular and for monotonic constant, and for relative
+fewest/widest a bisection on the command width over the reachable arrival-angle intervals
+(``optimal`` unless :data:`MAX_LABELS` labels did not suffice). The relative constant plan
+(one θ_r interval, a linear programme per path) runs over candidate paths
+(:func:`search_paths`): the simple paths of the safe graph from S to G, fewest stages first
+(:func:`networkx.shortest_simple_paths`), at most ``max_candidates`` of them; it is
+``optimal`` when every such path was examined, ``feasible`` when the budget ran out first.
+The fixed rule is answered by :func:`synth.navigate.plan_navigation` (an exact graph search
+over walks). Every plan is re-checked by :func:`synth.certify.certify_plan`, which
+recomputes each stage's effective interval from the commands alone and decides its beam
+exactly.
 
 Plan files store, as each stage's ``actions``, the headings the robot may leave with (what
 every fixed-rule tool reads), and in ``rule`` the name and the ``commands``; the required
@@ -711,20 +713,85 @@ def search_paths(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
     return best, best_path, info
 
 
+def _relative_reach(H, src, dst, k, angle_of, w, max_labels):
+    """Walks under the relative rule with every command ``w`` wide: per layer L (stages so
+    far), labels (node, P, Q, parent) with [P, Q] the reachable lower ends of the arrival
+    angle interval [α_lo, α_lo + L w] at the node. Returns (labels by layer, the first layer
+    whose label reaches ``dst`` with its parent, complete)."""
+    layers = [[(src, 0.0, 0.0, -1)]]
+    complete = True
+    total = 0
+    for layer in range(1, k + 1):
+        nxt: dict = {}
+        for li, (u, P, Q, _) in enumerate(layers[-1]):
+            for v in H.successors(u):
+                for a, b in H[u][v]["alts"]:
+                    width = layer * w          # the departure interval at u is L w wide
+                    lo, hi = a + MARGIN, b - MARGIN - width
+                    if layer > 1:              # θ_r = α_lo − d in [w + MARGIN, π − MARGIN]
+                        lo, hi = max(lo, P - math.pi + MARGIN), min(hi, Q - w - MARGIN)
+                    if lo > hi:
+                        continue
+                    if v == dst:
+                        return layers, (layer, li), complete
+                    c = PathStage((), angle_of(u), angle_of(v)).shift(
+                        0.5 * (lo + hi + width))
+                    nxt.setdefault(v, []).append((lo + c, hi + c, li))
+        if not nxt:
+            break
+        new = []
+        for v, items in nxt.items():
+            new += [(v, x, y, li) for x, y, li in _prune(items)]
+        total += len(new)
+        if total > max_labels:
+            complete = False
+            break
+        layers.append(new)
+    return layers, None, complete
+
+
+def _walk_relative(H, src, dst, k, angle_of, objective, wmin, max_labels):
+    """Relative fewest/widest over walks: the widest common command width w by bisection on
+    reachability (:func:`_relative_reach`, monotone in w), fewest stages first for
+    ``fewest``; the walk of the last feasible w."""
+    lo = max(wmin, 1e-9)
+    layers, hit, complete = _relative_reach(H, src, dst, k, angle_of, lo, max_labels)
+    if hit is None:
+        return None, complete
+    kk = hit[0] if objective == "fewest" else k
+    hi = math.pi
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        _, h, ok = _relative_reach(H, src, dst, kk, angle_of, mid, max_labels)
+        complete &= ok
+        if h is None:
+            hi = mid
+        else:
+            lo = mid
+    layers, hit, ok = _relative_reach(H, src, dst, kk, angle_of, lo, max_labels)
+    walk, li = [dst], hit[1]
+    for layer in range(hit[0] - 1, -1, -1):
+        walk.append(layers[layer][li][0])
+        li = layers[layer][li][3]
+    return walk[::-1], complete and ok
+
+
 def search_walks(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objective: str, *,
                  max_bounces: int, min_width: float = 0.0, max_labels: int = MAX_LABELS):
-    """The best :class:`PathPlan` over every walk of at most ``max_bounces`` arcs, for the
-    ``specular`` and ``monotonic`` rules (graph searches, not candidate paths).
+    """The best :class:`PathPlan` over every walk of at most ``max_bounces`` arcs (graph
+    searches, not candidate paths): every rule and objective but relative constant.
 
     ``monotonic`` fewest/widest: the bottleneck recursion over (segment, entering x sign);
     ``monotonic`` constant and ``specular``: interval labels with dominance
-    (:func:`_label_walk`). The walk found is then evaluated by :func:`evaluate_path`,
-    which gives its commands. Returns ``(best, walk, info)`` as :func:`search_paths`;
+    (:func:`_label_walk`); ``relative``: bisection on reachability (:func:`_walk_relative`).
+    The walk found is then evaluated by :func:`evaluate_path`, which gives its commands. Returns ``(best, walk, info)`` as :func:`search_paths`;
     ``info["complete"]`` is False when ``max_labels`` stopped the label search.
     """
     args = (H, src, dst, max_bounces, angle_of, objective, min_width)
     if rule == "specular":
         walk, complete = _walk_specular(*args, max_labels)
+    elif rule == "relative" and objective != "constant":
+        walk, complete = _walk_relative(*args, max_labels)
     elif rule == "monotonic" and objective == "constant":
         walk, complete = _walk_monotonic_constant(*args, max_labels)
     elif rule == "monotonic":
@@ -763,7 +830,8 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
     min_incidence : float
         No effective heading within this many radians of its wall.
     max_candidates : int
-        Candidate paths examined at most, relative rule only (see the module docstring).
+        Candidate paths examined at most, relative constant plans only (see the module
+        docstring).
 
     Returns
     -------
@@ -803,7 +871,7 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                                    min_incidence=min_incidence)
     SN, GN = part.n_segments, part.n_segments + 1
     t1 = time.perf_counter()
-    if rule == "relative":
+    if rule == "relative" and objective == "constant":
         best, best_path, info = search_paths(H, SN, GN, angle_of, rule, objective,
                                              max_bounces=int(max_bounces),
                                              max_candidates=int(max_candidates),

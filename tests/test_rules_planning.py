@@ -137,7 +137,8 @@ def test_fixed_path_search_matches_exact_graph_search(two_rooms, objective):
 
 @pytest.mark.parametrize("rule, objective", [
     ("specular", "widest"), ("specular", "fewest"), ("monotonic", "widest"),
-    ("monotonic", "fewest"), ("monotonic", "constant"),
+    ("monotonic", "fewest"), ("monotonic", "constant"), ("relative", "widest"),
+    ("relative", "fewest"),
 ])
 def test_walk_searches_agree_with_exhaustive_path_enumeration(two_rooms, rule, objective):
     # Two searches written apart: the graph search over walks (bottleneck recursion, or
@@ -163,7 +164,7 @@ def test_walk_searches_agree_with_exhaustive_path_enumeration(two_rooms, rule, o
         if len(set(walk)) == len(walk):
             if objective == "fewest":
                 assert len(walk) == len(path)
-            else:
+            else:  # (the relative search bisects: equal to its 2^-48 resolution)
                 assert wb.value == pytest.approx(pb.value, abs=1e-9)
             agree += 1
     assert agree >= 3

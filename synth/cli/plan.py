@@ -196,8 +196,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         f"or specular (default fixed); other rules take the objectives "
                         f"{', '.join(RULE_OBJECTIVES)}")
     p.add_argument("--max-candidates", type=positive_int, default=DEFAULT_MAX_CANDIDATES,
-                   metavar="N", help="relative rule: candidate paths examined at most, a "
-                   f"count (default {DEFAULT_MAX_CANDIDATES})")
+                   metavar="N", help="relative rule, constant objective: candidate paths "
+                   f"examined at most, a count (default {DEFAULT_MAX_CANDIDATES})")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
