@@ -784,8 +784,9 @@ def search_walks(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
     ``monotonic`` fewest/widest: the bottleneck recursion over (segment, entering x sign);
     ``monotonic`` constant and ``specular``: interval labels with dominance
     (:func:`_label_walk`); ``relative``: bisection on reachability (:func:`_walk_relative`).
-    The walk found is then evaluated by :func:`evaluate_path`, which gives its commands. Returns ``(best, walk, info)`` as :func:`search_paths`;
-    ``info["complete"]`` is False when ``max_labels`` stopped the label search.
+    The walk found is then evaluated by :func:`evaluate_path`, which gives its commands.
+    Returns ``(best, walk, info)`` as :func:`search_paths`; ``info["complete"]`` is False
+    when ``max_labels`` stopped the label search.
     """
     args = (H, src, dst, max_bounces, angle_of, objective, min_width)
     if rule == "specular":
