@@ -52,18 +52,16 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
-from scipy.optimize import linprog
 
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS
 from synth.navigate import _query_rows, arc_table, check_options, plan_navigation
 from synth.partitioning import Partition
-from synth.patrol import plan_patrol
-from synth.patrol_query import PatrolQuery, candidate_cycles
 from synth.plan import Plan, PlanSet, Stage
 from synth.rules import (
     LAP_TOL,
@@ -74,6 +72,9 @@ from synth.rules import (
 )
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
+
+if TYPE_CHECKING:  # the patrol stages pull in cvxpy: imported where a patrol is planned
+    from synth.patrol_query import PatrolQuery
 
 __all__ = ["RULE_OBJECTIVES", "DEFAULT_MAX_CANDIDATES", "plan_rule_navigation",
            "PathStage", "PathPlan", "path_stages", "evaluate_path", "search_paths",
@@ -306,6 +307,8 @@ def _relative(stages, wmin: float, floor: float) -> PathPlan | None:
 
 def _relative_constant(stages, wmin: float) -> PathPlan | None:
     """One θ_r interval [b − w, b] at every bounce and a launch w wide: max w by LP."""
+    from scipy.optimize import linprog  # on use: `synth plan` starts without scipy
+
     n = len(stages)
     choices = [sorted(st.alts, key=lambda v: v[0] - v[1]) for st in stages]
     combos = itertools.product(*choices) if math.prod(map(len, choices)) <= 16 else [
@@ -1034,6 +1037,7 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
     --------
     >>> from synth.graph import bounce_graph
     >>> from synth.model_files import load_environment
+    >>> from synth.patrol import PatrolQuery
     >>> G = bounce_graph(load_environment("square"))
     >>> p = plan_rule_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)), rule="monotonic")
     >>> p.kind, p.status, p.certified, p.path
@@ -1041,6 +1045,9 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
     >>> plan_rule_patrol(G, PatrolQuery(edges=(0, 1, 2, 3)), rule="relative").status
     'infeasible'
     """
+    from synth.patrol import plan_patrol  # the patrol stages (cvxpy), on use
+    from synth.patrol_query import PatrolQuery, candidate_cycles
+
     t0 = time.perf_counter()
     if rule not in RULE_KINDS:
         raise InvalidQueryError(f"rule {rule!r} is not one of {', '.join(RULE_KINDS)}")
