@@ -806,6 +806,9 @@ def search_walks(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
     if walk is None:
         return None, None, info
     best = evaluate_path(path_stages(H, walk, angle_of), rule, objective, min_width=min_width)
+    if best is None:  # the two computations disagree: say so rather than answer "none"
+        log.error("%s %s: the walk %s found has no commands", rule, objective, walk)
+        info["complete"] = False
     return best, walk, info
 
 
