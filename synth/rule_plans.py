@@ -13,12 +13,14 @@ with ψ = φ_{k+1} − φ_k is the arrival angle of a departure e, :func:`synth.
   added: the launch is the only command, and the widest plan is pure interval intersection
   (each safe interval mapped back to the launch frame).
 - ``relative``: u = α − θ_r over θ_r ∈ [a, b]: a Minkowski difference, so the effective
-  width grows by the parameter's width at every bounce. Only plans in which α − θ_r > 0 for
-  every robot (no "repeat until into free space" rotation) are searched; the certificate
-  handles the rotation too. With all commands w wide (shrinking a command never hurts), the
-  reachable lower ends of the effective intervals form intervals that propagate exactly, so
-  the widest w is found by bisection; a constant θ_r interval is one linear program in
-  (launch position, b, w) per path.
+  width grows by the parameter's width at every bounce. A stage either has α − θ_r > 0 for
+  every robot, or turns every robot exactly twice (α − θ_r <= 0, the rule's "repeat until
+  into free space", u = α + 2π − 2θ_r: the width grows by twice the parameter's); stages
+  that would mix the two, or turn three times or more, are not searched (the certificate
+  handles any). With all commands w wide (shrinking a command never hurts), the reachable
+  lower ends of the effective intervals form intervals that propagate exactly, so the widest w
+  is found by bisection; a constant θ_r interval (without the second turn) is one linear
+  programme in (launch position, b, w) per path.
 - ``monotonic``: u = θ or π − θ by the sign of the incoming x direction. Plans keep every
   departure on one side of the vertical (so the next sign is known) and command only headings
   the rule keeps for that sign (then the effective interval is the command); the widest plan
@@ -250,24 +252,60 @@ def _specular(stages, wmin: float) -> PathPlan | None:
     return PathPlan(w, (eff[0],) + (None,) * (n - 1), tuple(eff))
 
 
+def _relative_step(P: float, Q: float, m: int, alt: Interval, w: float):
+    """Departures one relative bounce can give, every command w wide.
+
+    Robots arrive with α in [α_lo, α_lo + m w], α_lo anywhere in [P, Q]; the stage must
+    leave inside ``alt``. Yields (n, lo, hi, m'): with n rotations by θ_r (n = 1: u = α − θ_r
+    > 0; n = 2: α − θ_r <= 0 and u = α + 2π − 2 θ_r, the rule's repeat), the lower ends
+    [lo, hi] of the departure intervals [d, d + m' w] reachable, m' = m + n.
+    """
+    a, b = alt
+    # n = 1: θ_r = α_lo − d in [w + MARGIN, π − MARGIN].
+    lo, hi = max(a + MARGIN, P - math.pi + MARGIN), min(b - MARGIN - (m + 1) * w,
+                                                        Q - w - MARGIN)
+    if lo <= hi:
+        yield 1, lo, hi, m + 1
+    # n = 2: θ_r = (α_lo + 2π − d) / 2 <= π − MARGIN, and its interval's low end above
+    # (α_hi + π) / 2 + MARGIN so that every robot turns exactly twice.
+    lo, hi = max(a + MARGIN, P + 2 * MARGIN), min(b - MARGIN - (m + 2) * w,
+                                                  math.pi - (m + 2) * w - 2 * MARGIN)
+    if lo <= hi:
+        yield 2, lo, hi, m + 2
+
+
+def _relative_back(d: float, n: int, w: float) -> Interval:
+    """The α_lo that lead to a departure lower end d with n rotations (see _relative_step)."""
+    if n == 1:
+        return d + w + MARGIN, d + math.pi - MARGIN
+    return -math.inf, d - 2 * MARGIN
+
+
+def _relative_command(alpha_lo: float, d: float, n: int, w: float) -> Interval:
+    b = alpha_lo - d if n == 1 else 0.5 * (alpha_lo + 2 * math.pi - d)
+    return b - w, b
+
+
 def _relative_layers(stages, w: float):
-    """Reachable lower ends d_k of the effective intervals [d_k, d_k + (k + 1) w] when every
-    command is w wide: per stage, (p, q, parent, c) with c the arrival shift into stage k."""
-    layers = [[(a + MARGIN, b - MARGIN - w, -1, 0.0) for a, b in stages[0].alts
+    """Reachable lower ends d_k of the effective intervals [d_k, d_k + m_k w] when every
+    command is w wide: per stage, labels (p, q, parent, c, m, n) with c the arrival shift
+    into stage k, m_k the width multiple and n the rule's rotations at stage k."""
+    layers = [[(a + MARGIN, b - MARGIN - w, -1, 0.0, 1, 0) for a, b in stages[0].alts
                if b - MARGIN - w >= a + MARGIN]]
     for k in range(1, len(stages)):
         nxt = []
-        for i, (p, q, _, _) in enumerate(layers[-1]):
-            c = stages[k - 1].shift(0.5 * (p + q + k * w))
-            for a, b in stages[k].alts:
-                # θ_r = α_lo − d_k must satisfy w + MARGIN <= θ_r <= π − MARGIN.
-                x = max(a + MARGIN, p + c - math.pi + MARGIN)
-                y = min(b - MARGIN - (k + 1) * w, q + c - w - MARGIN)
-                if x <= y:
-                    nxt.append((x, y, i, c))
+        for i, (p, q, _, _, m, _) in enumerate(layers[-1]):
+            c = stages[k - 1].shift(0.5 * (p + q + m * w))
+            for alt in stages[k].alts:
+                for n, x, y, m2 in _relative_step(p + c, q + c, m, alt, w):
+                    nxt.append((x, y, i, c, m2, n))
         if not nxt:
             return None
-        layers.append(_prune(nxt))
+        # containment pruning per width multiple (a narrower future is never worse)
+        groups: dict = {}
+        for t in nxt:
+            groups.setdefault(t[4], []).append(t)
+        layers.append([t for g in groups.values() for t in _prune(g)])
     return layers if layers[-1] else None
 
 
@@ -289,20 +327,24 @@ def _relative(stages, wmin: float, floor: float) -> PathPlan | None:
     idx = max(range(len(layers[-1])), key=lambda i: layers[-1][i][1] - layers[-1][i][0])
     d = [0.0] * n
     d[-1] = 0.5 * (layers[-1][idx][0] + layers[-1][idx][1])
-    cs = [0.0] * n
+    alpha = [0.0] * n
+    label = [None] * n
     for k in range(n - 1, 0, -1):
-        _, _, par, c = layers[k][idx]
-        cs[k] = c
+        label[k] = layers[k][idx]
+        _, _, par, c, _, rot = label[k]
         pp, qq = layers[k - 1][par][:2]
-        x, y = max(pp, d[k] - c + w + MARGIN), min(qq, d[k] - c + math.pi - MARGIN)
-        d[k - 1] = 0.5 * (x + y) if x <= y else min(max(d[k] - c + w + MARGIN, pp), qq)
+        x, y = _relative_back(d[k], rot, w)
+        x, y = max(pp, x - c), min(qq, y - c)
+        d[k - 1] = 0.5 * (x + y) if x <= y else min(max(x, pp), qq)
+        alpha[k] = d[k - 1] + c
         idx = par
     commands = [(d[0], d[0] + w)]
+    eff = [(d[0], d[0] + w)]
     for k in range(1, n):
-        b = d[k - 1] + cs[k] - d[k]
-        commands.append((b - w, b))
-    eff = tuple((d[k], d[k] + (k + 1) * w) for k in range(n))
-    return PathPlan(w, tuple(commands), eff)
+        _, _, _, _, m, rot = label[k]
+        commands.append(_relative_command(alpha[k], d[k], rot, w))
+        eff.append((d[k], d[k] + m * w))
+    return PathPlan(w, tuple(commands), tuple(eff))
 
 
 def _relative_constant(stages, wmin: float) -> PathPlan | None:
@@ -718,33 +760,35 @@ def search_paths(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
 
 def _relative_reach(H, src, dst, k, angle_of, w, max_labels):
     """Walks under the relative rule with every command ``w`` wide: per layer L (stages so
-    far), labels (node, P, Q, parent) with [P, Q] the reachable lower ends of the arrival
-    angle interval [α_lo, α_lo + L w] at the node. Returns (labels by layer, the first layer
+    far), labels (node, P, Q, parent, m): [P, Q] the reachable lower ends of the arrival
+    angle interval [α_lo, α_lo + m w] at the node. Returns (labels by layer, the first layer
     whose label reaches ``dst`` with its parent, complete)."""
-    layers = [[(src, 0.0, 0.0, -1)]]
+    layers = [[(src, 0.0, 0.0, -1, 0)]]
     complete = True
     total = 0
     for layer in range(1, k + 1):
         nxt: dict = {}
-        for li, (u, P, Q, _) in enumerate(layers[-1]):
+        for li, (u, P, Q, _, m) in enumerate(layers[-1]):
             for v in H.successors(u):
-                for a, b in H[u][v]["alts"]:
-                    width = layer * w          # the departure interval at u is L w wide
-                    lo, hi = a + MARGIN, b - MARGIN - width
-                    if layer > 1:              # θ_r = α_lo − d in [w + MARGIN, π − MARGIN]
-                        lo, hi = max(lo, P - math.pi + MARGIN), min(hi, Q - w - MARGIN)
-                    if lo > hi:
-                        continue
-                    if v == dst:
-                        return layers, (layer, li), complete
-                    c = PathStage((), angle_of(u), angle_of(v)).shift(
-                        0.5 * (lo + hi + width))
-                    nxt.setdefault(v, []).append((lo + c, hi + c, li))
+                for alt in H[u][v]["alts"]:
+                    if layer == 1:             # the launch: a fixed heading interval
+                        a, b = alt
+                        steps = [(0, a + MARGIN, b - MARGIN - w, 1)]
+                    else:
+                        steps = _relative_step(P, Q, m, alt, w)
+                    for _, lo, hi, m2 in steps:
+                        if lo > hi:
+                            continue
+                        if v == dst:
+                            return layers, (layer, li), complete
+                        c = PathStage((), angle_of(u), angle_of(v)).shift(
+                            0.5 * (lo + hi + m2 * w))
+                        nxt.setdefault((v, m2), []).append((lo + c, hi + c, li))
         if not nxt:
             break
         new = []
-        for v, items in nxt.items():
-            new += [(v, x, y, li) for x, y, li in _prune(items)]
+        for (v, m2), items in nxt.items():
+            new += [(v, x, y, li, m2) for x, y, li in _prune(items)]
         total += len(new)
         if total > max_labels:
             complete = False

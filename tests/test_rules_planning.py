@@ -413,3 +413,24 @@ def test_odd_specular_lap_matches_brute_force(alts):
     assert got.value == pytest.approx(width, abs=3 * (grid[1] - grid[0]))
     inside = np.linspace(got.commands[0][0], got.commands[0][1], 2001)
     assert _specular_laps_ok(phis, alts, inside).all()
+
+
+def test_relative_plan_uses_the_rules_repeated_rotation(two_rooms):
+    # The paper's query 0 -> 16: with the "repeat until into free space" rotation a relative
+    # robot needs as few bounces as the fixed rule (3). At the second stage every robot
+    # arrives with alpha below its theta_r, so the rule turns it twice and its headings are
+    # three commands wide (the launch's, and twice theta_r's).
+    fixed = plan_navigation(two_rooms, 0, 16, objective="fewest")
+    rel = plan_rule_navigation(two_rooms, 0, 16, rule="relative", objective="fewest")
+    assert rel.found and rel.certified and rel.bounces == fixed.bounces == 3
+    w = rel.narrowest_width
+    assert rel.stages[1].width == pytest.approx(3 * w, rel=1e-6)
+    sim = simulate_plan(rel, robots=10_000, seed=17)
+    assert sim.failures == 0
+    r = sim.rollout
+    d = r.points[:, 1] - r.points[:, 0]
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    t = np.array(rel.stages[1].source_endpoints)
+    tan = (t[1] - t[0]) / np.linalg.norm(t[1] - t[0])
+    alpha = incoming_angle(np.tile(tan, (len(d), 1)), d)
+    assert (alpha < rel.rule_commands[1][0]).all()       # alpha - theta_r < 0: rotated again
