@@ -145,10 +145,6 @@ def _prune(items: list) -> list:
     return out
 
 
-def _cap(ivs, lo: float, hi: float) -> list[Interval]:
-    return [(max(a, lo), min(b, hi)) for a, b in ivs if min(b, hi) > max(a, lo)]
-
-
 def _meet(xs: list[Interval], ys: list[Interval]) -> list[Interval]:
     return [(max(a, c), min(b, d)) for a, b in xs for c, d in ys if min(b, d) > max(a, c)]
 
