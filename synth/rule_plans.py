@@ -19,8 +19,8 @@ with ψ = φ_{k+1} − φ_k is the arrival angle of a departure e, :func:`synth.
   that would mix the two, or turn three times or more, are not searched (the certificate
   handles any). With all commands w wide (shrinking a command never hurts), the reachable
   lower ends of the effective intervals form intervals that propagate exactly, so the widest w
-  is found by bisection; a constant θ_r interval (without the second turn) is one linear
-  programme in (launch position, b, w) per path.
+  is found by bisection; a constant θ_r interval is one linear programme in (launch position,
+  b, w) per path, safe interval and choice of turns per stage.
 - ``monotonic``: u = θ or π − θ by the sign of the incoming x direction. Plans keep every
   departure on one side of the vertical (so the next sign is known) and command only headings
   the rule keeps for that sign (then the effective interval is the command); the widest plan
@@ -343,37 +343,73 @@ def _relative(stages, wmin: float, floor: float) -> PathPlan | None:
     return PathPlan(w, tuple(commands), tuple(eff))
 
 
+#: Linear programmes a relative constant plan tries per path at most (homotopy classes times
+#: the rotations per stage); beyond it, the widest classes without second turns only.
+_MAX_COMBOS = 64
+
+
 def _relative_constant(stages, wmin: float) -> PathPlan | None:
-    """One θ_r interval [b − w, b] at every bounce and a launch w wide: max w by LP."""
+    """One θ_r interval [b − w, b] at every bounce and a launch w wide: max w by LP.
+
+    For a choice of safe interval and of rotations (1, or 2: the rule's second turn) per
+    stage, every departure's lower end d_k is affine in x = (d_0, b, w), and so are all the
+    constraints (:func:`_relative_step`'s, with b common): one LP in three variables.
+    """
     from scipy.optimize import linprog  # on use: `synth plan` starts without scipy
 
     n = len(stages)
     choices = [sorted(st.alts, key=lambda v: v[0] - v[1]) for st in stages]
-    combos = itertools.product(*choices) if math.prod(map(len, choices)) <= 16 else [
-        tuple(c[0] for c in choices)]
-    best = None
-    for combo in combos:
+    alt_combos = list(itertools.product(*choices)) if math.prod(map(len, choices)) <= 16 \
+        else [tuple(c[0] for c in choices)]
+    runs = []
+    for combo in alt_combos:
         cs = [stages[i].shift(0.5 * (combo[i][0] + combo[i][1])) for i in range(n)]
-        C = np.concatenate([[0.0], np.cumsum(cs[:-1])])
+        rot_opts = [(0,)]
+        for k in range(1, n):
+            a_lo, a_hi = combo[k - 1][0] + cs[k - 1], combo[k - 1][1] + cs[k - 1]
+            opts = tuple(r for r, ok in ((1, combo[k][0] < a_hi), (2, combo[k][1] > a_lo))
+                         if ok)
+            rot_opts.append(opts)
+        for rots in itertools.product(*rot_opts):
+            runs.append((combo, cs, rots))
+            if len(runs) >= _MAX_COMBOS:
+                break
+    best = None
+    for combo, cs, rots in runs:
+        # d_k = coef_k . x + off_k, with x = (d_0, b, w)
+        coef, off, m = [np.array([1.0, 0.0, 0.0])], [0.0], [1]
         A, ub = [], []
+        for k in range(1, n):
+            a_coef, a_off = coef[-1], off[-1] + cs[k - 1]        # α_lo
+            if rots[k] == 1:
+                coef.append(a_coef + np.array([0.0, -1.0, 0.0]))
+                off.append(a_off)
+            else:
+                coef.append(a_coef + np.array([0.0, -2.0, 0.0]))
+                off.append(a_off + 2 * math.pi)
+                # θ_r low end above (α_hi + π) / 2 + MARGIN: every robot turns twice
+                A.append(a_coef + np.array([0.0, -2.0, 2.0 + m[-1]]))
+                ub.append(-a_off - math.pi - 2 * MARGIN)
+            m.append(m[-1] + rots[k])
         for k, (lo, hi) in enumerate(combo):
-            # d_k = d_0 + C_k − k b;  lo <= d_k  and  d_k + (k + 1) w <= hi
-            A.append([-1.0, k, 0.0])
-            ub.append(C[k] - lo - MARGIN)
-            A.append([1.0, -k, k + 1.0])
-            ub.append(hi - MARGIN - C[k])
-        A.append([0.0, -1.0, 1.0])          # b − w >= MARGIN: θ_r > 0
+            A.append(-coef[k])                                   # d_k >= lo + MARGIN
+            ub.append(off[k] - lo - MARGIN)
+            A.append(coef[k] + np.array([0.0, 0.0, m[k]]))       # d_k + m_k w <= hi − MARGIN
+            ub.append(hi - MARGIN - off[k])
+        A.append(np.array([0.0, -1.0, 1.0]))                     # b − w >= MARGIN: θ_r > 0
         ub.append(-MARGIN)
         res = linprog([0.0, 0.0, -1.0], A_ub=np.array(A), b_ub=np.array(ub),
                       bounds=[(0.0, math.pi), (0.0, math.pi - MARGIN), (max(wmin, 0.0), math.pi)],
                       method="highs")
         if res.status != 0 or res.x[2] <= 0:
             continue
-        d0, b, w = (float(v) for v in res.x)
+        x = np.asarray(res.x, dtype=float)
+        w, b = float(x[2]), float(x[1])
         if best is not None and w <= best.value:
             continue
-        eff = tuple((d0 + C[k] - k * b, d0 + C[k] - k * b + (k + 1) * w) for k in range(n))
-        best = PathPlan(w, ((d0, d0 + w),) + ((b - w, b),) * (n - 1), eff)
+        d = [float(coef[k] @ x + off[k]) for k in range(n)]
+        eff = tuple((d[k], d[k] + m[k] * w) for k in range(n))
+        best = PathPlan(w, ((d[0], d[0] + w),) + ((b - w, b),) * (n - 1), eff)
     return best
 
 

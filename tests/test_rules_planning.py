@@ -434,3 +434,18 @@ def test_relative_plan_uses_the_rules_repeated_rotation(two_rooms):
     tan = (t[1] - t[0]) / np.linalg.norm(t[1] - t[0])
     alpha = incoming_angle(np.tile(tan, (len(d), 1)), d)
     assert (alpha < rel.rule_commands[1][0]).all()       # alpha - theta_r < 0: rotated again
+
+
+def test_relative_constant_plan_with_second_turns(two_rooms):
+    # Your edge 0 to your edge 2, one theta_r interval for every bounce: the plan turns every
+    # robot twice at both bounces, so its headings are 1, 3 and 5 commands wide; no constant
+    # fixed interval exists within 10 bounces. 10,000 robots running the rule confirm it.
+    rel = plan_rule_navigation(two_rooms, "e0", "e2", rule="relative", objective="constant",
+                               max_bounces=5, max_candidates=60)
+    assert rel.found and rel.certified and rel.status == "optimal"
+    w = rel.narrowest_width
+    assert [round(s.width / w, 6) for s in rel.stages] == [1.0, 3.0, 5.0]
+    assert rel.rule_commands[1] == rel.rule_commands[2]
+    assert not plan_navigation(two_rooms, "e0", "e2", objective="constant",
+                               max_bounces=10).found
+    assert simulate_plan(rel, robots=10_000, seed=19).failures == 0
