@@ -74,6 +74,7 @@ from synth.rules import (
 )
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
+from synth.tolerance import MIN_INCIDENCE
 
 if TYPE_CHECKING:  # the patrol stages pull in cvxpy: imported where a patrol is planned
     from synth.patrol_query import PatrolQuery
@@ -890,7 +891,7 @@ def search_walks(H: nx.DiGraph, src: int, dst: int, angle_of, rule: str, objecti
 
 def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                          objective: str = "fewest", max_bounces: int = 10,
-                         min_width: float = 0.0, min_incidence: float = 0.0,
+                         min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE,
                          max_candidates: int = DEFAULT_MAX_CANDIDATES) -> Plan:
     """The best guaranteed plan from ``start`` to ``goal`` for robots following ``rule``.
 
@@ -911,7 +912,8 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
     min_width : float
         Narrowest command allowed, radians.
     min_incidence : float
-        No effective heading within this many radians of its wall.
+        No effective heading within this many radians of its wall (default
+        :data:`synth.tolerance.MIN_INCIDENCE`, every planner's grazing margin).
     max_candidates : int
         Candidate paths examined at most, relative constant plans only (see the module
         docstring).

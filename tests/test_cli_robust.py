@@ -198,7 +198,8 @@ def test_simulate_patrol_and_localization_files(capsys, tmp_path):
     code, text, _ = _run(capsys, "simulate", str(patrol), "--robots", "200")
     assert code == 0 and text.startswith("certificate: ok")
     loc = tmp_path / "loc.json"
-    assert _run(capsys, "localize", "square", "--epsilon", "1", "--json", str(loc))[0] == 0
+    assert _run(capsys, "localize", "square", "--epsilon", "1", "--constant", "--json",
+                str(loc))[0] == 0
     code, text, _ = _run(capsys, "simulate", str(loc), "--robots", "300")
     assert code == 0 and text.startswith("certificate: ok") and "failures 0" in text
     data = json.loads(loc.read_text())
@@ -211,3 +212,34 @@ def test_simulate_patrol_and_localization_files(capsys, tmp_path):
 def test_exit_codes_are_documented_constants():
     assert (cli.EXIT_OK, cli.EXIT_NO_STRATEGY, cli.EXIT_ERROR, cli.EXIT_INTERNAL,
             cli.EXIT_INTERRUPTED) == (0, 1, 2, 3, 130)
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal, so progress bars are drawn into it."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize(("command", "stage"), [
+    (["analyze", "office"], "arcs"),
+    (["plan", "office", "--start", "e3", "--goal", "e6", "--no-cache"], "arcs"),
+    (["simulate", "square", "--rule", "fixed", "--interval", "0.2", "0.4", "--start", "0",
+      "--bounces", "30", "--robots", "500"], "bounces"),
+])
+def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, stage, monkeypatch,
+                                                                 capsys):
+    """Graph builds and simulations show their stages on stderr when it is a terminal, never
+    on stdout; ``--quiet`` draws nothing."""
+    from synth.cli import main
+
+    fake = _Terminal()
+    monkeypatch.setattr(sys, "stderr", fake)
+    assert main(command) == 0
+    out = capsys.readouterr().out
+    assert stage in fake.getvalue() and "/s" in fake.getvalue()
+    assert "/s)" not in out
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    assert main([*command, "--quiet"]) == 0
+    assert quiet.getvalue() == ""

@@ -91,7 +91,7 @@ def test_square_two_stage_widths_closed_form(square):
     # nothing is mirrored) reach pi/4. Relative: the launch [d, d + w] and theta_r w wide
     # give an effective [., . + 2w] inside (0, pi/4], so w = pi/8. Specular: a launch theta
     # leaves the right wall at pi/2 - theta >= pi/4: only theta = pi/4, width 0, infeasible.
-    q = dict(max_bounces=2, objective="widest")
+    q = dict(max_bounces=2, objective="widest", min_incidence=0.0)  # the safe sets as they are
     rnd = 3e-6  # the graph rounds safe intervals inward by 1e-6 rad at each end
     fixed = plan_rule_navigation(square, 0, 2, rule="fixed", **q)
     mono = plan_rule_navigation(square, 0, 2, rule="monotonic", **q)
@@ -119,7 +119,8 @@ def test_fixed_path_search_matches_exact_graph_search(two_rooms, objective):
     m = two_rooms.number_of_nodes()
     checked = 0
     for s, g in PAIRS:
-        exact = plan_navigation(two_rooms, s, g, objective=objective, max_bounces=4)
+        exact = plan_navigation(two_rooms, s, g, objective=objective, max_bounces=4,
+                                min_incidence=0.0)  # rows_graph cuts nothing by default
         H, angle_of, _, _ = rows_graph(two_rooms, s, g)
         best, path, info = search_paths(H, m, m + 1, angle_of, "fixed", objective,
                                         max_bounces=4, max_candidates=100000)

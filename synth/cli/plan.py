@@ -35,6 +35,7 @@ from synth.plan import Plan
 from synth.rule_plans import DEFAULT_MAX_CANDIDATES, RULE_OBJECTIVES, plan_rule_navigation
 from synth.rules import RULE_KINDS
 from synth.sets import BoundarySet, edge_text, plan_set_text
+from synth.tolerance import MIN_INCIDENCE
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
            "set_text", "with_query", "FUNNEL_ALIASES", "PLAN_OBJECTIVES",
@@ -129,7 +130,7 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
 
 
 def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
-                min_width: float = 0.0) -> Plan:
+                min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE) -> Plan:
     """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
 
     Parameters
@@ -144,6 +145,8 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         Longest candidate path.
     min_width : float
         Narrowest stage interval allowed, radians.
+    min_incidence : float
+        Grazing margin, radians (default :data:`synth.tolerance.MIN_INCIDENCE`).
 
     Raises
     ------
@@ -162,7 +165,7 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_ALIASES)}")
     return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
-                       objective=FUNNEL_ALIASES[objective])
+                       objective=FUNNEL_ALIASES[objective], min_incidence=min_incidence)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -174,7 +177,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", nargs="?", default=None,
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
     sets = ("SEG (segment of P', see synth show), SEG:LO:HI (arc lengths in model units "
-            "from the segment's start) or eK (your edge K: input vertex K to K+1)")
+            "from the segment's start), eK (your edge K: input vertex K to K+1) or eK:LO:HI "
+            "(arc lengths on your edge K from vertex K)")
     p.add_argument("--start", metavar="SET", help=f"start set: {sets}; default 0 on "
                    f"{DEFAULT_MODEL} with no model")
     p.add_argument("--goal", metavar="SET", help="goal set, as --start; default 16 on "
@@ -187,10 +191,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide (default 0)")
-    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=0.0, metavar="A",
-                   help="no stage leaves within A radians of its wall: intervals cut to "
-                        "[A, pi - A] (default 0: as certified; funnel plans keep their own "
-                        "bound of 0.005 rad)")
+    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=MIN_INCIDENCE,
+                   metavar="A", help="no stage leaves within A radians of its wall: intervals "
+                   f"cut to [A, pi - A] (default {MIN_INCIDENCE:g} rad, every planner's "
+                   "grazing margin; 0: the safe intervals as certified)")
+    p.add_argument("--revisits", action="store_true",
+                   help="total-width only: allow plans that visit a segment more than once "
+                        "(default: no segment twice, no intermediate stop on the start or "
+                        "goal set)")
     p.add_argument("--rule", choices=RULE_KINDS, default="fixed",
                    help="bounce rule the robot follows (DESIGN 1): fixed, monotonic, relative "
                         f"or specular (default fixed); other rules take the objectives "
@@ -223,10 +231,11 @@ def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
                                     max_candidates=args.max_candidates)
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width)
+                           min_width=args.min_width, min_incidence=args.min_incidence)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
-                           min_width=args.min_width, min_incidence=args.min_incidence)
+                           min_width=args.min_width, min_incidence=args.min_incidence,
+                           revisits=args.revisits)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,6 +28,7 @@ from synth.cli.common import (
     save_plot,
     write_json,
 )
+from synth.cli.graph_options import add_quiet, progress_for
 from synth.cli.plan import format_plan_table
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
@@ -35,7 +36,7 @@ from synth.localization import Localization
 from synth.partitioning import partition
 from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
-from synth.simulate import rollout
+from synth.simulate import rollout, run_schedule
 
 __all__ = ["add_parser", "run", "is_plan_file", "run_plan_file", "run_localization_file",
            "FILE_KINDS"]
@@ -49,22 +50,35 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "synth simulate PLAN.json [--robots M] validates a plan.")
     p.add_argument("model", metavar="MODEL|PLAN.json",
                    help="model file or built-in model name, or a plan file")
-    p.add_argument("--rule", choices=RULE_KINDS)
-    p.add_argument("--theta", type=angle, metavar="T", help="rule angle in (0, pi), radians")
+    p.add_argument("--rule", choices=RULE_KINDS,
+                   help="bounce rule (docs/queries.md); required for a model, no default; "
+                        "ignored for a plan file")
+    p.add_argument("--theta", type=angle, metavar="T",
+                   help="rule angle in (0, pi), radians from the wall's direction (no "
+                        "default: give --theta or --interval)")
     p.add_argument("--interval", type=angle, nargs=2, metavar=("LO", "HI"),
-                   help="non-deterministic rule: draw theta uniformly from [LO, HI] per bounce")
+                   help="non-deterministic rule: draw theta uniformly from [LO, HI] radians "
+                        "per bounce (no default: give --theta or --interval)")
     p.add_argument("--start", metavar="SEG:POS",
-                   help="segment id of P' and arc length on it; SEG alone spreads the "
-                        "robots uniformly over the segment")
+                   help="segment id of P' and arc length on it in model units; SEG alone "
+                        "spreads the robots uniformly over the segment (required for a "
+                        "model, no default)")
     p.add_argument("--heading", type=angle, metavar="H",
                    help="launch heading in (0, pi) relative to the start segment "
                         "(default: drawn from the rule)")
-    p.add_argument("--bounces", type=nonneg_int, metavar="K")
+    p.add_argument("--bounces", type=nonneg_int, metavar="K",
+                   help="bounces to simulate (required for a model, no default; a plan file "
+                        "runs its own stages)")
     p.add_argument("--robots", type=positive_int, default=None, metavar="M",
                    help="robots (default 1 for a rule, 10000 for a plan)")
-    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S")
-    p.add_argument("--json", metavar="OUT", help="write all contacts as JSON")
-    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts")
+    p.add_argument("--seed", type=nonneg_int, default=0, metavar="S",
+                   help="random seed of positions and actions (default 0)")
+    p.add_argument("--json", metavar="OUT", help="write all contacts (a rule) or the "
+                   "verdict (a plan file) as JSON (default: not written; - for standard "
+                   "output)")
+    p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts (.png, .svg "
+                   "or .pdf; default: not drawn)")
+    add_quiet(p)
     return p
 
 
@@ -102,9 +116,14 @@ def run(args: argparse.Namespace) -> int:
     seg_pos = (np.full(args.robots, pos) if pos is not None
                else rng.uniform(0.0, length, args.robots))
     edge = int(part.seg_edge[seg])
-    result = rollout(env, rule, start_edge=edge,
-                     start_positions=part.seg_offset[seg] + seg_pos,
-                     first_heading=heading, bounces=args.bounces, seed=args.seed)
+    cb, stop = progress_for(args)
+    try:
+        result = rollout(env, rule, start_edge=edge,
+                         start_positions=part.seg_offset[seg] + seg_pos,
+                         first_heading=heading, bounces=args.bounces, seed=args.seed,
+                         progress=cb)
+    finally:
+        stop()
     _print_rollout(env, part, result)
     if args.json:
         write_json(args.json, _rollout_json(env, part, result, args, rule, seg, seg_pos))
@@ -278,31 +297,35 @@ def run_localization_file(args: argparse.Namespace, data: dict) -> int:
     """Check a localisation file (kind ``localization``, :meth:`Localization.to_dict`).
 
     What it checks: (1) the certificate, :func:`synth.certify.certify_localization` (the
-    file's start pieces propagated through ``bounces`` bounces with its constant interval,
-    every resulting piece at most ``epsilon`` and inside a final piece); (2) the simulation:
-    robots start uniformly on the start pieces, bounce ``bounces`` times with actions drawn
-    uniformly from the interval (:func:`synth.simulate.rollout`, which shares no code with
-    the propagation), and each must end inside one of the final pieces. Returns 0 when both
-    pass, 1 otherwise.
+    file's start pieces propagated through its ``bounces`` action intervals, constant or
+    sequenced, every resulting piece at most ``epsilon`` and inside a final piece); (2) the
+    simulation: robots start uniformly on the start pieces, bounce ``bounces`` times with
+    actions drawn uniformly from each bounce's interval (:func:`synth.simulate.run_schedule`,
+    which shares no code with the propagation), and each must end inside one of the final
+    pieces. Returns 0 when both pass, 1 otherwise.
     """
     path = args.model
     where = str(path)
     loc = Localization.from_dict(data, where=where)
     env = loc.environment
-    if loc.actions is None:
+    if not loc.found:
         raise InvalidQueryError(f"{where}: the localisation has no action interval "
                                 f"(status {loc.status}: {loc.reason})")
-    lo, hi = loc.actions
+    ivs = loc.intervals  # one per bounce: constant or sequenced
     eps, n = loc.epsilon, loc.bounces or 0
     start, final = loc.start, loc.final
     tol = env.tolerances.file
     failures = []
-    if not (0.0 < lo < hi < math.pi):
-        failures.append(f"actions [{lo:g}, {hi:g}] are not an interval inside (0, pi)")
+    bad_iv = [(lo, hi) for lo, hi in ivs if not 0.0 < lo < hi < math.pi]
+    if bad_iv:
+        failures.append(f"actions [{bad_iv[0][0]:g}, {bad_iv[0][1]:g}] are not an interval "
+                        "inside (0, pi)")
     else:
         failures = certify_localization(data)
     print(f"certificate: {'ok' if not failures else 'FAILED: ' + '; '.join(failures)}")
-    print(f"localisation on {env.name or where}: constant actions [{lo:.4f}, {hi:.4f}] rad, "
+    what = (f"constant actions [{loc.actions[0]:.4f}, {loc.actions[1]:.4f}] rad" if loc.constant
+            else f"sequenced actions ({len(ivs)} intervals)")
+    print(f"localisation on {env.name or where}: {what}, "
           f"{n} bounce(s), epsilon {eps:g} {env.units}, {len(final)} final piece(s)")
     robots = args.robots or 10000
     seed = args.seed or 0
@@ -316,13 +339,16 @@ def run_localization_file(args: argparse.Namespace, data: dict) -> int:
         if not len(idx):
             continue
         pos = rng.uniform(a, b, len(idx))
-        roll = rollout(env, Rule("fixed", interval=(lo, hi)), start_edge=e,
-                       start_positions=pos, bounces=n, seed=seed + k)
-        end_e, end_p = roll.edges[:, -1], roll.positions[:, -1]
+        if n == 0:
+            end_e, end_p, alive = np.full(len(idx), e), pos, np.ones(len(idx), dtype=bool)
+        else:
+            roll = run_schedule(env, start_edge=e, start_positions=pos, intervals=ivs,
+                                seed=seed + k)
+            end_e, end_p, alive = roll.edges[:, -1], roll.positions[:, -1], roll.alive
         inside = np.zeros(len(idx), dtype=bool)
         for f, fa, fb in final:
             inside |= (end_e == f) & (end_p >= fa - tol) & (end_p <= fb + tol)
-        bad += int((~inside | ~roll.alive).sum())
+        bad += int((~inside | ~alive).sum())
     print(f"robots {robots}, seed {seed}: inside a final piece after {n} bounces "
           f"{robots - bad}, failures {bad}")
     ok = not failures and bad == 0
