@@ -8,10 +8,10 @@ exact graph search of synth.navigate; the others: the walk searches of synth.rul
 except relative constant: its candidate paths). Per rule and objective it prints the
 reachable fraction of the pairs, the distribution of the required accuracy ε (half the
 narrowest command) over the pairs reached, how many plans are proven optimal (exact
-searches; relative constant: every candidate path examined) and how many pairs the rule
+searches; relative constant: every candidate path examined), and how many pairs the rule
 answers strictly better than the fixed rule (it has a plan where fixed has none, or a wider
-one). Every plan found is certified by the planner; the count of plans whose certificate
-failed is printed too (it should be 0).
+one) or strictly worse. Every plan found is certified by the planner; the count of plans
+whose certificate failed is printed too (it should be 0).
 
 Usage: ``python benchmarks/bench_rules.py [--models N] [--min-n A] [--max-n B] [--pairs P]
 [--max-bounces K] [--candidates C] [--out FILE]`` (defaults 16, 5, 20, 30, 6, 100,
@@ -116,7 +116,8 @@ def main() -> int:
             f"{time.perf_counter() - t:6.1f} s")
     out()
     out(f"{'rule':10s} {'objective':9s} {'reached':>9s} {'eps q25':>9s} {'median':>9s} "
-        f"{'q75':>9s} {'optimal':>8s} {'better':>7s} {'cert.fail':>9s} {'s/query':>8s}")
+        f"{'q75':>9s} {'optimal':>8s} {'better':>7s} {'worse':>6s} {'cert.fail':>9s} "
+        f"{'s/query':>8s}")
     for obj in OBJECTIVES:
         base = res[("fixed", obj)]
         for rule in RULE_KINDS:
@@ -126,14 +127,18 @@ def main() -> int:
             opt = sum(r["status"] == "optimal" for r in found)
             better = sum(1 for r, f0 in zip(rows, base, strict=True) if r["found"] and (
                 not f0["found"] or r["eps"] > f0["eps"] + 1e-9))
+            worse = sum(1 for r, f0 in zip(rows, base, strict=True) if f0["found"] and (
+                not r["found"] or r["eps"] < f0["eps"] - 1e-9))
             fails = sum(r["status"] == "solver_error" for r in rows)
             out(f"{rule:10s} {obj:9s} {len(found):4d}/{len(rows):<4d} {_quantiles(eps)} "
-                f"{opt:8d} {better:7d} {fails:9d} {secs[(rule, obj)] / max(len(rows), 1):8.3f}")
+                f"{opt:8d} {better:7d} {worse:6d} {fails:9d} "
+                f"{secs[(rule, obj)] / max(len(rows), 1):8.3f}")
     out()
     out("reached: pairs with a plan; eps: required accuracy (rad) over the pairs reached; "
         "optimal: plans proven best (graph searches over walks; relative constant: over every "
         "candidate path); "
-        "better: pairs where the rule has a plan and fixed none, or a larger eps.")
+        "better: pairs where the rule has a plan and fixed none, or a larger eps; worse: the "
+        "reverse.")
     wins = [(rule, r["model"], r["pair"], r["eps"]) for rule in RULE_KINDS if rule != "fixed"
             for r, f0 in zip(res[(rule, "constant")], res[("fixed", "constant")], strict=True)
             if r["found"] and not f0["found"]]
