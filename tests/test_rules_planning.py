@@ -66,6 +66,7 @@ def _sampled_departures(kind, phi, incoming, command, n=20000, seed=0):
     ("monotonic", 0.0, (-2.9, -2.4), (0.3, 2.6)),     # split at the vertical
     ("monotonic", 0.5 * math.pi, (-0.5, 0.5), (0.4, 1.2)),  # vertical wall: kept
     ("monotonic", 0.3, (-1.4, -1.0), (1.0, 1.6)),
+    ("monotonic", 0.0, (-1.9, -1.2), (0.3, 1.0)),     # incoming straddles the vertical
 ])
 def test_departure_interval_contains_every_simulated_heading(kind, phi, incoming, command):
     lo, hi = departure_interval(kind, phi, incoming, command)
