@@ -107,6 +107,9 @@ def _run_rule(G, query: PatrolQuery, args: argparse.Namespace) -> int:
         raise InvalidQueryError(f"--objective {args.objective}: the {args.rule} rule takes "
                                 "width only")
     plan = plan_rule_patrol(G, query, rule=args.rule)
+    walls = (", ".join(f"e{k}" for k in args.edges) if args.edges
+             else "segments " + ", ".join(str(k) for k in args.segments))
+    print(f"patrol of {walls} under the {args.rule} rule")  # the request as the user wrote it
     print(format_plan_table(plan))
     if args.json:
         d = plan.to_dict()
