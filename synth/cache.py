@@ -42,17 +42,22 @@ def cache_dir() -> Path:
 
 
 def graph_key(env: Environment) -> str:
-    """Hex digest of the environment's geometry, its tolerance and synth's version.
+    """Hex digest of the environment's geometry, its tolerance, its clearance (when > 0) and
+    synth's version.
 
     Examples
     --------
     >>> from synth.model_files import load_environment
-    >>> len(graph_key(load_environment("square")))
-    64
+    >>> env = load_environment("square")
+    >>> len(graph_key(env)), graph_key(env) == graph_key(env.with_clearance(1.0))
+    (64, False)
     """
-    blob = json.dumps({"format": FORMAT, "version": synth.__version__,
-                       "outer": env.outer.tolist(), "holes": [h.tolist() for h in env.holes],
-                       "tolerance": float(env.tolerance)}, sort_keys=True)
+    key = {"format": FORMAT, "version": synth.__version__,
+           "outer": env.outer.tolist(), "holes": [h.tolist() for h in env.holes],
+           "tolerance": float(env.tolerance)}
+    if env.clearance > 0:  # a clearance-aware graph is another graph; 0 keeps today's keys
+        key["clearance"] = float(env.clearance)
+    blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

@@ -19,6 +19,7 @@ from fractions import Fraction
 import numpy as np
 import shapely
 
+from synth.clearance import segment_distance
 from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.model_files import environment_from_dict
@@ -28,7 +29,7 @@ from synth.status import SOLVED
 from synth.transition import beam_is_safe
 
 __all__ = ["certify_plan", "certify_localization", "simulate_plan", "PlanSimulation",
-           "edge_piece", "beam_is_clear"]
+           "edge_piece", "beam_is_clear", "beam_clearance_exact"]
 
 log = logging.getLogger(__name__)
 
@@ -239,6 +240,92 @@ def beam_is_clear(env: Environment, src: tuple[int, float, float],
     return None
 
 
+def _dist2_segment(p, a, b) -> Fraction:
+    """Squared distance from point p to the closed segment [a, b] (exact, Fractions)."""
+    ab = (b[0] - a[0], b[1] - a[1])
+    ap = (p[0] - a[0], p[1] - a[1])
+    den = ab[0] * ab[0] + ab[1] * ab[1]
+    t = Fraction(0) if den == 0 else (ap[0] * ab[0] + ap[1] * ab[1]) / den
+    t = min(Fraction(1), max(Fraction(0), t))
+    dx, dy = ap[0] - t * ab[0], ap[1] - t * ab[1]
+    return dx * dx + dy * dy
+
+
+def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
+                         dst: tuple[int, float, float], lo: float, hi: float,
+                         clearance: float) -> str | None:
+    """Exact re-decision of the clearance tests of :mod:`synth.clearance`; None when met.
+
+    With the corner rays of :func:`beam_is_clear` (actions widened by
+    ``env.tolerances.widen``) converted to :class:`fractions.Fraction`: both corner hits at
+    least ``clearance`` inside the target piece (squared arc lengths against the squared
+    bound), every vertex strictly left of the source's line and strictly on the source's
+    side of the target's line at squared distance >= clearance² from both side segments, and
+    both corner hits at squared distance >= clearance² from every edge but the source's and
+    the target's. A float filter leaves out what is certainly farther than the clearance.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> beam_clearance_exact(env, (0, 40.0, 60.0), (2, 0.0, 100.0), 1.30, 1.84, 10.0)
+    >>> beam_clearance_exact(env, (0, 40.0, 60.0), (2, 0.0, 100.0), 1.20, 1.84, 10.0)
+    'the narrowest corner ray lands less than 10 inside the target piece'
+    """
+    D = Fraction(float(clearance))
+    if D <= 0:
+        return None
+    es, x_lo, x_hi = int(src[0]), float(src[1]), float(src[2])
+    et, u_lo, u_hi = int(dst[0]), float(dst[1]), float(dst[2])
+    ls = float(env.edge_length[es])
+    w = env.tolerances.widen
+    s0, s1 = _q(env.edge_start[es]), _q(env.edge_end[es])
+    t0, t1 = _q(env.edge_start[et]), _q(env.edge_end[et])
+    A = _point_on_edge(s0, s1, x_lo / ls, 0.0)
+    B = _point_on_edge(s0, s1, x_hi / ls, 0.0)
+    tan = (env.edge_end[es] - env.edge_start[es]) / ls
+    nrm = np.array([-tan[1], tan[0]])
+    e = (t1[0] - t0[0], t1[1] - t0[1])
+    L2 = e[0] * e[0] + e[1] * e[1]
+    hits = {}
+    for name, P, theta in (("narrowest", B, lo - w), ("widest", A, hi + w)):
+        d = _q(math.cos(theta) * tan + math.sin(theta) * nrm)
+        den = d[0] * e[1] - d[1] * e[0]
+        if den == 0:
+            return f"the {name} corner ray is parallel to the target"
+        cp = (t0[0] - P[0], t0[1] - P[1])
+        s = (cp[0] * e[1] - cp[1] * e[0]) / den
+        if s <= 0:
+            return f"the {name} corner ray misses the target line"
+        H = (P[0] + s * d[0], P[1] + s * d[1])
+        arc = (H[0] - t0[0]) * e[0] + (H[1] - t0[1]) * e[1]   # arc length times |e|
+        lo_b, hi_b = Fraction(u_lo) + D, Fraction(u_hi) - D
+        if arc < 0 or arc * arc < lo_b * lo_b * L2 or (hi_b < 0 or arc * arc > hi_b * hi_b * L2):
+            return (f"the {name} corner ray lands less than {float(D):g} inside the target "
+                    "piece")
+        hits[name] = H
+    H_r, H_l = hits["narrowest"], hits["widest"]
+    D2 = D * D
+    near = float(D) * (1 + 1e-9) + env.tolerance
+    fl = np.array([[float(v) for v in p] for p in (A, B, H_r, H_l)])
+    verts = env.vertices
+    dv = np.minimum(segment_distance(verts, fl[1], fl[2]), segment_distance(verts, fl[0], fl[3]))
+    for k in np.flatnonzero(dv < near).tolist():
+        q = _q(verts[k])
+        if _cross(s0, s1, q) <= 0 or _cross(t0, t1, q) <= 0:
+            continue  # on or below the source's line, on or beyond the target's
+        if min(_dist2_segment(q, B, H_r), _dist2_segment(q, A, H_l)) < D2:
+            return f"vertex {k} is closer than {float(D):g} to the beam"
+    for name, H, h in (("narrowest", H_r, fl[2]), ("widest", H_l, fl[3])):
+        de = segment_distance(h, env.edge_start, env.edge_end)
+        for g in np.flatnonzero(de < near).tolist():
+            if g in (es, et):
+                continue
+            if _dist2_segment(H, _q(env.edge_start[g]), _q(env.edge_end[g])) < D2:
+                return f"the {name} corner ray lands closer than {float(D):g} to edge {g}"
+    return None
+
+
 def certify_plan(plan: Plan | dict) -> list[str]:
     """Re-check a plan geometrically from its own coordinates; the list of failures.
 
@@ -247,7 +334,10 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     action interval lies inside (0, π) and is non-empty; a constant plan uses one interval;
     the recorded narrowest width and required accuracy match the stages; and every stage's
     beam is safe (:func:`synth.transition.beam_is_safe`), the first stage from the start set's
-    interval and the last into the goal set's interval.
+    interval and the last into the goal set's interval. When the plan's environment has a
+    clearance D (its ``"clearance"`` key), every stage after the first leaves from D inside
+    its segment and every stage's clearance is re-decided exactly
+    (:func:`beam_clearance_exact`).
 
     Parameters
     ----------
@@ -312,6 +402,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     if acc is None or abs(acc - narrow / 2) > 1e-12:
         fail.append(f"required_accuracy {acc} is not half the narrowest width {narrow / 2:g}")
     # Pieces in edge coordinates: whole line segments, except the start and goal intervals.
+    # With a clearance D every stage lands at least D inside its target, so every stage after
+    # the first leaves from at least D inside its segment (synth.safety._certify).
+    D = env.clearance
     src, dst = [], []
     for k, s in enumerate(stages):
         try:
@@ -319,7 +412,7 @@ def certify_plan(plan: Plan | dict) -> list[str]:
             te = s["to_endpoints"]
             fl = math.dist(*np.asarray(fe, float))
             tl = math.dist(*np.asarray(te, float))
-            src.append(edge_piece(env, fe, start["interval"] if k == 0 else (0.0, fl)))
+            src.append(edge_piece(env, fe, start["interval"] if k == 0 else (D, fl - D)))
             dst.append(edge_piece(env, te, goal["interval"] if k == len(stages) - 1
                                   else (0.0, tl)))
         except (InvalidQueryError, KeyError, TypeError, ValueError) as exc:
@@ -330,8 +423,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
                         Piece(dst_a[:, 0].astype(int), dst_a[:, 1], dst_a[:, 2]),
                         acts[:, 0], acts[:, 1])
     for k in np.nonzero(~safe & ~bad)[0]:
+        why = "misses the target" if D <= 0 else f"misses the target or clearance {D:g}"
         fail.append(f"stage {k}: the beam is not safe (a ray of actions "
-                    f"[{acts[k, 0]:.3g}, {acts[k, 1]:.3g}] misses the target)")
+                    f"[{acts[k, 0]:.3g}, {acts[k, 1]:.3g}] {why})")
     # beam_is_safe decides in floats with a tolerance (a vertex within it of the source or
     # the target line is not a blocker, a crossing within it of a side's end is none):
     # every stage it passes is re-decided exactly, and the pieces must chain exactly (the
@@ -341,8 +435,15 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         why = beam_is_clear(env, src[k], dst[k], float(acts[k, 0]), float(acts[k, 1]))
         if why is not None:
             fail.append(f"stage {k}: the beam is not safe ({why}, decided exactly)")
+    if D > 0:
+        for k in np.nonzero(safe & ~bad)[0].tolist():
+            why = beam_clearance_exact(env, src[k], dst[k], float(acts[k, 0]),
+                                       float(acts[k, 1]), D)
+            if why is not None:
+                fail.append(f"stage {k}: clearance {D:g} not met ({why}, decided exactly)")
     for k in range(len(stages) - 1):
         (e0, a0, b0), (e1, a1, b1) = dst[k], src[k + 1]
+        a0, b0 = a0 + D, b0 - D  # the landing is at least D inside the target
         if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
             fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
     return fail

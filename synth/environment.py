@@ -77,6 +77,11 @@ class Environment:
     numbering : EdgeNumbering, optional
         The user's edge ids of rings already stored as synth orients them (read from a file
         synth wrote); computed from the rings as given otherwise.
+    clearance : float
+        Length (model units, >= 0) by which every certified beam must pass every wall and
+        land inside its target (:func:`synth.clearance.beam_clearance_ok`): plans on this
+        environment still hold when the walls are off by up to it. Default 0 (the exact
+        certificate only). :meth:`with_clearance` makes a copy with another value.
 
     Examples
     --------
@@ -95,6 +100,7 @@ class Environment:
     tolerances: Tolerances | None = field(default=None, repr=False)
     units: str = DEFAULT_UNITS
     numbering: EdgeNumbering | None = field(default=None, repr=False)
+    clearance: float = 0.0
     # Derived arrays, filled in __post_init__ (immutable afterwards).
     vertices: np.ndarray = field(init=False, repr=False)
     edge_start: np.ndarray = field(init=False, repr=False)
@@ -108,6 +114,11 @@ class Environment:
     _internal_of_user: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        c = self.clearance
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (
+                math.isfinite(c) and c >= 0):
+            raise InvalidEnvironmentError(f"clearance must be a number >= 0, got {c!r}")
+        object.__setattr__(self, "clearance", float(c))
         outer, idx, m = clean_ring_indexed(self.outer, "outer ring")
         n_given = [m]
         keeps = [idx]
@@ -390,7 +401,22 @@ class Environment:
         }
         if not self.numbering.identity:
             d["numbering"] = self.numbering.to_dict()
+        if self.clearance > 0:  # written only when set: clearance-free files stay as they were
+            d["clearance"] = self.clearance
         return d
+
+    def with_clearance(self, clearance: float) -> Environment:
+        """This environment with another :attr:`clearance` (model units).
+
+        Examples
+        --------
+        >>> env = Environment([[0, 0], [4, 0], [4, 3], [0, 3]])
+        >>> env.with_clearance(0.1).clearance, env.clearance
+        (0.1, 0.0)
+        """
+        if float(clearance) == self.clearance:
+            return self
+        return dataclasses.replace(self, clearance=clearance)
 
     def transformed(self, matrix=None, offset=(0.0, 0.0), scale: float = 1.0) -> Environment:
         """A copy moved by ``x -> scale * matrix @ x + offset`` (for invariance tests)."""
@@ -400,7 +426,8 @@ class Environment:
         return Environment(f(self.outer), tuple(f(h) for h in self.holes), name=self.name,
                            description=self.description, source=self.source,
                            tolerances=self.tolerances, units=self.units,
-                           numbering=self.numbering if keep else None)
+                           numbering=self.numbering if keep else None,
+                           clearance=self.clearance * abs(scale))
 
 def raise_position(s: float, length: float, where: str):
     raise InvalidQueryError(f"position {s:g} is outside {where} (length {length:g})")

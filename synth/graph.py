@@ -188,7 +188,7 @@ class _Sources:
 
 def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                  workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
-                 progress=None) -> nx.DiGraph:
+                 progress=None, clearance: float | None = None) -> nx.DiGraph:
     """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
 
     Parameters
@@ -209,6 +209,11 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
         50 times per pass, stages ``"arcs"`` and ``"reverse arcs"``: for a progress bar.
+    clearance : float, optional
+        Build for ``env.with_clearance(clearance)`` (model units): every arc's interval then
+        lands at least that far inside its target from anywhere that far inside its source,
+        passing every wall by it (:mod:`synth.clearance`). Default: the environment's own
+        (0 unless set), which gives exactly the clearance-free graph.
 
     Returns
     -------
@@ -225,6 +230,10 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     >>> G[0][1]["side"], [round(x, 4) for x in G[0][1]["interval"]]
     ('right', [0.0, 0.7854])
     """
+    if clearance is not None:
+        base = env.env if isinstance(env, Partition) else env
+        if float(clearance) != base.clearance:
+            env = base.with_clearance(clearance)
     return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
                          progress=progress)
 
@@ -282,7 +291,8 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         corners_only = np.isin(keys, np.concatenate(clear_keys)) if clear_keys else None
         lo, hi, cert = _certify(env, e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj],
                                 u1_all[cj], np.concatenate([c[2] for c in cands]),
-                                np.concatenate([c[3] for c in cands]), corners_only)
+                                np.concatenate([c[3] for c in cands]), corners_only,
+                                whole_segments=True)
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))

@@ -127,10 +127,12 @@ def environment_from_dict(data: dict, *, where: str = "model", name: str = "") -
     numbering = data.get("numbering")
     if numbering is not None:
         numbering = EdgeNumbering.from_dict(numbering, where)
+    clearance = data.get("clearance", 0.0)  # written by synth only when > 0
     return Environment(data["outer"], tuple(holes), name=str(data.get("name") or name),
                        description=str(data.get("description", "")),
                        source=str(data.get("source", "")), tolerances=tolerances,
-                       units=str(data.get("units") or DEFAULT_UNITS), numbering=numbering)
+                       units=str(data.get("units") or DEFAULT_UNITS), numbering=numbering,
+                       clearance=clearance)
 
 
 def _from_geojson_polygon(geom: dict, where: str, props: dict, name: str) -> Environment:

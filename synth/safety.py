@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from synth.clearance import clearance_bounds
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
 from synth.transition import beam_is_safe, landing_interval, segment_frames
@@ -324,7 +325,8 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     return ct[good], clo[good], chi[good]
 
 
-def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
+def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
+             whole_segments: bool = False):
     """Angles from cot bounds, rounded inward, and the beam check of each candidate.
 
     Every interval is shrunk at both ends by ``env.tolerances.rounding`` (rounded inward, so
@@ -336,9 +338,23 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None):
     it more conservative.
     ``corners_only`` marks entirely visible pairs (nothing of the boundary in conv(s ∪ j)):
     their beams need only the corner-landing part of the test.
+
+    With a clearance D (``env.clearance > 0``) each exact interval is first narrowed by
+    :func:`synth.clearance.clearance_bounds` (and the beam test checks the clearance too).
+    ``whole_segments`` (the graph's arcs) then also starts the beam D inside its source
+    segment: every stage lands at least D inside its target, so that is where the next one
+    leaves from, and a robot exactly at a corner could never land D inside the wall next to
+    it. Narrowing a safe interval keeps it safe; the exact bounds are from the whole piece,
+    so the narrowed interval is a (slightly conservative) safe one for the shorter piece.
     """
     lo0 = np.arctan2(1.0, c_lo)
     hi0 = np.arctan2(1.0, c_hi)
+    D = env.clearance
+    if D > 0:
+        if whole_segments:
+            sx0, sx1 = sx0 + D, sx1 - D
+        lo0, hi0 = clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D)
+        hi0 = np.where(sx0 < sx1, hi0, lo0)  # a source shorter than 2 D: no interval
     tols = env.tolerances
     lo = lo0 + tols.rounding
     hi = hi0 - tols.rounding

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth.clearance import clearance_ok
+
 __all__ = [
     "Frame",
     "segment_frames",
@@ -167,7 +169,9 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     boundary point iff both corner rays land inside the piece, no vertex of P lies in the beam
     quadrilateral Q (its sides included, up to ``tol``), and no edge of P crosses Q's sides.
     Touching counts as failing, so an interval that passes is safe with a margin of ``tol``.
-    Decided in floats with that tolerance (the plan certificate re-decides exactly).
+    When ``env.clearance`` D is > 0 the beam must also land at least D inside the target
+    piece and pass every wall by D (:mod:`synth.clearance`). Decided in floats with that
+    tolerance (the plan certificate re-decides exactly).
 
     Parameters
     ----------
@@ -201,12 +205,15 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     src_edge, x_lo, x_hi = source
     dst_edge, u_lo, u_hi = target
     tol = env.tolerances.certify if tol is None else tol
+    D = float(getattr(env, "clearance", 0.0))
     i = np.atleast_1d(np.asarray(src_edge, dtype=np.int64))
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
     K = max(len(i), len(j))
     i, j = np.broadcast_to(i, (K,)), np.broadcast_to(j, (K,))
     x_lo, x_hi, u_lo, u_hi, lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (K,))
                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
+    if D > 0:  # test 1 of synth.clearance: land at least D inside the target piece
+        u_lo, u_hi = u_lo + D, u_hi - D
     ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)
     f = segment_frames(env.edge_start[i], env.edge_end[i])
     le = env.edge_length[j]
@@ -228,10 +235,18 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     h_l = j0 + u_l[:, None] * tj
     # Forward rays only: the hits must lie above the source edge.
     ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
-    if not blockers:
-        return ok
     a = np.stack([x_lo, np.zeros(K)], axis=-1)
     b = np.stack([x_hi, np.zeros(K)], axis=-1)
+    if D > 0:  # tests 2 and 3 of synth.clearance, whatever ``blockers`` says
+        skip = np.zeros((K, env.n_edges), dtype=bool)
+        skip[np.arange(K), i] = True
+        skip[np.arange(K), j] = True
+        nj_ = np.stack([-tj[:, 1], tj[:, 0]], -1)
+        ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
+                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0, nj_, skip, D,
+                           tol)
+    if not blockers:
+        return ok
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
     verts = _to_frames(f, env.vertices)        # (K, n, 2)
     # Vertex inside the closed quadrilateral, but not on s (y <= tol) nor on j's line.

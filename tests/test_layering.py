@@ -32,6 +32,7 @@ ORDER = (
     "simulate",
     "generate",
     "partitioning",
+    "clearance",
     "transition",
     "visibility",
     "safety",

@@ -1,0 +1,279 @@
+"""Clearance: beams that pass every wall by a margin D and land at least D inside.
+
+Issue 11's definition, for a stage from a source piece to a target piece with actions
+[lo, hi] and an environment whose :attr:`~synth.environment.Environment.clearance` is D:
+
+1. both corner rays land at least D inside the target piece (so every ray does: the beam
+   lands between them, DESIGN §3);
+2. every vertex of P above the source's line and on the source's side of the target's line
+   is at distance >= D from the beam quadrilateral Q; for such a vertex outside Q the nearest
+   point of Q lies on one of Q's two side segments (the corner rays), so the test is its
+   distance to those two segments;
+3. both corner hits are at distance >= D from every edge other than the source's and the
+   target's: with 2., this bounds the distance from every such edge to the beam's far end
+   (the nearest points of a segment and a convex polygon include a vertex of one of them).
+
+The beam's start on the source wall is not held to D: the robot stands on that wall.
+When D is 0 every test passes, so a clearance-free environment gives exactly today's answers.
+
+:func:`clearance_ok` is the float test :func:`synth.transition.beam_is_safe` runs when the
+environment has a clearance; :func:`clearance_bounds` narrows an exact safe interval to the
+widest one meeting 1.-3. (closed forms: a ray at heading θ from a point p passes a vertex w
+at distance |w - p| sin(θ - θ_w) while the angle is below π/2, so θ >= θ_w + asin(D / |w - p|)
+keeps it D away; a landing point moves monotonically along the target as θ turns). The
+certificate :func:`synth.certify.certify_plan` re-decides the same three tests exactly.
+
+Why a module of its own: both the beam test (:mod:`synth.transition`) and the interval
+search (:mod:`synth.safety`) need it, and it needs nothing but the environment's arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["clearance_ok", "clearance_bounds", "landing_exclusions", "segment_distance"]
+
+
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to segments ``[a, b]`` (broadcast over leading axes).
+
+    Examples
+    --------
+    >>> segment_distance(np.array([[0.0, 1.0], [3.0, 0.0]]), np.array([0.0, 0.0]),
+    ...                  np.array([2.0, 0.0])).tolist()
+    [1.0, 1.0]
+    """
+    ab = b - a
+    ap = p - a
+    den = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
+    t = np.clip(np.sum(ap * ab, axis=-1) / den, 0.0, 1.0)
+    d = ap - ab * t[..., None]
+    return np.hypot(d[..., 0], d[..., 1])
+
+
+def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: float):
+    """Tests 2. and 3. of the module doc for K beams, in their sources' frames.
+
+    Parameters
+    ----------
+    verts : (K, n, 2)
+        The environment's vertices in each beam's source frame.
+    E0, E1 : (K, m, 2)
+        Edge ends in those frames.
+    a, b : (K, 2)
+        The source piece's ends (on the x axis).
+    h_r, h_l : (K, 2)
+        Corner hits of the rays (x_hi, lo) and (x_lo, hi).
+    j0, nj : (K, 2)
+        A point of the target's line and its unit left normal (towards the source).
+    skip : (K, m) bool
+        The source's and the target's own edges.
+    D : float
+        The clearance.
+    tol : float
+        Length tolerance: a vertex within it of the source's or the target's line is on it.
+
+    Returns
+    -------
+    (K,) bool
+
+    Examples
+    --------
+    A beam straight up from [0, 1] to the line y = 2, with a vertex at (1.5, 1):
+
+    >>> one = lambda *r: np.array([r], float)
+    >>> ok = lambda D: clearance_ok(one([1.5, 1.0]), one([9.0, 9.0]), one([9.0, 10.0]),
+    ...                             one(0, 0), one(1, 0), one(1, 2), one(0, 2), one(0, 2),
+    ...                             one(0, -1), np.zeros((1, 1), bool), D, 1e-9)
+    >>> bool(ok(0.4)[0]), bool(ok(0.6)[0])
+    (True, False)
+    """
+    if D <= 0:
+        return np.ones(len(a), dtype=bool)
+    considered = (verts[..., 1] > tol) & (
+        np.sum((verts - j0[:, None, :]) * nj[:, None, :], axis=-1) > tol)
+    d_r = segment_distance(verts, b[:, None, :], h_r[:, None, :])
+    d_l = segment_distance(verts, a[:, None, :], h_l[:, None, :])
+    ok = ~(considered & (np.minimum(d_r, d_l) < D)).any(axis=1)
+    for h in (h_r, h_l):
+        d = segment_distance(h[:, None, :], E0, E1)
+        ok &= ~((d < D) & ~skip).any(axis=1)
+    return ok
+
+
+def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:
+    """Where on each edge a landing point is within D of another edge (test 3.).
+
+    Returns, per edge id of ``edges``, a sorted (k, 2) array of disjoint open intervals of arc
+    length (from the edge's start) whose points lie closer than D to some other edge. The
+    set of points of a line within D of a segment is an interval (the line meets a convex
+    stadium), the union of a strip part and two discs solved in closed form.
+
+    Examples
+    --------
+    The square's bottom edge: within 10 of its two neighbours near both corners.
+
+    >>> from synth.model_files import load_environment
+    >>> landing_exclusions(load_environment("square"), [0], 10.0)[0].round(6).tolist()
+    [[-10.0, 10.0], [90.0, 110.0]]
+    """
+    out: dict[int, np.ndarray] = {}
+    S, T = env.edge_start, env.edge_end
+    for e in sorted({int(x) for x in np.atleast_1d(edges)}):
+        p0 = S[e]
+        t = (T[e] - p0) / env.edge_length[e]
+        others = np.array([g for g in range(env.n_edges) if g != e], dtype=np.int64)
+        e0, e1 = S[others], T[others]
+        L = env.edge_length[others]
+        u = (e1 - e0) / L[:, None]
+        n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        lo = np.full(len(others), np.inf)
+        hi = np.full(len(others), -np.inf)
+        # Strip: 0 <= (P - e0).u <= L and |(P - e0).n| < D, with P = p0 + s t (linear in s).
+        al, be = np.sum((p0 - e0) * u, 1), u @ t
+        ga, de = np.sum((p0 - e0) * n, 1), n @ t
+        s_lo = np.full(len(others), -np.inf)
+        s_hi = np.full(len(others), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for c0, c1, v0, v1 in ((al, be, 0.0, L), (ga, de, -D, D)):
+                # v0 <= c0 + s c1 <= v1
+                par = np.abs(c1) < 1e-15
+                ra, rb = (v0 - c0) / c1, (v1 - c0) / c1
+                s_lo = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_lo, np.inf),
+                                np.maximum(s_lo, np.minimum(ra, rb)))
+                s_hi = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_hi, -np.inf),
+                                np.minimum(s_hi, np.maximum(ra, rb)))
+        strip = s_lo < s_hi
+        lo = np.where(strip, np.minimum(lo, s_lo), lo)
+        hi = np.where(strip, np.maximum(hi, s_hi), hi)
+        for c in (e0, e1):  # |p0 + s t - c|^2 < D^2
+            q = p0 - c
+            bq = q @ t
+            disc = bq * bq - (np.sum(q * q, 1) - D * D)
+            has = disc > 0
+            r = np.sqrt(np.where(has, disc, 0.0))
+            lo = np.where(has, np.minimum(lo, -bq - r), lo)
+            hi = np.where(has, np.maximum(hi, -bq + r), hi)
+        keep = lo < hi
+        iv = np.stack([lo[keep], hi[keep]], axis=1)
+        iv = iv[np.argsort(iv[:, 0])] if len(iv) else iv.reshape(0, 2)
+        merged: list[list[float]] = []
+        for x, y in iv.tolist():
+            if merged and x <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], y)
+            else:
+                merged.append([x, y])
+        out[e] = np.array(merged, dtype=float).reshape(-1, 2)
+    return out
+
+
+def _heading(px, x, y):
+    """Heading (rad) from source point (px, 0) to (x, y); π where y <= 0 (not reachable)."""
+    return np.where(y > 0, np.arctan2(y, x - px), math.pi)
+
+
+def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
+    """The widest sub-interval of each exact safe interval [lo0, hi0] meeting tests 1.-3.
+
+    All arrays have shape (K,): source edge and piece [sx0, sx1], target edge and piece
+    [tu0, tu1], and the interval. The right end is raised past every vertex right of the
+    beam (θ >= θ_w + asin(D / r)), to the heading landing D inside the target, and past any
+    stretch of the target within D of another edge; the left end likewise. Returns
+    ``(lo, hi)``; an interval with nothing left has ``lo >= hi``. The answer is a candidate:
+    the beam test (:func:`clearance_ok` inside :func:`synth.transition.beam_is_safe`)
+    certifies it.
+
+    Examples
+    --------
+    From the middle of the square's bottom edge, [40, 60], to its top edge (height 100): the
+    corner rays must land 10 inside the top edge, so the ray from 60 reaches x <= 90 at
+    most (cot lo <= 0.3) and the one from 40 x >= 10 (cot hi >= -0.3):
+
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> lo, hi = clearance_bounds(env, [0], [40.0], [60.0], [2], [0.0], [100.0],
+    ...                           [np.pi / 4], [3 * np.pi / 4], 10.0)
+    >>> [round(math.degrees(float(v)), 4) for v in (lo[0], hi[0])]
+    [73.3008, 106.6992]
+    """
+    se, te = np.asarray(se, np.int64), np.asarray(te, np.int64)
+    sx0, sx1, tu0, tu1, lo0, hi0 = (np.asarray(v, float) for v in (sx0, sx1, tu0, tu1, lo0,
+                                                                     hi0))
+    K = len(se)
+    lo, hi = lo0.copy(), hi0.copy()
+    if D <= 0 or K == 0:
+        return lo, hi
+    tol = env.tolerance
+    excl = landing_exclusions(env, te, D)
+    step = 1024
+    for c0 in range(0, K, step):
+        sl = slice(c0, min(K, c0 + step))
+        i, j = se[sl], te[sl]
+        o = env.edge_start[i]
+        t = (env.edge_end[i] - o) / env.edge_length[i][:, None]
+        nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+
+        def loc(p, o=o, t=t, nrm=nrm):  # map points (K, [n,] 2) -> each source's frame
+            rel = p - (o[:, None, :] if p.ndim == 3 else o)
+            tt = t[:, None, :] if p.ndim == 3 else t
+            nn = nrm[:, None, :] if p.ndim == 3 else nrm
+            return np.stack([np.sum(rel * tt, -1), np.sum(rel * nn, -1)], -1)
+
+        tj = (env.edge_end[j] - env.edge_start[j]) / env.edge_length[j][:, None]
+        J = loc(env.edge_start[j])                       # target edge start, local
+        tdl = np.stack([np.sum(tj * t, 1), np.sum(tj * nrm, 1)], 1)  # target direction
+        nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
+        V = loc(np.broadcast_to(env.vertices, (len(i), *env.vertices.shape)))
+        x0, x1 = sx0[sl], sx1[sl]
+        considered = (V[..., 1] > tol) & (np.sum((V - J[:, None]) * nj[:, None], -1) > tol)
+        # Right side: from (x1, 0).
+        th_r = np.arctan2(V[..., 1], V[..., 0] - x1[:, None])
+        r_r = np.hypot(V[..., 1], V[..., 0] - x1[:, None])
+        right = considered & (th_r <= lo0[sl][:, None] + 1e-12)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            need_r = np.where(r_r > D, th_r + np.arcsin(np.minimum(1.0, D / r_r)), math.pi)
+        low = np.max(np.where(right, need_r, -np.inf), axis=1)
+        land = J + tdl * (tu0[sl] + D)[:, None]
+        low = np.maximum(low, _heading(x1, land[:, 0], land[:, 1]))
+        lo[sl] = np.maximum(lo[sl], low)
+        # Left side: from (x0, 0).
+        th_l = np.arctan2(V[..., 1], V[..., 0] - x0[:, None])
+        r_l = np.hypot(V[..., 1], V[..., 0] - x0[:, None])
+        left = considered & (th_l >= hi0[sl][:, None] - 1e-12)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            need_l = np.where(r_l > D, th_l - np.arcsin(np.minimum(1.0, D / r_l)), 0.0)
+        high = np.min(np.where(left, need_l, np.inf), axis=1)
+        land = J + tdl * (tu1[sl] - D)[:, None]
+        hy = np.where(land[:, 1] > 0, np.arctan2(land[:, 1], land[:, 0] - x0), 0.0)
+        high = np.minimum(high, hy)
+        hi[sl] = np.minimum(hi[sl], high)
+        # Test 3: move a corner hit out of any stretch of the target near another edge.
+        for k in range(len(i)):
+            ex = excl[int(j[k])]
+            if not len(ex) or lo[c0 + k] >= hi[c0 + k]:
+                continue
+            for which in ("r", "l"):
+                px = x1[k] if which == "r" else x0[k]
+                th = lo[c0 + k] if which == "r" else hi[c0 + k]
+                d = np.array([math.cos(th), math.sin(th)])
+                den = d[0] * tdl[k, 1] - d[1] * tdl[k, 0]
+                if abs(den) < 1e-300:
+                    continue
+                rel = J[k] - np.array([px, 0.0])
+                u = (d[0] * rel[1] - d[1] * rel[0]) / den   # arc on the target edge's line
+                inside = np.nonzero((ex[:, 0] < u) & (u < ex[:, 1]))[0]
+                if not len(inside):
+                    continue
+                u2 = ex[inside[0], 1] if which == "r" else ex[inside[0], 0]
+                if not math.isfinite(u2):
+                    lo[c0 + k], hi[c0 + k] = math.pi, 0.0
+                    break
+                p = J[k] + tdl[k] * u2
+                h = float(_heading(px, p[0], p[1]))
+                if which == "r":
+                    lo[c0 + k] = max(lo[c0 + k], h)
+                else:
+                    hi[c0 + k] = min(hi[c0 + k], h if p[1] > 0 else 0.0)
+    return lo, hi

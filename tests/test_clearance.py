@@ -1,0 +1,179 @@
+"""Clearance (issue 11, item 4): beams that pass every wall by D and land D inside.
+
+Checked against closed forms (a blocker's asin bound, a landing limit), against rays sampled
+and shot with shapely (nothing of synth's beam test), and for D = 0 against today's graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import LineString, Point
+
+from synth.cache import graph_key
+from synth.certify import beam_clearance_exact, certify_plan
+from synth.environment import Environment
+from synth.graph import bounce_graph
+from synth.navigate import plan_navigation
+from synth.safety import safe_intervals
+
+#: A 10 x 10 room with one 1 x 1 block at [7, 8] x [4, 5] (edge 0 the floor, edge 2 the
+#: ceiling, running from (10, 10) to (0, 10)).
+ROOM = Environment([[0, 0], [10, 0], [10, 10], [0, 10]],
+                   [[[7, 4], [8, 4], [8, 5], [7, 5]]], name="room")
+
+
+def _first_hit(env, p, d):
+    """First boundary point of the ray p + t d (t > 0) by shapely: (point, edge)."""
+    far = p + d * 4 * env.scale
+    best, edge = None, -1
+    for k in range(env.n_edges):
+        seg = LineString([env.edge_start[k], env.edge_end[k]])
+        x = seg.intersection(LineString([p, far]))
+        if x.is_empty:
+            continue
+        for q in shapely.get_parts(x):
+            pts = np.asarray(q.coords)
+            for c in pts:
+                t = float(np.dot(c - p, d))
+                if t > 1e-9 * env.scale and (best is None or t < best[0]):
+                    best, edge = (t, c), k
+    return (None, -1) if best is None else (best[1], edge)
+
+
+def brute_clearance(env, seg_s, x_lo, x_hi, seg_t, lo, hi, D, n=9):
+    """Worst violation over sampled rays of the three clearance tests (<= 0: all met).
+
+    ``seg_s``/``seg_t`` are (edge, start arc, end arc) of the source and target pieces.
+    Returns the largest of: D minus a landing's distance to the target piece's ends (or inf
+    when a ray lands elsewhere), D minus a considered vertex's distance to a ray, D minus a
+    landing's distance to another edge.
+    """
+    es, et = seg_s[0], seg_t[0]
+    s0, s1 = env.edge_start[es], env.edge_end[es]
+    tan = (s1 - s0) / np.linalg.norm(s1 - s0)
+    nrm = np.array([-tan[1], tan[0]])
+    t0, t1 = env.edge_start[et], env.edge_end[et]
+    td = (t1 - t0) / np.linalg.norm(t1 - t0)
+    tn = np.array([-td[1], td[0]])
+    worst = -np.inf
+    walls = [LineString([env.edge_start[k], env.edge_end[k]]) for k in range(env.n_edges)]
+    verts = [Point(v) for v in env.vertices]
+    above = (env.vertices - s0) @ nrm > 1e-9 * env.scale
+    near_side = (env.vertices - t0) @ tn > 1e-9 * env.scale
+    for x in np.linspace(x_lo, x_hi, n):
+        p = s0 + tan * x
+        for th in np.linspace(lo, hi, n):
+            d = math.cos(th) * tan + math.sin(th) * nrm
+            hit, e = _first_hit(env, p, d)
+            if e != et:
+                return math.inf
+            u = float((hit - t0) @ td)
+            worst = max(worst, D - (u - seg_t[1]), D - (seg_t[2] - u))
+            ray = LineString([p, hit])
+            for k, v in enumerate(verts):
+                if above[k] and near_side[k]:
+                    worst = max(worst, D - ray.distance(v))
+            for k, w in enumerate(walls):
+                if k not in (es, et):
+                    worst = max(worst, D - w.distance(Point(hit)))
+    return worst
+
+
+# ------------------------------------------------------------------------- closed forms
+def test_blocker_bound_is_asin_closed_form():
+    """From [4, 6] of the floor to the ceiling, passing left of the block by D = 0.3: the
+    narrowest ray must clear the block's corner (7, 5) by 0.3 (theta_w + asin(D / r)), the
+    widest land 0.3 inside the ceiling's far end (x >= 0.3)."""
+    D = 0.3
+    got = safe_intervals(ROOM.with_clearance(D), (0, 4.0, 6.0), (2, 0.0, 10.0))
+    lo = math.atan2(5, 1) + math.asin(D / math.hypot(1, 5))
+    hi = math.atan2(10, 0.3 - 4)
+    assert len(got) == 1
+    assert got[0][0] == pytest.approx(lo, abs=2e-6) and got[0][0] >= lo
+    assert got[0][1] == pytest.approx(hi, abs=2e-6) and got[0][1] <= hi
+    # Without a clearance the same class is bounded by the corner itself.
+    free = safe_intervals(ROOM, (0, 4.0, 6.0), (2, 0.0, 10.0))
+    assert free[0][0] == pytest.approx(math.atan2(5, 1), abs=2e-6)
+
+
+def test_interval_meets_the_clearance_by_sampled_rays():
+    D = 0.3
+    (lo, hi), = safe_intervals(ROOM.with_clearance(D), (0, 4.0, 6.0), (2, 0.0, 10.0))
+    assert brute_clearance(ROOM, (0,), 4.0, 6.0, (2, 0.0, 10.0), lo, hi, D) <= 1e-9
+    (lo0, hi0), = safe_intervals(ROOM, (0, 4.0, 6.0), (2, 0.0, 10.0))
+    assert brute_clearance(ROOM, (0,), 4.0, 6.0, (2, 0.0, 10.0), lo0, hi0, D) > 0.1
+
+
+def test_exact_certificate_agrees_with_the_closed_form():
+    D = 0.3
+    lo = math.atan2(5, 1) + math.asin(D / math.hypot(1, 5))
+    hi = math.atan2(10, 0.3 - 4)
+    env = ROOM.with_clearance(D)
+    assert beam_clearance_exact(env, (0, 4.0, 6.0), (2, 0.0, 10.0), lo + 1e-6, hi - 1e-6,
+                                D) is None
+    why = beam_clearance_exact(env, (0, 4.0, 6.0), (2, 0.0, 10.0), lo - 1e-3, hi - 1e-6, D)
+    assert why is not None and "vertex" in why
+    why = beam_clearance_exact(env, (0, 4.0, 6.0), (2, 0.0, 10.0), lo + 1e-6, hi + 1e-3, D)
+    assert why is not None and "inside the target" in why
+
+
+# --------------------------------------------------------------------------- the graph
+@pytest.mark.parametrize("name", ["two_rooms", "l_shape", "doorway"])
+def test_clearance_zero_gives_todays_graph(load_model, name):
+    env = load_model(name)
+    G, G0 = bounce_graph(env), bounce_graph(env, clearance=0.0)
+    assert env.with_clearance(0.0) is env and graph_key(env) == graph_key(env.with_clearance(0))
+    assert sorted(G.edges) == sorted(G0.edges)
+    for u, v, d in G.edges(data=True):
+        assert G0[u][v]["intervals"] == d["intervals"]
+
+
+def test_every_arc_meets_the_clearance_by_sampled_rays(load_model):
+    """Every safe arc of two_rooms at D = 1 % of its size, from D inside its source segment,
+    against shapely-shot rays; and clearance-free arcs do violate it (the check can fail)."""
+    env = load_model("two_rooms")
+    D = 0.01 * env.scale
+    G = bounce_graph(env, clearance=D)
+    part = G.graph["partition"]
+    arcs = [(u, v, d["interval"]) for u, v, d in G.edges(data=True) if d["interval"]]
+    assert len(arcs) > 20
+    for u, v, (lo, hi) in arcs[:: max(1, len(arcs) // 25)]:
+        e_s, off_s, ln_s = part.seg_edge[u], part.seg_offset[u], part.seg_length[u]
+        e_t, off_t, ln_t = part.seg_edge[v], part.seg_offset[v], part.seg_length[v]
+        worst = brute_clearance(env, (e_s,), off_s + D, off_s + ln_s - D,
+                                (e_t, off_t, off_t + ln_t), lo, hi, D, n=5)
+        assert worst <= 1e-9 * env.scale, (u, v, worst)
+    G0 = bounce_graph(env)
+    bad = 0
+    for u, v, d in list(G0.edges(data=True))[::7]:
+        if d["interval"] is None:
+            continue
+        lo, hi = d["interval"]
+        e_s, off_s, ln_s = part.seg_edge[u], part.seg_offset[u], part.seg_length[u]
+        e_t, off_t, ln_t = part.seg_edge[v], part.seg_offset[v], part.seg_length[v]
+        bad += brute_clearance(env, (e_s,), off_s + D, off_s + ln_s - D,
+                               (e_t, off_t, off_t + ln_t), lo, hi, D, n=3) > 0
+    assert bad > 0
+
+
+def test_plan_with_clearance_is_certified_and_recorded(load_model):
+    env = load_model("two_rooms")
+    D = 0.005 * env.scale
+    G = bounce_graph(env, clearance=D)
+    part = G.graph["partition"]
+    start = f"0:{D}:{part.seg_length[0] - D}"
+    plan = plan_navigation(G, start, 16, objective="widest")
+    assert plan.found
+    d = plan.to_dict()
+    assert d["environment"]["clearance"] == D
+    assert certify_plan(d) == []
+    # The same stages without the clearance's narrowing fail its exact re-check.
+    plan0 = plan_navigation(bounce_graph(env), start, 16, objective="widest")
+    d0 = plan0.to_dict()
+    d0["environment"]["clearance"] = D
+    fails = certify_plan(d0)
+    assert fails and all("clearance" in f for f in fails), fails
