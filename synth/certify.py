@@ -259,10 +259,10 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     With the corner rays of :func:`beam_is_clear` (actions widened by
     ``env.tolerances.widen``) converted to :class:`fractions.Fraction`: both corner hits at
     least ``clearance`` inside the target piece (squared arc lengths against the squared
-    bound), every vertex strictly left of the source's line and strictly on the source's
-    side of the target's line at squared distance >= clearance² from both side segments, and
-    both corner hits at squared distance >= clearance² from every edge but the source's and
-    the target's. A float filter leaves out what is certainly farther than the clearance.
+    bound), every vertex strictly left of the source's line (or less than the clearance below
+    it, outside the source piece) and strictly on the source's side of the target's line at
+    squared distance >= clearance² from both side segments, and both corner hits at
+    squared distance >= clearance² from every edge but the source's and
 
     Examples
     --------
@@ -312,8 +312,19 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     dv = np.minimum(segment_distance(verts, fl[1], fl[2]), segment_distance(verts, fl[0], fl[3]))
     for k in np.flatnonzero(dv < near).tolist():
         q = _q(verts[k])
-        if _cross(s0, s1, q) <= 0 or _cross(t0, t1, q) <= 0:
-            continue  # on or below the source's line, on or beyond the target's
+        side = _cross(s0, s1, q)
+        if _cross(t0, t1, q) <= 0:
+            continue  # on or beyond the target's line
+        if side <= 0:
+            ls2 = (s1[0] - s0[0]) ** 2 + (s1[1] - s0[1]) ** 2
+            if side * side >= D2 * ls2:
+                continue  # at least D below the source's line
+            # On or just below it: only beyond the source piece (not under the robot).
+            along = (q[0] - s0[0]) * (s1[0] - s0[0]) + (q[1] - s0[1]) * (s1[1] - s0[1])
+            a_al = (A[0] - s0[0]) * (s1[0] - s0[0]) + (A[1] - s0[1]) * (s1[1] - s0[1])
+            b_al = (B[0] - s0[0]) * (s1[0] - s0[0]) + (B[1] - s0[1]) * (s1[1] - s0[1])
+            if a_al <= along <= b_al:
+                continue
         if min(_dist2_segment(q, B, H_r), _dist2_segment(q, A, H_l)) < D2:
             return f"vertex {k} is closer than {float(D):g} to the beam"
     for name, H, h in (("narrowest", H_r, fl[2]), ("widest", H_l, fl[3])):

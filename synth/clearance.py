@@ -5,8 +5,10 @@ Issue 11's definition, for a stage from a source piece to a target piece with ac
 
 1. both corner rays land at least D inside the target piece (so every ray does: the beam
    lands between them, DESIGN §3);
-2. every vertex of P above the source's line and on the source's side of the target's line
-   is at distance >= D from the beam quadrilateral Q; for such a vertex outside Q the nearest
+2. every vertex of P above the source's line (or less than D below it beyond the source
+   piece: the corner at the source's end, a wall turning away by a little, that the beam
+   passes) and on the source's side of the target's line is at distance >= D from the beam
+   quadrilateral Q; for such a vertex outside Q the nearest
    point of Q lies on one of Q's two side segments (the corner rays), so the test is its
    distance to those two segments;
 3. both corner hits are at distance >= D from every edge other than the source's and the
@@ -53,6 +55,18 @@ def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.hypot(d[..., 0], d[..., 1])
 
 
+def _considered(verts, x_lo, x_hi, j0, nj, tol, D):
+    """The vertices test 2 holds to D: above the source's line, or less than D below it
+    beyond the source piece (a corner at the source's end, or a wall turning away from it
+    by a little, that the beam passes), and strictly on the source's side of the target's
+    line."""
+    y = verts[..., 1]
+    x = verts[..., 0]
+    beyond = (y > -D) & ((x < x_lo[:, None] - tol) | (x > x_hi[:, None] + tol))
+    front = np.sum((verts - j0[:, None, :]) * nj[:, None, :], axis=-1) > tol
+    return ((y > tol) | beyond) & front
+
+
 def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: float):
     """Tests 2. and 3. of the module doc for K beams, in their sources' frames.
 
@@ -92,8 +106,7 @@ def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: flo
     """
     if D <= 0:
         return np.ones(len(a), dtype=bool)
-    considered = (verts[..., 1] > tol) & (
-        np.sum((verts - j0[:, None, :]) * nj[:, None, :], axis=-1) > tol)
+    considered = _considered(verts, a[:, 0], b[:, 0], j0, nj, tol, D)
     d_r = segment_distance(verts, b[:, None, :], h_r[:, None, :])
     d_l = segment_distance(verts, a[:, None, :], h_l[:, None, :])
     ok = ~(considered & (np.minimum(d_r, d_l) < D)).any(axis=1)
@@ -227,26 +240,33 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
         V = loc(np.broadcast_to(env.vertices, (len(i), *env.vertices.shape)))
         x0, x1 = sx0[sl], sx1[sl]
-        considered = (V[..., 1] > tol) & (np.sum((V - J[:, None]) * nj[:, None], -1) > tol)
+        considered = _considered(V, x0, x1, J, nj, tol, D)
         # Right side: from (x1, 0).
-        th_r = np.arctan2(V[..., 1], V[..., 0] - x1[:, None])
+        Vy = np.maximum(V[..., 1], 0.0)  # a vertex on the source's line: heading 0 or pi
+        th_r = np.arctan2(Vy, V[..., 0] - x1[:, None])
         r_r = np.hypot(V[..., 1], V[..., 0] - x1[:, None])
         right = considered & (th_r <= lo0[sl][:, None] + 1e-12)
         with np.errstate(invalid="ignore", divide="ignore"):
             need_r = np.where(r_r > D, th_r + np.arcsin(np.minimum(1.0, D / r_r)), math.pi)
         low = np.max(np.where(right, need_r, -np.inf), axis=1)
+        # A landing limit below the source's line bounds nothing when the target rises
+        # through the line there (every reachable point lies beyond it) and leaves nothing
+        # when the target descends (every reachable point lies before it).
+        up = tdl[:, 1] > 0
         land = J + tdl * (tu0[sl] + D)[:, None]
-        low = np.maximum(low, _heading(x1, land[:, 0], land[:, 1]))
+        low = np.maximum(low, np.where(land[:, 1] > 0, _heading(x1, land[:, 0], land[:, 1]),
+                                       np.where(up, 0.0, math.pi)))
         lo[sl] = np.maximum(lo[sl], low)
         # Left side: from (x0, 0).
-        th_l = np.arctan2(V[..., 1], V[..., 0] - x0[:, None])
+        th_l = np.arctan2(Vy, V[..., 0] - x0[:, None])
         r_l = np.hypot(V[..., 1], V[..., 0] - x0[:, None])
         left = considered & (th_l >= hi0[sl][:, None] - 1e-12)
         with np.errstate(invalid="ignore", divide="ignore"):
             need_l = np.where(r_l > D, th_l - np.arcsin(np.minimum(1.0, D / r_l)), 0.0)
         high = np.min(np.where(left, need_l, np.inf), axis=1)
         land = J + tdl * (tu1[sl] - D)[:, None]
-        hy = np.where(land[:, 1] > 0, np.arctan2(land[:, 1], land[:, 0] - x0), 0.0)
+        hy = np.where(land[:, 1] > 0, np.arctan2(land[:, 1], land[:, 0] - x0),
+                      np.where(up, 0.0, math.pi))
         high = np.minimum(high, hy)
         hi[sl] = np.minimum(hi[sl], high)
         # Test 3: move a corner hit out of any stretch of the target near another edge.

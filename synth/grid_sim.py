@@ -10,8 +10,11 @@ image frame. For a disc robot of radius R the occupied mask is dilated first: a 
 blocked when some point of it is within R of an occupied pixel square, so the reported
 contact is never later than the true one and at most one pixel diagonal earlier.
 
-Why a module of its own: it is the validation stage (after the planners), imports only the
-grid record of :mod:`synth.occupancy`, and will grow the plan rollout on the grid.
+:func:`simulate_plan_on_grid` flies robots through a plan's stages this way: the check that
+a plan made on the imported polygon (eroded for a disc) reaches its walls on the map itself.
+
+Why a module of its own: it is the validation stage (after the planners) and imports only the
+grid record of :mod:`synth.occupancy`; plans come in as plan-file objects.
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ import numpy as np
 
 from synth.occupancy import FREE, UNKNOWN, OccupancyGrid
 
-__all__ = ["GridWorld", "GridHits", "grid_world", "cast_rays"]
+__all__ = ["GridWorld", "GridHits", "GridPlanRun", "grid_world", "cast_rays",
+           "simulate_plan_on_grid"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,3 +181,202 @@ def cast_rays(world: GridWorld, starts, headings) -> GridHits:
     cells = np.stack([h - 1 - cell[:, 1], cell[:, 0]], axis=1)
     return GridHits(points=grid.to_map(pts_px), cells=cells, normals=normals,
                     distances=t_hit * grid.resolution)
+
+
+@dataclass(frozen=True, eq=False)
+class GridPlanRun:
+    """Robots flown through a plan's stages on the grid (:func:`simulate_plan_on_grid`).
+
+    Attributes
+    ----------
+    robots : int
+        Robots started.
+    failed_stage : ndarray of int, shape (robots,)
+        The stage whose target wall the robot missed (0-based), -1 for a robot that reached
+        the goal set.
+    contacts : ndarray, shape (robots, stages, 2)
+        Each robot's centre at each contact (map frame, m); NaN after a failure.
+    wall_contacts : ndarray, shape (robots, stages, 2)
+        The same contacts on the real walls: the centre moved by the radius against the face
+        normal (equal to ``contacts`` for a point robot).
+    miss : ndarray, shape (robots,)
+        Distance (m) from the failing contact to the stage's target piece (0 when reached).
+    """
+
+    robots: int
+    failed_stage: np.ndarray
+    contacts: np.ndarray
+    wall_contacts: np.ndarray
+    miss: np.ndarray
+
+    @property
+    def failures(self) -> int:
+        """Robots that missed some stage's target."""
+        return int((self.failed_stage >= 0).sum())
+
+    @property
+    def failure_rate(self) -> float:
+        return self.failures / max(self.robots, 1)
+
+
+def _piece_distance(p: np.ndarray, a, b, lo: float, hi: float) -> np.ndarray:
+    """Distance from points p (n, 2) to the piece [lo, hi] (arc lengths) of segment a -> b."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ln = float(np.hypot(*(b - a)))
+    t = (b - a) / ln
+    s = np.clip((p - a) @ t, lo, hi)
+    q = a + s[:, None] * t
+    return np.hypot(*(p - q).T)
+
+
+def _edges(env: dict | None) -> np.ndarray:
+    """The polygon's edges (k, 2, 2) from a plan file's environment (empty without one)."""
+    if not env:
+        return np.zeros((0, 2, 2))
+    out = []
+    for ring in [env["outer"], *env.get("holes", [])]:
+        r = np.asarray(ring, float)
+        out.append(np.stack([r, np.roll(r, -1, axis=0)], axis=1))
+    return np.concatenate(out)
+
+
+def _wall_of(edges: np.ndarray, a, b, tol: float):
+    """The polygon edge the segment a -> b lies on (the robot's wall), else a -> b itself."""
+    if len(edges):
+        d = edges[:, 1] - edges[:, 0]
+        ln = np.hypot(d[:, 0], d[:, 1])
+        off = [np.abs(d[:, 0] * (p[1] - edges[:, 0, 1]) - d[:, 1] * (p[0] - edges[:, 0, 0]))
+               / ln for p in (a, b)]
+        t = [((p - edges[:, 0]) * d).sum(1) / ln for p in (a, b)]
+        on = ((off[0] <= tol) & (off[1] <= tol) & (t[0] >= -tol) & (t[1] <= ln + tol)
+              & (t[1] > t[0]))
+        if on.any():
+            k = int(np.argmin(np.where(on, off[0] + off[1], np.inf)))
+            return edges[k, 0], edges[k, 1]
+    return a, b
+
+
+
+
+def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target) -> GridHits:
+    """:func:`cast_rays`, passing through contacts within ``reach`` of the departure wall.
+
+    The polygon's wall is straight; the map's is a pixel staircase within ``reach`` of it,
+    whose steps a ray leaving at a shallow angle meets at once. The plan's robot stands on
+    the wall the map describes to within ``reach``, and that wall cannot stop it: a contact
+    that close to the segment it leaves (from ``a`` to ``b``) is passed and the march goes
+    on along the same ray. Every other contact counts, and so does one that is also within
+    ``reach`` of the stage's ``target`` piece ``(a, b, lo, hi)`` (a corner shared by both).
+    """
+    hit = cast_rays(world, pos, th)
+    pts, cells, normals, dist = (np.array(x) for x in (hit.points, hit.cells, hit.normals,
+                                                       hit.distances))
+    todo = np.arange(len(pts))
+    h, w = world.grid.shape
+    for _ in range(2 * (h + w)):  # a ray meets at most one step per pixel row or column
+        own = _piece_distance(pts[todo], a, b, 0.0, float(np.hypot(*(b - a)))) <= reach
+        own &= _piece_distance(pts[todo], *target) > reach
+        todo = todo[own]
+        if not len(todo):
+            break
+        # Restart just past the face it stopped on, inside the step: the march then passes
+        # the step's blocked cells and goes on from the next free one.
+        nudge = 1e-6 * world.grid.resolution
+        d = np.stack([np.cos(th[todo]), np.sin(th[todo])], axis=1)
+        again = cast_rays(world, pts[todo] + nudge * d, th[todo])
+        pts[todo], cells[todo], normals[todo] = again.points, again.cells, again.normals
+        dist[todo] += again.distances
+    return GridHits(points=pts, cells=cells, normals=normals, distances=dist)
+
+
+def simulate_plan_on_grid(plan, world: GridWorld, *, robots: int = 200, seed: int = 0,
+                          reach: float) -> GridPlanRun:
+    """Fly robots through a navigation plan on the occupancy grid (not on its polygon).
+
+    Every robot starts at a uniform random point of the plan's start set; at each stage it
+    picks a uniform random heading in the stage's action interval, measured from the
+    direction of the wall it stands on as the plan names it (the stage's ``from_endpoints``),
+    and moves until its centre enters a blocked cell of ``world`` (:func:`cast_rays`; for a
+    disc the mask is dilated by its radius). It has reached the stage's target when that
+    contact lies within ``reach`` of the target piece (the last stage's: the goal interval);
+    otherwise it fails there. The next stage leaves from the contact itself. A contact within
+    ``reach`` of the wall the robot leaves (the polygon edge under the stage's source, when the
+    plan carries its environment) is a pixel step of that wall, not a bounce: the march goes
+    on through it (the polygon's straight wall is what the robot stands on).
+
+    Parameters
+    ----------
+    plan : Plan or dict
+        A navigation plan (or its plan-file object) made on the map's polygon (for a disc
+        robot: on the polygon eroded by the radius, so positions are the centre's).
+    world : GridWorld
+        :func:`grid_world` of the map, with the robot's radius.
+    robots : int
+        How many robots.
+    seed : int
+        Random seed (starts and headings).
+    reach : float
+        How far (m) a contact may lie from the target piece and still be on it: the
+        polygon's deviation from the pixel walls (the import's Hausdorff distance, plus the
+        erosion's arc bound for a disc) plus the march's own error (none on a pixel face
+        for a point, up to a pixel diagonal earlier for a disc).
+
+    Returns
+    -------
+    GridPlanRun
+
+    Examples
+    --------
+    A 4 x 4 m room of 1 m pixels (walls all round); a plan from the floor straight up to the
+    ceiling:
+
+    >>> cells = np.ones((6, 6), np.uint8); cells[1:-1, 1:-1] = 0
+    >>> w = grid_world(OccupancyGrid(cells, 1.0, (0.0, 0.0, 0.0)))
+    >>> plan = {"start": {"endpoints": [[1, 1], [5, 1]], "interval": [1, 3]},
+    ...         "goal": {"endpoints": [[5, 5], [1, 5]], "interval": [0, 4]},
+    ...         "stages": [{"from_endpoints": [[1, 1], [5, 1]],
+    ...                     "to_endpoints": [[5, 5], [1, 5]], "actions": [1.4, 1.7]}]}
+    >>> run = simulate_plan_on_grid(plan, w, robots=50, reach=1e-9)
+    >>> run.failures, bool(np.allclose(run.contacts[:, 0, 1], 5.0))
+    (0, True)
+    """
+    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
+    stages = d.get("stages") or []
+    n, m = int(robots), len(stages)
+    rng = np.random.default_rng(seed)
+    contacts = np.full((n, m, 2), np.nan)
+    walls = np.full((n, m, 2), np.nan)
+    failed = np.full(n, -1, dtype=np.int64)
+    miss = np.zeros(n)
+    if m == 0 or n == 0:
+        return GridPlanRun(n, failed, contacts, walls, miss)
+    edges = _edges(d.get("environment"))
+    s0, s1 = (np.asarray(p, float) for p in d["start"]["endpoints"])
+    lo, hi = d["start"]["interval"]
+    tan = (s1 - s0) / np.hypot(*(s1 - s0))
+    pos = s0 + rng.uniform(lo, hi, n)[:, None] * tan
+    alive = np.ones(n, dtype=bool)
+    for k, st in enumerate(stages):
+        a, b = (np.asarray(p, float) for p in st["from_endpoints"])
+        base = math.atan2(b[1] - a[1], b[0] - a[0])
+        th = base + rng.uniform(st["actions"][0], st["actions"][1], n)
+        idx = np.nonzero(alive)[0]
+        if not len(idx):
+            break
+        ta, tb = (np.asarray(p, float) for p in st["to_endpoints"])
+        if k == m - 1:
+            glo, ghi = d["goal"]["interval"]
+        else:
+            glo, ghi = 0.0, float(np.hypot(*(tb - ta)))
+        wa, wb = _wall_of(edges, a, b, reach)
+        hit = _leave_own_wall(world, pos[idx], th[idx], wa, wb, reach, (ta, tb, glo, ghi))
+        dist = _piece_distance(hit.points, ta, tb, glo, ghi)
+        ok = dist <= reach
+        contacts[idx, k] = hit.points
+        walls[idx, k] = hit.points - world.radius * hit.normals
+        bad = idx[~ok]
+        failed[bad] = k
+        miss[bad] = dist[~ok]
+        alive[bad] = False
+        pos[idx] = hit.points
+    return GridPlanRun(n, failed, contacts, walls, miss)

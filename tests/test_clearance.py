@@ -165,7 +165,7 @@ def test_plan_with_clearance_is_certified_and_recorded(load_model):
     D = 0.005 * env.scale
     G = bounce_graph(env, clearance=D)
     part = G.graph["partition"]
-    start = f"0:{D}:{part.seg_length[0] - D}"
+    start = f"0:{0.25 * part.seg_length[0]}:{0.75 * part.seg_length[0]}"
     plan = plan_navigation(G, start, 16, objective="widest")
     assert plan.found
     d = plan.to_dict()
@@ -177,3 +177,25 @@ def test_plan_with_clearance_is_certified_and_recorded(load_model):
     d0["environment"]["clearance"] = D
     fails = certify_plan(d0)
     assert fails and all("clearance" in f for f in fails), fails
+
+
+#: A floor at y = 2 stepping down at the reflex corner (4, 2) to y = 0; edge 0 is the upper
+#: floor (0, 2) -> (4, 2), edge 3 the right wall (10, 0) -> (10, 10).
+STEP = Environment([[0, 2], [4, 2], [4, 0], [10, 0], [10, 10], [0, 10]], name="step")
+
+
+def test_reflex_corner_at_the_source_end_is_passed_by_the_clearance():
+    """From [1, 3] of the upper floor to the right wall: the narrowest ray passes the corner
+    (4, 2), 1 ahead on the floor's own line, at distance sin(lo), so lo >= asin(D); the
+    widest lands D below the wall's top end. Without clearance the corner allows lo -> 0."""
+    D = 0.3
+    (lo, hi), = safe_intervals(STEP.with_clearance(D), (0, 1.0, 3.0), (3, 0.0, 10.0))
+    assert lo == pytest.approx(math.asin(D), abs=2e-6) and lo >= math.asin(D)
+    assert hi == pytest.approx(math.atan2(10 - D - 2, 9), abs=2e-6)
+    (lo0, _), = safe_intervals(STEP, (0, 1.0, 3.0), (3, 0.0, 10.0))
+    assert lo0 < 1e-3
+    assert brute_clearance(STEP, (0,), 1.0, 3.0, (3, 0.0, 10.0), lo, hi, D) <= 1e-9
+    env = STEP.with_clearance(D)
+    assert beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo, hi, D) is None
+    why = beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo - 1e-3, hi, D)
+    assert why is not None and "vertex 1" in why

@@ -28,6 +28,7 @@ ORDER = (
     "occupancy",
     "map_import",
     "model_files",
+    "robot",
     "rules",
     "simulate",
     "generate",

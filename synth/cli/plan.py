@@ -27,11 +27,19 @@ from synth.cli.common import (
     write_json,
 )
 from synth.cli.graph_options import add_graph_options, graph_for
+from synth.cli.robot_options import (
+    add_robot_options,
+    format_contacts,
+    robot_for,
+    robot_record,
+    trim_whole_segment,
+)
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
+from synth.robot import plan_geojson, wall_contacts
 from synth.sets import BoundarySet, edge_text, plan_set_text
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
@@ -187,6 +195,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
                    "(.png, .svg or .pdf)")
     add_graph_options(p)
+    add_robot_options(p, geojson=True)
     return p
 
 
@@ -220,6 +229,8 @@ def run(args: argparse.Namespace) -> int:
                                 "(give one --objective)")
     sets = {"--start": BoundarySet.parse(start), "--goal": BoundarySet.parse(goal)}
     env = load_model(args.model or DEFAULT_MODEL)
+    robot = robot_for(args.model, env, args)
+    env = robot.env
     for flag, bs in sets.items():  # the user's edge ids exist: checked before the graph
         if bs.kind == "edge":
             try:
@@ -227,13 +238,23 @@ def run(args: argparse.Namespace) -> int:
             except InvalidQueryError as exc:
                 raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
     G = graph_for(env, args)
+    start = trim_whole_segment(start, G, env.clearance)
     plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
              for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
+    for plan in plans:
+        if text := format_contacts(plan.to_dict(), robot):
+            print(text)
     if args.json:
         paths = [args.json] if args.json == "-" else _json_paths(args.json, objectives)
         for plan, path in zip(plans, paths, strict=True):
-            write_json(path, plan.to_dict(), "navigation")
+            write_json(path, robot_record(plan.to_dict(), robot), "navigation")
+    if args.geojson:
+        paths = [args.geojson] if args.geojson == "-" else _json_paths(args.geojson, objectives)
+        for plan, path in zip(plans, paths, strict=True):
+            d = plan.to_dict()
+            contacts = wall_contacts(d, robot) if robot.radius > 0 and d["stages"] else None
+            write_json(path, plan_geojson(d, contacts=contacts))
     if args.plot:
         save_plot(args.plot, "plot_plans", plans, partition=G.graph["partition"], robots=100,
                   seed=0)

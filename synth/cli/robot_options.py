@@ -1,0 +1,155 @@
+"""The robot options shared by the planning commands: ``--radius``, ``--clearance``, ``--geojson``.
+
+Kept in its own file so that ``plan``, ``patrol`` and ``localize`` each need a few one-line
+hunks: ``add_robot_options(parser)``, ``robot_for(model, env, args)`` (the environment the
+planner gets: eroded by the radius, with the clearance) and, for files,
+``robot_record(data, robot)``.
+
+The default clearance of an imported map is its recorded approximation error: the Hausdorff
+distance between the simplified polygon and the pixel walls, plus the chord-to-arc bound of
+any erosion (the import's and this one's). A model typed by hand has none (0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from synth.errors import InvalidQueryError, SynthError
+from synth.robot import RobotEnvironment, robot_environment, wall_contacts
+
+__all__ = ["add_robot_options", "robot_for", "robot_record", "map_provenance",
+           "trim_whole_segment", "format_contacts"]
+
+
+def _length(text: str) -> float:
+    """argparse type: a length >= 0 (one line on bad input).
+
+    >>> _length("0.2")
+    0.2
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a length >= 0")
+    return value
+
+
+def add_robot_options(p: argparse.ArgumentParser, *, geojson: bool = False) -> None:
+    """``--radius R``, ``--clearance D`` and (``geojson=True``) ``--geojson OUT``."""
+    p.add_argument("--radius", type=_length, default=0.0, metavar="R",
+                   help="robot radius, model units (metres for a map): plan for the centre "
+                        "in the free space eroded by R, and report where the disc touches "
+                        "the real walls (default 0: a point robot)")
+    p.add_argument("--clearance", type=_length, default=None, metavar="D",
+                   help="every beam passes every wall by D and lands D inside its target, "
+                        "model units (metres for a map) (default: for a ROS map .yaml or a "
+                        "file written by synth import, its recorded approximation error "
+                        "(Hausdorff distance plus erosion arc bounds); otherwise 0)")
+    if geojson:
+        p.add_argument("--geojson", metavar="OUT",
+                       help="also write the plan as GeoJSON: stages as LineStrings with "
+                            "their action intervals (radians) as properties, in the model's "
+                            "frame (the map frame, metres, for a map) (default: not written)")
+
+
+def map_provenance(source: str | None) -> dict | None:
+    """The import record of a model source: a ROS map ``.yaml`` (imported with the defaults
+    of :func:`synth.map_import.import_map`) or a ``.json`` written by ``synth import`` (its
+    ``"import"`` object); None for anything else.
+
+    >>> map_provenance("two_rooms") is None
+    True
+    """
+    if not source or source == "-":
+        return None
+    path = Path(source)
+    if not path.is_file():
+        return None
+    if path.suffix.lower() in (".yaml", ".yml"):
+        from synth.map_import import import_map
+
+        return import_map(path).to_dict()
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        rec = data.get("import") if isinstance(data, dict) else None
+        return rec if isinstance(rec, dict) else None
+    return None
+
+
+def robot_for(source: str | None, env, args: argparse.Namespace) -> RobotEnvironment:
+    """The robot the options describe, for the model ``source`` loaded as ``env``."""
+    radius = float(getattr(args, "radius", 0.0) or 0.0)
+    clearance = getattr(args, "clearance", None)
+    prov = map_provenance(source) if (clearance is None or radius > 0) else None
+    arc_bound = None
+    if prov is not None and radius > 0:
+        arc_bound = float(prov.get("resolution", 0.0)) / 4 or None  # as synth import does
+    if clearance is None:
+        if prov is None:
+            clearance = 0.0
+        else:
+            clearance = float(prov.get("hausdorff", 0.0)) + float(prov.get("arc_bound", 0.0))
+            if radius > 0:
+                clearance += arc_bound if arc_bound is not None else 0.01 * radius
+    try:
+        return robot_environment(env, radius=radius, clearance=clearance, arc_bound=arc_bound)
+    except SynthError as exc:
+        raise InvalidQueryError(f"--radius {radius:g}: {exc}") from None
+
+
+def trim_whole_segment(text: str, G, clearance: float) -> str:
+    """A start set ``SEG`` as ``SEG:D:LEN-D`` when there is a clearance D.
+
+    Every graph arc leaves from at least D inside its segment (the landing of the stage
+    before it); a start set that is a whole segment is trimmed the same way, so the first
+    stage is one of those arcs and its certificate holds. Other sets are kept.
+
+    >>> trim_whole_segment("3", None, 0.0)
+    '3'
+    """
+    t = str(text).strip()
+    if clearance <= 0 or not t.isdigit():
+        return text
+    part = G.graph["partition"]
+    k = int(t)
+    if not 0 <= k < part.n_segments:
+        return text  # the planner reports the bad id
+    ln = float(part.seg_length[k])
+    if ln <= 2 * clearance:
+        raise InvalidQueryError(f"--start {t}: segment {k} is {ln:g} long, not longer than "
+                                f"twice the clearance {clearance:g}")
+    return f"{k}:{clearance!r}:{ln - clearance!r}"
+
+
+def robot_record(data: dict, robot: RobotEnvironment) -> dict:
+    """A plan file's object with the robot (radius, arc bound, clearance) and, for a disc,
+    each stage's contacts on the real walls, under ``"robot"``; unchanged for a point robot
+    without clearance."""
+    if robot.radius <= 0 and robot.clearance <= 0:
+        return data
+    rec = robot.to_dict()
+    if robot.radius > 0 and data.get("stages"):
+        rec["wall_contacts"] = wall_contacts(data, robot)
+    return {**data, "robot": rec}
+
+
+def format_contacts(data: dict, robot: RobotEnvironment) -> str:
+    """The disc's contacts on the real walls, one line per stage (empty for a point)."""
+    if robot.radius <= 0 or not data.get("stages"):
+        return ""
+    lines = [f"contacts on the real walls (radius {robot.radius:g}):"]
+    for c in wall_contacts(data, robot):
+        (x0, y0), (x1, y1) = c["points"]
+        where = (f"{c['edge']} [{c['interval'][0]:.4f}, {c['interval'][1]:.4f}]"
+                 if "edge" in c else "corner")
+        lines.append(f"  stage {c['stage'] + 1}: {where}  ({x0:.4f}, {y0:.4f}) - "
+                     f"({x1:.4f}, {y1:.4f})")
+    return "\n".join(lines)
