@@ -262,7 +262,8 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     bound), every vertex strictly left of the source's line (or less than the clearance below
     it, outside the source piece) and strictly on the source's side of the target's line at
     squared distance >= clearance² from both side segments, and both corner hits at
-    squared distance >= clearance² from every edge but the source's and
+    squared distance >= clearance² from every edge but the source's and the target's. A
+    float filter leaves out what is certainly farther than the clearance.
 
     Examples
     --------
