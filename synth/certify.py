@@ -306,7 +306,10 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
                     "piece")
         hits[name] = H
     H_r, H_l = hits["narrowest"], hits["widest"]
-    D2 = D * D
+    # Distances within the certificate tolerance of D count as D, as in the float test: a
+    # source piece ending exactly D before a corner passes it at exactly D.
+    Dd = D - Fraction(env.tolerances.certify)
+    D2 = Dd * Dd
     near = float(D) * (1 + 1e-9) + env.tolerance
     fl = np.array([[float(v) for v in p] for p in (A, B, H_r, H_l)])
     verts = env.vertices

@@ -109,10 +109,13 @@ def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: flo
     considered = _considered(verts, a[:, 0], b[:, 0], j0, nj, tol, D)
     d_r = segment_distance(verts, b[:, None, :], h_r[:, None, :])
     d_l = segment_distance(verts, a[:, None, :], h_l[:, None, :])
-    ok = ~(considered & (np.minimum(d_r, d_l) < D)).any(axis=1)
+    # Within ``tol`` of D counts as D: a source piece that ends exactly D before a corner
+    # (the graph's) passes that corner at exactly D, and a rounding must not decide it.
+    lim = D - tol
+    ok = ~(considered & (np.minimum(d_r, d_l) < lim)).any(axis=1)
     for h in (h_r, h_l):
         d = segment_distance(h[:, None, :], E0, E1)
-        ok &= ~((d < D) & ~skip).any(axis=1)
+        ok &= ~((d < lim) & ~skip).any(axis=1)
     return ok
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from synth.occupancy import FREE, UNKNOWN, OccupancyGrid
 
-__all__ = ["GridWorld", "GridHits", "GridPlanRun", "grid_world", "cast_rays",
+__all__ = ["GridWorld", "GridHits", "GridPlanRun", "grid_world", "fine_grid", "cast_rays",
            "simulate_plan_on_grid"]
 
 
@@ -65,8 +65,35 @@ class GridHits:
     distances: np.ndarray
 
 
-def grid_world(grid: OccupancyGrid, *, radius: float = 0.0, unknown: str = "wall") -> GridWorld:
+def _dilate_rows(mask: np.ndarray, w: int) -> np.ndarray:
+    """Each row's cells within ``w`` columns of a True cell (a sliding window by cumsum)."""
+    h, n = mask.shape
+    c = np.zeros((h, n + 2 * w + 1), dtype=np.int64)
+    c[:, w + 1 : w + 1 + n] = mask
+    c = np.cumsum(c, axis=1)
+    return (c[:, 2 * w + 1 :] - c[:, : n]) > 0
+
+
+def fine_grid(grid: OccupancyGrid, factor: int) -> OccupancyGrid:
+    """``grid`` with every pixel split into ``factor`` x ``factor`` pixels (same frame).
+
+    >>> g = OccupancyGrid(np.array([[1, 0]], np.uint8), 1.0, (0.0, 0.0, 0.0))
+    >>> fine_grid(g, 2).cells.tolist(), fine_grid(g, 2).resolution
+    ([[1, 1, 0, 0], [1, 1, 0, 0]], 0.5)
+    """
+    if factor == 1:
+        return grid
+    cells = np.kron(grid.cells, np.ones((factor, factor), dtype=np.uint8))
+    return OccupancyGrid(cells, grid.resolution / factor, grid.origin, source=grid.source)
+
+
+def grid_world(grid: OccupancyGrid, *, radius: float = 0.0, unknown: str = "wall",
+               supersample: int = 1) -> GridWorld:
     """The blocked mask for a robot of ``radius`` (m).
+
+    ``supersample`` splits every pixel into that many per side first, so that a disc's
+    dilated mask is conservative by at most a *fine* pixel's diagonal (the map itself is
+    unchanged: every fine pixel keeps its pixel's class).
 
     Examples
     --------
@@ -84,6 +111,7 @@ def grid_world(grid: OccupancyGrid, *, radius: float = 0.0, unknown: str = "wall
         raise ValueError(f"unknown={unknown!r}: must be 'wall' or 'free'")
     if not (math.isfinite(radius) and radius >= 0):
         raise ValueError(f"radius must be a number >= 0, got {radius!r}")
+    grid = fine_grid(grid, int(supersample))
     wall = grid.cells != FREE
     if unknown == "free":
         wall &= grid.cells != UNKNOWN
@@ -95,13 +123,16 @@ def grid_world(grid: OccupancyGrid, *, radius: float = 0.0, unknown: str = "wall
     r_px = radius / grid.resolution
     # Gap between two unit squares whose indices differ by (dy, dx): the disc of radius R
     # around any point of one square reaches the other when the gap is <= R.
+    # Per row offset dy the reachable column offsets form one window |dx| <= half: a row
+    # shift and a sliding-window dilation each, instead of one shift per (dy, dx).
     for dy in range(-k, k + 1):
-        for dx in range(-k, k + 1):
-            if (dy, dx) == (0, 0):
-                continue
-            gap = math.hypot(max(abs(dy) - 1, 0), max(abs(dx) - 1, 0))
-            if gap <= r_px:
-                out |= base[k + dy : k + dy + h + 2, k + dx : k + dx + w + 2]
+        a = max(abs(dy) - 1, 0)
+        if a > r_px:
+            continue
+        half = int(math.floor(math.sqrt(max(r_px * r_px - a * a, 0.0)))) + 1
+        half = min(half, k)
+        rows = base[k + dy : k + dy + h + 2]
+        out |= _dilate_rows(rows, half)[:, k : k + w + 2]
     out.setflags(write=False)
     return GridWorld(grid, out, float(radius))
 

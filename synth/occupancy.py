@@ -32,7 +32,7 @@ from synth.geometry import readonly
 
 __all__ = [
     "FREE", "OCCUPIED", "UNKNOWN", "MapInfo", "OccupancyGrid", "read_map_info",
-    "read_occupancy", "label_components",
+    "read_occupancy", "label_components", "write_map",
 ]
 
 log = logging.getLogger(__name__)
@@ -279,6 +279,36 @@ def read_occupancy(source: str | Path | MapInfo) -> OccupancyGrid:
     if cells.size == 0:
         raise ModelFileError(f"{info.image}: the map image is empty")
     return OccupancyGrid(cells, info.resolution, info.origin, source=str(info.yaml_path))
+
+
+def write_map(yaml_path: str | Path, cells: np.ndarray, resolution: float,
+              origin=(0.0, 0.0, 0.0)) -> Path:
+    """Write classified cells as a ROS map: a trinary PGM beside a YAML naming it.
+
+    Free cells are written 254, occupied 0, unknown 205 (map_saver's shades), with the
+    default thresholds, so :func:`read_occupancy` reads the same cells back. Used to make
+    maps in tests and benchmarks (a crop of a real map, a synthetic room).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> cells = np.array([[OCCUPIED, FREE], [UNKNOWN, FREE]], np.uint8)
+    >>> y = write_map(Path(tempfile.mkdtemp()) / "m.yaml", cells, 0.05, (1.0, 2.0, 0.0))
+    >>> read_occupancy(y).cells.tolist(), read_map_info(y).origin
+    ([[1, 0], [2, 0]], (1.0, 2.0, 0.0))
+    """
+    from PIL import Image
+
+    yaml_path = Path(yaml_path)
+    shade = np.array([254, 0, 205], dtype=np.uint8)[np.asarray(cells, dtype=np.uint8)]
+    image = yaml_path.with_suffix(".pgm")
+    Image.fromarray(shade).save(image)
+    x, y, yaw = (float(v) for v in origin)
+    yaml_path.write_text(f"image: {image.name}\nresolution: {float(resolution)!r}\n"
+                         f"origin: [{x!r}, {y!r}, {yaw!r}]\nnegate: 0\n"
+                         f"occupied_thresh: {DEFAULT_OCCUPIED_THRESH}\n"
+                         f"free_thresh: {DEFAULT_FREE_THRESH}\nmode: trinary\n")
+    return yaml_path
 
 
 # -------------------------------------------------------------------------- labelling

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from synth.cli.common import load_model, nonneg_int, positive_float, save_plot, write_json
+from synth.cli.robot_options import add_robot_options, robot_for, robot_record
 from synth.environment import Environment
 from synth.localization import localize
 from synth.partitioning import partition
@@ -52,12 +53,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "(- for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces "
                    "(.png, .svg or .pdf)")
+    add_robot_options(p)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
     env = load_model(args.model)
+    robot = robot_for(args.model, env, args)
+    env = robot.env
     loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
                    max_bounces=int(args.max_bounces))
     print(f"localize on {env.name or args.model}: start {args.start or 'all'}, "
@@ -73,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"  {loc.reason}")
     if args.json:
-        write_json(args.json, loc.to_dict(), "localization")
+        write_json(args.json, robot_record(loc.to_dict(), robot), "localization")
     if args.plot:
         save_plot(args.plot, "plot_localization", env, loc)
     return 0 if loc.found else 1

@@ -21,6 +21,7 @@ from synth.cli.common import (
     write_json,
 )
 from synth.cli.graph_options import add_graph_options, graph_for
+from synth.cli.robot_options import add_robot_options, robot_for, robot_record
 from synth.errors import InvalidQueryError
 from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
@@ -59,12 +60,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
                    "(.png, .svg or .pdf)")
     add_graph_options(p)
+    add_robot_options(p)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``synth patrol``: 0 when a cycle exists, 1 when none does."""
     env = load_model(args.model)
+    robot = robot_for(args.model, env, args)
+    env = robot.env
     if args.edges:
         internal = []
         for k in args.edges:
@@ -85,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         d = result.to_plan_dict()
         d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
                       else {"segments": list(args.segments)})
-        write_json(args.json, d, "patrol")
+        write_json(args.json, robot_record(d, robot), "patrol")
     if args.plot and result.cycle is not None:
         save_plot(args.plot, "plot_patrol", G, result)
     return 0 if result.cycle is not None else 1
