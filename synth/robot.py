@@ -116,8 +116,9 @@ def robot_environment(env: Environment, *, radius: float = 0.0, clearance: float
 
 
 def wall_contacts(plan: dict, robot: RobotEnvironment) -> list[dict]:
-    """Where each stage's disc touches the real walls: the target piece's ends moved onto the
-    nearest points of the original boundary.
+    """Where each stage's disc touches the real walls: the ends of where it lands (the target
+    piece less the clearance at both ends) moved onto the nearest points of the original
+    boundary.
 
     Returns one dict per stage: ``stage``, ``points`` (the two contact points, model units),
     and, when both lie on one real edge, ``edge`` (the user's ``eK``) and ``interval`` (arc
@@ -131,8 +132,8 @@ def wall_contacts(plan: dict, robot: RobotEnvironment) -> list[dict]:
     >>> plan = {"stages": [{"to_endpoints": [[3.5, 2.5], [0.5, 2.5]]}],
     ...         "goal": {"interval": [1.0, 2.0]}}
     >>> c = wall_contacts(plan, r)[0]
-    >>> c["edge"], c["interval"], c["points"]
-    ('e2', [1.5, 2.5], [[2.5, 3.0], [1.5, 3.0]])
+    >>> c["edge"], [round(v, 6) for v in c["interval"]]
+    ('e2', [1.5, 2.5])
     """
     walls = robot.walls
     boundary = walls.polygon().boundary
@@ -144,7 +145,11 @@ def wall_contacts(plan: dict, robot: RobotEnvironment) -> list[dict]:
         lo, hi = (plan["goal"]["interval"] if k == len(stages) - 1 and plan.get("goal")
                   else (0.0, ln))
         t = (b - a) / ln
-        ends = [a + lo * t, a + hi * t]
+        # Where the centre lands: at least the clearance inside the piece (and a hair
+        # inside, so that a piece ending at a rounded corner is not taken for the wall next
+        # to it, which lies exactly as far).
+        inset = min(max(robot.clearance, 1e-6 * ln), 0.5 * (hi - lo))
+        ends = [a + (lo + inset) * t, a + (hi - inset) * t]
         pts = [boundary.interpolate(boundary.project(Point(p))) for p in ends]
         xy = [[round(q.x, 12), round(q.y, 12)] for q in pts]
         rec = {"stage": k, "points": xy}

@@ -250,6 +250,7 @@ def check_outputs(args: argparse.Namespace) -> None:
     check_out_path(getattr(args, "json", None), "--json")
     check_plot_path(getattr(args, "plot", None))
     check_out_path(getattr(args, "out", None), "--out")
+    check_out_path(getattr(args, "geojson", None), "--geojson")
 
 
 def save_plot(path: str, draw: str, /, *args, **kwargs) -> None:

@@ -1,0 +1,109 @@
+"""``--radius``, ``--clearance`` and ``--geojson`` on the planning commands (issue 11)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from synth.certify import certify_plan
+from synth.cli import main
+from synth.map_import import import_map
+from synth.occupancy import FREE, OCCUPIED, write_map
+
+
+def _run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def slanted(tmp_path_factory):
+    """A 60 x 40 pixel room (5 cm pixels) whose left wall is a 1-in-4 staircase, so the
+    import's Hausdorff distance (the default clearance) is not zero."""
+    cells = np.full((40, 60), OCCUPIED, np.uint8)
+    for r in range(2, 38):
+        cells[r, 2 + (37 - r) // 4 : 58] = FREE
+    return write_map(tmp_path_factory.mktemp("slanted") / "slanted.yaml", cells, 0.05,
+                     (-1.0, 2.0, 0.0))
+
+
+def test_default_clearance_of_a_map_is_its_recorded_error(capsys, tmp_path, slanted):
+    imp = import_map(slanted)
+    assert imp.hausdorff > 0
+    out = tmp_path / "p.json"
+    gj = tmp_path / "p.geojson"
+    code, text, err = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
+                           "--objective", "widest", "--json", out, "--geojson", gj, "--quiet")
+    assert code in (0, 1), err
+    d = json.loads(out.read_text())
+    assert d["environment"]["clearance"] == pytest.approx(imp.hausdorff)
+    assert d["robot"]["clearance"] == pytest.approx(imp.hausdorff)
+    if code == 0:
+        assert certify_plan(d) == []
+        g = json.loads(gj.read_text())
+        stages = [f for f in g["features"] if f["properties"]["role"] == "stage"]
+        assert len(stages) == len(d["stages"])
+        for f, s in zip(stages, d["stages"], strict=True):
+            assert f["geometry"]["type"] == "LineString"
+            assert f["properties"]["actions"] == s["actions"]
+        # Map frame: every stage line starts on the map (origin (-1, 2), 3 x 2 m).
+        for f in stages:
+            x, y = f["geometry"]["coordinates"][0]
+            assert -1.0 <= x <= 2.0 and 2.0 <= y <= 4.0
+
+
+def test_clearance_zero_gives_the_plain_plan_file(capsys, tmp_path, slanted):
+    out = tmp_path / "p.json"
+    code, _, err = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
+                        "--objective", "fewest", "--clearance", "0", "--json", out, "--quiet")
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert "clearance" not in d["environment"] and "robot" not in d
+
+
+def test_radius_reports_contacts_on_the_real_walls(capsys, tmp_path, slanted):
+    out = tmp_path / "p.json"
+    code, text, err = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
+                           "--objective", "fewest", "--radius", "0.3", "--clearance", "0",
+                           "--json", out, "--quiet")
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["robot"]["radius"] == 0.3
+    walls = import_map(slanted).env.polygon().boundary
+    from shapely.geometry import Point
+
+    for c, s in zip(d["robot"]["wall_contacts"], d["stages"], strict=True):
+        for p in c["points"]:
+            assert walls.distance(Point(p)) < 1e-9  # on a real wall
+        # ... at the radius (plus the erosion's arc bound) from the centre's target line
+        a, b = np.asarray(s["to_endpoints"], float)
+        t = (b - a) / np.linalg.norm(b - a)
+        for p in c["points"]:
+            q = np.asarray(p) - a
+            off = abs(t[0] * q[1] - t[1] * q[0])
+            assert 0.3 - 1e-9 <= off <= 0.3 + 0.05 / 4 + 1e-9
+    assert "contacts on the real walls (radius 0.3)" in text
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--radius", "-1"], "--radius"),
+    (["--clearance", "nan"], "--clearance"),
+    (["--radius", "5"], "erodes the free region to nothing"),
+])
+def test_bad_robot_options_are_one_line_exit_2(capsys, slanted, argv, needle):
+    code, _, err = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2", *argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+@pytest.mark.parametrize("command", ["plan", "patrol", "localize"])
+def test_help_states_defaults_and_units(capsys, command):
+    main([command, "--help"])  # main turns argparse's exit into a status
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--radius R robot radius, model units (metres for a map)" in text
+    assert "(default 0: a point robot)" in text
+    assert "--clearance D" in text and "(default: for a ROS map .yaml" in text
+    if command == "plan":
+        assert "--geojson OUT" in text and "(default: not written)" in text
