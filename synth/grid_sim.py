@@ -289,7 +289,8 @@ def _wall_of(edges: np.ndarray, a, b, tol: float):
 
 
 
-def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target) -> GridHits:
+def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target,
+                    shift: float = 0.0) -> GridHits:
     """:func:`cast_rays`, passing through contacts within ``reach`` of the departure wall.
 
     The polygon's wall is straight; the map's is a pixel staircase within ``reach`` of it,
@@ -298,6 +299,8 @@ def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target) -> Gr
     that close to the segment it leaves (from ``a`` to ``b``) is passed and the march goes
     on along the same ray. Every other contact counts, and so does one that is also within
     ``reach`` of the stage's ``target`` piece ``(a, b, lo, hi)`` (a corner shared by both).
+    Contacts are judged at the centre less ``shift`` along the face normal (the disc's
+    touching point, for plans made for a point).
     """
     hit = cast_rays(world, pos, th)
     pts, cells, normals, dist = (np.array(x) for x in (hit.points, hit.cells, hit.normals,
@@ -305,8 +308,9 @@ def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target) -> Gr
     todo = np.arange(len(pts))
     h, w = world.grid.shape
     for _ in range(2 * (h + w)):  # a ray meets at most one step per pixel row or column
-        own = _piece_distance(pts[todo], a, b, 0.0, float(np.hypot(*(b - a)))) <= reach
-        own &= _piece_distance(pts[todo], *target) > reach
+        at = pts[todo] - shift * normals[todo]
+        own = _piece_distance(at, a, b, 0.0, float(np.hypot(*(b - a)))) <= reach
+        own &= _piece_distance(at, *target) > reach
         todo = todo[own]
         if not len(todo):
             break
@@ -321,7 +325,7 @@ def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target) -> Gr
 
 
 def simulate_plan_on_grid(plan, world: GridWorld, *, robots: int = 200, seed: int = 0,
-                          reach: float) -> GridPlanRun:
+                          reach: float, judge: str = "centre") -> GridPlanRun:
     """Fly robots through a navigation plan on the occupancy grid (not on its polygon).
 
     Every robot starts at a uniform random point of the plan's start set; at each stage it
@@ -351,6 +355,13 @@ def simulate_plan_on_grid(plan, world: GridWorld, *, robots: int = 200, seed: in
         polygon's deviation from the pixel walls (the import's Hausdorff distance, plus the
         erosion's arc bound for a disc) plus the march's own error (none on a pixel face
         for a point, up to a pixel diagonal earlier for a disc).
+    judge : {"centre", "wall"}
+        ``"centre"`` (a plan for the centre: made on the eroded polygon): the plan's points
+        are the centre's, and so are the contacts judged. ``"wall"`` (a plan made for a
+        point, flown by a disc): the plan's points are on the real walls; the disc starts
+        with its centre the radius off the start wall, and a stage reaches its target when
+        the point where the disc touches (the centre less the radius along the face
+        normal) is within ``reach`` of it.
 
     Returns
     -------
@@ -384,8 +395,13 @@ def simulate_plan_on_grid(plan, world: GridWorld, *, robots: int = 200, seed: in
     edges = _edges(d.get("environment"))
     s0, s1 = (np.asarray(p, float) for p in d["start"]["endpoints"])
     lo, hi = d["start"]["interval"]
+    if judge not in ("centre", "wall"):
+        raise ValueError(f"judge={judge!r}: must be 'centre' or 'wall'")
+    by_wall = judge == "wall"
     tan = (s1 - s0) / np.hypot(*(s1 - s0))
     pos = s0 + rng.uniform(lo, hi, n)[:, None] * tan
+    if by_wall:  # the disc's centre, the radius off its start wall into free space
+        pos = pos + world.radius * np.array([-tan[1], tan[0]])
     alive = np.ones(n, dtype=bool)
     for k, st in enumerate(stages):
         a, b = (np.asarray(p, float) for p in st["from_endpoints"])
@@ -400,8 +416,11 @@ def simulate_plan_on_grid(plan, world: GridWorld, *, robots: int = 200, seed: in
         else:
             glo, ghi = 0.0, float(np.hypot(*(tb - ta)))
         wa, wb = _wall_of(edges, a, b, reach)
-        hit = _leave_own_wall(world, pos[idx], th[idx], wa, wb, reach, (ta, tb, glo, ghi))
-        dist = _piece_distance(hit.points, ta, tb, glo, ghi)
+        shift = world.radius if by_wall else 0.0
+        hit = _leave_own_wall(world, pos[idx], th[idx], wa, wb, reach, (ta, tb, glo, ghi),
+                              shift)
+        judged = hit.points - shift * hit.normals
+        dist = _piece_distance(judged, ta, tb, glo, ghi)
         ok = dist <= reach
         contacts[idx, k] = hit.points
         walls[idx, k] = hit.points - world.radius * hit.normals

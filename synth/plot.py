@@ -555,3 +555,36 @@ def plot_map_import(imp: MapImport, *, ax=None, title: str | None = None):
     ax.set_title(title or (f"{imp.env.name}: {imp.env.n_edges} vertices, "
                            f"{len(imp.env.holes)} holes, Hausdorff {imp.hausdorff:.3g} m"))
     return ax
+
+
+def plot_plan_on_map(imp: MapImport, plan: dict, *, run=None, ax=None,
+                     title: str | None = None):
+    """A plan over its map image, axes in map metres: the imported polygon
+    (:func:`plot_map_import`), the plan environment's rings (eroded for a disc) dashed, each
+    stage's middle ray, and, given a :class:`synth.grid_sim.GridPlanRun`, the robots' contact
+    points on the grid (green: reached the goal, red: missed a wall). Maps without yaw only
+    (the contacts are drawn in the map frame)."""
+    from synth.robot import plan_geojson  # a helper stage before the figures
+
+    ax = plot_map_import(imp, ax=ax, title=title or "")
+    env = plan["environment"]
+    for ring in [env["outer"], *env.get("holes", [])]:
+        xy = np.vstack([ring, ring[:1]])
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:gray", lw=0.6, ls="--")
+    for f in plan_geojson(plan)["features"]:
+        role = f["properties"]["role"]
+        if role in ("stage", "start", "goal"):
+            xy = np.asarray(f["geometry"]["coordinates"])
+            style = {"stage": ("tab:orange", 1.2), "start": ("tab:green", 3.0),
+                     "goal": ("tab:purple", 3.0)}[role]
+            ax.plot(xy[:, 0], xy[:, 1], color=style[0], lw=style[1])
+    if run is not None:
+        ok = run.failed_stage < 0
+        for mask, color in ((ok, "tab:green"), (~ok, "tab:red")):
+            pts = run.contacts[mask].reshape(-1, 2)
+            pts = pts[np.isfinite(pts).all(axis=1)]
+            if len(pts):
+                ax.plot(pts[:, 0], pts[:, 1], ".", ms=2, color=color)
+        if title is None:
+            ax.set_title(f"{run.failures}/{run.robots} robots missed a wall on the grid")
+    return ax

@@ -94,7 +94,8 @@ def fly(imp, radius: float, clearance: float, *, sim_radius: float, robots: int 
             d = p.to_dict()
             assert certify_plan(d) == []
             run = simulate_plan_on_grid(d, world, robots=robots, seed=a * 1000 + b,
-                                        reach=reach)
+                                        reach=reach,
+                                        judge="wall" if sim_radius > plan_radius else "centre")
             fails += run.failures
             total += run.robots
             plans += 1
@@ -129,7 +130,7 @@ def test_disc_robot_plans_reach_their_walls_on_the_grid(room):
     R = 0.2
     D = room.hausdorff + RES / 4
     fails, total, plans = fly(room, R, D, sim_radius=R)
-    # The point robot's plans (no erosion), flown by the same disc.
+    # The point robot's plans (no erosion), flown by the same disc: judged where it touches.
     fails_p, total_p, plans_p = fly(room, R, 0.0, sim_radius=R, plan_radius=0.0)
     print(f"\ndisc R={R}: radius plan {fails}/{total} robots failed ({plans} plans); "
           f"point plan with a disc: {fails_p}/{total_p} ({plans_p} plans)")
