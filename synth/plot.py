@@ -563,7 +563,20 @@ def plot_plan_on_map(imp: MapImport, plan: dict, *, run=None, ax=None,
     (:func:`plot_map_import`), the plan environment's rings (eroded for a disc) dashed, each
     stage's middle ray, and, given a :class:`synth.grid_sim.GridPlanRun`, the robots' contact
     points on the grid (green: reached the goal, red: missed a wall). Maps without yaw only
-    (the contacts are drawn in the map frame)."""
+    (the contacts are drawn in the map frame).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from synth.map_import import import_map
+    >>> from synth.occupancy import write_map
+    >>> cells = np.ones((6, 8), np.uint8); cells[1:-1, 1:-1] = 0
+    >>> imp = import_map(write_map(Path(tempfile.mkdtemp()) / "box.yaml", cells, 0.5))
+    >>> ax = plot_plan_on_map(imp, {"environment": imp.env.to_dict(), "stages": []})
+    >>> ax.get_xlabel(), ax.get_ylabel()
+    ('x (m)', 'y (m)')
+    """
     from synth.robot import plan_geojson  # a helper stage before the figures
 
     ax = plot_map_import(imp, ax=ax, title=title or "")
