@@ -57,12 +57,15 @@ class GridHits:
         Unit normal of the pixel face crossed, pointing back into free space (map frame).
     distances : ndarray, shape (n,)
         Travel from the start (m).
+    free_from : ndarray, shape (n,), optional
+        Travel (m) until the ray first entered a free cell (0 for a start in free space).
     """
 
     points: np.ndarray
     cells: np.ndarray
     normals: np.ndarray
     distances: np.ndarray
+    free_from: np.ndarray | None = None
 
 
 def _dilate_rows(mask: np.ndarray, w: int) -> np.ndarray:
@@ -179,6 +182,7 @@ def cast_rays(world: GridWorld, starts, headings) -> GridHits:
     # A ray stops at a blocked cell only after it has been in a free one: a start on (or,
     # for a disc, just inside the dilation of) the wall it bounced from is left first.
     escaped = np.zeros(n, dtype=bool)
+    t_free = np.zeros(n)
     limit = 4 * (h + w) + 8
     for _ in range(limit):
         idx = np.nonzero(live)[0]
@@ -190,6 +194,8 @@ def cast_rays(world: GridWorld, starts, headings) -> GridHits:
         cols = np.clip(c[:, 0] + 1, 0, w + 1)
         wall = blocked[rows, cols]
         stop = ~inside | (wall & escaped[idx])
+        first = idx[~wall & ~escaped[idx]]  # entering free space now: where it left the wall
+        t_free[first] = np.nan_to_num(t_hit[first], nan=0.0)
         escaped[idx] |= ~wall
         done = idx[stop]
         live[done] = False
@@ -211,7 +217,7 @@ def cast_rays(world: GridWorld, starts, headings) -> GridHits:
     normals = normal_px @ np.array([[c, -s], [s, c]]).T
     cells = np.stack([h - 1 - cell[:, 1], cell[:, 0]], axis=1)
     return GridHits(points=grid.to_map(pts_px), cells=cells, normals=normals,
-                    distances=t_hit * grid.resolution)
+                    distances=t_hit * grid.resolution, free_from=t_free * grid.resolution)
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,9 +324,18 @@ def _leave_own_wall(world: GridWorld, pos, th, a, b, reach: float, target,
         # the step's blocked cells and goes on from the next free one.
         nudge = 1e-6 * world.grid.resolution
         d = np.stack([np.cos(th[todo]), np.sin(th[todo])], axis=1)
-        again = cast_rays(world, pts[todo] + nudge * d, th[todo])
-        pts[todo], cells[todo], normals[todo] = again.points, again.cells, again.normals
-        dist[todo] += again.distances
+        start = pts[todo] + nudge * d
+        again = cast_rays(world, start, th[todo])
+        # Through a step of the wall only: where the ray comes out into free space again must
+        # still be within ``reach`` of that wall (else it went through a corner: the contact
+        # stands and the robot has missed, or reached, whatever it hit).
+        out = start + d * again.free_from[:, None]
+        hugs = _piece_distance(out - shift * normals[todo], a, b, 0.0,
+                               float(np.hypot(*(b - a)))) <= reach
+        todo = todo[hugs]
+        pts[todo], cells[todo] = again.points[hugs], again.cells[hugs]
+        normals[todo] = again.normals[hugs]
+        dist[todo] += again.distances[hugs]
     return GridHits(points=pts, cells=cells, normals=normals, distances=dist)
 
 
