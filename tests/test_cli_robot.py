@@ -35,24 +35,25 @@ def test_default_clearance_of_a_map_is_its_recorded_error(capsys, tmp_path, slan
     assert imp.hausdorff > 0
     out = tmp_path / "p.json"
     gj = tmp_path / "p.geojson"
-    code, text, err = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
-                           "--objective", "widest", "--json", out, "--geojson", gj, "--quiet")
-    assert code in (0, 1), err
+    code, text, err = _run(capsys, "plan", slanted, "--start", "0:0.3:0.6", "--goal", "e2",
+                           "--objective", "widest", "--json", out, "--geojson", gj, "--quiet",
+                           "--plot", tmp_path / "p.png")
+    assert code == 0, err
+    assert (tmp_path / "p.png").stat().st_size > 0
     d = json.loads(out.read_text())
     assert d["environment"]["clearance"] == pytest.approx(imp.hausdorff)
     assert d["robot"]["clearance"] == pytest.approx(imp.hausdorff)
-    if code == 0:
-        assert certify_plan(d) == []
-        g = json.loads(gj.read_text())
-        stages = [f for f in g["features"] if f["properties"]["role"] == "stage"]
-        assert len(stages) == len(d["stages"])
-        for f, s in zip(stages, d["stages"], strict=True):
-            assert f["geometry"]["type"] == "LineString"
-            assert f["properties"]["actions"] == s["actions"]
-        # Map frame: every stage line starts on the map (origin (-1, 2), 3 x 2 m).
-        for f in stages:
-            x, y = f["geometry"]["coordinates"][0]
-            assert -1.0 <= x <= 2.0 and 2.0 <= y <= 4.0
+    assert certify_plan(d) == []
+    g = json.loads(gj.read_text())
+    stages = [f for f in g["features"] if f["properties"]["role"] == "stage"]
+    assert len(stages) == len(d["stages"])
+    for f, s in zip(stages, d["stages"], strict=True):
+        assert f["geometry"]["type"] == "LineString"
+        assert f["properties"]["actions"] == s["actions"]
+    # Map frame: every stage line starts on the map (origin (-1, 2), 3 x 2 m).
+    for f in stages:
+        x, y = f["geometry"]["coordinates"][0]
+        assert -1.0 <= x <= 2.0 and 2.0 <= y <= 4.0
 
 
 def test_clearance_zero_gives_the_plain_plan_file(capsys, tmp_path, slanted):
@@ -107,3 +108,11 @@ def test_help_states_defaults_and_units(capsys, command):
     assert "--clearance D" in text and "(default: for a ROS map .yaml" in text
     if command == "plan":
         assert "--geojson OUT" in text and "(default: not written)" in text
+
+
+def test_whole_edge_start_with_clearance_is_no_strategy(capsys, slanted):
+    """From the whole floor (its corners included) nothing can land the clearance inside
+    the next wall: an answer (exit 1), not an error."""
+    code, text, _ = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
+                         "--objective", "widest", "--quiet")
+    assert code == 1 and "infeasible" in text

@@ -30,6 +30,7 @@ from synth.cli.graph_options import add_graph_options, graph_for
 from synth.cli.robot_options import (
     add_robot_options,
     format_contacts,
+    map_import_of,
     robot_for,
     robot_record,
     trim_whole_segment,
@@ -193,7 +194,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
-                   "(.png, .svg or .pdf)")
+                   "(.png, .svg or .pdf; for a ROS map .yaml: the first plan over the map "
+                   "image, axes in metres)")
     add_graph_options(p)
     add_robot_options(p, geojson=True)
     return p
@@ -255,7 +257,10 @@ def run(args: argparse.Namespace) -> int:
             d = plan.to_dict()
             contacts = wall_contacts(d, robot) if robot.radius > 0 and d["stages"] else None
             write_json(path, plan_geojson(d, contacts=contacts))
-    if args.plot:
+    imp = map_import_of(args.model) if args.plot else None
+    if args.plot and imp is not None and imp.grid.origin[2] == 0.0:  # over the map image
+        save_plot(args.plot, "plot_plan_on_map", imp, plans[0].to_dict())
+    elif args.plot:
         save_plot(args.plot, "plot_plans", plans, partition=G.graph["partition"], robots=100,
                   seed=0)
     return 0 if all(p.found for p in plans) else 1

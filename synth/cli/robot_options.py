@@ -20,7 +20,7 @@ from pathlib import Path
 from synth.errors import InvalidQueryError, SynthError
 from synth.robot import RobotEnvironment, robot_environment, wall_contacts
 
-__all__ = ["add_robot_options", "robot_for", "robot_record", "map_provenance",
+__all__ = ["add_robot_options", "robot_for", "robot_record", "map_provenance", "map_import_of",
            "trim_whole_segment", "format_contacts"]
 
 
@@ -55,6 +55,22 @@ def add_robot_options(p: argparse.ArgumentParser, *, geojson: bool = False) -> N
                        help="also write the plan as GeoJSON: stages as LineStrings with "
                             "their action intervals (radians) as properties, in the model's "
                             "frame (the map frame, metres, for a map) (default: not written)")
+
+
+def map_import_of(source: str | None):
+    """The :class:`synth.map_import.MapImport` of a ROS map ``.yaml`` source (imported with
+    the defaults), for figures over the map image; None for any other source.
+
+    >>> map_import_of("two_rooms") is None
+    True
+    """
+    if not source or Path(source).suffix.lower() not in (".yaml", ".yml"):
+        return None
+    if not Path(source).is_file():
+        return None
+    from synth.map_import import import_map
+
+    return import_map(source)
 
 
 def map_provenance(source: str | None) -> dict | None:
