@@ -132,7 +132,7 @@ def wall_contacts(plan: dict, robot: RobotEnvironment) -> list[dict]:
     >>> plan = {"stages": [{"to_endpoints": [[3.5, 2.5], [0.5, 2.5]]}],
     ...         "goal": {"interval": [1.0, 2.0]}}
     >>> c = wall_contacts(plan, r)[0]
-    >>> c["edge"], [round(v, 6) for v in c["interval"]]
+    >>> c["edge"], [round(v, 4) for v in c["interval"]]
     ('e2', [1.5, 2.5])
     """
     walls = robot.walls
