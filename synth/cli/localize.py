@@ -14,6 +14,7 @@ import argparse
 
 from synth.cli.common import load_model, nonneg_int, positive_float, save_plot, write_json
 from synth.cli.graph_options import add_quiet, progress_for
+from synth.cli.robot_options import add_robot_options, robot_for, robot_record
 from synth.environment import Environment
 from synth.localization import localize
 from synth.partitioning import partition
@@ -61,6 +62,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "(- for standard output; default: not written)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the final pieces "
                    "(.png, .svg or .pdf; default: not drawn)")
+    add_robot_options(p)
     add_quiet(p)
     return p
 
@@ -68,6 +70,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Run ``synth localize``; prints a summary, returns 0 (found) or 1 (none found)."""
     env = load_model(args.model)
+    robot = robot_for(args.model, env, args)
+    env = robot.env
     cb, stop = progress_for(args)
     try:
         loc = localize(env, parse_start_pieces(args.start, env), epsilon=args.epsilon,
@@ -93,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {env.edge_name(e):>5}  [{ua:.4f}, {ub:.4f}]  length {b - a:.4g}")
     print(f"  {loc.reason}")
     if args.json:
-        write_json(args.json, loc.to_dict(), "localization")
+        write_json(args.json, robot_record(loc.to_dict(), robot), "localization")
     if args.plot:
         save_plot(args.plot, "plot_localization", env, loc)
     return 0 if loc.found else 1
