@@ -10,6 +10,14 @@ query is answered in three steps:
    or contraction come from convex programs compiled once per cycle length.
 3. **The cycle** (:func:`synth.cycles.cycle_data`): for the chosen nominal headings, the
    limit cycle, its contraction and confinement, and the laps to reach ε (Corollary 4).
+4. **Invariant sets** (:mod:`synth.invariant`), when no cycle is safe from whole segments:
+   candidate cycles over every visible arc, each answered with position sets that the lap
+   maps into themselves and that every stage is safe from (certified for those sets).
+
+A cycle whose contacts collapse onto vertices, whose invariant sets shrink onto a vertex, or
+whose accuracy is below ``Tolerances.accuracy_floor`` is *degenerate*: the planner prefers a
+non-degenerate candidate when one exists and names the degeneracy in ``reason`` and
+``warnings`` otherwise.
 
 :func:`convex_patrol` is the constant fixed-angle patrol of all edges of a convex polygon in
 counter-clockwise order (Lemma 3, Theorem 1: :mod:`synth.cycles`). The table ``synth patrol``
@@ -40,6 +48,7 @@ from synth.certify import certify_plan
 from synth.cycles import CycleData, convex_ring, cycle_data
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
+from synth.invariant import InvariantCycle, invariant_cycle
 from synth.optimize import (
     DEFAULT_MARGIN,
     CycleSolution,
@@ -58,6 +67,7 @@ from synth.patrol_query import (
 )
 from synth.plan import Plan, PlanSet, Stage
 from synth.status import Outcome, Status, accuracy_warnings, timings
+from synth.environment import Piece
 from synth.transition import beam_is_safe, hit_affine
 
 # The request type and its objective names are the planner's too (re-exported).
@@ -102,7 +112,14 @@ class PatrolResult(Outcome):
     solves : int
         Convex problems solved.
     verified : bool
-        Every stage re-checked by :func:`synth.transition.beam_is_safe` over its interval.
+        Every stage re-checked by :func:`synth.transition.beam_is_safe` over its interval
+        (from its whole segment, or from its invariant set).
+    sets : (L, 2) float
+        Invariant position set of each stage's source, arc lengths along its segment: the
+        whole segments for a whole-segment cycle, smaller sets for an invariant patrol
+        (empty when none is found).
+    invariant : bool
+        The cycle is safe only from its invariant sets (found by :mod:`synth.invariant`).
     timings : mapping
         Seconds: ``candidates``, ``optimise``, ``cycle``, ``total``.
     """
@@ -126,6 +143,8 @@ class PatrolResult(Outcome):
     verified: bool = False
     timings: Mapping[str, float] = field(default_factory=timings)
     partition: Partition | None = field(default=None, repr=False)
+    sets: np.ndarray = field(default_factory=lambda: readonly(np.zeros((0, 2))))
+    invariant: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))
@@ -144,19 +163,17 @@ class PatrolResult(Outcome):
     @property
     def warnings(self) -> tuple[str, ...]:
         """Why a found cycle is degenerate: accuracy below the floor, a stage grazing its
-        wall, or a limit cycle collapsed onto a vertex (every contact at a segment end)."""
+        wall, a limit cycle collapsed onto a vertex (every contact at a segment end), or
+        invariant sets shrunk onto a vertex."""
         if not self.found:
             return ()
-        tol = self.partition.env.tolerances
-        out = list(accuracy_warnings(self.required_accuracy, tol.accuracy_floor,
-                                     [tuple(iv) for iv in self.intervals]))
-        ln = self.partition.seg_length[list(self.segments)]
-        pos = np.asarray(self.cycle.positions)
-        near = np.minimum(pos, ln - pos) <= tol.feature
-        if near.all():
-            out.append("the limit cycle collapses onto the corners of its segments (every "
-                       "contact within the feature size of a vertex): degenerate")
-        return tuple(out)
+        return _degeneracy(self.partition, self.segments, self.intervals, self.cycle,
+                           self.sets if self.invariant else None)
+
+    @property
+    def degenerate(self) -> bool:
+        """A found cycle with a warning (see :attr:`warnings`)."""
+        return bool(self.warnings)
 
     def to_plan(self, *, certify: bool = True) -> Plan:
         """The patrol as a plan record (kind "patrol": stages from the cycle's first segment
@@ -190,15 +207,13 @@ class PatrolResult(Outcome):
             extra["tradeoff"] = [[float(r), _num(w)] for r, w in self.curve]
         start, stages = None, ()
         if self.found:
-            segs = self.segments
-            start = PlanSet((segs[0],), int(part.seg_edge[segs[0]]), _ends(part, segs[0]),
-                            (0.0, float(part.seg_length[segs[0]])))
-            stages = tuple(
-                Stage((int(a),), (int(b),), _ends(part, a), _ends(part, b),
-                      (float(self.intervals[k][0]), float(self.intervals[k][1])),
-                      float(self.nominal[k]))
-                for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)))
+            stages = _cycle_stages(part, self.segments, self.intervals, self.nominal,
+                                   self.sets if self.invariant else None)
+            start = _first_set(part, self.segments[0],
+                               self.sets[0] if self.invariant else None)
             extra["cycle"] = self.cycle.to_dict()
+            extra["invariant"] = bool(self.invariant)
+            extra["invariant_sets"] = _sets_json(part, self.segments, self.sets)
         plan = Plan(environment=part.env, start=start, goal=start, stages=stages,
                     constant=bool(q.constant), objective=q.objective, value=self.value,
                     status=self.status, reason=self.reason, max_bounces=q.max_bounces or 0,
@@ -220,6 +235,68 @@ def _num(v):
 
 def _ends(part: Partition, s: int) -> tuple:
     return tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s]))
+
+
+def _edge_points(part: Partition, s: int, lo: float, hi: float) -> tuple:
+    """Endpoints of arc lengths [lo, hi] of segment s (the line a tracked set lies on)."""
+    a, b = part.seg_start[s], part.seg_end[s]
+    t = (b - a) / part.seg_length[s]
+    p, q = a + t * lo, a + t * hi
+    return (float(p[0]), float(p[1])), (float(q[0]), float(q[1]))
+
+
+def _first_set(part: Partition, s0: int, first) -> PlanSet:
+    ln = float(part.seg_length[s0])
+    iv = (0.0, ln) if first is None else (float(first[0]), float(first[1]))
+    return PlanSet((s0,), int(part.seg_edge[s0]), _ends(part, s0), iv)
+
+
+def _cycle_stages(part: Partition, segs, intervals, nominal, sets) -> tuple[Stage, ...]:
+    """The lap's stages. With invariant ``sets`` every stage but the first starts from its
+    set's line piece and every stage but the last ends on the next one's (DESIGN §1 funnel
+    reading: the first source and last target are the start set on its segment)."""
+    L = len(segs)
+    out = []
+    for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
+        if sets is None:
+            fe, te = _ends(part, a), _ends(part, b)
+        else:
+            fe = _ends(part, a) if k == 0 else _edge_points(part, a, *sets[k])
+            te = _ends(part, b) if k == L - 1 else _edge_points(part, b, *sets[k + 1])
+        out.append(Stage((int(a),), (int(b),), fe, te,
+                         (float(intervals[k][0]), float(intervals[k][1])), float(nominal[k])))
+    return tuple(out)
+
+
+def _sets_json(part: Partition, segs, sets) -> list:
+    return [{"segment": int(s), "edge": int(part.seg_edge[s]),
+             "interval": [float(iv[0]), float(iv[1])],
+             "edge_interval": [float(part.seg_offset[s] + iv[0]),
+                               float(part.seg_offset[s] + iv[1])]}
+            for s, iv in zip(segs, sets, strict=True)]
+
+
+def _degeneracy(part: Partition, segs, intervals, cycle, sets) -> tuple[str, ...]:
+    """The warnings of a found cycle (see :attr:`PatrolResult.warnings`)."""
+    tol = part.env.tolerances
+    iv = np.asarray(intervals, dtype=float)
+    acc = 0.5 * float((iv[:, 1] - iv[:, 0]).min())
+    out = list(accuracy_warnings(acc, tol.accuracy_floor, [tuple(v) for v in iv]))
+    ln = part.seg_length[list(segs)]
+    pos = np.asarray(cycle.positions)
+    near = np.minimum(pos, ln - pos) <= tol.feature
+    if near.all():
+        out.append("the limit cycle collapses onto the corners of its segments (every "
+                   "contact within the feature size of a vertex): degenerate")
+    if sets is not None:
+        st = np.asarray(sets, dtype=float)
+        tiny = (st[:, 1] - st[:, 0] <= tol.feature) & (
+            (st[:, 1] <= tol.feature) | (st[:, 0] >= ln - tol.feature))
+        if tiny.any():
+            k = int(np.argmax(tiny))
+            out.append(f"the invariant set of stage {k + 1} shrinks onto a vertex of segment "
+                       f"{int(segs[k])}: degenerate")
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------- planner
@@ -261,11 +338,15 @@ def _upper_bound(st: Stages, query: PatrolQuery) -> float:
 
 
 def _best(G, cands, query, bank, rho, stages_of):
-    """Best candidate for one budget: (index, solution, tried, solves, reasons)."""
-    best_i, best, tried, solves, reasons = None, None, 0, 0, []
+    """Best candidate for one budget: (index, solution, tried, solves, reasons).
+
+    A non-degenerate candidate beats every degenerate one (:func:`_degeneracy`); among
+    equals the objective decides."""
+    part = G.graph["partition"]
+    best_i, best, best_key, tried, solves, reasons = None, None, None, 0, 0, []
     for i, cyc in enumerate(cands.cycles):
         st = stages_of(i)
-        if query.objective != "contraction" and best is not None:
+        if query.objective != "contraction" and best is not None and best_key[0]:
             # Width cannot exceed the narrowest safe interval: skip hopeless candidates.
             if _upper_bound(st, query) <= best.width:
                 continue
@@ -275,13 +356,43 @@ def _best(G, cands, query, bank, rho, stages_of):
         if not sol.found:
             reasons.append(sol.reason)
             continue
-        if not _verify(G.graph["partition"], cyc, sol.intervals):
+        if not _verify(part, cyc, sol.intervals):
             reasons.append(f"cycle {cyc}: intervals failed the geometric re-check")
             log.warning("patrol: candidate %s failed beam_is_safe; dropped", cyc)
             continue
-        if best is None or _score(sol, query.objective) > _score(best, query.objective) + 1e-12:
-            best_i, best = i, sol
+        data = cycle_data(part, cyc, sol.nominal, sol.intervals, epsilon=query.epsilon)
+        key = (not _degeneracy(part, cyc, sol.intervals, data, None),
+               _score(sol, query.objective))
+        if best is None or key[0] > best_key[0] or (
+                key[0] == best_key[0] and key[1] > best_key[1] + 1e-12):
+            best_i, best, best_key = i, sol, key
     return best_i, best, tried, solves, reasons
+
+
+def _invariant_best(G, query, bank):
+    """Best invariant patrol over the candidate cycles of every visible arc:
+    (InvariantCycle or None, CandidateSet, reasons)."""
+    part = G.graph["partition"]
+    cands = candidate_cycles(G, query, safe_only=False)
+    best, best_key, reasons = None, None, []
+    for cyc in cands.cycles:
+        inv = invariant_cycle(G, cyc, rho=query.rho, objective=(
+            "contraction" if query.objective == "contraction" else "width"),
+            width=query.width, constant=query.constant, margin=query.margin,
+            epsilon=query.epsilon, bank=bank)
+        if not inv.found:
+            reasons.append(inv.reason)
+            continue
+        if query.objective == "contraction" and not inv.worst_contraction < 1.0:
+            reasons.append(f"cycle {cyc}: does not contract")
+            continue
+        clean = not _degeneracy(part, cyc, inv.intervals, inv.cycle, inv.sets)
+        score = (-math.log(max(inv.worst_contraction, 1e-300))
+                 if query.objective == "contraction" else inv.width)
+        key = (clean, score)
+        if best is None or key > best_key:
+            best, best_key = inv, key
+    return best, cands, reasons
 
 
 def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> PatrolResult:
@@ -319,10 +430,18 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     t1 = time.perf_counter()
     base = dict(query=query, candidates=cands.count, cap=cands.cap, truncated=cands.truncated,
                 partition=part)
-    if not cands.cycles:
-        return PatrolResult(Status.INFEASIBLE, cands.reason, timings=_times(t0, t1, t1, t1),
-                            **base)
     bank = ModelBank()
+    if not cands.cycles:
+        inv, icands, ireasons = (_invariant_best(G, query, bank)
+                                 if query.objective != "tradeoff" else (None, None, []))
+        if inv is not None:
+            return _invariant_result(part, query, inv, icands, cands, 0, inv.solves, t0, t1)
+        reason = cands.reason
+        if icands is not None:
+            reason += "; invariant sets: " + (_summarise(ireasons, icands) if icands.cycles
+                                             else icands.reason)
+        return PatrolResult(Status.INFEASIBLE, reason, timings=_times(t0, t1, t1, t1),
+                            **base)
     cache: dict[int, Stages] = {}
 
     def stages_of(i):
@@ -342,14 +461,33 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
         curve = np.array(rows)
     best_i, best, tr, sv, reasons = _best(G, cands, query, bank, query.rho, stages_of)
     tried, solves = tried + tr, solves + sv
+    data = None
+    if best is not None:
+        cyc = cands.cycles[best_i]
+        data = cycle_data(part, cyc, best.nominal, best.intervals, epsilon=query.epsilon)
+    clean = best is not None and not _degeneracy(part, cyc, best.intervals, data, None)
+    if not clean and query.objective != "tradeoff":
+        # No whole-segment cycle, or only degenerate ones: cycles that are safe from a set of
+        # positions the lap keeps (synth.invariant), over every visible arc.
+        inv, icands, ireasons = _invariant_best(G, query, bank)
+        if inv is not None and (best is None or not _degeneracy(
+                part, inv.segments, inv.intervals, inv.cycle, inv.sets)):
+            return _invariant_result(part, query, inv, icands, cands, tried,
+                                     solves + inv.solves, t0, t1)
+        if best is None:
+            reason = _summarise(reasons, cands)
+            reason += "; invariant sets: " + (_summarise(ireasons, icands) if icands.cycles
+                                             else icands.reason)
+            t2 = time.perf_counter()
+            return PatrolResult(Status.INFEASIBLE, reason, curve=readonly(curve),
+                                candidates_tried=tried, solves=solves,
+                                timings=_times(t0, t1, t2, t2), **base)
     t2 = time.perf_counter()
     if best is None:
         reason = _summarise(reasons, cands)
         return PatrolResult(Status.INFEASIBLE, reason, curve=readonly(curve),
                             candidates_tried=tried, solves=solves,
                             timings=_times(t0, t1, t2, t2), **base)
-    cyc = cands.cycles[best_i]
-    data = cycle_data(part, cyc, best.nominal, best.intervals, epsilon=query.epsilon)
     t3 = time.perf_counter()
     value = best.worst_contraction if query.objective == "contraction" else best.width
     status, reason = best.status, best.reason
@@ -357,12 +495,52 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
         status = Status.LIMIT
         reason = (f"best of the first {cands.cap} candidate cycles (the enumeration was "
                   "truncated at its cap): not proven best over all cycles")
+    sets = np.column_stack([np.zeros(len(cyc)), part.seg_length[np.array(cyc)]])
+    warn = _degeneracy(part, cyc, best.intervals, data, None)
+    if warn:
+        reason = ("degenerate (no non-degenerate cycle found): " + warn[0]
+                  + (f"; {reason}" if reason else ""))
     return PatrolResult(
         status, reason, segments=cyc,
         edges=tuple(int(part.seg_edge[s]) for s in cyc), intervals=best.intervals,
         nominal=best.nominal, value=float(value), width=float(best.width), cycle=data,
         curve=readonly(curve), candidates_tried=tried, solves=solves, verified=True,
-        timings=_times(t0, t1, t2, t3), **base)
+        timings=_times(t0, t1, t2, t3), sets=readonly(sets), **base)
+
+
+def _invariant_result(part, query, inv: InvariantCycle, icands, cands, tried, solves, t0, t1):
+    t2 = time.perf_counter()
+    value = inv.worst_contraction if query.objective == "contraction" else inv.width
+    reason = ("invariant patrol: every stage is certified safe from its invariant set, not "
+              "from its whole segment; the best of the candidate cycles by convex programs "
+              "over set-dependent bounds (not proven optimal)")
+    warn = _degeneracy(part, inv.segments, inv.intervals, inv.cycle, inv.sets)
+    if warn:
+        reason = "degenerate (no non-degenerate cycle found): " + warn[0] + "; " + reason
+    # The re-check: the recorded sets carried round the lap land back inside the first one.
+    sets = inv.sets
+    verified = _verify_sets(part, inv.segments, inv.intervals, sets)
+    return PatrolResult(
+        Status.FEASIBLE, reason, query=query, segments=inv.segments,
+        edges=tuple(int(part.seg_edge[s]) for s in inv.segments), intervals=inv.intervals,
+        nominal=inv.nominal, value=float(value), width=float(inv.width), cycle=inv.cycle,
+        candidates=icands.count, cap=icands.cap, truncated=icands.truncated,
+        candidates_tried=tried + icands.count, solves=solves, verified=verified,
+        timings=_times(t0, t1, t2, t2), partition=part, sets=sets, invariant=True)
+
+
+def _verify_sets(part: Partition, cycle, intervals, sets) -> bool:
+    """Every stage safe from its set into the next set (the last into the first)."""
+    src = np.array(cycle)
+    dst = np.roll(src, -1)
+    st = np.asarray(sets, dtype=float)
+    off = part.seg_offset
+    iv = np.asarray(intervals)
+    ok = beam_is_safe(part.env, Piece(part.seg_edge[src], off[src] + st[:, 0],
+                                      off[src] + st[:, 1]),
+                      Piece(part.seg_edge[dst], off[dst] + np.roll(st[:, 0], -1),
+                            off[dst] + np.roll(st[:, 1], -1)), iv[:, 0], iv[:, 1])
+    return bool(np.all(ok))
 
 
 def _summarise(reasons: list[str], cands: CandidateSet) -> str:

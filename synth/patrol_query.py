@@ -168,7 +168,8 @@ def _allowed(part: Partition, query: PatrolQuery) -> list[np.ndarray]:
     return [part.segments_of_edge(e) for e in query.edges]
 
 
-def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
+def candidate_cycles(G: nx.DiGraph, query: PatrolQuery, *, safe_only: bool = True
+                     ) -> CandidateSet:
     """Segment cycles of the safe graph that visit the requested walls in order.
 
     Nodes are coloured by their original edge (or are themselves, for a segment request).
@@ -177,6 +178,10 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
     bounce on walls that are not requested, as long as a lap has between ``min_bounces`` and
     ``max_bounces`` stages. Cycles are enumerated shortest first (ties in segment order) by a
     depth-first search pruned by the exact distance to closing the cycle.
+
+    ``safe_only`` (default) walks the safe graph (arcs safe from their whole segment); False
+    walks every visible arc, the candidates of invariant patrols (:mod:`synth.invariant`),
+    whose stages need only be safe from a set of positions.
 
     Examples
     --------
@@ -189,7 +194,7 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
     ((0, 1, 2, 1), (0, 1, 2, 3), (0, 3, 2, 1), (0, 3, 2, 3))
     """
     part: Partition = G.graph["partition"]
-    S = safe_graph(G)
+    S = safe_graph(G) if safe_only else G
     allowed = _allowed(part, query)
     k = len(allowed)
     seq = query.sequence
@@ -262,7 +267,8 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
     reason = ""
     if not result:
         what = "segments" if query.by_segment else "edges"
-        reason = (f"no cycle of the safe graph visits {what} "
+        graph = "safe graph" if safe_only else "bounce graph"
+        reason = (f"no cycle of the {graph} visits {what} "
                   f"{', '.join(map(str, seq))} in this order within {query.max_bounces} "
                   "bounces per lap")
         if not use_inter:
@@ -271,7 +277,8 @@ def candidate_cycles(G: nx.DiGraph, query: PatrolQuery) -> CandidateSet:
                 b = (a + 1) % k
                 if not any(member[b, w] for v in allowed[a] for w in succ.get(int(v), ())):
                     one = what[:-1]
-                    reason += (f": no safe bounce from {one} {seq[a]} to {one} {seq[b]}")
+                    safe = "safe " if safe_only else ""
+                    reason += (f": no {safe}bounce from {one} {seq[a]} to {one} {seq[b]}")
                     break
     return CandidateSet(result, query.cap, truncated, reason)
 
