@@ -289,7 +289,13 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     goal = d.get("goal") or (start if d.get("kind") == "patrol" else None)
     if goal is None:
         return ["plan has no goal set"]
-    if d.get("kind") == "patrol" and stages[-1].get("to") != stages[0].get("from"):
+    patrol = d.get("kind") == "patrol"
+    # A patrol may enter its cycle first: ``entry.stages`` stages from the start set into
+    # the goal (the cycle's first invariant set), then the cycle back into that set.
+    first = int((d.get("entry") or {}).get("stages", 0)) if patrol else 0
+    if not 0 <= first < len(stages):
+        return [f"entry stages {first} is not below the {len(stages)} stages"]
+    if patrol and stages[-1].get("to") != stages[first].get("from"):
         fail.append("patrol stages do not close a cycle")
     if not _close(stages[0]["from_endpoints"], start["endpoints"], tol):
         fail.append("stage 0 does not start on the start set's line segment")
@@ -345,6 +351,17 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         (e0, a0, b0), (e1, a1, b1) = dst[k], src[k + 1]
         if e0 != e1 or a0 < a1 - slack or b0 > b1 + slack:
             fail.append(f"stage {k} lands outside the piece stage {k + 1} starts from")
+    if patrol:
+        # Invariance: the lap lands in the goal (checked above), which must contain the set
+        # the cycle's first stage is certified from, so every later lap starts inside it.
+        try:
+            g = edge_piece(env, goal["endpoints"], goal["interval"])
+        except (InvalidQueryError, KeyError, TypeError, ValueError) as exc:
+            return fail + [f"goal: {exc}"]
+        e1, a1, b1 = src[first]
+        if g[0] != e1 or a1 > g[1] + slack or b1 < g[2] - slack:
+            fail.append(f"the cycle (stage {first} on) is not certified from its whole "
+                        "goal set: its laps are not shown invariant")
     return fail
 
 
@@ -431,18 +448,23 @@ class PlanSimulation:
         return int((~self.reached).sum())
 
 
-def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimulation:
+def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
+                  laps: int = 1) -> PlanSimulation:
     """Fly ``robots`` robots through a plan and check where they end (Monte Carlo).
 
     Robots start uniformly in the start set; at each stage each draws an action uniformly
     from the stage's interval (one draw kept for all stages when the plan is constant). The
-    simulator, :func:`synth.simulate.run_schedule`, knows only the original edges.
+    simulator, :func:`synth.simulate.run_schedule`, knows only the original edges. A patrol's
+    cycle (the stages after its ``entry`` stages) is flown ``laps`` times; ``on_plan`` then
+    says every contact of every lap lay in its stage's recorded piece (its invariant set).
 
     Parameters
     ----------
     plan : Plan or dict
     robots : int
     seed : int
+    laps : int
+        Laps of a patrol's cycle (ignored for other plans).
 
     Returns
     -------
@@ -467,6 +489,11 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimul
     env = environment_from_dict(d["environment"], where="plan environment")
     s_edge, s_lo, s_hi = edge_piece(env, d["start"]["endpoints"], d["start"]["interval"])
     g_edge, g_lo, g_hi = edge_piece(env, d["goal"]["endpoints"], d["goal"]["interval"])
+    if d.get("kind") == "patrol":
+        if not (isinstance(laps, (int, np.integer)) and laps >= 1):
+            raise InvalidQueryError(f"laps must be a positive integer, got {laps!r}")
+        first = int((d.get("entry") or {}).get("stages", 0))
+        stages = stages[:first] + stages[first:] * int(laps)
     acts = [tuple(s["actions"]) for s in stages]
     roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
                         intervals=acts, robots=int(robots), seed=int(seed),
@@ -474,8 +501,12 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0) -> PlanSimul
     tol = 10 * env.tolerance
     on_plan = np.ones(roll.robots, dtype=bool)
     n = len(stages)
+    lap_end = set()
+    if d.get("kind") == "patrol":  # each lap of the cycle ends in the goal set
+        L = (n - first) // int(laps)
+        lap_end = {first + j * L - 1 for j in range(1, int(laps) + 1)}
     for k, s in enumerate(stages):
-        e, lo, hi = (g_edge, g_lo, g_hi) if k == n - 1 else edge_piece(
+        e, lo, hi = (g_edge, g_lo, g_hi) if k == n - 1 or k in lap_end else edge_piece(
             env, s["to_endpoints"], (0.0, math.dist(*np.asarray(s["to_endpoints"], float))))
         pos = roll.positions[:, k + 1]
         on_plan &= (roll.edges[:, k + 1] == e) & (pos >= lo - tol) & (pos <= hi + tol)

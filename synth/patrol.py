@@ -374,12 +374,13 @@ def _invariant_best(G, query, bank):
     (InvariantCycle or None, CandidateSet, reasons)."""
     part = G.graph["partition"]
     cands = candidate_cycles(G, query, safe_only=False)
-    best, best_key, reasons = None, None, []
+    best, best_key, reasons, solves = None, None, [], 0
     for cyc in cands.cycles:
         inv = invariant_cycle(G, cyc, rho=query.rho, objective=(
             "contraction" if query.objective == "contraction" else "width"),
             width=query.width, constant=query.constant, margin=query.margin,
             epsilon=query.epsilon, bank=bank)
+        solves += inv.solves
         if not inv.found:
             reasons.append(inv.reason)
             continue
@@ -392,6 +393,8 @@ def _invariant_best(G, query, bank):
         key = (clean, score)
         if best is None or key > best_key:
             best, best_key = inv, key
+    if best is not None:
+        best = replace(best, solves=solves)
     return best, cands, reasons
 
 

@@ -377,7 +377,10 @@ class Plan(Outcome):
             raise ModelFileError("plan: 'stages' must be a list")
         value = obj.get("value")
         start = None if d.get("start") is None else PlanSet.from_dict(d["start"], "start")
-        goal = start if kind == "patrol" else PlanSet.from_dict(d["goal"], "goal")
+        # A patrol's goal is the first invariant set of its cycle: its start, unless the plan
+        # enters the cycle from another start set (``entry`` stages first).
+        goal = (PlanSet.from_dict(d["goal"], "goal") if d.get("goal") is not None
+                else start if kind == "patrol" else PlanSet.from_dict(d["goal"], "goal"))
         count = d.get("candidates", 0)
         return cls(
             environment=env,

@@ -124,8 +124,12 @@ def patrol_report(result: PatrolResult, env=None) -> str:
                  f"{c.worst_contraction:.6g} worst case")
     lines.append(f"laps to eps={c.epsilon:.4g}: {c.laps_to_epsilon} ({c.bounces_to_epsilon} "
                  f"bounces); laps to confinement: {c.laps_to_confinement}")
+    inv = bool(getattr(result, "invariant", False))
+    if inv:
+        lines.append("invariant sets: every stage is safe from its set (arc lengths along its "
+                     "segment), not from its whole segment")
     head = (f"{'stage':>5} {'from':>5} {'to':>5} {'edge':>5} {'lo deg':>9} {'hi deg':>9} "
-            f"{'contact':>22} {'confined to':>22}")
+            f"{'contact':>22} {'confined to':>22}" + (f" {'invariant set':>22}" if inv else ""))
     lines.append(head)
     segs = result.segments
     for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
@@ -133,7 +137,9 @@ def patrol_report(result: PatrolResult, env=None) -> str:
         px, py = c.points[k]
         cl, ch = c.confinement[k]
         lines.append(f"{k:>5} {a:>5} {b:>5} {edge(result.edges[k]):>5} {lo:9.4f} {hi:9.4f} "
-                     f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}")
+                     f"{f'({px:.4g}, {py:.4g})':>22} {f'[{cl:.4g}, {ch:.4g}]':>22}"
+                     + (f" {f'[{result.sets[k][0]:.4g}, {result.sets[k][1]:.4g}]':>22}"
+                        if inv else ""))
     lines += [f"warning: {w}" for w in result.warnings]
     t = result.timings
     lines.append("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
