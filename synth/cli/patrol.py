@@ -1,9 +1,12 @@
 """``synth patrol``: a stable patrol cycle visiting walls in a given cyclic order.
 
 ``synth patrol MODEL (--edges I,J,K | --segments I,J,K) [--objective NAME] [--rho R]
-[--constant] [--max-bounces K] [--epsilon E] [--json OUT] [--plot OUT]`` prints the patrol
-report (:func:`synth.report.patrol_report`); the objectives are
-:data:`synth.patrol.OBJECTIVES`. Exit status 1 when no cycle exists.
+[--constant] [--max-bounces K] [--epsilon E] [--start SET] [--json OUT] [--plot OUT]``
+prints the patrol report (:func:`synth.report.patrol_report`); the objectives are
+:data:`synth.patrol.OBJECTIVES`. With ``--start`` the plan enters the patrol from that set
+(:func:`synth.patrol_entry.enter_patrol`: a funnel into the cycle's first invariant set, then
+the cycle) and ``--json`` writes that one plan. Exit status 1 when no cycle (or no entry)
+exists.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from synth.cli.common import (
 )
 from synth.cli.graph_options import add_graph_options, graph_for
 from synth.errors import InvalidQueryError
+from synth.sets import BoundarySet, resolve_set
 from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
@@ -55,6 +59,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",
                    help="position accuracy for the laps-to-epsilon count, model units "
                         "(default 1e-3 of the first segment's length)")
+    p.add_argument("--start", metavar="SET", default=None,
+                   help="enter the patrol from this start set: SEG, SEG:LO:HI (arc lengths in "
+                        "model units from the segment's start) or eK (your edge K); a funnel "
+                        "into the cycle's first invariant set, then the cycle (default: none, "
+                        "the robot starts in that set)")
+    p.add_argument("--entry-bounces", type=positive_int, default=6, metavar="K",
+                   help="most bounces of the entry funnel, in bounces (default 6)")
     p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout)")
     p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
                    "(.png, .svg or .pdf)")
@@ -79,13 +90,43 @@ def run(args: argparse.Namespace) -> int:
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon,
                         margin=args.min_incidence)
+    start = None
+    if args.start is not None:
+        try:
+            start = BoundarySet.parse(args.start)
+        except (InvalidQueryError, ValueError) as exc:
+            raise InvalidQueryError(f"--start: {exc}") from None
+        resolve_set(G.graph["partition"], start, "--start")  # refuse before planning
     result = plan_patrol(G, query)
     print(patrol_report(result, env))
+    entered = None
+    if start is not None and result.found:
+        from synth.patrol_entry import enter_patrol  # the funnel NLP (CasADi) only on use
+
+        entered = enter_patrol(G, result, start, max_bounces=args.entry_bounces)
+        print(entry_report(entered))
     if args.json:
-        d = result.to_plan_dict()
+        d = result.to_plan_dict() if entered is None else entered.to_dict()
         d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
                       else {"segments": list(args.segments)})
         write_json(args.json, d, "patrol")
     if args.plot and result.cycle is not None:
         save_plot(args.plot, "plot_patrol", G, result)
+    if entered is not None and not entered.found:
+        return 1
     return 0 if result.cycle is not None else 1
+
+
+def entry_report(plan) -> str:
+    """The lines ``synth patrol --start`` adds: the entry's stages and its verdict."""
+    entry = plan.extra.get("entry", {})
+    k = int(entry.get("stages", 0))
+    if not plan.found:
+        return f"entry: {plan.status}: {plan.reason}"
+    lines = [f"entry: {k} stage(s) into the first invariant set, then the cycle "
+             f"[{plan.status}, certified: {'yes' if plan.certified else 'no'}]"]
+    for j, st in enumerate(plan.stages[:k]):
+        lo, hi = st.actions
+        lines.append(f"  entry stage {j}: {st.source[0]} -> {st.target[0]}  actions "
+                     f"[{lo:.4f}, {hi:.4f}] rad")
+    return "\n".join(lines)

@@ -37,6 +37,9 @@ from synth.plan import load_plan
 from synth.rules import RULE_KINDS, Rule
 from synth.simulate import rollout
 
+#: Laps of a patrol file's cycle that ``synth simulate PLAN.json`` flies by default.
+PATROL_LAPS = 20
+
 __all__ = ["add_parser", "run", "is_plan_file", "run_plan_file", "run_localization_file",
            "FILE_KINDS"]
 
@@ -63,6 +66,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--robots", type=positive_int, default=None, metavar="M",
                    help="robots (default 1 for a rule, 10000 for a plan)")
     p.add_argument("--seed", type=nonneg_int, default=0, metavar="S")
+    p.add_argument("--laps", type=positive_int, default=PATROL_LAPS, metavar="N",
+                   help="patrol files: laps of the cycle flown after the entry stages, in "
+                        f"laps (default {PATROL_LAPS}; ignored for other plans)")
     p.add_argument("--json", metavar="OUT", help="write all contacts as JSON")
     p.add_argument("--plot", metavar="OUT", help="write a figure of the rollouts")
     return p
@@ -251,8 +257,13 @@ def run_plan_file(args: argparse.Namespace) -> int:
           + ("" if claimed == (not failures) else
              f" (the file claims certified: {'yes' if claimed else 'no'})"))
     print(format_plan_table(plan))
-    sim = simulate_plan(plan, robots=robots, seed=seed)
+    laps = int(getattr(args, "laps", None) or PATROL_LAPS)
+    sim = simulate_plan(plan, robots=robots, seed=seed, laps=laps)
     reached = int(sim.reached.sum())
+    if plan.kind == "patrol":
+        print(f"patrol: {int(plan.extra.get('entry', {}).get('stages', 0))} entry stage(s), "
+              f"then {laps} laps of the cycle; followed the plan = every contact of every lap "
+              "in its stage's set")
     print(f"robots {sim.robots}, seed {seed}: reached goal {reached} "
           f"({reached / sim.robots:.2%}), followed the plan {int(sim.on_plan.sum())}, "
           f"failures {sim.failures}")
