@@ -12,6 +12,9 @@ Run: ``python benchmarks/bench_patrol.py [--solves N] [--seed S] [--out DIR]``
 3. The tradeoff curve (best narrowest width against the contraction budget rho) for the
    pentagon, the heptagon (per-stage and constant intervals) and the office room, written to
    ``reports/patrol_tradeoff.png`` (matplotlib Agg) with a provenance JSON beside it.
+4. Invariant patrols (issue 15): requests with no whole-segment cycle (two_rooms 3,4,5,6 and
+   random strictly convex polygons), the planner's time, the width found, the certificate,
+   and entering each from another start set (``--invariant-only`` runs just this part).
 """
 
 from __future__ import annotations
@@ -134,13 +137,65 @@ def tradeoff_figure(graphs: dict, out: Path, rhos) -> dict:
     return curves
 
 
+def bench_invariant(n_random: int, seed: int) -> list[dict]:
+    from synth.certify import simulate_plan
+    from synth.environment import Environment
+    from synth.patrol_entry import enter_patrol
+    from synth.patrol_query import candidate_cycles
+
+    cases = [("two_rooms 3,4,5,6", load_environment("two_rooms"), (3, 4, 5, 6), "e0")]
+    rng = np.random.default_rng(seed)
+    for n in (6, 9, 12):
+        for _ in range(n_random):
+            a = np.sort(rng.uniform(0, 2 * np.pi, n))
+            env = Environment(100 * np.column_stack([np.cos(a), np.sin(a)]))
+            cases.append((f"convex {n}-gon 0,{n // 3},{2 * n // 3}", env,
+                          (0, n // 3, 2 * n // 3), "e1"))
+    rows = []
+    for label, env, edges, start in cases:
+        G = bounce_graph(env)
+        q = PatrolQuery(edges=edges)
+        whole = bool(candidate_cycles(G, q).cycles)
+        t0 = time.perf_counter()
+        r = plan_patrol(G, q)
+        t_plan = time.perf_counter() - t0
+        row = {"request": label, "whole_segment_cycle": whole, "status": r.status,
+               "invariant": r.invariant, "seconds": t_plan,
+               "width_deg": math.degrees(r.width) if r.found else None,
+               "certified": r.to_plan().certified if r.found else None}
+        if r.found:
+            t0 = time.perf_counter()
+            p = enter_patrol(G, r, start)
+            row["entry_seconds"] = time.perf_counter() - t0
+            row["entry_certified"] = p.certified
+            if p.found:
+                sim = simulate_plan(p, robots=2000, seed=seed, laps=20)
+                row["entry_failures"] = sim.failures
+        rows.append(row)
+        print(f"  {label:28s} whole {str(whole):5s} {r.status:11s} inv {str(r.invariant):5s} "
+              f"{t_plan * 1e3:8.1f} ms  width {row['width_deg'] or 0:7.3f} deg  certified "
+              f"{row['certified']}  entry {row.get('entry_seconds', 0) * 1e3:7.1f} ms "
+              f"certified {row.get('entry_certified')} failures {row.get('entry_failures')}")
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solves", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "reports")
+    ap.add_argument("--random", type=int, default=4,
+                    help="random convex polygons per vertex count in part 4 (default 4)")
+    ap.add_argument("--invariant-only", action="store_true", help="run part 4 only")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
+    if args.invariant_only:
+        print("invariant patrols (no whole-segment cycle unless 'whole True'):")
+        rows = bench_invariant(args.random, args.seed)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "patrol_invariant.json").write_text(json.dumps(
+            {"seed": args.seed, "versions": _versions(), "rows": rows}, indent=1))
+        return 0
 
     t0 = time.perf_counter()
     office = bounce_graph(load_environment("office"))

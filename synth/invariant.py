@@ -179,13 +179,16 @@ def _seed_sets(env, part, cyc):
     lo, hi = _stage_bounds(env, part, cyc, sets)
     for k in np.nonzero(np.isnan(lo))[0].tolist():
         a, b = sets[k]
-        cuts = np.linspace(a, b, SPLIT + 1)
         best, best_w = None, 0.0
-        for x0, x1 in zip(cuts[:-1], cuts[1:], strict=True):
-            ivs = safe_intervals(env, Piece(int(part.seg_edge[cyc[k]]), float(x0), float(x1)),
-                                 part.piece(cyc[(k + 1) % L]))
-            if ivs and ivs[0][1] - ivs[0][0] > best_w:
-                best, best_w = (float(x0), float(x1)), ivs[0][1] - ivs[0][0]
+        for split in (SPLIT, SPLIT**2):  # finer pieces only when no coarse one is safe
+            cuts = np.linspace(a, b, split + 1)
+            for x0, x1 in zip(cuts[:-1], cuts[1:], strict=True):
+                ivs = safe_intervals(env, Piece(int(part.seg_edge[cyc[k]]), float(x0),
+                                                float(x1)), part.piece(cyc[(k + 1) % L]))
+                if ivs and ivs[0][1] - ivs[0][0] > best_w:
+                    best, best_w = (float(x0), float(x1)), ivs[0][1] - ivs[0][0]
+            if best is not None:
+                break
         if best is None:
             return None, k
         sets[k] = best
@@ -285,12 +288,19 @@ def invariant_cycle(G: nx.DiGraph, cycle, *, rho: float = 0.9, objective: str = 
     ell0 = float(part.seg_length[cyc[0]])
     solves = 0
     why = ""
-    for rnd in range(ROUNDS):
+    prev = None
+    for _ in range(ROUNDS):
         lo, hi = _stage_bounds(env, part, cyc, sets)
-        if np.isnan(lo).any():
-            k = int(np.argmax(np.isnan(lo)))
-            why = f"stage {k} has no safe action from its set"
-            break
+        gap = np.isnan(lo)
+        if gap.any():
+            if prev is None:
+                k = int(np.argmax(gap))
+                why = f"stage {k} has no safe action from its set"
+                break
+            # The bounds only steer the optimiser (the sets are certified below): a stage
+            # with none from its new set keeps the bounds of its previous one.
+            lo[gap], hi[gap] = prev[0][gap], prev[1][gap]
+        prev = (lo, hi)
         st = Stages(psi=psi, lo=lo, hi=hi)
         if objective == "contraction":
             sol = min_contraction(st, width=width, constant=constant, margin=margin, bank=bank)

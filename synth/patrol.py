@@ -46,6 +46,7 @@ import numpy as np
 
 from synth.certify import certify_plan
 from synth.cycles import CycleData, convex_ring, cycle_data
+from synth.environment import Piece
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.invariant import InvariantCycle, invariant_cycle
@@ -67,7 +68,6 @@ from synth.patrol_query import (
 )
 from synth.plan import Plan, PlanSet, Stage
 from synth.status import Outcome, Status, accuracy_warnings, timings
-from synth.environment import Piece
 from synth.transition import beam_is_safe, hit_affine
 
 # The request type and its objective names are the planner's too (re-exported).

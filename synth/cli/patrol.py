@@ -25,10 +25,10 @@ from synth.cli.common import (
 )
 from synth.cli.graph_options import add_graph_options, graph_for
 from synth.errors import InvalidQueryError
-from synth.sets import BoundarySet, resolve_set
 from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
+from synth.sets import BoundarySet, resolve_set
 
 __all__ = ["add_parser", "run"]
 
