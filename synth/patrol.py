@@ -148,6 +148,11 @@ class PatrolResult(Outcome):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))
+        if self.cycle is not None and len(self.sets) == 0 and self.partition is not None:
+            # A whole-segment cycle: its sets are the whole segments.
+            ln = self.partition.seg_length[np.array(self.segments, dtype=np.int64)]
+            object.__setattr__(self, "sets", readonly(np.column_stack([np.zeros(len(ln)),
+                                                                       ln])))
 
     def _has_strategy(self) -> bool:
         return self.cycle is not None
@@ -412,7 +417,11 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     -------
     PatrolResult
         Status "infeasible" with a reason when no candidate cycle exists or none can be made
-        safe and contracting; the reported intervals were re-checked geometrically.
+        safe and contracting; the reported intervals were re-checked geometrically. When no
+        whole-segment cycle exists (or only degenerate ones), the candidates of every
+        visible arc are tried for invariant sets (:mod:`synth.invariant`; not for the
+        "tradeoff" objective): such an answer has ``invariant`` True and status "feasible"
+        (the best found, not proven optimal).
 
     Examples
     --------
