@@ -140,17 +140,33 @@ def tradeoff_figure(graphs: dict, out: Path, rhos) -> dict:
 def bench_invariant(n_random: int, seed: int) -> list[dict]:
     from synth.certify import simulate_plan
     from synth.environment import Environment
+    from synth.generate import random_star
     from synth.patrol_entry import enter_patrol
     from synth.patrol_query import candidate_cycles
+    from synth.simulate import run_schedule
 
     cases = [("two_rooms 3,4,5,6", load_environment("two_rooms"), (3, 4, 5, 6), "e0")]
-    rng = np.random.default_rng(seed)
-    for n in (6, 9, 12):
-        for _ in range(n_random):
-            a = np.sort(rng.uniform(0, 2 * np.pi, n))
-            env = Environment(100 * np.column_stack([np.cos(a), np.sin(a)]))
-            cases.append((f"convex {n}-gon 0,{n // 3},{2 * n // 3}", env,
-                          (0, n // 3, 2 * n // 3), "e1"))
+    # Strictly convex polygons (n random angles on a circle) with no whole-segment cycle for
+    # the request, where a fixed angle settles into it (tests/test_invariant.py's cases).
+    for n, s, seq in ((6, 1, (0, 2, 3)), (6, 11, (0, 2, 4)), (9, 7, (0, 2, 4)),
+                      (9, 13, (0, 2, 4)), (12, 1, (0, 4, 8))):
+        a = np.sort(np.random.default_rng(s).uniform(0, 2 * np.pi, n))
+        env = Environment(100 * np.column_stack([np.cos(a), np.sin(a)]))
+        cases.append((f"convex {n}-gon seed {s} {seq}", env, seq, "e1"))
+    # Random stars: the edge sequence a fixed-angle robot settles into from edge 0.
+    for s in range(n_random):
+        env = random_star(10, irregularity=0.4, spikiness=0.25, seed=seed + s)
+        ell = float(env.edge_length[0])
+        sim = run_schedule(env, start_edge=0, start_positions=[0.5 * ell],
+                           intervals=[(0.5, 0.5)] * 120)
+        tail = sim.edges[0, -24:].tolist()
+        for p in range(3, 7):
+            if all(tail[i] == tail[i + p] for i in range(len(tail) - p)) and \
+                    len(set(tail[-p:])) == p:
+                seq = tuple(tail[-p:])
+                cases.append((f"star seed {seed + s} {seq}", env, seq,
+                              "e1" if seq[0] == 0 else "e0"))
+                break
     rows = []
     for label, env, edges, start in cases:
         G = bounce_graph(env)
@@ -172,7 +188,7 @@ def bench_invariant(n_random: int, seed: int) -> list[dict]:
                 sim = simulate_plan(p, robots=2000, seed=seed, laps=20)
                 row["entry_failures"] = sim.failures
         rows.append(row)
-        print(f"  {label:28s} whole {str(whole):5s} {r.status:11s} inv {str(r.invariant):5s} "
+        print(f"  {label:34s} whole {str(whole):5s} {r.status:11s} inv {str(r.invariant):5s} "
               f"{t_plan * 1e3:8.1f} ms  width {row['width_deg'] or 0:7.3f} deg  certified "
               f"{row['certified']}  entry {row.get('entry_seconds', 0) * 1e3:7.1f} ms "
               f"certified {row.get('entry_certified')} failures {row.get('entry_failures')}")
@@ -184,8 +200,8 @@ def main(argv=None) -> int:
     ap.add_argument("--solves", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "reports")
-    ap.add_argument("--random", type=int, default=4,
-                    help="random convex polygons per vertex count in part 4 (default 4)")
+    ap.add_argument("--random", type=int, default=10,
+                    help="random star polygons in part 4 (default 10)")
     ap.add_argument("--invariant-only", action="store_true", help="run part 4 only")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)

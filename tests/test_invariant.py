@@ -198,7 +198,8 @@ def test_invariant_cycle_of_a_whole_segment_cycle(graphs):
 #: segments but the fixed rule θ settles into the request (found by scanning θ in simulation;
 #: each test re-checks that by simulation before asking the planner).
 CONVEX_CASES = [(6, 1, (0, 2, 3), 0.7519), (6, 11, (0, 2, 4), 0.5959),
-                (9, 7, (0, 2, 4), 0.7519), (9, 13, (0, 2, 4), 0.7519)]
+                (9, 7, (0, 2, 4), 0.7519), (9, 13, (0, 2, 4), 0.7519),
+                (12, 1, (0, 4, 8), 0.9757)]
 
 
 def check_found_patrol(G, res, start, laps=20, robots=2000):
