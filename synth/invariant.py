@@ -63,8 +63,9 @@ SPLIT = 8
 ROUNDS = 6
 #: Bisection steps on the radius of the first invariant set.
 BISECT = 30
-#: Fractions of the optimal widths tried round the same nominal headings.
-SHRINK = (1.0, 0.5, 0.25, 0.1, 0.03, 0.0)
+#: Fractions of the optimal widths tried round the same nominal headings (never 0: a
+#: fixed heading is no interval, and the certificate refuses it).
+SHRINK = (1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003)
 
 
 @dataclass(frozen=True, eq=False)

@@ -316,6 +316,8 @@ def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) ->
     s0 = int(result.segments[0])
     lo = float(part.seg_offset[s0])
     hi = lo + float(part.seg_length[s0])
+    if getattr(result, "invariant", False):  # safe only from its first invariant set
+        lo, hi = lo + float(result.sets[0][0]), lo + float(result.sets[0][1])
     eps = 1e-6 * (hi - lo)
     intervals = [tuple(map(float, iv)) for iv in result.intervals] * laps
     roll = run_schedule(env, start_edge=int(part.seg_edge[s0]), start_positions=(lo + eps,
