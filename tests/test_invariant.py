@@ -8,6 +8,7 @@ next, and robots started on a whole start set enter the patrol and stay.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -143,7 +144,13 @@ def test_two_rooms_patrol_found_certified_and_invariant(two_rooms_patrol):
 def test_two_rooms_invariance_brute_force(two_rooms_patrol):
     G, res = two_rooms_patrol
     env = G.graph["environment"]
-    assert brute_force_invariance(env, G.graph["partition"], res) <= 1e-9 * env.scale
+    part = G.graph["partition"]
+    assert brute_force_invariance(env, part, res) <= 1e-9 * env.scale
+    # The oracle can fail: with the second set cut to its lower half, rays land outside it.
+    cut = res.sets.copy()
+    cut[1, 1] = 0.5 * (cut[1, 0] + cut[1, 1])
+    fake = dataclasses.replace(res, sets=cut)
+    assert brute_force_invariance(env, part, fake, n_pos=21, n_act=5) > 1.0
 
 
 def test_plan_file_round_trip_and_certificate_checks_invariance(two_rooms_patrol, tmp_path):
@@ -320,3 +327,23 @@ def test_degenerate_corner_is_named_and_avoided_when_possible(graphs):
     cands = candidate_cycles(G, wide.query).cycles
     assert (0, 1) in cands
     assert wide.found and not wide.degenerate and len(wide.segments) == 4
+
+
+def test_sets_shrunk_onto_a_vertex_are_named(two_rooms_patrol):
+    G, res = two_rooms_patrol
+    part = G.graph["partition"]
+    from synth.patrol import _degeneracy
+
+    assert _degeneracy(part, res.segments, res.intervals, res.cycle, res.sets) == ()
+    # A set of length 1e-9 of the scale at the end of its segment (below the feature size
+    # 2e-6 of the scale) is a cycle squeezed into a corner.
+    tiny = res.sets.copy()
+    ln = float(part.seg_length[res.segments[2]])
+    tiny[2] = (ln - 1e-9 * part.env.scale, ln)
+    warn = _degeneracy(part, res.segments, res.intervals, res.cycle, tiny)
+    assert len(warn) == 1 and "shrinks onto a vertex" in warn[0] and "stage 3" in warn[0]
+    # ... and an interval narrower than the accuracy floor (1e-4 rad) is named too.
+    narrow = res.intervals.copy()
+    narrow[0] = (narrow[0, 0], narrow[0, 0] + 1e-5)
+    warn = _degeneracy(part, res.segments, narrow, res.cycle, res.sets)
+    assert any("below the floor" in w for w in warn)
