@@ -12,7 +12,7 @@ Examples
 >>> G = synth.bounce_graph(synth.load_environment("two_rooms"))
 >>> plan = synth.plan_navigation(G, 0, 16, objective="widest")
 >>> plan.path, round(plan.required_accuracy, 4)
-((0, 18, 9, 16), 0.0672)
+((0, 18, 9, 16), 0.0622)
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ _LAZY = {
     "Plan": "synth.plan", "load_plan": "synth.plan",
     "certify_plan": "synth.certify", "simulate_plan": "synth.certify",
     "plan_patrol": "synth.patrol", "PatrolQuery": "synth.patrol",
+    "plan_rule_navigation": "synth.rule_plans", "plan_rule_patrol": "synth.rule_plans",
+    "run_rule_schedule": "synth.simulate",
     "lemma3_range": "synth.cycles", "theorem1_fixed_point": "synth.cycles",
     "random_star": "synth.generate", "rooms_and_corridors": "synth.generate",
     "worst_case": "synth.generate",

@@ -28,7 +28,7 @@ from synth.status import SOLVED
 from synth.transition import beam_is_safe
 
 __all__ = ["certify_plan", "certify_localization", "simulate_plan", "PlanSimulation",
-           "edge_piece", "beam_is_clear"]
+           "edge_piece", "beam_is_clear", "propagate_localization", "coalesce_pieces"]
 
 log = logging.getLogger(__name__)
 
@@ -308,9 +308,21 @@ def certify_plan(plan: Plan | dict) -> list[str]:
     bad = ~((acts[:, 0] > 0) & (acts[:, 1] < math.pi) & (acts[:, 0] < acts[:, 1]))
     for k in np.nonzero(bad)[0]:
         fail.append(f"stage {k}: actions {acts[k].tolist()} are not an interval inside (0, pi)")
-    if d.get("constant") and not np.allclose(acts, acts[0], rtol=0, atol=1e-12):
-        fail.append("constant plan uses more than one action interval")
-    narrow = float((acts[:, 1] - acts[:, 0]).min())
+    rule, commands, rule_fail = _rule_commands(d, len(stages))
+    fail += rule_fail
+    if rule != "fixed":
+        # The stage actions are the rule's effect; the robot executes the commands.
+        given = [c for c in commands if c is not None]
+        narrow = min(c[1] - c[0] for c in given) if given else 0.0
+        shared = commands[1:] if rule == "relative" else commands
+        if d.get("constant") and any(c is not None and not np.allclose(c, shared[0], rtol=0,
+                                                                       atol=1e-12)
+                                     for c in shared):
+            fail.append(f"constant {rule} plan uses more than one rule interval")
+    else:
+        if d.get("constant") and not np.allclose(acts, acts[0], rtol=0, atol=1e-12):
+            fail.append("constant plan uses more than one action interval")
+        narrow = float((acts[:, 1] - acts[:, 0]).min())
     rec = d.get("narrowest_width")
     if rec is not None and abs(rec - narrow) > 1e-12:
         fail.append(f"narrowest_width {rec:g} is not the narrowest stage width {narrow:g}")
@@ -362,23 +374,151 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         if g[0] != e1 or a1 > g[1] + slack or b1 < g[2] - slack:
             fail.append(f"the cycle (stage {first} on) is not certified from its whole "
                         "goal set: its laps are not shown invariant")
+    if rule != "fixed" and not rule_fail:
+        fail += _rule_failures(env, rule, commands, stages, acts, src, dst,
+                               patrol=d.get("kind") == "patrol")
     return fail
+
+
+# --------------------------------------------------------------------------- other rules
+def _rule_commands(d: dict, n: int):
+    """(rule name, per-stage commands, failures) of a plan file's ``rule`` object."""
+    from synth.rules import RULE_KINDS
+
+    r = d.get("rule")
+    if r is None:
+        return "fixed", [], []
+    name = r.get("name") if isinstance(r, dict) else None
+    if name not in RULE_KINDS:
+        return "fixed", [], [f"rule {name!r} is not one of {', '.join(RULE_KINDS)}"]
+    if name == "fixed":
+        return name, [], []
+    cmds = r.get("commands")
+    if not isinstance(cmds, list) or len(cmds) != n:
+        return name, [], [f"the {name} rule needs one command per stage ({n})"]
+    out, fail = [], []
+    for k, c in enumerate(cmds):
+        if c is None and (k == 0 or name != "specular"):
+            fail.append(f"stage {k}: the {name} rule needs a command interval")
+            out.append(None)
+            continue
+        if c is not None and name == "specular" and k > 0:
+            fail.append(f"stage {k}: the specular rule takes no command")
+        if c is None:
+            out.append(None)
+            continue
+        lo, hi = float(c[0]), float(c[1])
+        if not (0.0 < lo <= hi < math.pi):
+            fail.append(f"stage {k}: command [{lo:g}, {hi:g}] is not an interval in (0, pi)")
+        out.append((lo, hi))
+    return name, out, fail
+
+
+def _rule_failures(env: Environment, rule: str, commands, stages, acts, src, dst, *,
+                   patrol: bool = False) -> list[str]:
+    """Recompute, from the commands alone, the headings each stage leaves with under the
+    rule (:func:`synth.rules.departure_interval`, a superset of the true set), and decide
+    each of those beams exactly (:func:`beam_is_clear`). The stored stage actions must
+    contain the recomputed headings (they are what the file shows).
+
+    A patrol's laps are followed on (the first segment's command is the rule's parameter
+    there after the launch; none for ``specular``) until the headings leaving the first
+    segment lie inside those of an earlier lap (up to ``LAP_TOL``): the images are monotone
+    under inclusion, so every later lap is then inside one already decided."""
+    from synth.rules import LAP_TOL, PATROL_LAPS, departure_interval
+
+    fail = []
+    if patrol:
+        fail += _lap_failures(env, rule, commands, stages, src, dst, departure_interval,
+                              LAP_TOL, PATROL_LAPS)
+    tangent = []
+    for k in range(len(stages)):
+        (x0, y0), (x1, y1) = np.asarray(stages[k]["from_endpoints"], float)
+        tangent.append(math.atan2(y1 - y0, x1 - x0))
+    eff = commands[0]
+    for k in range(len(stages)):
+        if k > 0:
+            incoming = (tangent[k - 1] + eff[0], tangent[k - 1] + eff[1])
+            eff = departure_interval(rule, tangent[k], incoming, commands[k])
+        lo, hi = eff
+        if not (0.0 < lo <= hi < math.pi):
+            fail.append(f"stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}], not a heading interval inside (0, pi)")
+            return fail
+        if lo < acts[k, 0] - 1e-9 or hi > acts[k, 1] + 1e-9:
+            fail.append(f"stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}], outside the stage's actions")
+        why = beam_is_clear(env, src[k], dst[k], lo, hi)
+        if why is not None:
+            fail.append(f"stage {k}: under the {rule} rule the beam is not safe ({why}, "
+                        "decided exactly)")
+    return fail
+
+
+def coalesce_pieces(pieces, within: float) -> list[Piece]:
+    """Merged pieces, and pieces of one edge whose hull is at most ``within`` long as that hull.
+
+    Sound for a tracked position set: the hull contains both pieces. ``within`` 0 merges only
+    pieces that overlap or touch (:func:`synth.safety.merge_pieces`).
+
+    >>> coalesce_pieces([(0, 1.0, 2.0), (0, 2.5, 3.0), (0, 9.0, 9.5), (1, 0.0, 1.0)], 2.5)
+    [Piece(edge=0, lo=1.0, hi=3.0), Piece(edge=0, lo=9.0, hi=9.5), Piece(edge=1, lo=0.0, hi=1.0)]
+    """
+    out: list[Piece] = []
+    for p in merge_pieces(pieces):
+        q = out[-1] if out else None
+        if q is not None and q.edge == p.edge and max(p.hi, q.hi) - q.lo <= within:
+            out[-1] = Piece(q.edge, q.lo, max(p.hi, q.hi))
+        else:
+            out.append(p)
+    return out
+
+
+def propagate_localization(env: Environment, pieces, lo: float, hi: float, *,
+                           merge_within: float = 0.0):
+    """One certified bounce of a position set under actions [lo, hi]; None if not certified.
+
+    :func:`synth.safety.propagate_pieces` (every piece's beam certified onto one edge), then
+    :func:`coalesce_pieces` with ``merge_within``. The localisation planner and its
+    certificate both step with this function.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> [tuple(round(v, 3) for v in p[1:])
+    ...  for p in propagate_localization(env, [(0, 0.0, 100.0)], 0.6, 0.6)]
+    [(0.0, 68.414)]
+    """
+    got = propagate_pieces(env, pieces, lo, hi)
+    return None if got is None else coalesce_pieces(got, merge_within)
+
+
+def _schedule_of(record: dict) -> list[tuple[float, float]]:
+    """The per-bounce action intervals of a localisation record (constant or sequenced)."""
+    if record.get("constant", True) is False or record.get("schedule") is not None:
+        return [(float(a), float(b)) for a, b in record.get("schedule") or ()]
+    lo, hi = (float(v) for v in record["actions"])
+    return [(lo, hi)] * int(record["bounces"])
 
 
 def certify_localization(record: dict) -> list[str]:
     """Re-check a localisation file (kind ``localization``): the failures, [] when sound.
 
     From the file alone: the environment is rebuilt from its coordinates, the start pieces
-    are propagated ``bounces`` times under the constant interval ``actions`` by exact beam
-    tests (:func:`synth.safety.propagate_pieces`, every piece's beam certified onto one
-    edge), and then every resulting piece must be at most ``epsilon`` long and lie inside
-    one of the file's ``final`` pieces; ``required_accuracy`` must be half the interval.
+    are propagated through the file's actions by exact beam tests
+    (:func:`propagate_localization`: every piece's beam certified onto one edge, pieces of
+    one edge within ``merge_within`` replaced by their hull) — ``bounces`` times under the
+    constant interval ``actions``, or once per entry of ``schedule`` for a sequenced
+    strategy (then ``bounces`` must be its length) — and then every resulting piece must lie
+    inside one of the file's ``final`` pieces, and every final piece must be at most
+    ``epsilon`` long; ``required_accuracy`` must be half the narrowest interval.
 
     Examples
     --------
     >>> from synth.model_files import load_environment
     >>> from synth.localization import localize
-    >>> d = localize(load_environment("square"), epsilon=1.0).to_dict()
+    >>> d = localize(load_environment("square"), epsilon=1.0, constant=True).to_dict()
     >>> certify_localization(d)
     []
     >>> d["epsilon"] = 1e-6
@@ -387,23 +527,34 @@ def certify_localization(record: dict) -> list[str]:
     """
     try:
         env = environment_from_dict(record["environment"], where="plan environment")
-        acts = record.get("actions")
-        if acts is None:
+        if record.get("actions") is None and record.get("schedule") is None \
+                and record.get("bounces") != 0:
             return ([f"status {record.get('status')!r} but the file has no actions"]
                     if record.get("status") in SOLVED else [])
-        lo, hi = (float(v) for v in acts)
+        sched = _schedule_of(record)
         n, eps = int(record["bounces"]), float(record["epsilon"])
+        within = float(record.get("merge_within") or 0.0)
         start = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["start"]]
         final = [Piece(int(p["edge"]), *map(float, p["interval"])) for p in record["final"]]
     except (KeyError, TypeError, ValueError, ModelFileError) as exc:
         return [f"localization: cannot read the record ({exc})"]
     fail = []
+    if len(sched) != n:
+        fail.append(f"bounces {n} but the schedule has {len(sched)} action intervals")
+    bad = [k for k, (lo, hi) in enumerate(sched) if not 0.0 < lo <= hi < math.pi]
+    if bad:
+        return fail + [f"bounce {bad[0] + 1}: actions {list(sched[bad[0]])} are not an "
+                       "interval inside (0, pi)"]
+    if not 0.0 <= within <= eps:
+        fail.append(f"merge_within {within:g} is not in [0, epsilon]")
     acc = record.get("required_accuracy")
-    if acc is None or not math.isclose(float(acc), 0.5 * (hi - lo), rel_tol=1e-9, abs_tol=1e-15):
-        fail.append(f"required_accuracy {acc} is not half the interval {0.5 * (hi - lo):g}")
+    half = min((0.5 * (hi - lo) for lo, hi in sched), default=0.0)
+    if sched and (acc is None
+                  or not math.isclose(float(acc), half, rel_tol=1e-9, abs_tol=1e-15)):
+        fail.append(f"required_accuracy {acc} is not half the narrowest interval {half:g}")
     cur = merge_pieces(start)
-    for k in range(1, n + 1):
-        cur = propagate_pieces(env, cur, lo, hi)
+    for k, (lo, hi) in enumerate(sched, start=1):
+        cur = propagate_localization(env, cur, lo, hi, merge_within=within)
         if cur is None:
             return fail + [f"bounce {k}: a piece's beam under [{lo:.6g}, {hi:.6g}] does not "
                            "land on one edge (not certified)"]
@@ -416,6 +567,10 @@ def certify_localization(record: dict) -> list[str]:
                      for q in final):
             fail.append(f"after {n} bounces the piece [{p.lo:.6g}, {p.hi:.6g}] of edge "
                         f"{p.edge} is in no final piece of the file")
+    for q in final:
+        if q.length > eps + tol:
+            fail.append(f"the final piece [{q.lo:.6g}, {q.hi:.6g}] of edge {q.edge} is longer "
+                        f"than epsilon {eps:g}")
     return fail
 
 
@@ -489,15 +644,32 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
     env = environment_from_dict(d["environment"], where="plan environment")
     s_edge, s_lo, s_hi = edge_piece(env, d["start"]["endpoints"], d["start"]["interval"])
     g_edge, g_lo, g_hi = edge_piece(env, d["goal"]["endpoints"], d["goal"]["interval"])
+    rule, commands, bad = _rule_commands(d, len(stages))
+    if bad:
+        raise InvalidQueryError("plan: " + "; ".join(bad))
+    first = 0
     if d.get("kind") == "patrol":
         if not (isinstance(laps, (int, np.integer)) and laps >= 1):
             raise InvalidQueryError(f"laps must be a positive integer, got {laps!r}")
         first = int((d.get("entry") or {}).get("stages", 0))
+        if rule != "fixed":
+            laps = 1  # a rule patrol's file holds its own laps (synth.rule_plans)
         stages = stages[:first] + stages[first:] * int(laps)
     acts = [tuple(s["actions"]) for s in stages]
-    roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
-                        intervals=acts, robots=int(robots), seed=int(seed),
-                        constant=bool(d.get("constant")))
+    if rule != "fixed":
+        # The robots run the rule itself (synth.rules.Rule.apply), not the stage actions.
+        from synth.rules import Rule
+        from synth.simulate import run_rule_schedule
+
+        rules = [Rule("specular") if c is None else Rule(rule, interval=c)
+                 for c in commands[1:]]
+        roll = run_rule_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
+                                 launch=commands[0], rules=rules, robots=int(robots),
+                                 seed=int(seed))
+    else:
+        roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
+                            intervals=acts, robots=int(robots), seed=int(seed),
+                            constant=bool(d.get("constant")))
     tol = 10 * env.tolerance
     on_plan = np.ones(roll.robots, dtype=bool)
     n = len(stages)
@@ -517,3 +689,36 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
                  roll.robots)
     return PlanSimulation(rollout=roll, reached=reached, on_plan=on_plan,
                           goal=(g_edge, g_lo, g_hi))
+
+
+def _lap_failures(env, rule, commands, stages, src, dst, departure_interval, lap_tol,
+                  laps) -> list[str]:
+    if rule == "relative":
+        return ["a relative patrol has no rule parameter at the first segment after the "
+                "launch (and widens its headings every bounce)"]
+    n = len(stages)
+    tangent = []
+    for k in range(n):
+        (x0, y0), (x1, y1) = np.asarray(stages[k]["from_endpoints"], float)
+        tangent.append(math.atan2(y1 - y0, x1 - x0))
+    at_first = [commands[0]]
+    eff = commands[0]
+    for k in range(1, n):
+        eff = departure_interval(rule, tangent[k], (tangent[k - 1] + eff[0],
+                                                    tangent[k - 1] + eff[1]), commands[k])
+    for lap in range(2, laps + 2):
+        for k in range(n):
+            prev = tangent[k - 1]  # k = 0: the last stage of the previous lap
+            cmd = None if (rule == "specular" and k == 0) else commands[k]
+            eff = departure_interval(rule, tangent[k], (prev + eff[0], prev + eff[1]), cmd)
+            if k == 0:
+                if any(a - lap_tol <= eff[0] and eff[1] <= b + lap_tol for a, b in at_first):
+                    return []
+                at_first.append(eff)
+            lo, hi = eff
+            why = (None if 0.0 < lo <= hi < math.pi else "not a heading interval") or \
+                beam_is_clear(env, src[k], dst[k], lo, hi)
+            if why is not None:
+                return [f"lap {lap}, stage {k}: under the {rule} rule the robot may leave at "
+                        f"[{lo:.6g}, {hi:.6g}] and the beam is not safe ({why})"]
+    return [f"the headings leaving the first segment do not repeat within {laps} laps"]

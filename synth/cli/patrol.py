@@ -29,6 +29,8 @@ from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
 from synth.sets import BoundarySet, resolve_set
+from synth.rule_plans import plan_rule_patrol
+from synth.rules import RULE_KINDS
 
 __all__ = ["add_parser", "run"]
 
@@ -59,6 +61,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--epsilon", type=positive_float, default=None, metavar="E",
                    help="position accuracy for the laps-to-epsilon count, model units "
                         "(default 1e-3 of the first segment's length)")
+    p.add_argument("--rule", choices=RULE_KINDS, default="fixed",
+                   help="bounce rule the robot follows (DESIGN 1): fixed, monotonic, relative "
+                        "or specular (default fixed); other rules than fixed keep a heading "
+                        "set that repeats lap after lap, objective width only, no --rho")
     p.add_argument("--start", metavar="SET", default=None,
                    help="enter the patrol from this start set: SEG, SEG:LO:HI (arc lengths in "
                         "model units from the segment's start) or eK (your edge K); a funnel "
@@ -90,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon,
                         margin=args.min_incidence)
+    if args.rule != "fixed":
+        if args.start is not None:
+            raise InvalidQueryError(f"--start: entering a patrol needs the fixed rule, not "
+                                    f"--rule {args.rule}")
+        return _run_rule(G, query, args)
     start = None
     if args.start is not None:
         try:
@@ -130,3 +141,26 @@ def entry_report(plan) -> str:
         lines.append(f"  entry stage {j}: {st.source[0]} -> {st.target[0]}  actions "
                      f"[{lo:.4f}, {hi:.4f}] rad")
     return "\n".join(lines)
+
+
+def _run_rule(G, query: PatrolQuery, args: argparse.Namespace) -> int:
+    """``synth patrol --rule R`` for a rule other than fixed: the plan table, 0 or 1."""
+    from synth.cli.plan import format_plan_table  # the stage table both commands print
+
+    if args.objective != "width":
+        raise InvalidQueryError(f"--objective {args.objective}: the {args.rule} rule takes "
+                                "width only")
+    plan = plan_rule_patrol(G, query, rule=args.rule)
+    walls = (", ".join(f"e{k}" for k in args.edges) if args.edges
+             else "segments " + ", ".join(str(k) for k in args.segments))
+    print(f"patrol of {walls} under the {args.rule} rule")  # the request as the user wrote it
+    print(format_plan_table(plan))
+    if args.json:
+        d = plan.to_dict()
+        d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
+                      else {"segments": list(args.segments)})
+        write_json(args.json, d, "patrol")
+    if args.plot and plan.found:  # one lap of robots running the rule (synth.certify)
+        save_plot(args.plot, "plot_plans", [plan], partition=G.graph["partition"],
+                  robots=100, seed=0)
+    return 0 if plan.found else 1

@@ -32,7 +32,10 @@ from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
 from synth.model_files import DEFAULT_MODEL
 from synth.navigate import OBJECTIVES, plan_navigation
 from synth.plan import Plan
+from synth.rule_plans import DEFAULT_MAX_CANDIDATES, RULE_OBJECTIVES, plan_rule_navigation
+from synth.rules import RULE_KINDS
 from synth.sets import BoundarySet, edge_text, plan_set_text
+from synth.tolerance import MIN_INCIDENCE
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
            "set_text", "with_query", "FUNNEL_ALIASES", "PLAN_OBJECTIVES",
@@ -86,18 +89,25 @@ def format_plan_table(plan: Plan) -> str:
         1     5    6  [0.0363, 0.1767]  0.1404
     """
     env = plan.environment
-    head = (f"{plan.objective} plan on {env.name or 'environment'}: "
+    rule = "" if plan.rule == "fixed" else f" ({plan.rule} rule)"
+    head = (f"{plan.objective} plan{rule} on {env.name or 'environment'}: "
             f"{set_text(plan, 'start')} -> {set_text(plan, 'goal')}  [{plan.status}]")
     if not plan.found:
         return "\n".join([head, f"  {plan.reason or 'no plan'}",
                           f"  (max bounces {plan.max_bounces}, min width {plan.min_width:g})"])
     lines = [head, f"{plan.bounces} bounce(s){', constant' if plan.constant else ''}",
-             "stage  from   to  interval (rad)    width"]
-    for k, s in enumerate(plan.stages, 1):
+             "stage  from   to  interval (rad)    width"
+             + ("  command (launch, then rule)" if plan.rule_commands else "")]
+    cmds = plan.rule_commands or (None,) * plan.bounces
+    for k, (s, c) in enumerate(zip(plan.stages, cmds, strict=True), 1):
         src = _ids(s.source) if len(s.source) == 1 else _edge_text(plan, plan.start.edge)
         dst = _ids(s.target) if len(s.target) == 1 else _edge_text(plan, plan.goal.edge)
+        # Under another rule the interval is the headings the robot leaves with; the
+        # command is what it is told (the launch, then the rule's parameter; - for specular).
+        cmd = "" if not plan.rule_commands else (
+            "  -" if c is None else f"  [{c[0]:.4f}, {c[1]:.4f}]")
         lines.append(f"{k:5d} {src:>5} {dst:>4}  [{s.actions[0]:.4f}, {s.actions[1]:.4f}]"
-                     f"  {s.width:.4f}")
+                     f"  {s.width:.4f}{cmd}")
     eps = plan.required_accuracy
     lines.append(f"narrowest {plan.narrowest_width:.4f} rad, accuracy eps = {eps:.4f} rad "
                  f"({math.degrees(eps):.2f} deg)")
@@ -120,7 +130,7 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
 
 
 def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
-                min_width: float = 0.0) -> Plan:
+                min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE) -> Plan:
     """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
 
     Parameters
@@ -135,6 +145,8 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         Longest candidate path.
     min_width : float
         Narrowest stage interval allowed, radians.
+    min_incidence : float
+        Grazing margin, radians (default :data:`synth.tolerance.MIN_INCIDENCE`).
 
     Raises
     ------
@@ -153,7 +165,7 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_ALIASES)}")
     return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
-                       objective=FUNNEL_ALIASES[objective])
+                       objective=FUNNEL_ALIASES[objective], min_incidence=min_incidence)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -165,7 +177,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", nargs="?", default=None,
                    help=f"model file or built-in name (default {DEFAULT_MODEL})")
     sets = ("SEG (segment of P', see synth show), SEG:LO:HI (arc lengths in model units "
-            "from the segment's start) or eK (your edge K: input vertex K to K+1)")
+            "from the segment's start), eK (your edge K: input vertex K to K+1) or eK:LO:HI "
+            "(arc lengths on your edge K from vertex K)")
     p.add_argument("--start", metavar="SET", help=f"start set: {sets}; default 0 on "
                    f"{DEFAULT_MODEL} with no model")
     p.add_argument("--goal", metavar="SET", help="goal set, as --start; default 16 on "
@@ -178,10 +191,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="longest plan, in bounces (default 10; at most 8 for funnel)")
     p.add_argument("--min-width", type=nonneg_width, default=0.0, metavar="W",
                    help="only stages at least W radians wide (default 0)")
-    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=0.0, metavar="A",
-                   help="no stage leaves within A radians of its wall: intervals cut to "
-                        "[A, pi - A] (default 0: as certified; funnel plans keep their own "
-                        "bound of 0.005 rad)")
+    p.add_argument("--min-incidence", type=incidence(0.5 * math.pi), default=MIN_INCIDENCE,
+                   metavar="A", help="no stage leaves within A radians of its wall: intervals "
+                   f"cut to [A, pi - A] (default {MIN_INCIDENCE:g} rad, every planner's "
+                   "grazing margin; 0: the safe intervals as certified)")
+    p.add_argument("--revisits", action="store_true",
+                   help="total-width only: allow plans that visit a segment more than once "
+                        "(default: no segment twice, no intermediate stop on the start or "
+                        "goal set)")
+    p.add_argument("--rule", choices=RULE_KINDS, default="fixed",
+                   help="bounce rule the robot follows (DESIGN 1): fixed, monotonic, relative "
+                        f"or specular (default fixed); other rules take the objectives "
+                        f"{', '.join(RULE_OBJECTIVES)}")
+    p.add_argument("--max-candidates", type=positive_int, default=DEFAULT_MAX_CANDIDATES,
+                   metavar="N", help="relative rule, constant objective: candidate paths "
+                   f"examined at most, a count (default {DEFAULT_MAX_CANDIDATES})")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
                    "when several: OUT.NAME.json; - for standard output)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
@@ -198,12 +222,20 @@ def _json_paths(out: str, objectives) -> list[Path]:
 
 
 def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
+    rule = getattr(args, "rule", "fixed")
+    if rule != "fixed":
+        return plan_rule_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
+                                    rule=rule, objective=name, max_bounces=args.max_bounces,
+                                    min_width=args.min_width,
+                                    min_incidence=args.min_incidence,
+                                    max_candidates=args.max_candidates)
     if name in FUNNEL_ALIASES:
         return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width)
+                           min_width=args.min_width, min_incidence=args.min_incidence)
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
-                           min_width=args.min_width, min_incidence=args.min_incidence)
+                           min_width=args.min_width, min_incidence=args.min_incidence,
+                           revisits=args.revisits)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -215,6 +247,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         start, goal = args.start, args.goal
     objectives = list(dict.fromkeys(args.objective or DEFAULT_OBJECTIVES))
+    bad = [o for o in objectives if o not in RULE_OBJECTIVES]
+    if getattr(args, "rule", "fixed") != "fixed" and bad:
+        raise InvalidQueryError(f"--objective {bad[0]}: the {args.rule} rule takes "
+                                f"{', '.join(RULE_OBJECTIVES)}")
     if args.json == "-" and len(objectives) > 1:
         raise InvalidQueryError("--json -: one plan file at a time on standard output "
                                 "(give one --objective)")

@@ -3,7 +3,8 @@
 ``synth sweep SPEC --out DIR [--queries Q] [--objectives LIST] [--workers N | --scheduler
 ADDRESS] [--resume]`` runs :func:`synth.sweep.run_sweep` and writes
 ``DIR/environments.{parquet,csv}``, ``DIR/queries.{parquet,csv}`` and ``DIR/sweep.json``.
-Progress (done / total, rate, ETA) goes to stderr, only when stderr is a terminal.
+Progress (done / total, rate, ETA) goes to stderr, only when stderr is a terminal and
+``--quiet`` is not given.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import sys
 
 from synth.cli.common import nonneg_int, positive_int
+from synth.cli.graph_options import add_quiet
 from synth.sweep import OBJECTIVES, SweepError, SweepOptions, run_sweep
 
 __all__ = ["add_parser", "run"]
@@ -28,17 +30,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--queries", default="none", metavar="Q",
                    help="none, all-pairs, pairs=K[:seed=S] (original edges) or a JSON file "
-                        "of [start, goal] sets")
+                        "of [start, goal] sets (default none: graph figures only)")
     p.add_argument("--objectives", default="fewest,widest,constant", metavar="LIST",
-                   help=f"comma-separated among {', '.join(OBJECTIVES)}")
-    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K")
-    p.add_argument("--funnel-bounces", type=positive_int, default=3, metavar="K")
-    p.add_argument("--funnel-candidates", type=positive_int, default=10, metavar="C")
+                   help=f"comma-separated among {', '.join(OBJECTIVES)} (default "
+                        "fewest,widest,constant)")
+    p.add_argument("--max-bounces", type=positive_int, default=10, metavar="K",
+                   help="longest plan in bounces (default 10)")
+    p.add_argument("--funnel-bounces", type=positive_int, default=3, metavar="K",
+                   help="longest funnel plan in bounces (default 3)")
+    p.add_argument("--funnel-candidates", type=positive_int, default=10, metavar="C",
+                   help="candidate paths per funnel query (default 10)")
     p.add_argument("--workers", type=nonneg_int, default=None, metavar="N",
                    help="Dask LocalCluster workers (default: one per core; 0: in-process)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: "
+                   "a LocalCluster, or in-process with --workers 0)")
     p.add_argument("--resume", action="store_true",
                    help="keep finished environments from an earlier run into DIR")
+    add_quiet(p)
     return p
 
 
@@ -66,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                            funnel_candidates=args.funnel_candidates)
     if args.scheduler is not None and args.workers:
         raise SweepError("give --workers or --scheduler, not both")
-    progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
+    progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.quiet else None
     res = run_sweep(args.spec, args.out, options=options, workers=args.workers,
                     scheduler=args.scheduler, resume=args.resume, progress=progress)
     counts = res.provenance["counts"]
