@@ -28,9 +28,9 @@ from synth.errors import InvalidQueryError
 from synth.optimize import DEFAULT_MARGIN
 from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
-from synth.sets import BoundarySet, resolve_set
 from synth.rule_plans import plan_rule_patrol
 from synth.rules import RULE_KINDS
+from synth.sets import BoundarySet, resolve_set
 
 __all__ = ["add_parser", "run"]
 
