@@ -20,6 +20,8 @@ on each contact segment, such that every action of stage k takes the robot from 
    padded outward). The largest r (bisection) for which every stage is safe and the lap lands
    back inside the widened set gives the invariant sets. When even a tiny r fails, the sets
    shrink to the attractor and the bounds are recomputed from them (steps 1-3 repeat).
+   When the intervals had to be narrowed to fit, the bounds are recomputed from the sets
+   found (up to :data:`REFINE` times) and the widest certified answer is kept.
 
 The answer is re-checked by the same propagation; the plan certificate
 (:func:`synth.certify.certify_plan`) re-decides every stage exactly from the recorded sets.
@@ -38,7 +40,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
@@ -61,6 +63,8 @@ log = logging.getLogger(__name__)
 SPLIT = 8
 #: Most rounds of "bounds from sets, intervals, sets" per candidate cycle.
 ROUNDS = 6
+#: Rounds that re-derive the bounds from invariant sets already found (to widen them).
+REFINE = 2
 #: Bisection steps on the radius of the first invariant set.
 BISECT = 30
 #: Fractions of the optimal widths tried round the same nominal headings (never 0: a
@@ -290,6 +294,8 @@ def invariant_cycle(G: nx.DiGraph, cycle, *, rho: float = 0.9, objective: str = 
     solves = 0
     why = ""
     prev = None
+    best: InvariantCycle | None = None
+    refined = 0
     for _ in range(ROUNDS):
         lo, hi = _stage_bounds(env, part, cyc, sets)
         gap = np.isnan(lo)
@@ -335,9 +341,21 @@ def invariant_cycle(G: nx.DiGraph, cycle, *, rho: float = 0.9, objective: str = 
             wc = float(np.prod(np.maximum(*_slopes(part, cyc, iv))))
             w = float((iv[:, 1] - iv[:, 0]).min())
             value = wc if objective == "contraction" else w
-            return InvariantCycle(cyc, True, "", readonly(iv), readonly(nom.copy()),
-                                  readonly(local), readonly(edge_sets.copy()), w, wc, data,
-                                  whole, solves, float(value))
+            found = InvariantCycle(cyc, True, "", readonly(iv), readonly(nom.copy()),
+                                   readonly(local), readonly(edge_sets.copy()), w, wc, data,
+                                   whole, solves, float(value))
+            if best is None or (value < best.value if objective == "contraction"
+                                else value > best.value):
+                best = found
+            break
+        if best is not None:
+            if f == 1.0 or refined >= REFINE:
+                break
+            # Propagate, intersect, repeat: the bounds from the invariant sets just found
+            # (smaller than the sets they came from, so wider) may admit wider intervals.
+            refined += 1
+            sets = [tuple(map(float, row)) for row in best.edge_sets]
+            continue
         if data is None:
             break
         # Not even the attractor of narrow intervals is safe: recompute the bounds from small
@@ -349,4 +367,6 @@ def invariant_cycle(G: nx.DiGraph, cycle, *, rho: float = 0.9, objective: str = 
         sets = [tuple(map(float, row + part.seg_offset[s])) for row, s in zip(loc, cyc,
                                                                                 strict=True)]
         why = "no invariant sets round the limit cycle are safe under its intervals"
+    if best is not None:
+        return replace(best, solves=solves)
     return InvariantCycle(cyc, False, f"cycle {cyc}: {why}", solves=solves)
