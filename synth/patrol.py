@@ -223,10 +223,15 @@ class PatrolResult(Outcome):
                     constant=bool(q.constant), objective=q.objective, value=self.value,
                     status=self.status, reason=self.reason, max_bounces=q.max_bounces or 0,
                     candidates=self.candidates, timings=self.timings, kind="patrol",
-                    extra=extra)
+                    min_incidence=float(q.margin), extra=extra)
         if certify and stages:
             plan = replace(plan, certified=not certify_plan(plan))
         return plan
+
+    def _repr_png_(self) -> bytes:
+        """A notebook shows the patrol: its cycle and simulated robots, or the environment
+        with the reason when there is no cycle (drawn through :meth:`to_plan`)."""
+        return self.to_plan()._repr_png_()
 
     def to_plan_dict(self, *, certify: bool = True) -> dict:
         """The plan-file object of DESIGN §1: ``self.to_plan(certify=certify).to_dict()``."""

@@ -37,6 +37,17 @@ def test_environment_graph_and_plan_render_as_png(G):
         assert len(img.convert("L").getcolors(maxcolors=1 << 16)) > 10, type(obj)
 
 
+def test_patrols_render_as_png_found_or_not(G):
+    from synth.patrol import PatrolQuery, plan_patrol
+
+    found = plan_patrol(G, PatrolQuery(edges=(0, 1, 9, 10)))
+    none = plan_patrol(G, PatrolQuery(edges=(0, 5)))
+    assert found.found and not none.found
+    for r in (found, none):
+        img = _image(r._repr_png_())
+        assert img.size[0] > 200 and len(img.convert("L").getcolors(maxcolors=1 << 16)) > 10
+
+
 def test_graph_repr_names_the_model_and_its_size(G):
     assert repr(G) == (f"BounceGraph('two_rooms': {G.number_of_nodes()} segments, "
                        f"{G.number_of_edges()} arcs)")
