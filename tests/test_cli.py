@@ -269,3 +269,25 @@ def test_full_and_lean_parsers_agree(capsys):
     assert "stable patrol cycle visiting walls in order" in text
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("synth ")
+
+
+def test_every_option_help_states_its_default():
+    """Issue 14: every option's --help states its default (or that it is required, or has
+    none); flags say what they switch."""
+    import argparse
+
+    from synth.cli import build_parser
+
+    ap = build_parser()
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, p in sub.choices.items():
+        for a in p._actions:
+            if not a.option_strings or "-h" in a.option_strings:
+                continue
+            text = (a.help or "").lower()
+            flag = isinstance(a, (argparse._StoreTrueAction, argparse._StoreFalseAction))
+            if not text or not (flag or a.required or "default" in text
+                                or "required" in text):
+                missing.append(f"{name} {a.option_strings[0]}")
+    assert missing == []

@@ -42,9 +42,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("model", metavar="MODEL", help="model file or built-in model name")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--edges", metavar="I,J,K", type=id_list,
-                   help="your edges to visit cyclically (edge K: input vertex K to K+1)")
+                   help="your edges to visit cyclically (edge K: input vertex K to K+1); "
+                        "this or --segments is required, no default")
     g.add_argument("--segments", metavar="I,J,K", type=id_list,
-                   help="segments of P' to visit cyclically (ids as synth show lists them)")
+                   help="segments of P' to visit cyclically (ids as synth show lists them); "
+                        "this or --edges is required, no default")
     p.add_argument("--objective", choices=OBJECTIVES, default="width",
                    help="width: widest narrowest interval within the contraction budget; "
                         "contraction: least contraction per lap; tradeoff: best width per "
@@ -73,9 +75,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "the robot starts in that set)")
     p.add_argument("--entry-bounces", type=positive_int, default=6, metavar="K",
                    help="most bounces of the entry funnel, in bounces (default 6)")
-    p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout)")
+    p.add_argument("--json", metavar="OUT", help="write the patrol plan file (- for stdout; "
+                   "default: not written)")
     p.add_argument("--plot", metavar="OUT", help="figure: predicted cycle and simulated robots "
-                   "(.png, .svg or .pdf)")
+                   "(.png, .svg or .pdf; default: not drawn)")
     add_graph_options(p)
     add_robot_options(p)
     return p

@@ -216,10 +216,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    metavar="N", help="relative rule, constant objective: candidate paths "
                    f"examined at most, a count (default {DEFAULT_MAX_CANDIDATES})")
     p.add_argument("--json", metavar="OUT", help="write the plan file (one per objective "
-                   "when several: OUT.NAME.json; - for standard output)")
+                   "when several: OUT.NAME.json; - for standard output; default: not written)")
     p.add_argument("--plot", metavar="OUT", help="write a figure of simulated robots "
                    "(.png, .svg or .pdf; for a ROS map .yaml: the first plan over the map "
-                   "image, axes in metres)")
+                   "image, axes in metres; default: not drawn)")
     add_graph_options(p)
     add_robot_options(p, geojson=True)
     return p
