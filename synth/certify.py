@@ -721,7 +721,7 @@ class PlanSimulation:
 
 
 def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
-                  laps: int = 1) -> PlanSimulation:
+                  laps: int = 1, progress=None) -> PlanSimulation:
     """Fly ``robots`` robots through a plan and check where they end (Monte Carlo).
 
     Robots start uniformly in the start set; at each stage each draws an action uniformly
@@ -737,6 +737,8 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
     seed : int
     laps : int
         Laps of a patrol's cycle (ignored for other plans).
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` after every bounce, for a progress bar.
 
     Returns
     -------
@@ -782,11 +784,11 @@ def simulate_plan(plan: Plan | dict, *, robots: int, seed: int = 0,
                  for c in commands[1:]]
         roll = run_rule_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
                                  launch=commands[0], rules=rules, robots=int(robots),
-                                 seed=int(seed))
+                                 seed=int(seed), progress=progress)
     else:
         roll = run_schedule(env, start_edge=s_edge, start_positions=(s_lo, s_hi),
                             intervals=acts, robots=int(robots), seed=int(seed),
-                            constant=bool(d.get("constant")))
+                            constant=bool(d.get("constant")), progress=progress)
     tol = 10 * env.tolerance
     on_plan = np.ones(roll.robots, dtype=bool)
     n = len(stages)

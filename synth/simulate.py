@@ -309,6 +309,7 @@ def run_rule_schedule(
     rules: Sequence[Rule],
     robots: int | None = None,
     seed: int = 0,
+    progress: Callable[[str, int, int, float], None] | None = None,
 ) -> Rollout:
     """Simulate a plan under bounce rules: a launch interval, then one rule per bounce.
 
@@ -330,6 +331,8 @@ def run_rule_schedule(
         The rule applied at each bounce before the last contact.
     robots : int, optional
     seed : int
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` after every bounce (for a progress bar).
 
     Examples
     --------
@@ -356,4 +359,5 @@ def run_rule_schedule(
     def choose(k, alpha, tangent, incoming, ok):
         return rules[k - 1].apply(alpha, tangent, incoming, rng)
 
-    return _simulate(env, edge, pos, first, len(rules) + 1, choose, last_action=False)
+    return _simulate(env, edge, pos, first, len(rules) + 1, choose, last_action=False,
+                     progress=progress)

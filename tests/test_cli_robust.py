@@ -227,13 +227,18 @@ class _Terminal(io.StringIO):
     (["simulate", "square", "--rule", "fixed", "--interval", "0.2", "0.4", "--start", "0",
       "--bounces", "30", "--robots", "500"], "bounces"),
     (["localize", "l_shape", "--epsilon", "1"], "merging pieces"),
+    (["simulate", "PLAN", "--robots", "2000"], "bounces"),
 ])
 def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, stage, monkeypatch,
-                                                                 capsys):
+                                                                 capsys, tmp_path):
     """Graph builds and simulations show their stages on stderr when it is a terminal, never
     on stdout; ``--quiet`` draws nothing."""
     from synth.cli import main
 
+    if "PLAN" in command:  # a plan file written here first
+        plan = tmp_path / "plan.json"
+        assert main(["plan", "--objective", "widest", "--json", str(plan), "--quiet"]) == 0
+        command = [str(plan) if c == "PLAN" else c for c in command]
     fake = _Terminal()
     monkeypatch.setattr(sys, "stderr", fake)
     assert main(command) == 0

@@ -277,7 +277,11 @@ def run_plan_file(args: argparse.Namespace) -> int:
              f" (the file claims certified: {'yes' if claimed else 'no'})"))
     print(format_plan_table(plan))
     laps = int(getattr(args, "laps", None) or PATROL_LAPS)
-    sim = simulate_plan(plan, robots=robots, seed=seed, laps=laps)
+    cb, stop = progress_for(args)
+    try:
+        sim = simulate_plan(plan, robots=robots, seed=seed, laps=laps, progress=cb)
+    finally:
+        stop()
     reached = int(sim.reached.sum())
     if plan.kind == "patrol":
         print(f"patrol: {int(plan.extra.get('entry', {}).get('stages', 0))} entry stage(s), "
