@@ -476,7 +476,7 @@ def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, obj
 
 def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bounces: int = 6,
                 min_width: float = 0.0, max_candidates: int = 40,
-                min_incidence: float = MIN_INCIDENCE) -> Plan:
+                min_incidence: float = MIN_INCIDENCE, progress=None) -> Plan:
     """A contraction-aware (funnel) plan from ``start`` to ``goal``, tracking position sets.
 
     Parameters
@@ -497,6 +497,9 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     min_incidence : float
         Grazing margin in [0, π/2) radians, default :data:`synth.tolerance.MIN_INCIDENCE`:
         no stage leaves within it of its wall.
+    progress : callable, optional
+        ``progress("candidate paths", done, total, rate)`` after each candidate path's
+        solves, for a progress bar.
 
     Returns
     -------
@@ -530,7 +533,10 @@ def plan_funnel(G: nx.DiGraph, start, goal, *, objective: str = "widest", max_bo
     t1 = time.perf_counter()
     best = None
     nlp_times, statuses = [], []
-    for path in paths:
+    for n_done, path in enumerate(paths):
+        if progress is not None:
+            progress("candidate paths", n_done, len(paths),
+                     n_done / max(time.perf_counter() - t1, 1e-9))
         t_path = time.perf_counter()  # the first solve's time includes the shared set-up
         prep = _prepare_path(G, S, T, path, min_width)
         targets = _targets_of(part, T, path)

@@ -347,14 +347,25 @@ def _upper_bound(st: Stages, query: PatrolQuery) -> float:
     return float((hi - lo).min())
 
 
-def _best(G, cands, query, bank, rho, stages_of):
+def _ticker(progress, stage: str, total: int):
+    """``tick(done)``: calls ``progress(stage, done, total, rate)``, or does nothing."""
+    if progress is None or total == 0:
+        return lambda done: None
+    t0 = time.perf_counter()
+    return lambda done: progress(stage, done, total,
+                                 done / max(time.perf_counter() - t0, 1e-9))
+
+
+def _best(G, cands, query, bank, rho, stages_of, progress=None):
     """Best candidate for one budget: (index, solution, tried, solves, reasons).
 
     A non-degenerate candidate beats every degenerate one (:func:`_degeneracy`); among
     equals the objective decides."""
     part = G.graph["partition"]
     best_i, best, best_key, tried, solves, reasons = None, None, None, 0, 0, []
+    tick = _ticker(progress, "candidate cycles", len(cands.cycles))
     for i, cyc in enumerate(cands.cycles):
+        tick(i + 1)
         st = stages_of(i)
         if query.objective != "contraction" and best is not None and best_key[0]:
             # Width cannot exceed the narrowest safe interval: skip hopeless candidates.
@@ -379,13 +390,15 @@ def _best(G, cands, query, bank, rho, stages_of):
     return best_i, best, tried, solves, reasons
 
 
-def _invariant_best(G, query, bank):
+def _invariant_best(G, query, bank, progress=None):
     """Best invariant patrol over the candidate cycles of every visible arc:
     (InvariantCycle or None, CandidateSet, reasons)."""
     part = G.graph["partition"]
     cands = candidate_cycles(G, query, safe_only=False)
     best, best_key, reasons, solves = None, None, [], 0
-    for cyc in cands.cycles:
+    tick = _ticker(progress, "invariant cycles", len(cands.cycles))
+    for n_done, cyc in enumerate(cands.cycles, 1):
+        tick(n_done)
         inv = invariant_cycle(G, cyc, rho=query.rho, objective=(
             "contraction" if query.objective == "contraction" else "width"),
             width=query.width, constant=query.constant, margin=query.margin,
@@ -408,7 +421,8 @@ def _invariant_best(G, query, bank):
     return best, cands, reasons
 
 
-def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> PatrolResult:
+def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, *, progress=None,
+                **options) -> PatrolResult:
     """Answer a patrol request on a bounce graph (paper Def. 15).
 
     Parameters
@@ -417,6 +431,9 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
         From :func:`synth.graph.bounce_graph` (built once, reused, never copied).
     query : PatrolQuery, optional
         The request; or give its fields as keyword ``options``.
+    progress : callable, optional
+        ``progress(stage, done, total, rate)`` over the candidate cycles (stages ``"candidate
+        cycles"`` and ``"invariant cycles"``), for a progress bar.
 
     Returns
     -------
@@ -449,7 +466,7 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
                 partition=part)
     bank = ModelBank()
     if not cands.cycles:
-        inv, icands, ireasons = (_invariant_best(G, query, bank)
+        inv, icands, ireasons = (_invariant_best(G, query, bank, progress)
                                  if query.objective != "tradeoff" else (None, None, []))
         if inv is not None:
             return _invariant_result(part, query, inv, icands, cands, 0, inv.solves, t0, t1)
@@ -476,7 +493,7 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
             tried, solves = tried + tr, solves + sv
             rows.append((r, sol.width if sol is not None else math.nan))
         curve = np.array(rows)
-    best_i, best, tr, sv, reasons = _best(G, cands, query, bank, query.rho, stages_of)
+    best_i, best, tr, sv, reasons = _best(G, cands, query, bank, query.rho, stages_of, progress)
     tried, solves = tried + tr, solves + sv
     data = None
     if best is not None:
@@ -486,7 +503,7 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, **options) -> P
     if not clean and query.objective != "tradeoff":
         # No whole-segment cycle, or only degenerate ones: cycles that are safe from a set of
         # positions the lap keeps (synth.invariant), over every visible arc.
-        inv, icands, ireasons = _invariant_best(G, query, bank)
+        inv, icands, ireasons = _invariant_best(G, query, bank, progress)
         if inv is not None and (best is None or not _degeneracy(
                 part, inv.segments, inv.intervals, inv.cycle, inv.sets)):
             return _invariant_result(part, query, inv, icands, cands, tried,

@@ -228,6 +228,9 @@ class _Terminal(io.StringIO):
       "--bounces", "30", "--robots", "500"], "bounces"),
     (["localize", "l_shape", "--epsilon", "1"], "merging pieces"),
     (["simulate", "PLAN", "--robots", "2000"], "bounces"),
+    (["patrol", "two_rooms", "--edges", "3,4,5,6"], "invariant cycles"),
+    (["plan", "doorway", "--start", "e0", "--goal", "e6", "--objective", "funnel"],
+     "candidate paths"),
 ])
 def test_progress_goes_to_a_terminal_stderr_and_quiet_silences_it(command, stage, monkeypatch,
                                                                  capsys, tmp_path):

@@ -23,7 +23,7 @@ from synth.cli.common import (
     unit_interval,
     write_json,
 )
-from synth.cli.graph_options import add_graph_options, graph_for
+from synth.cli.graph_options import add_graph_options, graph_for, progress_for
 from synth.cli.robot_options import add_robot_options, robot_for, robot_record
 from synth.errors import InvalidQueryError
 from synth.optimize import DEFAULT_MARGIN
@@ -115,7 +115,11 @@ def run(args: argparse.Namespace) -> int:
         except (InvalidQueryError, ValueError) as exc:
             raise InvalidQueryError(f"--start: {exc}") from None
         resolve_set(G.graph["partition"], start, "--start")  # refuse before planning
-    result = plan_patrol(G, query)
+    cb, stop = progress_for(args)
+    try:
+        result = plan_patrol(G, query, progress=cb)
+    finally:
+        stop()
     print(patrol_report(result, env))
     entered = None
     if start is not None and result.found:

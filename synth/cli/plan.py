@@ -26,7 +26,7 @@ from synth.cli.common import (
     save_plot,
     write_json,
 )
-from synth.cli.graph_options import add_graph_options, graph_for
+from synth.cli.graph_options import add_graph_options, graph_for, progress_for
 from synth.cli.robot_options import (
     add_robot_options,
     format_contacts,
@@ -139,7 +139,8 @@ def format_side_by_side(plans, gap: str = "   |   ") -> str:
 
 
 def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int = 6,
-                min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE) -> Plan:
+                min_width: float = 0.0, min_incidence: float = MIN_INCIDENCE,
+                progress=None) -> Plan:
     """The plan for ``synth plan --objective funnel|funnel-localize`` (a :class:`Plan`).
 
     Parameters
@@ -156,6 +157,8 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         Narrowest stage interval allowed, radians.
     min_incidence : float
         Grazing margin, radians (default :data:`synth.tolerance.MIN_INCIDENCE`).
+    progress : callable, optional
+        Progress callback over the candidate paths (:func:`synth.funnel.plan_funnel`).
 
     Raises
     ------
@@ -174,7 +177,8 @@ def funnel_plan(G, start, goal, objective: str = "funnel", *, max_bounces: int =
         raise InvalidQueryError(f"objective {objective!r} is not one of "
                                 f"{', '.join(FUNNEL_ALIASES)}")
     return plan_funnel(G, start, goal, max_bounces=max_bounces, min_width=min_width,
-                       objective=FUNNEL_ALIASES[objective], min_incidence=min_incidence)
+                       objective=FUNNEL_ALIASES[objective], min_incidence=min_incidence,
+                       progress=progress)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -241,8 +245,13 @@ def _plan_one(G, start: str, goal: str, name: str, args) -> Plan:
                                     min_incidence=args.min_incidence,
                                     max_candidates=args.max_candidates)
     if name in FUNNEL_ALIASES:
-        return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
-                           min_width=args.min_width, min_incidence=args.min_incidence)
+        cb, stop = progress_for(args)
+        try:
+            return funnel_plan(G, start, goal, name, max_bounces=min(args.max_bounces, 8),
+                               min_width=args.min_width, min_incidence=args.min_incidence,
+                               progress=cb)
+        finally:
+            stop()
     return plan_navigation(G, BoundarySet.parse(start), BoundarySet.parse(goal),
                            objective=name, max_bounces=args.max_bounces,
                            min_width=args.min_width, min_incidence=args.min_incidence,
