@@ -653,7 +653,8 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                     certified=False, timings=timings(prepare=t1 - t0, search=t2 - t1,
                                                      certify=0.0, total=t3 - t0), **common)
     arcs, value, proven = found
-    stages = tuple(_stage(part, S, T, u, v, lo, hi, n) for u, v, lo, hi in arcs)
+    stages = tuple(query_stage(part, S, T, u, v, (lo, hi), n - 2, n - 1)
+                   for u, v, lo, hi in arcs)
     status = Status.OPTIMAL if proven else Status.FEASIBLE
     why = ("" if proven else f"the simple-walk search stopped after {SIMPLE_SEARCH_CAP} "
            "expansions: the best plan found, not proven optimal")
@@ -672,8 +673,10 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                 timings=times, **common)
 
 
-def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, lo, hi, n) -> Stage:
-    SN, GN = n - 2, n - 1
+def query_stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u: int, v: int, interval,
+                SN: int, GN: int) -> Stage:
+    """The plan stage of search arc ``u -> v`` with action ``interval``; the virtual nodes
+    ``SN`` and ``GN`` stand for the start and goal sets (shared with :mod:`synth.rule_plans`)."""
 
     def ends(node):
         if node == SN:
@@ -684,4 +687,4 @@ def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, lo, hi, n) -> 
                          tuple(map(float, part.seg_end[node])))
 
     (src, se), (dst, de) = ends(u), ends(v)
-    return Stage(src, dst, se, de, (float(lo), float(hi)))
+    return Stage(src, dst, se, de, (float(interval[0]), float(interval[1])))

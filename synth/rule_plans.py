@@ -62,7 +62,7 @@ import numpy as np
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS
-from synth.navigate import _query_rows, arc_table, check_options, plan_navigation
+from synth.navigate import _query_rows, arc_table, check_options, plan_navigation, query_stage
 from synth.partitioning import Partition
 from synth.plan import Plan, PlanSet, Stage
 from synth.rules import (
@@ -72,7 +72,7 @@ from synth.rules import (
     monotonic_breaks,
     monotonic_flips,
 )
-from synth.sets import ResolvedSet, resolve_set
+from synth.sets import resolve_set
 from synth.status import Status, timings
 from synth.tolerance import MIN_INCIDENCE
 
@@ -979,7 +979,7 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                     timings=timings(prepare=t1 - t0, search=t2 - t1, certify=0.0,
                                     total=time.perf_counter() - t0),
                     extra={"rule": {"name": rule}}, **common)
-    stages = tuple(_stage(part, S, T, u, v, iv, SN, GN) for (u, v), iv in
+    stages = tuple(query_stage(part, S, T, u, v, iv, SN, GN) for (u, v), iv in
                    zip(itertools.pairwise(best_path), best.effective, strict=True))
     value = float(len(stages)) if objective == "fewest" else float(best.value)
     extra = {"rule": {"name": rule, "commands": [None if c is None else [float(c[0]),
@@ -1001,19 +1001,6 @@ def plan_rule_navigation(G: nx.DiGraph, start, goal, *, rule: str = "fixed",
                     timings=times, **common)
     return Plan(stages=stages, value=value, status=status, reason=reason, certified=True,
                 extra=extra, timings=times, **common)
-
-
-def _stage(part: Partition, S: ResolvedSet, T: ResolvedSet, u, v, iv, SN, GN) -> Stage:
-    def ends(node):
-        if node == SN:
-            return S.record.segments, S.record.endpoints
-        if node == GN:
-            return T.record.segments, T.record.endpoints
-        return (node,), (tuple(map(float, part.seg_start[node])),
-                         tuple(map(float, part.seg_end[node])))
-
-    (src, se), (dst, de) = ends(u), ends(v)
-    return Stage(src, dst, se, de, (float(iv[0]), float(iv[1])))
 
 
 # --------------------------------------------------------------------------- patrols
