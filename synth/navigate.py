@@ -170,7 +170,7 @@ class _Block:
                       self.ids[keep], np.searchsorted(u, np.arange(n_nodes + 1)))
 
 
-def _query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
+def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
     """First-stage, last-stage and direct rows for sets that are not whole segments.
 
     Returns a list of (u, v, lo, hi) with S = m and G = m + 1 as virtual nodes. Rows that the
@@ -237,7 +237,7 @@ def _blocks(G, part, S, T, min_width):
     graph = _Block(table.u, table.v, table.lo, table.hi, table.width,
                    np.arange(len(table.u)), np.append(table.offsets,
                                                       [len(table.u)] * 2))
-    rows = _query_rows(G, part, S, T)
+    rows = query_rows(G, part, S, T)
     arr = np.array(rows, dtype=float).reshape(-1, 4)
     query = _Block.make(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], len(table.u), n)
     blocks = [graph, query]

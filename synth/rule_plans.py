@@ -62,7 +62,7 @@ import numpy as np
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS
-from synth.navigate import _query_rows, arc_table, check_options, plan_navigation, query_stage
+from synth.navigate import arc_table, check_options, plan_navigation, query_rows, query_stage
 from synth.partitioning import Partition
 from synth.plan import Plan, PlanSet, Stage
 from synth.rules import (
@@ -581,7 +581,7 @@ def rows_graph(G: nx.DiGraph, start, goal, *, min_width: float = 0.0,
     rows = [(int(u), int(v), float(lo), float(hi)) for u, v, lo, hi in
             zip(table.u, table.v, table.lo, table.hi, strict=True)]
     rows += [(int(u), int(v), float(lo), float(hi))
-             for u, v, lo, hi in _query_rows(G, part, S, T)]
+             for u, v, lo, hi in query_rows(G, part, S, T)]
     H = nx.DiGraph()
     H.add_nodes_from([m, m + 1])
     for u, v, lo, hi in rows:
