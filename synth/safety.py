@@ -159,6 +159,69 @@ def blockers(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.nda
     return in_hull(W, x_lo, x_hi, j0, j1, tol) & (W[None, :, 1] > tol) & (gw > tol)
 
 
+#: Bounding-box culls (vertices, edges) use this many length tolerances of margin: the
+#: tolerance tests they stand in front of admit points at most about one tolerance outside
+#: a hull, so anything this far out is decided (not blocking) whatever the rounding.
+_BOX_MARGIN = 1e4
+
+
+def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
+    """:func:`blockers`, evaluated only on the (target, vertex) pairs whose vertex lies in
+    the target hull's bounding box (plus ``_BOX_MARGIN`` tolerances); the rest are False.
+
+    The per-pair arithmetic is :func:`blockers`' own, element by element, so the answers
+    are the same bits; only the pairs that cannot pass are never computed.
+    """
+    k = len(j0)
+    out = np.zeros((k, len(W)), dtype=bool)
+    if k == 0 or len(W) == 0:
+        return out
+    m = _BOX_MARGIN * tol
+    lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
+    hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
+    hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
+    wx, wy = W[:, 0], W[:, 1]
+    r, c = np.nonzero((wx[None] >= lo_x[:, None]) & (wx[None] <= hi_x[:, None])
+                      & (wy[None] <= hi_y[:, None]))
+    if len(r) == 0:
+        return out
+    out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo, x_hi, j0[r], j1[r], tol)
+    return out
+
+
+def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
+    """:func:`blockers` for paired points and targets (one vertex per target row)."""
+    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    k = len(a)
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+
+    def D(px, py, qx, qy):  # > 0 where w is left of p -> q (as in in_hull)
+        return (qx - px) * (wy - py) - (qy - py) * (wx - px)
+
+    s1j0 = D(zx1, zy, a, b)
+    s0j0 = D(zx0, zy, a, b)
+    j0j1 = D(a, b, c, d)
+    s0j1 = D(zx0, zy, c, d)
+    s1j1 = D(zx1, zy, c, d)
+    e = tol * tol
+
+    def tri(*vals):
+        neg = np.zeros(vals[0].shape, dtype=bool)
+        pos = np.zeros(vals[0].shape, dtype=bool)
+        for v in vals:
+            neg |= v < -e
+            pos |= v > e
+        return ~(neg & pos)
+
+    one = np.ones_like(s1j0)
+    hull = (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
+            | tri(s1j0, j0j1, -s1j1))
+    dx, dy = c - a, d - b
+    lj = np.hypot(dx, dy)
+    gw = (dx * (wy - b) - dy * (wx - a)) / lj
+    return hull & (wy > tol) & (gw > tol)
+
+
 def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The side of the beam each vertex must pass on, per target edge (DESIGN §3).
@@ -271,7 +334,25 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     inh = np.zeros((len(T), len(W)), dtype=bool)
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     if len(rows):
-        inh[rows] = blockers(W, x_lo, x_hi, j0[rows], j1[rows], tol)
+        inh[rows] = _blockers_boxed(W, x_lo, x_hi, j0[rows], j1[rows], tol)
+    # A vertex that blocks no target plays no further part (every later use of W is masked
+    # by inh): dropping it here narrows every (targets x vertices) matrix that follows.
+    used = inh.any(axis=0)
+    if not used.all():
+        W, vsel, inh = W[used], vsel[used], inh[:, used]
+    # Likewise an edge whose bounding box misses every hull's (with a margin far above the
+    # rounding of the crossing tests) can neither cross a hull side nor cover a sightline.
+    if len(T):
+        m = _BOX_MARGIN * tol
+        bx0 = min(x_lo, float(j0[:, 0].min()), float(j1[:, 0].min())) - m
+        bx1 = max(x_hi, float(j0[:, 0].max()), float(j1[:, 0].max())) + m
+        by1 = max(float(j0[:, 1].max()), float(j1[:, 1].max())) + m
+        near = ((np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
+                & (np.minimum(A[:, 1], B[:, 1]) <= by1))
+        if not near.all():
+            A, B, esel = A[near], B[near], esel[near]
+            emap = np.full(env.n_edges, -1)
+            emap[esel] = np.arange(len(esel))
     if not assume_visible:
         seen, clear = visible_targets(x_lo, x_hi, j0, j1, A, B, emap[t_edge[T]], W, inh, tol)
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
@@ -296,8 +377,10 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
                   np.where(j0[:, 0] > x_hi - tol, inf, -inf))
     lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
                    np.where(j1[:, 0] < x_lo + tol, -inf, inf))
-    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1))
-    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1))
+    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1,
+                                   initial=inf))
+    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1,
+                                     initial=-inf))
     fr = inh & free
     # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
     # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
@@ -306,7 +389,8 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     below = rr < R[:, None]
     cand_t = [np.arange(len(T))]
     cand_lo = [R]
-    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1))]
+    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1,
+                                                      initial=-inf))]
     if fr.any():
         order = np.argsort(-rr, axis=1)
         rs = np.take_along_axis(rr, order, axis=1)
