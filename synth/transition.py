@@ -248,30 +248,100 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     if not blockers:
         return ok
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
-    verts = _to_frames(f, env.vertices)        # (K, n, 2)
-    # Vertex inside the closed quadrilateral, but not on s (y <= tol) nor on j's line.
-    inside = np.ones(verts.shape[:2], dtype=bool)
-    for e in range(4):
-        p0 = quad[:, e][:, None, :]
-        d = quad[:, (e + 1) % 4][:, None, :] - p0
-        ln = np.hypot(d[..., 0], d[..., 1])
-        cross = d[..., 0] * (verts[..., 1] - p0[..., 1]) - d[..., 1] * (verts[..., 0] - p0[..., 0])
-        inside &= cross >= -tol * ln
-    nj = np.stack([-tj[:, 1], tj[:, 0]], -1)[:, None, :]
-    off_j = np.abs(np.sum((verts - j0[:, None, :]) * nj, axis=-1)) > tol
-    inside &= (verts[..., 1] > tol) & off_j
-    ok &= ~inside.any(axis=1)
+    # Only rows still safe need the blocker tests, and only the vertices and edges near the
+    # beam can fail them: both tests run on the (row, vertex) and (row, edge) pairs that
+    # _near_beam keeps, with the dense version's arithmetic element by element.
+    live = np.nonzero(ok)[0]
+    rv, cv, re_, ce = _near_beam(f, quad, live, env, tol)
+    bad = np.zeros(K, dtype=bool)
+    if len(rv):
+        vx, vy = _pair_frames(f, rv, env.vertices[cv])
+        inside = np.ones(len(rv), dtype=bool)
+        q = quad[rv]
+        for e in range(4):
+            p0 = q[:, e]
+            d = q[:, (e + 1) % 4] - p0
+            ln = np.hypot(d[:, 0], d[:, 1])
+            cross = d[:, 0] * (vy - p0[:, 1]) - d[:, 1] * (vx - p0[:, 0])
+            inside &= cross >= -tol * ln
+        nj = np.stack([-tj[rv, 1], tj[rv, 0]], -1)
+        vp = np.stack([vx, vy], -1)
+        off_j = np.abs(np.sum((vp - j0[rv]) * nj, axis=-1)) > tol
+        inside &= (vy > tol) & off_j
+        bad[rv[inside]] = True
+    ok &= ~bad
     # Edges crossing the two side segments (the edges carrying s and j excepted).
-    E0 = _to_frames(f, env.edge_start)
-    E1 = _to_frames(f, env.edge_end)
-    skip = np.zeros(E0.shape[:2], dtype=bool)
-    skip[np.arange(K), i] = True
-    skip[np.arange(K), j] = True
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for p0, p1, deg in ((b, h_r, deg_r), (a, h_l, deg_l)):
-            crosses = _proper_cross(p0[:, None, :], p1[:, None, :], E0, E1, tol)
-            ok &= ~(crosses & ~skip).any(axis=1) | deg
+    if len(re_):
+        keep = (ce != i[re_]) & (ce != j[re_])
+        re_, ce = re_[keep], ce[keep]
+    if len(re_):
+        e0x, e0y = _pair_frames(f, re_, env.edge_start[ce])
+        e1x, e1y = _pair_frames(f, re_, env.edge_end[ce])
+        E0, E1 = np.stack([e0x, e0y], -1), np.stack([e1x, e1y], -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for p0, p1, deg in ((b, h_r, deg_r), (a, h_l, deg_l)):
+                crosses = _proper_cross(p0[re_], p1[re_], E0, E1, tol)
+                hit = np.zeros(K, dtype=bool)
+                hit[re_[crosses]] = True
+                ok &= ~hit | deg
     return ok
+
+
+#: Rows of a beam test whose quadrilateral has an angle this sharp, or a side this short
+#: (in length tolerances), are tested against every vertex and edge (no culling).
+_MIN_HALF_SINE, _MIN_SIDE_TOLS = 1e-6, 1e3
+
+
+def _near_beam(f, quad, live, env, tol):
+    """(row, vertex) and (row, edge) pairs that may fail the blocker tests of the beams.
+
+    A vertex passes all four side tests of ``beam_is_safe`` (each admits points up to
+    ``tol`` outside its side) only inside the quadrilateral offset outward by ``tol``; for a
+    convex quadrilateral every corner of that offset lies within tol / sin(angle / 2) of the
+    original corner, so a vertex farther than twice that (plus ten tolerances) from the
+    quadrilateral's bounding box cannot pass. An edge can cross a side only where its
+    bounding box meets the side's, which lies in the same box. Rows with a non-convex or
+    near-degenerate quadrilateral keep every pair. Boxes are in world coordinates (the
+    vertices' own), so nothing is transformed for the pairs dropped.
+    """
+    z = np.zeros(0, dtype=np.int64)
+    if len(live) == 0:
+        return z, z, z, z
+    q = quad[live]
+    nxt = np.roll(q, -1, axis=1)
+    prv = np.roll(q, 1, axis=1)
+    u, w = nxt - q, prv - q                            # the two sides at each corner
+    lu, lw = np.hypot(u[..., 0], u[..., 1]), np.hypot(w[..., 0], w[..., 1])
+    crs = u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0]   # > 0 at a convex (ccw) corner
+    dot = u[..., 0] * w[..., 0] + u[..., 1] * w[..., 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cos_a = np.clip(dot / (lu * lw), -1.0, 1.0)
+        half_sine = np.sqrt(0.5 * (1.0 - cos_a))        # sin(angle / 2)
+        margin = 2.0 * tol / half_sine.min(axis=1) + 10.0 * tol
+    prunable = ((crs > 0).all(axis=1) & (np.minimum(lu, lw).min(axis=1) > _MIN_SIDE_TOLS * tol)
+                & (half_sine.min(axis=1) > _MIN_HALF_SINE))
+    o, t, n = f.origin[live], f.tangent[live], f.normal[live]
+    gx = o[:, None, 0] + q[..., 0] * t[:, None, 0] + q[..., 1] * n[:, None, 0]
+    gy = o[:, None, 1] + q[..., 0] * t[:, None, 1] + q[..., 1] * n[:, None, 1]
+    inf = np.where(prunable, margin, np.inf)[:, None]
+    x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
+    y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
+    V = env.vertices
+    r, c = np.nonzero((V[None, :, 0] >= x0) & (V[None, :, 0] <= x1)
+                      & (V[None, :, 1] >= y0) & (V[None, :, 1] <= y1))
+    S, E = env.edge_start, env.edge_end
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    re_, ce = np.nonzero((ex1[None] >= x0) & (ex0[None] <= x1) & (ey1[None] >= y0)
+                         & (ey0[None] <= y1))
+    return live[r], c, live[re_], ce
+
+
+def _pair_frames(f: Frame, rows: np.ndarray, pts: np.ndarray):
+    """Point k of ``pts`` (P, 2) in frame ``rows[k]``: :func:`_to_frames`, pair by pair."""
+    rel = pts - f.origin[rows]
+    return (np.einsum("pd,pd->p", rel, f.tangent[rows]),
+            np.einsum("pd,pd->p", rel, f.normal[rows]))
 
 
 def _to_frames(f: Frame, pts: np.ndarray) -> np.ndarray:
