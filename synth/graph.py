@@ -88,17 +88,68 @@ def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray
 
 
 def _pass1(ctx, i: int):
-    part, env, e, u0, u1, cand = ctx
+    _part, env, e, u0, u1, _cand = ctx
+    rest = _rest(ctx, i)
+    clr: list = []
+    T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
+                         u1[rest], clear_out=clr)
+    return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
+
+
+def _rest(ctx, i: int) -> np.ndarray:
+    """Pass 1's targets of source i: its higher-numbered candidates that face it."""
+    part, env, e, _u0, _u1, cand = ctx
     if cand is None:
         rest = np.arange(i + 1, len(e))
     else:
         row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
         rest = np.sort(row[row > i]).astype(np.int64)
-    rest = _facing(part, i, rest, env.tolerance)
-    clr: list = []
-    T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
-                         u1[rest], clear_out=clr)
-    return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
+    return _facing(part, i, rest, env.tolerance)
+
+
+def _one_pass(ctx, m: int, progress=None):
+    """Both passes in one sweep over the sources, in one process.
+
+    Taken in increasing order, source j already knows every lower i that sees it (pass 1 of
+    i ran before), so j's reverse arcs (pass 2) and its own pass-1 targets go through one
+    :func:`synth.safety._arcs_from` call: half the per-source calls, each target decided on
+    its own row, so the answers are those of the two passes, returned in their order.
+    """
+    _part, env, e, u0, u1, _cand = ctx
+    lower: list[list[int]] = [[] for _ in range(m)]
+    lower_clear: list[list[bool]] = [[] for _ in range(m)]
+    res1, res2 = [], []
+    step = max(1, m // 50)
+    t0 = time.perf_counter()
+    zi = np.zeros(0, dtype=np.int64)
+    for j in range(m):
+        P = np.array(lower[j], dtype=np.int64)
+        rest = _rest(ctx, j) if j < m - 1 else zi
+        n2 = len(P)
+        rows = np.concatenate([P, rest])
+        known = np.arange(len(rows)) < n2
+        kc = np.concatenate([np.array(lower_clear[j], dtype=bool),
+                             np.zeros(len(rest), dtype=bool)])
+        clr: list = []
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[rows],
+                                       u0[rows], u1[rows], known=known, known_clear=kc,
+                                       clear_out=clr)
+        clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
+        k2 = int(np.searchsorted(T, n2))       # T ascending: the known rows come first
+        if n2:
+            c2 = ct < k2
+            res2.append((j, P[T[:k2]], (ct[c2], clo[c2], chi[c2]), None))
+        if j < m - 1:
+            c1 = ct >= k2
+            T1 = rest[T[k2:] - n2]
+            clear1 = clear[k2:]
+            res1.append((j, T1, (ct[c1] - k2, clo[c1], chi[c1]), clear1))
+            for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
+                lower[i].append(j)
+                lower_clear[i].append(c)
+        if progress is not None and ((j + 1) % step == 0 or j + 1 == m):
+            progress("arcs", j + 1, m, (j + 1) / max(time.perf_counter() - t0, 1e-9))
+    return res1, res2
 
 
 def _pass2(ctx, task):
@@ -209,7 +260,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         default is sized for 24 GiB of memory.
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
-        50 times per pass, stages ``"arcs"`` and ``"reverse arcs"``: for a progress bar.
+        50 times per pass: stage ``"arcs"`` (on one worker both directions of every pair
+        are done in that one sweep), then ``"reverse arcs"`` on several: for a progress bar.
     clearance : float, optional
         Build for ``env.with_clearance(clearance)`` (model units): every arc's interval then
         lands at least that far inside its target from anywhere that far inside its source,
@@ -239,6 +291,22 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                          progress=progress)
 
 
+def _two_passes(ctx, m: int, n_workers: int, progress=None):
+    """Pass 1 over all sources, then pass 2, each split over the worker processes."""
+    with _Sources(n_workers, ctx) as run:
+        res1 = run(_pass1, range(m - 1), "arcs", progress)
+        lower: list[list[int]] = [[] for _ in range(m)]
+        lower_clear: list[list[bool]] = [[] for _ in range(m)]
+        for i, T, _c, clear in res1:
+            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
+                lower[j].append(i)
+                lower_clear[j].append(c)
+        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
+                             np.array(lower_clear[j], dtype=bool))
+                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
+    return res1, res2
+
+
 def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
                   progress=None, arrays_out: dict | None = None) -> nx.DiGraph:
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
@@ -263,17 +331,11 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         raise InvalidQueryError(
             f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
-    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all, cand)) as run:
-        res1 = run(_pass1, range(m - 1), "arcs", progress)
-        lower: list[list[int]] = [[] for _ in range(m)]
-        lower_clear: list[list[bool]] = [[] for _ in range(m)]
-        for i, T, _c, clear in res1:
-            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
-                lower[j].append(i)
-                lower_clear[j].append(c)
-        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
-                             np.array(lower_clear[j], dtype=bool))
-                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
+    ctx = (part, env, e_all, u0_all, u1_all, cand)
+    if n_workers == 1:
+        res1, res2 = _one_pass(ctx, m, progress)
+    else:
+        res1, res2 = _two_passes(ctx, m, n_workers, progress)
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
     for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))

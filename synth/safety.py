@@ -278,7 +278,7 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
-               known_clear: np.ndarray | None = None):
+               known_clear: np.ndarray | None = None, known: np.ndarray | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -289,7 +289,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     graph tests each unordered pair once); ``candidates=False`` skips the intervals. When
     ``clear_out`` is a list, the mask of visible targets that are *entirely* visible (nothing
     of the boundary inside conv(s ∪ j)) is appended to it; ``known_clear`` (per target) marks
-    pairs already known to be entirely visible, whose hull test is skipped.
+    pairs already known to be entirely visible, whose hull test is skipped. ``known`` (per
+    target) marks the targets known to be visible, as ``assume_visible`` does for all: the
+    rest are tested, and ``clear_out`` then says False for the known ones. Every target is
+    decided on its own (row by row), so splitting targets over calls changes no answer.
     """
     tol = env.tolerance
     o = env.edge_start[e_s]
@@ -298,8 +301,17 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
     P0 = env.edge_start[t_edge] + te * t_u0[:, None]
     P1 = env.edge_start[t_edge] + te * t_u1[:, None]
-    J0 = _local(o, t, nrm, P0)
-    J1 = _local(o, t, nrm, P1)
+    if known is None:
+        J0 = _local(o, t, nrm, P0)
+        J1 = _local(o, t, nrm, P1)
+    else:
+        # BLAS products (the @ of _local) can differ in the last bit with a row's place in
+        # the batch: the known and the tested targets are transformed as separate batches,
+        # as the separate calls of the two passes did, so the bits do not change.
+        J0, J1 = np.empty_like(P0), np.empty_like(P1)
+        for g in (known, ~known):
+            J0[g] = _local(o, t, nrm, P0[g])
+            J1[g] = _local(o, t, nrm, P1[g])
     # Only the part of a target above s's line can be reached: clip it there.
     for P, Q in ((J0, J1), (J1, J0)):
         cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
@@ -340,24 +352,38 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     used = inh.any(axis=0)
     if not used.all():
         W, vsel, inh = W[used], vsel[used], inh[:, used]
-    # Likewise an edge whose bounding box misses every hull's (with a margin far above the
-    # rounding of the crossing tests) can neither cross a hull side nor cover a sightline.
-    if len(T):
+    if assume_visible:
+        test = np.zeros(0, dtype=np.int64)
+    elif known is None:
+        test = np.arange(len(T))
+    else:
+        test = np.nonzero(~known[T])[0]
+    if len(test):
+        tj0, tj1 = j0[test], j1[test]
+        # An edge whose bounding box misses every tested hull's (with a margin far above
+        # the rounding of the crossing tests) can neither cross a hull side nor cover a
+        # sightline: only the rest go to the visibility test.
         m = _BOX_MARGIN * tol
-        bx0 = min(x_lo, float(j0[:, 0].min()), float(j1[:, 0].min())) - m
-        bx1 = max(x_hi, float(j0[:, 0].max()), float(j1[:, 0].max())) + m
-        by1 = max(float(j0[:, 1].max()), float(j1[:, 1].max())) + m
+        bx0 = min(x_lo, float(tj0[:, 0].min()), float(tj1[:, 0].min())) - m
+        bx1 = max(x_hi, float(tj0[:, 0].max()), float(tj1[:, 0].max())) + m
+        by1 = max(float(tj0[:, 1].max()), float(tj1[:, 1].max())) + m
         near = ((np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
                 & (np.minimum(A[:, 1], B[:, 1]) <= by1))
         if not near.all():
             A, B, esel = A[near], B[near], esel[near]
             emap = np.full(env.n_edges, -1)
             emap[esel] = np.arange(len(esel))
-    if not assume_visible:
-        seen, clear = visible_targets(x_lo, x_hi, j0, j1, A, B, emap[t_edge[T]], W, inh, tol)
+        seen_t, clear_t = visible_targets(x_lo, x_hi, tj0, tj1, A, B, emap[t_edge[T[test]]],
+                                          W, inh[test], tol)
+        seen = np.ones(len(T), dtype=bool)
+        seen[test] = seen_t
+        clear = np.zeros(len(T), dtype=bool)
+        clear[test] = clear_t
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
         if clear_out is not None:
             clear_out.append(clear[seen])
+    elif clear_out is not None and not assume_visible:
+        clear_out.append(np.zeros(len(T), dtype=bool))
     if len(T) == 0 or not candidates:
         return T, empty
     return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)

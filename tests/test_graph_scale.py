@@ -100,12 +100,13 @@ def test_max_arcs_refuses_with_the_estimate():
     assert bounce_graph(env, max_arcs=None).number_of_edges() == n
 
 
-def test_progress_reports_every_stage_to_the_end():
+@pytest.mark.parametrize("workers, expected", [(1, {"arcs"}), (2, {"arcs", "reverse arcs"})])
+def test_progress_reports_every_stage_to_the_end(workers, expected):
     seen = []
-    bounce_graph(load_environment("two_rooms"), workers=1,
+    bounce_graph(load_environment("two_rooms"), workers=workers,
                  progress=lambda stage, done, total, rate: seen.append((stage, done, total)))
     stages = {s for s, _, _ in seen}
-    assert stages == {"arcs", "reverse arcs"}
+    assert stages == expected          # one worker: both directions in one sweep
     for st in stages:
         last = [x for x in seen if x[0] == st][-1]
         assert last[1] == last[2] > 0
