@@ -175,3 +175,109 @@ def test_directly_filled_adjacency_is_what_networkx_would_build():
     assert nx.number_strongly_connected_components(G) == \
         nx.number_strongly_connected_components(H)
     assert sorted(nx.reverse_view(G).edges()) == sorted(H.reverse(copy=True).edges())
+
+
+# ------------------------------------------------------------- culled per-pair tests (#12)
+def test_boxed_blockers_equal_the_dense_test():
+    """Blockers evaluated only inside each hull's box are the dense test's, bit for bit,
+    including points on the hull's sides, on the target's line and far outside."""
+    from synth.safety import _blockers_boxed, blockers
+
+    rng = np.random.default_rng(12)
+    tol = 1e-9
+    for _ in range(200):
+        x_lo, x_hi = sorted(rng.uniform(-5, 5, 2))
+        j0 = rng.uniform([-10, 0], [10, 10], (7, 2))
+        j1 = rng.uniform([-10, 0], [10, 10], (7, 2))
+        j0[0] = (x_hi, 0.0)                      # a target starting at the source's end
+        W = np.vstack([rng.uniform([-15, tol], [15, 12], (30, 2)),
+                       0.5 * (j0 + j1),              # on the targets
+                       0.5 * (j1 + [[x_lo, 0.0]])])  # on a connecting side
+        dense = blockers(W, x_lo, x_hi, j0, j1, tol)
+        assert np.array_equal(_blockers_boxed(W, x_lo, x_hi, j0, j1, tol), dense)
+    assert dense.any() and not dense.all()
+
+
+def _dense_blocker_test(env, src, dst, lo, hi, tol):
+    """The vertex-in-quadrilateral and edge-crossing tests of ``beam_is_safe`` over every
+    vertex and edge (no culling), on the beams whose corner rays land."""
+    from synth.transition import _proper_cross, _to_frames, landing_interval, segment_frames
+
+    i, x_lo, x_hi = (np.asarray(v) for v in src)
+    j, u_lo, u_hi = (np.asarray(v) for v in dst)
+    K = len(i)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    te = (env.edge_end[j] - env.edge_start[j]) / env.edge_length[j][:, None]
+    j0 = f.to_local(env.edge_start[j] + te * u_lo[:, None])
+    j1 = f.to_local(env.edge_start[j] + te * u_hi[:, None])
+    tj = (j1 - j0) / (u_hi - u_lo)[:, None]
+    u_r, u_l = landing_interval(j0, np.arctan2(tj[:, 1], tj[:, 0]), x_lo, x_hi, lo, hi)
+    h_r, h_l = j0 + u_r[:, None] * tj, j0 + u_l[:, None] * tj
+    a = np.stack([x_lo, np.zeros(K)], -1)
+    b = np.stack([x_hi, np.zeros(K)], -1)
+    quad = np.stack([a, b, h_r, h_l], axis=1)
+    verts = _to_frames(f, env.vertices)
+    inside = np.ones(verts.shape[:2], dtype=bool)
+    for e in range(4):
+        p0 = quad[:, e][:, None, :]
+        d = quad[:, (e + 1) % 4][:, None, :] - p0
+        cross = d[..., 0] * (verts[..., 1] - p0[..., 1]) - d[..., 1] * (verts[..., 0] - p0[..., 0])
+        inside &= cross >= -tol * np.hypot(d[..., 0], d[..., 1])
+    nj = np.stack([-tj[:, 1], tj[:, 0]], -1)[:, None, :]
+    inside &= (verts[..., 1] > tol) & (np.abs(np.sum((verts - j0[:, None]) * nj, -1)) > tol)
+    ok = ~inside.any(axis=1)
+    E0, E1 = _to_frames(f, env.edge_start), _to_frames(f, env.edge_end)
+    skip = np.zeros(E0.shape[:2], dtype=bool)
+    skip[np.arange(K), i] = skip[np.arange(K), j] = True
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p0, p1 in ((b, h_r), (a, h_l)):
+            ok &= ~(_proper_cross(p0[:, None], p1[:, None], E0, E1, tol) & ~skip).any(axis=1)
+    return ok
+
+
+@pytest.mark.parametrize("name", ["two_rooms", "simple_bit", "two_holes", "office"])
+def test_culled_beam_test_equals_the_dense_test(name):
+    """beam_is_safe (blocker tests culled to the beam's box) = its corner test and the
+    dense blocker tests over every vertex and edge, on random whole-edge beams."""
+    from synth.environment import Piece
+    from synth.transition import beam_is_safe
+
+    env = load_environment(name)
+    rng = np.random.default_rng(3)
+    K = 30000
+    i = rng.integers(0, env.n_edges, K)
+    j = rng.integers(0, env.n_edges, K)
+    Li, Lj = env.edge_length[i], env.edge_length[j]
+    xa, xb = np.sort(rng.uniform(0, 1, (2, K)), axis=0) * Li
+    ua, ub = np.sort(rng.uniform(0, 1, (2, K)), axis=0) * Lj
+    lo = rng.uniform(0.01, 3.1, K)
+    hi = np.minimum(lo + rng.exponential(0.05, K), 3.13)
+    src, dst = Piece(i, xa, xb), Piece(j, ua, ub)
+    tol = env.tolerances.certify
+    got = beam_is_safe(env, src, dst, lo, hi)
+    corners = beam_is_safe(env, src, dst, lo, hi, blockers=False)
+    want = corners & _dense_blocker_test(env, src, dst, lo, hi, tol)
+    assert np.array_equal(got, want)
+    assert got.sum() > 50 and (corners & ~got).sum() > 20   # blockers decided some of them
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_one_sweep_equals_the_two_passes(name):
+    """The one-worker sweep (both directions per source call) returns what the two passes
+    return, list for list and bit for bit."""
+    from synth.graph import _one_pass, _two_passes
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
+
+    part = partition(load_environment(name))
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length,
+           candidate_pairs(part))
+    m = part.n_segments
+    got, want = _one_pass(ctx, m), _two_passes(ctx, m, 1)
+    assert sum(len(r[1]) for r in want[0] + want[1]) > 0
+    for res_got, res_want in zip(got, want, strict=True):
+        assert len(res_got) == len(res_want)
+        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
+            assert i == i2 and np.array_equal(T, T2)
+            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
+            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
