@@ -12,7 +12,13 @@ fitted against arcs and against segments (log-log least squares).
 Targets (single worker): map_bigpoly-sized input under 1.5 s, star n = 80 under 0.5 s,
 n = 320 under 8 s, the warehouse under 10 s.
 
-Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]``
+The warehouse is built with the default ``max_arcs``: when the sweep's estimate exceeds it,
+the time to the refusal and the estimate are printed instead. ``--before PATH`` also times
+each case (partition and graph, one worker, one fresh process per case) with the ``synth``
+package found under PATH (e.g. a checkout of the main branch): the same run's before/after.
+
+Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]
+[--before /work/main] [--no-memory] [--no-warehouse]``
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import subprocess
+import sys
 import time
 import tracemalloc
 from pathlib import Path
@@ -27,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import synth
+from synth.errors import InvalidQueryError
 from synth.generate import random_star, rooms_and_corridors, worst_case
 from synth.graph import _bounce_graph, bounce_graph, graph_stats
 from synth.model_files import load_environment
@@ -69,6 +78,54 @@ def measure(env, reps, old_max_segments, memory):
             "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
 
+#: Run in a fresh process with another synth on its path: prints partition + graph seconds.
+_BEFORE = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import synth
+assert synth.__file__.startswith(sys.argv[1]), synth.__file__
+from synth.generate import random_star, rooms_and_corridors, worst_case
+from synth.graph import bounce_graph
+from synth.model_files import load_environment
+from synth.partitioning import partition
+kind, arg = sys.argv[2], sys.argv[3]
+env = (random_star(int(arg), irregularity=0.4, spikiness=0.3, seed=0) if kind == "star"
+       else worst_case(int(arg)) if kind == "worst" else load_environment(arg) if kind == "file"
+       else rooms_and_corridors(19, seed=0, vertices_per_room=10))
+t0 = time.perf_counter()
+try:
+    bounce_graph(partition(env), workers=1)
+    print(time.perf_counter() - t0)
+except Exception as exc:
+    print(f"{time.perf_counter() - t0} refused: {exc}")
+"""
+
+
+def before(path, spec):
+    """Seconds of partition + graph with the synth under ``path`` (None: no such run)."""
+    if path is None or spec is None:
+        return None
+    out = subprocess.run([sys.executable, "-c", _BEFORE, str(path), *spec], check=True,
+                         capture_output=True, text=True,
+                         env={**os.environ, "SYNTH_WORKERS": "1"}).stdout.split()
+    return float(out[0])
+
+
+def measure_refusable(env):
+    """The warehouse: partition and graph with the default max_arcs, or the refusal."""
+    part, tp = timed(lambda: partition(env))
+    t0 = time.perf_counter()
+    try:
+        G = bounce_graph(part, workers=1)
+    except InvalidQueryError as exc:
+        return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
+                "refused_s": time.perf_counter() - t0}
+    tg = time.perf_counter() - t0
+    st = graph_stats(G)
+    return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
+            "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
+
+
 def bigpoly():
     path = SHARED / "corpus" / "models" / "map_bigpoly.json"
     if path.exists():
@@ -84,47 +141,74 @@ def main() -> None:
                     help="time today's all-pairs path only up to this many segments")
     ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc runs")
     ap.add_argument("--no-warehouse", action="store_true")
+    ap.add_argument("--before", default=None,
+                    help="a directory holding another synth package to time beside this one")
     args = ap.parse_args()
     print(f"# synth {synth.__version__}, numpy {np.__version__}, python "
           f"{platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores "
           f"(affinity {len(os.sched_getaffinity(0))}); stars seed={SEED} "
           f"irregularity={IRREGULARITY} spikiness={SPIKINESS}; times on 1 worker")
     cases = [(f"star n={n}", random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS,
-                                         seed=SEED))
+                                         seed=SEED), ("star", str(n)))
              for n in (10, 20, 40, 80, 160, 320) if n <= args.max_n]
-    cases += [(f"worst t={t}", worst_case(t)) for t in (2, 4, 8, 12) if 4 * t + 2 <= args.max_n]
-    cases.append(bigpoly())
+    cases += [(f"worst t={t}", worst_case(t), ("worst", str(t)))
+              for t in (2, 4, 8, 12) if 4 * t + 2 <= args.max_n]
+    name, env = bigpoly()
+    big_path = SHARED / "corpus" / "models" / "map_bigpoly.json"
+    cases.append((name, env, ("file", str(big_path)) if big_path.exists() else ("rooms", "")))
     wh = SHARED / "maps" / "warehouse.yaml"
     if wh.exists() and not args.no_warehouse:
-        cases.append(("warehouse", load_environment(wh)))
+        cases.append(("warehouse", load_environment(wh), ("file", str(wh))))
     print(f"{'case':>20} {'n':>5} {'segs':>6} {'arcs':>8} {'safe':>7} {'part s':>7} "
           f"{'graph s':>8} {'us/arc':>7} {'peak MB':>8} {'B/arc':>6} {'today s':>8} "
-          f"{'x2 wrk':>6}")
+          f"{'before s':>8} {'x2 wrk':>6}", flush=True)
     rows = []
-    for name, env in cases:
-        r = measure(env, args.reps, args.old_max_segments, not args.no_memory)
-        rows.append((name, env, r))
+    for name, env, spec in cases:
+        b = before(args.before, spec) if name in TARGETS or name.startswith("bigpoly") else None
+        bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
+        if name == "warehouse":
+            r = measure_refusable(env)
+            r["before_s"] = b
+            rows.append((name, env, r))
+            if "refused" in r:
+                print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} refused after "
+                      f"{r['partition_s']:.2f} s partition + {r['refused_s']:.2f} s sizing "
+                      f"(before: {bef.strip()} s): {r['refused']}", flush=True)
+                continue
+        else:
+            r = measure(env, args.reps, args.old_max_segments, not args.no_memory)
+            r["before_s"] = b
+            rows.append((name, env, r))
         tot = r["partition_s"] + r["graph_s"]
         old = f"{r['old_s']:8.2f}" if r["old_s"] is not None else f"{'-':>8}"
         mem = (f"{r['peak_mb']:8.1f} {r['peak_mb'] * 2**20 / max(r['arcs'], 1):6.0f}"
                if r["peak_mb"] is not None else f"{'-':>8} {'-':>6}")
+        two = f"{r['graph_s'] / r['two_s']:>6.2f}" if r["two_s"] else f"{'-':>6}"
         print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {r['arcs']:>8} "
               f"{r['safe_arcs']:>7} {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} "
-              f"{1e6 * tot / max(r['arcs'], 1):>7.1f} {mem} {old} "
-              f"{r['graph_s'] / r['two_s']:>6.2f}", flush=True)
-    big = [(r["arcs"], r["segments"], r["partition_s"] + r["graph_s"]) for _, _, r in rows
+              f"{1e6 * tot / max(r['arcs'], 1):>7.1f} {mem} {old} {bef} {two}", flush=True)
+    built = [r for _, _, r in rows if "refused" not in r]
+    big = [(r["arcs"], r["segments"], r["partition_s"] + r["graph_s"]) for r in built
            if r["arcs"] > 1000]
     if len(big) >= 2:
-        a, s, t = (np.log([b[k] for b in big]) for k in range(3))
+        a, sg, t = (np.log([b[k] for b in big]) for k in range(3))
         print(f"# fitted exponent of build time vs arcs: {np.polyfit(a, t, 1)[0]:.2f}, "
-              f"vs segments: {np.polyfit(s, t, 1)[0]:.2f} (over {len(big)} cases)")
+              f"vs segments: {np.polyfit(sg, t, 1)[0]:.2f} (over {len(big)} cases)")
+    mem = [(r["arcs"], r["peak_mb"]) for r in built if r["peak_mb"] and r["arcs"] > 1000]
+    if len(mem) >= 2:
+        a, pk = (np.log([x[k] for x in mem]) for k in range(2))
+        print(f"# fitted exponent of peak memory vs arcs: {np.polyfit(a, pk, 1)[0]:.2f}")
     for name, _env, r in rows:
         key = "bigpoly" if name.startswith("bigpoly") else name
         if key in TARGETS:
+            bef = "" if r.get("before_s") is None else f", before {r['before_s']:.2f} s"
+            if "refused" in r:
+                print(f"# target {name} under {TARGETS[key]} s: refused (MISSED){bef}")
+                continue
             tot = r["partition_s"] + r["graph_s"]
             old = "" if r["old_s"] is None else f", today {r['old_s']:.2f} s"
             print(f"# target {name} under {TARGETS[key]} s: {tot:.2f} s "
-                  f"({'met' if tot < TARGETS[key] else 'MISSED'}){old}")
+                  f"({'met' if tot < TARGETS[key] else 'MISSED'}){old}{bef}")
 
 
 if __name__ == "__main__":
