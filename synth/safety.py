@@ -310,6 +310,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
         # as the separate calls of the two passes did, so the bits do not change.
         J0, J1 = np.empty_like(P0), np.empty_like(P1)
         for g in (known, ~known):
+            if not g.any():
+                continue
             J0[g] = _local(o, t, nrm, P0[g])
             J1[g] = _local(o, t, nrm, P1[g])
     # Only the part of a target above s's line can be reached: clip it there.
@@ -331,17 +333,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
     if len(T) == 0:
         return T, empty
-    # Only vertices above s's line can block, and only edges reaching above it: cull the
-    # rest once per source (about half of them).
+    # Only vertices above s's line can block: cull the rest once per source (about half).
     V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
-    A, B = V, V[env.edge_next]                       # edge k runs from vertex k to its next
     vsel = np.nonzero(V[:, 1] > tol)[0]
     W = V[vsel]
-    esel = np.nonzero(np.maximum(A[:, 1], B[:, 1]) > tol)[0]
-    esel = esel[esel != e_s]
-    A, B = A[esel], B[esel]
-    emap = np.full(env.n_edges, -1)
-    emap[esel] = np.arange(len(esel))
     j0, j1 = J0[T], J1[T]
     inh = np.zeros((len(T), len(W)), dtype=bool)
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
@@ -360,19 +355,22 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
         test = np.nonzero(~known[T])[0]
     if len(test):
         tj0, tj1 = j0[test], j1[test]
-        # An edge whose bounding box misses every tested hull's (with a margin far above
-        # the rounding of the crossing tests) can neither cross a hull side nor cover a
-        # sightline: only the rest go to the visibility test.
+        # Only edges reaching above s's line can block, and only those whose bounding box
+        # meets some tested hull's (with a margin far above the rounding of the crossing
+        # tests): any other can neither cross a hull side nor cover a sightline.
         m = _BOX_MARGIN * tol
         bx0 = min(x_lo, float(tj0[:, 0].min()), float(tj1[:, 0].min())) - m
         bx1 = max(x_hi, float(tj0[:, 0].max()), float(tj1[:, 0].max())) + m
         by1 = max(float(tj0[:, 1].max()), float(tj1[:, 1].max())) + m
-        near = ((np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
+        A, B = V, V[env.edge_next]                   # edge k runs from vertex k to its next
+        near = ((np.maximum(A[:, 1], B[:, 1]) > tol)
+                & (np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
                 & (np.minimum(A[:, 1], B[:, 1]) <= by1))
-        if not near.all():
-            A, B, esel = A[near], B[near], esel[near]
-            emap = np.full(env.n_edges, -1)
-            emap[esel] = np.arange(len(esel))
+        near[e_s] = False
+        esel = np.nonzero(near)[0]
+        A, B = A[esel], B[esel]
+        emap = np.full(env.n_edges, -1)
+        emap[esel] = np.arange(len(esel))
         seen_t, clear_t = visible_targets(x_lo, x_hi, tj0, tj1, A, B, emap[t_edge[T[test]]],
                                           W, inh[test], tol)
         seen = np.ones(len(T), dtype=bool)
