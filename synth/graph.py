@@ -322,7 +322,8 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     # Pass 1: visibility is symmetric (Def. 5), so each unordered pair is tested once, from
     # its lower id, together with that direction's safe-interval candidates.  Pass 2: the
     # other direction of every arc, in its own source's frame.  Both passes split their
-    # sources over worker processes on large graphs (the 2-core machines we target).
+    # sources over worker processes on large graphs (the 2-core machines we target); on one
+    # worker they are one sweep (_one_pass), half the per-source calls for the same answers.
     n_workers = _workers(workers, m)
     cand = candidate_pairs(part) if sweep else None
     estimate = cand.nnz if cand is not None else m * (m - 1)

@@ -159,9 +159,13 @@ def blockers(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.nda
     return in_hull(W, x_lo, x_hi, j0, j1, tol) & (W[None, :, 1] > tol) & (gw > tol)
 
 
-#: Bounding-box culls (vertices, edges) use this many length tolerances of margin: the
-#: tolerance tests they stand in front of admit points at most about one tolerance outside
-#: a hull, so anything this far out is decided (not blocking) whatever the rounding.
+#: Bounding-box culls (vertices, edges) use this many length tolerances of margin. The
+#: tolerance tests they stand in front of admit points about one tolerance outside a hull
+#: whose corners are at least a tolerance apart; hull corners closer than that (a target
+#: starting within rounding of the source's end) could in principle admit a far point, which
+#: the cull would then not flag as a blocker. That only widens a candidate, which the beam
+#: test still certifies, so safety never rests on the cull; the built graphs of every model
+#: and corpus polygon were compared bit for bit with the unculled build (issue 12).
 _BOX_MARGIN = 1e4
 
 
