@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
+from scipy import sparse
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
@@ -96,15 +97,42 @@ def _pass1(ctx, i: int):
     return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
 
 
+def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
+    """The candidate pairs i < j that pass :func:`_facing`, as a CSR matrix (sorted rows).
+
+    :func:`_facing` over all pairs at once (the same arithmetic, element by element), so
+    pass 1 reads each source's targets from a row instead of testing them per source.
+    """
+    up = sparse.triu(cand, k=1, format="csr")
+    up.sort_indices()
+    m = part.n_segments
+    rows = np.repeat(np.arange(m), np.diff(up.indptr))
+    cols = up.indices.astype(np.int64)
+    a, b, edge = part.seg_start, part.seg_end, part.seg_edge
+    keep = np.zeros(len(cols), dtype=bool)
+    for c0 in range(0, len(cols), chunk):
+        r, c = rows[c0 : c0 + chunk], cols[c0 : c0 + chunk]
+        d, dj = b[r] - a[r], b[c] - a[c]
+
+        def left(p0, dv, q):  # as in _facing
+            return dv[:, 0] * (q[:, 1] - p0[:, 1]) - dv[:, 1] * (q[:, 0] - p0[:, 0])
+
+        li = np.hypot(d[:, 0], d[:, 1])
+        lj = np.hypot(dj[:, 0], dj[:, 1])
+        j_above = np.maximum(left(a[r], d, a[c]), left(a[r], d, b[c])) > tol * li
+        i_above = np.maximum(left(a[c], dj, a[r]), left(a[c], dj, b[r])) > tol * lj
+        keep[c0 : c0 + chunk] = j_above & i_above & (edge[c] != edge[r])
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=m))])
+    return sparse.csr_matrix((np.ones(int(keep.sum()), dtype=bool), cols[keep], indptr),
+                             shape=(m, m))
+
+
 def _rest(ctx, i: int) -> np.ndarray:
     """Pass 1's targets of source i: its higher-numbered candidates that face it."""
-    part, env, e, _u0, _u1, cand = ctx
-    if cand is None:
-        rest = np.arange(i + 1, len(e))
-    else:
-        row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
-        rest = np.sort(row[row > i]).astype(np.int64)
-    return _facing(part, i, rest, env.tolerance)
+    part, env, e, _u0, _u1, up = ctx
+    if up is None:
+        return _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
+    return up.indices[up.indptr[i] : up.indptr[i + 1]].astype(np.int64)
 
 
 def _one_pass(ctx, m: int, progress=None):
@@ -332,7 +360,8 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         raise InvalidQueryError(
             f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
-    ctx = (part, env, e_all, u0_all, u1_all, cand)
+    up = _facing_upper(part, cand, env.tolerance) if cand is not None else None
+    ctx = (part, env, e_all, u0_all, u1_all, up)
     if n_workers == 1:
         res1, res2 = _one_pass(ctx, m, progress)
     else:

@@ -265,13 +265,13 @@ def test_culled_beam_test_equals_the_dense_test(name):
 def test_one_sweep_equals_the_two_passes(name):
     """The one-worker sweep (both directions per source call) returns what the two passes
     return, list for list and bit for bit."""
-    from synth.graph import _one_pass, _two_passes
+    from synth.graph import _facing_upper, _one_pass, _two_passes
     from synth.partitioning import partition
     from synth.visibility import candidate_pairs
 
     part = partition(load_environment(name))
-    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length,
-           candidate_pairs(part))
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
     m = part.n_segments
     got, want = _one_pass(ctx, m), _two_passes(ctx, m, 1)
     assert sum(len(r[1]) for r in want[0] + want[1]) > 0
@@ -281,3 +281,26 @@ def test_one_sweep_equals_the_two_passes(name):
             assert i == i2 and np.array_equal(T, T2)
             assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
             assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
+
+
+def test_facing_pairs_at_once_equal_the_per_source_test():
+    """_facing_upper (all candidate pairs in one array pass) keeps, row by row, exactly the
+    higher-numbered candidates that the per-source _facing keeps (on every pair, so that
+    the test rejects some)."""
+    from scipy import sparse
+
+    from synth.graph import _facing, _facing_upper
+    from synth.partitioning import partition
+
+    part = partition(load_environment("office"))
+    m = part.n_segments
+    cand = sparse.csr_matrix(~np.eye(m, dtype=bool))
+    tol = part.env.tolerance
+    up = _facing_upper(part, cand, tol, chunk=1000)        # several chunks
+    kept = 0
+    for i in range(m):
+        want = _facing(part, i, np.arange(i + 1, m), tol)
+        got = up.indices[up.indptr[i] : up.indptr[i + 1]]
+        assert np.array_equal(got, want)
+        kept += len(want)
+    assert 0 < kept < cand.nnz // 4
