@@ -118,12 +118,36 @@ def measure_refusable(env):
     try:
         G = bounce_graph(part, workers=1)
     except InvalidQueryError as exc:
+        refused_s = time.perf_counter() - t0
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
-                "refused_s": time.perf_counter() - t0}
+                "refused_s": refused_s, "sampled": sampled_arcs(part)}
     tg = time.perf_counter() - t0
     st = graph_stats(G)
     return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
             "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
+
+
+def sampled_arcs(part, k=200):
+    """Arcs per candidate pair on a random sample of pass-1 sources, and the arc count it
+    projects: how far the refusal's upper bound (the candidate pairs) is from the graph."""
+    from synth.graph import _facing_upper, _pass1
+    from synth.visibility import candidate_pairs
+
+    cand = candidate_pairs(part)
+    up = _facing_upper(part, cand, part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    rng = np.random.default_rng(SEED)
+    src = rng.choice(part.n_segments - 1, min(k, part.n_segments - 1), replace=False)
+    t0 = time.perf_counter()
+    n_arc = sum(len(_pass1(ctx, int(i))[1]) for i in src)
+    ms = 1e3 * (time.perf_counter() - t0) / len(src)
+    n_cand = 0
+    for i in src:
+        row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
+        n_cand += int((row > i).sum())
+    return (f"a sample of {len(src)} sources: {n_arc} arcs of {n_cand} candidates "
+            f"({n_arc / max(n_cand, 1):.3f}), about {cand.nnz * n_arc / max(n_cand, 1):,.0f} "
+            f"arcs in all; pass 1 {ms:.1f} ms per source")
 
 
 def bigpoly():
@@ -174,6 +198,7 @@ def main() -> None:
                 print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} refused after "
                       f"{r['partition_s']:.2f} s partition + {r['refused_s']:.2f} s sizing "
                       f"(before: {bef.strip()} s): {r['refused']}", flush=True)
+                print(f"# {name}: {r['sampled']}", flush=True)
                 continue
         else:
             r = measure(env, args.reps, args.old_max_segments, not args.no_memory)
