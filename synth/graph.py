@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
+from scipy import sparse
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
@@ -88,17 +89,95 @@ def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray
 
 
 def _pass1(ctx, i: int):
-    part, env, e, u0, u1, cand = ctx
-    if cand is None:
-        rest = np.arange(i + 1, len(e))
-    else:
-        row = cand.indices[cand.indptr[i] : cand.indptr[i + 1]]
-        rest = np.sort(row[row > i]).astype(np.int64)
-    rest = _facing(part, i, rest, env.tolerance)
+    _part, env, e, u0, u1, _cand = ctx
+    rest = _rest(ctx, i)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
                          u1[rest], clear_out=clr)
     return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
+
+
+def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
+    """The candidate pairs i < j that pass :func:`_facing`, as a CSR matrix (sorted rows).
+
+    :func:`_facing` over all pairs at once (the same arithmetic, element by element), so
+    pass 1 reads each source's targets from a row instead of testing them per source.
+    """
+    up = sparse.triu(cand, k=1, format="csr")
+    up.sort_indices()
+    m = part.n_segments
+    rows = np.repeat(np.arange(m), np.diff(up.indptr))
+    cols = up.indices.astype(np.int64)
+    a, b, edge = part.seg_start, part.seg_end, part.seg_edge
+    keep = np.zeros(len(cols), dtype=bool)
+    for c0 in range(0, len(cols), chunk):
+        r, c = rows[c0 : c0 + chunk], cols[c0 : c0 + chunk]
+        d, dj = b[r] - a[r], b[c] - a[c]
+
+        def left(p0, dv, q):  # as in _facing
+            return dv[:, 0] * (q[:, 1] - p0[:, 1]) - dv[:, 1] * (q[:, 0] - p0[:, 0])
+
+        li = np.hypot(d[:, 0], d[:, 1])
+        lj = np.hypot(dj[:, 0], dj[:, 1])
+        j_above = np.maximum(left(a[r], d, a[c]), left(a[r], d, b[c])) > tol * li
+        i_above = np.maximum(left(a[c], dj, a[r]), left(a[c], dj, b[r])) > tol * lj
+        keep[c0 : c0 + chunk] = j_above & i_above & (edge[c] != edge[r])
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=m))])
+    return sparse.csr_matrix((np.ones(int(keep.sum()), dtype=bool), cols[keep], indptr),
+                             shape=(m, m))
+
+
+def _rest(ctx, i: int) -> np.ndarray:
+    """Pass 1's targets of source i: its higher-numbered candidates that face it."""
+    part, env, e, _u0, _u1, up = ctx
+    if up is None:
+        return _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
+    return up.indices[up.indptr[i] : up.indptr[i + 1]].astype(np.int64)
+
+
+def _one_pass(ctx, m: int, progress=None):
+    """Both passes in one sweep over the sources, in one process.
+
+    Taken in increasing order, source j already knows every lower i that sees it (pass 1 of
+    i ran before), so j's reverse arcs (pass 2) and its own pass-1 targets go through one
+    :func:`synth.safety._arcs_from` call: half the per-source calls, each target decided on
+    its own row, so the answers are those of the two passes, returned in their order.
+    """
+    _part, env, e, u0, u1, _cand = ctx
+    lower: list[list[int]] = [[] for _ in range(m)]
+    lower_clear: list[list[bool]] = [[] for _ in range(m)]
+    res1, res2 = [], []
+    step = max(1, m // 50)
+    t0 = time.perf_counter()
+    zi = np.zeros(0, dtype=np.int64)
+    for j in range(m):
+        P = np.array(lower[j], dtype=np.int64)
+        rest = _rest(ctx, j) if j < m - 1 else zi
+        n2 = len(P)
+        rows = np.concatenate([P, rest])
+        known = np.arange(len(rows)) < n2
+        kc = np.concatenate([np.array(lower_clear[j], dtype=bool),
+                             np.zeros(len(rest), dtype=bool)])
+        clr: list = []
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[rows],
+                                       u0[rows], u1[rows], known=known, known_clear=kc,
+                                       clear_out=clr)
+        clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
+        k2 = int(np.searchsorted(T, n2))       # T ascending: the known rows come first
+        if n2:
+            c2 = ct < k2
+            res2.append((j, P[T[:k2]], (ct[c2], clo[c2], chi[c2]), None))
+        if j < m - 1:
+            c1 = ct >= k2
+            T1 = rest[T[k2:] - n2]
+            clear1 = clear[k2:]
+            res1.append((j, T1, (ct[c1] - k2, clo[c1], chi[c1]), clear1))
+            for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
+                lower[i].append(j)
+                lower_clear[i].append(c)
+        if progress is not None and ((j + 1) % step == 0 or j + 1 == m):
+            progress("arcs", j + 1, m, (j + 1) / max(time.perf_counter() - t0, 1e-9))
+    return res1, res2
 
 
 def _pass2(ctx, task):
@@ -209,7 +288,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         default is sized for 24 GiB of memory.
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
-        50 times per pass, stages ``"arcs"`` and ``"reverse arcs"``: for a progress bar.
+        50 times per pass: stage ``"arcs"`` (on one worker both directions of every pair
+        are done in that one sweep), then ``"reverse arcs"`` on several: for a progress bar.
     clearance : float, optional
         Build for ``env.with_clearance(clearance)`` (model units): every arc's interval then
         lands at least that far inside its target from anywhere that far inside its source,
@@ -239,6 +319,22 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                          progress=progress)
 
 
+def _two_passes(ctx, m: int, n_workers: int, progress=None):
+    """Pass 1 over all sources, then pass 2, each split over the worker processes."""
+    with _Sources(n_workers, ctx) as run:
+        res1 = run(_pass1, range(m - 1), "arcs", progress)
+        lower: list[list[int]] = [[] for _ in range(m)]
+        lower_clear: list[list[bool]] = [[] for _ in range(m)]
+        for i, T, _c, clear in res1:
+            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
+                lower[j].append(i)
+                lower_clear[j].append(c)
+        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
+                             np.array(lower_clear[j], dtype=bool))
+                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
+    return res1, res2
+
+
 def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
                   progress=None, arrays_out: dict | None = None) -> nx.DiGraph:
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
@@ -254,7 +350,8 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     # Pass 1: visibility is symmetric (Def. 5), so each unordered pair is tested once, from
     # its lower id, together with that direction's safe-interval candidates.  Pass 2: the
     # other direction of every arc, in its own source's frame.  Both passes split their
-    # sources over worker processes on large graphs (the 2-core machines we target).
+    # sources over worker processes on large graphs (the 2-core machines we target); on one
+    # worker they are one sweep (_one_pass), half the per-source calls for the same answers.
     n_workers = _workers(workers, m)
     cand = candidate_pairs(part) if sweep else None
     estimate = cand.nnz if cand is not None else m * (m - 1)
@@ -263,17 +360,12 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         raise InvalidQueryError(
             f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
-    with _Sources(n_workers, (part, env, e_all, u0_all, u1_all, cand)) as run:
-        res1 = run(_pass1, range(m - 1), "arcs", progress)
-        lower: list[list[int]] = [[] for _ in range(m)]
-        lower_clear: list[list[bool]] = [[] for _ in range(m)]
-        for i, T, _c, clear in res1:
-            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
-                lower[j].append(i)
-                lower_clear[j].append(c)
-        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
-                             np.array(lower_clear[j], dtype=bool))
-                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
+    up = _facing_upper(part, cand, env.tolerance) if cand is not None else None
+    ctx = (part, env, e_all, u0_all, u1_all, up)
+    if n_workers == 1:
+        res1, res2 = _one_pass(ctx, m, progress)
+    else:
+        res1, res2 = _two_passes(ctx, m, n_workers, progress)
     arcs_i, arcs_j, cands, clear_keys = [], [], [], []
     for i, T, (ct, clo, chi), clear in res1 + res2:
         arcs_i.append(np.full(len(T), i))

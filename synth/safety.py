@@ -159,6 +159,73 @@ def blockers(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.nda
     return in_hull(W, x_lo, x_hi, j0, j1, tol) & (W[None, :, 1] > tol) & (gw > tol)
 
 
+#: Bounding-box culls (vertices, edges) use this many length tolerances of margin. The
+#: tolerance tests they stand in front of admit points about one tolerance outside a hull
+#: whose corners are at least a tolerance apart; hull corners closer than that (a target
+#: starting within rounding of the source's end) could in principle admit a far point, which
+#: the cull would then not flag as a blocker. That only widens a candidate, which the beam
+#: test still certifies, so safety never rests on the cull; the built graphs of every model
+#: and corpus polygon were compared bit for bit with the unculled build (issue 12).
+_BOX_MARGIN = 1e4
+
+
+def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
+    """:func:`blockers`, evaluated only on the (target, vertex) pairs whose vertex lies in
+    the target hull's bounding box (plus ``_BOX_MARGIN`` tolerances); the rest are False.
+
+    The per-pair arithmetic is :func:`blockers`' own, element by element, so the answers
+    are the same bits; only the pairs that cannot pass are never computed.
+    """
+    k = len(j0)
+    out = np.zeros((k, len(W)), dtype=bool)
+    if k == 0 or len(W) == 0:
+        return out
+    m = _BOX_MARGIN * tol
+    lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
+    hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
+    hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
+    wx, wy = W[:, 0], W[:, 1]
+    r, c = np.nonzero((wx[None] >= lo_x[:, None]) & (wx[None] <= hi_x[:, None])
+                      & (wy[None] <= hi_y[:, None]))
+    if len(r) == 0:
+        return out
+    out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo, x_hi, j0[r], j1[r], tol)
+    return out
+
+
+def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
+    """:func:`blockers` for paired points and targets (one vertex per target row)."""
+    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    k = len(a)
+    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+
+    def D(px, py, qx, qy):  # > 0 where w is left of p -> q (as in in_hull)
+        return (qx - px) * (wy - py) - (qy - py) * (wx - px)
+
+    s1j0 = D(zx1, zy, a, b)
+    s0j0 = D(zx0, zy, a, b)
+    j0j1 = D(a, b, c, d)
+    s0j1 = D(zx0, zy, c, d)
+    s1j1 = D(zx1, zy, c, d)
+    e = tol * tol
+
+    def tri(*vals):
+        neg = np.zeros(vals[0].shape, dtype=bool)
+        pos = np.zeros(vals[0].shape, dtype=bool)
+        for v in vals:
+            neg |= v < -e
+            pos |= v > e
+        return ~(neg & pos)
+
+    one = np.ones_like(s1j0)
+    hull = (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
+            | tri(s1j0, j0j1, -s1j1))
+    dx, dy = c - a, d - b
+    lj = np.hypot(dx, dy)
+    gw = (dx * (wy - b) - dy * (wx - a)) / lj
+    return hull & (wy > tol) & (gw > tol)
+
+
 def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The side of the beam each vertex must pass on, per target edge (DESIGN §3).
@@ -215,7 +282,7 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
 def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
-               known_clear: np.ndarray | None = None):
+               known_clear: np.ndarray | None = None, known: np.ndarray | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -226,7 +293,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     graph tests each unordered pair once); ``candidates=False`` skips the intervals. When
     ``clear_out`` is a list, the mask of visible targets that are *entirely* visible (nothing
     of the boundary inside conv(s ∪ j)) is appended to it; ``known_clear`` (per target) marks
-    pairs already known to be entirely visible, whose hull test is skipped.
+    pairs already known to be entirely visible, whose hull test is skipped. ``known`` (per
+    target) marks the targets known to be visible, as ``assume_visible`` does for all: the
+    rest are tested, and ``clear_out`` then says False for the known ones. Every target is
+    decided on its own (row by row), so splitting targets over calls changes no answer.
     """
     tol = env.tolerance
     o = env.edge_start[e_s]
@@ -235,8 +305,19 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
     P0 = env.edge_start[t_edge] + te * t_u0[:, None]
     P1 = env.edge_start[t_edge] + te * t_u1[:, None]
-    J0 = _local(o, t, nrm, P0)
-    J1 = _local(o, t, nrm, P1)
+    if known is None:
+        J0 = _local(o, t, nrm, P0)
+        J1 = _local(o, t, nrm, P1)
+    else:
+        # BLAS products (the @ of _local) can differ in the last bit with a row's place in
+        # the batch: the known and the tested targets are transformed as separate batches,
+        # as the separate calls of the two passes did, so the bits do not change.
+        J0, J1 = np.empty_like(P0), np.empty_like(P1)
+        for g in (known, ~known):
+            if not g.any():
+                continue
+            J0[g] = _local(o, t, nrm, P0[g])
+            J1[g] = _local(o, t, nrm, P1[g])
     # Only the part of a target above s's line can be reached: clip it there.
     for P, Q in ((J0, J1), (J1, J0)):
         cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
@@ -256,27 +337,55 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
     if len(T) == 0:
         return T, empty
-    # Only vertices above s's line can block, and only edges reaching above it: cull the
-    # rest once per source (about half of them).
+    # Only vertices above s's line can block: cull the rest once per source (about half).
     V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
-    A, B = V, V[env.edge_next]                       # edge k runs from vertex k to its next
     vsel = np.nonzero(V[:, 1] > tol)[0]
     W = V[vsel]
-    esel = np.nonzero(np.maximum(A[:, 1], B[:, 1]) > tol)[0]
-    esel = esel[esel != e_s]
-    A, B = A[esel], B[esel]
-    emap = np.full(env.n_edges, -1)
-    emap[esel] = np.arange(len(esel))
     j0, j1 = J0[T], J1[T]
     inh = np.zeros((len(T), len(W)), dtype=bool)
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     if len(rows):
-        inh[rows] = blockers(W, x_lo, x_hi, j0[rows], j1[rows], tol)
-    if not assume_visible:
-        seen, clear = visible_targets(x_lo, x_hi, j0, j1, A, B, emap[t_edge[T]], W, inh, tol)
+        inh[rows] = _blockers_boxed(W, x_lo, x_hi, j0[rows], j1[rows], tol)
+    # A vertex that blocks no target plays no further part (every later use of W is masked
+    # by inh): dropping it here narrows every (targets x vertices) matrix that follows.
+    used = inh.any(axis=0)
+    if not used.all():
+        W, vsel, inh = W[used], vsel[used], inh[:, used]
+    if assume_visible:
+        test = np.zeros(0, dtype=np.int64)
+    elif known is None:
+        test = np.arange(len(T))
+    else:
+        test = np.nonzero(~known[T])[0]
+    if len(test):
+        tj0, tj1 = j0[test], j1[test]
+        # Only edges reaching above s's line can block, and only those whose bounding box
+        # meets some tested hull's (with a margin far above the rounding of the crossing
+        # tests): any other can neither cross a hull side nor cover a sightline.
+        m = _BOX_MARGIN * tol
+        bx0 = min(x_lo, float(tj0[:, 0].min()), float(tj1[:, 0].min())) - m
+        bx1 = max(x_hi, float(tj0[:, 0].max()), float(tj1[:, 0].max())) + m
+        by1 = max(float(tj0[:, 1].max()), float(tj1[:, 1].max())) + m
+        A, B = V, V[env.edge_next]                   # edge k runs from vertex k to its next
+        near = ((np.maximum(A[:, 1], B[:, 1]) > tol)
+                & (np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
+                & (np.minimum(A[:, 1], B[:, 1]) <= by1))
+        near[e_s] = False
+        esel = np.nonzero(near)[0]
+        A, B = A[esel], B[esel]
+        emap = np.full(env.n_edges, -1)
+        emap[esel] = np.arange(len(esel))
+        seen_t, clear_t = visible_targets(x_lo, x_hi, tj0, tj1, A, B, emap[t_edge[T[test]]],
+                                          W, inh[test], tol)
+        seen = np.ones(len(T), dtype=bool)
+        seen[test] = seen_t
+        clear = np.zeros(len(T), dtype=bool)
+        clear[test] = clear_t
         T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
         if clear_out is not None:
             clear_out.append(clear[seen])
+    elif clear_out is not None and not assume_visible:
+        clear_out.append(np.zeros(len(T), dtype=bool))
     if len(T) == 0 or not candidates:
         return T, empty
     return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)
@@ -296,8 +405,10 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
                   np.where(j0[:, 0] > x_hi - tol, inf, -inf))
     lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
                    np.where(j1[:, 0] < x_lo + tol, -inf, inf))
-    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1))
-    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1))
+    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1,
+                                   initial=inf))
+    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1,
+                                     initial=-inf))
     fr = inh & free
     # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
     # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
@@ -306,7 +417,8 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     below = rr < R[:, None]
     cand_t = [np.arange(len(T))]
     cand_lo = [R]
-    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1))]
+    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1,
+                                                      initial=-inf))]
     if fr.any():
         order = np.argsort(-rr, axis=1)
         rs = np.take_along_axis(rr, order, axis=1)
