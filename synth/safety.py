@@ -96,9 +96,15 @@ def in_hull(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndar
     def D(px, py, qx, qy):  # > 0 where w is left of p -> q
         return (qx - px)[:, None] * (wy - py[:, None]) - (qy - py)[:, None] * (wx - px[:, None])
 
-    k = len(j0)
+    return _four_triangles(D, x_lo, x_hi, j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1], tol)
+
+
+def _four_triangles(D, x_lo, x_hi, a, b, c, d, tol):
+    """conv{s0, s1, j0, j1} as the union of its four triangles, with the orientation
+    function ``D(px, py, qx, qy)`` (> 0 where the point is left of p -> q): broadcast over
+    (target, point) in :func:`in_hull`, element by element in :func:`_blockers_pairs`."""
+    k = len(a)
     zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
-    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
     s1j0 = D(zx1, zy, a, b)
     s0j0 = D(zx0, zy, a, b)
     j0j1 = D(a, b, c, d)
@@ -196,30 +202,11 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
 def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
     """:func:`blockers` for paired points and targets (one vertex per target row)."""
     a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
-    k = len(a)
-    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
 
     def D(px, py, qx, qy):  # > 0 where w is left of p -> q (as in in_hull)
         return (qx - px) * (wy - py) - (qy - py) * (wx - px)
 
-    s1j0 = D(zx1, zy, a, b)
-    s0j0 = D(zx0, zy, a, b)
-    j0j1 = D(a, b, c, d)
-    s0j1 = D(zx0, zy, c, d)
-    s1j1 = D(zx1, zy, c, d)
-    e = tol * tol
-
-    def tri(*vals):
-        neg = np.zeros(vals[0].shape, dtype=bool)
-        pos = np.zeros(vals[0].shape, dtype=bool)
-        for v in vals:
-            neg |= v < -e
-            pos |= v > e
-        return ~(neg & pos)
-
-    one = np.ones_like(s1j0)
-    hull = (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
-            | tri(s1j0, j0j1, -s1j1))
+    hull = _four_triangles(D, x_lo, x_hi, a, b, c, d, tol)
     dx, dy = c - a, d - b
     lj = np.hypot(dx, dy)
     gw = (dx * (wy - b) - dy * (wx - a)) / lj
