@@ -88,6 +88,19 @@ def _start_state(env: Environment, start_edge, start_positions) -> tuple[int, np
     return edge, np.clip(pos, 0.0, length)
 
 
+def _draw_starts(rng, start_positions, robots):
+    """Start arc lengths: as given, or (``robots`` given) that many drawn uniformly from the
+    interval ``start_positions = (lo, hi)``."""
+    if robots is None:
+        return start_positions
+    if not isinstance(robots, (int, np.integer)) or robots < 1:
+        raise InvalidQueryError(f"robots must be a positive integer, got {robots!r}")
+    lo, hi = np.asarray(start_positions, dtype=float).reshape(2)
+    if lo > hi:
+        raise InvalidQueryError(f"start interval ({lo:g}, {hi:g}) has lo > hi")
+    return rng.uniform(lo, hi, int(robots))
+
+
 def _simulate(
     env: Environment,
     edge: int,
@@ -275,14 +288,7 @@ def run_schedule(
         raise InvalidQueryError(
             f"stage {k}: action interval ({ivals[k, 0]:g}, {ivals[k, 1]:g}) is not inside (0, pi)"
         )
-    if robots is not None:
-        if not isinstance(robots, (int, np.integer)) or robots < 1:
-            raise InvalidQueryError(f"robots must be a positive integer, got {robots!r}")
-        lo, hi = np.asarray(start_positions, dtype=float).reshape(2)
-        if lo > hi:
-            raise InvalidQueryError(f"start interval ({lo:g}, {hi:g}) has lo > hi")
-        start_positions = rng.uniform(lo, hi, int(robots))
-    edge, pos = _start_state(env, start_edge, start_positions)
+    edge, pos = _start_state(env, start_edge, _draw_starts(rng, start_positions, robots))
     m = len(pos)
     const = rng.uniform(ivals[0, 0], ivals[0, 1], m) if constant else None
 
@@ -348,12 +354,7 @@ def run_rule_schedule(
     if not (0.0 < lo <= hi < math.pi):
         raise InvalidQueryError(f"launch interval ({lo:g}, {hi:g}) is not inside (0, pi)")
     rules = list(rules)
-    if robots is not None:
-        if not isinstance(robots, (int, np.integer)) or robots < 1:
-            raise InvalidQueryError(f"robots must be a positive integer, got {robots!r}")
-        p_lo, p_hi = np.asarray(start_positions, dtype=float).reshape(2)
-        start_positions = rng.uniform(p_lo, p_hi, int(robots))
-    edge, pos = _start_state(env, start_edge, start_positions)
+    edge, pos = _start_state(env, start_edge, _draw_starts(rng, start_positions, robots))
     first = rng.uniform(lo, hi, len(pos))
 
     def choose(k, alpha, tangent, incoming, ok):

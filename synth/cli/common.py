@@ -22,7 +22,7 @@ from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.model_files import environment_from_text, load_environment
 
-__all__ = ["angle", "positive_int", "nonneg_int", "nonneg_width", "positive_float",
+__all__ = ["angle", "positive_int", "nonneg_int", "nonneg_width", "nonneg_float", "positive_float",
            "unit_interval", "id_list", "load_model", "write_json", "write_text",
            "check_plot_path", "check_out_path", "check_outputs", "save_plot", "stamp",
            "ANGLE_CONVENTION", "FIGURE_SUFFIXES"]
@@ -86,6 +86,18 @@ def incidence(upper: float, *, zero: bool = True):
         return value
 
     return parse
+
+
+def nonneg_float(text: str) -> float:
+    """argparse type: a finite float >= 0 (a length, a radius, a clearance).
+
+    >>> nonneg_float("0.2")
+    0.2
+    """
+    value = _number(text, float)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a number >= 0")
+    return value
 
 
 def positive_float(text: str) -> float:

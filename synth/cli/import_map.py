@@ -16,7 +16,7 @@ import argparse
 import math
 from pathlib import Path
 
-from synth.cli.common import save_plot, write_json
+from synth.cli.common import nonneg_float, save_plot, write_json
 from synth.errors import InvalidQueryError
 from synth.map_import import import_map
 from synth.model_files import environment_to_text
@@ -24,16 +24,6 @@ from synth.model_files import environment_to_text
 __all__ = ["add_parser", "run"]
 
 SUFFIXES = (".json", ".geojson", ".wkt")
-
-
-def _nonneg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a number >= 0")
-    return value
 
 
 def _point(text: str) -> tuple[float, float]:
@@ -66,12 +56,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--at", type=_point, metavar="X,Y",
                    help="a free point (map metres) in the region to import (default: the "
                         "largest region enclosed by walls)")
-    p.add_argument("--min-area", type=_nonneg, metavar="A",
+    p.add_argument("--min-area", type=nonneg_float, metavar="A",
                    help="drop holes and specks smaller than A m² (default 4.5 pixels)")
-    p.add_argument("--simplify", type=_nonneg, metavar="D",
+    p.add_argument("--simplify", type=nonneg_float, metavar="D",
                    help="largest wall deviation in metres (default one pixel; 0: exact "
                         "pixel boundary)")
-    p.add_argument("--radius", type=_nonneg, default=0.0, metavar="R",
+    p.add_argument("--radius", type=nonneg_float, default=0.0, metavar="R",
                    help="robot radius in metres: erode the free space by R (default 0: a "
                         "point robot)")
     p.add_argument("--plot", metavar="OUT", help="figure of the polygon over the map (.png, "

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
+from synth.cli.common import nonneg_float
 from synth.errors import InvalidQueryError, SynthError
 from synth.robot import RobotEnvironment, robot_environment, wall_contacts
 
@@ -24,28 +24,13 @@ __all__ = ["add_robot_options", "robot_for", "robot_record", "map_provenance", "
            "trim_whole_segment", "format_contacts"]
 
 
-def _length(text: str) -> float:
-    """argparse type: a length >= 0 (one line on bad input).
-
-    >>> _length("0.2")
-    0.2
-    """
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a length >= 0")
-    return value
-
-
 def add_robot_options(p: argparse.ArgumentParser, *, geojson: bool = False) -> None:
     """``--radius R``, ``--clearance D`` and (``geojson=True``) ``--geojson OUT``."""
-    p.add_argument("--radius", type=_length, default=0.0, metavar="R",
+    p.add_argument("--radius", type=nonneg_float, default=0.0, metavar="R",
                    help="robot radius, model units (metres for a map): plan for the centre "
                         "in the free space eroded by R, and report where the disc touches "
                         "the real walls (default 0: a point robot)")
-    p.add_argument("--clearance", type=_length, default=None, metavar="D",
+    p.add_argument("--clearance", type=nonneg_float, default=None, metavar="D",
                    help="every beam passes every wall by D and lands D inside its target, "
                         "model units (metres for a map) (default: for a ROS map .yaml or a "
                         "file written by synth import, its recorded approximation error "
