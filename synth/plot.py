@@ -420,7 +420,11 @@ def plot_plan_simulation(plan, simulation, *, ax: Axes | None = None) -> Axes:
     ax = plot_rollouts(plan.environment, simulation.rollout, ax=ax, start=plan.start,
                        goal=plan.goal)
     reached = int(simulation.reached.sum())
-    ax.set_title(f"{plan.objective}: {reached}/{simulation.robots} robots reach the goal")
+    if getattr(plan, "kind", "navigation") == "patrol":
+        ax.set_title(f"patrol ({plan.objective}): {reached}/{simulation.robots} robots end "
+                     "their laps in the cycle's set")
+    else:
+        ax.set_title(f"{plan.objective}: {reached}/{simulation.robots} robots reach the goal")
     return ax
 
 

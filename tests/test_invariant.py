@@ -347,3 +347,28 @@ def test_sets_shrunk_onto_a_vertex_are_named(two_rooms_patrol):
     narrow[0] = (narrow[0, 0], narrow[0, 0] + 1e-5)
     warn = _degeneracy(part, res.segments, narrow, res.cycle, res.sets)
     assert any("below the floor" in w for w in warn)
+
+
+def test_cli_entered_patrol_figure_shows_the_entry(tmp_path, monkeypatch):
+    """``synth patrol --start SET --plot`` draws the entered plan: robots start on the
+    start set (e0), not on the cycle's first invariant set."""
+    import synth.plot as plot_mod
+    from synth.cli import main
+
+    seen = {}
+    real = plot_mod.plot_plan_simulation
+
+    def spy(plan, sim, **kw):
+        seen["plan"], seen["sim"] = plan, sim
+        return real(plan, sim, **kw)
+
+    monkeypatch.setattr(plot_mod, "plot_plan_simulation", spy)
+    out = tmp_path / "p.png"
+    assert main(["patrol", "two_rooms", "--edges", "3,4,5,6", "--start", "e0",
+                 "--plot", str(out), "--quiet"]) == 0
+    assert out.stat().st_size > 0
+    plan, sim = seen["plan"], seen["sim"]
+    assert plan.kind == "patrol" and plan.extra["entry"]["stages"] >= 1
+    e0 = plan.environment.edge_of_user(0)
+    assert (sim.rollout.edges[:, 0] == e0).all()   # every robot starts on the user's e0
+    assert sim.failures == 0

@@ -132,7 +132,14 @@ def run(args: argparse.Namespace) -> int:
         d["query"] = ({"edges": [f"e{k}" for k in args.edges]} if args.edges
                       else {"segments": list(args.segments)})
         write_json(args.json, robot_record(d, robot), "patrol")
-    if args.plot and result.cycle is not None:
+    if args.plot and entered is not None and entered.found:
+        # The entered patrol as the user asked for it: robots from the start set, through
+        # the entry stages, then laps of the cycle (the plan file's own simulation).
+        from synth.certify import simulate_plan
+
+        sim = simulate_plan(entered, robots=100, seed=0, laps=3)
+        save_plot(args.plot, "plot_plan_simulation", entered, sim)
+    elif args.plot and result.cycle is not None:
         save_plot(args.plot, "plot_patrol", G, result)
     if entered is not None and not entered.found:
         return 1
