@@ -199,8 +199,9 @@ def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) 
           and hi <= ln + env.tolerance)
     ok &= (lo <= hi) if what == "start" else (lo < hi)
     if not ok:
-        raise InvalidQueryError(f"{what} {bs}: [{lo:g}, {hi:g}] is not an interval inside "
-                                f"edge e{bs.index} (length {ln:g})")
+        # resolve_set prefixes "{what} {bs}: " (this runs inside its try)
+        raise InvalidQueryError(f"[{lo:g}, {hi:g}] is not an interval inside edge "
+                                f"e{bs.index} (length {ln:g})")
     # The user measures from input vertex K; synth's edge may run the other way.
     a, b = env.user_interval(whole.edge, max(lo, 0.0), min(hi, ln))
     seg = part.piece(np.asarray(segs))

@@ -122,8 +122,8 @@ def test_eK_LO_HI_is_measured_from_the_users_vertex_K():
     rec = resolve_set(part, "e0:1:3", "start").record
     got = sorted(tuple(np.round(_point_on(rec, t), 9)) for t in rec.interval)
     assert got == [(0.0, 1.0), (0.0, 3.0)]   # user's vertex 0 is (0, 0), vertex 1 (0, 10)
-    with pytest.raises(InvalidQueryError, match=r"start e0:4:12: \[4, 12\] is not an "
-                                                 r"interval inside edge e0 \(length 10\)"):
+    with pytest.raises(InvalidQueryError, match=r"^start e0:4:12: \[4, 12\] is not an "
+                                                 r"interval inside edge e0 \(length 10\)$"):
         resolve_set(part, "e0:4:12", "start")
     for bad in ("e0:1", "e0:a:2", "e0:1:2:3"):
         with pytest.raises(InvalidQueryError, match="eEDGE:LO:HI"):
