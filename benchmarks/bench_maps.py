@@ -171,6 +171,12 @@ def fly(imp, *, plan_radius: float, clearance: float, sim_radius: float, starts=
                 worst = (d, run)
     if figure is not None and worst is not None:
         ax = plot_plan_on_map(imp, worst[0], run=worst[1])
+        # Say which case the figure is: its worst plan, flown as what, planned how.
+        robot = f"disc R={sim_radius:g} m" if sim_radius else "point robot"
+        made = (f"planned for radius {plan_radius:g} m" if plan_radius else
+                "planned for a point")
+        ax.set_title(f"{robot}, {made}, clearance {clearance:.3g} m; worst plan: "
+                     f"{ax.get_title()}", fontsize=9)
         save_figure(ax.figure, figure)
     mids = 0.5 * (part.seg_start + part.seg_end)
     return fails, total, plans, t_graph, [mids[k] for k in longest]
