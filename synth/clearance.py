@@ -185,6 +185,53 @@ def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:
     return out
 
 
+def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
+    """Test 3 for a batch of rows: the right corner ray (from x1 at heading lo) and the left
+    one (from x0 at hi) meet the target edge's line at arc u; when u lies in an exclusion
+    stretch of the target (:func:`landing_exclusions`), the bound moves to the heading of
+    the stretch's far end (the right one beyond it, the left one before it); an unbounded
+    stretch leaves nothing. Rows, corners and stretches in one pass: (row, stretch) pairs of
+    the row's target edge, at most one stretch holding u (they are disjoint)."""
+    lo, hi = lo.copy(), hi.copy()
+    n = len(lo)
+    counts = np.array([len(excl[int(e)]) for e in j], dtype=np.int64)
+    live = (counts > 0) & (lo < hi)
+    if not live.any():
+        return lo, hi
+    counts = np.where(live, counts, 0)
+    row = np.repeat(np.arange(n), counts)
+    ex = np.concatenate([excl[int(e)] for e, c in zip(j, counts, strict=True) if c]
+                        ) if counts.sum() else np.zeros((0, 2))
+    killed = np.zeros(n, dtype=bool)
+    bound = {}
+    for which, px, th in (("r", x1, lo.copy()), ("l", x0, hi.copy())):
+        d0, d1 = np.cos(th), np.sin(th)
+        den = d0 * tdl[:, 1] - d1 * tdl[:, 0]
+        ok = np.abs(den) >= 1e-300
+        r0, r1 = J[:, 0] - px, J[:, 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = (d0 * r1 - d1 * r0) / den         # arc on the target edge's line
+        ur = u[row]
+        hit = ok[row] & (ex[:, 0] < ur) & (ur < ex[:, 1])
+        got = np.full(n, -1, dtype=np.int64)
+        got[row[hit][::-1]] = np.nonzero(hit)[0][::-1]   # the (only) stretch holding u
+        has = got >= 0
+        u2 = np.where(has, ex[np.maximum(got, 0), 1 if which == "r" else 0], 0.0)
+        inf = has & ~np.isfinite(u2)
+        u2 = np.where(inf, 0.0, u2)
+        p = J + tdl * u2[:, None]
+        h = _heading(px, p[:, 0], p[:, 1])
+        bound[which] = (has & ~inf & ~killed, h, p[:, 1])
+        killed |= inf
+    m, h, _ = bound["r"]
+    lo = np.where(m, np.maximum(lo, h), lo)
+    m, h, py = bound["l"]
+    hi = np.where(m, np.minimum(hi, np.where(py > 0, h, 0.0)), hi)
+    lo = np.where(killed, math.pi, lo)
+    hi = np.where(killed, 0.0, hi)
+    return lo, hi
+
+
 def _heading(px, x, y):
     """Heading (rad) from source point (px, 0) to (x, y); π where y <= 0 (not reachable)."""
     return np.where(y > 0, np.arctan2(y, x - px), math.pi)
@@ -273,30 +320,5 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         high = np.minimum(high, hy)
         hi[sl] = np.minimum(hi[sl], high)
         # Test 3: move a corner hit out of any stretch of the target near another edge.
-        for k in range(len(i)):
-            ex = excl[int(j[k])]
-            if not len(ex) or lo[c0 + k] >= hi[c0 + k]:
-                continue
-            for which in ("r", "l"):
-                px = x1[k] if which == "r" else x0[k]
-                th = lo[c0 + k] if which == "r" else hi[c0 + k]
-                d = np.array([math.cos(th), math.sin(th)])
-                den = d[0] * tdl[k, 1] - d[1] * tdl[k, 0]
-                if abs(den) < 1e-300:
-                    continue
-                rel = J[k] - np.array([px, 0.0])
-                u = (d[0] * rel[1] - d[1] * rel[0]) / den   # arc on the target edge's line
-                inside = np.nonzero((ex[:, 0] < u) & (u < ex[:, 1]))[0]
-                if not len(inside):
-                    continue
-                u2 = ex[inside[0], 1] if which == "r" else ex[inside[0], 0]
-                if not math.isfinite(u2):
-                    lo[c0 + k], hi[c0 + k] = math.pi, 0.0
-                    break
-                p = J[k] + tdl[k] * u2
-                h = float(_heading(px, p[0], p[1]))
-                if which == "r":
-                    lo[c0 + k] = max(lo[c0 + k], h)
-                else:
-                    hi[c0 + k] = min(hi[c0 + k], h if p[1] > 0 else 0.0)
+        lo[sl], hi[sl] = _off_exclusions(lo[sl], hi[sl], x0, x1, J, tdl, j, excl)
     return lo, hi

@@ -199,3 +199,72 @@ def test_reflex_corner_at_the_source_end_is_passed_by_the_clearance():
     assert beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo, hi, D) is None
     why = beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo - 1e-3, hi, D)
     assert why is not None and "vertex 1" in why
+
+
+def _off_exclusions_loop(lo, hi, x0, x1, J, tdl, j, excl):
+    """Test 3 row by row, corner by corner (the batched version's oracle)."""
+    import math
+
+    from synth.clearance import _heading
+
+    lo, hi = lo.copy(), hi.copy()
+    for k in range(len(lo)):
+        ex = excl[int(j[k])]
+        if not len(ex) or lo[k] >= hi[k]:
+            continue
+        for which in ("r", "l"):
+            px = x1[k] if which == "r" else x0[k]
+            th = lo[k] if which == "r" else hi[k]
+            d = np.array([math.cos(th), math.sin(th)])
+            den = d[0] * tdl[k, 1] - d[1] * tdl[k, 0]
+            if abs(den) < 1e-300:
+                continue
+            rel = J[k] - np.array([px, 0.0])
+            u = (d[0] * rel[1] - d[1] * rel[0]) / den
+            inside = np.nonzero((ex[:, 0] < u) & (u < ex[:, 1]))[0]
+            if not len(inside):
+                continue
+            u2 = ex[inside[0], 1] if which == "r" else ex[inside[0], 0]
+            if not math.isfinite(u2):
+                lo[k], hi[k] = math.pi, 0.0
+                break
+            p = J[k] + tdl[k] * u2
+            h = float(_heading(px, p[0], p[1]))
+            if which == "r":
+                lo[k] = max(lo[k], h)
+            else:
+                hi[k] = min(hi[k], h if p[1] > 0 else 0.0)
+    return lo, hi
+
+
+def test_batched_landing_exclusions_equal_the_row_loop():
+    """Test 3 (corner hits moved off stretches near other edges) in one batch equals the
+    row-by-row loop, on random rows with bounded, unbounded and no stretches."""
+    from synth.clearance import _off_exclusions
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    excl = {}
+    for e in range(12):
+        cuts = np.sort(rng.uniform(-20, 120, 2 * rng.integers(0, 4)))
+        iv = cuts.reshape(-1, 2)
+        if e % 5 == 0 and len(iv):
+            iv[0, 0] = -np.inf          # a collinear neighbour: unbounded stretch
+        if e % 7 == 0 and len(iv):
+            iv[-1, 1] = np.inf
+        excl[e] = iv
+    lo = rng.uniform(0.05, 3.0, n)
+    hi = lo + rng.uniform(-0.2, 1.0, n)
+    x0 = rng.uniform(0, 50, n)
+    x1 = x0 + rng.uniform(0, 50, n)
+    J = rng.uniform(-50, 150, (n, 2))
+    J[:, 1] = np.abs(J[:, 1]) + 1
+    a = rng.uniform(0, 2 * np.pi, n)
+    tdl = np.stack([np.cos(a), np.sin(a)], 1)
+    j = rng.integers(0, 12, n)
+    got = _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl)
+    want = _off_exclusions_loop(lo, hi, x0, x1, J, tdl, j, excl)
+    moved = (want[0] != lo) | (want[1] != hi)
+    assert moved.sum() > 200 and (want[0] == np.pi).sum() > 10   # the cases occur
+    np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
