@@ -137,6 +137,9 @@ class ResolvedSet:
 def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     """Locate a boundary set (anything :meth:`BoundarySet.of` accepts) on the partition.
 
+    A whole segment named as the ``"start"`` of an environment with a clearance D is the
+    segment less D at both ends (every graph arc leaves from there).
+
     Raises
     ------
     InvalidQueryError
@@ -174,6 +177,15 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
         raise InvalidQueryError(f"{what} {bs}: {exc}") from None
     ln = float(part.seg_length[s])
     lo, hi = (0.0, ln) if bs.kind == "segment" else (float(bs.lo), float(bs.hi))
+    D = env.clearance
+    if bs.kind == "segment" and what == "start" and D > 0:
+        # With a clearance every graph arc leaves from D inside its segment (where the stage
+        # before it lands), and no beam from a segment's end passes that end's vertex by D:
+        # a whole-segment start set means the segment less D at both ends.
+        if ln <= 2 * D:
+            raise InvalidQueryError(f"{what} {bs}: segment {s} is {ln:g} long, not longer "
+                                    f"than twice the clearance {D:g}")
+        lo, hi = D, ln - D
     ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
           and hi <= ln + env.tolerance)
     ok &= (lo <= hi) if what == "start" else (lo < hi)

@@ -268,3 +268,34 @@ def test_batched_landing_exclusions_equal_the_row_loop():
     assert moved.sum() > 200 and (want[0] == np.pi).sum() > 10   # the cases occur
     np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+
+
+def test_whole_segment_start_under_a_clearance_is_the_segment_less_d():
+    """With a clearance D a whole-segment start set is the segment less D at both ends, in
+    the library as on the command line: every plan found is certified (none comes back as a
+    failed certificate, which the graph's arcs, made from D inside, gave before) and starts
+    on [D, L - D]."""
+    from dataclasses import replace
+
+    from synth.errors import InvalidQueryError
+    from synth.model_files import load_environment
+
+    D = 2.0
+    G = bounce_graph(replace(load_environment("two_rooms"), clearance=D))
+    statuses = set()
+    found = 0
+    for s in range(0, 27, 2):
+        for g in range(0, 27, 3):
+            if s == g:
+                continue
+            p = plan_navigation(G, s, g, objective="widest", max_bounces=4)
+            statuses.add(p.status)
+            if p.found:
+                found += 1
+                assert p.certified
+                ln = G.nodes[s]["length"]
+                assert p.start.interval == pytest.approx((D, ln - D))
+    assert found > 10 and statuses <= {"optimal", "infeasible"}
+    with pytest.raises(InvalidQueryError, match="not longer than twice the clearance"):
+        plan_navigation(bounce_graph(replace(load_environment("square"), clearance=60.0)),
+                        0, 2)

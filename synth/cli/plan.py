@@ -33,7 +33,6 @@ from synth.cli.robot_options import (
     map_import_of,
     robot_for,
     robot_record,
-    trim_whole_segment,
 )
 from synth.errors import InvalidQueryError
 from synth.funnel import FUNNEL_OBJECTIVES, plan_funnel
@@ -285,7 +284,6 @@ def run(args: argparse.Namespace) -> int:
             except InvalidQueryError as exc:
                 raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
     G = graph_for(env, args)
-    start = trim_whole_segment(start, G, env.clearance)
     plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
              for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))

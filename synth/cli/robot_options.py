@@ -21,7 +21,7 @@ from synth.errors import InvalidQueryError, SynthError
 from synth.robot import RobotEnvironment, robot_environment, wall_contacts
 
 __all__ = ["add_robot_options", "robot_for", "robot_record", "map_provenance", "map_import_of",
-           "trim_whole_segment", "format_contacts"]
+           "format_contacts"]
 
 
 def add_robot_options(p: argparse.ArgumentParser, *, geojson: bool = False) -> None:
@@ -104,30 +104,6 @@ def robot_for(source: str | None, env, args: argparse.Namespace) -> RobotEnviron
         return robot_environment(env, radius=radius, clearance=clearance, arc_bound=arc_bound)
     except SynthError as exc:
         raise InvalidQueryError(f"--radius {radius:g}: {exc}") from None
-
-
-def trim_whole_segment(text: str, G, clearance: float) -> str:
-    """A start set ``SEG`` as ``SEG:D:LEN-D`` when there is a clearance D.
-
-    Every graph arc leaves from at least D inside its segment (the landing of the stage
-    before it); a start set that is a whole segment is trimmed the same way, so the first
-    stage is one of those arcs and its certificate holds. Other sets are kept.
-
-    >>> trim_whole_segment("3", None, 0.0)
-    '3'
-    """
-    t = str(text).strip()
-    if clearance <= 0 or not t.isdigit():
-        return text
-    part = G.graph["partition"]
-    k = int(t)
-    if not 0 <= k < part.n_segments:
-        return text  # the planner reports the bad id
-    ln = float(part.seg_length[k])
-    if ln <= 2 * clearance:
-        raise InvalidQueryError(f"--start {t}: segment {k} is {ln:g} long, not longer than "
-                                f"twice the clearance {clearance:g}")
-    return f"{k}:{clearance!r}:{ln - clearance!r}"
 
 
 def robot_record(data: dict, robot: RobotEnvironment) -> dict:
