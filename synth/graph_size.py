@@ -260,7 +260,7 @@ def betting_lower_bound(x: np.ndarray, confidence: float) -> float:
     alpha = 1.0 - confidence
     target = math.log(1.0 / alpha)
     # Running mean and variance of the samples before each one (predictable), with a prior
-    # pseudo-variance of (mean / 2)^2 so that one or two equal samples do not bet all.
+    # pseudo-variance of (mean / 2)^2 so that a few equal samples do not bet everything.
     k = np.arange(n)
     csum = np.concatenate([[0.0], np.cumsum(x)[:-1]])
     csq = np.concatenate([[0.0], np.cumsum(x * x)[:-1]])
@@ -268,7 +268,8 @@ def betting_lower_bound(x: np.ndarray, confidence: float) -> float:
         mean = np.where(k > 0, csum / np.maximum(k, 1), 0.0)
         ss = np.maximum(csq - k * mean * mean, 0.0)
         var = (mean * mean / 4 + ss) / (k + 1)
-        lam0 = np.where(k > 0, np.sqrt(2 * target / (n * var)), 0.0)
+        # Nothing to bet on before a positive sample: a zero mean says nothing of the scale.
+        lam0 = np.where(mean > 0, np.sqrt(2 * target / (n * var)), 0.0)
     lam0 = np.nan_to_num(lam0, nan=0.0, posinf=np.inf)
 
     def log_capital(mu: float) -> float:

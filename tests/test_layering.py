@@ -38,6 +38,7 @@ ORDER = (
     "visibility",
     "safety",
     "graph",
+    "graph_size",
     "cache",
     "plan",
     "sets",
