@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth.errors import InvalidQueryError
-from synth.graph import _facing
 from synth.partitioning import Partition
 from synth.raycast import ray_shoot
 from synth.safety import _arcs_from
@@ -88,6 +87,23 @@ class ArcEstimate:
                 f"{self.segments:,} segments sampled)")
 
 
+def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
+    """The targets among ``rest`` that segment i faces and that face it: the same arithmetic
+    as ``synth.graph._facing``, the build's first filter (this module comes before the graph
+    in the pipeline, which calls it: tests check the out-degrees against built graphs)."""
+    a, b = part.seg_start, part.seg_end
+    d = b[i] - a[i]
+    dj = b[rest] - a[rest]
+
+    def left(p0, dv, q):  # q strictly left of the line p0 + t dv, scaled by |dv|
+        return dv[..., 0] * (q[..., 1] - p0[..., 1]) - dv[..., 1] * (q[..., 0] - p0[..., 0])
+
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    j_above = np.maximum(left(a[i], d, a[rest]), left(a[i], d, b[rest])) > tol * np.hypot(*d)
+    i_above = np.maximum(left(a[rest], dj, a[i]), left(a[rest], dj, b[i])) > tol * lj
+    return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
+
+
 def _segments_by_edge(part: Partition) -> tuple[np.ndarray, np.ndarray]:
     """Segment ids grouped by original edge: edge e's are ``order[start[e]:start[e + 1]]``,
     ascending (the partition numbers an edge's segments consecutively, but nothing here
@@ -105,7 +121,7 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
     and the part of it seen over the gap runs between the hits of the gap's two bounding
     rays. Each gap's two rays are nudged inward by a thousandth of its width, so the piece
     found is inside the piece seen; a segment counts when it overlaps that piece by more
-    than ten length tolerances, and only when it also passes :func:`synth.graph._facing`.
+    than ten length tolerances, and only when it also passes the graph's facing test.
     Every segment returned is therefore seen by the source segment through the interior
     (Def. 5): the count is a lower bound on the source's out-degree.
 
