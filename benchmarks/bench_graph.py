@@ -24,6 +24,7 @@ Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-se
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -37,7 +38,8 @@ import numpy as np
 import synth
 from synth.errors import InvalidQueryError
 from synth.generate import random_star, rooms_and_corridors, worst_case
-from synth.graph import _bounce_graph, bounce_graph, graph_stats
+from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, bounce_graph, graph_stats
+from synth.graph_size import check_size, estimate_arcs
 from synth.model_files import load_environment
 from synth.partitioning import _partition, _visible_pairs_all, partition
 
@@ -73,7 +75,8 @@ def measure(env, reps, old_max_segments, memory):
         bounce_graph(partition(env), workers=1, max_arcs=None)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    return {"partition_s": best[0], "graph_s": best[1], "two_s": t2, "old_s": old,
+    est = estimate_arcs(part) if part.n_segments >= 1000 else None
+    return {"partition_s": best[0], "graph_s": best[1], "two_s": t2, "old_s": old, "est": est,
             "peak_mb": None if peak is None else peak / 2**20, "segments": st.n_segments,
             "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
@@ -111,20 +114,64 @@ def before(path, spec):
     return float(out[0])
 
 
-def measure_refusable(env):
-    """The warehouse: partition and graph with the default max_arcs, or the refusal."""
-    part, tp = timed(lambda: partition(env))
+def measure_refusable(path):
+    """The warehouse: the fast refusal (map import + partition + sampled estimate,
+    :func:`synth.graph_size.check_size`) beside today's (partition + the exact candidate
+    sweep), or the graph when it fits the default max_arcs."""
+    t0 = time.perf_counter()
+    env = load_environment(path)
+    part = partition(env)
+    tp = time.perf_counter() - t0
+    fast = None
+    try:
+        check_size(part, DEFAULT_MAX_ARCS)
+    except InvalidQueryError as exc:
+        fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
     t0 = time.perf_counter()
     try:
         G = bounce_graph(part, workers=1)
     except InvalidQueryError as exc:
         refused_s = time.perf_counter() - t0
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
-                "refused_s": refused_s, "sampled": sampled_arcs(part)}
+                "refused_s": refused_s, "sampled": sampled_arcs(part), **(fast or {})}
     tg = time.perf_counter() - t0
     st = graph_stats(G)
     return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
-            "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
+            "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs,
+            **(fast or {})}
+
+
+#: The coarse warehouse in a fresh process: its estimate, then its graph on one worker with
+#: no limit; prints one JSON line (peak resident memory of the whole process included).
+_COARSE = """
+import json, resource, sys, time
+from synth.graph import bounce_graph
+from synth.graph_size import estimate_arcs
+from synth.map_import import import_map
+from synth.partitioning import partition
+t0 = time.perf_counter()
+env = import_map(sys.argv[1], simplify=0.09, min_area=0.03).env
+part = partition(env)
+t1 = time.perf_counter()
+est = estimate_arcs(part)
+out = {"n": env.n_edges, "segments": part.n_segments, "partition_s": t1 - t0,
+       "estimate": est.estimate, "lower": est.lower, "rel_stderr": est.rel_stderr,
+       "estimate_s": est.seconds, "sources": est.sources}
+if sys.argv[2] == "build":
+    t2 = time.perf_counter()
+    G = bounce_graph(part, workers=1, max_arcs=None)
+    out.update(graph_s=time.perf_counter() - t2, arcs=G.number_of_edges())
+out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(out))
+"""
+
+
+def measure_coarse(path, build: bool):
+    """The warehouse imported coarser (about 4,000 segments, 1.2M arcs), in a fresh process."""
+    out = subprocess.run([sys.executable, "-c", _COARSE, str(path),
+                          "build" if build else "estimate"], check=True, capture_output=True,
+                         text=True, env={**os.environ, "SYNTH_WORKERS": "1"}).stdout
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def sampled_arcs(part, k=200):
@@ -165,6 +212,11 @@ def main() -> None:
                     help="time today's all-pairs path only up to this many segments")
     ap.add_argument("--no-memory", action="store_true", help="skip the tracemalloc runs")
     ap.add_argument("--no-warehouse", action="store_true")
+    ap.add_argument("--no-coarse-build", action="store_true",
+                    help="estimate the coarse warehouse only, do not build it (default: build "
+                         "it, about 25 s and 1.2 GB)")
+    ap.add_argument("--only", default=None,
+                    help="run only the cases whose name contains this text (default: all)")
     ap.add_argument("--before", default=None,
                     help="a directory holding another synth package to time beside this one")
     args = ap.parse_args()
@@ -183,6 +235,9 @@ def main() -> None:
     wh = SHARED / "maps" / "warehouse.yaml"
     if wh.exists() and not args.no_warehouse:
         cases.append(("warehouse", load_environment(wh), ("file", str(wh))))
+        cases.append(("warehouse coarse", None, None))
+    if args.only:
+        cases = [c for c in cases if args.only in c[0]]
     print(f"{'case':>20} {'n':>5} {'segs':>6} {'arcs':>8} {'safe':>7} {'part s':>7} "
           f"{'graph s':>8} {'us/arc':>7} {'peak MB':>8} {'B/arc':>6} {'today s':>8} "
           f"{'before s':>8} {'x2 wrk':>6}", flush=True)
@@ -191,15 +246,31 @@ def main() -> None:
         b = before(args.before, spec) if name in TARGETS or name.startswith("bigpoly") else None
         bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
         if name == "warehouse":
-            r = measure_refusable(env)
+            r = measure_refusable(wh)
             r["before_s"] = b
             rows.append((name, env, r))
             if "refused" in r:
-                print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} refused after "
-                      f"{r['partition_s']:.2f} s partition + {r['refused_s']:.2f} s sizing "
-                      f"(before: {bef.strip()} s): {r['refused']}", flush=True)
+                fast = (f"fast refusal after {r['fast_s']:.2f} s (import + partition + "
+                        f"estimate)" if "fast" in r else "no fast refusal")
+                print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {fast}; exact refusal "
+                      f"after {r['partition_s']:.2f} s import + partition + "
+                      f"{r['refused_s']:.2f} s sizing (before: {bef.strip()} s)", flush=True)
+                print(f"# {name} fast: {r.get('fast', '-')}", flush=True)
+                print(f"# {name} exact: {r['refused']}", flush=True)
                 print(f"# {name}: {r['sampled']}", flush=True)
                 continue
+        elif name == "warehouse coarse":
+            c = measure_coarse(wh, not args.no_coarse_build)
+            print(f"{name:>20} {c['n']:>5} {c['segments']:>6} "
+                  + (f"{c['arcs']:>8} {'':>7} {c['partition_s']:>7.3f} {c['graph_s']:>8.3f} "
+                     f"{1e6 * (c['partition_s'] + c['graph_s']) / c['arcs']:>7.1f} "
+                     f"(peak RSS {c['peak_rss_mb']:.0f} MB, whole process)"
+                     if "arcs" in c else "not built"), flush=True)
+            print(f"# {name}: estimate {c['estimate']:,.0f} arcs +- {100 * c['rel_stderr']:.1f} "
+                  f"%, at least {c['lower']:,} at 99.9 %, from {c['sources']} sources in "
+                  f"{c['estimate_s']:.2f} s"
+                  + (f"; built: {c['arcs']:,} arcs" if "arcs" in c else ""), flush=True)
+            continue
         else:
             r = measure(env, args.reps, args.old_max_segments, not args.no_memory)
             r["before_s"] = b
@@ -212,6 +283,12 @@ def main() -> None:
         print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {r['arcs']:>8} "
               f"{r['safe_arcs']:>7} {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} "
               f"{1e6 * tot / max(r['arcs'], 1):>7.1f} {mem} {old} {bef} {two}", flush=True)
+    for name, _env, r in rows:
+        if r.get("est") is not None:
+            e = r["est"]
+            print(f"# {name}: estimate {e.estimate:,.0f} arcs +- {100 * e.rel_stderr:.1f} %, "
+                  f"at least {e.lower:,} at 99.9 % ({e.sources} sources, {e.seconds:.2f} s); "
+                  f"built {r['arcs']:,} (estimate {100 * (e.estimate / r['arcs'] - 1):+.1f} %)")
     built = [r for _, _, r in rows if "refused" not in r]
     big = [(r["arcs"], r["segments"], r["partition_s"] + r["graph_s"]) for r in built
            if r["arcs"] > 1000]

@@ -118,10 +118,11 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
 
     From a point, the first edge hit is the same over the open angular gap between two
     consecutive directions toward vertices (the sweep of :func:`synth.visibility.seen_edges`),
-    and the part of it seen over the gap runs between the hits of the gap's two bounding
-    rays. Each gap's two rays are nudged inward by a thousandth of its width, so the piece
-    found is inside the piece seen; a segment counts when it overlaps that piece by more
-    than ten length tolerances, and only when it also passes the graph's facing test.
+    and the part of it seen over the gap runs between the crossings of the gap's two bounding
+    rays with its line. One ray per gap finds the edge; the bounding rays are nudged inward
+    by a thousandth of the gap, so the piece found is inside the piece seen; a segment
+    counts when it overlaps that piece by more than ten length tolerances, and only when it
+    also passes the graph's facing test.
     Every segment returned is therefore seen by the source segment through the interior
     (Def. 5): the count is a lower bound on the source's out-degree.
 
@@ -162,20 +163,41 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
     knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
     width = np.diff(knots, axis=1)
     r, c = np.nonzero(width > 1e-9)
-    lo = knots[r, c] + 1e-3 * width[r, c]
-    hi = knots[r, c + 1] - 1e-3 * width[r, c]
-    th = np.concatenate([lo, hi])
-    rr = np.concatenate([r, r])
-    d = np.cos(th)[:, None] * t[rr] + np.sin(th)[:, None] * np.stack([-t[rr, 1], t[rr, 0]], 1)
-    hits = ray_shoot(env.edge_start, env.edge_end, o[rr], d, next_index=env.edge_next,
-                     exclude=part.seg_edge[sources][rr], tol=tol)
-    g = len(r)
-    e1, e2 = hits.segment[:g], hits.segment[g:]
-    same = (e1 >= 0) & (e1 == e2)
-    p1, p2 = hits.position[:g][same], hits.position[g:][same]
-    r, e = r[same], e1[same]
-    plo, phi = np.minimum(p1, p2) + 10 * tol, np.maximum(p1, p2) - 10 * tol
-    keep = phi > plo
+    nrm = np.stack([-t[:, 1], t[:, 0]], 1)
+
+    def direction(th, rows):
+        return np.cos(th)[:, None] * t[rows] + np.sin(th)[:, None] * nrm[rows]
+
+    # One ray through the middle of each gap names the edge seen over all of it.
+    hits = ray_shoot(env.edge_start, env.edge_end, o[r], direction(0.5 * (knots[r, c]
+                     + knots[r, c + 1]), r), next_index=env.edge_next,
+                     exclude=part.seg_edge[sources][r], tol=tol)
+    e, pm = hits.segment, hits.position
+    ok = e >= 0
+    ok[ok] = (pm[ok] > 2 * tol) & (pm[ok] < env.edge_length[e[ok]] - 2 * tol)  # no vertex
+    r, c, e, pm = r[ok], c[ok], e[ok], pm[ok]
+    # The piece of e seen over the gap runs between its two bounding rays' crossings of e's
+    # line, here with the rays nudged inward by a thousandth of the gap: s along e solves
+    # o + t d = A + s u, so s = cross(o - A, d) / cross(u, d).
+    A = env.edge_start[e]
+    u = (env.edge_end[e] - A) / env.edge_length[e][:, None]
+    w = width[r, c]
+    ends = []
+    for th in (knots[r, c] + 1e-3 * w, knots[r, c + 1] - 1e-3 * w):
+        d = direction(th, r)
+        den = u[:, 0] * d[:, 1] - u[:, 1] * d[:, 0]
+        num = (o[r, 0] - A[:, 0]) * d[:, 1] - (o[r, 1] - A[:, 1]) * d[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ends.append((num / den, den))
+    (s1, den1), (s2, den2) = ends
+    # A bounding ray nearly along e, or crossings that do not bracket the middle ray's hit,
+    # would be float noise: such gaps are dropped (the count only gets smaller).
+    good = (np.abs(den1) > 1e-6) & (np.abs(den2) > 1e-6) & (np.sign(den1) == np.sign(den2))
+    lo_s, hi_s = np.minimum(s1, s2), np.maximum(s1, s2)
+    good &= (lo_s <= pm) & (pm <= hi_s)
+    plo = np.maximum(lo_s, 0.0) + 10 * tol
+    phi = np.minimum(hi_s, env.edge_length[e]) - 10 * tol
+    keep = good & (phi > plo)
     r, e, plo, phi = r[keep], e[keep], plo[keep], phi[keep]
     # Segments in (edge, offset) order carry increasing positions along the whole boundary
     # (edge e's start at cum[e]), so each gap's piece is one run of them, found by bisection.
@@ -191,11 +213,20 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
     rows = np.repeat(r, n)
     idx = np.repeat(i0 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
     m = part.n_segments
-    key = np.unique(rows.astype(np.int64) * m + srt[idx])
-    kr, ks = key // m, key % m
-    bounds = np.searchsorted(kr, np.arange(k + 1))
-    return [_facing(part, int(sources[q]), ks[bounds[q] : bounds[q + 1]], tol)
-            for q in range(k)]
+    segs = srt[idx]
+    # A segment is usually seen over several gaps: a (sources x segments) mask, some rows
+    # at a time, removes the repeats faster than sorting the pairs.
+    out = []
+    step = max(1, (1 << 25) // m)
+    bounds = np.searchsorted(rows, np.arange(k + 1))   # rows ascend with the gaps
+    for q0 in range(0, k, step):
+        q1 = min(k, q0 + step)
+        mask = np.zeros((q1 - q0, m), dtype=bool)
+        sl = slice(bounds[q0], bounds[q1])
+        mask[rows[sl] - q0, segs[sl]] = True
+        for q in range(q0, q1):
+            out.append(_facing(part, int(sources[q]), np.flatnonzero(mask[q - q0]), tol))
+    return out
 
 
 def out_degrees(part: Partition, sources: np.ndarray) -> np.ndarray:
@@ -396,6 +427,6 @@ def check_size(part: Partition, max_arcs: int | None) -> ArcEstimate | None:
     est = estimate_arcs(part)
     if est.lower > max_arcs:
         raise InvalidQueryError(
-            f"the bounce graph would have {est} over max_arcs={max_arcs:,}: simplify the "
+            f"the bounce graph would have {est}, over max_arcs={max_arcs:,}: simplify the "
             f"map or raise the limit (--max-arcs)")
     return est
