@@ -13,12 +13,17 @@ Targets (single worker): map_bigpoly-sized input under 1.5 s, star n = 80 under 
 n = 320 under 8 s, the warehouse under 10 s.
 
 The warehouse is built with the default ``max_arcs``: when the sweep's estimate exceeds it,
-the time to the refusal and the estimate are printed instead. ``--before PATH`` also times
+the time to the refusal and the estimate are printed instead, beside the time of the fast
+refusal (map import + partition + the sampled estimate of :func:`synth.graph_size.check_size`).
+The warehouse imported coarser (``import_map(path, simplify=0.09, min_area=0.03)``) is then
+estimated and built with no limit on one worker, in a fresh process (time, peak resident
+memory). Cases of 1,000 segments or more also print :func:`synth.graph_size.estimate_arcs`'s
+estimate and lower bound beside the built count. ``--before PATH`` also times
 each case (partition and graph, one worker, one fresh process per case) with the ``synth``
 package found under PATH (e.g. a checkout of the main branch): the same run's before/after.
 
 Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]
-[--before /work/main] [--no-memory] [--no-warehouse]``
+[--before /work/main] [--no-memory] [--no-warehouse] [--no-coarse-build] [--only TEXT]``
 """
 
 from __future__ import annotations

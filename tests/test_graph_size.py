@@ -108,6 +108,26 @@ def test_estimate_against_exact_counts(reference_dir):
     assert within >= 0.85 * 2 * len(cases), (within, 2 * len(cases))
 
 
+@pytest.mark.slow
+def test_estimate_on_the_whole_corpus_and_larger_stars(reference_dir):
+    # Every corpus polygon (map_bigpoly too) and stars up to n = 320: the default
+    # 400-source sample where it is smaller than the partition, else a third of it.
+    files = sorted((reference_dir / "models").glob("*.json"))
+    cases = [(p.stem, *_graph(("corpus", p.stem), lambda p=p: load_environment(p)))
+             for p in files]
+    cases += [(f"star {n} {s}", *_star(n, s)) for n in (160, 320) for s in range(2)]
+    within = total = 0
+    for label, part, G in cases:
+        exact, m = G.number_of_edges(), part.n_segments
+        if m < 20:
+            continue
+        est = estimate_arcs(part, samples=400 if m > 1200 else m // 3, seed=3)
+        assert est.lower <= exact, (label, est, exact)
+        total += 1
+        within += abs(est.estimate - exact) <= 3 * est.rel_stderr * est.estimate
+    assert within >= 0.85 * total, (within, total)
+
+
 def test_estimate_counts_everything_when_samples_cover_the_partition():
     part, G = _star(40, 0)
     est = estimate_arcs(part, samples=part.n_segments)
