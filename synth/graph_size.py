@@ -38,8 +38,8 @@ from synth.raycast import ray_shoot
 from synth.safety import _arcs_from
 from synth.visibility import seen_edges
 
-__all__ = ["ArcEstimate", "estimate_arcs", "check_size", "point_seen_segments",
-           "SAMPLE_MIN_SEGMENTS"]
+__all__ = ["ArcEstimate", "estimate_arcs", "check_size", "point_seen_segments", "out_degrees",
+           "betting_lower_bound", "SAMPLE_MIN_SEGMENTS"]
 
 #: Partitions with fewer segments are never sampled by :func:`check_size`: their candidate
 #: sweep takes well under a second, so the exact check alone is fast enough.
