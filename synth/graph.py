@@ -452,9 +452,30 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
 def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     """The networkx graph from arc and certified-interval arrays."""
     m = part.n_segments
-    intervals: dict[tuple[int, int], list] = {}
-    for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        intervals.setdefault((a, b), []).append((x, y))
+    # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
+    # those tuples cost as much as the arcs' own dicts). Candidates come in groups per arc, in
+    # the order the passes produced them; a stable sort keeps that order within an arc.
+    arc_key = ai * m + aj
+    iv_of: list = [None] * len(ai)
+    if len(ci):
+        ck = np.asarray(ci, dtype=np.int64) * m + np.asarray(cj, dtype=np.int64)
+        order = np.argsort(ck, kind="stable")
+        ck = ck[order]
+        starts = np.flatnonzero(np.concatenate([[True], ck[1:] != ck[:-1]]))
+        ends = np.append(starts[1:], len(ck))
+        # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
+        # pair that is not an arc is dropped, as the dict lookup did).
+        srt = np.argsort(arc_key)
+        where = np.searchsorted(arc_key, ck[starts], sorter=srt)
+        where = np.minimum(where, len(ai) - 1)
+        hit = arc_key[srt[where]] == ck[starts]
+        los, his = np.asarray(lo)[order].tolist(), np.asarray(hi)[order].tolist()
+        for a, s0, s1 in zip(srt[where[hit]].tolist(), starts[hit].tolist(), ends[hit].tolist(),
+                             strict=True):
+            iv = list(zip(los[s0:s1], his[s0:s1], strict=True))
+            if len(iv) > 1:
+                iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
+            iv_of[a] = iv
     G = BounceGraph(partition=part, environment=part.env)
     for s in range(m):
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
@@ -474,26 +495,23 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     par = np.abs(np.sin(psi)) < 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
         xstar = jx - jy * djx / djy
-    side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
+    code = np.where(par, 2, np.where(xstar < 0.5 * part.seg_length[ai], 0, 1))
+    names = ("left", "right", "parallel")
     # The adjacency dicts are filled directly: add_edges_from's per-arc checks and dict
     # merges cost a third of the assembly on tens of thousands of arcs, for arcs that are
     # new, distinct and between existing nodes by construction. The insertion order is the
     # same, so the graph equals the add_edges_from one (tested against it).
-    succ, pred, get = G._succ, G._pred, intervals.get
-    for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist(), strict=True):
-        iv = get((a, b))
+    succ, pred = G._succ, G._pred
+    for a, b, p, sd, iv in zip(ai.tolist(), aj.tolist(), psi.tolist(), code.tolist(), iv_of,
+                               strict=True):
         if iv is None:
-            data = {SIDE: sd, PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
+            data = {SIDE: names[sd], PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
         else:
-            if len(iv) > 1:
-                iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
-            data = {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
+            data = {SIDE: names[sd], PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
                     WIDTH: iv[0][1] - iv[0][0]}
         succ[a][b] = data
         pred[b][a] = data
     return G
-
-
 
 
 def safe_graph(G: nx.DiGraph) -> nx.DiGraph:

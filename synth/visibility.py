@@ -29,6 +29,13 @@ from synth.raycast import ray_shoot
 __all__ = ["visible_targets", "seen_edges", "candidate_pairs"]
 
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
+#: Decide a target visible, without sampling, when the sightline between the midpoints of
+#: source and target passes every edge by ``_SIGHT_MARGIN`` length tolerances (private: the
+#: tests turn it off to compare with the sampled test alone, which must agree everywhere).
+_SIGHTLINE_FIRST = True
+#: 1e4 tolerances is ~1e-5 of a model's size: the angular gap seen from the source's midpoint
+#: is then ~1e-5 rad, six orders above ``_ANG_EPS``, so float rounding cannot close it.
+_SIGHT_MARGIN = 1e4
 
 
 def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A: np.ndarray,
@@ -93,6 +100,12 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
         clear[empty[clr]] = seen[empty[clr]] = True
         todo[empty[clr | blocked]] = False
     rows = np.nonzero(todo)[0]
+    if len(rows) and _SIGHTLINE_FIRST:
+        # Most sampled targets are visible, and one wide-open sightline proves it: the sampled
+        # test (several sorts of angular intervals per target) is left to the rest.
+        sure = _sightline_clear(A, B, own[rows], x_lo, x_hi, j0[rows], j1[rows], tol)
+        seen[rows[sure]] = True
+        rows = rows[~sure]
     if len(rows):
         seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
                                          x_lo, x_hi, tol)
@@ -234,6 +247,42 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     blocked[r[strict]] = True
     touched[r[proper]] = True
     return blocked, ~touched
+
+
+def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol):
+    """Targets whose sightline from the source's midpoint to their own midpoint passes every
+    edge of ``A``/``B`` (but the target's own) by more than ``_SIGHT_MARGIN`` tolerances.
+
+    An open sightline with room around it means the target is visible: every point of the
+    source near the midpoint sees it too, so the sampled test, which samples every interval
+    between events, finds it. Sufficient tests only (an undecided target is sampled): the
+    edge lies beyond the margin on one side of the sightline's line, or before its start or
+    past its end along it, or the sightline lies beyond the margin on one side of the edge's
+    line.
+    """
+    k = len(j0)
+    M = _SIGHT_MARGIN * tol
+    px = 0.5 * (x_lo + x_hi)
+    qx, qy = 0.5 * (j0[:, 0] + j1[:, 0]), 0.5 * (j0[:, 1] + j1[:, 1])
+    L = np.hypot(qx - px, qy)
+    ux, uy = ((qx - px) / L)[:, None], (qy / L)[:, None]
+    ax, ay = A[None, :, 0] - px, A[None, :, 1]
+    bx, by = B[None, :, 0] - px, B[None, :, 1]
+    sa, sb = ux * ay - uy * ax, ux * by - uy * bx           # across the sightline
+    ta, tb = ux * ax + uy * ay, ux * bx + uy * by           # along it, from the source
+    far = ((np.minimum(sa, sb) > M) | (np.maximum(sa, sb) < -M)
+           | (np.maximum(ta, tb) < -M) | (np.minimum(ta, tb) > L[:, None] + M))
+    has = own >= 0
+    far[np.nonzero(has)[0], own[has]] = True
+    r, e = np.nonzero(~far)
+    if len(r):
+        dx, dy = B[e, 0] - A[e, 0], B[e, 1] - A[e, 1]
+        le = np.hypot(dx, dy)
+        dp = (dx * (0.0 - A[e, 1]) - dy * (px - A[e, 0])) / le
+        dq = (dx * (qy[r] - A[e, 1]) - dy * (qx[r] - A[e, 0])) / le
+        ok = (np.minimum(dp, dq) > M) | (np.maximum(dp, dq) < -M)
+        far[r[ok], e[ok]] = True
+    return far.all(axis=1) if k else np.zeros(0, dtype=bool)
 
 
 def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol):

@@ -304,3 +304,112 @@ def test_facing_pairs_at_once_equal_the_per_source_test():
         assert np.array_equal(got, want)
         kept += len(want)
     assert 0 < kept < cand.nnz // 4
+
+
+# ------------------------------------------------------- sightline before sampling (#12)
+def test_sightline_clear_decides_only_open_sightlines():
+    """A 4 x 4 box, source the bottom wall, target the top: a short wall far beside the
+    midpoint sightline leaves it clear; one across it, or within the margin of it, does not
+    (the margin case is left to the sampled test, not decided blocked)."""
+    from synth.visibility import _SIGHT_MARGIN, _sightline_clear
+
+    tol = 1e-9
+    j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
+    walls = np.array([[4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]), np.array([[4.0, 4.0], [0.0, 4.0],
+                                                                       [0.0, 0.0]])
+    own = np.array([1])
+
+    def clear(a, b):
+        A, B = np.vstack([walls[0], [a]]), np.vstack([walls[1], [b]])
+        return bool(_sightline_clear(A, B, own, 0.0, 4.0, j0, j1, tol)[0])
+
+    assert clear([3.0, 1.0], [3.0, 3.0])                     # 1 from the sightline x = 2
+    assert not clear([1.0, 2.0], [3.0, 2.0])                 # across it
+    near = 2.0 + 0.5 * _SIGHT_MARGIN * tol                   # inside the margin, not across
+    assert not clear([near, 1.0], [near, 3.0])
+    assert clear([2.0 + 2 * _SIGHT_MARGIN * tol, 1.0], [3.0, 3.0])
+    assert not clear([2.0, 4.5], [2.0, 3.5])                 # a spike down through the target
+
+
+def _arrays(env, monkeypatch, first: bool):
+    import synth.visibility as vis
+
+    monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", first)
+    d: dict = {}
+    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
+    return d
+
+
+def _shortcut_checked(monkeypatch):
+    """Wrap the shortcut so that every target it decides is also given to the sampled test,
+    which must say visible too; returns the counts (decided, asked)."""
+    import synth.visibility as vis
+
+    seen = {"sure": 0, "rows": 0}
+    orig_vt, orig_sc = vis.visible_targets, vis._sightline_clear
+
+    def visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inside, tol):
+        def sightline_clear(A_, B_, own_r, x0, x1, j0r, j1r, tol_):
+            sure = orig_sc(A_, B_, own_r, x0, x1, j0r, j1r, tol_)
+            # rows are matched back by their target coordinates (the rows visible_targets
+            # hands over are a subset of its targets, in order)
+            idx = np.nonzero((j0[:, None] == j0r[None]).all(-1).any(1)
+                             & (j1[:, None] == j1r[None]).all(-1).any(1))[0]
+            assert len(idx) == len(j0r)
+            seen["rows"] += len(sure)
+            seen["sure"] += int(sure.sum())
+            if sure.any():
+                r = idx[sure]
+                assert vis._visibility_sampled(W, A_, B_, own_r[sure], j0r[sure], j1r[sure],
+                                               inside[r], x0, x1, tol_).all()
+            return sure
+
+        monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
+        try:
+            return orig_vt(x_lo, x_hi, j0, j1, A, B, own, W, inside, tol)
+        finally:
+            monkeypatch.setattr(vis, "_sightline_clear", orig_sc)
+
+    import synth.safety as saf
+
+    monkeypatch.setattr(saf, "visible_targets", visible_targets)
+    return seen
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_sightline_shortcut_agrees_with_the_sampled_test(name, monkeypatch):
+    """Every target the midpoint sightline decides, the sampled test also finds visible, and
+    the graph built with the shortcut is the sampled-only graph, bit for bit."""
+    env = load_environment(name)
+    want = _arrays(env, monkeypatch, False)
+    seen = _shortcut_checked(monkeypatch)
+    got = _arrays(env, monkeypatch, True)
+    assert set(got) == set(want)
+    for k in want:
+        assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
+    assert seen["rows"] == 0 or seen["sure"] > 0
+
+
+def test_sightline_shortcut_decides_most_sampled_targets(monkeypatch):
+    """On a 40-vertex star the shortcut takes over most of the sampled test's targets (else
+    it would be cost without effect) and still builds the same graph."""
+    from synth.generate import random_star
+
+    env = random_star(40, irregularity=0.4, spikiness=0.3, seed=1)
+    want = _arrays(env, monkeypatch, False)
+    seen = _shortcut_checked(monkeypatch)
+    got = _arrays(env, monkeypatch, True)
+    for k in want:
+        assert np.array_equal(got[k], want[k]), k
+    assert seen["sure"] > 0.3 * seen["rows"] > 0
+
+
+@pytest.mark.slow
+def test_sightline_shortcut_agrees_on_the_corpus(reference_dir, monkeypatch):
+    for path in sorted((reference_dir / "models").glob("*.json")):
+        env = load_environment(path)
+        want = _arrays(env, monkeypatch, False)
+        _shortcut_checked(monkeypatch)
+        got = _arrays(env, monkeypatch, True)
+        for k in want:
+            assert np.array_equal(got[k], want[k]), (path.stem, k)
