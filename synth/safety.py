@@ -58,7 +58,10 @@ __all__ = [
 
 def _local(origin, t, nrm, pts):
     rel = pts - origin
-    return np.stack([rel @ t, rel @ nrm], axis=-1)
+    out = np.empty((len(rel), 2))                 # np.stack's values, without its wrapper
+    out[:, 0] = rel @ t
+    out[:, 1] = rel @ nrm
+    return out
 
 
 def in_hull(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray,
@@ -112,16 +115,14 @@ def _four_triangles(D, x_lo, x_hi, a, b, c, d, tol):
     s1j1 = D(zx1, zy, c, d)
     e = tol * tol
 
-    def tri(*vals):  # all of one sign (zeros allowed)
-        neg = np.zeros(vals[0].shape, dtype=bool)
-        pos = np.zeros(vals[0].shape, dtype=bool)
-        for v in vals:
-            neg |= v < -e
-            pos |= v > e
-        return ~(neg & pos)
+    def tri(u, v, w):  # all of one sign (zeros allowed)
+        return ~(((u < -e) | (v < -e) | (w < -e)) & ((u > e) | (v > e) | (w > e)))
 
-    one = np.ones_like(s1j0)
-    return (tri(one, s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri(one, s1j1, -s0j1)
+    def tri1(u, v):  # tri(1, u, v) without the array of ones
+        neg = (u < -e) | (v < -e)
+        return ~neg if 1.0 > e else ~(neg & ((u > e) | (v > e)))
+
+    return (tri1(s1j0, -s0j0) | tri(s0j0, j0j1, -s0j1) | tri1(s1j1, -s0j1)
             | tri(s1j0, j0j1, -s1j1))
 
 
@@ -202,15 +203,19 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
 def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
     """:func:`blockers` for paired points and targets (one vertex per target row)."""
     a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    dx, dy = c - a, d - b
+    lj = np.hypot(dx, dy)
+    gw = (dx * (wy - b) - dy * (wx - a)) / lj
+    out = (wy > tol) & (gw > tol)
+    # The hull test (four triangles) only where the cheap conditions hold: same values.
+    s = out.nonzero()[0]
+    a, b, c, d, wx, wy = a[s], b[s], c[s], d[s], wx[s], wy[s]
 
     def D(px, py, qx, qy):  # > 0 where w is left of p -> q (as in in_hull)
         return (qx - px) * (wy - py) - (qy - py) * (wx - px)
 
-    hull = _four_triangles(D, x_lo, x_hi, a, b, c, d, tol)
-    dx, dy = c - a, d - b
-    lj = np.hypot(dx, dy)
-    gw = (dx * (wy - b) - dy * (wx - a)) / lj
-    return hull & (wy > tol) & (gw > tol)
+    out[s] = _four_triangles(D, x_lo, x_hi, a, b, c, d, tol)
+    return out
 
 
 def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
@@ -254,7 +259,7 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
     ring_i = env.edge_ring[src_edge]
     off = env.ring_offsets
     vring = env.edge_ring                         # vertex v starts edge v: the same ring
-    N = np.diff(off)[vring[vertices]]             # ring size per vertex
+    N = (off[1:] - off[:-1])[vring[vertices]]     # ring size per vertex
     kw = vertices - off[vring[vertices]]          # local index per vertex
     es = src_edge - off[ring_i]
     ej = dst_edges - off[vring[dst_edges]]
@@ -392,10 +397,8 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
                   np.where(j0[:, 0] > x_hi - tol, inf, -inf))
     lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
                    np.where(j1[:, 0] < x_lo + tol, -inf, inf))
-    R = np.minimum(rj, np.min(np.where(inh & right, r_w[None], inf), axis=1,
-                                   initial=inf))
-    L = np.maximum(lj_, np.max(np.where(inh & left, l_w[None], -inf), axis=1,
-                                     initial=-inf))
+    R = np.minimum(rj, np.where(inh & right, r_w[None], inf).min(axis=1, initial=inf))
+    L = np.maximum(lj_, np.where(inh & left, l_w[None], -inf).max(axis=1, initial=-inf))
     fr = inh & free
     # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
     # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
@@ -404,8 +407,7 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     below = rr < R[:, None]
     cand_t = [np.arange(len(T))]
     cand_lo = [R]
-    cand_hi = [np.maximum(L, np.max(np.where(below, ll, -inf), axis=1,
-                                                      initial=-inf))]
+    cand_hi = [np.maximum(L, np.where(below, ll, -inf).max(axis=1, initial=-inf))]
     if fr.any():
         order = np.argsort(-rr, axis=1)
         rs = np.take_along_axis(rr, order, axis=1)

@@ -346,10 +346,16 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     has = jedge >= 0
     drop[np.nonzero(has)[0], jedge[has]] = True
     keep = ~drop
-    K = max(int(keep.sum(axis=1).max()), 1)
-    order = np.argsort(drop, axis=1, kind="stable")[:, :K]
-    ok = np.take_along_axis(keep, order, axis=1)
-    return A[order], B[order], ok
+    cnt = keep.sum(axis=1)
+    K = max(int(cnt.max()), 1)
+    # Each row's kept edges, in edge order, packed to the left (a scatter, not a sort); the
+    # padding stays zero and is marked invalid.
+    r, c = keep.nonzero()
+    pos = np.arange(len(r)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    Ar, Br = np.zeros((k, K, 2)), np.zeros((k, K, 2))
+    ok = np.zeros((k, K), dtype=bool)
+    Ar[r, pos], Br[r, pos], ok[r, pos] = A[c], B[c], True
+    return Ar, Br, ok
 
 
 def _visible_from(xs, j0, j1, a, b, keep, tol):
@@ -390,8 +396,8 @@ def _visible_from(xs, j0, j1, a, b, keep, tol):
     lo = np.where(keep, lo, np.inf)
     hi = np.where(keep, hi, -np.inf)
     order = np.argsort(lo, axis=1)
-    lo = np.take_along_axis(lo, order, axis=1)
-    hi = np.take_along_axis(hi, order, axis=1)
+    flat = order + (np.arange(S) * order.shape[1])[:, None]    # take_along_axis, unwrapped
+    lo, hi = lo.ravel()[flat], hi.ravel()[flat]
     reach = np.maximum.accumulate(hi, axis=1)
     before = np.concatenate([th_s[:, None], np.maximum(reach[:, :-1], th_s[:, None])], axis=1)
     gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
