@@ -469,13 +469,15 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         where = np.searchsorted(arc_key, ck[starts], sorter=srt)
         where = np.minimum(where, len(ai) - 1)
         hit = arc_key[srt[where]] == ck[starts]
-        los, his = np.asarray(lo)[order].tolist(), np.asarray(hi)[order].tolist()
-        for a, s0, s1 in zip(srt[where[hit]].tolist(), starts[hit].tolist(), ends[hit].tolist(),
+        pairs = list(zip(np.asarray(lo)[order].tolist(), np.asarray(hi)[order].tolist(),
+                         strict=True))
+        arc, s0, s1 = srt[where[hit]], starts[hit], ends[hit]
+        one = s1 - s0 == 1                      # most arcs: one interval, nothing to sort
+        for a, k in zip(arc[one].tolist(), s0[one].tolist(), strict=True):
+            iv_of[a] = (pairs[k],)
+        for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
                              strict=True):
-            iv = list(zip(los[s0:s1], his[s0:s1], strict=True))
-            if len(iv) > 1:
-                iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
-            iv_of[a] = iv
+            iv_of[a] = tuple(sorted(_pareto(pairs[k0:k1]), key=lambda v: v[0] - v[1]))
     G = BounceGraph(partition=part, environment=part.env)
     for s in range(m):
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
@@ -507,8 +509,8 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         if iv is None:
             data = {SIDE: names[sd], PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
         else:
-            data = {SIDE: names[sd], PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
-                    WIDTH: iv[0][1] - iv[0][0]}
+            w = iv[0]
+            data = {SIDE: names[sd], PSI: p, INTERVALS: iv, INTERVAL: w, WIDTH: w[1] - w[0]}
         succ[a][b] = data
         pred[b][a] = data
     return G

@@ -36,6 +36,11 @@ _SIGHTLINE_FIRST = True
 #: 1e4 tolerances is ~1e-5 of a model's size: the angular gap seen from the source's midpoint
 #: is then ~1e-5 rad, six orders above ``_ANG_EPS``, so float rounding cannot close it.
 _SIGHT_MARGIN = 1e4
+#: The sightlines tried, in order, on the targets not yet decided: (f, g) joins the source's
+#: point at fraction f from x_lo to the target's point at fraction g from j0. More than the
+#: middles' one cost more than they saved on n = 80 stars and bigpoly (most targets they
+#: would add share their source call with a blocked target, which is sampled anyway).
+_SIGHTLINES = ((0.5, 0.5),)
 
 
 def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A: np.ndarray,
@@ -103,9 +108,12 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
     if len(rows) and _SIGHTLINE_FIRST:
         # Most sampled targets are visible, and one wide-open sightline proves it: the sampled
         # test (several sorts of angular intervals per target) is left to the rest.
-        sure = _sightline_clear(A, B, own[rows], x_lo, x_hi, j0[rows], j1[rows], tol)
-        seen[rows[sure]] = True
-        rows = rows[~sure]
+        for f, g in _SIGHTLINES:
+            sure = _sightline_clear(A, B, own[rows], x_lo, x_hi, j0[rows], j1[rows], tol, f, g)
+            seen[rows[sure]] = True
+            rows = rows[~sure]
+            if not len(rows):
+                break
     if len(rows):
         seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
                                          x_lo, x_hi, tol)
@@ -249,12 +257,13 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     return blocked, ~touched
 
 
-def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol):
-    """Targets whose sightline from the source's midpoint to their own midpoint passes every
-    edge of ``A``/``B`` (but the target's own) by more than ``_SIGHT_MARGIN`` tolerances.
+def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5):
+    """Targets whose sightline from the source's point at fraction ``f`` (from x_lo) to their
+    point at fraction ``g`` (from j0) passes every edge of ``A``/``B`` (but the target's own)
+    by more than ``_SIGHT_MARGIN`` tolerances.
 
     An open sightline with room around it means the target is visible: every point of the
-    source near the midpoint sees it too, so the sampled test, which samples every interval
+    source near its foot sees it too, so the sampled test, which samples every interval
     between events, finds it. Sufficient tests only (an undecided target is sampled): the
     edge lies beyond the margin on one side of the sightline's line, or before its start or
     past its end along it, or the sightline lies beyond the margin on one side of the edge's
@@ -262,8 +271,8 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol):
     """
     k = len(j0)
     M = _SIGHT_MARGIN * tol
-    px = 0.5 * (x_lo + x_hi)
-    qx, qy = 0.5 * (j0[:, 0] + j1[:, 0]), 0.5 * (j0[:, 1] + j1[:, 1])
+    px = x_lo + f * (x_hi - x_lo)
+    qx, qy = j0[:, 0] + g * (j1[:, 0] - j0[:, 0]), j0[:, 1] + g * (j1[:, 1] - j0[:, 1])
     L = np.hypot(qx - px, qy)
     ux, uy = ((qx - px) / L)[:, None], (qy / L)[:, None]
     ax, ay = A[None, :, 0] - px, A[None, :, 1]
