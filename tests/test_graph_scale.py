@@ -349,8 +349,8 @@ def _shortcut_checked(monkeypatch):
     orig_vt, orig_sc = vis.visible_targets, vis._sightline_clear
 
     def visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inside, tol):
-        def sightline_clear(A_, B_, own_r, x0, x1, j0r, j1r, tol_):
-            sure = orig_sc(A_, B_, own_r, x0, x1, j0r, j1r, tol_)
+        def sightline_clear(A_, B_, own_r, x0, x1, j0r, j1r, tol_, *fg):
+            sure = orig_sc(A_, B_, own_r, x0, x1, j0r, j1r, tol_, *fg)
             # rows are matched back by their target coordinates (the rows visible_targets
             # hands over are a subset of its targets, in order)
             idx = np.nonzero((j0[:, None] == j0r[None]).all(-1).any(1)
