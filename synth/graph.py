@@ -135,13 +135,22 @@ def _rest(ctx, i: int) -> np.ndarray:
     return up.indices[up.indptr[i] : up.indptr[i + 1]].astype(np.int64)
 
 
-def _one_pass(ctx, m: int, progress=None):
+#: On one worker, consecutive sources on one original edge go through one
+#: :func:`synth.safety._arcs_from` call (they share its frame and never see each other) while
+#: their targets number at most this many (memory only).
+BATCH_ROWS = 4096
+
+
+def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     """Both passes in one sweep over the sources, in one process.
 
     Taken in increasing order, source j already knows every lower i that sees it (pass 1 of
     i ran before), so j's reverse arcs (pass 2) and its own pass-1 targets go through one
     :func:`synth.safety._arcs_from` call: half the per-source calls, each target decided on
     its own row, so the answers are those of the two passes, returned in their order.
+    Consecutive sources on one original edge share that call too (a segment never sees
+    another of its own edge, so none of them is a lower source of another): on small graphs
+    the per-call overhead, not the arithmetic, is most of the cost.
     """
     _part, env, e, u0, u1, _cand = ctx
     lower: list[list[int]] = [[] for _ in range(m)]
@@ -150,33 +159,63 @@ def _one_pass(ctx, m: int, progress=None):
     step = max(1, m // 50)
     t0 = time.perf_counter()
     zi = np.zeros(0, dtype=np.int64)
-    for j in range(m):
-        P = np.array(lower[j], dtype=np.int64)
-        rest = _rest(ctx, j) if j < m - 1 else zi
-        n2 = len(P)
-        rows = np.concatenate([P, rest])
-        known = np.arange(len(rows)) < n2
-        kc = np.concatenate([np.array(lower_clear[j], dtype=bool),
-                             np.zeros(len(rest), dtype=bool)])
+    done = 0
+    j = 0
+    while j < m:
+        # The batch: sources j .. b-1, all on e[j], within the row budget (at least one).
+        Ps, rests, rows_n = [], [], 0
+        b = j
+        while b < m and e[b] == e[j]:
+            P = np.array(lower[b], dtype=np.int64)
+            rest = _rest(ctx, b) if b < m - 1 else zi
+            if b > j and rows_n + len(P) + len(rest) > batch_rows:
+                break
+            Ps.append(P)
+            rests.append(rest)
+            rows_n += len(P) + len(rest)
+            b += 1
+        srcs = list(range(j, b))
+        rows = np.concatenate([x for P, rest in zip(Ps, rests, strict=True) for x in (P, rest)])
+        known = np.concatenate([x for P, rest in zip(Ps, rests, strict=True)
+                                for x in (np.ones(len(P), dtype=bool),
+                                          np.zeros(len(rest), dtype=bool))])
+        kc = np.concatenate([x for s, rest in zip(srcs, rests, strict=True)
+                             for x in (np.array(lower_clear[s], dtype=bool),
+                                       np.zeros(len(rest), dtype=bool))])
+        lens = np.array([len(P) + len(rest) for P, rest in zip(Ps, rests, strict=True)])
+        sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
-        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[rows],
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), u0[srcs][sid], u1[srcs][sid], e[rows],
                                        u0[rows], u1[rows], known=known, known_clear=kc,
-                                       clear_out=clr)
+                                       clear_out=clr, src=sid if len(srcs) > 1 else None)
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-        k2 = int(np.searchsorted(T, n2))       # T ascending: the known rows come first
-        if n2:
-            c2 = ct < k2
-            res2.append((j, P[T[:k2]], (ct[c2], clo[c2], chi[c2]), None))
-        if j < m - 1:
-            c1 = ct >= k2
-            T1 = rest[T[k2:] - n2]
-            clear1 = clear[k2:]
-            res1.append((j, T1, (ct[c1] - k2, clo[c1], chi[c1]), clear1))
-            for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
-                lower[i].append(j)
-                lower_clear[i].append(c)
-        if progress is not None and ((j + 1) % step == 0 or j + 1 == m):
-            progress("arcs", j + 1, m, (j + 1) / max(time.perf_counter() - t0, 1e-9))
+        # Split the batch's answers per source, in the order one call per source returns them.
+        off = np.concatenate([[0], np.cumsum(lens)])
+        tb = np.searchsorted(T, off)
+        owner = np.searchsorted(off, T[ct], side="right") - 1 if len(ct) else zi
+        for q, (src, P, rest) in enumerate(zip(srcs, Ps, rests, strict=True)):
+            a, z = int(tb[q]), int(tb[q + 1])
+            Tq = T[a:z] - off[q]
+            sel = owner == q
+            cq, lq, hq = ct[sel] - a, clo[sel], chi[sel]
+            clq = clear[a:z]
+            n2 = len(P)
+            k2 = int(np.searchsorted(Tq, n2))       # Tq ascending: the known rows come first
+            if n2:
+                c2 = cq < k2
+                res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), None))
+            if src < m - 1:
+                c1 = cq >= k2
+                T1 = rest[Tq[k2:] - n2]
+                clear1 = clq[k2:]
+                res1.append((src, T1, (cq[c1] - k2, lq[c1], hq[c1]), clear1))
+                for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
+                    lower[i].append(src)
+                    lower_clear[i].append(c)
+            done += 1
+            if progress is not None and (done % step == 0 or done == m):
+                progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
+        j = b
     return res1, res2
 
 

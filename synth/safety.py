@@ -107,7 +107,8 @@ def _four_triangles(D, x_lo, x_hi, a, b, c, d, tol):
     function ``D(px, py, qx, qy)`` (> 0 where the point is left of p -> q): broadcast over
     (target, point) in :func:`in_hull`, element by element in :func:`_blockers_pairs`."""
     k = len(a)
-    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    # x_lo, x_hi: scalars, or per target (pieces of one edge share the source's frame)
+    zx0, zx1, zy = np.broadcast_to(x_lo, (k,)), np.broadcast_to(x_hi, (k,)), np.zeros(k)
     s1j0 = D(zx1, zy, a, b)
     s0j0 = D(zx0, zy, a, b)
     j0j1 = D(a, b, c, d)
@@ -181,9 +182,12 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     the target hull's bounding box (plus ``_BOX_MARGIN`` tolerances); the rest are False.
 
     The per-pair arithmetic is :func:`blockers`' own, element by element, so the answers
-    are the same bits; only the pairs that cannot pass are never computed.
+    are the same bits; only the pairs that cannot pass are never computed. ``x_lo`` and
+    ``x_hi`` may be per target (pieces of one edge).
     """
     k = len(j0)
+    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
+    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
     out = np.zeros((k, len(W)), dtype=bool)
     if k == 0 or len(W) == 0:
         return out
@@ -196,12 +200,13 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
                       & (wy[None] <= hi_y[:, None]))
     if len(r) == 0:
         return out
-    out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo, x_hi, j0[r], j1[r], tol)
+    out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo[r], x_hi[r], j0[r], j1[r], tol)
     return out
 
 
 def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
-    """:func:`blockers` for paired points and targets (one vertex per target row)."""
+    """:func:`blockers` for paired points and targets (one vertex, source piece and target
+    per row)."""
     a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
     dx, dy = c - a, d - b
     lj = np.hypot(dx, dy)
@@ -210,6 +215,7 @@ def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
     # The hull test (four triangles) only where the cheap conditions hold: same values.
     s = out.nonzero()[0]
     a, b, c, d, wx, wy = a[s], b[s], c[s], d[s], wx[s], wy[s]
+    x_lo, x_hi = x_lo[s], x_hi[s]
 
     def D(px, py, qx, qy):  # > 0 where w is left of p -> q (as in in_hull)
         return (qx - px) * (wy - py) - (qy - py) * (wx - px)
@@ -271,10 +277,11 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
     return right, same & ~right, ~same
 
 
-def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.ndarray,
+def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
-               known_clear: np.ndarray | None = None, known: np.ndarray | None = None):
+               known_clear: np.ndarray | None = None, known: np.ndarray | None = None,
+               src: np.ndarray | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -289,25 +296,39 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     target) marks the targets known to be visible, as ``assume_visible`` does for all: the
     rest are tested, and ``clear_out`` then says False for the known ones. Every target is
     decided on its own (row by row), so splitting targets over calls changes no answer.
+
+    Several source pieces of edge ``e_s`` (they share its frame) go in one call when ``src``
+    numbers the source of each target row (non-decreasing, 0, 1, ...) and ``x_lo``, ``x_hi``
+    are per target row: the answers are those of one call per source, bit for bit (the
+    steps whose bits could depend on the batch, BLAS products, the culled edge and vertex
+    sets and the candidates' sort, are still done per source).
     """
     tol = env.tolerance
+    n = len(t_edge)
+    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (n,))
+    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (n,))
+    # Row ranges of the sources (one range when src is None).
+    if src is None:
+        bounds = np.array([0, n])
+    else:
+        bounds = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
     o = env.edge_start[e_s]
     t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
     nrm = np.array([-t[1], t[0]])
     te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
     P0 = env.edge_start[t_edge] + te * t_u0[:, None]
     P1 = env.edge_start[t_edge] + te * t_u1[:, None]
-    if known is None:
-        J0 = _local(o, t, nrm, P0)
-        J1 = _local(o, t, nrm, P1)
-    else:
-        # BLAS products (the @ of _local) can differ in the last bit with a row's place in
-        # the batch: the known and the tested targets are transformed as separate batches,
-        # as the separate calls of the two passes did, so the bits do not change.
-        J0, J1 = np.empty_like(P0), np.empty_like(P1)
-        for g in (known, ~known):
-            if not g.any():
-                continue
+    # BLAS products (the @ of _local) can differ in the last bit with a row's place in the
+    # batch: each source's known and tested targets are transformed as separate batches, as
+    # the separate calls of the two passes did, so the bits do not change.
+    J0, J1 = np.empty_like(P0), np.empty_like(P1)
+    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        if known is None:
+            groups = (slice(b0, b1),)
+        else:
+            kn = known[b0:b1]
+            groups = tuple(b0 + np.flatnonzero(g) for g in (kn, ~kn) if g.any())
+        for g in groups:
             J0[g] = _local(o, t, nrm, P0[g])
             J1[g] = _local(o, t, nrm, P1[g])
     # Only the part of a target above s's line can be reached: clip it there.
@@ -328,7 +349,11 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     T = np.nonzero(front)[0]
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
     if len(T) == 0:
+        if clear_out is not None and not assume_visible:
+            clear_out.append(np.zeros(0, dtype=bool))
         return T, empty
+    tb = np.searchsorted(T, bounds)                 # each source's range of T
+    xl, xh = x_lo[T], x_hi[T]
     # Only vertices above s's line can block: cull the rest once per source (about half).
     V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
     vsel = np.nonzero(V[:, 1] > tol)[0]
@@ -337,12 +362,15 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     inh = np.zeros((len(T), len(W)), dtype=bool)
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     if len(rows):
-        inh[rows] = _blockers_boxed(W, x_lo, x_hi, j0[rows], j1[rows], tol)
+        inh[rows] = _blockers_boxed(W, xl[rows], xh[rows], j0[rows], j1[rows], tol)
     # A vertex that blocks no target plays no further part (every later use of W is masked
     # by inh): dropping it here narrows every (targets x vertices) matrix that follows.
-    used = inh.any(axis=0)
+    # Per source: the candidates' sort must see the columns a lone call would.
+    used_src = [inh[a:b].any(axis=0) for a, b in zip(tb[:-1], tb[1:], strict=True)]
+    used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
     if not used.all():
         W, vsel, inh = W[used], vsel[used], inh[:, used]
+        used_src = [u[used] for u in used_src]
     if assume_visible:
         test = np.zeros(0, dtype=np.int64)
     elif known is None:
@@ -352,35 +380,64 @@ def _arcs_from(env: Environment, e_s: int, x_lo: float, x_hi: float, t_edge: np.
     if len(test):
         tj0, tj1 = j0[test], j1[test]
         # Only edges reaching above s's line can block, and only those whose bounding box
-        # meets some tested hull's (with a margin far above the rounding of the crossing
-        # tests): any other can neither cross a hull side nor cover a sightline.
+        # meets some tested hull's of the same source (with a margin far above the rounding
+        # of the crossing tests): any other can neither cross a hull side nor cover a
+        # sightline.
         m = _BOX_MARGIN * tol
-        bx0 = min(x_lo, float(tj0[:, 0].min()), float(tj1[:, 0].min())) - m
-        bx1 = max(x_hi, float(tj0[:, 0].max()), float(tj1[:, 0].max())) + m
-        by1 = max(float(tj0[:, 1].max()), float(tj1[:, 1].max())) + m
         A, B = V, V[env.edge_next]                   # edge k runs from vertex k to its next
-        near = ((np.maximum(A[:, 1], B[:, 1]) > tol)
-                & (np.maximum(A[:, 0], B[:, 0]) >= bx0) & (np.minimum(A[:, 0], B[:, 0]) <= bx1)
-                & (np.minimum(A[:, 1], B[:, 1]) <= by1))
-        near[e_s] = False
-        esel = np.nonzero(near)[0]
+        up = (np.maximum(A[:, 1], B[:, 1]) > tol)
+        ex0, ex1 = np.minimum(A[:, 0], B[:, 0]), np.maximum(A[:, 0], B[:, 0])
+        ey0 = np.minimum(A[:, 1], B[:, 1])
+        tt = np.searchsorted(test, tb)
+        nears = []
+        for a, b in zip(tt[:-1].tolist(), tt[1:].tolist(), strict=True):
+            if a == b:
+                nears.append(np.zeros(env.n_edges, dtype=bool))
+                continue
+            s0, s1 = tj0[a:b], tj1[a:b]
+            xa, xb = float(xl[test[a]]), float(xh[test[a]])
+            bx0 = min(xa, float(s0[:, 0].min()), float(s1[:, 0].min())) - m
+            bx1 = max(xb, float(s0[:, 0].max()), float(s1[:, 0].max())) + m
+            by1 = max(float(s0[:, 1].max()), float(s1[:, 1].max())) + m
+            near = up & (ex1 >= bx0) & (ex0 <= bx1) & (ey0 <= by1)
+            near[e_s] = False
+            nears.append(near)
+        if len(nears) == 1:
+            esel = np.nonzero(nears[0])[0]
+            allowed = None
+        else:
+            esel = np.nonzero(np.logical_or.reduce(nears))[0]
+            per = np.stack([nr[esel] for nr in nears])
+            allowed = per[np.repeat(np.arange(len(nears)), np.diff(tt))]
         A, B = A[esel], B[esel]
         emap = np.full(env.n_edges, -1)
         emap[esel] = np.arange(len(esel))
-        seen_t, clear_t = visible_targets(x_lo, x_hi, tj0, tj1, A, B, emap[t_edge[T[test]]],
-                                          W, inh[test], tol)
+        seen_t, clear_t = visible_targets(xl[test], xh[test], tj0, tj1, A, B,
+                                          emap[t_edge[T[test]]], W, inh[test], tol,
+                                          allowed=allowed)
         seen = np.ones(len(T), dtype=bool)
         seen[test] = seen_t
         clear = np.zeros(len(T), dtype=bool)
         clear[test] = clear_t
-        T, j0, j1, inh = T[seen], j0[seen], j1[seen], inh[seen]
+        kept = np.cumsum(np.concatenate([[0], seen]))[tb]      # new source ranges of T
+        T, j0, j1, inh, xl, xh = T[seen], j0[seen], j1[seen], inh[seen], xl[seen], xh[seen]
+        tb = kept
         if clear_out is not None:
             clear_out.append(clear[seen])
     elif clear_out is not None and not assume_visible:
         clear_out.append(np.zeros(len(T), dtype=bool))
     if len(T) == 0 or not candidates:
         return T, empty
-    return T, _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol)
+    if len(used_src) == 1:
+        return T, _candidates(env, e_s, xl, xh, t_edge, T, W, vsel, j0, j1, inh, tol)
+    parts = []
+    for a, b, u in zip(tb[:-1].tolist(), tb[1:].tolist(), used_src, strict=True):
+        if a == b:
+            continue
+        ct, clo, chi = _candidates(env, e_s, xl[a:b], xh[a:b], t_edge, T[a:b], W[u], vsel[u],
+                                   j0[a:b], j1[a:b], inh[a:b][:, u], tol)
+        parts.append((ct + a, clo, chi))
+    return T, tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
 
 def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
@@ -388,8 +445,12 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     ring: the chains of DESIGN §3) or free (other rings: either side, one class each)."""
     right, left, free = blocker_sides(env, e_s, t_edge[T], vsel)
     wy = np.where(W[:, 1] > tol, W[:, 1], np.nan)
-    r_w = (W[:, 0] - x_hi) / wy
-    l_w = (W[:, 0] - x_lo) / wy
+    if np.ndim(x_hi):                                # per target: (targets x vertices)
+        r_w = (W[None, :, 0] - x_hi[:, None]) / wy[None]
+        l_w = (W[None, :, 0] - x_lo[:, None]) / wy[None]
+    else:
+        r_w = ((W[:, 0] - x_hi) / wy)[None]
+        l_w = ((W[:, 0] - x_lo) / wy)[None]
     inf = np.inf
     y0 = np.where(j0[:, 1] > tol, j0[:, 1], 1.0)
     y1 = np.where(j1[:, 1] > tol, j1[:, 1], 1.0)
@@ -397,13 +458,13 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
                   np.where(j0[:, 0] > x_hi - tol, inf, -inf))
     lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
                    np.where(j1[:, 0] < x_lo + tol, -inf, inf))
-    R = np.minimum(rj, np.where(inh & right, r_w[None], inf).min(axis=1, initial=inf))
-    L = np.maximum(lj_, np.where(inh & left, l_w[None], -inf).max(axis=1, initial=-inf))
+    R = np.minimum(rj, np.where(inh & right, r_w, inf).min(axis=1, initial=inf))
+    L = np.maximum(lj_, np.where(inh & left, l_w, -inf).max(axis=1, initial=-inf))
     fr = inh & free
     # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
     # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
-    rr = np.where(fr, r_w[None], -inf)
-    ll = np.where(fr, l_w[None], -inf)
+    rr = np.where(fr, r_w, -inf)
+    ll = np.where(fr, l_w, -inf)
     below = rr < R[:, None]
     cand_t = [np.arange(len(T))]
     cand_lo = [R]

@@ -43,9 +43,10 @@ _SIGHT_MARGIN = 1e4
 _SIGHTLINES = ((0.5, 0.5),)
 
 
-def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A: np.ndarray,
-                    B: np.ndarray, own: np.ndarray, W: np.ndarray, inside: np.ndarray,
-                    tol: float) -> tuple[np.ndarray, np.ndarray]:
+def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.ndarray,
+                    j1: np.ndarray, A: np.ndarray, B: np.ndarray, own: np.ndarray, W: np.ndarray,
+                    inside: np.ndarray, tol: float, *, allowed: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Which target pieces the source piece sees, and which it sees entirely.
 
     Everything is in the source's frame: the source piece is [x_lo, x_hi] on the x axis and
@@ -53,8 +54,8 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
 
     Parameters
     ----------
-    x_lo, x_hi : float
-        The source piece on the x axis.
+    x_lo, x_hi : float or (k,) float
+        The source piece on the x axis (per target: pieces of one edge share its frame).
     j0, j1 : (k, 2) float
         Start and end of each target piece, on or above the x axis.
     A, B : (e, 2) float
@@ -71,6 +72,8 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
         DESIGN §3, :func:`synth.safety.blockers`): the events of the sampling.
     tol : float
         Length tolerance.
+    allowed : (k, e) bool, optional
+        The edges that may block each target (default: all); the rest are ignored for it.
 
     Returns
     -------
@@ -95,13 +98,18 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
     """
     inh = inside
     k = len(j0)
+    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
+    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
+
+    def al(r):  # the allowed edges of rows r
+        return None if allowed is None else allowed[r]
     seen = np.zeros(k, dtype=bool)
     clear = np.zeros(k, dtype=bool)
     todo = np.ones(k, dtype=bool)
     empty = np.nonzero(~inh.any(axis=1))[0]
     if len(empty):
-        blocked, clr = _sides_crossed(A, B, own[empty], x_lo, x_hi, j0[empty],
-                                      j1[empty], tol)
+        blocked, clr = _sides_crossed(A, B, own[empty], x_lo[empty], x_hi[empty], j0[empty],
+                                      j1[empty], tol, al(empty))
         clear[empty[clr]] = seen[empty[clr]] = True
         todo[empty[clr | blocked]] = False
     rows = np.nonzero(todo)[0]
@@ -109,14 +117,15 @@ def visible_targets(x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray, A:
         # Most sampled targets are visible, and one wide-open sightline proves it: the sampled
         # test (several sorts of angular intervals per target) is left to the rest.
         for f, g in _SIGHTLINES:
-            sure = _sightline_clear(A, B, own[rows], x_lo, x_hi, j0[rows], j1[rows], tol, f, g)
+            sure = _sightline_clear(A, B, own[rows], x_lo[rows], x_hi[rows], j0[rows], j1[rows],
+                                    tol, f, g, al(rows))
             seen[rows[sure]] = True
             rows = rows[~sure]
             if not len(rows):
                 break
     if len(rows):
         seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
-                                         x_lo, x_hi, tol)
+                                         x_lo[rows], x_hi[rows], tol, al(rows))
     return seen, clear
 
 
@@ -219,17 +228,18 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     return C.multiply(C.T).tocsr()
 
 
-def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     """Edges crossing the hull's connecting sides (x_lo,0)-j1 and (x_hi,0)-j0, per target.
 
     Returns ``(blocked, clear)``: some edge certainly crosses a side (beyond ``tol``), or no
     edge crosses either side even in exact-zero-tolerance floats.  With no vertex in the hull,
     an edge meeting its interior must cross a side, so ``clear`` means entirely visible and
     ``blocked`` means separated; targets that are neither are decided by sampling.
+    ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges.
     """
     k = len(j0)
     # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
-    px = np.array([x_lo, x_hi])[:, None, None]
+    px = np.stack([x_lo, x_hi])[:, :, None]                     # (2, k, 1)
     Q = np.stack([j1, j0])[:, :, None, :]                       # (2, k, 1, 2)
     qx, qy = Q[..., 0], Q[..., 1]
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
@@ -238,13 +248,15 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     d2 = (qx - px) * by - qy * (bx - px)
     sd, r, e = np.nonzero(d1 * d2 < 0)
     keep = jedge[r] != e
+    if allowed is not None:
+        keep &= allowed[r, e]
     sd, r, e = sd[keep], r[keep], e[keep]
     blocked = np.zeros(k, dtype=bool)
     touched = np.zeros(k, dtype=bool)
     if len(r) == 0:
         return blocked, ~touched
     Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
-    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, 0, 0]
+    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, r, 0]
     d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
     d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
     proper = d3 * d4 < 0
@@ -257,7 +269,7 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     return blocked, ~touched
 
 
-def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5):
+def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=None):
     """Targets whose sightline from the source's point at fraction ``f`` (from x_lo) to their
     point at fraction ``g`` (from j0) passes every edge of ``A``/``B`` (but the target's own)
     by more than ``_SIGHT_MARGIN`` tolerances.
@@ -267,62 +279,66 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5):
     between events, finds it. Sufficient tests only (an undecided target is sampled): the
     edge lies beyond the margin on one side of the sightline's line, or before its start or
     past its end along it, or the sightline lies beyond the margin on one side of the edge's
-    line.
+    line. ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges.
     """
     k = len(j0)
     M = _SIGHT_MARGIN * tol
-    px = x_lo + f * (x_hi - x_lo)
+    px = np.broadcast_to(x_lo + f * (np.asarray(x_hi) - x_lo), (k,))
     qx, qy = j0[:, 0] + g * (j1[:, 0] - j0[:, 0]), j0[:, 1] + g * (j1[:, 1] - j0[:, 1])
     L = np.hypot(qx - px, qy)
     ux, uy = ((qx - px) / L)[:, None], (qy / L)[:, None]
-    ax, ay = A[None, :, 0] - px, A[None, :, 1]
-    bx, by = B[None, :, 0] - px, B[None, :, 1]
+    ax, ay = A[None, :, 0] - px[:, None], A[None, :, 1]
+    bx, by = B[None, :, 0] - px[:, None], B[None, :, 1]
     sa, sb = ux * ay - uy * ax, ux * by - uy * bx           # across the sightline
     ta, tb = ux * ax + uy * ay, ux * bx + uy * by           # along it, from the source
     far = ((np.minimum(sa, sb) > M) | (np.maximum(sa, sb) < -M)
            | (np.maximum(ta, tb) < -M) | (np.minimum(ta, tb) > L[:, None] + M))
     has = own >= 0
     far[np.nonzero(has)[0], own[has]] = True
+    if allowed is not None:
+        far |= ~allowed
     r, e = np.nonzero(~far)
     if len(r):
         dx, dy = B[e, 0] - A[e, 0], B[e, 1] - A[e, 1]
         le = np.hypot(dx, dy)
-        dp = (dx * (0.0 - A[e, 1]) - dy * (px - A[e, 0])) / le
+        dp = (dx * (0.0 - A[e, 1]) - dy * (px[r] - A[e, 0])) / le
         dq = (dx * (qy[r] - A[e, 1]) - dy * (qx[r] - A[e, 0])) / le
         ok = (np.minimum(dp, dq) > M) | (np.maximum(dp, dq) < -M)
         far[r[ok], e[ok]] = True
     return far.all(axis=1) if k else np.zeros(0, dtype=bool)
 
 
-def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol):
-    """Sample positions between events (p, vertex in hull, endpoint of j): one per interval."""
+def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allowed=None):
+    """Sample positions between events (p, vertex in hull, endpoint of j): one per interval.
+
+    ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges."""
     k = len(j0)
+    xl, xh = x_lo[:, None], x_hi[:, None]
     crit = []
     for J in (j0, j1):
         jy = J[:, None, 1]
         wy = W[None, :, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             xc = J[:, None, 0] + (W[None, :, 0] - J[:, None, 0]) * jy / (jy - wy)
-        ok = inh & (wy < jy - tol) & (xc > x_lo + tol) & (xc < x_hi - tol)
+        ok = inh & (wy < jy - tol) & (xc > xl + tol) & (xc < xh - tol)
         crit.append(np.where(ok, xc, np.inf))
     crit = np.sort(np.concatenate(crit, axis=1), axis=1)
     ncrit = int(np.isfinite(crit).sum(axis=1).max())
-    knots = np.concatenate([np.full((k, 1), x_lo), crit[:, :ncrit], np.full((k, 1), np.inf)],
-                           axis=1)
-    knots = np.where(np.isfinite(knots), knots, x_hi)
+    knots = np.concatenate([xl, crit[:, :ncrit], np.full((k, 1), np.inf)], axis=1)
+    knots = np.where(np.isfinite(knots), knots, xh)
     mids = 0.5 * (knots[:, :-1] + knots[:, 1:])
     valid = (knots[:, 1:] - knots[:, :-1]) > tol
     valid[:, 0] |= ~valid.any(axis=1)
     st, sc = np.nonzero(valid)
     xs = mids[st, sc]
-    Ar, Br, ok = _relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol)
+    Ar, Br, ok = _relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol, allowed)
     vis = _visible_from(xs, j0[st], j1[st], Ar[st], Br[st], ok[st], tol)
     seen = np.zeros(k, dtype=bool)
     np.logical_or.at(seen, st, vis)
     return seen
 
 
-def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
+def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     """Per target, the edges that can meet conv(s ∪ j), gathered into (k, K, 2) arrays.
 
     An edge is dropped when both its endpoints lie strictly outside one side of the hull
@@ -338,7 +354,7 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
         return ((qx - px)[:, None] * (ay - py[:, None]) - (qy - py)[:, None] * (ax - px[:, None]),
                 (qx - px)[:, None] * (by - py[:, None]) - (qy - py)[:, None] * (bx - px[:, None]))
 
-    zx0, zx1, zy = np.full(k, x_lo), np.full(k, x_hi), np.zeros(k)
+    zx0, zx1, zy = x_lo, x_hi, np.zeros(k)                   # per target
     ga, gb = side(j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1])   # j's line: > 0 on s's side
     drop |= (ga < 0) & (gb < 0)
     ra, rb = side(zx1, zy, j0[:, 0], j0[:, 1])                # right side s1 -> j0
@@ -354,6 +370,8 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol):
     drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
     has = jedge >= 0
     drop[np.nonzero(has)[0], jedge[has]] = True
+    if allowed is not None:
+        drop |= ~allowed
     keep = ~drop
     cnt = keep.sum(axis=1)
     K = max(int(cnt.max()), 1)

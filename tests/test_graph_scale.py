@@ -341,37 +341,32 @@ def _arrays(env, monkeypatch, first: bool):
 
 
 def _shortcut_checked(monkeypatch):
-    """Wrap the shortcut so that every target it decides is also given to the sampled test,
-    which must say visible too; returns the counts (decided, asked)."""
+    """Wrap the visibility test so that every call is also answered without the shortcut,
+    which must give the same seen and clear masks; returns the counts of targets the
+    sightlines were asked about and decided."""
+    import synth.safety as saf
     import synth.visibility as vis
 
     seen = {"sure": 0, "rows": 0}
     orig_vt, orig_sc = vis.visible_targets, vis._sightline_clear
 
-    def visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inside, tol):
-        def sightline_clear(A_, B_, own_r, x0, x1, j0r, j1r, tol_, *fg):
-            sure = orig_sc(A_, B_, own_r, x0, x1, j0r, j1r, tol_, *fg)
-            # rows are matched back by their target coordinates (the rows visible_targets
-            # hands over are a subset of its targets, in order)
-            idx = np.nonzero((j0[:, None] == j0r[None]).all(-1).any(1)
-                             & (j1[:, None] == j1r[None]).all(-1).any(1))[0]
-            assert len(idx) == len(j0r)
-            seen["rows"] += len(sure)
-            seen["sure"] += int(sure.sum())
-            if sure.any():
-                r = idx[sure]
-                assert vis._visibility_sampled(W, A_, B_, own_r[sure], j0r[sure], j1r[sure],
-                                               inside[r], x0, x1, tol_).all()
-            return sure
+    def sightline_clear(*args):
+        sure = orig_sc(*args)
+        seen["rows"] += len(sure)
+        seen["sure"] += int(sure.sum())
+        return sure
 
-        monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
+    def visible_targets(*args, **kw):
+        got = orig_vt(*args, **kw)
+        monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", False)
         try:
-            return orig_vt(x_lo, x_hi, j0, j1, A, B, own, W, inside, tol)
+            want = orig_vt(*args, **kw)
         finally:
-            monkeypatch.setattr(vis, "_sightline_clear", orig_sc)
+            monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", True)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        return got
 
-    import synth.safety as saf
-
+    monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
     monkeypatch.setattr(saf, "visible_targets", visible_targets)
     return seen
 
@@ -413,3 +408,28 @@ def test_sightline_shortcut_agrees_on_the_corpus(reference_dir, monkeypatch):
         got = _arrays(env, monkeypatch, True)
         for k in want:
             assert np.array_equal(got[k], want[k]), (path.stem, k)
+
+
+@pytest.mark.parametrize("batch_rows", [1, 40, 4096])
+def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
+    """On a star (several segments per edge), the one-worker sweep with the sources of an
+    edge batched into one call (row budgets from one source per call to whole edges)
+    returns what the two passes (one call per source) return, bit for bit."""
+    from synth.generate import random_star
+    from synth.graph import _facing_upper, _one_pass, _two_passes
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
+
+    part = partition(random_star(30, irregularity=0.4, spikiness=0.3, seed=2))
+    m = part.n_segments
+    assert m > 2 * part.env.n_edges                       # batches of several sources exist
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    got, want = _one_pass(ctx, m, batch_rows=batch_rows), _two_passes(ctx, m, 1)
+    assert sum(len(r[2][0]) for r in want[0] + want[1]) > 100
+    for res_got, res_want in zip(got, want, strict=True):
+        assert len(res_got) == len(res_want)
+        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
+            assert i == i2 and np.array_equal(T, T2)
+            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
+            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
