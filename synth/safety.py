@@ -196,8 +196,17 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
     hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
     wx, wy = W[:, 0], W[:, 1]
-    r, c = np.nonzero((wx[None] >= lo_x[:, None]) & (wx[None] <= hi_x[:, None])
-                      & (wy[None] <= hi_y[:, None]))
+    # The box's x range is a run of the vertices sorted by x (found by bisection, not by a
+    # dense targets x vertices test); the y bound is tested on that run only. The pairs are
+    # those of the dense test, in another order, which the scatter below does not see.
+    order = np.argsort(wx, kind="stable")
+    sx = wx[order]
+    first = np.searchsorted(sx, lo_x, side="left")          # sx >= lo_x from here
+    cnt = np.maximum(np.searchsorted(sx, hi_x, side="right") - first, 0)  # ... to <= hi_x
+    r = np.repeat(np.arange(k), cnt)
+    c = order[np.arange(len(r)) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
+    keep = wy[c] <= hi_y[r]
+    r, c = r[keep], c[keep]
     if len(r) == 0:
         return out
     out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo[r], x_hi[r], j0[r], j1[r], tol)

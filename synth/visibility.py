@@ -239,7 +239,10 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     """
     k = len(j0)
     # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
-    px = np.stack([x_lo, x_hi])[:, :, None]                     # (2, k, 1)
+    if k and x_lo.min() == x_lo.max() and x_hi.min() == x_hi.max():
+        px = np.array([x_lo[0], x_hi[0]])[:, None, None]        # one source: (2, 1, 1)
+    else:
+        px = np.stack([x_lo, x_hi])[:, :, None]                 # per target: (2, k, 1)
     Q = np.stack([j1, j0])[:, :, None, :]                       # (2, k, 1, 2)
     qx, qy = Q[..., 0], Q[..., 1]
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
@@ -256,7 +259,7 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     if len(r) == 0:
         return blocked, ~touched
     Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
-    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, r, 0]
+    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, r if px.shape[1] > 1 else 0, 0]
     d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
     d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
     proper = d3 * d4 < 0
