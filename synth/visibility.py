@@ -16,7 +16,11 @@ endpoint of j (the partition removes vertex-vertex events from open segments), s
 between consecutive such events decides the whole piece (in floats with the length
 tolerance, not exactly). Targets with no vertex in
 the hull are decided without sampling: an edge meeting the hull must cross one of its two
-connecting sides.
+connecting sides. Before sampling, a target whose midpoint sightline from the source's
+midpoint passes every edge by a wide margin (``_SIGHT_MARGIN`` tolerances) is visible
+without it: most sampled targets of real graphs are, and the tests check that the sampled
+test agrees on every one. The per-target inputs (``x_lo``, ``x_hi``, allowed edges) let
+several source pieces of one edge, which share its frame, go through one call.
 """
 
 from __future__ import annotations
