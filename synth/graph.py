@@ -135,13 +135,22 @@ def _rest(ctx, i: int) -> np.ndarray:
     return up.indices[up.indptr[i] : up.indptr[i + 1]].astype(np.int64)
 
 
-def _one_pass(ctx, m: int, progress=None):
+#: On one worker, consecutive sources on one original edge go through one
+#: :func:`synth.safety._arcs_from` call (they share its frame and never see each other) while
+#: their targets number at most this many (memory only).
+BATCH_ROWS = 4096
+
+
+def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     """Both passes in one sweep over the sources, in one process.
 
     Taken in increasing order, source j already knows every lower i that sees it (pass 1 of
     i ran before), so j's reverse arcs (pass 2) and its own pass-1 targets go through one
     :func:`synth.safety._arcs_from` call: half the per-source calls, each target decided on
     its own row, so the answers are those of the two passes, returned in their order.
+    Consecutive sources on one original edge share that call too (a segment never sees
+    another of its own edge, so none of them is a lower source of another): on small graphs
+    the per-call overhead, not the arithmetic, is most of the cost.
     """
     _part, env, e, u0, u1, _cand = ctx
     lower: list[list[int]] = [[] for _ in range(m)]
@@ -150,33 +159,63 @@ def _one_pass(ctx, m: int, progress=None):
     step = max(1, m // 50)
     t0 = time.perf_counter()
     zi = np.zeros(0, dtype=np.int64)
-    for j in range(m):
-        P = np.array(lower[j], dtype=np.int64)
-        rest = _rest(ctx, j) if j < m - 1 else zi
-        n2 = len(P)
-        rows = np.concatenate([P, rest])
-        known = np.arange(len(rows)) < n2
-        kc = np.concatenate([np.array(lower_clear[j], dtype=bool),
-                             np.zeros(len(rest), dtype=bool)])
+    done = 0
+    j = 0
+    while j < m:
+        # The batch: sources j .. b-1, all on e[j], within the row budget (at least one).
+        Ps, rests, rows_n = [], [], 0
+        b = j
+        while b < m and e[b] == e[j]:
+            P = np.array(lower[b], dtype=np.int64)
+            rest = _rest(ctx, b) if b < m - 1 else zi
+            if b > j and rows_n + len(P) + len(rest) > batch_rows:
+                break
+            Ps.append(P)
+            rests.append(rest)
+            rows_n += len(P) + len(rest)
+            b += 1
+        srcs = list(range(j, b))
+        rows = np.concatenate([x for P, rest in zip(Ps, rests, strict=True) for x in (P, rest)])
+        known = np.concatenate([x for P, rest in zip(Ps, rests, strict=True)
+                                for x in (np.ones(len(P), dtype=bool),
+                                          np.zeros(len(rest), dtype=bool))])
+        kc = np.concatenate([x for s, rest in zip(srcs, rests, strict=True)
+                             for x in (np.array(lower_clear[s], dtype=bool),
+                                       np.zeros(len(rest), dtype=bool))])
+        lens = np.array([len(P) + len(rest) for P, rest in zip(Ps, rests, strict=True)])
+        sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
-        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[rows],
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), u0[srcs][sid], u1[srcs][sid], e[rows],
                                        u0[rows], u1[rows], known=known, known_clear=kc,
-                                       clear_out=clr)
+                                       clear_out=clr, src=sid if len(srcs) > 1 else None)
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-        k2 = int(np.searchsorted(T, n2))       # T ascending: the known rows come first
-        if n2:
-            c2 = ct < k2
-            res2.append((j, P[T[:k2]], (ct[c2], clo[c2], chi[c2]), None))
-        if j < m - 1:
-            c1 = ct >= k2
-            T1 = rest[T[k2:] - n2]
-            clear1 = clear[k2:]
-            res1.append((j, T1, (ct[c1] - k2, clo[c1], chi[c1]), clear1))
-            for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
-                lower[i].append(j)
-                lower_clear[i].append(c)
-        if progress is not None and ((j + 1) % step == 0 or j + 1 == m):
-            progress("arcs", j + 1, m, (j + 1) / max(time.perf_counter() - t0, 1e-9))
+        # Split the batch's answers per source, in the order one call per source returns them.
+        off = np.concatenate([[0], np.cumsum(lens)])
+        tb = np.searchsorted(T, off)
+        owner = np.searchsorted(off, T[ct], side="right") - 1 if len(ct) else zi
+        for q, (src, P, rest) in enumerate(zip(srcs, Ps, rests, strict=True)):
+            a, z = int(tb[q]), int(tb[q + 1])
+            Tq = T[a:z] - off[q]
+            sel = owner == q
+            cq, lq, hq = ct[sel] - a, clo[sel], chi[sel]
+            clq = clear[a:z]
+            n2 = len(P)
+            k2 = int(np.searchsorted(Tq, n2))       # Tq ascending: the known rows come first
+            if n2:
+                c2 = cq < k2
+                res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), None))
+            if src < m - 1:
+                c1 = cq >= k2
+                T1 = rest[Tq[k2:] - n2]
+                clear1 = clq[k2:]
+                res1.append((src, T1, (cq[c1] - k2, lq[c1], hq[c1]), clear1))
+                for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
+                    lower[i].append(src)
+                    lower_clear[i].append(c)
+            done += 1
+            if progress is not None and (done % step == 0 or done == m):
+                progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
+        j = b
     return res1, res2
 
 
@@ -452,9 +491,32 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
 def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     """The networkx graph from arc and certified-interval arrays."""
     m = part.n_segments
-    intervals: dict[tuple[int, int], list] = {}
-    for a, b, x, y in zip(ci.tolist(), cj.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        intervals.setdefault((a, b), []).append((x, y))
+    # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
+    # those tuples cost as much as the arcs' own dicts). Candidates come in groups per arc, in
+    # the order the passes produced them; a stable sort keeps that order within an arc.
+    arc_key = ai * m + aj
+    iv_of: list = [None] * len(ai)
+    if len(ci):
+        ck = np.asarray(ci, dtype=np.int64) * m + np.asarray(cj, dtype=np.int64)
+        order = np.argsort(ck, kind="stable")
+        ck = ck[order]
+        starts = np.flatnonzero(np.concatenate([[True], ck[1:] != ck[:-1]]))
+        ends = np.append(starts[1:], len(ck))
+        # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
+        # pair that is not an arc is dropped, as the dict lookup did).
+        srt = np.argsort(arc_key)
+        where = np.searchsorted(arc_key, ck[starts], sorter=srt)
+        where = np.minimum(where, len(ai) - 1)
+        hit = arc_key[srt[where]] == ck[starts]
+        pairs = list(zip(np.asarray(lo)[order].tolist(), np.asarray(hi)[order].tolist(),
+                         strict=True))
+        arc, s0, s1 = srt[where[hit]], starts[hit], ends[hit]
+        one = s1 - s0 == 1                      # most arcs: one interval, nothing to sort
+        for a, k in zip(arc[one].tolist(), s0[one].tolist(), strict=True):
+            iv_of[a] = (pairs[k],)
+        for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
+                             strict=True):
+            iv_of[a] = tuple(sorted(_pareto(pairs[k0:k1]), key=lambda v: v[0] - v[1]))
     G = BounceGraph(partition=part, environment=part.env)
     for s in range(m):
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
@@ -474,26 +536,23 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     par = np.abs(np.sin(psi)) < 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
         xstar = jx - jy * djx / djy
-    side = np.where(par, "parallel", np.where(xstar < 0.5 * part.seg_length[ai], "left", "right"))
+    code = np.where(par, 2, np.where(xstar < 0.5 * part.seg_length[ai], 0, 1))
+    names = ("left", "right", "parallel")
     # The adjacency dicts are filled directly: add_edges_from's per-arc checks and dict
     # merges cost a third of the assembly on tens of thousands of arcs, for arcs that are
     # new, distinct and between existing nodes by construction. The insertion order is the
     # same, so the graph equals the add_edges_from one (tested against it).
-    succ, pred, get = G._succ, G._pred, intervals.get
-    for a, b, p, sd in zip(ai.tolist(), aj.tolist(), psi.tolist(), side.tolist(), strict=True):
-        iv = get((a, b))
+    succ, pred = G._succ, G._pred
+    for a, b, p, sd, iv in zip(ai.tolist(), aj.tolist(), psi.tolist(), code.tolist(), iv_of,
+                               strict=True):
         if iv is None:
-            data = {SIDE: sd, PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
+            data = {SIDE: names[sd], PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
         else:
-            if len(iv) > 1:
-                iv = sorted(_pareto(iv), key=lambda v: v[0] - v[1])
-            data = {SIDE: sd, PSI: p, INTERVALS: tuple(iv), INTERVAL: iv[0],
-                    WIDTH: iv[0][1] - iv[0][0]}
+            w = iv[0]
+            data = {SIDE: names[sd], PSI: p, INTERVALS: iv, INTERVAL: w, WIDTH: w[1] - w[0]}
         succ[a][b] = data
         pred[b][a] = data
     return G
-
-
 
 
 def safe_graph(G: nx.DiGraph) -> nx.DiGraph:

@@ -304,3 +304,132 @@ def test_facing_pairs_at_once_equal_the_per_source_test():
         assert np.array_equal(got, want)
         kept += len(want)
     assert 0 < kept < cand.nnz // 4
+
+
+# ------------------------------------------------------- sightline before sampling (#12)
+def test_sightline_clear_decides_only_open_sightlines():
+    """A 4 x 4 box, source the bottom wall, target the top: a short wall far beside the
+    midpoint sightline leaves it clear; one across it, or within the margin of it, does not
+    (the margin case is left to the sampled test, not decided blocked)."""
+    from synth.visibility import _SIGHT_MARGIN, _sightline_clear
+
+    tol = 1e-9
+    j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
+    walls = np.array([[4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]), np.array([[4.0, 4.0], [0.0, 4.0],
+                                                                       [0.0, 0.0]])
+    own = np.array([1])
+
+    def clear(a, b):
+        A, B = np.vstack([walls[0], [a]]), np.vstack([walls[1], [b]])
+        return bool(_sightline_clear(A, B, own, 0.0, 4.0, j0, j1, tol)[0])
+
+    assert clear([3.0, 1.0], [3.0, 3.0])                     # 1 from the sightline x = 2
+    assert not clear([1.0, 2.0], [3.0, 2.0])                 # across it
+    near = 2.0 + 0.5 * _SIGHT_MARGIN * tol                   # inside the margin, not across
+    assert not clear([near, 1.0], [near, 3.0])
+    assert clear([2.0 + 2 * _SIGHT_MARGIN * tol, 1.0], [3.0, 3.0])
+    assert not clear([2.0, 4.5], [2.0, 3.5])                 # a spike down through the target
+
+
+def _arrays(env, monkeypatch, first: bool):
+    import synth.visibility as vis
+
+    monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", first)
+    d: dict = {}
+    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
+    return d
+
+
+def _shortcut_checked(monkeypatch):
+    """Wrap the visibility test so that every call is also answered without the shortcut,
+    which must give the same seen and clear masks; returns the counts of targets the
+    sightlines were asked about and decided."""
+    import synth.safety as saf
+    import synth.visibility as vis
+
+    seen = {"sure": 0, "rows": 0}
+    orig_vt, orig_sc = vis.visible_targets, vis._sightline_clear
+
+    def sightline_clear(*args):
+        sure = orig_sc(*args)
+        seen["rows"] += len(sure)
+        seen["sure"] += int(sure.sum())
+        return sure
+
+    def visible_targets(*args, **kw):
+        got = orig_vt(*args, **kw)
+        monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", False)
+        try:
+            want = orig_vt(*args, **kw)
+        finally:
+            monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", True)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        return got
+
+    monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
+    monkeypatch.setattr(saf, "visible_targets", visible_targets)
+    return seen
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_sightline_shortcut_agrees_with_the_sampled_test(name, monkeypatch):
+    """Every target the midpoint sightline decides, the sampled test also finds visible, and
+    the graph built with the shortcut is the sampled-only graph, bit for bit."""
+    env = load_environment(name)
+    want = _arrays(env, monkeypatch, False)
+    seen = _shortcut_checked(monkeypatch)
+    got = _arrays(env, monkeypatch, True)
+    assert set(got) == set(want)
+    for k in want:
+        assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
+    assert seen["rows"] == 0 or seen["sure"] > 0
+
+
+def test_sightline_shortcut_decides_most_sampled_targets(monkeypatch):
+    """On a 40-vertex star the shortcut takes over most of the sampled test's targets (else
+    it would be cost without effect) and still builds the same graph."""
+    from synth.generate import random_star
+
+    env = random_star(40, irregularity=0.4, spikiness=0.3, seed=1)
+    want = _arrays(env, monkeypatch, False)
+    seen = _shortcut_checked(monkeypatch)
+    got = _arrays(env, monkeypatch, True)
+    for k in want:
+        assert np.array_equal(got[k], want[k]), k
+    assert seen["sure"] > 0.3 * seen["rows"] > 0
+
+
+@pytest.mark.slow
+def test_sightline_shortcut_agrees_on_the_corpus(reference_dir, monkeypatch):
+    for path in sorted((reference_dir / "models").glob("*.json")):
+        env = load_environment(path)
+        want = _arrays(env, monkeypatch, False)
+        _shortcut_checked(monkeypatch)
+        got = _arrays(env, monkeypatch, True)
+        for k in want:
+            assert np.array_equal(got[k], want[k]), (path.stem, k)
+
+
+@pytest.mark.parametrize("batch_rows", [1, 40, 4096])
+def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
+    """On a star (several segments per edge), the one-worker sweep with the sources of an
+    edge batched into one call (row budgets from one source per call to whole edges)
+    returns what the two passes (one call per source) return, bit for bit."""
+    from synth.generate import random_star
+    from synth.graph import _facing_upper, _one_pass, _two_passes
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
+
+    part = partition(random_star(30, irregularity=0.4, spikiness=0.3, seed=2))
+    m = part.n_segments
+    assert m > 2 * part.env.n_edges                       # batches of several sources exist
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    got, want = _one_pass(ctx, m, batch_rows=batch_rows), _two_passes(ctx, m, 1)
+    assert sum(len(r[2][0]) for r in want[0] + want[1]) > 100
+    for res_got, res_want in zip(got, want, strict=True):
+        assert len(res_got) == len(res_want)
+        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
+            assert i == i2 and np.array_equal(T, T2)
+            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
+            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
