@@ -38,9 +38,11 @@ from scipy import sparse
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
+from synth.graph_size import check_size
 from synth.partitioning import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
 from synth.visibility import candidate_pairs
+from synth.visibility import facing as _facing
 
 __all__ = [
     "BounceGraph",
@@ -67,25 +69,10 @@ _WORKER_CTX = None
 #: benchmarks/bench_graph.py measured 2 workers at 0.3-0.95x of one below ~500 segments on
 #: a shared 2-core machine, 1.1-1.4x above).
 PARALLEL_MIN_SEGMENTS = 500
-#: Default bound on the arcs of one build: about 24 GiB at the ~2 KiB per arc a built graph
-#: takes (networkx attribute dicts and interval tuples; ``benchmarks/bench_graph.py``).
+#: Default bound on the arcs of one build: ~10-11 GiB at the ~850-930 B per arc a built
+#: graph takes at its peak (networkx attribute dicts and interval tuples; measured by
+#: ``benchmarks/bench_graph.py``), leaving room on a 24 GiB machine for the queries.
 DEFAULT_MAX_ARCS = 12_000_000
-
-
-def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
-    """Targets among ``rest`` that segment i faces and that face it (both have a point on
-    the other's free side): a necessary condition for an arc, as one cheap array test."""
-    a, b = part.seg_start, part.seg_end
-    d = b[i] - a[i]
-    dj = b[rest] - a[rest]
-
-    def left(p0, dv, q):  # q strictly left of the line p0 + t dv, scaled by |dv|
-        return dv[..., 0] * (q[..., 1] - p0[..., 1]) - dv[..., 1] * (q[..., 0] - p0[..., 0])
-
-    lj = np.hypot(dj[:, 0], dj[:, 1])
-    j_above = np.maximum(left(a[i], d, a[rest]), left(a[i], d, b[rest])) > tol * np.hypot(*d)
-    i_above = np.maximum(left(a[rest], dj, a[i]), left(a[rest], dj, b[i])) > tol * lj
-    return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
 
 
 def _pass1(ctx, i: int):
@@ -322,9 +309,11 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         ``PARALLEL_MIN_SEGMENTS`` segments where the platform can fork, else 1. The result
         does not depend on it.
     max_arcs : int or None
-        Refuse (``InvalidQueryError``, before the expensive passes) when the sweep's estimate
-        of the arcs (the candidate pairs, an upper bound) exceeds this; None: no limit. The
-        default is sized for 24 GiB of memory.
+        Refuse (``InvalidQueryError``, before the expensive passes) when the arcs exceed
+        this: first when a sampled lower bound on them does
+        (:func:`synth.graph_size.check_size`, about a second on a 15,000-segment map), then
+        when the sweep's candidate pairs (an upper bound) do; None: no limit. The default
+        is sized for 24 GiB of memory.
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
         50 times per pass: stage ``"arcs"`` (on one worker both directions of every pair
@@ -392,6 +381,8 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     # sources over worker processes on large graphs (the 2-core machines we target); on one
     # worker they are one sweep (_one_pass), half the per-source calls for the same answers.
     n_workers = _workers(workers, m)
+    if sweep:
+        check_size(part, max_arcs)  # a sampled lower bound refuses before the exact sweep
     cand = candidate_pairs(part) if sweep else None
     estimate = cand.nnz if cand is not None else m * (m - 1)
     log.debug("graph: %d segments, at most %d arcs", m, estimate)

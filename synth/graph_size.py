@@ -36,6 +36,7 @@ from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
 from synth.raycast import ray_shoot
 from synth.safety import _arcs_from
+from synth.visibility import facing as _facing
 from synth.visibility import seen_edges
 
 __all__ = ["ArcEstimate", "estimate_arcs", "check_size", "point_seen_segments", "out_degrees",
@@ -85,23 +86,6 @@ class ArcEstimate:
         return (f"about {self.estimate:,.0f} arcs (at least {self.lower:,} at "
                 f"{100 * self.confidence:g} % confidence, from {self.sources:,} of "
                 f"{self.segments:,} segments sampled)")
-
-
-def _facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
-    """The targets among ``rest`` that segment i faces and that face it: the same arithmetic
-    as ``synth.graph._facing``, the build's first filter (this module comes before the graph
-    in the pipeline, which calls it: tests check the out-degrees against built graphs)."""
-    a, b = part.seg_start, part.seg_end
-    d = b[i] - a[i]
-    dj = b[rest] - a[rest]
-
-    def left(p0, dv, q):  # q strictly left of the line p0 + t dv, scaled by |dv|
-        return dv[..., 0] * (q[..., 1] - p0[..., 1]) - dv[..., 1] * (q[..., 0] - p0[..., 0])
-
-    lj = np.hypot(dj[:, 0], dj[:, 1])
-    j_above = np.maximum(left(a[i], d, a[rest]), left(a[i], d, b[rest])) > tol * np.hypot(*d)
-    i_above = np.maximum(left(a[rest], dj, a[i]), left(a[rest], dj, b[i])) > tol * lj
-    return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
 
 
 def _segments_by_edge(part: Partition) -> tuple[np.ndarray, np.ndarray]:

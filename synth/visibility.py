@@ -25,12 +25,17 @@ several source pieces of one edge, which share its frame, go through one call.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy import sparse
 
 from synth.raycast import ray_shoot
 
-__all__ = ["visible_targets", "seen_edges", "candidate_pairs"]
+if TYPE_CHECKING:
+    from synth.partitioning import Partition
+
+__all__ = ["visible_targets", "seen_edges", "facing", "candidate_pairs"]
 
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 #: Decide a target visible, without sampling, when the sightline between the midpoints of
@@ -195,6 +200,33 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
                             shape=(len(origins), env.n_edges))
     out.sum_duplicates()
     return out
+
+
+def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
+    """Targets among ``rest`` that segment i faces and that face it (both have a point on
+    the other's free side): a necessary condition for an arc, as one cheap array test.
+
+    The graph build's first filter, and the size estimate's (:mod:`synth.graph_size`).
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> from synth.partitioning import partition
+    >>> part = partition(load_environment("square"))
+    >>> facing(part, 0, np.arange(part.n_segments), part.env.tolerance).tolist()
+    [1, 2, 3]
+    """
+    a, b = part.seg_start, part.seg_end
+    d = b[i] - a[i]
+    dj = b[rest] - a[rest]
+
+    def left(p0, dv, q):  # q strictly left of the line p0 + t dv, scaled by |dv|
+        return dv[..., 0] * (q[..., 1] - p0[..., 1]) - dv[..., 1] * (q[..., 0] - p0[..., 0])
+
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    j_above = np.maximum(left(a[i], d, a[rest]), left(a[i], d, b[rest])) > tol * np.hypot(*d)
+    i_above = np.maximum(left(a[rest], dj, a[i]), left(a[rest], dj, b[i])) > tol * lj
+    return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
 
 
 def candidate_pairs(part) -> sparse.csr_matrix:

@@ -213,32 +213,20 @@ def test_warehouse_bound_is_below_its_candidate_pairs(warehouse):
     assert est is not None and est.lower <= nnz
 
 
-def test_facing_filter_equals_the_builds():
-    import synth.graph
-
-    part, _ = _star(40, 1)
-    m = part.n_segments
-    rest = np.arange(m)
-    for i in range(m):
-        assert np.array_equal(graph_size._facing(part, i, rest, part.env.tolerance),
-                              synth.graph._facing(part, i, rest, part.env.tolerance))
-
-
-def test_emulated_hook_refuses_in_one_line_before_the_sweep(monkeypatch, capsys):
-    # The hook to merge calls check_size(part, max_arcs) just before candidate_pairs in
-    # synth.graph._bounce_graph; here candidate_pairs is replaced by that call followed by
-    # a failure, so the command must stop at the estimate (exit 2, one line on stderr).
+def test_the_build_refuses_in_one_line_before_the_sweep(monkeypatch, capsys):
+    # synth.graph._bounce_graph calls check_size(part, max_arcs) before candidate_pairs:
+    # with the exact sweep made to fail, the command must stop at the estimate (exit 2,
+    # one line on stderr naming the bound).
     import synth.graph
     from synth.cli import main
 
     monkeypatch.setattr(graph_size, "SAMPLE_MIN_SEGMENTS", 0)
     limit = 1000
 
-    def hooked(part):
-        check_size(part, limit)
+    def sweep(part):
         raise AssertionError("the exact sweep ran")
 
-    monkeypatch.setattr(synth.graph, "candidate_pairs", hooked)
+    monkeypatch.setattr(synth.graph, "candidate_pairs", sweep)
     code = main(["analyze", "office", "--max-arcs", str(limit), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2, err
