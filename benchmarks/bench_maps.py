@@ -16,10 +16,19 @@ robots are flown for: point plans at the default clearance (the recorded Hausdor
 distance) and at clearance 0; plans for a disc of radius 0.2 m (eroded map, default
 clearance) and the point plans of the same start sets, both flown as that disc. Maps: a
 synthetic 8 x 6 m room with two shelves rotated by 20 degrees (every wall a staircase) and a
-7.5 m crop of the shared warehouse (its full graph cannot be built yet, issue 12), both
-written as ROS maps into a temporary folder.
+7.5 m crop of the shared warehouse, both written as ROS maps into a temporary folder.
 
-Usage: ``python benchmarks/bench_maps.py [--reps 3] [--graph-timeout 600] [--flights]``
+The whole warehouse (``--whole``, report ``benchmarks/reports/bench_maps_whole.txt``): at
+the import's defaults its graph would have ~17M arcs (refused by ``max_arcs``, issue 12), so
+it is imported with ``--simplify`` (default 0.09 m: 465 vertices, 6,559 segments) and the
+same flights are made on it: point plans at the default clearance and at 0 on the grid,
+radius-0.2 plans (``import_map(radius=0.2, at=...)``) flown as the disc, and point plans
+from the disc's start walls flown as the disc; with what each failed robot hit. Each graph
+(several GB) is built once, asked every query, and dropped before the next; the report
+gives import and graph seconds, each build's peak RSS, and every widest plan's time.
+
+Usage: ``python benchmarks/bench_maps.py [--reps 3] [--graph-timeout 600] [--flights]
+[--whole [--simplify 0.09] [--cache DIR]]``
 """
 
 from __future__ import annotations
@@ -168,7 +177,8 @@ def fly_graph(G, imp, world, *, reach: float, judge: str, starts=None, pieces: i
 
     ``reach`` is the polygon's deviation from the pixel walls the plan was made with; the
     disc's mask error is added here. Returns a dict: failures, robots, plans, queries (pairs
-    asked), mids (the start segments' midpoints), plan_s (each query's seconds, in order),
+    asked), per_query ({(start, goal): (failures, robots)} of the plans found), mids (the
+    start segments' midpoints), plan_s (each query's seconds, in order),
     worst ((plan dict, run) with the most failures, else the first), fail_causes (a Counter
     of :func:`failure_cause` over the failed robots, when ``causes`` is the real walls'
     polygon boundary).
@@ -182,7 +192,7 @@ def fly_graph(G, imp, world, *, reach: float, judge: str, starts=None, pieces: i
     # A disc's dilated mask stops it up to one (supersampled) pixel diagonal early.
     reach = reach + (np.sqrt(2) * world.grid.resolution if world.radius > 0 else 1e-9)
     out = {"failures": 0, "robots": 0, "plans": 0, "queries": 0, "plan_s": [],
-           "worst": None, "fail_causes": Counter(),
+           "worst": None, "fail_causes": Counter(), "per_query": {},
            "mids": [0.5 * (part.seg_start[k] + part.seg_end[k]) for k in longest]}
     for a in longest:
         for b in longest:
@@ -199,6 +209,7 @@ def fly_graph(G, imp, world, *, reach: float, judge: str, starts=None, pieces: i
                                         reach=reach, judge=judge)
             out["failures"] += run.failures
             out["robots"] += run.robots
+            out["per_query"][a, b] = (run.failures, run.robots)
             out["plans"] += 1
             if causes is not None and run.failures:
                 out["fail_causes"].update(failure_cause(run, causes, reach, world.radius,
@@ -326,8 +337,9 @@ def _build(env, *, workers: int, cache: Path | None, say, label: str):
         G = bounce_graph(env, max_arcs=None, workers=workers, timings=t)
         how = ", ".join(f"{k} {v:.1f} s" for k, v in t.items())
     dt = time.perf_counter() - t0
+    G.graph.setdefault("cache", "off")
     say(f"  graph, {label}: {G.number_of_nodes():,} segments, {G.number_of_edges():,} arcs in "
-        f"{dt:.1f} s ({how}); peak RSS {_vm_gb('VmHWM'):.2f} GB, held "
+        f"{dt:.1f} s ({how}); peak RSS {_vm_gb('VmHWM'):.2f} GB, RSS grew by "
         f"{_vm_gb('VmRSS') - rss0:.2f} GB")
     return G, dt
 
@@ -399,6 +411,8 @@ def whole(*, simplify: float, min_area: float | None, workers: int, robots: int,
     o = fly_graph(G, imp, point_world, reach=D, judge="centre", **common)
     say(_flown(f"point robot, clearance {D:.4g} m (default)", o))
     plan_s = np.array(o["plan_s"])
+    answered_d = o["per_query"]
+    built_d = G.graph["cache"] != "hit"
     save_flight_figure(imp, o["worst"], Path(str(fig).format("point")), sim_radius=0.0,
                        plan_radius=0.0, clearance=D)
     del G, o
@@ -406,6 +420,9 @@ def whole(*, simplify: float, min_area: float | None, workers: int, robots: int,
                   "clearance 0")
     o = fly_graph(G, imp, point_world, reach=D, judge="centre", **common)
     say(_flown("point robot, clearance 0", o))
+    both = [o["per_query"][q] for q in answered_d if q in o["per_query"]]
+    say(f"  point robot, clearance 0, on the {len(both)} queries the default clearance "
+        f"answered: {sum(f for f, _ in both)}/{sum(n for _, n in both)} robots missed")
     save_flight_figure(imp, o["worst"], Path(str(fig).format("point_c0")), sim_radius=0.0,
                        plan_radius=0.0, clearance=0.0)
     o = fly_graph(G, imp, disc_world, reach=D, judge="wall", starts=disc_mids, **common)
@@ -427,12 +444,39 @@ def whole(*, simplify: float, min_area: float | None, workers: int, robots: int,
     met = "met" if t_imp + t_graph <= 30 else "MISSED"
     say(f"target: warehouse imported and its graph built within 30 s: {t_imp:.2f} + "
         f"{t_graph:.1f} s ({met}; the default-clearance point graph"
-        f"{', read from the cache' if cache is not None else ''})")
+        f"{' built' if built_d else ', read from the cache'})")
     met = "met" if plan_s.max() <= 1 else "MISSED"
     say(f"target: one widest plan within 1 s after the graph: first query {plan_s[0]:.3f} s "
-        f"(with the arc table), median {np.median(plan_s):.3f} s, max {plan_s.max():.3f} s "
-        f"over {len(plan_s)} queries ({met})")
+        f"(it also gathers the graph's arc table, once per graph), the other "
+        f"{len(plan_s) - 1}: median {np.median(plan_s[1:]):.3f} s, max "
+        f"{plan_s[1:].max():.3f} s ({met} counting the first, "
+        f"{'met' if plan_s[1:].max() <= 1 else 'MISSED'} after it)")
     (REPORTS / f"{report}.txt").write_text("\n".join(lines) + "\n")
+
+
+def sizes(bounds: list[float], min_area: float | None) -> None:
+    """The whole warehouse's size per simplification bound, without building a graph:
+    vertices, holes, segments and the candidate pairs (``max_arcs``'s estimate: an upper
+    bound on the arcs), to pick the finest import whose graph fits."""
+    from synth.visibility import candidate_pairs
+
+    folder = shared_maps()
+    if folder is None or not (folder / "warehouse.yaml").exists():
+        print("# ../shared/maps/warehouse.yaml not present: nothing to measure")
+        return
+    area = {} if min_area is None else {"min_area": min_area}
+    for b in bounds:
+        t0 = time.perf_counter()
+        imp = import_map(folder / "warehouse.yaml", simplify=b, **area)
+        t1 = time.perf_counter()
+        part = partition(imp.env)
+        t2 = time.perf_counter()
+        n = candidate_pairs(part).nnz
+        t3 = time.perf_counter()
+        print(f"simplify {b:g} m, min_area {imp.min_area:.3g} m²: {imp.env.n_edges} vertices, "
+              f"{len(imp.env.holes)} holes, Hausdorff {imp.hausdorff:.4g} m; import "
+              f"{t1 - t0:.2f} s, partition {t2 - t1:.1f} s: {part.n_segments:,} segments, "
+              f"{n:,} candidate pairs ({t3 - t2:.1f} s)", flush=True)
 
 
 def main() -> None:
@@ -465,7 +509,13 @@ def main() -> None:
     ap.add_argument("--report", default="bench_maps_whole",
                     help="--whole: report name in benchmarks/reports (default "
                          "bench_maps_whole: .txt and _<case>.png)")
+    ap.add_argument("--sizes", type=str, default=None, metavar="M,M,...",
+                    help="only the whole warehouse's segments and candidate pairs for these "
+                         "simplification bounds (m; no default)")
     args = ap.parse_args()
+    if args.sizes:
+        sizes([float(v) for v in args.sizes.split(",")], args.min_area)
+        return
     if args.whole:
         import sys
 
