@@ -237,6 +237,66 @@ def _heading(px, x, y):
     return np.where(y > 0, np.arctan2(y, x - px), math.pi)
 
 
+#: Evaluate test 2's vertex bounds on every (row, vertex) pair (the reference the tests
+#: compare the strip-filtered evaluation with).
+_DENSE_VERTEX_BOUNDS = False
+#: A vertex farther than this factor times D beside a corner ray (or clearly on its other
+#: side) cannot move that ray's bound: it is dropped before the trigonometry, which then
+#: runs on the thin strips along the two corner rays only.
+_STRIP = 1.01
+
+
+def _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False):
+    """Test 2 for a batch of rows: the lowest right heading and the highest left heading the
+    vertices allow (-inf / +inf where none binds).
+
+    A vertex at distance r and heading θ_w from the right corner (x1, 0), right of the beam
+    (θ_w <= lo0), raises the right bound to θ_w + asin(D / r) (π when r <= D). That exceeds
+    lo0 only when the vertex lies less than D beside the corner ray's line (r sin(lo0 - θ_w)
+    < D; one below the source's line counts at heading 0 or π, as in the exact test), so
+    the pairs outside the two strips along the corner rays are dropped by a
+    conservative cross-product test first; the exact arithmetic on the rest is the dense
+    one's, value for value, and a maximum (minimum) over fewer terms that are all below lo0
+    (above hi0) leaves max(lo0, bound) (min(hi0, bound)) unchanged.
+    """
+    vx = verts[None, :, 0] - o[:, 0, None]
+    vy = verts[None, :, 1] - o[:, 1, None]
+    X = vx * t[:, 0, None] + vy * t[:, 1, None]           # vertices in each row's frame
+    Y = vx * nrm[:, 0, None] + vy * nrm[:, 1, None]
+    beyond = (Y > -D) & ((X < x0[:, None] - tol) | (X > x1[:, None] + tol))
+    front = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None] > tol
+    considered = ((Y > tol) | beyond) & front
+    Yc = np.maximum(Y, 0.0)  # a vertex on the source's line: heading 0 or pi
+    out = []
+    for px, ray, sign in ((x1, lo0, 1.0), (x0, hi0, -1.0)):
+        dx = X - px[:, None]
+        if dense:
+            keep = considered
+        else:
+            # Signed distance beside the corner ray's line, positive on the side that binds
+            # (right of the right ray, left of the left one); |dx| + |Y| bounds r.
+            # A vertex below the line is taken at heading 0 or π, as the exact test does:
+            # its distance there is r sin(ray) >= |dx| sin(ray), so Yc keeps it when it binds.
+            side = sign * (dx * np.sin(ray)[:, None] - Yc * np.cos(ray)[:, None])
+            keep = considered & (side < _STRIP * D + tol) & (
+                side > -1e-9 * (np.abs(dx) + Yc) - tol)
+        row, col = np.nonzero(keep)
+        ddx, yc, yy = dx[row, col], Yc[row, col], Y[row, col]
+        th = np.arctan2(yc, ddx)
+        r = np.hypot(yy, ddx)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if sign > 0:
+                ok = th <= ray[row] + 1e-12
+                need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
+            else:
+                ok = th >= ray[row] - 1e-12
+                need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
+        b = np.full(len(px), -np.inf if sign > 0 else np.inf)
+        (np.maximum if sign > 0 else np.minimum).at(b, row[ok], need[ok])
+        out.append(b)
+    return out[0], out[1]
+
+
 def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
     """The widest sub-interval of each exact safe interval [lo0, hi0] meeting tests 1.-3.
 
@@ -277,28 +337,16 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         o = env.edge_start[i]
         t = (env.edge_end[i] - o) / env.edge_length[i][:, None]
         nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-
-        def loc(p, o=o, t=t, nrm=nrm):  # map points (K, [n,] 2) -> each source's frame
-            rel = p - (o[:, None, :] if p.ndim == 3 else o)
-            tt = t[:, None, :] if p.ndim == 3 else t
-            nn = nrm[:, None, :] if p.ndim == 3 else nrm
-            return np.stack([np.sum(rel * tt, -1), np.sum(rel * nn, -1)], -1)
-
         tj = (env.edge_end[j] - env.edge_start[j]) / env.edge_length[j][:, None]
-        J = loc(env.edge_start[j])                       # target edge start, local
-        tdl = np.stack([np.sum(tj * t, 1), np.sum(tj * nrm, 1)], 1)  # target direction
+        rel = env.edge_start[j] - o
+        J = np.stack([rel[:, 0] * t[:, 0] + rel[:, 1] * t[:, 1],
+                      rel[:, 0] * nrm[:, 0] + rel[:, 1] * nrm[:, 1]], 1)  # target start
+        tdl = np.stack([tj[:, 0] * t[:, 0] + tj[:, 1] * t[:, 1],
+                        tj[:, 0] * nrm[:, 0] + tj[:, 1] * nrm[:, 1]], 1)  # target direction
         nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
-        V = loc(np.broadcast_to(env.vertices, (len(i), *env.vertices.shape)))
         x0, x1 = sx0[sl], sx1[sl]
-        considered = _considered(V, x0, x1, J, nj, tol, D)
-        # Right side: from (x1, 0).
-        Vy = np.maximum(V[..., 1], 0.0)  # a vertex on the source's line: heading 0 or pi
-        th_r = np.arctan2(Vy, V[..., 0] - x1[:, None])
-        r_r = np.hypot(V[..., 1], V[..., 0] - x1[:, None])
-        right = considered & (th_r <= lo0[sl][:, None] + 1e-12)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            need_r = np.where(r_r > D, th_r + np.arcsin(np.minimum(1.0, D / r_r)), math.pi)
-        low = np.max(np.where(right, need_r, -np.inf), axis=1)
+        low, high = _vertex_bounds(env.vertices, o, t, nrm, x0, x1, J, nj, lo0[sl], hi0[sl],
+                                   tol, D, dense=_DENSE_VERTEX_BOUNDS)
         # A landing limit below the source's line bounds nothing when the target rises
         # through the line there (every reachable point lies beyond it) and leaves nothing
         # when the target descends (every reachable point lies before it).
@@ -307,13 +355,6 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         low = np.maximum(low, np.where(land[:, 1] > 0, _heading(x1, land[:, 0], land[:, 1]),
                                        np.where(up, 0.0, math.pi)))
         lo[sl] = np.maximum(lo[sl], low)
-        # Left side: from (x0, 0).
-        th_l = np.arctan2(Vy, V[..., 0] - x0[:, None])
-        r_l = np.hypot(V[..., 1], V[..., 0] - x0[:, None])
-        left = considered & (th_l >= hi0[sl][:, None] - 1e-12)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            need_l = np.where(r_l > D, th_l - np.arcsin(np.minimum(1.0, D / r_l)), 0.0)
-        high = np.min(np.where(left, need_l, np.inf), axis=1)
         land = J + tdl * (tu1[sl] - D)[:, None]
         hy = np.where(land[:, 1] > 0, np.arctan2(land[:, 1], land[:, 0] - x0),
                       np.where(up, 0.0, math.pi))

@@ -299,3 +299,66 @@ def test_whole_segment_start_under_a_clearance_is_the_segment_less_d():
     with pytest.raises(InvalidQueryError, match="not longer than twice the clearance"):
         plan_navigation(bounce_graph(replace(load_environment("square"), clearance=60.0)),
                         0, 2)
+
+
+def test_strip_filtered_vertex_bounds_equal_the_dense_evaluation():
+    """Test 2's vertex bounds with the pairs away from the corner rays dropped first equal
+    the dense evaluation over every (row, vertex) pair bit for bit, on random rows whose
+    vertices crowd the corner rays' strips (beside, inside, below the source's line, within
+    D of a corner) as well as lie far off."""
+    from synth.clearance import _vertex_bounds
+
+    rng = np.random.default_rng(11)
+    n, D, tol = 600, 0.3, 1e-9
+    a = rng.uniform(0, 2 * np.pi, n)
+    t = np.stack([np.cos(a), np.sin(a)], 1)
+    nrm = np.stack([-t[:, 1], t[:, 0]], 1)
+    o = rng.uniform(-5, 5, (n, 2))
+    x0 = rng.uniform(0, 3, n)
+    x1 = x0 + rng.uniform(0.01, 3, n)
+    lo0 = rng.uniform(0.02, 3.0, n)
+    hi0 = np.minimum(lo0 + rng.uniform(0.01, 1.5, n), np.pi - 0.01)
+    J = np.stack([rng.uniform(-20, 20, n), rng.uniform(8, 20, n)], 1)
+    b = rng.uniform(-0.3, 0.3, n)
+    nj = -np.stack([np.cos(b), np.sin(b)], 1)[:, ::-1] * [1, -1]   # target line, s behind
+    # Vertices in one map frame: a row sees them through its own frame (o, t).
+    k = 400
+    u = rng.uniform(0, 12, k)
+    off = rng.uniform(-2 * D, 2 * D, k)
+    r0 = rng.integers(0, n, k)
+    local = []
+    for q in range(k):                      # along one row's right or left corner ray
+        ray, px = (lo0[r0[q]], x1[r0[q]]) if q % 2 else (hi0[r0[q]], x0[r0[q]])
+        d = np.array([np.cos(ray), np.sin(ray)])
+        local.append(np.array([px, 0.0]) + u[q] * d + off[q] * np.array([d[1], -d[0]]))
+    local = np.array(local)
+    local[: k // 8, 1] = rng.uniform(-D, 0, k // 8)                    # just below the line
+    local = np.vstack([local, rng.uniform(-30, 30, (200, 2))])        # far off
+    verts = np.array([o[r0[q % k]] + L[0] * t[r0[q % k]] + L[1] * nrm[r0[q % k]]
+                      for q, L in enumerate(local)])
+    low_f, high_f = _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D)
+    low_d, high_d = _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D,
+                                   dense=True)
+    assert (low_d > lo0).sum() > 50 and (high_d < hi0).sum() > 50   # the bounds bind
+    bind_l, bind_h = low_d > lo0, high_d < hi0
+    assert np.array_equal(low_f[bind_l], low_d[bind_l])
+    assert np.array_equal(high_f[bind_h], high_d[bind_h])
+    # Where no vertex binds, the filtered bound may drop non-binding terms, never exceed.
+    assert (np.maximum(lo0, low_f) == np.maximum(lo0, low_d)).all()
+    assert (np.minimum(hi0, high_f) == np.minimum(hi0, high_d)).all()
+
+
+def test_clearance_graph_with_the_strip_filter_equals_the_dense_one(monkeypatch, load_model):
+    import synth.clearance
+    from synth.graph import _bounce_graph
+
+    for name, D in (("office", 0.05), ("two_rooms", 2.0)):
+        env = load_model(name).with_clearance(D)
+        got, want = {}, {}
+        _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=got)
+        monkeypatch.setattr(synth.clearance, "_DENSE_VERTEX_BOUNDS", True)
+        _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=want)
+        monkeypatch.setattr(synth.clearance, "_DENSE_VERTEX_BOUNDS", False)
+        assert len(want["ci"]) > 50
+        for key in want:
+            assert np.array_equal(got[key], want[key]), (name, key)
