@@ -347,19 +347,87 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                          progress=progress)
 
 
-def _two_passes(ctx, m: int, n_workers: int, progress=None):
-    """Pass 1 over all sources, then pass 2, each split over the worker processes."""
+def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
+    """:func:`_pass1` (``assume_visible`` False) or :func:`_pass2` (True) for consecutive
+    sources on one original edge in one :func:`synth.safety._arcs_from` call, as
+    :func:`_one_pass` batches them; answers per source, bit for bit those of one call each."""
+    _part, env, e, u0, u1, _cand = ctx
+    srcs = np.asarray(srcs, dtype=np.int64)
+    lens = np.array([len(r) for r in rows_per], dtype=np.int64)
+    rows = np.concatenate(rows_per)
+    sid = np.repeat(np.arange(len(srcs)), lens)
+    clr: list = []
+    T, (ct, clo, chi) = _arcs_from(
+        env, int(e[srcs[0]]), u0[srcs][sid], u1[srcs][sid], e[rows], u0[rows], u1[rows],
+        assume_visible=assume_visible,
+        known_clear=np.concatenate(clear_per) if clear_per is not None else None,
+        clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None)
+    clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
+    off = np.concatenate([[0], np.cumsum(lens)])
+    tb = np.searchsorted(T, off)
+    owner = np.searchsorted(off, T[ct], side="right") - 1
+    out = []
+    for q, s in enumerate(srcs.tolist()):
+        a, z = int(tb[q]), int(tb[q + 1])
+        sel = owner == q
+        out.append((s, rows_per[q][T[a:z] - off[q]], (ct[sel] - a, clo[sel], chi[sel]),
+                    None if assume_visible else clear[a:z]))
+    return out
+
+
+def _pass1_batch(ctx, srcs):
+    return _batch(ctx, srcs, [_rest(ctx, s) for s in srcs], None, False)
+
+
+def _pass2_batch(ctx, tasks):
+    return _batch(ctx, [t[0] for t in tasks], [t[1] for t in tasks], [t[2] for t in tasks],
+                  True)
+
+
+def _runs(e, sources, sizes, budget: int = BATCH_ROWS) -> list[list[int]]:
+    """Positions in ``sources`` of its runs of consecutive sources on one original edge, at
+    most ``budget`` target rows a run (at least one source): the batched passes' tasks."""
+    groups: list[list[int]] = []
+    n = 0
+    for q, (s, k) in enumerate(zip(sources, sizes, strict=True)):
+        if groups and e[s] == e[sources[groups[-1][0]]] and n + k <= budget:
+            groups[-1].append(q)
+            n += k
+        else:
+            groups.append([q])
+            n = k
+    return groups
+
+
+def _two_passes(ctx, m: int, n_workers: int, progress=None, batched: bool = True):
+    """Pass 1 over all sources, then pass 2, each split over the worker processes.
+
+    ``batched``: the tasks are runs of sources on one original edge (:func:`_batch`), as
+    :func:`_one_pass` takes them; False: one task per source (the reference the tests
+    compare with).
+    """
+    _part, _env, e, _u0, _u1, up = ctx
     with _Sources(n_workers, ctx) as run:
-        res1 = run(_pass1, range(m - 1), "arcs", progress)
+        if batched and up is not None:
+            sizes = np.diff(up.indptr)[: m - 1].tolist()
+            res1 = [r for out in run(_pass1_batch, _runs(e, list(range(m - 1)), sizes),
+                                     "arcs", progress) for r in out]
+        else:
+            res1 = run(_pass1, range(m - 1), "arcs", progress)
         lower: list[list[int]] = [[] for _ in range(m)]
         lower_clear: list[list[bool]] = [[] for _ in range(m)]
         for i, T, _c, clear in res1:
             for j, c in zip(T.tolist(), clear.tolist(), strict=True):
                 lower[j].append(i)
                 lower_clear[j].append(c)
-        res2 = run(_pass2, [(j, np.array(lower[j], dtype=np.int64),
-                             np.array(lower_clear[j], dtype=bool))
-                            for j in range(1, m) if lower[j]], "reverse arcs", progress)
+        tasks = [(j, np.array(lower[j], dtype=np.int64), np.array(lower_clear[j], dtype=bool))
+                 for j in range(1, m) if lower[j]]
+        if batched:
+            groups = _runs(e, [t[0] for t in tasks], [len(t[1]) for t in tasks])
+            res2 = [r for out in run(_pass2_batch, [[tasks[q] for q in g] for g in groups],
+                                     "reverse arcs", progress) for r in out]
+        else:
+            res2 = run(_pass2, tasks, "reverse arcs", progress)
     return res1, res2
 
 

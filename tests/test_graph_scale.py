@@ -12,6 +12,7 @@ import multiprocessing as mp
 import numpy as np
 import pytest
 
+from synth.generate import random_star
 from synth.graph import INTERVALS, PSI, SIDE, _bounce_graph, bounce_graph
 from synth.model_files import load_environment, model_names
 
@@ -261,6 +262,38 @@ def test_culled_beam_test_equals_the_dense_test(name):
     assert got.sum() > 50 and (corners & ~got).sum() > 20   # blockers decided some of them
 
 
+def _same_passes(got, want):
+    for res_got, res_want in zip(got, want, strict=True):
+        assert len(res_got) == len(res_want)
+        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
+            assert i == i2 and np.array_equal(T, T2)
+            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
+            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
+
+
+@pytest.mark.parametrize("name,workers", [("office", 1), ("office", 2), ("two_rooms", 2),
+                                          ("star", 2)])
+def test_batched_worker_passes_equal_one_task_per_source(name, workers):
+    """The worker passes' tasks, runs of sources on one original edge, return what one task
+    per source returns, in forked workers too, list for list and bit for bit."""
+    from synth.graph import _facing_upper, _runs, _two_passes
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
+
+    env = (random_star(40, seed=3, irregularity=0.4, spikiness=0.3) if name == "star"
+           else load_environment(name))
+    part = partition(env)
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    m = part.n_segments
+    runs = _runs(part.seg_edge, list(range(m - 1)), np.diff(up.indptr)[: m - 1].tolist())
+    assert len(runs) < m - 1 and max(len(r) for r in runs) > 1    # sources do share tasks
+    got = _two_passes(ctx, m, workers, batched=True)
+    want = _two_passes(ctx, m, 1, batched=False)
+    assert sum(len(r[1]) for r in want[0] + want[1]) > 0
+    _same_passes(got, want)
+
+
 @pytest.mark.parametrize("name", model_names())
 def test_one_sweep_equals_the_two_passes(name):
     """The one-worker sweep (both directions per source call) returns what the two passes
@@ -273,7 +306,7 @@ def test_one_sweep_equals_the_two_passes(name):
     up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
     ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
     m = part.n_segments
-    got, want = _one_pass(ctx, m), _two_passes(ctx, m, 1)
+    got, want = _one_pass(ctx, m), _two_passes(ctx, m, 1, batched=False)
     assert sum(len(r[1]) for r in want[0] + want[1]) > 0
     for res_got, res_want in zip(got, want, strict=True):
         assert len(res_got) == len(res_want)
@@ -425,7 +458,8 @@ def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
     assert m > 2 * part.env.n_edges                       # batches of several sources exist
     up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
     ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
-    got, want = _one_pass(ctx, m, batch_rows=batch_rows), _two_passes(ctx, m, 1)
+    got, want = _one_pass(ctx, m, batch_rows=batch_rows), _two_passes(ctx, m, 1,
+                                                                      batched=False)
     assert sum(len(r[2][0]) for r in want[0] + want[1]) > 100
     for res_got, res_want in zip(got, want, strict=True):
         assert len(res_got) == len(res_want)
