@@ -246,7 +246,7 @@ _DENSE_VERTEX_BOUNDS = False
 _STRIP = 1.01
 
 
-def _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False):
+def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False):
     """Test 2 for a batch of rows: the lowest right heading and the highest left heading the
     vertices allow (-inf / +inf where none binds).
 
@@ -257,22 +257,46 @@ def _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=Fals
     the pairs outside the two strips along the corner rays are dropped by a
     conservative cross-product test first; the exact arithmetic on the rest is the dense
     one's, value for value, and a maximum (minimum) over fewer terms that are all below lo0
-    (above hi0) leaves max(lo0, bound) (min(hi0, bound)) unchanged.
+    (above hi0) leaves max(lo0, bound) (min(hi0, bound)) unchanged. Rows with one source
+    edge (``frame``) share its frame: the vertices are moved into it once, and only those
+    less than D below its line (the only ones test 2 considers) enter the row tests.
+    ``dense``: every (row, vertex) pair, each row in its own frame (the reference).
     """
-    vx = verts[None, :, 0] - o[:, 0, None]
-    vy = verts[None, :, 1] - o[:, 1, None]
-    X = vx * t[:, 0, None] + vy * t[:, 1, None]           # vertices in each row's frame
-    Y = vx * nrm[:, 0, None] + vy * nrm[:, 1, None]
+    K = len(x0)
+    low, high = np.full(K, -np.inf), np.full(K, np.inf)
+    if dense:
+        vx = verts[None, :, 0] - o[:, 0, None]
+        vy = verts[None, :, 1] - o[:, 1, None]
+        X = vx * t[:, 0, None] + vy * t[:, 1, None]           # vertices in each row's frame
+        Y = vx * nrm[:, 0, None] + vy * nrm[:, 1, None]
+        _bind(np.arange(K), X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip=False)
+        return low, high
+    for f in np.unique(frame):
+        rows = np.flatnonzero(frame == f)
+        q = rows[0]
+        vx = verts[:, 0] - o[q, 0]
+        vy = verts[:, 1] - o[q, 1]
+        X = vx * t[q, 0] + vy * t[q, 1]
+        Y = vx * nrm[q, 0] + vy * nrm[q, 1]
+        cols = np.flatnonzero(Y > -D)
+        if len(cols):
+            _bind(rows, X[None, cols], Y[None, cols], x0, x1, J, nj, lo0, hi0, tol, D, low,
+                  high, strip=True)
+    return low, high
+
+
+def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -> None:
+    """:func:`_vertex_bounds` on ``rows`` with the vertices ``X``, ``Y`` in their frame
+    (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated."""
+    x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
     beyond = (Y > -D) & ((X < x0[:, None] - tol) | (X > x1[:, None] + tol))
     front = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None] > tol
     considered = ((Y > tol) | beyond) & front
     Yc = np.maximum(Y, 0.0)  # a vertex on the source's line: heading 0 or pi
-    out = []
-    for px, ray, sign in ((x1, lo0, 1.0), (x0, hi0, -1.0)):
+    for px, ray, sign, out in ((x1, lo0, 1.0, low), (x0, hi0, -1.0, high)):
         dx = X - px[:, None]
-        if dense:
-            keep = considered
-        else:
+        keep = considered
+        if strip:
             # Signed distance beside the corner ray's line, positive on the side that binds
             # (right of the right ray, left of the left one); |dx| + |Y| bounds r.
             # A vertex below the line is taken at heading 0 or π, as the exact test does:
@@ -281,7 +305,10 @@ def _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=Fals
             keep = considered & (side < _STRIP * D + tol) & (
                 side > -1e-9 * (np.abs(dx) + Yc) - tol)
         row, col = np.nonzero(keep)
-        ddx, yc, yy = dx[row, col], Yc[row, col], Y[row, col]
+        c = col if X.shape[0] == 1 else None
+        ddx = dx[row, col]
+        yc = Yc[0, c] if c is not None else Yc[row, col]
+        yy = Y[0, c] if c is not None else Y[row, col]
         th = np.arctan2(yc, ddx)
         r = np.hypot(yy, ddx)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -291,10 +318,7 @@ def _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=Fals
             else:
                 ok = th >= ray[row] - 1e-12
                 need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
-        b = np.full(len(px), -np.inf if sign > 0 else np.inf)
-        (np.maximum if sign > 0 else np.minimum).at(b, row[ok], need[ok])
-        out.append(b)
-    return out[0], out[1]
+        (np.maximum if sign > 0 else np.minimum).at(out, rows[row[ok]], need[ok])
 
 
 def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
@@ -345,7 +369,7 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
                         tj[:, 0] * nrm[:, 0] + tj[:, 1] * nrm[:, 1]], 1)  # target direction
         nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
         x0, x1 = sx0[sl], sx1[sl]
-        low, high = _vertex_bounds(env.vertices, o, t, nrm, x0, x1, J, nj, lo0[sl], hi0[sl],
+        low, high = _vertex_bounds(env.vertices, i, o, t, nrm, x0, x1, J, nj, lo0[sl], hi0[sl],
                                    tol, D, dense=_DENSE_VERTEX_BOUNDS)
         # A landing limit below the source's line bounds nothing when the target rises
         # through the line there (every reachable point lies beyond it) and leaves nothing

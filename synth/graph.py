@@ -41,8 +41,7 @@ from synth.errors import InvalidQueryError
 from synth.graph_size import check_size
 from synth.partitioning import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
-from synth.visibility import candidate_pairs
-from synth.visibility import facing as _facing
+from synth.visibility import candidate_pairs, facing
 
 __all__ = [
     "BounceGraph",
@@ -85,9 +84,10 @@ def _pass1(ctx, i: int):
 
 
 def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
-    """The candidate pairs i < j that pass :func:`_facing`, as a CSR matrix (sorted rows).
+    """The candidate pairs i < j that pass :func:`synth.visibility.facing`, as a CSR matrix
+    (sorted rows).
 
-    :func:`_facing` over all pairs at once (the same arithmetic, element by element), so
+    That test over all pairs at once (the same arithmetic, element by element), so
     pass 1 reads each source's targets from a row instead of testing them per source.
     """
     up = sparse.triu(cand, k=1, format="csr")
@@ -101,7 +101,7 @@ def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
         r, c = rows[c0 : c0 + chunk], cols[c0 : c0 + chunk]
         d, dj = b[r] - a[r], b[c] - a[c]
 
-        def left(p0, dv, q):  # as in _facing
+        def left(p0, dv, q):  # as in facing
             return dv[:, 0] * (q[:, 1] - p0[:, 1]) - dv[:, 1] * (q[:, 0] - p0[:, 0])
 
         li = np.hypot(d[:, 0], d[:, 1])
@@ -118,7 +118,7 @@ def _rest(ctx, i: int) -> np.ndarray:
     """Pass 1's targets of source i: its higher-numbered candidates that face it."""
     part, env, e, _u0, _u1, up = ctx
     if up is None:
-        return _facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
+        return facing(part, i, np.arange(i + 1, len(e)), env.tolerance)
     return up.indices[up.indptr[i] : up.indptr[i + 1]].astype(np.int64)
 
 

@@ -36,8 +36,7 @@ from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
 from synth.raycast import ray_shoot
 from synth.safety import _arcs_from
-from synth.visibility import facing as _facing
-from synth.visibility import seen_edges
+from synth.visibility import facing, seen_edges
 
 __all__ = ["ArcEstimate", "estimate_arcs", "check_size", "point_seen_segments", "out_degrees",
            "betting_lower_bound", "SAMPLE_MIN_SEGMENTS"]
@@ -209,7 +208,7 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
         sl = slice(bounds[q0], bounds[q1])
         mask[rows[sl] - q0, segs[sl]] = True
         for q in range(q0, q1):
-            out.append(_facing(part, int(sources[q]), np.flatnonzero(mask[q - q0]), tol))
+            out.append(facing(part, int(sources[q]), np.flatnonzero(mask[q - q0]), tol))
     return out
 
 
@@ -245,7 +244,7 @@ def out_degrees(part: Partition, sources: np.ndarray) -> np.ndarray:
         if len(E) == 0:
             continue
         J = np.sort(np.concatenate([order[start[e] : start[e + 1]] for e in E]))
-        R = _facing(part, i, J.astype(np.int64), env.tolerance)
+        R = facing(part, i, J.astype(np.int64), env.tolerance)
         if len(R) == 0:
             continue
         T, _ = _arcs_from(env, int(part.seg_edge[i]), float(u0[i]), float(u1[i]),

@@ -303,17 +303,19 @@ def test_whole_segment_start_under_a_clearance_is_the_segment_less_d():
 
 def test_strip_filtered_vertex_bounds_equal_the_dense_evaluation():
     """Test 2's vertex bounds with the pairs away from the corner rays dropped first equal
-    the dense evaluation over every (row, vertex) pair bit for bit, on random rows whose
+    the dense evaluation over every (row, vertex) pair bit for bit (rows grouped by their
+    source edge's frame there, each row on its own here), on random rows whose
     vertices crowd the corner rays' strips (beside, inside, below the source's line, within
     D of a corner) as well as lie far off."""
     from synth.clearance import _vertex_bounds
 
     rng = np.random.default_rng(11)
     n, D, tol = 600, 0.3, 1e-9
-    a = rng.uniform(0, 2 * np.pi, n)
+    frame = rng.integers(0, 25, n)          # rows of one source edge share its frame
+    a = rng.uniform(0, 2 * np.pi, 25)[frame]
     t = np.stack([np.cos(a), np.sin(a)], 1)
     nrm = np.stack([-t[:, 1], t[:, 0]], 1)
-    o = rng.uniform(-5, 5, (n, 2))
+    o = rng.uniform(-5, 5, (25, 2))[frame]
     x0 = rng.uniform(0, 3, n)
     x1 = x0 + rng.uniform(0.01, 3, n)
     lo0 = rng.uniform(0.02, 3.0, n)
@@ -336,8 +338,8 @@ def test_strip_filtered_vertex_bounds_equal_the_dense_evaluation():
     local = np.vstack([local, rng.uniform(-30, 30, (200, 2))])        # far off
     verts = np.array([o[r0[q % k]] + L[0] * t[r0[q % k]] + L[1] * nrm[r0[q % k]]
                       for q, L in enumerate(local)])
-    low_f, high_f = _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D)
-    low_d, high_d = _vertex_bounds(verts, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D,
+    low_f, high_f = _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D)
+    low_d, high_d = _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D,
                                    dense=True)
     assert (low_d > lo0).sum() > 50 and (high_d < hi0).sum() > 50   # the bounds bind
     bind_l, bind_h = low_d > lo0, high_d < hi0

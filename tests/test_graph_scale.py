@@ -308,12 +308,7 @@ def test_one_sweep_equals_the_two_passes(name):
     m = part.n_segments
     got, want = _one_pass(ctx, m), _two_passes(ctx, m, 1, batched=False)
     assert sum(len(r[1]) for r in want[0] + want[1]) > 0
-    for res_got, res_want in zip(got, want, strict=True):
-        assert len(res_got) == len(res_want)
-        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
-            assert i == i2 and np.array_equal(T, T2)
-            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
-            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
+    _same_passes(got, want)
 
 
 def test_facing_pairs_at_once_equal_the_per_source_test():
@@ -322,8 +317,9 @@ def test_facing_pairs_at_once_equal_the_per_source_test():
     the test rejects some)."""
     from scipy import sparse
 
-    from synth.graph import _facing, _facing_upper
+    from synth.graph import _facing_upper
     from synth.partitioning import partition
+    from synth.visibility import facing as _facing  # per source, the reference
 
     part = partition(load_environment("office"))
     m = part.n_segments
@@ -461,9 +457,4 @@ def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
     got, want = _one_pass(ctx, m, batch_rows=batch_rows), _two_passes(ctx, m, 1,
                                                                       batched=False)
     assert sum(len(r[2][0]) for r in want[0] + want[1]) > 100
-    for res_got, res_want in zip(got, want, strict=True):
-        assert len(res_got) == len(res_want)
-        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
-            assert i == i2 and np.array_equal(T, T2)
-            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
-            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
+    _same_passes(got, want)
