@@ -132,6 +132,10 @@ def measure_refusable(path):
         check_size(part, DEFAULT_MAX_ARCS)
     except InvalidQueryError as exc:
         fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
+    import synth.graph as graph_module
+
+    sampled_check = graph_module.check_size
+    graph_module.check_size = lambda part, max_arcs: None  # time the exact sweep's refusal
     t0 = time.perf_counter()
     try:
         G = bounce_graph(part, workers=1)
@@ -139,6 +143,8 @@ def measure_refusable(path):
         refused_s = time.perf_counter() - t0
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
                 "refused_s": refused_s, "sampled": sampled_arcs(part), **(fast or {})}
+    finally:
+        graph_module.check_size = sampled_check
     tg = time.perf_counter() - t0
     st = graph_stats(G)
     return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,

@@ -64,10 +64,10 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 #: The build's inputs inside a worker process, set once by the pool's initializer (the
 #: parent never touches it, so concurrent builds in one process cannot interfere).
 _WORKER_CTX = None
-#: Graphs with fewer segments are built in one process (forking costs more than it saves:
-#: benchmarks/bench_graph.py measured 2 workers at 0.3-0.95x of one below ~500 segments on
-#: a shared 2-core machine, 1.1-1.4x above).
-PARALLEL_MIN_SEGMENTS = 500
+#: Graphs with fewer segments are built in one process: the one-worker sweep does both
+#: directions of a pair in one call, so two workers pay only on large graphs
+#: (benchmarks/bench_graph.py: 0.6-0.99x of one worker up to 1,306 segments, 1.09x at 2,913).
+PARALLEL_MIN_SEGMENTS = 2500
 #: Default bound on the arcs of one build: ~10-11 GiB at the ~850-930 B per arc a built
 #: graph takes at its peak (networkx attribute dicts and interval tuples; measured by
 #: ``benchmarks/bench_graph.py``), leaving room on a 24 GiB machine for the queries.
