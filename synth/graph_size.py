@@ -1,9 +1,10 @@
 """How big a bounce graph will be, estimated from its partition before it is built.
 
-:func:`synth.graph.bounce_graph` refuses graphs over ``max_arcs`` only after the exact
-candidate-pair sweep (:func:`synth.visibility.candidate_pairs`), which on a real map takes
-longer than users wait for a refusal (about 25 s on the 15,572-segment warehouse map). This
-module answers "is it certainly too big?" from a random sample of sources in about a second:
+:func:`synth.graph.bounce_graph`'s exact size check follows the candidate-pair sweep
+(:func:`synth.visibility.candidate_pairs`), which on a real map takes longer than users wait
+for a refusal (about 25 s on the 15,572-segment warehouse map). This module answers "is it
+certainly too big?" from a random sample of sources in about a second, and the build asks it
+first (:func:`check_size`):
 
 - For every sampled source segment i, the segments seen from its midpoint (one angular
   sweep, :func:`point_seen_segments`). A segment seen from a point of open segment i is seen
