@@ -504,7 +504,10 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
 class BounceGraph(nx.DiGraph):
     """The bounce visibility graph: a :class:`networkx.DiGraph` that a notebook can draw.
 
-    Nothing but display is added: every query reads it as a plain ``DiGraph``.
+    Added: display, and ``_safe_rows``, the safe arcs as arrays (source, target, lo, hi; one
+    row per interval, sorted by arc) gathered while it is assembled, which
+    :func:`synth.navigate.arc_table` reads instead of walking every arc. Every query reads
+    it as a plain ``DiGraph`` (copies and views lack the rows and are walked).
 
     Examples
     --------
@@ -576,7 +579,21 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
                              strict=True):
             iv_of[a] = tuple(sorted(_pareto(pairs[k0:k1]), key=lambda v: v[0] - v[1]))
+        # The safe arcs as rows (arc, interval), for synth.navigate.arc_table: one-interval
+        # arcs straight from the arrays, the others from their tuples (widest first).
+        a1, k1_ = arc[one], s0[one]
+        multi = [(a, iv) for a in arc[~one].tolist() for iv in iv_of[a]]
+        ru = np.concatenate([ai[a1], ai[[a for a, _ in multi]].astype(np.int64)])
+        rv = np.concatenate([aj[a1], aj[[a for a, _ in multi]].astype(np.int64)])
+        rlo = np.concatenate([np.asarray(lo)[order][k1_], [iv[0] for _, iv in multi]])
+        rhi = np.concatenate([np.asarray(hi)[order][k1_], [iv[1] for _, iv in multi]])
+        by = np.lexsort((rv, ru))               # stable: an arc's rows keep their order
+        safe_rows = (ru[by], rv[by], rlo[by], rhi[by])
+    else:
+        z = np.zeros(0, dtype=np.int64)
+        safe_rows = (z, z, np.zeros(0), np.zeros(0))
     G = BounceGraph(partition=part, environment=part.env)
+    G._safe_rows = safe_rows
     for s in range(m):
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
                    length=float(part.seg_length[s]), edge=int(part.seg_edge[s]),

@@ -109,21 +109,27 @@ def arc_table(G: nx.DiGraph) -> ArcTable:
     entry = _TABLES.get(G)
     if entry is not None and entry[0] == (G.number_of_nodes(), G.number_of_edges()):
         return entry[1]
-    rows = [(a, b, lo, hi) for a, b, ivs in G.edges(data=INTERVALS, default=())
-            for lo, hi in ivs]
-    arr = np.array(rows, dtype=float).reshape(-1, 4)
-    order = np.lexsort((arr[:, 1], arr[:, 0]))
-    arr = arr[order]
+    rows = getattr(G, "_safe_rows", None)    # gathered by the graph's assembly
+    u, v, lo, hi = rows if rows is not None else _walk_rows(G)
     m = G.number_of_nodes()
-    u = arr[:, 0].astype(np.int64)
     table = ArcTable(
-        u=readonly(u, np.int64), v=readonly(arr[:, 1], np.int64), lo=readonly(arr[:, 2], float),
-        hi=readonly(arr[:, 3], float), width=readonly(arr[:, 3] - arr[:, 2], float),
+        u=readonly(u, np.int64), v=readonly(v, np.int64), lo=readonly(lo, float),
+        hi=readonly(hi, float), width=readonly(hi - lo, float),
         offsets=readonly(np.searchsorted(u, np.arange(m + 1)), np.int64), m=m,
     )
     # The set cache lives beside the table: both die with the graph.
     _TABLES[G] = ((G.number_of_nodes(), G.number_of_edges()), table, {})
     return table
+
+
+def _walk_rows(G: nx.DiGraph) -> tuple:
+    """The (arc, interval) rows of any graph, by walking its arcs, sorted by arc."""
+    rows = [(a, b, lo, hi) for a, b, ivs in G.edges(data=INTERVALS, default=())
+            for lo, hi in ivs]
+    arr = np.array(rows, dtype=float).reshape(-1, 4)
+    arr = arr[np.lexsort((arr[:, 1], arr[:, 0]))]
+    return (arr[:, 0].astype(np.int64), arr[:, 1].astype(np.int64), arr[:, 2].copy(),
+            arr[:, 3].copy())
 
 
 def _set_cache(G) -> dict:

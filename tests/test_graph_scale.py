@@ -458,3 +458,39 @@ def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
                                                                       batched=False)
     assert sum(len(r[2][0]) for r in want[0] + want[1]) > 100
     _same_passes(got, want)
+
+
+def test_assembled_safe_rows_equal_a_walk_over_the_arcs():
+    """The safe-arc rows the assembly gathers for arc_table equal, row for row and bit for
+    bit, the rows found by walking every arc's intervals (graphs with several intervals on
+    one arc included), and a copy of the graph, which lacks them, gives the same table."""
+    from synth.navigate import _walk_rows, arc_table
+    from synth.partitioning import partition
+
+    multi = 0
+    for name in model_names():
+        G = bounce_graph(load_environment(name), workers=1)
+        got, want = G._safe_rows, _walk_rows(G)
+        assert all(np.array_equal(x, y) and x.dtype == y.dtype
+                   for x, y in zip(got, want, strict=True)), name
+        multi += sum(len(d[INTERVALS]) > 1 for _, _, d in G.edges(data=True))
+        t, t2 = arc_table(G), arc_table(G.copy())
+        assert np.array_equal(t.offsets, t2.offsets) and np.array_equal(t.lo, t2.lo)
+    # No model has an arc with several intervals (two homotopy classes both maximal): give
+    # two arcs of office extra, mutually non-nested candidates, as the passes would.
+    from synth.graph import graph_from_arrays
+
+    env = load_environment("office")
+    arrays: dict = {}
+    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=arrays)
+    ci, cj, lo, hi = (arrays[k] for k in ("ci", "cj", "lo", "hi"))
+    extra = np.array([0, 0, 5])
+    G = graph_from_arrays(partition(env), arrays["ai"],
+                          arrays["aj"], np.concatenate([ci, ci[extra]]),
+                          np.concatenate([cj, cj[extra]]),
+                          np.concatenate([lo, lo[extra] - [0.01, 0.02, 0.03]]),
+                          np.concatenate([hi, hi[extra] - [0.02, 0.01, 0.05]]))
+    multi += sum(len(d[INTERVALS]) > 1 for _, _, d in G.edges(data=True))
+    got, want = G._safe_rows, _walk_rows(G)
+    assert all(np.array_equal(x, y) for x, y in zip(got, want, strict=True))
+    assert multi == 2
