@@ -128,6 +128,19 @@ def _rest(ctx, i: int) -> np.ndarray:
 BATCH_ROWS = 4096
 
 
+def _per_source(T, ct, clo, chi, clear, lens):
+    """Split one batched :func:`synth.safety._arcs_from` answer by source: per source (rows
+    ``lens[q]`` long, in order), its visible rows, its candidates (indices into those rows)
+    and its clear mask, as one call per source returns them."""
+    off = np.concatenate([[0], np.cumsum(lens)])
+    tb = np.searchsorted(T, off)
+    owner = np.searchsorted(off, T[ct], side="right") - 1
+    for q in range(len(lens)):
+        a, z = int(tb[q]), int(tb[q + 1])
+        sel = owner == q
+        yield T[a:z] - off[q], (ct[sel] - a, clo[sel], chi[sel]), clear[a:z]
+
+
 def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     """Both passes in one sweep over the sources, in one process.
 
@@ -176,16 +189,9 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
                                        u0[rows], u1[rows], known=known, known_clear=kc,
                                        clear_out=clr, src=sid if len(srcs) > 1 else None)
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-        # Split the batch's answers per source, in the order one call per source returns them.
-        off = np.concatenate([[0], np.cumsum(lens)])
-        tb = np.searchsorted(T, off)
-        owner = np.searchsorted(off, T[ct], side="right") - 1 if len(ct) else zi
-        for q, (src, P, rest) in enumerate(zip(srcs, Ps, rests, strict=True)):
-            a, z = int(tb[q]), int(tb[q + 1])
-            Tq = T[a:z] - off[q]
-            sel = owner == q
-            cq, lq, hq = ct[sel] - a, clo[sel], chi[sel]
-            clq = clear[a:z]
+        for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
+                zip(srcs, Ps, rests, strict=True),
+                _per_source(T, ct, clo, chi, clear, lens), strict=True):
             n2 = len(P)
             k2 = int(np.searchsorted(Tq, n2))       # Tq ascending: the known rows come first
             if n2:
@@ -363,16 +369,10 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
         known_clear=np.concatenate(clear_per) if clear_per is not None else None,
         clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None)
     clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-    off = np.concatenate([[0], np.cumsum(lens)])
-    tb = np.searchsorted(T, off)
-    owner = np.searchsorted(off, T[ct], side="right") - 1
-    out = []
-    for q, s in enumerate(srcs.tolist()):
-        a, z = int(tb[q]), int(tb[q + 1])
-        sel = owner == q
-        out.append((s, rows_per[q][T[a:z] - off[q]], (ct[sel] - a, clo[sel], chi[sel]),
-                    None if assume_visible else clear[a:z]))
-    return out
+    return [(s, r[Tq], cand, None if assume_visible else clq)
+            for s, r, (Tq, cand, clq) in zip(srcs.tolist(), rows_per,
+                                                 _per_source(T, ct, clo, chi, clear, lens),
+                                                 strict=True)]
 
 
 def _pass1_batch(ctx, srcs):

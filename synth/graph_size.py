@@ -37,7 +37,7 @@ from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
 from synth.raycast import ray_shoot
 from synth.safety import _arcs_from
-from synth.visibility import facing, seen_edges
+from synth.visibility import angular_knots, facing, seen_edges
 
 __all__ = ["ArcEstimate", "estimate_arcs", "check_size", "point_seen_segments", "out_degrees",
            "betting_lower_bound", "SAMPLE_MIN_SEGMENTS"]
@@ -139,12 +139,7 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
     a, b = part.seg_start[sources], part.seg_end[sources]
     o = 0.5 * (a + b)
     t = (b - a) / part.seg_length[sources][:, None]
-    V = env.vertices
-    rel = V[None] - o[:, None]
-    x = rel[..., 0] * t[:, None, 0] + rel[..., 1] * t[:, None, 1]
-    y = rel[..., 1] * t[:, None, 0] - rel[..., 0] * t[:, None, 1]
-    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
-    knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+    knots = angular_knots(env.vertices, o, t, tol)
     width = np.diff(knots, axis=1)
     r, c = np.nonzero(width > 1e-9)
     nrm = np.stack([-t[:, 1], t[:, 0]], 1)

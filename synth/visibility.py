@@ -35,7 +35,7 @@ from synth.raycast import ray_shoot
 if TYPE_CHECKING:
     from synth.partitioning import Partition
 
-__all__ = ["visible_targets", "seen_edges", "facing", "candidate_pairs"]
+__all__ = ["visible_targets", "angular_knots", "seen_edges", "facing", "candidate_pairs"]
 
 _ANG_EPS = 1e-11  # angular gap that counts as a sightline
 #: Decide a target visible, without sampling, when the sightline between the midpoints of
@@ -138,6 +138,26 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     return seen, clear
 
 
+def angular_knots(vertices: np.ndarray, origins: np.ndarray, tangents: np.ndarray,
+                  tol: float) -> np.ndarray:
+    """The events of an angular sweep from boundary points: per point, 0, the sorted
+    directions (radians from the tangent) toward the vertices strictly left of it (π for
+    the others), and π. Between two consecutive knots the first edge hit is constant.
+
+    Examples
+    --------
+    >>> angular_knots(np.array([[1.0, 1.0], [-1.0, 1.0]]), np.zeros((1, 2)),
+    ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
+    [[0.0, 0.7854, 2.3562, 3.1416]]
+    """
+    rel = vertices[None] - origins[:, None]
+    x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
+    y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
+    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+    k = len(origins)
+    return np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+
+
 def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.ndarray,
                chunk: int = 4096) -> sparse.csr_matrix:
     """Original edges seen from boundary points, by one ray per angular gap (a sweep).
@@ -174,12 +194,7 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     rows_all, cols_all = [], []
     for c0 in range(0, len(origins), chunk):
         o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
-        rel = V[None] - o[:, None]
-        x = rel[..., 0] * t[:, None, 0] + rel[..., 1] * t[:, None, 1]
-        y = rel[..., 1] * t[:, None, 0] - rel[..., 0] * t[:, None, 1]
-        ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
-        k = len(o)
-        knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+        knots = angular_knots(V, o, t, tol)
         gap = np.diff(knots, axis=1) > 1e-13
         r, c = np.nonzero(gap)
         mid = 0.5 * (knots[r, c] + knots[r, c + 1])
