@@ -16,7 +16,9 @@ endpoint of j (the partition removes vertex-vertex events from open segments), s
 between consecutive such events decides the whole piece (in floats with the length
 tolerance, not exactly). Targets with no vertex in
 the hull are decided without sampling: an edge meeting the hull must cross one of its two
-connecting sides. Before sampling, a target whose midpoint sightline from the source's
+connecting sides (tested only against the edges whose directions from the side's foot come
+near the side's line: angular bins, so the cost follows the crossings, not targets × edges).
+Before sampling, a target whose midpoint sightline from the source's
 midpoint passes every edge by a wide margin (``_SIGHT_MARGIN`` tolerances) is visible
 without it: most sampled targets of real graphs are, and the tests check that the sampled
 test agrees on every one. The per-target inputs (``x_lo``, ``x_hi``, allowed edges) let
@@ -279,6 +281,17 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     return C.multiply(C.T).tocsr()
 
 
+#: Half-width (radians) of the angular band around a sightline's line inside which
+#: :func:`_sides_crossed` hands an edge to the exact test. An edge outside the band has both
+#: endpoints at least this far (in angle, seen from the side's foot) on one side of the line,
+#: where the exact test's cross products, rounded to a few ulps, cannot change sign.
+_SIDE_BAND = 1e-8
+#: Angular bins (over the lines' directions, [0, π)) per foot point of :func:`_sides_crossed`.
+_SIDE_BINS = 256
+#: Below this many (side, target, edge) triples the dense test is cheaper than the bins.
+_SIDE_DENSE_MAX = 1 << 15
+
+
 def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     """Edges crossing the hull's connecting sides (x_lo,0)-j1 and (x_hi,0)-j0, per target.
 
@@ -287,7 +300,94 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     an edge meeting its interior must cross a side, so ``clear`` means entirely visible and
     ``blocked`` means separated; targets that are neither are decided by sampling.
     ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges.
+
+    Output-sensitive: only the edges whose directions, seen from a side's foot, come within
+    ``_SIDE_BAND`` of the side's line are tested on it (angular bins per foot point); every
+    other edge lies robustly on one side of that line, where the dense test
+    (:func:`_sides_crossed_dense`, the reference; small inputs go there) finds no straddle
+    either, so the answers are the same bit for bit.
     """
+    k = len(j0)
+    if 2 * k * len(A) <= _SIDE_DENSE_MAX:
+        return _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed)
+    px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
+    Q = np.concatenate([j1, j0])                                 # and their far ends
+    sd = np.repeat([0, 1], k)
+    fx, g_of = np.unique(px, return_inverse=True)                # distinct feet: the groups
+    G, nb = len(fx), _SIDE_BINS
+    w = np.pi / nb
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    # Each edge's directions from each foot, as an arc of line directions (mod π), widened.
+    tha = np.arctan2(ay[None], ax[None] - fx[:, None])
+    thb = np.arctan2(by[None], bx[None] - fx[:, None])
+    dl = thb - tha
+    dl = np.where(dl > np.pi, dl - 2 * np.pi, np.where(dl < -np.pi, dl + 2 * np.pi, dl))
+    lo = np.mod(np.where(dl >= 0, tha, thb), np.pi) - _SIDE_BAND
+    span = np.abs(dl) + 2 * _SIDE_BAND
+    b0 = np.floor(lo / w).astype(np.int64)
+    nbin = np.floor((lo + span) / w).astype(np.int64) - b0 + 1
+    # Arcs near a half turn (the foot on or next to the edge) or over a quarter of the bins
+    # go to every side of their foot (bin nb of the group).
+    wide = (np.abs(dl) > np.pi - 1e-6) | (nbin > nb // 4)
+    gg, ee = np.nonzero(~wide)
+    cnt = nbin[gg, ee]
+    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    bins = np.mod(np.repeat(b0[gg, ee], cnt) + np.arange(len(first)) - first, nb)
+    keys = np.concatenate([np.repeat(gg, cnt) * (nb + 1) + bins,
+                           np.nonzero(wide)[0] * (nb + 1) + nb])
+    vals = np.concatenate([np.repeat(ee, cnt), np.nonzero(wide)[1]])
+    order = np.argsort(keys, kind="stable")
+    vals = vals[order]
+    start = np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=G * (nb + 1)))])
+    # Each side's line direction, from the same rounded vectors as the exact test's.
+    phi = np.mod(np.arctan2(Q[:, 1], Q[:, 0] - px), np.pi)
+    own_bin = (phi / w).astype(np.int64) % nb      # phi rounded up to π is direction 0
+    rows_all, edges_all = [], []
+    for key in (g_of * (nb + 1) + own_bin, g_of * (nb + 1) + nb):
+        c = start[key + 1] - start[key]
+        at = np.repeat(start[key] - np.cumsum(c) + c, c) + np.arange(int(c.sum()))
+        rows_all.append(np.repeat(np.arange(2 * k), c))
+        edges_all.append(vals[at])
+    rr, e = np.concatenate(rows_all), np.concatenate(edges_all)
+    gr = g_of[rr]
+    inside = (np.mod(phi[rr] - lo[gr, e], np.pi) <= span[gr, e]) | wide[gr, e]
+    rr, e = rr[inside], e[inside]
+    side, r = sd[rr], rr - sd[rr] * k
+    keep = jedge[r] != e
+    if allowed is not None:
+        keep &= allowed[r, e]
+    rr, side, r, e = rr[keep], side[keep], r[keep], e[keep]
+    P, Qx, Qy = px[rr], Q[rr, 0], Q[rr, 1]
+    # The dense test's expressions, operand for operand (same bits).
+    d1 = (Qx - P) * ay[e] - Qy * (ax[e] - P)
+    d2 = (Qx - P) * by[e] - Qy * (bx[e] - P)
+    st = d1 * d2 < 0
+    return _crossings(k, d1[st], d2[st], ax[e[st]], ay[e[st]], bx[e[st]], by[e[st]], P[st],
+                      Qx[st], Qy[st], r[st], tol)
+
+
+def _crossings(k, d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, r, tol):
+    """The end of :func:`_sides_crossed`: of the (side, edge) pairs whose edge straddles the
+    side's line (cross products ``d1``, ``d2``), which cross the side (``touched``) and which
+    beyond ``tol`` (``blocked``), gathered per target ``r``."""
+    blocked = np.zeros(k, dtype=bool)
+    touched = np.zeros(k, dtype=bool)
+    if len(r) == 0:
+        return blocked, ~touched
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    proper = d3 * d4 < 0
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = proper & (np.minimum(np.abs(d1), np.abs(d2)) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    blocked[r[strict]] = True
+    touched[r[proper]] = True
+    return blocked, ~touched
+
+
+def _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
+    """:func:`_sides_crossed` against every edge at once (a (2, k, e) test): the reference."""
     k = len(j0)
     # Both sides at once: side 0 runs from (x_lo, 0) to j1, side 1 from (x_hi, 0) to j0.
     if k and x_lo.min() == x_lo.max() and x_hi.min() == x_hi.max():
@@ -305,22 +405,9 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     if allowed is not None:
         keep &= allowed[r, e]
     sd, r, e = sd[keep], r[keep], e[keep]
-    blocked = np.zeros(k, dtype=bool)
-    touched = np.zeros(k, dtype=bool)
-    if len(r) == 0:
-        return blocked, ~touched
-    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
-    Qx, Qy, P = qx[sd, r, 0], qy[sd, r, 0], px[sd, r if px.shape[1] > 1 else 0, 0]
-    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
-    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
-    proper = d3 * d4 < 0
-    lq = np.hypot(Qx - P, Qy)
-    le = np.hypot(Bx - Ax, By - Ay)
-    strict = proper & (np.minimum(np.abs(d1[sd, r, e]), np.abs(d2[sd, r, e])) > tol * lq) & (
-        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
-    blocked[r[strict]] = True
-    touched[r[proper]] = True
-    return blocked, ~touched
+    P = px[sd, r if px.shape[1] > 1 else 0, 0]
+    return _crossings(k, d1[sd, r, e], d2[sd, r, e], ax[e], ay[e], bx[e], by[e], P,
+                      qx[sd, r, 0], qy[sd, r, 0], r, tol)
 
 
 def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=None):

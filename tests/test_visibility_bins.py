@@ -1,0 +1,137 @@
+"""The angular-bin form of the hull-side crossing test equals the dense (2, k, e) test, bit for
+bit: on random and deliberately degenerate configurations, inside every graph build of the
+models and a corpus sample, and on a sample of the shared warehouse map's sources."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import synth.visibility as V
+from synth.graph import bounce_graph
+from synth.model_files import load_environment, model_names
+
+_BINNED, _DENSE = V._sides_crossed, V._sides_crossed_dense
+
+
+def _both(A, B, own, x_lo, x_hi, j0, j1, tol, allowed=None):
+    old = V._SIDE_DENSE_MAX
+    V._SIDE_DENSE_MAX = -1                              # the bins, whatever the size
+    try:
+        got = _BINNED(A, B, own, x_lo, x_hi, j0, j1, tol, allowed)
+    finally:
+        V._SIDE_DENSE_MAX = old
+    want = _DENSE(A, B, own, x_lo, x_hi, j0, j1, tol, allowed)
+    return got, want
+
+
+def _degenerate_case(rng, k: int, e: int, grid: bool):
+    """Targets above the x axis and edges among which many touch, pass through or run along
+    the hull sides: endpoints at the feet and at the targets' ends, on the sides' lines, and
+    on an integer grid (axis-parallel walls, as maps have)."""
+    x_lo = np.repeat(rng.integers(-3, 3, size=-(-k // 7)).astype(float), 7)[:k]
+    x_hi = x_lo + rng.integers(1, 3, size=k)
+    j0 = rng.integers(-6, 7, size=(k, 2)).astype(float)
+    j0[:, 1] = np.abs(j0[:, 1]) + 1
+    j1 = j0 + rng.integers(-3, 4, size=(k, 2))
+    j1[:, 1] = np.maximum(j1[:, 1], 0.5)
+    if not grid:
+        j0 += rng.normal(scale=0.3, size=j0.shape)
+        j1 += rng.normal(scale=0.3, size=j1.shape)
+    pts = rng.integers(-30, 31, size=(2 * e, 2)).astype(float)
+    if not grid:
+        pts += rng.normal(scale=0.5, size=pts.shape)
+    # Endpoints put on the feet, on target ends, and on or next to a point of a side's line.
+    r = rng.integers(0, k, size=2 * e)
+    t = rng.uniform(-0.5, 1.5, size=2 * e)
+    foot = np.stack([np.where(rng.random(2 * e) < 0.5, x_lo[r], x_hi[r]), np.zeros(2 * e)], 1)
+    end = np.where((rng.random(2 * e) < 0.5)[:, None], j0[r], j1[r])
+    kind = rng.integers(0, 5, size=2 * e)
+    on_line = foot + t[:, None] * (end - foot)
+    pts = np.where((kind == 0)[:, None], foot, pts)
+    pts = np.where((kind == 1)[:, None], end, pts)
+    pts = np.where((kind == 2)[:, None], on_line, pts)
+    # A tolerance's hundredth off the line: a crossing, but not one beyond the tolerance.
+    pts = np.where((kind == 3)[:, None], on_line + rng.normal(scale=1e-11, size=on_line.shape),
+                   pts)
+    A, B = pts[:e], pts[e:]
+    own = rng.integers(-1, e, size=k)
+    allowed = rng.random((k, e)) < 0.9 if rng.random() < 0.5 else None
+    return A, B, own, x_lo, x_hi, j0, j1, allowed
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_bins_equal_the_dense_test_on_degenerate_configurations(grid):
+    rng = np.random.default_rng(7 if grid else 8)
+    crossings = touched_only = clear = 0
+    for _ in range(300):
+        A, B, own, x_lo, x_hi, j0, j1, allowed = _degenerate_case(rng, 40, 3, grid)
+        (gb, gc), (wb, wc) = _both(A, B, own, x_lo, x_hi, j0, j1, 1e-9, allowed)
+        assert np.array_equal(gb, wb) and np.array_equal(gc, wc)
+        crossings += int(wb.sum())
+        touched_only += int((~wc & ~wb).sum())
+        clear += int(wc.sum())
+    # The cases are not trivial: blocked and clear targets occur, and, where
+    # points put next to a side's line make crossings within the tolerance, undecided ones.
+    assert crossings > 100 and clear > 100 and touched_only > 5
+
+
+def test_bins_equal_the_dense_test_on_a_small_example():
+    """A wall across the box blocks the top from both feet; a short one only touches."""
+    j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
+    A, B = np.array([[-1.0, 2.0]]), np.array([[5.0, 2.0]])
+    (gb, gc), (wb, wc) = _both(A, B, np.array([-1]), np.array([0.0]), np.array([4.0]), j0, j1,
+                               1e-9)
+    assert gb.tolist() == wb.tolist() == [True] and gc.tolist() == wc.tolist() == [False]
+
+
+def _checked(monkeypatch):
+    seen = {"calls": 0}
+
+    def both(*args):
+        got, want = _both(*args)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        seen["calls"] += 1
+        return want
+
+    monkeypatch.setattr(V, "_sides_crossed", both)
+    return seen
+
+
+def test_bins_equal_the_dense_test_inside_every_model_graph(monkeypatch):
+    seen = _checked(monkeypatch)
+    for name in model_names():
+        bounce_graph(load_environment(name), workers=1)
+    assert seen["calls"] > 20
+
+
+def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
+    seen = _checked(monkeypatch)
+    for path in sorted((reference_dir / "models").glob("*.json"))[::9]:
+        bounce_graph(load_environment(path), workers=1, max_arcs=None)
+    assert seen["calls"] > 20
+
+
+WAREHOUSE = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "warehouse.yaml"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not WAREHOUSE.exists(), reason="needs ../shared/maps")
+def test_bins_equal_the_dense_test_on_warehouse_sources(monkeypatch):
+    """The sources of 12 edges of the default-import warehouse (the bins' target: ~1,000
+    edges, hundreds of targets a source), each call checked against the dense test."""
+    from synth.graph import _facing_upper, _pass1_batch, _runs
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
+
+    part = partition(load_environment(WAREHOUSE))
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    edges = set(np.random.default_rng(3).choice(part.env.n_edges, 12, replace=False).tolist())
+    srcs = [s for s in range(part.n_segments - 1) if int(part.seg_edge[s]) in edges]
+    seen = _checked(monkeypatch)
+    for grp in _runs(part.seg_edge, srcs, np.diff(up.indptr)[srcs].tolist()):
+        _pass1_batch(ctx, [srcs[q] for q in grp])
+    assert seen["calls"] > 10
