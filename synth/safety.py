@@ -177,13 +177,27 @@ def blockers(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.nda
 _BOX_MARGIN = 1e4
 
 
-def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
-    """:func:`blockers`, evaluated only on the (target, vertex) pairs whose vertex lies in
-    the target hull's bounding box (plus ``_BOX_MARGIN`` tolerances); the rest are False.
+#: Targets whose hull corners are all this many tolerances apart (and above the source's
+#: line) are culled by the beam's wedge in y bands (:func:`_blockers_boxed`); the exact test
+#: then admits only points within a thousandth of a tolerance of the hull, far inside the
+#: margin. The others keep the bounding box alone.
+_WEDGE_MIN = 1e3
+#: The y bands of the wedge cull: about this many vertices a band (at most 32 bands).
+_BAND_VERTICES = 32
 
-    The per-pair arithmetic is :func:`blockers`' own, element by element, so the answers
-    are the same bits; only the pairs that cannot pass are never computed. ``x_lo`` and
-    ``x_hi`` may be per target (pieces of one edge).
+
+def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
+    """:func:`blockers`, evaluated only on the (target, vertex) pairs whose vertex may lie
+    in the target's hull; the rest are False.
+
+    A vertex can only block inside the hull's bounding box and inside the beam's wedge: seen
+    from the source's ends, the hull lies between the lines from (x_lo, 0) and (x_hi, 0)
+    through its target's outermost end (every hull point is a convex combination of the
+    corners). The vertices are cut into bands of height, each sorted by x, and each target's
+    box ∩ wedge over a band (widened by ``_BOX_MARGIN`` tolerances in x and y) is a run found
+    by bisection. The per-pair arithmetic is :func:`blockers`' own, element by element, so
+    the answers are the same bits; only pairs that cannot pass are never computed. ``x_lo``
+    and ``x_hi`` may be per target (pieces of one edge).
     """
     k = len(j0)
     x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
@@ -196,15 +210,40 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
     hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
     wx, wy = W[:, 0], W[:, 1]
-    # The box's x range is a run of the vertices sorted by x (found by bisection, not by a
-    # dense targets x vertices test); the y bound is tested on that run only. The pairs are
-    # those of the dense test, in another order, which the scatter below does not see.
-    order = np.argsort(wx, kind="stable")
-    sx = wx[order]
-    first = np.searchsorted(sx, lo_x, side="left")          # sx >= lo_x from here
-    cnt = np.maximum(np.searchsorted(sx, hi_x, side="right") - first, 0)  # ... to <= hi_x
-    r = np.repeat(np.arange(k), cnt)
-    c = order[np.arange(len(r)) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
+    # The wedge, where the hull is well conditioned: slopes (cot from each source end) of
+    # the lines bounding it, x >= x_lo + c0 y and x <= x_hi + c1 y.
+    far = _WEDGE_MIN * tol
+    corners = ((x_hi, 0.0, j0), (x_lo, 0.0, j0), (x_lo, 0.0, j1), (x_hi, 0.0, j1))
+    wedge = (np.minimum(j0[:, 1], j1[:, 1]) > far) & (
+        np.hypot(j1[:, 0] - j0[:, 0], j1[:, 1] - j0[:, 1]) > far)
+    for px, py, J in corners:
+        wedge &= np.hypot(J[:, 0] - px, J[:, 1] - py) > far
+    y0 = np.where(wedge, j0[:, 1], 1.0)
+    y1 = np.where(wedge, j1[:, 1], 1.0)
+    c0 = np.minimum((j0[:, 0] - x_lo) / y0, (j1[:, 0] - x_lo) / y1)
+    c1 = np.maximum((j0[:, 0] - x_hi) / y0, (j1[:, 0] - x_hi) / y1)
+    nb = max(1, min(32, len(W) // _BAND_VERTICES))
+    oy = np.argsort(wy, kind="stable")
+    rs, cs = [], []
+    for band in np.array_split(oy, nb):
+        ya, yb = float(wy[band].min()) - m, float(wy[band].max()) + m
+        on = hi_y >= ya
+        lo, hi = lo_x.copy(), hi_x.copy()
+        w_lo = x_lo + np.minimum(c0 * ya, c0 * yb) - m
+        w_hi = x_hi + np.maximum(c1 * ya, c1 * yb) + m
+        lo[wedge] = np.maximum(lo[wedge], w_lo[wedge])
+        hi[wedge] = np.minimum(hi[wedge], w_hi[wedge])
+        # The band's x range is a run of its vertices sorted by x (bisection, not a dense
+        # targets x vertices test).
+        order = band[np.argsort(wx[band], kind="stable")]
+        sx = wx[order]
+        first = np.searchsorted(sx, lo, side="left")          # sx >= lo from here
+        cnt = np.maximum(np.searchsorted(sx, hi, side="right") - first, 0)  # ... to <= hi
+        cnt[~on] = 0
+        rs.append(np.repeat(np.arange(k), cnt))
+        cs.append(order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt),
+                                                                cnt)])
+    r, c = np.concatenate(rs), np.concatenate(cs)
     keep = wy[c] <= hi_y[r]
     r, c = r[keep], c[keep]
     if len(r) == 0:

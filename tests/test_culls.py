@@ -1,6 +1,8 @@
-"""The angular-bin form of the hull-side crossing test equals the dense (2, k, e) test, bit for
-bit: on random and deliberately degenerate configurations, inside every graph build of the
-models and a corpus sample, and on a sample of the shared warehouse map's sources."""
+"""The graph build's culls change no bit: the angular-bin form of the hull-side crossing test
+equals the dense (2, k, e) test, and the blockers found in the wedge's y bands equal the dense
+(targets x vertices) test, on random and deliberately degenerate configurations, inside every
+graph build of the models and a corpus sample, and on a sample of the shared warehouse map's
+sources."""
 
 from __future__ import annotations
 
@@ -9,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import synth.safety as S
 import synth.visibility as V
 from synth.graph import bounce_graph
 from synth.model_files import load_environment, model_names
 
-_BINNED, _DENSE = V._sides_crossed, V._sides_crossed_dense
+_BINNED, _DENSE, _BOXED = V._sides_crossed, V._sides_crossed_dense, S._blockers_boxed
 
 
 def _both(A, B, own, x_lo, x_hi, j0, j1, tol, allowed=None):
@@ -87,6 +90,37 @@ def test_bins_equal_the_dense_test_on_a_small_example():
     assert gb.tolist() == wb.tolist() == [True] and gc.tolist() == wc.tolist() == [False]
 
 
+def test_banded_blockers_equal_the_dense_test():
+    """Hundreds of vertices (so many bands), per-target source pieces as in batched calls,
+    and vertices put on the wedge's lines, on the hull's sides, on the targets and near
+    clipped or nearly degenerate corners."""
+    rng = np.random.default_rng(21)
+    tol = 1e-9
+    hits = 0
+    for _ in range(60):
+        k = 25
+        x_lo = np.repeat(np.sort(rng.uniform(-5, 5, 5)), 5)
+        x_hi = x_lo + rng.uniform(0.01, 3, k)
+        j0 = rng.uniform([-20, 0], [20, 15], (k, 2))
+        j1 = rng.uniform([-20, 0], [20, 15], (k, 2))
+        j0[0] = (x_hi[0], 0.0)                          # a target starting at the source's end
+        j1[1] = (x_lo[1], 0.0)                          # one ending at its start
+        j0[2] = (x_hi[2] + 1e-7, 1e-7)                  # a corner within the wedge's limit
+        j1[3, 1] = 5e-7                                 # a target barely above the line
+        r = rng.integers(0, k, 120)
+        t = rng.uniform(0, 1.2, (120, 1))
+        W = np.vstack([rng.uniform([-25, tol], [25, 16], (300, 2)),
+                       0.5 * (j0 + j1),                 # on the targets
+                       np.c_[x_lo[r], np.zeros(120)] + t * (j1[r] - np.c_[x_lo[r], np.zeros(120)]),
+                       np.c_[x_hi[r], np.zeros(120)] + t * (j0[r] - np.c_[x_hi[r], np.zeros(120)])])
+        W = W[W[:, 1] > 0]
+        dense = np.stack([S.blockers(W, x_lo[q], x_hi[q], j0[q : q + 1], j1[q : q + 1], tol)[0]
+                          for q in range(k)])
+        assert np.array_equal(S._blockers_boxed(W, x_lo, x_hi, j0, j1, tol), dense)
+        hits += int(dense.sum())
+    assert hits > 1000
+
+
 def _checked(monkeypatch):
     seen = {"calls": 0}
 
@@ -96,7 +130,19 @@ def _checked(monkeypatch):
         seen["calls"] += 1
         return want
 
+    def boxed(W, x_lo, x_hi, j0, j1, tol):
+        got = _BOXED(W, x_lo, x_hi, j0, j1, tol)
+        lo = np.broadcast_to(x_lo, (len(j0),))
+        hi = np.broadcast_to(x_hi, (len(j0),))
+        for a, b in set(zip(lo.tolist(), hi.tolist(), strict=True)):  # source by source
+            q = np.nonzero((lo == a) & (hi == b))[0]
+            assert np.array_equal(got[q], S.blockers(W, a, b, j0[q], j1[q], tol))
+        seen["blockers"] += 1
+        return got
+
+    seen["blockers"] = 0
     monkeypatch.setattr(V, "_sides_crossed", both)
+    monkeypatch.setattr(S, "_blockers_boxed", boxed)
     return seen
 
 
@@ -104,14 +150,14 @@ def test_bins_equal_the_dense_test_inside_every_model_graph(monkeypatch):
     seen = _checked(monkeypatch)
     for name in model_names():
         bounce_graph(load_environment(name), workers=1)
-    assert seen["calls"] > 20
+    assert seen["calls"] > 20 and seen["blockers"] > 20
 
 
 def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
     seen = _checked(monkeypatch)
     for path in sorted((reference_dir / "models").glob("*.json"))[::9]:
         bounce_graph(load_environment(path), workers=1, max_arcs=None)
-    assert seen["calls"] > 20
+    assert seen["calls"] > 20 and seen["blockers"] > 20
 
 
 WAREHOUSE = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "warehouse.yaml"
@@ -134,4 +180,4 @@ def test_bins_equal_the_dense_test_on_warehouse_sources(monkeypatch):
     seen = _checked(monkeypatch)
     for grp in _runs(part.seg_edge, srcs, np.diff(up.indptr)[srcs].tolist()):
         _pass1_batch(ctx, [srcs[q] for q in grp])
-    assert seen["calls"] > 10
+    assert seen["calls"] > 10 and seen["blockers"] > 10
