@@ -288,8 +288,68 @@ def candidate_pairs(part) -> sparse.csr_matrix:
 _SIDE_BAND = 1e-8
 #: Angular bins (over the lines' directions, [0, π)) per foot point of :func:`_sides_crossed`.
 _SIDE_BINS = 256
-#: Below this many (side, target, edge) triples the dense test is cheaper than the bins.
+#: The band of :func:`_sightline_clear`'s cull (radians): wide, as its margin is a distance.
+_SIGHT_BAND = 1 / 32
+#: Below this many (side, target, edge) triples the dense tests are cheaper than the bins.
 _SIDE_DENSE_MAX = 1 << 15
+
+
+def _band_pairs(A, B, px, qx, qy, band: float, near: float = 0.0):
+    """The (row, edge) pairs whose edge comes near row's line: seen from the row's foot
+    (px, 0), some direction toward the edge lies within ``band`` radians of the line through
+    the foot and (qx, qy) (either way along it), or the edge passes within ``near`` of the
+    foot. Every other edge lies on one side of that line, each endpoint at least ``band``
+    (in angle) and, with ``near``, ``near · sin(band)`` (in distance) away from it.
+
+    Output-sensitive: per distinct foot, each edge's directions (an arc of line directions,
+    mod π) are put into angular bins, and each row reads its line's bin. The directions
+    come from the same rounded vectors (edge end minus foot, and far end minus foot) as the
+    callers' cross products, so the angles bound those products' signs.
+    """
+    fx, g_of = np.unique(px, return_inverse=True)                # distinct feet: the groups
+    G, nb = len(fx), _SIDE_BINS
+    w = np.pi / nb
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    # Each edge's directions from each foot, as an arc of line directions (mod π), widened.
+    tha = np.arctan2(ay[None], ax[None] - fx[:, None])
+    thb = np.arctan2(by[None], bx[None] - fx[:, None])
+    dl = thb - tha
+    dl = np.where(dl > np.pi, dl - 2 * np.pi, np.where(dl < -np.pi, dl + 2 * np.pi, dl))
+    lo = np.mod(np.where(dl >= 0, tha, thb), np.pi) - band
+    span = np.abs(dl) + 2 * band
+    b0 = np.floor(lo / w).astype(np.int64)
+    nbin = np.floor((lo + span) / w).astype(np.int64) - b0 + 1
+    # Arcs near a half turn (the foot on or next to the edge) or over a quarter of the bins
+    # go to every row of their foot (bin nb of the group), as do edges near the foot.
+    wide = (np.abs(dl) > np.pi - 1e-6) | (nbin > nb // 4)
+    if near > 0:
+        ex, ey = bx - ax, by - ay
+        ll = np.maximum(ex * ex + ey * ey, 1e-300)
+        t = np.clip(((fx[:, None] - ax[None]) * ex[None] + (0.0 - ay[None]) * ey[None])
+                    / ll[None], 0.0, 1.0)
+        dist = np.hypot(ax[None] + t * ex[None] - fx[:, None], ay[None] + t * ey[None])
+        wide |= dist < near
+    gg, ee = np.nonzero(~wide)
+    cnt = nbin[gg, ee]
+    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    bins = np.mod(np.repeat(b0[gg, ee], cnt) + np.arange(len(first)) - first, nb)
+    keys = np.concatenate([np.repeat(gg, cnt) * (nb + 1) + bins,
+                           np.nonzero(wide)[0] * (nb + 1) + nb])
+    vals = np.concatenate([np.repeat(ee, cnt), np.nonzero(wide)[1]])
+    vals = vals[np.argsort(keys, kind="stable")]
+    start = np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=G * (nb + 1)))])
+    phi = np.mod(np.arctan2(qy, qx - px), np.pi)
+    own_bin = (phi / w).astype(np.int64) % nb      # phi rounded up to π is direction 0
+    rows_all, edges_all = [], []
+    for key in (g_of * (nb + 1) + own_bin, g_of * (nb + 1) + nb):
+        c = start[key + 1] - start[key]
+        at = np.repeat(start[key] - np.cumsum(c) + c, c) + np.arange(int(c.sum()))
+        rows_all.append(np.repeat(np.arange(len(px)), c))
+        edges_all.append(vals[at])
+    rr, e = np.concatenate(rows_all), np.concatenate(edges_all)
+    gr = g_of[rr]
+    inside = (np.mod(phi[rr] - lo[gr, e], np.pi) <= span[gr, e]) | wide[gr, e]
+    return rr[inside], e[inside]
 
 
 def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
@@ -313,45 +373,8 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
     Q = np.concatenate([j1, j0])                                 # and their far ends
     sd = np.repeat([0, 1], k)
-    fx, g_of = np.unique(px, return_inverse=True)                # distinct feet: the groups
-    G, nb = len(fx), _SIDE_BINS
-    w = np.pi / nb
+    rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
-    # Each edge's directions from each foot, as an arc of line directions (mod π), widened.
-    tha = np.arctan2(ay[None], ax[None] - fx[:, None])
-    thb = np.arctan2(by[None], bx[None] - fx[:, None])
-    dl = thb - tha
-    dl = np.where(dl > np.pi, dl - 2 * np.pi, np.where(dl < -np.pi, dl + 2 * np.pi, dl))
-    lo = np.mod(np.where(dl >= 0, tha, thb), np.pi) - _SIDE_BAND
-    span = np.abs(dl) + 2 * _SIDE_BAND
-    b0 = np.floor(lo / w).astype(np.int64)
-    nbin = np.floor((lo + span) / w).astype(np.int64) - b0 + 1
-    # Arcs near a half turn (the foot on or next to the edge) or over a quarter of the bins
-    # go to every side of their foot (bin nb of the group).
-    wide = (np.abs(dl) > np.pi - 1e-6) | (nbin > nb // 4)
-    gg, ee = np.nonzero(~wide)
-    cnt = nbin[gg, ee]
-    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
-    bins = np.mod(np.repeat(b0[gg, ee], cnt) + np.arange(len(first)) - first, nb)
-    keys = np.concatenate([np.repeat(gg, cnt) * (nb + 1) + bins,
-                           np.nonzero(wide)[0] * (nb + 1) + nb])
-    vals = np.concatenate([np.repeat(ee, cnt), np.nonzero(wide)[1]])
-    order = np.argsort(keys, kind="stable")
-    vals = vals[order]
-    start = np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=G * (nb + 1)))])
-    # Each side's line direction, from the same rounded vectors as the exact test's.
-    phi = np.mod(np.arctan2(Q[:, 1], Q[:, 0] - px), np.pi)
-    own_bin = (phi / w).astype(np.int64) % nb      # phi rounded up to π is direction 0
-    rows_all, edges_all = [], []
-    for key in (g_of * (nb + 1) + own_bin, g_of * (nb + 1) + nb):
-        c = start[key + 1] - start[key]
-        at = np.repeat(start[key] - np.cumsum(c) + c, c) + np.arange(int(c.sum()))
-        rows_all.append(np.repeat(np.arange(2 * k), c))
-        edges_all.append(vals[at])
-    rr, e = np.concatenate(rows_all), np.concatenate(edges_all)
-    gr = g_of[rr]
-    inside = (np.mod(phi[rr] - lo[gr, e], np.pi) <= span[gr, e]) | wide[gr, e]
-    rr, e = rr[inside], e[inside]
     side, r = sd[rr], rr - sd[rr] * k
     keep = jedge[r] != e
     if allowed is not None:
@@ -421,7 +444,49 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=N
     edge lies beyond the margin on one side of the sightline's line, or before its start or
     past its end along it, or the sightline lies beyond the margin on one side of the edge's
     line. ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges.
+
+    Only the edges near a sightline's line are tested on it (:func:`_band_pairs`, band
+    ``_SIGHT_BAND``): every other one lies beyond the margin on one side of that line, which
+    the first sufficient test finds too, so the answers are those of the dense test
+    (:func:`_sightline_clear_dense`, the reference; small inputs go there), bit for bit.
     """
+    k = len(j0)
+    if k * len(A) <= _SIDE_DENSE_MAX:
+        return _sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f, g, allowed)
+    M = _SIGHT_MARGIN * tol
+    px = np.broadcast_to(x_lo + f * (np.asarray(x_hi) - x_lo), (k,))
+    qx, qy = j0[:, 0] + g * (j1[:, 0] - j0[:, 0]), j0[:, 1] + g * (j1[:, 1] - j0[:, 1])
+    # An edge outside the band and farther than `near` from the foot has both ends more
+    # than 4 M from the sightline's line, on one side.
+    r, e = _band_pairs(A, B, px, qx, qy, _SIGHT_BAND, near=4 * M / np.sin(_SIGHT_BAND))
+    keep = own[r] != e
+    if allowed is not None:
+        keep &= allowed[r, e]
+    r, e = r[keep], e[keep]
+    L = np.hypot(qx - px, qy)
+    ux, uy = (qx - px) / L, qy / L
+    # The dense test's expressions, operand for operand, on the pairs (same bits).
+    ax, ay = A[e, 0] - px[r], A[e, 1]
+    bx, by = B[e, 0] - px[r], B[e, 1]
+    sa, sb = ux[r] * ay - uy[r] * ax, ux[r] * by - uy[r] * bx
+    ta, tb = ux[r] * ax + uy[r] * ay, ux[r] * bx + uy[r] * by
+    far = ((np.minimum(sa, sb) > M) | (np.maximum(sa, sb) < -M)
+           | (np.maximum(ta, tb) < -M) | (np.minimum(ta, tb) > L[r] + M))
+    r, e = r[~far], e[~far]
+    if len(r):
+        dx, dy = B[e, 0] - A[e, 0], B[e, 1] - A[e, 1]
+        le = np.hypot(dx, dy)
+        dp = (dx * (0.0 - A[e, 1]) - dy * (px[r] - A[e, 0])) / le
+        dq = (dx * (qy[r] - A[e, 1]) - dy * (qx[r] - A[e, 0])) / le
+        ok = (np.minimum(dp, dq) > M) | (np.maximum(dp, dq) < -M)
+        r = r[~ok]
+    sure = np.ones(k, dtype=bool)
+    sure[r] = False
+    return sure
+
+
+def _sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=None):
+    """:func:`_sightline_clear` against every edge at once (a (k, e) test): the reference."""
     k = len(j0)
     M = _SIGHT_MARGIN * tol
     px = np.broadcast_to(x_lo + f * (np.asarray(x_hi) - x_lo), (k,))

@@ -17,6 +17,7 @@ from synth.graph import bounce_graph
 from synth.model_files import load_environment, model_names
 
 _BINNED, _DENSE, _BOXED = V._sides_crossed, V._sides_crossed_dense, S._blockers_boxed
+_SIGHT = V._sightline_clear
 
 
 def _both(A, B, own, x_lo, x_hi, j0, j1, tol, allowed=None):
@@ -81,6 +82,45 @@ def test_bins_equal_the_dense_test_on_degenerate_configurations(grid):
     assert crossings > 100 and clear > 100 and touched_only > 5
 
 
+def _sight_both(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=None):
+    old = V._SIDE_DENSE_MAX
+    V._SIDE_DENSE_MAX = -1
+    try:
+        got = _SIGHT(A, B, own, x_lo, x_hi, j0, j1, tol, f, g, allowed)
+    finally:
+        V._SIDE_DENSE_MAX = old
+    return got, V._sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f, g, allowed)
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_banded_sightlines_equal_the_dense_test(grid):
+    """Edges at the margin's distance from the sightline (just inside and just outside it),
+    ending at the foot or at the target, and long edges far away."""
+    rng = np.random.default_rng(31 if grid else 32)
+    tol = 1e-6
+    M = V._SIGHT_MARGIN * tol
+    sure = 0
+    for _ in range(200):
+        A, B, own, x_lo, x_hi, j0, j1, allowed = _degenerate_case(rng, 30, 4, grid)
+        px = 0.5 * (x_lo + x_hi)
+        q = 0.5 * (j0 + j1)
+        r = rng.integers(0, 30, 6)
+        u = q[r] - np.c_[px[r], np.zeros(6)]
+        nrm = np.c_[-u[:, 1], u[:, 0]] / np.hypot(u[:, 0], u[:, 1])[:, None]
+        t = rng.uniform(-0.2, 1.2, (6, 1))
+        off = M * rng.choice([0.5, 0.999, 1.001, 2.0, 4.5], (6, 1))
+        mid = np.c_[px[r], np.zeros(6)] + t * u + off * nrm
+        A = np.vstack([A, mid])
+        B = np.vstack([B, mid + rng.normal(size=(6, 2)) * rng.choice([1e-3, 1.0, 10.0])])
+        if allowed is not None:
+            allowed = np.hstack([allowed, rng.random((30, 6)) < 0.9])
+        with np.errstate(invalid="ignore", divide="ignore"):   # a few edges of length 0
+            got, want = _sight_both(A, B, own, x_lo, x_hi, j0, j1, tol, allowed=allowed)
+        assert np.array_equal(got, want)
+        sure += int(want.sum())
+    assert 500 < sure < 200 * 30 - 500
+
+
 def test_bins_equal_the_dense_test_on_a_small_example():
     """A wall across the box blocks the top from both feet; a short one only touches."""
     j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
@@ -140,7 +180,14 @@ def _checked(monkeypatch):
         seen["blockers"] += 1
         return got
 
-    seen["blockers"] = 0
+    def sightline(*args):
+        got, want = _sight_both(*args)
+        assert np.array_equal(got, want)
+        seen["sightlines"] += 1
+        return want
+
+    seen["blockers"] = seen["sightlines"] = 0
+    monkeypatch.setattr(V, "_sightline_clear", sightline)
     monkeypatch.setattr(V, "_sides_crossed", both)
     monkeypatch.setattr(S, "_blockers_boxed", boxed)
     return seen
@@ -150,14 +197,14 @@ def test_bins_equal_the_dense_test_inside_every_model_graph(monkeypatch):
     seen = _checked(monkeypatch)
     for name in model_names():
         bounce_graph(load_environment(name), workers=1)
-    assert seen["calls"] > 20 and seen["blockers"] > 20
+    assert seen["calls"] > 20 and seen["blockers"] > 20 and seen["sightlines"] > 20
 
 
 def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
     seen = _checked(monkeypatch)
     for path in sorted((reference_dir / "models").glob("*.json"))[::9]:
         bounce_graph(load_environment(path), workers=1, max_arcs=None)
-    assert seen["calls"] > 20 and seen["blockers"] > 20
+    assert seen["calls"] > 20 and seen["blockers"] > 20 and seen["sightlines"] > 20
 
 
 WAREHOUSE = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "warehouse.yaml"
@@ -180,4 +227,4 @@ def test_bins_equal_the_dense_test_on_warehouse_sources(monkeypatch):
     seen = _checked(monkeypatch)
     for grp in _runs(part.seg_edge, srcs, np.diff(up.indptr)[srcs].tolist()):
         _pass1_batch(ctx, [srcs[q] for q in grp])
-    assert seen["calls"] > 10 and seen["blockers"] > 10
+    assert seen["calls"] > 10 and seen["blockers"] > 10 and seen["sightlines"] > 10
