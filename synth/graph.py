@@ -501,6 +501,30 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     return G
 
 
+class _LazyAdjacency:
+    """A data descriptor for ``_adj``/``_succ``/``_pred`` of :class:`BounceGraph`: reading
+    one first fills the adjacency from the arrays the assembly left pending
+    (:func:`_materialize`); setting one is networkx's own descriptor's (which also resets the
+    cached views)."""
+
+    def __init__(self, nx_descriptor):
+        self._nx = nx_descriptor
+
+    def __set_name__(self, owner, name):
+        self._name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        od = obj.__dict__
+        if "_pending" in od:
+            _materialize(obj)
+        return od[self._name]
+
+    def __set__(self, obj, value):
+        self._nx.__set__(obj, value)
+
+
 class BounceGraph(nx.DiGraph):
     """The bounce visibility graph: a :class:`networkx.DiGraph` that a notebook can draw.
 
@@ -509,6 +533,11 @@ class BounceGraph(nx.DiGraph):
     :func:`synth.navigate.arc_table` reads instead of walking every arc. Every query reads
     it as a plain ``DiGraph`` (copies and views lack the rows and are walked).
 
+    The arcs' attribute dicts (about 700 bytes and 2-4 µs an arc) are made on first use of
+    the adjacency, not by the build: a query that reads only the arc table, the arc count
+    and the successors or predecessors of a few segments (a widest plan) never pays for
+    them. What it then sees is what the adjacency holds (tested on every model).
+
     Examples
     --------
     >>> from synth.model_files import load_environment
@@ -516,6 +545,45 @@ class BounceGraph(nx.DiGraph):
     >>> isinstance(G, nx.DiGraph), G._repr_png_()[:4]
     (True, b'\\x89PNG')
     """
+
+    _adj = _LazyAdjacency(nx.DiGraph.__dict__["_adj"])
+    _succ = _LazyAdjacency(nx.DiGraph.__dict__["_succ"])
+    _pred = _LazyAdjacency(nx.DiGraph.__dict__["_pred"])
+
+    def _arrays(self):
+        return self.__dict__.get("_pending")
+
+    def number_of_edges(self, u=None, v=None) -> int:
+        p = self._arrays()
+        if p is not None and u is None and v is None:
+            return len(p.ai)
+        return super().number_of_edges(u, v)
+
+    def size(self, weight=None):
+        p = self._arrays()
+        if p is not None and weight is None:
+            return len(p.ai)
+        return super().size(weight)
+
+    def successors(self, n):
+        p = self._arrays()
+        if p is None:
+            return super().successors(n)
+        if n not in self._node:
+            raise nx.NetworkXError(f"The node {n} is not in the digraph.")
+        a, b = p.out_at[n], p.out_at[n + 1]
+        return iter(p.aj[p.out_order[a:b]].tolist())
+
+    neighbors = successors
+
+    def predecessors(self, n):
+        p = self._arrays()
+        if p is None:
+            return super().predecessors(n)
+        if n not in self._node:
+            raise nx.NetworkXError(f"The node {n} is not in the digraph.")
+        a, b = p.in_at[n], p.in_at[n + 1]
+        return iter(p.ai[p.in_order[a:b]].tolist())
 
     def _repr_png_(self) -> bytes | None:
         """The partition and the safe graph (Figs. 11 and 10), drawn by :mod:`synth.plot`."""
@@ -532,18 +600,30 @@ class BounceGraph(nx.DiGraph):
                 f"{self.number_of_edges()} arcs)")
 
 
+@dataclass
+class _Pending:
+    """The arcs of a :class:`BounceGraph` whose attribute dicts are not made yet: arc k runs
+    ``ai[k] -> aj[k]`` (in the order the adjacency is filled) with ``psi[k]`` and side code
+    ``code[k]``; ``one`` (arcs, lo, hi) the arcs with one interval, ``multi`` the others'
+    interval tuples; ``out_order``/``out_at`` and ``in_order``/``in_at`` index the arcs by
+    source and by target (stable: in fill order)."""
+
+    ai: np.ndarray
+    aj: np.ndarray
+    psi: np.ndarray
+    code: np.ndarray
+    one: tuple
+    multi: dict
+    out_order: np.ndarray
+    out_at: np.ndarray
+    in_order: np.ndarray
+    in_at: np.ndarray
+
+
 def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,
     hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from."""
-    # Tens of thousands of small dicts: the cyclic garbage collector would rescan them all
-    # several times while they are made, for nothing (none of them forms a cycle).
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        G = _assemble(part, ai, aj, ci, cj, lo, hi)
-    finally:
-        if gc_was:
-            gc.enable()
+    G = _assemble(part, ai, aj, ci, cj, lo, hi)
     # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
     # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
     nx.freeze(G)
@@ -551,13 +631,15 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
 
 
 def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
-    """The networkx graph from arc and certified-interval arrays."""
+    """The networkx graph from arc and certified-interval arrays (its arcs' dicts pending)."""
     m = part.n_segments
     # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
     # those tuples cost as much as the arcs' own dicts). Candidates come in groups per arc, in
     # the order the passes produced them; a stable sort keeps that order within an arc.
     arc_key = ai * m + aj
-    iv_of: list = [None] * len(ai)
+    z = np.zeros(0, dtype=np.int64)
+    one_iv: tuple = (z, np.zeros(0), np.zeros(0))
+    multi: dict = {}
     if len(ci):
         ck = np.asarray(ci, dtype=np.int64) * m + np.asarray(cj, dtype=np.int64)
         order = np.argsort(ck, kind="stable")
@@ -570,27 +652,25 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         where = np.searchsorted(arc_key, ck[starts], sorter=srt)
         where = np.minimum(where, len(ai) - 1)
         hit = arc_key[srt[where]] == ck[starts]
-        pairs = list(zip(np.asarray(lo)[order].tolist(), np.asarray(hi)[order].tolist(),
-                         strict=True))
+        lo_o, hi_o = np.asarray(lo)[order], np.asarray(hi)[order]
         arc, s0, s1 = srt[where[hit]], starts[hit], ends[hit]
         one = s1 - s0 == 1                      # most arcs: one interval, nothing to sort
-        for a, k in zip(arc[one].tolist(), s0[one].tolist(), strict=True):
-            iv_of[a] = (pairs[k],)
+        one_iv = (arc[one], lo_o[s0[one]], hi_o[s0[one]])
         for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
                              strict=True):
-            iv_of[a] = tuple(sorted(_pareto(pairs[k0:k1]), key=lambda v: v[0] - v[1]))
+            pairs = list(zip(lo_o[k0:k1].tolist(), hi_o[k0:k1].tolist(), strict=True))
+            multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
         # The safe arcs as rows (arc, interval), for synth.navigate.arc_table: one-interval
         # arcs straight from the arrays, the others from their tuples (widest first).
-        a1, k1_ = arc[one], s0[one]
-        multi = [(a, iv) for a in arc[~one].tolist() for iv in iv_of[a]]
-        ru = np.concatenate([ai[a1], ai[[a for a, _ in multi]].astype(np.int64)])
-        rv = np.concatenate([aj[a1], aj[[a for a, _ in multi]].astype(np.int64)])
-        rlo = np.concatenate([np.asarray(lo)[order][k1_], [iv[0] for _, iv in multi]])
-        rhi = np.concatenate([np.asarray(hi)[order][k1_], [iv[1] for _, iv in multi]])
+        rows_m = [(a, iv) for a, ivs in multi.items() for iv in ivs]
+        ma = np.array([a for a, _ in rows_m], dtype=np.int64)
+        ru = np.concatenate([ai[one_iv[0]], ai[ma]]).astype(np.int64)
+        rv = np.concatenate([aj[one_iv[0]], aj[ma]]).astype(np.int64)
+        rlo = np.concatenate([one_iv[1], [iv[0] for _, iv in rows_m]])
+        rhi = np.concatenate([one_iv[2], [iv[1] for _, iv in rows_m]])
         by = np.lexsort((rv, ru))               # stable: an arc's rows keep their order
         safe_rows = (ru[by], rv[by], rlo[by], rhi[by])
     else:
-        z = np.zeros(0, dtype=np.int64)
         safe_rows = (z, z, np.zeros(0), np.zeros(0))
     G = BounceGraph(partition=part, environment=part.env)
     G._safe_rows = safe_rows
@@ -613,22 +693,51 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     with np.errstate(divide="ignore", invalid="ignore"):
         xstar = jx - jy * djx / djy
     code = np.where(par, 2, np.where(xstar < 0.5 * part.seg_length[ai], 0, 1))
+    out_order = np.argsort(ai, kind="stable")
+    in_order = np.argsort(aj, kind="stable")
+    nodes = np.arange(m + 1)
+    # Set last: adding the nodes above filled their (empty) adjacency dicts.
+    G.__dict__["_pending"] = _Pending(
+        ai=ai, aj=aj, psi=psi, code=code, one=one_iv, multi=multi, out_order=out_order,
+        out_at=np.searchsorted(ai[out_order], nodes), in_order=in_order,
+        in_at=np.searchsorted(aj[in_order], nodes))
+    return G
+
+
+def _materialize(G: BounceGraph) -> None:
+    """Fill the pending arcs' attribute dicts into the adjacency (once, on first use)."""
+    od = G.__dict__
+    p: _Pending = od.pop("_pending")
+    iv_of: list = [None] * len(p.ai)
+    for a, lo, hi in zip(p.one[0].tolist(), p.one[1].tolist(), p.one[2].tolist(),
+                         strict=True):
+        iv_of[a] = ((lo, hi),)
+    for a, iv in p.multi.items():
+        iv_of[a] = iv
     names = ("left", "right", "parallel")
     # The adjacency dicts are filled directly: add_edges_from's per-arc checks and dict
     # merges cost a third of the assembly on tens of thousands of arcs, for arcs that are
     # new, distinct and between existing nodes by construction. The insertion order is the
-    # same, so the graph equals the add_edges_from one (tested against it).
-    succ, pred = G._succ, G._pred
-    for a, b, p, sd, iv in zip(ai.tolist(), aj.tolist(), psi.tolist(), code.tolist(), iv_of,
-                               strict=True):
-        if iv is None:
-            data = {SIDE: names[sd], PSI: p, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
-        else:
-            w = iv[0]
-            data = {SIDE: names[sd], PSI: p, INTERVALS: iv, INTERVAL: w, WIDTH: w[1] - w[0]}
-        succ[a][b] = data
-        pred[b][a] = data
-    return G
+    # same, so the graph equals the add_edges_from one (tested against it). Tens of
+    # thousands of small dicts: the cyclic garbage collector would rescan them all several
+    # times while they are made, for nothing (none of them forms a cycle).
+    succ, pred = od["_succ"], od["_pred"]
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for a, b, ps, sd, iv in zip(p.ai.tolist(), p.aj.tolist(), p.psi.tolist(),
+                                    p.code.tolist(), iv_of, strict=True):
+            if iv is None:
+                data = {SIDE: names[sd], PSI: ps, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
+            else:
+                w = iv[0]
+                data = {SIDE: names[sd], PSI: ps, INTERVALS: iv, INTERVAL: w,
+                        WIDTH: w[1] - w[0]}
+            succ[a][b] = data
+            pred[b][a] = data
+    finally:
+        if gc_was:
+            gc.enable()
 
 
 def safe_graph(G: nx.DiGraph) -> nx.DiGraph:

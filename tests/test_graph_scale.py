@@ -494,3 +494,62 @@ def test_assembled_safe_rows_equal_a_walk_over_the_arcs():
     got, want = G._safe_rows, _walk_rows(G)
     assert all(np.array_equal(x, y) for x, y in zip(got, want, strict=True))
     assert multi == 2
+
+
+# ----------------------------------------------------------- arcs' dicts made on first use
+def _pending(G) -> bool:
+    return "_pending" in G.__dict__
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_pending_graph_answers_what_its_adjacency_holds(name):
+    """Before its arcs' dicts are made, the graph's arc count and every segment's successors
+    and predecessors (in order) are those its filled adjacency then gives, and a missing
+    node is refused in both states."""
+    import networkx as nx
+
+    G = bounce_graph(load_environment(name), workers=1)
+    assert _pending(G)
+    before = (G.number_of_edges(), G.size(), str(G), repr(G),
+              [list(G.successors(n)) for n in G], [list(G.predecessors(n)) for n in G])
+    with pytest.raises(nx.NetworkXError):
+        G.successors(len(G))
+    assert _pending(G)
+    after = (len(G.edges), nx.DiGraph.size(G), str(G), repr(G),
+             [list(nx.DiGraph.successors(G, n)) for n in G],
+             [list(nx.DiGraph.predecessors(G, n)) for n in G])
+    assert not _pending(G)
+    assert before == after and before[0] > 0
+    assert (G.number_of_edges(), [list(G.successors(n)) for n in G]) == (before[0], before[4])
+    with pytest.raises(nx.NetworkXError):
+        G.predecessors(-1)
+
+
+def test_widest_plans_leave_the_arcs_pending():
+    """A widest plan between whole segments and one between pieces read the arc table and a
+    few segments' neighbours only: the arcs' dicts are never made, and the plans are those
+    made on a graph whose dicts are (and on a plain networkx copy, walked)."""
+    import pickle
+
+    import networkx as nx
+
+    from synth.navigate import plan_navigation
+
+    env = load_environment("office")
+    G = bounce_graph(env, workers=1)
+    L = [G.nodes[n]["length"] for n in G]
+    queries = [(0, 9), ((3, 0.0, L[3] / 2), (12, L[12] / 4, 3 * L[12] / 4)), (5, 2),
+               ((7, L[7] / 4, 3 * L[7] / 4), (1, L[1] / 4, 3 * L[1] / 4))]
+    got = [plan_navigation(G, s, t, objective="widest") for s, t in queries]
+    assert _pending(G)
+    H = pickle.loads(pickle.dumps(G))              # a stored graph stays pending
+    assert _pending(H) and H.number_of_edges() == G.number_of_edges()
+    H.edges                                         # noqa: B018  (fills the dicts)
+    assert not _pending(H)
+    plain = nx.DiGraph(H)
+    for q, p in zip(queries, got, strict=True):
+        for other in (H, plain):
+            o = plan_navigation(other, *q, objective="widest")
+            assert (o.found, o.path, o.intervals) == (p.found, p.path, p.intervals), q
+    assert sum(p.found for p in got) >= 2
+    assert_same_graph(H, bounce_graph(env, workers=1))
