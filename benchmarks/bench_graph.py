@@ -3,8 +3,10 @@
 Prints, per case (seeded random star polygons n = 10 ... 320, the paper's worst-case family
 §4.0.1, a 253-vertex ``map_bigpoly`` from the reference corpus or a generated rooms polygon of
 that size when the corpus is absent, and the shared warehouse map when present): the time of
-Algorithm 1 and of the graph on one worker, the numbers of segments, arcs and safe arcs, the
-cost per arc, peak traced memory per arc, today's time (the pre-issue-12 all-pairs partition
+Algorithm 1 and of the graph on one worker (its arcs' networkx attribute dicts are made on
+first use: "dicts s" is that first fill, which the widest-plan queries never pay), the numbers
+of segments, arcs and safe arcs, the cost per arc, peak traced memory per arc (the build,
+without the dicts), today's time (the pre-issue-12 all-pairs partition
 and graph, ``synth.partitioning._visible_pairs_all`` and ``synth.graph._bounce_graph(sweep=False)``)
 in the same run, and the speed-up of 2 workers over 1. Then the growth exponents of graph time
 fitted against arcs and against segments (log-log least squares).
@@ -65,7 +67,8 @@ def measure(env, reps, old_max_segments, memory):
     for _ in range(reps):
         part, tp = timed(lambda: partition(env))
         G, tg = timed(lambda p=part: bounce_graph(p, workers=1, max_arcs=None))
-        best = (tp, tg) if best is None or tp + tg < sum(best) else best
+        _, tf = timed(lambda g=G: g._succ)      # the arcs' dicts, made on first use
+        best = (tp, tg, tf) if best is None or tp + tg < best[0] + best[1] else best
     st = graph_stats(G)
     del G
     _, t2 = timed(lambda: bounce_graph(part, workers=2, max_arcs=None))
@@ -81,7 +84,8 @@ def measure(env, reps, old_max_segments, memory):
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
     est = estimate_arcs(part) if part.n_segments >= 1000 else None
-    return {"partition_s": best[0], "graph_s": best[1], "two_s": t2, "old_s": old, "est": est,
+    return {"partition_s": best[0], "graph_s": best[1], "fill_s": best[2], "two_s": t2,
+            "old_s": old, "est": est,
             "peak_mb": None if peak is None else peak / 2**20, "segments": st.n_segments,
             "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
@@ -250,7 +254,7 @@ def main() -> None:
     if args.only:
         cases = [c for c in cases if args.only in c[0]]
     print(f"{'case':>20} {'n':>5} {'segs':>6} {'arcs':>8} {'safe':>7} {'part s':>7} "
-          f"{'graph s':>8} {'us/arc':>7} {'peak MB':>8} {'B/arc':>6} {'today s':>8} "
+          f"{'graph s':>8} {'dicts s':>7} {'us/arc':>7} {'peak MB':>8} {'B/arc':>6} {'today s':>8} "
           f"{'before s':>8} {'x2 wrk':>6}", flush=True)
     rows = []
     for name, env, spec in cases:
@@ -291,8 +295,9 @@ def main() -> None:
         mem = (f"{r['peak_mb']:8.1f} {r['peak_mb'] * 2**20 / max(r['arcs'], 1):6.0f}"
                if r["peak_mb"] is not None else f"{'-':>8} {'-':>6}")
         two = f"{r['graph_s'] / r['two_s']:>6.2f}" if r["two_s"] else f"{'-':>6}"
+        fill = f"{r['fill_s']:>7.3f}" if r.get("fill_s") is not None else f"{'-':>7}"
         print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {r['arcs']:>8} "
-              f"{r['safe_arcs']:>7} {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} "
+              f"{r['safe_arcs']:>7} {r['partition_s']:>7.3f} {r['graph_s']:>8.3f} {fill} "
               f"{1e6 * tot / max(r['arcs'], 1):>7.1f} {mem} {old} {bef} {two}", flush=True)
     for name, _env, r in rows:
         if r.get("est") is not None:

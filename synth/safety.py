@@ -517,17 +517,22 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     cand_t = [np.arange(len(T))]
     cand_lo = [R]
     cand_hi = [np.maximum(L, np.where(below, ll, -inf).max(axis=1, initial=-inf))]
-    if fr.any():
-        order = np.argsort(-rr, axis=1)
-        rs = np.take_along_axis(rr, order, axis=1)
-        ls = np.take_along_axis(ll, order, axis=1)
+    fr_rows = np.nonzero(fr.any(axis=1))[0]
+    if len(fr_rows):
+        # Only rows with a free blocker add candidates; each row is sorted on its own, so
+        # sorting those rows alone gives their orders bit for bit.
+        rr_f, ll_f = rr[fr_rows], ll[fr_rows]
+        order = np.argsort(-rr_f, axis=1)
+        rs = np.take_along_axis(rr_f, order, axis=1)
+        ls = np.take_along_axis(ll_f, order, axis=1)
         # suffix max of l over positions strictly after q (their r lies below rs[q])
         suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
-        suf = np.concatenate([suf[:, 1:], np.full((len(T), 1), -inf)], axis=1)
-        q_t, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]))
+        suf = np.concatenate([suf[:, 1:], np.full((len(fr_rows), 1), -inf)], axis=1)
+        q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[fr_rows, None]))
+        q_t = fr_rows[q_f]
         cand_t.append(q_t)
-        cand_lo.append(rs[q_t, q_c])
-        cand_hi.append(np.maximum(L[q_t], suf[q_t, q_c]))
+        cand_lo.append(rs[q_f, q_c])
+        cand_hi.append(np.maximum(L[q_t], suf[q_f, q_c]))
     ct = np.concatenate(cand_t)
     clo = np.concatenate(cand_lo)
     chi = np.concatenate(cand_hi)

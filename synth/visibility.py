@@ -306,7 +306,11 @@ def _band_pairs(A, B, px, qx, qy, band: float, near: float = 0.0):
     come from the same rounded vectors (edge end minus foot, and far end minus foot) as the
     callers' cross products, so the angles bound those products' signs.
     """
-    fx, g_of = np.unique(px, return_inverse=True)                # distinct feet: the groups
+    # The feet's runs are the groups (rows come source by source: a few runs; a value seen
+    # in two runs makes two groups, which changes no pair).
+    new_run = np.concatenate([[True], px[1:] != px[:-1]])
+    g_of = np.cumsum(new_run) - 1
+    fx = px[new_run]
     G, nb = len(fx), _SIDE_BINS
     w = np.pi / nb
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
