@@ -571,8 +571,7 @@ class BounceGraph(nx.DiGraph):
             return super().successors(n)
         if n not in self._node:
             raise nx.NetworkXError(f"The node {n} is not in the digraph.")
-        a, b = p.out_at[n], p.out_at[n + 1]
-        return iter(p.aj[p.out_order[a:b]].tolist())
+        return iter(p.successors(n))
 
     neighbors = successors
 
@@ -582,8 +581,7 @@ class BounceGraph(nx.DiGraph):
             return super().predecessors(n)
         if n not in self._node:
             raise nx.NetworkXError(f"The node {n} is not in the digraph.")
-        a, b = p.in_at[n], p.in_at[n + 1]
-        return iter(p.ai[p.in_order[a:b]].tolist())
+        return iter(p.predecessors(n))
 
     def _repr_png_(self) -> bytes | None:
         """The partition and the safe graph (Figs. 11 and 10), drawn by :mod:`synth.plot`."""
@@ -600,24 +598,31 @@ class BounceGraph(nx.DiGraph):
                 f"{self.number_of_edges()} arcs)")
 
 
-@dataclass
 class _Pending:
     """The arcs of a :class:`BounceGraph` whose attribute dicts are not made yet: arc k runs
-    ``ai[k] -> aj[k]`` (in the order the adjacency is filled) with ``psi[k]`` and side code
-    ``code[k]``; ``one`` (arcs, lo, hi) the arcs with one interval, ``multi`` the others'
-    interval tuples; ``out_order``/``out_at`` and ``in_order``/``in_at`` index the arcs by
-    source and by target (stable: in fill order)."""
+    ``ai[k] -> aj[k]`` (in the order the adjacency is filled); ``one`` (arcs, lo, hi) the arcs
+    with one interval, ``multi`` the others' interval tuples. Their sides and directions are
+    computed when the dicts are made; ``by_source``/``by_target`` (made on first use) index
+    the arcs by source and by target, in fill order."""
 
-    ai: np.ndarray
-    aj: np.ndarray
-    psi: np.ndarray
-    code: np.ndarray
-    one: tuple
-    multi: dict
-    out_order: np.ndarray
-    out_at: np.ndarray
-    in_order: np.ndarray
-    in_at: np.ndarray
+    def __init__(self, part, ai, aj, one, multi):
+        self.part, self.ai, self.aj, self.one, self.multi = part, ai, aj, one, multi
+        self._index: dict = {}
+
+    def _by(self, key: np.ndarray, name: str):
+        if name not in self._index:
+            order = np.argsort(key, kind="stable")
+            at = np.searchsorted(key[order], np.arange(self.part.n_segments + 1))
+            self._index[name] = (order, at)
+        return self._index[name]
+
+    def successors(self, n: int) -> list:
+        order, at = self._by(self.ai, "out")
+        return self.aj[order[at[n] : at[n + 1]]].tolist()
+
+    def predecessors(self, n: int) -> list:
+        order, at = self._by(self.aj, "in")
+        return self.ai[order[at[n] : at[n + 1]]].tolist()
 
 
 def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
@@ -660,16 +665,20 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
                              strict=True):
             pairs = list(zip(lo_o[k0:k1].tolist(), hi_o[k0:k1].tolist(), strict=True))
             multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
-        # The safe arcs as rows (arc, interval), for synth.navigate.arc_table: one-interval
-        # arcs straight from the arrays, the others from their tuples (widest first).
-        rows_m = [(a, iv) for a, ivs in multi.items() for iv in ivs]
-        ma = np.array([a for a, _ in rows_m], dtype=np.int64)
-        ru = np.concatenate([ai[one_iv[0]], ai[ma]]).astype(np.int64)
-        rv = np.concatenate([aj[one_iv[0]], aj[ma]]).astype(np.int64)
-        rlo = np.concatenate([one_iv[1], [iv[0] for _, iv in rows_m]])
-        rhi = np.concatenate([one_iv[2], [iv[1] for _, iv in rows_m]])
-        by = np.lexsort((rv, ru))               # stable: an arc's rows keep their order
-        safe_rows = (ru[by], rv[by], rlo[by], rhi[by])
+        # The safe arcs as rows (arc, interval), for synth.navigate.arc_table, sorted by arc:
+        # the groups already are (their key is the arc's), so each group gives its rows in
+        # place, one-interval arcs straight from the arrays, the others from their tuples
+        # (widest first).
+        counts = np.ones(len(arc), dtype=np.int64)
+        counts[~one] = [len(multi[a]) for a in arc[~one].tolist()]
+        key = np.repeat(ck[s0], counts)
+        rlo, rhi = np.repeat(lo_o[s0], counts), np.repeat(hi_o[s0], counts)
+        at = np.cumsum(counts) - counts
+        for a, k in zip(arc[~one].tolist(), at[~one].tolist(), strict=True):
+            ivs = multi[a]
+            rlo[k : k + len(ivs)] = [iv[0] for iv in ivs]
+            rhi[k : k + len(ivs)] = [iv[1] for iv in ivs]
+        safe_rows = (key // m, key % m, rlo, rhi)
     else:
         safe_rows = (z, z, np.zeros(0), np.zeros(0))
     G = BounceGraph(partition=part, environment=part.env)
@@ -678,6 +687,16 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
                    length=float(part.seg_length[s]), edge=int(part.seg_edge[s]),
                    ring=int(part.seg_ring[s]))
+    # Set last: adding the nodes above filled their (empty) adjacency dicts.
+    G.__dict__["_pending"] = _Pending(part=part, ai=ai, aj=aj, one=one_iv, multi=multi)
+    return G
+
+
+def _materialize(G: BounceGraph) -> None:
+    """Fill the pending arcs' attribute dicts into the adjacency (once, on first use)."""
+    od = G.__dict__
+    p: _Pending = od.pop("_pending")
+    part, ai, aj = p.part, p.ai, p.aj
     d = part.seg_end - part.seg_start
     ang = np.arctan2(d[:, 1], d[:, 0])
     psi = np.angle(np.exp(1j * (ang[aj] - ang[ai])))
@@ -693,22 +712,7 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     with np.errstate(divide="ignore", invalid="ignore"):
         xstar = jx - jy * djx / djy
     code = np.where(par, 2, np.where(xstar < 0.5 * part.seg_length[ai], 0, 1))
-    out_order = np.argsort(ai, kind="stable")
-    in_order = np.argsort(aj, kind="stable")
-    nodes = np.arange(m + 1)
-    # Set last: adding the nodes above filled their (empty) adjacency dicts.
-    G.__dict__["_pending"] = _Pending(
-        ai=ai, aj=aj, psi=psi, code=code, one=one_iv, multi=multi, out_order=out_order,
-        out_at=np.searchsorted(ai[out_order], nodes), in_order=in_order,
-        in_at=np.searchsorted(aj[in_order], nodes))
-    return G
-
-
-def _materialize(G: BounceGraph) -> None:
-    """Fill the pending arcs' attribute dicts into the adjacency (once, on first use)."""
-    od = G.__dict__
-    p: _Pending = od.pop("_pending")
-    iv_of: list = [None] * len(p.ai)
+    iv_of: list = [None] * len(ai)
     for a, lo, hi in zip(p.one[0].tolist(), p.one[1].tolist(), p.one[2].tolist(),
                          strict=True):
         iv_of[a] = ((lo, hi),)
@@ -725,8 +729,8 @@ def _materialize(G: BounceGraph) -> None:
     gc_was = gc.isenabled()
     gc.disable()
     try:
-        for a, b, ps, sd, iv in zip(p.ai.tolist(), p.aj.tolist(), p.psi.tolist(),
-                                    p.code.tolist(), iv_of, strict=True):
+        for a, b, ps, sd, iv in zip(ai.tolist(), aj.tolist(), psi.tolist(), code.tolist(),
+                                    iv_of, strict=True):
             if iv is None:
                 data = {SIDE: names[sd], PSI: ps, INTERVALS: (), INTERVAL: None, WIDTH: 0.0}
             else:
