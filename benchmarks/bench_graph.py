@@ -14,9 +14,11 @@ fitted against arcs and against segments (log-log least squares).
 Targets (single worker): map_bigpoly-sized input under 1.5 s, star n = 80 under 0.5 s,
 n = 320 under 8 s, the warehouse under 10 s.
 
-The warehouse is built with the default ``max_arcs``: when the sweep's estimate exceeds it,
-the time to the refusal and the estimate are printed instead, beside the time of the fast
-refusal (map import + partition + the sampled estimate of :func:`synth.graph_size.check_size`).
+The warehouse is built with the default ``max_arcs`` (peak traced memory beside it; its
+arcs' dicts are not made: over ``synth.graph.FILL_MAX_ARCS``); when the sweep's estimate
+exceeds it, the time to the refusal and the estimate are printed instead. The fast refusal
+(map import + partition + the sampled estimate of :func:`synth.graph_size.check_size`) is
+timed at ``--max-arcs 12,000,000``.
 The warehouse imported coarser (``import_map(path, simplify=0.09, min_area=0.03)``) is then
 estimated and built with no limit on one worker, in a fresh process (time, peak resident
 memory). Cases of 1,000 segments or more also print :func:`synth.graph_size.estimate_arcs`'s
@@ -45,7 +47,7 @@ import numpy as np
 import synth
 from synth.errors import InvalidQueryError
 from synth.generate import random_star, rooms_and_corridors, worst_case
-from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, bounce_graph, graph_stats
+from synth.graph import _bounce_graph, bounce_graph, graph_stats
 from synth.graph_size import check_size, estimate_arcs
 from synth.model_files import load_environment
 from synth.partitioning import _partition, _visible_pairs_all, partition
@@ -123,37 +125,41 @@ def before(path, spec):
     return float(out[0])
 
 
+#: The fast refusal is shown at this limit (the default before the arcs' dicts were made on
+#: first use), below the warehouse's arcs.
+REFUSE_AT = 12_000_000
+
+
 def measure_refusable(path):
-    """The warehouse: the fast refusal (map import + partition + sampled estimate,
-    :func:`synth.graph_size.check_size`) beside today's (partition + the exact candidate
-    sweep), or the graph when it fits the default max_arcs."""
+    """The warehouse: the fast refusal at ``REFUSE_AT`` (map import + partition + sampled
+    estimate, :func:`synth.graph_size.check_size`), then the graph with the default
+    max_arcs on one worker (or its refusal)."""
     t0 = time.perf_counter()
     env = load_environment(path)
     part = partition(env)
     tp = time.perf_counter() - t0
     fast = None
     try:
-        check_size(part, DEFAULT_MAX_ARCS)
+        check_size(part, REFUSE_AT)
     except InvalidQueryError as exc:
         fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
-    import synth.graph as graph_module
-
-    sampled_check = graph_module.check_size
-    graph_module.check_size = lambda part, max_arcs: None  # time the exact sweep's refusal
+    tracemalloc.start()
     t0 = time.perf_counter()
     try:
         G = bounce_graph(part, workers=1)
     except InvalidQueryError as exc:
-        refused_s = time.perf_counter() - t0
+        tracemalloc.stop()
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
-                "refused_s": refused_s, "sampled": sampled_arcs(part), **(fast or {})}
-    finally:
-        graph_module.check_size = sampled_check
+                "refused_s": time.perf_counter() - t0, "sampled": sampled_arcs(part),
+                **(fast or {})}
     tg = time.perf_counter() - t0
-    st = graph_stats(G)
-    return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
-            "segments": st.n_segments, "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs,
-            **(fast or {})}
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    # From the arrays: graph_stats would make the arcs' dicts, refused past FILL_MAX_ARCS.
+    u, v = G._safe_rows[:2]
+    return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None,
+            "peak_mb": peak / 2**20, "segments": part.n_segments, "arcs": G.number_of_edges(),
+            "safe_arcs": len(np.unique(u * part.n_segments + v)), **(fast or {})}
 
 
 #: The coarse warehouse in a fresh process: its estimate, then its graph on one worker with
@@ -264,14 +270,15 @@ def main() -> None:
             r = measure_refusable(wh)
             r["before_s"] = b
             rows.append((name, env, r))
+            print(f"# {name}: at --max-arcs {REFUSE_AT:,}, "
+                  + (f"refused {r['fast_s']:.2f} s after the start (import + partition + "
+                     f"estimate): {r['fast']}" if "fast" in r else "no fast refusal"),
+                  flush=True)
             if "refused" in r:
-                fast = (f"fast refusal after {r['fast_s']:.2f} s (import + partition + "
-                        f"estimate)" if "fast" in r else "no fast refusal")
-                print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} {fast}; exact refusal "
-                      f"after {r['partition_s']:.2f} s import + partition + "
-                      f"{r['refused_s']:.2f} s sizing (before: {bef.strip()} s)", flush=True)
-                print(f"# {name} fast: {r.get('fast', '-')}", flush=True)
-                print(f"# {name} exact: {r['refused']}", flush=True)
+                print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} refused at the default "
+                      f"max_arcs after {r['partition_s']:.2f} s import + partition + "
+                      f"{r['refused_s']:.2f} s (before: {bef.strip()} s)", flush=True)
+                print(f"# {name}: {r['refused']}", flush=True)
                 print(f"# {name}: {r['sampled']}", flush=True)
                 continue
         elif name == "warehouse coarse":

@@ -68,10 +68,16 @@ _WORKER_CTX = None
 #: directions of a pair in one call, so two workers pay only on large graphs
 #: (benchmarks/bench_graph.py: 0.6-0.99x of one worker up to 1,306 segments, 1.09x at 2,913).
 PARALLEL_MIN_SEGMENTS = 2500
-#: Default bound on the arcs of one build: ~10-11 GiB at the ~850-930 B per arc a built
-#: graph takes at its peak (networkx attribute dicts and interval tuples; measured by
-#: ``benchmarks/bench_graph.py``), leaving room on a 24 GiB machine for the queries.
-DEFAULT_MAX_ARCS = 12_000_000
+#: Default bound on the arcs of one build: ~8 GiB at the ~200 B per arc a build takes at its
+#: peak with the arcs' dicts pending (the default-import warehouse, 17.3M arcs: 3.3 GB peak
+#: resident), leaving room on a 24 GiB machine for the queries.
+DEFAULT_MAX_ARCS = 40_000_000
+#: The arcs' networkx attribute dicts (made on first use, :class:`BounceGraph`) take about
+#: this many bytes an arc beyond the build's arrays; a graph with more than
+#: ``FILL_MAX_ARCS`` arcs refuses to make them (~8 GiB) rather than swap: the queries that
+#: read the arc table answer on it, the others say so in one line. None: no limit.
+FILL_BYTES_PER_ARC = 700
+FILL_MAX_ARCS: int | None = 12_000_000
 
 
 def _pass1(ctx, i: int):
@@ -693,8 +699,16 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
 
 
 def _materialize(G: BounceGraph) -> None:
-    """Fill the pending arcs' attribute dicts into the adjacency (once, on first use)."""
+    """Fill the pending arcs' attribute dicts into the adjacency (once, on first use);
+    refused (:class:`InvalidQueryError`, the graph left pending) past ``FILL_MAX_ARCS``."""
     od = G.__dict__
+    n = len(od["_pending"].ai)
+    if FILL_MAX_ARCS is not None and n > FILL_MAX_ARCS:
+        raise InvalidQueryError(
+            f"this query reads the bounce graph's {n:,} arcs through networkx, whose "
+            f"attribute dicts would take about {n * FILL_BYTES_PER_ARC / 2**30:.0f} GiB (over "
+            f"{FILL_MAX_ARCS:,} arcs): use an objective that reads the arc table (fewest, "
+            f"widest, total-width, constant) or simplify the map")
     p: _Pending = od.pop("_pending")
     part, ai, aj = p.part, p.ai, p.aj
     d = part.seg_end - part.seg_start

@@ -553,3 +553,25 @@ def test_widest_plans_leave_the_arcs_pending():
             assert (o.found, o.path, o.intervals) == (p.found, p.path, p.intervals), q
     assert sum(p.found for p in got) >= 2
     assert_same_graph(H, bounce_graph(env, workers=1))
+
+
+def test_filling_past_the_limit_is_refused_in_one_line(monkeypatch, capsys):
+    """Past FILL_MAX_ARCS a query that needs networkx's arc dicts stops with one line (exit
+    2) and leaves the graph pending; a widest plan, which reads the arc table, still works."""
+    import synth.graph as graph_module
+    from synth.cli import main
+    from synth.errors import InvalidQueryError
+    from synth.navigate import plan_navigation
+
+    monkeypatch.setattr(graph_module, "FILL_MAX_ARCS", 100)
+    G = bounce_graph(load_environment("office"), workers=1)
+    assert G.number_of_edges() > 100
+    with pytest.raises(InvalidQueryError, match="simplify the map"):
+        G.edges                                    # noqa: B018
+    assert _pending(G)
+    assert plan_navigation(G, 0, 9, objective="widest").found
+    code = main(["analyze", "office", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "over 100 arcs" in err, err
+    monkeypatch.setattr(graph_module, "FILL_MAX_ARCS", None)
+    assert main(["analyze", "office", "--quiet"]) == 0

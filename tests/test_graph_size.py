@@ -191,15 +191,18 @@ def warehouse():
 
 
 def test_warehouse_is_refused_fast_by_its_estimate(warehouse):
-    assert warehouse.n_segments > SAMPLE_MIN_SEGMENTS
+    # At the limit the default was before the arcs' dicts were made on first use (the
+    # warehouse's ~17M arcs now fit the default).
+    limit = 12_000_000
+    assert warehouse.n_segments > SAMPLE_MIN_SEGMENTS and limit < DEFAULT_MAX_ARCS
     with pytest.raises(InvalidQueryError) as info:
-        check_size(warehouse, DEFAULT_MAX_ARCS)
+        check_size(warehouse, limit)
     msg = str(info.value)
     assert "\n" not in msg
     got = re.search(r"about ([\d,]+) arcs \(at least ([\d,]+) at 99.9 % confidence", msg)
     assert got, msg
     est, low = (int(g.replace(",", "")) for g in got.groups())
-    assert DEFAULT_MAX_ARCS < low <= est
+    assert limit < low <= est
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ def add_graph_options(p: argparse.ArgumentParser, *, cache: bool = True) -> None
                             "(cache: $SYNTH_CACHE or ~/.cache/synth)")
     p.add_argument("--max-arcs", type=int, default=DEFAULT_MAX_ARCS, metavar="N",
                    help=f"refuse environments whose graph would exceed N arcs "
-                        f"(default {DEFAULT_MAX_ARCS:,}, about 11 GiB; refused early when a "
+                        f"(default {DEFAULT_MAX_ARCS:,}, about 8 GiB; refused early when a "
                         f"sampled lower bound on the arcs is over N)")
     add_quiet(p)
 
