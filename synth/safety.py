@@ -310,6 +310,12 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
     """
     dst_edges = np.asarray(dst_edges, dtype=np.int64)
     vertices = np.asarray(vertices, dtype=np.int64)
+    return _sides_of(env, src_edge, dst_edges[:, None], vertices[None])
+
+
+def _sides_of(env: Environment, src_edge: int, dst_edges: np.ndarray, vertices: np.ndarray):
+    """:func:`blocker_sides` for broadcastable arrays of target edges and vertex ids: (k, 1)
+    and (1, n) for the table, or two (p,) arrays for p (target, vertex) pairs."""
     ring_i = env.edge_ring[src_edge]
     off = env.ring_offsets
     vring = env.edge_ring                         # vertex v starts edge v: the same ring
@@ -317,10 +323,9 @@ def blocker_sides(env: Environment, src_edge: int, dst_edges, vertices
     kw = vertices - off[vring[vertices]]          # local index per vertex
     es = src_edge - off[ring_i]
     ej = dst_edges - off[vring[dst_edges]]
-    same = (vring[dst_edges] == ring_i)[:, None] & (vring[vertices][None] == ring_i)
-    Nr = N[None]
-    dw = (kw[None] - es) % Nr
-    dj_ = (ej[:, None] - es) % Nr
+    same = (vring[dst_edges] == ring_i) & (vring[vertices] == ring_i)
+    dw = (kw - es) % N
+    dj_ = (ej - es) % N
     right = same & (dw > 0) & (dw <= dj_)
     return right, same & ~right, ~same
 
@@ -490,7 +495,83 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
 
 def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     """Pareto-maximal safe intervals in cot coordinates: blockers with forced sides (same
-    ring: the chains of DESIGN §3) or free (other rings: either side, one class each)."""
+    ring: the chains of DESIGN §3) or free (other rings: either side, one class each).
+
+    Evaluated on the (target, blocker) pairs of ``inh`` only (a few per target), with the
+    table's expressions element by element; the rows with a free blocker are laid out as
+    table rows for their sort, as :func:`_candidates_dense` (the reference) sorts them."""
+    k = len(T)
+    inf = np.inf
+    r, c = np.nonzero(inh)
+    right, left, free = _sides_of(env, e_s, t_edge[T][r], vsel[c])
+    wy = W[c, 1]                                     # blockers lie above the line (> tol)
+    xh = x_hi[r] if np.ndim(x_hi) else x_hi
+    xl = x_lo[r] if np.ndim(x_lo) else x_lo
+    r_w = (W[c, 0] - xh) / wy
+    l_w = (W[c, 0] - xl) / wy
+    rj, lj_ = _target_cots(x_lo, x_hi, j0, j1, tol)
+    Rb = np.full(k, inf)
+    np.minimum.at(Rb, r[right], r_w[right])
+    R = np.minimum(rj, Rb)
+    Lb = np.full(k, -inf)
+    np.maximum.at(Lb, r[left], l_w[left])
+    L = np.maximum(lj_, Lb)
+    # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
+    # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
+    below = free & (r_w < R[r])
+    Hb = np.full(k, -inf)
+    np.maximum.at(Hb, r[below], l_w[below])
+    cand_t = [np.arange(k)]
+    cand_lo = [R]
+    cand_hi = [np.maximum(L, Hb)]
+    fr_rows = np.unique(r[free])
+    if len(fr_rows):
+        # Only rows with a free blocker add candidates; each row is sorted on its own, so
+        # sorting those rows alone, as table rows, gives their orders bit for bit.
+        at = np.searchsorted(fr_rows, r[free])
+        rr_f = np.full((len(fr_rows), len(W)), -inf)
+        ll_f = np.full((len(fr_rows), len(W)), -inf)
+        rr_f[at, c[free]] = r_w[free]
+        ll_f[at, c[free]] = l_w[free]
+        q_f, q_lo, q_hi = _free_candidates(rr_f, ll_f, R[fr_rows], L[fr_rows])
+        cand_t.append(fr_rows[q_f])
+        cand_lo.append(q_lo)
+        cand_hi.append(q_hi)
+    ct = np.concatenate(cand_t)
+    clo = np.concatenate(cand_lo)
+    chi = np.concatenate(cand_hi)
+    good = clo > chi
+    return ct[good], clo[good], chi[good]
+
+
+def _target_cots(x_lo, x_hi, j0, j1, tol):
+    """Per target, the cot bounds its own ends put on a beam from [x_lo, x_hi]."""
+    inf = np.inf
+    y0 = np.where(j0[:, 1] > tol, j0[:, 1], 1.0)
+    y1 = np.where(j1[:, 1] > tol, j1[:, 1], 1.0)
+    rj = np.where(j0[:, 1] > tol, (j0[:, 0] - x_hi) / y0,
+                  np.where(j0[:, 0] > x_hi - tol, inf, -inf))
+    lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
+                   np.where(j1[:, 0] < x_lo + tol, -inf, inf))
+    return rj, lj_
+
+
+def _free_candidates(rr, ll, R, L):
+    """The candidates the free blockers add, rows of (r, l) tables (-inf: not a free
+    blocker): per row, c_lo = r of each free blocker below R, with c_hi the largest l of
+    the free blockers whose r lies below it. Returns (row, c_lo, c_hi)."""
+    order = np.argsort(-rr, axis=1)
+    rs = np.take_along_axis(rr, order, axis=1)
+    ls = np.take_along_axis(ll, order, axis=1)
+    # suffix max of l over positions strictly after q (their r lies below rs[q])
+    suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
+    suf = np.concatenate([suf[:, 1:], np.full((len(rr), 1), -np.inf)], axis=1)
+    q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]))
+    return q_f, rs[q_f, q_c], np.maximum(L[q_f], suf[q_f, q_c])
+
+
+def _candidates_dense(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
+    """:func:`_candidates` on the whole (targets x vertices) table: the reference."""
     right, left, free = blocker_sides(env, e_s, t_edge[T], vsel)
     wy = np.where(W[:, 1] > tol, W[:, 1], np.nan)
     if np.ndim(x_hi):                                # per target: (targets x vertices)
@@ -500,17 +581,10 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
         r_w = ((W[:, 0] - x_hi) / wy)[None]
         l_w = ((W[:, 0] - x_lo) / wy)[None]
     inf = np.inf
-    y0 = np.where(j0[:, 1] > tol, j0[:, 1], 1.0)
-    y1 = np.where(j1[:, 1] > tol, j1[:, 1], 1.0)
-    rj = np.where(j0[:, 1] > tol, (j0[:, 0] - x_hi) / y0,
-                  np.where(j0[:, 0] > x_hi - tol, inf, -inf))
-    lj_ = np.where(j1[:, 1] > tol, (j1[:, 0] - x_lo) / y1,
-                   np.where(j1[:, 0] < x_lo + tol, -inf, inf))
+    rj, lj_ = _target_cots(x_lo, x_hi, j0, j1, tol)
     R = np.minimum(rj, np.where(inh & right, r_w, inf).min(axis=1, initial=inf))
     L = np.maximum(lj_, np.where(inh & left, l_w, -inf).max(axis=1, initial=-inf))
     fr = inh & free
-    # Pareto-maximal (c_lo, c_hi): free blockers with r_w >= c_lo pass on the right, the
-    # others on the left.  Candidates: c_lo = R, and c_lo = r_w of each free blocker below R.
     rr = np.where(fr, r_w, -inf)
     ll = np.where(fr, l_w, -inf)
     below = rr < R[:, None]
@@ -519,20 +593,10 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     cand_hi = [np.maximum(L, np.where(below, ll, -inf).max(axis=1, initial=-inf))]
     fr_rows = np.nonzero(fr.any(axis=1))[0]
     if len(fr_rows):
-        # Only rows with a free blocker add candidates; each row is sorted on its own, so
-        # sorting those rows alone gives their orders bit for bit.
-        rr_f, ll_f = rr[fr_rows], ll[fr_rows]
-        order = np.argsort(-rr_f, axis=1)
-        rs = np.take_along_axis(rr_f, order, axis=1)
-        ls = np.take_along_axis(ll_f, order, axis=1)
-        # suffix max of l over positions strictly after q (their r lies below rs[q])
-        suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
-        suf = np.concatenate([suf[:, 1:], np.full((len(fr_rows), 1), -inf)], axis=1)
-        q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[fr_rows, None]))
-        q_t = fr_rows[q_f]
-        cand_t.append(q_t)
-        cand_lo.append(rs[q_f, q_c])
-        cand_hi.append(np.maximum(L[q_t], suf[q_f, q_c]))
+        q_f, q_lo, q_hi = _free_candidates(rr[fr_rows], ll[fr_rows], R[fr_rows], L[fr_rows])
+        cand_t.append(fr_rows[q_f])
+        cand_lo.append(q_lo)
+        cand_hi.append(q_hi)
     ct = np.concatenate(cand_t)
     clo = np.concatenate(cand_lo)
     chi = np.concatenate(cand_hi)

@@ -1,8 +1,8 @@
 """The graph build's culls change no bit: the angular-bin form of the hull-side crossing test
-equals the dense (2, k, e) test, and the blockers found in the wedge's y bands equal the dense
-(targets x vertices) test, on random and deliberately degenerate configurations, inside every
-graph build of the models and a corpus sample, and on a sample of the shared warehouse map's
-sources."""
+equals the dense (2, k, e) test, the blockers found in the wedge's y bands and the candidate
+intervals found from the blocker pairs equal the dense (targets x vertices) tests, on random
+and deliberately degenerate configurations, inside every graph build of the models and a
+corpus sample, and on a sample of the shared warehouse map's sources."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from synth.model_files import load_environment, model_names
 
 _BINNED, _DENSE, _BOXED = V._sides_crossed, V._sides_crossed_dense, S._blockers_boxed
 _SIGHT = V._sightline_clear
+_CAND = S._candidates
 
 
 def _both(A, B, own, x_lo, x_hi, j0, j1, tol, allowed=None):
@@ -186,7 +187,14 @@ def _checked(monkeypatch):
         seen["sightlines"] += 1
         return want
 
-    seen["blockers"] = seen["sightlines"] = 0
+    def candidates(*args):
+        got, want = _CAND(*args), S._candidates_dense(*args)
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+        seen["candidates"] += len(want[0])
+        return want
+
+    seen["blockers"] = seen["sightlines"] = seen["candidates"] = 0
+    monkeypatch.setattr(S, "_candidates", candidates)
     monkeypatch.setattr(V, "_sightline_clear", sightline)
     monkeypatch.setattr(V, "_sides_crossed", both)
     monkeypatch.setattr(S, "_blockers_boxed", boxed)
@@ -198,6 +206,7 @@ def test_bins_equal_the_dense_test_inside_every_model_graph(monkeypatch):
     for name in model_names():
         bounce_graph(load_environment(name), workers=1)
     assert seen["calls"] > 20 and seen["blockers"] > 20 and seen["sightlines"] > 20
+    assert seen["candidates"] > 1000
 
 
 def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
@@ -205,6 +214,7 @@ def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
     for path in sorted((reference_dir / "models").glob("*.json"))[::9]:
         bounce_graph(load_environment(path), workers=1, max_arcs=None)
     assert seen["calls"] > 20 and seen["blockers"] > 20 and seen["sightlines"] > 20
+    assert seen["candidates"] > 1000
 
 
 WAREHOUSE = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "warehouse.yaml"
@@ -228,3 +238,4 @@ def test_bins_equal_the_dense_test_on_warehouse_sources(monkeypatch):
     for grp in _runs(part.seg_edge, srcs, np.diff(up.indptr)[srcs].tolist()):
         _pass1_batch(ctx, [srcs[q] for q in grp])
     assert seen["calls"] > 10 and seen["blockers"] > 10 and seen["sightlines"] > 10
+    assert seen["candidates"] > 1000
