@@ -137,7 +137,7 @@ def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:
     """
     out: dict[int, np.ndarray] = {}
     S, T = env.edge_start, env.edge_end
-    for e in sorted({int(x) for x in np.atleast_1d(edges)}):
+    for e in np.unique(np.asarray(edges, dtype=np.int64)).tolist():
         p0 = S[e]
         t = (T[e] - p0) / env.edge_length[e]
         others = np.array([g for g in range(env.n_edges) if g != e], dtype=np.int64)
@@ -191,17 +191,21 @@ def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
     stretch of the target (:func:`landing_exclusions`), the bound moves to the heading of
     the stretch's far end (the right one beyond it, the left one before it); an unbounded
     stretch leaves nothing. Rows, corners and stretches in one pass: (row, stretch) pairs of
-    the row's target edge, at most one stretch holding u (they are disjoint)."""
+    the row's target edge, at most one stretch holding u (they are disjoint). ``excl`` is
+    :func:`landing_exclusions`' dict or its :func:`_exclusion_table`."""
     lo, hi = lo.copy(), hi.copy()
     n = len(lo)
-    counts = np.array([len(excl[int(e)]) for e in j], dtype=np.int64)
+    cnt, first, flat = _exclusion_table(excl) if isinstance(excl, dict) else excl
+    j = np.asarray(j, dtype=np.int64)
+    counts = cnt[j]
     live = (counts > 0) & (lo < hi)
     if not live.any():
         return lo, hi
     counts = np.where(live, counts, 0)
     row = np.repeat(np.arange(n), counts)
-    ex = np.concatenate([excl[int(e)] for e, c in zip(j, counts, strict=True) if c]
-                        ) if counts.sum() else np.zeros((0, 2))
+    # Each row's stretches in their order, rows in theirs: flat[first[j] + 0, 1, ...].
+    at = np.arange(len(row)) - np.repeat(np.cumsum(counts) - counts, counts)
+    ex = flat[first[j][row] + at]
     killed = np.zeros(n, dtype=bool)
     bound = {}
     for which, px, th in (("r", x1, lo.copy()), ("l", x0, hi.copy())):
@@ -230,6 +234,20 @@ def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
     lo = np.where(killed, math.pi, lo)
     hi = np.where(killed, 0.0, hi)
     return lo, hi
+
+
+def _exclusion_table(excl: dict):
+    """:func:`landing_exclusions`' dict as arrays indexed by edge id: stretch count, index of
+    the first stretch in ``flat``, and ``flat`` (k, 2), every edge's stretches in order."""
+    size = max(excl, default=-1) + 1
+    cnt = np.zeros(size, dtype=np.int64)
+    for e, iv in excl.items():
+        cnt[e] = len(iv)
+    first = np.cumsum(cnt) - cnt
+    flat = np.zeros((int(cnt.sum()), 2))
+    for e, iv in excl.items():
+        flat[first[e]: first[e] + len(iv)] = iv
+    return cnt, first, flat
 
 
 def _heading(px, x, y):
@@ -287,7 +305,12 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
 
 def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -> None:
     """:func:`_vertex_bounds` on ``rows`` with the vertices ``X``, ``Y`` in their frame
-    (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated."""
+    (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated.
+    ``strip`` (one row of vertices): :func:`_bind_pairs` on the (row, vertex) pairs that
+    :func:`_strip_pairs` keeps, instead of the (rows x vertices) matrices."""
+    if strip and X.shape[0] == 1:
+        _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, tol, D, low, high)
+        return
     x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
     beyond = (Y > -D) & ((X < x0[:, None] - tol) | (X > x1[:, None] + tol))
     front = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None] > tol
@@ -309,6 +332,71 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -
         ddx = dx[row, col]
         yc = Yc[0, c] if c is not None else Yc[row, col]
         yy = Y[0, c] if c is not None else Y[row, col]
+        th = np.arctan2(yc, ddx)
+        r = np.hypot(yy, ddx)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if sign > 0:
+                ok = th <= ray[row] + 1e-12
+                need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
+            else:
+                ok = th >= ray[row] - 1e-12
+                need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
+        (np.maximum if sign > 0 else np.minimum).at(out, rows[row[ok]], need[ok])
+
+
+def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
+    """A superset of the (row, vertex) pairs whose side value
+    ``sign * ((X - px) * sn - Yc * cs)``, as :func:`_bind_pairs` rounds it, lies in
+    (lo_b, hi_b).
+
+    |side - mid| for every pair is one float32 matrix product (s, -c, -p s - mid) x
+    (X, Yc, 1), mid the middle of the range, compared with its half width widened by a bound
+    on the difference: the float32 inputs and each of the product's multiplications and
+    sums are off by at most 2^-24 relative to the sum of the terms' magnitudes, at most
+    |X| + |Yc| + |px| + |mid| (|sn|, |cs| <= 1), and the float64 value by far less; six such
+    roundings stay below 4e-7 of that sum, so a margin of 1e-6 of it (and 1e-30 for
+    underflow) keeps every pair the float64 test can keep, in any summation order.
+    Coordinates beyond 1e30 (float32 overflow) keep every pair.
+    """
+    mid, half = 0.5 * (lo_b + hi_b), 0.5 * (hi_b - lo_b)
+    m = float(np.abs(X).max(initial=0.0) + np.abs(Yc).max(initial=0.0)
+              + np.abs(px).max(initial=0.0) + abs(mid) + half)
+    n = len(X)
+    if not m < 1e30:
+        return np.repeat(np.arange(len(px)), n), np.tile(np.arange(n), len(px))
+    A = np.empty((3, n), dtype=np.float32)
+    A[0], A[1], A[2] = X, Yc, 1.0
+    B = np.empty((len(px), 3), dtype=np.float32)
+    B[:, 0], B[:, 1], B[:, 2] = sign * sn, -sign * cs, -sign * (px * sn) - mid
+    S = B @ A                                           # side - mid, (rows, vertices)
+    np.abs(S, out=S)
+    flat = np.flatnonzero(S < np.float32(half + 1e-6 * m + 1e-30))
+    row = flat // n
+    return row, flat - row * n
+
+
+def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
+    """:func:`_bind` with ``strip`` for vertices ``X``, ``Y`` (n,) shared by all ``rows``:
+    the same tests and bounds, value for value, on the pairs :func:`_strip_pairs` keeps
+    (a superset of those the strip test keeps); the others cannot pass the strip test, and
+    the maximum (minimum) over the kept pairs is the same whatever their order."""
+    x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
+    Yc = np.maximum(Y, 0.0)
+    # The strip test's lower limit -1e-9 (|dx| + Yc) - tol is at least this (|dx| is at
+    # most (|X| + |px|)(1 + 2^-52)).
+    span = float(np.abs(X).max(initial=0.0) + Yc.max(initial=0.0))
+    for px, ray, sign, out in ((x1, lo0, 1.0, low), (x0, hi0, -1.0, high)):
+        sn, cs = np.sin(ray), np.cos(ray)
+        lo_b = -1e-9 * 1.000001 * (span + float(np.abs(px).max(initial=0.0))) - tol
+        row, col = _strip_pairs(X, Yc, px, sn, cs, sign, lo_b, _STRIP * D + tol)
+        Xp, Yp, Ycp = X[col], Y[col], Yc[col]
+        ddx = Xp - px[row]
+        side = sign * (ddx * sn[row] - Ycp * cs[row])
+        beyond = (Yp > -D) & ((Xp < x0[row] - tol) | (Xp > x1[row] + tol))
+        front = (Xp - J[row, 0]) * nj[row, 0] + (Yp - J[row, 1]) * nj[row, 1] > tol
+        keep = (((Yp > tol) | beyond) & front & (side < _STRIP * D + tol)
+                & (side > -1e-9 * (np.abs(ddx) + Ycp) - tol))
+        row, ddx, yc, yy = row[keep], ddx[keep], Ycp[keep], Yp[keep]
         th = np.arctan2(yc, ddx)
         r = np.hypot(yy, ddx)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -353,8 +441,8 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
     if D <= 0 or K == 0:
         return lo, hi
     tol = env.tolerance
-    excl = landing_exclusions(env, te, D)
-    step = 1024
+    excl = _exclusion_table(landing_exclusions(env, te, D))
+    step = 8192  # rows are independent: the step only bounds the batch's memory
     for c0 in range(0, K, step):
         sl = slice(c0, min(K, c0 + step))
         i, j = se[sl], te[sl]
