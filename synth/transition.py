@@ -248,10 +248,24 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     if not blockers:
         return ok
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
-    # Only rows still safe need the blocker tests, and only the vertices and edges near the
-    # beam can fail them: both tests run on the (row, vertex) and (row, edge) pairs that
-    # _near_beam keeps, with the dense version's arithmetic element by element.
     live = np.nonzero(ok)[0]
+    if _REFERENCE_BLOCKERS:
+        return ok & _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r,
+                                        deg_l, live, tol)
+    return ok & _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol)
+
+
+#: Run the blocker tests of :func:`beam_is_safe` as they were first written (pairs from
+#: dense box tests, every test on every pair): the reference the tests compare with.
+_REFERENCE_BLOCKERS = False
+
+
+def _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r, deg_l, live,
+                        tol) -> np.ndarray:
+    """The blocker tests of :func:`beam_is_safe` on the rows ``live``: (K,) bool, False for
+    a row a vertex or an edge blocks (the reference :func:`_blockers_pass` equals)."""
+    K = len(i)
+    ok = np.ones(K, dtype=bool)
     rv, cv, re_, ce = _near_beam(f, quad, live, env, tol)
     bad = np.zeros(K, dtype=bool)
     if len(rv):
@@ -287,6 +301,146 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     return ok
 
 
+def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol) -> np.ndarray:
+    """The blocker tests of :func:`beam_is_safe` on the rows ``live``, with the answers of
+    :func:`_blockers_reference` bit for bit: (K,) bool, False for a row a vertex or an edge
+    blocks.
+
+    The same (row, vertex) and (row, edge) pairs (:func:`_box_pairs`: the dense box test
+    on ranges of sorted coordinates), the same float expressions on each pair, with these
+    changes that cannot change a row's answer: a row fails when any pair fails it, so each
+    test runs only on the pairs that passed the earlier ones, and the edge tests only on
+    rows no vertex blocked and, per side, whose corner is not degenerate (those pass it);
+    terms of one row (side vectors, lengths) are computed per row and gathered; and points
+    are moved into a frame once per source edge (:func:`_frame_points`), by the same
+    expression as per pair.
+    """
+    K = len(i)
+    ok = np.ones(K, dtype=bool)
+    if len(live) == 0:
+        return ok
+    x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
+    V = env.vertices
+    r, c = _box_pairs(x0, x1, y0, y1, V[:, 0], V[:, 0], V[:, 1], V[:, 1])
+    rv, cv = live[r], c
+    if len(rv):
+        vx, vy = _frame_points(f, i, live, rv, cv, V)
+        keep = vy > tol
+        rv, cv, vx, vy = rv[keep], cv[keep], vx[keep], vy[keep]
+        for e in range(4):
+            p0 = quad[:, e]
+            d = quad[:, (e + 1) % 4] - p0
+            ln = np.hypot(d[:, 0], d[:, 1])
+            thr = -tol * ln
+            cross = d[rv, 0] * (vy - p0[rv, 1]) - d[rv, 1] * (vx - p0[rv, 0])
+            keep = cross >= thr[rv]
+            rv, cv, vx, vy = rv[keep], cv[keep], vx[keep], vy[keep]
+        nj = np.stack([-tj[rv, 1], tj[rv, 0]], -1)
+        vp = np.stack([vx, vy], -1)
+        off_j = np.abs(np.sum((vp - j0[rv]) * nj, axis=-1)) > tol
+        ok[rv[off_j]] = False
+    # Edges crossing the two side segments (the edges carrying s and j excepted).
+    S, E = env.edge_start, env.edge_end
+    rows = np.flatnonzero(ok[live])
+    if len(rows) == 0:
+        return ok
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    r, ce = _box_pairs(x0[rows], x1[rows], y0[rows], y1[rows], ex0, ex1, ey0, ey1)
+    re_ = live[rows][r]
+    keep = (ce != i[re_]) & (ce != j[re_])
+    re_, ce = re_[keep], ce[keep]
+    if len(re_) == 0:
+        return ok
+    a = quad[:, 0]
+    b = quad[:, 1]
+    h_r, h_l = quad[:, 2], quad[:, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p0, p1, deg in ((b, h_r, deg_r), (a, h_l, deg_l)):
+            keep = ok[re_] & ~deg[re_]
+            rr, cc = re_[keep], ce[keep]
+            e0x, e0y = _frame_points(f, i, live, rr, cc, S)
+            e1x, e1y = _frame_points(f, i, live, rr, cc, E)
+            dp = p1 - p0
+            lp = np.hypot(dp[:, 0], dp[:, 1])
+            d1 = (dp[rr, 0] * (e0y - p0[rr, 1]) - dp[rr, 1] * (e0x - p0[rr, 0])) / lp[rr]
+            d2 = (dp[rr, 0] * (e1y - p0[rr, 1]) - dp[rr, 1] * (e1x - p0[rr, 0])) / lp[rr]
+            keep = d1 * d2 < 0
+            rr, e0x, e0y, e1x, e1y = rr[keep], e0x[keep], e0y[keep], e1x[keep], e1y[keep]
+            dex, dey = e1x - e0x, e1y - e0y
+            le = np.maximum(np.hypot(dex, dey), 1e-300)
+            d3 = (dex * (p0[rr, 1] - e0y) - dey * (p0[rr, 0] - e0x)) / le
+            d4 = (dex * (p1[rr, 1] - e0y) - dey * (p1[rr, 0] - e0x)) / le
+            crosses = (d3 * d4 < 0) & (np.abs(d3) > tol) & (np.abs(d4) > tol)
+            ok[rr[crosses]] = False
+    return ok
+
+
+def _frame_points(f: Frame, i, live, rows, cols, pts):
+    """Point ``cols[k]`` of ``pts`` in frame ``rows[k]``, as :func:`_pair_frames` computes it
+    (the same subtraction and einsum, element by element), but once per source edge and
+    point when that is less work: every row of one source edge has the same frame."""
+    n = len(pts)
+    ue, first = np.unique(i[live], return_index=True)
+    if len(ue) * n > 4 * len(rows) + 4096:
+        return _pair_frames(f, rows, pts[cols])
+    rep = live[first]
+    rel = (pts[None, :, :] - f.origin[rep][:, None, :]).reshape(-1, 2)
+    tx = np.einsum("pd,pd->p", rel, np.repeat(f.tangent[rep], n, axis=0))
+    ty = np.einsum("pd,pd->p", rel, np.repeat(f.normal[rep], n, axis=0))
+    at = np.searchsorted(ue, i[rows]) * n + cols
+    return tx[at], ty[at]
+
+
+def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
+    """The (query, box) pairs with bx1 >= qx0, bx0 <= qx1, by1 >= qy0 and by0 <= qy1:
+    exactly the pairs of that dense test, in another order, from ranges of sorted box
+    coordinates.
+
+    On one axis the boxes at most W wide (W their 90th percentile width) sorted by their
+    low end: a box meeting [q0, q1] has its low end in [q0 - W, q1] (a margin of 1e-6 W +
+    1e-9 |q0| covers every rounding), a range of the sorted order; the wider boxes are
+    candidates for every query. Each query takes the axis with fewer candidates (a query
+    with a NaN bound takes every box), and the dense test's four comparisons on the
+    candidates keep the pairs.
+    """
+    nq, nb = len(qx0), len(bx0)
+    z = np.zeros(0, dtype=np.int64)
+    if nq == 0 or nb == 0:
+        return z, z
+    counts, ranges = [], []
+    for q0, q1, b0, b1 in ((qx0, qx1, bx0, bx1), (qy0, qy1, by0, by1)):
+        ext = b1 - b0
+        W = float(np.sort(ext)[int(0.9 * (nb - 1))])
+        wide = np.flatnonzero(ext > W)
+        short = np.flatnonzero(~(ext > W))
+        order = short[np.argsort(b0[short], kind="stable")]
+        keys = b0[order]
+        lo = q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
+        start = np.searchsorted(keys, lo, side="left")
+        end = np.maximum(np.searchsorted(keys, q1, side="right"), start)
+        counts.append(end - start + len(wide))
+        ranges.append((start, end, order, wide))
+    nan = np.isnan(qx0) | np.isnan(qx1) | np.isnan(qy0) | np.isnan(qy1)
+    use_x = counts[0] <= counts[1]
+    parts_r, parts_c = [], []
+    for sel, (start, end, order, wide) in ((use_x & ~nan, ranges[0]),
+                                           (~use_x & ~nan, ranges[1])):
+        q = np.flatnonzero(sel)
+        cnt = end[q] - start[q]
+        tot = int(cnt.sum())
+        off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        parts_r += [np.repeat(q, cnt), np.repeat(q, len(wide))]
+        parts_c += [order[np.repeat(start[q], cnt) + off], np.tile(wide, len(q))]
+    q = np.flatnonzero(nan)
+    parts_r.append(np.repeat(q, nb))
+    parts_c.append(np.tile(np.arange(nb), len(q)))
+    r = np.concatenate(parts_r)
+    c = np.concatenate(parts_c)
+    hit = (bx1[c] >= qx0[r]) & (bx0[c] <= qx1[r]) & (by1[c] >= qy0[r]) & (by0[c] <= qy1[r])
+    return r[hit], c[hit]
+
+
 #: Rows of a beam test whose quadrilateral has an angle this sharp, or a side this short
 #: (in length tolerances), are tested against every vertex and edge (no culling).
 _MIN_HALF_SINE, _MIN_SIDE_TOLS = 1e-6, 1e3
@@ -307,6 +461,21 @@ def _near_beam(f, quad, live, env, tol):
     z = np.zeros(0, dtype=np.int64)
     if len(live) == 0:
         return z, z, z, z
+    x0, x1, y0, y1 = _beam_boxes(f, quad, live, tol)
+    V = env.vertices
+    r, c = np.nonzero((V[None, :, 0] >= x0) & (V[None, :, 0] <= x1)
+                      & (V[None, :, 1] >= y0) & (V[None, :, 1] <= y1))
+    S, E = env.edge_start, env.edge_end
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    re_, ce = np.nonzero((ex1[None] >= x0) & (ex0[None] <= x1) & (ey1[None] >= y0)
+                         & (ey0[None] <= y1))
+    return live[r], c, live[re_], ce
+
+
+def _beam_boxes(f, quad, live, tol):
+    """World boxes (x0, x1, y0, y1), each (L, 1), outside which nothing can fail the blocker
+    tests of the beams ``live`` (:func:`_near_beam`)."""
     q = quad[live]
     nxt = np.roll(q, -1, axis=1)
     prv = np.roll(q, 1, axis=1)
@@ -326,15 +495,7 @@ def _near_beam(f, quad, live, env, tol):
     inf = np.where(prunable, margin, np.inf)[:, None]
     x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
     y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
-    V = env.vertices
-    r, c = np.nonzero((V[None, :, 0] >= x0) & (V[None, :, 0] <= x1)
-                      & (V[None, :, 1] >= y0) & (V[None, :, 1] <= y1))
-    S, E = env.edge_start, env.edge_end
-    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
-    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
-    re_, ce = np.nonzero((ex1[None] >= x0) & (ex0[None] <= x1) & (ey1[None] >= y0)
-                         & (ey0[None] <= y1))
-    return live[r], c, live[re_], ce
+    return x0, x1, y0, y1
 
 
 def _pair_frames(f: Frame, rows: np.ndarray, pts: np.ndarray):
