@@ -397,41 +397,43 @@ def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
     exactly the pairs of that dense test, in another order, from ranges of sorted box
     coordinates.
 
-    On one axis the boxes at most W wide (W their 90th percentile width) sorted by their
-    low end: a box meeting [q0, q1] has its low end in [q0 - W, q1] (a margin of 1e-6 W +
-    1e-9 |q0| covers every rounding), a range of the sorted order; the wider boxes are
-    candidates for every query. Each query takes the axis with fewer candidates (a query
-    with a NaN bound takes every box), and the dense test's four comparisons on the
-    candidates keep the pairs.
+    On one axis the boxes fall into width classes (up to their median, 80th, 95th
+    percentile and maximum width W), each sorted by its low end: a box of width at most W
+    meeting [q0, q1] has its low end in [q0 - W, q1] (a margin of 1e-6 W + 1e-9 |q0|
+    covers every rounding), a range of its class's order. Each query takes the axis with
+    fewer candidates (a query with a NaN bound takes every box), and the dense test's four
+    comparisons on the candidates keep the pairs.
     """
     nq, nb = len(qx0), len(bx0)
     z = np.zeros(0, dtype=np.int64)
     if nq == 0 or nb == 0:
         return z, z
-    counts, ranges = [], []
+    axes = []
     for q0, q1, b0, b1 in ((qx0, qx1, bx0, bx1), (qy0, qy1, by0, by1)):
         ext = b1 - b0
-        W = float(np.sort(ext)[int(0.9 * (nb - 1))])
-        wide = np.flatnonzero(ext > W)
-        short = np.flatnonzero(~(ext > W))
-        order = short[np.argsort(b0[short], kind="stable")]
-        keys = b0[order]
-        lo = q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
-        start = np.searchsorted(keys, lo, side="left")
-        end = np.maximum(np.searchsorted(keys, q1, side="right"), start)
-        counts.append(end - start + len(wide))
-        ranges.append((start, end, order, wide))
+        widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
+        level = np.searchsorted(widths, ext, side="left")   # ext <= widths[level]
+        classes, total = [], np.zeros(nq, dtype=np.int64)
+        for k, W in enumerate(widths.tolist()):
+            members = np.flatnonzero(level == k)
+            order = members[np.argsort(b0[members], kind="stable")]
+            keys = b0[order]
+            lo = q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
+            start = np.searchsorted(keys, lo, side="left")
+            end = np.maximum(np.searchsorted(keys, q1, side="right"), start)
+            classes.append((start, end, order))
+            total += end - start
+        axes.append((total, classes))
     nan = np.isnan(qx0) | np.isnan(qx1) | np.isnan(qy0) | np.isnan(qy1)
-    use_x = counts[0] <= counts[1]
+    use_x = axes[0][0] <= axes[1][0]
     parts_r, parts_c = [], []
-    for sel, (start, end, order, wide) in ((use_x & ~nan, ranges[0]),
-                                           (~use_x & ~nan, ranges[1])):
+    for sel, (_, classes) in ((use_x & ~nan, axes[0]), (~use_x & ~nan, axes[1])):
         q = np.flatnonzero(sel)
-        cnt = end[q] - start[q]
-        tot = int(cnt.sum())
-        off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        parts_r += [np.repeat(q, cnt), np.repeat(q, len(wide))]
-        parts_c += [order[np.repeat(start[q], cnt) + off], np.tile(wide, len(q))]
+        for start, end, order in classes:
+            cnt = end[q] - start[q]
+            off = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            parts_r.append(np.repeat(q, cnt))
+            parts_c.append(order[np.repeat(start[q], cnt) + off])
     q = np.flatnonzero(nan)
     parts_r.append(np.repeat(q, nb))
     parts_c.append(np.tile(np.arange(nb), len(q)))
