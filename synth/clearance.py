@@ -258,6 +258,9 @@ def _heading(px, x, y):
 #: Evaluate test 2's vertex bounds on every (row, vertex) pair (the reference the tests
 #: compare the strip-filtered evaluation with).
 _DENSE_VERTEX_BOUNDS = False
+#: Run the strip filter on (rows x vertices) matrices, as first written, instead of on the
+#: pairs :func:`_strip_pairs` keeps (the reference the tests compare with).
+_MATRIX_STRIP = False
 #: A vertex farther than this factor times D beside a corner ray (or clearly on its other
 #: side) cannot move that ray's bound: it is dropped before the trigonometry, which then
 #: runs on the thin strips along the two corner rays only.
@@ -308,7 +311,7 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -
     (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated.
     ``strip`` (one row of vertices): :func:`_bind_pairs` on the (row, vertex) pairs that
     :func:`_strip_pairs` keeps, instead of the (rows x vertices) matrices."""
-    if strip and X.shape[0] == 1:
+    if strip and X.shape[0] == 1 and not _MATRIX_STRIP:
         _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, tol, D, low, high)
         return
     x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]

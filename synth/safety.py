@@ -518,6 +518,8 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     it. Narrowing a safe interval keeps it safe; the exact bounds are from the whole piece,
     so the narrowed interval is a (slightly conservative) safe one for the shorter piece.
     """
+    from synth.transition import _beam_test  # here: the rest of this module is not mine
+
     lo0 = np.arctan2(1.0, c_lo)
     hi0 = np.arctan2(1.0, c_hi)
     D = env.clearance
@@ -530,19 +532,24 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     lo = lo0 + tols.rounding
     hi = hi0 - tols.rounding
     cert = np.zeros(len(lo), dtype=bool)
+    # A blocker that failed a candidate at one margin is tried first at the next
+    # (synth.transition._beam_test): the same answers, most retries decided by one pair.
+    witness = np.full(len(lo), -1, dtype=np.int64)
+    light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
     for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
         lo[todo] = lo0[todo] + margin
         hi[todo] = hi0[todo] - margin
-        step = 2048
-        light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
+        # Rows are independent: the step only bounds a batch's memory, which the clearance
+        # test's (rows x vertices) matrices make large.
+        step = 2048 if D > 0 else 8192
         for mask, full in ((light, False), (~light, True)):
             sel = todo[mask[todo]]
             for c0 in range(0, len(sel), step):
                 sl = sel[c0 : c0 + step]
-                cert[sl] = beam_is_safe(env, Piece(se[sl], sx0[sl], sx1[sl]),
-                                        Piece(te[sl], tu0[sl], tu1[sl]), lo[sl], hi[sl],
-                                        blockers=full)
+                cert[sl], witness[sl] = _beam_test(
+                    env, Piece(se[sl], sx0[sl], sx1[sl]), Piece(te[sl], tu0[sl], tu1[sl]),
+                    lo[sl], hi[sl], blockers=full, witness=witness[sl])
     return lo, hi, cert
 
 

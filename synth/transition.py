@@ -202,6 +202,20 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     >>> beam_is_safe(env, src, dst, [0.1, 0.1], [0.7, 0.9]).tolist()
     [True, False]
     """
+    return _beam_test(env, source, target, lo, hi, tol=tol, blockers=blockers)[0]
+
+
+def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
+               witness=None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`beam_is_safe`, and for every row a blocker that failed it (a witness).
+
+    ``witness`` (K,) int64, from an earlier test of the same rows with other actions (-1:
+    none): a vertex ``v`` is ``v``, side s (0 right, 1 left) crossed by edge ``e`` is
+    ``n_vertices + 2 e + s``. A row whose witness is among the pairs its box keeps and
+    fails it again fails without its other pairs (a row fails when any pair does), which
+    spares the retries of :func:`synth.safety._certify` most of their work. Returns
+    ``(ok, witness)``, the witness updated for the rows the blockers failed.
+    """
     src_edge, x_lo, x_hi = source
     dst_edge, u_lo, u_hi = target
     tol = env.tolerances.certify if tol is None else tol
@@ -237,27 +251,36 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
     a = np.stack([x_lo, np.zeros(K)], axis=-1)
     b = np.stack([x_hi, np.zeros(K)], axis=-1)
+    witness = (np.full(K, -1, dtype=np.int64) if witness is None
+               else np.array(witness, dtype=np.int64))
     if D > 0:  # tests 2 and 3 of synth.clearance, whatever ``blockers`` says
-        skip = np.zeros((K, env.n_edges), dtype=bool)
-        skip[np.arange(K), i] = True
-        skip[np.arange(K), j] = True
-        nj_ = np.stack([-tj[:, 1], tj[:, 0]], -1)
-        ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
-                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0, nj_, skip, D,
-                           tol)
+        # Only on the rows still safe (the others fail whatever these say; rows are
+        # independent, frames and distances element by element).
+        w = np.arange(K) if _REFERENCE else np.flatnonzero(ok)
+        if len(w):
+            skip = np.zeros((len(w), env.n_edges), dtype=bool)
+            skip[np.arange(len(w)), i[w]] = True
+            skip[np.arange(len(w)), j[w]] = True
+            nj_ = np.stack([-tj[w, 1], tj[w, 0]], -1)
+            fw = Frame(f.origin[w], f.tangent[w], f.normal[w])
+            ok[w] &= clearance_ok(_to_frames(fw, env.vertices), _to_frames(fw, env.edge_start),
+                                 _to_frames(fw, env.edge_end), a[w], b[w], h_r[w], h_l[w],
+                                 j0[w], nj_, skip, D, tol)
     if not blockers:
-        return ok
+        return ok, witness
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
     live = np.nonzero(ok)[0]
-    if _REFERENCE_BLOCKERS:
+    if _REFERENCE:
         return ok & _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r,
-                                        deg_l, live, tol)
-    return ok & _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol)
+                                        deg_l, live, tol), witness
+    passed = _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol, witness)
+    return ok & passed, witness
 
 
-#: Run the blocker tests of :func:`beam_is_safe` as they were first written (pairs from
-#: dense box tests, every test on every pair): the reference the tests compare with.
-_REFERENCE_BLOCKERS = False
+#: Run :func:`beam_is_safe` as first written: the clearance tests on every row, the blocker
+#: tests on pairs from dense box tests, every test on every pair, no witness. The reference
+#: the tests compare the fast path with.
+_REFERENCE = False
 
 
 def _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r, deg_l, live,
@@ -301,79 +324,120 @@ def _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r, deg_l
     return ok
 
 
-def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol) -> np.ndarray:
+def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
+                   witness) -> np.ndarray:
     """The blocker tests of :func:`beam_is_safe` on the rows ``live``, with the answers of
     :func:`_blockers_reference` bit for bit: (K,) bool, False for a row a vertex or an edge
-    blocks.
+    blocks; ``witness`` (:func:`_beam_test`) is read and updated in place.
 
     The same (row, vertex) and (row, edge) pairs (:func:`_box_pairs`: the dense box test
     on ranges of sorted coordinates), the same float expressions on each pair, with these
-    changes that cannot change a row's answer: a row fails when any pair fails it, so each
-    test runs only on the pairs that passed the earlier ones, and the edge tests only on
-    rows no vertex blocked and, per side, whose corner is not degenerate (those pass it);
-    terms of one row (side vectors, lengths) are computed per row and gathered; and points
-    are moved into a frame once per source edge (:func:`_frame_points`), by the same
-    expression as per pair.
+    changes that cannot change a row's answer, as a row fails when any of its pairs fails
+    it: a row whose witness is one of its pairs and fails again is decided by it; each test
+    runs only on the pairs that passed the earlier ones, and the edge tests only on rows no
+    vertex blocked and, per side, whose corner is not degenerate (those pass it); terms of
+    one row (side vectors, lengths) are computed per row and gathered; and points are moved
+    into a frame once per source edge (:func:`_frame_points`), by the same expression as
+    per pair.
     """
     K = len(i)
     ok = np.ones(K, dtype=bool)
     if len(live) == 0:
         return ok
     x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
-    V = env.vertices
-    r, c = _box_pairs(x0, x1, y0, y1, V[:, 0], V[:, 0], V[:, 1], V[:, 1])
-    rv, cv = live[r], c
-    if len(rv):
-        vx, vy = _frame_points(f, i, live, rv, cv, V)
-        keep = vy > tol
-        rv, cv, vx, vy = rv[keep], cv[keep], vx[keep], vy[keep]
-        for e in range(4):
-            p0 = quad[:, e]
-            d = quad[:, (e + 1) % 4] - p0
-            ln = np.hypot(d[:, 0], d[:, 1])
-            thr = -tol * ln
-            cross = d[rv, 0] * (vy - p0[rv, 1]) - d[rv, 1] * (vx - p0[rv, 0])
-            keep = cross >= thr[rv]
-            rv, cv, vx, vy = rv[keep], cv[keep], vx[keep], vy[keep]
-        nj = np.stack([-tj[rv, 1], tj[rv, 0]], -1)
-        vp = np.stack([vx, vy], -1)
-        off_j = np.abs(np.sum((vp - j0[rv]) * nj, axis=-1)) > tol
-        ok[rv[off_j]] = False
-    # Edges crossing the two side segments (the edges carrying s and j excepted).
-    S, E = env.edge_start, env.edge_end
-    rows = np.flatnonzero(ok[live])
-    if len(rows) == 0:
-        return ok
+    V, S, E = env.vertices, env.edge_start, env.edge_end
+    nv = len(V)
     ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
     ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
-    r, ce = _box_pairs(x0[rows], x1[rows], y0[rows], y1[rows], ex0, ex1, ey0, ey1)
-    re_ = live[rows][r]
+    sides = ((quad[:, 1], quad[:, 2], deg_r), (quad[:, 0], quad[:, 3], deg_l))
+    # Witnesses first: (position in live, vertex) and (position in live, edge, side).
+    w = witness[live]
+    k = np.flatnonzero((w >= 0) & (w < nv))
+    c = w[k]
+    k = k[(V[c, 0] >= x0[k]) & (V[c, 0] <= x1[k]) & (V[c, 1] >= y0[k]) & (V[c, 1] <= y1[k])]
+    if len(k):
+        rv, cv = live[k], w[k]
+        ok[rv[_vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol)]] = False
+    for side, (p0, p1, deg) in enumerate(sides):
+        k = np.flatnonzero((w >= nv) & ((w - nv) % 2 == side))
+        c = (w[k] - nv) // 2
+        rr = live[k]
+        k = k[(ex1[c] >= x0[k]) & (ex0[c] <= x1[k]) & (ey1[c] >= y0[k]) & (ey0[c] <= y1[k])
+              & (c != i[rr]) & (c != j[rr]) & ~deg[rr] & ok[rr]]
+        if len(k):
+            rr, cc = live[k], (w[k] - nv) // 2
+            ok[rr[_edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol)]] = False
+    todo = np.flatnonzero(ok[live])      # positions in live of rows still undecided
+    r, c = _box_pairs(x0[todo], x1[todo], y0[todo], y1[todo], V[:, 0], V[:, 0], V[:, 1],
+                      V[:, 1])
+    rv, cv = live[todo][r], c
+    if len(rv):
+        bad = _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol)
+        ok[rv[bad]] = False
+        witness[rv[bad]] = cv[bad]
+    # Edges crossing the two side segments (the edges carrying s and j excepted).
+    todo = todo[ok[live[todo]]]
+    if len(todo) == 0:
+        return ok
+    r, ce = _box_pairs(x0[todo], x1[todo], y0[todo], y1[todo], ex0, ex1, ey0, ey1)
+    re_ = live[todo][r]
     keep = (ce != i[re_]) & (ce != j[re_])
     re_, ce = re_[keep], ce[keep]
-    if len(re_) == 0:
-        return ok
-    a = quad[:, 0]
-    b = quad[:, 1]
-    h_r, h_l = quad[:, 2], quad[:, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for p0, p1, deg in ((b, h_r, deg_r), (a, h_l, deg_l)):
-            keep = ok[re_] & ~deg[re_]
-            rr, cc = re_[keep], ce[keep]
-            e0x, e0y = _frame_points(f, i, live, rr, cc, S)
-            e1x, e1y = _frame_points(f, i, live, rr, cc, E)
-            dp = p1 - p0
-            lp = np.hypot(dp[:, 0], dp[:, 1])
-            d1 = (dp[rr, 0] * (e0y - p0[rr, 1]) - dp[rr, 1] * (e0x - p0[rr, 0])) / lp[rr]
-            d2 = (dp[rr, 0] * (e1y - p0[rr, 1]) - dp[rr, 1] * (e1x - p0[rr, 0])) / lp[rr]
-            keep = d1 * d2 < 0
-            rr, e0x, e0y, e1x, e1y = rr[keep], e0x[keep], e0y[keep], e1x[keep], e1y[keep]
-            dex, dey = e1x - e0x, e1y - e0y
-            le = np.maximum(np.hypot(dex, dey), 1e-300)
-            d3 = (dex * (p0[rr, 1] - e0y) - dey * (p0[rr, 0] - e0x)) / le
-            d4 = (dex * (p1[rr, 1] - e0y) - dey * (p1[rr, 0] - e0x)) / le
-            crosses = (d3 * d4 < 0) & (np.abs(d3) > tol) & (np.abs(d4) > tol)
-            ok[rr[crosses]] = False
+    for side, (p0, p1, deg) in enumerate(sides):
+        keep = ok[re_] & ~deg[re_]
+        rr, cc = re_[keep], ce[keep]
+        if len(rr):
+            hit = _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol)
+            ok[rr[hit]] = False
+            witness[rr[hit]] = nv + 2 * cc[hit] + side
     return ok
+
+
+def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol) -> np.ndarray:
+    """Whether vertex ``cv[k]`` lies in the beam quadrilateral of row ``rv[k]`` (sides
+    included up to ``tol``, above the source, off the target's line): the reference's
+    expressions, each test on the pairs that passed the ones before."""
+    vx, vy = _frame_points(f, i, live, rv, cv, V)
+    idx = np.flatnonzero(vy > tol)
+    for e in (1, 3, 2, 0):               # the corner rays first: they cut the box most
+        p0 = quad[:, e]
+        d = quad[:, (e + 1) % 4] - p0
+        ln = np.hypot(d[:, 0], d[:, 1])
+        thr = -tol * ln
+        r, x, y = rv[idx], vx[idx], vy[idx]
+        cross = d[r, 0] * (y - p0[r, 1]) - d[r, 1] * (x - p0[r, 0])
+        idx = idx[cross >= thr[r]]
+    r = rv[idx]
+    nj = np.stack([-tj[r, 1], tj[r, 0]], -1)
+    vp = np.stack([vx[idx], vy[idx]], -1)
+    off_j = np.abs(np.sum((vp - j0[r]) * nj, axis=-1)) > tol
+    out = np.zeros(len(rv), dtype=bool)
+    out[idx[off_j]] = True
+    return out
+
+
+def _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol) -> np.ndarray:
+    """:func:`_proper_cross` of side segment p0 p1 of row ``rr[k]`` and edge ``cc[k]``, by
+    the same expressions (terms of a row computed per row), the second half of the test
+    only on the pairs that passed the first."""
+    e0x, e0y = _frame_points(f, i, live, rr, cc, S)
+    e1x, e1y = _frame_points(f, i, live, rr, cc, E)
+    dp = p1 - p0
+    lp = np.hypot(dp[:, 0], dp[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d1 = (dp[rr, 0] * (e0y - p0[rr, 1]) - dp[rr, 1] * (e0x - p0[rr, 0])) / lp[rr]
+        d2 = (dp[rr, 0] * (e1y - p0[rr, 1]) - dp[rr, 1] * (e1x - p0[rr, 0])) / lp[rr]
+        idx = np.flatnonzero(d1 * d2 < 0)
+        r = rr[idx]
+        ax, ay, bx, by = e0x[idx], e0y[idx], e1x[idx], e1y[idx]
+        dex, dey = bx - ax, by - ay
+        le = np.maximum(np.hypot(dex, dey), 1e-300)
+        d3 = (dex * (p0[r, 1] - ay) - dey * (p0[r, 0] - ax)) / le
+        d4 = (dex * (p1[r, 1] - ay) - dey * (p1[r, 0] - ax)) / le
+        crosses = (d3 * d4 < 0) & (np.abs(d3) > tol) & (np.abs(d4) > tol)
+    out = np.zeros(len(rr), dtype=bool)
+    out[idx[crosses]] = True
+    return out
 
 
 def _frame_points(f: Frame, i, live, rows, cols, pts):
