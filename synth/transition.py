@@ -256,8 +256,10 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
     if D > 0:  # tests 2 and 3 of synth.clearance, whatever ``blockers`` says
         # Only on the rows still safe (the others fail whatever these say; rows are
         # independent, frames and distances element by element).
-        w = np.arange(K) if _REFERENCE else np.flatnonzero(ok)
-        if len(w):
+        rows = np.arange(K) if _REFERENCE else np.flatnonzero(ok)
+        # Blocks of rows small enough for their (rows x vertices) matrices to stay in cache.
+        block = K if _REFERENCE else max(1, 65536 // max(1, len(env.vertices)))
+        for w in (rows[k: k + block] for k in range(0, len(rows), block)):
             skip = np.zeros((len(w), env.n_edges), dtype=bool)
             skip[np.arange(len(w)), i[w]] = True
             skip[np.arange(len(w)), j[w]] = True
@@ -462,11 +464,12 @@ def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
     coordinates.
 
     On one axis the boxes fall into width classes (up to their median, 80th, 95th
-    percentile and maximum width W), each sorted by its low end: a box of width at most W
-    meeting [q0, q1] has its low end in [q0 - W, q1] (a margin of 1e-6 W + 1e-9 |q0|
-    covers every rounding), a range of its class's order. Each query takes the axis with
-    fewer candidates (a query with a NaN bound takes every box), and the dense test's four
-    comparisons on the candidates keep the pairs.
+    percentile and maximum width W), each sorted by its low end b0: the range of b0 in
+    [q0 - W, q1] (a margin of 1e-6 W + 1e-9 |q0| covers every rounding) holds every box of
+    the class meeting [q0, q1] on that axis, and only boxes with b0 <= q1; for a class of
+    zero width (points: b1 = b0) the range of b0 in [q0, q1] is exact. Each query takes
+    the axis with fewer candidates (a query with a NaN bound takes every box), and the
+    comparisons the range does not settle keep the pairs.
     """
     nq, nb = len(qx0), len(bx0)
     z = np.zeros(0, dtype=np.int64)
@@ -482,29 +485,37 @@ def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
             members = np.flatnonzero(level == k)
             order = members[np.argsort(b0[members], kind="stable")]
             keys = b0[order]
-            lo = q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
+            lo = q0 if W == 0 else q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
             start = np.searchsorted(keys, lo, side="left")
             end = np.maximum(np.searchsorted(keys, q1, side="right"), start)
-            classes.append((start, end, order))
+            classes.append((start, end, order, W == 0))
             total += end - start
         axes.append((total, classes))
     nan = np.isnan(qx0) | np.isnan(qx1) | np.isnan(qy0) | np.isnan(qy1)
     use_x = axes[0][0] <= axes[1][0]
-    parts_r, parts_c = [], []
-    for sel, (_, classes) in ((use_x & ~nan, axes[0]), (~use_x & ~nan, axes[1])):
+    x = (qx0, qx1, bx0, bx1)
+    y = (qy0, qy1, by0, by1)
+    out_r, out_c = [], []
+    for sel, (_, classes), (q0, _q1, _b0, b1), (p0, p1, c0, c1) in (
+            (use_x & ~nan, axes[0], x, y), (~use_x & ~nan, axes[1], y, x)):
         q = np.flatnonzero(sel)
-        for start, end, order in classes:
+        for start, end, order, exact in classes:
             cnt = end[q] - start[q]
             off = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            parts_r.append(np.repeat(q, cnt))
-            parts_c.append(order[np.repeat(start[q], cnt) + off])
+            r = np.repeat(q, cnt)
+            c = order[np.repeat(start[q], cnt) + off]
+            hit = (c1[c] >= p0[r]) & (c0[c] <= p1[r])       # the other axis
+            if not exact:
+                hit &= b1[c] >= q0[r]
+            out_r.append(r[hit])
+            out_c.append(c[hit])
     q = np.flatnonzero(nan)
-    parts_r.append(np.repeat(q, nb))
-    parts_c.append(np.tile(np.arange(nb), len(q)))
-    r = np.concatenate(parts_r)
-    c = np.concatenate(parts_c)
+    r = np.repeat(q, nb)
+    c = np.tile(np.arange(nb), len(q))
     hit = (bx1[c] >= qx0[r]) & (bx0[c] <= qx1[r]) & (by1[c] >= qy0[r]) & (by0[c] <= qy1[r])
-    return r[hit], c[hit]
+    out_r.append(r[hit])
+    out_c.append(c[hit])
+    return np.concatenate(out_r), np.concatenate(out_c)
 
 
 #: Rows of a beam test whose quadrilateral has an angle this sharp, or a side this short
