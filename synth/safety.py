@@ -535,6 +535,9 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     # A blocker that failed a candidate at one margin is tried first at the next
     # (synth.transition._beam_test): the same answers, most retries decided by one pair.
     witness = np.full(len(lo), -1, dtype=np.int64)
+    # A row with no witness of its own tries the last one found for its target edge (any
+    # pair may be tried: the test checks that it is one of the row's pairs).
+    recent = np.full(env.n_edges, -1, dtype=np.int64)
     light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
     for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
@@ -542,14 +545,20 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
         hi[todo] = hi0[todo] - margin
         # Rows are independent: the step only bounds a batch's memory, which the clearance
         # test's (rows x vertices) matrices make large.
-        step = 2048 if D > 0 else 8192
         for mask, full in ((light, False), (~light, True)):
+            step = (2048 if D > 0 else 8192) // (8 if full else 1)
             sel = todo[mask[todo]]
             for c0 in range(0, len(sel), step):
                 sl = sel[c0 : c0 + step]
+                w = witness[sl]
+                if full:
+                    w = np.where(w >= 0, w, recent[te[sl]])
                 cert[sl], witness[sl] = _beam_test(
                     env, Piece(se[sl], sx0[sl], sx1[sl]), Piece(te[sl], tu0[sl], tu1[sl]),
-                    lo[sl], hi[sl], blockers=full, witness=witness[sl])
+                    lo[sl], hi[sl], blockers=full, witness=w)
+                if full:
+                    got = ~cert[sl] & (witness[sl] >= 0)
+                    recent[te[sl][got]] = witness[sl][got]
     return lo, hi, cert
 
 
