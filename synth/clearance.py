@@ -371,11 +371,19 @@ def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
     A[0], A[1], A[2] = X, Yc, 1.0
     B = np.empty((len(px), 3), dtype=np.float32)
     B[:, 0], B[:, 1], B[:, 2] = sign * sn, -sign * cs, -sign * (px * sn) - mid
-    S = B @ A                                           # side - mid, (rows, vertices)
-    np.abs(S, out=S)
-    flat = np.flatnonzero(S < np.float32(half + 1e-6 * m + 1e-30))
-    row = flat // n
-    return row, flat - row * n
+    lim = np.float32(half + 1e-6 * m + 1e-30)
+    # Products of at most ~60k entries: small enough to stay in cache, and for OpenBLAS to
+    # run them on one thread (its threads spin and stall on a busy machine).
+    block = max(1, 60000 // n)
+    rows, cols = [], []
+    for r0 in range(0, len(px), block):
+        S = B[r0: r0 + block] @ A                      # side - mid, (rows, vertices)
+        np.abs(S, out=S)
+        flat = np.flatnonzero(S < lim)
+        row = flat // n
+        rows.append(row + r0)
+        cols.append(flat - row * n)
+    return np.concatenate(rows), np.concatenate(cols)
 
 
 def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
