@@ -517,6 +517,11 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     leaves from, and a robot exactly at a corner could never land D inside the wall next to
     it. Narrowing a safe interval keeps it safe; the exact bounds are from the whole piece,
     so the narrowed interval is a (slightly conservative) safe one for the shorter piece.
+
+    Each retry (and each candidate without a failure of its own) first tries a blocker
+    that failed a beam before (:func:`synth.transition._beam_test`'s witnesses): the
+    answers are those of :func:`synth.transition.beam_is_safe`, bit for bit, most failing
+    retries decided by one pair (tests/test_certify_batched.py).
     """
     from synth.transition import _beam_test  # here: the rest of this module is not mine
 
