@@ -352,6 +352,7 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
     ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
     ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
     sides = ((quad[:, 1], quad[:, 2], deg_r), (quad[:, 0], quad[:, 3], deg_l))
+    cache: dict = {}  # frame tables of V, S, E (_frame_points)
     # Witnesses first: (position in live, vertex) and (position in live, edge, side).
     w = witness[live]
     k = np.flatnonzero((w >= 0) & (w < nv))
@@ -359,7 +360,7 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
     k = k[(V[c, 0] >= x0[k]) & (V[c, 0] <= x1[k]) & (V[c, 1] >= y0[k]) & (V[c, 1] <= y1[k])]
     if len(k):
         rv, cv = live[k], w[k]
-        ok[rv[_vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol)]] = False
+        ok[rv[_vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache)]] = False
     for side, (p0, p1, deg) in enumerate(sides):
         k = np.flatnonzero((w >= nv) & ((w - nv) % 2 == side))
         c = (w[k] - nv) // 2
@@ -368,13 +369,13 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
               & (c != i[rr]) & (c != j[rr]) & ~deg[rr] & ok[rr]]
         if len(k):
             rr, cc = live[k], (w[k] - nv) // 2
-            ok[rr[_edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol)]] = False
+            ok[rr[_edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache)]] = False
     todo = np.flatnonzero(ok[live])      # positions in live of rows still undecided
     r, c = _box_pairs(x0[todo], x1[todo], y0[todo], y1[todo], V[:, 0], V[:, 0], V[:, 1],
                       V[:, 1])
     rv, cv = live[todo][r], c
     if len(rv):
-        bad = _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol)
+        bad = _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache)
         ok[rv[bad]] = False
         witness[rv[bad]] = cv[bad]
     # Edges crossing the two side segments (the edges carrying s and j excepted).
@@ -389,17 +390,17 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
         keep = ok[re_] & ~deg[re_]
         rr, cc = re_[keep], ce[keep]
         if len(rr):
-            hit = _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol)
+            hit = _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache)
             ok[rr[hit]] = False
             witness[rr[hit]] = nv + 2 * cc[hit] + side
     return ok
 
 
-def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol) -> np.ndarray:
+def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache=None) -> np.ndarray:
     """Whether vertex ``cv[k]`` lies in the beam quadrilateral of row ``rv[k]`` (sides
     included up to ``tol``, above the source, off the target's line): the reference's
     expressions, each test on the pairs that passed the ones before."""
-    vx, vy = _frame_points(f, i, live, rv, cv, V)
+    vx, vy = _frame_points(f, i, live, rv, cv, V, cache)
     idx = np.flatnonzero(vy > tol)
     for e in (1, 3, 2, 0):               # the corner rays first: they cut the box most
         p0 = quad[:, e]
@@ -418,12 +419,12 @@ def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol) -> np.ndarray:
     return out
 
 
-def _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol) -> np.ndarray:
+def _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache=None) -> np.ndarray:
     """:func:`_proper_cross` of side segment p0 p1 of row ``rr[k]`` and edge ``cc[k]``, by
     the same expressions (terms of a row computed per row), the second half of the test
     only on the pairs that passed the first."""
-    e0x, e0y = _frame_points(f, i, live, rr, cc, S)
-    e1x, e1y = _frame_points(f, i, live, rr, cc, E)
+    e0x, e0y = _frame_points(f, i, live, rr, cc, S, cache)
+    e1x, e1y = _frame_points(f, i, live, rr, cc, E, cache)
     dp = p1 - p0
     lp = np.hypot(dp[:, 0], dp[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -442,18 +443,25 @@ def _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol) -> np.ndarray:
     return out
 
 
-def _frame_points(f: Frame, i, live, rows, cols, pts):
+def _frame_points(f: Frame, i, live, rows, cols, pts, cache: dict | None = None):
     """Point ``cols[k]`` of ``pts`` in frame ``rows[k]``, as :func:`_pair_frames` computes it
     (the same subtraction and einsum, element by element), but once per source edge and
-    point when that is less work: every row of one source edge has the same frame."""
+    point when that is less work: every row of one source edge has the same frame.
+    ``cache`` (a dict kept for one ``f``, ``i`` and ``live``) keeps those tables."""
+    cache = {} if cache is None else cache
+    if "edges" not in cache:
+        cache["edges"] = np.unique(i[live], return_index=True)
+    ue, first = cache["edges"]
     n = len(pts)
-    ue, first = np.unique(i[live], return_index=True)
-    if len(ue) * n > 4 * len(rows) + 4096:
-        return _pair_frames(f, rows, pts[cols])
-    rep = live[first]
-    rel = (pts[None, :, :] - f.origin[rep][:, None, :]).reshape(-1, 2)
-    tx = np.einsum("pd,pd->p", rel, np.repeat(f.tangent[rep], n, axis=0))
-    ty = np.einsum("pd,pd->p", rel, np.repeat(f.normal[rep], n, axis=0))
+    key = id(pts)
+    if key not in cache:
+        if len(ue) * n > 4 * len(rows) + 4096:
+            return _pair_frames(f, rows, pts[cols])
+        rep = live[first]
+        rel = (pts[None, :, :] - f.origin[rep][:, None, :]).reshape(-1, 2)
+        cache[key] = (np.einsum("pd,pd->p", rel, np.repeat(f.tangent[rep], n, axis=0)),
+                      np.einsum("pd,pd->p", rel, np.repeat(f.normal[rep], n, axis=0)), pts)
+    tx, ty, _ = cache[key]
     at = np.searchsorted(ue, i[rows]) * n + cols
     return tx[at], ty[at]
 
