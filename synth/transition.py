@@ -362,7 +362,7 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
         rv, cv = live[k], w[k]
         ok[rv[_vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache)]] = False
     for side, (p0, p1, deg) in enumerate(sides):
-        k = np.flatnonzero((w >= nv) & ((w - nv) % 2 == side))
+        k = np.flatnonzero((w >= nv) & (w < nv + 2 * len(S)) & ((w - nv) % 2 == side))
         c = (w[k] - nv) // 2
         rr = live[k]
         k = k[(ex1[c] >= x0[k]) & (ex0[c] <= x1[k]) & (ey1[c] >= y0[k]) & (ey0[c] <= y1[k])
