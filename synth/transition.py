@@ -202,6 +202,20 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     >>> beam_is_safe(env, src, dst, [0.1, 0.1], [0.7, 0.9]).tolist()
     [True, False]
     """
+    return _beam_test(env, source, target, lo, hi, tol=tol, blockers=blockers)[0]
+
+
+def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
+               witness=None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`beam_is_safe`, and for every row a blocker that failed it (a witness).
+
+    ``witness`` (K,) int64, from an earlier test of the same rows with other actions (-1:
+    none): a vertex ``v`` is ``v``, side s (0 right, 1 left) crossed by edge ``e`` is
+    ``n_vertices + 2 e + s``. A row whose witness is among the pairs its box keeps and
+    fails it again fails without its other pairs (a row fails when any pair does), which
+    spares the retries of :func:`synth.safety._certify` most of their work. Returns
+    ``(ok, witness)``, the witness updated for the rows the blockers failed.
+    """
     src_edge, x_lo, x_hi = source
     dst_edge, u_lo, u_hi = target
     tol = env.tolerances.certify if tol is None else tol
@@ -237,21 +251,46 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
     a = np.stack([x_lo, np.zeros(K)], axis=-1)
     b = np.stack([x_hi, np.zeros(K)], axis=-1)
+    witness = (np.full(K, -1, dtype=np.int64) if witness is None
+               else np.array(witness, dtype=np.int64))
     if D > 0:  # tests 2 and 3 of synth.clearance, whatever ``blockers`` says
-        skip = np.zeros((K, env.n_edges), dtype=bool)
-        skip[np.arange(K), i] = True
-        skip[np.arange(K), j] = True
-        nj_ = np.stack([-tj[:, 1], tj[:, 0]], -1)
-        ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
-                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0, nj_, skip, D,
-                           tol)
+        # Only on the rows still safe (the others fail whatever these say; rows are
+        # independent, frames and distances element by element).
+        rows = np.arange(K) if _REFERENCE else np.flatnonzero(ok)
+        # Blocks of rows small enough for their (rows x vertices) matrices to stay in cache.
+        block = K if _REFERENCE else max(1, 65536 // max(1, len(env.vertices)))
+        for w in (rows[k: k + block] for k in range(0, len(rows), block)):
+            skip = np.zeros((len(w), env.n_edges), dtype=bool)
+            skip[np.arange(len(w)), i[w]] = True
+            skip[np.arange(len(w)), j[w]] = True
+            nj_ = np.stack([-tj[w, 1], tj[w, 0]], -1)
+            fw = Frame(f.origin[w], f.tangent[w], f.normal[w])
+            ok[w] &= clearance_ok(_to_frames(fw, env.vertices), _to_frames(fw, env.edge_start),
+                                 _to_frames(fw, env.edge_end), a[w], b[w], h_r[w], h_l[w],
+                                 j0[w], nj_, skip, D, tol)
     if not blockers:
-        return ok
+        return ok, witness
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
-    # Only rows still safe need the blocker tests, and only the vertices and edges near the
-    # beam can fail them: both tests run on the (row, vertex) and (row, edge) pairs that
-    # _near_beam keeps, with the dense version's arithmetic element by element.
     live = np.nonzero(ok)[0]
+    if _REFERENCE:
+        return ok & _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r,
+                                        deg_l, live, tol), witness
+    passed = _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol, witness)
+    return ok & passed, witness
+
+
+#: Run :func:`beam_is_safe` as first written: the clearance tests on every row, the blocker
+#: tests on pairs from dense box tests, every test on every pair, no witness. The reference
+#: the tests compare the fast path with.
+_REFERENCE = False
+
+
+def _blockers_reference(env, f, i, j, quad, j0, tj, a, b, h_r, h_l, deg_r, deg_l, live,
+                        tol) -> np.ndarray:
+    """The blocker tests of :func:`beam_is_safe` on the rows ``live``: (K,) bool, False for
+    a row a vertex or an edge blocks (the reference :func:`_blockers_pass` equals)."""
+    K = len(i)
+    ok = np.ones(K, dtype=bool)
     rv, cv, re_, ce = _near_beam(f, quad, live, env, tol)
     bad = np.zeros(K, dtype=bool)
     if len(rv):
@@ -287,6 +326,206 @@ def beam_is_safe(env, source, target, lo, hi, *, tol=None, blockers: bool = True
     return ok
 
 
+def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
+                   witness) -> np.ndarray:
+    """The blocker tests of :func:`beam_is_safe` on the rows ``live``, with the answers of
+    :func:`_blockers_reference` bit for bit: (K,) bool, False for a row a vertex or an edge
+    blocks; ``witness`` (:func:`_beam_test`) is read and updated in place.
+
+    The same (row, vertex) and (row, edge) pairs (:func:`_box_pairs`: the dense box test
+    on ranges of sorted coordinates), the same float expressions on each pair, with these
+    changes that cannot change a row's answer, as a row fails when any of its pairs fails
+    it: a row whose witness is one of its pairs and fails again is decided by it; each test
+    runs only on the pairs that passed the earlier ones, and the edge tests only on rows no
+    vertex blocked and, per side, whose corner is not degenerate (those pass it); terms of
+    one row (side vectors, lengths) are computed per row and gathered; and points are moved
+    into a frame once per source edge (:func:`_frame_points`), by the same expression as
+    per pair.
+    """
+    K = len(i)
+    ok = np.ones(K, dtype=bool)
+    if len(live) == 0:
+        return ok
+    x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
+    V, S, E = env.vertices, env.edge_start, env.edge_end
+    nv = len(V)
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    sides = ((quad[:, 1], quad[:, 2], deg_r), (quad[:, 0], quad[:, 3], deg_l))
+    cache: dict = {}  # frame tables of V, S, E (_frame_points)
+    # Witnesses first: (position in live, vertex) and (position in live, edge, side).
+    w = witness[live]
+    k = np.flatnonzero((w >= 0) & (w < nv))
+    c = w[k]
+    k = k[(V[c, 0] >= x0[k]) & (V[c, 0] <= x1[k]) & (V[c, 1] >= y0[k]) & (V[c, 1] <= y1[k])]
+    if len(k):
+        rv, cv = live[k], w[k]
+        ok[rv[_vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache)]] = False
+    for side, (p0, p1, deg) in enumerate(sides):
+        k = np.flatnonzero((w >= nv) & (w < nv + 2 * len(S)) & ((w - nv) % 2 == side))
+        c = (w[k] - nv) // 2
+        rr = live[k]
+        k = k[(ex1[c] >= x0[k]) & (ex0[c] <= x1[k]) & (ey1[c] >= y0[k]) & (ey0[c] <= y1[k])
+              & (c != i[rr]) & (c != j[rr]) & ~deg[rr] & ok[rr]]
+        if len(k):
+            rr, cc = live[k], (w[k] - nv) // 2
+            ok[rr[_edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache)]] = False
+    todo = np.flatnonzero(ok[live])      # positions in live of rows still undecided
+    r, c = _box_pairs(x0[todo], x1[todo], y0[todo], y1[todo], V[:, 0], V[:, 0], V[:, 1],
+                      V[:, 1])
+    rv, cv = live[todo][r], c
+    if len(rv):
+        bad = _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache)
+        ok[rv[bad]] = False
+        witness[rv[bad]] = cv[bad]
+    # Edges crossing the two side segments (the edges carrying s and j excepted).
+    todo = todo[ok[live[todo]]]
+    if len(todo) == 0:
+        return ok
+    r, ce = _box_pairs(x0[todo], x1[todo], y0[todo], y1[todo], ex0, ex1, ey0, ey1)
+    re_ = live[todo][r]
+    keep = (ce != i[re_]) & (ce != j[re_])
+    re_, ce = re_[keep], ce[keep]
+    for side, (p0, p1, deg) in enumerate(sides):
+        keep = ok[re_] & ~deg[re_]
+        rr, cc = re_[keep], ce[keep]
+        if len(rr):
+            hit = _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache)
+            ok[rr[hit]] = False
+            witness[rr[hit]] = nv + 2 * cc[hit] + side
+    return ok
+
+
+def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache=None) -> np.ndarray:
+    """Whether vertex ``cv[k]`` lies in the beam quadrilateral of row ``rv[k]`` (sides
+    included up to ``tol``, above the source, off the target's line): the reference's
+    expressions, each test on the pairs that passed the ones before."""
+    vx, vy = _frame_points(f, i, live, rv, cv, V, cache)
+    idx = np.flatnonzero(vy > tol)
+    for e in (1, 3, 2, 0):               # the corner rays first: they cut the box most
+        p0 = quad[:, e]
+        d = quad[:, (e + 1) % 4] - p0
+        ln = np.hypot(d[:, 0], d[:, 1])
+        thr = -tol * ln
+        r, x, y = rv[idx], vx[idx], vy[idx]
+        cross = d[r, 0] * (y - p0[r, 1]) - d[r, 1] * (x - p0[r, 0])
+        idx = idx[cross >= thr[r]]
+    r = rv[idx]
+    nj = np.stack([-tj[r, 1], tj[r, 0]], -1)
+    vp = np.stack([vx[idx], vy[idx]], -1)
+    off_j = np.abs(np.sum((vp - j0[r]) * nj, axis=-1)) > tol
+    out = np.zeros(len(rv), dtype=bool)
+    out[idx[off_j]] = True
+    return out
+
+
+def _edge_crosses(f, i, live, p0, p1, rr, cc, S, E, tol, cache=None) -> np.ndarray:
+    """:func:`_proper_cross` of side segment p0 p1 of row ``rr[k]`` and edge ``cc[k]``, by
+    the same expressions (terms of a row computed per row), the second half of the test
+    only on the pairs that passed the first."""
+    e0x, e0y = _frame_points(f, i, live, rr, cc, S, cache)
+    e1x, e1y = _frame_points(f, i, live, rr, cc, E, cache)
+    dp = p1 - p0
+    lp = np.hypot(dp[:, 0], dp[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d1 = (dp[rr, 0] * (e0y - p0[rr, 1]) - dp[rr, 1] * (e0x - p0[rr, 0])) / lp[rr]
+        d2 = (dp[rr, 0] * (e1y - p0[rr, 1]) - dp[rr, 1] * (e1x - p0[rr, 0])) / lp[rr]
+        idx = np.flatnonzero(d1 * d2 < 0)
+        r = rr[idx]
+        ax, ay, bx, by = e0x[idx], e0y[idx], e1x[idx], e1y[idx]
+        dex, dey = bx - ax, by - ay
+        le = np.maximum(np.hypot(dex, dey), 1e-300)
+        d3 = (dex * (p0[r, 1] - ay) - dey * (p0[r, 0] - ax)) / le
+        d4 = (dex * (p1[r, 1] - ay) - dey * (p1[r, 0] - ax)) / le
+        crosses = (d3 * d4 < 0) & (np.abs(d3) > tol) & (np.abs(d4) > tol)
+    out = np.zeros(len(rr), dtype=bool)
+    out[idx[crosses]] = True
+    return out
+
+
+def _frame_points(f: Frame, i, live, rows, cols, pts, cache: dict | None = None):
+    """Point ``cols[k]`` of ``pts`` in frame ``rows[k]``, as :func:`_pair_frames` computes it
+    (the same subtraction and einsum, element by element), but once per source edge and
+    point when that is less work: every row of one source edge has the same frame.
+    ``cache`` (a dict kept for one ``f``, ``i`` and ``live``) keeps those tables."""
+    cache = {} if cache is None else cache
+    if "edges" not in cache:
+        cache["edges"] = np.unique(i[live], return_index=True)
+    ue, first = cache["edges"]
+    n = len(pts)
+    key = id(pts)
+    if key not in cache:
+        if len(ue) * n > 4 * len(rows) + 4096:
+            return _pair_frames(f, rows, pts[cols])
+        rep = live[first]
+        rel = (pts[None, :, :] - f.origin[rep][:, None, :]).reshape(-1, 2)
+        cache[key] = (np.einsum("pd,pd->p", rel, np.repeat(f.tangent[rep], n, axis=0)),
+                      np.einsum("pd,pd->p", rel, np.repeat(f.normal[rep], n, axis=0)), pts)
+    tx, ty, _ = cache[key]
+    at = np.searchsorted(ue, i[rows]) * n + cols
+    return tx[at], ty[at]
+
+
+def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
+    """The (query, box) pairs with bx1 >= qx0, bx0 <= qx1, by1 >= qy0 and by0 <= qy1:
+    exactly the pairs of that dense test, in another order, from ranges of sorted box
+    coordinates.
+
+    On one axis the boxes fall into width classes (up to their median, 80th, 95th
+    percentile and maximum width W), each sorted by its low end b0: the range of b0 in
+    [q0 - W, q1] (a margin of 1e-6 W + 1e-9 |q0| covers every rounding) holds every box of
+    the class meeting [q0, q1] on that axis, and only boxes with b0 <= q1; for a class of
+    zero width (points: b1 = b0) the range of b0 in [q0, q1] is exact. Each query takes
+    the axis with fewer candidates (a query with a NaN bound takes every box), and the
+    comparisons the range does not settle keep the pairs.
+    """
+    nq, nb = len(qx0), len(bx0)
+    z = np.zeros(0, dtype=np.int64)
+    if nq == 0 or nb == 0:
+        return z, z
+    axes = []
+    for q0, q1, b0, b1 in ((qx0, qx1, bx0, bx1), (qy0, qy1, by0, by1)):
+        ext = b1 - b0
+        widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
+        level = np.searchsorted(widths, ext, side="left")   # ext <= widths[level]
+        classes, total = [], np.zeros(nq, dtype=np.int64)
+        for k, W in enumerate(widths.tolist()):
+            members = np.flatnonzero(level == k)
+            order = members[np.argsort(b0[members], kind="stable")]
+            keys = b0[order]
+            lo = q0 if W == 0 else q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
+            start = np.searchsorted(keys, lo, side="left")
+            end = np.maximum(np.searchsorted(keys, q1, side="right"), start)
+            classes.append((start, end, order, W == 0))
+            total += end - start
+        axes.append((total, classes))
+    nan = np.isnan(qx0) | np.isnan(qx1) | np.isnan(qy0) | np.isnan(qy1)
+    use_x = axes[0][0] <= axes[1][0]
+    x = (qx0, qx1, bx0, bx1)
+    y = (qy0, qy1, by0, by1)
+    out_r, out_c = [], []
+    for sel, (_, classes), (q0, _q1, _b0, b1), (p0, p1, c0, c1) in (
+            (use_x & ~nan, axes[0], x, y), (~use_x & ~nan, axes[1], y, x)):
+        q = np.flatnonzero(sel)
+        for start, end, order, exact in classes:
+            cnt = end[q] - start[q]
+            off = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            r = np.repeat(q, cnt)
+            c = order[np.repeat(start[q], cnt) + off]
+            hit = (c1[c] >= p0[r]) & (c0[c] <= p1[r])       # the other axis
+            if not exact:
+                hit &= b1[c] >= q0[r]
+            out_r.append(r[hit])
+            out_c.append(c[hit])
+    q = np.flatnonzero(nan)
+    r = np.repeat(q, nb)
+    c = np.tile(np.arange(nb), len(q))
+    hit = (bx1[c] >= qx0[r]) & (bx0[c] <= qx1[r]) & (by1[c] >= qy0[r]) & (by0[c] <= qy1[r])
+    out_r.append(r[hit])
+    out_c.append(c[hit])
+    return np.concatenate(out_r), np.concatenate(out_c)
+
+
 #: Rows of a beam test whose quadrilateral has an angle this sharp, or a side this short
 #: (in length tolerances), are tested against every vertex and edge (no culling).
 _MIN_HALF_SINE, _MIN_SIDE_TOLS = 1e-6, 1e3
@@ -307,6 +546,21 @@ def _near_beam(f, quad, live, env, tol):
     z = np.zeros(0, dtype=np.int64)
     if len(live) == 0:
         return z, z, z, z
+    x0, x1, y0, y1 = _beam_boxes(f, quad, live, tol)
+    V = env.vertices
+    r, c = np.nonzero((V[None, :, 0] >= x0) & (V[None, :, 0] <= x1)
+                      & (V[None, :, 1] >= y0) & (V[None, :, 1] <= y1))
+    S, E = env.edge_start, env.edge_end
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    re_, ce = np.nonzero((ex1[None] >= x0) & (ex0[None] <= x1) & (ey1[None] >= y0)
+                         & (ey0[None] <= y1))
+    return live[r], c, live[re_], ce
+
+
+def _beam_boxes(f, quad, live, tol):
+    """World boxes (x0, x1, y0, y1), each (L, 1), outside which nothing can fail the blocker
+    tests of the beams ``live`` (:func:`_near_beam`)."""
     q = quad[live]
     nxt = np.roll(q, -1, axis=1)
     prv = np.roll(q, 1, axis=1)
@@ -326,15 +580,7 @@ def _near_beam(f, quad, live, env, tol):
     inf = np.where(prunable, margin, np.inf)[:, None]
     x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
     y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
-    V = env.vertices
-    r, c = np.nonzero((V[None, :, 0] >= x0) & (V[None, :, 0] <= x1)
-                      & (V[None, :, 1] >= y0) & (V[None, :, 1] <= y1))
-    S, E = env.edge_start, env.edge_end
-    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
-    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
-    re_, ce = np.nonzero((ex1[None] >= x0) & (ex0[None] <= x1) & (ey1[None] >= y0)
-                         & (ey0[None] <= y1))
-    return live[r], c, live[re_], ce
+    return x0, x1, y0, y1
 
 
 def _pair_frames(f: Frame, rows: np.ndarray, pts: np.ndarray):
