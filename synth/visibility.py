@@ -50,6 +50,22 @@ _SIGHT_MARGIN = 1e4
 #: middles' one cost more than they saved on n = 80 stars and bigpoly (most targets they
 #: would add share their source call with a blocked target, which is sampled anyway).
 _SIGHTLINES = ((0.5, 0.5),)
+#: Points whose vertex directions one sort handles: (k, n) temporaries this small stay in
+#: cache (4096 points of the 1,062-vertex warehouse took ten times longer, in page faults).
+_SWEEP_ROWS = 256
+#: Points whose gaps go through the sweep's rounds together (every round shoots one batch
+#: of rays: more points keep the ray shooter's pool of walking rays full).
+_SWEEP_BLOCK = 1024
+#: The sweep shoots every this-many-th gap of a point at first, then the ends and middle of
+#: each run of gaps its shortcut could not decide (most runs of one edge are longer).
+_SEED_STRIDE = 8
+#: Radians by which a gap's float bounds and middle direction may be off the true angles
+#: of its vertices and its ray (a few ulps of pi; the shortcut's margins are far wider).
+_ANG_ROUND = 1e-12
+#: The shortcut is argued only for points that no edge but their own passes within this
+#: many length tolerances of.
+_NEAR_EDGE = 8
+_TRACE = None
 
 
 def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.ndarray,
@@ -150,22 +166,48 @@ def angular_knots(vertices: np.ndarray, origins: np.ndarray, tangents: np.ndarra
     ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
     [[0.0, 0.7854, 2.3562, 3.1416]]
     """
+    k = len(origins)
+    out = np.empty((k, len(vertices) + 2))
+    for c0 in range(0, k, _SWEEP_ROWS):
+        out[c0 : c0 + _SWEEP_ROWS] = _sweep_rows(vertices, origins[c0 : c0 + _SWEEP_ROWS],
+                                                 tangents[c0 : c0 + _SWEEP_ROWS], tol)[0]
+    return out
+
+
+def _sweep_rows(vertices, origins, tangents, tol, *, order=False):
+    """:func:`angular_knots` of a few points (the (k, n) temporaries stay in cache: at 4096
+    points they cost ten times more, in page faults), and optionally the vertex behind
+    each knot (``order[:, j - 1]`` is knot j's) and each point's distance to its nearest
+    vertex."""
     rel = vertices[None] - origins[:, None]
     x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
     y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
-    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+    ang = np.where(y > tol, np.arctan2(y, x), np.pi)
     k = len(origins)
-    return np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+    if order:
+        idx = np.argsort(ang, axis=1)
+        ang = np.take_along_axis(ang, idx, axis=1)
+        near = np.sqrt(np.min(x * x + y * y, axis=1, initial=np.inf))
+    else:
+        ang.sort(axis=1)
+        idx = near = None
+    knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+    return knots, idx, near
 
 
 def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.ndarray,
-               chunk: int = 4096) -> sparse.csr_matrix:
+               chunk: int = _SWEEP_BLOCK) -> sparse.csr_matrix:
     """Original edges seen from boundary points, by one ray per angular gap (a sweep).
 
     From a point, the first edge hit is constant between consecutive directions toward
     vertices (the events of an angular sweep), so one ray through the middle of every gap
     of the free half-plane (left of the tangent) finds every edge seen over an open range
     of directions. A contact at a vertex counts for both edges that meet there.
+
+    Most gaps' rays are not shot: the answer is that of every gap's ray
+    (:func:`_seen_edges_reference` shoots them all), but where a shot ray meets an edge's
+    interior, the next gaps' rays provably meet the same edge while the vertices between
+    them lie behind it (:func:`_sweep_block`), and add nothing.
 
     Parameters
     ----------
@@ -175,7 +217,7 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     exclude : (k,) int
         The edge each point lies on (never reported).
     chunk : int
-        Points whose directions are sorted together (memory only).
+        Points swept together (memory only).
 
     Returns
     -------
@@ -189,32 +231,213 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
     [1, 2, 3]
     """
-    tol = env.tolerance
-    V = env.vertices
+    origins = np.asarray(origins, dtype=float)
+    tangents = np.asarray(tangents, dtype=float)
+    exclude = np.broadcast_to(np.asarray(exclude), (len(origins),))
+    near = _near_other_edge(env, origins, exclude, _NEAR_EDGE * env.tolerance)
     rows_all, cols_all = [], []
     for c0 in range(0, len(origins), chunk):
-        o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
-        knots = angular_knots(V, o, t, tol)
-        gap = np.diff(knots, axis=1) > 1e-13
-        r, c = np.nonzero(gap)
-        mid = 0.5 * (knots[r, c] + knots[r, c + 1])
-        cs, sn = np.cos(mid), np.sin(mid)
-        d = cs[:, None] * t[r] + sn[:, None] * np.stack([-t[r, 1], t[r, 0]], axis=1)
-        hits = ray_shoot(env.edge_start, env.edge_end, o[r], d, next_index=env.edge_next,
-                         exclude=exclude[c0 + r], tol=tol)
-        e = hits.segment
-        got = e >= 0
-        r, e, pos = r[got], e[got], hits.position[got]
-        at0 = pos <= 2 * tol
-        at1 = pos >= env.edge_length[e] - 2 * tol
-        rows_all += [c0 + r, c0 + r[at0], c0 + r[at1]]
-        cols_all += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+        sl = slice(c0, c0 + chunk)  # one block: its rounds of rays are shot together
+        r, e = _sweep_block(env, origins[sl], tangents[sl], exclude[sl], ~near[sl])
+        rows_all.append(c0 + r)
+        cols_all.append(e)
     rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
     cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
     out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
                             shape=(len(origins), env.n_edges))
     out.sum_duplicates()
     return out
+
+
+def _near_other_edge(env, origins, exclude, dist):
+    """Points within ``dist`` of an edge other than their own: the sweep's shortcut is
+    argued for points that no other edge passes close to."""
+    import shapely
+
+    near = np.zeros(len(origins), dtype=bool)
+    if not len(origins):
+        return near
+    lines = shapely.linestrings(np.stack([env.edge_start, env.edge_end], axis=1))
+    ok = np.isfinite(origins).all(axis=1)
+    p, e = shapely.STRtree(lines).query(shapely.points(origins[ok]), predicate="dwithin",
+                                        distance=dist)
+    p = np.flatnonzero(ok)[p]
+    near[p[e != exclude[p]]] = True
+    near |= ~ok
+    return near
+
+
+def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
+    """The (point, edge) pairs that :func:`_seen_edges_reference` finds for these points,
+    shooting only some of its rays.
+
+    Every gap's ray is the reference's (same directions, bit for bit); a gap's ray is not
+    shot when a neighbouring gap's ray R' is known to meet edge e's interior (more than
+    3 tol from its ends; shot, or itself inferred) and these hold, which prove that
+    ``ray_shoot`` would answer this gap's ray R with e's interior too (so it adds nothing):
+
+    1. R crosses e by more than 2 tol on both sides, more than 2 tol ahead and more than
+       3 tol from e's ends (no vertex rule can fire on e);
+    2. no vertex is within 2 tol of R's line: the knots bounding R's gap are at least half
+       its width away in angle (minus 1e-12 for the rounding of the angles), so at least
+       ρ sin(that) off the line (ρ: the point's nearest vertex), and a vertex not left of
+       the point (y <= tol) can be within tol of R only ~2 tol / sin θ from the point,
+       nearer than ρ when ρ sin θ > 4 tol (asked of R and R');
+    3. every vertex whose direction lies between R' and R (the knots between their gaps)
+       lies beyond e's line, and the point before it, by more than tol;
+    4. no edge but the point's own passes within ``_NEAR_EDGE`` tol of the point.
+
+    Then an edge s crossing R before e has an endpoint in the triangle (point, R' ∩ e,
+    R ∩ e) — none, by 2 and 3 — or crosses R' before e (R' would have met s, not e:
+    beyond 2 tol from the point by 4, and not within rounding of e, which a valid
+    environment's features rule out), or meets e itself (not in a valid environment); and
+    by 2 no vertex contact precedes. Any gap failing a test is shot.
+    """
+    tol = env.tolerance
+    V = env.vertices
+    nv = len(V)
+    L = env.edge_length
+    ax_, ay_ = np.ascontiguousarray(env.edge_start.T)
+    bx_, by_ = np.ascontiguousarray(env.edge_end.T)
+    vx_, vy_ = np.ascontiguousarray(V.T)
+    P = len(o)
+    empty = np.zeros(0, dtype=np.int64)
+    if P == 0:
+        return (empty, empty, {}) if detail else (empty, empty)
+    parts = [_sweep_rows(V, o[c0 : c0 + _SWEEP_ROWS], t[c0 : c0 + _SWEEP_ROWS], tol,
+                         order=True) for c0 in range(0, P, _SWEEP_ROWS)]
+    knots, order, rho = (np.concatenate(z) for z in zip(*parts, strict=True))
+    gap = (knots[:, 1:] - knots[:, :-1]) > 1e-13
+    f = np.flatnonzero(gap)
+    r = f // (nv + 1)
+    c = f - r * (nv + 1)
+    G = len(r)
+    if G == 0:
+        return (empty, empty, {}) if detail else (empty, empty)
+    kf = knots.ravel()
+    lo, hi = kf.take(f + r), kf.take(f + r + 1)
+    mid = 0.5 * (lo + hi)
+    cs, sn = np.cos(mid), np.sin(mid)
+    tx, ty = t[:, 0].take(r), t[:, 1].take(r)
+    # The reference's directions, operation for operation (cs t + sn n, n = (-ty, tx)).
+    dx = cs * tx + sn * -ty
+    dy = cs * ty + sn * tx
+    may = may_infer & (np.abs(np.hypot(t[:, 0], t[:, 1]) - 1.0) < 1e-9)
+    rr = rho.take(r)
+    lead = (rr * sn > 8 * tol) & may.take(r)
+    half = np.clip(0.5 * (hi - lo) - _ANG_ROUND, 0.0, 0.5 * np.pi)
+    wide = lead & (rr * np.sin(half) > 3 * tol)
+    order_f = order.ravel()
+
+    def behind(j0, e):  # test 3: the knots between gaps j0 and j0 + 1 lie beyond e
+        n = c.take(j0 + 1) - c.take(j0)
+        if (n == 1).all():
+            rep, pr, er = None, r.take(j0), e
+            w = order_f.take(pr * nv + c.take(j0))
+        else:
+            rep = np.repeat(np.arange(len(j0)), n)
+            k = np.repeat(c.take(j0) + 1 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+            pr = r.take(j0).take(rep)
+            er = e.take(rep)
+            w = order_f.take(pr * nv + k - 1)
+        ex_, ey_ = ax_.take(er), ay_.take(er)
+        ux, uy = bx_.take(er) - ex_, by_.take(er) - ey_
+        so = ux * (o[:, 1].take(pr) - ey_) - uy * (o[:, 0].take(pr) - ex_)
+        sw = ux * (vy_.take(w) - ey_) - uy * (vx_.take(w) - ex_)
+        m = tol * L.take(er)
+        ok = ((so > m) & (sw < -m)) | ((so < -m) & (sw > m))
+        if rep is None:
+            return ok
+        return np.bincount(rep[~ok], minlength=len(j0)) == 0
+
+    first = np.searchsorted(r, np.arange(P))
+    last = np.append(r[1:] != r[:-1], True)
+    shoot = ((np.arange(G) - first.take(r)) % _SEED_STRIDE == 0) | last | ~wide
+    det = np.zeros(G, dtype=bool)
+    src = np.zeros(G, dtype=bool)  # known to meet an edge's interior, usable as R'
+    ge = np.full(G, -1, dtype=np.int64)
+    was_shot = np.zeros(G, dtype=bool)
+    rows_out, cols_out = [], []
+    rounds = 0
+    while True:
+        rounds += 1
+        j = np.flatnonzero(shoot)
+        if _TRACE is not None:
+            _TRACE.append(len(j))
+        was_shot[j] = True
+        rj = r.take(j)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[rj], np.column_stack([dx.take(j),
+                         dy.take(j)]), next_index=env.edge_next, exclude=excl[rj], tol=tol)
+        e, pos = hits.segment, hits.position
+        got = e >= 0
+        rj, e, pos, jg = rj[got], e[got], pos[got], j[got]
+        at0 = pos <= 2 * tol
+        at1 = pos >= L[e] - 2 * tol
+        rows_out += [rj, rj[at0], rj[at1]]
+        cols_out += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+        det[j] = True
+        ge[jg] = e
+        src[jg] = (pos > 3 * tol) & (pos < L[e] - 3 * tol) & lead[jg]
+        U = np.flatnonzero(~det)
+        if not len(U):
+            break
+        # Maximal runs of undecided gaps of one point; each is entered from the decided
+        # gap before it (forward) and the one after it (backward).
+        ru = r.take(U)
+        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
+        st = np.flatnonzero(brk)
+        sid = np.cumsum(brk) - 1
+        en = np.append(st[1:], len(U)) - 1
+        nu = np.arange(len(U))
+        edge = np.full(len(U), -1, dtype=np.int64)
+        # Forward from the gap before each run: the gaps up to its first failure.
+        s = U[st] - 1
+        ok_seed = (s >= 0) & (r.take(np.maximum(s, 0)) == ru[st]) & src.take(np.maximum(s, 0))
+        q = np.flatnonzero(ok_seed.take(sid))
+        good = np.zeros(len(U), dtype=bool)
+        if len(q):
+            jq, eq = U.take(q), ge.take(s.take(sid.take(q)))
+            g = wide.take(jq)
+            g[g] = behind(jq[g] - 1, eq[g])
+            good[q] = g
+        fail = np.minimum.reduceat(np.where(good, len(U), nu), st)
+        inferred = nu < fail.take(sid)
+        edge[inferred] = ge.take(s.take(sid[inferred]))
+        # Backward from the gap after each run, over the gaps the forward pass left.
+        s = U[en] + 1
+        sc = np.minimum(s, G - 1)
+        ok_seed = (s < G) & (r.take(sc) == ru[st]) & src.take(sc)
+        q = np.flatnonzero(ok_seed.take(sid) & ~inferred)
+        good = np.ones(len(U), dtype=bool)
+        good[~inferred] = False
+        if len(q):
+            jq, eq = U.take(q), ge.take(sc.take(sid.take(q)))
+            g = wide.take(jq)
+            g[g] = behind(jq[g], eq[g])
+            good[q] = g
+        fail = np.maximum.reduceat(np.where(good, -1, nu), st)
+        back = (nu > fail.take(sid)) & ~inferred
+        edge[back] = ge.take(sc.take(sid[back]))
+        inferred |= back
+        Ui = U[inferred]
+        det[Ui] = True
+        src[Ui] = True
+        ge[Ui] = edge[inferred]
+        U = U[~inferred]
+        if not len(U):
+            break
+        ru = r.take(U)
+        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
+        st = np.flatnonzero(brk)
+        en = np.append(st[1:], len(U)) - 1
+        shoot = np.zeros(G, dtype=bool)
+        shoot[U[st]] = shoot[U[en]] = True
+        shoot[U[(st + en) // 2]] = True
+    rows = np.concatenate(rows_out)
+    cols = np.concatenate(cols_out)
+    if detail:
+        return rows, cols, {"r": r, "c": c, "edge": ge, "shot": was_shot, "rounds": rounds}
+    return rows, cols
 
 
 def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
@@ -484,3 +707,81 @@ def _visible_from(xs, j0, j1, a, b, keep, tol):
     gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
     gap |= np.maximum(reach[:, -1], th_s) < th_e - _ANG_EPS
     return gap & (th_e > th_s + _ANG_EPS)
+
+
+# ------------------------------------------------------- the sweep as first written
+def _angular_knots_reference(vertices, origins, tangents, tol):
+    """The events of an angular sweep from boundary points: per point, 0, the sorted
+    directions (radians from the tangent) toward the vertices strictly left of it (π for
+    the others), and π. Between two consecutive knots the first edge hit is constant.
+
+    Examples
+    --------
+    >>> angular_knots(np.array([[1.0, 1.0], [-1.0, 1.0]]), np.zeros((1, 2)),
+    ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
+    [[0.0, 0.7854, 2.3562, 3.1416]]
+    """
+    rel = vertices[None] - origins[:, None]
+    x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
+    y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
+    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+    k = len(origins)
+    return np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+
+
+def _seen_edges_reference(env, origins, tangents, *, exclude, chunk=4096):
+    """Original edges seen from boundary points, by one ray per angular gap (a sweep).
+
+    From a point, the first edge hit is constant between consecutive directions toward
+    vertices (the events of an angular sweep), so one ray through the middle of every gap
+    of the free half-plane (left of the tangent) finds every edge seen over an open range
+    of directions. A contact at a vertex counts for both edges that meet there.
+
+    Parameters
+    ----------
+    env : Environment
+    origins, tangents : (k, 2) float
+        Boundary points and the unit direction of the boundary there (free space left).
+    exclude : (k,) int
+        The edge each point lies on (never reported).
+    chunk : int
+        Points whose directions are sorted together (memory only).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of bool, shape (k, n_edges)
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> t = np.array([[1.0, 0.0]])
+    >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
+    [1, 2, 3]
+    """
+    tol = env.tolerance
+    V = env.vertices
+    rows_all, cols_all = [], []
+    for c0 in range(0, len(origins), chunk):
+        o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
+        knots = _angular_knots_reference(V, o, t, tol)
+        gap = np.diff(knots, axis=1) > 1e-13
+        r, c = np.nonzero(gap)
+        mid = 0.5 * (knots[r, c] + knots[r, c + 1])
+        cs, sn = np.cos(mid), np.sin(mid)
+        d = cs[:, None] * t[r] + sn[:, None] * np.stack([-t[r, 1], t[r, 0]], axis=1)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[r], d, next_index=env.edge_next,
+                         exclude=exclude[c0 + r], tol=tol)
+        e = hits.segment
+        got = e >= 0
+        r, e, pos = r[got], e[got], hits.position[got]
+        at0 = pos <= 2 * tol
+        at1 = pos >= env.edge_length[e] - 2 * tol
+        rows_all += [c0 + r, c0 + r[at0], c0 + r[at1]]
+        cols_all += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+    rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
+    cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
+    out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
+                            shape=(len(origins), env.n_edges))
+    out.sum_duplicates()
+    return out
