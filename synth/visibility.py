@@ -495,11 +495,57 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     t = d / part.seg_length[:, None]
     mid = 0.5 * (part.seg_start + part.seg_end)
     A = seen_edges(env, mid, t, exclude=np.asarray(part.seg_edge))
-    m = part.n_segments
-    S = sparse.csr_matrix((np.ones(m, dtype=bool), (np.asarray(part.seg_edge), np.arange(m))),
-                          shape=(env.n_edges, m))
-    C = (A.astype(np.int32) @ S.astype(np.int32)) > 0
-    return C.multiply(C.T).tocsr()
+    return _mutual_pairs(A, np.asarray(part.seg_edge), env.n_edges)
+
+
+def _mutual_pairs(A: sparse.csr_matrix, seg_edge: np.ndarray, n_edges: int
+                  ) -> sparse.csr_matrix:
+    """Pairs (i, j) with A[i, edge of j] and A[j, edge of i], as a CSR matrix.
+
+    Grouped by edge pairs: the (i, f) entries of A with i on edge e are the segments of e
+    that see f, so row i's pairs are, for every f it sees, the segments of f that see e
+    (one block of A's entries sorted by (edge, seen edge)). A product with the
+    segment-of-edge matrix and a transposed copy built the same matrix three times slower.
+    """
+    m = len(seg_edge)
+    A = A.tocsr()
+    A.sum_duplicates()
+    ai = np.repeat(np.arange(m), np.diff(A.indptr))
+    af = A.indices.astype(np.int64)
+    ae = seg_edge[ai].astype(np.int64)
+    key = ae * n_edges + af
+    srt = np.argsort(key, kind="stable")          # (edge, seen edge), then segment id
+    skey, seg = key[srt], ai[srt]
+    want = af * n_edges + ae                      # the block of the segments that see back
+    lo = np.searchsorted(skey, want, side="left")
+    cnt = np.searchsorted(skey, want, side="right") - lo
+    total = int(cnt.sum())
+    idx_t = np.int32 if max(total, m) < np.iinfo(np.int32).max else np.int64
+    indptr = np.zeros(m + 1, dtype=idx_t)
+    np.cumsum(np.bincount(ai, weights=cnt, minlength=m).astype(idx_t), out=indptr[1:])
+    # The output (tens of millions of ids) is written piece by piece: fresh temporaries
+    # that long cost more in page faults than the arithmetic.
+    indices = np.empty(total, dtype=idx_t)
+    seg = seg.astype(idx_t)
+    ends = np.cumsum(cnt)
+    step = 1 << 20
+    k0 = 0
+    while k0 < len(cnt):
+        k1 = max(k0 + 1, int(np.searchsorted(ends, ends[k0] - cnt[k0] + step)))
+        c, first = cnt[k0:k1], ends[k0] - cnt[k0]
+        n = int(ends[k1 - 1] - first)
+        at = np.repeat(lo[k0:k1] - (np.cumsum(c) - c), c)
+        at += np.arange(n)
+        indices[first : first + n] = seg.take(at)
+        k0 = k1
+    out = sparse.csr_matrix((np.ones(total, dtype=bool), indices, indptr),
+                            shape=(m, m))
+    # A row's blocks come by increasing seen edge, each by increasing segment id: sorted
+    # when segment ids increase with their edge (the partition's numbering), else sort.
+    if not (np.diff(seg_edge) >= 0).all():
+        out.has_sorted_indices = False
+        out.sort_indices()
+    return out
 
 
 def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
