@@ -58,7 +58,7 @@ _SWEEP_ROWS = 256
 _SWEEP_BLOCK = 1024
 #: The sweep shoots every this-many-th gap of a point at first, then the ends and middle of
 #: each run of gaps its shortcut could not decide (most runs of one edge are longer).
-_SEED_STRIDE = 8
+_SEED_STRIDE = 16
 #: Radians by which a gap's float bounds and middle direction may be off the true angles
 #: of its vertices and its ray (a few ulps of pi; the shortcut's margins are far wider).
 _ANG_ROUND = 1e-12
@@ -831,3 +831,19 @@ def _seen_edges_reference(env, origins, tangents, *, exclude, chunk=4096):
                             shape=(len(origins), env.n_edges))
     out.sum_duplicates()
     return out
+
+
+def _mutual_pairs_reference(A, seg_edge, n_edges):
+    m = len(seg_edge)
+    S = sparse.csr_matrix((np.ones(m, dtype=bool), (seg_edge, np.arange(m))),
+                          shape=(n_edges, m))
+    C = (A.astype(np.int32) @ S.astype(np.int32)) > 0
+    return C.multiply(C.T).tocsr()
+
+
+def _candidate_pairs_reference(part):
+    d = part.seg_end - part.seg_start
+    t = d / part.seg_length[:, None]
+    mid = 0.5 * (part.seg_start + part.seg_end)
+    A = _seen_edges_reference(part.env, mid, t, exclude=np.asarray(part.seg_edge))
+    return _mutual_pairs_reference(A, np.asarray(part.seg_edge), part.env.n_edges)
