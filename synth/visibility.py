@@ -58,14 +58,17 @@ _SWEEP_ROWS = 256
 _SWEEP_BLOCK = 1024
 #: The sweep shoots every this-many-th gap of a point at first, then the ends and middle of
 #: each run of gaps its shortcut could not decide (most runs of one edge are longer).
-_SEED_STRIDE = 16
+_SEED_STRIDE = 32
 #: Radians by which a gap's float bounds and middle direction may be off the true angles
 #: of its vertices and its ray (a few ulps of pi; the shortcut's margins are far wider).
 _ANG_ROUND = 1e-12
 #: The shortcut is argued only for points that no edge but their own passes within this
 #: many length tolerances of.
 _NEAR_EDGE = 8
-_TRACE = None
+#: Passes of the shortcut over a block's undecided gaps before the next batch of rays.
+_STEP_ROUNDS = 64
+#: Gaps of a run the shortcut looks at from each end per pass.
+_WINDOW = 32
 
 
 def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.ndarray,
@@ -204,10 +207,11 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     of the free half-plane (left of the tangent) finds every edge seen over an open range
     of directions. A contact at a vertex counts for both edges that meet there.
 
-    Most gaps' rays are not shot: the answer is that of every gap's ray
-    (:func:`_seen_edges_reference` shoots them all), but where a shot ray meets an edge's
-    interior, the next gaps' rays provably meet the same edge while the vertices between
-    them lie behind it (:func:`_sweep_block`), and add nothing.
+    Most gaps' rays are not shot, yet the answer is that of every gap's ray (which
+    :func:`_seen_edges_reference` shoots): from a ray that meets an edge's interior, the
+    next gap's ray provably meets the same edge while the vertices between them lie
+    behind it, or the nearest edge at the one vertex between them (:func:`_sweep_block`);
+    the gaps no rule decides are shot. On the warehouse map about 6 % of the rays are.
 
     Parameters
     ----------
@@ -271,27 +275,40 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     """The (point, edge) pairs that :func:`_seen_edges_reference` finds for these points,
     shooting only some of its rays.
 
-    Every gap's ray is the reference's (same directions, bit for bit); a gap's ray is not
-    shot when a neighbouring gap's ray R' is known to meet edge e's interior (more than
-    3 tol from its ends; shot, or itself inferred) and these hold, which prove that
-    ``ray_shoot`` would answer this gap's ray R with e's interior too (so it adds nothing):
+    Every gap's ray is the reference's (same directions, bit for bit). Some are shot: every
+    ``_SEED_STRIDE``-th gap of a point, its last, and every gap the rules below cannot
+    decide. The others' answers are proved to be what ``ray_shoot`` would answer, from a
+    neighbouring gap's ray R' (shot or itself decided) that meets an edge e more than
+    3 tol inside its ends. For a gap's ray R, let the cone be the directions between R'
+    and R, and the cluster the knots between their two gaps (the vertices in the cone).
+    Conditions every rule needs (tol is the length tolerance, |R| = 1):
 
-    1. R crosses e by more than 2 tol on both sides, more than 2 tol ahead and more than
-       3 tol from e's ends (no vertex rule can fire on e);
-    2. no vertex is within 2 tol of R's line: the knots bounding R's gap are at least half
-       its width away in angle (minus 1e-12 for the rounding of the angles), so at least
-       ρ sin(that) off the line (ρ: the point's nearest vertex), and a vertex not left of
-       the point (y <= tol) can be within tol of R only ~2 tol / sin θ from the point,
-       nearer than ρ when ρ sin θ > 4 tol (asked of R and R');
-    3. every vertex whose direction lies between R' and R (the knots between their gaps)
-       lies beyond e's line, and the point before it, by more than tol;
-    4. no edge but the point's own passes within ``_NEAR_EDGE`` tol of the point.
+    a. no edge but the point's own (the excluded one, which ray_shoot passes through)
+       within ``_NEAR_EDGE`` tol of the point;
+    b. ρ sin θ > 8 tol for R and R' (ρ: the point's nearest vertex, θ: the ray's angle to
+       the tangent): a vertex not left of the point (y <= tol) within 3 tol of such a
+       ray's line lies nearer than ρ, so there is none, and none lies in the cone;
+    c. ρ sin(h) > 3 tol, h the half-width of R's gap less ``_ANG_ROUND`` for the rounding
+       of the angles: the knots around the gap, and so every vertex ahead, lie more than
+       3 tol off R's line (no vertex contact; R crosses every edge it meets by that much,
+       more than 3 tol from its ends, and more than 8 tol ahead by a).
 
-    Then an edge s crossing R before e has an endpoint in the triangle (point, R' ∩ e,
-    R ∩ e) — none, by 2 and 3 — or crosses R' before e (R' would have met s, not e:
-    beyond 2 tol from the point by 4, and not within rounding of e, which a valid
-    environment's features rule out), or meets e itself (not in a valid environment); and
-    by 2 no vertex contact precedes. Any gap failing a test is shot.
+    Rule 1 (the answer stays e): every cluster vertex lies beyond e's line, and the point
+    before it, by more than tol. An edge s crossing R before e then has no endpoint in
+    the cone (the cone's vertices are the cluster's), so it crosses R' too, beyond e (R'
+    met e first; not within rounding of e, which a valid environment's features rule
+    out, nor within 2 tol of the point, by a) — and so it crosses e inside the cone: not
+    in a valid environment.
+
+    Rule 2 (one vertex w in the cluster): the answer is the nearest of e and w's two edges
+    that R crosses, when R crosses each clearly or clearly misses it, the nearest leads the
+    next by more than 3 tol, none is the excluded edge, and the boundary followed from R'
+    along e (and on through w when w ends e) leaves the cone through R. An edge s crossing
+    R before that is not incident to w, so it has no endpoint in the cone, crosses R'
+    beyond e, and must cross that boundary chain between its two exits: not in a valid
+    environment.
+
+    Either way the answer is met inside its edge, so it also serves as R' for the next.
     """
     tol = env.tolerance
     V = env.vertices
@@ -317,38 +334,108 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     kf = knots.ravel()
     lo, hi = kf.take(f + r), kf.take(f + r + 1)
     mid = 0.5 * (lo + hi)
-    cs, sn = np.cos(mid), np.sin(mid)
-    tx, ty = t[:, 0].take(r), t[:, 1].take(r)
-    # The reference's directions, operation for operation (cs t + sn n, n = (-ty, tx)).
-    dx = cs * tx + sn * -ty
-    dy = cs * ty + sn * tx
-    may = may_infer & (np.abs(np.hypot(t[:, 0], t[:, 1]) - 1.0) < 1e-9)
-    rr = rho.take(r)
-    lead = (rr * sn > 8 * tol) & may.take(r)
-    half = np.clip(0.5 * (hi - lo) - _ANG_ROUND, 0.0, 0.5 * np.pi)
-    wide = lead & (rr * np.sin(half) > 3 * tol)
+    txy, oxy = np.ascontiguousarray(t.T), np.ascontiguousarray(o.T)
+
+    def rays(j):  # origins and the reference's directions (operation for operation)
+        rj, mj = r.take(j), mid.take(j)
+        cs, sn = np.cos(mj), np.sin(mj)
+        tx, ty = txy[0].take(rj), txy[1].take(rj)
+        return oxy[0].take(rj), oxy[1].take(rj), cs * tx + sn * -ty, cs * ty + sn * tx
+
+    # rho sin(mid) > 8 tol and rho sin(half) > 3 tol, as angle thresholds per point (a
+    # little above the arcsine, so rounding only refuses more).
+    may = may_infer & (np.abs(np.hypot(t[:, 0], t[:, 1]) - 1.0) < 1e-9) & (rho > 8 * tol)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_lead = np.arcsin(np.minimum(8 * tol / rho, 1.0)) * (1 + 1e-9) + 1e-15
+        a_wide = np.arcsin(np.minimum(3 * tol / rho, 1.0)) * (1 + 1e-9) + 1e-15 + _ANG_ROUND
+    al = a_lead.take(r)
+    lead = (mid > al) & (mid < np.pi - al) & may.take(r)
+    wide = lead & (0.5 * (hi - lo) > a_wide.take(r))
     order_f = order.ravel()
 
-    def behind(j0, e):  # test 3: the knots between gaps j0 and j0 + 1 lie beyond e
-        n = c.take(j0 + 1) - c.take(j0)
+    # Per gap, the knots before the next gap and the vertex of the first of them.
+    ncl = np.append(c[1:] - c[:-1], 0)
+    wv = order_f.take(r * nv + np.minimum(c, nv - 1))
+
+    def lines(e, p):  # per seed edge e (seen from point p): its line, o's side positive
+        ex_, ey_ = ax_.take(e), ay_.take(e)
+        ux, uy = bx_.take(e) - ex_, by_.take(e) - ey_
+        so = ux * (oxy[1].take(p) - ey_) - uy * (oxy[0].take(p) - ex_)
+        m = tol * L.take(e)
+        sg = np.where(so < 0, -1.0, 1.0)
+        return ex_, ey_, ux * sg, uy * sg, m, np.abs(so) > m
+
+    def behind(j0, k, ln):  # test 3: the knots between gaps j0 and j0 + 1 lie beyond
+        # line ln[k] (by more than tol, the point more than tol before it)
+        ex_, ey_, ux, uy, m, far = ln
+        n = ncl.take(j0)
+        rep = None
         if (n == 1).all():
-            rep, pr, er = None, r.take(j0), e
-            w = order_f.take(pr * nv + c.take(j0))
+            w = wv.take(j0)
         else:
             rep = np.repeat(np.arange(len(j0)), n)
-            k = np.repeat(c.take(j0) + 1 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
-            pr = r.take(j0).take(rep)
-            er = e.take(rep)
-            w = order_f.take(pr * nv + k - 1)
-        ex_, ey_ = ax_.take(er), ay_.take(er)
-        ux, uy = bx_.take(er) - ex_, by_.take(er) - ey_
-        so = ux * (o[:, 1].take(pr) - ey_) - uy * (o[:, 0].take(pr) - ex_)
-        sw = ux * (vy_.take(w) - ey_) - uy * (vx_.take(w) - ex_)
-        m = tol * L.take(er)
-        ok = ((so > m) & (sw < -m)) | ((so < -m) & (sw > m))
+            kn = np.repeat(c.take(j0) + 1 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+            w = order_f.take(r.take(j0).take(rep) * nv + kn - 1)
+            k = k.take(rep)
+        sw = (ux.take(k) * (vy_.take(w) - ey_.take(k))
+              - uy.take(k) * (vx_.take(w) - ex_.take(k)))
+        ok = (sw < -m.take(k)) & far.take(k)
         if rep is None:
             return ok
         return np.bincount(rep[~ok], minlength=len(j0)) == 0
+
+    nxt, prv = env.edge_next, env.edge_prev
+    rank = np.empty(P * nv, dtype=np.int64)   # knot index of vertex v from point p
+    rank[(np.arange(P)[:, None] * nv + order).ravel()] = np.tile(np.arange(1, nv + 1), P)
+    pi = np.pi
+
+    def step(jt, es, fwd):
+        """The answers of gaps jt's rays from their neighbours' (es, met inside, before
+        them if fwd, else after) when one vertex w lies between the two gaps: the nearest
+        of es and w's two edges that the ray crosses, if es's chain through w leaves the
+        sector between the two rays through the ray's side (the proof of _sweep_block)."""
+        jl = jt - 1 if fwd else jt
+        pr = r.take(jt)
+        ok = wide.take(jt) & (ncl.take(jl) == 1)
+        w = wv.take(jl)
+        at_start, at_end = w == es, w == nxt.take(es)
+        chain = at_start | at_end
+        far = np.where(at_start, prv.take(w), nxt.take(w))   # the chain's next vertex
+        rb = rank.take(pr * nv + far)
+        if fwd:
+            beyond = (rb > c.take(jt)) & (kf.take(pr * (nv + 2) + rb) < pi)
+        else:
+            beyond = rb <= c.take(jt)
+        ok &= ~chain | beyond
+        cand = np.stack([es, w, prv.take(w)])
+        pox, poy, pdx, pdy = rays(jt)
+        ax, ay = ax_.take(cand) - pox, ay_.take(cand) - poy
+        bx, by = bx_.take(cand) - pox, by_.take(cand) - poy
+        ca, cb = pdx * ay - pdy * ax, pdx * by - pdy * bx
+        ala, alb = pdx * ax + pdy * ay, pdx * bx + pdy * by
+        m = 3 * tol
+        strad = ((ca > m) & (cb < -m)) | ((ca < -m) & (cb > m))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(strad, ca / (ca - cb), 0.0)
+        alc = ala + u * (alb - ala)
+        at = u * L.take(cand)
+        hit = strad & (alc > m) & (at > m) & (at < L.take(cand) - m)
+        miss = (((ca > m) & (cb > m)) | ((ca < -m) & (cb < -m)) | ((ala < -m) & (alb < -m))
+                | (strad & (alc < -m)))
+        dup = np.zeros_like(hit)
+        dup[1:] = cand[1:] == es
+        # ray_shoot passes through the excluded edge's interior: no shortcut near it.
+        ok &= (cand != excl.take(pr)).all(axis=0)
+        ok &= (hit | miss | dup).all(axis=0)
+        key = np.where(hit & ~dup, alc, np.inf)
+        best = np.argmin(key, axis=0)
+        k = np.arange(len(jt))
+        kb = key[best, k]
+        key[best, k] = np.inf
+        ok &= (kb < np.inf) & (key.min(axis=0) > kb + m)
+        # The chain's exit must be among the hits: es itself, or w's next edge on a chain.
+        ok &= np.where(chain, hit[1] | hit[2], hit[0])
+        return ok, cand[best, k]
 
     first = np.searchsorted(r, np.arange(P))
     last = np.append(r[1:] != r[:-1], True)
@@ -359,15 +446,21 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     was_shot = np.zeros(G, dtype=bool)
     rows_out, cols_out = [], []
     rounds = 0
+
+    def runs(U):  # maximal runs of undecided gaps of one point: starts, ids, ends
+        ru = r.take(U)
+        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
+        st = np.flatnonzero(brk)
+        return st, np.cumsum(brk) - 1, np.append(st[1:], len(U)) - 1
+
     while True:
         rounds += 1
         j = np.flatnonzero(shoot)
-        if _TRACE is not None:
-            _TRACE.append(len(j))
         was_shot[j] = True
         rj = r.take(j)
-        hits = ray_shoot(env.edge_start, env.edge_end, o[rj], np.column_stack([dx.take(j),
-                         dy.take(j)]), next_index=env.edge_next, exclude=excl[rj], tol=tol)
+        _, _, jdx, jdy = rays(j)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[rj], np.column_stack([jdx, jdy]),
+                         next_index=env.edge_next, exclude=excl[rj], tol=tol)
         e, pos = hits.segment, hits.position
         got = e >= 0
         rj, e, pos, jg = rj[got], e[got], pos[got], j[got]
@@ -378,58 +471,85 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         det[j] = True
         ge[jg] = e
         src[jg] = (pos > 3 * tol) & (pos < L[e] - 3 * tol) & lead[jg]
+        # Only gaps decided since the last pass can start new inferences: the others'
+        # neighbours were tried from them already.
+        fresh = np.zeros(G, dtype=bool)
+        fresh[jg] = True
         U = np.flatnonzero(~det)
+        for _ in range(_STEP_ROUNDS):
+            if not len(U):
+                break
+            # Each run is entered from the decided gap before it (forward) and the one
+            # after it (backward): first the gaps whose answer stays that gap's edge.
+            st, sid, en = runs(U)
+            nu = np.arange(len(U))
+            edge = np.full(len(U), -1, dtype=np.int64)
+            s = U[st] - 1
+            sc = np.maximum(s, 0)
+            ok_seed = (s >= 0) & (r.take(sc) == r.take(U[st])) & src.take(sc) & fresh.take(sc)
+            # (Only the first _WINDOW gaps of a run: the rest wait for the next pass, so a
+            # pass costs the runs' number, not their length.)
+            q = np.flatnonzero(ok_seed.take(sid) & (nu - st.take(sid) < _WINDOW))
+            good = np.zeros(len(U), dtype=bool)
+            if len(q):
+                ln = lines(ge.take(sc), r.take(sc))
+                jq, kq = U.take(q), sid.take(q)
+                g = wide.take(jq)
+                g[g] = behind(jq[g] - 1, kq[g], ln)
+                good[q] = g
+            fail = np.minimum.reduceat(np.where(good, len(U), nu), st)
+            inferred = nu < fail.take(sid)
+            edge[inferred] = ge.take(s.take(sid[inferred]))
+            s = U[en] + 1
+            sc = np.minimum(s, G - 1)
+            ok_seed = (s < G) & (r.take(sc) == r.take(U[st])) & src.take(sc) & fresh.take(sc)
+            q = np.flatnonzero(ok_seed.take(sid) & ~inferred & (en.take(sid) - nu < _WINDOW))
+            good = np.ones(len(U), dtype=bool)
+            good[~inferred] = False
+            if len(q):
+                ln = lines(ge.take(sc), r.take(sc))
+                jq, kq = U.take(q), sid.take(q)
+                g = wide.take(jq)
+                g[g] = behind(jq[g], kq[g], ln)
+                good[q] = g
+            fail = np.maximum.reduceat(np.where(good, -1, nu), st)
+            back = (nu > fail.take(sid)) & ~inferred
+            edge[back] = ge.take(sc.take(sid[back]))
+            inferred |= back
+            Ui = U[inferred]
+            det[Ui] = src[Ui] = fresh[Ui] = True
+            ge[Ui] = edge[inferred]
+            U = U[~inferred]
+            if not len(U):
+                break
+            # Then the first gap of each run from the gap before it, and the last from the
+            # gap after it, where the answer changes at the one vertex between them.
+            st, _, en = runs(U)
+            done = []
+            for jt, seed, fwd in ((U[st], U[st] - 1, True), (U[en], U[en] + 1, False)):
+                jt = jt[~det.take(jt)]
+                seed = jt - 1 if fwd else jt + 1
+                sc = np.clip(seed, 0, G - 1)
+                v = (seed == sc) & (r.take(sc) == r.take(jt)) & src.take(sc) & fresh.take(sc)
+                jt, sc = jt[v], sc[v]
+                if not len(jt):
+                    continue
+                ok, f = step(jt, ge.take(sc), fwd)
+                jt, f = jt[ok], f[ok]
+                det[jt] = src[jt] = True
+                ge[jt] = f
+                rows_out.append(r.take(jt))
+                cols_out.append(f)
+                done.append(jt)
+            U = U[~det.take(U)]
+            fresh[:] = False
+            for jt in done:
+                fresh[jt] = True
+            if not any(len(jt) for jt in done):
+                break
         if not len(U):
             break
-        # Maximal runs of undecided gaps of one point; each is entered from the decided
-        # gap before it (forward) and the one after it (backward).
-        ru = r.take(U)
-        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
-        st = np.flatnonzero(brk)
-        sid = np.cumsum(brk) - 1
-        en = np.append(st[1:], len(U)) - 1
-        nu = np.arange(len(U))
-        edge = np.full(len(U), -1, dtype=np.int64)
-        # Forward from the gap before each run: the gaps up to its first failure.
-        s = U[st] - 1
-        ok_seed = (s >= 0) & (r.take(np.maximum(s, 0)) == ru[st]) & src.take(np.maximum(s, 0))
-        q = np.flatnonzero(ok_seed.take(sid))
-        good = np.zeros(len(U), dtype=bool)
-        if len(q):
-            jq, eq = U.take(q), ge.take(s.take(sid.take(q)))
-            g = wide.take(jq)
-            g[g] = behind(jq[g] - 1, eq[g])
-            good[q] = g
-        fail = np.minimum.reduceat(np.where(good, len(U), nu), st)
-        inferred = nu < fail.take(sid)
-        edge[inferred] = ge.take(s.take(sid[inferred]))
-        # Backward from the gap after each run, over the gaps the forward pass left.
-        s = U[en] + 1
-        sc = np.minimum(s, G - 1)
-        ok_seed = (s < G) & (r.take(sc) == ru[st]) & src.take(sc)
-        q = np.flatnonzero(ok_seed.take(sid) & ~inferred)
-        good = np.ones(len(U), dtype=bool)
-        good[~inferred] = False
-        if len(q):
-            jq, eq = U.take(q), ge.take(sc.take(sid.take(q)))
-            g = wide.take(jq)
-            g[g] = behind(jq[g], eq[g])
-            good[q] = g
-        fail = np.maximum.reduceat(np.where(good, -1, nu), st)
-        back = (nu > fail.take(sid)) & ~inferred
-        edge[back] = ge.take(sc.take(sid[back]))
-        inferred |= back
-        Ui = U[inferred]
-        det[Ui] = True
-        src[Ui] = True
-        ge[Ui] = edge[inferred]
-        U = U[~inferred]
-        if not len(U):
-            break
-        ru = r.take(U)
-        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
-        st = np.flatnonzero(brk)
-        en = np.append(st[1:], len(U)) - 1
+        st, _, en = runs(U)
         shoot = np.zeros(G, dtype=bool)
         shoot[U[st]] = shoot[U[en]] = True
         shoot[U[(st + en) // 2]] = True
