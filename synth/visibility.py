@@ -368,21 +368,25 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     def behind(j0, k, ln):  # test 3: the knots between gaps j0 and j0 + 1 lie beyond
         # line ln[k] (by more than tol, the point more than tol before it)
         ex_, ey_, ux, uy, m, far = ln
+
+        def beyond(w, k):
+            sw = (ux.take(k) * (vy_.take(w) - ey_.take(k))
+                  - uy.take(k) * (vx_.take(w) - ex_.take(k)))
+            return (sw < -m.take(k)) & far.take(k)
+
         n = ncl.take(j0)
-        rep = None
-        if (n == 1).all():
-            w = wv.take(j0)
-        else:
-            rep = np.repeat(np.arange(len(j0)), n)
-            kn = np.repeat(c.take(j0) + 1 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
-            w = order_f.take(r.take(j0).take(rep) * nv + kn - 1)
-            k = k.take(rep)
-        sw = (ux.take(k) * (vy_.take(w) - ey_.take(k))
-              - uy.take(k) * (vx_.take(w) - ex_.take(k)))
-        ok = (sw < -m.take(k)) & far.take(k)
-        if rep is None:
-            return ok
-        return np.bincount(rep[~ok], minlength=len(j0)) == 0
+        one = n == 1
+        ok = np.zeros(len(j0), dtype=bool)
+        ok[one] = beyond(wv.take(j0[one]), k[one])
+        more = np.flatnonzero(~one)
+        if len(more):  # several knots between the gaps: all must lie beyond
+            jm, nm = j0.take(more), n.take(more)
+            rep = np.repeat(np.arange(len(more)), nm)
+            kn = np.repeat(c.take(jm) + 1 - (np.cumsum(nm) - nm), nm) + np.arange(int(nm.sum()))
+            w = order_f.take(r.take(jm).take(rep) * nv + kn - 1)
+            bad = ~beyond(w, k.take(more).take(rep))
+            ok[more] = np.bincount(rep[bad], minlength=len(more)) == 0
+        return ok
 
     nxt, prv = env.edge_next, env.edge_prev
     rank = np.empty(P * nv, dtype=np.int64)   # knot index of vertex v from point p
@@ -471,82 +475,49 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         det[j] = True
         ge[jg] = e
         src[jg] = (pos > 3 * tol) & (pos < L[e] - 3 * tol) & lead[jg]
-        # Only gaps decided since the last pass can start new inferences: the others'
-        # neighbours were tried from them already.
-        fresh = np.zeros(G, dtype=bool)
-        fresh[jg] = True
-        U = np.flatnonzero(~det)
+        # Passes driven by the gaps decided last (the others' neighbours were tried from
+        # them already): from each, along its point's undecided gaps both ways, rule 1
+        # while it holds (at most _WINDOW gaps a pass), then rule 2 at the first failure.
+        fresh = jg[src[jg]]
+        steps = np.arange(1, _WINDOW + 1)
         for _ in range(_STEP_ROUNDS):
-            if not len(U):
+            if not len(fresh):
                 break
-            # Each run is entered from the decided gap before it (forward) and the one
-            # after it (backward): first the gaps whose answer stays that gap's edge.
-            st, sid, en = runs(U)
-            nu = np.arange(len(U))
-            edge = np.full(len(U), -1, dtype=np.int64)
-            s = U[st] - 1
-            sc = np.maximum(s, 0)
-            ok_seed = (s >= 0) & (r.take(sc) == r.take(U[st])) & src.take(sc) & fresh.take(sc)
-            # (Only the first _WINDOW gaps of a run: the rest wait for the next pass, so a
-            # pass costs the runs' number, not their length.)
-            q = np.flatnonzero(ok_seed.take(sid) & (nu - st.take(sid) < _WINDOW))
-            good = np.zeros(len(U), dtype=bool)
-            if len(q):
-                ln = lines(ge.take(sc), r.take(sc))
-                jq, kq = U.take(q), sid.take(q)
-                g = wide.take(jq)
-                g[g] = behind(jq[g] - 1, kq[g], ln)
-                good[q] = g
-            fail = np.minimum.reduceat(np.where(good, len(U), nu), st)
-            inferred = nu < fail.take(sid)
-            edge[inferred] = ge.take(s.take(sid[inferred]))
-            s = U[en] + 1
-            sc = np.minimum(s, G - 1)
-            ok_seed = (s < G) & (r.take(sc) == r.take(U[st])) & src.take(sc) & fresh.take(sc)
-            q = np.flatnonzero(ok_seed.take(sid) & ~inferred & (en.take(sid) - nu < _WINDOW))
-            good = np.ones(len(U), dtype=bool)
-            good[~inferred] = False
-            if len(q):
-                ln = lines(ge.take(sc), r.take(sc))
-                jq, kq = U.take(q), sid.take(q)
-                g = wide.take(jq)
-                g[g] = behind(jq[g], kq[g], ln)
-                good[q] = g
-            fail = np.maximum.reduceat(np.where(good, -1, nu), st)
-            back = (nu > fail.take(sid)) & ~inferred
-            edge[back] = ge.take(sc.take(sid[back]))
-            inferred |= back
-            Ui = U[inferred]
-            det[Ui] = src[Ui] = fresh[Ui] = True
-            ge[Ui] = edge[inferred]
-            U = U[~inferred]
-            if not len(U):
-                break
-            # Then the first gap of each run from the gap before it, and the last from the
-            # gap after it, where the answer changes at the one vertex between them.
-            st, _, en = runs(U)
-            done = []
-            for jt, seed, fwd in ((U[st], U[st] - 1, True), (U[en], U[en] + 1, False)):
-                jt = jt[~det.take(jt)]
-                seed = jt - 1 if fwd else jt + 1
-                sc = np.clip(seed, 0, G - 1)
-                v = (seed == sc) & (r.take(sc) == r.take(jt)) & src.take(sc) & fresh.take(sc)
-                jt, sc = jt[v], sc[v]
-                if not len(jt):
-                    continue
-                ok, f = step(jt, ge.take(sc), fwd)
-                jt, f = jt[ok], f[ok]
-                det[jt] = src[jt] = True
-                ge[jt] = f
-                rows_out.append(r.take(jt))
-                cols_out.append(f)
-                done.append(jt)
-            U = U[~det.take(U)]
-            fresh[:] = False
-            for jt in done:
-                fresh[jt] = True
-            if not any(len(jt) for jt in done):
-                break
+            ln = lines(ge.take(fresh), r.take(fresh))
+            nxt_fresh = []
+            for way in (1, -1):
+                cand = fresh[:, None] + way * steps                     # (F, W)
+                cc = np.clip(cand, 0, G - 1)
+                ok = (cand == cc) & (r.take(cc) == r.take(fresh)[:, None]) & ~det.take(cc)
+                ok = np.logical_and.accumulate(ok, axis=1)              # contiguous, undecided
+                good = ok & wide.take(cc)
+                fi, ci = np.nonzero(good)
+                if len(fi):
+                    jj = cc[fi, ci]
+                    good[fi, ci] = behind(jj - 1 if way > 0 else jj, fi, ln)
+                good = np.logical_and.accumulate(good, axis=1)
+                k = good.sum(axis=1)                                    # gaps inferred
+                fi, ci = np.nonzero(good)
+                jj = cc[fi, ci]
+                det[jj] = src[jj] = True
+                ge[jj] = ge.take(fresh.take(fi))
+                full = k == _WINDOW
+                if full.any():                                          # go on next pass
+                    nxt_fresh.append(cc[full, -1])
+                # Rule 2 at the first gap that failed rule 1.
+                at = np.flatnonzero(~full)
+                at = at[ok[at, k[at]]]
+                if len(at):
+                    jt = cc[at, k[at]]
+                    good2, f = step(jt, ge.take(fresh.take(at)), way > 0)
+                    jt, f = jt[good2], f[good2]
+                    det[jt] = src[jt] = True
+                    ge[jt] = f
+                    rows_out.append(r.take(jt))
+                    cols_out.append(f)
+                    nxt_fresh.append(jt)
+            fresh = np.unique(np.concatenate(nxt_fresh)) if nxt_fresh else np.zeros(0, int)
+        U = np.flatnonzero(~det)
         if not len(U):
             break
         st, _, en = runs(U)
