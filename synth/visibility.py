@@ -389,9 +389,6 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         return ok
 
     nxt, prv = env.edge_next, env.edge_prev
-    rank = np.empty(P * nv, dtype=np.int64)   # knot index of vertex v from point p
-    rank[(np.arange(P)[:, None] * nv + order).ravel()] = np.tile(np.arange(1, nv + 1), P)
-    pi = np.pi
 
     def step(jt, es, fwd):
         """The answers of gaps jt's rays from their neighbours' (es, met inside, before
@@ -405,11 +402,13 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         at_start, at_end = w == es, w == nxt.take(es)
         chain = at_start | at_end
         far = np.where(at_start, prv.take(w), nxt.take(w))   # the chain's next vertex
-        rb = rank.take(pr * nv + far)
-        if fwd:
-            beyond = (rb > c.take(jt)) & (kf.take(pr * (nv + 2) + rb) < pi)
-        else:
-            beyond = rb <= c.take(jt)
+        # It must lie beyond the ray, left of the point (its direction as _sweep_rows
+        # computes it; the margins only refuse more).
+        fx, fy = vx_.take(far) - oxy[0].take(pr), vy_.take(far) - oxy[1].take(pr)
+        tx, ty = txy[0].take(pr), txy[1].take(pr)
+        x, y = fx * tx + fy * ty, fy * tx - fx * ty
+        ang = np.arctan2(y, x) - mid.take(jt)
+        beyond = (y > 2 * tol) & ((ang > _ANG_ROUND) if fwd else (ang < -_ANG_ROUND))
         ok &= ~chain | beyond
         cand = np.stack([es, w, prv.take(w)])
         pox, poy, pdx, pdy = rays(jt)
