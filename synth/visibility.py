@@ -68,7 +68,7 @@ _NEAR_EDGE = 8
 #: Passes of the shortcut over a block's undecided gaps before the next batch of rays.
 _STEP_ROUNDS = 64
 #: Gaps of a run the shortcut looks at from each end per pass.
-_WINDOW = 32
+_WINDOW = 8
 
 
 def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.ndarray,
