@@ -174,7 +174,8 @@ def test_mutual_pairs_with_any_segment_numbering():
 
 @pytest.mark.slow
 def test_warehouse_matches_reference():
-    # The issue #12 map (15,572 segments): about 40 s for the two references.
+    # The issue #12 map (15,572 segments): about 2 minutes, mostly the two references and
+    # the shot-by-shot check of every 31st point.
     if not WAREHOUSE.is_file():
         pytest.skip(f"{WAREHOUSE} not present")
     part = partition(load_environment(WAREHOUSE))
