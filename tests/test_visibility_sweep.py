@@ -17,7 +17,7 @@ import pytest
 from synth import visibility as vis
 from synth.environment import Environment
 from synth.errors import InvalidEnvironmentError
-from synth.generate import random_star
+from synth.generate import random_star, rooms_and_corridors, worst_case
 from synth.model_files import load_environment, model_names
 from synth.partitioning import partition
 from synth.raycast import ray_shoot
@@ -105,6 +105,15 @@ def test_random_polygons_with_holes_match_reference(seed):
     env = _star_with_holes(seed)
     assert len(env.holes) >= 1
     _check_part(partition(env))
+
+
+@pytest.mark.parametrize("make", [lambda: worst_case(6), lambda: worst_case(10),
+                                  lambda: rooms_and_corridors(6, seed=1),
+                                  lambda: random_star(60, irregularity=0.5, spikiness=0.5,
+                                                      seed=2)])
+def test_generated_polygons_match_reference(make):
+    # The paper's worst case (every reflex vertex sees every other), corridors, spiky stars.
+    _check_part(partition(make()))
 
 
 def test_sweep_shortcut_is_taken():
