@@ -485,10 +485,10 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
             ln = lines(ge.take(fresh), r.take(fresh))
             nxt_fresh = []
             for way in (1, -1):
-                cand = fresh[:, None] + way * steps                     # (F, W)
-                cc = np.clip(cand, 0, G - 1)
-                ok = (cand == cc) & (r.take(cc) == r.take(fresh)[:, None]) & ~det.take(cc)
-                ok = np.logical_and.accumulate(ok, axis=1)              # contiguous, undecided
+                # The first and last gap of every point were shot, so a run of undecided
+                # gaps never leaves its point (nor the arrays: cc only clips beyond them).
+                cc = np.clip(fresh[:, None] + way * steps, 0, G - 1)   # (F, W)
+                ok = np.logical_and.accumulate(~det.take(cc), axis=1)  # contiguous, undecided
                 good = ok & wide.take(cc)
                 fi, ci = np.nonzero(good)
                 if len(fi):
