@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import shapely
 from scipy import sparse
 
 from synth.raycast import ray_shoot
@@ -57,7 +58,8 @@ _SWEEP_ROWS = 256
 #: of rays: more points keep the ray shooter's pool of walking rays full).
 _SWEEP_BLOCK = 1024
 #: The sweep shoots every this-many-th gap of a point at first, then the ends and middle of
-#: each run of gaps its shortcut could not decide (most runs of one edge are longer).
+#: each run of gaps its shortcut could not decide. The stride bounds how long a gap no rule
+#: decides holds up the gaps after it (on the warehouse 32 beat 16, 64 and 128).
 _SEED_STRIDE = 32
 #: Radians by which a gap's float bounds and middle direction may be off the true angles
 #: of its vertices and its ray (a few ulps of pi; the shortcut's margins are far wider).
@@ -256,8 +258,6 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
 def _near_other_edge(env, origins, exclude, dist):
     """Points within ``dist`` of an edge other than their own: the sweep's shortcut is
     argued for points that no other edge passes close to."""
-    import shapely
-
     near = np.zeros(len(origins), dtype=bool)
     if not len(origins):
         return near
