@@ -204,7 +204,7 @@ def test_warehouse_is_refused_fast_by_its_estimate(warehouse):
 
 @pytest.mark.slow
 def test_warehouse_bound_is_below_its_candidate_pairs(warehouse):
-    # The exact sizing (about 25 s): the candidate pairs bound the arcs from above, so the
+    # The exact sizing (about 7 s): the candidate pairs bound the arcs from above, so the
     # lower bound must stay under them, and a limit at their count is never refused.
     from synth.visibility import candidate_pairs
 
