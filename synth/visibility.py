@@ -30,6 +30,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import shapely
 from scipy import sparse
 
 from synth.raycast import ray_shoot
@@ -52,6 +53,26 @@ _SIGHT_MARGIN = 1e4
 #: middles' one cost more than they saved on n = 80 stars and bigpoly (most targets they
 #: would add share their source call with a blocked target, which is sampled anyway).
 _SIGHTLINES = ((0.5, 0.5),)
+#: Points whose vertex directions one sort handles: (k, n) temporaries this small stay in
+#: cache (4096 points of the 1,062-vertex warehouse took ten times longer, in page faults).
+_SWEEP_ROWS = 256
+#: Points whose gaps go through the sweep's rounds together (every round shoots one batch
+#: of rays: more points keep the ray shooter's pool of walking rays full).
+_SWEEP_BLOCK = 1024
+#: The sweep shoots every this-many-th gap of a point at first, then the ends and middle of
+#: each run of gaps its shortcut could not decide. The stride bounds how long a gap no rule
+#: decides holds up the gaps after it (on the warehouse 32 beat 16, 64 and 128).
+_SEED_STRIDE = 32
+#: Radians by which a gap's float bounds and middle direction may be off the true angles
+#: of its vertices and its ray (a few ulps of pi; the shortcut's margins are far wider).
+_ANG_ROUND = 1e-12
+#: The shortcut is argued only for points that no edge but their own passes within this
+#: many length tolerances of.
+_NEAR_EDGE = 8
+#: Passes of the shortcut over a block's undecided gaps before the next batch of rays.
+_STEP_ROUNDS = 64
+#: Gaps of a run the shortcut looks at from each end per pass.
+_WINDOW = 8
 
 
 def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.ndarray,
@@ -152,22 +173,49 @@ def angular_knots(vertices: np.ndarray, origins: np.ndarray, tangents: np.ndarra
     ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
     [[0.0, 0.7854, 2.3562, 3.1416]]
     """
+    k = len(origins)
+    out = np.empty((k, len(vertices) + 2))
+    for c0 in range(0, k, _SWEEP_ROWS):
+        out[c0 : c0 + _SWEEP_ROWS] = _sweep_rows(vertices, origins[c0 : c0 + _SWEEP_ROWS],
+                                                 tangents[c0 : c0 + _SWEEP_ROWS], tol)[0]
+    return out
+
+
+def _sweep_rows(vertices, origins, tangents, tol, *, order=False):
+    """:func:`angular_knots` of a few points (the (k, n) temporaries stay in cache: at 4096
+    points they cost ten times more, in page faults), and optionally the vertex behind
+    each knot (``order[:, j - 1]`` is knot j's) and each point's distance to its nearest
+    vertex."""
     rel = vertices[None] - origins[:, None]
     x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
     y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
-    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+    ang = np.where(y > tol, np.arctan2(y, x), np.pi)
     k = len(origins)
-    return np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+    if order:
+        idx = np.argsort(ang, axis=1)
+        ang = np.take_along_axis(ang, idx, axis=1)
+        near = np.sqrt(np.min(x * x + y * y, axis=1, initial=np.inf))
+    else:
+        ang.sort(axis=1)
+        idx = near = None
+    knots = np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+    return knots, idx, near
 
 
 def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.ndarray,
-               chunk: int = 4096) -> sparse.csr_matrix:
+               chunk: int = _SWEEP_BLOCK) -> sparse.csr_matrix:
     """Original edges seen from boundary points, by one ray per angular gap (a sweep).
 
     From a point, the first edge hit is constant between consecutive directions toward
     vertices (the events of an angular sweep), so one ray through the middle of every gap
     of the free half-plane (left of the tangent) finds every edge seen over an open range
     of directions. A contact at a vertex counts for both edges that meet there.
+
+    Most gaps' rays are not shot, yet the answer is that of every gap's ray (which
+    :func:`_seen_edges_reference` shoots): from a ray that meets an edge's interior, the
+    next gap's ray provably meets the same edge while the vertices between them lie
+    behind it, or the nearest edge at the one vertex between them (:func:`_sweep_block`);
+    the gaps no rule decides are shot. On the warehouse map about 6 % of the rays are.
 
     Parameters
     ----------
@@ -177,7 +225,7 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     exclude : (k,) int
         The edge each point lies on (never reported).
     chunk : int
-        Points whose directions are sorted together (memory only).
+        Points swept together (memory only).
 
     Returns
     -------
@@ -191,32 +239,297 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
     [1, 2, 3]
     """
-    tol = env.tolerance
-    V = env.vertices
+    origins = np.asarray(origins, dtype=float)
+    tangents = np.asarray(tangents, dtype=float)
+    exclude = np.broadcast_to(np.asarray(exclude), (len(origins),))
+    near = _near_other_edge(env, origins, exclude, _NEAR_EDGE * env.tolerance)
     rows_all, cols_all = [], []
     for c0 in range(0, len(origins), chunk):
-        o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
-        knots = angular_knots(V, o, t, tol)
-        gap = np.diff(knots, axis=1) > 1e-13
-        r, c = np.nonzero(gap)
-        mid = 0.5 * (knots[r, c] + knots[r, c + 1])
-        cs, sn = np.cos(mid), np.sin(mid)
-        d = cs[:, None] * t[r] + sn[:, None] * np.stack([-t[r, 1], t[r, 0]], axis=1)
-        hits = ray_shoot(env.edge_start, env.edge_end, o[r], d, next_index=env.edge_next,
-                         exclude=exclude[c0 + r], tol=tol)
-        e = hits.segment
-        got = e >= 0
-        r, e, pos = r[got], e[got], hits.position[got]
-        at0 = pos <= 2 * tol
-        at1 = pos >= env.edge_length[e] - 2 * tol
-        rows_all += [c0 + r, c0 + r[at0], c0 + r[at1]]
-        cols_all += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+        sl = slice(c0, c0 + chunk)  # one block: its rounds of rays are shot together
+        r, e = _sweep_block(env, origins[sl], tangents[sl], exclude[sl], ~near[sl])
+        rows_all.append(c0 + r)
+        cols_all.append(e)
     rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
     cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
     out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
                             shape=(len(origins), env.n_edges))
     out.sum_duplicates()
     return out
+
+
+def _near_other_edge(env, origins, exclude, dist):
+    """Points within ``dist`` of an edge other than their own: the sweep's shortcut is
+    argued for points that no other edge passes close to."""
+    near = np.zeros(len(origins), dtype=bool)
+    if not len(origins):
+        return near
+    lines = shapely.linestrings(np.stack([env.edge_start, env.edge_end], axis=1))
+    ok = np.isfinite(origins).all(axis=1)
+    p, e = shapely.STRtree(lines).query(shapely.points(origins[ok]), predicate="dwithin",
+                                        distance=dist)
+    p = np.flatnonzero(ok)[p]
+    near[p[e != exclude[p]]] = True
+    near |= ~ok
+    return near
+
+
+def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
+    """The (point, edge) pairs that :func:`_seen_edges_reference` finds for these points,
+    shooting only some of its rays.
+
+    Every gap's ray is the reference's (same directions, bit for bit). Some are shot: every
+    ``_SEED_STRIDE``-th gap of a point, its last, and every gap the rules below cannot
+    decide. The others' answers are proved to be what ``ray_shoot`` would answer, from a
+    neighbouring gap's ray R' (shot or itself decided) that meets an edge e more than
+    3 tol inside its ends. For a gap's ray R, let the cone be the directions between R'
+    and R, and the cluster the knots between their two gaps (the vertices in the cone).
+    Conditions every rule needs (tol is the length tolerance, |R| = 1):
+
+    a. no edge but the point's own (the excluded one, which ray_shoot passes through)
+       within ``_NEAR_EDGE`` tol of the point;
+    b. ρ sin θ > 8 tol for R and R' (ρ: the point's nearest vertex, θ: the ray's angle to
+       the tangent): a vertex not left of the point (y <= tol) within 3 tol of such a
+       ray's line lies nearer than ρ, so there is none, and none lies in the cone;
+    c. ρ sin(h) > 3 tol, h the half-width of R's gap less ``_ANG_ROUND`` for the rounding
+       of the angles: the knots around the gap, and so every vertex ahead, lie more than
+       3 tol off R's line (no vertex contact; R crosses every edge it meets by that much,
+       more than 3 tol from its ends, and more than 8 tol ahead by a).
+
+    Rule 1 (the answer stays e): every cluster vertex lies beyond e's line, and the point
+    before it, by more than tol. An edge s crossing R before e then has no endpoint in
+    the cone (the cone's vertices are the cluster's), so it crosses R' too, beyond e (R'
+    met e first; not within rounding of e, which a valid environment's features rule
+    out, nor within 2 tol of the point, by a) — and so it crosses e inside the cone: not
+    in a valid environment.
+
+    Rule 2 (one vertex w in the cluster): the answer is the nearest of e and w's two edges
+    that R crosses, when R crosses each clearly or clearly misses it, the nearest leads the
+    next by more than 3 tol, none is the excluded edge, and the boundary followed from R'
+    along e (and on through w when w ends e) leaves the cone through R. An edge s crossing
+    R before that is not incident to w, so it has no endpoint in the cone, crosses R'
+    beyond e, and must cross that boundary chain between its two exits: not in a valid
+    environment.
+
+    Either way the answer is met inside its edge, so it also serves as R' for the next.
+    """
+    tol = env.tolerance
+    V = env.vertices
+    nv = len(V)
+    L = env.edge_length
+    ax_, ay_ = np.ascontiguousarray(env.edge_start.T)
+    bx_, by_ = np.ascontiguousarray(env.edge_end.T)
+    vx_, vy_ = np.ascontiguousarray(V.T)
+    P = len(o)
+    empty = np.zeros(0, dtype=np.int64)
+    if P == 0:
+        return (empty, empty, {}) if detail else (empty, empty)
+    parts = [_sweep_rows(V, o[c0 : c0 + _SWEEP_ROWS], t[c0 : c0 + _SWEEP_ROWS], tol,
+                         order=True) for c0 in range(0, P, _SWEEP_ROWS)]
+    knots, order, rho = (np.concatenate(z) for z in zip(*parts, strict=True))
+    gap = (knots[:, 1:] - knots[:, :-1]) > 1e-13
+    f = np.flatnonzero(gap)
+    r = f // (nv + 1)
+    c = f - r * (nv + 1)
+    G = len(r)
+    if G == 0:
+        return (empty, empty, {}) if detail else (empty, empty)
+    kf = knots.ravel()
+    lo, hi = kf.take(f + r), kf.take(f + r + 1)
+    mid = 0.5 * (lo + hi)
+    txy, oxy = np.ascontiguousarray(t.T), np.ascontiguousarray(o.T)
+
+    def rays(j):  # origins and the reference's directions (operation for operation)
+        rj, mj = r.take(j), mid.take(j)
+        cs, sn = np.cos(mj), np.sin(mj)
+        tx, ty = txy[0].take(rj), txy[1].take(rj)
+        return oxy[0].take(rj), oxy[1].take(rj), cs * tx + sn * -ty, cs * ty + sn * tx
+
+    # rho sin(mid) > 8 tol and rho sin(half) > 3 tol, as angle thresholds per point (a
+    # little above the arcsine, so rounding only refuses more).
+    may = may_infer & (np.abs(np.hypot(t[:, 0], t[:, 1]) - 1.0) < 1e-9) & (rho > 8 * tol)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_lead = np.arcsin(np.minimum(8 * tol / rho, 1.0)) * (1 + 1e-9) + 1e-15
+        a_wide = np.arcsin(np.minimum(3 * tol / rho, 1.0)) * (1 + 1e-9) + 1e-15 + _ANG_ROUND
+    al = a_lead.take(r)
+    lead = (mid > al) & (mid < np.pi - al) & may.take(r)
+    wide = lead & (0.5 * (hi - lo) > a_wide.take(r))
+    order_f = order.ravel()
+
+    # Per gap, the knots before the next gap and the vertex of the first of them.
+    ncl = np.append(c[1:] - c[:-1], 0)
+    wv = order_f.take(r * nv + np.minimum(c, nv - 1))
+
+    def lines(e, p):  # per seed edge e (seen from point p): its line, o's side positive
+        ex_, ey_ = ax_.take(e), ay_.take(e)
+        ux, uy = bx_.take(e) - ex_, by_.take(e) - ey_
+        so = ux * (oxy[1].take(p) - ey_) - uy * (oxy[0].take(p) - ex_)
+        m = tol * L.take(e)
+        sg = np.where(so < 0, -1.0, 1.0)
+        return ex_, ey_, ux * sg, uy * sg, m, np.abs(so) > m
+
+    def behind(j0, k, ln):  # test 3: the knots between gaps j0 and j0 + 1 lie beyond
+        # line ln[k] (by more than tol, the point more than tol before it)
+        ex_, ey_, ux, uy, m, far = ln
+
+        def beyond(w, k):
+            sw = (ux.take(k) * (vy_.take(w) - ey_.take(k))
+                  - uy.take(k) * (vx_.take(w) - ex_.take(k)))
+            return (sw < -m.take(k)) & far.take(k)
+
+        n = ncl.take(j0)
+        one = n == 1
+        ok = np.zeros(len(j0), dtype=bool)
+        ok[one] = beyond(wv.take(j0[one]), k[one])
+        more = np.flatnonzero(~one)
+        if len(more):  # several knots between the gaps: all must lie beyond
+            jm, nm = j0.take(more), n.take(more)
+            rep = np.repeat(np.arange(len(more)), nm)
+            kn = np.repeat(c.take(jm) + 1 - (np.cumsum(nm) - nm), nm) + np.arange(int(nm.sum()))
+            w = order_f.take(r.take(jm).take(rep) * nv + kn - 1)
+            bad = ~beyond(w, k.take(more).take(rep))
+            ok[more] = np.bincount(rep[bad], minlength=len(more)) == 0
+        return ok
+
+    nxt, prv = env.edge_next, env.edge_prev
+
+    def step(jt, es, fwd):
+        """The answers of gaps jt's rays from their neighbours' (es, met inside, before
+        them if fwd, else after) when one vertex w lies between the two gaps: the nearest
+        of es and w's two edges that the ray crosses, if es's chain through w leaves the
+        sector between the two rays through the ray's side (the proof of _sweep_block)."""
+        jl = jt - 1 if fwd else jt
+        pr = r.take(jt)
+        ok = wide.take(jt) & (ncl.take(jl) == 1)
+        w = wv.take(jl)
+        at_start, at_end = w == es, w == nxt.take(es)
+        chain = at_start | at_end
+        far = np.where(at_start, prv.take(w), nxt.take(w))   # the chain's next vertex
+        # It must lie beyond the ray, left of the point (its direction as _sweep_rows
+        # computes it; the margins only refuse more).
+        fx, fy = vx_.take(far) - oxy[0].take(pr), vy_.take(far) - oxy[1].take(pr)
+        tx, ty = txy[0].take(pr), txy[1].take(pr)
+        x, y = fx * tx + fy * ty, fy * tx - fx * ty
+        ang = np.arctan2(y, x) - mid.take(jt)
+        beyond = (y > 2 * tol) & ((ang > _ANG_ROUND) if fwd else (ang < -_ANG_ROUND))
+        ok &= ~chain | beyond
+        cand = np.stack([es, w, prv.take(w)])
+        pox, poy, pdx, pdy = rays(jt)
+        ax, ay = ax_.take(cand) - pox, ay_.take(cand) - poy
+        bx, by = bx_.take(cand) - pox, by_.take(cand) - poy
+        ca, cb = pdx * ay - pdy * ax, pdx * by - pdy * bx
+        ala, alb = pdx * ax + pdy * ay, pdx * bx + pdy * by
+        m = 3 * tol
+        strad = ((ca > m) & (cb < -m)) | ((ca < -m) & (cb > m))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(strad, ca / (ca - cb), 0.0)
+        alc = ala + u * (alb - ala)
+        at = u * L.take(cand)
+        hit = strad & (alc > m) & (at > m) & (at < L.take(cand) - m)
+        miss = (((ca > m) & (cb > m)) | ((ca < -m) & (cb < -m)) | ((ala < -m) & (alb < -m))
+                | (strad & (alc < -m)))
+        dup = np.zeros_like(hit)
+        dup[1:] = cand[1:] == es
+        # ray_shoot passes through the excluded edge's interior: no shortcut near it.
+        ok &= (cand != excl.take(pr)).all(axis=0)
+        ok &= (hit | miss | dup).all(axis=0)
+        key = np.where(hit & ~dup, alc, np.inf)
+        best = np.argmin(key, axis=0)
+        k = np.arange(len(jt))
+        kb = key[best, k]
+        key[best, k] = np.inf
+        ok &= (kb < np.inf) & (key.min(axis=0) > kb + m)
+        # The chain's exit must be among the hits: es itself, or w's next edge on a chain.
+        ok &= np.where(chain, hit[1] | hit[2], hit[0])
+        return ok, cand[best, k]
+
+    first = np.searchsorted(r, np.arange(P))
+    last = np.append(r[1:] != r[:-1], True)
+    shoot = ((np.arange(G) - first.take(r)) % _SEED_STRIDE == 0) | last | ~wide
+    det = np.zeros(G, dtype=bool)
+    src = np.zeros(G, dtype=bool)  # known to meet an edge's interior, usable as R'
+    ge = np.full(G, -1, dtype=np.int64)
+    was_shot = np.zeros(G, dtype=bool)
+    rows_out, cols_out = [], []
+    rounds = 0
+
+    def runs(U):  # maximal runs of undecided gaps of one point: starts, ids, ends
+        ru = r.take(U)
+        brk = np.concatenate([[True], (np.diff(U) != 1) | (ru[1:] != ru[:-1])])
+        st = np.flatnonzero(brk)
+        return st, np.cumsum(brk) - 1, np.append(st[1:], len(U)) - 1
+
+    while True:
+        rounds += 1
+        j = np.flatnonzero(shoot)
+        was_shot[j] = True
+        rj = r.take(j)
+        _, _, jdx, jdy = rays(j)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[rj], np.column_stack([jdx, jdy]),
+                         next_index=env.edge_next, exclude=excl[rj], tol=tol)
+        e, pos = hits.segment, hits.position
+        got = e >= 0
+        rj, e, pos, jg = rj[got], e[got], pos[got], j[got]
+        at0 = pos <= 2 * tol
+        at1 = pos >= L[e] - 2 * tol
+        rows_out += [rj, rj[at0], rj[at1]]
+        cols_out += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+        det[j] = True
+        ge[jg] = e
+        src[jg] = (pos > 3 * tol) & (pos < L[e] - 3 * tol) & lead[jg]
+        # Passes driven by the gaps decided last (the others' neighbours were tried from
+        # them already): from each, along its point's undecided gaps both ways, rule 1
+        # while it holds (at most _WINDOW gaps a pass), then rule 2 at the first failure.
+        fresh = jg[src[jg]]
+        steps = np.arange(1, _WINDOW + 1)
+        for _ in range(_STEP_ROUNDS):
+            if not len(fresh):
+                break
+            ln = lines(ge.take(fresh), r.take(fresh))
+            nxt_fresh = []
+            for way in (1, -1):
+                # The first and last gap of every point were shot, so a run of undecided
+                # gaps never leaves its point (nor the arrays: cc only clips beyond them).
+                cc = np.clip(fresh[:, None] + way * steps, 0, G - 1)   # (F, W)
+                ok = np.logical_and.accumulate(~det.take(cc), axis=1)  # contiguous, undecided
+                good = ok & wide.take(cc)
+                fi, ci = np.nonzero(good)
+                if len(fi):
+                    jj = cc[fi, ci]
+                    good[fi, ci] = behind(jj - 1 if way > 0 else jj, fi, ln)
+                good = np.logical_and.accumulate(good, axis=1)
+                k = good.sum(axis=1)                                    # gaps inferred
+                fi, ci = np.nonzero(good)
+                jj = cc[fi, ci]
+                det[jj] = src[jj] = True
+                ge[jj] = ge.take(fresh.take(fi))
+                full = k == _WINDOW
+                if full.any():                                          # go on next pass
+                    nxt_fresh.append(cc[full, -1])
+                # Rule 2 at the first gap that failed rule 1.
+                at = np.flatnonzero(~full)
+                at = at[ok[at, k[at]]]
+                if len(at):
+                    jt = cc[at, k[at]]
+                    good2, f = step(jt, ge.take(fresh.take(at)), way > 0)
+                    jt, f = jt[good2], f[good2]
+                    det[jt] = src[jt] = True
+                    ge[jt] = f
+                    rows_out.append(r.take(jt))
+                    cols_out.append(f)
+                    nxt_fresh.append(jt)
+            fresh = np.unique(np.concatenate(nxt_fresh)) if nxt_fresh else np.zeros(0, int)
+        U = np.flatnonzero(~det)
+        if not len(U):
+            break
+        st, _, en = runs(U)
+        shoot = np.zeros(G, dtype=bool)
+        shoot[U[st]] = shoot[U[en]] = True
+        shoot[U[(st + en) // 2]] = True
+    rows = np.concatenate(rows_out)
+    cols = np.concatenate(cols_out)
+    if detail:
+        return rows, cols, {"r": r, "c": c, "edge": ge, "shot": was_shot, "rounds": rounds}
+    return rows, cols
 
 
 def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
@@ -274,11 +587,57 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     t = d / part.seg_length[:, None]
     mid = 0.5 * (part.seg_start + part.seg_end)
     A = seen_edges(env, mid, t, exclude=np.asarray(part.seg_edge))
-    m = part.n_segments
-    S = sparse.csr_matrix((np.ones(m, dtype=bool), (np.asarray(part.seg_edge), np.arange(m))),
-                          shape=(env.n_edges, m))
-    C = (A.astype(np.int32) @ S.astype(np.int32)) > 0
-    return C.multiply(C.T).tocsr()
+    return _mutual_pairs(A, np.asarray(part.seg_edge), env.n_edges)
+
+
+def _mutual_pairs(A: sparse.csr_matrix, seg_edge: np.ndarray, n_edges: int
+                  ) -> sparse.csr_matrix:
+    """Pairs (i, j) with A[i, edge of j] and A[j, edge of i], as a CSR matrix.
+
+    Grouped by edge pairs: the (i, f) entries of A with i on edge e are the segments of e
+    that see f, so row i's pairs are, for every f it sees, the segments of f that see e
+    (one block of A's entries sorted by (edge, seen edge)). A product with the
+    segment-of-edge matrix and a transposed copy built the same matrix three times slower.
+    """
+    m = len(seg_edge)
+    A = A.tocsr()
+    A.sum_duplicates()
+    ai = np.repeat(np.arange(m), np.diff(A.indptr))
+    af = A.indices.astype(np.int64)
+    ae = seg_edge[ai].astype(np.int64)
+    key = ae * n_edges + af
+    srt = np.argsort(key, kind="stable")          # (edge, seen edge), then segment id
+    skey, seg = key[srt], ai[srt]
+    want = af * n_edges + ae                      # the block of the segments that see back
+    lo = np.searchsorted(skey, want, side="left")
+    cnt = np.searchsorted(skey, want, side="right") - lo
+    total = int(cnt.sum())
+    idx_t = np.int32 if max(total, m) < np.iinfo(np.int32).max else np.int64
+    indptr = np.zeros(m + 1, dtype=idx_t)
+    np.cumsum(np.bincount(ai, weights=cnt, minlength=m).astype(idx_t), out=indptr[1:])
+    # The output (tens of millions of ids) is written piece by piece: fresh temporaries
+    # that long cost more in page faults than the arithmetic.
+    indices = np.empty(total, dtype=idx_t)
+    seg = seg.astype(idx_t)
+    ends = np.cumsum(cnt)
+    step = 1 << 20
+    k0 = 0
+    while k0 < len(cnt):
+        k1 = max(k0 + 1, int(np.searchsorted(ends, ends[k0] - cnt[k0] + step)))
+        c, first = cnt[k0:k1], ends[k0] - cnt[k0]
+        n = int(ends[k1 - 1] - first)
+        at = np.repeat(lo[k0:k1] - (np.cumsum(c) - c), c)
+        at += np.arange(n)
+        indices[first : first + n] = seg.take(at)
+        k0 = k1
+    out = sparse.csr_matrix((np.ones(total, dtype=bool), indices, indptr),
+                            shape=(m, m))
+    # A row's blocks come by increasing seen edge, each by increasing segment id: sorted
+    # when segment ids increase with their edge (the partition's numbering), else sort.
+    if not (np.diff(seg_edge) >= 0).all():
+        out.has_sorted_indices = False
+        out.sort_indices()
+    return out
 
 
 #: Half-width (radians) of the angular band around a sightline's line inside which
@@ -640,3 +999,97 @@ def _visible_from(xs, j0, j1, a, b, keep, tol):
     gap = ((lo > before + _ANG_EPS) & np.isfinite(lo)).any(axis=1)
     gap |= np.maximum(reach[:, -1], th_s) < th_e - _ANG_EPS
     return gap & (th_e > th_s + _ANG_EPS)
+
+
+# ------------------------------------------------------- the sweep as first written
+def _angular_knots_reference(vertices, origins, tangents, tol):
+    """The events of an angular sweep from boundary points: per point, 0, the sorted
+    directions (radians from the tangent) toward the vertices strictly left of it (π for
+    the others), and π. Between two consecutive knots the first edge hit is constant.
+
+    Examples
+    --------
+    >>> angular_knots(np.array([[1.0, 1.0], [-1.0, 1.0]]), np.zeros((1, 2)),
+    ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
+    [[0.0, 0.7854, 2.3562, 3.1416]]
+    """
+    rel = vertices[None] - origins[:, None]
+    x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
+    y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
+    ang = np.sort(np.where(y > tol, np.arctan2(y, x), np.pi), axis=1)
+    k = len(origins)
+    return np.concatenate([np.zeros((k, 1)), ang, np.full((k, 1), np.pi)], axis=1)
+
+
+def _seen_edges_reference(env, origins, tangents, *, exclude, chunk=4096):
+    """Original edges seen from boundary points, by one ray per angular gap (a sweep).
+
+    From a point, the first edge hit is constant between consecutive directions toward
+    vertices (the events of an angular sweep), so one ray through the middle of every gap
+    of the free half-plane (left of the tangent) finds every edge seen over an open range
+    of directions. A contact at a vertex counts for both edges that meet there.
+
+    Parameters
+    ----------
+    env : Environment
+    origins, tangents : (k, 2) float
+        Boundary points and the unit direction of the boundary there (free space left).
+    exclude : (k,) int
+        The edge each point lies on (never reported).
+    chunk : int
+        Points whose directions are sorted together (memory only).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of bool, shape (k, n_edges)
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> t = np.array([[1.0, 0.0]])
+    >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
+    [1, 2, 3]
+    """
+    tol = env.tolerance
+    V = env.vertices
+    rows_all, cols_all = [], []
+    for c0 in range(0, len(origins), chunk):
+        o, t = origins[c0 : c0 + chunk], tangents[c0 : c0 + chunk]
+        knots = _angular_knots_reference(V, o, t, tol)
+        gap = np.diff(knots, axis=1) > 1e-13
+        r, c = np.nonzero(gap)
+        mid = 0.5 * (knots[r, c] + knots[r, c + 1])
+        cs, sn = np.cos(mid), np.sin(mid)
+        d = cs[:, None] * t[r] + sn[:, None] * np.stack([-t[r, 1], t[r, 0]], axis=1)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[r], d, next_index=env.edge_next,
+                         exclude=exclude[c0 + r], tol=tol)
+        e = hits.segment
+        got = e >= 0
+        r, e, pos = r[got], e[got], hits.position[got]
+        at0 = pos <= 2 * tol
+        at1 = pos >= env.edge_length[e] - 2 * tol
+        rows_all += [c0 + r, c0 + r[at0], c0 + r[at1]]
+        cols_all += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+    rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
+    cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
+    out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
+                            shape=(len(origins), env.n_edges))
+    out.sum_duplicates()
+    return out
+
+
+def _mutual_pairs_reference(A, seg_edge, n_edges):
+    m = len(seg_edge)
+    S = sparse.csr_matrix((np.ones(m, dtype=bool), (seg_edge, np.arange(m))),
+                          shape=(n_edges, m))
+    C = (A.astype(np.int32) @ S.astype(np.int32)) > 0
+    return C.multiply(C.T).tocsr()
+
+
+def _candidate_pairs_reference(part):
+    d = part.seg_end - part.seg_start
+    t = d / part.seg_length[:, None]
+    mid = 0.5 * (part.seg_start + part.seg_end)
+    A = _seen_edges_reference(part.env, mid, t, exclude=np.asarray(part.seg_edge))
+    return _mutual_pairs_reference(A, np.asarray(part.seg_edge), part.env.n_edges)
