@@ -36,6 +36,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import time
@@ -116,13 +117,14 @@ except Exception as exc:
 
 
 def before(path, spec):
-    """Seconds of partition + graph with the synth under ``path`` (None: no such run)."""
+    """Seconds of partition + graph with the synth under ``path`` (None: no such run), and
+    whether that synth refused the graph."""
     if path is None or spec is None:
-        return None
+        return None, False
     out = subprocess.run([sys.executable, "-c", _BEFORE, str(path), *spec], check=True,
                          capture_output=True, text=True,
                          env={**os.environ, "SYNTH_WORKERS": "1"}).stdout.split()
-    return float(out[0])
+    return float(out[0]), len(out) > 1 and out[1] == "refused:"
 
 
 #: The fast refusal is shown at this limit (the default before the arcs' dicts were made on
@@ -143,22 +145,21 @@ def measure_refusable(path):
         check_size(part, REFUSE_AT)
     except InvalidQueryError as exc:
         fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
-    tracemalloc.start()
     t0 = time.perf_counter()
     try:
         G = bounce_graph(part, workers=1)
     except InvalidQueryError as exc:
-        tracemalloc.stop()
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
                 "refused_s": time.perf_counter() - t0, "sampled": sampled_arcs(part),
                 **(fast or {})}
     tg = time.perf_counter() - t0
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
+    # Not traced (tracemalloc slowed this build 2.5x): the process's peak resident memory,
+    # which the smaller cases before it stay far below.
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     # From the arrays: graph_stats would make the arcs' dicts, refused past FILL_MAX_ARCS.
     u, v = G._safe_rows[:2]
-    return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None,
-            "peak_mb": peak / 2**20, "segments": part.n_segments, "arcs": G.number_of_edges(),
+    return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
+            "rss_mb": rss, "segments": part.n_segments, "arcs": G.number_of_edges(),
             "safe_arcs": len(np.unique(u * part.n_segments + v)), **(fast or {})}
 
 
@@ -182,7 +183,11 @@ if sys.argv[2] == "build":
     t2 = time.perf_counter()
     G = bounce_graph(part, workers=1, max_arcs=None)
     out.update(graph_s=time.perf_counter() - t2, arcs=G.number_of_edges())
-out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM, not ru_maxrss: a child's ru_maxrss starts from its parent's peak on Linux.
+with open("/proc/self/status") as f:
+    hwm = [ln for ln in f if ln.startswith("VmHWM:")]
+out["peak_rss_mb"] = (int(hwm[0].split()[1]) if hwm else
+                      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) / 1024
 print(json.dumps(out))
 """
 
@@ -264,11 +269,12 @@ def main() -> None:
           f"{'before s':>8} {'x2 wrk':>6}", flush=True)
     rows = []
     for name, env, spec in cases:
-        b = before(args.before, spec) if name in TARGETS or name.startswith("bigpoly") else None
+        b, b_refused = (before(args.before, spec) if name in TARGETS or name.startswith("bigpoly")
+                        else (None, False))
         bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
         if name == "warehouse":
             r = measure_refusable(wh)
-            r["before_s"] = b
+            r["before_s"], r["before_refused"] = b, b_refused
             rows.append((name, env, r))
             print(f"# {name}: at --max-arcs {REFUSE_AT:,}, "
                   + (f"refused {r['fast_s']:.2f} s after the start (import + partition + "
@@ -298,6 +304,9 @@ def main() -> None:
             r["before_s"] = b
             rows.append((name, env, r))
         tot = r["partition_s"] + r["graph_s"]
+        if r.get("rss_mb") is not None:
+            print(f"# {name}: peak resident memory of the whole process {r['rss_mb']:,.0f} MB "
+                  f"({r['rss_mb'] * 2**20 / r['arcs']:.0f} B an arc)", flush=True)
         old = f"{r['old_s']:8.2f}" if r["old_s"] is not None else f"{'-':>8}"
         mem = (f"{r['peak_mb']:8.1f} {r['peak_mb'] * 2**20 / max(r['arcs'], 1):6.0f}"
                if r["peak_mb"] is not None else f"{'-':>8} {'-':>6}")
@@ -331,6 +340,8 @@ def main() -> None:
                 print(f"# target {name} under {TARGETS[key]} s: refused (MISSED){bef}")
                 continue
             tot = r["partition_s"] + r["graph_s"]
+            if r.get("before_refused"):
+                bef = f", before: refused after {r['before_s']:.2f} s"
             old = "" if r["old_s"] is None else f", today {r['old_s']:.2f} s"
             print(f"# target {name} under {TARGETS[key]} s: {tot:.2f} s "
                   f"({'met' if tot < TARGETS[key] else 'MISSED'}){old}{bef}")

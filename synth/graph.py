@@ -8,7 +8,8 @@ coordinates, one interval per homotopy class of the beam around holes, and every
 certified by :func:`synth.transition.beam_is_safe` and rounded inward before it is stored.
 
 This module holds the passes over segment pairs, the worker pool and the assembly into a
-``networkx.DiGraph``; the geometry of one source piece against its targets is
+``networkx.DiGraph`` (whose arcs' attribute dicts are made on first use of the adjacency:
+:class:`BounceGraph`); the geometry of one source piece against its targets is
 :mod:`synth.visibility`'s (which targets it sees) and :mod:`synth.safety`'s (blockers,
 candidate intervals, certification). Visibility is
 symmetric, so each unordered pair is tested once; the graph returned is frozen
