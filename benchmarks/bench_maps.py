@@ -321,7 +321,7 @@ def _reset_peak() -> None:
         pass
 
 
-def _build(env, *, workers: int, cache: Path | None, say, label: str):
+def _build(env, *, workers: int | None, cache: Path | None, say, label: str):
     """One bounce graph (no arc limit), timed, with its peak and held memory."""
     from synth.cache import cached_bounce_graph
 
@@ -338,9 +338,12 @@ def _build(env, *, workers: int, cache: Path | None, say, label: str):
         how = ", ".join(f"{k} {v:.1f} s" for k, v in t.items())
     dt = time.perf_counter() - t0
     G.graph.setdefault("cache", "off")
+    from synth.graph import _workers
+
+    n_w = _workers(workers, G.number_of_nodes())
     say(f"  graph, {label}: {G.number_of_nodes():,} segments, {G.number_of_edges():,} arcs in "
-        f"{dt:.1f} s ({how}); peak RSS {_vm_gb('VmHWM'):.2f} GB, RSS grew by "
-        f"{_vm_gb('VmRSS') - rss0:.2f} GB")
+        f"{dt:.1f} s on {n_w} worker{'s' if n_w > 1 else ''} ({how}); peak RSS "
+        f"{_vm_gb('VmHWM'):.2f} GB, RSS grew by {_vm_gb('VmRSS') - rss0:.2f} GB")
     return G, dt
 
 
@@ -351,7 +354,7 @@ def _flown(name: str, o: dict) -> str:
             + (f"; hit: {causes}" if causes else ""))
 
 
-def whole(*, simplify: float, min_area: float | None, workers: int, robots: int,
+def whole(*, simplify: float, min_area: float | None, workers: int | None, robots: int,
           pieces: int, cache: Path | None, command: str, path: Path | None = None,
           at=WAREHOUSE_AT, report: str = "bench_maps_whole") -> None:
     """The issue 11 demonstrations on the whole warehouse (report bench_maps_whole.txt).
@@ -372,7 +375,8 @@ def whole(*, simplify: float, min_area: float | None, workers: int, robots: int,
 
     say(f"# synth {synth.__version__}, numpy {np.__version__}, shapely {shapely.__version__}, "
         f"python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores; "
-        f"graphs on {workers} worker(s), each built once and reused by every query")
+        f"graphs on {workers or 'synth' + chr(39) + 's default number of'} worker(s), each "
+        f"built once and reused by every query")
     say(f"# {command}")
     say(f"# widest plans (<= 8 bounces) between the middle halves of the {pieces} longest "
         f"segments (every ordered pair), {robots} robots each, flown on the occupancy grid")
@@ -492,8 +496,10 @@ def main() -> None:
     ap.add_argument("--min-area", type=float, default=None, metavar="M2",
                     help="--whole: holes below this area (m²) dropped (default: the "
                          "import's, 4.5 pixels)")
-    ap.add_argument("--workers", type=int, default=1,
-                    help="--whole: processes per graph build (default 1)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="--whole: processes per graph build (default: synth's, SYNTH_WORKERS "
+                         "or one per core from 2,500 segments on, as users get; peak RSS is "
+                         "the parent's)")
     ap.add_argument("--robots", type=int, default=50,
                     help="--whole: robots flown per plan (default 50)")
     ap.add_argument("--pieces", type=int, default=8,

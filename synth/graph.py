@@ -486,7 +486,7 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         ci = np.concatenate([c[0] for c in cands])
         cj = np.concatenate([c[1] for c in cands])
         keys = np.minimum(ci, cj) * m + np.maximum(ci, cj)
-        corners_only = np.isin(keys, np.concatenate(clear_keys)) if clear_keys else None
+        corners_only = _member(keys, np.concatenate(clear_keys)) if clear_keys else None
         lo, hi, cert = _certify(env, e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj],
                                 u1_all[cj], np.concatenate([c[2] for c in cands]),
                                 np.concatenate([c[3] for c in cands]), corners_only,
@@ -506,6 +506,18 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
+
+
+def _member(x: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """``np.isin(x, keys)`` by bisection: pass 1 makes its keys in increasing order (sources
+    in order, each one's targets ascending), so no sort is needed (np.isin sorted both: 2.8 s
+    on a 4.4M-arc graph)."""
+    if len(keys) > 1 and not (keys[1:] > keys[:-1]).all():
+        keys = np.unique(keys)
+    if len(keys) == 0:
+        return np.zeros(len(x), dtype=bool)
+    pos = np.minimum(np.searchsorted(keys, x), len(keys) - 1)
+    return keys[pos] == x
 
 
 class _LazyAdjacency:

@@ -524,7 +524,8 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     cand_t = [np.arange(k)]
     cand_lo = [R]
     cand_hi = [np.maximum(L, Hb)]
-    fr_rows = np.unique(r[free])
+    rf = r[free]                                     # sorted: np.nonzero is row-major
+    fr_rows = rf[np.concatenate([[True], rf[1:] != rf[:-1]])] if len(rf) else rf
     if len(fr_rows):
         # Only rows with a free blocker add candidates; each row is sorted on its own, so
         # sorting those rows alone, as table rows, gives their orders bit for bit.

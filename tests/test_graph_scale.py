@@ -575,3 +575,15 @@ def test_filling_past_the_limit_is_refused_in_one_line(monkeypatch, capsys):
     assert code == 2 and len(err.splitlines()) == 1 and "over 100 arcs" in err, err
     monkeypatch.setattr(graph_module, "FILL_MAX_ARCS", None)
     assert main(["analyze", "office", "--quiet"]) == 0
+
+
+def test_member_is_isin():
+    from synth.graph import _member
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 50, 5000):
+        keys = np.sort(rng.choice(10 * n + 1, n, replace=False)).astype(np.int64)
+        x = rng.integers(0, 10 * n + 2, 3 * n + 1)
+        assert np.array_equal(_member(x, keys), np.isin(x, keys))
+        shuffled = rng.permutation(np.concatenate([keys, keys[: n // 3]]))  # unsorted, repeats
+        assert np.array_equal(_member(x, shuffled), np.isin(x, keys))
