@@ -306,6 +306,22 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
     return low, high
 
 
+def _bound_rays(out, rows, ray, yc, yy, ddx, sign: float, D: float) -> None:
+    """Raise (``sign`` > 0, the right corner ray) or lower (the left one) each row's bound in
+    ``out`` to the heading that passes the vertex at (``ddx``, ``yy``) from the ray's foot by
+    D, for the vertices the ray ``ray`` (per pair) does not already pass on their far side."""
+    th = np.arctan2(yc, ddx)
+    r = np.hypot(yy, ddx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if sign > 0:
+            ok = th <= ray + 1e-12
+            need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
+        else:
+            ok = th >= ray - 1e-12
+            need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
+    (np.maximum if sign > 0 else np.minimum).at(out, rows[ok], need[ok])
+
+
 def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -> None:
     """:func:`_vertex_bounds` on ``rows`` with the vertices ``X``, ``Y`` in their frame
     (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated.
@@ -335,16 +351,7 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -
         ddx = dx[row, col]
         yc = Yc[0, c] if c is not None else Yc[row, col]
         yy = Y[0, c] if c is not None else Y[row, col]
-        th = np.arctan2(yc, ddx)
-        r = np.hypot(yy, ddx)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            if sign > 0:
-                ok = th <= ray[row] + 1e-12
-                need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
-            else:
-                ok = th >= ray[row] - 1e-12
-                need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
-        (np.maximum if sign > 0 else np.minimum).at(out, rows[row[ok]], need[ok])
+        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D)
 
 
 def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
@@ -408,16 +415,7 @@ def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
         keep = (((Yp > tol) | beyond) & front & (side < _STRIP * D + tol)
                 & (side > -1e-9 * (np.abs(ddx) + Ycp) - tol))
         row, ddx, yc, yy = row[keep], ddx[keep], Ycp[keep], Yp[keep]
-        th = np.arctan2(yc, ddx)
-        r = np.hypot(yy, ddx)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            if sign > 0:
-                ok = th <= ray[row] + 1e-12
-                need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
-            else:
-                ok = th >= ray[row] - 1e-12
-                need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
-        (np.maximum if sign > 0 else np.minimum).at(out, rows[row[ok]], need[ok])
+        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D)
 
 
 def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):

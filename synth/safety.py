@@ -521,9 +521,7 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     below = free & (r_w < R[r])
     Hb = np.full(k, -inf)
     np.maximum.at(Hb, r[below], l_w[below])
-    cand_t = [np.arange(k)]
-    cand_lo = [R]
-    cand_hi = [np.maximum(L, Hb)]
+    hi0 = np.maximum(L, Hb)
     rf = r[free]                                     # sorted: np.nonzero is row-major
     fr_rows = rf[np.concatenate([[True], rf[1:] != rf[:-1]])] if len(rf) else rf
     if len(fr_rows):
@@ -534,6 +532,15 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
         ll_f = np.full((len(fr_rows), len(W)), -inf)
         rr_f[at, c[free]] = r_w[free]
         ll_f[at, c[free]] = l_w[free]
+        return _gather(R, hi0, fr_rows, rr_f, ll_f, L)
+    return _gather(R, hi0, fr_rows, None, None, L)
+
+
+def _gather(R, hi0, fr_rows, rr_f, ll_f, L):
+    """The candidates (target, c_lo, c_hi) with c_lo > c_hi: each target's (R, hi0), then
+    those its free blockers add (rows ``fr_rows`` of the (r, l) tables ``rr_f``, ``ll_f``)."""
+    cand_t, cand_lo, cand_hi = [np.arange(len(R))], [R], [hi0]
+    if len(fr_rows):
         q_f, q_lo, q_hi = _free_candidates(rr_f, ll_f, R[fr_rows], L[fr_rows])
         cand_t.append(fr_rows[q_f])
         cand_lo.append(q_lo)
@@ -589,20 +596,9 @@ def _candidates_dense(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol
     rr = np.where(fr, r_w, -inf)
     ll = np.where(fr, l_w, -inf)
     below = rr < R[:, None]
-    cand_t = [np.arange(len(T))]
-    cand_lo = [R]
-    cand_hi = [np.maximum(L, np.where(below, ll, -inf).max(axis=1, initial=-inf))]
+    hi0 = np.maximum(L, np.where(below, ll, -inf).max(axis=1, initial=-inf))
     fr_rows = np.nonzero(fr.any(axis=1))[0]
-    if len(fr_rows):
-        q_f, q_lo, q_hi = _free_candidates(rr[fr_rows], ll[fr_rows], R[fr_rows], L[fr_rows])
-        cand_t.append(fr_rows[q_f])
-        cand_lo.append(q_lo)
-        cand_hi.append(q_hi)
-    ct = np.concatenate(cand_t)
-    clo = np.concatenate(cand_lo)
-    chi = np.concatenate(cand_hi)
-    good = clo > chi
-    return ct[good], clo[good], chi[good]
+    return _gather(R, hi0, fr_rows, rr[fr_rows], ll[fr_rows], L)
 
 
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,

@@ -1022,35 +1022,7 @@ def _angular_knots_reference(vertices, origins, tangents, tol):
 
 
 def _seen_edges_reference(env, origins, tangents, *, exclude, chunk=4096):
-    """Original edges seen from boundary points, by one ray per angular gap (a sweep).
-
-    From a point, the first edge hit is constant between consecutive directions toward
-    vertices (the events of an angular sweep), so one ray through the middle of every gap
-    of the free half-plane (left of the tangent) finds every edge seen over an open range
-    of directions. A contact at a vertex counts for both edges that meet there.
-
-    Parameters
-    ----------
-    env : Environment
-    origins, tangents : (k, 2) float
-        Boundary points and the unit direction of the boundary there (free space left).
-    exclude : (k,) int
-        The edge each point lies on (never reported).
-    chunk : int
-        Points whose directions are sorted together (memory only).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix of bool, shape (k, n_edges)
-
-    Examples
-    --------
-    >>> from synth.model_files import load_environment
-    >>> env = load_environment("square")
-    >>> t = np.array([[1.0, 0.0]])
-    >>> seen_edges(env, np.array([[50.0, 0.0]]), t, exclude=np.array([0])).indices.tolist()
-    [1, 2, 3]
-    """
+    """:func:`seen_edges` as first written, one ray shot per angular gap: the reference."""
     tol = env.tolerance
     V = env.vertices
     rows_all, cols_all = [], []
