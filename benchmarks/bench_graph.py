@@ -146,8 +146,9 @@ def measure_refusable(path):
     except InvalidQueryError as exc:
         fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
     t0 = time.perf_counter()
+    stages: dict = {}
     try:
-        G = bounce_graph(part, workers=1)
+        G = bounce_graph(part, workers=1, timings=stages)
     except InvalidQueryError as exc:
         return {"partition_s": tp, "refused": str(exc), "segments": part.n_segments,
                 "refused_s": time.perf_counter() - t0, "sampled": sampled_arcs(part),
@@ -156,10 +157,20 @@ def measure_refusable(path):
     # Not traced (tracemalloc slowed this build 2.5x): the process's peak resident memory,
     # which the smaller cases before it stay far below.
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # One widest plan between the middles of two long walls (it also gathers the arc table).
+    from synth.navigate import plan_navigation
+
+    longest = np.argsort(-part.seg_length)[:2]
+    pieces = [(int(s), part.seg_length[s] / 4, 3 * part.seg_length[s] / 4) for s in longest]
+    t1 = time.perf_counter()
+    plan = plan_navigation(G, *pieces, objective="widest")
+    stages["first widest plan"] = time.perf_counter() - t1
+    stages["plan found"] = plan.found
     # From the arrays: graph_stats would make the arcs' dicts, refused past FILL_MAX_ARCS.
     u, v = G._safe_rows[:2]
     return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
-            "rss_mb": rss, "segments": part.n_segments, "arcs": G.number_of_edges(),
+            "rss_mb": rss, "stages": stages, "segments": part.n_segments,
+            "arcs": G.number_of_edges(),
             "safe_arcs": len(np.unique(u * part.n_segments + v)), **(fast or {})}
 
 
@@ -306,7 +317,9 @@ def main() -> None:
         tot = r["partition_s"] + r["graph_s"]
         if r.get("rss_mb") is not None:
             print(f"# {name}: peak resident memory of the whole process {r['rss_mb']:,.0f} MB "
-                  f"({r['rss_mb'] * 2**20 / r['arcs']:.0f} B an arc)", flush=True)
+                  f"({r['rss_mb'] * 2**20 / r['arcs']:.0f} B an arc); stages "
+                  + ", ".join(f"{k} {v:.2f} s" if isinstance(v, float) else f"{k} {v}"
+                              for k, v in r["stages"].items()), flush=True)
         old = f"{r['old_s']:8.2f}" if r["old_s"] is not None else f"{'-':>8}"
         mem = (f"{r['peak_mb']:8.1f} {r['peak_mb'] * 2**20 / max(r['arcs'], 1):6.0f}"
                if r["peak_mb"] is not None else f"{'-':>8} {'-':>6}")

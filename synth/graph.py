@@ -584,23 +584,24 @@ class BounceGraph(nx.DiGraph):
             return len(p.ai)
         return super().size(weight)
 
-    def successors(self, n):
+    def _pending_neighbours(self, n, which: str):
+        """Node n's successors or predecessors from the pending arrays (None: filled)."""
         p = self._arrays()
         if p is None:
-            return super().successors(n)
+            return None
         if n not in self._node:
             raise nx.NetworkXError(f"The node {n} is not in the digraph.")
-        return iter(p.successors(n))
+        return iter(getattr(p, which)(n))
+
+    def successors(self, n):
+        it = self._pending_neighbours(n, "successors")
+        return super().successors(n) if it is None else it
 
     neighbors = successors
 
     def predecessors(self, n):
-        p = self._arrays()
-        if p is None:
-            return super().predecessors(n)
-        if n not in self._node:
-            raise nx.NetworkXError(f"The node {n} is not in the digraph.")
-        return iter(p.predecessors(n))
+        it = self._pending_neighbours(n, "predecessors")
+        return super().predecessors(n) if it is None else it
 
     def _repr_png_(self) -> bytes | None:
         """The partition and the safe graph (Figs. 11 and 10), drawn by :mod:`synth.plot`."""

@@ -213,11 +213,10 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     # The wedge, where the hull is well conditioned: slopes (cot from each source end) of
     # the lines bounding it, x >= x_lo + c0 y and x <= x_hi + c1 y.
     far = _WEDGE_MIN * tol
-    corners = ((x_hi, 0.0, j0), (x_lo, 0.0, j0), (x_lo, 0.0, j1), (x_hi, 0.0, j1))
     wedge = (np.minimum(j0[:, 1], j1[:, 1]) > far) & (
         np.hypot(j1[:, 0] - j0[:, 0], j1[:, 1] - j0[:, 1]) > far)
-    for px, py, J in corners:
-        wedge &= np.hypot(J[:, 0] - px, J[:, 1] - py) > far
+    for px, J in ((x_hi, j0), (x_lo, j0), (x_lo, j1), (x_hi, j1)):  # source end to target end
+        wedge &= np.hypot(J[:, 0] - px, J[:, 1]) > far
     y0 = np.where(wedge, j0[:, 1], 1.0)
     y1 = np.where(wedge, j1[:, 1], 1.0)
     c0 = np.minimum((j0[:, 0] - x_lo) / y0, (j1[:, 0] - x_lo) / y1)

@@ -735,14 +735,13 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
         return _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed)
     px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
     Q = np.concatenate([j1, j0])                                 # and their far ends
-    sd = np.repeat([0, 1], k)
     rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
-    side, r = sd[rr], rr - sd[rr] * k
+    r = rr % k                                                   # the side's target
     keep = jedge[r] != e
     if allowed is not None:
         keep &= allowed[r, e]
-    rr, side, r, e = rr[keep], side[keep], r[keep], e[keep]
+    rr, r, e = rr[keep], r[keep], e[keep]
     P, Qx, Qy = px[rr], Q[rr, 0], Q[rr, 1]
     # The dense test's expressions, operand for operand (same bits).
     d1 = (Qx - P) * ay[e] - Qy * (ax[e] - P)
