@@ -48,7 +48,7 @@ from synth.geometry import readonly
 from synth.graph import INTERVALS
 from synth.partitioning import Partition
 from synth.plan import Plan, Stage
-from synth.safety import safe_intervals
+from synth.safety import safe_interval_table, safe_intervals
 from synth.sets import ResolvedSet, resolve_set
 from synth.status import Status, timings
 from synth.tolerance import MIN_INCIDENCE
@@ -196,11 +196,9 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
         key = ("first", *S.piece)
         if key not in cache:
             cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
-            rows = []
-            for j in cand:
-                for lo, hi in safe_intervals(env, S.piece, part.piece(j)):
-                    rows.append((j, lo, hi))
-            _store(cache, key, rows)
+            ivs = safe_interval_table(env, [S.piece] * len(cand), [part.piece(j) for j in cand])
+            _store(cache, key, [(j, lo, hi) for j, iv in zip(cand, ivs, strict=True)
+                                for lo, hi in iv])
         return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
 
     def last_rows():
@@ -210,11 +208,9 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
         key = ("last", *T.piece)
         if key not in cache:
             cand = sorted({int(i) for t in T.segments for i in G.predecessors(t)})
-            rows = []
-            for i in cand:
-                for lo, hi in safe_intervals(env, part.piece(i), T.piece):
-                    rows.append((i, lo, hi))
-            _store(cache, key, rows)
+            ivs = safe_interval_table(env, [part.piece(i) for i in cand], [T.piece] * len(cand))
+            _store(cache, key, [(i, lo, hi) for i, iv in zip(cand, ivs, strict=True)
+                                for lo, hi in iv])
         return [(i, GN, lo, hi) for i, lo, hi in cache[key]]
 
     first, last = first_rows(), last_rows()

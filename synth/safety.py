@@ -697,10 +697,62 @@ def safe_intervals(env: Environment, source: Piece, target: Piece) -> tuple:
     >>> [round(v, 4) for v in safe_intervals(env, (0, 0.0, L), (1, 0.0, L))[0]]
     [0.0, 0.7854]
     """
-    e_t, u0, u1 = int(target[0]), float(target[1]), float(target[2])
-    _, lo, hi = certified_arcs(env, source, np.array([e_t]), np.array([u0]), np.array([u1]))
-    ivs = _pareto([(float(a), float(b)) for a, b in zip(lo, hi, strict=True)])
-    return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
+    return safe_interval_table(env, [source], [target])[0]
+
+
+def safe_interval_table(env: Environment, sources, targets) -> list[tuple]:
+    """:func:`safe_intervals` of many (source piece, target piece) pairs at once.
+
+    The pairs whose sources lie on one original edge share one :func:`_arcs_from` call (as
+    the graph's batched passes do: each row decided on its own, bit for bit a call per
+    pair) and every candidate one certification, instead of two calls per pair.
+
+    Parameters
+    ----------
+    env : Environment
+    sources, targets : sequences of (edge, lo, hi), the same length
+
+    Returns
+    -------
+    list of tuple
+        Per pair, what :func:`safe_intervals` returns.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> L = float(env.edge_length[0])
+    >>> [len(t) for t in safe_interval_table(env, [(0, 0.0, L)] * 3,
+    ...                                      [(1, 0.0, L), (2, 0.0, L), (3, 0.0, L)])]
+    [1, 0, 1]
+    """
+    n = len(sources)
+    src = np.array([[float(p[1]), float(p[2])] for p in sources]).reshape(n, 2)
+    se = np.array([int(p[0]) for p in sources], dtype=np.int64)
+    te = np.array([int(p[0]) for p in targets], dtype=np.int64)
+    tu = np.array([[float(p[1]), float(p[2])] for p in targets]).reshape(n, 2)
+    order = np.argsort(se, kind="stable")
+    cuts = np.flatnonzero(np.diff(se[order])) + 1
+    pair, clo, chi = [], [], []
+    for idx in np.split(order, cuts) if n else []:
+        T, (ct, lo, hi) = _arcs_from(env, int(se[idx[0]]), src[idx, 0], src[idx, 1], te[idx],
+                                     tu[idx, 0], tu[idx, 1],
+                                     src=np.arange(len(idx)) if len(idx) > 1 else None)
+        pair.append(idx[T[ct]])
+        clo.append(lo)
+        chi.append(hi)
+    out: list[tuple] = [()] * n
+    if not pair or not sum(len(p) for p in pair):
+        return out
+    pr = np.concatenate(pair)
+    a, b, cert = _certify(env, se[pr], src[pr, 0], src[pr, 1], te[pr], tu[pr, 0], tu[pr, 1],
+                          np.concatenate(clo), np.concatenate(chi))
+    ivs: dict = {}
+    for q, x, y in zip(pr[cert].tolist(), a[cert].tolist(), b[cert].tolist(), strict=True):
+        ivs.setdefault(q, []).append((x, y))
+    for q, v in ivs.items():
+        out[q] = tuple(sorted(_pareto(v), key=lambda w: w[0] - w[1]))
+    return out
 
 
 def certified_arcs(env: Environment, source: tuple, edges, lo, hi

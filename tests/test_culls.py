@@ -239,3 +239,36 @@ def test_bins_equal_the_dense_test_on_warehouse_sources(monkeypatch):
         _pass1_batch(ctx, [srcs[q] for q in grp])
     assert seen["calls"] > 10 and seen["blockers"] > 10 and seen["sightlines"] > 10
     assert seen["candidates"] > 1000
+
+
+def _safe_intervals_one_call(env, source, target):
+    """safe_intervals as it was: one certified_arcs call per pair."""
+    _, lo, hi = S.certified_arcs(env, source, np.array([int(target[0])]),
+                                 np.array([float(target[1])]), np.array([float(target[2])]))
+    ivs = S._pareto([(float(a), float(b)) for a, b in zip(lo, hi, strict=True)])
+    return tuple(sorted(ivs, key=lambda v: v[0] - v[1]))
+
+
+@pytest.mark.parametrize("name", ["office", "two_rooms", "star"])
+def test_interval_table_equals_one_call_a_pair(name):
+    """The navigation queries' pieces against every segment, both ways, in one table (pairs
+    grouped by source edge): the intervals of a call per pair, bit for bit."""
+    from synth.generate import random_star
+    from synth.partitioning import partition
+
+    env = (random_star(30, irregularity=0.4, spikiness=0.3, seed=4) if name == "star"
+           else load_environment(name))
+    part = partition(env)
+    rng = np.random.default_rng(9)
+    found = 0
+    for s in rng.choice(part.n_segments, 4, replace=False).tolist():
+        e, u0, L = part.piece(s)[0], part.piece(s)[1], part.piece(s)[2] - part.piece(s)[1]
+        piece = (e, u0 + 0.2 * L, u0 + 0.7 * L)
+        others = [part.piece(j) for j in range(part.n_segments)]
+        for srcs, tgts in (([piece] * len(others), others), (others, [piece] * len(others))):
+            got = S.safe_interval_table(env, srcs, tgts)
+            want = [_safe_intervals_one_call(env, a, b) for a, b in zip(srcs, tgts, strict=True)]
+            assert got == want
+            found += sum(map(len, want))
+    assert found > 20
+    assert S.safe_interval_table(env, [], []) == []
