@@ -79,7 +79,8 @@ class MapImport:
     min_area : float
         Area threshold (m²) under which holes and free specks were dropped.
     holes_dropped : int
-        Obstacle islands below ``min_area`` turned free.
+        Obstacle islands below ``min_area`` turned free. A radius import still erodes
+        around them (a disc's rim can touch a speck that a point robot may ignore).
     pinches_closed : int
         Free pixels made walls where two walls touched only at a pixel corner (the region is
         then a proper polygon with holes that do not touch).
@@ -433,7 +434,8 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
         drawing.
     min_area : float, optional
         Holes (wall islands) and free specks smaller than this (m²) are dropped. Default
-        4.5 pixels.
+        4.5 pixels. With ``radius`` > 0 dropped wall islands still count as obstacles: the
+        erosion keeps the robot's centre ``radius`` away from their pixels.
     simplify : float, optional
         Maximum deviation (m) of the simplified walls from the pixel boundary. Default one
         pixel; 0 keeps the exact pixel boundary.
@@ -485,7 +487,9 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
     region = _choose(grid, free, at, max(min_px, 1.0), where)
     bounded = not (region[0].any() or region[-1].any() or region[:, 0].any()
                    or region[:, -1].any())
+    walls_before = ~region
     dropped = _drop_small_holes(region, min_px)
+    specks = walls_before & region  # wall pixels the drop turned free
     pinches = _close_pinches(region)
     if pinches:
         region = _piece_with(region, grid, at)
@@ -516,7 +520,13 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
     used = t * res
     q = 0
     if radius > 0:
-        eroded, q = _erode(env.polygon(), radius, arc_bound, min_area, at, where)
+        # A speck too small to be a wall for a point is still an obstacle a disc's rim can
+        # touch: the erosion dilates it by the radius like any hole (found on the warehouse,
+        # where radius plans flown as a disc hit dropped specks).
+        free_poly = env.polygon()
+        if dropped:
+            free_poly = free_poly.difference(_speck_hulls(specks, grid))
+        eroded, q = _erode(free_poly, radius, arc_bound, min_area, at, where)
         env = Environment(np.asarray(eroded.exterior.coords),
                           tuple(np.asarray(r.coords) for r in eroded.interiors),
                           name=env.name, description=env.description + f", radius {radius:g} m",
@@ -529,6 +539,24 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
                      pinches_closed=pinches, bounded=bounded, pixels=pixels,
                      radius=float(radius), arc_bound=arc_bound if radius > 0 else 0.0,
                      quad_segs=q, pixel_polygon=pixel_poly)
+
+
+def _speck_hulls(mask: np.ndarray, grid: OccupancyGrid):
+    """Each 8-connected wall speck of ``mask`` as the map-frame convex hull of its pixels.
+
+    The hull covers the speck (so keeping the centre off it keeps it off the pixels) and is
+    one clean polygon even where pixels meet only at a corner (whose dilations would share
+    a vertex and leave a zero-length edge)."""
+    labels, n = label_components(mask, connectivity=8)
+    h = mask.shape[0]
+    hulls = []
+    for lab in range(1, n + 1):
+        rows, cols = np.nonzero(labels == lab)
+        u, v = cols.astype(float), (h - 1 - rows).astype(float)
+        corners = np.concatenate([np.stack([u + du, v + dv], -1)
+                                  for du in (0, 1) for dv in (0, 1)])
+        hulls.append(shapely.MultiPoint(grid.to_map(corners)).convex_hull)
+    return shapely.union_all(hulls)
 
 
 def _piece_with(region: np.ndarray, grid: OccupancyGrid, at) -> np.ndarray:

@@ -250,6 +250,26 @@ def test_radius_around_a_hole_within_the_arc_bound(tmp_path):
     assert len(imp.env.holes) == 1
 
 
+@pytest.mark.parametrize("yaw", [0.0, 0.4])
+def test_radius_import_keeps_the_centre_off_dropped_specks(tmp_path, yaw):
+    img = box_image(60, 60)  # 5 m x 5 m free at 0.1 m
+    img[20, 20] = 0  # a one-pixel speck: noise for a point robot, an obstacle for a disc
+    y = write_map(tmp_path, img, res=0.1, origin=(1.0, -2.0, yaw))
+    point = import_map(y)
+    assert point.holes_dropped == 1 and len(point.env.holes) == 0
+    r = 0.3
+    imp = import_map(y, radius=r)
+    assert len(imp.env.holes) == 1
+    grid = imp.grid
+    speck = Polygon(grid.to_map([[20, 39], [21, 39], [21, 40], [20, 40]]))  # row 20 of 60
+    assert grid.pixel_of(speck.centroid.coords[0]) == (20, 20)
+    assert imp.env.polygon().distance(speck) >= r - 1e-9
+    # The hole is the speck dilated by r (to within the arc bound): s^2 + 4 s r + pi r^2.
+    hole = Polygon(imp.env.holes[0]).area
+    exact = 0.01 + 4 * 0.1 * r + math.pi * r * r
+    assert exact - 1e-9 <= hole <= exact + 2 * math.pi * (r + 0.1) * imp.arc_bound + 1e-9
+
+
 def test_radius_split_and_nothing_left(tmp_path):
     img = box_image(40, 80)
     img[5:35, 40:43] = 0
