@@ -24,7 +24,7 @@ import numpy as np
 
 import synth
 from synth.environment import Environment
-from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, graph_from_arrays
+from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, check_fill, graph_from_arrays
 from synth.partitioning import partition
 
 __all__ = ["cached_bounce_graph", "cache_dir", "graph_key"]
@@ -63,7 +63,7 @@ def graph_key(env: Environment) -> str:
 
 def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
                         workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
-                        progress=None) -> nx.DiGraph:
+                        progress=None, needs_fill: bool = False) -> nx.DiGraph:
     """:func:`synth.graph.bounce_graph`, read from the disk cache when a valid entry exists.
 
     Parameters
@@ -75,6 +75,8 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
         Cache folder (default :func:`cache_dir`).
     workers, max_arcs, progress
         As for :func:`synth.graph.bounce_graph` (used when building).
+    needs_fill : bool
+        As for :func:`synth.graph.bounce_graph`: checked before a stored graph is read too.
 
     Returns
     -------
@@ -95,7 +97,7 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
     """
     if not cache:
         G = _bounce_graph(env, timings=None, workers=workers, sweep=True, max_arcs=max_arcs,
-                          progress=progress)
+                          progress=progress, needs_fill=needs_fill)
         G.graph["cache"] = "off"
         return G
     folder = Path(directory) if directory is not None else cache_dir()
@@ -103,6 +105,8 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
     path = folder / f"{key}.npz"
     part = partition(env)
     if path.exists():
+        if needs_fill:
+            check_fill(part)
         try:
             G = _load(path, key, part)
             G.graph["cache"] = "hit"
@@ -111,7 +115,7 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
             log.warning("graph cache entry %s unusable (%s): rebuilding", path, exc)
     arrays: dict = {}
     G = _bounce_graph(part, timings=None, workers=workers, sweep=True, max_arcs=max_arcs,
-                      progress=progress, arrays_out=arrays)
+                      progress=progress, arrays_out=arrays, needs_fill=needs_fill)
     try:
         _store(path, key, part, arrays)
         G.graph["cache"] = "stored"
@@ -158,8 +162,13 @@ def _load(path: Path, key: str, part) -> nx.DiGraph:
             or any(a[k].dtype.kind != "f" or not np.isfinite(a[k]).all() for k in ("lo", "hi"))
             or (a["lo"] > a["hi"]).any()):
         raise ValueError("malformed arrays")
-    arcs = set(zip(a["ai"].tolist(), a["aj"].tolist(), strict=True))
-    if len(arcs) != n_arcs or not set(zip(a["ci"].tolist(), a["cj"].tolist(),
-                                          strict=True)) <= arcs:
+    # Arc keys sorted once: duplicates sit side by side, and every interval's arc is found
+    # by bisection (Python sets of 17M tuples took half a minute on the warehouse).
+    arcs = np.sort(a["ai"].astype(np.int64) * m + a["aj"])
+    if n_arcs and (np.diff(arcs) == 0).any():
+        raise ValueError("duplicate arcs")
+    keys = a["ci"].astype(np.int64) * m + a["cj"]
+    at = np.minimum(np.searchsorted(arcs, keys), max(n_arcs - 1, 0))
+    if n_iv and (not n_arcs or (arcs[at] != keys).any()):
         raise ValueError("intervals on arcs that do not exist")
     return graph_from_arrays(part, *(a[k] for k in _ARRAYS))

@@ -146,6 +146,30 @@ def test_cache_rebuilds_a_corrupt_or_stale_entry(tmp_path):
     assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
 
 
+@pytest.mark.parametrize("defect", ["duplicate arc", "interval off every arc"])
+def test_cache_rebuilds_an_entry_with_inconsistent_arrays(tmp_path, defect):
+    from synth.cache import cached_bounce_graph, graph_key
+
+    env = load_environment("two_rooms")
+    ref = bounce_graph(env)
+    cached_bounce_graph(env, directory=tmp_path)
+    path = tmp_path / f"{graph_key(env)}.npz"
+    with np.load(path) as z:
+        a = {k: z[k].copy() for k in z.files}
+    m = ref.number_of_nodes()
+    if defect == "duplicate arc":
+        a["aj"][1], a["ai"][1] = a["aj"][0], a["ai"][0]
+    else:  # an interval whose (i, j) is no arc: a pair that does not see each other
+        arcs = set(ref.edges)
+        i, j = next((i, j) for i in range(m) for j in range(m) if i != j and (i, j) not in arcs)
+        a["ci"][0], a["cj"][0] = i, j
+    with open(path, "wb") as f:
+        np.savez(f, **a)
+    G = cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "stored"
+    assert_same_graph(ref, G)
+
+
 def test_cache_off_and_environment_variable(tmp_path, monkeypatch):
     from synth.cache import cache_dir, cached_bounce_graph
 
@@ -575,6 +599,35 @@ def test_filling_past_the_limit_is_refused_in_one_line(monkeypatch, capsys):
     assert code == 2 and len(err.splitlines()) == 1 and "over 100 arcs" in err, err
     monkeypatch.setattr(graph_module, "FILL_MAX_ARCS", None)
     assert main(["analyze", "office", "--quiet"]) == 0
+
+
+def test_commands_that_fill_refuse_before_building(monkeypatch, capsys, tmp_path):
+    """A command that reads the arcs through networkx is refused from the sampled estimate
+    before any build (and before a stored graph is read); the graph searches still run."""
+    import synth.graph as graph_module
+    from synth.cli import main
+
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path))
+    plan = ["plan", "office", "--start", "0", "--goal", "9", "--quiet"]
+    assert main([*plan, "--objective", "widest"]) == 0  # stored in the cache
+    capsys.readouterr()
+    monkeypatch.setattr(graph_module, "FILL_MAX_ARCS", 100)
+    monkeypatch.setattr(graph_module, "SAMPLE_MIN_SEGMENTS", 0)  # office is sampled
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("built or read a graph that was to be refused")
+
+    monkeypatch.setattr(graph_module, "candidate_pairs", no_build)
+    monkeypatch.setattr("synth.cache._load", no_build)
+    for argv in (["analyze", "office", "--quiet"], [*plan, "--objective", "funnel"],
+                 ["patrol", "office", "--edges", "0,2", "--quiet"]):
+        code = main(argv)
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1, (argv, err)
+        assert "reads the bounce graph's arcs" in err and "over 100 arcs" in err, err
+    monkeypatch.undo()
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path))
+    assert main([*plan, "--objective", "funnel"]) == 0  # from the stored graph
 
 
 def test_member_is_isin():
