@@ -39,7 +39,7 @@ from scipy import sparse
 
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
-from synth.graph_size import check_size
+from synth.graph_size import SAMPLE_MIN_SEGMENTS, check_size, estimate_arcs
 from synth.partitioning import Partition, partition
 from synth.safety import _arcs_from, _certify, _pareto
 from synth.visibility import candidate_pairs, facing
@@ -47,6 +47,7 @@ from synth.visibility import candidate_pairs, facing
 __all__ = [
     "BounceGraph",
     "bounce_graph",
+    "check_fill",
     "safe_graph",
     "GraphStats",
     "graph_stats",
@@ -307,7 +308,8 @@ class _Sources:
 
 def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                  workers: int | None = None, max_arcs: int | None = DEFAULT_MAX_ARCS,
-                 progress=None, clearance: float | None = None) -> nx.DiGraph:
+                 progress=None, clearance: float | None = None,
+                 needs_fill: bool = False) -> nx.DiGraph:
     """Build the bounce visibility graph with safe-action intervals (paper §§4-5).
 
     Parameters
@@ -336,6 +338,11 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         lands at least that far inside its target from anywhere that far inside its source,
         passing every wall by it (:mod:`synth.clearance`). Default: the environment's own
         (0 unless set), which gives exactly the clearance-free graph.
+    needs_fill : bool
+        The caller will read the arcs through networkx (their dicts are made on first use):
+        refuse before building when the sampled lower bound on the arcs is over
+        ``FILL_MAX_ARCS`` (:func:`check_fill`), rather than build for minutes and refuse
+        at the first read.
 
     Returns
     -------
@@ -357,7 +364,31 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         if float(clearance) != base.clearance:
             env = base.with_clearance(clearance)
     return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
-                         progress=progress)
+                         progress=progress, needs_fill=needs_fill)
+
+
+def check_fill(part: Partition, est=None) -> None:
+    """Refuse (one line) a graph too big for its arcs' networkx dicts, before building it.
+
+    ``est`` is an :class:`synth.graph_size.ArcEstimate` already made, else one is made
+    (partitions under ``SAMPLE_MIN_SEGMENTS`` segments are never refused: too small).
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> from synth.partitioning import partition
+    >>> check_fill(partition(load_environment("office"))) is None
+    True
+    """
+    if FILL_MAX_ARCS is None or part.n_segments < SAMPLE_MIN_SEGMENTS:
+        return
+    est = est if est is not None else estimate_arcs(part)
+    if est.lower > FILL_MAX_ARCS:
+        raise InvalidQueryError(
+            f"this query reads the bounce graph's arcs through networkx, and the graph would "
+            f"have {est}: over {FILL_MAX_ARCS:,} arcs their attribute dicts would take about "
+            f"{est.lower * FILL_BYTES_PER_ARC / 2**30:.0f} GiB or more; use an objective that "
+            f"reads the arc table (fewest, widest, total-width, constant) or simplify the map")
 
 
 def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
@@ -439,7 +470,8 @@ def _two_passes(ctx, m: int, n_workers: int, progress=None, batched: bool = True
 
 
 def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
-                  progress=None, arrays_out: dict | None = None) -> nx.DiGraph:
+                  progress=None, arrays_out: dict | None = None,
+                  needs_fill: bool = False) -> nx.DiGraph:
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
     kept for the tests' and the benchmark's comparison)."""
     t0 = time.perf_counter()
@@ -457,7 +489,9 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     # worker they are one sweep (_one_pass), half the per-source calls for the same answers.
     n_workers = _workers(workers, m)
     if sweep:
-        check_size(part, max_arcs)  # a sampled lower bound refuses before the exact sweep
+        est = check_size(part, max_arcs)  # a sampled lower bound refuses before the sweep
+        if needs_fill:
+            check_fill(part, est)
     cand = candidate_pairs(part) if sweep else None
     estimate = cand.nnz if cand is not None else m * (m - 1)
     log.debug("graph: %d segments, at most %d arcs", m, estimate)

@@ -39,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     timings: dict = {}
     cb, stop = progress_for(args)
     try:
-        G = bounce_graph(env, timings=timings, max_arcs=args.max_arcs, progress=cb)
+        G = bounce_graph(env, timings=timings, max_arcs=args.max_arcs, progress=cb,
+                         needs_fill=True)  # the report reads every arc's dict
     finally:
         stop()
     rep = graph_report(G, timings)

@@ -67,12 +67,14 @@ def _progress(quiet: bool):
     return draw, bar.stop
 
 
-def graph_for(env, args: argparse.Namespace):
-    """The bounce graph of ``env`` with the options of :func:`add_graph_options`."""
+def graph_for(env, args: argparse.Namespace, *, needs_fill: bool = False):
+    """The bounce graph of ``env`` with the options of :func:`add_graph_options`;
+    ``needs_fill``: the command reads the arcs through networkx (see
+    :func:`synth.graph.check_fill`)."""
     cb, done = _progress(getattr(args, "quiet", False))
     try:
         return cached_bounce_graph(env, cache=not getattr(args, "no_cache", False),
                                    max_arcs=getattr(args, "max_arcs", DEFAULT_MAX_ARCS),
-                                   progress=cb)
+                                   progress=cb, needs_fill=needs_fill)
     finally:
         done()

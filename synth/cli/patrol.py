@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         kw = {"edges": tuple(internal)}
     else:
         kw = {"segments": args.segments}
-    G = graph_for(env, args)
+    G = graph_for(env, args, needs_fill=True)  # cycle search reads the arcs' dicts
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon,
                         margin=args.min_incidence)

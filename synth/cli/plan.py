@@ -283,7 +283,8 @@ def run(args: argparse.Namespace) -> int:
                 env.edge_of_user(bs.index)
             except InvalidQueryError as exc:
                 raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
-    G = graph_for(env, args)
+    # The funnel planner reads the arcs' dicts; the graph searches read the arc table.
+    G = graph_for(env, args, needs_fill=any(name in FUNNEL_ALIASES for name in objectives))
     plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
              for name in objectives]
     print(format_side_by_side(plans) if len(plans) > 1 else format_plan_table(plans[0]))
