@@ -541,3 +541,43 @@ def test_exact_mode_decides_near_collinear_vertices():
                 h = ray_shoot([v], [end], [o], [d], next_index=[-1])
                 assert (h.segment[0], h.position[0]) == (0, 0.0), (a, b, c)
     assert min(seen.values()) >= 20, seen
+
+
+# ------------------------------------------------------------- the exact fallback itself
+_coords = st.one_of(
+    st.floats(min_value=-1e6, max_value=1e6, allow_nan=False),
+    st.floats(min_value=-1e-300, max_value=1e-300, allow_nan=False),  # tiny: underflow
+    st.sampled_from([0.0, -0.0, 1.0, 0.1, 1e150, -1e150, 5e-324]),  # products stay finite
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(_coords, min_size=8, max_size=8))
+def test_exact_cross_is_the_rational_value_correctly_rounded(v):
+    from synth.geometry import _exact_cross, _exact_cross_float, _exact_cross_sign
+
+    f = [Fraction(x) for x in v]
+    det = (f[0] - f[2]) * (f[5] - f[7]) - (f[1] - f[3]) * (f[4] - f[6])
+    n, k = _exact_cross(*v)
+    assert Fraction(n, 2**k) == det
+    assert _exact_cross_sign(*v) == (det > 0) - (det < 0)
+    want = float(det)  # Fraction's float is correctly rounded
+    if want == 0.0 and det != 0:
+        want = math.copysign(5e-324, det)
+    assert _exact_cross_float(*v) == want
+
+
+def test_exact_cross_of_near_collinear_points_and_non_finite_input():
+    from synth.geometry import _exact_cross_float, _exact_cross_sign
+
+    # c = a + t (b - a) rounded: the float cross product is noise, the exact one is not.
+    a, b = (0.1, 0.7), (1.3, 2.9000000000000004)
+    c = (a[0] + 0.3 * (b[0] - a[0]), a[1] + 0.3 * (b[1] - a[1]))
+    exact = exact_orient(a, b, c)
+    assert _exact_cross_sign(b[0], b[1], a[0], a[1], c[0], c[1], a[0], a[1]) == exact
+    assert math.copysign(1, _exact_cross_float(b[0], b[1], a[0], a[1], c[0], c[1], a[0],
+                                               a[1])) == exact or exact == 0
+    with pytest.raises(InvalidQueryError, match="non-finite"):
+        _exact_cross_sign(math.inf, 0, 0, 0, 0, 0, 0, 0)
+    with pytest.raises(InvalidQueryError, match="non-finite"):
+        _exact_cross_sign(math.nan, 0, 0, 0, 0, 0, 0, 0)
