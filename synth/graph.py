@@ -70,6 +70,9 @@ _WORKER_CTX = None
 #: directions of a pair in one call, so two workers pay only on large graphs
 #: (benchmarks/bench_graph.py: 0.6-0.99x of one worker up to 1,306 segments, 1.09x at 2,913).
 PARALLEL_MIN_SEGMENTS = 2500
+#: Candidate intervals are certified in the worker processes (contiguous runs of rows, each
+#: decided on its own) when there are at least this many; fewer do not pay for the fork.
+PARALLEL_MIN_CANDIDATES = 200_000
 #: Default bound on the arcs of one build: ~8 GiB at the ~200 B per arc a build takes at its
 #: peak with the arcs' dicts pending (the default-import warehouse, 17.3M arcs: 3.3 GB peak
 #: resident), leaving room on a 24 GiB machine for the queries.
@@ -332,7 +335,9 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
         50 times per pass: stage ``"arcs"`` (on one worker both directions of every pair
-        are done in that one sweep), then ``"reverse arcs"`` on several: for a progress bar.
+        are done in that one sweep), then ``"reverse arcs"`` on several, and ``"certify"``
+        when several workers certify the candidates (``PARALLEL_MIN_CANDIDATES``): for a
+        progress bar.
     clearance : float, optional
         Build for ``env.with_clearance(clearance)`` (model units): every arc's interval then
         lands at least that far inside its target from anywhere that far inside its source,
@@ -411,6 +416,28 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
             for s, r, (Tq, cand, clq) in zip(srcs.tolist(), rows_per,
                                                  _per_source(T, ct, clo, chi, clear, lens),
                                                  strict=True)]
+
+
+def _certify_rows(ctx, span):
+    """:func:`synth.safety._certify` on rows ``span[0]:span[1]`` of the build's candidates
+    (in a worker; every row is decided on its own, so the split changes no bit)."""
+    env, cols, corners_only = ctx
+    a, b = span
+    return _certify(env, *(c[a:b] for c in cols),
+                    None if corners_only is None else corners_only[a:b], whole_segments=True)
+
+
+def _certify_all(env, cols, corners_only, n_workers: int, progress=None):
+    """Certify every candidate: in one call, or split over ``n_workers`` forked processes
+    (4 runs a worker, so an uneven run does not leave a core idle) on large builds."""
+    n = len(cols[0])
+    if n_workers == 1 or n < PARALLEL_MIN_CANDIDATES:
+        return _certify(env, *cols, corners_only, whole_segments=True)
+    cuts = np.linspace(0, n, 4 * n_workers + 1).astype(np.int64).tolist()
+    with _Sources(n_workers, (env, cols, corners_only)) as run:
+        parts = run(_certify_rows, list(zip(cuts[:-1], cuts[1:], strict=True)), "certify",
+                    progress)
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
 
 
 def _pass1_batch(ctx, srcs):
@@ -521,10 +548,9 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         cj = np.concatenate([c[1] for c in cands])
         keys = np.minimum(ci, cj) * m + np.maximum(ci, cj)
         corners_only = _member(keys, np.concatenate(clear_keys)) if clear_keys else None
-        lo, hi, cert = _certify(env, e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj],
-                                u1_all[cj], np.concatenate([c[2] for c in cands]),
-                                np.concatenate([c[3] for c in cands]), corners_only,
-                                whole_segments=True)
+        cols = (e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj], u1_all[cj],
+                np.concatenate([c[2] for c in cands]), np.concatenate([c[3] for c in cands]))
+        lo, hi, cert = _certify_all(env, cols, corners_only, n_workers, progress)
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))

@@ -91,6 +91,24 @@ def test_graph_inside_a_process_pool_executor():
     assert got == ref
 
 
+@pytest.mark.parametrize("name, clearance", [("office", None), ("two_rooms", 2.0),
+                                             ("office", 1.0)])
+def test_certification_in_workers_gives_the_same_graph(monkeypatch, name, clearance):
+    """Candidates certified in two worker processes (any build over the threshold; here
+    forced) give the graph of one process, bit for bit."""
+    import synth.graph as graph_module
+
+    env = load_environment(name)
+    seen = []
+    want = bounce_graph(env, workers=1, clearance=clearance)
+    monkeypatch.setattr(graph_module, "PARALLEL_MIN_CANDIDATES", 0)
+    got = bounce_graph(env, workers=2, clearance=clearance,
+                       progress=lambda stage, *rest: seen.append(stage))
+    assert "certify" in seen
+    assert list(got.edges) == list(want.edges)
+    assert all(got[u][v] == d for u, v, d in want.edges(data=True))
+
+
 def test_max_arcs_refuses_with_the_estimate():
     from synth.errors import InvalidQueryError
 
