@@ -626,6 +626,8 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     that failed a beam before (:func:`synth.transition._beam_test`'s witnesses): the
     answers are those of :func:`synth.transition.beam_is_safe`, bit for bit, most failing
     retries decided by one pair (tests/test_certify_batched.py).
+
+    Returns ``(lo, hi, cert)``; ``lo`` and ``hi`` mean something only where ``cert`` holds.
     """
     from synth.transition import _beam_test  # here: the rest of this module is not mine
 
@@ -635,8 +637,15 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     if D > 0:
         if whole_segments:
             sx0, sx1 = sx0 + D, sx1 - D
-        lo0, hi0 = clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D)
-        hi0 = np.where(sx0 < sx1, hi0, lo0)  # a source shorter than 2 D: no interval
+        live = sx0 < sx1  # a source shorter than 2 D: no interval, and no bounds to compute
+        if live.all():
+            lo0, hi0 = clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D)
+        else:  # rows are independent: the live ones get the bits they get in any batch
+            k = np.flatnonzero(live)
+            bounds = clearance_bounds(env, se[k], sx0[k], sx1[k], te[k], tu0[k], tu1[k],
+                                      lo0[k], hi0[k], D)
+            hi0 = lo0.copy()                         # the dead rows' empty interval
+            lo0[k], hi0[k] = bounds
     tols = env.tolerances
     lo = lo0 + tols.rounding
     hi = hi0 - tols.rounding

@@ -134,8 +134,11 @@ def _assert_certify_equal(monkeypatch, env):
         m.setattr(synth.clearance, "_MATRIX_STRIP", True)
         m.setattr(synth.clearance, "_off_exclusions", _off_exclusions_reference)
         want = _certify_reference(*args, **kw)
-    for a, b in zip(got, want, strict=True):
-        assert np.array_equal(a, b)
+    # Every caller keeps the certified rows only; the others' bounds mean nothing (a source
+    # shorter than 2 D is not even bounded).
+    assert np.array_equal(got[2], want[2])
+    for a, b in zip(got[:2], want[:2], strict=True):
+        assert np.array_equal(a[want[2]], b[want[2]])
     return len(want[2]), int(want[2].sum())
 
 
