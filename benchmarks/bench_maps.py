@@ -21,9 +21,10 @@ synthetic 8 x 6 m room with two shelves rotated by 20 degrees (every wall a stai
 The whole warehouse (``--whole``, report ``benchmarks/reports/bench_maps_whole.txt``): at
 the import's defaults (``--simplify 0.03``, report ``bench_maps_whole_default``) its graphs
 have 17-23M arcs and take about two minutes each, so by default it is imported with
-``--simplify 0.09`` (465 vertices, 6,559 segments) and the same flights are made on it: point plans at the default clearance and at 0 on the grid,
-radius-0.2 plans (``import_map(radius=0.2, at=...)``) flown as the disc, and point plans
-from the disc's start walls flown as the disc; with what each failed robot hit. Each graph
+``--simplify 0.09`` (465 vertices, 6,559 segments) and the same flights are made on it:
+point plans at the default clearance and at 0 on the grid, radius-0.2 plans
+(``import_map(radius=0.2, at=...)``) flown as the disc, and point plans from the disc's
+start walls flown as the disc; with what each failed robot hit. Each graph
 (several GB) is built once, asked every query, and dropped before the next; the report
 gives import and graph seconds, each build's peak RSS, and every widest plan's time.
 

@@ -57,7 +57,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="a free point (map metres) in the region to import (default: the "
                         "largest region enclosed by walls)")
     p.add_argument("--min-area", type=nonneg_float, metavar="A",
-                   help="drop holes and specks smaller than A m² (default 4.5 pixels)")
+                   help="drop holes and specks smaller than A m² (default 4.5 pixels; with "
+                        "--radius dropped wall specks still keep the disc's centre R away)")
     p.add_argument("--simplify", type=nonneg_float, metavar="D",
                    help="largest wall deviation in metres (default one pixel; 0: exact "
                         "pixel boundary)")
@@ -85,7 +86,9 @@ def run(args) -> int:
           + (f"; {imp.pinches_closed} corner pinches closed" if imp.pinches_closed else ""))
     if imp.radius > 0:
         print(f"eroded by radius {imp.radius:g} m (arcs within {imp.arc_bound:.3g} m, "
-              f"{imp.quad_segs} segments per quarter circle)")
+              f"{imp.quad_segs} segments per quarter circle"
+              + (f"; around the {imp.holes_dropped} dropped specks too" if imp.holes_dropped
+                 else "") + ")")
     if not imp.bounded:
         print("note: the region reaches the image frame, which serves as its wall there")
     if out.suffix.lower() == ".json":
