@@ -74,7 +74,9 @@ def measure(env, reps, old_max_segments, memory):
         best = (tp, tg, tf) if best is None or tp + tg < best[0] + best[1] else best
     st = graph_stats(G)
     del G
-    _, t2 = timed(lambda: bounce_graph(part, workers=2, max_arcs=None))
+    # Best of as many runs as the one-worker time, so the speed-up compares like with like.
+    t2 = min(timed(lambda: bounce_graph(part, workers=2, max_arcs=None))[1]
+             for _ in range(reps))
     old = None
     if part.n_segments <= old_max_segments:
         p_old, tpo = timed(lambda: _partition(env, _visible_pairs_all))
