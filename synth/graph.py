@@ -68,7 +68,8 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 _WORKER_CTX = None
 #: Graphs with fewer segments are built in one process: the one-worker sweep does both
 #: directions of a pair in one call, so two workers pay only on large graphs
-#: (benchmarks/bench_graph.py: 0.6-0.99x of one worker up to 1,306 segments, 1.09x at 2,913).
+#: (benchmarks/bench_graph.py: 0.93-0.97x of one worker at 558 and 1,306 segments on the harder
+#: polygons, though 1.1-1.24x on stars from 603 segments on).
 PARALLEL_MIN_SEGMENTS = 2500
 #: Candidate intervals are certified in the worker processes (contiguous runs of rows, each
 #: decided on its own) when there are at least this many; fewer do not pay for the fork.
