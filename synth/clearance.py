@@ -35,7 +35,8 @@ import math
 
 import numpy as np
 
-__all__ = ["clearance_ok", "clearance_bounds", "landing_exclusions", "segment_distance"]
+__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "landing_exclusions",
+           "segment_distance", "vertex_clearance_ok"]
 
 
 def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -106,17 +107,32 @@ def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: flo
     """
     if D <= 0:
         return np.ones(len(a), dtype=bool)
+    return (vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D, tol)
+            & hit_clearance_ok(E0, E1, h_r, h_l, skip, D, tol))
+
+
+def vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D: float, tol: float) -> np.ndarray:
+    """Test 2. of :func:`clearance_ok` alone (the same arguments): (K,) bool."""
     considered = _considered(verts, a[:, 0], b[:, 0], j0, nj, tol, D)
     d_r = segment_distance(verts, b[:, None, :], h_r[:, None, :])
     d_l = segment_distance(verts, a[:, None, :], h_l[:, None, :])
-    # Within ``tol`` of D counts as D: a source piece that ends exactly D before a corner
-    # (the graph's) passes that corner at exactly D, and a rounding must not decide it.
-    lim = D - tol
-    ok = ~(considered & (np.minimum(d_r, d_l) < lim)).any(axis=1)
+    return ~(considered & (np.minimum(d_r, d_l) < _limit(D, tol))).any(axis=1)
+
+
+def hit_clearance_ok(E0, E1, h_r, h_l, skip, D: float, tol: float) -> np.ndarray:
+    """Test 3. of :func:`clearance_ok` alone, against every edge (the same arguments):
+    (K,) bool. :func:`synth.transition._hit_clearance_pairs` is its culled form."""
+    ok = np.ones(len(h_r), dtype=bool)
     for h in (h_r, h_l):
         d = segment_distance(h[:, None, :], E0, E1)
-        ok &= ~((d < lim) & ~skip).any(axis=1)
+        ok &= ~((d < _limit(D, tol)) & ~skip).any(axis=1)
     return ok
+
+
+def _limit(D: float, tol: float) -> float:
+    # Within ``tol`` of D counts as D: a source piece that ends exactly D before a corner
+    # (the graph's) passes that corner at exactly D, and a rounding must not decide it.
+    return D - tol
 
 
 def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:

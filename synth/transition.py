@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.clearance import clearance_ok
+from synth.clearance import clearance_ok, segment_distance, vertex_clearance_ok
 
 __all__ = [
     "Frame",
@@ -260,14 +260,22 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
         # Blocks of rows small enough for their (rows x vertices) matrices to stay in cache.
         block = K if _REFERENCE else max(1, 65536 // max(1, len(env.vertices)))
         for w in (rows[k: k + block] for k in range(0, len(rows), block)):
+            nj_ = np.stack([-tj[w, 1], tj[w, 0]], -1)
+            fw = Frame(f.origin[w], f.tangent[w], f.normal[w])
+            verts = _to_frames(fw, env.vertices)
+            if not _REFERENCE:
+                ok[w] &= vertex_clearance_ok(verts, a[w], b[w], h_r[w], h_l[w], j0[w], nj_, D,
+                                             tol)
+                continue
             skip = np.zeros((len(w), env.n_edges), dtype=bool)
             skip[np.arange(len(w)), i[w]] = True
             skip[np.arange(len(w)), j[w]] = True
-            nj_ = np.stack([-tj[w, 1], tj[w, 0]], -1)
-            fw = Frame(f.origin[w], f.tangent[w], f.normal[w])
-            ok[w] &= clearance_ok(_to_frames(fw, env.vertices), _to_frames(fw, env.edge_start),
-                                 _to_frames(fw, env.edge_end), a[w], b[w], h_r[w], h_l[w],
-                                 j0[w], nj_, skip, D, tol)
+            ok[w] &= clearance_ok(verts, _to_frames(fw, env.edge_start),
+                                  _to_frames(fw, env.edge_end), a[w], b[w], h_r[w], h_l[w],
+                                  j0[w], nj_, skip, D, tol)
+        if not _REFERENCE:
+            rows = np.flatnonzero(ok)
+            ok[rows] = _hit_clearance_pairs(env, f, rows, h_r, h_l, i, j, D, tol)
     if not blockers:
         return ok, witness
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
@@ -581,6 +589,69 @@ def _beam_boxes(f, quad, live, tol):
     x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
     y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
     return x0, x1, y0, y1
+
+
+def _hit_clearance_pairs(env, f: Frame, rows, h_r, h_l, i, j, D: float, tol: float):
+    """Test 3. of :mod:`synth.clearance` (:func:`synth.clearance.hit_clearance_ok`) on rows
+    ``rows`` of the beams in frames ``f``: (len(rows),) bool, the dense test's answers.
+
+    Only the (row, edge) pairs whose edge's bounding box, widened by D and a margin of 1e-6
+    of the environment's size (far above the rounding between the beam's frame and the
+    map's), holds the corner hit are tested, with the dense test's arithmetic pair by pair:
+    an edge less than D from the hit has the hit inside that box. The boxes are binned on a
+    grid once per call, and each hit reads its own cell."""
+    out = np.ones(len(rows), dtype=bool)
+    if not len(rows):
+        return out
+    cells = _EdgeCells(env, D + 1e-6 * env.scale)
+    lim = D - tol                                     # as synth.clearance._limit
+    ii, jj = i[rows], j[rows]
+    for h in (h_r, h_l):
+        hl = h[rows]
+        hw = f.origin[rows] + hl[:, :1] * f.tangent[rows] + hl[:, 1:] * f.normal[rows]
+        r, e = cells.pairs(hw)
+        keep = (e != ii[r]) & (e != jj[r]) & out[r]
+        r, e = r[keep], e[keep]
+        E0 = np.stack(_pair_frames(f, rows[r], env.edge_start[e]), -1)
+        E1 = np.stack(_pair_frames(f, rows[r], env.edge_end[e]), -1)
+        out[r[segment_distance(hl[r], E0, E1) < lim]] = False
+    return out
+
+
+class _EdgeCells:
+    """The environment's edges binned on a square grid by their bounding boxes widened by
+    ``rad``: :meth:`pairs` gives, for points, every edge whose widened box may hold them."""
+
+    def __init__(self, env, rad: float):
+        lo = np.minimum(env.edge_start, env.edge_end) - rad
+        hi = np.maximum(env.edge_start, env.edge_end) + rad
+        self.x0 = lo.min(axis=0)
+        span = float((hi.max(axis=0) - self.x0).max())
+        self.c = max(4.0 * rad, span / 256)
+        c0 = np.floor((lo - self.x0) / self.c).astype(np.int64)
+        c1 = np.floor((hi - self.x0) / self.c).astype(np.int64)
+        self.n = c1.max(axis=0) + 1
+        nx, ny = c1[:, 0] - c0[:, 0] + 1, c1[:, 1] - c0[:, 1] + 1
+        cnt = nx * ny
+        e = np.repeat(np.arange(len(lo)), cnt)
+        k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # within edge
+        cx = c0[e, 0] + k // ny[e]
+        cy = c0[e, 1] + k % ny[e]
+        key = cx * self.n[1] + cy
+        order = np.argsort(key, kind="stable")
+        self.edges = e[order]
+        self.start = np.concatenate(
+            [[0], np.cumsum(np.bincount(key, minlength=int(self.n[0] * self.n[1])))])
+
+    def pairs(self, pts: np.ndarray):
+        """(point, edge) index arrays: each point with the edges of its cell."""
+        c = np.floor((pts - self.x0) / self.c).astype(np.int64)
+        inside = ((c >= 0) & (c < self.n)).all(axis=1)
+        p = np.flatnonzero(inside)
+        key = c[p, 0] * self.n[1] + c[p, 1]
+        cnt = self.start[key + 1] - self.start[key]
+        at = np.repeat(self.start[key] - np.cumsum(cnt) + cnt, cnt) + np.arange(int(cnt.sum()))
+        return np.repeat(p, cnt), self.edges[at]
 
 
 def _pair_frames(f: Frame, rows: np.ndarray, pts: np.ndarray):

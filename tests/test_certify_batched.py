@@ -270,3 +270,38 @@ def test_strip_pairs_keep_every_pair_of_the_strip_test():
             assert len(want) > 100
             assert all((a, b) in got for a, b in want.tolist())
             assert len(got) < 1.2 * len(want) + 50                  # and not many more
+
+
+@pytest.mark.parametrize("name", ["office", "two_holes", "comb"])
+def test_hit_clearance_on_near_pairs_equals_every_edge(name):
+    """Test 3 of synth.clearance on the grid's (row, edge) pairs only gives the dense
+    test's answers: hits on and around edges (inside, at and beyond D), in the frames of
+    random source edges, with some hits on the source's or target's own edge."""
+    from synth.clearance import hit_clearance_ok
+    from synth.transition import Frame, _hit_clearance_pairs, _to_frames, segment_frames
+
+    env = load_environment(name)
+    rng = np.random.default_rng(11)
+    K, D, tol = 3000, 0.01 * env.scale, env.tolerances.certify
+    i = rng.integers(0, env.n_edges, K)
+    j = rng.integers(0, env.n_edges, K)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    # World hits near a random edge: a point of it moved off by up to 2 D (some within D).
+    def hits():
+        e = rng.integers(0, env.n_edges, K)
+        t = rng.uniform(-0.05, 1.05, K)[:, None]
+        p = env.edge_start[e] + t * (env.edge_end[e] - env.edge_start[e])
+        p = p + rng.normal(0, 1, (K, 2)) * rng.choice([0.0, 0.5, 1.0, 2.0], K)[:, None] * D
+        return f.to_local(p)
+    h_r, h_l = hits(), hits()
+    skip = np.zeros((K, env.n_edges), dtype=bool)
+    skip[np.arange(K), i] = skip[np.arange(K), j] = True
+    want = hit_clearance_ok(_to_frames(f, env.edge_start), _to_frames(f, env.edge_end), h_r,
+                            h_l, skip, D, tol)
+    rows = np.arange(K)
+    got = _hit_clearance_pairs(env, Frame(f.origin, f.tangent, f.normal), rows, h_r, h_l, i, j,
+                               D, tol)
+    assert np.array_equal(got, want)
+    assert 0.02 * K < int((~want).sum()) < 0.98 * K        # both answers occur
+    sub = rows[::7]                                         # any subset of rows
+    assert np.array_equal(_hit_clearance_pairs(env, f, sub, h_r, h_l, i, j, D, tol), want[sub])
