@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.clearance import clearance_ok, segment_distance, vertex_clearance_ok
+from synth.clearance import clearance_ok, segment_distance
 
 __all__ = [
     "Frame",
@@ -253,29 +253,21 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
     b = np.stack([x_hi, np.zeros(K)], axis=-1)
     witness = (np.full(K, -1, dtype=np.int64) if witness is None
                else np.array(witness, dtype=np.int64))
-    if D > 0:  # tests 2 and 3 of synth.clearance, whatever ``blockers`` says
+    if D > 0 and _REFERENCE:  # tests 2 and 3 of synth.clearance, dense, on every row
+        skip = np.zeros((K, env.n_edges), dtype=bool)
+        skip[np.arange(K), i] = True
+        skip[np.arange(K), j] = True
+        ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
+                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0,
+                           np.stack([-tj[:, 1], tj[:, 0]], -1), skip, D, tol)
+    elif D > 0:  # the same tests whatever ``blockers`` says, on the pairs near each beam
         # Only on the rows still safe (the others fail whatever these say; rows are
         # independent, frames and distances element by element).
-        rows = np.arange(K) if _REFERENCE else np.flatnonzero(ok)
-        # Blocks of rows small enough for their (rows x vertices) matrices to stay in cache.
-        block = K if _REFERENCE else max(1, 65536 // max(1, len(env.vertices)))
-        for w in (rows[k: k + block] for k in range(0, len(rows), block)):
-            nj_ = np.stack([-tj[w, 1], tj[w, 0]], -1)
-            fw = Frame(f.origin[w], f.tangent[w], f.normal[w])
-            verts = _to_frames(fw, env.vertices)
-            if not _REFERENCE:
-                ok[w] &= vertex_clearance_ok(verts, a[w], b[w], h_r[w], h_l[w], j0[w], nj_, D,
-                                             tol)
-                continue
-            skip = np.zeros((len(w), env.n_edges), dtype=bool)
-            skip[np.arange(len(w)), i[w]] = True
-            skip[np.arange(len(w)), j[w]] = True
-            ok[w] &= clearance_ok(verts, _to_frames(fw, env.edge_start),
-                                  _to_frames(fw, env.edge_end), a[w], b[w], h_r[w], h_l[w],
-                                  j0[w], nj_, skip, D, tol)
-        if not _REFERENCE:
-            rows = np.flatnonzero(ok)
-            ok[rows] = _hit_clearance_pairs(env, f, rows, h_r, h_l, i, j, D, tol)
+        rows = np.flatnonzero(ok)
+        nj = np.stack([-tj[:, 1], tj[:, 0]], -1)
+        ok[rows] = _vertex_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol)
+        rows = np.flatnonzero(ok)
+        ok[rows] = _hit_clearance_pairs(env, f, rows, h_r, h_l, i, j, D, tol)
     if not blockers:
         return ok, witness
     quad = np.stack([a, b, h_r, h_l], axis=1)  # (K, 4, 2), counter-clockwise
@@ -589,6 +581,46 @@ def _beam_boxes(f, quad, live, tol):
     x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
     y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
     return x0, x1, y0, y1
+
+
+def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: float,
+                            tol: float):
+    """Test 2. of :mod:`synth.clearance` (:func:`synth.clearance.vertex_clearance_ok`) on
+    rows ``rows``: (len(rows),) bool, the dense test's answers.
+
+    A vertex less than D from a corner ray lies in the bounding box of the beam's corners
+    widened by D (and a margin of 1e-6 of the environment's size, far above the rounding
+    between the frames): only the (row, vertex) pairs in that box are tested, found as a run
+    of the vertices sorted by x and then cut by y, with the dense test's arithmetic pair by
+    pair."""
+    out = np.ones(len(rows), dtype=bool)
+    if not len(rows):
+        return out
+    rad = D + 1e-6 * env.scale
+    o, t, n = f.origin[rows], f.tangent[rows], f.normal[rows]
+    corners = [p[rows] for p in (a, b, h_r, h_l)]
+    wx = np.stack([o[:, 0] + p[:, 0] * t[:, 0] + p[:, 1] * n[:, 0] for p in corners], 1)
+    wy = np.stack([o[:, 1] + p[:, 0] * t[:, 1] + p[:, 1] * n[:, 1] for p in corners], 1)
+    V = env.vertices
+    order = np.argsort(V[:, 0], kind="stable")
+    xs = V[order, 0]
+    first = np.searchsorted(xs, wx.min(axis=1) - rad, side="left")
+    cnt = np.maximum(np.searchsorted(xs, wx.max(axis=1) + rad, side="right") - first, 0)
+    r = np.repeat(np.arange(len(rows)), cnt)
+    v = order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
+    in_y = (V[v, 1] >= wy.min(axis=1)[r] - rad) & (V[v, 1] <= wy.max(axis=1)[r] + rad)
+    r, v = r[in_y], v[in_y]
+    q = rows[r]
+    x, y = _pair_frames(f, q, V[v])
+    # synth.clearance._considered and vertex_clearance_ok, element by element.
+    beyond = (y > -D) & ((x < a[q, 0] - tol) | (x > b[q, 0] + tol))
+    P = np.stack([x, y], -1)
+    front = np.sum((P - j0[q]) * nj[q], axis=-1) > tol
+    considered = ((y > tol) | beyond) & front
+    r, q, P = r[considered], q[considered], P[considered]
+    d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
+    out[r[d < D - tol]] = False                      # as synth.clearance._limit
+    return out
 
 
 def _hit_clearance_pairs(env, f: Frame, rows, h_r, h_l, i, j, D: float, tol: float):

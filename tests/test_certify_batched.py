@@ -305,3 +305,39 @@ def test_hit_clearance_on_near_pairs_equals_every_edge(name):
     assert 0.02 * K < int((~want).sum()) < 0.98 * K        # both answers occur
     sub = rows[::7]                                         # any subset of rows
     assert np.array_equal(_hit_clearance_pairs(env, f, sub, h_r, h_l, i, j, D, tol), want[sub])
+
+
+@pytest.mark.parametrize("name", ["office", "two_holes", "comb"])
+def test_vertex_clearance_on_near_pairs_equals_every_vertex(name):
+    """Test 2 of synth.clearance on the (row, vertex) pairs in each beam's widened box only
+    gives the dense test's answers: corner rays aimed at points around the vertices (some
+    passing them within D, some not), from random pieces of random source edges."""
+    from synth.clearance import vertex_clearance_ok
+    from synth.transition import _to_frames, _vertex_clearance_pairs, segment_frames
+
+    env = load_environment(name)
+    rng = np.random.default_rng(12)
+    K, D, tol = 3000, 0.01 * env.scale, env.tolerances.certify
+    i = rng.integers(0, env.n_edges, K)
+    f = segment_frames(env.edge_start[i], env.edge_end[i])
+    L = env.edge_length[i]
+    u = np.sort(rng.uniform(0, 1, (K, 2)), axis=1) * L[:, None]
+    a = np.stack([u[:, 0], np.zeros(K)], -1)
+    b = np.stack([u[:, 1], np.zeros(K)], -1)
+
+    def aim():  # past a random vertex, off it by up to 2 D, then on by a random factor
+        v = env.vertices[rng.integers(0, len(env.vertices), K)]
+        p = v + rng.normal(0, 1, (K, 2)) * rng.choice([0.0, 0.5, 1.0, 2.0], K)[:, None] * D
+        return f.to_local(p)
+    h_r = b + (aim() - b) * rng.uniform(0.5, 2.0, K)[:, None]
+    h_l = a + (aim() - a) * rng.uniform(0.5, 2.0, K)[:, None]
+    d = h_l - h_r
+    nj = np.stack([-d[:, 1], d[:, 0]], -1) / np.hypot(d[:, 0], d[:, 1])[:, None]
+    want = vertex_clearance_ok(_to_frames(f, env.vertices), a, b, h_r, h_l, h_r, nj, D, tol)
+    rows = np.arange(K)
+    got = _vertex_clearance_pairs(env, f, rows, a, b, h_r, h_l, h_r, nj, D, tol)
+    assert np.array_equal(got, want)
+    assert 0.02 * K < int((~want).sum()) < 0.98 * K        # both answers occur
+    sub = rows[::5]
+    assert np.array_equal(_vertex_clearance_pairs(env, f, sub, a, b, h_r, h_l, h_r, nj, D, tol),
+                          want[sub])
