@@ -6,7 +6,8 @@ pickled (``--cache``); then ``_certify`` is timed on them at clearance 0 and at 
 clearance (the import's Hausdorff distance, 0.09 m), each in a fresh process, ``--reps``
 times, the best kept. ``--before PATH`` also times the ``synth`` package found under PATH
 (e.g. a checkout of the main branch) on the same arrays, in the same run, and checks that
-its (lo, hi, cert) arrays are equal to this checkout's (``np.array_equal``).
+its ``cert`` array, and ``lo`` and ``hi`` on the certified rows, are equal to this
+checkout's (``np.array_equal``; uncertified rows' bounds mean nothing).
 
 Usage: ``python benchmarks/bench_certify.py [--before /work/main] [--reps 2]
 [--cache /tmp/warehouse_certify.pkl]``; report ``benchmarks/reports/bench_certify.txt``.
@@ -114,9 +115,13 @@ def main() -> None:
             lines.append(text)
         if "before" in best:
             got, want = (np.load(tmp / f"{k}_{clearance:g}.npz") for k in ("after", "before"))
-            same = all(np.array_equal(got[k], want[k]) for k in ("lo", "hi", "cert"))
+            # lo and hi mean something only where cert holds (synth.safety._certify).
+            ok = want["cert"]
+            same = np.array_equal(got["cert"], ok) and all(
+                np.array_equal(got[k][ok], want[k][ok]) for k in ("lo", "hi"))
             gain = best["before"] / best["after"]
-            text = f"  clearance {clearance:.4g} m: speed-up {gain:.2f}x, arrays equal: {same}"
+            text = (f"  clearance {clearance:.4g} m: speed-up {gain:.2f}x, certified rows "
+                    f"and their intervals equal: {same}")
             print(text, flush=True)
             lines.append(text)
     REPORT.write_text("\n".join(lines) + "\n")
