@@ -549,14 +549,15 @@ def _speck_hulls(mask: np.ndarray, grid: OccupancyGrid):
     a vertex and leave a zero-length edge)."""
     labels, n = label_components(mask, connectivity=8)
     h = mask.shape[0]
-    hulls = []
-    for lab in range(1, n + 1):
-        rows, cols = np.nonzero(labels == lab)
-        u, v = cols.astype(float), (h - 1 - rows).astype(float)
-        corners = np.concatenate([np.stack([u + du, v + dv], -1)
-                                  for du in (0, 1) for dv in (0, 1)])
-        hulls.append(shapely.MultiPoint(grid.to_map(corners)).convex_hull)
-    return shapely.union_all(hulls)
+    rows, cols = np.nonzero(labels)             # the speck pixels once, grouped by speck
+    lab = labels[rows, cols]
+    order = np.argsort(lab, kind="stable")
+    u, v = cols[order].astype(float), (h - 1 - rows[order]).astype(float)
+    corners = grid.to_map(np.stack([np.stack([u + du, v + dv], -1)
+                                    for du in (0, 1) for dv in (0, 1)], 1))  # (pixels, 4, 2)
+    cuts = np.searchsorted(lab[order], np.arange(2, n + 1))
+    return shapely.union_all([shapely.MultiPoint(c.reshape(-1, 2)).convex_hull
+                              for c in np.split(corners, cuts)])
 
 
 def _piece_with(region: np.ndarray, grid: OccupancyGrid, at) -> np.ndarray:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.clearance import clearance_ok, segment_distance
+from synth.clearance import _limit, clearance_ok, segment_distance
 
 __all__ = [
     "Frame",
@@ -619,7 +619,7 @@ def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: floa
     considered = ((y > tol) | beyond) & front
     r, q, P = r[considered], q[considered], P[considered]
     d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
-    out[r[d < D - tol]] = False                      # as synth.clearance._limit
+    out[r[d < _limit(D, tol)]] = False
     return out
 
 
@@ -636,7 +636,7 @@ def _hit_clearance_pairs(env, f: Frame, rows, h_r, h_l, i, j, D: float, tol: flo
     if not len(rows):
         return out
     cells = _EdgeCells(env, D + 1e-6 * env.scale)
-    lim = D - tol                                     # as synth.clearance._limit
+    lim = _limit(D, tol)
     ii, jj = i[rows], j[rows]
     for h in (h_r, h_l):
         hl = h[rows]

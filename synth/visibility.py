@@ -1002,16 +1002,8 @@ def _visible_from(xs, j0, j1, a, b, keep, tol):
 
 # ------------------------------------------------------- the sweep as first written
 def _angular_knots_reference(vertices, origins, tangents, tol):
-    """The events of an angular sweep from boundary points: per point, 0, the sorted
-    directions (radians from the tangent) toward the vertices strictly left of it (π for
-    the others), and π. Between two consecutive knots the first edge hit is constant.
-
-    Examples
-    --------
-    >>> angular_knots(np.array([[1.0, 1.0], [-1.0, 1.0]]), np.zeros((1, 2)),
-    ...               np.array([[1.0, 0.0]]), 1e-9).round(4).tolist()
-    [[0.0, 0.7854, 2.3562, 3.1416]]
-    """
+    """:func:`angular_knots` as first written, all points at once: the reference the tests
+    compare it with."""
     rel = vertices[None] - origins[:, None]
     x = rel[..., 0] * tangents[:, None, 0] + rel[..., 1] * tangents[:, None, 1]
     y = rel[..., 1] * tangents[:, None, 0] - rel[..., 0] * tangents[:, None, 1]
