@@ -10,7 +10,8 @@ its ``cert`` array, and ``lo`` and ``hi`` on the certified rows, are equal to th
 checkout's (``np.array_equal``; uncertified rows' bounds mean nothing).
 
 Usage: ``python benchmarks/bench_certify.py [--before /work/main] [--reps 2]
-[--cache /tmp/warehouse_certify.pkl]``; report ``benchmarks/reports/bench_certify.txt``.
+[--cache /tmp/warehouse_certify.pkl] [--simplify 0.09]``; report
+``benchmarks/reports/bench_certify.txt`` (``bench_certify_default.txt`` with ``--simplify 0.03``).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def grab(env, *args, **kw):
         pickle.dump((env.with_clearance(0.0), args, kw), fh, protocol=5)
     raise Stop
 
-imp = import_map(sys.argv[1], simplify=0.09)
+imp = import_map(sys.argv[1], simplify=float(sys.argv[3]))
 g._certify = grab
 try:
     g.bounce_graph(imp.env.with_clearance(imp.hausdorff), max_arcs=None, workers=1)
@@ -80,7 +81,13 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=None,
                     help="pickle of the captured candidates, made when absent (default a "
                     "temporary file)")
+    ap.add_argument("--simplify", type=float, default=0.09, metavar="M",
+                    help="the import's simplification bound (default 0.09; 0.03 is the default "
+                         "one-pixel import, 8.7M candidates, report bench_certify_default.txt)")
     a = ap.parse_args()
+    report = REPORT if a.simplify == 0.09 else REPORT.with_name("bench_certify_default.txt"
+                                                                if a.simplify == 0.03 else
+                                                                f"bench_certify_{a.simplify:g}.txt")
     maps = SHARED / "maps" / "warehouse.yaml"
     if not maps.exists():
         print(f"# {maps} not present: nothing to measure")
@@ -88,7 +95,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="bench-certify-"))
     cache = a.cache or tmp / "candidates.pkl"
     if not cache.exists():
-        _run(CAPTURE, ROOT, str(maps), str(cache))
+        _run(CAPTURE, ROOT, str(maps), str(cache), repr(a.simplify))
     D = float(Path(str(cache) + ".D").read_text())
     import numpy as np
 
@@ -97,7 +104,8 @@ def main() -> None:
     lines = [f"# synth {synth.__version__}, numpy {np.__version__}, python "
              f"{platform.python_version()}, {os.cpu_count()} cores (shared machine: best of "
              f"{a.reps})",
-             "# warehouse, import_map(simplify=0.09): the graph's candidates, _certify alone"]
+             f"# warehouse, import_map(simplify={a.simplify:g}): the graph's candidates, "
+             "_certify alone"]
     for clearance in (0.0, D):
         best = {}
         for label, pkg in (("after", ROOT), ("before", a.before)):
@@ -124,7 +132,7 @@ def main() -> None:
                     f"and their intervals equal: {same}")
             print(text, flush=True)
             lines.append(text)
-    REPORT.write_text("\n".join(lines) + "\n")
+    report.write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
