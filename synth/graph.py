@@ -86,12 +86,29 @@ FILL_BYTES_PER_ARC = 700
 FILL_MAX_ARCS: int | None = 12_000_000
 
 
+def _live(env, u0, u1, src=None):
+    """Per target row, whether both segments can carry an interval at the environment's
+    clearance D (None when D is 0: all can). A source or target with ``u0 + D >= u1 - D``
+    cannot: certification starts every beam D inside its source segment and lands it D
+    inside its target (:func:`synth.safety._certify`, :func:`synth.transition.beam_is_safe`,
+    with these very floats), so its candidates could never be certified. ``src``: the
+    source's (u0, u1), scalars or per row."""
+    D = env.clearance
+    if D <= 0:
+        return None
+    ok = (u0 + D) < (u1 - D)
+    if src is not None:
+        ok &= (src[0] + D) < (src[1] - D)
+    return ok
+
+
 def _pass1(ctx, i: int):
     _part, env, e, u0, u1, _cand = ctx
     rest = _rest(ctx, i)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
-                         u1[rest], clear_out=clr)
+                         u1[rest], clear_out=clr,
+                         live=_live(env, u0[rest], u1[rest], (u0[i], u1[i])))
     return i, rest[T], cand, (clr[0] if clr else np.zeros(len(T), dtype=bool))
 
 
@@ -99,31 +116,51 @@ def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
     """The candidate pairs i < j that pass :func:`synth.visibility.facing`, as a CSR matrix
     (sorted rows).
 
-    That test over all pairs at once (the same arithmetic, element by element), so
-    pass 1 reads each source's targets from a row instead of testing them per source.
+    That test over all pairs at once (the same arithmetic, element by element, on the
+    segments' coordinates), so pass 1 reads each source's targets from a row instead of
+    testing them per source. The upper triangle is cut from ``cand``'s rows directly (a
+    scipy ``triu`` went through a COO copy of all 2x the pairs: 2.1 s of 5.5 on the
+    default-import warehouse).
     """
-    up = sparse.triu(cand, k=1, format="csr")
-    up.sort_indices()
     m = part.n_segments
-    rows = np.repeat(np.arange(m), np.diff(up.indptr))
-    cols = up.indices.astype(np.int64)
+    if not cand.has_sorted_indices:
+        cand = cand.copy()
+        cand.sort_indices()
     a, b, edge = part.seg_start, part.seg_end, part.seg_edge
-    keep = np.zeros(len(cols), dtype=bool)
-    for c0 in range(0, len(cols), chunk):
-        r, c = rows[c0 : c0 + chunk], cols[c0 : c0 + chunk]
-        d, dj = b[r] - a[r], b[c] - a[c]
+    ax, ay = a[:, 0].copy(), a[:, 1].copy()
+    bx, by = b[:, 0].copy(), b[:, 1].copy()
+    d = b - a
+    dx, dy = d[:, 0].copy(), d[:, 1].copy()
+    tl = tol * np.hypot(d[:, 0], d[:, 1])             # tol * |d| per segment, as facing's
+    indptr = cand.indptr.astype(np.int64)
+    keep_cols, counts = [], np.zeros(m, dtype=np.int64)
+    r0 = 0
+    while r0 < m:
+        # A run of rows holding about ``chunk`` pairs (at least one row).
+        r1 = max(r0 + 1, int(np.searchsorted(indptr, indptr[r0] + chunk, side="right")) - 1)
+        r1 = min(r1, m)
+        n = np.diff(indptr[r0 : r1 + 1])
+        r = np.repeat(np.arange(r0, r1), n)
+        c = cand.indices[indptr[r0] : indptr[r1]].astype(np.int64)
+        up = c > r
+        r, c = r[up], c[up]
 
-        def left(p0, dv, q):  # as in facing
-            return dv[:, 0] * (q[:, 1] - p0[:, 1]) - dv[:, 1] * (q[:, 0] - p0[:, 0])
+        def left(px, py, vx, vy, qx, qy):  # as in facing: q left of p + t v, scaled by |v|
+            return vx * (qy - py) - vy * (qx - px)
 
-        li = np.hypot(d[:, 0], d[:, 1])
-        lj = np.hypot(dj[:, 0], dj[:, 1])
-        j_above = np.maximum(left(a[r], d, a[c]), left(a[r], d, b[c])) > tol * li
-        i_above = np.maximum(left(a[c], dj, a[r]), left(a[c], dj, b[r])) > tol * lj
-        keep[c0 : c0 + chunk] = j_above & i_above & (edge[c] != edge[r])
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=m))])
-    return sparse.csr_matrix((np.ones(int(keep.sum()), dtype=bool), cols[keep], indptr),
-                             shape=(m, m))
+        arx, ary, drx, dry = ax[r], ay[r], dx[r], dy[r]
+        acx, acy, dcx, dcy = ax[c], ay[c], dx[c], dy[c]
+        ok = np.maximum(left(arx, ary, drx, dry, acx, acy),
+                        left(arx, ary, drx, dry, bx[c], by[c])) > tl[r]
+        ok &= np.maximum(left(acx, acy, dcx, dcy, arx, ary),
+                         left(acx, acy, dcx, dcy, bx[r], by[r])) > tl[c]
+        ok &= edge[c] != edge[r]
+        keep_cols.append(c[ok])
+        counts[r0:r1] = np.bincount(r[ok] - r0, minlength=r1 - r0)
+        r0 = r1
+    cols = np.concatenate(keep_cols) if keep_cols else np.zeros(0, dtype=np.int64)
+    new_ptr = np.concatenate([[0], np.cumsum(counts)])
+    return sparse.csr_matrix((np.ones(len(cols), dtype=bool), cols, new_ptr), shape=(m, m))
 
 
 def _rest(ctx, i: int) -> np.ndarray:
@@ -199,7 +236,9 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         clr: list = []
         T, (ct, clo, chi) = _arcs_from(env, int(e[j]), u0[srcs][sid], u1[srcs][sid], e[rows],
                                        u0[rows], u1[rows], known=known, known_clear=kc,
-                                       clear_out=clr, src=sid if len(srcs) > 1 else None)
+                                       clear_out=clr, src=sid if len(srcs) > 1 else None,
+                                       live=_live(env, u0[rows], u1[rows],
+                                                  (u0[srcs][sid], u1[srcs][sid])))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
         for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
                 zip(srcs, Ps, rests, strict=True),
@@ -228,7 +267,8 @@ def _pass2(ctx, task):
     j, P, clear = task
     _, env, e, u0, u1, _cand = ctx
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
-                         assume_visible=True, known_clear=clear)
+                         assume_visible=True, known_clear=clear,
+                         live=_live(env, u0[P], u1[P], (u0[j], u1[j])))
     return j, P[T], cand, None
 
 
@@ -411,7 +451,8 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
         env, int(e[srcs[0]]), u0[srcs][sid], u1[srcs][sid], e[rows], u0[rows], u1[rows],
         assume_visible=assume_visible,
         known_clear=np.concatenate(clear_per) if clear_per is not None else None,
-        clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None)
+        clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None,
+        live=_live(env, u0[rows], u1[rows], (u0[srcs][sid], u1[srcs][sid])))
     clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
     return [(s, r[Tq], cand, None if assume_visible else clq)
             for s, r, (Tq, cand, clq) in zip(srcs.tolist(), rows_per,
@@ -439,6 +480,17 @@ def _certify_all(env, cols, corners_only, n_workers: int, progress=None):
         parts = run(_certify_rows, list(zip(cuts[:-1], cuts[1:], strict=True)), "certify",
                     progress)
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
+
+
+def _pool_map(n_workers: int, progress=None):
+    """A ``map_blocks`` for :func:`synth.visibility.seen_edges`: its sweep blocks in a pool
+    of ``n_workers`` forked processes (in this one on one worker), with progress as stage
+    "visibility"."""
+
+    def run(fn, ctx, items):
+        with _Sources(n_workers, ctx) as pool:
+            return pool(fn, items, "visibility", progress)
+    return run
 
 
 def _pass1_batch(ctx, srcs):
@@ -520,7 +572,7 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         est = check_size(part, max_arcs)  # a sampled lower bound refuses before the sweep
         if needs_fill:
             check_fill(part, est)
-    cand = candidate_pairs(part) if sweep else None
+    cand = candidate_pairs(part, _pool_map(n_workers, progress)) if sweep else None
     estimate = cand.nnz if cand is not None else m * (m - 1)
     log.debug("graph: %d segments, at most %d arcs", m, estimate)
     if max_arcs is not None and estimate > max_arcs:

@@ -333,7 +333,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
                known_clear: np.ndarray | None = None, known: np.ndarray | None = None,
-               src: np.ndarray | None = None):
+               src: np.ndarray | None = None, live: np.ndarray | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -354,6 +354,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     are per target row: the answers are those of one call per source, bit for bit (the
     steps whose bits could depend on the batch, BLAS products, the culled edge and vertex
     sets and the candidates' sort, are still done per source).
+
+    ``live`` (per target row) limits the candidates to its rows (the graph's: the pairs
+    whose two segments are long enough to carry an interval at the clearance); each row's
+    candidates are what they are without it, in the same order.
     """
     tol = env.tolerance
     n = len(t_edge)
@@ -480,15 +484,20 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         clear_out.append(np.zeros(len(T), dtype=bool))
     if len(T) == 0 or not candidates:
         return T, empty
-    if len(used_src) == 1:
-        return T, _candidates(env, e_s, xl, xh, t_edge, T, W, vsel, j0, j1, inh, tol)
+    # The rows that want candidates, per source (a row's candidates depend only on its own
+    # row and its source's columns of W, which stay those of all its rows).
     parts = []
     for a, b, u in zip(tb[:-1].tolist(), tb[1:].tolist(), used_src, strict=True):
-        if a == b:
+        rk = slice(a, b) if live is None else a + np.flatnonzero(live[T[a:b]])
+        n = b - a if live is None else len(rk)
+        if not n:
             continue
-        ct, clo, chi = _candidates(env, e_s, xl[a:b], xh[a:b], t_edge, T[a:b], W[u], vsel[u],
-                                   j0[a:b], j1[a:b], inh[a:b][:, u], tol)
-        parts.append((ct + a, clo, chi))
+        Wq, vq, iq = (W, vsel, inh[rk]) if len(used_src) == 1 else (W[u], vsel[u], inh[rk][:, u])
+        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], Wq, vq, j0[rk],
+                                   j1[rk], iq, tol)
+        parts.append((ct + a if live is None else rk[ct], clo, chi))
+    if not parts:
+        return T, empty
     return T, tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
 

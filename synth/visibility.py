@@ -203,7 +203,7 @@ def _sweep_rows(vertices, origins, tangents, tol, *, order=False):
 
 
 def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.ndarray,
-               chunk: int = _SWEEP_BLOCK) -> sparse.csr_matrix:
+               chunk: int = _SWEEP_BLOCK, map_blocks=None) -> sparse.csr_matrix:
     """Original edges seen from boundary points, by one ray per angular gap (a sweep).
 
     From a point, the first edge hit is constant between consecutive directions toward
@@ -226,6 +226,10 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
         The edge each point lies on (never reported).
     chunk : int
         Points swept together (memory only).
+    map_blocks : callable, optional
+        ``map_blocks(fn, ctx, items)`` returns ``[fn(ctx, item) for item in items]``, in
+        order (the graph's worker pool passes its own; each block is swept on its own, so
+        the answer does not depend on where).
 
     Returns
     -------
@@ -243,18 +247,28 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     tangents = np.asarray(tangents, dtype=float)
     exclude = np.broadcast_to(np.asarray(exclude), (len(origins),))
     near = _near_other_edge(env, origins, exclude, _NEAR_EDGE * env.tolerance)
-    rows_all, cols_all = [], []
-    for c0 in range(0, len(origins), chunk):
-        sl = slice(c0, c0 + chunk)  # one block: its rounds of rays are shot together
-        r, e = _sweep_block(env, origins[sl], tangents[sl], exclude[sl], ~near[sl])
-        rows_all.append(c0 + r)
-        cols_all.append(e)
+    ctx = (env, origins, tangents, exclude, ~near)
+    starts = list(range(0, len(origins), chunk))
+    spans = [(c0, min(c0 + chunk, len(origins))) for c0 in starts]
+    if map_blocks is None:
+        found = [_sweep_span(ctx, sp) for sp in spans]
+    else:
+        found = map_blocks(_sweep_span, ctx, spans)
+    rows_all = [c0 + r for c0, (r, _e) in zip(starts, found, strict=True)]
+    cols_all = [e for _r, e in found]
     rows = np.concatenate(rows_all) if rows_all else np.zeros(0, dtype=np.int64)
     cols = np.concatenate(cols_all) if cols_all else np.zeros(0, dtype=np.int64)
     out = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)),
                             shape=(len(origins), env.n_edges))
     out.sum_duplicates()
     return out
+
+
+def _sweep_span(ctx, span):
+    """One block of :func:`seen_edges`' points (its rounds of rays are shot together)."""
+    env, origins, tangents, exclude, may_infer = ctx
+    sl = slice(*span)
+    return _sweep_block(env, origins[sl], tangents[sl], exclude[sl], may_infer[sl])
 
 
 def _near_other_edge(env, origins, exclude, dist):
@@ -559,7 +573,7 @@ def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
     return rest[j_above & i_above & (part.seg_edge[rest] != part.seg_edge[i])]
 
 
-def candidate_pairs(part) -> sparse.csr_matrix:
+def candidate_pairs(part, map_blocks=None) -> sparse.csr_matrix:
     """Segment pairs that may see each other: a superset of the arcs, found by a sweep.
 
     After Algorithm 1 every point of an open segment sees the same set of original edges
@@ -570,6 +584,8 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     Parameters
     ----------
     part : Partition
+    map_blocks : callable, optional
+        Where the sweep's blocks run (:func:`seen_edges`).
 
     Returns
     -------
@@ -586,7 +602,7 @@ def candidate_pairs(part) -> sparse.csr_matrix:
     d = part.seg_end - part.seg_start
     t = d / part.seg_length[:, None]
     mid = 0.5 * (part.seg_start + part.seg_end)
-    A = seen_edges(env, mid, t, exclude=np.asarray(part.seg_edge))
+    A = seen_edges(env, mid, t, exclude=np.asarray(part.seg_edge), map_blocks=map_blocks)
     return _mutual_pairs(A, np.asarray(part.seg_edge), env.n_edges)
 
 

@@ -119,7 +119,8 @@ def test_max_arcs_refuses_with_the_estimate():
     assert bounce_graph(env, max_arcs=None).number_of_edges() == n
 
 
-@pytest.mark.parametrize("workers, expected", [(1, {"arcs"}), (2, {"arcs", "reverse arcs"})])
+@pytest.mark.parametrize("workers, expected", [(1, {"visibility", "arcs"}),
+                                               (2, {"visibility", "arcs", "reverse arcs"})])
 def test_progress_reports_every_stage_to_the_end(workers, expected):
     seen = []
     bounce_graph(load_environment("two_rooms"), workers=workers,
@@ -658,3 +659,58 @@ def test_member_is_isin():
         assert np.array_equal(_member(x, keys), np.isin(x, keys))
         shuffled = rng.permutation(np.concatenate([keys, keys[: n // 3]]))  # unsorted, repeats
         assert np.array_equal(_member(x, shuffled), np.isin(x, keys))
+
+
+@pytest.mark.parametrize("name, clearance", [("two_rooms", 10.0), ("office", 1.0),
+                                             ("two_holes", 3.0)])
+def test_clearance_graph_skips_only_candidates_that_never_certify(monkeypatch, name,
+                                                                  clearance):
+    """At a clearance D the passes compute no candidates for pairs with a segment of
+    u0 + D >= u1 - D (graph._live): the graph is the one built with every candidate
+    certified (where such segments exist, so the cull did drop candidates)."""
+    import synth.graph as graph_module
+    from synth.partitioning import partition
+
+    env = load_environment(name).with_clearance(clearance)
+    part = partition(env)
+    dead = ~graph_module._live(env, part.seg_offset, part.seg_offset + part.seg_length)
+    assert 0 < dead.sum() < part.n_segments
+    for workers in (1, 2):
+        got = bounce_graph(env, workers=workers)
+        with monkeypatch.context() as mpatch:
+            mpatch.setattr(graph_module, "_live", lambda *a, **k: None)
+            want = bounce_graph(env, workers=workers)
+        assert list(got.edges) == list(want.edges)
+        assert all(got[u][v] == d for u, v, d in want.edges(data=True))
+        assert any(d[INTERVALS] for _u, _v, d in got.edges(data=True))
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_live_rows_get_the_candidates_they_get_among_all(batched):
+    """safety._arcs_from's ``live``: the candidates of the live rows are those of a call
+    without it, in the same order, and the visible targets do not change."""
+    from synth.partitioning import partition
+    from synth.safety import _arcs_from
+
+    part = partition(load_environment("office"))
+    env = part.env
+    e, u0 = part.seg_edge, part.seg_offset
+    u1 = u0 + part.seg_length
+    rng = np.random.default_rng(5)
+    checked = 0
+    for i in range(0, part.n_segments - 3, 7):
+        srcs = [i, i + 1, i + 2] if batched and e[i + 2] == e[i] else [i]
+        rest = [np.flatnonzero(e != e[s]) for s in srcs]
+        rows = np.concatenate(rest)
+        sid = np.repeat(np.arange(len(srcs)), [len(r) for r in rest])
+        live = rng.random(len(rows)) < 0.6
+        args = (env, int(e[i]), u0[srcs][sid], u1[srcs][sid], e[rows], u0[rows], u1[rows])
+        kw = {"src": sid if len(srcs) > 1 else None}
+        T, (ct, lo, hi) = _arcs_from(*args, **kw)
+        T2, (ct2, lo2, hi2) = _arcs_from(*args, live=live, **kw)
+        assert np.array_equal(T, T2)
+        k = live[T[ct]]
+        assert np.array_equal(ct[k], ct2)
+        assert np.array_equal(lo[k], lo2) and np.array_equal(hi[k], hi2)
+        checked += int(k.sum()) * int((~k).any())
+    assert checked > 0

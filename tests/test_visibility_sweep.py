@@ -190,3 +190,20 @@ def test_warehouse_matches_reference():
     part = partition(load_environment(WAREHOUSE))
     A = _check_part(part, every=31)
     assert A.shape == (15572, 1062)
+
+
+def test_sweep_blocks_in_worker_processes_give_the_same_edges():
+    """The graph's pool sweeps seen_edges' blocks in two forked workers (its map_blocks):
+    the matrix is the in-process one, and the blocks did run through the pool."""
+    from synth.graph import _pool_map
+
+    part = partition(load_environment("office"))
+    o, t, _ = _frames(part)
+    ex = np.asarray(part.seg_edge)
+    want = vis.seen_edges(env := part.env, o, t, exclude=ex, chunk=16)
+    stages = []
+    got = vis.seen_edges(env, o, t, exclude=ex, chunk=16,
+                         map_blocks=_pool_map(2, lambda stage, done, total, rate:
+                                              stages.append((stage, done, total))))
+    _same(got, want)
+    assert stages[-1] == ("visibility", -(-len(o) // 16), -(-len(o) // 16)) and len(o) > 64
