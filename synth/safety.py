@@ -226,22 +226,26 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     rs, cs = [], []
     for band in np.array_split(oy, nb):
         ya, yb = float(wy[band].min()) - m, float(wy[band].max()) + m
-        on = hi_y >= ya
-        lo, hi = lo_x.copy(), hi_x.copy()
-        w_lo = x_lo + np.minimum(c0 * ya, c0 * yb) - m
-        w_hi = x_hi + np.maximum(c1 * ya, c1 * yb) + m
-        lo[wedge] = np.maximum(lo[wedge], w_lo[wedge])
-        hi[wedge] = np.minimum(hi[wedge], w_hi[wedge])
+        # Only the targets whose boxes reach the band (the others keep none of its vertices).
+        on = np.flatnonzero(hi_y >= ya)
+        if not len(on):
+            continue
+        lo, hi = lo_x[on], hi_x[on]
+        wg = wedge[on]
+        xa, xb, ca, cb = x_lo[on][wg], x_hi[on][wg], c0[on][wg], c1[on][wg]
+        lo[wg] = np.maximum(lo[wg], xa + np.minimum(ca * ya, ca * yb) - m)
+        hi[wg] = np.minimum(hi[wg], xb + np.maximum(cb * ya, cb * yb) + m)
         # The band's x range is a run of its vertices sorted by x (bisection, not a dense
         # targets x vertices test).
         order = band[np.argsort(wx[band], kind="stable")]
         sx = wx[order]
         first = np.searchsorted(sx, lo, side="left")          # sx >= lo from here
         cnt = np.maximum(np.searchsorted(sx, hi, side="right") - first, 0)  # ... to <= hi
-        cnt[~on] = 0
-        rs.append(np.repeat(np.arange(k), cnt))
+        rs.append(np.repeat(on, cnt))
         cs.append(order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt),
                                                                 cnt)])
+    if not rs:
+        return out
     r, c = np.concatenate(rs), np.concatenate(cs)
     keep = wy[c] <= hi_y[r]
     r, c = r[keep], c[keep]
