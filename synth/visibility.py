@@ -53,6 +53,9 @@ _SIGHT_MARGIN = 1e4
 #: middles' one cost more than they saved on n = 80 stars and bigpoly (most targets they
 #: would add share their source call with a blocked target, which is sampled anyway).
 _SIGHTLINES = ((0.5, 0.5),)
+#: Decide a target hidden, without sampling, when one edge crosses both connecting sides of
+#: its hull (:func:`_separated`; private: the tests turn it off to compare with sampling).
+_SEPARATION_FIRST = True
 #: Points whose vertex directions one sort handles: (k, n) temporaries this small stay in
 #: cache (4096 points of the 1,062-vertex warehouse took ten times longer, in page faults).
 _SWEEP_ROWS = 256
@@ -155,6 +158,12 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
             rows = rows[~sure]
             if not len(rows):
                 break
+    if len(rows) and _SEPARATION_FIRST:
+        # Most of the rest are hidden, and one edge across both connecting sides proves it:
+        # it cuts the hull between s and j, so every sightline crosses it.
+        cut = _separated(A, B, own[rows], x_lo[rows], x_hi[rows], j0[rows], j1[rows], tol,
+                         al(rows))
+        rows = rows[~cut]
     if len(rows):
         seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
                                          x_lo[rows], x_hi[rows], tol, al(rows))
@@ -785,6 +794,57 @@ def _crossings(k, d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, r, tol):
     blocked[r[strict]] = True
     touched[r[proper]] = True
     return blocked, ~touched
+
+
+def _separated(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
+    """Targets cut off from their source by one edge: an edge that crosses both connecting
+    sides of the hull, (x_lo,0)-j1 and (x_hi,0)-j0, beyond ``tol`` (the ``blocked`` test of
+    :func:`_sides_crossed`, on each side), where the quadrilateral s0 s1 j0 j1 is convex.
+    The convex quadrilateral is then conv(s ∪ j), and that edge's chord between its two
+    connecting sides splits it into a part holding s and one holding j (the chord's ends
+    are inside the sides, beyond ``tol``), so every sightline from s to j crosses the edge:
+    the sampled test finds the target hidden too, with an angular margin of about ``tol``
+    over the distance. The pairs tested are :func:`_sides_crossed`'s (its angular bins, or
+    every edge on small inputs).
+    """
+    k = len(j0)
+    out = np.zeros(k, dtype=bool)
+    if k == 0 or len(A) == 0:
+        return out
+    a, b, c, d = j0[:, 0], j0[:, 1], j1[:, 0], j1[:, 1]
+    w = x_hi - x_lo
+    convex = ((w * b > 0) & ((a - x_hi) * d - b * (c - x_hi) > 0)        # turns at s1, j0,
+              & ((c - a) * (0.0 - b) - (d - b) * (x_lo - a) > 0) & (d * w > 0))  # j1, s0
+    px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
+    Q = np.concatenate([j1, j0])                                 # and their far ends
+    if 2 * k * len(A) <= _SIDE_DENSE_MAX:
+        rr = np.repeat(np.arange(2 * k), len(A))
+        e = np.tile(np.arange(len(A)), 2 * k)
+    else:
+        rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
+    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
+    r = rr % k
+    keep = jedge[r] != e
+    if allowed is not None:
+        keep &= allowed[r, e]
+    rr, r, e = rr[keep], r[keep], e[keep]
+    P, Qx, Qy = px[rr], Q[rr, 0], Q[rr, 1]
+    # _sides_crossed's strict crossings, operand for operand.
+    d1 = (Qx - P) * ay[e] - Qy * (ax[e] - P)
+    d2 = (Qx - P) * by[e] - Qy * (bx[e] - P)
+    st = np.flatnonzero(d1 * d2 < 0)
+    rr, r, e, P, Qx, Qy, d1, d2 = (v[st] for v in (rr, r, e, P, Qx, Qy, d1, d2))
+    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = (d3 * d4 < 0) & (np.minimum(np.abs(d1), np.abs(d2)) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    key = r[strict] * len(A) + e[strict]
+    side0 = rr[strict] < k
+    out[np.intersect1d(key[side0], key[~side0]) // len(A)] = True
+    return out & convex
 
 
 def _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):

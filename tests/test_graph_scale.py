@@ -714,3 +714,85 @@ def test_live_rows_get_the_candidates_they_get_among_all(batched):
         assert np.array_equal(lo[k], lo2) and np.array_equal(hi[k], hi2)
         checked += int(k.sum()) * int((~k).any())
     assert checked > 0
+
+
+# ------------------------------------------------ one edge across the hull: hidden (#12)
+def _separation_arrays(env, monkeypatch, first: bool):
+    import synth.visibility as vis
+
+    monkeypatch.setattr(vis, "_SEPARATION_FIRST", first)
+    d: dict = {}
+    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
+    return d
+
+
+def _separations_counted(monkeypatch):
+    import synth.visibility as vis
+
+    seen = {"cut": 0, "rows": 0}
+    orig = vis._separated
+
+    def separated(*args):
+        cut = orig(*args)
+        seen["rows"] += len(cut)
+        seen["cut"] += int(cut.sum())
+        return cut
+
+    monkeypatch.setattr(vis, "_separated", separated)
+    return seen
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_separation_shortcut_builds_the_sampled_graph(name, monkeypatch):
+    """Targets decided hidden by one edge across both connecting sides: the graph is the
+    one the sampled test alone builds, bit for bit."""
+    want = _separation_arrays(load_environment(name), monkeypatch, False)
+    got = _separation_arrays(load_environment(name), monkeypatch, True)
+    assert set(got) == set(want)
+    for k in want:
+        assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
+
+
+def test_separation_shortcut_decides_targets_on_a_star(monkeypatch):
+    from synth.generate import random_star
+
+    env = random_star(40, irregularity=0.4, spikiness=0.3, seed=1)
+    want = _separation_arrays(env, monkeypatch, False)
+    seen = _separations_counted(monkeypatch)
+    got = _separation_arrays(env, monkeypatch, True)
+    for k in want:
+        assert np.array_equal(got[k], want[k]), k
+    assert seen["rows"] > seen["cut"] > 0
+
+
+@pytest.mark.slow
+def test_separation_shortcut_builds_the_sampled_graph_on_the_corpus(reference_dir,
+                                                                    monkeypatch):
+    for path in sorted((reference_dir / "models").glob("*.json")):
+        env = load_environment(path)
+        want = _separation_arrays(env, monkeypatch, False)
+        got = _separation_arrays(env, monkeypatch, True)
+        for k in want:
+            assert np.array_equal(got[k], want[k]), (path.stem, k)
+
+
+def test_separated_needs_one_edge_across_both_sides_of_a_convex_hull():
+    """From [0, 4] on the x axis to the target from (4, 4) to (0, 4): a wall across the hull
+    separates; one that ends inside it, one beside it, or a target whose quadrilateral is
+    not convex does not."""
+    from synth.visibility import _separated
+
+    tol = 1e-9
+    j0, j1 = np.array([[4.0, 4.0]]), np.array([[0.0, 4.0]])
+
+    def cut(a, b, j0=j0, j1=j1):
+        A, B = np.array([a], float), np.array([b], float)
+        return bool(_separated(A, B, np.array([-1]), np.array([0.0]), np.array([4.0]), j0, j1,
+                               tol)[0])
+
+    assert cut([-1.0, 2.0], [5.0, 2.0])
+    assert cut([5.0, 1.0], [-1.0, 3.0])                      # slanted, still across
+    assert not cut([-1.0, 2.0], [2.0, 2.0])                  # ends inside the hull
+    assert not cut([5.0, 2.0], [7.0, 2.0])                   # beside it
+    assert not cut([-1.0, 2.0], [5.0, 2.0], j0=np.array([[1.0, 4.0]]),
+                   j1=np.array([[3.0, 0.5]]))                # s0 s1 j0 j1 not convex
