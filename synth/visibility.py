@@ -758,9 +758,39 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     k = len(j0)
     if 2 * k * len(A) <= _SIDE_DENSE_MAX:
         return _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed)
+    _rr, r, e, P, Qx, Qy, d1, d2 = _straddles(A, B, jedge, x_lo, x_hi, j0, j1, allowed)
+    return _crossings(k, d1, d2, A[e, 0], A[e, 1], B[e, 0], B[e, 1], P, Qx, Qy, r, tol)
+
+
+def _proper_strict(d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, tol):
+    """For (side, edge) pairs whose edge straddles the side's line: whether the edge crosses
+    the side (``proper``), and beyond ``tol`` on both (``strict``)."""
+    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
+    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
+    proper = d3 * d4 < 0
+    lq = np.hypot(Qx - P, Qy)
+    le = np.hypot(Bx - Ax, By - Ay)
+    strict = proper & (np.minimum(np.abs(d1), np.abs(d2)) > tol * lq) & (
+        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    return proper, strict
+
+
+def _straddles(A, B, jedge, x_lo, x_hi, j0, j1, allowed=None, every: bool = False):
+    """The (side, edge) pairs whose edge straddles the side's line, for the connecting sides
+    (x_lo,0)-j1 (side rows 0..k-1) and (x_hi,0)-j0 (rows k..2k-1): side rows ``rr``, their
+    targets ``r``, edges ``e``, the sides' feet ``P`` and far ends ``(Qx, Qy)``, and the
+    edge ends' cross products ``d1``, ``d2``. The pairs tested are those of
+    :func:`_band_pairs` (``every``: all), less each target's own edge and those ``allowed``
+    masks; the products are the dense test's expressions, operand for operand (same bits).
+    """
+    k = len(j0)
     px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
     Q = np.concatenate([j1, j0])                                 # and their far ends
-    rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
+    if every:
+        rr = np.repeat(np.arange(2 * k), len(A))
+        e = np.tile(np.arange(len(A)), 2 * k)
+    else:
+        rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
     ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
     r = rr % k                                                   # the side's target
     keep = jedge[r] != e
@@ -768,12 +798,10 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
         keep &= allowed[r, e]
     rr, r, e = rr[keep], r[keep], e[keep]
     P, Qx, Qy = px[rr], Q[rr, 0], Q[rr, 1]
-    # The dense test's expressions, operand for operand (same bits).
     d1 = (Qx - P) * ay[e] - Qy * (ax[e] - P)
     d2 = (Qx - P) * by[e] - Qy * (bx[e] - P)
-    st = d1 * d2 < 0
-    return _crossings(k, d1[st], d2[st], ax[e[st]], ay[e[st]], bx[e[st]], by[e[st]], P[st],
-                      Qx[st], Qy[st], r[st], tol)
+    st = np.flatnonzero(d1 * d2 < 0)
+    return tuple(v[st] for v in (rr, r, e, P, Qx, Qy, d1, d2))
 
 
 def _crossings(k, d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, r, tol):
@@ -784,13 +812,7 @@ def _crossings(k, d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, r, tol):
     touched = np.zeros(k, dtype=bool)
     if len(r) == 0:
         return blocked, ~touched
-    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
-    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
-    proper = d3 * d4 < 0
-    lq = np.hypot(Qx - P, Qy)
-    le = np.hypot(Bx - Ax, By - Ay)
-    strict = proper & (np.minimum(np.abs(d1), np.abs(d2)) > tol * lq) & (
-        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    proper, strict = _proper_strict(d1, d2, Ax, Ay, Bx, By, P, Qx, Qy, tol)
     blocked[r[strict]] = True
     touched[r[proper]] = True
     return blocked, ~touched
@@ -815,32 +837,11 @@ def _separated(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     w = x_hi - x_lo
     convex = ((w * b > 0) & ((a - x_hi) * d - b * (c - x_hi) > 0)        # turns at s1, j0,
               & ((c - a) * (0.0 - b) - (d - b) * (x_lo - a) > 0) & (d * w > 0))  # j1, s0
-    px = np.concatenate([x_lo, x_hi])                            # the 2k sides' feet
-    Q = np.concatenate([j1, j0])                                 # and their far ends
-    if 2 * k * len(A) <= _SIDE_DENSE_MAX:
-        rr = np.repeat(np.arange(2 * k), len(A))
-        e = np.tile(np.arange(len(A)), 2 * k)
-    else:
-        rr, e = _band_pairs(A, B, px, Q[:, 0], Q[:, 1], _SIDE_BAND)
-    ax, ay, bx, by = A[:, 0], A[:, 1], B[:, 0], B[:, 1]
-    r = rr % k
-    keep = jedge[r] != e
-    if allowed is not None:
-        keep &= allowed[r, e]
-    rr, r, e = rr[keep], r[keep], e[keep]
-    P, Qx, Qy = px[rr], Q[rr, 0], Q[rr, 1]
-    # _sides_crossed's strict crossings, operand for operand.
-    d1 = (Qx - P) * ay[e] - Qy * (ax[e] - P)
-    d2 = (Qx - P) * by[e] - Qy * (bx[e] - P)
-    st = np.flatnonzero(d1 * d2 < 0)
-    rr, r, e, P, Qx, Qy, d1, d2 = (v[st] for v in (rr, r, e, P, Qx, Qy, d1, d2))
-    Ax, Ay, Bx, By = ax[e], ay[e], bx[e], by[e]
-    d3 = (Bx - Ax) * (0.0 - Ay) - (By - Ay) * (P - Ax)
-    d4 = (Bx - Ax) * (Qy - Ay) - (By - Ay) * (Qx - Ax)
-    lq = np.hypot(Qx - P, Qy)
-    le = np.hypot(Bx - Ax, By - Ay)
-    strict = (d3 * d4 < 0) & (np.minimum(np.abs(d1), np.abs(d2)) > tol * lq) & (
-        np.minimum(np.abs(d3), np.abs(d4)) > tol * le)
+    rr, r, e, P, Qx, Qy, d1, d2 = _straddles(A, B, jedge, x_lo, x_hi, j0, j1, allowed,
+                                              every=2 * k * len(A) <= _SIDE_DENSE_MAX)
+    # _crossings' strict crossings, kept per (target, edge).
+    _proper, strict = _proper_strict(d1, d2, A[e, 0], A[e, 1], B[e, 0], B[e, 1], P, Qx, Qy,
+                                     tol)
     key = r[strict] * len(A) + e[strict]
     side0 = rr[strict] < k
     out[np.intersect1d(key[side0], key[~side0]) // len(A)] = True

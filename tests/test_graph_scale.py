@@ -403,10 +403,11 @@ def test_sightline_clear_decides_only_open_sightlines():
     assert not clear([2.0, 4.5], [2.0, 3.5])                 # a spike down through the target
 
 
-def _arrays(env, monkeypatch, first: bool):
+def _arrays(env, monkeypatch, first: bool, switch: str = "_SIGHTLINE_FIRST"):
+    """The build's arrays with the shortcut ``switch`` of synth.visibility on or off."""
     import synth.visibility as vis
 
-    monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", first)
+    monkeypatch.setattr(vis, switch, first)
     d: dict = {}
     _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
     return d
@@ -457,18 +458,22 @@ def test_sightline_shortcut_agrees_with_the_sampled_test(name, monkeypatch):
     assert seen["rows"] == 0 or seen["sure"] > 0
 
 
-def test_sightline_shortcut_decides_most_sampled_targets(monkeypatch):
-    """On a 40-vertex star the shortcut takes over most of the sampled test's targets (else
-    it would be cost without effect) and still builds the same graph."""
+@pytest.mark.parametrize("switch, share", [("_SIGHTLINE_FIRST", 0.3),
+                                           ("_SEPARATION_FIRST", 0.0)])
+def test_shortcuts_decide_sampled_targets_on_a_star(monkeypatch, switch, share):
+    """On a 40-vertex star each shortcut decides some of the targets it is asked about (the
+    midpoint sightline most of the sampled test's; else it would be cost without effect)
+    and the graph is still the one built without it."""
     from synth.generate import random_star
 
     env = random_star(40, irregularity=0.4, spikiness=0.3, seed=1)
-    want = _arrays(env, monkeypatch, False)
-    seen = _shortcut_checked(monkeypatch)
-    got = _arrays(env, monkeypatch, True)
+    want = _arrays(env, monkeypatch, False, switch)
+    count = _shortcut_checked if switch == "_SIGHTLINE_FIRST" else _separations_counted
+    seen = count(monkeypatch)
+    got = _arrays(env, monkeypatch, True, switch)
     for k in want:
         assert np.array_equal(got[k], want[k]), k
-    assert seen["sure"] > 0.3 * seen["rows"] > 0
+    assert seen["rows"] > seen["sure"] > share * seen["rows"]
 
 
 @pytest.mark.slow
@@ -718,24 +723,19 @@ def test_live_rows_get_the_candidates_they_get_among_all(batched):
 
 # ------------------------------------------------ one edge across the hull: hidden (#12)
 def _separation_arrays(env, monkeypatch, first: bool):
-    import synth.visibility as vis
-
-    monkeypatch.setattr(vis, "_SEPARATION_FIRST", first)
-    d: dict = {}
-    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
-    return d
+    return _arrays(env, monkeypatch, first, "_SEPARATION_FIRST")
 
 
 def _separations_counted(monkeypatch):
     import synth.visibility as vis
 
-    seen = {"cut": 0, "rows": 0}
+    seen = {"sure": 0, "rows": 0}
     orig = vis._separated
 
     def separated(*args):
         cut = orig(*args)
         seen["rows"] += len(cut)
-        seen["cut"] += int(cut.sum())
+        seen["sure"] += int(cut.sum())
         return cut
 
     monkeypatch.setattr(vis, "_separated", separated)
@@ -751,18 +751,6 @@ def test_separation_shortcut_builds_the_sampled_graph(name, monkeypatch):
     assert set(got) == set(want)
     for k in want:
         assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
-
-
-def test_separation_shortcut_decides_targets_on_a_star(monkeypatch):
-    from synth.generate import random_star
-
-    env = random_star(40, irregularity=0.4, spikiness=0.3, seed=1)
-    want = _separation_arrays(env, monkeypatch, False)
-    seen = _separations_counted(monkeypatch)
-    got = _separation_arrays(env, monkeypatch, True)
-    for k in want:
-        assert np.array_equal(got[k], want[k]), k
-    assert seen["rows"] > seen["cut"] > 0
 
 
 @pytest.mark.slow
