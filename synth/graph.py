@@ -133,6 +133,10 @@ def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
     dx, dy = d[:, 0].copy(), d[:, 1].copy()
     tl = tol * np.hypot(d[:, 0], d[:, 1])             # tol * |d| per segment, as facing's
     indptr = cand.indptr.astype(np.int64)
+
+    def left(px, py, vx, vy, qx, qy):  # as in facing: q left of p + t v, scaled by |v|
+        return vx * (qy - py) - vy * (qx - px)
+
     keep_cols, counts = [], np.zeros(m, dtype=np.int64)
     r0 = 0
     while r0 < m:
@@ -144,10 +148,6 @@ def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
         c = cand.indices[indptr[r0] : indptr[r1]].astype(np.int64)
         up = c > r
         r, c = r[up], c[up]
-
-        def left(px, py, vx, vy, qx, qy):  # as in facing: q left of p + t v, scaled by |v|
-            return vx * (qy - py) - vy * (qx - px)
-
         arx, ary, drx, dry = ax[r], ay[r], dx[r], dy[r]
         acx, acy, dcx, dcy = ax[c], ay[c], dx[c], dy[c]
         ok = np.maximum(left(arx, ary, drx, dry, acx, acy),
