@@ -234,11 +234,11 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         lens = np.array([len(P) + len(rest) for P, rest in zip(Ps, rests, strict=True)])
         sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
-        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), u0[srcs][sid], u1[srcs][sid], e[rows],
-                                       u0[rows], u1[rows], known=known, known_clear=kc,
-                                       clear_out=clr, src=sid if len(srcs) > 1 else None,
-                                       live=_live(env, u0[rows], u1[rows],
-                                                  (u0[srcs][sid], u1[srcs][sid])))
+        x0, x1 = u0[srcs][sid], u1[srcs][sid]
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), x0, x1, e[rows], u0[rows], u1[rows],
+                                       known=known, known_clear=kc, clear_out=clr,
+                                       src=sid if len(srcs) > 1 else None,
+                                       live=_live(env, u0[rows], u1[rows], (x0, x1)))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
         for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
                 zip(srcs, Ps, rests, strict=True),
@@ -375,7 +375,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         is sized for 24 GiB of memory.
     progress : callable, optional
         Called as ``progress(stage, done, total, rate)`` (rate in sources per second) about
-        50 times per pass: stage ``"arcs"`` (on one worker both directions of every pair
+        50 times per pass: stage ``"visibility"`` (the candidate sweep, in blocks of
+        boundary points), ``"arcs"`` (on one worker both directions of every pair
         are done in that one sweep), then ``"reverse arcs"`` on several, and ``"certify"``
         when several workers certify the candidates (``PARALLEL_MIN_CANDIDATES``): for a
         progress bar.
@@ -447,12 +448,13 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
     rows = np.concatenate(rows_per)
     sid = np.repeat(np.arange(len(srcs)), lens)
     clr: list = []
+    x0, x1 = u0[srcs][sid], u1[srcs][sid]
     T, (ct, clo, chi) = _arcs_from(
-        env, int(e[srcs[0]]), u0[srcs][sid], u1[srcs][sid], e[rows], u0[rows], u1[rows],
+        env, int(e[srcs[0]]), x0, x1, e[rows], u0[rows], u1[rows],
         assume_visible=assume_visible,
         known_clear=np.concatenate(clear_per) if clear_per is not None else None,
         clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None,
-        live=_live(env, u0[rows], u1[rows], (u0[srcs][sid], u1[srcs][sid])))
+        live=_live(env, u0[rows], u1[rows], (x0, x1)))
     clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
     return [(s, r[Tq], cand, None if assume_visible else clq)
             for s, r, (Tq, cand, clq) in zip(srcs.tolist(), rows_per,

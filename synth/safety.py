@@ -492,14 +492,13 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     # row and its source's columns of W, which stay those of all its rows).
     parts = []
     for a, b, u in zip(tb[:-1].tolist(), tb[1:].tolist(), used_src, strict=True):
-        rk = slice(a, b) if live is None else a + np.flatnonzero(live[T[a:b]])
-        n = b - a if live is None else len(rk)
-        if not n:
+        rk = np.arange(a, b) if live is None else a + np.flatnonzero(live[T[a:b]])
+        if not len(rk):
             continue
         Wq, vq, iq = (W, vsel, inh[rk]) if len(used_src) == 1 else (W[u], vsel[u], inh[rk][:, u])
         ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], Wq, vq, j0[rk],
                                    j1[rk], iq, tol)
-        parts.append((ct + a if live is None else rk[ct], clo, chi))
+        parts.append((rk[ct], clo, chi))
     if not parts:
         return T, empty
     return T, tuple(np.concatenate([p[i] for p in parts]) for i in range(3))

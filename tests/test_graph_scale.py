@@ -717,7 +717,7 @@ def test_live_rows_get_the_candidates_they_get_among_all(batched):
         k = live[T[ct]]
         assert np.array_equal(ct[k], ct2)
         assert np.array_equal(lo[k], lo2) and np.array_equal(hi[k], hi2)
-        checked += int(k.sum()) * int((~k).any())
+        checked += bool(k.any() and (~k).any())   # the mask kept some and dropped some
     assert checked > 0
 
 
@@ -766,8 +766,9 @@ def test_separation_shortcut_builds_the_sampled_graph_on_the_corpus(reference_di
 
 def test_separated_needs_one_edge_across_both_sides_of_a_convex_hull():
     """From [0, 4] on the x axis to the target from (4, 4) to (0, 4): a wall across the hull
-    separates; one that ends inside it, one beside it, or a target whose quadrilateral is
-    not convex does not."""
+    separates; one that ends inside it or one beside it does not, and neither does a wall
+    across both connecting sides of a quadrilateral s0 s1 j0 j1 that is not convex
+    (crossed, or reflex at j1): the argument is not made there, hidden or not."""
     from synth.visibility import _separated
 
     tol = 1e-9
@@ -782,5 +783,7 @@ def test_separated_needs_one_edge_across_both_sides_of_a_convex_hull():
     assert cut([5.0, 1.0], [-1.0, 3.0])                      # slanted, still across
     assert not cut([-1.0, 2.0], [2.0, 2.0])                  # ends inside the hull
     assert not cut([5.0, 2.0], [7.0, 2.0])                   # beside it
-    assert not cut([-1.0, 2.0], [5.0, 2.0], j0=np.array([[1.0, 4.0]]),
-                   j1=np.array([[3.0, 0.5]]))                # s0 s1 j0 j1 not convex
+    assert not cut([-1.0, 1.0], [5.0, 1.0], j0=np.array([[1.0, 4.0]]),
+                   j1=np.array([[3.0, 4.0]]))                # crossed: s1-j0 meets j1-s0
+    assert not cut([-1.0, 0.25], [6.0, 0.25], j0=np.array([[5.0, 3.0]]),
+                   j1=np.array([[2.0, 0.5]]))                # reflex at j1

@@ -198,9 +198,10 @@ def test_sweep_blocks_in_worker_processes_give_the_same_edges():
     from synth.graph import _pool_map
 
     part = partition(load_environment("office"))
+    env = part.env
     o, t, _ = _frames(part)
     ex = np.asarray(part.seg_edge)
-    want = vis.seen_edges(env := part.env, o, t, exclude=ex, chunk=16)
+    want = vis.seen_edges(env, o, t, exclude=ex, chunk=16)
     stages = []
     got = vis.seen_edges(env, o, t, exclude=ex, chunk=16,
                          map_blocks=_pool_map(2, lambda stage, done, total, rate:
