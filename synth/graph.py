@@ -26,6 +26,7 @@ Attribute names are module constants (units: radians and model length units):
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import logging
 import multiprocessing as mp
@@ -37,6 +38,7 @@ import networkx as nx
 import numpy as np
 from scipy import sparse
 
+from synth import _native
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph_size import SAMPLE_MIN_SEGMENTS, check_size, estimate_arcs
@@ -133,6 +135,12 @@ def _facing_upper(part: Partition, cand, tol: float, chunk: int = 1 << 20):
     dx, dy = d[:, 0].copy(), d[:, 1].copy()
     tl = tol * np.hypot(d[:, 0], d[:, 1])             # tol * |d| per segment, as facing's
     indptr = cand.indptr.astype(np.int64)
+    if _native.AVAILABLE and m < 2**31:
+        cols, counts = _native.facing_upper(indptr, cand.indices, ax, ay, bx, by, dx, dy, tl,
+                                            edge)
+        new_ptr = np.concatenate([[0], np.cumsum(counts)])
+        return sparse.csr_matrix((np.ones(len(cols), dtype=bool), cols, new_ptr),
+                                 shape=(m, m))
 
     def left(px, py, vx, vy, qx, qy):  # as in facing: q left of p + t v, scaled by |v|
         return vx * (qy - py) - vy * (qx - px)
@@ -410,8 +418,35 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         base = env.env if isinstance(env, Partition) else env
         if float(clearance) != base.clearance:
             env = base.with_clearance(clearance)
-    return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
-                         progress=progress, needs_fill=needs_fill)
+    with small_pages():
+        return _bounce_graph(env, timings=timings, workers=workers, sweep=True,
+                             max_arcs=max_arcs, progress=progress, needs_fill=needs_fill)
+
+
+@contextlib.contextmanager
+def small_pages():
+    """Within this block numpy does not ask the kernel for transparent huge pages.
+
+    numpy madvises its arrays of 4 MB and more for huge pages (Linux). On the virtual
+    machines we build on, the first touch of a huge page is slow (allocating and filling
+    100 MB: ~1.2 s with them, 0.06 s without; the default-import warehouse's build, 2
+    workers: 29.0 -> 23.8 s), and a graph build touches most of its memory once. The
+    previous setting is restored on exit; forked workers inherit it. A no-op where numpy
+    has no such switch.
+    """
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:  # numpy < 2
+        try:
+            from numpy.core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            _set_madvise_hugepage = None
+    was = _set_madvise_hugepage(False) if _set_madvise_hugepage is not None else None
+    try:
+        yield
+    finally:
+        if _set_madvise_hugepage is not None:
+            _set_madvise_hugepage(was)
 
 
 def check_fill(part: Partition, est=None) -> None:
@@ -519,6 +554,29 @@ def _runs(e, sources, sizes, budget: int = BATCH_ROWS) -> list[list[int]]:
     return groups
 
 
+def _reverse_tasks(res1, m: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """Pass 2's tasks from pass 1's answers: per target j that some lower source sees, in
+    increasing j, (j, those sources in increasing order, whether each sees j entirely)."""
+    if not res1:
+        return []
+    n_of = np.zeros(m, dtype=np.int64)
+    src_ids = np.array([i for i, _T, _c, _cl in res1], dtype=np.int64)
+    n_of[src_ids] = [len(T) for _i, T, _c, _cl in res1]
+    tgt = np.concatenate([T for _i, T, _c, _cl in res1])
+    clr = np.concatenate([cl for _i, _T, _c, cl in res1]).astype(bool, copy=False)
+    # Transposed by scipy's counting sort (CSR to CSC): each target's sources come in
+    # increasing order, as appending them source by source did; the data carry each
+    # entry's place, for its clear flag. (A stable argsort of 8.6M targets took 1-3 s.)
+    idx_t = np.int32 if len(tgt) < np.iinfo(np.int32).max else np.int64
+    rows = sparse.csr_matrix((np.arange(len(tgt), dtype=idx_t), tgt.astype(idx_t, copy=False),
+                              np.concatenate([[0], np.cumsum(n_of)]).astype(idx_t)),
+                             shape=(m, m)).tocsc()
+    ptr = rows.indptr.astype(np.int64)
+    srcs, at = rows.indices.astype(np.int64), rows.data
+    return [(j, srcs[ptr[j]:ptr[j + 1]], clr[at[ptr[j]:ptr[j + 1]]])
+            for j in np.flatnonzero(np.diff(ptr)).tolist()]
+
+
 def _two_passes(ctx, m: int, n_workers: int, progress=None, batched: bool = True):
     """Pass 1 over all sources, then pass 2, each split over the worker processes.
 
@@ -534,14 +592,7 @@ def _two_passes(ctx, m: int, n_workers: int, progress=None, batched: bool = True
                                      "arcs", progress) for r in out]
         else:
             res1 = run(_pass1, range(m - 1), "arcs", progress)
-        lower: list[list[int]] = [[] for _ in range(m)]
-        lower_clear: list[list[bool]] = [[] for _ in range(m)]
-        for i, T, _c, clear in res1:
-            for j, c in zip(T.tolist(), clear.tolist(), strict=True):
-                lower[j].append(i)
-                lower_clear[j].append(c)
-        tasks = [(j, np.array(lower[j], dtype=np.int64), np.array(lower_clear[j], dtype=bool))
-                 for j in range(1, m) if lower[j]]
+        tasks = _reverse_tasks(res1, m)
         if batched:
             groups = _runs(e, [t[0] for t in tasks], [len(t[1]) for t in tasks])
             res2 = [r for out in run(_pass2_batch, [[tasks[q] for q in g] for g in groups],
@@ -595,8 +646,9 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
             cands.append((np.full(len(ct), i), T[ct], clo, chi))
         if clear is not None:
             clear_keys.append(i * m + T[clear])
-    ai = np.concatenate(arcs_i).astype(np.int64)
-    aj = np.concatenate(arcs_j).astype(np.int64)
+    # No copies: fresh memory is slow to fault in on some machines (1-2 s for these two).
+    ai = np.concatenate(arcs_i).astype(np.int64, copy=False)
+    aj = np.concatenate(arcs_j).astype(np.int64, copy=False)
     t2 = time.perf_counter()
     if cands:
         ci = np.concatenate([c[0] for c in cands])

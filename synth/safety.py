@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from synth import _native
 from synth.clearance import clearance_bounds
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
@@ -223,6 +224,17 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     c1 = np.maximum((j0[:, 0] - x_hi) / y0, (j1[:, 0] - x_hi) / y1)
     nb = max(1, min(32, len(W) // _BAND_VERTICES))
     oy = np.argsort(wy, kind="stable")
+    if _native.AVAILABLE:
+        # The same bands, boxes, wedges and exact test, as one compiled loop over rows.
+        bands = np.array_split(oy, nb)
+        orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
+        order = np.concatenate(orders)
+        ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
+        ya = np.array([float(wy[b].min()) - m for b in bands])
+        yb = np.array([float(wy[b].max()) + m for b in bands])
+        _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
+                               wx[order], ya, yb, out)
+        return out
     rs, cs = [], []
     for band in np.array_split(oy, nb):
         ya, yb = float(wy[band].min()) - m, float(wy[band].max()) + m

@@ -33,6 +33,7 @@ import numpy as np
 import shapely
 from scipy import sparse
 
+from synth import _native
 from synth.raycast import ray_shoot
 
 if TYPE_CHECKING:
@@ -756,6 +757,10 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     either, so the answers are the same bit for bit.
     """
     k = len(j0)
+    if _native.AVAILABLE:
+        blocked, touched = _native.sides(0, x_lo, x_hi, j0, j1, A, B, jedge, allowed, tol,
+                                         _SIDE_BAND, _SIDE_BINS)
+        return blocked, ~touched
     if 2 * k * len(A) <= _SIDE_DENSE_MAX:
         return _sides_crossed_dense(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed)
     _rr, r, e, P, Qx, Qy, d1, d2 = _straddles(A, B, jedge, x_lo, x_hi, j0, j1, allowed)
@@ -837,6 +842,10 @@ def _separated(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     w = x_hi - x_lo
     convex = ((w * b > 0) & ((a - x_hi) * d - b * (c - x_hi) > 0)        # turns at s1, j0,
               & ((c - a) * (0.0 - b) - (d - b) * (x_lo - a) > 0) & (d * w > 0))  # j1, s0
+    if _native.AVAILABLE:
+        cut, _ = _native.sides(1, x_lo, x_hi, j0, j1, A, B, jedge, allowed, tol, _SIDE_BAND,
+                               _SIDE_BINS)
+        return cut & convex
     rr, r, e, P, Qx, Qy, d1, d2 = _straddles(A, B, jedge, x_lo, x_hi, j0, j1, allowed,
                                               every=2 * k * len(A) <= _SIDE_DENSE_MAX)
     # _crossings' strict crossings, kept per (target, edge).
@@ -890,11 +899,15 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=N
     (:func:`_sightline_clear_dense`, the reference; small inputs go there), bit for bit.
     """
     k = len(j0)
-    if k * len(A) <= _SIDE_DENSE_MAX:
+    if k * len(A) <= _SIDE_DENSE_MAX and not _native.AVAILABLE:
         return _sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f, g, allowed)
     M = _SIGHT_MARGIN * tol
     px = np.broadcast_to(x_lo + f * (np.asarray(x_hi) - x_lo), (k,))
     qx, qy = j0[:, 0] + g * (j1[:, 0] - j0[:, 0]), j0[:, 1] + g * (j1[:, 1] - j0[:, 1])
+    if _native.AVAILABLE:
+        L = np.hypot(qx - px, qy)
+        return _native.sightline(px, qx, qy, L, (qx - px) / L, qy / L, A, B, own, allowed, M,
+                                 _SIGHT_BAND, 4 * M / np.sin(_SIGHT_BAND), _SIDE_BINS)
     # An edge outside the band and farther than `near` from the foot has both ends more
     # than 4 M from the sightline's line, on one side.
     r, e = _band_pairs(A, B, px, qx, qy, _SIGHT_BAND, near=4 * M / np.sin(_SIGHT_BAND))

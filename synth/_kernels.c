@@ -1,0 +1,462 @@
+/* Compiled loops for the per-pair tests of the graph build (issues 11 and 12).
+ *
+ * Each function is the numpy code of synth.safety / synth.visibility it names, written as a
+ * loop over (target, vertex) or (side, edge) pairs with the same floating-point expressions,
+ * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
+ * fused multiply-adds). They are reached through ctypes (synth._native), which falls back to
+ * the numpy code when this library was not built; the tests compare the two.
+ *
+ * Arrays are C-contiguous: points (n, 2) as x0 y0 x1 y1 ..., masks as one byte each.
+ */
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef int64_t i64;
+
+/* numpy's float remainder (np.mod): the sign of the divisor, +0.0 for an exact zero. */
+static double py_mod(double a, double b)
+{
+    double m = fmod(a, b);
+    if (m != 0.0) {
+        if ((b < 0) != (m < 0))
+            m += b;
+    } else {
+        m = copysign(0.0, b);
+    }
+    return m;
+}
+
+static double dmin(double a, double b) { return a < b ? a : b; }
+static double dmax(double a, double b) { return a > b ? a : b; }
+
+/* ------------------------------------------------------------------ blockers ------------ */
+
+/* synth.safety._blockers_pairs for one vertex (wx, wy) and one target row. */
+static int blocker_pair(double wx, double wy, double x_lo, double x_hi, double a, double b,
+                        double c, double d, double tol)
+{
+    double dx = c - a, dy = d - b;
+    double lj = hypot(dx, dy);
+    double gw = (dx * (wy - b) - dy * (wx - a)) / lj;
+    if (!((wy > tol) && (gw > tol)))
+        return 0;
+    /* D(p, q) = (qx - px) * (wy - py) - (qy - py) * (wx - px), with py = 0 on the source. */
+#define D(px, py, qx, qy) (((qx) - (px)) * (wy - (py)) - ((qy) - (py)) * (wx - (px)))
+    double s1j0 = D(x_hi, 0.0, a, b);
+    double s0j0 = D(x_lo, 0.0, a, b);
+    double j0j1 = D(a, b, c, d);
+    double s0j1 = D(x_lo, 0.0, c, d);
+    double s1j1 = D(x_hi, 0.0, c, d);
+#undef D
+    double e = tol * tol;
+#define NEG3(u, v, w) (((u) < -e) || ((v) < -e) || ((w) < -e))
+#define POS3(u, v, w) (((u) > e) || ((v) > e) || ((w) > e))
+#define TRI(u, v, w) (!(NEG3(u, v, w) && POS3(u, v, w)))
+    /* tri(1, u, v): the constant 1 is negative never, positive when 1 > e. */
+#define TRI1(u, v) (1.0 > e ? !(((u) < -e) || ((v) < -e)) \
+                            : !((((u) < -e) || ((v) < -e)) && (((u) > e) || ((v) > e))))
+    double ms0j0 = -s0j0, ms0j1 = -s0j1, ms1j1 = -s1j1;
+    return TRI1(s1j0, ms0j0) || TRI(s0j0, j0j1, ms0j1) || TRI1(s1j1, ms0j1)
+           || TRI(s1j0, j0j1, ms1j1);
+#undef NEG3
+#undef POS3
+#undef TRI
+#undef TRI1
+}
+
+/* First index in sorted x[0:n] with x >= v (np.searchsorted side="left"). */
+static i64 lower_bound(const double *x, i64 n, double v)
+{
+    i64 lo = 0, hi = n;
+    while (lo < hi) {
+        i64 mid = lo + (hi - lo) / 2;
+        if (x[mid] < v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* First index in sorted x[0:n] with x > v (side="right"). */
+static i64 upper_bound(const double *x, i64 n, double v)
+{
+    i64 lo = 0, hi = n;
+    while (lo < hi) {
+        i64 mid = lo + (hi - lo) / 2;
+        if (x[mid] <= v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* synth.safety._blockers_boxed after its bands are made: per target row, the vertices of each
+ * band inside the row's box and wedge (bisection in the band's x order), tested exactly.
+ * out (k, nw) must hold zeros. */
+void blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
+                    const double *j1, double tol, double m, double far, i64 nw,
+                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
+                    const i64 *order, const double *sx, const double *ya, const double *yb,
+                    uint8_t *out)
+{
+    for (i64 r = 0; r < k; r++) {
+        double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+        double xl = x_lo[r], xh = x_hi[r];
+        double lo_x = dmin(dmin(a, c), xl) - m;
+        double hi_x = dmax(dmax(a, c), xh) + m;
+        double hi_y = dmax(b, d) + m;
+        int wedge = (dmin(b, d) > far) && (hypot(c - a, d - b) > far)
+                    && (hypot(a - xh, b) > far) && (hypot(a - xl, b) > far)
+                    && (hypot(c - xl, d) > far) && (hypot(c - xh, d) > far);
+        double c0 = 0.0, c1 = 0.0;
+        if (wedge) {
+            c0 = dmin((a - xl) / b, (c - xl) / d);
+            c1 = dmax((a - xh) / b, (c - xh) / d);
+        }
+        uint8_t *row = out + r * nw;
+        for (i64 q = 0; q < nb; q++) {
+            double y_a = ya[q], y_b = yb[q];
+            if (!(hi_y >= y_a))
+                continue;
+            double lo = lo_x, hi = hi_x;
+            if (wedge) {
+                lo = dmax(lo, xl + dmin(c0 * y_a, c0 * y_b) - m);
+                hi = dmin(hi, xh + dmax(c1 * y_a, c1 * y_b) + m);
+            }
+            i64 p0 = band_ptr[q], n = band_ptr[q + 1] - p0;
+            const double *s = sx + p0;
+            i64 first = lower_bound(s, n, lo);
+            i64 end = upper_bound(s, n, hi);
+            for (i64 t = first; t < end; t++) {
+                i64 v = order[p0 + t];
+                if (wy[v] <= hi_y)
+                    row[v] = (uint8_t)blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, tol);
+            }
+        }
+    }
+}
+
+/* ------------------------------------------------------------ connecting sides ------------ */
+
+/* synth.visibility._proper_strict for one (side, edge) pair that straddles the side's line. */
+static void proper_strict(double d1, double d2, double ax, double ay, double bx, double by,
+                          double P, double qx, double qy, double tol, int *proper, int *strict)
+{
+    double d3 = (bx - ax) * (0.0 - ay) - (by - ay) * (P - ax);
+    double d4 = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax);
+    *proper = d3 * d4 < 0;
+    if (!*proper) {
+        *strict = 0;
+        return;
+    }
+    double lq = hypot(qx - P, qy);
+    double le = hypot(bx - ax, by - ay);
+    *strict = (dmin(fabs(d1), fabs(d2)) > tol * lq) && (dmin(fabs(d3), fabs(d4)) > tol * le);
+}
+
+/* One (side, edge) pair: straddle, crossing and strict crossing (0 when it does not straddle).
+ * The cross products are synth.visibility._straddles' expressions. */
+static void side_edge(double P, double qx, double qy, double ax, double ay, double bx,
+                      double by, double tol, int *proper, int *strict)
+{
+    double d1 = (qx - P) * ay - qy * (ax - P);
+    double d2 = (qx - P) * by - qy * (bx - P);
+    if (!(d1 * d2 < 0)) {
+        *proper = *strict = 0;
+        return;
+    }
+    proper_strict(d1, d2, ax, ay, bx, by, P, qx, qy, tol, proper, strict);
+}
+
+/* The angular bins of synth.visibility._band_pairs for one foot (fx, 0): per edge its arc of
+ * line directions (lo, span, wide), and the edges of each bin (CSR in ptr / ids; bin nb holds
+ * the wide edges). Buffers are the caller's: lo, span (ne), wide (ne), ptr (nb + 2), ids
+ * (grown by the caller as *cap says). Returns 0, or -1 when out of memory. */
+typedef struct {
+    double *lo, *span;
+    uint8_t *wide;
+    i64 *b0, *nbin;
+    i64 *ptr;
+    i64 *ids;
+    i64 cap;
+} Bins;
+
+static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double *B, i64 nb,
+                     double band, double near)
+{
+    double w = M_PI / nb;
+    i64 total = 0;
+    memset(bn->ptr, 0, (nb + 2) * sizeof(i64));
+    for (i64 e = 0; e < ne; e++) {
+        double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+        double tha = atan2(ay, ax - fx);
+        double thb = atan2(by, bx - fx);
+        double dl = thb - tha;
+        dl = dl > M_PI ? dl - 2 * M_PI : (dl < -M_PI ? dl + 2 * M_PI : dl);
+        double lo = py_mod(dl >= 0 ? tha : thb, M_PI) - band;
+        double span = fabs(dl) + 2 * band;
+        i64 b0 = (i64)floor(lo / w);
+        i64 nbin = (i64)floor((lo + span) / w) - b0 + 1;
+        int wide = (fabs(dl) > M_PI - 1e-6) || (nbin > nb / 4);
+        if (near > 0 && !wide) {   /* an edge passing near the foot goes to every row */
+            double ex = bx - ax, ey = by - ay;
+            double ll = dmax(ex * ex + ey * ey, 1e-300);
+            double t = ((fx - ax) * ex + (0.0 - ay) * ey) / ll;
+            t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+            wide = hypot(ax + t * ex - fx, ay + t * ey) < near;
+        }
+        bn->lo[e] = lo;
+        bn->span[e] = span;
+        bn->wide[e] = (uint8_t)wide;
+        bn->b0[e] = b0;
+        bn->nbin[e] = nbin;
+        if (wide) {
+            bn->ptr[nb + 1]++;
+            total++;
+        } else {
+            for (i64 t = 0; t < nbin; t++) {
+                i64 q = b0 + t;
+                q = ((q % nb) + nb) % nb;
+                bn->ptr[q + 1]++;
+            }
+            total += nbin;
+        }
+    }
+    if (total > bn->cap) {
+        i64 cap = total + total / 2 + 16;
+        i64 *ids = realloc(bn->ids, cap * sizeof(i64));
+        if (!ids)
+            return -1;
+        bn->ids = ids;
+        bn->cap = cap;
+    }
+    for (i64 q = 0; q <= nb; q++)
+        bn->ptr[q + 1] += bn->ptr[q];
+    /* Fill with a running cursor per bin (ptr[q] moves up to ptr[q + 1], then is restored). */
+    for (i64 e = 0; e < ne; e++) {
+        if (bn->wide[e]) {
+            bn->ids[bn->ptr[nb]++] = e;
+        } else {
+            for (i64 t = 0; t < bn->nbin[e]; t++) {
+                i64 q = bn->b0[e] + t;
+                q = ((q % nb) + nb) % nb;
+                bn->ids[bn->ptr[q]++] = e;
+            }
+        }
+    }
+    for (i64 q = nb; q > 0; q--)
+        bn->ptr[q] = bn->ptr[q - 1];
+    bn->ptr[0] = 0;
+    return 0;
+}
+
+static void free_bins(Bins *bn)
+{
+    free(bn->lo);
+    free(bn->span);
+    free(bn->wide);
+    free(bn->b0);
+    free(bn->nbin);
+    free(bn->ptr);
+    free(bn->ids);
+}
+
+static int alloc_bins(Bins *bn, i64 ne, i64 nb)
+{
+    i64 n = ne > 0 ? ne : 1;
+    bn->lo = malloc(n * sizeof(double));
+    bn->span = malloc(n * sizeof(double));
+    bn->wide = malloc(n);
+    bn->b0 = malloc(n * sizeof(i64));
+    bn->nbin = malloc(n * sizeof(i64));
+    bn->ptr = malloc((nb + 2) * sizeof(i64));
+    bn->cap = 4 * n + 16;
+    bn->ids = malloc(bn->cap * sizeof(i64));
+    if (!bn->lo || !bn->span || !bn->wide || !bn->b0 || !bn->nbin || !bn->ptr || !bn->ids) {
+        free_bins(bn);
+        return -1;
+    }
+    return 0;
+}
+
+/* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
+ *
+ * Side row s < k runs from (x_lo[s], 0) to j1[s], side row k + s from (x_hi[s], 0) to j0[s].
+ * Each side is tested against the edges its foot's angular bins hold for its direction (the
+ * pairs of _band_pairs, band ``band``), less its target's own edge and those ``allowed``
+ * (k, ne; NULL: all) masks. Mode 0: blocked[r] (some edge crosses a side of target r beyond
+ * tol) and touched[r] (some edge crosses one). Mode 1: blocked[r] when some edge crosses side
+ * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
+ * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
+ * Returns 0, or -1 when out of memory. */
+int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
+          const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
+          const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
+          uint8_t *touched)
+{
+    Bins bn;
+    if (alloc_bins(&bn, ne, nb))
+        return -1;
+    double w = M_PI / nb;
+    i64 n_sides = mode == 0 ? 2 * k : k;
+    double fx_cur = 0.0;
+    int have = 0;
+    for (i64 s = 0; s < n_sides; s++) {
+        i64 r = s < k ? s : s - k;
+        double P = s < k ? x_lo[r] : x_hi[r];
+        const double *Q = s < k ? j1 + 2 * r : j0 + 2 * r;
+        double qx = Q[0], qy = Q[1];
+        if (!have || P != fx_cur) {
+            if (make_bins(&bn, P, ne, A, B, nb, band, 0.0)) {
+                free_bins(&bn);
+                return -1;
+            }
+            fx_cur = P;
+            have = 1;
+        }
+        if (mode == 0 && blocked[r] && touched[r])
+            continue;   /* nothing more to learn about this target */
+        double phi = py_mod(atan2(qy, qx - P), M_PI);
+        i64 own_bin = ((i64)(phi / w)) % nb;
+        const uint8_t *al = allowed ? allowed + r * ne : NULL;
+        for (int part = 0; part < 2; part++) {
+            i64 q = part == 0 ? own_bin : nb;
+            for (i64 t = bn.ptr[q]; t < bn.ptr[q + 1]; t++) {
+                i64 e = bn.ids[t];
+                if (!(py_mod(phi - bn.lo[e], M_PI) <= bn.span[e] || bn.wide[e]))
+                    continue;
+                if (own[r] == e || (al && !al[e]))
+                    continue;
+                double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+                int pr, st;
+                side_edge(P, qx, qy, ax, ay, bx, by, tol, &pr, &st);
+                if (mode == 0) {
+                    if (pr)
+                        touched[r] = 1;
+                    if (st)
+                        blocked[r] = 1;
+                } else if (st) {
+                    side_edge(x_hi[r], j0[2 * r], j0[2 * r + 1], ax, ay, bx, by, tol, &pr, &st);
+                    if (st) {
+                        blocked[r] = 1;
+                        goto next_side;
+                    }
+                }
+            }
+        }
+    next_side:;
+    }
+    free_bins(&bn);
+    return 0;
+}
+
+/* synth.visibility._sightline_clear after its sightlines are made: row r's sightline from
+ * (px[r], 0) to (qx[r], qy[r]), of length L[r] and direction (ux[r], uy[r]), is tested against
+ * the edges its foot's bins hold for its direction (band ``band``, and every edge passing
+ * within ``near`` of the foot), less the target's own edge and those ``allowed`` masks: sure[r]
+ * when each passes it by more than M (one of the sufficient tests). Returns 0 or -1. */
+int sightline(i64 k, const double *px, const double *qx, const double *qy, const double *L,
+              const double *ux, const double *uy, i64 ne, const double *A, const double *B,
+              const i64 *own, const uint8_t *allowed, double M, double band, double near,
+              i64 nb, uint8_t *sure)
+{
+    Bins bn;
+    if (alloc_bins(&bn, ne, nb))
+        return -1;
+    double w = M_PI / nb;
+    double fx_cur = 0.0;
+    int have = 0;
+    for (i64 r = 0; r < k; r++) {
+        double P = px[r];
+        if (!have || P != fx_cur) {
+            if (make_bins(&bn, P, ne, A, B, nb, band, near)) {
+                free_bins(&bn);
+                return -1;
+            }
+            fx_cur = P;
+            have = 1;
+        }
+        double phi = py_mod(atan2(qy[r], qx[r] - P), M_PI);
+        i64 own_bin = ((i64)(phi / w)) % nb;
+        const uint8_t *al = allowed ? allowed + r * ne : NULL;
+        double u = ux[r], v = uy[r], Lm = L[r] + M;
+        uint8_t ok_row = 1;
+        for (int part = 0; part < 2 && ok_row; part++) {
+            i64 q = part == 0 ? own_bin : nb;
+            for (i64 t = bn.ptr[q]; t < bn.ptr[q + 1]; t++) {
+                i64 e = bn.ids[t];
+                if (!(py_mod(phi - bn.lo[e], M_PI) <= bn.span[e] || bn.wide[e]))
+                    continue;
+                if (own[r] == e || (al && !al[e]))
+                    continue;
+                double Ax = A[2 * e], Ay = A[2 * e + 1], Bx = B[2 * e], By = B[2 * e + 1];
+                double ax = Ax - P, ay = Ay, bx = Bx - P, by = By;
+                double sa = u * ay - v * ax, sb = u * by - v * bx;
+                double ta = u * ax + v * ay, tb = u * bx + v * by;
+                if ((dmin(sa, sb) > M) || (dmax(sa, sb) < -M) || (dmax(ta, tb) < -M)
+                    || (dmin(ta, tb) > Lm))
+                    continue;
+                double dx = Bx - Ax, dy = By - Ay;
+                double le = hypot(dx, dy);
+                double dp = (dx * (0.0 - Ay) - dy * (P - Ax)) / le;
+                double dq = (dx * (qy[r] - Ay) - dy * (qx[r] - Ax)) / le;
+                if ((dmin(dp, dq) > M) || (dmax(dp, dq) < -M))
+                    continue;
+                ok_row = 0;
+                break;
+            }
+        }
+        sure[r] = ok_row;
+    }
+    free_bins(&bn);
+    return 0;
+}
+
+/* ------------------------------------------------------------------ facing pairs ---------- */
+
+/* synth.graph._facing_upper's test on the pairs i < j of one CSR matrix (sorted rows, int32
+ * ids): both segments' far sides rise above the other's line beyond tol * |d|, and they lie
+ * on different original edges. Writes the kept columns row by row into cols (room for
+ * indptr[m]) and their counts per row; returns how many were kept. */
+i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double *ax,
+                 const double *ay, const double *bx, const double *by, const double *dx,
+                 const double *dy, const double *tl, const i64 *edge, int32_t *cols,
+                 i64 *counts)
+{
+    i64 n = 0;
+#define LEFT(px, py, vx, vy, qx, qy) ((vx) * ((qy) - (py)) - (vy) * ((qx) - (px)))
+    for (i64 r = 0; r < m; r++) {
+        i64 kept = 0;
+        double arx = ax[r], ary = ay[r], drx = dx[r], dry = dy[r];
+        for (i64 t = indptr[r]; t < indptr[r + 1]; t++) {
+            i64 c = indices[t];
+            if (c <= r)
+                continue;
+            double acx = ax[c], acy = ay[c], dcx = dx[c], dcy = dy[c];
+            int ok = dmax(LEFT(arx, ary, drx, dry, acx, acy),
+                          LEFT(arx, ary, drx, dry, bx[c], by[c])) > tl[r];
+            ok = ok && dmax(LEFT(acx, acy, dcx, dcy, arx, ary),
+                            LEFT(acx, acy, dcx, dcy, bx[r], by[r])) > tl[c];
+            ok = ok && edge[c] != edge[r];
+            if (ok) {
+                cols[n++] = (int32_t)c;
+                kept++;
+            }
+        }
+        counts[r] = kept;
+    }
+#undef LEFT
+    return n;
+}
+
+/* A module for the import system to find (the functions above are called through ctypes). */
+static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
+                                            "Compiled per-pair loops (see synth._native).", -1,
+                                            NULL};
+
+PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&kernels_module); }

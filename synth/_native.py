@@ -1,0 +1,122 @@
+"""The compiled per-pair loops of the graph build (``synth/_kernels.c``), through ctypes.
+
+:data:`AVAILABLE` says whether the library was built (``pip install`` compiles it where a C
+compiler is found); ``SYNTH_NATIVE=0`` in the environment turns it off. The callers in
+:mod:`synth.safety` and :mod:`synth.visibility` use the numpy code they always had when it is
+off; the loops compute the same expressions, so the answers are the same bits either way
+(tests/test_native.py compares them).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+
+import numpy as np
+
+_LIB = None
+if os.environ.get("SYNTH_NATIVE", "1") != "0":
+    try:
+        _spec = importlib.util.find_spec("synth._kernels")
+        if _spec is not None and _spec.origin:
+            _LIB = ctypes.CDLL(_spec.origin)
+    except (ImportError, OSError):  # not built, or built for another interpreter
+        _LIB = None
+
+#: Whether the compiled loops are used.
+AVAILABLE = _LIB is not None
+
+_P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+if _LIB is not None:
+    _LIB.blockers_boxed.restype = None
+    _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _D, _D, _D, _I, _P, _P, _I, _P, _P,
+                                    _P, _P, _P, _P]
+    _LIB.sightline.restype = ctypes.c_int
+    _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
+    _LIB.facing_upper.restype = _I
+    _LIB.facing_upper.argtypes = [_I] + [_P] * 12
+    _LIB.sides.restype = ctypes.c_int
+    _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
+                           _P, _P]
+
+
+def _f(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _i(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy, band_ptr,
+                   order, sx, ya, yb, out: np.ndarray) -> None:
+    """Fill ``out`` (k, n) bool, zeros, with :func:`synth.safety._blockers_boxed`'s answers,
+    given its bands (``band_ptr`` into ``order``, the vertices of each band by x, with their
+    x values ``sx`` and the band's widened y range ``ya``, ``yb``)."""
+    k = len(j0)
+    xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
+    wx, wy, sx, ya, yb = _f(wx), _f(wy), _f(sx), _f(ya), _f(yb)
+    band_ptr, order = _i(band_ptr), _i(order)
+    assert out.dtype == np.bool_ and out.flags.c_contiguous
+    _LIB.blockers_boxed(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
+                        tol, m, far, len(wx), wx.ctypes.data, wy.ctypes.data,
+                        len(ya), band_ptr.ctypes.data, order.ctypes.data, sx.ctypes.data,
+                        ya.ctypes.data, yb.ctypes.data, out.ctypes.data)
+
+
+def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: float,
+          nbins: int) -> tuple[np.ndarray, np.ndarray]:
+    """The loop of ``synth/_kernels.c``'s ``sides``: mode 0 returns
+    :func:`synth.visibility._sides_crossed`'s (blocked, touched); mode 1 returns
+    (:func:`synth.visibility._separated` before its convexity mask, unused)."""
+    k = len(j0)
+    blocked = np.zeros(k, dtype=bool)
+    touched = np.zeros(k, dtype=bool)
+    if k == 0 or len(A) == 0:
+        return blocked, touched
+    xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
+    A, B, own = _f(A), _f(B), _i(own)
+    al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
+    rc = _LIB.sides(mode, k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
+                    len(A), A.ctypes.data, B.ctypes.data, own.ctypes.data,
+                    None if al is None else al.ctypes.data, tol, band, nbins,
+                    blocked.ctypes.data, touched.ctypes.data)
+    if rc != 0:
+        raise MemoryError("synth._kernels.sides: out of memory")
+    return blocked, touched
+
+
+def facing_upper(indptr, indices, ax, ay, bx, by, dx, dy, tl, edge
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`synth.graph._facing_upper`'s kept columns (int32) and counts per row, from a
+    CSR matrix's sorted rows (``indptr``, ``indices``)."""
+    m = len(indptr) - 1
+    indptr, indices = _i(indptr), np.ascontiguousarray(indices, dtype=np.int32)
+    v = [_f(x) for x in (ax, ay, bx, by, dx, dy, tl)]
+    edge = _i(edge)
+    cols = np.empty(int(indptr[-1]), dtype=np.int32)
+    counts = np.empty(m, dtype=np.int64)
+    n = _LIB.facing_upper(m, indptr.ctypes.data, indices.ctypes.data,
+                          *(x.ctypes.data for x in v), edge.ctypes.data, cols.ctypes.data,
+                          counts.ctypes.data)
+    return cols[:n], counts
+
+
+def sightline(px, qx, qy, L, ux, uy, A, B, own, allowed, M: float, band: float, near: float,
+              nbins: int) -> np.ndarray:
+    """:func:`synth.visibility._sightline_clear`'s answers (sure, per row), from its
+    sightlines (feet ``px``, far ends, lengths and directions)."""
+    k = len(px)
+    sure = np.ones(k, dtype=bool)
+    if k == 0 or len(A) == 0:
+        return sure
+    v = [_f(x) for x in (px, qx, qy, L, ux, uy)]
+    A, B, own = _f(A), _f(B), _i(own)
+    al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
+    rc = _LIB.sightline(k, *(x.ctypes.data for x in v), len(A), A.ctypes.data, B.ctypes.data,
+                        own.ctypes.data, None if al is None else al.ctypes.data, M, band, near,
+                        nbins, sure.ctypes.data)
+    if rc != 0:
+        raise MemoryError("synth._kernels.sightline: out of memory")
+    return sure

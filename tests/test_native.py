@@ -1,0 +1,180 @@
+"""The compiled per-pair loops (synth/_kernels.c through synth._native) against the numpy
+code they stand in for: the same answers, bit for bit, on random inputs made to be close to
+degenerate (snapped coordinates, shared endpoints) and on every model's whole graph.
+
+When the library is not built these tests are skipped, except the one that says it should
+have been (a C compiler is here, so ``pip install`` built it).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from synth import _native
+from synth import safety as saf
+from synth import visibility as vis
+from synth.graph import _bounce_graph, _facing_upper, small_pages
+from synth.model_files import load_environment, model_names
+from synth.partitioning import partition
+
+needs_native = pytest.mark.skipif(not _native.AVAILABLE, reason="synth._kernels not built")
+
+
+def test_the_compiled_loops_are_built_where_a_compiler_is():
+    if os.environ.get("SYNTH_NATIVE") == "0":
+        pytest.skip("turned off by SYNTH_NATIVE=0")
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler here")
+    assert _native.AVAILABLE
+
+
+def _scene(seed: int, k: int, n_edges: int, snap: float | None):
+    """A source [x_lo, x_hi] on the x axis (per row: three source pieces), k targets above
+    it and n_edges walls, some of them sharing target endpoints; coordinates snapped to a
+    grid of ``snap`` (ties and collinear points) when given."""
+    rng = np.random.default_rng(seed)
+
+    def pts(n, lo=-2.0, hi=6.0):
+        p = np.column_stack([rng.uniform(lo, hi, n), rng.uniform(0.0, 5.0, n)])
+        return np.round(p / snap) * snap if snap else p
+
+    cuts = np.sort(rng.choice(np.arange(0.0, 4.01, 0.5), 4, replace=False))
+    piece = rng.integers(0, 3, k)
+    x_lo, x_hi = cuts[piece], cuts[piece + 1]
+    order = np.argsort(piece, kind="stable")          # rows come source by source
+    x_lo, x_hi = x_lo[order], x_hi[order]
+    j0 = pts(k)
+    j1 = j0 + rng.normal(0.0, 1.0, (k, 2))            # targets of every length and slope
+    j1[:, 1] = np.abs(j1[:, 1])
+    if snap:
+        j1 = np.round(j1 / snap) * snap
+    j1[(j1 == j0).all(axis=1), 0] += 0.5               # no zero-length targets
+    j0[:, 1] += 0.05
+    j1[:, 1] += 0.05
+    A = pts(n_edges)
+    B = A + rng.normal(0.0, 0.15, (n_edges, 2))      # short walls: some targets stay clear
+    if snap:
+        B = np.round(B / snap) * snap
+    B[(B == A).all(axis=1), 0] += 0.25                 # nor walls
+    share = rng.random(n_edges) < 0.2                 # walls ending on a target's end
+    A[share] = j0[rng.integers(0, k, share.sum())]
+    own = rng.integers(-1, n_edges, k)
+    allowed = rng.random((k, n_edges)) < 0.9
+    W = np.vstack([A, B, pts(20)])
+    return x_lo, x_hi, j0, j1, A, B, own, allowed, W
+
+
+SCENES = [(s, k, e, snap) for s, (k, e, snap) in enumerate(
+    [(40, 30, None), (60, 10, 0.5), (200, 60, 0.25), (300, 200, None), (80, 40, 1.0),
+     (400, 100, 0.125)])]
+
+
+def _both(monkeypatch, fn, *args, **kw):
+    """fn's answer with the compiled loops, then without them."""
+    got = fn(*args, **kw)
+    monkeypatch.setattr(_native, "AVAILABLE", False)
+    try:
+        want = fn(*args, **kw)
+    finally:
+        monkeypatch.setattr(_native, "AVAILABLE", True)
+    return got, want
+
+
+@needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+def test_blockers_match_the_numpy_cull_and_the_dense_rule(monkeypatch, seed, k, n_edges, snap):
+    x_lo, x_hi, j0, j1, _A, _B, _own, _al, W = _scene(seed, k, n_edges, snap)
+    tol = 1e-9
+    got, want = _both(monkeypatch, saf._blockers_boxed, W, x_lo, x_hi, j0, j1, tol)
+    assert np.array_equal(got, want)
+    dense = np.vstack([saf.blockers(W, x_lo[r], x_hi[r], j0[r:r + 1], j1[r:r + 1], tol)
+                       for r in range(k)])
+    assert np.array_equal(got, dense)
+    assert got.any() and not got.all()                # the scenes do have blockers
+
+
+@needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+@pytest.mark.parametrize("masked", [False, True])
+def test_sides_crossed_match_the_bins_and_the_dense_test(monkeypatch, seed, k, n_edges, snap,
+                                                         masked):
+    x_lo, x_hi, j0, j1, A, B, own, allowed, _W = _scene(seed, k, n_edges, snap)
+    al = allowed if masked else None
+    tol = 1e-9
+    got, want = _both(monkeypatch, vis._sides_crossed, A, B, own, x_lo, x_hi, j0, j1, tol, al)
+    dense = vis._sides_crossed_dense(A, B, own, x_lo, x_hi, j0, j1, tol, al)
+    for g, w, d in zip(got, want, dense, strict=True):
+        assert np.array_equal(g, w) and np.array_equal(g, d)
+    blocked, clear = got
+    assert blocked.any() and (~blocked & ~clear).sum() + clear.sum() > 0
+
+
+@needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+def test_separation_matches_the_numpy_test(monkeypatch, seed, k, n_edges, snap):
+    x_lo, x_hi, j0, j1, A, B, own, allowed, _W = _scene(seed, k, n_edges, snap)
+    for al in (None, allowed):
+        got, want = _both(monkeypatch, vis._separated, A, B, own, x_lo, x_hi, j0, j1, 1e-9, al)
+        assert np.array_equal(got, want)
+    assert got.any()
+
+
+@needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+@pytest.mark.parametrize("fg", [(0.5, 0.5), (0.0, 1.0)])
+def test_sightlines_match_the_dense_test(monkeypatch, seed, k, n_edges, snap, fg):
+    x_lo, x_hi, j0, j1, A, B, own, allowed, _W = _scene(seed, k, max(4, n_edges // 10), snap)
+    tol = 1e-9
+    for al in (None, allowed[:, : len(A)]):
+        got, want = _both(monkeypatch, vis._sightline_clear, A, B, own % len(A), x_lo, x_hi,
+                          j0, j1, tol, *fg, al)
+        dense = vis._sightline_clear_dense(A, B, own % len(A), x_lo, x_hi, j0, j1, tol, *fg, al)
+        assert np.array_equal(got, want) and np.array_equal(got, dense)
+    assert got.any() and not got.all()
+
+
+@needs_native
+@pytest.mark.parametrize("name", ["two_rooms", "office"])
+def test_facing_pairs_match_the_numpy_test(monkeypatch, name):
+    from synth.visibility import candidate_pairs
+
+    part = partition(load_environment(name))
+    cand = candidate_pairs(part)
+    got, want = _both(monkeypatch, _facing_upper, part, cand, part.env.tolerance)
+    assert got.nnz > 0 and got.nnz == want.nnz
+    assert np.array_equal(got.indptr, want.indptr)
+    assert np.array_equal(got.indices, want.indices)
+
+
+@needs_native
+@pytest.mark.parametrize("name", model_names())
+def test_model_graphs_are_the_same_with_and_without_the_loops(monkeypatch, name):
+    env = load_environment(name)
+
+    def arrays():
+        d: dict = {}
+        _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
+        return d
+
+    got, want = _both(monkeypatch, arrays)
+    for key in want:
+        assert got[key].dtype == want[key].dtype and np.array_equal(got[key], want[key]), key
+
+
+def test_small_pages_restores_numpy_setting():
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        pytest.skip("numpy without the huge-page switch")
+    before = _set_madvise_hugepage(True)
+    try:
+        with small_pages():
+            inside = _set_madvise_hugepage(False)    # reads the setting (and keeps it)
+        after = _set_madvise_hugepage(True)
+        assert inside is False and after is True
+    finally:
+        _set_madvise_hugepage(before)
