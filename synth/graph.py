@@ -798,8 +798,9 @@ class _Pending:
 
     def _by(self, key: np.ndarray, name: str):
         if name not in self._index:
-            order = np.argsort(key, kind="stable")
-            at = np.searchsorted(key[order], np.arange(self.part.n_segments + 1))
+            with small_pages():  # a first query's index of 17M arcs: 1.2 s -> 0.27 s
+                order = np.argsort(key, kind="stable")
+                at = np.searchsorted(key[order], np.arange(self.part.n_segments + 1))
             self._index[name] = (order, at)
         return self._index[name]
 
