@@ -35,8 +35,23 @@ import math
 
 import numpy as np
 
-__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "landing_exclusions",
+__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "inset", "landing_exclusions",
            "segment_distance", "vertex_clearance_ok"]
+
+
+def inset(u0, u1, D: float):
+    """The piece [u0, u1] of a segment (arc lengths) less ``D`` at each end: where a beam
+    leaves from, and lands on, at clearance D. One definition for every stage (the graph's
+    cull of pairs that can never carry an interval, certification's sources,
+    :func:`synth.transition.beam_is_safe`'s targets), so they agree to the bit on which
+    pieces are empty: those with ``not (u0 + D < u1 - D)``.
+
+    Examples
+    --------
+    >>> inset(0.0, 1.0, 0.25), inset(0.0, 0.5, 0.25)
+    ((0.25, 0.75), (0.25, 0.25))
+    """
+    return u0 + D, u1 - D
 
 
 def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

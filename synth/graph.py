@@ -39,6 +39,7 @@ import numpy as np
 from scipy import sparse
 
 from synth import _native
+from synth.clearance import inset
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph_size import SAMPLE_MIN_SEGMENTS, check_size, estimate_arcs
@@ -93,14 +94,16 @@ def _live(env, u0, u1, src=None):
     clearance D (None when D is 0: all can). A source or target with ``u0 + D >= u1 - D``
     cannot: certification starts every beam D inside its source segment and lands it D
     inside its target (:func:`synth.safety._certify`, :func:`synth.transition.beam_is_safe`,
-    with these very floats), so its candidates could never be certified. ``src``: the
-    source's (u0, u1), scalars or per row."""
+    with :func:`synth.clearance.inset`, as here), so its candidates could never be certified.
+    ``src``: the source's (u0, u1), scalars or per row."""
     D = env.clearance
     if D <= 0:
         return None
-    ok = (u0 + D) < (u1 - D)
+    a, b = inset(u0, u1, D)
+    ok = a < b
     if src is not None:
-        ok &= (src[0] + D) < (src[1] - D)
+        a, b = inset(src[0], src[1], D)
+        ok &= a < b
     return ok
 
 

@@ -45,7 +45,7 @@ import numpy as np
 from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
-from synth.graph import INTERVALS
+from synth.graph import INTERVALS, small_pages
 from synth.partitioning import Partition
 from synth.plan import Plan, Stage
 from synth.safety import safe_interval_table, safe_intervals
@@ -566,6 +566,7 @@ def check_options(max_bounces, min_width, min_incidence: float = 0.0) -> None:
                                 f"{min_incidence!r}")
 
 
+@small_pages()  # the first query on a big graph gathers its arc table (cf. bounce_graph)
 def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                     max_bounces: int = 10, min_width: float = 0.0,
                     min_incidence: float = MIN_INCIDENCE, revisits: bool = False) -> Plan:

@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from synth import _native
-from synth.clearance import clearance_bounds
+from synth.clearance import clearance_bounds, inset
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
 from synth.transition import beam_is_safe, landing_interval, segment_frames
@@ -660,7 +660,7 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     D = env.clearance
     if D > 0:
         if whole_segments:
-            sx0, sx1 = sx0 + D, sx1 - D
+            sx0, sx1 = inset(sx0, sx1, D)
         live = sx0 < sx1  # a source shorter than 2 D: no interval, and no bounds to compute
         if live.all():
             lo0, hi0 = clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.clearance import _limit, clearance_ok, segment_distance
+from synth.clearance import _limit, clearance_ok, inset, segment_distance
 
 __all__ = [
     "Frame",
@@ -227,7 +227,7 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
     x_lo, x_hi, u_lo, u_hi, lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (K,))
                                       for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
     if D > 0:  # test 1 of synth.clearance: land at least D inside the target piece
-        u_lo, u_hi = u_lo + D, u_hi - D
+        u_lo, u_hi = inset(u_lo, u_hi, D)
     ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)
     f = segment_frames(env.edge_start[i], env.edge_end[i])
     le = env.edge_length[j]
