@@ -184,6 +184,7 @@ typedef struct {
     i64 *ptr;
     i64 *ids;
     i64 cap;
+    i64 *near;   /* near_edges' answer: at most one entry per edge */
 } Bins;
 
 static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double *B, i64 nb,
@@ -264,6 +265,7 @@ static void free_bins(Bins *bn)
     free(bn->nbin);
     free(bn->ptr);
     free(bn->ids);
+    free(bn->near);
 }
 
 static int alloc_bins(Bins *bn, i64 ne, i64 nb)
@@ -277,11 +279,34 @@ static int alloc_bins(Bins *bn, i64 ne, i64 nb)
     bn->ptr = malloc((nb + 2) * sizeof(i64));
     bn->cap = 4 * n + 16;
     bn->ids = malloc(bn->cap * sizeof(i64));
-    if (!bn->lo || !bn->span || !bn->wide || !bn->b0 || !bn->nbin || !bn->ptr || !bn->ids) {
+    bn->near = malloc(n * sizeof(i64));
+    if (!bn->lo || !bn->span || !bn->wide || !bn->b0 || !bn->nbin || !bn->ptr || !bn->ids
+        || !bn->near) {
         free_bins(bn);
         return -1;
     }
     return 0;
+}
+
+/* The edges the bins hold for line direction phi, as _band_pairs pairs them (phi's own bin,
+ * then the wide ones, each kept where its arc of directions holds phi), less the row's own
+ * edge and those ``al`` masks (NULL: none), into bn->near; returns how many. An edge is in
+ * a bin once at most, and the wide ones in no other bin, so there are at most ne. */
+static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al)
+{
+    i64 own_bin = ((i64)(phi / (M_PI / nb))) % nb, n = 0;
+    for (int part = 0; part < 2; part++) {
+        i64 q = part == 0 ? own_bin : nb;
+        for (i64 t = bn->ptr[q]; t < bn->ptr[q + 1]; t++) {
+            i64 e = bn->ids[t];
+            if (!(py_mod(phi - bn->lo[e], M_PI) <= bn->span[e] || bn->wide[e]))
+                continue;
+            if (own == e || (al && !al[e]))
+                continue;
+            bn->near[n++] = e;
+        }
+    }
+    return n;
 }
 
 /* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
@@ -302,7 +327,6 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
     Bins bn;
     if (alloc_bins(&bn, ne, nb))
         return -1;
-    double w = M_PI / nb;
     i64 n_sides = mode == 0 ? 2 * k : k;
     double fx_cur = 0.0;
     int have = 0;
@@ -322,34 +346,25 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
         if (mode == 0 && blocked[r] && touched[r])
             continue;   /* nothing more to learn about this target */
         double phi = py_mod(atan2(qy, qx - P), M_PI);
-        i64 own_bin = ((i64)(phi / w)) % nb;
-        const uint8_t *al = allowed ? allowed + r * ne : NULL;
-        for (int part = 0; part < 2; part++) {
-            i64 q = part == 0 ? own_bin : nb;
-            for (i64 t = bn.ptr[q]; t < bn.ptr[q + 1]; t++) {
-                i64 e = bn.ids[t];
-                if (!(py_mod(phi - bn.lo[e], M_PI) <= bn.span[e] || bn.wide[e]))
-                    continue;
-                if (own[r] == e || (al && !al[e]))
-                    continue;
-                double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
-                int pr, st;
-                side_edge(P, qx, qy, ax, ay, bx, by, tol, &pr, &st);
-                if (mode == 0) {
-                    if (pr)
-                        touched[r] = 1;
-                    if (st)
-                        blocked[r] = 1;
-                } else if (st) {
-                    side_edge(x_hi[r], j0[2 * r], j0[2 * r + 1], ax, ay, bx, by, tol, &pr, &st);
-                    if (st) {
-                        blocked[r] = 1;
-                        goto next_side;
-                    }
+        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
+        for (i64 t = 0; t < n; t++) {
+            i64 e = bn.near[t];
+            double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+            int pr, st;
+            side_edge(P, qx, qy, ax, ay, bx, by, tol, &pr, &st);
+            if (mode == 0) {
+                if (pr)
+                    touched[r] = 1;
+                if (st)
+                    blocked[r] = 1;
+            } else if (st) {
+                side_edge(x_hi[r], j0[2 * r], j0[2 * r + 1], ax, ay, bx, by, tol, &pr, &st);
+                if (st) {
+                    blocked[r] = 1;
+                    break;
                 }
             }
         }
-    next_side:;
     }
     free_bins(&bn);
     return 0;
@@ -368,7 +383,6 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
     Bins bn;
     if (alloc_bins(&bn, ne, nb))
         return -1;
-    double w = M_PI / nb;
     double fx_cur = 0.0;
     int have = 0;
     for (i64 r = 0; r < k; r++) {
@@ -382,34 +396,23 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
             have = 1;
         }
         double phi = py_mod(atan2(qy[r], qx[r] - P), M_PI);
-        i64 own_bin = ((i64)(phi / w)) % nb;
-        const uint8_t *al = allowed ? allowed + r * ne : NULL;
+        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
         double u = ux[r], v = uy[r], Lm = L[r] + M;
         uint8_t ok_row = 1;
-        for (int part = 0; part < 2 && ok_row; part++) {
-            i64 q = part == 0 ? own_bin : nb;
-            for (i64 t = bn.ptr[q]; t < bn.ptr[q + 1]; t++) {
-                i64 e = bn.ids[t];
-                if (!(py_mod(phi - bn.lo[e], M_PI) <= bn.span[e] || bn.wide[e]))
-                    continue;
-                if (own[r] == e || (al && !al[e]))
-                    continue;
-                double Ax = A[2 * e], Ay = A[2 * e + 1], Bx = B[2 * e], By = B[2 * e + 1];
-                double ax = Ax - P, ay = Ay, bx = Bx - P, by = By;
-                double sa = u * ay - v * ax, sb = u * by - v * bx;
-                double ta = u * ax + v * ay, tb = u * bx + v * by;
-                if ((dmin(sa, sb) > M) || (dmax(sa, sb) < -M) || (dmax(ta, tb) < -M)
-                    || (dmin(ta, tb) > Lm))
-                    continue;
-                double dx = Bx - Ax, dy = By - Ay;
-                double le = hypot(dx, dy);
-                double dp = (dx * (0.0 - Ay) - dy * (P - Ax)) / le;
-                double dq = (dx * (qy[r] - Ay) - dy * (qx[r] - Ax)) / le;
-                if ((dmin(dp, dq) > M) || (dmax(dp, dq) < -M))
-                    continue;
-                ok_row = 0;
-                break;
-            }
+        for (i64 t = 0; t < n && ok_row; t++) {
+            i64 e = bn.near[t];
+            double Ax = A[2 * e], Ay = A[2 * e + 1], Bx = B[2 * e], By = B[2 * e + 1];
+            double ax = Ax - P, ay = Ay, bx = Bx - P, by = By;
+            double sa = u * ay - v * ax, sb = u * by - v * bx;
+            double ta = u * ax + v * ay, tb = u * bx + v * by;
+            if ((dmin(sa, sb) > M) || (dmax(sa, sb) < -M) || (dmax(ta, tb) < -M)
+                || (dmin(ta, tb) > Lm))
+                continue;
+            double dx = Bx - Ax, dy = By - Ay;
+            double le = hypot(dx, dy);
+            double dp = (dx * (0.0 - Ay) - dy * (P - Ax)) / le;
+            double dq = (dx * (qy[r] - Ay) - dy * (qx[r] - Ax)) / le;
+            ok_row = (dmin(dp, dq) > M) || (dmax(dp, dq) < -M);
         }
         sure[r] = ok_row;
     }
@@ -457,6 +460,6 @@ i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double 
 /* A module for the import system to find (the functions above are called through ctypes). */
 static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
                                             "Compiled per-pair loops (see synth._native).", -1,
-                                            NULL};
+                                            NULL, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&kernels_module); }
