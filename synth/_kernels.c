@@ -420,6 +420,36 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
     return 0;
 }
 
+/* synth.visibility._relevant_edges' mask: keep[r, e] unless edge e lies on or below the source's
+ * line (both ends within tol), or strictly beyond j's line, or (convex[r]) strictly outside one
+ * of the connecting sides s1 -> j0, j1 -> s0; never the row's own edge, nor one ``allowed``
+ * (k, ne; NULL: all) masks. The cross products are that function's ``side`` expressions. */
+void relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
+                    const double *x_lo, const double *x_hi, const double *j0, const double *j1,
+                    const uint8_t *convex, double tol, const uint8_t *allowed, uint8_t *keep)
+{
+#define SIDE(px, py, qx, qy, wx, wy) (((qx) - (px)) * ((wy) - (py)) - ((qy) - (py)) * ((wx) - (px)))
+    for (i64 r = 0; r < k; r++) {
+        double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+        double xl = x_lo[r], xh = x_hi[r];
+        const uint8_t *al = allowed ? allowed + r * ne : NULL;
+        uint8_t *row = keep + r * ne;
+        for (i64 e = 0; e < ne; e++) {
+            double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+            int drop = (ay <= tol) && (by <= tol);
+            drop = drop || ((SIDE(a, b, c, d, ax, ay) < 0) && (SIDE(a, b, c, d, bx, by) < 0));
+            if (!drop && convex[r]) {
+                int right = (SIDE(xh, 0.0, a, b, ax, ay) < 0) && (SIDE(xh, 0.0, a, b, bx, by) < 0);
+                int left = (SIDE(c, d, xl, 0.0, ax, ay) < 0) && (SIDE(c, d, xl, 0.0, bx, by) < 0);
+                drop = right || left;
+            }
+            drop = drop || own[r] == e || (al && !al[e]);
+            row[e] = (uint8_t)!drop;
+        }
+    }
+#undef SIDE
+}
+
 /* ------------------------------------------------------------------ facing pairs ---------- */
 
 /* synth.graph._facing_upper's test on the pairs i < j of one CSR matrix (sorted rows, int32

@@ -34,6 +34,8 @@ if _LIB is not None:
                                     _P, _P, _P, _P]
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
+    _LIB.relevant_edges.restype = None
+    _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 8 + [_D, _P, _P]
     _LIB.facing_upper.restype = _I
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
     _LIB.sides.restype = ctypes.c_int
@@ -120,3 +122,20 @@ def sightline(px, qx, qy, L, ux, uy, A, B, own, allowed, M: float, band: float, 
     if rc != 0:
         raise MemoryError("synth._kernels.sightline: out of memory")
     return sure
+
+
+def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed) -> np.ndarray:
+    """:func:`synth.visibility._relevant_edges`' (k, e) mask of the edges kept per target,
+    given its per-target convexity."""
+    k, ne = len(j0), len(A)
+    keep = np.zeros((k, ne), dtype=bool)
+    if k == 0 or ne == 0:
+        return keep
+    A, B, own = _f(A), _f(B), _i(own)
+    v = [_f(x) for x in (x_lo, x_hi, j0, j1)]
+    cv = np.ascontiguousarray(convex, dtype=bool)
+    al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
+    _LIB.relevant_edges(k, ne, A.ctypes.data, B.ctypes.data, own.ctypes.data,
+                        *(x.ctypes.data for x in v), cv.ctypes.data, tol,
+                        None if al is None else al.ctypes.data, keep.ctypes.data)
+    return keep

@@ -1005,6 +1005,10 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     gathered endpoints and a validity mask (padding is invalid).
     """
     k = len(j0)
+    if _native.AVAILABLE:
+        convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
+        return _packed(A, B, _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex,
+                                                    tol, allowed))
     ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
     drop = np.broadcast_to((ay <= tol) & (by <= tol), (k, len(A))).copy()
 
@@ -1017,20 +1021,32 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     drop |= (ga < 0) & (gb < 0)
     ra, rb = side(zx1, zy, j0[:, 0], j0[:, 1])                # right side s1 -> j0
     la, lb = side(j1[:, 0], j1[:, 1], zx0, zy)                # left side j1 -> s0
+    convex = _convex(zx0, zx1, zy, j0, j1)
+    drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
+    has = jedge >= 0
+    drop[np.nonzero(has)[0], jedge[has]] = True
+    if allowed is not None:
+        drop |= ~allowed
+    return _packed(A, B, ~drop)
+
+
+def _convex(zx0, zx1, zy, j0, j1):
+    """Per target (a (k, 1) column): whether s0 s1 j0 j1, s = [zx0, zx1] at height zy, turns
+    left or goes straight at every corner (:func:`_relevant_edges`' convexity)."""
 
     def cross(o, p, q):
         return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
 
     s0, s1 = (zx0, zy), (zx1, zy)
     J0, J1 = (j0[:, 0], j0[:, 1]), (j1[:, 0], j1[:, 1])
-    convex = ((cross(s0, s1, J0) >= 0) & (cross(s1, J0, J1) >= 0) & (cross(J0, J1, s0) >= 0)
-              & (cross(J1, s0, s1) >= 0))[:, None]
-    drop |= convex & (((ra < 0) & (rb < 0)) | ((la < 0) & (lb < 0)))
-    has = jedge >= 0
-    drop[np.nonzero(has)[0], jedge[has]] = True
-    if allowed is not None:
-        drop |= ~allowed
-    keep = ~drop
+    return ((cross(s0, s1, J0) >= 0) & (cross(s1, J0, J1) >= 0) & (cross(J0, J1, s0) >= 0)
+            & (cross(J1, s0, s1) >= 0))[:, None]
+
+
+def _packed(A, B, keep):
+    """Each row's kept edges of ``keep`` (k, e) gathered into (k, K, 2) endpoint arrays with
+    their validity mask: :func:`_relevant_edges`' answer."""
+    k = len(keep)
     cnt = keep.sum(axis=1)
     K = max(int(cnt.max()), 1)
     # Each row's kept edges, in edge order, packed to the left (a scatter, not a sort); the

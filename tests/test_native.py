@@ -138,6 +138,19 @@ def test_sightlines_match_the_dense_test(monkeypatch, seed, k, n_edges, snap, fg
 
 
 @needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap):
+    x_lo, x_hi, j0, j1, A, B, own, allowed, _W = _scene(seed, k, n_edges, snap)
+    for al in (None, allowed):
+        got, want = _both(monkeypatch, vis._relevant_edges, A, B, own, x_lo, x_hi, j0, j1,
+                          1e-9, al)
+        for g, w in zip(got, want, strict=True):
+            assert g.shape == w.shape and np.array_equal(g, w)
+    ok = got[2]
+    assert ok.any() and (ok.sum(axis=1) < n_edges).all()   # some kept, some dropped per row
+
+
+@needs_native
 @pytest.mark.parametrize("name", ["two_rooms", "office"])
 def test_facing_pairs_match_the_numpy_test(monkeypatch, name):
     from synth.visibility import candidate_pairs
