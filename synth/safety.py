@@ -207,13 +207,26 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     if k == 0 or len(W) == 0:
         return out
     m = _BOX_MARGIN * tol
+    far = _WEDGE_MIN * tol
+    wx, wy = W[:, 0], W[:, 1]
+    # The bands: vertices by height, each band's by x, with the band's widened y range.
+    nb = max(1, min(32, len(W) // _BAND_VERTICES))
+    bands = np.array_split(np.argsort(wy, kind="stable"), nb)
+    orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
+    y_ranges = [(float(wy[b].min()) - m, float(wy[b].max()) + m) for b in bands]
+    if _native.AVAILABLE:
+        # The same boxes, wedges and exact test below, as one compiled loop over rows.
+        order = np.concatenate(orders)
+        ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
+        ya, yb = (np.array(v) for v in zip(*y_ranges, strict=True))
+        _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
+                               wx[order], ya, yb, out)
+        return out
     lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
     hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
     hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
-    wx, wy = W[:, 0], W[:, 1]
     # The wedge, where the hull is well conditioned: slopes (cot from each source end) of
     # the lines bounding it, x >= x_lo + c0 y and x <= x_hi + c1 y.
-    far = _WEDGE_MIN * tol
     wedge = (np.minimum(j0[:, 1], j1[:, 1]) > far) & (
         np.hypot(j1[:, 0] - j0[:, 0], j1[:, 1] - j0[:, 1]) > far)
     for px, J in ((x_hi, j0), (x_lo, j0), (x_lo, j1), (x_hi, j1)):  # source end to target end
@@ -222,22 +235,8 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     y1 = np.where(wedge, j1[:, 1], 1.0)
     c0 = np.minimum((j0[:, 0] - x_lo) / y0, (j1[:, 0] - x_lo) / y1)
     c1 = np.maximum((j0[:, 0] - x_hi) / y0, (j1[:, 0] - x_hi) / y1)
-    nb = max(1, min(32, len(W) // _BAND_VERTICES))
-    oy = np.argsort(wy, kind="stable")
-    if _native.AVAILABLE:
-        # The same bands, boxes, wedges and exact test, as one compiled loop over rows.
-        bands = np.array_split(oy, nb)
-        orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
-        order = np.concatenate(orders)
-        ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
-        ya = np.array([float(wy[b].min()) - m for b in bands])
-        yb = np.array([float(wy[b].max()) + m for b in bands])
-        _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
-                               wx[order], ya, yb, out)
-        return out
     rs, cs = [], []
-    for band in np.array_split(oy, nb):
-        ya, yb = float(wy[band].min()) - m, float(wy[band].max()) + m
+    for order, (ya, yb) in zip(orders, y_ranges, strict=True):
         # Only the targets whose boxes reach the band (the others keep none of its vertices).
         on = np.flatnonzero(hi_y >= ya)
         if not len(on):
@@ -249,7 +248,6 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
         hi[wg] = np.minimum(hi[wg], xb + np.maximum(cb * ya, cb * yb) + m)
         # The band's x range is a run of its vertices sorted by x (bisection, not a dense
         # targets x vertices test).
-        order = band[np.argsort(wx[band], kind="stable")]
         sx = wx[order]
         first = np.searchsorted(sx, lo, side="left")          # sx >= lo from here
         cnt = np.maximum(np.searchsorted(sx, hi, side="right") - first, 0)  # ... to <= hi
