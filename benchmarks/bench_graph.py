@@ -27,7 +27,11 @@ each case (partition and graph, one worker, one fresh process per case) with the
 package found under PATH (e.g. a checkout of the main branch): the same run's before/after.
 
 Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]
-[--before /work/main] [--no-memory] [--no-warehouse] [--no-coarse-build] [--only TEXT]``
+[--before /work/main] [--numpy] [--no-memory] [--no-warehouse] [--no-coarse-build] [--only TEXT]``
+
+``--numpy`` also times each target case with the compiled loops off (``SYNTH_NATIVE=0``). The
+first lines print whether the loops are on and the first-touch cost of fresh memory after a
+large free, with and without numpy's huge pages (``synth.graph.small_pages``).
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 import synth
+from synth import _native
 from synth.errors import InvalidQueryError
 from synth.generate import random_star, rooms_and_corridors, worst_case
 from synth.graph import _bounce_graph, bounce_graph, graph_stats
@@ -56,6 +61,8 @@ from synth.partitioning import _partition, _visible_pairs_all, partition
 SEED = 0
 IRREGULARITY, SPIKINESS = 0.4, 0.3
 SHARED = Path(__file__).resolve().parents[2] / "shared"
+#: This checkout (for --numpy: its own synth in a fresh process).
+REPO = Path(__file__).resolve().parents[1]
 TARGETS = {"bigpoly": 1.5, "star n=80": 0.5, "star n=320": 8.0, "warehouse": 10.0}
 
 
@@ -118,15 +125,46 @@ except Exception as exc:
 """
 
 
-def before(path, spec):
+def before(path, spec, native: bool = True):
     """Seconds of partition + graph with the synth under ``path`` (None: no such run), and
-    whether that synth refused the graph."""
+    whether that synth refused the graph. ``native=False``: with ``SYNTH_NATIVE=0`` (its
+    numpy code instead of the compiled loops)."""
     if path is None or spec is None:
         return None, False
+    env = {**os.environ, "SYNTH_WORKERS": "1"}
+    if not native:
+        env["SYNTH_NATIVE"] = "0"
     out = subprocess.run([sys.executable, "-c", _BEFORE, str(path), *spec], check=True,
-                         capture_output=True, text=True,
-                         env={**os.environ, "SYNTH_WORKERS": "1"}).stdout.split()
+                         capture_output=True, text=True, env=env).stdout.split()
     return float(out[0]), len(out) > 1 and out[1] == "refused:"
+
+
+#: Run in a fresh process, as a graph build does it: touch 2 GB, free it, and 2 s later time the
+#: first touch of a fresh 400 MB array, numpy's huge pages on (argv[1] == "1") or off
+#: (synth.graph.small_pages). (On the VMs we measure on, freed memory goes back to the host,
+#: and huge pages are slow to fault in again.)
+_PAGES = """
+import contextlib, sys, time
+import numpy as np
+from synth.graph import small_pages
+with small_pages() if sys.argv[1] == "0" else contextlib.nullcontext():
+    big = [np.ones(12_500_000) for _ in range(20)]
+    del big
+    time.sleep(2.0)
+    t = time.perf_counter()
+    a = np.empty(50_000_000)
+    a[:] = 1.0
+    print(time.perf_counter() - t)
+"""
+
+
+def page_cost() -> tuple[float, float]:
+    """First touch of a fresh 400 MB array after 2 GB were freed, with numpy's huge pages and
+    without, in seconds (each in a fresh process, best of 2 processes)."""
+    return tuple(min(float(subprocess.run([sys.executable, "-c", _PAGES, on], check=True,
+                                          capture_output=True, text=True).stdout)
+                     for _ in range(2))
+                 for on in ("1", "0"))
 
 
 #: The fast refusal is shown at this limit (the default before the arcs' dicts were made on
@@ -258,11 +296,19 @@ def main() -> None:
                     help="run only the cases whose name contains this text (default: all)")
     ap.add_argument("--before", default=None,
                     help="a directory holding another synth package to time beside this one")
+    ap.add_argument("--numpy", action="store_true",
+                    help="also time the target cases with SYNTH_NATIVE=0 (numpy code instead "
+                         "of the compiled loops; same answers)")
     args = ap.parse_args()
     print(f"# synth {synth.__version__}, numpy {np.__version__}, python "
           f"{platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores "
           f"(affinity {len(os.sched_getaffinity(0))}); stars seed={SEED} "
-          f"irregularity={IRREGULARITY} spikiness={SPIKINESS}; times on 1 worker")
+          f"irregularity={IRREGULARITY} spikiness={SPIKINESS}; times on 1 worker; compiled "
+          f"loops {'on' if _native.AVAILABLE else 'off'}")
+    on, off = page_cost()
+    print(f"# first touch of a fresh 400 MB array, 2 s after 2 GB were freed: {on:.3f} s with "
+          f"numpy's huge pages, {off:.3f} s without (graph builds and queries run without: "
+          f"synth.graph.small_pages)", flush=True)
     cases = [(f"star n={n}", random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS,
                                          seed=SEED), ("star", str(n)))
              for n in (10, 20, 40, 80, 160, 320) if n <= args.max_n]
@@ -285,6 +331,11 @@ def main() -> None:
         b, b_refused = (before(args.before, spec) if name in TARGETS or name.startswith("bigpoly")
                         else (None, False))
         bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
+        if args.numpy and (name in TARGETS or name.startswith("bigpoly")):
+            t_np, _ = before(REPO, spec, native=False)
+            t_c, _ = before(REPO, spec)
+            print(f"# {name}: partition + graph in a fresh process {t_c:.2f} s with the "
+                  f"compiled loops, {t_np:.2f} s without (SYNTH_NATIVE=0)", flush=True)
         if name == "warehouse":
             r = measure_refusable(wh)
             r["before_s"], r["before_refused"] = b, b_refused

@@ -426,30 +426,34 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
                              max_arcs=max_arcs, progress=progress, needs_fill=needs_fill)
 
 
+try:  # numpy's switch for its huge-page madvise (private; returns the previous setting)
+    from numpy._core.multiarray import _set_madvise_hugepage as _SET_HUGEPAGE
+except ImportError:  # numpy < 2
+    try:
+        from numpy.core.multiarray import _set_madvise_hugepage as _SET_HUGEPAGE
+    except ImportError:
+        _SET_HUGEPAGE = None
+
+
 @contextlib.contextmanager
 def small_pages():
     """Within this block numpy does not ask the kernel for transparent huge pages.
 
     numpy madvises its arrays of 4 MB and more for huge pages (Linux). On the virtual
-    machines we build on, the first touch of a huge page is slow (allocating and filling
-    100 MB: ~1.2 s with them, 0.06 s without; the default-import warehouse's build, 2
-    workers: 29.0 -> 23.8 s), and a graph build touches most of its memory once. The
-    previous setting is restored on exit; forked workers inherit it. A no-op where numpy
-    has no such switch.
+    machines we build on, memory a process has freed goes back to the host, and huge pages
+    are then slow to fault in again: a fresh 400 MB array 2 s after 2 GB were freed takes
+    0.6-1.0 s with them and 0.13 s without (``benchmarks/bench_graph.py`` prints it). A
+    graph build frees and allocates like that throughout. The previous setting is restored
+    on exit; forked workers inherit it. A no-op where numpy has no such switch.
     """
-    try:
-        from numpy._core.multiarray import _set_madvise_hugepage
-    except ImportError:  # numpy < 2
-        try:
-            from numpy.core.multiarray import _set_madvise_hugepage
-        except ImportError:
-            _set_madvise_hugepage = None
-    was = _set_madvise_hugepage(False) if _set_madvise_hugepage is not None else None
+    if _SET_HUGEPAGE is None:
+        yield
+        return
+    was = _SET_HUGEPAGE(False)
     try:
         yield
     finally:
-        if _set_madvise_hugepage is not None:
-            _set_madvise_hugepage(was)
+        _SET_HUGEPAGE(was)
 
 
 def check_fill(part: Partition, est=None) -> None:
@@ -801,7 +805,7 @@ class _Pending:
 
     def _by(self, key: np.ndarray, name: str):
         if name not in self._index:
-            with small_pages():  # a first query's index of 17M arcs: 1.2 s -> 0.27 s
+            with small_pages():  # a first query's index of 17M arcs (see small_pages)
                 order = np.argsort(key, kind="stable")
                 at = np.searchsorted(key[order], np.arange(self.part.n_segments + 1))
             self._index[name] = (order, at)

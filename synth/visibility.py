@@ -754,7 +754,8 @@ def _sides_crossed(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     ``_SIDE_BAND`` of the side's line are tested on it (angular bins per foot point); every
     other edge lies robustly on one side of that line, where the dense test
     (:func:`_sides_crossed_dense`, the reference; small inputs go there) finds no straddle
-    either, so the answers are the same bit for bit.
+    either, so the answers are the same bit for bit. With :mod:`synth._native`'s loops
+    built, every input goes to their compiled form of the binned test.
     """
     k = len(j0)
     if _native.AVAILABLE:
@@ -832,7 +833,9 @@ def _separated(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     are inside the sides, beyond ``tol``), so every sightline from s to j crosses the edge:
     the sampled test finds the target hidden too, with an angular margin of about ``tol``
     over the distance. The pairs tested are :func:`_sides_crossed`'s (its angular bins, or
-    every edge on small inputs).
+    every edge on small inputs); the compiled loop (:mod:`synth._native`) tests side 0's
+    binned edges and, for those crossing it, side 1 directly (such an edge is in side 1's
+    bins too).
     """
     k = len(j0)
     out = np.zeros(k, dtype=bool)
@@ -897,6 +900,8 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=N
     ``_SIGHT_BAND``): every other one lies beyond the margin on one side of that line, which
     the first sufficient test finds too, so the answers are those of the dense test
     (:func:`_sightline_clear_dense`, the reference; small inputs go there), bit for bit.
+    With :mod:`synth._native`'s loops built, every input goes to their compiled form of the
+    binned test.
     """
     k = len(j0)
     if k * len(A) <= _SIDE_DENSE_MAX and not _native.AVAILABLE:
