@@ -95,15 +95,42 @@ static i64 upper_bound(const double *x, i64 n, double v)
     return lo;
 }
 
-/* synth.safety._blockers_boxed after its bands are made: per target row, the vertices of each
- * band inside the row's box and wedge (bisection in the band's x order), tested exactly.
- * out (k, nw) must hold zeros. */
-void blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
-                    const double *j1, double tol, double m, double far, i64 nw,
-                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
-                    const i64 *order, const double *sx, const double *ya, const double *yb,
-                    uint8_t *out)
+static int cmp_i64(const void *a, const void *b)
 {
+    i64 x = *(const i64 *)a, y = *(const i64 *)b;
+    return (x > y) - (x < y);
+}
+
+/* Sort a short run of ids ascending (insertion sort; qsort past a few dozen). */
+static void sort_ids(i64 *v, i64 n)
+{
+    if (n > 32) {
+        qsort(v, (size_t)n, sizeof(i64), cmp_i64);
+        return;
+    }
+    for (i64 i = 1; i < n; i++) {
+        i64 x = v[i], j = i - 1;
+        while (j >= 0 && v[j] > x) {
+            v[j + 1] = v[j];
+            j--;
+        }
+        v[j + 1] = x;
+    }
+}
+
+/* synth.safety._blocker_pairs after its bands are made: per target row, the vertices of each
+ * band inside the row's box and wedge (bisection in the band's x order), tested exactly.
+ * The (row, vertex) pairs that block go to pr, pc in row-major order (rows ascending, each
+ * row's vertices ascending), at most cap of them; returns how many there are (more than cap:
+ * the caller retries with room for them all). */
+i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
+                   const double *j1, double tol, double m, double far, i64 nw,
+                   const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
+                   const i64 *order, const double *sx, const double *ya, const double *yb,
+                   i64 cap, i64 *pr, i64 *pc)
+{
+    (void)nw;
+    i64 n_out = 0;
     for (i64 r = 0; r < k; r++) {
         double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
         double xl = x_lo[r], xh = x_hi[r];
@@ -118,7 +145,7 @@ void blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double 
             c0 = dmin((a - xl) / b, (c - xl) / d);
             c1 = dmax((a - xh) / b, (c - xh) / d);
         }
-        uint8_t *row = out + r * nw;
+        i64 row0 = n_out;
         for (i64 q = 0; q < nb; q++) {
             double y_a = ya[q], y_b = yb[q];
             if (!(hi_y >= y_a))
@@ -134,11 +161,19 @@ void blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double 
             i64 end = upper_bound(s, n, hi);
             for (i64 t = first; t < end; t++) {
                 i64 v = order[p0 + t];
-                if (wy[v] <= hi_y)
-                    row[v] = (uint8_t)blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, tol);
+                if (wy[v] <= hi_y && blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, tol)) {
+                    if (n_out < cap) {
+                        pr[n_out] = r;
+                        pc[n_out] = v;
+                    }
+                    n_out++;
+                }
             }
         }
+        if (n_out <= cap)   /* each vertex is in one band: the row's ids are distinct */
+            sort_ids(pc + row0, n_out - row0);
     }
+    return n_out;
 }
 
 /* ------------------------------------------------------------ connecting sides ------------ */

@@ -29,9 +29,9 @@ AVAILABLE = _LIB is not None
 
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 if _LIB is not None:
-    _LIB.blockers_boxed.restype = None
+    _LIB.blockers_boxed.restype = _I
     _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _D, _D, _D, _I, _P, _P, _I, _P, _P,
-                                    _P, _P, _P, _P]
+                                    _P, _P, _P, _I, _P, _P]
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
     _LIB.relevant_edges.restype = None
@@ -52,19 +52,26 @@ def _i(a) -> np.ndarray:
 
 
 def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy, band_ptr,
-                   order, sx, ya, yb, out: np.ndarray) -> None:
-    """Fill ``out`` (k, n) bool, zeros, with :func:`synth.safety._blockers_boxed`'s answers,
-    given its bands (``band_ptr`` into ``order``, the vertices of each band by x, with their
-    x values ``sx`` and the band's widened y range ``ya``, ``yb``)."""
+                   order, sx, ya, yb) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`synth.safety._blocker_pairs`' answers, the (row, vertex) pairs in row-major
+    order, given its bands (``band_ptr`` into ``order``, the vertices of each band by x, with
+    their x values ``sx`` and the band's widened y range ``ya``, ``yb``)."""
     k = len(j0)
     xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
     wx, wy, sx, ya, yb = _f(wx), _f(wy), _f(sx), _f(ya), _f(yb)
     band_ptr, order = _i(band_ptr), _i(order)
-    assert out.dtype == np.bool_ and out.flags.c_contiguous
-    _LIB.blockers_boxed(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
-                        tol, m, far, len(wx), wx.ctypes.data, wy.ctypes.data,
-                        len(ya), band_ptr.ctypes.data, order.ctypes.data, sx.ctypes.data,
-                        ya.ctypes.data, yb.ctypes.data, out.ctypes.data)
+    cap = 4 * k + 1024                     # a few blockers a row; retried when there are more
+    while True:
+        pr = np.empty(cap, dtype=np.int64)
+        pc = np.empty(cap, dtype=np.int64)
+        n = _LIB.blockers_boxed(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data,
+                                b.ctypes.data, tol, m, far, len(wx), wx.ctypes.data,
+                                wy.ctypes.data, len(ya), band_ptr.ctypes.data,
+                                order.ctypes.data, sx.ctypes.data, ya.ctypes.data,
+                                yb.ctypes.data, cap, pr.ctypes.data, pc.ctypes.data)
+        if n <= cap:
+            return pr[:n], pc[:n]
+        cap = n
 
 
 def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: float,

@@ -212,9 +212,8 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     another of its own edge, so none of them is a lower source of another): on small graphs
     the per-call overhead, not the arithmetic, is most of the cost.
     """
-    _part, env, e, u0, u1, _cand = ctx
-    lower: list[list[int]] = [[] for _ in range(m)]
-    lower_clear: list[list[bool]] = [[] for _ in range(m)]
+    _part, env, e, u0, u1, up = ctx
+    lower = _LowerSources(up, m)
     res1, res2 = [], []
     step = max(1, m // 50)
     t0 = time.perf_counter()
@@ -225,12 +224,14 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         # The batch: sources j .. b-1, all on e[j], within the row budget (at least one).
         Ps, rests, rows_n = [], [], 0
         b = j
+        Pcs = []
         while b < m and e[b] == e[j]:
-            P = np.array(lower[b], dtype=np.int64)
+            P, Pc = lower.of(b)
             rest = _rest(ctx, b) if b < m - 1 else zi
             if b > j and rows_n + len(P) + len(rest) > batch_rows:
                 break
             Ps.append(P)
+            Pcs.append(Pc)
             rests.append(rest)
             rows_n += len(P) + len(rest)
             b += 1
@@ -239,9 +240,8 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         known = np.concatenate([x for P, rest in zip(Ps, rests, strict=True)
                                 for x in (np.ones(len(P), dtype=bool),
                                           np.zeros(len(rest), dtype=bool))])
-        kc = np.concatenate([x for s, rest in zip(srcs, rests, strict=True)
-                             for x in (np.array(lower_clear[s], dtype=bool),
-                                       np.zeros(len(rest), dtype=bool))])
+        kc = np.concatenate([x for Pc, rest in zip(Pcs, rests, strict=True)
+                             for x in (Pc, np.zeros(len(rest), dtype=bool))])
         lens = np.array([len(P) + len(rest) for P, rest in zip(Ps, rests, strict=True)])
         sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
@@ -261,17 +261,66 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
                 res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), None))
             if src < m - 1:
                 c1 = cq >= k2
-                T1 = rest[Tq[k2:] - n2]
+                at = Tq[k2:] - n2
+                T1 = rest[at]
                 clear1 = clq[k2:]
                 res1.append((src, T1, (cq[c1] - k2, lq[c1], hq[c1]), clear1))
-                for i, c in zip(T1.tolist(), clear1.tolist(), strict=True):
-                    lower[i].append(src)
-                    lower_clear[i].append(c)
+                lower.add(src, at, T1, clear1)
             done += 1
             if progress is not None and (done % step == 0 or done == m):
                 progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
         j = b
     return res1, res2
+
+
+class _LowerSources:
+    """For :func:`_one_pass`: per target j, the lower sources i < j whose pass 1 saw j (in
+    increasing i) and whether each saw it entirely, filled as pass 1 goes.
+
+    With the facing pairs ``up`` (CSR), every (i, j) pass 1 can see has a fixed slot in j's
+    column of ``up``'s transpose (a CSR to CSC counting sort: increasing i in each column),
+    so a source's answers are written into their slots at once and a target reads its
+    column; appending each (i, j) to a Python list per target took 7 of the warehouse's
+    48 s. Without ``up`` (the pre-sweep path) the lists remain.
+    """
+
+    def __init__(self, up, m: int):
+        self._up = up
+        if up is None:
+            self._lists: list[list[int]] = [[] for _ in range(m)]
+            self._list_clear: list[list[bool]] = [[] for _ in range(m)]
+            return
+        nnz = up.nnz
+        idx_t = np.int32 if nnz < np.iinfo(np.int32).max else np.int64
+        col = sparse.csr_matrix((np.arange(nnz, dtype=idx_t), up.indices.astype(idx_t),
+                                 up.indptr.astype(idx_t)), shape=(m, m)).tocsc()
+        self._ptr = col.indptr.astype(np.int64)
+        self._src = col.indices.astype(np.int64)
+        self._slot = np.empty(nnz, dtype=np.int64)     # CSR entry -> its column slot
+        self._slot[col.data] = np.arange(nnz)
+        self._row0 = up.indptr.astype(np.int64)
+        self._seen = np.zeros(nnz, dtype=bool)
+        self._clear = np.zeros(nnz, dtype=bool)
+
+    def add(self, src: int, at: np.ndarray, targets: np.ndarray, clear: np.ndarray) -> None:
+        """Source ``src`` sees ``targets`` (its row of ``up`` at places ``at``)."""
+        if self._up is None:
+            for i, c in zip(targets.tolist(), clear.tolist(), strict=True):
+                self._lists[i].append(src)
+                self._list_clear[i].append(c)
+            return
+        k = self._slot[self._row0[src] + at]
+        self._seen[k] = True
+        self._clear[k] = clear
+
+    def of(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Target j's lower sources seen so far (increasing) and their clear flags."""
+        if self._up is None:
+            return (np.array(self._lists[j], dtype=np.int64),
+                    np.array(self._list_clear[j], dtype=bool))
+        a, b = self._ptr[j], self._ptr[j + 1]
+        s = self._seen[a:b]
+        return self._src[a:b][s], self._clear[a:b][s]
 
 
 def _pass2(ctx, task):

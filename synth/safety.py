@@ -40,7 +40,7 @@ from synth.clearance import clearance_bounds, inset
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
 from synth.transition import beam_is_safe, landing_interval, segment_frames
-from synth.visibility import visible_targets
+from synth.visibility import _pair_rows, visible_targets
 
 __all__ = [
     "whole_boundary",
@@ -188,8 +188,16 @@ _BAND_VERTICES = 32
 
 
 def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
-    """:func:`blockers`, evaluated only on the (target, vertex) pairs whose vertex may lie
-    in the target's hull; the rest are False.
+    """:func:`blockers` as a (targets x vertices) table, from :func:`_blocker_pairs`."""
+    out = np.zeros((len(j0), len(W)), dtype=bool)
+    r, c = _blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
+    out[r, c] = True
+    return out
+
+
+def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol):
+    """The True entries (rows, vertices) of :func:`blockers`' table in row-major order,
+    evaluated only on the (target, vertex) pairs whose vertex may lie in the target's hull.
 
     A vertex can only block inside the hull's bounding box and inside the beam's wedge: seen
     from the source's ends, the hull lies between the lines from (x_lo, 0) and (x_hi, 0)
@@ -198,14 +206,16 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     box ∩ wedge over a band (widened by ``_BOX_MARGIN`` tolerances in x and y) is a run found
     by bisection. The per-pair arithmetic is :func:`blockers`' own, element by element, so
     the answers are the same bits; only pairs that cannot pass are never computed. ``x_lo``
-    and ``x_hi`` may be per target (pieces of one edge).
+    and ``x_hi`` may be per target (pieces of one edge). A table of all the pairs (the
+    build's first version) cost more than the test on the warehouse map: a few blockers a
+    row, thousands of vertices.
     """
     k = len(j0)
     x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
     x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
-    out = np.zeros((k, len(W)), dtype=bool)
+    none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     if k == 0 or len(W) == 0:
-        return out
+        return none
     m = _BOX_MARGIN * tol
     far = _WEDGE_MIN * tol
     wx, wy = W[:, 0], W[:, 1]
@@ -219,9 +229,8 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
         order = np.concatenate(orders)
         ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
         ya, yb = (np.array(v) for v in zip(*y_ranges, strict=True))
-        _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
-                               wx[order], ya, yb, out)
-        return out
+        return _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
+                                      wx[order], ya, yb)
     lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
     hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
     hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
@@ -255,14 +264,16 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
         cs.append(order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt),
                                                                 cnt)])
     if not rs:
-        return out
+        return none
     r, c = np.concatenate(rs), np.concatenate(cs)
     keep = wy[c] <= hi_y[r]
     r, c = r[keep], c[keep]
     if len(r) == 0:
-        return out
-    out[r, c] = _blockers_pairs(wx[c], wy[c], x_lo[r], x_hi[r], j0[r], j1[r], tol)
-    return out
+        return none
+    ok = _blockers_pairs(wx[c], wy[c], x_lo[r], x_hi[r], j0[r], j1[r], tol)
+    r, c = r[ok], c[ok]
+    order = np.lexsort((c, r))
+    return r[order], c[order]
 
 
 def _blockers_pairs(wx, wy, x_lo, x_hi, j0, j1, tol):
@@ -429,18 +440,24 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     vsel = np.nonzero(V[:, 1] > tol)[0]
     W = V[vsel]
     j0, j1 = J0[T], J1[T]
-    inh = np.zeros((len(T), len(W)), dtype=bool)
+    # The blockers as (row, vertex) pairs in row-major order: ``inh``.
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
-    if len(rows):
-        inh[rows] = _blockers_boxed(W, xl[rows], xh[rows], j0[rows], j1[rows], tol)
-    # A vertex that blocks no target plays no further part (every later use of W is masked
-    # by inh): dropping it here narrows every (targets x vertices) matrix that follows.
+    br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0[rows], j1[rows], tol)
+    br = rows[br]
+    # A vertex that blocks no target plays no further part (every later use of W is through
+    # inh): dropping it here narrows every (targets x vertices) table that follows.
     # Per source: the candidates' sort must see the columns a lone call would.
-    used_src = [inh[a:b].any(axis=0) for a, b in zip(tb[:-1], tb[1:], strict=True)]
+    pb = np.searchsorted(br, tb)
+    used_src = []
+    for a, b in zip(pb[:-1].tolist(), pb[1:].tolist(), strict=True):
+        u = np.zeros(len(W), dtype=bool)
+        u[bc[a:b]] = True
+        used_src.append(u)
     used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
     if not used.all():
-        W, vsel, inh = W[used], vsel[used], inh[:, used]
+        W, vsel, bc = W[used], vsel[used], (np.cumsum(used) - 1)[bc]
         used_src = [u[used] for u in used_src]
+    inh = (br, bc)
     if assume_visible:
         test = np.zeros(0, dtype=np.int64)
     elif known is None:
@@ -483,14 +500,16 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         emap = np.full(env.n_edges, -1)
         emap[esel] = np.arange(len(esel))
         seen_t, clear_t = visible_targets(xl[test], xh[test], tj0, tj1, A, B,
-                                          emap[t_edge[T[test]]], W, inh[test], tol,
+                                          emap[t_edge[T[test]]], W,
+                                          _pair_rows(inh, test, len(T)), tol,
                                           allowed=allowed)
         seen = np.ones(len(T), dtype=bool)
         seen[test] = seen_t
         clear = np.zeros(len(T), dtype=bool)
         clear[test] = clear_t
         kept = np.cumsum(np.concatenate([[0], seen]))[tb]      # new source ranges of T
-        T, j0, j1, inh, xl, xh = T[seen], j0[seen], j1[seen], inh[seen], xl[seen], xh[seen]
+        inh = _pair_rows(inh, np.flatnonzero(seen), len(T))
+        T, j0, j1, xl, xh = T[seen], j0[seen], j1[seen], xl[seen], xh[seen]
         tb = kept
         if clear_out is not None:
             clear_out.append(clear[seen])
@@ -505,7 +524,11 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         rk = np.arange(a, b) if live is None else a + np.flatnonzero(live[T[a:b]])
         if not len(rk):
             continue
-        Wq, vq, iq = (W, vsel, inh[rk]) if len(used_src) == 1 else (W[u], vsel[u], inh[rk][:, u])
+        iq = _pair_rows(inh, rk, len(T))
+        if len(used_src) == 1:
+            Wq, vq = W, vsel
+        else:
+            Wq, vq, iq = W[u], vsel[u], (iq[0], (np.cumsum(u) - 1)[iq[1]])
         ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], Wq, vq, j0[rk],
                                    j1[rk], iq, tol)
         parts.append((rk[ct], clo, chi))
@@ -518,12 +541,13 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     """Pareto-maximal safe intervals in cot coordinates: blockers with forced sides (same
     ring: the chains of DESIGN §3) or free (other rings: either side, one class each).
 
-    Evaluated on the (target, blocker) pairs of ``inh`` only (a few per target), with the
-    table's expressions element by element; the rows with a free blocker are laid out as
-    table rows for their sort, as :func:`_candidates_dense` (the reference) sorts them."""
+    ``inh`` holds the (target, blocker) pairs in row-major order (a few per target):
+    evaluated on them only, with the table's expressions element by element; the rows with
+    a free blocker are laid out as table rows for their sort, as :func:`_candidates_dense`
+    (the reference, on the table) sorts them."""
     k = len(T)
     inf = np.inf
-    r, c = np.nonzero(inh)
+    r, c = inh
     right, left, free = _sides_of(env, e_s, t_edge[T][r], vsel[c])
     wy = W[c, 1]                                     # blockers lie above the line (> tol)
     xh = x_hi[r] if np.ndim(x_hi) else x_hi

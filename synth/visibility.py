@@ -102,7 +102,7 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
         target never blocks itself.
     W : (n, 2) float
         Boundary vertices that may block.
-    inside : (k, n) bool
+    inside : (k, n) bool, or its True entries as (rows, columns) in row-major order
         The vertices of ``W`` inside conv(source piece ∪ target piece), strictly above the x
         axis and strictly on the source's side of the target's line (the blocker rule of
         DESIGN §3, :func:`synth.safety.blockers`): the events of the sampling.
@@ -132,7 +132,7 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     >>> visible_targets(0.0, 4.0, j0, j1, A, B, np.array([1]), W, inside, 1e-9)[0].tolist()
     [False]
     """
-    inh = inside
+    inh = inside if isinstance(inside, tuple) else np.nonzero(inside)
     k = len(j0)
     x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
     x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
@@ -142,7 +142,9 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     seen = np.zeros(k, dtype=bool)
     clear = np.zeros(k, dtype=bool)
     todo = np.ones(k, dtype=bool)
-    empty = np.nonzero(~inh.any(axis=1))[0]
+    has = np.zeros(k, dtype=bool)
+    has[inh[0]] = True
+    empty = np.nonzero(~has)[0]
     if len(empty):
         blocked, clr = _sides_crossed(A, B, own[empty], x_lo[empty], x_hi[empty], j0[empty],
                                       j1[empty], tol, al(empty))
@@ -166,8 +168,9 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
                          al(rows))
         rows = rows[~cut]
     if len(rows):
-        seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows], inh[rows],
-                                         x_lo[rows], x_hi[rows], tol, al(rows))
+        seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows],
+                                         _pair_rows(inh, rows, k), x_lo[rows], x_hi[rows],
+                                         tol, al(rows))
     return seen, clear
 
 
@@ -971,23 +974,45 @@ def _sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, all
     return far.all(axis=1) if k else np.zeros(0, dtype=bool)
 
 
+def _pair_rows(pairs, rows, n: int):
+    """The (row, column) pairs of ``rows`` (ascending) of an n-row table, the rows numbered
+    0, 1, ... in that order (row-major order kept)."""
+    r, c = pairs
+    new = np.full(n, -1, dtype=np.int64)
+    new[rows] = np.arange(len(rows))
+    nr = new[r]
+    k = nr >= 0
+    return nr[k], c[k]
+
+
 def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allowed=None):
     """Sample positions between events (p, vertex in hull, endpoint of j): one per interval.
 
-    ``x_lo``, ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges."""
+    ``inh``: the (target, vertex) pairs of the vertices in each hull, row-major; ``x_lo``,
+    ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges."""
     k = len(j0)
     xl, xh = x_lo[:, None], x_hi[:, None]
-    crit = []
+    # The events: where the lines from each end of j through each vertex in its hull meet
+    # the source, per pair (the expressions of a targets x vertices table, element by
+    # element), then each row's in increasing order, padded with inf.
+    r, c = inh
+    vals, vrows = [], []
+    wx, wy = W[c, 0], W[c, 1]
     for J in (j0, j1):
-        jy = J[:, None, 1]
-        wy = W[None, :, 1]
+        jx, jy = J[r, 0], J[r, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
-            xc = J[:, None, 0] + (W[None, :, 0] - J[:, None, 0]) * jy / (jy - wy)
-        ok = inh & (wy < jy - tol) & (xc > xl + tol) & (xc < xh - tol)
-        crit.append(np.where(ok, xc, np.inf))
-    crit = np.sort(np.concatenate(crit, axis=1), axis=1)
-    ncrit = int(np.isfinite(crit).sum(axis=1).max())
-    knots = np.concatenate([xl, crit[:, :ncrit], np.full((k, 1), np.inf)], axis=1)
+            xc = jx + (wx - jx) * jy / (jy - wy)
+        ok = (wy < jy - tol) & (xc > x_lo[r] + tol) & (xc < x_hi[r] - tol)
+        vals.append(xc[ok])
+        vrows.append(r[ok])
+    v, vr = np.concatenate(vals), np.concatenate(vrows)
+    srt = np.lexsort((v, vr))
+    v, vr = v[srt], vr[srt]
+    cnt = np.bincount(vr, minlength=k)
+    ncrit = int(cnt.max()) if k else 0
+    crit = np.full((k, ncrit), np.inf)
+    crit[vr, np.arange(len(vr)) - np.repeat(np.cumsum(cnt) - cnt, cnt)] = v
+    knots = np.concatenate([xl, crit, np.full((k, 1), np.inf)], axis=1)
     knots = np.where(np.isfinite(knots), knots, xh)
     mids = 0.5 * (knots[:, :-1] + knots[:, 1:])
     valid = (knots[:, 1:] - knots[:, :-1]) > tol

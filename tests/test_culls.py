@@ -16,7 +16,7 @@ import synth.visibility as V
 from synth.graph import bounce_graph
 from synth.model_files import load_environment, model_names
 
-_BINNED, _DENSE, _BOXED = V._sides_crossed, V._sides_crossed_dense, S._blockers_boxed
+_BINNED, _DENSE, _PAIRS = V._sides_crossed, V._sides_crossed_dense, S._blocker_pairs
 _SIGHT = V._sightline_clear
 _CAND = S._candidates
 
@@ -171,15 +171,18 @@ def _checked(monkeypatch):
         seen["calls"] += 1
         return want
 
-    def boxed(W, x_lo, x_hi, j0, j1, tol):
-        got = _BOXED(W, x_lo, x_hi, j0, j1, tol)
+    def pairs(W, x_lo, x_hi, j0, j1, tol):
+        got_pairs = _PAIRS(W, x_lo, x_hi, j0, j1, tol)
+        got = np.zeros((len(j0), len(W)), dtype=bool)
+        got[got_pairs] = True
+        assert np.array_equal(np.nonzero(got), got_pairs)          # row-major, no repeats
         lo = np.broadcast_to(x_lo, (len(j0),))
         hi = np.broadcast_to(x_hi, (len(j0),))
         for a, b in set(zip(lo.tolist(), hi.tolist(), strict=True)):  # source by source
             q = np.nonzero((lo == a) & (hi == b))[0]
             assert np.array_equal(got[q], S.blockers(W, a, b, j0[q], j1[q], tol))
         seen["blockers"] += 1
-        return got
+        return got_pairs
 
     def sightline(*args):
         got, want = _sight_both(*args)
@@ -188,7 +191,12 @@ def _checked(monkeypatch):
         return want
 
     def candidates(*args):
-        got, want = _CAND(*args), S._candidates_dense(*args)
+        W, (r, c) = args[6], args[10]
+        table = np.zeros((len(args[5]), len(W)), dtype=bool)
+        table[r, c] = True
+        assert np.array_equal(np.nonzero(table), (r, c))
+        got = _CAND(*args)
+        want = S._candidates_dense(*args[:10], table, *args[11:])
         assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
         seen["candidates"] += len(want[0])
         return want
@@ -197,7 +205,7 @@ def _checked(monkeypatch):
     monkeypatch.setattr(S, "_candidates", candidates)
     monkeypatch.setattr(V, "_sightline_clear", sightline)
     monkeypatch.setattr(V, "_sides_crossed", both)
-    monkeypatch.setattr(S, "_blockers_boxed", boxed)
+    monkeypatch.setattr(S, "_blocker_pairs", pairs)
     return seen
 
 
