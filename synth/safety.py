@@ -195,7 +195,23 @@ def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
     return out
 
 
-def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol):
+def _bands(W, tol):
+    """:func:`_blocker_pairs`' bands of the vertices ``W``: by height, each band's by x, with
+    the band's y range widened by the margin; per band (orders, y ranges), then the same as
+    arrays (order, band pointers, lower and upper y)."""
+    m = _BOX_MARGIN * tol
+    wx, wy = W[:, 0], W[:, 1]
+    nb = max(1, min(32, len(W) // _BAND_VERTICES))
+    bands = np.array_split(np.argsort(wy, kind="stable"), nb)
+    orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
+    y_ranges = [(float(wy[b].min()) - m, float(wy[b].max()) + m) for b in bands]
+    order = np.concatenate(orders)
+    ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
+    ya, yb = (np.array(v) for v in zip(*y_ranges, strict=True))
+    return orders, y_ranges, order, ptr, ya, yb
+
+
+def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
     """The True entries (rows, vertices) of :func:`blockers`' table in row-major order,
     evaluated only on the (target, vertex) pairs whose vertex may lie in the target's hull.
 
@@ -208,7 +224,7 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol):
     the answers are the same bits; only pairs that cannot pass are never computed. ``x_lo``
     and ``x_hi`` may be per target (pieces of one edge). A table of all the pairs (the
     build's first version) cost more than the test on the warehouse map: a few blockers a
-    row, thousands of vertices.
+    row, thousands of vertices. ``bands``: :func:`_bands` of ``W``, when the caller has them.
     """
     k = len(j0)
     x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
@@ -219,16 +235,11 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol):
     m = _BOX_MARGIN * tol
     far = _WEDGE_MIN * tol
     wx, wy = W[:, 0], W[:, 1]
-    # The bands: vertices by height, each band's by x, with the band's widened y range.
-    nb = max(1, min(32, len(W) // _BAND_VERTICES))
-    bands = np.array_split(np.argsort(wy, kind="stable"), nb)
-    orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
-    y_ranges = [(float(wy[b].min()) - m, float(wy[b].max()) + m) for b in bands]
+    if bands is None:
+        bands = _bands(W, tol)
+    orders, y_ranges, order, ptr, ya, yb = bands
     if _native.AVAILABLE:
         # The same boxes, wedges and exact test below, as one compiled loop over rows.
-        order = np.concatenate(orders)
-        ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
-        ya, yb = (np.array(v) for v in zip(*y_ranges, strict=True))
         return _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
                                       wx[order], ya, yb)
     lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
@@ -354,6 +365,36 @@ def _sides_of(env: Environment, src_edge: int, dst_edges: np.ndarray, vertices: 
     return right, same & ~right, ~same
 
 
+#: :func:`_edge_frame`'s last answer, with its environment and edge: the graph's passes call
+#: :func:`_arcs_from` for runs of sources on one edge.
+_LAST_FRAME: list = [None, -1, None]
+
+
+def _edge_frame(env: Environment, e_s: int):
+    """What :func:`_arcs_from` derives from its source edge alone: the edge's frame (origin,
+    tangent, normal), the vertices above its line (ids, points in the frame) with
+    their :func:`_bands`, and the edges (A -> B in the frame) with their boxes and whether
+    they reach above the line. Kept for the last edge asked (the caller's runs of calls on
+    one edge pay once: about 2 s of the warehouse's one-worker build)."""
+    if _LAST_FRAME[0] is env and _LAST_FRAME[1] == e_s:
+        return _LAST_FRAME[2]
+    tol = env.tolerance
+    o = env.edge_start[e_s]
+    t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
+    nrm = np.array([-t[1], t[0]])
+    V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
+    vsel = np.nonzero(V[:, 1] > tol)[0]
+    W = V[vsel]
+    bands = _bands(W, tol) if len(W) else None
+    A, B = V, V[env.edge_next]                     # edge k runs from vertex k to its next
+    up = (np.maximum(A[:, 1], B[:, 1]) > tol)
+    ex0, ex1 = np.minimum(A[:, 0], B[:, 0]), np.maximum(A[:, 0], B[:, 0])
+    ey0 = np.minimum(A[:, 1], B[:, 1])
+    frame = (o, t, nrm, vsel, W, bands, (A, B, up, ex0, ex1, ey0))
+    _LAST_FRAME[:] = [env, e_s, frame]
+    return frame
+
+
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
@@ -393,9 +434,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         bounds = np.array([0, n])
     else:
         bounds = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
-    o = env.edge_start[e_s]
-    t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
-    nrm = np.array([-t[1], t[0]])
+    o, t, nrm, vsel, W, bands, edges_up = _edge_frame(env, e_s)
     te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
     P0 = env.edge_start[t_edge] + te * t_u0[:, None]
     P1 = env.edge_start[t_edge] + te * t_u1[:, None]
@@ -436,13 +475,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     tb = np.searchsorted(T, bounds)                 # each source's range of T
     xl, xh = x_lo[T], x_hi[T]
     # Only vertices above s's line can block: cull the rest once per source (about half).
-    V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
-    vsel = np.nonzero(V[:, 1] > tol)[0]
-    W = V[vsel]
     j0, j1 = J0[T], J1[T]
     # The blockers as (row, vertex) pairs in row-major order: ``inh``.
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
-    br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0[rows], j1[rows], tol)
+    br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0[rows], j1[rows], tol, bands)
     br = rows[br]
     # A vertex that blocks no target plays no further part (every later use of W is through
     # inh): dropping it here narrows every (targets x vertices) table that follows.
@@ -471,10 +507,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         # of the crossing tests): any other can neither cross a hull side nor cover a
         # sightline.
         m = _BOX_MARGIN * tol
-        A, B = V, V[env.edge_next]                   # edge k runs from vertex k to its next
-        up = (np.maximum(A[:, 1], B[:, 1]) > tol)
-        ex0, ex1 = np.minimum(A[:, 0], B[:, 0]), np.maximum(A[:, 0], B[:, 0])
-        ey0 = np.minimum(A[:, 1], B[:, 1])
+        A, B, up, ex0, ex1, ey0 = edges_up
         tt = np.searchsorted(test, tb)
         nears = []
         for a, b in zip(tt[:-1].tolist(), tt[1:].tolist(), strict=True):
@@ -619,7 +652,12 @@ def _free_candidates(rr, ll, R, L):
     # suffix max of l over positions strictly after q (their r lies below rs[q])
     suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
     suf = np.concatenate([suf[:, 1:], np.full((len(rr), 1), -np.inf)], axis=1)
-    q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]))
+    # One candidate per distinct r: at the last of blockers with equal r, whose suffix holds
+    # exactly the blockers with smaller r (an earlier one's would hold its equals' l too: a
+    # narrower interval, and one that depended on the sort's order among equals).
+    last = np.ones(rs.shape, dtype=bool)
+    last[:, :-1] = rs[:, :-1] != rs[:, 1:]
+    q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]) & last)
     return q_f, rs[q_f, q_c], np.maximum(L[q_f], suf[q_f, q_c])
 
 

@@ -171,8 +171,8 @@ def _checked(monkeypatch):
         seen["calls"] += 1
         return want
 
-    def pairs(W, x_lo, x_hi, j0, j1, tol):
-        got_pairs = _PAIRS(W, x_lo, x_hi, j0, j1, tol)
+    def pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
+        got_pairs = _PAIRS(W, x_lo, x_hi, j0, j1, tol, bands)
         got = np.zeros((len(j0), len(W)), dtype=bool)
         got[got_pairs] = True
         assert np.array_equal(np.nonzero(got), got_pairs)          # row-major, no repeats
@@ -280,3 +280,25 @@ def test_interval_table_equals_one_call_a_pair(name):
             found += sum(map(len, want))
     assert found > 20
     assert S.safe_interval_table(env, [], []) == []
+
+
+def test_free_candidates_are_one_per_distinct_r_whatever_the_order_of_equals():
+    """A free blocker with r >= c_lo passes on the beam's right, the others on its left, so the
+    candidate at c_lo = r keeps the largest l of the blockers with *smaller* r only: with
+    tied r (vertices in line with the source's end, common on pixel maps) one candidate per
+    value, and the same whatever order the columns come in (brute force over the rule)."""
+    rng = np.random.default_rng(5)
+    inf = np.inf
+    for _ in range(300):
+        n = int(rng.integers(1, 9))
+        rr = rng.choice([-1.0, 0.0, 0.5, 2.0, -inf], n)      # few values: many ties
+        ll = np.where(np.isfinite(rr), rng.choice([-3.0, -1.0, 0.25, 1.0], n), -inf)
+        R, L = rng.choice([0.0, 1.0, 3.0]), rng.choice([-inf, -2.0, 0.0])
+        want = sorted((r, max([L] + [l for rq, l in zip(rr, ll, strict=True)
+                                     if np.isfinite(rq) and rq < r]))
+                      for r in set(rr[np.isfinite(rr) & (rr < R)].tolist()))
+        for perm in (np.arange(n), rng.permutation(n), rng.permutation(n)):
+            q, lo, hi = S._free_candidates(rr[perm][None], ll[perm][None], np.array([R]),
+                                           np.array([L]))
+            assert (q == 0).all()
+            assert sorted(zip(lo.tolist(), hi.tolist(), strict=True)) == want
