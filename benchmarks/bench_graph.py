@@ -30,8 +30,10 @@ Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-se
 [--before /work/main] [--numpy] [--no-memory] [--no-warehouse] [--no-coarse-build] [--only TEXT]``
 
 ``--numpy`` also times each target case with the compiled loops off (``SYNTH_NATIVE=0``). The
-first lines print whether the loops are on and the first-touch cost of fresh memory after a
-large free, with and without numpy's huge pages (``synth.graph.small_pages``).
+first lines print whether the loops are on, the first-touch cost of fresh memory after a
+large free, with and without numpy's huge pages (``synth.graph.small_pages``), and that cost
+per 256 MB as one process grows to 3 GB (on the VMs we measure on, past about 1.5 GB it is many
+times the first blocks': a build's large arrays pay it).
 """
 
 from __future__ import annotations
@@ -156,6 +158,28 @@ with small_pages() if sys.argv[1] == "0" else contextlib.nullcontext():
     a[:] = 1.0
     print(time.perf_counter() - t)
 """
+
+
+#: Run in a fresh process (huge pages off): the first touch of 12 fresh 256 MB arrays, kept,
+#: as a build's process grows to 3 GB; prints each block's seconds.
+_GROWTH = """
+import time
+import numpy as np
+from synth.graph import small_pages
+keep = []
+with small_pages():
+    for _ in range(12):
+        t = time.perf_counter()
+        keep.append(np.ones(32_000_000))
+        print(time.perf_counter() - t)
+"""
+
+
+def growth_cost() -> list[float]:
+    """Seconds to first touch each 256 MB block as one fresh process grows to 3 GB."""
+    out = subprocess.run([sys.executable, "-c", _GROWTH], check=True, capture_output=True,
+                         text=True).stdout
+    return [float(x) for x in out.split()]
 
 
 def page_cost() -> tuple[float, float]:
@@ -309,6 +333,9 @@ def main() -> None:
     print(f"# first touch of a fresh 400 MB array, 2 s after 2 GB were freed: {on:.3f} s with "
           f"numpy's huge pages, {off:.3f} s without (graph builds and queries run without: "
           f"synth.graph.small_pages)", flush=True)
+    grow = growth_cost()
+    print("# first touch of fresh memory as one process grows to 3 GB, s per 256 MB block: "
+          + " ".join(f"{x:.2f}" for x in grow), flush=True)
     cases = [(f"star n={n}", random_star(n, irregularity=IRREGULARITY, spikiness=SPIKINESS,
                                          seed=SEED), ("star", str(n)))
              for n in (10, 20, 40, 80, 160, 320) if n <= args.max_n]
