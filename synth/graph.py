@@ -553,23 +553,48 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
                                                  strict=True)]
 
 
+#: Candidates are certified in runs of this many rows (each row is decided on its own, so the
+#: split changes no bit): the columns and the test's temporaries of one run at a time, not of
+#: all 8.4M candidates of the warehouse at once (fresh memory is slow to fault in on the VMs
+#: we measure on once a process has grown: ``benchmarks/bench_graph.py`` prints it).
+CERTIFY_ROWS = 1 << 19
+
+
+def _certify_span(env, cand, a: int, b: int):
+    """:func:`synth.safety._certify` on candidates ``a:b``: ``cand`` is the partition's
+    segment columns (edge, u0, u1), then the candidates' source and target segments, their
+    cot bounds and their corners-only flags (or None)."""
+    (e_all, u0_all, u1_all), ci, cj, clo, chi, corners_only = cand
+    i, j = ci[a:b], cj[a:b]
+    return _certify(env, e_all[i], u0_all[i], u1_all[i], e_all[j], u0_all[j], u1_all[j],
+                    clo[a:b], chi[a:b], None if corners_only is None else corners_only[a:b],
+                    whole_segments=True)
+
+
 def _certify_rows(ctx, span):
-    """:func:`synth.safety._certify` on rows ``span[0]:span[1]`` of the build's candidates
-    (in a worker; every row is decided on its own, so the split changes no bit)."""
-    env, cols, corners_only = ctx
-    a, b = span
-    return _certify(env, *(c[a:b] for c in cols),
-                    None if corners_only is None else corners_only[a:b], whole_segments=True)
+    """:func:`_certify_span` on rows ``span[0]:span[1]`` of the build's candidates, in runs
+    of ``CERTIFY_ROWS`` (in a worker: the split changes no bit)."""
+    env, cand = ctx
+    return _certify_runs(env, cand, *span)
 
 
-def _certify_all(env, cols, corners_only, n_workers: int, progress=None):
-    """Certify every candidate: in one call, or split over ``n_workers`` forked processes
-    (4 runs a worker, so an uneven run does not leave a core idle) on large builds."""
-    n = len(cols[0])
+def _certify_runs(env, cand, a: int, b: int):
+    cuts = list(range(a, b, CERTIFY_ROWS)) + [b]
+    parts = [_certify_span(env, cand, x, y) for x, y in zip(cuts[:-1], cuts[1:], strict=True)]
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
+
+
+def _certify_all(env, cand, n_workers: int, progress=None):
+    """Certify every candidate (``cand`` as :func:`_certify_span` takes it): in runs in this
+    process, or split over ``n_workers`` forked processes (4 runs a worker, so an uneven run
+    does not leave a core idle) on large builds."""
+    n = len(cand[1])
     if n_workers == 1 or n < PARALLEL_MIN_CANDIDATES:
-        return _certify(env, *cols, corners_only, whole_segments=True)
+        return _certify_runs(env, cand, 0, n)
     cuts = np.linspace(0, n, 4 * n_workers + 1).astype(np.int64).tolist()
-    with _Sources(n_workers, (env, cols, corners_only)) as run:
+    with _Sources(n_workers, (env, cand)) as run:
         parts = run(_certify_rows, list(zip(cuts[:-1], cuts[1:], strict=True)), "certify",
                     progress)
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
@@ -694,26 +719,29 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         res1, res2 = _one_pass(ctx, m, progress)
     else:
         res1, res2 = _two_passes(ctx, m, n_workers, progress)
-    arcs_i, arcs_j, cands, clear_keys = [], [], [], []
-    for i, T, (ct, clo, chi), clear in res1 + res2:
-        arcs_i.append(np.full(len(T), i))
-        arcs_j.append(T)
-        if len(ct):
-            cands.append((np.full(len(ct), i), T[ct], clo, chi))
-        if clear is not None:
-            clear_keys.append(i * m + T[clear])
-    # No copies: fresh memory is slow to fault in on some machines (1-2 s for these two).
-    ai = np.concatenate(arcs_i).astype(np.int64, copy=False)
-    aj = np.concatenate(arcs_j).astype(np.int64, copy=False)
+    del ctx, up, cand
+    # The passes' answers as flat arrays, each made once, and freed as soon as they are read:
+    # the build's peak memory is time on machines where fresh memory is slow to fault in.
+    res = res1 + res2
+    del res1, res2
+    src = np.array([r[0] for r in res], dtype=np.int64)
+    ai = np.repeat(src, [len(r[1]) for r in res])
+    aj = (np.concatenate([r[1] for r in res]) if res else np.zeros(0)).astype(np.int64,
+                                                                              copy=False)
+    ci = np.repeat(src, [len(r[2][0]) for r in res])
+    cj = np.concatenate([r[1][r[2][0]] for r in res] or [np.zeros(0, dtype=np.int64)])
+    clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
+    chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
+    clear_keys = [i * m + T[clear] for i, T, _c, clear in res if clear is not None]
+    del res
     t2 = time.perf_counter()
-    if cands:
-        ci = np.concatenate([c[0] for c in cands])
-        cj = np.concatenate([c[1] for c in cands])
+    if len(ci):
         keys = np.minimum(ci, cj) * m + np.maximum(ci, cj)
         corners_only = _member(keys, np.concatenate(clear_keys)) if clear_keys else None
-        cols = (e_all[ci], u0_all[ci], u1_all[ci], e_all[cj], u0_all[cj], u1_all[cj],
-                np.concatenate([c[2] for c in cands]), np.concatenate([c[3] for c in cands]))
-        lo, hi, cert = _certify_all(env, cols, corners_only, n_workers, progress)
+        del keys, clear_keys
+        todo = ((e_all, u0_all, u1_all), ci, cj, clo, chi, corners_only)
+        lo, hi, cert = _certify_all(env, todo, n_workers, progress)
+        del todo, corners_only, clo, chi
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))
