@@ -907,50 +907,85 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     return G
 
 
+def _positions(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Where each of ``q`` (ascending) lies in ``keys`` (distinct), -1 where it is absent.
+
+    A build's arc keys are a few ascending runs (pass 1's, then pass 2's): each run is
+    searched as it is (ascending queries into an ascending run), without a sort of all of
+    them, which cost 0.6 s and one more array of the arcs' size on the warehouse; other
+    inputs (a stored graph's arrays in any order) are sorted first."""
+    pos = np.full(len(q), -1, dtype=np.int64)
+    if len(keys) == 0 or len(q) == 0:
+        return pos
+    cuts = np.flatnonzero(keys[1:] < keys[:-1]) + 1
+    if len(cuts) > 16:
+        srt = np.argsort(keys)
+        w = np.minimum(np.searchsorted(keys, q, sorter=srt), len(keys) - 1)
+        hit = keys[srt[w]] == q
+        pos[hit] = srt[w[hit]]
+        return pos
+    bounds = [0, *cuts.tolist(), len(keys)]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        run = keys[a:b]
+        w = np.minimum(np.searchsorted(run, q), b - a - 1)
+        hit = run[w] == q
+        pos[hit] = a + w[hit]
+    return pos
+
+
 def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
     """The networkx graph from arc and certified-interval arrays (its arcs' dicts pending)."""
     m = part.n_segments
     # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
     # those tuples cost as much as the arcs' own dicts). Candidates come in groups per arc, in
     # the order the passes produced them; a stable sort keeps that order within an arc.
-    arc_key = ai * m + aj
     z = np.zeros(0, dtype=np.int64)
     one_iv: tuple = (z, np.zeros(0), np.zeros(0))
     multi: dict = {}
     if len(ci):
-        ck = np.asarray(ci, dtype=np.int64) * m + np.asarray(cj, dtype=np.int64)
-        order = np.argsort(ck, kind="stable")
-        ck = ck[order]
+        ci, cj = np.asarray(ci, dtype=np.int64), np.asarray(cj, dtype=np.int64)
+        order = np.argsort(ci * m + cj, kind="stable")
+        ci_o, cj_o = ci[order], cj[order]
+        ck = ci_o * m + cj_o
         starts = np.flatnonzero(np.concatenate([[True], ck[1:] != ck[:-1]]))
         ends = np.append(starts[1:], len(ck))
         # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
         # pair that is not an arc is dropped, as the dict lookup did).
-        srt = np.argsort(arc_key)
-        where = np.searchsorted(arc_key, ck[starts], sorter=srt)
-        where = np.minimum(where, len(ai) - 1)
-        hit = arc_key[srt[where]] == ck[starts]
+        pos = _positions(ai * m + aj, ck[starts])
+        hit = pos >= 0
+        del ck
         lo_o, hi_o = np.asarray(lo)[order], np.asarray(hi)[order]
-        arc, s0, s1 = srt[where[hit]], starts[hit], ends[hit]
+        del order
+        arc, s0, s1 = pos[hit], starts[hit], ends[hit]
+        del pos, starts, ends
         one = s1 - s0 == 1                      # most arcs: one interval, nothing to sort
-        one_iv = (arc[one], lo_o[s0[one]], hi_o[s0[one]])
+        lo_1, hi_1 = lo_o[s0], hi_o[s0]         # each arc's first (its only, when one)
+        ri, rj = ci_o[s0], cj_o[s0]
+        if one.all():
+            one_iv = (arc, lo_1, hi_1)
+        else:
+            one_iv = (arc[one], lo_1[one], hi_1[one])
         for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
                              strict=True):
             pairs = list(zip(lo_o[k0:k1].tolist(), hi_o[k0:k1].tolist(), strict=True))
             multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
         # The safe arcs as rows (arc, interval), for synth.navigate.arc_table, sorted by arc:
         # the groups already are (their key is the arc's), so each group gives its rows in
-        # place, one-interval arcs straight from the arrays, the others from their tuples
-        # (widest first).
-        counts = np.ones(len(arc), dtype=np.int64)
-        counts[~one] = [len(multi[a]) for a in arc[~one].tolist()]
-        key = np.repeat(ck[s0], counts)
-        rlo, rhi = np.repeat(lo_o[s0], counts), np.repeat(hi_o[s0], counts)
-        at = np.cumsum(counts) - counts
-        for a, k in zip(arc[~one].tolist(), at[~one].tolist(), strict=True):
-            ivs = multi[a]
-            rlo[k : k + len(ivs)] = [iv[0] for iv in ivs]
-            rhi[k : k + len(ivs)] = [iv[1] for iv in ivs]
-        safe_rows = (key // m, key % m, rlo, rhi)
+        # place, one-interval arcs straight from the arrays (shared with one_iv when every arc
+        # has one: nothing writes either), the others from their tuples (widest first).
+        if multi:
+            counts = np.ones(len(arc), dtype=np.int64)
+            counts[~one] = [len(multi[a]) for a in arc[~one].tolist()]
+            ri, rj = np.repeat(ri, counts), np.repeat(rj, counts)
+            rlo, rhi = np.repeat(lo_1, counts), np.repeat(hi_1, counts)
+            at = np.cumsum(counts) - counts
+            for a, k in zip(arc[~one].tolist(), at[~one].tolist(), strict=True):
+                ivs = multi[a]
+                rlo[k : k + len(ivs)] = [iv[0] for iv in ivs]
+                rhi[k : k + len(ivs)] = [iv[1] for iv in ivs]
+        else:
+            rlo, rhi = lo_1, hi_1
+        safe_rows = (ri, rj, rlo, rhi)
     else:
         safe_rows = (z, z, np.zeros(0), np.zeros(0))
     G = BounceGraph(partition=part, environment=part.env)

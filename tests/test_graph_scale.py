@@ -787,3 +787,23 @@ def test_separated_needs_one_edge_across_both_sides_of_a_convex_hull():
                    j1=np.array([[3.0, 4.0]]))                # crossed: s1-j0 meets j1-s0
     assert not cut([-1.0, 0.25], [6.0, 0.25], j0=np.array([[5.0, 3.0]]),
                    j1=np.array([[2.0, 0.5]]))                # reflex at j1
+
+
+@pytest.mark.parametrize("runs", [1, 2, 5, 40])
+def test_positions_of_keys_in_runs_match_a_dictionary(runs):
+    """The assembly's key lookup: arc keys in a few ascending runs (the passes' order) are
+    searched run by run, many runs (a stored graph in any order) after a sort; either way
+    each query's place, or -1, as a dictionary of the keys says."""
+    from synth.graph import _positions
+
+    rng = np.random.default_rng(runs)
+    keys = rng.choice(10_000, 3_000, replace=False)
+    parts = np.array_split(keys, runs)
+    keys = np.concatenate([np.sort(p) for p in parts])
+    q = np.sort(rng.choice(10_000, 2_000, replace=False))
+    where = {int(k): i for i, k in enumerate(keys.tolist())}
+    want = np.array([where.get(int(x), -1) for x in q.tolist()])
+    got = _positions(keys, q)
+    assert np.array_equal(got, want)
+    assert (got >= 0).sum() > 100 and (got < 0).sum() > 100
+    assert np.array_equal(_positions(keys[:0], q), np.full(len(q), -1))
