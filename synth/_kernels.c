@@ -176,6 +176,115 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
     return n_out;
 }
 
+/* ------------------------------------------------------------ candidates ------------ */
+
+typedef struct {
+    double r, l;
+} RL;
+
+static int cmp_rl_desc(const void *a, const void *b)
+{
+    double x = ((const RL *)a)->r, y = ((const RL *)b)->r;
+    return (x < y) - (x > y);
+}
+
+/* Sort (r, l) pairs by r, largest first (the order among equal r does not matter below). */
+static void sort_rl_desc(RL *v, i64 n)
+{
+    if (n > 32) {
+        qsort(v, (size_t)n, sizeof(RL), cmp_rl_desc);
+        return;
+    }
+    for (i64 i = 1; i < n; i++) {
+        RL x = v[i];
+        i64 j = i - 1;
+        while (j >= 0 && v[j].r < x.r) {
+            v[j + 1] = v[j];
+            j--;
+        }
+        v[j + 1] = x;
+    }
+}
+
+/* synth.safety._candidates once its pairs' sides are known (side 0 right, 1 left, 2 free),
+ * on its pairs (pr ascending: rows in order): per target row the (R, hi0) candidate, then
+ * per row the free blockers' (synth.safety._free_candidates: one per distinct r below R,
+ * largest r first, c_hi the largest l of the free blockers with smaller r), each kept when
+ * c_lo > c_hi; the rows' own candidates first, as synth.safety._gather orders them. ct, clo,
+ * chi hold k + np_; rl and suf are scratch of np_. Returns how many candidates. */
+i64 candidates(i64 k, const double *x_lo, const double *x_hi, const double *j0,
+               const double *j1, double tol, i64 np_, const i64 *pr, const i64 *pc,
+               const int8_t *side, const double *W, i64 *ct, double *clo, double *chi,
+               RL *rl, double *suf)
+{
+    i64 nb = 0, nf = 0, p = 0;
+    for (i64 q = 0; q < k; q++) {
+        i64 p0 = p;
+        while (p < np_ && pr[p] == q)
+            p++;
+        double xl = x_lo[q], xh = x_hi[q];
+        double a = j0[2 * q], b = j0[2 * q + 1], c = j1[2 * q], d = j1[2 * q + 1];
+        double rj = b > tol ? (a - xh) / b : (a > xh - tol ? INFINITY : -INFINITY);
+        double lj = d > tol ? (c - xl) / d : (c < xl + tol ? -INFINITY : INFINITY);
+        double Rb = INFINITY, Lb = -INFINITY;
+        for (i64 t = p0; t < p; t++) {
+            i64 v = pc[t];
+            double wx = W[2 * v], wy = W[2 * v + 1];
+            if (side[t] == 0)
+                Rb = dmin(Rb, (wx - xh) / wy);
+            else if (side[t] == 1)
+                Lb = dmax(Lb, (wx - xl) / wy);
+        }
+        double R = dmin(rj, Rb), L = dmax(lj, Lb);
+        double Hb = -INFINITY;
+        i64 n = 0;
+        for (i64 t = p0; t < p; t++) {
+            if (side[t] != 2)
+                continue;
+            i64 v = pc[t];
+            double wx = W[2 * v], wy = W[2 * v + 1];
+            double r_w = (wx - xh) / wy, l_w = (wx - xl) / wy;
+            if (r_w < R)
+                Hb = dmax(Hb, l_w);
+            rl[n].r = r_w;
+            rl[n].l = l_w;
+            n++;
+        }
+        double hi0 = dmax(L, Hb);
+        if (R > hi0) {
+            ct[nb] = q;
+            clo[nb] = R;
+            chi[nb] = hi0;
+            nb++;
+        }
+        if (n == 0)
+            continue;
+        sort_rl_desc(rl, n);
+        double acc = -INFINITY;              /* suf[i]: the largest l after place i */
+        for (i64 i = n - 1; i >= 0; i--) {
+            suf[i] = acc;
+            acc = dmax(acc, rl[i].l);
+        }
+        for (i64 i = 0; i < n; i++) {
+            if (i + 1 < n && rl[i + 1].r == rl[i].r)
+                continue;                    /* the last of equal r has only smaller after */
+            if (!(rl[i].r < R))
+                continue;
+            double hi = dmax(L, suf[i]);
+            if (rl[i].r > hi) {
+                ct[k + nf] = q;
+                clo[k + nf] = rl[i].r;
+                chi[k + nf] = hi;
+                nf++;
+            }
+        }
+    }
+    memmove(ct + nb, ct + k, (size_t)nf * sizeof(i64));
+    memmove(clo + nb, clo + k, (size_t)nf * sizeof(double));
+    memmove(chi + nb, chi + k, (size_t)nf * sizeof(double));
+    return nb + nf;
+}
+
 /* ------------------------------------------------------------ connecting sides ------------ */
 
 /* synth.visibility._proper_strict for one (side, edge) pair that straddles the side's line. */

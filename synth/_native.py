@@ -38,6 +38,8 @@ if _LIB is not None:
     _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 8 + [_D, _P, _P]
     _LIB.facing_upper.restype = _I
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
+    _LIB.candidates.restype = _I
+    _LIB.candidates.argtypes = [_I, _P, _P, _P, _P, _D, _I] + [_P] * 9
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -72,6 +74,26 @@ def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy,
         if n <= cap:
             return pr[:n], pc[:n]
         cap = n
+
+
+def candidates(x_lo, x_hi, j0, j1, tol: float, r, c, side, W
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`synth.safety._candidates`' answers (target row, c_lo, c_hi) from its
+    (row, vertex) pairs in row-major order and their sides (0 right, 1 left, 2 free)."""
+    k, n = len(j0), len(r)
+    xl = _f(np.broadcast_to(x_lo, (k,)))
+    xh = _f(np.broadcast_to(x_hi, (k,)))
+    a, b, W = _f(j0), _f(j1), _f(W)
+    r, c = _i(r), _i(c)
+    side = np.ascontiguousarray(side, dtype=np.int8)
+    ct = np.empty(k + n, dtype=np.int64)
+    clo, chi = np.empty(k + n), np.empty(k + n)
+    rl, suf = np.empty(2 * max(n, 1)), np.empty(max(n, 1))
+    cnt = _LIB.candidates(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
+                          tol, n, r.ctypes.data, c.ctypes.data, side.ctypes.data,
+                          W.ctypes.data, ct.ctypes.data, clo.ctypes.data, chi.ctypes.data,
+                          rl.ctypes.data, suf.ctypes.data)
+    return ct[:cnt], clo[:cnt], chi[:cnt]
 
 
 def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: float,

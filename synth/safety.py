@@ -582,6 +582,10 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     inf = np.inf
     r, c = inh
     right, left, free = _sides_of(env, e_s, t_edge[T][r], vsel[c])
+    if _native.AVAILABLE:
+        # The same expressions, row by row, as one compiled loop.
+        side = np.where(right, 0, np.where(left, 1, 2)).astype(np.int8)
+        return _native.candidates(x_lo, x_hi, j0, j1, tol, r, c, side, W)
     wy = W[c, 1]                                     # blockers lie above the line (> tol)
     xh = x_hi[r] if np.ndim(x_hi) else x_hi
     xl = x_lo[r] if np.ndim(x_lo) else x_lo
@@ -653,8 +657,10 @@ def _free_candidates(rr, ll, R, L):
     suf = np.maximum.accumulate(ls[:, ::-1], axis=1)[:, ::-1]
     suf = np.concatenate([suf[:, 1:], np.full((len(rr), 1), -np.inf)], axis=1)
     # One candidate per distinct r: at the last of blockers with equal r, whose suffix holds
-    # exactly the blockers with smaller r (an earlier one's would hold its equals' l too: a
-    # narrower interval, and one that depended on the sort's order among equals).
+    # exactly the blockers with smaller r. An earlier one's would hold its equals' l too,
+    # and a blocker's l exceeds its r (x_lo < x_hi): an empty interval, which the callers'
+    # c_lo > c_hi drops anyway; without them the answer does not depend on the order the
+    # sort leaves equal r in.
     last = np.ones(rs.shape, dtype=bool)
     last[:, :-1] = rs[:, :-1] != rs[:, 1:]
     q_f, q_c = np.nonzero(np.isfinite(rs) & (rs < R[:, None]) & last)

@@ -286,7 +286,8 @@ def test_free_candidates_are_one_per_distinct_r_whatever_the_order_of_equals():
     """A free blocker with r >= c_lo passes on the beam's right, the others on its left, so the
     candidate at c_lo = r keeps the largest l of the blockers with *smaller* r only: with
     tied r (vertices in line with the source's end, common on pixel maps) one candidate per
-    value, and the same whatever order the columns come in (brute force over the rule)."""
+    value, and the same whatever order the columns come in (brute force over the rule; l is
+    drawn freely here, though in a graph a blocker's l exceeds its r)."""
     rng = np.random.default_rng(5)
     inf = np.inf
     for _ in range(300):

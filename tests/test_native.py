@@ -17,6 +17,7 @@ import pytest
 from synth import _native
 from synth import safety as saf
 from synth import visibility as vis
+from synth.environment import Environment
 from synth.graph import _bounce_graph, _facing_upper, small_pages
 from synth.model_files import load_environment, model_names
 from synth.partitioning import partition
@@ -191,3 +192,35 @@ def test_small_pages_restores_numpy_setting():
         assert inside is False and after is True
     finally:
         _set_madvise_hugepage(before)
+
+
+def _grid_of_pillars() -> Environment:
+    """A 12 x 12 room, notched from above, with nine square pillars on a grid: many vertices
+    in line with each other (equal r among free blockers, as on pixel maps), blockers of
+    other rings and, around the notch, of the room's own."""
+    holes = [[[x, y], [x, y + 1], [x + 1, y + 1], [x + 1, y]]
+             for x in (2, 5, 9) for y in (2, 5, 9)]
+    outer = [[0, 0], [12, 0], [12, 12], [8, 12], [8, 7], [7, 7], [7, 12], [0, 12]]
+    return Environment(outer, holes=holes, name="pillars")
+
+
+@needs_native
+@pytest.mark.parametrize("name", ["pillars", "office_walls", "two_holes"])
+def test_candidates_match_the_numpy_code_from_every_source(monkeypatch, name):
+    """Every source segment's targets and candidate intervals, with the compiled candidate
+    loop and with the numpy code: the same, bit for bit, in the same order (the graph alone
+    would hide candidates that certification drops)."""
+    env = _grid_of_pillars() if name == "pillars" else load_environment(name)
+    part = partition(env)
+    e, u0 = part.seg_edge, part.seg_offset
+    u1 = u0 + part.seg_length
+    n_cand = n_multi = 0
+    for i in range(part.n_segments):
+        got, want = _both(monkeypatch, saf._arcs_from, env, int(e[i]), float(u0[i]),
+                          float(u1[i]), e, u0, u1)
+        assert np.array_equal(got[0], want[0])
+        for g, w in zip(got[1], want[1], strict=True):
+            assert g.dtype == w.dtype and np.array_equal(g, w)
+        n_cand += len(want[1][0])
+        n_multi += int((np.bincount(want[1][0]) > 1).sum()) if len(want[1][0]) else 0
+    assert n_cand > 100 and n_multi > 5            # free blockers add candidates here
