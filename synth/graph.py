@@ -730,6 +730,10 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
                                                                               copy=False)
     ci = np.repeat(src, [len(r[2][0]) for r in res])
     cj = np.concatenate([r[1][r[2][0]] for r in res] or [np.zeros(0, dtype=np.int64)])
+    # Each candidate's arc: its row of its answer's targets, placed as ai/aj place them.
+    first = np.concatenate([[0], np.cumsum([len(r[1]) for r in res])]).tolist()
+    arc_of = np.concatenate([f + r[2][0] for f, r in zip(first[:-1], res, strict=True)]
+                            or [np.zeros(0, dtype=np.int64)]).astype(np.int64, copy=False)
     clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
     chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
     clear_keys = [i * m + T[clear] for i, T, _c, clear in res if clear is not None]
@@ -745,14 +749,14 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))
-        ci, cj, lo, hi = ci[cert], cj[cert], lo[cert], hi[cert]
+        ci, cj, lo, hi, arc_of = ci[cert], cj[cert], lo[cert], hi[cert], arc_of[cert]
     else:
-        ci = cj = np.zeros(0, dtype=np.int64)
+        ci = cj = arc_of = np.zeros(0, dtype=np.int64)
         lo = hi = np.zeros(0)
     t3 = time.perf_counter()
     if arrays_out is not None:
         arrays_out.update(ai=ai, aj=aj, ci=ci, cj=cj, lo=lo, hi=hi)
-    G = graph_from_arrays(part, ai, aj, ci, cj, lo, hi)
+    G = graph_from_arrays(part, ai, aj, ci, cj, lo, hi, arc_of)
     t4 = time.perf_counter()
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
@@ -871,8 +875,9 @@ class BounceGraph(nx.DiGraph):
 
 class _Pending:
     """The arcs of a :class:`BounceGraph` whose attribute dicts are not made yet: arc k runs
-    ``ai[k] -> aj[k]`` (in the order the adjacency is filled); ``one`` (arcs, lo, hi) the arcs
-    with one interval, ``multi`` the others' interval tuples. Their sides and directions are
+    ``ai[k] -> aj[k]`` (in the order the adjacency is filled); ``one`` (arcs, lo, hi) each safe
+    arc's first interval, ``multi`` the interval tuples of the arcs with more (they take
+    those instead). Their sides and directions are
     computed when the dicts are made; ``by_source``/``by_target`` (made on first use) index
     the arcs by source and by target, in fill order."""
 
@@ -897,10 +902,12 @@ class _Pending:
         return self.ai[order[at[n] : at[n + 1]]].tolist()
 
 
-def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
+def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
     """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,
-    hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from."""
-    G = _assemble(part, ai, aj, ci, cj, lo, hi)
+    hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from.
+    ``arc_of``, when the caller knows it: the place in ``ai``/``aj`` of each interval's arc
+    (otherwise it is looked up by key)."""
+    G = _assemble(part, ai, aj, ci, cj, lo, hi, arc_of)
     # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
     # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
     nx.freeze(G)
@@ -933,7 +940,7 @@ def _positions(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
     return pos
 
 
-def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
+def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
     """The networkx graph from arc and certified-interval arrays (its arcs' dicts pending)."""
     m = part.n_segments
     # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
@@ -951,40 +958,46 @@ def _assemble(part, ai, aj, ci, cj, lo, hi) -> nx.DiGraph:
         ends = np.append(starts[1:], len(ck))
         # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
         # pair that is not an arc is dropped, as the dict lookup did).
-        pos = _positions(ai * m + aj, ck[starts])
+        if arc_of is None:
+            pos = _positions(ai * m + aj, ck[starts])
+        else:
+            pos = np.asarray(arc_of, dtype=np.int64)[order[starts]]
         hit = pos >= 0
         del ck
         lo_o, hi_o = np.asarray(lo)[order], np.asarray(hi)[order]
         del order
-        arc, s0, s1 = pos[hit], starts[hit], ends[hit]
-        del pos, starts, ends
-        one = s1 - s0 == 1                      # most arcs: one interval, nothing to sort
-        lo_1, hi_1 = lo_o[s0], hi_o[s0]         # each arc's first (its only, when one)
-        ri, rj = ci_o[s0], cj_o[s0]
-        if one.all():
-            one_iv = (arc, lo_1, hi_1)
+        if hit.all():
+            arc, s0, s1 = pos, starts, ends
         else:
-            one_iv = (arc[one], lo_1[one], hi_1[one])
-        for a, k0, k1 in zip(arc[~one].tolist(), s0[~one].tolist(), s1[~one].tolist(),
+            arc, s0, s1 = pos[hit], starts[hit], ends[hit]
+        del pos, starts, ends
+        many = np.flatnonzero(s1 - s0 > 1)      # most arcs: one interval, nothing to sort
+        lo_1, hi_1 = lo_o[s0], hi_o[s0]         # each arc's first (its only, for most)
+        ri, rj = ci_o[s0], cj_o[s0]
+        one_iv = (arc, lo_1, hi_1)              # the arcs in multi take their tuples instead
+        for a, k0, k1 in zip(arc[many].tolist(), s0[many].tolist(), s1[many].tolist(),
                              strict=True):
             pairs = list(zip(lo_o[k0:k1].tolist(), hi_o[k0:k1].tolist(), strict=True))
             multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
         # The safe arcs as rows (arc, interval), for synth.navigate.arc_table, sorted by arc:
-        # the groups already are (their key is the arc's), so each group gives its rows in
-        # place, one-interval arcs straight from the arrays (shared with one_iv when every arc
-        # has one: nothing writes either), the others from their tuples (widest first).
-        if multi:
-            counts = np.ones(len(arc), dtype=np.int64)
-            counts[~one] = [len(multi[a]) for a in arc[~one].tolist()]
-            ri, rj = np.repeat(ri, counts), np.repeat(rj, counts)
-            rlo, rhi = np.repeat(lo_1, counts), np.repeat(hi_1, counts)
-            at = np.cumsum(counts) - counts
-            for a, k in zip(arc[~one].tolist(), at[~one].tolist(), strict=True):
-                ivs = multi[a]
-                rlo[k : k + len(ivs)] = [iv[0] for iv in ivs]
-                rhi[k : k + len(ivs)] = [iv[1] for iv in ivs]
-        else:
-            rlo, rhi = lo_1, hi_1
+        # the groups already are (their key is the arc's). One-interval arcs' rows are the
+        # arrays above (shared with one_iv: nothing writes either); each arc with more puts
+        # its tuple's rows (widest first) in its place, between runs of the others.
+        rlo, rhi = lo_1, hi_1
+        if len(many):
+            cuts = [0, *many.tolist(), len(arc)]
+            cols: list[list] = [[], [], [], []]
+            for q, (a0, g) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
+                b0 = a0 if q == 0 else a0 + 1
+                for col, x in zip(cols, (ri, rj, rlo, rhi), strict=True):
+                    col.append(x[b0:g])
+                if g < len(arc):
+                    ivs = multi[int(arc[g])]
+                    cols[0].append(np.full(len(ivs), ri[g]))
+                    cols[1].append(np.full(len(ivs), rj[g]))
+                    cols[2].append(np.array([iv[0] for iv in ivs], dtype=float))
+                    cols[3].append(np.array([iv[1] for iv in ivs], dtype=float))
+            ri, rj, rlo, rhi = (np.concatenate(col) for col in cols)
         safe_rows = (ri, rj, rlo, rhi)
     else:
         safe_rows = (z, z, np.zeros(0), np.zeros(0))

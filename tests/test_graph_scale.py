@@ -807,3 +807,47 @@ def test_positions_of_keys_in_runs_match_a_dictionary(runs):
     assert np.array_equal(got, want)
     assert (got >= 0).sum() > 100 and (got < 0).sum() > 100
     assert np.array_equal(_positions(keys[:0], q), np.full(len(q), -1))
+
+
+@pytest.mark.parametrize("with_arc_of", [False, True])
+def test_assembly_of_arcs_with_several_intervals_matches_a_dictionary(with_arc_of):
+    """Arcs that carry several intervals (homotopy classes; rare in the models) assembled from
+    arrays: each arc's intervals are its candidates less the dominated ones, widest first,
+    and the safe rows (arc_table's) are each arc's intervals in arc order, whether the
+    intervals' arcs are looked up by key or given (``arc_of``, as the build gives them)."""
+    from synth.graph import _pareto, graph_from_arrays
+    from synth.partitioning import partition
+
+    env = load_environment("office")
+    arr: dict = {}
+    _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=arr)
+    part = partition(env)
+    m = part.n_segments
+    ai, aj, ci, cj, lo, hi = (arr[k] for k in ("ai", "aj", "ci", "cj", "lo", "hi"))
+    rng = np.random.default_rng(3)
+    pick = rng.choice(len(ci), 40, replace=False)      # extra intervals on 40 safe arcs
+    w = hi[pick] - lo[pick]
+    extra_lo = np.concatenate([lo[pick] + 0.25 * w, lo[pick] - 0.1, lo[pick][:10]])
+    extra_hi = np.concatenate([hi[pick] - 0.25 * w, lo[pick] + 0.2 * w, hi[pick][:10]])
+    ci2 = np.concatenate([ci, ci[pick], ci[pick], ci[pick][:10]])
+    cj2 = np.concatenate([cj, cj[pick], cj[pick], cj[pick][:10]])
+    lo2, hi2 = np.concatenate([lo, extra_lo]), np.concatenate([hi, extra_hi])
+    shuffle = rng.permutation(len(ci2))
+    ci2, cj2, lo2, hi2 = ci2[shuffle], cj2[shuffle], lo2[shuffle], hi2[shuffle]
+    where = {(a, b): k for k, (a, b) in enumerate(zip(ai.tolist(), aj.tolist(), strict=True))}
+    arc_of = np.array([where[(a, b)] for a, b in zip(ci2.tolist(), cj2.tolist(), strict=True)])
+    G = graph_from_arrays(part, ai, aj, ci2, cj2, lo2, hi2,
+                          arc_of if with_arc_of else None)
+    cands: dict = {}
+    for a, b, x, y in zip(ci2.tolist(), cj2.tolist(), lo2.tolist(), hi2.tolist(), strict=True):
+        cands.setdefault((a, b), []).append((x, y))
+    want = {k: tuple(sorted(_pareto(v), key=lambda iv: iv[0] - iv[1]))
+            for k, v in cands.items()}
+    assert sum(len(v) > 1 for v in want.values()) >= 30
+    rows = [(a, b, x, y) for (a, b) in sorted(want) for x, y in want[(a, b)]]
+    got_rows = list(zip(*(c.tolist() for c in G._safe_rows)))
+    assert got_rows == rows
+    assert G._safe_rows[0].dtype == np.int64 and G._safe_rows[2].dtype == np.float64
+    for (a, b), ivs in want.items():                   # the arcs' dicts, made on first use
+        assert G[a][b][INTERVALS] == ivs
+    assert sum(1 for *_e, d in G.edges(data=INTERVALS) if d) == len(want)
