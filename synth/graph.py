@@ -222,9 +222,8 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     j = 0
     while j < m:
         # The batch: sources j .. b-1, all on e[j], within the row budget (at least one).
-        Ps, rests, rows_n = [], [], 0
+        Ps, Pcs, rests, rows_n = [], [], [], 0
         b = j
-        Pcs = []
         while b < m and e[b] == e[j]:
             P, Pc = lower.of(b)
             rest = _rest(ctx, b) if b < m - 1 else zi
@@ -280,8 +279,8 @@ class _LowerSources:
     With the facing pairs ``up`` (CSR), every (i, j) pass 1 can see has a fixed slot in j's
     column of ``up``'s transpose (a CSR to CSC counting sort: increasing i in each column),
     so a source's answers are written into their slots at once and a target reads its
-    column; appending each (i, j) to a Python list per target took 7 of the warehouse's
-    48 s. Without ``up`` (the pre-sweep path) the lists remain.
+    column; appending each (i, j) to a Python list per target cost 0.9 s of the
+    warehouse's 37 s one-worker pass. Without ``up`` (the pre-sweep path) the lists remain.
     """
 
     def __init__(self, up, m: int):
@@ -579,6 +578,7 @@ def _certify_rows(ctx, span):
 
 
 def _certify_runs(env, cand, a: int, b: int):
+    """:func:`_certify_span` on rows ``a:b`` in runs of ``CERTIFY_ROWS``, joined."""
     cuts = list(range(a, b, CERTIFY_ROWS)) + [b]
     parts = [_certify_span(env, cand, x, y) for x, y in zip(cuts[:-1], cuts[1:], strict=True)]
     if len(parts) == 1:
@@ -725,13 +725,14 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     res = res1 + res2
     del res1, res2
     src = np.array([r[0] for r in res], dtype=np.int64)
-    ai = np.repeat(src, [len(r[1]) for r in res])
+    n_arcs = [len(r[1]) for r in res]
+    ai = np.repeat(src, n_arcs)
     aj = (np.concatenate([r[1] for r in res]) if res else np.zeros(0)).astype(np.int64,
                                                                               copy=False)
     ci = np.repeat(src, [len(r[2][0]) for r in res])
     cj = np.concatenate([r[1][r[2][0]] for r in res] or [np.zeros(0, dtype=np.int64)])
     # Each candidate's arc: its row of its answer's targets, placed as ai/aj place them.
-    first = np.concatenate([[0], np.cumsum([len(r[1]) for r in res])]).tolist()
+    first = np.concatenate([[0], np.cumsum(n_arcs)]).tolist()
     arc_of = np.concatenate([f + r[2][0] for f, r in zip(first[:-1], res, strict=True)]
                             or [np.zeros(0, dtype=np.int64)]).astype(np.int64, copy=False)
     clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
@@ -917,10 +918,11 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi, arc_of=None) -> n
 def _positions(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Where each of ``q`` (ascending) lies in ``keys`` (distinct), -1 where it is absent.
 
-    A build's arc keys are a few ascending runs (pass 1's, then pass 2's): each run is
-    searched as it is (ascending queries into an ascending run), without a sort of all of
-    them, which cost 0.6 s and one more array of the arcs' size on the warehouse; other
-    inputs (a stored graph's arrays in any order) are sorted first."""
+    For graphs rebuilt from arrays (a stored graph; the build says where its intervals'
+    arcs are). A build's arc keys are a few ascending runs (pass 1's, then pass 2's): each
+    run is searched as it is (ascending queries into an ascending run), without a sort of
+    all of them, which cost 0.6 s and one more array of the arcs' size on the warehouse;
+    keys in other orders are sorted first."""
     pos = np.full(len(q), -1, dtype=np.int64)
     if len(keys) == 0 or len(q) == 0:
         return pos

@@ -222,9 +222,10 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
     box ∩ wedge over a band (widened by ``_BOX_MARGIN`` tolerances in x and y) is a run found
     by bisection. The per-pair arithmetic is :func:`blockers`' own, element by element, so
     the answers are the same bits; only pairs that cannot pass are never computed. ``x_lo``
-    and ``x_hi`` may be per target (pieces of one edge). A table of all the pairs (the
-    build's first version) cost more than the test on the warehouse map: a few blockers a
-    row, thousands of vertices. ``bands``: :func:`_bands` of ``W``, when the caller has them.
+    and ``x_hi`` may be per target (pieces of one edge). A (targets x vertices) table, as
+    the build first kept them, cost more than the test itself on the warehouse map (a few
+    blockers a row, hundreds of vertices above the line): its one-worker pass took 37 s with
+    tables, 27 s with pairs. ``bands``: :func:`_bands` of ``W``, when the caller has them.
     """
     k = len(j0)
     x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
@@ -375,7 +376,7 @@ def _edge_frame(env: Environment, e_s: int):
     tangent, normal), the vertices above its line (ids, points in the frame) with
     their :func:`_bands`, and the edges (A -> B in the frame) with their boxes and whether
     they reach above the line. Kept for the last edge asked (the caller's runs of calls on
-    one edge pay once: about 2 s of the warehouse's one-worker build)."""
+    one edge pay once: 1.7 s of the warehouse's one-worker pass)."""
     if _LAST_FRAME[0] is env and _LAST_FRAME[1] == e_s:
         return _LAST_FRAME[2]
     tol = env.tolerance

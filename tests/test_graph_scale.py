@@ -822,7 +822,6 @@ def test_assembly_of_arcs_with_several_intervals_matches_a_dictionary(with_arc_o
     arr: dict = {}
     _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=arr)
     part = partition(env)
-    m = part.n_segments
     ai, aj, ci, cj, lo, hi = (arr[k] for k in ("ai", "aj", "ci", "cj", "lo", "hi"))
     rng = np.random.default_rng(3)
     pick = rng.choice(len(ci), 40, replace=False)      # extra intervals on 40 safe arcs
@@ -845,7 +844,7 @@ def test_assembly_of_arcs_with_several_intervals_matches_a_dictionary(with_arc_o
             for k, v in cands.items()}
     assert sum(len(v) > 1 for v in want.values()) >= 30
     rows = [(a, b, x, y) for (a, b) in sorted(want) for x, y in want[(a, b)]]
-    got_rows = list(zip(*(c.tolist() for c in G._safe_rows)))
+    got_rows = list(zip(*(c.tolist() for c in G._safe_rows), strict=True))
     assert got_rows == rows
     assert G._safe_rows[0].dtype == np.int64 and G._safe_rows[2].dtype == np.float64
     for (a, b), ivs in want.items():                   # the arcs' dicts, made on first use
