@@ -124,12 +124,11 @@ static void sort_ids(i64 *v, i64 n)
  * row's vertices ascending), at most cap of them; returns how many there are (more than cap:
  * the caller retries with room for them all). */
 i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
-                   const double *j1, double tol, double m, double far, i64 nw,
+                   const double *j1, double tol, double m, double far,
                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
                    const i64 *order, const double *sx, const double *ya, const double *yb,
                    i64 cap, i64 *pr, i64 *pc)
 {
-    (void)nw;
     i64 n_out = 0;
     for (i64 r = 0; r < k; r++) {
         double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];

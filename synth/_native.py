@@ -30,7 +30,7 @@ AVAILABLE = _LIB is not None
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 if _LIB is not None:
     _LIB.blockers_boxed.restype = _I
-    _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _D, _D, _D, _I, _P, _P, _I, _P, _P,
+    _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _D, _D, _D, _P, _P, _I, _P, _P,
                                     _P, _P, _P, _I, _P, _P]
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
@@ -67,7 +67,7 @@ def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy,
         pr = np.empty(cap, dtype=np.int64)
         pc = np.empty(cap, dtype=np.int64)
         n = _LIB.blockers_boxed(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data,
-                                b.ctypes.data, tol, m, far, len(wx), wx.ctypes.data,
+                                b.ctypes.data, tol, m, far, wx.ctypes.data,
                                 wy.ctypes.data, len(ya), band_ptr.ctypes.data,
                                 order.ctypes.data, sx.ctypes.data, ya.ctypes.data,
                                 yb.ctypes.data, cap, pr.ctypes.data, pc.ctypes.data)

@@ -108,7 +108,7 @@ def _live(env, u0, u1, src=None):
 
 
 def _pass1(ctx, i: int):
-    _part, env, e, u0, u1, _cand = ctx
+    _part, env, e, u0, u1, _up = ctx
     rest = _rest(ctx, i)
     clr: list = []
     T, cand = _arcs_from(env, int(e[i]), float(u0[i]), float(u1[i]), e[rest], u0[rest],
@@ -324,7 +324,7 @@ class _LowerSources:
 
 def _pass2(ctx, task):
     j, P, clear = task
-    _, env, e, u0, u1, _cand = ctx
+    _, env, e, u0, u1, _up = ctx
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear,
                          live=_live(env, u0[P], u1[P], (u0[j], u1[j])))
@@ -532,7 +532,7 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
     """:func:`_pass1` (``assume_visible`` False) or :func:`_pass2` (True) for consecutive
     sources on one original edge in one :func:`synth.safety._arcs_from` call, as
     :func:`_one_pass` batches them; answers per source, bit for bit those of one call each."""
-    _part, env, e, u0, u1, _cand = ctx
+    _part, env, e, u0, u1, _up = ctx
     srcs = np.asarray(srcs, dtype=np.int64)
     lens = np.array([len(r) for r in rows_per], dtype=np.int64)
     rows = np.concatenate(rows_per)

@@ -179,20 +179,12 @@ _BOX_MARGIN = 1e4
 
 
 #: Targets whose hull corners are all this many tolerances apart (and above the source's
-#: line) are culled by the beam's wedge in y bands (:func:`_blockers_boxed`); the exact test
+#: line) are culled by the beam's wedge in y bands (:func:`_blocker_pairs`); the exact test
 #: then admits only points within a thousandth of a tolerance of the hull, far inside the
 #: margin. The others keep the bounding box alone.
 _WEDGE_MIN = 1e3
 #: The y bands of the wedge cull: about this many vertices a band (at most 32 bands).
 _BAND_VERTICES = 32
-
-
-def _blockers_boxed(W, x_lo, x_hi, j0, j1, tol):
-    """:func:`blockers` as a (targets x vertices) table, from :func:`_blocker_pairs`."""
-    out = np.zeros((len(j0), len(W)), dtype=bool)
-    r, c = _blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
-    out[r, c] = True
-    return out
 
 
 def _bands(W, tol):
@@ -366,9 +358,10 @@ def _sides_of(env: Environment, src_edge: int, dst_edges: np.ndarray, vertices: 
     return right, same & ~right, ~same
 
 
-#: :func:`_edge_frame`'s last answer, with its environment and edge: the graph's passes call
-#: :func:`_arcs_from` for runs of sources on one edge.
-_LAST_FRAME: list = [None, -1, None]
+#: :func:`_edge_frame`'s last answer as one (environment, edge, frame) tuple, read and replaced
+#: whole (so builds on several threads never pair one edge's frame with another's): the
+#: graph's passes call :func:`_arcs_from` for runs of sources on one edge.
+_LAST_FRAME: list = [None]
 
 
 def _edge_frame(env: Environment, e_s: int):
@@ -377,8 +370,9 @@ def _edge_frame(env: Environment, e_s: int):
     their :func:`_bands`, and the edges (A -> B in the frame) with their boxes and whether
     they reach above the line. Kept for the last edge asked (the caller's runs of calls on
     one edge pay once: 1.7 s of the warehouse's one-worker pass)."""
-    if _LAST_FRAME[0] is env and _LAST_FRAME[1] == e_s:
-        return _LAST_FRAME[2]
+    last = _LAST_FRAME[0]
+    if last is not None and last[0] is env and last[1] == e_s:
+        return last[2]
     tol = env.tolerance
     o = env.edge_start[e_s]
     t = (env.edge_end[e_s] - o) / env.edge_length[e_s]
@@ -392,7 +386,7 @@ def _edge_frame(env: Environment, e_s: int):
     ex0, ex1 = np.minimum(A[:, 0], B[:, 0]), np.maximum(A[:, 0], B[:, 0])
     ey0 = np.minimum(A[:, 1], B[:, 1])
     frame = (o, t, nrm, vsel, W, bands, (A, B, up, ex0, ex1, ey0))
-    _LAST_FRAME[:] = [env, e_s, frame]
+    _LAST_FRAME[0] = (env, e_s, frame)
     return frame
 
 

@@ -157,7 +157,8 @@ def test_banded_blockers_equal_the_dense_test():
         W = W[W[:, 1] > 0]
         dense = np.stack([S.blockers(W, x_lo[q], x_hi[q], j0[q : q + 1], j1[q : q + 1], tol)[0]
                           for q in range(k)])
-        assert np.array_equal(S._blockers_boxed(W, x_lo, x_hi, j0, j1, tol), dense)
+        got = S._blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
+        assert all(np.array_equal(p, d) for p, d in zip(got, np.nonzero(dense), strict=True))
         hits += int(dense.sum())
     assert hits > 1000
 

@@ -225,7 +225,7 @@ def test_directly_filled_adjacency_is_what_networkx_would_build():
 def test_boxed_blockers_equal_the_dense_test():
     """Blockers evaluated only inside each hull's box are the dense test's, bit for bit,
     including points on the hull's sides, on the target's line and far outside."""
-    from synth.safety import _blockers_boxed, blockers
+    from synth.safety import _blocker_pairs, blockers
 
     rng = np.random.default_rng(12)
     tol = 1e-9
@@ -238,7 +238,8 @@ def test_boxed_blockers_equal_the_dense_test():
                        0.5 * (j0 + j1),              # on the targets
                        0.5 * (j1 + [[x_lo, 0.0]])])  # on a connecting side
         dense = blockers(W, x_lo, x_hi, j0, j1, tol)
-        assert np.array_equal(_blockers_boxed(W, x_lo, x_hi, j0, j1, tol), dense)
+        got = _blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
+        assert all(np.array_equal(p, d) for p, d in zip(got, np.nonzero(dense), strict=True))
     assert dense.any() and not dense.all()
 
 

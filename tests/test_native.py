@@ -90,12 +90,12 @@ def _both(monkeypatch, fn, *args, **kw):
 def test_blockers_match_the_numpy_cull_and_the_dense_rule(monkeypatch, seed, k, n_edges, snap):
     x_lo, x_hi, j0, j1, _A, _B, _own, _al, W = _scene(seed, k, n_edges, snap)
     tol = 1e-9
-    got, want = _both(monkeypatch, saf._blockers_boxed, W, x_lo, x_hi, j0, j1, tol)
-    assert np.array_equal(got, want)
+    got, want = _both(monkeypatch, saf._blocker_pairs, W, x_lo, x_hi, j0, j1, tol)
     dense = np.vstack([saf.blockers(W, x_lo[r], x_hi[r], j0[r:r + 1], j1[r:r + 1], tol)
                        for r in range(k)])
-    assert np.array_equal(got, dense)
-    assert got.any() and not got.all()                # the scenes do have blockers
+    for pairs in (got, want):                         # row-major, as np.nonzero orders them
+        assert all(np.array_equal(p, d) for p, d in zip(pairs, np.nonzero(dense), strict=True))
+    assert dense.any() and not dense.all()            # the scenes do have blockers
 
 
 @needs_native
