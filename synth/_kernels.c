@@ -630,6 +630,156 @@ i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double 
     return n;
 }
 
+/* ------------------------------------------------------------------ beam blockers ------- */
+
+/* One box class of synth.transition._box_pairs' kind: boxes sorted by their low x end, of
+ * width at most w; those meeting [x0, x1] have their low end in [x0 - w (widened), x1]. */
+static i64 class_start(const double *keys, i64 n, double x0, double w)
+{
+    double lo = w == 0 ? x0 : x0 - w * (1 + 1e-6) - 1e-9 * fabs(x0) - 1e-300;
+    return lower_bound(keys, n, lo);
+}
+
+/* synth.transition._vertex_fails for vertex (px, py) of the map and one beam row. */
+static int vertex_fails(double px, double py, const double *o, const double *t,
+                        const double *nr, const double *q, const double *thr, const double *j0,
+                        const double *tj, double tol)
+{
+    double rx = px - o[0], ry = py - o[1];
+    double x = rx * t[0] + ry * t[1], y = rx * nr[0] + ry * nr[1];
+    if (!(y > tol))
+        return 0;
+    static const int sides_order[4] = {1, 3, 2, 0};
+    for (int s = 0; s < 4; s++) {
+        int e = sides_order[s], f = (e + 1) % 4;
+        double dx = q[2 * f] - q[2 * e], dy = q[2 * f + 1] - q[2 * e + 1];
+        double cross = dx * (y - q[2 * e + 1]) - dy * (x - q[2 * e]);
+        if (!(cross >= thr[e]))
+            return 0;
+    }
+    double njx = -tj[1], njy = tj[0];
+    double off = (x - j0[0]) * njx + (y - j0[1]) * njy;
+    return fabs(off) > tol;
+}
+
+/* synth.transition._edge_crosses for the edge (ax, ay) -> (bx, by) of the map and side
+ * p -> p1 of one beam row (lp its length). */
+static int edge_crosses(double ax, double ay, double bx, double by, const double *o,
+                        const double *t, const double *nr, const double *p, const double *p1,
+                        double lp, double tol)
+{
+    double rx = ax - o[0], ry = ay - o[1];
+    double e0x = rx * t[0] + ry * t[1], e0y = rx * nr[0] + ry * nr[1];
+    rx = bx - o[0];
+    ry = by - o[1];
+    double e1x = rx * t[0] + ry * t[1], e1y = rx * nr[0] + ry * nr[1];
+    double dpx = p1[0] - p[0], dpy = p1[1] - p[1];
+    double d1 = (dpx * (e0y - p[1]) - dpy * (e0x - p[0])) / lp;
+    double d2 = (dpx * (e1y - p[1]) - dpy * (e1x - p[0])) / lp;
+    if (!(d1 * d2 < 0))
+        return 0;
+    double dex = e1x - e0x, dey = e1y - e0y;
+    double le = hypot(dex, dey);
+    if (!(le != le) && !(le > 1e-300)) /* np.maximum(le, 1e-300): NaN stays NaN */
+        le = 1e-300;
+    double d3 = (dex * (p[1] - e0y) - dey * (p[0] - e0x)) / le;
+    double d4 = (dex * (p1[1] - e0y) - dey * (p1[0] - e0x)) / le;
+    return (d3 * d4 < 0) && (fabs(d3) > tol) && (fabs(d4) > tol);
+}
+
+/* synth.transition._blockers_pass on its rows: ok[r] = 0 where a vertex of the map lies in
+ * row r's beam quadrilateral or an edge crosses one of its two sides (that side's corner not
+ * degenerate; the row's own source and target edges excepted), among the vertices and
+ * edges whose boxes meet the row's box. The same pairs and the same expressions, so the
+ * same answers; a row stops at its first failing pair, which becomes its witness (tried
+ * first when it comes in as one: any failing pair decides a row).
+ *
+ * Row r: box[4 r ..] = x0 x1 y0 y1 (world), geo[18 r ..] = the quadrilateral a b h_r h_l
+ * (frame), j0, tj, the frame's origin, tangent and normal; ij[2 r ..] = source and target
+ * edge; deg[2 r ..] = degenerate right and left corners. Vertices by x: vx_sorted, vorder.
+ * Edges: ncls classes, class c's edges eorder[cptr[c] : cptr[c + 1]] sorted by low x
+ * (ekeys), of width at most cw[c]; ebox[4 e ..] = x0 x1 y0 y1. S, E: the edges' ends. */
+void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
+                   const uint8_t *deg, i64 nv, const double *V, const double *vx_sorted,
+                   const i64 *vorder, i64 ncls, const i64 *cptr, const i64 *eorder,
+                   const double *ekeys, const double *cw, const double *ebox, const double *S,
+                   const double *E, double tol, i64 *witness, uint8_t *ok)
+{
+    for (i64 r = 0; r < k; r++) {
+        const double *b = box + 4 * r, *g = geo + 18 * r;
+        const double *q = g, *j0 = g + 8, *tj = g + 10, *o = g + 12, *t = g + 14,
+                     *nr = g + 16;
+        double x0 = b[0], x1 = b[1], y0 = b[2], y1 = b[3];
+        i64 si = ij[2 * r], sj = ij[2 * r + 1];
+        int dr = deg[2 * r], dl = deg[2 * r + 1];
+        double thr[4];
+        for (int e = 0; e < 4; e++) {
+            int f = (e + 1) % 4;
+            thr[e] = -tol * hypot(q[2 * f] - q[2 * e], q[2 * f + 1] - q[2 * e + 1]);
+        }
+        /* The two sides: right b -> h_r (corners 1, 2), left a -> h_l (corners 0, 3). */
+        const double *sp[2] = {q + 2, q + 0}, *sq[2] = {q + 4, q + 6};
+        int sdeg[2] = {dr, dl};
+        double slen[2];
+        for (int s = 0; s < 2; s++)
+            slen[s] = hypot(sq[s][0] - sp[s][0], sq[s][1] - sp[s][1]);
+        ok[r] = 1;
+        i64 w = witness[r];
+        if (w >= 0 && w < nv) {
+            double px = V[2 * w], py = V[2 * w + 1];
+            if (px >= x0 && px <= x1 && py >= y0 && py <= y1
+                && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
+                ok[r] = 0;
+                continue;
+            }
+        } else if (w >= nv) {
+            i64 c = (w - nv) / 2;
+            int s = (int)((w - nv) % 2);
+            const double *eb = ebox + 4 * c;
+            if (eb[1] >= x0 && eb[0] <= x1 && eb[3] >= y0 && eb[2] <= y1 && c != si
+                && c != sj && !sdeg[s]
+                && edge_crosses(S[2 * c], S[2 * c + 1], E[2 * c], E[2 * c + 1], o, t, nr,
+                                sp[s], sq[s], slen[s], tol)) {
+                ok[r] = 0;
+                continue;
+            }
+        }
+        /* Vertices in the box (an exact range of x, then y). */
+        for (i64 p = lower_bound(vx_sorted, nv, x0); p < nv && vx_sorted[p] <= x1; p++) {
+            i64 v = vorder[p];
+            double px = V[2 * v], py = V[2 * v + 1];
+            if (py >= y0 && py <= y1 && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
+                ok[r] = 0;
+                witness[r] = v;
+                break;
+            }
+        }
+        if (!ok[r] || (dr && dl))
+            continue;
+        for (i64 c0 = 0; c0 < ncls && ok[r]; c0++) {
+            i64 a = cptr[c0], n = cptr[c0 + 1] - a;
+            for (i64 p = class_start(ekeys + a, n, x0, cw[c0]); p < n && ekeys[a + p] <= x1;
+                 p++) {
+                i64 c = eorder[a + p];
+                const double *eb = ebox + 4 * c;
+                if (!(eb[1] >= x0 && eb[3] >= y0 && eb[2] <= y1) || c == si || c == sj)
+                    continue;
+                for (int s = 0; s < 2; s++) {
+                    if (!sdeg[s] && edge_crosses(S[2 * c], S[2 * c + 1], E[2 * c],
+                                                 E[2 * c + 1], o, t, nr, sp[s], sq[s],
+                                                 slen[s], tol)) {
+                        ok[r] = 0;
+                        witness[r] = nv + 2 * c + s;
+                        break;
+                    }
+                }
+                if (!ok[r])
+                    break;
+            }
+        }
+    }
+}
+
 /* A module for the import system to find (the functions above are called through ctypes). */
 static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
                                             "Compiled per-pair loops (see synth._native).", -1,

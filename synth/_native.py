@@ -40,6 +40,9 @@ if _LIB is not None:
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
     _LIB.candidates.restype = _I
     _LIB.candidates.argtypes = [_I, _P, _P, _P, _P, _D, _I] + [_P] * 9
+    _LIB.beam_blockers.restype = None
+    _LIB.beam_blockers.argtypes = ([_I] + [_P] * 4 + [_I] + [_P] * 3 + [_I] + [_P] * 7
+                                   + [_D, _P, _P])
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -168,3 +171,49 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed) -
                         *(x.ctypes.data for x in v), cv.ctypes.data, tol,
                         None if al is None else al.ctypes.data, keep.ctypes.data)
     return keep
+
+
+class EdgeClasses:
+    """A map's vertices sorted by x and its edges in width classes sorted by low x (as
+    :func:`synth.transition._box_pairs` makes them), for :func:`beam_blockers`: made once
+    per environment."""
+
+    def __init__(self, V, S, E):
+        self.V, self.S, self.E = _f(V), _f(S), _f(E)
+        self.vorder = _i(np.argsort(self.V[:, 0], kind="stable"))
+        self.vx = _f(self.V[self.vorder, 0])
+        ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+        ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+        self.ebox = _f(np.column_stack([ex0, ex1, ey0, ey1]))
+        ext = ex1 - ex0
+        widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
+        level = np.searchsorted(widths, ext, side="left")       # ext <= widths[level]
+        order = [np.flatnonzero(level == k) for k in range(len(widths))]
+        order = [o[np.argsort(ex0[o], kind="stable")] for o in order]
+        self.cptr = _i(np.concatenate([[0], np.cumsum([len(o) for o in order])]))
+        self.eorder = _i(np.concatenate(order))
+        self.ekeys = _f(ex0[self.eorder])
+        self.cw = _f(widths)
+
+
+def beam_blockers(box, geo, ij, deg, classes: EdgeClasses, tol: float, witness
+                  ) -> np.ndarray:
+    """:func:`synth.transition._blockers_pass`' answers on its live rows (bool), given each
+    row's box (x0 x1 y0 y1), geometry (the quadrilateral, j0, tj, the frame's origin,
+    tangent and normal: 18 numbers), source and target edges and degenerate corners.
+    ``witness`` (int64, contiguous) is read and updated in place."""
+    k = len(box)
+    ok = np.ones(k, dtype=bool)
+    if k == 0:
+        return ok
+    box, geo, ij = _f(box), _f(geo), _i(ij)
+    deg = np.ascontiguousarray(deg, dtype=bool)
+    c = classes
+    assert witness.dtype == np.int64 and witness.flags.c_contiguous
+    _LIB.beam_blockers(k, box.ctypes.data, geo.ctypes.data, ij.ctypes.data, deg.ctypes.data,
+                       len(c.V), c.V.ctypes.data, c.vx.ctypes.data, c.vorder.ctypes.data,
+                       len(c.cw), c.cptr.ctypes.data, c.eorder.ctypes.data,
+                       c.ekeys.ctypes.data, c.cw.ctypes.data, c.ebox.ctypes.data,
+                       c.S.ctypes.data, c.E.ctypes.data, tol, witness.ctypes.data,
+                       ok.ctypes.data)
+    return ok

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth import _native
 from synth.clearance import _limit, clearance_ok, inset, segment_distance
 
 __all__ = [
@@ -347,6 +348,15 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
     if len(live) == 0:
         return ok
     x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
+    if _native.AVAILABLE:
+        geo = np.concatenate([quad[live].reshape(-1, 8), j0[live], tj[live], f.origin[live],
+                              f.tangent[live], f.normal[live]], axis=1)
+        w = np.ascontiguousarray(witness[live])
+        ok[live] = _native.beam_blockers(
+            np.column_stack([x0, x1, y0, y1]), geo, np.column_stack([i[live], j[live]]),
+            np.column_stack([deg_r[live], deg_l[live]]), _edge_classes(env), tol, w)
+        witness[live] = w
+        return ok
     V, S, E = env.vertices, env.edge_start, env.edge_end
     nv = len(V)
     ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
@@ -394,6 +404,21 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
             ok[rr[hit]] = False
             witness[rr[hit]] = nv + 2 * cc[hit] + side
     return ok
+
+
+#: :func:`_edge_classes`' last answer, (environment, classes), read and replaced whole.
+_LAST_CLASSES: list = [None]
+
+
+def _edge_classes(env) -> _native.EdgeClasses:
+    """The environment's vertices and edges sorted for the compiled blocker pass (kept
+    for the last environment asked: certification calls the pass batch by batch)."""
+    last = _LAST_CLASSES[0]
+    if last is not None and last[0] is env:
+        return last[1]
+    classes = _native.EdgeClasses(env.vertices, env.edge_start, env.edge_end)
+    _LAST_CLASSES[0] = (env, classes)
+    return classes
 
 
 def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache=None) -> np.ndarray:

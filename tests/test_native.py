@@ -224,3 +224,36 @@ def test_candidates_match_the_numpy_code_from_every_source(monkeypatch, name):
         n_cand += len(want[1][0])
         n_multi += int((np.bincount(want[1][0]) > 1).sum()) if len(want[1][0]) else 0
     assert n_cand > 100 and n_multi > 5            # free blockers add candidates here
+
+
+@needs_native
+@pytest.mark.parametrize("name", ["two_holes", "office", "pillars", "star"])
+def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
+    """Random beams with random witnesses (any vertex, any edge and side, the beam's own
+    target edge, none) through the beam test's blocker pass, compiled and in numpy: the
+    same answers; and the witnesses each returns, given back with narrower actions (the
+    certification's retries), the same answers again. Each failed row has a witness."""
+    from synth.generate import random_star
+    from synth.transition import _beam_test, beam_is_safe
+    from test_certify_batched import _random_beams
+
+    env = {"pillars": _grid_of_pillars,
+           "star": lambda: random_star(40, seed=5, irregularity=0.5, spikiness=0.4)}.get(
+        name, lambda: load_environment(name))()
+    rng = np.random.default_rng(3)
+    K = 20000
+    src, dst, lo, hi = _random_beams(env, rng, K)
+    nv = len(env.vertices)
+    wit = rng.integers(-1, nv + 2 * env.n_edges, K)
+    own = rng.random(K) < 0.1
+    wit[own] = nv + 2 * dst[0][own] + rng.integers(0, 2, own.sum())
+    (got, back), (want, back_np) = _both(monkeypatch, _beam_test, env, src, dst, lo, hi,
+                                         witness=wit)
+    assert np.array_equal(got, want)
+    narrow = [_beam_test(env, src, dst, lo + 1e-4, hi - 1e-4, witness=b)[0]
+              for b in (back, back_np)]
+    assert np.array_equal(narrow[0], narrow[1])
+    corners = beam_is_safe(env, src, dst, lo, hi, blockers=False)
+    failed = corners & ~want
+    assert want.sum() > 50 and failed.sum() > 20                # blockers decided some
+    assert (back[failed] >= 0).all() and (back_np[failed] >= 0).all()
