@@ -593,6 +593,166 @@ void relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *
 #undef SIDE
 }
 
+/* ------------------------------------------------------------------ sampled visibility -- */
+
+/* numpy's minimum and maximum: a NaN on either side is the answer. */
+static double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
+static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Sort a short run of doubles ascending (no NaNs; insertion sort, qsort past a few dozen). */
+static void sort_doubles(double *v, i64 n)
+{
+    if (n > 32) {
+        qsort(v, (size_t)n, sizeof(double), cmp_double);
+        return;
+    }
+    for (i64 i = 1; i < n; i++) {
+        double x = v[i];
+        i64 j = i - 1;
+        while (j >= 0 && v[j] > x) {
+            v[j + 1] = v[j];
+            j--;
+        }
+        v[j + 1] = x;
+    }
+}
+
+/* synth.visibility._visibility_sampled's sample points: per target row, the events (where
+ * the lines from each end of j through each vertex of its hull meet the source, kept strictly
+ * inside it) in increasing order between x_lo and x_hi, and the midpoint of every interval
+ * between consecutive knots wider than tol (the first interval when none is). (pr, pc): the
+ * (row, vertex) pairs, row-major; buf has room for 2 np_ events. Writes the samples' rows
+ * and positions (room for 2 np_ + k); returns how many there are. */
+i64 sample_points(i64 k, i64 np_, const i64 *pr, const i64 *pc, const double *W,
+                  const double *j0, const double *j1, const double *x_lo, const double *x_hi,
+                  double tol, double *buf, i64 *st, double *xs)
+{
+    i64 n = 0, p = 0;
+    for (i64 r = 0; r < k; r++) {
+        i64 ne = 0;
+        double xl = x_lo[r], xh = x_hi[r];
+        for (; p < np_ && pr[p] == r; p++) {
+            double wx = W[2 * pc[p]], wy = W[2 * pc[p] + 1];
+            for (int s = 0; s < 2; s++) {
+                const double *J = s ? j1 + 2 * r : j0 + 2 * r;
+                double jx = J[0], jy = J[1];
+                double xc = jx + (wx - jx) * jy / (jy - wy);
+                if ((wy < jy - tol) && (xc > xl + tol) && (xc < xh - tol))
+                    buf[ne++] = xc;
+            }
+        }
+        sort_doubles(buf, ne);
+        i64 first = n;
+        for (i64 i = 0; i <= ne; i++) {
+            double a = i == 0 ? xl : buf[i - 1], b = i == ne ? xh : buf[i];
+            if (b - a > tol) {
+                st[n] = r;
+                xs[n++] = 0.5 * (a + b);
+            }
+        }
+        if (n == first) {
+            double b = ne ? buf[0] : xh;
+            st[n] = r;
+            xs[n++] = 0.5 * (xl + b);
+        }
+    }
+    return n;
+}
+
+/* numpy's clip of _visible_from for one edge a -> b by the values fa, fb (keep f >= 0). */
+static int clip_by(double *ax, double *ay, double *bx, double *by, double fa, double fb)
+{
+    double tt = fa != fb ? fa / (fa - fb) : 0.0;
+    double px = *ax + tt * (*bx - *ax), py = *ay + tt * (*by - *ay);
+    int both_out = (fa < 0) && (fb < 0);
+    if (fa < 0) {
+        *ax = px;
+        *ay = py;
+    }
+    if (fb < 0) {
+        *bx = px;
+        *by = py;
+    }
+    return !both_out;
+}
+
+/* synth.visibility._visible_from's clipping: every (sample, edge) pair of the edges kept for
+ * the sample's row (eid[eptr[r] : eptr[r + 1]]), the edge clipped to y >= 0 and to the near
+ * side of j's line, the pairs left with something written: the clipped ends' y and x minus
+ * the sample's x (the arguments of the angles, which numpy computes). ptr (S + 1) gets each
+ * sample's range of pairs; returns how many pairs there are (room for sum of the rows'). */
+i64 sample_clip(i64 S, const i64 *st, const double *xs, const double *j0, const double *j1,
+                const i64 *eptr, const i64 *eid, const double *A, const double *B, i64 *ptr,
+                double *ay_out, double *ax_out, double *by_out, double *bx_out)
+{
+    i64 n = 0;
+    for (i64 s = 0; s < S; s++) {
+        i64 r = st[s];
+        double px = xs[s];
+        double j0x = j0[2 * r], j0y = j0[2 * r + 1];
+        double dx = j1[2 * r] - j0x, dy = j1[2 * r + 1] - j0y;
+        ptr[s] = n;
+        for (i64 q = eptr[r]; q < eptr[r + 1]; q++) {
+            i64 e = eid[q];
+            double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+            int k1 = clip_by(&ax, &ay, &bx, &by, ay, by);
+            double ga = dx * (ay - j0y) - dy * (ax - j0x);
+            double gb = dx * (by - j0y) - dy * (bx - j0x);
+            int k2 = clip_by(&ax, &ay, &bx, &by, ga, gb);
+            if (!(k1 && k2))
+                continue;
+            ay_out[n] = ay;
+            ax_out[n] = ax - px;
+            by_out[n] = by;
+            bx_out[n] = bx - px;
+            n++;
+        }
+    }
+    ptr[S] = n;
+    return n;
+}
+
+/* The rest of _visible_from per sample: the angular intervals [max(min(ta, tb), th_s),
+ * min(max(ta, tb), th_e)] of its pairs that are not empty, by their low ends, and whether
+ * some gap wider than eps is left between th_s and th_e. work has room for 2 of the widest
+ * sample's pairs. */
+void sample_gaps(i64 S, const i64 *ptr, const double *ta, const double *tb, const double *th_s,
+                 const double *th_e, double eps, double *work, uint8_t *vis)
+{
+    for (i64 s = 0; s < S; s++) {
+        double ts = th_s[s], te = th_e[s];
+        i64 n = 0;
+        for (i64 q = ptr[s]; q < ptr[s + 1]; q++) {
+            double lo = np_max(np_min(ta[q], tb[q]), ts);
+            double hi = np_min(np_max(ta[q], tb[q]), te);
+            if (hi > lo) {
+                work[2 * n] = lo;
+                work[2 * n + 1] = hi;
+                n++;
+            }
+        }
+        if (n > 1)
+            qsort(work, (size_t)n, 2 * sizeof(double), cmp_double);
+        int gap = 0;
+        double reach = -INFINITY;
+        for (i64 q = 0; q < n; q++) {
+            double before = q == 0 ? ts : np_max(reach, ts);
+            if (work[2 * q] > before + eps && isfinite(work[2 * q]))
+                gap = 1;
+            reach = np_max(reach, work[2 * q + 1]);
+        }
+        if (np_max(reach, ts) < te - eps)
+            gap = 1;
+        vis[s] = (uint8_t)(gap && (te > ts + eps));
+    }
+}
+
 /* ------------------------------------------------------------------ facing pairs ---------- */
 
 /* synth.graph._facing_upper's test on the pairs i < j of one CSR matrix (sorted rows, int32

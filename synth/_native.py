@@ -43,6 +43,12 @@ if _LIB is not None:
     _LIB.beam_blockers.restype = None
     _LIB.beam_blockers.argtypes = ([_I] + [_P] * 4 + [_I] + [_P] * 3 + [_I] + [_P] * 7
                                    + [_D, _P, _P])
+    _LIB.sample_points.restype = _I
+    _LIB.sample_points.argtypes = [_I, _I] + [_P] * 7 + [_D] + [_P] * 3
+    _LIB.sample_clip.restype = _I
+    _LIB.sample_clip.argtypes = [_I] + [_P] * 13
+    _LIB.sample_gaps.restype = None
+    _LIB.sample_gaps.argtypes = [_I] + [_P] * 5 + [_D, _P, _P]
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -217,3 +223,47 @@ def beam_blockers(box, geo, ij, deg, classes: EdgeClasses, tol: float, witness
                        c.S.ctypes.data, c.E.ctypes.data, tol, witness.ctypes.data,
                        ok.ctypes.data)
     return ok
+
+
+def sample_points(pairs, W, j0, j1, x_lo, x_hi, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`synth.visibility._visibility_sampled`'s samples (row, position on the
+    source), rows ascending, each row's positions ascending, from its (row, vertex) pairs
+    in row-major order."""
+    k = len(j0)
+    pr, pc = _i(pairs[0]), _i(pairs[1])
+    W, a, b, xl, xh = _f(W), _f(j0), _f(j1), _f(x_lo), _f(x_hi)
+    cap = 2 * len(pr) + k
+    buf = np.empty(max(2 * len(pr), 1))
+    st, xs = np.empty(cap, dtype=np.int64), np.empty(cap)
+    n = _LIB.sample_points(k, len(pr), pr.ctypes.data, pc.ctypes.data, W.ctypes.data,
+                           a.ctypes.data, b.ctypes.data, xl.ctypes.data, xh.ctypes.data, tol,
+                           buf.ctypes.data, st.ctypes.data, xs.ctypes.data)
+    return st[:n], xs[:n]
+
+
+def sample_clip(st, xs, j0, j1, eptr, eid, A, B):
+    """:func:`synth.visibility._visible_from`'s clipped (sample, edge) pairs: each sample's
+    range ``ptr`` of pairs and their clipped ends (y, and x minus the sample's x)."""
+    S = len(st)
+    st, xs, eptr, eid = _i(st), _f(xs), _i(eptr), _i(eid)
+    a, b, A, B = _f(j0), _f(j1), _f(A), _f(B)
+    cap = max(int((eptr[st + 1] - eptr[st]).sum()), 1)
+    ptr = np.empty(S + 1, dtype=np.int64)
+    out = [np.empty(cap) for _ in range(4)]
+    n = _LIB.sample_clip(S, st.ctypes.data, xs.ctypes.data, a.ctypes.data, b.ctypes.data,
+                         eptr.ctypes.data, eid.ctypes.data, A.ctypes.data, B.ctypes.data,
+                         ptr.ctypes.data, *(o.ctypes.data for o in out))
+    return (ptr, *(o[:n] for o in out))
+
+
+def sample_gaps(ptr, ta, tb, th_s, th_e, eps: float) -> np.ndarray:
+    """:func:`synth.visibility._visible_from`'s answers per sample from its pairs' angles
+    (``ptr``: each sample's range of pairs)."""
+    S = len(ptr) - 1
+    ptr, ta, tb, th_s, th_e = _i(ptr), _f(ta), _f(tb), _f(th_s), _f(th_e)
+    widest = int(np.diff(ptr).max()) if S else 0
+    work = np.empty(2 * max(widest, 1))
+    vis = np.zeros(S, dtype=bool)
+    _LIB.sample_gaps(S, ptr.ctypes.data, ta.ctypes.data, tb.ctypes.data, th_s.ctypes.data,
+                     th_e.ctypes.data, eps, work.ctypes.data, vis.ctypes.data)
+    return vis

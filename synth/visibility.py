@@ -991,6 +991,9 @@ def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allowed=None
     ``inh``: the (target, vertex) pairs of the vertices in each hull, row-major; ``x_lo``,
     ``x_hi`` are per target; ``allowed`` (k, e), when given, masks the edges."""
     k = len(j0)
+    if _native.AVAILABLE:
+        return _visibility_sampled_native(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol,
+                                          allowed)
     xl, xh = x_lo[:, None], x_hi[:, None]
     # The events: where the lines from each end of j through each vertex in its hull meet
     # the source, per pair (the expressions of a targets x vertices table, element by
@@ -1023,6 +1026,26 @@ def _visibility_sampled(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allowed=None
     vis = _visible_from(xs, j0[st], j1[st], Ar[st], Br[st], ok[st], tol)
     seen = np.zeros(k, dtype=bool)
     np.logical_or.at(seen, st, vis)
+    return seen
+
+
+def _visibility_sampled_native(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allowed):
+    """:func:`_visibility_sampled` by the compiled loops: the same samples, the same edges
+    kept per row (in edge order, unpadded), the same clipping and the same angles (numpy's
+    arctan2, whose bits libm's need not have), then each sample's gaps."""
+    k = len(j0)
+    st, xs = _native.sample_points(inh, W, j0, j1, x_lo, x_hi, tol)
+    convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
+    er, eid = np.nonzero(_native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol,
+                                                allowed))
+    eptr = np.concatenate([[0], np.cumsum(np.bincount(er, minlength=k))])
+    ptr, ay, ax, by, bx = _native.sample_clip(st, xs, j0, j1, eptr, eid, A, B)
+    ta = np.arctan2(np.maximum(ay, 0.0), ax)
+    tb = np.arctan2(np.maximum(by, 0.0), bx)
+    th_s = np.arctan2(j0[st, 1], j0[st, 0] - xs)
+    th_e = np.arctan2(j1[st, 1], j1[st, 0] - xs)
+    seen = np.zeros(k, dtype=bool)
+    seen[st[_native.sample_gaps(ptr, ta, tb, th_s, th_e, _ANG_EPS)]] = True
     return seen
 
 

@@ -140,6 +140,19 @@ def test_sightlines_match_the_dense_test(monkeypatch, seed, k, n_edges, snap, fg
 
 @needs_native
 @pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
+def test_sampled_visibility_matches_the_numpy_test(monkeypatch, seed, k, n_edges, snap):
+    x_lo, x_hi, j0, j1, A, B, own, allowed, W = _scene(seed, k, n_edges, snap)
+    tol = 1e-9
+    inh = saf._blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
+    for al in (None, allowed):
+        got, want = _both(monkeypatch, vis._visibility_sampled, W, A, B, own, j0, j1, inh,
+                          x_lo, x_hi, tol, al)
+        assert np.array_equal(got, want)
+        assert want.any() and not want.all()          # the scenes do hide some targets
+
+
+@needs_native
+@pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
 def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap):
     x_lo, x_hi, j0, j1, A, B, own, allowed, _W = _scene(seed, k, n_edges, snap)
     for al in (None, allowed):
