@@ -246,9 +246,10 @@ def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
     target edge, none) through the beam test's blocker pass, compiled and in numpy: the
     same answers; and the witnesses each returns, given back with narrower actions (the
     certification's retries), the same answers again. Each failed row has a witness."""
+    from test_certify_batched import _random_beams
+
     from synth.generate import random_star
     from synth.transition import _beam_test, beam_is_safe
-    from test_certify_batched import _random_beams
 
     env = {"pillars": _grid_of_pillars,
            "star": lambda: random_star(40, seed=5, irregularity=0.5, spikiness=0.4)}.get(
