@@ -44,7 +44,7 @@ from synth.environment import Environment
 from synth.errors import InvalidQueryError
 from synth.graph_size import SAMPLE_MIN_SEGMENTS, check_size, estimate_arcs
 from synth.partitioning import Partition, partition
-from synth.safety import _arcs_from, _certify, _pareto
+from synth.safety import _arcs_from, _certify, _pareto, _piece_ends
 from synth.visibility import candidate_pairs, facing
 
 __all__ = [
@@ -214,6 +214,7 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     """
     _part, env, e, u0, u1, up = ctx
     lower = _LowerSources(up, m)
+    P0, P1 = _piece_ends(env, e, u0, u1)            # every segment's ends, once
     res1, res2 = [], []
     step = max(1, m // 50)
     t0 = time.perf_counter()
@@ -248,7 +249,8 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         T, (ct, clo, chi) = _arcs_from(env, int(e[j]), x0, x1, e[rows], u0[rows], u1[rows],
                                        known=known, known_clear=kc, clear_out=clr,
                                        src=sid if len(srcs) > 1 else None,
-                                       live=_live(env, u0[rows], u1[rows], (x0, x1)))
+                                       live=_live(env, u0[rows], u1[rows], (x0, x1)),
+                                       ends=(P0[rows], P1[rows]))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
         for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
                 zip(srcs, Ps, rests, strict=True),

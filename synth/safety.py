@@ -390,11 +390,19 @@ def _edge_frame(env: Environment, e_s: int):
     return frame
 
 
+def _piece_ends(env: Environment, edge: np.ndarray, u0: np.ndarray, u1: np.ndarray):
+    """World end points (P0, P1), each (n, 2), of the pieces [u0, u1] of edges ``edge``
+    (row by row: a row's bits are the same in any batch)."""
+    te = (env.edge_end[edge] - env.edge_start[edge]) / env.edge_length[edge][:, None]
+    return (env.edge_start[edge] + te * u0[:, None], env.edge_start[edge] + te * u1[:, None])
+
+
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
                known_clear: np.ndarray | None = None, known: np.ndarray | None = None,
-               src: np.ndarray | None = None, live: np.ndarray | None = None):
+               src: np.ndarray | None = None, live: np.ndarray | None = None,
+               ends: tuple | None = None):
     """Visible target pieces of a source piece, with safe-interval candidates.
 
     The source is the piece [x_lo, x_hi] (arc lengths) of original edge ``e_s``; the targets
@@ -419,6 +427,9 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     ``live`` (per target row) limits the candidates to its rows (the graph's: the pairs
     whose two segments are long enough to carry an interval at the clearance); each row's
     candidates are what they are without it, in the same order.
+
+    ``ends``: the targets' world end points, :func:`_piece_ends` of the target rows, when
+    the caller has them (the graph's passes make them once per segment).
     """
     tol = env.tolerance
     n = len(t_edge)
@@ -430,9 +441,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     else:
         bounds = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
     o, t, nrm, vsel, W, bands, edges_up = _edge_frame(env, e_s)
-    te = (env.edge_end[t_edge] - env.edge_start[t_edge]) / env.edge_length[t_edge][:, None]
-    P0 = env.edge_start[t_edge] + te * t_u0[:, None]
-    P1 = env.edge_start[t_edge] + te * t_u1[:, None]
+    P0, P1 = _piece_ends(env, t_edge, t_u0, t_u1) if ends is None else ends
     # BLAS products (the @ of _local) can differ in the last bit with a row's place in the
     # batch: each source's known and tested targets are transformed as separate batches, as
     # the separate calls of the two passes did, so the bits do not change.
