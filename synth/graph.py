@@ -250,7 +250,7 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
                                        known=known, known_clear=kc, clear_out=clr,
                                        src=sid if len(srcs) > 1 else None,
                                        live=_live(env, u0[rows], u1[rows], (x0, x1)),
-                                       ends=(P0[rows], P1[rows]))
+                                       ends=(P0.take(rows, axis=0), P1.take(rows, axis=0)))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
         for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
                 zip(srcs, Ps, rests, strict=True),

@@ -379,9 +379,9 @@ def _edge_frame(env: Environment, e_s: int):
     nrm = np.array([-t[1], t[0]])
     V = _local(o, t, nrm, env.vertices)            # (n, 2) original vertices
     vsel = np.nonzero(V[:, 1] > tol)[0]
-    W = V[vsel]
+    W = V.take(vsel, axis=0)
     bands = _bands(W, tol) if len(W) else None
-    A, B = V, V[env.edge_next]                     # edge k runs from vertex k to its next
+    A, B = V, V.take(env.edge_next, axis=0)        # edge k runs from vertex k to its next
     up = (np.maximum(A[:, 1], B[:, 1]) > tol)
     ex0, ex1 = np.minimum(A[:, 0], B[:, 0]), np.maximum(A[:, 0], B[:, 0])
     ey0 = np.minimum(A[:, 1], B[:, 1])
@@ -390,11 +390,24 @@ def _edge_frame(env: Environment, e_s: int):
     return frame
 
 
+def _as_slice(idx: np.ndarray):
+    """``idx`` (ascending, not empty) as a slice when it is a run of consecutive ints:
+    a view where a gather would copy (and an (n, 2) gather or scatter by an index array is
+    ten times slower than either).
+
+    >>> _as_slice(np.array([3, 4, 5])), _as_slice(np.array([3, 5])).tolist()
+    (slice(3, 6, None), [3, 5])
+    """
+    a, b = int(idx[0]), int(idx[-1])
+    return slice(a, b + 1) if b - a == len(idx) - 1 else idx
+
+
 def _piece_ends(env: Environment, edge: np.ndarray, u0: np.ndarray, u1: np.ndarray):
     """World end points (P0, P1), each (n, 2), of the pieces [u0, u1] of edges ``edge``
     (row by row: a row's bits are the same in any batch)."""
-    te = (env.edge_end[edge] - env.edge_start[edge]) / env.edge_length[edge][:, None]
-    return (env.edge_start[edge] + te * u0[:, None], env.edge_start[edge] + te * u1[:, None])
+    S, E = env.edge_start.take(edge, axis=0), env.edge_end.take(edge, axis=0)
+    te = (E - S) / env.edge_length[edge][:, None]
+    return S + te * u0[:, None], S + te * u1[:, None]
 
 
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
@@ -451,7 +464,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
             groups = (slice(b0, b1),)
         else:
             kn = known[b0:b1]
-            groups = tuple(b0 + np.flatnonzero(g) for g in (kn, ~kn) if g.any())
+            groups = tuple(_as_slice(b0 + np.flatnonzero(g)) for g in (kn, ~kn) if g.any())
         for g in groups:
             J0[g] = _local(o, t, nrm, P0[g])
             J1[g] = _local(o, t, nrm, P1[g])
@@ -479,10 +492,11 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     tb = np.searchsorted(T, bounds)                 # each source's range of T
     xl, xh = x_lo[T], x_hi[T]
     # Only vertices above s's line can block: cull the rest once per source (about half).
-    j0, j1 = J0[T], J1[T]
+    j0, j1 = J0.take(T, axis=0), J1.take(T, axis=0)   # take: 10x faster than J0[T] on (n, 2)
     # The blockers as (row, vertex) pairs in row-major order: ``inh``.
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
-    br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0[rows], j1[rows], tol, bands)
+    br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0.take(rows, axis=0),
+                            j1.take(rows, axis=0), tol, bands)
     br = rows[br]
     # A vertex that blocks no target plays no further part (every later use of W is through
     # inh): dropping it here narrows every (targets x vertices) table that follows.
@@ -495,7 +509,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         used_src.append(u)
     used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
     if not used.all():
-        W, vsel, bc = W[used], vsel[used], (np.cumsum(used) - 1)[bc]
+        W, vsel, bc = W.compress(used, axis=0), vsel[used], (np.cumsum(used) - 1)[bc]
         used_src = [u[used] for u in used_src]
     inh = (br, bc)
     if assume_visible:
@@ -505,7 +519,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     else:
         test = np.nonzero(~known[T])[0]
     if len(test):
-        tj0, tj1 = j0[test], j1[test]
+        tj0, tj1 = j0.take(test, axis=0), j1.take(test, axis=0)
         # Only edges reaching above s's line can block, and only those whose bounding box
         # meets some tested hull's of the same source (with a margin far above the rounding
         # of the crossing tests): any other can neither cross a hull side nor cover a
@@ -533,7 +547,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
             esel = np.nonzero(np.logical_or.reduce(nears))[0]
             per = np.stack([nr[esel] for nr in nears])
             allowed = per[np.repeat(np.arange(len(nears)), np.diff(tt))]
-        A, B = A[esel], B[esel]
+        A, B = A.take(esel, axis=0), B.take(esel, axis=0)
         emap = np.full(env.n_edges, -1)
         emap[esel] = np.arange(len(esel))
         seen_t, clear_t = visible_targets(xl[test], xh[test], tj0, tj1, A, B,
@@ -546,7 +560,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         clear[test] = clear_t
         kept = np.cumsum(np.concatenate([[0], seen]))[tb]      # new source ranges of T
         inh = _pair_rows(inh, np.flatnonzero(seen), len(T))
-        T, j0, j1, xl, xh = T[seen], j0[seen], j1[seen], xl[seen], xh[seen]
+        T, xl, xh = T[seen], xl[seen], xh[seen]
+        j0, j1 = j0.compress(seen, axis=0), j1.compress(seen, axis=0)
         tb = kept
         if clear_out is not None:
             clear_out.append(clear[seen])
@@ -565,9 +580,9 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         if len(used_src) == 1:
             Wq, vq = W, vsel
         else:
-            Wq, vq, iq = W[u], vsel[u], (iq[0], (np.cumsum(u) - 1)[iq[1]])
-        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], Wq, vq, j0[rk],
-                                   j1[rk], iq, tol)
+            Wq, vq, iq = W.compress(u, axis=0), vsel[u], (iq[0], (np.cumsum(u) - 1)[iq[1]])
+        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], Wq, vq,
+                                   j0.take(rk, axis=0), j1.take(rk, axis=0), iq, tol)
         parts.append((rk[ct], clo, chi))
     if not parts:
         return T, empty

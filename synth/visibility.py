@@ -138,7 +138,10 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
 
     def al(r):  # the allowed edges of rows r
-        return None if allowed is None else allowed[r]
+        return None if allowed is None else allowed.take(r, axis=0)
+
+    def rows_of(P, r):  # P[r] for (k, 2) P: take is ten times faster
+        return P.take(r, axis=0)
     seen = np.zeros(k, dtype=bool)
     clear = np.zeros(k, dtype=bool)
     todo = np.ones(k, dtype=bool)
@@ -146,8 +149,8 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     has[inh[0]] = True
     empty = np.nonzero(~has)[0]
     if len(empty):
-        blocked, clr = _sides_crossed(A, B, own[empty], x_lo[empty], x_hi[empty], j0[empty],
-                                      j1[empty], tol, al(empty))
+        blocked, clr = _sides_crossed(A, B, own[empty], x_lo[empty], x_hi[empty],
+                                      rows_of(j0, empty), rows_of(j1, empty), tol, al(empty))
         clear[empty[clr]] = seen[empty[clr]] = True
         todo[empty[clr | blocked]] = False
     rows = np.nonzero(todo)[0]
@@ -155,8 +158,8 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
         # Most sampled targets are visible, and one wide-open sightline proves it: the sampled
         # test (several sorts of angular intervals per target) is left to the rest.
         for f, g in _SIGHTLINES:
-            sure = _sightline_clear(A, B, own[rows], x_lo[rows], x_hi[rows], j0[rows], j1[rows],
-                                    tol, f, g, al(rows))
+            sure = _sightline_clear(A, B, own[rows], x_lo[rows], x_hi[rows], rows_of(j0, rows),
+                                    rows_of(j1, rows), tol, f, g, al(rows))
             seen[rows[sure]] = True
             rows = rows[~sure]
             if not len(rows):
@@ -164,11 +167,12 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     if len(rows) and _SEPARATION_FIRST:
         # Most of the rest are hidden, and one edge across both connecting sides proves it:
         # it cuts the hull between s and j, so every sightline crosses it.
-        cut = _separated(A, B, own[rows], x_lo[rows], x_hi[rows], j0[rows], j1[rows], tol,
-                         al(rows))
+        cut = _separated(A, B, own[rows], x_lo[rows], x_hi[rows], rows_of(j0, rows),
+                         rows_of(j1, rows), tol, al(rows))
         rows = rows[~cut]
     if len(rows):
-        seen[rows] = _visibility_sampled(W, A, B, own[rows], j0[rows], j1[rows],
+        seen[rows] = _visibility_sampled(W, A, B, own[rows], rows_of(j0, rows),
+                                         rows_of(j1, rows),
                                          _pair_rows(inh, rows, k), x_lo[rows], x_hi[rows],
                                          tol, al(rows))
     return seen, clear
