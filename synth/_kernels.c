@@ -29,17 +29,31 @@ static double py_mod(double a, double b)
     return m;
 }
 
+/* py_mod(a, M_PI) without fmod where the answer is plain: for |a| < pi fmod(a, pi) is a
+ * itself, so the remainder is a (a >= 0; +0.0 for a zero) or a + pi (a < 0), the very
+ * operations py_mod does then. The angular bins call it hundreds of millions of times. */
+static double py_mod_pi(double a)
+{
+    if (a > 0 && a < M_PI)
+        return a;
+    if (a < 0 && a > -M_PI)
+        return a + M_PI;
+    if (a == 0)
+        return 0.0;
+    return py_mod(a, M_PI);
+}
+
 static double dmin(double a, double b) { return a < b ? a : b; }
 static double dmax(double a, double b) { return a > b ? a : b; }
 
 /* ------------------------------------------------------------------ blockers ------------ */
 
-/* synth.safety._blockers_pairs for one vertex (wx, wy) and one target row. */
+/* synth.safety._blockers_pairs for one vertex (wx, wy) and one target row; lj is
+ * hypot(c - a, d - b), the row's, computed once a row. */
 static int blocker_pair(double wx, double wy, double x_lo, double x_hi, double a, double b,
-                        double c, double d, double tol)
+                        double c, double d, double lj, double tol)
 {
     double dx = c - a, dy = d - b;
-    double lj = hypot(dx, dy);
     double gw = (dx * (wy - b) - dy * (wx - a)) / lj;
     if (!((wy > tol) && (gw > tol)))
         return 0;
@@ -136,9 +150,15 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
         double lo_x = dmin(dmin(a, c), xl) - m;
         double hi_x = dmax(dmax(a, c), xh) + m;
         double hi_y = dmax(b, d) + m;
-        int wedge = (dmin(b, d) > far) && (hypot(c - a, d - b) > far)
-                    && (hypot(a - xh, b) > far) && (hypot(a - xl, b) > far)
-                    && (hypot(c - xl, d) > far) && (hypot(c - xh, d) > far);
+        double lj = hypot(c - a, d - b);
+        /* The wedge where it is well conditioned: the distances beyond far, tested on
+         * squares with a relative margin far above their rounding, so it is used only where
+         * hypot > far holds too (skipping it keeps more pairs, each tested exactly). */
+        double f2 = far * far * (1 + 1e-9);
+#define FAR(x, y) ((x) * (x) + (y) * (y) > f2)
+        int wedge = (dmin(b, d) > far) && (lj > far) && FAR(a - xh, b) && FAR(a - xl, b)
+                    && FAR(c - xl, d) && FAR(c - xh, d);
+#undef FAR
         double c0 = 0.0, c1 = 0.0;
         if (wedge) {
             c0 = dmin((a - xl) / b, (c - xl) / d);
@@ -148,7 +168,7 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
         for (i64 q = 0; q < nb; q++) {
             double y_a = ya[q], y_b = yb[q];
             if (!(hi_y >= y_a))
-                continue;
+                break;  /* the bands are by height: the rest start higher still */
             double lo = lo_x, hi = hi_x;
             if (wedge) {
                 lo = dmax(lo, xl + dmin(c0 * y_a, c0 * y_b) - m);
@@ -156,11 +176,11 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
             }
             i64 p0 = band_ptr[q], n = band_ptr[q + 1] - p0;
             const double *s = sx + p0;
-            i64 first = lower_bound(s, n, lo);
-            i64 end = upper_bound(s, n, hi);
-            for (i64 t = first; t < end; t++) {
+            /* The run of x in [lo, hi]: one bisection, then the scan stops past hi. */
+            for (i64 t = lower_bound(s, n, lo); t < n && s[t] <= hi; t++) {
                 i64 v = order[p0 + t];
-                if (wy[v] <= hi_y && blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, tol)) {
+                if (wy[v] <= hi_y
+                    && blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, lj, tol)) {
                     if (n_out < cap) {
                         pr[n_out] = r;
                         pc[n_out] = v;
@@ -342,7 +362,7 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
         double thb = atan2(by, bx - fx);
         double dl = thb - tha;
         dl = dl > M_PI ? dl - 2 * M_PI : (dl < -M_PI ? dl + 2 * M_PI : dl);
-        double lo = py_mod(dl >= 0 ? tha : thb, M_PI) - band;
+        double lo = py_mod_pi(dl >= 0 ? tha : thb) - band;
         double span = fabs(dl) + 2 * band;
         i64 b0 = (i64)floor(lo / w);
         i64 nbin = (i64)floor((lo + span) / w) - b0 + 1;
@@ -365,7 +385,8 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
         } else {
             for (i64 t = 0; t < nbin; t++) {
                 i64 q = b0 + t;
-                q = ((q % nb) + nb) % nb;
+                if (q < 0 || q >= nb)  /* rarely: the integer division is slow */
+                    q = ((q % nb) + nb) % nb;
                 bn->ptr[q + 1]++;
             }
             total += nbin;
@@ -388,7 +409,8 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
         } else {
             for (i64 t = 0; t < bn->nbin[e]; t++) {
                 i64 q = bn->b0[e] + t;
-                q = ((q % nb) + nb) % nb;
+                if (q < 0 || q >= nb)  /* rarely: the integer division is slow */
+                    q = ((q % nb) + nb) % nb;
                 bn->ids[bn->ptr[q]++] = e;
             }
         }
@@ -442,7 +464,7 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al)
         i64 q = part == 0 ? own_bin : nb;
         for (i64 t = bn->ptr[q]; t < bn->ptr[q + 1]; t++) {
             i64 e = bn->ids[t];
-            if (!(py_mod(phi - bn->lo[e], M_PI) <= bn->span[e] || bn->wide[e]))
+            if (!(py_mod_pi(phi - bn->lo[e]) <= bn->span[e] || bn->wide[e]))
                 continue;
             if (own == e || (al && !al[e]))
                 continue;
@@ -488,7 +510,7 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
         }
         if (mode == 0 && blocked[r] && touched[r])
             continue;   /* nothing more to learn about this target */
-        double phi = py_mod(atan2(qy, qx - P), M_PI);
+        double phi = py_mod_pi(atan2(qy, qx - P));
         i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
         for (i64 t = 0; t < n; t++) {
             i64 e = bn.near[t];
@@ -538,7 +560,7 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
             fx_cur = P;
             have = 1;
         }
-        double phi = py_mod(atan2(qy[r], qx[r] - P), M_PI);
+        double phi = py_mod_pi(atan2(qy[r], qx[r] - P));
         i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
         double u = ux[r], v = uy[r], Lm = L[r] + M;
         uint8_t ok_row = 1;
