@@ -252,14 +252,14 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
                                        live=_live(env, u0[rows], u1[rows], (x0, x1)),
                                        ends=(P0.take(rows, axis=0), P1.take(rows, axis=0)))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-        for (src, P, rest), (Tq, (cq, lq, hq), clq) in zip(
-                zip(srcs, Ps, rests, strict=True),
+        for (src, P, Pc, rest), (Tq, (cq, lq, hq), clq) in zip(
+                zip(srcs, Ps, Pcs, rests, strict=True),
                 _per_source(T, ct, clo, chi, clear, lens), strict=True):
             n2 = len(P)
             k2 = int(np.searchsorted(Tq, n2))       # Tq ascending: the known rows come first
             if n2:
                 c2 = cq < k2
-                res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), None))
+                res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), Pc[Tq[:k2]]))
             if src < m - 1:
                 c1 = cq >= k2
                 at = Tq[k2:] - n2
@@ -330,7 +330,7 @@ def _pass2(ctx, task):
     T, cand = _arcs_from(env, int(e[j]), float(u0[j]), float(u1[j]), e[P], u0[P], u1[P],
                          assume_visible=True, known_clear=clear,
                          live=_live(env, u0[P], u1[P], (u0[j], u1[j])))
-    return j, P[T], cand, None
+    return j, P[T], cand, clear[T]
 
 
 def _workers(workers: int | None, m: int) -> int:
@@ -548,10 +548,11 @@ def _batch(ctx, srcs, rows_per, clear_per, assume_visible: bool):
         clear_out=None if assume_visible else clr, src=sid if len(srcs) > 1 else None,
         live=_live(env, u0[rows], u1[rows], (x0, x1)))
     clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-    return [(s, r[Tq], cand, None if assume_visible else clq)
-            for s, r, (Tq, cand, clq) in zip(srcs.tolist(), rows_per,
-                                                 _per_source(T, ct, clo, chi, clear, lens),
-                                                 strict=True)]
+    known = clear_per if assume_visible else [None] * len(rows_per)
+    return [(s, r[Tq], cand, kn[Tq] if assume_visible else clq)
+            for s, r, kn, (Tq, cand, clq) in zip(srcs.tolist(), rows_per, known,
+                                                     _per_source(T, ct, clo, chi, clear, lens),
+                                                     strict=True)]
 
 
 #: Candidates are certified in runs of this many rows (each row is decided on its own, so the
@@ -739,13 +740,13 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
                             or [np.zeros(0, dtype=np.int64)]).astype(np.int64, copy=False)
     clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
     chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
-    clear_keys = [i * m + T[clear] for i, T, _c, clear in res if clear is not None]
+    # Each candidate's pair entirely visible (pass 1's flag, which pass 2 carries along for
+    # its known rows): such beams need only the corner test.
+    corners_only = np.concatenate([clear[c[0]] for _i, _T, c, clear in res]
+                                  or [np.zeros(0, dtype=bool)]).astype(bool, copy=False)
     del res
     t2 = time.perf_counter()
     if len(ci):
-        keys = np.minimum(ci, cj) * m + np.maximum(ci, cj)
-        corners_only = _member(keys, np.concatenate(clear_keys)) if clear_keys else None
-        del keys, clear_keys
         todo = ((e_all, u0_all, u1_all), ci, cj, clo, chi, corners_only)
         lo, hi, cert = _certify_all(env, todo, n_workers, progress)
         del todo, corners_only, clo, chi
@@ -764,18 +765,6 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
-
-
-def _member(x: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """``np.isin(x, keys)`` by bisection: pass 1 makes its keys in increasing order (sources
-    in order, each one's targets ascending), so no sort is needed (np.isin sorted both: 2.8 s
-    on a 4.4M-arc graph)."""
-    if len(keys) > 1 and not (keys[1:] > keys[:-1]).all():
-        keys = np.unique(keys)
-    if len(keys) == 0:
-        return np.zeros(len(x), dtype=bool)
-    pos = np.minimum(np.searchsorted(keys, x), len(keys) - 1)
-    return keys[pos] == x
 
 
 class _LazyAdjacency:

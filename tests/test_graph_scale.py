@@ -655,16 +655,29 @@ def test_commands_that_fill_refuse_before_building(monkeypatch, capsys, tmp_path
     assert main([*plan, "--objective", "funnel"]) == 0  # from the stored graph
 
 
-def test_member_is_isin():
-    from synth.graph import _member
+@pytest.mark.parametrize("name", ["office", "two_holes", "star"])
+def test_pass_two_carries_pass_one_clear_flags(name):
+    """Each answer's flags (pass 1's own; pass 2's carried for its known rows) say of each
+    target what pass 1 said of the unordered pair: the flag a candidate's beam test reads
+    equals the membership of its pair among pass 1's entirely visible pairs, on the
+    one-worker sweep and on the two passes."""
+    from synth.generate import random_star
+    from synth.graph import _facing_upper, _one_pass, _two_passes
+    from synth.partitioning import partition
+    from synth.visibility import candidate_pairs
 
-    rng = np.random.default_rng(5)
-    for n in (0, 1, 50, 5000):
-        keys = np.sort(rng.choice(10 * n + 1, n, replace=False)).astype(np.int64)
-        x = rng.integers(0, 10 * n + 2, 3 * n + 1)
-        assert np.array_equal(_member(x, keys), np.isin(x, keys))
-        shuffled = rng.permutation(np.concatenate([keys, keys[: n // 3]]))  # unsorted, repeats
-        assert np.array_equal(_member(x, shuffled), np.isin(x, keys))
+    env = (random_star(30, irregularity=0.4, spikiness=0.3, seed=2) if name == "star"
+           else load_environment(name))
+    part = partition(env)
+    m = part.n_segments
+    up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
+    ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
+    for res1, res2 in (_one_pass(ctx, m), _two_passes(ctx, m, 1, batched=False)):
+        clear_pairs = np.concatenate([i * m + T[c] for i, T, _c, c in res1])
+        for i, T, _c, flags in res1 + res2:
+            pairs = np.minimum(i, T) * m + np.maximum(i, T)
+            assert np.array_equal(flags, np.isin(pairs, clear_pairs))
+        assert 0 < len(clear_pairs) < sum(len(T) for _i, T, _c, _f in res1)
 
 
 @pytest.mark.parametrize("name, clearance", [("two_rooms", 10.0), ("office", 1.0),
