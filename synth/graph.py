@@ -753,7 +753,7 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
         if not cert.all():
             log.debug("graph: %d of %d candidate intervals failed certification",
                       int((~cert).sum()), len(cert))
-        ci, cj, lo, hi, arc_of = ci[cert], cj[cert], lo[cert], hi[cert], arc_of[cert]
+        ci, cj, lo, hi, arc_of = _compress_in_place((ci, cj, lo, hi, arc_of), cert)
     else:
         ci = cj = arc_of = np.zeros(0, dtype=np.int64)
         lo = hi = np.zeros(0)
@@ -765,6 +765,27 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
+
+
+def _compress_in_place(arrays, keep: np.ndarray, chunk: int = 1 << 20) -> list:
+    """``[a[keep] for a in arrays]``, written over each array's own prefix chunk by chunk
+    (the arrays are the caller's to overwrite): a kept element only moves down, so every
+    chunk's source lies at or past where it goes. Five 8M-row copies of fresh memory took
+    1.7 s at the warehouse build's peak.
+
+    >>> a = np.arange(6.0)
+    >>> _compress_in_place([a], np.array([1, 0, 1, 1, 0, 1], bool), chunk=2)[0].tolist()
+    [0.0, 2.0, 3.0, 5.0]
+    """
+    n = len(keep)
+    w = 0
+    for a in range(0, n, chunk):
+        k = keep[a : a + chunk]
+        c = int(np.count_nonzero(k))
+        for x in arrays:
+            x[w : w + c] = x[a : a + chunk][k]
+        w += c
+    return [x[:w] for x in arrays]
 
 
 class _LazyAdjacency:
@@ -944,34 +965,45 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
     multi: dict = {}
     if len(ci):
         ci, cj = np.asarray(ci, dtype=np.int64), np.asarray(cj, dtype=np.int64)
-        order = np.argsort(ci * m + cj, kind="stable")
-        ci_o, cj_o = ci[order], cj[order]
-        ck = ci_o * m + cj_o
-        starts = np.flatnonzero(np.concatenate([[True], ck[1:] != ck[:-1]]))
-        ends = np.append(starts[1:], len(ck))
+        lo, hi = np.asarray(lo), np.asarray(hi)
+        # Keys in int32 where they fit (the same stable order, half the bytes: the assembly
+        # runs at the build's peak memory, where fresh pages are slow on our VMs), each
+        # group's first candidate gathered once (idx), and no full sorted copies.
+        kt = np.int32 if m * m < 2**31 else np.int64
+        key = ci.astype(kt) * kt(m) + cj.astype(kt)
+        order = np.argsort(key, kind="stable")
+        ck = key[order]
+        del key
+        new = np.empty(len(ck), dtype=bool)
+        new[0] = True
+        np.not_equal(ck[1:], ck[:-1], out=new[1:])
+        starts = np.flatnonzero(new)
+        del new
+        size = np.diff(starts, append=len(ck))
+        idx = order[starts]
         # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
         # pair that is not an arc is dropped, as the dict lookup did).
         if arc_of is None:
-            pos = _positions(ai * m + aj, ck[starts])
+            pos = _positions(ai * m + aj, ck[starts].astype(np.int64))
         else:
-            pos = np.asarray(arc_of, dtype=np.int64)[order[starts]]
-        hit = pos >= 0
+            pos = np.asarray(arc_of, dtype=np.int64)[idx]
         del ck
-        lo_o, hi_o = np.asarray(lo)[order], np.asarray(hi)[order]
-        del order
-        if hit.all():
-            arc, s0, s1 = pos, starts, ends
-        else:
-            arc, s0, s1 = pos[hit], starts[hit], ends[hit]
-        del pos, starts, ends
-        many = np.flatnonzero(s1 - s0 > 1)      # most arcs: one interval, nothing to sort
-        lo_1, hi_1 = lo_o[s0], hi_o[s0]         # each arc's first (its only, for most)
-        ri, rj = ci_o[s0], cj_o[s0]
+        hit = pos >= 0
+        if not hit.all():
+            pos, idx, starts, size = pos[hit], idx[hit], starts[hit], size[hit]
+        arc = pos
+        many = np.flatnonzero(size > 1)         # most arcs: one interval, nothing to sort
+        k0s, k1s = starts[many], starts[many] + size[many]
+        del starts, size, pos, hit
+        lo_1, hi_1 = lo[idx], hi[idx]           # each arc's first (its only, for most)
+        ri, rj = ci[idx], cj[idx]
+        del idx
         one_iv = (arc, lo_1, hi_1)              # the arcs in multi take their tuples instead
-        for a, k0, k1 in zip(arc[many].tolist(), s0[many].tolist(), s1[many].tolist(),
-                             strict=True):
-            pairs = list(zip(lo_o[k0:k1].tolist(), hi_o[k0:k1].tolist(), strict=True))
+        for a, k0, k1 in zip(arc[many].tolist(), k0s.tolist(), k1s.tolist(), strict=True):
+            sel = order[k0:k1]
+            pairs = list(zip(lo[sel].tolist(), hi[sel].tolist(), strict=True))
             multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
+        del order
         # The safe arcs as rows (arc, interval), for synth.navigate.arc_table, sorted by arc:
         # the groups already are (their key is the arc's). One-interval arcs' rows are the
         # arrays above (shared with one_iv: nothing writes either); each arc with more puts
