@@ -51,9 +51,16 @@ class Frame:
     def to_local(self, points: np.ndarray) -> np.ndarray:
         """Points (..., 2) expressed in every frame: shape (k, ..., 2) (or broadcast)."""
         rel = np.asarray(points, dtype=float) - self.origin
-        return np.stack(
-            [np.sum(rel * self.tangent, axis=-1), np.sum(rel * self.normal, axis=-1)], axis=-1
-        )
+        t, nr = self.tangent, self.normal
+        if rel.ndim == 2 and rel.shape == t.shape:
+            # One point per frame (the beam test's rows): np.sum's bits, which add each row's
+            # two products to 0.0 (only a zero's sign shows it), without its reduction over
+            # an axis of length two, eight times slower.
+            out = np.empty_like(rel)
+            out[:, 0] = (0.0 + rel[:, 0] * t[:, 0]) + rel[:, 1] * t[:, 1]
+            out[:, 1] = (0.0 + rel[:, 0] * nr[:, 0]) + rel[:, 1] * nr[:, 1]
+            return out
+        return np.stack([np.sum(rel * t, axis=-1), np.sum(rel * nr, axis=-1)], axis=-1)
 
 
 def segment_frames(start: np.ndarray, end: np.ndarray) -> Frame:
@@ -596,16 +603,26 @@ def _beam_boxes(f, quad, live, tol):
     with np.errstate(divide="ignore", invalid="ignore"):
         cos_a = np.clip(dot / (lu * lw), -1.0, 1.0)
         half_sine = np.sqrt(0.5 * (1.0 - cos_a))        # sin(angle / 2)
-        margin = 2.0 * tol / half_sine.min(axis=1) + 10.0 * tol
-    prunable = ((crs > 0).all(axis=1) & (np.minimum(lu, lw).min(axis=1) > _MIN_SIDE_TOLS * tol)
-                & (half_sine.min(axis=1) > _MIN_HALF_SINE))
+        hs = _corners(np.minimum, half_sine)
+        margin = 2.0 * tol / hs + 10.0 * tol
+    prunable = ((crs[:, 0] > 0) & (crs[:, 1] > 0) & (crs[:, 2] > 0) & (crs[:, 3] > 0)
+                & (_corners(np.minimum, np.minimum(lu, lw)) > _MIN_SIDE_TOLS * tol)
+                & (hs > _MIN_HALF_SINE))
     o, t, n = f.origin[live], f.tangent[live], f.normal[live]
     gx = o[:, None, 0] + q[..., 0] * t[:, None, 0] + q[..., 1] * n[:, None, 0]
     gy = o[:, None, 1] + q[..., 0] * t[:, None, 1] + q[..., 1] * n[:, None, 1]
     inf = np.where(prunable, margin, np.inf)[:, None]
-    x0, x1 = gx.min(axis=1)[:, None] - inf, gx.max(axis=1)[:, None] + inf
-    y0, y1 = gy.min(axis=1)[:, None] - inf, gy.max(axis=1)[:, None] + inf
+    x0, x1 = _corners(np.minimum, gx)[:, None] - inf, _corners(np.maximum, gx)[:, None] + inf
+    y0, y1 = _corners(np.minimum, gy)[:, None] - inf, _corners(np.maximum, gy)[:, None] + inf
     return x0, x1, y0, y1
+
+
+def _corners(op, a: np.ndarray) -> np.ndarray:
+    """``op.reduce(a, axis=1)`` for (L, 4) ``a`` as three column operations (a reduction
+    over an axis of four is several times slower): the same values, NaN propagating alike;
+    only the sign of a zero may differ, which no comparison sees (the boxes are compared
+    only)."""
+    return op(op(a[:, 0], a[:, 1]), op(a[:, 2], a[:, 3]))
 
 
 def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: float,

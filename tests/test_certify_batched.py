@@ -341,3 +341,30 @@ def test_vertex_clearance_on_near_pairs_equals_every_vertex(name):
     sub = rows[::5]
     assert np.array_equal(_vertex_clearance_pairs(env, f, sub, a, b, h_r, h_l, h_r, nj, D, tol),
                           want[sub])
+
+
+def test_frames_one_point_a_row_equal_the_summed_products():
+    """Frame.to_local on one point per frame (the beam test's rows) returns np.sum's bits,
+    the sign of every zero included (np.sum adds each row's two products to 0.0, where a
+    plain sum of two negative zeros is -0.0), for row counts below, at and above numpy's
+    buffer size."""
+    from synth.transition import segment_frames
+
+    rng = np.random.default_rng(8)
+    naive_differs = False
+    for K in (1, 5, 8192, 20001):
+        start = np.round(rng.normal(size=(K, 2)), 1)
+        end = start + np.round(rng.normal(size=(K, 2)), 1)
+        end[(end == start).all(axis=1), 0] += 1.0
+        f = segment_frames(start, end)
+        pts = np.round(rng.normal(size=(K, 2)), 1)
+        pts[::3] = start[::3]                            # zero offsets: signed zeros
+        got = f.to_local(pts)
+        rel = pts - f.origin
+        want = np.stack([np.sum(rel * f.tangent, axis=-1), np.sum(rel * f.normal, axis=-1)],
+                        axis=-1)
+        assert np.array_equal(got, want) and np.array_equal(np.signbit(got),
+                                                            np.signbit(want))
+        naive = rel[:, 0] * f.tangent[:, 0] + rel[:, 1] * f.tangent[:, 1]
+        naive_differs |= bool((np.signbit(naive) != np.signbit(want[:, 0])).any())
+    assert naive_differs                                 # the zeros' signs are exercised
