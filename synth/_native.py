@@ -15,6 +15,8 @@ import os
 
 import numpy as np
 
+from synth._arrays import per_row
+
 _LIB = None
 if os.environ.get("SYNTH_NATIVE", "1") != "0":
     try:
@@ -90,8 +92,8 @@ def candidates(x_lo, x_hi, j0, j1, tol: float, r, c, side, W
     """:func:`synth.safety._candidates`' answers (target row, c_lo, c_hi) from its
     (row, vertex) pairs in row-major order and their sides (0 right, 1 left, 2 free)."""
     k, n = len(j0), len(r)
-    xl = _f(np.broadcast_to(x_lo, (k,)))
-    xh = _f(np.broadcast_to(x_hi, (k,)))
+    xl = _f(per_row(x_lo, k))
+    xh = _f(per_row(x_hi, k))
     a, b, W = _f(j0), _f(j1), _f(W)
     r, c = _i(r), _i(c)
     side = np.ascontiguousarray(side, dtype=np.int8)

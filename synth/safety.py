@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from synth import _native
+from synth._arrays import per_row
 from synth.clearance import clearance_bounds, inset
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
@@ -220,8 +221,7 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
     tables, 27 s with pairs. ``bands``: :func:`_bands` of ``W``, when the caller has them.
     """
     k = len(j0)
-    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
-    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
+    x_lo, x_hi = per_row(x_lo, k), per_row(x_hi, k)
     none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     if k == 0 or len(W) == 0:
         return none
@@ -446,8 +446,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     """
     tol = env.tolerance
     n = len(t_edge)
-    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (n,))
-    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (n,))
+    x_lo, x_hi = per_row(x_lo, n), per_row(x_hi, n)
     # Row ranges of the sources (one range when src is None).
     if src is None:
         bounds = np.array([0, n])

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth import _native
+from synth._arrays import per_row
 from synth.clearance import _limit, clearance_ok, inset, segment_distance
 
 __all__ = [
@@ -232,8 +233,7 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
     j = np.atleast_1d(np.asarray(dst_edge, dtype=np.int64))
     K = max(len(i), len(j))
     i, j = np.broadcast_to(i, (K,)), np.broadcast_to(j, (K,))
-    x_lo, x_hi, u_lo, u_hi, lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (K,))
-                                      for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
+    x_lo, x_hi, u_lo, u_hi, lo, hi = (per_row(v, K) for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
     if D > 0:  # test 1 of synth.clearance: land at least D inside the target piece
         u_lo, u_hi = inset(u_lo, u_hi, D)
     ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)

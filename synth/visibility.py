@@ -34,6 +34,7 @@ import shapely
 from scipy import sparse
 
 from synth import _native
+from synth._arrays import per_row
 from synth.raycast import ray_shoot
 
 if TYPE_CHECKING:
@@ -134,8 +135,7 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     """
     inh = inside if isinstance(inside, tuple) else np.nonzero(inside)
     k = len(j0)
-    x_lo = np.broadcast_to(np.asarray(x_lo, dtype=float), (k,))
-    x_hi = np.broadcast_to(np.asarray(x_hi, dtype=float), (k,))
+    x_lo, x_hi = per_row(x_lo, k), per_row(x_hi, k)
 
     def al(r):  # the allowed edges of rows r
         return None if allowed is None else allowed.take(r, axis=0)
