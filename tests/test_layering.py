@@ -18,6 +18,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "synth"
 #: listed before it. ``synth.cli`` (the command package) is last and may import anything.
 ORDER = (
     "errors",
+    "_arrays",
     "_native",
     "status",
     "tolerance",
