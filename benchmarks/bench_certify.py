@@ -1,7 +1,8 @@
 """Speed of the bounce graph's certification (``synth.safety._certify``) on the warehouse.
 
 The candidate arrays the graph build of the whole warehouse, imported at ``simplify=0.09``
-(6,559 segments), passes to ``_certify`` are captured once (the build is stopped there) and
+(6,559 segments), certifies (``synth.graph._certify_all``, which calls ``_certify`` on spans of
+them) are captured once as one ``_certify`` call's arguments (the build is stopped there) and
 pickled (``--cache``); then ``_certify`` is timed on them at clearance 0 and at the default
 clearance (the import's Hausdorff distance, 0.09 m), each in a fresh process, ``--reps``
 times, the best kept. ``--before PATH`` also times the ``synth`` package found under PATH
@@ -36,15 +37,20 @@ from synth.map_import import import_map
 class Stop(Exception):
     pass
 
-def grab(env, *args, **kw):
+def grab(env, todo, *rest, **kw):
+    # All the build's candidates as one _certify call (the build certifies them in spans).
+    (e, u0, u1), ci, cj, clo, chi, corners_only = todo
+    args = (e[ci], u0[ci], u1[ci], e[cj], u0[cj], u1[cj], clo, chi, corners_only)
     with open(sys.argv[2], "wb") as fh:
-        pickle.dump((env.with_clearance(0.0), args, kw), fh, protocol=5)
+        pickle.dump((env.with_clearance(0.0), args, {"whole_segments": True}), fh, protocol=5)
     raise Stop
 
 imp = import_map(sys.argv[1], simplify=float(sys.argv[3]))
-g._certify = grab
+g._certify_all = grab
 try:
-    g.bounce_graph(imp.env.with_clearance(imp.hausdorff), max_arcs=None, workers=1)
+    # At clearance 0: every facing pair long enough for an interval at 0 (a clearance build
+    # asks only for the pairs of segments longer than 2 D).
+    g.bounce_graph(imp.env.with_clearance(0.0), max_arcs=None, workers=1)
 except Stop:
     pass
 with open(sys.argv[2] + ".D", "w") as fh:
