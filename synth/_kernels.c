@@ -962,6 +962,32 @@ void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
     }
 }
 
+/* ------------------------------------------------------------------ plan layers --------- */
+
+/* One layer of synth.navigate._layers on one block of arcs: arc t (u[t] -> v[t], width w[t],
+ * global id ids[t]) offers c = min(prev[u], w) (mode 0, the bottleneck) or prev[u] + w
+ * (mode 1, the sum); where c is finite it raises cur[v] to the largest offer, and best[v]
+ * keeps the smallest id among the arcs offering that largest value. Called for each block of
+ * a layer on the same cur and best: the largest value and the smallest id at it come out the
+ * same in any order, as numpy's maximum.at then minimum.at over the hits give them. */
+void layer_step(int mode, i64 n_arcs, const i64 *u, const i64 *v, const double *w,
+                const i64 *ids, const double *prev, double *cur, i64 *best)
+{
+    for (i64 t = 0; t < n_arcs; t++) {
+        double a = prev[u[t]];
+        double c = mode == 0 ? (a <= w[t] ? a : w[t]) : a + w[t];
+        if (!isfinite(c))
+            continue;
+        i64 j = v[t];
+        if (c > cur[j]) {
+            cur[j] = c;
+            best[j] = ids[t];
+        } else if (c == cur[j] && ids[t] < best[j]) {
+            best[j] = ids[t];
+        }
+    }
+}
+
 /* A module for the import system to find (the functions above are called through ctypes). */
 static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
                                             "Compiled per-pair loops (see synth._native).", -1,

@@ -51,6 +51,8 @@ if _LIB is not None:
     _LIB.sample_clip.argtypes = [_I] + [_P] * 13
     _LIB.sample_gaps.restype = None
     _LIB.sample_gaps.argtypes = [_I] + [_P] * 5 + [_D, _P, _P]
+    _LIB.layer_step.restype = None
+    _LIB.layer_step.argtypes = [ctypes.c_int, _I] + [_P] * 7
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -269,3 +271,13 @@ def sample_gaps(ptr, ta, tb, th_s, th_e, eps: float) -> np.ndarray:
     _LIB.sample_gaps(S, ptr.ctypes.data, ta.ctypes.data, tb.ctypes.data, th_s.ctypes.data,
                      th_e.ctypes.data, eps, work.ctypes.data, vis.ctypes.data)
     return vis
+
+
+def layer_step(mode: int, u, v, w, ids, prev, cur: np.ndarray, best: np.ndarray) -> None:
+    """One layer of :func:`synth.navigate._layers` on one block of arcs (mode 0: bottleneck,
+    1: sum), ``cur`` (float64) and ``best`` (int64) updated in place."""
+    assert cur.dtype == np.float64 and cur.flags.c_contiguous
+    assert best.dtype == np.int64 and best.flags.c_contiguous
+    u, v, ids, w, prev = _i(u), _i(v), _i(ids), _f(w), _f(prev)
+    _LIB.layer_step(mode, len(u), u.ctypes.data, v.ctypes.data, w.ctypes.data,
+                    ids.ctypes.data, prev.ctypes.data, cur.ctypes.data, best.ctypes.data)

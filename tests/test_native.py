@@ -271,3 +271,31 @@ def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
     failed = corners & ~want
     assert want.sum() > 50 and failed.sum() > 20                # blockers decided some
     assert (back[failed] >= 0).all() and (back_np[failed] >= 0).all()
+
+
+@needs_native
+@pytest.mark.parametrize("objective", ["bottleneck", "sum"])
+def test_plan_layers_match_the_numpy_layers(monkeypatch, objective):
+    """synth.navigate._layers over random blocks of arcs (widths on a coarse grid: many ties,
+    which the smallest arc id must break; unreachable nodes; two blocks, as graph and query
+    rows come), compiled and in numpy: the same values and parents, bit for bit."""
+    from synth import navigate as nav
+
+    rng = np.random.default_rng(4)
+    n, k = 300, 8
+    blocks = []
+    first = 0
+    for n_arcs in (3000, 400):
+        u = rng.integers(0, n - 20, n_arcs)                  # the last 20 nodes: no arcs out
+        v = rng.integers(0, n - 10, n_arcs)                  # ... and 10 never reached
+        lo = np.round(rng.uniform(0.0, 1.0, n_arcs), 1)
+        hi = lo + np.round(rng.uniform(0.1, 1.0, n_arcs), 1)
+        blocks.append(nav._Block.make(u, v, lo, hi, first, n))
+        first += n_arcs
+    combine, init = (nav._bottleneck, np.inf) if objective == "bottleneck" else (nav._sum, 0.0)
+    (val, par), (val_np, par_np) = _both(monkeypatch, nav._layers, blocks, n, 0, k, combine,
+                                         init)
+    assert np.array_equal(val, val_np) and np.array_equal(par, par_np)
+    assert np.isfinite(val[k]).sum() > 100 and (par[k] == -1).sum() >= 10
+    ties = [int((blocks[0].width == w).sum()) for w in np.unique(blocks[0].width)]
+    assert max(ties) > 100                                   # ties are the rule here
