@@ -988,6 +988,29 @@ void layer_step(int mode, i64 n_arcs, const i64 *u, const i64 *v, const double *
     }
 }
 
+/* synth.navigate._Block.clip: every interval [lo, hi] cut to [angle, top] (numpy's maximum
+ * and minimum, NaN propagating), the arcs left non-empty (hi > lo) written in order with their
+ * width hi - lo; returns how many. */
+i64 clip_block(i64 n, const i64 *u, const i64 *v, const double *lo, const double *hi,
+               const i64 *ids, double angle, double top, i64 *uo, i64 *vo, double *loo,
+               double *hio, double *wo, i64 *ido)
+{
+    i64 k = 0;
+    for (i64 t = 0; t < n; t++) {
+        double l = np_max(lo[t], angle), h = np_min(hi[t], top);
+        if (!(h > l))
+            continue;
+        uo[k] = u[t];
+        vo[k] = v[t];
+        loo[k] = l;
+        hio[k] = h;
+        wo[k] = h - l;
+        ido[k] = ids[t];
+        k++;
+    }
+    return k;
+}
+
 /* A module for the import system to find (the functions above are called through ctypes). */
 static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
                                             "Compiled per-pair loops (see synth._native).", -1,

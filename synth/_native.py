@@ -53,6 +53,8 @@ if _LIB is not None:
     _LIB.sample_gaps.argtypes = [_I] + [_P] * 5 + [_D, _P, _P]
     _LIB.layer_step.restype = None
     _LIB.layer_step.argtypes = [ctypes.c_int, _I] + [_P] * 7
+    _LIB.clip_block.restype = _I
+    _LIB.clip_block.argtypes = [_I] + [_P] * 5 + [_D, _D] + [_P] * 6
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -281,3 +283,15 @@ def layer_step(mode: int, u, v, w, ids, prev, cur: np.ndarray, best: np.ndarray)
     u, v, ids, w, prev = _i(u), _i(v), _i(ids), _f(w), _f(prev)
     _LIB.layer_step(mode, len(u), u.ctypes.data, v.ctypes.data, w.ctypes.data,
                     ids.ctypes.data, prev.ctypes.data, cur.ctypes.data, best.ctypes.data)
+
+
+def clip_block(u, v, lo, hi, ids, angle: float, top: float):
+    """:func:`synth.navigate._Block.clip`'s arrays: (u, v, lo, hi, width, ids) of the arcs
+    whose interval cut to [angle, top] is not empty, in order."""
+    u, v, ids, lo, hi = _i(u), _i(v), _i(ids), _f(lo), _f(hi)
+    n = len(u)
+    out = [np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n),
+           np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)]
+    k = _LIB.clip_block(n, u.ctypes.data, v.ctypes.data, lo.ctypes.data, hi.ctypes.data,
+                        ids.ctypes.data, angle, top, *(o.ctypes.data for o in out))
+    return tuple(o[:k] for o in out)

@@ -163,6 +163,10 @@ class _Block:
     def clip(self, angle: float, n_nodes: int) -> _Block:
         """Every interval cut to [angle, π − angle] (a sub-interval of a safe one is safe);
         arcs left empty are dropped."""
+        if _native.AVAILABLE:   # one pass, no (arcs,) temporaries: the same arrays
+            u, v, lo, hi, width, ids = _native.clip_block(self.u, self.v, self.lo, self.hi,
+                                                          self.ids, angle, math.pi - angle)
+            return _Block(u, v, lo, hi, width, ids, np.searchsorted(u, np.arange(n_nodes + 1)))
         lo, hi = np.maximum(self.lo, angle), np.minimum(self.hi, math.pi - angle)
         keep = hi > lo
         u = self.u[keep]

@@ -299,3 +299,23 @@ def test_plan_layers_match_the_numpy_layers(monkeypatch, objective):
     assert np.isfinite(val[k]).sum() > 100 and (par[k] == -1).sum() >= 10
     ties = [int((blocks[0].width == w).sum()) for w in np.unique(blocks[0].width)]
     assert max(ties) > 100                                   # ties are the rule here
+
+
+@needs_native
+def test_clipped_blocks_match_the_numpy_clip(monkeypatch):
+    """synth.navigate._Block.clip, compiled and in numpy: the same arcs kept, in order, with
+    the same intervals and widths, bit for bit (intervals inside, across and outside the
+    cut, touching it, and NaN bounds)."""
+    from synth import navigate as nav
+
+    rng = np.random.default_rng(6)
+    n_arcs, n = 5000, 200
+    lo = rng.choice([0.0, 0.05, 0.1, 0.3, 1.0, 3.0, np.nan], n_arcs)
+    hi = lo + rng.choice([0.0, 0.02, 0.05, 0.5, 2.0, np.nan], n_arcs)
+    blk = nav._Block.make(rng.integers(0, n, n_arcs), rng.integers(0, n, n_arcs), lo, hi, 7,
+                          n)
+    got, want = _both(monkeypatch, blk.clip, 0.05, n)
+    for name in ("u", "v", "lo", "hi", "width", "ids", "offsets"):
+        g, w = getattr(got, name), getattr(want, name)
+        assert g.dtype == w.dtype and np.array_equal(g, w), name
+    assert 0 < len(want.u) < n_arcs and (want.lo == 0.05).any()
