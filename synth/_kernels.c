@@ -1,7 +1,9 @@
-/* Compiled loops for the per-pair tests of the graph build (issues 11 and 12).
+/* Compiled loops for the per-pair tests of the graph build (issues 11 and 12), and for the
+ * plan search's per-arc steps on large graphs.
  *
- * Each function is the numpy code of synth.safety / synth.visibility it names, written as a
- * loop over (target, vertex) or (side, edge) pairs with the same floating-point expressions,
+ * Each function is the numpy code of synth.safety / synth.visibility / synth.transition /
+ * synth.navigate it names, written as a loop over (target, vertex), (side, edge), (beam,
+ * vertex) or arc pairs with the same floating-point expressions,
  * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
  * fused multiply-adds). They are reached through ctypes (synth._native), which falls back to
  * the numpy code when this library was not built; the tests compare the two.

@@ -1,8 +1,10 @@
-"""The compiled per-pair loops of the graph build (``synth/_kernels.c``), through ctypes.
+"""The compiled per-pair loops of the graph build and the plan search's per-arc steps
+(``synth/_kernels.c``), through ctypes.
 
 :data:`AVAILABLE` says whether the library was built (``pip install`` compiles it where a C
 compiler is found); ``SYNTH_NATIVE=0`` in the environment turns it off. The callers in
-:mod:`synth.safety` and :mod:`synth.visibility` use the numpy code they always had when it is
+:mod:`synth.safety`, :mod:`synth.visibility`, :mod:`synth.transition` and
+:mod:`synth.navigate` use the numpy code they always had when it is
 off; the loops compute the same expressions, so the answers are the same bits either way
 (tests/test_native.py compares them).
 """
