@@ -188,6 +188,16 @@ def _random_beams(env, rng, K):
     return Piece(i, xa, xb), Piece(j, ua, ub), lo, hi
 
 
+def _random_witnesses(env, rng, dst):
+    """A witness per beam: any vertex, any edge and side, none (-1), and for a tenth of the
+    beams a side of their own target edge."""
+    K, nv = len(dst[0]), len(env.vertices)
+    wit = rng.integers(-1, nv + 2 * env.n_edges, K)
+    own = rng.random(K) < 0.1
+    wit[own] = nv + 2 * dst[0][own] + rng.integers(0, 2, own.sum())
+    return wit
+
+
 @pytest.mark.parametrize("name", ["two_rooms", "two_holes", "office", "star"])
 def test_beam_test_with_witnesses_equals_the_reference(monkeypatch, name):
     """Random beams, each with a random witness (any vertex, any edge and side, the beam's
@@ -198,10 +208,7 @@ def test_beam_test_with_witnesses_equals_the_reference(monkeypatch, name):
     rng = np.random.default_rng(11)
     K = 20000
     src, dst, lo, hi = _random_beams(env, rng, K)
-    nv = len(env.vertices)
-    wit = rng.integers(-1, nv + 2 * env.n_edges, K)
-    own = rng.random(K) < 0.1
-    wit[own] = nv + 2 * dst[0][own] + rng.integers(0, 2, own.sum())
+    wit = _random_witnesses(env, rng, dst)
     with monkeypatch.context() as m:
         m.setattr(synth.transition, "_REFERENCE", True)
         want = beam_is_safe(env, src, dst, lo, hi)

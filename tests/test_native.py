@@ -246,7 +246,7 @@ def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
     target edge, none) through the beam test's blocker pass, compiled and in numpy: the
     same answers; and the witnesses each returns, given back with narrower actions (the
     certification's retries), the same answers again. Each failed row has a witness."""
-    from test_certify_batched import _random_beams
+    from test_certify_batched import _random_beams, _random_witnesses
 
     from synth.generate import random_star
     from synth.transition import _beam_test, beam_is_safe
@@ -255,12 +255,8 @@ def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
            "star": lambda: random_star(40, seed=5, irregularity=0.5, spikiness=0.4)}.get(
         name, lambda: load_environment(name))()
     rng = np.random.default_rng(3)
-    K = 20000
-    src, dst, lo, hi = _random_beams(env, rng, K)
-    nv = len(env.vertices)
-    wit = rng.integers(-1, nv + 2 * env.n_edges, K)
-    own = rng.random(K) < 0.1
-    wit[own] = nv + 2 * dst[0][own] + rng.integers(0, 2, own.sum())
+    src, dst, lo, hi = _random_beams(env, rng, 20000)
+    wit = _random_witnesses(env, rng, dst)
     (got, back), (want, back_np) = _both(monkeypatch, _beam_test, env, src, dst, lo, hi,
                                          witness=wit)
     assert np.array_equal(got, want)
