@@ -230,6 +230,15 @@ def measure_refusable(path):
     plan = plan_navigation(G, *pieces, objective="widest")
     stages["first widest plan"] = time.perf_counter() - t1
     stages["plan found"] = plan.found
+    # Then three more, between the next longest walls: what each later query costs.
+    times = []
+    for q in range(3):
+        nxt = np.argsort(-part.seg_length)[2 + 2 * q : 4 + 2 * q]
+        pieces = [(int(s), part.seg_length[s] / 4, 3 * part.seg_length[s] / 4) for s in nxt]
+        t1 = time.perf_counter()
+        plan_navigation(G, *pieces, objective="widest")
+        times.append(time.perf_counter() - t1)
+    stages["next widest plans (median of 3)"] = float(np.median(times))
     # From the arrays: graph_stats would make the arcs' dicts, refused past FILL_MAX_ARCS.
     u, v = G._safe_rows[:2]
     return {"partition_s": tp, "graph_s": tg, "two_s": None, "old_s": None, "peak_mb": None,
