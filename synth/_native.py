@@ -187,34 +187,11 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed) -
     return keep
 
 
-class EdgeClasses:
-    """A map's vertices sorted by x and its edges in width classes sorted by low x (as
-    :func:`synth.transition._box_pairs` makes them), for :func:`beam_blockers`: made once
-    per environment."""
-
-    def __init__(self, V, S, E):
-        self.V, self.S, self.E = _f(V), _f(S), _f(E)
-        self.vorder = _i(np.argsort(self.V[:, 0], kind="stable"))
-        self.vx = _f(self.V[self.vorder, 0])
-        ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
-        ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
-        self.ebox = _f(np.column_stack([ex0, ex1, ey0, ey1]))
-        ext = ex1 - ex0
-        widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
-        level = np.searchsorted(widths, ext, side="left")       # ext <= widths[level]
-        order = [np.flatnonzero(level == k) for k in range(len(widths))]
-        order = [o[np.argsort(ex0[o], kind="stable")] for o in order]
-        self.cptr = _i(np.concatenate([[0], np.cumsum([len(o) for o in order])]))
-        self.eorder = _i(np.concatenate(order))
-        self.ekeys = _f(ex0[self.eorder])
-        self.cw = _f(widths)
-
-
-def beam_blockers(box, geo, ij, deg, classes: EdgeClasses, tol: float, witness
-                  ) -> np.ndarray:
+def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.ndarray:
     """:func:`synth.transition._blockers_pass`' answers on its live rows (bool), given each
     row's box (x0 x1 y0 y1), geometry (the quadrilateral, j0, tj, the frame's origin,
-    tangent and normal: 18 numbers), source and target edges and degenerate corners.
+    tangent and normal: 18 numbers), source and target edges and degenerate corners, and
+    the map's sorted vertices and edge classes (:func:`synth.transition._edge_classes`).
     ``witness`` (int64, contiguous) is read and updated in place."""
     k = len(box)
     ok = np.ones(k, dtype=bool)
@@ -222,14 +199,15 @@ def beam_blockers(box, geo, ij, deg, classes: EdgeClasses, tol: float, witness
         return ok
     box, geo, ij = _f(box), _f(geo), _i(ij)
     deg = np.ascontiguousarray(deg, dtype=bool)
-    c = classes
+    V, vx, S, E, ebox, ekeys, cw = (_f(tables[n]) for n in ("V", "vx", "S", "E", "ebox",
+                                                            "ekeys", "cw"))
+    vorder, cptr, eorder = (_i(tables[n]) for n in ("vorder", "cptr", "eorder"))
     assert witness.dtype == np.int64 and witness.flags.c_contiguous
     _LIB.beam_blockers(k, box.ctypes.data, geo.ctypes.data, ij.ctypes.data, deg.ctypes.data,
-                       len(c.V), c.V.ctypes.data, c.vx.ctypes.data, c.vorder.ctypes.data,
-                       len(c.cw), c.cptr.ctypes.data, c.eorder.ctypes.data,
-                       c.ekeys.ctypes.data, c.cw.ctypes.data, c.ebox.ctypes.data,
-                       c.S.ctypes.data, c.E.ctypes.data, tol, witness.ctypes.data,
-                       ok.ctypes.data)
+                       len(V), V.ctypes.data, vx.ctypes.data, vorder.ctypes.data, len(cw),
+                       cptr.ctypes.data, eorder.ctypes.data, ekeys.ctypes.data,
+                       cw.ctypes.data, ebox.ctypes.data, S.ctypes.data, E.ctypes.data, tol,
+                       witness.ctypes.data, ok.ctypes.data)
     return ok
 
 

@@ -417,15 +417,26 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
 _LAST_CLASSES: list = [None]
 
 
-def _edge_classes(env) -> _native.EdgeClasses:
-    """The environment's vertices and edges sorted for the compiled blocker pass (kept
-    for the last environment asked: certification calls the pass batch by batch)."""
+def _edge_classes(env) -> dict:
+    """The environment's vertices sorted by x and its edges' boxes in :func:`_box_pairs`'
+    width classes on x, as :func:`synth._native.beam_blockers` reads them (kept for the
+    last environment asked: certification calls the pass batch by batch)."""
     last = _LAST_CLASSES[0]
     if last is not None and last[0] is env:
         return last[1]
-    classes = _native.EdgeClasses(env.vertices, env.edge_start, env.edge_end)
-    _LAST_CLASSES[0] = (env, classes)
-    return classes
+    V, S, E = env.vertices, env.edge_start, env.edge_end
+    vorder = np.argsort(V[:, 0], kind="stable")
+    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
+    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
+    classes = _width_classes(ex0, ex1)
+    eorder = np.concatenate([o for _W, o in classes])
+    tables = {"V": V, "vorder": vorder, "vx": V[vorder, 0], "S": S, "E": E,
+              "ebox": np.column_stack([ex0, ex1, ey0, ey1]),
+              "cptr": np.concatenate([[0], np.cumsum([len(o) for _W, o in classes])]),
+              "eorder": eorder, "ekeys": ex0[eorder],
+              "cw": np.array([W for W, _o in classes], dtype=float)}
+    _LAST_CLASSES[0] = (env, tables)
+    return tables
 
 
 def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache=None) -> np.ndarray:
@@ -517,13 +528,8 @@ def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
         return z, z
     axes = []
     for q0, q1, b0, b1 in ((qx0, qx1, bx0, bx1), (qy0, qy1, by0, by1)):
-        ext = b1 - b0
-        widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
-        level = np.searchsorted(widths, ext, side="left")   # ext <= widths[level]
         classes, total = [], np.zeros(nq, dtype=np.int64)
-        for k, W in enumerate(widths.tolist()):
-            members = np.flatnonzero(level == k)
-            order = members[np.argsort(b0[members], kind="stable")]
+        for W, order in _width_classes(b0, b1):
             keys = b0[order]
             lo = q0 if W == 0 else q0 - W * (1 + 1e-6) - 1e-9 * np.abs(q0) - 1e-300
             start = np.searchsorted(keys, lo, side="left")
@@ -556,6 +562,20 @@ def _box_pairs(qx0, qx1, qy0, qy1, bx0, bx1, by0, by1):
     out_r.append(r[hit])
     out_c.append(c[hit])
     return np.concatenate(out_r), np.concatenate(out_c)
+
+
+def _width_classes(b0: np.ndarray, b1: np.ndarray) -> list[tuple[float, np.ndarray]]:
+    """The boxes' width classes on one axis (:func:`_box_pairs`): per class its largest
+    width W (the median, 80th, 95th percentile and maximum of b1 - b0) and its members
+    sorted by b0 (stable)."""
+    ext = b1 - b0
+    widths = np.unique(np.quantile(ext, [0.5, 0.8, 0.95, 1.0], method="higher"))
+    level = np.searchsorted(widths, ext, side="left")       # ext <= widths[level]
+    out = []
+    for k, W in enumerate(widths.tolist()):
+        members = np.flatnonzero(level == k)
+        out.append((W, members[np.argsort(b0[members], kind="stable")]))
+    return out
 
 
 #: Rows of a beam test whose quadrilateral has an angle this sharp, or a side this short

@@ -1039,9 +1039,7 @@ def _visibility_sampled_native(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allow
     arctan2, whose bits libm's need not have), then each sample's gaps."""
     k = len(j0)
     st, xs = _native.sample_points(inh, W, j0, j1, x_lo, x_hi, tol)
-    convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
-    er, eid = np.nonzero(_native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol,
-                                                allowed))
+    er, eid = np.nonzero(_relevant_mask(A, B, own, x_lo, x_hi, j0, j1, tol, allowed))
     eptr = np.concatenate([[0], np.cumsum(np.bincount(er, minlength=k))])
     ptr, ay, ax, by, bx = _native.sample_clip(st, xs, j0, j1, eptr, eid, A, B)
     ta = np.arctan2(np.maximum(ay, 0.0), ax)
@@ -1063,9 +1061,7 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     """
     k = len(j0)
     if _native.AVAILABLE:
-        convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
-        return _packed(A, B, _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex,
-                                                    tol, allowed))
+        return _packed(A, B, _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed))
     ax, ay, bx, by = A[None, :, 0], A[None, :, 1], B[None, :, 0], B[None, :, 1]
     drop = np.broadcast_to((ay <= tol) & (by <= tol), (k, len(A))).copy()
 
@@ -1085,6 +1081,12 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     if allowed is not None:
         drop |= ~allowed
     return _packed(A, B, ~drop)
+
+
+def _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed):
+    """:func:`_relevant_edges`' (k, e) mask of kept edges, by the compiled loop."""
+    convex = _convex(x_lo, x_hi, np.zeros(len(j0)), j0, j1)[:, 0]
+    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex, tol, allowed)
 
 
 def _convex(zx0, zx1, zy, j0, j1):
