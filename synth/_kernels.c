@@ -1,9 +1,9 @@
-/* Compiled loops for the per-pair tests of the graph build (issues 11 and 12), and for the
- * plan search's per-arc steps on large graphs.
+/* Compiled loops for the per-pair tests of the graph build (issues 11 and 12), for the
+ * plan search's per-arc steps on large graphs, and for the ray shooter's grid walk.
  *
  * Each function is the numpy code of synth.safety / synth.visibility / synth.transition /
- * synth.navigate it names, written as a loop over (target, vertex), (side, edge), (beam,
- * vertex) or arc pairs with the same floating-point expressions,
+ * synth.navigate / synth.raycast it names, written as a loop over (target, vertex), (side,
+ * edge), (beam, vertex), (ray, segment) or arc pairs with the same floating-point expressions,
  * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
  * fused multiply-adds). They are reached through ctypes (synth._native), which falls back to
  * the numpy code when this library was not built; the tests compare the two.
@@ -1011,6 +1011,197 @@ i64 clip_block(i64 n, const i64 *u, const i64 *v, const double *lo, const double
         k++;
     }
     return k;
+}
+
+/* ------------------------------------------------------------------ ray walk ------------ */
+
+/* The rounding error of the float difference x = a - b (Knuth's two-sum; 0: x is exact). */
+static double diff_error(double a, double b, double x)
+{
+    double bv = a - x, av = x + bv;
+    return (a - av) + (bv - b);
+}
+
+/* Whether cr = p1 - p2, with p1 = dx * ry and p2 = dy * rx the products of _sides, is the
+ * exact cross(d, v - o) rounded to the nearest float, as geometry._exact_cross_float gives it
+ * (the float differences rx = vx - ox, ry = vy - oy exact, and the two products' rounding
+ * errors equal, so the exact value is p1 - p2 and cr its one rounding; a zero is then an
+ * exact zero, never an underflow). It is: a ray aimed exactly at a vertex meets it with
+ * rx = dx, ry = dy. Products near underflow or overflow are left to the exact code. */
+static int cross_is_rounded_exact(double dx, double dy, double vx, double vy, double ox,
+                                  double oy, double rx, double ry, double p1, double p2)
+{
+    if (!(fabs(p1) > 1e-250 && fabs(p1) < 1e250 && fabs(p2) > 1e-250 && fabs(p2) < 1e250))
+        return 0;
+    if (diff_error(vx, ox, rx) != 0.0 || diff_error(vy, oy, ry) != 0.0)
+        return 0;
+    return fma(dx, ry, -p1) == fma(dy, rx, -p2);
+}
+
+/* One (ray, segment) pair of synth.raycast._pair_candidates for tol > 0: 1 with its contact in
+ * (key, isv, id, u), 0 for none, -1 when a side's sign is not certified by the float filter
+ * (the numpy code then decides it exactly, and the caller leaves the whole ray to it). */
+static int ray_pair(double ox, double oy, double dx, double dy, double tol_d, double thr,
+                    double cert, i64 excl, i64 seg, const double *vx, const double *vy,
+                    const i64 *end_vertex, i64 n_starts, const double *length, double tol,
+                    double err, double tiny, double *key, int *isv, i64 *id, double *uu)
+{
+    i64 ev = end_vertex[seg];
+    double rxa = vx[seg] - ox, rya = vy[seg] - oy;
+    double cra = dx * rya - dy * rxa;
+    double rxb = vx[ev] - ox, ryb = vy[ev] - oy;
+    double crb = dx * ryb - dy * rxb;
+    if (!(fmin(cra, crb) <= thr && fmax(cra, crb) >= -thr))
+        return 0;   /* both sides certified, one sign, beyond tol: no contact */
+    double crs[2] = {cra, crb}, rxs[2] = {rxa, rxb}, rys[2] = {rya, ryb};
+    for (int q = 0; q < 2; q++) {   /* geometry._uncertain_sides */
+        if (fabs(crs[q]) > cert)
+            continue;
+        double p1 = dx * rys[q], p2 = dy * rxs[q];
+        if (fabs(crs[q]) <= err * (fabs(p1) + fabs(p2)) + tiny
+            && !((dx == 0 || rys[q] == 0) && (dy == 0 || rxs[q] == 0))
+            && !cross_is_rounded_exact(dx, dy, q ? vx[ev] : vx[seg], q ? vy[ev] : vy[seg],
+                                       ox, oy, rxs[q], rys[q], p1, p2))
+            return -1;
+    }
+    double ala = dx * rxa + dy * rya, alb = dx * rxb + dy * ryb;
+    double key_v = (fabs(cra) <= tol_d && ala > tol_d) ? ala : INFINITY;
+    i64 vert = seg;
+    if (ev >= n_starts) {   /* a dangling end is a vertex of its own */
+        double kd = (fabs(crb) <= tol_d && alb > tol_d) ? alb : INFINITY;
+        if (kd < key_v) {
+            key_v = kd;
+            vert = ev;
+        }
+    }
+    int straddle = ((cra < 0 && crb > 0) || (cra > 0 && crb < 0)) && seg != excl;
+    double u = straddle ? cra / (cra - crb) : 0.0;
+    double alc = ala + u * (alb - ala);
+    int ok = straddle && alc > tol_d;
+    double key_i = ok ? alc : INFINITY;
+    double len = length[seg], pos = u * len;
+    if (ok && pos <= tol) {   /* the vertex rule, start then end */
+        if (key_i < key_v) {
+            key_v = key_i;
+            vert = seg;
+        }
+        key_i = INFINITY;
+    }
+    if (ok && pos >= len - tol) {
+        if (key_i < key_v) {
+            key_v = key_i;
+            vert = ev;
+        }
+        key_i = INFINITY;
+    }
+    int v = key_v <= key_i;
+    double k = np_min(key_v, key_i);
+    if (!(k < INFINITY))
+        return 0;
+    *key = k;
+    *isv = v;
+    *id = v ? vert : seg;
+    *uu = u;
+    return 1;
+}
+
+/* synth.raycast._shoot_chunk's walk for tol > 0, one ray after the other (each ray's walk
+ * depends on its own contacts only, so the order of the rays does not matter):
+ *   st: the 16 state arrays of synth.raycast_grid.walk_start (rid, cx, cy, tc, t1, dd2, hdn,
+ *       sx, sy, ax, ay, idx, idy, hxh, hyh, side), nw rays;
+ *   ray: per chunk ray ox, oy, dx, dy, tol_d, thr, cert (double) and excl (i64);
+ *   grid: new_off, new_items, clear (i64) with gx, gy, lo and h in par;
+ *   bd: vx, vy, length (double), end_vertex (i64);
+ *   par: lox, loy, h, tol, err (geometry._ERR), tiny (geometry._TINY);
+ *   res_*: each ray's best contact, updated in place; redo[r] = 1 where a sign needs the
+ *   exact decision (that ray's res_* are then meaningless: the numpy walk redoes it).
+ * Returns the number of rays marked. */
+i64 ray_walk(i64 nw, const void *const *st, const void *const *ray, const void *const *grid,
+             const void *const *bd, i64 gx, i64 gy, i64 n_starts, const double *par,
+             double *res_key, uint8_t *res_isv, i64 *res_id, double *res_u, uint8_t *redo)
+{
+    const i64 *rid = st[0], *cx0 = st[1], *cy0 = st[2];
+    const double *tc0 = st[3], *t1 = st[4], *dd2 = st[5], *hdn = st[6];
+    const i64 *sx = st[7], *sy = st[8];
+    const double *ax = st[9], *ay = st[10], *idx = st[11], *idy = st[12], *hxh = st[13],
+                 *hyh = st[14];
+    const i64 *side0 = st[15];
+    const double *ox = ray[0], *oy = ray[1], *dx = ray[2], *dy = ray[3], *tol_d = ray[4],
+                 *thr = ray[5], *cert = ray[6];
+    const i64 *excl = ray[7];
+    const i64 *new_off = grid[0], *new_items = grid[1], *clear = grid[2];
+    const double *vx = bd[0], *vy = bd[1], *length = bd[2];
+    const i64 *end_vertex = bd[3];
+    double lox = par[0], loy = par[1], h = par[2], tol = par[3], err = par[4], tiny = par[5];
+    i64 nc = gx * gy, marked = 0;
+    for (i64 w = 0; w < nw; w++) {
+        i64 r = rid[w], cx = cx0[w], cy = cy0[w], side = side0[w];
+        double tc = tc0[w], bkey = res_key[r];
+        for (;;) {
+            i64 cid = cx * gy + cy, code = side * nc + cid;
+            i64 s0 = new_off[code], s1 = new_off[code + 1];
+            int have = 0, bv = 0;
+            double mk = 0.0, bu = 0.0;
+            i64 bid = 0;
+            for (i64 t = s0; t < s1; t++) {
+                double key, u;
+                int isv;
+                i64 id;
+                int rc = ray_pair(ox[r], oy[r], dx[r], dy[r], tol_d[r], thr[r], cert[r],
+                                  excl[r], new_items[t], vx, vy, end_vertex, n_starts, length,
+                                  tol, err, tiny, &key, &isv, &id, &u);
+                if (rc < 0) {
+                    redo[r] = 1;
+                    marked++;
+                    goto next_ray;
+                }
+                /* The cell's best: the smallest key, the first vertex at it, else the first. */
+                if (rc && (!have || key < mk || (key == mk && isv && !bv))) {
+                    have = 1;
+                    mk = key;
+                    bv = isv;
+                    bid = id;
+                    bu = u;
+                }
+            }
+            if (have) {
+                double cur = res_key[r];
+                if (mk < cur || (mk == cur && bv && !res_isv[r])) {
+                    res_key[r] = mk;
+                    res_isv[r] = (uint8_t)bv;
+                    res_id[r] = bid;
+                    res_u[r] = bu;
+                    bkey = mk;
+                }
+            }
+            /* Leave the cell through its nearer side; stop once the best contact is behind. */
+            double tx = (hxh[w] * (double)cx + ax[w]) * idx[w];
+            double ty = (hyh[w] * (double)cy + ay[w]) * idy[w];
+            int go_x = tx <= ty;
+            double t_exit = np_min(tx, ty);
+            cx += sx[w] * go_x;
+            cy += sy[w] * !go_x;
+            side = go_x ? (1 - sx[w]) >> 1 : (5 - sy[w]) >> 1;
+            int stop = (bkey <= t_exit * dd2[w]) || (t_exit > t1[w]) || ((uint64_t)cx >= (uint64_t)gx)
+                       || ((uint64_t)cy >= (uint64_t)gy);
+            i64 cl = clear[cid];
+            double jump = tc + (double)(cl - 1) * hdn[w];
+            if (jump > t_exit && cl > 1 && !stop) {   /* empty-space skipping */
+                tc = jump;
+                side = 4;
+                cx = (i64)floor((ox[r] + jump * dx[r] - lox) / h);
+                cy = (i64)floor((oy[r] + jump * dy[r] - loy) / h);
+                stop = (jump > t1[w]) || ((uint64_t)cx >= (uint64_t)gx)
+                       || ((uint64_t)cy >= (uint64_t)gy);
+            } else {
+                tc = t_exit;
+            }
+            if (stop)
+                break;
+        }
+    next_ray:;
+    }
+    return marked;
 }
 
 /* A module for the import system to find (the functions above are called through ctypes). */

@@ -3,8 +3,8 @@
 
 :data:`AVAILABLE` says whether the library was built (``pip install`` compiles it where a C
 compiler is found); ``SYNTH_NATIVE=0`` in the environment turns it off. The callers in
-:mod:`synth.safety`, :mod:`synth.visibility`, :mod:`synth.transition` and
-:mod:`synth.navigate` use the numpy code they always had when it is
+:mod:`synth.safety`, :mod:`synth.visibility`, :mod:`synth.transition`,
+:mod:`synth.navigate` and :mod:`synth.raycast` use the numpy code they always had when it is
 off; the loops compute the same expressions, so the answers are the same bits either way
 (tests/test_native.py compares them).
 """
@@ -57,6 +57,8 @@ if _LIB is not None:
     _LIB.layer_step.argtypes = [ctypes.c_int, _I] + [_P] * 7
     _LIB.clip_block.restype = _I
     _LIB.clip_block.argtypes = [_I] + [_P] * 5 + [_D, _D] + [_P] * 6
+    _LIB.ray_walk.restype = _I
+    _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -275,3 +277,33 @@ def clip_block(u, v, lo, hi, ids, angle: float, top: float):
     k = _LIB.clip_block(n, u.ctypes.data, v.ctypes.data, lo.ctypes.data, hi.ctypes.data,
                         ids.ctypes.data, angle, top, *(o.ctypes.data for o in out))
     return tuple(o[:k] for o in out)
+
+
+def _table(arrays) -> np.ndarray:
+    """The addresses of C-contiguous arrays, as a C array of pointers (keep the arrays
+    alive while it is used)."""
+    return np.array([a.ctypes.data for a in arrays], dtype=np.uintp)
+
+
+def ray_walk(state, rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
+             res_u) -> np.ndarray:
+    """:func:`synth.raycast._walk` for tol > 0 on every ray of ``state`` (walk_start's
+    tuple), the best contacts updated in place; returns the rays (by chunk index) whose
+    answer needs the exact side decisions and so the numpy walk (their res_* entries are
+    to be reset and redone)."""
+    for a, t in ((res_key, np.float64), (res_isv, np.bool_), (res_id, np.int64),
+                 (res_u, np.float64)):
+        assert a.dtype == t and a.flags.c_contiguous
+    st = [_i(z) if z.dtype.kind in "iub" else _f(z) for z in state]
+    ry = [_f(z) for z in rays[:7]] + [_i(rays[7])]
+    gr = [_i(grid.new_off), _i(grid.new_items), _i(grid.clear)]
+    bd = [_f(bound.vx), _f(bound.vy), _f(bound.length), _i(bound.end_vertex)]
+    par = np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
+                    float(err_tiny[0]), float(err_tiny[1])])
+    redo = np.zeros(len(res_key), dtype=bool)
+    gx, gy = grid.shape
+    tabs = [_table(z) for z in (st, ry, gr, bd)]
+    _LIB.ray_walk(len(st[0]), *(t.ctypes.data for t in tabs), int(gx), int(gy),
+                  len(bound.starts), par.ctypes.data, res_key.ctypes.data,
+                  res_isv.ctypes.data, res_id.ctypes.data, res_u.ctypes.data, redo.ctypes.data)
+    return redo

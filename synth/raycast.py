@@ -10,8 +10,10 @@ binned in a uniform grid and a pool of a few thousand rays walks it together, ce
 the cell it is leaving, and a waiting ray taking its place. A ray stepping into a cell skips
 the segments the cell it left also lists. Cells list every segment within ``tol`` plus a
 rounding margin, so both ways give identical answers (tested). The only Python loops are the
-batch loop, the walk's steps and the rare exact re-decisions. The prepared grid is cached by
-the segments' content.
+batch loop, the walk's steps and the rare exact re-decisions. Where ``synth._kernels`` is
+built, a compiled loop walks the rays one by one with the same expressions, and leaves to the
+numpy walk the rays whose sides need the exact decision (tests/test_native.py compares the
+two). The prepared grid is cached by the segments' content.
 
 Which side of a ray's line a vertex lies on is decided by :mod:`synth.geometry`'s float
 filter with the exact fallback; this module only organises which pairs are looked at.
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth import _native
 from synth.errors import InvalidQueryError
 from synth.geometry import _ERR, _TINY, _exact_sides, _sides, _uncertain_sides, orient
 from synth.raycast_grid import (
@@ -189,47 +192,27 @@ def _pair_candidates(b: Boundary, ox, oy, dx, dy, tol_d, thr, cert, excl, rep, s
             u.take(f))
 
 
-def _shoot_chunk(b: Boundary, g: Grid, o, d, excl, tol, pool):
-    """Shoot one chunk of rays by walking each through the grid cells it crosses (DDA),
-    at most ``pool`` rays in step; a ray stops once its best contact lies before the
-    current cell's exit, and the rays waiting take its place."""
-    n = len(o)
+def _walk(b: Boundary, g: Grid, waiting, rays, tol, pool, res) -> None:
+    """The numpy walk of _shoot_chunk: the rays of ``waiting`` (walk_start's state, rays that
+    meet the grid box) walk the grid, at most ``pool`` in step, updating ``res`` (each ray's
+    best contact: key, vertex or not, vertex or segment index, parameter u) in place."""
+    ox_all, oy_all, dx_all, dy_all, tol_all, thr_all, cert_all, ex_all = rays
+    res_key, res_isv, res_id, res_u = res
     gx, gy = g.shape
     lox, loy = float(g.lo[0]), float(g.lo[1])
-    # Per-ray constants, indexed by ray in the chunk (the pairs gather them).
-    ox_all, oy_all = np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1])
-    dx_all, dy_all = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
-    dn_all = np.hypot(dx_all, dy_all)
-    tol_all = tol * dn_all
-    # An upper bound, per ray, of Shewchuk's bound on every cross(d, v - o) with v a vertex:
-    # |d_x (v_y - o_y)| + |d_y (v_x - o_x)| <= (|d_x| + |d_y|) (max |v| + max |o|), with
-    # slack for the roundings on both sides. It certifies nearly all signs with one
-    # comparison; see _uncertain_sides.
-    vmax = float(max(np.abs(b.vx).max(), np.abs(b.vy).max()))
-    cert_all = (_ERR * (1.0 + 1e-6) * (np.abs(dx_all) + np.abs(dy_all))
-                * (vmax + np.maximum(np.abs(ox_all), np.abs(oy_all))) + 2 * _TINY)
-    thr_all = np.maximum(tol_all, cert_all)
-    ex_all = np.full(n, -2, dtype=np.int64) if excl is None else excl
-    # The best contact per ray: key, vertex or not, vertex or segment index, parameter u.
-    res_key = np.full(n, np.inf)
-    res_isv = np.zeros(n, dtype=bool)
-    res_id = np.zeros(n, dtype=np.int64)
-    res_u = np.zeros(n)
     # At most `pool` rays walk at once, and finished ones are replaced by waiting ones: short
     # arrays stay in cache, and the many rays that stop within a few cells leave no long
     # tail of nearly empty steps (a fixed batch runs as long as its longest walk).
-    admitted = 0
-    state = walk_start(g, *(z[:0] for z in (ox_all, oy_all, dx_all, dy_all, dn_all)), 0)
+    admitted, n = 0, len(waiting[0])
+    state = tuple(z[:0] for z in waiting)
     bkey = np.zeros(0)
     gcount = np.diff(g.new_off)
     gclear = g.clear
     while True:
-        # Top up once a quarter of the pool has finished (fewer, larger copies). Rays that
-        # miss the grid box are dropped here, so a batch may add none.
+        # Top up once a quarter of the pool has finished (fewer, larger copies).
         if admitted < n and len(state[0]) <= pool - max(1, pool // 4):
             lo, admitted = admitted, min(n, admitted + pool - len(state[0]))
-            new = walk_start(g, *(z[lo:admitted] for z in (ox_all, oy_all, dx_all, dy_all,
-                                                           dn_all)), lo)
+            new = tuple(z[lo:admitted] for z in waiting)
             state = tuple(np.concatenate([z, w]) for z, w in zip(state, new, strict=True))
             bkey = np.concatenate([bkey, np.full(len(new[0]), np.inf)])
         if not len(state[0]):
@@ -303,6 +286,48 @@ def _shoot_chunk(b: Boundary, g: Grid, o, d, excl, tol, pool):
             keep = np.flatnonzero(~stop)
             state = tuple(z.take(keep) for z in state)
             bkey = bkey.take(keep)
+
+
+def _shoot_chunk(b: Boundary, g: Grid, o, d, excl, tol, pool):
+    """Shoot one chunk of rays by walking each through the grid cells it crosses (DDA),
+    at most ``pool`` rays in step; a ray stops once its best contact lies before the
+    current cell's exit, and the rays waiting take its place."""
+    n = len(o)
+    # Per-ray constants, indexed by ray in the chunk (the pairs gather them).
+    ox_all, oy_all = np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1])
+    dx_all, dy_all = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
+    dn_all = np.hypot(dx_all, dy_all)
+    tol_all = tol * dn_all
+    # An upper bound, per ray, of Shewchuk's bound on every cross(d, v - o) with v a vertex:
+    # |d_x (v_y - o_y)| + |d_y (v_x - o_x)| <= (|d_x| + |d_y|) (max |v| + max |o|), with
+    # slack for the roundings on both sides. It certifies nearly all signs with one
+    # comparison; see _uncertain_sides.
+    vmax = float(max(np.abs(b.vx).max(), np.abs(b.vy).max()))
+    cert_all = (_ERR * (1.0 + 1e-6) * (np.abs(dx_all) + np.abs(dy_all))
+                * (vmax + np.maximum(np.abs(ox_all), np.abs(oy_all))) + 2 * _TINY)
+    thr_all = np.maximum(tol_all, cert_all)
+    ex_all = np.full(n, -2, dtype=np.int64) if excl is None else excl
+    # The best contact per ray: key, vertex or not, vertex or segment index, parameter u.
+    res_key = np.full(n, np.inf)
+    res_isv = np.zeros(n, dtype=bool)
+    res_id = np.zeros(n, dtype=np.int64)
+    res_u = np.zeros(n)
+    # Every ray's walk depends on its own contacts only: the compiled walk takes them one
+    # after the other, and leaves to the numpy walk the few that meet a side the float filter
+    # cannot certify (the exact decision) and every ray of an exact (tol = 0) shoot.
+    state = walk_start(g, ox_all, oy_all, dx_all, dy_all, dn_all, 0)
+    if _native.AVAILABLE and tol > 0 and len(state[0]):
+        redo = _native.ray_walk(state, (ox_all, oy_all, dx_all, dy_all, tol_all, thr_all,
+                                        cert_all, ex_all), g, b, tol, (_ERR, _TINY),
+                                res_key, res_isv, res_id, res_u)
+        if redo.any():
+            rows = np.flatnonzero(redo.take(state[0]))
+            res_key[redo], res_isv[redo], res_id[redo], res_u[redo] = np.inf, False, 0, 0.0
+            state = tuple(z.take(rows) for z in state)
+        else:
+            state = tuple(z[:0] for z in state)
+    _walk(b, g, state, (ox_all, oy_all, dx_all, dy_all, tol_all, thr_all, cert_all, ex_all),
+          tol, pool, (res_key, res_isv, res_id, res_u))
 
     # Report each ray's best contact: a vertex on the segment that starts there (owner), a
     # crossing at its parameter on the segment.

@@ -315,3 +315,56 @@ def test_clipped_blocks_match_the_numpy_clip(monkeypatch):
         g, w = getattr(got, name), getattr(want, name)
         assert g.dtype == w.dtype and np.array_equal(g, w), name
     assert 0 < len(want.u) < n_arcs and (want.lo == 0.05).any()
+
+
+def _ray_scene(seed: int, n_rays: int, snap: float):
+    """Segments on a lattice (collinear runs, shared and dangling ends) and rays among them:
+    from vertices and lattice points, many aimed exactly at vertices (the float filter
+    cannot certify their sides) and some from far outside the box."""
+    rng = np.random.default_rng(seed)
+    ring = np.round(np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 41)[:-1]),
+                                     np.sin(np.linspace(0, 2 * np.pi, 41)[:-1])])
+                    * rng.uniform(3, 5, (40, 1)) / snap) * snap
+    loose = np.round(rng.uniform(-2, 2, (30, 2)) / snap) * snap
+    starts = np.vstack([ring, loose])
+    ends = np.vstack([np.roll(ring, -1, axis=0), loose + np.round(rng.normal(0, 0.6, (30, 2))
+                                                                 / snap) * snap])
+    keep = (ends != starts).any(axis=1)
+    starts, ends = starts[keep], ends[keep]
+    verts = np.vstack([starts, ends])
+    o = np.vstack([verts[rng.integers(0, len(verts), n_rays // 2)],
+                   np.round(rng.uniform(-4, 4, (n_rays // 2, 2)) / snap) * snap])
+    aim = verts[rng.integers(0, len(verts), n_rays)] - o
+    d = np.where(rng.random((n_rays, 1)) < 0.6, aim, rng.normal(0, 1, (n_rays, 2)))
+    far = rng.random(n_rays) < 0.05
+    o[far] = o[far] * 20
+    keep = (d != 0).any(axis=1)
+    return starts, ends, o[keep], d[keep]
+
+
+@needs_native
+@pytest.mark.parametrize("seed, snap", [(0, 0.1), (1, 0.3), (2, 1e-3)])
+def test_ray_walk_matches_the_numpy_walk(monkeypatch, seed, snap):
+    from synth.raycast import _shoot
+
+    starts, ends, o, d = _ray_scene(seed, 6000, snap)
+    excl = np.random.default_rng(seed).integers(-1, len(starts), len(o))
+    redone = []
+    walk = _native.ray_walk
+
+    def counted(*a, **k):
+        redo = walk(*a, **k)
+        redone.append((int(redo.sum()), len(redo)))
+        return redo
+
+    monkeypatch.setattr(_native, "ray_walk", counted)
+    for tol in (1e-9, 0.05):
+        for cells in (None, 4, 2000):
+            got, want = _both(monkeypatch, _shoot, starts, ends, o, d, None, excl, tol, None,
+                              cells=cells)
+            for name in ("segment", "position", "distance", "point"):
+                assert getattr(got, name).tobytes() == getattr(want, name).tobytes(), name
+            assert (got.segment >= 0).sum() > len(o) // 2
+    # Both paths ran: most rays in the compiled walk, some left to the exact decisions
+    # (rays through collinear lattice points that are not dyadic).
+    assert all(0 < k < n // 2 for k, n in redone)
