@@ -1105,12 +1105,148 @@ static int ray_pair(double ox, double oy, double dx, double dy, double tol_d, do
     return 1;
 }
 
+/* The grid and boundary a walk reads (synth.raycast_grid's Grid and Boundary). */
+typedef struct {
+    i64 gx, gy, n_starts;
+    double lox, loy, h, tol, err, tiny;
+    const i64 *new_off, *new_items, *clear;
+    const double *vx, *vy, *length;
+    const i64 *end_vertex;
+} Scene;
+
+/* One ray's walking state (a row of synth.raycast_grid.walk_start's tuple). */
+typedef struct {
+    i64 cx, cy, sx, sy, side;
+    double tc, t1, dd2, hdn, ax, ay, idx, idy, hxh, hyh;
+} Walk;
+
+/* synth.raycast_grid.walk_start for one ray: 0 when it misses the grid box. */
+static int walk_begin(const Scene *sc, Walk *s, double ox, double oy, double dx, double dy,
+                      double dn)
+{
+    double lox = sc->lox, loy = sc->loy, h = sc->h;
+    double hix = lox + (double)sc->gx * h, hiy = loy + (double)sc->gy * h;
+    double tax = (lox - ox) / dx, tbx = (hix - ox) / dx;
+    double tay = (loy - oy) / dy, tby = (hiy - oy) / dy;
+    int nzx = dx != 0, nzy = dy != 0;
+    double t0 = np_max(np_max(nzx ? np_min(tax, tbx) : -INFINITY,
+                              nzy ? np_min(tay, tby) : -INFINITY), 0.0);
+    double t1 = np_min(nzx ? np_max(tax, tbx) : INFINITY, nzy ? np_max(tay, tby) : INFINITY);
+    if (!((nzx || (ox >= lox && ox <= hix)) && (nzy || (oy >= loy && oy <= hiy)) && t0 <= t1))
+        return 0;
+    i64 cx = (i64)floor((ox + t0 * dx - lox) / h), cy = (i64)floor((oy + t0 * dy - loy) / h);
+    s->cx = cx < 0 ? 0 : (cx > sc->gx - 1 ? sc->gx - 1 : cx);
+    s->cy = cy < 0 ? 0 : (cy > sc->gy - 1 ? sc->gy - 1 : cy);
+    s->tc = t0;
+    s->t1 = t1;
+    s->dd2 = dx * dx + dy * dy;
+    s->hdn = h / dn;
+    s->sx = dx > 0 ? 1 : -1;
+    s->sy = dy > 0 ? 1 : -1;
+    s->ax = dx > 0 ? lox + h - ox : (dx < 0 ? ox - lox : 1e300);
+    s->ay = dy > 0 ? loy + h - oy : (dy < 0 ? oy - loy : 1e300);
+    s->idx = 1.0 / fabs(dx);
+    s->idy = 1.0 / fabs(dy);
+    s->hxh = dx < 0 ? -h : h;
+    s->hyh = dy < 0 ? -h : h;
+    s->side = 4;
+    return 1;
+}
+
+/* synth.raycast._walk for one ray (tol > 0): its best contact updated in (key, isv, id, u),
+ * the order and rules of the numpy walk; -1 when a side needs the exact decision. */
+static int walk_ray(const Scene *sc, Walk *s, double ox, double oy, double dx, double dy,
+                    double tol_d, double thr, double cert, i64 excl, double *rkey,
+                    uint8_t *risv, i64 *rid, double *ru)
+{
+    i64 gx = sc->gx, gy = sc->gy, nc = gx * gy;
+    i64 cx = s->cx, cy = s->cy, side = s->side;
+    double tc = s->tc, bkey = *rkey;
+    for (;;) {
+        i64 cid = cx * gy + cy, code = side * nc + cid;
+        i64 s0 = sc->new_off[code], s1 = sc->new_off[code + 1];
+        int have = 0, bv = 0;
+        double mk = 0.0, bu = 0.0;
+        i64 bid = 0;
+        for (i64 t = s0; t < s1; t++) {
+            double key, u;
+            int isv;
+            i64 id;
+            int rc = ray_pair(ox, oy, dx, dy, tol_d, thr, cert, excl, sc->new_items[t], sc->vx,
+                              sc->vy, sc->end_vertex, sc->n_starts, sc->length, sc->tol,
+                              sc->err, sc->tiny, &key, &isv, &id, &u);
+            if (rc < 0)
+                return -1;
+            /* The cell's best: the smallest key, the first vertex at it, else the first. */
+            if (rc && (!have || key < mk || (key == mk && isv && !bv))) {
+                have = 1;
+                mk = key;
+                bv = isv;
+                bid = id;
+                bu = u;
+            }
+        }
+        if (have && (mk < *rkey || (mk == *rkey && bv && !*risv))) {
+            *rkey = mk;
+            *risv = (uint8_t)bv;
+            *rid = bid;
+            *ru = bu;
+            bkey = mk;
+        }
+        /* Leave the cell through its nearer side; stop once the best contact is behind. */
+        double tx = (s->hxh * (double)cx + s->ax) * s->idx;
+        double ty = (s->hyh * (double)cy + s->ay) * s->idy;
+        int go_x = tx <= ty;
+        double t_exit = np_min(tx, ty);
+        cx += s->sx * go_x;
+        cy += s->sy * !go_x;
+        side = go_x ? (1 - s->sx) >> 1 : (5 - s->sy) >> 1;
+        int stop = (bkey <= t_exit * s->dd2) || (t_exit > s->t1)
+                   || ((uint64_t)cx >= (uint64_t)gx) || ((uint64_t)cy >= (uint64_t)gy);
+        i64 cl = sc->clear[cid];
+        double jump = tc + (double)(cl - 1) * s->hdn;
+        if (jump > t_exit && cl > 1 && !stop) {   /* empty-space skipping */
+            tc = jump;
+            side = 4;
+            cx = (i64)floor((ox + jump * dx - sc->lox) / sc->h);
+            cy = (i64)floor((oy + jump * dy - sc->loy) / sc->h);
+            stop = (jump > s->t1) || ((uint64_t)cx >= (uint64_t)gx)
+                   || ((uint64_t)cy >= (uint64_t)gy);
+        } else {
+            tc = t_exit;
+        }
+        if (stop)
+            return 1;
+    }
+}
+
+static void scene_of(Scene *sc, const void *const *grid, const void *const *bd, i64 gx,
+                     i64 gy, i64 n_starts, const double *par)
+{
+    sc->gx = gx;
+    sc->gy = gy;
+    sc->n_starts = n_starts;
+    sc->lox = par[0];
+    sc->loy = par[1];
+    sc->h = par[2];
+    sc->tol = par[3];
+    sc->err = par[4];
+    sc->tiny = par[5];
+    sc->new_off = grid[0];
+    sc->new_items = grid[1];
+    sc->clear = grid[2];
+    sc->vx = bd[0];
+    sc->vy = bd[1];
+    sc->length = bd[2];
+    sc->end_vertex = bd[3];
+}
+
 /* synth.raycast._shoot_chunk's walk for tol > 0, one ray after the other (each ray's walk
  * depends on its own contacts only, so the order of the rays does not matter):
  *   st: the 16 state arrays of synth.raycast_grid.walk_start (rid, cx, cy, tc, t1, dd2, hdn,
  *       sx, sy, ax, ay, idx, idy, hxh, hyh, side), nw rays;
  *   ray: per chunk ray ox, oy, dx, dy, tol_d, thr, cert (double) and excl (i64);
- *   grid: new_off, new_items, clear (i64) with gx, gy, lo and h in par;
+ *   grid: new_off, new_items, clear (i64);
  *   bd: vx, vy, length (double), end_vertex (i64);
  *   par: lox, loy, h, tol, err (geometry._ERR), tiny (geometry._TINY);
  *   res_*: each ray's best contact, updated in place; redo[r] = 1 where a sign needs the
@@ -1129,79 +1265,189 @@ i64 ray_walk(i64 nw, const void *const *st, const void *const *ray, const void *
     const double *ox = ray[0], *oy = ray[1], *dx = ray[2], *dy = ray[3], *tol_d = ray[4],
                  *thr = ray[5], *cert = ray[6];
     const i64 *excl = ray[7];
-    const i64 *new_off = grid[0], *new_items = grid[1], *clear = grid[2];
-    const double *vx = bd[0], *vy = bd[1], *length = bd[2];
-    const i64 *end_vertex = bd[3];
-    double lox = par[0], loy = par[1], h = par[2], tol = par[3], err = par[4], tiny = par[5];
-    i64 nc = gx * gy, marked = 0;
+    Scene sc;
+    scene_of(&sc, grid, bd, gx, gy, n_starts, par);
+    i64 marked = 0;
     for (i64 w = 0; w < nw; w++) {
-        i64 r = rid[w], cx = cx0[w], cy = cy0[w], side = side0[w];
-        double tc = tc0[w], bkey = res_key[r];
-        for (;;) {
-            i64 cid = cx * gy + cy, code = side * nc + cid;
-            i64 s0 = new_off[code], s1 = new_off[code + 1];
-            int have = 0, bv = 0;
-            double mk = 0.0, bu = 0.0;
-            i64 bid = 0;
-            for (i64 t = s0; t < s1; t++) {
-                double key, u;
-                int isv;
-                i64 id;
-                int rc = ray_pair(ox[r], oy[r], dx[r], dy[r], tol_d[r], thr[r], cert[r],
-                                  excl[r], new_items[t], vx, vy, end_vertex, n_starts, length,
-                                  tol, err, tiny, &key, &isv, &id, &u);
-                if (rc < 0) {
-                    redo[r] = 1;
-                    marked++;
-                    goto next_ray;
-                }
-                /* The cell's best: the smallest key, the first vertex at it, else the first. */
-                if (rc && (!have || key < mk || (key == mk && isv && !bv))) {
-                    have = 1;
-                    mk = key;
-                    bv = isv;
-                    bid = id;
-                    bu = u;
-                }
-            }
-            if (have) {
-                double cur = res_key[r];
-                if (mk < cur || (mk == cur && bv && !res_isv[r])) {
-                    res_key[r] = mk;
-                    res_isv[r] = (uint8_t)bv;
-                    res_id[r] = bid;
-                    res_u[r] = bu;
-                    bkey = mk;
-                }
-            }
-            /* Leave the cell through its nearer side; stop once the best contact is behind. */
-            double tx = (hxh[w] * (double)cx + ax[w]) * idx[w];
-            double ty = (hyh[w] * (double)cy + ay[w]) * idy[w];
-            int go_x = tx <= ty;
-            double t_exit = np_min(tx, ty);
-            cx += sx[w] * go_x;
-            cy += sy[w] * !go_x;
-            side = go_x ? (1 - sx[w]) >> 1 : (5 - sy[w]) >> 1;
-            int stop = (bkey <= t_exit * dd2[w]) || (t_exit > t1[w]) || ((uint64_t)cx >= (uint64_t)gx)
-                       || ((uint64_t)cy >= (uint64_t)gy);
-            i64 cl = clear[cid];
-            double jump = tc + (double)(cl - 1) * hdn[w];
-            if (jump > t_exit && cl > 1 && !stop) {   /* empty-space skipping */
-                tc = jump;
-                side = 4;
-                cx = (i64)floor((ox[r] + jump * dx[r] - lox) / h);
-                cy = (i64)floor((oy[r] + jump * dy[r] - loy) / h);
-                stop = (jump > t1[w]) || ((uint64_t)cx >= (uint64_t)gx)
-                       || ((uint64_t)cy >= (uint64_t)gy);
-            } else {
-                tc = t_exit;
-            }
-            if (stop)
-                break;
+        i64 r = rid[w];
+        Walk s = {cx0[w], cy0[w], sx[w], sy[w], side0[w], tc0[w], t1[w], dd2[w], hdn[w],
+                  ax[w], ay[w], idx[w], idy[w], hxh[w], hyh[w]};
+        if (walk_ray(&sc, &s, ox[r], oy[r], dx[r], dy[r], tol_d[r], thr[r], cert[r], excl[r],
+                     res_key + r, res_isv + r, res_id + r, res_u + r) < 0) {
+            redo[r] = 1;
+            marked++;
         }
-    next_ray:;
     }
     return marked;
+}
+
+/* ------------------------------------------------------------------ midpoint sweep ------- */
+
+/* synth.visibility._sweep_block's gaps, decided one point after the other, gap after gap:
+ * from the gap before (when its ray met an edge's interior and it leads), by rule 1 (the
+ * knots between the two gaps lie beyond that edge's line: the same edge) or rule 2 (one knot
+ * w between them: the nearest of the edge and w's two edges), else by shooting the gap's
+ * ray. The rules and their margins are _sweep_block's (its docstring has the proofs), so the
+ * answers are those of every gap's ray, whichever order decides them.
+ *   per gap: r (point), c (gap column), mid, lead, wide, ncl (knots to the next gap), wv
+ *     (the vertex of the first knot after the gap), rdx, rdy (the reference's ray);
+ *   per point: pt (ox, oy, tx, ty), excl;
+ *   order_f: (P, nv) the vertex behind each knot;
+ *   ed: env's edges ax, ay, bx, by, L (double), next, prev (i64), vertices vx, vy (double);
+ *   grid, bd (also owner (i64) and owner_pos (double) at bd[4], bd[5]), gx, gy, n_starts:
+ *     the ray shooter's, for the env's edges;
+ *   par: lox, loy, h, tol, err, tiny, vmax (the shooter's), ang_round (_ANG_ROUND).
+ * Writes the (row, col) pairs found (rows, cols; at most 3 a gap), each gap's edge (ge, -1
+ * for none) and whether it was shot; the shots that need exact decisions go to later (their
+ * gaps; ge -1, not a source), for the numpy shooter. Returns the number of pairs. */
+i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8_t *lead,
+               const uint8_t *wide, const i64 *ncl, const i64 *wv, const double *rdx,
+               const double *rdy, i64 nv, const i64 *order_f, const double *pt,
+               const i64 *excl, const void *const *ed, const void *const *grid,
+               const void *const *bd, i64 gx, i64 gy, i64 n_starts, const double *par,
+               i64 *rows, i64 *cols, i64 *ge, uint8_t *shot, i64 *later, i64 *n_later)
+{
+    const double *eax = ed[0], *eay = ed[1], *ebx = ed[2], *eby = ed[3], *L = ed[4];
+    const i64 *nxt = ed[5], *prv = ed[6];
+    const double *vx = ed[7], *vy = ed[8];
+    const i64 *owner = bd[4];
+    const double *owner_pos = bd[5];
+    Scene sc;
+    scene_of(&sc, grid, bd, gx, gy, n_starts, par);
+    double tol = par[3], vmax = par[6], ang_round = par[7], err = par[4], tiny = par[5];
+    i64 np_ = 0, nl = 0;
+    int src_prev = 0;   /* the gap before (of the same point) met an edge's interior */
+    for (i64 j = 0; j < G; j++) {
+        i64 p = r[j];
+        double ox = pt[4 * p], oy = pt[4 * p + 1], tx = pt[4 * p + 2], ty = pt[4 * p + 3];
+        shot[j] = 0;
+        ge[j] = -1;
+        int from = src_prev && j > 0 && r[j - 1] == p && wide[j];
+        src_prev = 0;
+        if (from) {
+            i64 es = ge[j - 1], s = j - 1;
+            /* Rule 1: every knot between the gaps beyond es's line (o's side positive), by
+             * more than tol, and o more than tol before it (_sweep_block.lines / behind). */
+            double ex = eax[es], ey = eay[es];
+            double ux = ebx[es] - ex, uy = eby[es] - ey;
+            double so = ux * (oy - ey) - uy * (ox - ex);
+            double m = tol * L[es];
+            double sg = so < 0 ? -1.0 : 1.0;
+            ux = ux * sg;
+            uy = uy * sg;
+            int ok = fabs(so) > m;
+            for (i64 q = 0; ok && q < ncl[s]; q++) {
+                i64 w = order_f[p * nv + c[s] + q];
+                double sw = ux * (vy[w] - ey) - uy * (vx[w] - ex);
+                ok = sw < -m;
+            }
+            if (ok) {
+                ge[j] = es;
+                src_prev = 1;
+                continue;
+            }
+            /* Rule 2 (_sweep_block.step, forward): one knot w between the gaps. */
+            if (ncl[s] == 1) {
+                i64 w = wv[s];
+                int at_start = w == es, at_end = w == nxt[es];
+                int chain = at_start || at_end;
+                int fine = 1;
+                if (chain) {
+                    i64 far = at_start ? prv[w] : nxt[w];
+                    double fx = vx[far] - ox, fy = vy[far] - oy;
+                    double x = fx * tx + fy * ty, y = fy * tx - fx * ty;
+                    /* libm's atan2, not numpy's: the margin covers either's rounding */
+                    double ang = atan2(y, x) - mid[j];
+                    fine = y > 2 * tol && ang > ang_round;
+                }
+                i64 cand[3] = {es, w, prv[w]};
+                double pdx = rdx[j], pdy = rdy[j], m3 = 3 * tol;
+                int hit[3], allok = fine;
+                double key[3];
+                for (int q = 0; q < 3 && allok; q++) {
+                    i64 e = cand[q];
+                    double ax = eax[e] - ox, ay = eay[e] - oy, bx = ebx[e] - ox, by = eby[e] - oy;
+                    double ca = pdx * ay - pdy * ax, cb = pdx * by - pdy * bx;
+                    double ala = pdx * ax + pdy * ay, alb = pdx * bx + pdy * by;
+                    int strad = (ca > m3 && cb < -m3) || (ca < -m3 && cb > m3);
+                    double u = strad ? ca / (ca - cb) : 0.0;
+                    double alc = ala + u * (alb - ala);
+                    double at = u * L[e];
+                    hit[q] = strad && alc > m3 && at > m3 && at < L[e] - m3;
+                    int miss = (ca > m3 && cb > m3) || (ca < -m3 && cb < -m3)
+                               || (ala < -m3 && alb < -m3) || (strad && alc < -m3);
+                    int dup = q > 0 && e == es;
+                    if (e == excl[p] || !(hit[q] || miss || dup))
+                        allok = 0;
+                    key[q] = (hit[q] && !dup) ? alc : INFINITY;
+                }
+                if (allok) {
+                    int best = 0;
+                    for (int q = 1; q < 3; q++)
+                        if (key[q] < key[best])
+                            best = q;
+                    double kb = key[best], rest = INFINITY;
+                    for (int q = 0; q < 3; q++)
+                        if (q != best && key[q] < rest)
+                            rest = key[q];
+                    allok = kb < INFINITY && rest > kb + m3
+                            && (chain ? (hit[1] || hit[2]) : hit[0]);
+                    if (allok) {
+                        ge[j] = cand[best];
+                        rows[np_] = p;
+                        cols[np_++] = cand[best];
+                        src_prev = 1;
+                        continue;
+                    }
+                }
+            }
+        }
+        /* Shoot the gap's ray (synth.raycast._shoot_chunk's constants and report). */
+        double dx = rdx[j], dy = rdy[j];
+        shot[j] = 1;
+        double dn = hypot(dx, dy);
+        double tol_d = tol * dn;
+        double cert = err * (1.0 + 1e-6) * (fabs(dx) + fabs(dy))
+                      * (vmax + np_max(fabs(ox), fabs(oy))) + 2 * tiny;
+        double thr = np_max(tol_d, cert);
+        Walk s;
+        double rkey = INFINITY, ru = 0.0;
+        uint8_t risv = 0;
+        i64 rid = 0;
+        if (walk_begin(&sc, &s, ox, oy, dx, dy, dn)) {
+            if (walk_ray(&sc, &s, ox, oy, dx, dy, tol_d, thr, cert, excl[p], &rkey, &risv,
+                         &rid, &ru) < 0) {
+                later[nl++] = j;
+                continue;
+            }
+        }
+        if (!(rkey < INFINITY))
+            continue;
+        i64 e;
+        double pos;
+        if (risv) {
+            e = owner[rid];
+            pos = owner_pos[rid];
+        } else {
+            double ln = sc.length[rid];
+            e = rid;
+            pos = np_min(np_max(ru * ln, 0.0), ln);
+        }
+        ge[j] = e;
+        rows[np_] = p;
+        cols[np_++] = e;
+        if (pos <= 2 * tol) {
+            rows[np_] = p;
+            cols[np_++] = prv[e];
+        }
+        if (pos >= L[e] - 2 * tol) {
+            rows[np_] = p;
+            cols[np_++] = nxt[e];
+        }
+        src_prev = pos > 3 * tol && pos < L[e] - 3 * tol && lead[j];
+    }
+    *n_later = nl;
+    return np_;
 }
 
 /* A module for the import system to find (the functions above are called through ctypes). */

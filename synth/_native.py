@@ -59,6 +59,8 @@ if _LIB is not None:
     _LIB.clip_block.argtypes = [_I] + [_P] * 5 + [_D, _D] + [_P] * 6
     _LIB.ray_walk.restype = _I
     _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
+    _LIB.sweep_gaps.restype = _I
+    _LIB.sweep_gaps.argtypes = [_I] + [_P] * 9 + [_I] + [_P] * 6 + [_I, _I, _I] + [_P] * 7
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -285,6 +287,14 @@ def _table(arrays) -> np.ndarray:
     return np.array([a.ctypes.data for a in arrays], dtype=np.uintp)
 
 
+def _shooter(grid, bound):
+    """The ray shooter's grid and boundary arrays, as ray_walk and sweep_gaps read them."""
+    gr = [_i(grid.new_off), _i(grid.new_items), _i(grid.clear)]
+    bd = [_f(bound.vx), _f(bound.vy), _f(bound.length), _i(bound.end_vertex),
+          _i(bound.owner), _f(bound.owner_pos)]
+    return gr, bd
+
+
 def ray_walk(state, rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
              res_u) -> np.ndarray:
     """:func:`synth.raycast._walk` for tol > 0 on every ray of ``state`` (walk_start's
@@ -296,8 +306,7 @@ def ray_walk(state, rays, grid, bound, tol: float, err_tiny, res_key, res_isv, r
         assert a.dtype == t and a.flags.c_contiguous
     st = [_i(z) if z.dtype.kind in "iub" else _f(z) for z in state]
     ry = [_f(z) for z in rays[:7]] + [_i(rays[7])]
-    gr = [_i(grid.new_off), _i(grid.new_items), _i(grid.clear)]
-    bd = [_f(bound.vx), _f(bound.vy), _f(bound.length), _i(bound.end_vertex)]
+    gr, bd = _shooter(grid, bound)
     par = np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
                     float(err_tiny[0]), float(err_tiny[1])])
     redo = np.zeros(len(res_key), dtype=bool)
@@ -307,3 +316,34 @@ def ray_walk(state, rays, grid, bound, tol: float, err_tiny, res_key, res_isv, r
                   len(bound.starts), par.ctypes.data, res_key.ctypes.data,
                   res_isv.ctypes.data, res_id.ctypes.data, res_u.ctypes.data, redo.ctypes.data)
     return redo
+
+
+def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: float,
+               err_tiny, vmax: float, ang_round: float):
+    """The gap loop of ``synth/_kernels.c``'s ``sweep_gaps`` (see there): ``gaps`` is
+    (r, c, mid, lead, wide, ncl, wv, dx, dy) per gap, ``points`` (P, 4) ox, oy, tx, ty,
+    ``edges`` (ax, ay, bx, by, L, next, prev, vx, vy) of the environment. Returns
+    (rows, cols, edge per gap, shot per gap, the gaps left to the exact shooter)."""
+    r, c, mid, lead, wide, ncl, wv, dx, dy = gaps
+    G = len(r)
+    gp = [_i(r), _i(c), _f(mid), np.ascontiguousarray(lead, dtype=bool),
+          np.ascontiguousarray(wide, dtype=bool), _i(ncl), _i(wv), _f(dx), _f(dy)]
+    order_f, pts, excl = _i(order_f), _f(points), _i(excl)
+    ed = [_f(z) for z in edges[:5]] + [_i(edges[5]), _i(edges[6])] + [_f(z) for z in edges[7:]]
+    gr, bd = _shooter(grid, bound)
+    par = np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
+                    float(err_tiny[0]), float(err_tiny[1]), vmax, ang_round])
+    rows = np.empty(3 * G + 1, dtype=np.int64)
+    cols = np.empty(3 * G + 1, dtype=np.int64)
+    ge = np.empty(G, dtype=np.int64)
+    shot = np.empty(G, dtype=bool)
+    later = np.empty(G + 1, dtype=np.int64)
+    n_later = np.zeros(1, dtype=np.int64)
+    tabs = [_table(z) for z in (ed, gr, bd)]
+    gx, gy = grid.shape
+    n = _LIB.sweep_gaps(G, *(z.ctypes.data for z in gp), nv, order_f.ctypes.data,
+                        pts.ctypes.data, excl.ctypes.data, *(t.ctypes.data for t in tabs),
+                        int(gx), int(gy), len(bound.starts), par.ctypes.data,
+                        rows.ctypes.data, cols.ctypes.data, ge.ctypes.data, shot.ctypes.data,
+                        later.ctypes.data, n_later.ctypes.data)
+    return rows[:n], cols[:n], ge, shot, later[:int(n_later[0])]

@@ -35,7 +35,8 @@ from scipy import sparse
 
 from synth import _native
 from synth._arrays import per_row
-from synth.raycast import ray_shoot
+from synth.geometry import _ERR, _TINY
+from synth.raycast import _prepared, ray_shoot
 
 if TYPE_CHECKING:
     from synth.partitioning import Partition
@@ -422,6 +423,13 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         return ok
 
     nxt, prv = env.edge_next, env.edge_prev
+    if _native.AVAILABLE and tol > 0:
+        out = _sweep_gaps_native(env, o, t, excl, (r, c, mid, lead, wide, ncl, wv), order_f,
+                                 rays)
+        if detail:
+            return out[0], out[1], {"r": r, "c": c, "edge": out[2], "shot": out[3],
+                                    "rounds": 1}
+        return out[0], out[1]
 
     def step(jt, es, fwd):
         """The answers of gaps jt's rays from their neighbours' (es, met inside, before
@@ -561,6 +569,46 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     if detail:
         return rows, cols, {"r": r, "c": c, "edge": ge, "shot": was_shot, "rounds": rounds}
     return rows, cols
+
+
+def _sweep_gaps_native(env, o, t, excl, gaps, order_f, rays):
+    """_sweep_block's decisions by the compiled gap loop (``_kernels.c: sweep_gaps``): one
+    point after the other, each gap from the one before by the same rules, else shot; the
+    few shots that need exact side decisions are shot here. Returns (rows, cols, the edge
+    of every gap, whether it was shot)."""
+    tol = env.tolerance
+    G = len(gaps[0])
+    # Every gap's ray, a cache-sized piece at a time: at once, its (G,) temporaries are
+    # fresh memory, and faulting that in cost eight times the arithmetic.
+    dx, dy = np.empty(G), np.empty(G)
+    for k0 in range(0, G, 1 << 15):
+        k1 = min(G, k0 + (1 << 15))
+        _, _, dx[k0:k1], dy[k0:k1] = rays(np.arange(k0, k1))
+    nxt = np.ascontiguousarray(env.edge_next, dtype=np.int64)
+    b, g = _prepared(env.edge_start.tobytes(), env.edge_end.tobytes(), nxt.tobytes(),
+                     float(tol), None)
+    vmax = float(max(np.abs(b.vx).max(), np.abs(b.vy).max()))
+    V = env.vertices
+    edges = (env.edge_start[:, 0], env.edge_start[:, 1], env.edge_end[:, 0], env.edge_end[:, 1],
+             env.edge_length, env.edge_next, env.edge_prev, V[:, 0], V[:, 1])
+    rows, cols, ge, shot, later = _native.sweep_gaps(
+        (*gaps, dx, dy), order_f, len(V), np.column_stack([o, t]), excl, edges, g, b, tol,
+        (_ERR, _TINY), vmax, _ANG_ROUND)
+    if len(later):
+        r = gaps[0]
+        rj = r.take(later)
+        hits = ray_shoot(env.edge_start, env.edge_end, o[rj],
+                         np.column_stack([dx.take(later), dy.take(later)]),
+                         next_index=env.edge_next, exclude=excl[rj], tol=tol)
+        e, pos = hits.segment, hits.position
+        got = e >= 0
+        rj, e, pos = rj[got], e[got], pos[got]
+        ge[later[got]] = e
+        at0 = pos <= 2 * tol
+        at1 = pos >= env.edge_length[e] - 2 * tol
+        rows = np.concatenate([rows, rj, rj[at0], rj[at1]])
+        cols = np.concatenate([cols, e, env.edge_prev[e[at0]], env.edge_next[e[at1]]])
+    return rows, cols, ge, shot
 
 
 def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:

@@ -368,3 +368,49 @@ def test_ray_walk_matches_the_numpy_walk(monkeypatch, seed, snap):
     # Both paths ran: most rays in the compiled walk, some left to the exact decisions
     # (rays through collinear lattice points that are not dyadic).
     assert all(0 < k < n // 2 for k, n in redone)
+
+
+def _sweep_inputs(env):
+    part = partition(env)
+    t = (part.seg_end - part.seg_start) / part.seg_length[:, None]
+    o = 0.5 * (part.seg_start + part.seg_end)
+    return o, t, np.asarray(part.seg_edge)
+
+
+def _lattice_rooms():
+    """Rooms on a unit lattice with aligned holes: many vertices collinear with the
+    segment midpoints, so gaps are narrow and rays pass close to vertices."""
+    from synth.generate import rooms_and_corridors
+
+    holes = [[[x, y], [x + 1, y], [x + 1, y + 1], [x, y + 1]] for x in (2, 5, 8)
+             for y in (2, 5)]
+    return [Environment([[0, 0], [11, 0], [11, 8], [0, 8]], holes),
+            rooms_and_corridors(5, seed=3)]
+
+
+@needs_native
+@pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
+def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
+    env = (load_environment(which) if which in ("office", "two_holes")
+           else _lattice_rooms()[which == "rooms"])
+    o, t, ex = _sweep_inputs(env)
+    seen = []
+    sweep = _native.sweep_gaps
+
+    def counted(*a, **k):
+        out = sweep(*a, **k)
+        seen.append((int(out[3].sum()), len(out[3]), len(out[4])))
+        return out
+
+    monkeypatch.setattr(_native, "sweep_gaps", counted)
+    got, want = _both(monkeypatch, vis.seen_edges, env, o, t, exclude=ex)
+    assert got.nnz > 0 and (got != want).nnz == 0
+    shot, gaps, _ = map(sum, zip(*seen, strict=True))
+    assert shot < gaps / 2                            # most gaps inferred, not shot
+    # The shots whose sides the float filter cannot certify go to the numpy shooter: with an
+    # error bound 1e12 times too cautious there are many, and the answer stays the same.
+    monkeypatch.setattr(vis, "_ERR", vis._ERR * 1e12)
+    seen.clear()
+    assert (vis.seen_edges(env, o, t, exclude=ex) != want).nnz == 0
+    if which != "lattice":                            # (none come up on the lattice)
+        assert sum(s[2] for s in seen) > 0
