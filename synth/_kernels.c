@@ -11,6 +11,7 @@
  * Arrays are C-contiguous: points (n, 2) as x0 y0 x1 y1 ..., masks as one byte each.
  */
 #include <Python.h>
+#include <pythread.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -1450,9 +1451,313 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
     return np_;
 }
 
+/* ------------------------------------------------------------ a caching allocator ------- */
+
+/* numpy's data allocator (PyDataMem_Handler, numpy >= 1.22; the layout of
+ * numpy/ndarraytypes.h, version 1) that keeps freed blocks of 64 KB and more for reuse
+ * instead of giving them back to the kernel. On the virtual machines we build on, memory
+ * given back returns to the host, and faulting it in again is the kernel zeroing each page
+ * behind a host fault: a graph build frees and allocates gigabytes, and that was a sixth of
+ * its time. Blocks are sized in classes of eight to an octave (at most 12.5 % more), each
+ * with a 32-byte header (its class, the size asked for, the next free block, a mark). A
+ * request takes a cached block of its class or of the next eight (at most twice its size);
+ * else a fresh block, paid for by releasing cached blocks of other classes worth as much
+ * (so the resident memory stays near the live peak: past it, faults cost more again). The
+ * cache holds at most `budget` bytes. */
+typedef struct {
+    void *ctx;
+    void *(*malloc)(void *ctx, size_t size);
+    void *(*calloc)(void *ctx, size_t nelem, size_t elsize);
+    void *(*realloc)(void *ctx, void *ptr, size_t new_size);
+    void (*free)(void *ctx, void *ptr, size_t size);
+} NpAllocator;
+
+typedef struct {
+    char name[127];
+    uint8_t version;
+    NpAllocator allocator;
+} NpHandler;
+
+typedef struct Block {
+    size_t cls, req;
+    struct Block *next;
+    uint64_t mark;
+} Block;
+
+#define CACHE_MIN ((size_t)1 << 16)
+#define CACHE_MARK 0x73796e7468636163ULL
+#define N_CLASSES 512
+
+static struct {
+    int on;
+    size_t budget, held;
+    Block *free[N_CLASSES];
+    size_t hits, misses, fresh, released;
+} cache;
+
+static PyThread_type_lock cache_lock = NULL;
+
+/* The class of a size >= CACHE_MIN: its index and bytes. Class 0 is CACHE_MIN itself; then
+ * each octave (CACHE_MIN 2^(o-1), CACHE_MIN 2^o] has eight classes, steps of its eighth. */
+static int class_of(size_t size, size_t *bytes)
+{
+    if (size <= CACHE_MIN) {
+        *bytes = CACHE_MIN;
+        return 0;
+    }
+    int oct = 1;
+    while (oct < 60 && (CACHE_MIN << oct) < size)
+        oct++;
+    size_t base = CACHE_MIN << (oct - 1), step = base >> 3;
+    size_t k = (size - base + step - 1) / step;   /* 1..8 */
+    *bytes = base + k * step;
+    return 1 + (oct - 1) * 8 + (int)(k - 1);
+}
+
+static void release_all(void)
+{
+    for (int c = 0; c < N_CLASSES; c++) {
+        while (cache.free[c]) {
+            Block *b = cache.free[c];
+            cache.free[c] = b->next;
+            cache.held -= b->cls;
+            free(b);
+        }
+    }
+}
+
+/* Release cached blocks of other classes worth `want` bytes: one block of the smallest class
+ * that is enough alone, else the smallest blocks first. */
+static void release_other(int keep, size_t want)
+{
+    size_t got = 0;
+    for (int c = keep + 1; c < N_CLASSES; c++) {
+        Block *b = cache.free[c];
+        if (b && b->cls >= want) {
+            cache.free[c] = b->next;
+            cache.held -= b->cls;
+            cache.released += b->cls;
+            free(b);
+            return;
+        }
+    }
+    for (int c = 0; c < N_CLASSES && got < want; c++) {
+        if (c == keep)
+            continue;
+        while (cache.free[c] && got < want) {
+            Block *b = cache.free[c];
+            cache.free[c] = b->next;
+            cache.held -= b->cls;
+            cache.released += b->cls;
+            got += b->cls;
+            free(b);
+        }
+    }
+}
+
+static void *cache_get(size_t size, int zero)
+{
+    size_t bytes = size;
+    Block *b = NULL;
+    if (size >= CACHE_MIN) {
+        int c = class_of(size, &bytes);
+        if (c >= 0 && c < N_CLASSES) {
+            PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+            /* Its class, else a block of the next classes (at most twice the size). */
+            for (int q = c; q < c + 9 && q < N_CLASSES && !b; q++) {
+                b = cache.free[q];
+                if (b) {
+                    cache.free[q] = b->next;
+                    cache.held -= b->cls;
+                }
+            }
+            if (b) {
+                cache.hits++;
+            } else {   /* a fresh block: paid for by cached ones, if there are */
+                cache.misses++;
+                cache.fresh += bytes;
+                if (cache.held >= bytes)
+                    release_other(c, bytes);
+            }
+            PyThread_release_lock(cache_lock);
+            if (b) {
+                b->req = size;
+                b->next = NULL;
+                if (zero)
+                    memset(b + 1, 0, size);
+                return b + 1;
+            }
+        } else {
+            bytes = size;
+        }
+    }
+    b = zero ? calloc(1, sizeof(Block) + bytes) : malloc(sizeof(Block) + bytes);
+    if (!b)
+        return NULL;
+    b->cls = bytes;
+    b->req = size;
+    b->next = NULL;
+    b->mark = CACHE_MARK;
+    return b + 1;
+}
+
+static void cache_put(Block *b)
+{
+    if (b->cls >= CACHE_MIN) {
+        size_t bytes;
+        int c = class_of(b->cls, &bytes);
+        PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+        if (cache.on && bytes == b->cls && c < N_CLASSES && cache.held + b->cls <= cache.budget) {
+            b->next = cache.free[c];
+            cache.free[c] = b;
+            cache.held += b->cls;
+            PyThread_release_lock(cache_lock);
+            return;
+        }
+        PyThread_release_lock(cache_lock);
+    }
+    free(b);
+}
+
+static void *h_malloc(void *ctx, size_t size) { (void)ctx; return cache_get(size, 0); }
+
+static void *h_calloc(void *ctx, size_t nelem, size_t elsize)
+{
+    (void)ctx;
+    if (elsize && nelem > (SIZE_MAX - sizeof(Block)) / elsize)
+        return NULL;
+    return cache_get(nelem * elsize, 1);
+}
+
+static void h_free(void *ctx, void *ptr, size_t size)
+{
+    (void)ctx;
+    (void)size;
+    if (ptr)
+        cache_put((Block *)ptr - 1);
+}
+
+static void *h_realloc(void *ctx, void *ptr, size_t new_size)
+{
+    (void)ctx;
+    if (!ptr)
+        return cache_get(new_size, 0);
+    Block *b = (Block *)ptr - 1;
+    if (new_size <= b->cls && (b->cls < CACHE_MIN || new_size >= b->cls / 2)) {
+        b->req = new_size;
+        return ptr;
+    }
+    void *q = cache_get(new_size, 0);
+    if (!q)
+        return NULL;
+    memcpy(q, ptr, b->req < new_size ? b->req : new_size);
+    cache_put(b);
+    return q;
+}
+
+static NpHandler cache_handler = {"synth_cache", 1, {NULL, h_malloc, h_calloc, h_realloc, h_free}};
+
+static void **np_api(void)
+{
+    static void **api = NULL;
+    if (api)
+        return api;
+    PyObject *m = PyImport_ImportModule("numpy._core._multiarray_umath");
+    if (!m) {
+        PyErr_Clear();
+        m = PyImport_ImportModule("numpy.core._multiarray_umath");
+    }
+    if (!m)
+        return NULL;
+    PyObject *c = PyObject_GetAttrString(m, "_ARRAY_API");
+    Py_DECREF(m);
+    if (!c)
+        return NULL;
+    void **a = PyCapsule_GetPointer(c, NULL);
+    Py_DECREF(c);   /* the module keeps the table */
+    if (!a)
+        return NULL;
+    /* PyArray_GetNDArrayCFeatureVersion (API 211) >= NPY_1_22_API_VERSION: the handlers */
+    unsigned int (*feature)(void) = (unsigned int (*)(void))a[211];
+    if (feature() < 0x0000000f) {
+        PyErr_SetString(PyExc_RuntimeError, "numpy older than 1.22: no memory handlers");
+        return NULL;
+    }
+    api = a;
+    return api;
+}
+
+/* use_cache(budget): make the caching allocator numpy's in this context (budget bytes held
+ * at most); returns the handler it replaces, for restore_handler. */
+static PyObject *py_use_cache(PyObject *self, PyObject *args)
+{
+    (void)self;
+    unsigned long long budget;
+    if (!PyArg_ParseTuple(args, "K", &budget))
+        return NULL;
+    void **api = np_api();
+    if (!api)
+        return NULL;
+    if (!cache_lock && !(cache_lock = PyThread_allocate_lock()))
+        return PyErr_NoMemory();
+    PyObject *cap = PyCapsule_New(&cache_handler, "mem_handler", NULL);
+    if (!cap)
+        return NULL;
+    PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+    cache.on = 1;
+    cache.budget = (size_t)budget;
+    PyThread_release_lock(cache_lock);
+    PyObject *(*set_handler)(PyObject *) = (PyObject * (*)(PyObject *)) api[304];
+    PyObject *old = set_handler(cap);
+    Py_DECREF(cap);
+    return old;
+}
+
+/* restore_handler(old): put back the handler use_cache returned and release the cache (the
+ * blocks still in use go back to the system when numpy frees them). Returns (hits, misses,
+ * bytes allocated fresh, bytes released to pay for them) since use_cache. */
+static PyObject *py_restore_handler(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *old;
+    if (!PyArg_ParseTuple(args, "O", &old))
+        return NULL;
+    void **api = np_api();
+    if (!api)
+        return NULL;
+    PyObject *(*set_handler)(PyObject *) = (PyObject * (*)(PyObject *)) api[304];
+    PyObject *mine = set_handler(old);
+    if (!mine)
+        return NULL;
+    Py_DECREF(mine);
+    size_t hits = 0, misses = 0, fresh = 0, released = 0;
+    if (cache_lock) {
+        PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+        cache.on = 0;
+        release_all();
+        hits = cache.hits;
+        misses = cache.misses;
+        fresh = cache.fresh;
+        released = cache.released;
+        cache.hits = cache.misses = cache.fresh = cache.released = 0;
+        PyThread_release_lock(cache_lock);
+    }
+    return Py_BuildValue("(nnnn)", (Py_ssize_t)hits, (Py_ssize_t)misses, (Py_ssize_t)fresh,
+                         (Py_ssize_t)released);
+}
+
+static PyMethodDef kernels_methods[] = {
+    {"use_cache", py_use_cache, METH_VARARGS,
+     "use_cache(budget) -> old handler: numpy's arrays of 256 KB and more from a cache of "
+     "freed blocks (at most budget bytes held)."},
+    {"restore_handler", py_restore_handler, METH_VARARGS,
+     "restore_handler(old) -> (hits, misses, fresh, released): the handler back, the cache "
+     "released."},
+    {NULL, NULL, 0, NULL}};
+
 /* A module for the import system to find (the functions above are called through ctypes). */
 static struct PyModuleDef kernels_module = {PyModuleDef_HEAD_INIT, "_kernels",
                                             "Compiled per-pair loops (see synth._native).", -1,
-                                            NULL, NULL, NULL, NULL, NULL};
+                                            kernels_methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&kernels_module); }

@@ -11,6 +11,7 @@ off; the loops compute the same expressions, so the answers are the same bits ei
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import importlib.util
 import os
@@ -30,6 +31,57 @@ if os.environ.get("SYNTH_NATIVE", "1") != "0":
 
 #: Whether the compiled loops are used.
 AVAILABLE = _LIB is not None
+
+_MODULE = None   # the same library imported as a module: its allocator's Python methods
+if _LIB is not None:
+    try:
+        from synth import _kernels as _MODULE
+    except ImportError:
+        _MODULE = None
+_CACHING = False
+
+
+def _cache_budget() -> int:
+    """Bytes the allocator cache may hold: an eighth of the memory, at most 2 GiB."""
+    try:
+        mem = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        mem = 1 << 32
+    return int(min(1 << 31, max(mem // 8, 1 << 26)))
+
+
+@contextlib.contextmanager
+def cached_memory():
+    """Within this block numpy's arrays of 64 KB and more come from a cache of freed blocks
+    (``_kernels.c``'s allocator) instead of fresh memory from the kernel.
+
+    On the virtual machines we build on, memory freed goes back to the host and faulting it
+    in again costs more than the arithmetic on it; a graph build frees and allocates
+    gigabytes (on the warehouse the kernel's page clearing was a sixth of the build, the
+    cache halves it). Yields the allocator's counters afterwards: a dict filled on exit with
+    ``hits``, ``misses``, ``fresh`` and ``released`` (bytes). Nested blocks, threads other
+    than the first to enter, and builds without the library use numpy's own allocator.
+
+    Examples
+    --------
+    >>> with cached_memory() as stats:
+    ...     a = np.ones(1 << 20); del a; b = np.zeros(1 << 20)
+    >>> bool(b.any()), not AVAILABLE or stats["hits"] >= 1
+    (False, True)
+    """
+    global _CACHING
+    stats: dict = {}
+    if _MODULE is None or _CACHING:
+        yield stats
+        return
+    _CACHING = True
+    old = _MODULE.use_cache(_cache_budget())
+    try:
+        yield stats
+    finally:
+        _CACHING = False
+        hits, misses, fresh, released = _MODULE.restore_handler(old)
+        stats.update(hits=hits, misses=misses, fresh=fresh, released=released)
 
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 if _LIB is not None:

@@ -471,7 +471,7 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         base = env.env if isinstance(env, Partition) else env
         if float(clearance) != base.clearance:
             env = base.with_clearance(clearance)
-    with small_pages():
+    with small_pages(), _native.cached_memory():
         return _bounce_graph(env, timings=timings, workers=workers, sweep=True,
                              max_arcs=max_arcs, progress=progress, needs_fill=needs_fill)
 

@@ -414,3 +414,53 @@ def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
     assert (vis.seen_edges(env, o, t, exclude=ex) != want).nnz == 0
     if which != "lattice":                            # (none come up on the lattice)
         assert sum(s[2] for s in seen) > 0
+
+
+@needs_native
+def test_cached_memory_gives_sound_arrays():
+    """Arrays from the allocator cache: zeros are zero on reused (dirty) blocks, contents
+    survive resizing and other arrays' reuse, the handler is numpy's own again afterwards,
+    and arrays made inside stay valid after it."""
+    from numpy._core.multiarray import get_handler_name
+
+    rng = np.random.default_rng(5)
+    sizes = (rng.integers(1, 1 << 16, 300) * rng.choice([1, 4, 16], 300)).tolist()
+    live: dict = {}
+    with _native.cached_memory() as stats:
+        assert get_handler_name() == "synth_cache"
+        for n, size in enumerate(sizes):
+            a = np.full(size, float(n))               # dirty every block it gets
+            if n % 3 == 0:
+                z = np.zeros(size)                    # often a reused block of a freed one
+                assert not z.any()
+                live[n] = (a, n)
+            if n % 5 == 0 and live:
+                k = next(iter(live))
+                b, v = live.pop(k)
+                assert (b == v).all()                 # not overwritten by later arrays
+            if n % 7 == 0:
+                c = np.arange(size, dtype=np.float64)
+                c.resize(size * 3 // 2 + 1, refcheck=False)   # realloc, content kept
+                assert (c[:size] == np.arange(size)).all() and not c[size:].any()
+    assert get_handler_name() == "default_allocator"
+    assert stats["hits"] > 50 and stats["misses"] > 0
+    for b, v in live.values():
+        assert (b == v).all()
+    del live                                          # freed after the cache is gone
+
+
+@needs_native
+def test_graphs_are_the_same_with_the_allocator_cache():
+    env = load_environment("office")
+
+    def arrays():
+        d: dict = {}
+        _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
+        return d
+
+    want = arrays()
+    with _native.cached_memory() as stats:
+        got = arrays()
+    assert stats["hits"] > 0
+    for key in want:
+        assert got[key].dtype == want[key].dtype and np.array_equal(got[key], want[key]), key
