@@ -359,10 +359,15 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
     double w = M_PI / nb;
     i64 total = 0;
     memset(bn->ptr, 0, (nb + 2) * sizeof(i64));
+    double thb_prev = 0.0;
     for (i64 e = 0; e < ne; e++) {
         double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
-        double tha = atan2(ay, ax - fx);
+        /* Edges of a chain come in order: an edge's start is the last one's end, whose
+         * direction is known (the same inputs, the same bits). */
+        double tha = (e > 0 && ax == B[2 * e - 2] && ay == B[2 * e - 1]) ? thb_prev
+                                                                      : atan2(ay, ax - fx);
         double thb = atan2(by, bx - fx);
+        thb_prev = thb;
         double dl = thb - tha;
         dl = dl > M_PI ? dl - 2 * M_PI : (dl < -M_PI ? dl + 2 * M_PI : dl);
         double lo = py_mod_pi(dl >= 0 ? tha : thb) - band;

@@ -63,6 +63,13 @@ def _scene(seed: int, k: int, n_edges: int, snap: float | None):
     B[(B == A).all(axis=1), 0] += 0.25                 # nor walls
     share = rng.random(n_edges) < 0.2                 # walls ending on a target's end
     A[share] = j0[rng.integers(0, k, share.sum())]
+    for c in np.flatnonzero(rng.random(n_edges - 1) < 0.3) + 1:
+        A[c] = B[c - 1]                               # chains: a wall starts where one ends
+        B[c] = A[c] + rng.normal(0.0, 0.15, 2)
+        if snap:
+            B[c] = np.round(B[c] / snap) * snap
+        if (B[c] == A[c]).all():
+            B[c, 0] += 0.25
     own = rng.integers(-1, n_edges, k)
     allowed = rng.random((k, n_edges)) < 0.9
     W = np.vstack([A, B, pts(20)])
