@@ -65,6 +65,8 @@ def _scene(seed: int, k: int, n_edges: int, snap: float | None):
     A[share] = j0[rng.integers(0, k, share.sum())]
     for c in np.flatnonzero(rng.random(n_edges - 1) < 0.3) + 1:
         A[c] = B[c - 1]                               # chains: a wall starts where one ends
+        if rng.random() < 0.3:
+            A[c, 1] += 0.5                            # or just above it
         B[c] = A[c] + rng.normal(0.0, 0.15, 2)
         if snap:
             B[c] = np.round(B[c] / snap) * snap
