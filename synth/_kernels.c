@@ -970,6 +970,80 @@ void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
     }
 }
 
+/* ------------------------------------------------------------------ beam corners -------- */
+
+/* synth.transition._beam_test's frames: per row, source edge i and target piece [u_lo, u_hi]
+ * of edge j: the source's unit tangent t, the piece's ends j0, j1 in the source's frame
+ * (Frame.to_local's bits), its length lj and unit direction tj (all (K, 2) but lj). */
+void beam_frames(i64 K, const i64 *i, const i64 *j, const double *u_lo, const double *u_hi,
+                 const double *start, const double *end, const double *L, double *t,
+                 double *j0, double *j1, double *lj, double *tj)
+{
+    for (i64 r = 0; r < K; r++) {
+        i64 a = i[r], b = j[r];
+        double ox = start[2 * a], oy = start[2 * a + 1];
+        double dx = end[2 * a] - ox, dy = end[2 * a + 1] - oy;
+        double h = hypot(dx, dy);
+        double tx = dx / h, ty = dy / h, nx = -ty, ny = tx;
+        double le = L[b];
+        double sx = start[2 * b], sy = start[2 * b + 1];
+        double tex = (end[2 * b] - sx) / le, tey = (end[2 * b + 1] - sy) / le;
+        double ends[2][2];
+        const double u[2] = {u_lo[r], u_hi[r]};
+        for (int q = 0; q < 2; q++) {
+            double rx = (sx + tex * u[q]) - ox, ry = (sy + tey * u[q]) - oy;
+            ends[q][0] = (0.0 + rx * tx) + ry * ty;
+            ends[q][1] = (0.0 + rx * nx) + ry * ny;
+        }
+        double l = u_hi[r] - u_lo[r];
+        t[2 * r] = tx;
+        t[2 * r + 1] = ty;
+        j0[2 * r] = ends[0][0];
+        j0[2 * r + 1] = ends[0][1];
+        j1[2 * r] = ends[1][0];
+        j1[2 * r + 1] = ends[1][1];
+        lj[r] = l;
+        tj[2 * r] = (ends[1][0] - ends[0][0]) / l;
+        tj[2 * r + 1] = (ends[1][1] - ends[0][1]) / l;
+    }
+}
+
+/* synth.transition._beam_test's corner rays after beam_frames, given cos and sin of the
+ * target's direction psi and tan of the headings lo, hi (numpy's, whose bits libm's need
+ * not match): ok (the actions, pieces and both corner rays landing inside the target, ahead
+ * of the source), the hits h_r, h_l (K, 2), and the degenerate corners deg_r, deg_l. */
+void beam_corners(i64 K, const double *x_lo, const double *x_hi, const double *lo,
+                  const double *hi, const double *u_lo, const double *u_hi, const double *j0,
+                  const double *j1, const double *lj, const double *tj, const double *cp,
+                  const double *sp, const double *tl, const double *th, double tol,
+                  uint8_t *ok, double *h_r, double *h_l, uint8_t *deg_r, uint8_t *deg_l)
+{
+    for (i64 r = 0; r < K; r++) {
+        int good = lo[r] > 0 && hi[r] < M_PI && lo[r] <= hi[r] && x_lo[r] <= x_hi[r]
+                   && u_lo[r] < u_hi[r];
+        double jx = j0[2 * r], jy = j0[2 * r + 1];
+        double cr = 1.0 / tl[r], cl = 1.0 / th[r];
+        double ur = ((x_hi[r] + cr * jy) - jx) / (cp[r] - cr * sp[r]);
+        double ul = ((x_lo[r] + cl * jy) - jx) / (cp[r] - cl * sp[r]);
+        int dr = hypot(jx - x_hi[r], jy) <= tol;
+        int dl = hypot(j1[2 * r] - x_lo[r], j1[2 * r + 1]) <= tol;
+        double l = lj[r];
+        ur = dr ? 0.0 : ur;
+        ul = dl ? l : ul;
+        good = good && (ur > tol || dr) && ur < l - tol && ul > tol && (ul < l - tol || dl);
+        double hrx = jx + ur * tj[2 * r], hry = jy + ur * tj[2 * r + 1];
+        double hlx = jx + ul * tj[2 * r], hly = jy + ul * tj[2 * r + 1];
+        good = good && (hry > tol || dr) && (hly > tol || dl);
+        ok[r] = (uint8_t)good;
+        h_r[2 * r] = hrx;
+        h_r[2 * r + 1] = hry;
+        h_l[2 * r] = hlx;
+        h_l[2 * r + 1] = hly;
+        deg_r[r] = (uint8_t)dr;
+        deg_l[r] = (uint8_t)dl;
+    }
+}
+
 /* ------------------------------------------------------------------ plan layers --------- */
 
 /* One layer of synth.navigate._layers on one block of arcs: arc t (u[t] -> v[t], width w[t],

@@ -113,6 +113,10 @@ if _LIB is not None:
     _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
     _LIB.sweep_gaps.restype = _I
     _LIB.sweep_gaps.argtypes = [_I] + [_P] * 9 + [_I] + [_P] * 6 + [_I, _I, _I] + [_P] * 7
+    _LIB.beam_frames.restype = None
+    _LIB.beam_frames.argtypes = [_I] + [_P] * 12
+    _LIB.beam_corners.restype = None
+    _LIB.beam_corners.argtypes = [_I] + [_P] * 14 + [_D] + [_P] * 5
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -399,3 +403,27 @@ def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: fl
                         rows.ctypes.data, cols.ctypes.data, ge.ctypes.data, shot.ctypes.data,
                         later.ctypes.data, n_later.ctypes.data)
     return rows[:n], cols[:n], ge, shot, later[:int(n_later[0])]
+
+
+def beam_frames(i, j, u_lo, u_hi, start, end, length):
+    """:func:`synth.transition._beam_test`'s frames: (t, j0, j1, lj, tj), see ``_kernels.c``."""
+    i, j, u_lo, u_hi = _i(i), _i(j), _f(u_lo), _f(u_hi)
+    start, end, length = _f(start), _f(end), _f(length)
+    K = len(i)
+    t, j0, j1, tj = (np.empty((K, 2)) for _ in range(4))
+    lj = np.empty(K)
+    _LIB.beam_frames(K, i.ctypes.data, j.ctypes.data, u_lo.ctypes.data, u_hi.ctypes.data,
+                     start.ctypes.data, end.ctypes.data, length.ctypes.data, t.ctypes.data,
+                     j0.ctypes.data, j1.ctypes.data, lj.ctypes.data, tj.ctypes.data)
+    return t, j0, j1, lj, tj
+
+
+def beam_corners(x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th, tol: float):
+    """:func:`synth.transition._beam_test`'s corner rays: (ok, h_r, h_l, deg_r, deg_l)."""
+    ins = [_f(z) for z in (x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th)]
+    K = len(ins[0])
+    ok, deg_r, deg_l = (np.empty(K, dtype=bool) for _ in range(3))
+    h_r, h_l = np.empty((K, 2)), np.empty((K, 2))
+    _LIB.beam_corners(K, *(z.ctypes.data for z in ins), tol, ok.ctypes.data, h_r.ctypes.data,
+                      h_l.ctypes.data, deg_r.ctypes.data, deg_l.ctypes.data)
+    return ok, h_r, h_l, deg_r, deg_l

@@ -236,31 +236,44 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
     x_lo, x_hi, u_lo, u_hi, lo, hi = (per_row(v, K) for v in (x_lo, x_hi, u_lo, u_hi, lo, hi))
     if D > 0:  # test 1 of synth.clearance: land at least D inside the target piece
         u_lo, u_hi = inset(u_lo, u_hi, D)
-    ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)
-    f = segment_frames(env.edge_start[i], env.edge_end[i])
-    le = env.edge_length[j]
-    te = (env.edge_end[j] - env.edge_start[j]) / le[:, None]
-    j0 = f.to_local(env.edge_start[j] + te * u_lo[:, None])
-    j1 = f.to_local(env.edge_start[j] + te * u_hi[:, None])
-    lj = u_hi - u_lo
-    tj = (j1 - j0) / lj[:, None]
-    psi = np.arctan2(tj[:, 1], tj[:, 0])
-    u_r, u_l = landing_interval(j0, psi, x_lo, x_hi, lo, hi)
-    # A corner of the beam that is also the target's endpoint (adjacent pieces sharing a
-    # vertex) degenerates: every heading from it "lands" on that shared vertex.
-    deg_r = np.hypot(j0[:, 0] - x_hi, j0[:, 1]) <= tol
-    deg_l = np.hypot(j1[:, 0] - x_lo, j1[:, 1]) <= tol
-    u_r = np.where(deg_r, 0.0, u_r)
-    u_l = np.where(deg_l, lj, u_l)
-    ok &= ((u_r > tol) | deg_r) & (u_r < lj - tol) & (u_l > tol) & ((u_l < lj - tol) | deg_l)
-    h_r = j0 + u_r[:, None] * tj
-    h_l = j0 + u_l[:, None] * tj
-    # Forward rays only: the hits must lie above the source edge.
-    ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
-    a = np.stack([x_lo, np.zeros(K)], axis=-1)
-    b = np.stack([x_hi, np.zeros(K)], axis=-1)
     witness = (np.full(K, -1, dtype=np.int64) if witness is None
                else np.array(witness, dtype=np.int64))
+    if _native.AVAILABLE:
+        # The same expressions in one loop each side of numpy's trig (its arctan2 and tan
+        # need not round as libm's do).
+        t, j0, j1, lj, tj = _native.beam_frames(i, j, u_lo, u_hi, env.edge_start,
+                                                env.edge_end, env.edge_length)
+        psi = np.arctan2(tj[:, 1], tj[:, 0])
+        ok, h_r, h_l, deg_r, deg_l = _native.beam_corners(
+            x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, np.cos(psi), np.sin(psi),
+            np.tan(lo), np.tan(hi), tol)
+        if not blockers and D == 0:
+            return ok, witness
+        f = Frame(env.edge_start[i], t, np.stack([-t[:, 1], t[:, 0]], axis=-1))
+    else:
+        ok = (lo > 0) & (hi < math.pi) & (lo <= hi) & (x_lo <= x_hi) & (u_lo < u_hi)
+        f = segment_frames(env.edge_start[i], env.edge_end[i])
+        le = env.edge_length[j]
+        te = (env.edge_end[j] - env.edge_start[j]) / le[:, None]
+        j0 = f.to_local(env.edge_start[j] + te * u_lo[:, None])
+        j1 = f.to_local(env.edge_start[j] + te * u_hi[:, None])
+        lj = u_hi - u_lo
+        tj = (j1 - j0) / lj[:, None]
+        psi = np.arctan2(tj[:, 1], tj[:, 0])
+        u_r, u_l = landing_interval(j0, psi, x_lo, x_hi, lo, hi)
+        # A corner of the beam that is also the target's endpoint (adjacent pieces sharing
+        # a vertex) degenerates: every heading from it "lands" on that shared vertex.
+        deg_r = np.hypot(j0[:, 0] - x_hi, j0[:, 1]) <= tol
+        deg_l = np.hypot(j1[:, 0] - x_lo, j1[:, 1]) <= tol
+        u_r = np.where(deg_r, 0.0, u_r)
+        u_l = np.where(deg_l, lj, u_l)
+        ok &= ((u_r > tol) | deg_r) & (u_r < lj - tol) & (u_l > tol) & ((u_l < lj - tol) | deg_l)
+        h_r = j0 + u_r[:, None] * tj
+        h_l = j0 + u_l[:, None] * tj
+        # Forward rays only: the hits must lie above the source edge.
+        ok &= ((h_r[:, 1] > tol) | deg_r) & ((h_l[:, 1] > tol) | deg_l)
+    a = np.stack([x_lo, np.zeros(K)], axis=-1)
+    b = np.stack([x_hi, np.zeros(K)], axis=-1)
     if D > 0 and _REFERENCE:  # tests 2 and 3 of synth.clearance, dense, on every row
         skip = np.zeros((K, env.n_edges), dtype=bool)
         skip[np.arange(K), i] = True

@@ -473,3 +473,46 @@ def test_graphs_are_the_same_with_the_allocator_cache():
     assert stats["hits"] > 0
     for key in want:
         assert got[key].dtype == want[key].dtype and np.array_equal(got[key], want[key]), key
+
+
+@needs_native
+@pytest.mark.parametrize("name", ["two_holes", "office", "star"])
+def test_beam_corners_match_the_numpy_corners(monkeypatch, name):
+    """The beam test's frames and corner rays, compiled and in numpy, on random beams
+    (whole edges among them: corners shared with the target), with and without the
+    blockers and at a clearance: the same answers, bit for bit."""
+    from test_certify_batched import _random_beams
+
+    from synth.generate import random_star
+    from synth.transition import _beam_test
+
+    env = (random_star(40, seed=5, irregularity=0.5, spikiness=0.4) if name == "star"
+           else load_environment(name))
+    rng = np.random.default_rng(8)
+    src, dst, lo, hi = _random_beams(env, rng, 20000)
+    lo[:50], hi[:50] = 0.0, np.pi                     # actions outside (0, pi) too
+    # Whole edges into the next one, starting a third of the tolerance past the shared
+    # corner (a degenerate corner), the lowest heading parallel to the target.
+    from synth.environment import Piece
+    from synth.transition import segment_frames
+
+    k = np.arange(env.n_edges)
+    n = env.edge_next[k]
+    f = segment_frames(env.edge_start[k], env.edge_end[k])
+    d = env.edge_end[n] - env.edge_start[n]
+    par = np.arctan2((d * f.normal).sum(axis=1), (d * f.tangent).sum(axis=1))
+    use = (par > 0.05) & (par < 3.0)
+    k, n, par = k[use], n[use], par[use]
+    src = Piece(np.concatenate([src[0], k]), np.concatenate([src[1], 0 * par]),
+                np.concatenate([src[2], env.edge_length[k]]))
+    dst = Piece(np.concatenate([dst[0], n]),
+                np.concatenate([dst[1], 0 * par + env.tolerances.certify / 3]),
+                np.concatenate([dst[2], env.edge_length[n]]))
+    lo, hi = np.concatenate([lo, par]), np.concatenate([hi, par + 0.02])
+    for e in (env, env.with_clearance(0.01 * env.scale)):
+        for blockers in (False, True):
+            with np.errstate(all="ignore"):           # numpy's tan(0) and the like
+                (got, _), (want, _) = _both(monkeypatch, _beam_test, e, src, dst, lo, hi,
+                                            blockers=blockers)
+            assert got.tobytes() == want.tobytes()
+            assert 10 < want.sum() < len(want) - 10
