@@ -343,6 +343,11 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     environment.
 
     Either way the answer is met inside its edge, so it also serves as R' for the next.
+
+    Where ``synth._kernels`` is built, a compiled loop decides the gaps instead
+    (:func:`_sweep_gaps_native`): one point after the other, each gap from the one before
+    by the same rules, else shot. The answers are the same, every gap's ray's; which gaps
+    are shot differs (``detail`` reports the loop's).
     """
     tol = env.tolerance
     V = env.vertices
@@ -503,15 +508,10 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
         was_shot[j] = True
         rj = r.take(j)
         _, _, jdx, jdy = rays(j)
-        hits = ray_shoot(env.edge_start, env.edge_end, o[rj], np.column_stack([jdx, jdy]),
-                         next_index=env.edge_next, exclude=excl[rj], tol=tol)
-        e, pos = hits.segment, hits.position
-        got = e >= 0
-        rj, e, pos, jg = rj[got], e[got], pos[got], j[got]
-        at0 = pos <= 2 * tol
-        at1 = pos >= L[e] - 2 * tol
-        rows_out += [rj, rj[at0], rj[at1]]
-        cols_out += [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]]
+        got, e, pos, rs, cs = _shoot_gaps(env, o, excl, rj, np.column_stack([jdx, jdy]))
+        jg = j[got]
+        rows_out += rs
+        cols_out += cs
         det[j] = True
         ge[jg] = e
         src[jg] = (pos > 3 * tol) & (pos < L[e] - 3 * tol) & lead[jg]
@@ -595,20 +595,27 @@ def _sweep_gaps_native(env, o, t, excl, gaps, order_f, rays):
         (*gaps, dx, dy), order_f, len(V), np.column_stack([o, t]), excl, edges, g, b, tol,
         (_ERR, _TINY), vmax, _ANG_ROUND)
     if len(later):
-        r = gaps[0]
-        rj = r.take(later)
-        hits = ray_shoot(env.edge_start, env.edge_end, o[rj],
-                         np.column_stack([dx.take(later), dy.take(later)]),
-                         next_index=env.edge_next, exclude=excl[rj], tol=tol)
-        e, pos = hits.segment, hits.position
-        got = e >= 0
-        rj, e, pos = rj[got], e[got], pos[got]
+        got, e, _, rs, cs = _shoot_gaps(env, o, excl, gaps[0].take(later),
+                                        np.column_stack([dx.take(later), dy.take(later)]))
         ge[later[got]] = e
-        at0 = pos <= 2 * tol
-        at1 = pos >= env.edge_length[e] - 2 * tol
-        rows = np.concatenate([rows, rj, rj[at0], rj[at1]])
-        cols = np.concatenate([cols, e, env.edge_prev[e[at0]], env.edge_next[e[at1]]])
+        rows, cols = np.concatenate([rows, *rs]), np.concatenate([cols, *cs])
     return rows, cols, ge, shot
+
+
+def _shoot_gaps(env, o, excl, rj, d):
+    """Shoot gaps' rays (from points ``rj`` in directions ``d``): which hit, the edges and
+    positions of the hits, and the (point, edge) pairs they give as lists of rows and of
+    columns (a hit within 2 tol of an edge's end counts for the edge there too)."""
+    tol = env.tolerance
+    hits = ray_shoot(env.edge_start, env.edge_end, o[rj], d, next_index=env.edge_next,
+                     exclude=excl[rj], tol=tol)
+    e, pos = hits.segment, hits.position
+    got = e >= 0
+    rj, e, pos = rj[got], e[got], pos[got]
+    at0 = pos <= 2 * tol
+    at1 = pos >= env.edge_length[e] - 2 * tol
+    return (got, e, pos, [rj, rj[at0], rj[at1]],
+            [e, env.edge_prev[e[at0]], env.edge_next[e[at1]]])
 
 
 def facing(part: Partition, i: int, rest: np.ndarray, tol: float) -> np.ndarray:
