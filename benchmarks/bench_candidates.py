@@ -6,7 +6,8 @@ For each map (default: ``../shared/maps/warehouse.yaml`` imported with the defau
 then partitioned), times ``candidate_pairs`` (rays shot only where the sweep's shortcut
 cannot decide) and ``_candidate_pairs_reference`` (one ray per angular gap, and the pairs
 by a sparse product with the segment-of-edge matrix), checks that the two matrices are
-equal, and prints wall and CPU seconds (the best of N runs each), the rays each shoots,
+equal, and prints wall and CPU seconds (the best of N runs each), the rays each shoots
+(through ``ray_shoot`` or in the compiled sweep loop),
 and the machine's load average: the machine is shared, so a figure taken under load says
 so beside it.
 """
@@ -34,9 +35,11 @@ WAREHOUSE = Path(__file__).resolve().parents[2] / "shared" / "maps" / "warehouse
 
 
 def timed(fn, repeat: int):
-    """(best wall s, its CPU s, result, rays shot in the last run)."""
+    """(best wall s, its CPU s, result, rays shot in the last run): by ray_shoot, and by the
+    compiled sweep loop where it is built (its shots less those it left to ray_shoot)."""
     best = None
     real = visibility.ray_shoot
+    real_gaps = visibility._native.sweep_gaps
     rays = [0]
 
     def counting(*args, **kw):
@@ -44,15 +47,22 @@ def timed(fn, repeat: int):
         rays[0] += len(hits)
         return hits
 
+    def counting_gaps(*args, **kw):
+        out = real_gaps(*args, **kw)
+        rays[0] += int(out[3].sum()) - len(out[4])
+        return out
+
     for _ in range(repeat):
         rays[0] = 0
         visibility.ray_shoot = counting
+        visibility._native.sweep_gaps = counting_gaps
         try:
             w, c = time.perf_counter(), time.process_time()
             out = fn()
             w, c = time.perf_counter() - w, time.process_time() - c
         finally:
             visibility.ray_shoot = real
+            visibility._native.sweep_gaps = real_gaps
         if best is None or w < best[0]:
             best = (w, c, out, rays[0])
     return best
