@@ -1303,22 +1303,11 @@ static int walk_ray(const Scene *sc, Walk *s, double ox, double oy, double dx, d
 static void scene_of(Scene *sc, const void *const *grid, const void *const *bd, i64 gx,
                      i64 gy, i64 n_starts, const double *par)
 {
-    sc->gx = gx;
-    sc->gy = gy;
-    sc->n_starts = n_starts;
-    sc->lox = par[0];
-    sc->loy = par[1];
-    sc->h = par[2];
-    sc->tol = par[3];
-    sc->err = par[4];
-    sc->tiny = par[5];
-    sc->new_off = grid[0];
-    sc->new_items = grid[1];
-    sc->clear = grid[2];
-    sc->vx = bd[0];
-    sc->vy = bd[1];
-    sc->length = bd[2];
-    sc->end_vertex = bd[3];
+    *sc = (Scene){.gx = gx, .gy = gy, .n_starts = n_starts,
+                  .lox = par[0], .loy = par[1], .h = par[2], .tol = par[3], .err = par[4],
+                  .tiny = par[5],
+                  .new_off = grid[0], .new_items = grid[1], .clear = grid[2],
+                  .vx = bd[0], .vy = bd[1], .length = bd[2], .end_vertex = bd[3]};
 }
 
 /* synth.raycast._shoot_chunk's walk for tol > 0, one ray after the other (each ray's walk
