@@ -471,9 +471,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
         base = env.env if isinstance(env, Partition) else env
         if float(clearance) != base.clearance:
             env = base.with_clearance(clearance)
-    with small_pages(), _native.cached_memory():
-        return _bounce_graph(env, timings=timings, workers=workers, sweep=True,
-                             max_arcs=max_arcs, progress=progress, needs_fill=needs_fill)
+    return _bounce_graph(env, timings=timings, workers=workers, sweep=True, max_arcs=max_arcs,
+                         progress=progress, needs_fill=needs_fill)
 
 
 try:  # numpy's switch for its huge-page madvise (private; returns the previous setting)
@@ -690,7 +689,17 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
                   progress=None, arrays_out: dict | None = None,
                   needs_fill: bool = False) -> nx.DiGraph:
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
-    kept for the tests' and the benchmark's comparison)."""
+    kept for the tests' and the benchmark's comparison). Every build runs without numpy's
+    huge pages and with the allocator cache (:func:`small_pages`,
+    :func:`synth._native.cached_memory`), whoever calls it (the graph cache does)."""
+    with small_pages(), _native.cached_memory():
+        return _build(env, timings=timings, workers=workers, sweep=sweep, max_arcs=max_arcs,
+                      progress=progress, arrays_out=arrays_out, needs_fill=needs_fill)
+
+
+def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out,
+           needs_fill) -> nx.DiGraph:
+    """:func:`_bounce_graph`'s work."""
     t0 = time.perf_counter()
     part = env if isinstance(env, Partition) else partition(env)
     env = part.env

@@ -459,7 +459,7 @@ def test_cached_memory_gives_sound_arrays():
 
 
 @needs_native
-def test_graphs_are_the_same_with_the_allocator_cache():
+def test_graphs_are_the_same_with_the_allocator_cache(monkeypatch):
     env = load_environment("office")
 
     def arrays():
@@ -467,10 +467,19 @@ def test_graphs_are_the_same_with_the_allocator_cache():
         _bounce_graph(env, timings=None, workers=1, sweep=True, arrays_out=d)
         return d
 
-    want = arrays()
-    with _native.cached_memory() as stats:
-        got = arrays()
-    assert stats["hits"] > 0
+    with monkeypatch.context() as mp:                  # numpy's own allocator
+        mp.setattr(_native, "_MODULE", None)
+        want = arrays()
+    hits = []
+    use = _native._MODULE.use_cache
+
+    def counted(budget):
+        hits.append(budget)
+        return use(budget)
+
+    monkeypatch.setattr(_native._MODULE, "use_cache", counted)
+    got = arrays()                                    # every build uses the cache
+    assert hits
     for key in want:
         assert got[key].dtype == want[key].dtype and np.array_equal(got[key], want[key]), key
 
