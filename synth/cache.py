@@ -23,8 +23,15 @@ import networkx as nx
 import numpy as np
 
 import synth
+from synth import _native
 from synth.environment import Environment
-from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, check_fill, graph_from_arrays
+from synth.graph import (
+    DEFAULT_MAX_ARCS,
+    _bounce_graph,
+    check_fill,
+    graph_from_arrays,
+    small_pages,
+)
 from synth.partitioning import partition
 
 __all__ = ["cached_bounce_graph", "cache_dir", "graph_key"]
@@ -108,7 +115,8 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
         if needs_fill:
             check_fill(part)
         try:
-            G = _load(path, key, part)
+            with small_pages(), _native.cached_memory():   # as a build's (see _bounce_graph)
+                G = _load(path, key, part)
             G.graph["cache"] = "hit"
             return G
         except Exception as exc:  # noqa: BLE001 - any defect means: rebuild, never trust
