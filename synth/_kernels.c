@@ -1188,7 +1188,7 @@ static int ray_pair(double ox, double oy, double dx, double dy, double tol_d, do
 /* The grid and boundary a walk reads (synth.raycast_grid's Grid and Boundary). */
 typedef struct {
     i64 gx, gy, n_starts;
-    double lox, loy, h, tol, err, tiny;
+    double lox, loy, h, tol, err, tiny, vmax;
     const i64 *new_off, *new_items, *clear;
     const double *vx, *vy, *length;
     const i64 *end_vertex;
@@ -1305,44 +1305,55 @@ static void scene_of(Scene *sc, const void *const *grid, const void *const *bd, 
 {
     *sc = (Scene){.gx = gx, .gy = gy, .n_starts = n_starts,
                   .lox = par[0], .loy = par[1], .h = par[2], .tol = par[3], .err = par[4],
-                  .tiny = par[5],
+                  .tiny = par[5], .vmax = par[6],
                   .new_off = grid[0], .new_items = grid[1], .clear = grid[2],
                   .vx = bd[0], .vy = bd[1], .length = bd[2], .end_vertex = bd[3]};
 }
 
-/* synth.raycast._shoot_chunk's walk for tol > 0, one ray after the other (each ray's walk
- * depends on its own contacts only, so the order of the rays does not matter):
- *   st: the 16 state arrays of synth.raycast_grid.walk_start (rid, cx, cy, tc, t1, dd2, hdn,
- *       sx, sy, ax, ay, idx, idy, hxh, hyh, side), nw rays;
- *   ray: per chunk ray ox, oy, dx, dy, tol_d, thr, cert (double) and excl (i64);
+/* One ray of synth.raycast._shoot_chunk for tol > 0, from the start: its constants (tol_d,
+ * cert, thr: _shoot_chunk's expressions), walk_start and the walk. 1 with its best contact in
+ * (key, isv, id, u) (key inf: none), -1 when a side needs the exact decision. */
+static int shoot_one(const Scene *sc, double ox, double oy, double dx, double dy, i64 excl,
+                     double *key, uint8_t *isv, i64 *id, double *u)
+{
+    double dn = hypot(dx, dy);
+    double tol_d = sc->tol * dn;
+    double cert = sc->err * (1.0 + 1e-6) * (fabs(dx) + fabs(dy))
+                  * (sc->vmax + np_max(fabs(ox), fabs(oy))) + 2 * sc->tiny;
+    double thr = np_max(tol_d, cert);
+    Walk s;
+    *key = INFINITY;
+    *isv = 0;
+    *id = 0;
+    *u = 0.0;
+    if (!walk_begin(sc, &s, ox, oy, dx, dy, dn))
+        return 1;   /* it misses the grid box: nothing hit */
+    return walk_ray(sc, &s, ox, oy, dx, dy, tol_d, thr, cert, excl, key, isv, id, u);
+}
+
+/* synth.raycast._shoot_chunk for tol > 0, one ray after the other (each ray's walk depends on
+ * its own contacts only, so the order of the rays does not matter):
+ *   ray: ox, oy, dx, dy (double) and excl (i64), n rays;
  *   grid: new_off, new_items, clear (i64);
  *   bd: vx, vy, length (double), end_vertex (i64);
- *   par: lox, loy, h, tol, err (geometry._ERR), tiny (geometry._TINY);
- *   res_*: each ray's best contact, updated in place; redo[r] = 1 where a sign needs the
- *   exact decision (that ray's res_* are then meaningless: the numpy walk redoes it).
+ *   par: lox, loy, h, tol, err (geometry._ERR), tiny (geometry._TINY), vmax (the largest
+ *   |coordinate| of a vertex);
+ *   res_*: each ray's best contact; redo[r] = 1 where a sign needs the exact decision (that
+ *   ray's res_* are then meaningless: the numpy walk redoes it).
  * Returns the number of rays marked. */
-i64 ray_walk(i64 nw, const void *const *st, const void *const *ray, const void *const *grid,
-             const void *const *bd, i64 gx, i64 gy, i64 n_starts, const double *par,
-             double *res_key, uint8_t *res_isv, i64 *res_id, double *res_u, uint8_t *redo)
+i64 ray_walk(i64 n, const void *const *ray, const void *const *grid, const void *const *bd,
+             i64 gx, i64 gy, i64 n_starts, const double *par, double *res_key,
+             uint8_t *res_isv, i64 *res_id, double *res_u, uint8_t *redo)
 {
-    const i64 *rid = st[0], *cx0 = st[1], *cy0 = st[2];
-    const double *tc0 = st[3], *t1 = st[4], *dd2 = st[5], *hdn = st[6];
-    const i64 *sx = st[7], *sy = st[8];
-    const double *ax = st[9], *ay = st[10], *idx = st[11], *idy = st[12], *hxh = st[13],
-                 *hyh = st[14];
-    const i64 *side0 = st[15];
-    const double *ox = ray[0], *oy = ray[1], *dx = ray[2], *dy = ray[3], *tol_d = ray[4],
-                 *thr = ray[5], *cert = ray[6];
-    const i64 *excl = ray[7];
+    const double *ox = ray[0], *oy = ray[1], *dx = ray[2], *dy = ray[3];
+    const i64 *excl = ray[4];
     Scene sc;
     scene_of(&sc, grid, bd, gx, gy, n_starts, par);
     i64 marked = 0;
-    for (i64 w = 0; w < nw; w++) {
-        i64 r = rid[w];
-        Walk s = {cx0[w], cy0[w], sx[w], sy[w], side0[w], tc0[w], t1[w], dd2[w], hdn[w],
-                  ax[w], ay[w], idx[w], idy[w], hxh[w], hyh[w]};
-        if (walk_ray(&sc, &s, ox[r], oy[r], dx[r], dy[r], tol_d[r], thr[r], cert[r], excl[r],
-                     res_key + r, res_isv + r, res_id + r, res_u + r) < 0) {
+    for (i64 r = 0; r < n; r++) {
+        redo[r] = 0;
+        if (shoot_one(&sc, ox[r], oy[r], dx[r], dy[r], excl[r], res_key + r, res_isv + r,
+                      res_id + r, res_u + r) < 0) {
             redo[r] = 1;
             marked++;
         }
@@ -1383,7 +1394,7 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
     const double *owner_pos = bd[5];
     Scene sc;
     scene_of(&sc, grid, bd, gx, gy, n_starts, par);
-    double tol = par[3], vmax = par[6], ang_round = par[7], err = par[4], tiny = par[5];
+    double tol = par[3], ang_round = par[7];
     i64 np_ = 0, nl = 0;
     int src_prev = 0;   /* the gap before (of the same point) met an edge's interior */
     for (i64 j = 0; j < G; j++) {
@@ -1471,24 +1482,14 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
                 }
             }
         }
-        /* Shoot the gap's ray (synth.raycast._shoot_chunk's constants and report). */
-        double dx = rdx[j], dy = rdy[j];
+        /* Shoot the gap's ray (and report its hit as synth.raycast._shoot_chunk does). */
+        double rkey, ru;
+        uint8_t risv;
+        i64 rid;
         shot[j] = 1;
-        double dn = hypot(dx, dy);
-        double tol_d = tol * dn;
-        double cert = err * (1.0 + 1e-6) * (fabs(dx) + fabs(dy))
-                      * (vmax + np_max(fabs(ox), fabs(oy))) + 2 * tiny;
-        double thr = np_max(tol_d, cert);
-        Walk s;
-        double rkey = INFINITY, ru = 0.0;
-        uint8_t risv = 0;
-        i64 rid = 0;
-        if (walk_begin(&sc, &s, ox, oy, dx, dy, dn)) {
-            if (walk_ray(&sc, &s, ox, oy, dx, dy, tol_d, thr, cert, excl[p], &rkey, &risv,
-                         &rid, &ru) < 0) {
-                later[nl++] = j;
-                continue;
-            }
+        if (shoot_one(&sc, ox, oy, rdx[j], rdy[j], excl[p], &rkey, &risv, &rid, &ru) < 0) {
+            later[nl++] = j;
+            continue;
         }
         if (!(rkey < INFINITY))
             continue;

@@ -112,7 +112,7 @@ if _LIB is not None:
     _LIB.clip_block.restype = _I
     _LIB.clip_block.argtypes = [_I] + [_P] * 5 + [_D, _D] + [_P] * 6
     _LIB.ray_walk.restype = _I
-    _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
+    _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
     _LIB.sweep_gaps.restype = _I
     _LIB.sweep_gaps.argtypes = [_I] + [_P] * 9 + [_I] + [_P] * 6 + [_I, _I, _I] + [_P] * 7
     _LIB.beam_frames.restype = None
@@ -353,24 +353,28 @@ def _shooter(grid, bound):
     return gr, bd
 
 
-def ray_walk(state, rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
+def _shooter_params(grid, bound, tol: float, err_tiny, vmax: float, *more) -> np.ndarray:
+    """The scalars ray_walk and sweep_gaps read (``par`` in ``_kernels.c``)."""
+    return np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
+                     float(err_tiny[0]), float(err_tiny[1]), vmax, *more])
+
+
+def ray_walk(rays, grid, bound, tol: float, err_tiny, vmax: float, res_key, res_isv, res_id,
              res_u) -> np.ndarray:
-    """:func:`synth.raycast._walk` for tol > 0 on every ray of ``state`` (walk_start's
-    tuple), the best contacts updated in place; returns the rays (by chunk index) whose
-    answer needs the exact side decisions and so the numpy walk (their res_* entries are
-    to be reset and redone)."""
+    """:func:`synth.raycast._shoot_chunk`'s walk for tol > 0 on every ray of ``rays`` (ox,
+    oy, dx, dy, excl per ray), the best contacts written to res_*; returns the rays whose
+    answer needs the exact side decisions and so the numpy walk (their res_* entries are to
+    be reset and redone)."""
     for a, t in ((res_key, np.float64), (res_isv, np.bool_), (res_id, np.int64),
                  (res_u, np.float64)):
         assert a.dtype == t and a.flags.c_contiguous
-    st = [_i(z) if z.dtype.kind in "iub" else _f(z) for z in state]
-    ry = [_f(z) for z in rays[:7]] + [_i(rays[7])]
+    ry = [_f(z) for z in rays[:4]] + [_i(rays[4])]
     gr, bd = _shooter(grid, bound)
-    par = np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
-                    float(err_tiny[0]), float(err_tiny[1])])
-    redo = np.zeros(len(res_key), dtype=bool)
+    par = _shooter_params(grid, bound, tol, err_tiny, vmax)
+    redo = np.empty(len(res_key), dtype=bool)
     gx, gy = grid.shape
-    tabs = [_table(z) for z in (st, ry, gr, bd)]
-    _LIB.ray_walk(len(st[0]), *(t.ctypes.data for t in tabs), int(gx), int(gy),
+    tabs = [_table(z) for z in (ry, gr, bd)]
+    _LIB.ray_walk(len(res_key), *(t.ctypes.data for t in tabs), int(gx), int(gy),
                   len(bound.starts), par.ctypes.data, res_key.ctypes.data,
                   res_isv.ctypes.data, res_id.ctypes.data, res_u.ctypes.data, redo.ctypes.data)
     return redo
@@ -389,8 +393,7 @@ def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: fl
     order_f, pts, excl = _i(order_f), _f(points), _i(excl)
     ed = [_f(z) for z in edges[:5]] + [_i(edges[5]), _i(edges[6])] + [_f(z) for z in edges[7:]]
     gr, bd = _shooter(grid, bound)
-    par = np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
-                    float(err_tiny[0]), float(err_tiny[1]), vmax, ang_round])
+    par = _shooter_params(grid, bound, tol, err_tiny, vmax, ang_round)
     rows = np.empty(3 * G + 1, dtype=np.int64)
     cols = np.empty(3 * G + 1, dtype=np.int64)
     ge = np.empty(G, dtype=np.int64)

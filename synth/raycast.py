@@ -315,17 +315,16 @@ def _shoot_chunk(b: Boundary, g: Grid, o, d, excl, tol, pool):
     # Every ray's walk depends on its own contacts only: the compiled walk takes them one
     # after the other, and leaves to the numpy walk the few that meet a side the float filter
     # cannot certify (the exact decision) and every ray of an exact (tol = 0) shoot.
-    state = walk_start(g, ox_all, oy_all, dx_all, dy_all, dn_all, 0)
-    if _native.AVAILABLE and tol > 0 and len(state[0]):
-        redo = _native.ray_walk(state, (ox_all, oy_all, dx_all, dy_all, tol_all, thr_all,
-                                        cert_all, ex_all), g, b, tol, (_ERR, _TINY),
-                                res_key, res_isv, res_id, res_u)
-        if redo.any():
-            rows = np.flatnonzero(redo.take(state[0]))
-            res_key[redo], res_isv[redo], res_id[redo], res_u[redo] = np.inf, False, 0, 0.0
-            state = tuple(z.take(rows) for z in state)
-        else:
-            state = tuple(z[:0] for z in state)
+    per_ray = (ox_all, oy_all, dx_all, dy_all, dn_all)
+    if _native.AVAILABLE and tol > 0 and n:
+        redo = _native.ray_walk((ox_all, oy_all, dx_all, dy_all, ex_all), g, b, tol,
+                                (_ERR, _TINY), vmax, res_key, res_isv, res_id, res_u)
+        left = np.flatnonzero(redo)
+        res_key[left], res_isv[left], res_id[left], res_u[left] = np.inf, False, 0, 0.0
+        state = walk_start(g, *(z.take(left) for z in per_ray), 0)
+        state = (left.take(state[0]), *state[1:])   # their indices in the chunk
+    else:
+        state = walk_start(g, *per_ray, 0)
     _walk(b, g, state, (ox_all, oy_all, dx_all, dy_all, tol_all, thr_all, cert_all, ex_all),
           tol, pool, (res_key, res_isv, res_id, res_u))
 
