@@ -353,13 +353,15 @@ def _shooter(grid, bound):
     return gr, bd
 
 
-def _shooter_params(grid, bound, tol: float, err_tiny, vmax: float, *more) -> np.ndarray:
-    """The scalars ray_walk and sweep_gaps read (``par`` in ``_kernels.c``)."""
+def _shooter_params(grid, bound, tol: float, err_tiny, *more) -> np.ndarray:
+    """The scalars ray_walk and sweep_gaps read (``par`` in ``_kernels.c``), the largest
+    |coordinate| of a vertex as synth.raycast._shoot_chunk takes it among them."""
+    vmax = float(max(np.abs(bound.vx).max(), np.abs(bound.vy).max()))
     return np.array([float(grid.lo[0]), float(grid.lo[1]), float(grid.h), tol,
                      float(err_tiny[0]), float(err_tiny[1]), vmax, *more])
 
 
-def ray_walk(rays, grid, bound, tol: float, err_tiny, vmax: float, res_key, res_isv, res_id,
+def ray_walk(rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
              res_u) -> np.ndarray:
     """:func:`synth.raycast._shoot_chunk`'s walk for tol > 0 on every ray of ``rays`` (ox,
     oy, dx, dy, excl per ray), the best contacts written to res_*; returns the rays whose
@@ -370,7 +372,7 @@ def ray_walk(rays, grid, bound, tol: float, err_tiny, vmax: float, res_key, res_
         assert a.dtype == t and a.flags.c_contiguous
     ry = [_f(z) for z in rays[:4]] + [_i(rays[4])]
     gr, bd = _shooter(grid, bound)
-    par = _shooter_params(grid, bound, tol, err_tiny, vmax)
+    par = _shooter_params(grid, bound, tol, err_tiny)
     redo = np.empty(len(res_key), dtype=bool)
     gx, gy = grid.shape
     tabs = [_table(z) for z in (ry, gr, bd)]
@@ -381,7 +383,7 @@ def ray_walk(rays, grid, bound, tol: float, err_tiny, vmax: float, res_key, res_
 
 
 def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: float,
-               err_tiny, vmax: float, ang_round: float):
+               err_tiny, ang_round: float):
     """The gap loop of ``synth/_kernels.c``'s ``sweep_gaps`` (see there): ``gaps`` is
     (r, c, mid, lead, wide, ncl, wv, dx, dy) per gap, ``points`` (P, 4) ox, oy, tx, ty,
     ``edges`` (ax, ay, bx, by, L, next, prev, vx, vy) of the environment. Returns
@@ -393,7 +395,7 @@ def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: fl
     order_f, pts, excl = _i(order_f), _f(points), _i(excl)
     ed = [_f(z) for z in edges[:5]] + [_i(edges[5]), _i(edges[6])] + [_f(z) for z in edges[7:]]
     gr, bd = _shooter(grid, bound)
-    par = _shooter_params(grid, bound, tol, err_tiny, vmax, ang_round)
+    par = _shooter_params(grid, bound, tol, err_tiny, ang_round)
     rows = np.empty(3 * G + 1, dtype=np.int64)
     cols = np.empty(3 * G + 1, dtype=np.int64)
     ge = np.empty(G, dtype=np.int64)

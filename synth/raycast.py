@@ -318,7 +318,7 @@ def _shoot_chunk(b: Boundary, g: Grid, o, d, excl, tol, pool):
     per_ray = (ox_all, oy_all, dx_all, dy_all, dn_all)
     if _native.AVAILABLE and tol > 0 and n:
         redo = _native.ray_walk((ox_all, oy_all, dx_all, dy_all, ex_all), g, b, tol,
-                                (_ERR, _TINY), vmax, res_key, res_isv, res_id, res_u)
+                                (_ERR, _TINY), res_key, res_isv, res_id, res_u)
         left = np.flatnonzero(redo)
         res_key[left], res_isv[left], res_id[left], res_u[left] = np.inf, False, 0, 0.0
         state = walk_start(g, *(z.take(left) for z in per_ray), 0)

@@ -587,13 +587,12 @@ def _sweep_gaps_native(env, o, t, excl, gaps, order_f, rays):
     nxt = np.ascontiguousarray(env.edge_next, dtype=np.int64)
     b, g = _prepared(env.edge_start.tobytes(), env.edge_end.tobytes(), nxt.tobytes(),
                      float(tol), None)
-    vmax = float(max(np.abs(b.vx).max(), np.abs(b.vy).max()))
     V = env.vertices
     edges = (env.edge_start[:, 0], env.edge_start[:, 1], env.edge_end[:, 0], env.edge_end[:, 1],
              env.edge_length, env.edge_next, env.edge_prev, V[:, 0], V[:, 1])
     rows, cols, ge, shot, later = _native.sweep_gaps(
         (*gaps, dx, dy), order_f, len(V), np.column_stack([o, t]), excl, edges, g, b, tol,
-        (_ERR, _TINY), vmax, _ANG_ROUND)
+        (_ERR, _TINY), _ANG_ROUND)
     if len(later):
         got, e, _, rs, cs = _shoot_gaps(env, o, excl, gaps[0].take(later),
                                         np.column_stack([dx.take(later), dy.take(later)]))
