@@ -597,30 +597,55 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
  * line (both ends within tol), or strictly beyond j's line, or (convex[r]) strictly outside one
  * of the connecting sides s1 -> j0, j1 -> s0; never the row's own edge, nor one ``allowed``
  * (k, ne; NULL: all) masks. The cross products are that function's ``side`` expressions. */
-void relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
-                    const double *x_lo, const double *x_hi, const double *j0, const double *j1,
-                    const uint8_t *convex, double tol, const uint8_t *allowed, uint8_t *keep)
-{
 #define SIDE(px, py, qx, qy, wx, wy) (((qx) - (px)) * ((wy) - (py)) - ((qy) - (py)) * ((wx) - (px)))
-    for (i64 r = 0; r < k; r++) {
-        double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+/* Whether row r keeps edge e (relevant_edges' test). */
+static int relevant_one(i64 r, i64 e, i64 ne, const double *A, const double *B, const i64 *own,
+                        const double *x_lo, const double *x_hi, const double *j0,
+                        const double *j1, const uint8_t *convex, double tol,
+                        const uint8_t *allowed)
+{
+    double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+    double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
+    int drop = (ay <= tol) && (by <= tol);
+    drop = drop || ((SIDE(a, b, c, d, ax, ay) < 0) && (SIDE(a, b, c, d, bx, by) < 0));
+    if (!drop && convex[r]) {
         double xl = x_lo[r], xh = x_hi[r];
-        const uint8_t *al = allowed ? allowed + r * ne : NULL;
-        uint8_t *row = keep + r * ne;
-        for (i64 e = 0; e < ne; e++) {
-            double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
-            int drop = (ay <= tol) && (by <= tol);
-            drop = drop || ((SIDE(a, b, c, d, ax, ay) < 0) && (SIDE(a, b, c, d, bx, by) < 0));
-            if (!drop && convex[r]) {
-                int right = (SIDE(xh, 0.0, a, b, ax, ay) < 0) && (SIDE(xh, 0.0, a, b, bx, by) < 0);
-                int left = (SIDE(c, d, xl, 0.0, ax, ay) < 0) && (SIDE(c, d, xl, 0.0, bx, by) < 0);
-                drop = right || left;
-            }
-            drop = drop || own[r] == e || (al && !al[e]);
-            row[e] = (uint8_t)!drop;
-        }
+        int right = (SIDE(xh, 0.0, a, b, ax, ay) < 0) && (SIDE(xh, 0.0, a, b, bx, by) < 0);
+        int left = (SIDE(c, d, xl, 0.0, ax, ay) < 0) && (SIDE(c, d, xl, 0.0, bx, by) < 0);
+        drop = right || left;
     }
+    return !(drop || own[r] == e || (allowed && !allowed[r * ne + e]));
+}
 #undef SIDE
+
+/* synth.visibility._relevant_edges' mask of kept edges: keep (k, ne), or, when keep is NULL,
+ * its rows' kept edges as CSR (ptr, k + 1; ids, in edge order: np.nonzero's order) when they
+ * number at most cap. Returns how many are kept (CSR: more than cap means nothing written
+ * past cap; call again with that capacity). */
+i64 relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
+                   const double *x_lo, const double *x_hi, const double *j0, const double *j1,
+                   const uint8_t *convex, double tol, const uint8_t *allowed, uint8_t *keep,
+                   i64 cap, i64 *ptr, i64 *ids)
+{
+    i64 n = 0;
+    if (!keep)
+        ptr[0] = 0;
+    for (i64 r = 0; r < k; r++) {
+        for (i64 e = 0; e < ne; e++) {
+            int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, convex, tol,
+                                    allowed);
+            if (keep) {
+                keep[r * ne + e] = (uint8_t)kept;
+            } else if (kept) {
+                if (n < cap)
+                    ids[n] = e;
+            }
+            n += kept;
+        }
+        if (!keep)
+            ptr[r + 1] = n;
+    }
+    return n;
 }
 
 /* ------------------------------------------------------------------ sampled visibility -- */
@@ -1815,7 +1840,57 @@ static PyObject *py_restore_handler(PyObject *self, PyObject *args)
                          (Py_ssize_t)released);
 }
 
+/* The field layout numpy's arrays have had since 1.7 (numpy/ndarraytypes.h,
+ * PyArrayObject_fields): the data pointer follows the object header. */
+typedef struct {
+    PyObject_HEAD
+    char *data;
+    int nd;
+    Py_ssize_t *dimensions, *strides;
+    PyObject *base, *descr;
+    int flags;
+} NpArrayHead;
+
+#define NP_C_CONTIGUOUS 0x0001
+
+/* pointers(*args) -> args with each numpy array replaced by its data address (an int),
+ * for a ctypes call: what ``a.ctypes.data`` gives at a twentieth of its cost (that makes an
+ * object per call; a warehouse graph build made 700k of them). An array that is not
+ * C-contiguous is a TypeError; other arguments pass as they are. */
+static PyObject *py_pointers(PyObject *self, PyObject *const *args, Py_ssize_t n)
+{
+    (void)self;
+    void **api = np_api();
+    if (!api)
+        return NULL;
+    PyTypeObject *array_type = (PyTypeObject *)api[2];
+    PyObject *out = PyTuple_New(n);
+    if (!out)
+        return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *a = args[i], *v;
+        if (!PyObject_TypeCheck(a, array_type)) {
+            Py_INCREF(a);
+            v = a;
+        } else if (((NpArrayHead *)a)->flags & NP_C_CONTIGUOUS) {
+            v = PyLong_FromVoidPtr(((NpArrayHead *)a)->data);
+            if (!v) {
+                Py_DECREF(out);
+                return NULL;
+            }
+        } else {
+            Py_DECREF(out);
+            PyErr_Format(PyExc_TypeError, "pointers: argument %zd is not C-contiguous", i);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(out, i, v);
+    }
+    return out;
+}
+
 static PyMethodDef kernels_methods[] = {
+    {"pointers", (PyCFunction)(void (*)(void))py_pointers, METH_FASTCALL,
+     "pointers(*args) -> args, each numpy array (C-contiguous) replaced by its address."},
     {"use_cache", py_use_cache, METH_VARARGS,
      "use_cache(budget) -> old handler: numpy's arrays of 256 KB and more from a cache of "
      "freed blocks (at most budget bytes held)."},

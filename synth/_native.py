@@ -43,6 +43,16 @@ if _LIB is not None:
 _CACHING = False
 
 
+def _pointers_py(*args) -> tuple:
+    """``_kernels.pointers``: the arguments, each numpy array replaced by its address."""
+    return tuple(a.ctypes.data if isinstance(a, np.ndarray) else a for a in args)
+
+
+#: A ctypes call's arguments with its arrays as addresses (``_LIB.f(*_pointers(...))``):
+#: ``a.ctypes.data`` makes an object per call, 700k of them in a warehouse graph build.
+_pointers = _MODULE.pointers if _MODULE is not None else _pointers_py
+
+
 def _cache_budget() -> int:
     """Bytes the allocator cache may hold: an eighth of the memory, at most 2 GiB."""
     try:
@@ -92,8 +102,8 @@ if _LIB is not None:
                                     _P, _P, _P, _I, _P, _P]
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
-    _LIB.relevant_edges.restype = None
-    _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 8 + [_D, _P, _P]
+    _LIB.relevant_edges.restype = _I
+    _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 8 + [_D, _P, _P, _I, _P, _P]
     _LIB.facing_upper.restype = _I
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
     _LIB.candidates.restype = _I
@@ -145,11 +155,8 @@ def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy,
     while True:
         pr = np.empty(cap, dtype=np.int64)
         pc = np.empty(cap, dtype=np.int64)
-        n = _LIB.blockers_boxed(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data,
-                                b.ctypes.data, tol, m, far, wx.ctypes.data,
-                                wy.ctypes.data, len(ya), band_ptr.ctypes.data,
-                                order.ctypes.data, sx.ctypes.data, ya.ctypes.data,
-                                yb.ctypes.data, cap, pr.ctypes.data, pc.ctypes.data)
+        n = _LIB.blockers_boxed(*_pointers(k, xl, xh, a, b, tol, m, far, wx, wy, len(ya), band_ptr,
+                                           order, sx, ya, yb, cap, pr, pc))
         if n <= cap:
             return pr[:n], pc[:n]
         cap = n
@@ -168,10 +175,8 @@ def candidates(x_lo, x_hi, j0, j1, tol: float, r, c, side, W
     ct = np.empty(k + n, dtype=np.int64)
     clo, chi = np.empty(k + n), np.empty(k + n)
     rl, suf = np.empty(2 * max(n, 1)), np.empty(max(n, 1))
-    cnt = _LIB.candidates(k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
-                          tol, n, r.ctypes.data, c.ctypes.data, side.ctypes.data,
-                          W.ctypes.data, ct.ctypes.data, clo.ctypes.data, chi.ctypes.data,
-                          rl.ctypes.data, suf.ctypes.data)
+    cnt = _LIB.candidates(*_pointers(k, xl, xh, a, b, tol, n, r, c, side, W, ct, clo, chi, rl,
+                                     suf))
     return ct[:cnt], clo[:cnt], chi[:cnt]
 
 
@@ -188,10 +193,8 @@ def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: f
     xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
     A, B, own = _f(A), _f(B), _i(own)
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
-    rc = _LIB.sides(mode, k, xl.ctypes.data, xh.ctypes.data, a.ctypes.data, b.ctypes.data,
-                    len(A), A.ctypes.data, B.ctypes.data, own.ctypes.data,
-                    None if al is None else al.ctypes.data, tol, band, nbins,
-                    blocked.ctypes.data, touched.ctypes.data)
+    rc = _LIB.sides(*_pointers(mode, k, xl, xh, a, b, len(A), A, B, own, al, tol, band, nbins,
+                               blocked, touched))
     if rc != 0:
         raise MemoryError("synth._kernels.sides: out of memory")
     return blocked, touched
@@ -207,9 +210,7 @@ def facing_upper(indptr, indices, ax, ay, bx, by, dx, dy, tl, edge
     edge = _i(edge)
     cols = np.empty(int(indptr[-1]), dtype=np.int32)
     counts = np.empty(m, dtype=np.int64)
-    n = _LIB.facing_upper(m, indptr.ctypes.data, indices.ctypes.data,
-                          *(x.ctypes.data for x in v), edge.ctypes.data, cols.ctypes.data,
-                          counts.ctypes.data)
+    n = _LIB.facing_upper(*_pointers(m, indptr, indices, *v, edge, cols, counts))
     return cols[:n], counts
 
 
@@ -224,29 +225,38 @@ def sightline(px, qx, qy, L, ux, uy, A, B, own, allowed, M: float, band: float, 
     v = [_f(x) for x in (px, qx, qy, L, ux, uy)]
     A, B, own = _f(A), _f(B), _i(own)
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
-    rc = _LIB.sightline(k, *(x.ctypes.data for x in v), len(A), A.ctypes.data, B.ctypes.data,
-                        own.ctypes.data, None if al is None else al.ctypes.data, M, band, near,
-                        nbins, sure.ctypes.data)
+    rc = _LIB.sightline(*_pointers(k, *v, len(A), A, B, own, al, M, band, near, nbins, sure))
     if rc != 0:
         raise MemoryError("synth._kernels.sightline: out of memory")
     return sure
 
 
-def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed) -> np.ndarray:
+def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed,
+                   csr: bool = False):
     """:func:`synth.visibility._relevant_edges`' (k, e) mask of the edges kept per target,
-    given its per-target convexity."""
+    given its per-target convexity; with ``csr``, each row's kept edges instead (ptr, ids:
+    what ``np.nonzero`` of the mask gives, without the mask)."""
     k, ne = len(j0), len(A)
-    keep = np.zeros((k, ne), dtype=bool)
     if k == 0 or ne == 0:
-        return keep
+        return ((np.zeros(k + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)) if csr
+                else np.zeros((k, ne), dtype=bool))
     A, B, own = _f(A), _f(B), _i(own)
     v = [_f(x) for x in (x_lo, x_hi, j0, j1)]
     cv = np.ascontiguousarray(convex, dtype=bool)
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
-    _LIB.relevant_edges(k, ne, A.ctypes.data, B.ctypes.data, own.ctypes.data,
-                        *(x.ctypes.data for x in v), cv.ctypes.data, tol,
-                        None if al is None else al.ctypes.data, keep.ctypes.data)
-    return keep
+    if not csr:
+        keep = np.empty((k, ne), dtype=bool)
+        _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, cv, tol, al, keep, 0, None, None))
+        return keep
+    ptr = np.empty(k + 1, dtype=np.int64)
+    cap = 16 * k + 1024                     # a few edges a row; retried when there are more
+    while True:
+        ids = np.empty(cap, dtype=np.int64)
+        n = _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, cv, tol, al, None, cap, ptr,
+                                           ids))
+        if n <= cap:
+            return ptr, ids[:n]
+        cap = n
 
 
 def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.ndarray:
@@ -265,11 +275,8 @@ def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.nd
                                                             "ekeys", "cw"))
     vorder, cptr, eorder = (_i(tables[n]) for n in ("vorder", "cptr", "eorder"))
     assert witness.dtype == np.int64 and witness.flags.c_contiguous
-    _LIB.beam_blockers(k, box.ctypes.data, geo.ctypes.data, ij.ctypes.data, deg.ctypes.data,
-                       len(V), V.ctypes.data, vx.ctypes.data, vorder.ctypes.data, len(cw),
-                       cptr.ctypes.data, eorder.ctypes.data, ekeys.ctypes.data,
-                       cw.ctypes.data, ebox.ctypes.data, S.ctypes.data, E.ctypes.data, tol,
-                       witness.ctypes.data, ok.ctypes.data)
+    _LIB.beam_blockers(*_pointers(k, box, geo, ij, deg, len(V), V, vx, vorder, len(cw), cptr,
+                                  eorder, ekeys, cw, ebox, S, E, tol, witness, ok))
     return ok
 
 
@@ -283,9 +290,7 @@ def sample_points(pairs, W, j0, j1, x_lo, x_hi, tol: float) -> tuple[np.ndarray,
     cap = 2 * len(pr) + k
     buf = np.empty(max(2 * len(pr), 1))
     st, xs = np.empty(cap, dtype=np.int64), np.empty(cap)
-    n = _LIB.sample_points(k, len(pr), pr.ctypes.data, pc.ctypes.data, W.ctypes.data,
-                           a.ctypes.data, b.ctypes.data, xl.ctypes.data, xh.ctypes.data, tol,
-                           buf.ctypes.data, st.ctypes.data, xs.ctypes.data)
+    n = _LIB.sample_points(*_pointers(k, len(pr), pr, pc, W, a, b, xl, xh, tol, buf, st, xs))
     return st[:n], xs[:n]
 
 
@@ -298,9 +303,7 @@ def sample_clip(st, xs, j0, j1, eptr, eid, A, B):
     cap = max(int((eptr[st + 1] - eptr[st]).sum()), 1)
     ptr = np.empty(S + 1, dtype=np.int64)
     out = [np.empty(cap) for _ in range(4)]
-    n = _LIB.sample_clip(S, st.ctypes.data, xs.ctypes.data, a.ctypes.data, b.ctypes.data,
-                         eptr.ctypes.data, eid.ctypes.data, A.ctypes.data, B.ctypes.data,
-                         ptr.ctypes.data, *(o.ctypes.data for o in out))
+    n = _LIB.sample_clip(*_pointers(S, st, xs, a, b, eptr, eid, A, B, ptr, *out))
     return (ptr, *(o[:n] for o in out))
 
 
@@ -312,8 +315,7 @@ def sample_gaps(ptr, ta, tb, th_s, th_e, eps: float) -> np.ndarray:
     widest = int(np.diff(ptr).max()) if S else 0
     work = np.empty(2 * max(widest, 1))
     vis = np.zeros(S, dtype=bool)
-    _LIB.sample_gaps(S, ptr.ctypes.data, ta.ctypes.data, tb.ctypes.data, th_s.ctypes.data,
-                     th_e.ctypes.data, eps, work.ctypes.data, vis.ctypes.data)
+    _LIB.sample_gaps(*_pointers(S, ptr, ta, tb, th_s, th_e, eps, work, vis))
     return vis
 
 
@@ -323,8 +325,7 @@ def layer_step(mode: int, u, v, w, ids, prev, cur: np.ndarray, best: np.ndarray)
     assert cur.dtype == np.float64 and cur.flags.c_contiguous
     assert best.dtype == np.int64 and best.flags.c_contiguous
     u, v, ids, w, prev = _i(u), _i(v), _i(ids), _f(w), _f(prev)
-    _LIB.layer_step(mode, len(u), u.ctypes.data, v.ctypes.data, w.ctypes.data,
-                    ids.ctypes.data, prev.ctypes.data, cur.ctypes.data, best.ctypes.data)
+    _LIB.layer_step(*_pointers(mode, len(u), u, v, w, ids, prev, cur, best))
 
 
 def clip_block(u, v, lo, hi, ids, angle: float, top: float):
@@ -334,15 +335,14 @@ def clip_block(u, v, lo, hi, ids, angle: float, top: float):
     n = len(u)
     out = [np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n),
            np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)]
-    k = _LIB.clip_block(n, u.ctypes.data, v.ctypes.data, lo.ctypes.data, hi.ctypes.data,
-                        ids.ctypes.data, angle, top, *(o.ctypes.data for o in out))
+    k = _LIB.clip_block(*_pointers(n, u, v, lo, hi, ids, angle, top, *out))
     return tuple(o[:k] for o in out)
 
 
 def _table(arrays) -> np.ndarray:
     """The addresses of C-contiguous arrays, as a C array of pointers (keep the arrays
     alive while it is used)."""
-    return np.array([a.ctypes.data for a in arrays], dtype=np.uintp)
+    return np.array(_pointers(*arrays), dtype=np.uintp)
 
 
 def _shooter(grid, bound):
@@ -376,9 +376,8 @@ def ray_walk(rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
     redo = np.empty(len(res_key), dtype=bool)
     gx, gy = grid.shape
     tabs = [_table(z) for z in (ry, gr, bd)]
-    _LIB.ray_walk(len(res_key), *(t.ctypes.data for t in tabs), int(gx), int(gy),
-                  len(bound.starts), par.ctypes.data, res_key.ctypes.data,
-                  res_isv.ctypes.data, res_id.ctypes.data, res_u.ctypes.data, redo.ctypes.data)
+    _LIB.ray_walk(*_pointers(len(res_key), *tabs, int(gx), int(gy), len(bound.starts), par,
+                             res_key, res_isv, res_id, res_u, redo))
     return redo
 
 
@@ -404,11 +403,8 @@ def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: fl
     n_later = np.zeros(1, dtype=np.int64)
     tabs = [_table(z) for z in (ed, gr, bd)]
     gx, gy = grid.shape
-    n = _LIB.sweep_gaps(G, *(z.ctypes.data for z in gp), nv, order_f.ctypes.data,
-                        pts.ctypes.data, excl.ctypes.data, *(t.ctypes.data for t in tabs),
-                        int(gx), int(gy), len(bound.starts), par.ctypes.data,
-                        rows.ctypes.data, cols.ctypes.data, ge.ctypes.data, shot.ctypes.data,
-                        later.ctypes.data, n_later.ctypes.data)
+    n = _LIB.sweep_gaps(*_pointers(G, *gp, nv, order_f, pts, excl, *tabs, int(gx), int(gy),
+                                   len(bound.starts), par, rows, cols, ge, shot, later, n_later))
     return rows[:n], cols[:n], ge, shot, later[:int(n_later[0])]
 
 
@@ -419,9 +415,7 @@ def beam_frames(i, j, u_lo, u_hi, start, end, length):
     K = len(i)
     t, j0, j1, tj = (np.empty((K, 2)) for _ in range(4))
     lj = np.empty(K)
-    _LIB.beam_frames(K, i.ctypes.data, j.ctypes.data, u_lo.ctypes.data, u_hi.ctypes.data,
-                     start.ctypes.data, end.ctypes.data, length.ctypes.data, t.ctypes.data,
-                     j0.ctypes.data, j1.ctypes.data, lj.ctypes.data, tj.ctypes.data)
+    _LIB.beam_frames(*_pointers(K, i, j, u_lo, u_hi, start, end, length, t, j0, j1, lj, tj))
     return t, j0, j1, lj, tj
 
 
@@ -431,6 +425,5 @@ def beam_corners(x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th,
     K = len(ins[0])
     ok, deg_r, deg_l = (np.empty(K, dtype=bool) for _ in range(3))
     h_r, h_l = np.empty((K, 2)), np.empty((K, 2))
-    _LIB.beam_corners(K, *(z.ctypes.data for z in ins), tol, ok.ctypes.data, h_r.ctypes.data,
-                      h_l.ctypes.data, deg_r.ctypes.data, deg_l.ctypes.data)
+    _LIB.beam_corners(*_pointers(K, *ins, tol, ok, h_r, h_l, deg_r, deg_l))
     return ok, h_r, h_l, deg_r, deg_l

@@ -1093,8 +1093,9 @@ def _visibility_sampled_native(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allow
     arctan2, whose bits libm's need not have), then each sample's gaps."""
     k = len(j0)
     st, xs = _native.sample_points(inh, W, j0, j1, x_lo, x_hi, tol)
-    er, eid = np.nonzero(_relevant_mask(A, B, own, x_lo, x_hi, j0, j1, tol, allowed))
-    eptr = np.concatenate([[0], np.cumsum(np.bincount(er, minlength=k))])
+    convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
+    eptr, eid = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol, allowed,
+                                       csr=True)
     ptr, ay, ax, by, bx = _native.sample_clip(st, xs, j0, j1, eptr, eid, A, B)
     ta = np.arctan2(np.maximum(ay, 0.0), ax)
     tb = np.arctan2(np.maximum(by, 0.0), bx)

@@ -33,6 +33,17 @@ def test_the_compiled_loops_are_built_where_a_compiler_is():
     assert _native.AVAILABLE
 
 
+
+@needs_native
+def test_pointers_gives_the_addresses_ctypes_gives():
+    a, b = np.arange(6.0), np.zeros((3, 2), dtype=np.int64)
+    fast = _native._MODULE.pointers(3, a, None, b[1:], 2.5)
+    assert fast == _native._pointers_py(3, a, None, b[1:], 2.5)
+    assert fast[1] == a.ctypes.data and fast[3] == b.ctypes.data + 16
+    assert fast[2] is None and fast[4] == 2.5
+    with pytest.raises(TypeError, match="argument 1 is not C-contiguous"):
+        _native._MODULE.pointers(a, a[::2])
+
 def _scene(seed: int, k: int, n_edges: int, snap: float | None):
     """A source [x_lo, x_hi] on the x axis (per row: three source pieces), k targets above
     it and n_edges walls, some of them sharing target endpoints; coordinates snapped to a
@@ -171,7 +182,31 @@ def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap
             assert g.shape == w.shape and np.array_equal(g, w)
     ok = got[2]
     assert ok.any() and (ok.sum(axis=1) < n_edges).all()   # some kept, some dropped per row
+    # The rows' kept edges as CSR (the sampled test's form) are the mask's nonzeros, also
+    # when they outnumber the first guess at their count (a retry).
+    convex = vis._convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
+    for al in (None, allowed):
+        mask = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, 1e-9, al)
+        r, c = np.nonzero(mask)
+        ptr, ids = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, 1e-9, al,
+                                          csr=True)
+        assert np.array_equal(ids, c)
+        assert np.array_equal(ptr, np.concatenate([[0], np.cumsum(mask.sum(axis=1))]))
 
+
+@needs_native
+def test_relevant_edges_as_csr_past_the_first_capacity():
+    # One row (source [0, 4] under target (4, 5) -> (0, 5)) and 2,000 walls inside their
+    # hull: more kept edges than the first guess (16 a row + 1024), so the call is retried.
+    rng = np.random.default_rng(7)
+    A = np.column_stack([rng.uniform(0.5, 3.5, 2000), rng.uniform(1.0, 4.0, 2000)])
+    B = A + [0.01, 0.0]
+    one = (np.array([0.0]), np.array([4.0]), np.array([[4.0, 5.0]]), np.array([[0.0, 5.0]]))
+    own, convex = np.array([-1]), np.array([True])
+    mask = _native.relevant_edges(A, B, own, *one, convex, 1e-9, None)
+    ptr, ids = _native.relevant_edges(A, B, own, *one, convex, 1e-9, None, csr=True)
+    assert mask.sum() == 2000 and np.array_equal(ptr, [0, 2000])
+    assert np.array_equal(ids, np.arange(2000))
 
 @needs_native
 @pytest.mark.parametrize("name", ["two_rooms", "office"])
