@@ -10,6 +10,7 @@ optionally erodes by a robot radius, and rotates the result into the map frame.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 from dataclasses import dataclass, field
@@ -468,6 +469,36 @@ def import_map(path: str | Path, *, unknown: str = "wall", at=None, min_area: fl
     if unknown not in ("wall", "free"):
         raise ModelFileError(f"unknown={unknown!r}: must be 'wall' or 'free'")
     info = read_map_info(path)
+    # The CLI imports a map to load it and again for its provenance (the clearance): the
+    # last import is kept, keyed by both files' contents and every option.
+    key = (_file_state(path), _file_state(info.image), unknown,
+           None if at is None else tuple(float(v) for v in np.ravel(at)), min_area, simplify,
+           radius, arc_bound)
+    last = _LAST_IMPORT[0]
+    if last is not None and last[0] == key and None not in key[:2]:
+        return last[1]
+    imp = _import(path, info, where, unknown, at, min_area, simplify, radius, arc_bound)
+    _LAST_IMPORT[0] = (key, imp)
+    return imp
+
+
+#: import_map's last (key, MapImport), replaced whole.
+_LAST_IMPORT: list = [None]
+
+
+def _file_state(path) -> tuple | None:
+    """A file's resolved path and the digest of its bytes (None when it cannot be read):
+    modification times can repeat within a clock tick, contents cannot fool a digest."""
+    try:
+        p = Path(path).resolve()
+        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        return None
+    return (str(p), digest)
+
+
+def _import(path, info, where, unknown, at, min_area, simplify, radius, arc_bound) -> MapImport:
+    """:func:`import_map` after its map file is read."""
     grid = read_occupancy(info)
     res = grid.resolution
     px_area = res * res

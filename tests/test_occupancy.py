@@ -333,6 +333,21 @@ def test_load_environment_dispatches_yaml(tmp_path):
     assert load_environment(str(y)).name == "m"
 
 
+
+def test_a_repeated_import_is_reused_until_a_file_changes(tmp_path):
+    # The CLI imports a map twice (to load it, and for its provenance): the second is the
+    # first's record, while both files and every option are the same.
+    y = write_map(tmp_path, box_image(), res=0.1)
+    first = import_map(y)
+    assert import_map(y) is first
+    assert import_map(y, simplify=0.0) is not first
+    # A new image of the same size, written at once (within the clock's tick), is read.
+    img = box_image()
+    img[15:20, 20:30] = 0
+    Image.fromarray(img).save(tmp_path / "m.pgm")
+    again = import_map(y)
+    assert again is not first and len(again.env.holes) == 1 and len(first.env.holes) == 0
+
 # ------------------------------------------------------------------ labelling, CLI
 def test_label_components_against_flood_fill():
     rng = np.random.default_rng(3)
