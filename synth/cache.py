@@ -1,11 +1,13 @@
 """Bounce graphs stored on disk, keyed by the environment's content and synth's version.
 
-A graph is stored as arrays (``.npz``: its arcs and certified intervals, plus the partition's
-segment endpoints as a check) and one JSON header (format, synth version, key), never as a
-pickle. Loading rebuilds the ``networkx`` graph with :func:`synth.graph.graph_from_arrays` from
-a fresh partition of the environment; an entry that fails any check (unreadable, another
-version or key, shapes, index ranges, segments that differ from the partition) is rebuilt and
-overwritten, never trusted.
+A graph is stored as arrays (``.npz``: its arcs and certified intervals, the partition's new
+vertices and its segment endpoints as a check) and one JSON header (format, synth version,
+key), never as a pickle. Loading lays the partition out from the stored new vertices
+(:func:`synth.partitioning.partition_from_cuts`) and rebuilds the ``networkx`` graph with
+:func:`synth.graph.graph_from_arrays`; an entry that fails any check (unreadable, another
+version or key, shapes, index ranges, new vertices off their edges or out of order, segments
+that differ from the layout) is rebuilt from a fresh partition and overwritten, never
+trusted.
 
 The folder is ``$SYNTH_CACHE`` if set, else ``~/.cache/synth``.
 """
@@ -32,13 +34,13 @@ from synth.graph import (
     graph_from_arrays,
     small_pages,
 )
-from synth.partitioning import partition
+from synth.partitioning import partition, partition_from_cuts
 
 __all__ = ["cached_bounce_graph", "cache_dir", "graph_key"]
 
 log = logging.getLogger(__name__)
 
-FORMAT = 1
+FORMAT = 2   # 2: the partition's cuts stored
 _ARRAYS = ("ai", "aj", "ci", "cj", "lo", "hi")
 
 
@@ -110,8 +112,13 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
     folder = Path(directory) if directory is not None else cache_dir()
     key = graph_key(env)
     path = folder / f"{key}.npz"
-    part = partition(env)
+    part = None
     if path.exists():
+        try:
+            part = _load_partition(path, key, env)
+        except Exception as exc:  # noqa: BLE001 - any defect means: rebuild, never trust
+            log.warning("graph cache entry %s unusable (%s): rebuilding", path, exc)
+    if part is not None:
         if needs_fill:
             check_fill(part)
         try:
@@ -121,6 +128,7 @@ def cached_bounce_graph(env: Environment, *, cache: bool = True, directory=None,
             return G
         except Exception as exc:  # noqa: BLE001 - any defect means: rebuild, never trust
             log.warning("graph cache entry %s unusable (%s): rebuilding", path, exc)
+    part = partition(env)                 # a fresh one: nothing of the entry is kept
     arrays: dict = {}
     G = _bounce_graph(part, timings=None, workers=workers, sweep=True, max_arcs=max_arcs,
                       progress=progress, arrays_out=arrays, needs_fill=needs_fill)
@@ -144,12 +152,41 @@ def _store(path: Path, key: str, part, arrays: dict) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, header=header, seg_start=np.asarray(part.seg_start),
-                     seg_end=np.asarray(part.seg_end), **{k: arrays[k] for k in _ARRAYS})
+            cut = np.asarray(part.start_inserted)
+            np.savez(f, header=header, cut_edge=np.asarray(part.seg_edge)[cut],
+                     cut_offset=np.asarray(part.seg_offset)[cut],
+                     seg_start=np.asarray(part.seg_start), seg_end=np.asarray(part.seg_end),
+                     **{k: arrays[k] for k in _ARRAYS})
         os.replace(tmp, path)  # atomic: a reader sees the old entry or the new one
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _load_partition(path: Path, key: str, env: Environment):
+    """The entry's partition, laid out from its stored cuts (Algorithm 1's new vertices) by
+    :func:`synth.partitioning.partition_from_cuts`, when the header is this key's and the
+    cuts are well formed: on an edge, strictly inside it by more than the tolerance, and in
+    increasing order more than the tolerance apart (as the partition merges them). Computing
+    the partition again took a third of a stored warehouse plan."""
+    with np.load(path, allow_pickle=False) as z:
+        header = json.loads(bytes(z["header"]).decode())
+        ce, cs = z["cut_edge"], z["cut_offset"]
+    if {k: header.get(k) for k in ("format", "version", "key")} != {
+            "format": FORMAT, "version": synth.__version__, "key": key}:
+        raise ValueError(f"stale header {header}")
+    tol = env.tolerance
+    if (ce.ndim != 1 or cs.shape != ce.shape or ce.dtype.kind != "i" or cs.dtype.kind != "f"
+            or not np.isfinite(cs).all()):
+        raise ValueError("malformed cuts")
+    if len(ce):
+        if ce.min() < 0 or ce.max() >= env.n_edges or (np.diff(ce) < 0).any():
+            raise ValueError("cuts off the edges or out of order")
+        same = np.diff(ce) == 0
+        if ((cs <= tol) | (cs >= env.edge_length[ce] - tol)).any() or (
+                np.diff(cs)[same] <= tol).any():
+            raise ValueError("cuts not inside their edges, or not apart")
+    return partition_from_cuts(env, ce, cs)
 
 
 def _load(path: Path, key: str, part) -> nx.DiGraph:

@@ -24,7 +24,7 @@ from synth.errors import InvalidQueryError
 from synth.geometry import orient, readonly
 from synth.raycast import ray_shoot
 
-__all__ = ["Partition", "partition", "inside_wedge"]
+__all__ = ["Partition", "partition", "partition_from_cuts", "inside_wedge"]
 
 log = logging.getLogger(__name__)
 
@@ -353,6 +353,12 @@ def partition(env: Environment) -> Partition:
 def _partition(env: Environment, visible_pairs) -> Partition:
     """:func:`partition` with a chosen vertex-pair visibility test (``_visible_pairs`` or the
     all-pairs oracle ``_visible_pairs_all``, for tests and the benchmark's comparison)."""
+    return partition_from_cuts(env, *_event_cuts(env, visible_pairs))
+
+
+def _event_cuts(env: Environment, visible_pairs) -> tuple[np.ndarray, np.ndarray]:
+    """The new vertices of Algorithm 1 as (edge, arc length) pairs, in no order: where the
+    rays through visible reflex vertex pairs next meet the boundary, inside an edge."""
     n = env.n_edges
     reflex = np.nonzero(env.reflex())[0]
     tol = env.tolerance
@@ -377,12 +383,34 @@ def _partition(env: Environment, visible_pairs) -> Partition:
             inner = (s > tol) & (s < env.edge_length[e] - tol)
             cuts[0].append(e[inner])
             cuts[1].append(s[inner])
-    ce = np.concatenate(cuts[0])
-    cs = np.concatenate(cuts[1])
+    return np.concatenate(cuts[0]), np.concatenate(cuts[1])
+
+
+def partition_from_cuts(env: Environment, cut_edge, cut_offset) -> Partition:
+    """The partition of ``env`` with new vertices at arc lengths ``cut_offset`` of edges
+    ``cut_edge`` (in any order; cuts closer than the tolerance are merged), laid out as
+    :func:`partition` lays out its own: the same bits from the same cuts. A stored graph's
+    partition is rebuilt from its cuts (:mod:`synth.cache`), not recomputed.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> env = load_environment("square")
+    >>> part = partition_from_cuts(env, np.array([0]), np.array([25.0]))
+    >>> part.n_segments, part.seg_offset.tolist()
+    (5, [0.0, 25.0, 0.0, 0.0, 0.0])
+    """
+    n = env.n_edges
+    tol = env.tolerance
+    ce = np.asarray(cut_edge, dtype=np.int64)
+    cs = np.asarray(cut_offset, dtype=float)
+    by_edge = np.argsort(ce, kind="stable")      # each edge's cuts, a run (sorted below)
+    bounds = np.searchsorted(ce[by_edge], np.arange(n + 1))
+    cs = cs[by_edge]
     starts, ends, edge_of, offs, ins = [], [], [], [], []
     inserted = []
     for k in range(n):  # one pass over edges to lay out segments in boundary order
-        s = np.sort(cs[ce == k])
+        s = np.sort(cs[bounds[k] : bounds[k + 1]])
         if len(s):
             # merge cuts closer than the tolerance (several rays hitting one point)
             s = s[np.concatenate([[True], np.diff(s) > tol])]
@@ -410,7 +438,7 @@ def _partition(env: Environment, visible_pairs) -> Partition:
         nxt[ids[-1]] = ids[0]
         prv[ids[0]] = ids[-1]
     length = np.hypot(*(seg_end - seg_start).T)
-    log.debug("partition: %d edges, %d reflex, %d segments", n, len(reflex), m)
+    log.debug("partition: %d edges, %d cuts, %d segments", n, len(ce), m)
     return Partition(
         env=env,
         seg_start=readonly(seg_start),

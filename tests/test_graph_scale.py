@@ -15,6 +15,7 @@ import pytest
 from synth.generate import random_star
 from synth.graph import INTERVALS, PSI, SIDE, _bounce_graph, bounce_graph
 from synth.model_files import load_environment, model_names
+from synth.partitioning import partition
 
 
 def assert_same_graph(G0, G1):
@@ -188,6 +189,61 @@ def test_cache_rebuilds_an_entry_with_inconsistent_arrays(tmp_path, defect):
     assert G.graph["cache"] == "stored"
     assert_same_graph(ref, G)
 
+
+def test_cache_hit_lays_out_the_stored_partition_without_computing_it(tmp_path,
+                                                                       monkeypatch):
+    import synth.cache as cache
+
+    env = load_environment("office")
+    part = partition(env)
+    assert part.start_inserted.any()                  # the office's partition adds vertices
+    cache.cached_bounce_graph(env, directory=tmp_path)
+
+    def no_partition(_env):
+        raise AssertionError("partition computed on a hit")
+
+    monkeypatch.setattr(cache, "partition", no_partition)
+    G = cache.cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "hit"
+    assert_same_graph(bounce_graph(env), G)
+    laid = cache._load_partition(tmp_path / f"{cache.graph_key(env)}.npz",
+                                 cache.graph_key(env), env)
+    for name in ("seg_start", "seg_end", "seg_length", "seg_edge", "seg_offset", "seg_next",
+                 "seg_prev", "inserted", "start_inserted"):
+        a, b = getattr(part, name), getattr(laid, name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+
+
+@pytest.mark.parametrize("defect", ["off the edge", "out of order", "not apart", "no cuts"])
+def test_cache_rebuilds_an_entry_with_bad_cuts(tmp_path, defect):
+    from synth.cache import cached_bounce_graph, graph_key
+
+    env = load_environment("office")
+    ref = bounce_graph(env)
+    cached_bounce_graph(env, directory=tmp_path)
+    path = tmp_path / f"{graph_key(env)}.npz"
+    with np.load(path) as z:
+        a = {k: z[k].copy() for k in z.files}
+    ce, cs = a["cut_edge"], a["cut_offset"]
+    assert len(ce) >= 2
+    if defect == "off the edge":
+        cs[0] = env.edge_length[ce[0]] + 1.0
+    elif defect == "out of order":
+        a["cut_edge"], a["cut_offset"] = ce[::-1].copy(), cs[::-1].copy()
+    elif defect == "not apart":
+        k = int(np.flatnonzero(np.diff(ce) == 0)[0]) if (np.diff(ce) == 0).any() else None
+        if k is None:   # no edge with two cuts: repeat one
+            a["cut_edge"], a["cut_offset"] = np.insert(ce, 0, ce[0]), np.insert(cs, 0, cs[0])
+        else:
+            cs[k + 1] = cs[k]
+    else:
+        del a["cut_edge"]
+    with open(path, "wb") as f:
+        np.savez(f, **a)
+    G = cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "stored"
+    assert_same_graph(ref, G)
+    assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
 
 def test_cache_off_and_environment_variable(tmp_path, monkeypatch):
     from synth.cache import cache_dir, cached_bounce_graph
