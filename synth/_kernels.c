@@ -341,10 +341,12 @@ static void side_edge(double P, double qx, double qy, double ax, double ay, doub
 
 /* The angular bins of synth.visibility._band_pairs for one foot (fx, 0): per edge its arc of
  * line directions (lo, span, wide), and the edges of each bin (CSR in ptr / ids; bin nb holds
- * the wide edges). Buffers are the caller's: lo, span (ne), wide (ne), ptr (nb + 2), ids
- * (grown by the caller as *cap says). Returns 0, or -1 when out of memory. */
+ * the wide edges), and each edge's distance from the foot when bn->dist is allocated.
+ * Buffers are the caller's: lo, span (ne), wide (ne), ptr (nb + 2), ids (grown by the caller
+ * as *cap says). Returns 0, or -1 when out of memory. */
 typedef struct {
     double *lo, *span;
+    double *dist;   /* each edge's distance from the foot, or NULL: not kept */
     uint8_t *wide;
     i64 *b0, *nbin;
     i64 *ptr;
@@ -375,12 +377,16 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
         i64 b0 = (i64)floor(lo / w);
         i64 nbin = (i64)floor((lo + span) / w) - b0 + 1;
         int wide = (fabs(dl) > M_PI - 1e-6) || (nbin > nb / 4);
-        if (near > 0 && !wide) {   /* an edge passing near the foot goes to every row */
+        if ((near > 0 && !wide) || bn->dist) {
             double ex = bx - ax, ey = by - ay;
             double ll = dmax(ex * ex + ey * ey, 1e-300);
             double t = ((fx - ax) * ex + (0.0 - ay) * ey) / ll;
             t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
-            wide = hypot(ax + t * ex - fx, ay + t * ey) < near;
+            double d = hypot(ax + t * ex - fx, ay + t * ey);
+            if (near > 0 && !wide)   /* an edge passing near the foot goes to every row */
+                wide = d < near;
+            if (bn->dist)
+                bn->dist[e] = d;
         }
         bn->lo[e] = lo;
         bn->span[e] = span;
@@ -431,6 +437,7 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
 
 static void free_bins(Bins *bn)
 {
+    free(bn->dist);
     free(bn->lo);
     free(bn->span);
     free(bn->wide);
@@ -441,9 +448,10 @@ static void free_bins(Bins *bn)
     free(bn->near);
 }
 
-static int alloc_bins(Bins *bn, i64 ne, i64 nb)
+static int alloc_bins(Bins *bn, i64 ne, i64 nb, int with_dist)
 {
     i64 n = ne > 0 ? ne : 1;
+    bn->dist = with_dist ? malloc(n * sizeof(double)) : NULL;
     bn->lo = malloc(n * sizeof(double));
     bn->span = malloc(n * sizeof(double));
     bn->wide = malloc(n);
@@ -454,7 +462,7 @@ static int alloc_bins(Bins *bn, i64 ne, i64 nb)
     bn->ids = malloc(bn->cap * sizeof(i64));
     bn->near = malloc(n * sizeof(i64));
     if (!bn->lo || !bn->span || !bn->wide || !bn->b0 || !bn->nbin || !bn->ptr || !bn->ids
-        || !bn->near) {
+        || !bn->near || (with_dist && !bn->dist)) {
         free_bins(bn);
         return -1;
     }
@@ -463,15 +471,18 @@ static int alloc_bins(Bins *bn, i64 ne, i64 nb)
 
 /* The edges the bins hold for line direction phi, as _band_pairs pairs them (phi's own bin,
  * then the wide ones, each kept where its arc of directions holds phi), less the row's own
- * edge and those ``al`` masks (NULL: none), into bn->near; returns how many. An edge is in
- * a bin once at most, and the wide ones in no other bin, so there are at most ne. */
-static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al)
+ * edge, those ``al`` masks (NULL: none) and, when the bins have their edges' distances from
+ * the foot, those farther than ``reach``, into bn->near; returns how many. An edge is in a
+ * bin once at most, and the wide ones in no other bin, so there are at most ne. */
+static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, double reach)
 {
     i64 own_bin = ((i64)(phi / (M_PI / nb))) % nb, n = 0;
     for (int part = 0; part < 2; part++) {
         i64 q = part == 0 ? own_bin : nb;
         for (i64 t = bn->ptr[q]; t < bn->ptr[q + 1]; t++) {
             i64 e = bn->ids[t];
+            if (bn->dist && bn->dist[e] > reach)
+                continue;
             if (!(py_mod_pi(phi - bn->lo[e]) <= bn->span[e] || bn->wide[e]))
                 continue;
             if (own == e || (al && !al[e]))
@@ -498,7 +509,7 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
           uint8_t *touched)
 {
     Bins bn;
-    if (alloc_bins(&bn, ne, nb))
+    if (alloc_bins(&bn, ne, nb, 1))
         return -1;
     i64 n_sides = mode == 0 ? 2 * k : k;
     double fx_cur = 0.0;
@@ -519,7 +530,10 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
         if (mode == 0 && blocked[r] && touched[r])
             continue;   /* nothing more to learn about this target */
         double phi = py_mod_pi(atan2(qy, qx - P));
-        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
+        /* An edge farther from the foot than the side is long, by a margin far above the
+         * rounding of the crossing tests, cannot cross it: not tested. */
+        double reach = hypot(qx - P, qy) * (1 + 1e-9) + 16 * tol;
+        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL, reach);
         for (i64 t = 0; t < n; t++) {
             i64 e = bn.near[t];
             double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
@@ -554,7 +568,7 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
               i64 nb, uint8_t *sure)
 {
     Bins bn;
-    if (alloc_bins(&bn, ne, nb))
+    if (alloc_bins(&bn, ne, nb, 0))
         return -1;
     double fx_cur = 0.0;
     int have = 0;
@@ -569,7 +583,7 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
             have = 1;
         }
         double phi = py_mod_pi(atan2(qy[r], qx[r] - P));
-        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL);
+        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL, 0.0);
         double u = ux[r], v = uy[r], Lm = L[r] + M;
         uint8_t ok_row = 1;
         for (i64 t = 0; t < n && ok_row; t++) {
