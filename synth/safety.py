@@ -499,17 +499,25 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     br = rows[br]
     # A vertex that blocks no target plays no further part (every later use of W is through
     # inh): dropping it here narrows every (targets x vertices) table that follows.
-    # Per source: the candidates' sort must see the columns a lone call would.
-    pb = np.searchsorted(br, tb)
-    used_src = []
-    for a, b in zip(pb[:-1].tolist(), pb[1:].tolist(), strict=True):
-        u = np.zeros(len(W), dtype=bool)
-        u[bc[a:b]] = True
-        used_src.append(u)
-    used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
+    # Per source (numpy's candidates only): their sort must see the columns a lone call
+    # would. The compiled candidates decide each row from its own pairs' values, whatever
+    # the columns' numbers, so all sources' rows go in one call.
+    if _native.AVAILABLE:
+        used = np.zeros(len(W), dtype=bool)
+        used[bc] = True
+        used_src = None
+    else:
+        pb = np.searchsorted(br, tb)
+        used_src = []
+        for a, b in zip(pb[:-1].tolist(), pb[1:].tolist(), strict=True):
+            u = np.zeros(len(W), dtype=bool)
+            u[bc[a:b]] = True
+            used_src.append(u)
+        used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
     if not used.all():
         W, vsel, bc = W.compress(used, axis=0), vsel[used], (np.cumsum(used) - 1)[bc]
-        used_src = [u[used] for u in used_src]
+        if used_src is not None:
+            used_src = [u[used] for u in used_src]
     inh = (br, bc)
     if assume_visible:
         test = np.zeros(0, dtype=np.int64)
@@ -568,6 +576,21 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         clear_out.append(np.zeros(len(T), dtype=bool))
     if len(T) == 0 or not candidates:
         return T, empty
+    if used_src is None:
+        # Every source's rows in one compiled call: each row's candidates are its own, and
+        # a stable sort by source restores the per-source order (each source's rows' first
+        # candidates, then those its free blockers add).
+        rk = np.arange(len(T)) if live is None else np.flatnonzero(live[T])
+        if not len(rk):
+            return T, empty
+        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], W, vsel,
+                                   j0.take(rk, axis=0), j1.take(rk, axis=0),
+                                   _pair_rows(inh, rk, len(T)), tol)
+        ct = rk[ct]
+        if len(tb) > 2:
+            by = np.argsort(np.searchsorted(tb, ct, side="right"), kind="stable")
+            ct, clo, chi = ct[by], clo[by], chi[by]
+        return T, (ct, clo, chi)
     # The rows that want candidates, per source (a row's candidates depend only on its own
     # row and its source's columns of W, which stay those of all its rows).
     parts = []
