@@ -171,10 +171,10 @@ def _load_partition(path: Path, key: str, env: Environment):
     the partition again took a third of a stored warehouse plan."""
     with np.load(path, allow_pickle=False) as z:
         header = json.loads(bytes(z["header"]).decode())
+        want = {"format": FORMAT, "version": synth.__version__, "key": key}
+        if not isinstance(header, dict) or any(header.get(k) != v for k, v in want.items()):
+            raise ValueError(f"stale header {header}")
         ce, cs = z["cut_edge"], z["cut_offset"]
-    if {k: header.get(k) for k in ("format", "version", "key")} != {
-            "format": FORMAT, "version": synth.__version__, "key": key}:
-        raise ValueError(f"stale header {header}")
     tol = env.tolerance
     if (ce.ndim != 1 or cs.shape != ce.shape or ce.dtype.kind != "i" or cs.dtype.kind != "f"
             or not np.isfinite(cs).all()):

@@ -214,7 +214,8 @@ def test_cache_hit_lays_out_the_stored_partition_without_computing_it(tmp_path,
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
 
 
-@pytest.mark.parametrize("defect", ["off the edge", "out of order", "not apart", "no cuts"])
+@pytest.mark.parametrize("defect", ["off the edge", "out of order", "not apart", "no cuts",
+                                    "format 1"])
 def test_cache_rebuilds_an_entry_with_bad_cuts(tmp_path, defect):
     from synth.cache import cached_bounce_graph, graph_key
 
@@ -236,8 +237,14 @@ def test_cache_rebuilds_an_entry_with_bad_cuts(tmp_path, defect):
             a["cut_edge"], a["cut_offset"] = np.insert(ce, 0, ce[0]), np.insert(cs, 0, cs[0])
         else:
             cs[k + 1] = cs[k]
-    else:
+    elif defect == "no cuts":
         del a["cut_edge"]
+    else:   # an entry of the previous format: no cuts, and its header says so
+        import json
+
+        head = json.loads(bytes(a["header"]).decode())
+        a["header"] = np.frombuffer(json.dumps({**head, "format": 1}).encode(), dtype=np.uint8)
+        del a["cut_edge"], a["cut_offset"]
     with open(path, "wb") as f:
         np.savez(f, **a)
     G = cached_bounce_graph(env, directory=tmp_path)
