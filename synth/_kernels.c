@@ -1132,6 +1132,40 @@ i64 clip_block(i64 n, const i64 *u, const i64 *v, const double *lo, const double
     return k;
 }
 
+/* synth.graph._Pending._by: a stable counting sort of n keys in [0, nb). order lists the
+ * indices by key, each key's in increasing index (np.argsort(kind="stable")'s order), at
+ * (nb + 1) each key's start in it (np.searchsorted of the sorted keys). O(n + nb), where the
+ * argsort of a first query's 17M arcs took 0.7 s. order is int64 when wide, else int32 (half
+ * the fresh memory: n < 2^31). Returns 0; -1 for a key out of range (nothing written then
+ * but at); -2 when out of memory. */
+int counting_order(i64 n, const i64 *key, i64 nb, void *order_out, int wide, i64 *at)
+{
+    memset(at, 0, (size_t)(nb + 1) * sizeof(i64));
+    for (i64 t = 0; t < n; t++) {
+        i64 k = key[t];
+        if (k < 0 || k >= nb)
+            return -1;
+        at[k + 1]++;
+    }
+    for (i64 q = 0; q < nb; q++)
+        at[q + 1] += at[q];
+    i64 *cur = malloc((size_t)(nb > 0 ? nb : 1) * sizeof(i64));
+    if (!cur)
+        return -2;
+    memcpy(cur, at, (size_t)nb * sizeof(i64));
+    if (wide) {
+        i64 *order = order_out;
+        for (i64 t = 0; t < n; t++)
+            order[cur[key[t]]++] = t;
+    } else {
+        int32_t *order = order_out;
+        for (i64 t = 0; t < n; t++)
+            order[cur[key[t]]++] = (int32_t)t;
+    }
+    free(cur);
+    return 0;
+}
+
 /* ------------------------------------------------------------------ ray walk ------------ */
 
 /* The rounding error of the float difference x = a - b (Knuth's two-sum; 0: x is exact). */

@@ -119,6 +119,8 @@ if _LIB is not None:
     _LIB.sample_gaps.argtypes = [_I] + [_P] * 5 + [_D, _P, _P]
     _LIB.layer_step.restype = None
     _LIB.layer_step.argtypes = [ctypes.c_int, _I] + [_P] * 7
+    _LIB.counting_order.restype = ctypes.c_int
+    _LIB.counting_order.argtypes = [_I, _P, _I, _P, ctypes.c_int, _P]
     _LIB.clip_block.restype = _I
     _LIB.clip_block.argtypes = [_I] + [_P] * 5 + [_D, _D] + [_P] * 6
     _LIB.ray_walk.restype = _I
@@ -326,6 +328,21 @@ def layer_step(mode: int, u, v, w, ids, prev, cur: np.ndarray, best: np.ndarray)
     assert best.dtype == np.int64 and best.flags.c_contiguous
     u, v, ids, w, prev = _i(u), _i(v), _i(ids), _f(w), _f(prev)
     _LIB.layer_step(*_pointers(mode, len(u), u, v, w, ids, prev, cur, best))
+
+
+def counting_order(key, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.argsort(key, kind="stable")`` and each key's start in it (``at``, nb + 1 long),
+    for keys in [0, nb), by a counting sort; the order in int32 when it fits."""
+    key = _i(key)
+    wide = len(key) >= 2**31
+    order = np.empty(len(key), dtype=np.int64 if wide else np.int32)
+    at = np.empty(nb + 1, dtype=np.int64)
+    rc = _LIB.counting_order(*_pointers(len(key), key, nb, order, int(wide), at))
+    if rc == -1:
+        raise ValueError(f"counting_order: a key outside [0, {nb})")
+    if rc != 0:
+        raise MemoryError("synth._kernels.counting_order: out of memory")
+    return order, at
 
 
 def clip_block(u, v, lo, hi, ids, angle: float, top: float):

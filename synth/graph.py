@@ -909,9 +909,13 @@ class _Pending:
 
     def _by(self, key: np.ndarray, name: str):
         if name not in self._index:
+            m = self.part.n_segments
             with small_pages():  # a first query's index of 17M arcs (see small_pages)
-                order = np.argsort(key, kind="stable")
-                at = np.searchsorted(key[order], np.arange(self.part.n_segments + 1))
+                if _native.AVAILABLE:   # the same order, by a counting sort
+                    order, at = _native.counting_order(key, m)
+                else:
+                    order = np.argsort(key, kind="stable")
+                    at = np.searchsorted(key[order], np.arange(m + 1))
             self._index[name] = (order, at)
         return self._index[name]
 

@@ -44,6 +44,20 @@ def test_pointers_gives_the_addresses_ctypes_gives():
     with pytest.raises(TypeError, match="argument 1 is not C-contiguous"):
         _native._MODULE.pointers(a, a[::2])
 
+
+@needs_native
+def test_counting_order_is_the_stable_argsort():
+    rng = np.random.default_rng(11)
+    for n, nb in ((0, 3), (1, 1), (1000, 7), (50_000, 3000)):
+        key = rng.integers(0, nb, n)
+        key[: n // 3] = np.sort(key[: n // 3])           # a run, as arcs come by source
+        order, at = _native.counting_order(key, nb)
+        want = np.argsort(key, kind="stable")
+        assert np.array_equal(order, want)
+        assert np.array_equal(at, np.searchsorted(key[want], np.arange(nb + 1)))
+    with pytest.raises(ValueError, match="outside"):
+        _native.counting_order(np.array([0, 3]), 3)
+
 def _scene(seed: int, k: int, n_edges: int, snap: float | None):
     """A source [x_lo, x_hi] on the x axis (per row: three source pieces), k targets above
     it and n_edges walls, some of them sharing target endpoints; coordinates snapped to a
