@@ -166,16 +166,33 @@ def test_cache_rebuilds_a_corrupt_or_stale_entry(tmp_path):
     assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
 
 
-@pytest.mark.parametrize("defect", ["duplicate arc", "interval off every arc"])
-def test_cache_rebuilds_an_entry_with_inconsistent_arrays(tmp_path, defect):
+def _stored_entry(tmp_path, name: str):
+    """A model's graph (built without the cache), its cache entry's path and arrays."""
     from synth.cache import cached_bounce_graph, graph_key
 
-    env = load_environment("two_rooms")
-    ref = bounce_graph(env)
+    env = load_environment(name)
     cached_bounce_graph(env, directory=tmp_path)
     path = tmp_path / f"{graph_key(env)}.npz"
     with np.load(path) as z:
-        a = {k: z[k].copy() for k in z.files}
+        arrays = {k: z[k].copy() for k in z.files}
+    return env, bounce_graph(env), path, arrays
+
+
+def _assert_rebuilt(tmp_path, env, ref, path, arrays):
+    """The entry written with these arrays is rebuilt (never trusted), then read."""
+    from synth.cache import cached_bounce_graph
+
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+    G = cached_bounce_graph(env, directory=tmp_path)
+    assert G.graph["cache"] == "stored"
+    assert_same_graph(ref, G)
+    assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
+
+
+@pytest.mark.parametrize("defect", ["duplicate arc", "interval off every arc"])
+def test_cache_rebuilds_an_entry_with_inconsistent_arrays(tmp_path, defect):
+    env, ref, path, a = _stored_entry(tmp_path, "two_rooms")
     m = ref.number_of_nodes()
     if defect == "duplicate arc":
         a["aj"][1], a["ai"][1] = a["aj"][0], a["ai"][0]
@@ -183,11 +200,7 @@ def test_cache_rebuilds_an_entry_with_inconsistent_arrays(tmp_path, defect):
         arcs = set(ref.edges)
         i, j = next((i, j) for i in range(m) for j in range(m) if i != j and (i, j) not in arcs)
         a["ci"][0], a["cj"][0] = i, j
-    with open(path, "wb") as f:
-        np.savez(f, **a)
-    G = cached_bounce_graph(env, directory=tmp_path)
-    assert G.graph["cache"] == "stored"
-    assert_same_graph(ref, G)
+    _assert_rebuilt(tmp_path, env, ref, path, a)
 
 
 def test_cache_hit_lays_out_the_stored_partition_without_computing_it(tmp_path,
@@ -217,14 +230,7 @@ def test_cache_hit_lays_out_the_stored_partition_without_computing_it(tmp_path,
 @pytest.mark.parametrize("defect", ["off the edge", "out of order", "not apart", "no cuts",
                                     "format 1"])
 def test_cache_rebuilds_an_entry_with_bad_cuts(tmp_path, defect):
-    from synth.cache import cached_bounce_graph, graph_key
-
-    env = load_environment("office")
-    ref = bounce_graph(env)
-    cached_bounce_graph(env, directory=tmp_path)
-    path = tmp_path / f"{graph_key(env)}.npz"
-    with np.load(path) as z:
-        a = {k: z[k].copy() for k in z.files}
+    env, ref, path, a = _stored_entry(tmp_path, "office")
     ce, cs = a["cut_edge"], a["cut_offset"]
     assert len(ce) >= 2
     if defect == "off the edge":
@@ -245,12 +251,7 @@ def test_cache_rebuilds_an_entry_with_bad_cuts(tmp_path, defect):
         head = json.loads(bytes(a["header"]).decode())
         a["header"] = np.frombuffer(json.dumps({**head, "format": 1}).encode(), dtype=np.uint8)
         del a["cut_edge"], a["cut_offset"]
-    with open(path, "wb") as f:
-        np.savez(f, **a)
-    G = cached_bounce_graph(env, directory=tmp_path)
-    assert G.graph["cache"] == "stored"
-    assert_same_graph(ref, G)
-    assert cached_bounce_graph(env, directory=tmp_path).graph["cache"] == "hit"
+    _assert_rebuilt(tmp_path, env, ref, path, a)
 
 def test_cache_off_and_environment_variable(tmp_path, monkeypatch):
     from synth.cache import cache_dir, cached_bounce_graph
