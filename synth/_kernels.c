@@ -1901,10 +1901,10 @@ typedef struct {
 
 #define NP_C_CONTIGUOUS 0x0001
 
-/* pointers(*args) -> args with each numpy array replaced by its data address (an int),
- * for a ctypes call: what ``a.ctypes.data`` gives at a twentieth of its cost (that makes an
- * object per call; a warehouse graph build made 700k of them). An array that is not
- * C-contiguous is a TypeError; other arguments pass as they are. */
+/* pointers(*args) -> args with each numpy array of one or more dimensions replaced by its
+ * data address (an int), for a ctypes call: what ``a.ctypes.data`` gives at a twentieth of
+ * its cost (that makes an object per call; a warehouse graph build made 700k of them). An
+ * array that is not C-contiguous is a TypeError; other arguments pass as they are. */
 static PyObject *py_pointers(PyObject *self, PyObject *const *args, Py_ssize_t n)
 {
     (void)self;
@@ -1917,8 +1917,8 @@ static PyObject *py_pointers(PyObject *self, PyObject *const *args, Py_ssize_t n
         return NULL;
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *a = args[i], *v;
-        if (!PyObject_TypeCheck(a, array_type)) {
-            Py_INCREF(a);
+        if (!PyObject_TypeCheck(a, array_type) || ((NpArrayHead *)a)->nd == 0) {
+            Py_INCREF(a);   /* a 0-d array stays itself: ctypes refuses it, as it did before */
             v = a;
         } else if (((NpArrayHead *)a)->flags & NP_C_CONTIGUOUS) {
             v = PyLong_FromVoidPtr(((NpArrayHead *)a)->data);

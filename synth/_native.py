@@ -45,7 +45,7 @@ _CACHING = False
 
 def _pointers_py(*args) -> tuple:
     """``_kernels.pointers``: the arguments, each numpy array replaced by its address."""
-    return tuple(a.ctypes.data if isinstance(a, np.ndarray) else a for a in args)
+    return tuple(a.ctypes.data if isinstance(a, np.ndarray) and a.ndim else a for a in args)
 
 
 #: A ctypes call's arguments with its arrays as addresses (``_LIB.f(*_pointers(...))``):

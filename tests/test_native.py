@@ -41,6 +41,9 @@ def test_pointers_gives_the_addresses_ctypes_gives():
     assert fast == _native._pointers_py(3, a, None, b[1:], 2.5)
     assert fast[1] == a.ctypes.data and fast[3] == b.ctypes.data + 16
     assert fast[2] is None and fast[4] == 2.5
+    zero_d = np.array(2.5)                    # a 0-d array is no pointer: ctypes refuses it
+    assert _native._MODULE.pointers(zero_d)[0] is zero_d
+    assert _native._pointers_py(zero_d)[0] is zero_d
     with pytest.raises(TypeError, match="argument 1 is not C-contiguous"):
         _native._MODULE.pointers(a, a[::2])
 
