@@ -435,7 +435,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     numbers the source of each target row (non-decreasing, 0, 1, ...) and ``x_lo``, ``x_hi``
     are per target row: the answers are those of one call per source, bit for bit (the
     steps whose bits could depend on the batch, BLAS products, the culled edge and vertex
-    sets and the candidates' sort, are still done per source).
+    sets and numpy's candidates' sort, are still done per source; the compiled candidates
+    depend on each row's own values only).
 
     ``live`` (per target row) limits the candidates to its rows (the graph's: the pairs
     whose two segments are long enough to carry an interval at the clearance); each row's

@@ -1093,9 +1093,7 @@ def _visibility_sampled_native(W, A, B, own, j0, j1, inh, x_lo, x_hi, tol, allow
     arctan2, whose bits libm's need not have), then each sample's gaps."""
     k = len(j0)
     st, xs = _native.sample_points(inh, W, j0, j1, x_lo, x_hi, tol)
-    convex = _convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
-    eptr, eid = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol, allowed,
-                                       csr=True)
+    eptr, eid = _relevant_mask(A, B, own, x_lo, x_hi, j0, j1, tol, allowed, csr=True)
     ptr, ay, ax, by, bx = _native.sample_clip(st, xs, j0, j1, eptr, eid, A, B)
     ta = np.arctan2(np.maximum(ay, 0.0), ax)
     tb = np.arctan2(np.maximum(by, 0.0), bx)
@@ -1138,10 +1136,12 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
     return _packed(A, B, ~drop)
 
 
-def _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed):
-    """:func:`_relevant_edges`' (k, e) mask of kept edges, by the compiled loop."""
+def _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed, csr: bool = False):
+    """:func:`_relevant_edges`' (k, e) mask of kept edges, by the compiled loop; with ``csr``
+    each row's kept edges instead (ptr, ids: the mask's nonzeros, without the mask)."""
     convex = _convex(x_lo, x_hi, np.zeros(len(j0)), j0, j1)[:, 0]
-    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex, tol, allowed)
+    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex, tol, allowed,
+                                  csr=csr)
 
 
 def _convex(zx0, zx1, zy, j0, j1):
