@@ -165,10 +165,10 @@ def _store(path: Path, key: str, part, arrays: dict) -> None:
 
 def _load_partition(path: Path, key: str, env: Environment):
     """The entry's partition, laid out from its stored cuts (Algorithm 1's new vertices) by
-    :func:`synth.partitioning.partition_from_cuts`, when the header is this key's and the
-    cuts are well formed: on an edge, strictly inside it by more than the tolerance, and in
-    increasing order more than the tolerance apart (as the partition merges them). Computing
-    the partition again took a third of a stored warehouse plan."""
+    :func:`synth.partitioning.partition_from_cuts` (which refuses a cut off its edge), when
+    the header is this key's and the cuts are as synth writes them: in increasing order, more
+    than the tolerance apart (as the partition merges them). Computing the partition again
+    took a third of a stored warehouse plan."""
     with np.load(path, allow_pickle=False) as z:
         header = json.loads(bytes(z["header"]).decode())
         want = {"format": FORMAT, "version": synth.__version__, "key": key}
@@ -179,14 +179,10 @@ def _load_partition(path: Path, key: str, env: Environment):
     if (ce.ndim != 1 or cs.shape != ce.shape or ce.dtype.kind != "i" or cs.dtype.kind != "f"
             or not np.isfinite(cs).all()):
         raise ValueError("malformed cuts")
-    if len(ce):
-        if ce.min() < 0 or ce.max() >= env.n_edges or (np.diff(ce) < 0).any():
-            raise ValueError("cuts off the edges or out of order")
-        same = np.diff(ce) == 0
-        if ((cs <= tol) | (cs >= env.edge_length[ce] - tol)).any() or (
-                np.diff(cs)[same] <= tol).any():
-            raise ValueError("cuts not inside their edges, or not apart")
-    return partition_from_cuts(env, ce, cs)
+    same = np.diff(ce) == 0
+    if (np.diff(ce) < 0).any() or (np.diff(cs)[same] <= tol).any():
+        raise ValueError("cuts out of order, or not apart")
+    return partition_from_cuts(env, ce, cs)    # a cut off its edge: InvalidQueryError
 
 
 def _load(path: Path, key: str, part) -> nx.DiGraph:

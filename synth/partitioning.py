@@ -388,9 +388,10 @@ def _event_cuts(env: Environment, visible_pairs) -> tuple[np.ndarray, np.ndarray
 
 def partition_from_cuts(env: Environment, cut_edge, cut_offset) -> Partition:
     """The partition of ``env`` with new vertices at arc lengths ``cut_offset`` of edges
-    ``cut_edge`` (in any order; cuts closer than the tolerance are merged), laid out as
-    :func:`partition` lays out its own: the same bits from the same cuts. A stored graph's
-    partition is rebuilt from its cuts (:mod:`synth.cache`), not recomputed.
+    ``cut_edge`` (in any order, each more than the tolerance inside its edge; cuts closer
+    than the tolerance are merged), laid out as :func:`partition` lays out its own: the same
+    bits from the same cuts. A stored graph's partition is rebuilt from its cuts
+    (:mod:`synth.cache`), not recomputed. A cut off its edge is an InvalidQueryError.
 
     Examples
     --------
@@ -404,6 +405,17 @@ def partition_from_cuts(env: Environment, cut_edge, cut_offset) -> Partition:
     tol = env.tolerance
     ce = np.asarray(cut_edge, dtype=np.int64)
     cs = np.asarray(cut_offset, dtype=float)
+    if ce.shape != cs.shape or ce.ndim != 1:
+        raise InvalidQueryError(f"cuts: {ce.shape} edges for {cs.shape} offsets")
+    if len(ce):
+        on = (ce >= 0) & (ce < n)
+        inside = np.zeros(len(ce), dtype=bool)
+        inside[on] = (cs[on] > tol) & (cs[on] < env.edge_length[ce[on]] - tol)
+        if not inside.all():
+            k = int(np.flatnonzero(~inside)[0])
+            raise InvalidQueryError(f"cut {k} (edge {int(ce[k])}, offset {float(cs[k])!r}) is not "
+                                    f"inside an edge of {env.name or 'the environment'} by "
+                                    f"more than the tolerance")
     by_edge = np.argsort(ce, kind="stable")      # each edge's cuts, a run (sorted below)
     bounds = np.searchsorted(ce[by_edge], np.arange(n + 1))
     cs = cs[by_edge]

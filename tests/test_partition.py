@@ -226,3 +226,22 @@ def test_warehouse_grid_walk_terminates(shared_dir):
                       tol=env.tolerance)
     assert (hits.segment == dense.segment[0]).all()
     assert np.allclose(hits.distance, dense.distance[0])
+
+
+def test_partition_from_its_own_cuts_is_the_partition_and_off_edge_cuts_are_refused(load_model):
+    from synth.errors import InvalidQueryError
+    from synth.partitioning import partition_from_cuts
+
+    env = load_model("office")
+    part = partition(env)
+    cut = part.start_inserted
+    assert cut.any()
+    # In any order: the layout sorts each edge's cuts.
+    rev = slice(None, None, -1)
+    laid = partition_from_cuts(env, part.seg_edge[cut][rev], part.seg_offset[cut][rev])
+    for name in ("seg_start", "seg_end", "seg_edge", "seg_offset", "seg_next", "inserted"):
+        assert getattr(laid, name).tobytes() == getattr(part, name).tobytes(), name
+    tol = env.tolerance
+    for e, off in ((0, 0.5 * tol), (0, env.edge_length[0]), (env.n_edges, 1.0), (0, np.nan)):
+        with pytest.raises(InvalidQueryError, match="cut 0 .* is not inside an edge"):
+            partition_from_cuts(env, np.array([e]), np.array([off]))
