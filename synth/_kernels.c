@@ -98,20 +98,6 @@ static i64 lower_bound(const double *x, i64 n, double v)
     return lo;
 }
 
-/* First index in sorted x[0:n] with x > v (side="right"). */
-static i64 upper_bound(const double *x, i64 n, double v)
-{
-    i64 lo = 0, hi = n;
-    while (lo < hi) {
-        i64 mid = lo + (hi - lo) / 2;
-        if (x[mid] <= v)
-            lo = mid + 1;
-        else
-            hi = mid;
-    }
-    return lo;
-}
-
 static int cmp_i64(const void *a, const void *b)
 {
     i64 x = *(const i64 *)a, y = *(const i64 *)b;

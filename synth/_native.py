@@ -4,11 +4,11 @@
 :data:`AVAILABLE` says whether the library was built (``pip install`` compiles it where a C
 compiler is found); ``SYNTH_NATIVE=0`` in the environment turns it off. The library also
 holds an allocator for numpy that reuses freed blocks (:func:`cached_memory`, which graph
-builds run in), reached through its two Python methods. The callers in
-:mod:`synth.safety`, :mod:`synth.visibility`, :mod:`synth.transition`,
-:mod:`synth.navigate` and :mod:`synth.raycast` use the numpy code they always had when it is
-off; the loops compute the same expressions, so the answers are the same bits either way
-(tests/test_native.py compares them).
+builds run in), reached through two Python methods, and a third that gives ctypes the arrays'
+addresses (``_pointers``). The callers in :mod:`synth.safety`, :mod:`synth.visibility`,
+:mod:`synth.transition`, :mod:`synth.navigate`, :mod:`synth.graph` and :mod:`synth.raycast`
+use the numpy code they always had when it is off; the loops compute the same expressions,
+so the answers are the same bits either way (tests/test_native.py compares them).
 """
 
 from __future__ import annotations

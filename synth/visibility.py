@@ -233,7 +233,8 @@ def seen_edges(env, origins: np.ndarray, tangents: np.ndarray, *, exclude: np.nd
     :func:`_seen_edges_reference` shoots): from a ray that meets an edge's interior, the
     next gap's ray provably meets the same edge while the vertices between them lie
     behind it, or the nearest edge at the one vertex between them (:func:`_sweep_block`);
-    the gaps no rule decides are shot. On the warehouse map about 6 % of the rays are.
+    the gaps no rule decides are shot. On the warehouse map about 6 % of the rays are (3.3 %
+    by the compiled loop, which decides each gap from the one before).
 
     Parameters
     ----------
