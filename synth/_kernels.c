@@ -49,6 +49,61 @@ static double py_mod_pi(double a)
 static double dmin(double a, double b) { return a < b ? a : b; }
 static double dmax(double a, double b) { return a > b ? a : b; }
 
+/* ------------------------------------------------------------- front rows ------------ */
+
+/* synth.safety._arcs_from's first steps, row by row (its numpy form is _front_numpy): the
+ * target piece P0[r] -> P1[r] (world) in the source's frame (origin o, axes t and nrm),
+ * clipped to the part above s's line, kept when it rises above that line (beyond tol), s lies
+ * on its free side, it is not on s's edge and not degenerate. The frame's coordinates are
+ * fma(rx, tx, ry * ty + 0.0), explicitly fused: what numpy's ``rel @ t`` (OpenBLAS's dgemv on
+ * x86-64 with FMA: a sum from +0.0, so an exact zero is +0.0) gives, bit for bit, which the
+ * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows (T, ascending) and their clipped ends (j0,
+ * j1: (count, 2)); returns how many. */
+i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, double tx,
+               double ty, double nx, double ny, const double *x_lo, const double *x_hi,
+               const i64 *t_edge, i64 e_s, double tol, i64 *T, double *j0, double *j1)
+{
+    i64 cnt = 0;
+    for (i64 r = 0; r < n; r++) {
+        if (t_edge[r] == e_s)
+            continue;
+        double rx = P0[2 * r] - ox, ry = P0[2 * r + 1] - oy;
+        double a0 = fma(rx, tx, ry * ty + 0.0), a1 = fma(rx, nx, ry * ny + 0.0);
+        rx = P1[2 * r] - ox;
+        ry = P1[2 * r + 1] - oy;
+        double b0 = fma(rx, tx, ry * ty + 0.0), b1 = fma(rx, nx, ry * ny + 0.0);
+        /* Only the part above s's line can be reached: cut there, as the numpy form does
+         * (first the start, then the end: at most one of them is below). */
+        if (a1 < 0 && b1 > 0) {
+            double w = a1 / (a1 - b1);
+            a0 = a0 + w * (b0 - a0);
+            a1 = 0.0;
+        }
+        if (b1 < 0 && a1 > 0) {
+            double w = b1 / (b1 - a1);
+            b0 = b0 + w * (a0 - b0);
+            b1 = 0.0;
+        }
+        if (!(a1 > tol || b1 > tol))
+            continue;
+        double djx = b0 - a0, djy = b1 - a1;
+        double lj = hypot(djx, djy);
+        double gs0 = djx * (0.0 - a1) - djy * (x_lo[r] - a0);
+        double gs1 = djx * (0.0 - a1) - djy * (x_hi[r] - a0);
+        /* np.maximum propagates a NaN, which then compares False */
+        double g = (gs0 != gs0 || gs1 != gs1) ? NAN : dmax(gs0, gs1);
+        if (!(g > tol * lj) || !(lj > tol))
+            continue;
+        T[cnt] = r;
+        j0[2 * cnt] = a0;
+        j0[2 * cnt + 1] = a1;
+        j1[2 * cnt] = b0;
+        j1[2 * cnt + 1] = b1;
+        cnt++;
+    }
+    return cnt;
+}
+
 /* ------------------------------------------------------------------ blockers ------------ */
 
 /* synth.safety._blockers_pairs for one vertex (wx, wy) and one target row; lj is

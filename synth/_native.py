@@ -131,6 +131,8 @@ if _LIB is not None:
     _LIB.beam_frames.argtypes = [_I] + [_P] * 12
     _LIB.beam_corners.restype = None
     _LIB.beam_corners.argtypes = [_I] + [_P] * 14 + [_D] + [_P] * 5
+    _LIB.front_rows.restype = _I
+    _LIB.front_rows.argtypes = [_I, _P, _P] + [_D] * 6 + [_P] * 3 + [_I, _D, _P, _P, _P]
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -142,6 +144,22 @@ def _f(a) -> np.ndarray:
 
 def _i(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def front_rows(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s: int, tol: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`synth.safety._front_numpy`'s answers (kept rows, their clipped ends in the
+    source's frame), from the target rows' world ends ``P0``, ``P1`` and the frame."""
+    n = len(P0)
+    P0, P1 = _f(P0), _f(P1)
+    xl, xh = _f(per_row(x_lo, n)), _f(per_row(x_hi, n))
+    te = _i(t_edge)
+    T = np.empty(n, dtype=np.int64)
+    j0, j1 = np.empty((n, 2)), np.empty((n, 2))
+    cnt = _LIB.front_rows(*_pointers(n, P0, P1, float(o[0]), float(o[1]), float(t[0]),
+                                     float(t[1]), float(nrm[0]), float(nrm[1]), xl, xh, te,
+                                     int(e_s), tol, T, j0, j1))
+    return T[:cnt], j0[:cnt], j1[:cnt]
 
 
 def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy, band_ptr,

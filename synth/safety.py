@@ -59,11 +59,22 @@ __all__ = [
 
 
 def _local(origin, t, nrm, pts):
+    """Points ``pts`` (n, 2) in the frame (origin, tangent t, normal nrm).
+
+    The coordinates are numpy's ``rel @ t``: OpenBLAS's dgemv, which rounds each row as
+    fma(rx, tx, ry * ty + 0.0) whatever the row's place in the batch (on x86-64 with FMA;
+    :func:`synth._native.front_rows` computes that expression). numpy's matmul skips BLAS for
+    a single row, whose plain dot rounds differently: one row is transformed as a pair, so
+    a row's bits never depend on the size of its batch.
+    """
     rel = pts - origin
+    n = len(rel)
+    if n == 1:
+        rel = np.concatenate([rel, rel])
     out = np.empty((len(rel), 2))                 # np.stack's values, without its wrapper
     out[:, 0] = rel @ t
     out[:, 1] = rel @ nrm
-    return out
+    return out[:n]
 
 
 def in_hull(W: np.ndarray, x_lo: float, x_hi: float, j0: np.ndarray, j1: np.ndarray,
@@ -390,24 +401,38 @@ def _edge_frame(env: Environment, e_s: int):
     return frame
 
 
-def _as_slice(idx: np.ndarray):
-    """``idx`` (ascending, not empty) as a slice when it is a run of consecutive ints:
-    a view where a gather would copy (and an (n, 2) gather or scatter by an index array is
-    ten times slower than either).
-
-    >>> _as_slice(np.array([3, 4, 5])), _as_slice(np.array([3, 5])).tolist()
-    (slice(3, 6, None), [3, 5])
-    """
-    a, b = int(idx[0]), int(idx[-1])
-    return slice(a, b + 1) if b - a == len(idx) - 1 else idx
-
-
 def _piece_ends(env: Environment, edge: np.ndarray, u0: np.ndarray, u1: np.ndarray):
     """World end points (P0, P1), each (n, 2), of the pieces [u0, u1] of edges ``edge``
     (row by row: a row's bits are the same in any batch)."""
     S, E = env.edge_start.take(edge, axis=0), env.edge_end.take(edge, axis=0)
     te = (E - S) / env.edge_length[edge][:, None]
     return S + te * u0[:, None], S + te * u1[:, None]
+
+
+def _front_numpy(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s, tol):
+    """:func:`_arcs_from`'s first steps in numpy (:func:`synth._native.front_rows` is their
+    loop): the target rows (world ends P0, P1) in the source's frame, clipped to the part
+    above s's line, and the rows kept: those rising above the line (beyond tol) with s on
+    their free side, not on s's edge and not degenerate. Returns (T, j0, j1): the kept rows
+    and their clipped ends."""
+    J0, J1 = _local(o, t, nrm, P0), _local(o, t, nrm, P1)
+    # Only the part of a target above s's line can be reached: clip it there.
+    for P, Q in ((J0, J1), (J1, J0)):
+        cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
+        if cut.any():
+            w = P[cut, 1] / (P[cut, 1] - Q[cut, 1])
+            P[cut] = P[cut] + w[:, None] * (Q[cut] - P[cut])
+            P[cut, 1] = 0.0
+    dj = J1 - J0
+    lj = np.hypot(dj[:, 0], dj[:, 1])
+    # j must rise above s's line, and s must lie on j's free (left) side.
+    front = (J0[:, 1] > tol) | (J1[:, 1] > tol)
+    gs0 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_lo - J0[:, 0])
+    gs1 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_hi - J0[:, 0])
+    with np.errstate(invalid="ignore"):
+        front &= (np.maximum(gs0, gs1) > tol * lj) & (t_edge != e_s) & (lj > tol)
+    T = np.nonzero(front)[0]
+    return T, J0.take(T, axis=0), J1.take(T, axis=0)  # take: 10x faster than J0[T] on (n, 2)
 
 
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
@@ -434,9 +459,9 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     Several source pieces of edge ``e_s`` (they share its frame) go in one call when ``src``
     numbers the source of each target row (non-decreasing, 0, 1, ...) and ``x_lo``, ``x_hi``
     are per target row: the answers are those of one call per source, bit for bit (the
-    steps whose bits could depend on the batch, BLAS products, the culled edge and vertex
-    sets and numpy's candidates' sort, are still done per source; the compiled candidates
-    depend on each row's own values only).
+    steps whose bits could depend on the batch, the culled edge and vertex sets and numpy's
+    candidates' sort, are still done per source; the frame's products and the compiled
+    candidates depend on each row's own values only: :func:`_local`).
 
     ``live`` (per target row) limits the candidates to its rows (the graph's: the pairs
     whose two segments are long enough to carry an interval at the clearance); each row's
@@ -455,35 +480,10 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         bounds = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
     o, t, nrm, vsel, W, bands, edges_up = _edge_frame(env, e_s)
     P0, P1 = _piece_ends(env, t_edge, t_u0, t_u1) if ends is None else ends
-    # BLAS products (the @ of _local) can differ in the last bit with a row's place in the
-    # batch: each source's known and tested targets are transformed as separate batches, as
-    # the separate calls of the two passes did, so the bits do not change.
-    J0, J1 = np.empty_like(P0), np.empty_like(P1)
-    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
-        if known is None:
-            groups = (slice(b0, b1),)
-        else:
-            kn = known[b0:b1]
-            groups = tuple(_as_slice(b0 + np.flatnonzero(g)) for g in (kn, ~kn) if g.any())
-        for g in groups:
-            J0[g] = _local(o, t, nrm, P0[g])
-            J1[g] = _local(o, t, nrm, P1[g])
-    # Only the part of a target above s's line can be reached: clip it there.
-    for P, Q in ((J0, J1), (J1, J0)):
-        cut = (P[:, 1] < 0) & (Q[:, 1] > 0)
-        if cut.any():
-            w = P[cut, 1] / (P[cut, 1] - Q[cut, 1])
-            P[cut] = P[cut] + w[:, None] * (Q[cut] - P[cut])
-            P[cut, 1] = 0.0
-    dj = J1 - J0
-    lj = np.hypot(dj[:, 0], dj[:, 1])
-    # j must rise above s's line, and s must lie on j's free (left) side.
-    front = (J0[:, 1] > tol) | (J1[:, 1] > tol)
-    gs0 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_lo - J0[:, 0])
-    gs1 = dj[:, 0] * (0.0 - J0[:, 1]) - dj[:, 1] * (x_hi - J0[:, 0])
-    with np.errstate(invalid="ignore"):
-        front &= (np.maximum(gs0, gs1) > tol * lj) & (t_edge != e_s) & (lj > tol)
-    T = np.nonzero(front)[0]
+    if _native.AVAILABLE:
+        T, j0, j1 = _native.front_rows(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s, tol)
+    else:
+        T, j0, j1 = _front_numpy(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s, tol)
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
     if len(T) == 0:
         if clear_out is not None and not assume_visible:
@@ -491,8 +491,6 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         return T, empty
     tb = np.searchsorted(T, bounds)                 # each source's range of T
     xl, xh = x_lo[T], x_hi[T]
-    # Only vertices above s's line can block: cull the rest once per source (about half).
-    j0, j1 = J0.take(T, axis=0), J1.take(T, axis=0)   # take: 10x faster than J0[T] on (n, 2)
     # The blockers as (row, vertex) pairs in row-major order: ``inh``.
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0.take(rows, axis=0),

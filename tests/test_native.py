@@ -122,6 +122,67 @@ def _both(monkeypatch, fn, *args, **kw):
     return got, want
 
 
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+@needs_native
+@pytest.mark.parametrize("seed, axis_aligned", [(0, False), (1, True), (2, True), (3, False)])
+def test_front_rows_match_the_numpy_steps(seed, axis_aligned):
+    """_arcs_from's first steps (frame, clip to s's line, the facing test) compiled and in
+    numpy: the same kept rows and the same bits, signs of zeros included, on targets that
+    cross s's line, end on it or lie along it, in batches of every size down to one row."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    if axis_aligned:   # a frame whose products cancel exactly: zeros and their signs
+        o = np.array([1.0, 2.0])
+        t = np.array([-1.0, 0.0]) if seed == 1 else np.array([0.0, 1.0])
+    else:
+        o = rng.normal(size=2)
+        ang = rng.uniform(0, 2 * np.pi)
+        t = np.array([np.cos(ang), np.sin(ang)])
+    nrm = np.array([-t[1], t[0]])
+    snap = 0.25 if axis_aligned else None
+    P0 = o + rng.uniform(-3, 3, (n, 2))
+    P1 = P0 + rng.normal(0.0, 1.5, (n, 2))
+    if snap:
+        P0, P1 = np.round(P0 / snap) * snap, np.round(P1 / snap) * snap
+    on = rng.random(n) < 0.2                      # end points on s's line
+    P1[on] = o + t * np.round(rng.uniform(-3, 3, on.sum()))[:, None]
+    x_lo = np.repeat([0.0, 0.5, 1.25], [150, 150, 100])
+    x_hi = x_lo + 0.5
+    t_edge = rng.integers(0, 5, n)
+    tol = 1e-9
+    rows_cut = 0
+    for a, b in [(0, n), (7, 8), (8, 40), (40, 41), (100, 400)]:
+        got = _native.front_rows(P0[a:b], P1[a:b], o, t, nrm, x_lo[a:b], x_hi[a:b],
+                                 t_edge[a:b], 2, tol)
+        want = saf._front_numpy(P0[a:b], P1[a:b], o, t, nrm, x_lo[a:b], x_hi[a:b],
+                                t_edge[a:b], 2, tol)
+        assert np.array_equal(got[0], want[0])
+        for g, w in zip(got[1:], want[1:], strict=True):
+            assert np.array_equal(_bits(g), _bits(w))
+        if a == 0:
+            J = saf._local(o, t, nrm, P0)
+            rows_cut = int(((J[:, 1] < 0) & (saf._local(o, t, nrm, P1)[:, 1] > 0)).sum())
+            assert 20 < len(got[0]) < n and (got[1][:, 1] == 0).any()
+    assert rows_cut > 10                          # the clip was exercised
+
+
+def test_frame_bits_do_not_depend_on_the_batch():
+    """A row transformed alone, or at any place of a batch, gets the same bits (numpy's
+    matmul rounds a single row otherwise than BLAS does a batch: _local pads it)."""
+    rng = np.random.default_rng(5)
+    P = rng.normal(0.0, 20.0, (64, 2))
+    o, t = np.array([0.3, -1.7]), np.array([0.6, 0.8])
+    nrm = np.array([-t[1], t[0]])
+    whole = saf._local(o, t, nrm, P)
+    for i in range(len(P)):
+        assert np.array_equal(_bits(saf._local(o, t, nrm, P[i:i + 1])), _bits(whole[i:i + 1]))
+    for a, b in [(0, 2), (3, 10), (17, 64)]:
+        assert np.array_equal(_bits(saf._local(o, t, nrm, P[a:b])), _bits(whole[a:b]))
+
+
 @needs_native
 @pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
 def test_blockers_match_the_numpy_cull_and_the_dense_rule(monkeypatch, seed, k, n_edges, snap):
