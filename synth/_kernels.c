@@ -5,7 +5,7 @@
  * synth.navigate / synth.raycast it names, written as a loop over (target, vertex), (side,
  * edge), (beam, vertex), (ray, segment) or arc pairs with the same floating-point expressions,
  * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
- * fused multiply-adds). They are reached through ctypes (synth._native), which falls back to
+ * fused multiply-adds but front_rows' explicit ones, which are BLAS's). They are reached through ctypes (synth._native), which falls back to
  * the numpy code when this library was not built; the tests compare the two.
  *
  * Arrays are C-contiguous: points (n, 2) as x0 y0 x1 y1 ..., masks as one byte each.

@@ -61,11 +61,12 @@ __all__ = [
 def _local(origin, t, nrm, pts):
     """Points ``pts`` (n, 2) in the frame (origin, tangent t, normal nrm).
 
-    The coordinates are numpy's ``rel @ t``: OpenBLAS's dgemv, which rounds each row as
-    fma(rx, tx, ry * ty + 0.0) whatever the row's place in the batch (on x86-64 with FMA;
-    :func:`synth._native.front_rows` computes that expression). numpy's matmul skips BLAS for
-    a single row, whose plain dot rounds differently: one row is transformed as a pair, so
-    a row's bits never depend on the size of its batch.
+    The coordinates are numpy's ``rel @ t``: OpenBLAS's dgemv, which on the x86-64 machines
+    we build on rounds each row as fma(rx, tx, ry * ty + 0.0), whatever the row's place in
+    the batch (:func:`synth._native.front_rows` computes that expression; tests/test_native.py
+    compares the two). numpy's matmul skips BLAS for a single row, whose plain dot rounds
+    otherwise: one row is transformed as a pair, so a row's bits never depend on the size of
+    its batch.
     """
     rel = pts - origin
     n = len(rel)

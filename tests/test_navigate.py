@@ -378,18 +378,65 @@ def test_sub_interval_start_wider_and_only_way(G2):
     assert certify_plan(d)
 
     quarter = float(G2.nodes[4]["length"]) / 4
-    assert plan_navigation(G2, 4, 14).reason == ("no strategy: goal not reachable by safe "
-                                                 "arcs from S")
+    assert plan_navigation(G2, 4, 14).reason == ("no strategy: no safe stage from a whole "
+                                                 "segment lands inside G")
     p = plan_navigation(G2, (4, 0.0, quarter), 14)
     assert p.found and p.certified and p.path == (4, 14)
     sim = simulate_plan(p, robots=10_000, seed=6)
     assert sim.failures == 0 and sim.on_plan.all()
 
 
+def _pillared_corridor():
+    from synth import environment_from_dict
+
+    def pillar(cx):
+        return [[cx - 0.1, 0.4], [cx - 0.1, 0.6], [cx + 0.1, 0.6], [cx + 0.1, 0.4]]
+    return environment_from_dict({"name": "corridor", "outer": [[0, 0], [10, 0], [10, 1],
+                                                                [0, 1]],
+                                  "holes": [pillar(2.5), pillar(5.0), pillar(7.5)]})
+
+
+def test_infeasible_reasons_say_which_end_fails():
+    """A whole long wall as S: with actions kept near the normal, every beam from all of it
+    meets a pillar, so no first stage exists (checked against safe_intervals from the whole
+    wall to every segment), while a short part of it has plans. A goal no longer than twice
+    the clearance: no beam lands that far inside it."""
+    from synth.environment import Piece
+    from synth.graph import bounce_graph
+    env = _pillared_corridor()
+    G = bounce_graph(env)
+    part = G.graph["partition"]
+    A = 1.4
+    r = plan_navigation(G, "e0", "e2", min_incidence=A).reason
+    n0 = int((part.seg_edge == 0).sum())
+    assert n0 > 5
+    assert r.startswith(f"no strategy: no action is safe from all of S ({n0} segments of P'; "
+                        "a part of it may have one)")
+    whole = Piece(0, 0.0, 10.0)
+    assert all(_cut_empty(safe_intervals(env, whole, part.piece(j)), A)
+               for j in range(part.n_segments))
+    assert plan_navigation(G, "e0:0.5:0.6", "e2", min_incidence=A).found
+    # The goal: the shortest segment, 0.0196 long, under a clearance of 0.06.
+    GE = bounce_graph(env.with_clearance(0.06))
+    j = int(np.argmin(part.seg_length))
+    assert part.seg_length[j] < 0.12
+    r = plan_navigation(GE, "e0:0.5:0.6", j).reason
+    assert r == (f"no strategy: G is {part.seg_length[j]:g} long, not longer than twice the "
+                 "clearance 0.06: no beam lands that far inside it")
+    assert plan_navigation(GE, "e0:0.5:0.6", "e2").found
+
+
 # --------------------------------------------------------------------------- records, errors
+def _cut_empty(intervals, A: float = MIN_INCIDENCE) -> bool:
+    return all(min(hi, math.pi - A) <= max(lo, A) for lo, hi in intervals)
+
+
 def test_infeasible_reasons(G2):
     assert plan_navigation(G2, 0, 7).reason == (
-        "no strategy: goal not reachable by safe arcs from S")
+        "no strategy: no safe stage from a whole segment lands inside G")
+    # and so it is: no arc into segment 7 keeps a safe interval inside [A, pi - A]
+    assert G2.in_degree(7) > 0
+    assert all(_cut_empty(d[INTERVALS]) for _, _, d in G2.in_edges(7, data=True))
     r = plan_navigation(G2, 0, 16, max_bounces=2)
     assert r.status == "infeasible" and r.stages == () and r.value is None
     assert r.reason == "no strategy: goal not within 2 bounces (the fewest needs 3)"

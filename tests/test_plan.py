@@ -245,7 +245,8 @@ def test_cli_plan_sets_objectives_and_infeasible(capsys, tmp_path):
     assert "0:0:100 -> e2" in capsys.readouterr().out
     args = ap.parse_args(["plan", "two_rooms", "--start", "0", "--goal", "7"])
     assert run_plan(args) == 1
-    assert "no strategy: goal not reachable by safe arcs from S" in capsys.readouterr().out
+    assert "no strategy: no safe stage from a whole segment lands inside G" in (
+        capsys.readouterr().out)
     with pytest.raises(InvalidQueryError, match="give both --start SET and --goal SET"):
         run_plan(ap.parse_args(["plan", "square", "--start", "0"]))
     with pytest.raises(InvalidQueryError, match="boundary set 'x1'"):
@@ -283,7 +284,7 @@ def test_format_plan_table(plans):
     assert "e0 -> e4" in e.splitlines()[0]
     inf = format_plan_table(plans["infeasible"]).splitlines()
     assert inf[0].endswith("[infeasible]")
-    assert inf[1] == "  no strategy: goal not reachable by safe arcs from S"
+    assert inf[1] == "  no strategy: no safe stage from a whole segment lands inside G"
 
 
 def test_plans_that_graze_a_wall_or_need_absurd_accuracy_say_so():
