@@ -104,6 +104,69 @@ i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, 
     return cnt;
 }
 
+/* synth.safety._near_edges: per source g (its tested rows tt[g] .. tt[g + 1] - 1, whose
+ * source piece is [xl[tt[g]], xh[tt[g]]]) the edges reaching above s's line (up) whose box
+ * (ex0, ex1, ey0) meets the box of the source's hulls widened by m, never s's own edge e_s,
+ * into per (ng x ne); their union into esel (ascending); returns its length. */
+i64 near_groups(i64 ng, const i64 *tt, const double *tj0, const double *tj1, const double *xl,
+                const double *xh, i64 ne, const uint8_t *up, const double *ex0,
+                const double *ex1, const double *ey0, i64 e_s, double m, uint8_t *per,
+                i64 *esel)
+{
+    for (i64 g = 0; g < ng; g++) {
+        uint8_t *row = per + g * ne;
+        i64 a = tt[g], b = tt[g + 1];
+        if (a == b) {
+            memset(row, 0, ne);
+            continue;
+        }
+        double lo0 = tj0[2 * a], lo1 = tj1[2 * a], hi0 = lo0, hi1 = lo1;
+        double y0 = tj0[2 * a + 1], y1 = tj1[2 * a + 1];
+        for (i64 r = a + 1; r < b; r++) {
+            lo0 = dmin(lo0, tj0[2 * r]);
+            hi0 = dmax(hi0, tj0[2 * r]);
+            lo1 = dmin(lo1, tj1[2 * r]);
+            hi1 = dmax(hi1, tj1[2 * r]);
+            y0 = dmax(y0, tj0[2 * r + 1]);
+            y1 = dmax(y1, tj1[2 * r + 1]);
+        }
+        double bx0 = dmin(dmin(xl[a], lo0), lo1) - m;
+        double bx1 = dmax(dmax(xh[a], hi0), hi1) + m;
+        double by1 = dmax(y0, y1) + m;
+        for (i64 e = 0; e < ne; e++)
+            row[e] = up[e] && ex1[e] >= bx0 && ex0[e] <= bx1 && ey0[e] <= by1;
+        if (e_s >= 0 && e_s < ne)
+            row[e_s] = 0;
+    }
+    i64 cnt = 0;
+    for (i64 e = 0; e < ne; e++) {
+        uint8_t any = 0;
+        for (i64 g = 0; g < ng && !any; g++)
+            any = per[g * ne + e];
+        if (any)
+            esel[cnt++] = e;
+    }
+    return cnt;
+}
+
+/* Each tested row's mask over the union esel (ns long) of its source's row of per: the first
+ * row of a source gathered, the others copies of it. */
+void fill_allowed(i64 ng, const i64 *tt, i64 ne, const uint8_t *per, i64 ns, const i64 *esel,
+                  uint8_t *al)
+{
+    for (i64 g = 0; g < ng; g++) {
+        const uint8_t *row = per + g * ne;
+        i64 a = tt[g], b = tt[g + 1];
+        if (a == b)
+            continue;
+        uint8_t *first = al + a * ns;
+        for (i64 q = 0; q < ns; q++)
+            first[q] = row[esel[q]];
+        for (i64 r = a + 1; r < b; r++)
+            memcpy(al + r * ns, first, ns);
+    }
+}
+
 /* ------------------------------------------------------------------ blockers ------------ */
 
 /* synth.safety._blockers_pairs for one vertex (wx, wy) and one target row; lj is

@@ -133,6 +133,10 @@ if _LIB is not None:
     _LIB.beam_corners.argtypes = [_I] + [_P] * 14 + [_D] + [_P] * 5
     _LIB.front_rows.restype = _I
     _LIB.front_rows.argtypes = [_I, _P, _P] + [_D] * 6 + [_P] * 3 + [_I, _D, _P, _P, _P]
+    _LIB.near_groups.restype = _I
+    _LIB.near_groups.argtypes = [_I] + [_P] * 5 + [_I] + [_P] * 4 + [_I, _D, _P, _P]
+    _LIB.fill_allowed.restype = None
+    _LIB.fill_allowed.argtypes = [_I, _P, _I, _P, _I, _P, _P]
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -144,6 +148,25 @@ def _f(a) -> np.ndarray:
 
 def _i(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def near_groups(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, e_s: int, m: float
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`synth.safety._near_edges`' answers (esel, allowed) from the tested rows'
+    source ranges ``tt`` and the edges' boxes."""
+    ng, ne = len(tt) - 1, len(up)
+    tt = _i(tt)
+    per = np.empty((ng, ne), dtype=bool)
+    esel = np.empty(ne, dtype=np.int64)
+    up = np.ascontiguousarray(up, dtype=bool)
+    ns = _LIB.near_groups(*_pointers(ng, tt, _f(tj0), _f(tj1), _f(xl), _f(xh), ne, up,
+                                     _f(ex0), _f(ex1), _f(ey0), int(e_s), m, per, esel))
+    esel = esel[:ns]
+    if ng == 1:
+        return esel, None
+    allowed = np.empty((int(tt[-1]), ns), dtype=bool)
+    _LIB.fill_allowed(*_pointers(ng, tt, ne, per, ns, esel, allowed))
+    return esel, allowed
 
 
 def front_rows(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s: int, tol: float

@@ -436,6 +436,34 @@ def _front_numpy(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s, tol):
     return T, J0.take(T, axis=0), J1.take(T, axis=0)  # take: 10x faster than J0[T] on (n, 2)
 
 
+def _near_edges(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, e_s: int, m: float):
+    """The edges that may block the tested rows of :func:`_arcs_from`, per source (its rows
+    ``tt[g]:tt[g + 1]`` of ``tj0``, ``tj1``, ``xl``, ``xh``): those reaching above s's line
+    (``up``) whose bounding box (``ex0``, ``ex1``, ``ey0``) meets the box of the source's
+    hulls widened by ``m`` (far above the rounding of the crossing tests: any other can
+    neither cross a hull side nor cover a sightline), never s's own edge. Returns ``(esel,
+    allowed)``: their union (ascending) and each row's mask over it, None for one source.
+    :func:`synth._native.near_groups` is its loop."""
+    nears = []
+    for a, b in zip(tt[:-1].tolist(), tt[1:].tolist(), strict=True):
+        if a == b:
+            nears.append(np.zeros(len(up), dtype=bool))
+            continue
+        s0, s1 = tj0[a:b], tj1[a:b]
+        xa, xb = float(xl[a]), float(xh[a])
+        bx0 = min(xa, float(s0[:, 0].min()), float(s1[:, 0].min())) - m
+        bx1 = max(xb, float(s0[:, 0].max()), float(s1[:, 0].max())) + m
+        by1 = max(float(s0[:, 1].max()), float(s1[:, 1].max())) + m
+        near = up & (ex1 >= bx0) & (ex0 <= bx1) & (ey0 <= by1)
+        near[e_s] = False
+        nears.append(near)
+    if len(nears) == 1:
+        return np.nonzero(nears[0])[0], None
+    esel = np.nonzero(np.logical_or.reduce(nears))[0]
+    per = np.stack([nr[esel] for nr in nears])
+    return esel, per[np.repeat(np.arange(len(nears)), np.diff(tt))]
+
+
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
@@ -527,33 +555,11 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         test = np.nonzero(~known[T])[0]
     if len(test):
         tj0, tj1 = j0.take(test, axis=0), j1.take(test, axis=0)
-        # Only edges reaching above s's line can block, and only those whose bounding box
-        # meets some tested hull's of the same source (with a margin far above the rounding
-        # of the crossing tests): any other can neither cross a hull side nor cover a
-        # sightline.
-        m = _BOX_MARGIN * tol
+        # Only edges near some tested hull of the same source can block (_near_edges).
         A, B, up, ex0, ex1, ey0 = edges_up
         tt = np.searchsorted(test, tb)
-        nears = []
-        for a, b in zip(tt[:-1].tolist(), tt[1:].tolist(), strict=True):
-            if a == b:
-                nears.append(np.zeros(env.n_edges, dtype=bool))
-                continue
-            s0, s1 = tj0[a:b], tj1[a:b]
-            xa, xb = float(xl[test[a]]), float(xh[test[a]])
-            bx0 = min(xa, float(s0[:, 0].min()), float(s1[:, 0].min())) - m
-            bx1 = max(xb, float(s0[:, 0].max()), float(s1[:, 0].max())) + m
-            by1 = max(float(s0[:, 1].max()), float(s1[:, 1].max())) + m
-            near = up & (ex1 >= bx0) & (ex0 <= bx1) & (ey0 <= by1)
-            near[e_s] = False
-            nears.append(near)
-        if len(nears) == 1:
-            esel = np.nonzero(nears[0])[0]
-            allowed = None
-        else:
-            esel = np.nonzero(np.logical_or.reduce(nears))[0]
-            per = np.stack([nr[esel] for nr in nears])
-            allowed = per[np.repeat(np.arange(len(nears)), np.diff(tt))]
+        esel, allowed = (_native.near_groups if _native.AVAILABLE else _near_edges)(
+            tt, tj0, tj1, xl[test], xh[test], up, ex0, ex1, ey0, e_s, _BOX_MARGIN * tol)
         A, B = A.take(esel, axis=0), B.take(esel, axis=0)
         emap = np.full(env.n_edges, -1)
         emap[esel] = np.arange(len(esel))

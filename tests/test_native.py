@@ -169,6 +169,32 @@ def test_front_rows_match_the_numpy_steps(seed, axis_aligned):
     assert rows_cut > 10                          # the clip was exercised
 
 
+@needs_native
+@pytest.mark.parametrize("seed, sizes", [(0, [5]), (1, [3, 0, 7, 1]), (2, [40, 2, 0, 0, 9])])
+def test_near_edges_match_the_numpy_boxes(seed, sizes):
+    """The edges that may block each source's tested rows, compiled and in numpy: the same
+    union and the same per-row masks (None for one source), empty sources included."""
+    rng = np.random.default_rng(seed)
+    tt = np.concatenate([[0], np.cumsum(sizes)])
+    k, ne = int(tt[-1]), 60
+    tj0, tj1 = rng.uniform(-2, 6, (k, 2)), rng.uniform(-2, 6, (k, 2))
+    xl = np.repeat(rng.uniform(0, 2, len(sizes)), sizes)
+    xh = xl + 0.5
+    ex0 = rng.uniform(-8, 8, ne)
+    ex1 = ex0 + rng.uniform(0, 3, ne)
+    ey0 = rng.uniform(-1, 8, ne)
+    up = rng.random(ne) < 0.8
+    m = 0.25
+    got = _native.near_groups(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, 3, m)
+    want = saf._near_edges(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, 3, m)
+    assert np.array_equal(got[0], want[0]) and 0 < len(want[0]) < ne and 3 not in got[0]
+    if len(sizes) == 1:
+        assert got[1] is None and want[1] is None
+    else:
+        assert got[1].dtype == want[1].dtype and np.array_equal(got[1], want[1])
+        assert not want[1].all()                   # some edges masked for some source
+
+
 def test_frame_bits_do_not_depend_on_the_batch():
     """A row transformed alone, or at any place of a batch, gets the same bits (numpy's
     matmul rounds a single row otherwise than BLAS does a batch: _local pads it)."""
