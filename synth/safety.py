@@ -206,14 +206,19 @@ def _bands(W, tol):
     arrays (order, band pointers, lower and upper y)."""
     m = _BOX_MARGIN * tol
     wx, wy = W[:, 0], W[:, 1]
-    nb = max(1, min(32, len(W) // _BAND_VERTICES))
-    bands = np.array_split(np.argsort(wy, kind="stable"), nb)
-    orders = [band[np.argsort(wx[band], kind="stable")] for band in bands]
-    y_ranges = [(float(wy[b].min()) - m, float(wy[b].max()) + m) for b in bands]
-    order = np.concatenate(orders)
-    ptr = np.concatenate([[0], np.cumsum([len(b) for b in bands])])
-    ya, yb = (np.array(v) for v in zip(*y_ranges, strict=True))
-    return orders, y_ranges, order, ptr, ya, yb
+    n = len(W)
+    nb = max(1, min(32, n // _BAND_VERTICES))
+    by_y = np.argsort(wy, kind="stable")
+    q, r = divmod(n, nb)                     # np.array_split's bands: the first r one longer
+    sizes = np.full(nb, q, dtype=np.int64)
+    sizes[:r] += 1
+    ptr = np.concatenate([[0], np.cumsum(sizes)])
+    # By band, then by x, ties in the band's (height) order: each band's stable x sort.
+    order = by_y[np.lexsort((wx[by_y], np.repeat(np.arange(nb), sizes)))]
+    ys = wy[by_y]                            # ascending: a band's extremes are its ends
+    ya, yb = ys[ptr[:-1]] - m, ys[ptr[1:] - 1] + m
+    orders = np.split(order, ptr[1:-1])
+    return orders, list(zip(ya.tolist(), yb.tolist(), strict=True)), order, ptr, ya, yb
 
 
 def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):

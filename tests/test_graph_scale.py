@@ -12,6 +12,7 @@ import multiprocessing as mp
 import numpy as np
 import pytest
 
+from synth import safety as saf
 from synth.generate import random_star
 from synth.graph import INTERVALS, PSI, SIDE, _bounce_graph, bounce_graph
 from synth.model_files import load_environment, model_names
@@ -285,6 +286,29 @@ def test_directly_filled_adjacency_is_what_networkx_would_build():
     assert sorted(nx.reverse_view(G).edges()) == sorted(H.reverse(copy=True).edges())
 
 
+@pytest.mark.parametrize("n, snap", [(1, None), (31, 0.5), (33, None), (100, 0.5),
+                                     (1025, None), (5000, 0.25)])
+def test_bands_are_each_bands_stable_sort(n, snap):
+    """_bands at once (one lexsort) against its definition: np.array_split of the vertices
+    by height into bands, each sorted by x (stable), with the band's y range widened."""
+    rng = np.random.default_rng(n)
+    W = rng.uniform(0, 10, (n, 2))
+    if snap:
+        W = np.round(W / snap) * snap                 # ties in x and in y
+    tol = 1e-9
+    m = saf._BOX_MARGIN * tol
+    nb = max(1, min(32, n // saf._BAND_VERTICES))
+    bands = np.array_split(np.argsort(W[:, 1], kind="stable"), nb)
+    want = [b[np.argsort(W[b, 0], kind="stable")] for b in bands]
+    orders, y_ranges, order, ptr, ya, yb = saf._bands(W, tol)
+    assert len(orders) == nb
+    assert all(np.array_equal(g, w) for g, w in zip(orders, want, strict=True))
+    assert np.array_equal(order, np.concatenate(want))
+    assert ptr.tolist() == [0, *np.cumsum([len(b) for b in bands]).tolist()]
+    assert y_ranges == [(float(W[b, 1].min()) - m, float(W[b, 1].max()) + m) for b in bands]
+    assert ya.tolist() == [a for a, _ in y_ranges] and yb.tolist() == [b for _, b in y_ranges]
+
+
 # ------------------------------------------------------------- culled per-pair tests (#12)
 def test_boxed_blockers_equal_the_dense_test():
     """Blockers evaluated only inside each hull's box are the dense test's, bit for bit,
@@ -482,7 +506,6 @@ def _shortcut_checked(monkeypatch):
     """Wrap the visibility test so that every call is also answered without the shortcut,
     which must give the same seen and clear masks; returns the counts of targets the
     sightlines were asked about and decided."""
-    import synth.safety as saf
     import synth.visibility as vis
 
     seen = {"sure": 0, "rows": 0}
