@@ -5,8 +5,9 @@
  * synth.navigate / synth.raycast it names, written as a loop over (target, vertex), (side,
  * edge), (beam, vertex), (ray, segment) or arc pairs with the same floating-point expressions,
  * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
- * fused multiply-adds but front_rows' explicit ones, which are BLAS's). They are reached through ctypes (synth._native), which falls back to
- * the numpy code when this library was not built; the tests compare the two.
+ * fused multiply-adds but front_rows' explicit ones, which are BLAS's). They are reached
+ * through ctypes (synth._native), which falls back to the numpy code when this library was
+ * not built; the tests compare the two.
  *
  * Arrays are C-contiguous: points (n, 2) as x0 y0 x1 y1 ..., masks as one byte each.
  */
@@ -57,8 +58,8 @@ static double dmax(double a, double b) { return a > b ? a : b; }
  * on its free side, it is not on s's edge and not degenerate. The frame's coordinates are
  * fma(rx, tx, ry * ty + 0.0), explicitly fused: what numpy's ``rel @ t`` (OpenBLAS's dgemv on
  * x86-64 with FMA: a sum from +0.0, so an exact zero is +0.0) gives, bit for bit, which the
- * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows (T, ascending) and their clipped ends (j0,
- * j1: (count, 2)); returns how many. */
+ * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows
+ * (T, ascending) and their clipped ends (j0, j1: (count, 2)); returns how many. */
 i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, double tx,
                double ty, double nx, double ny, const double *x_lo, const double *x_hi,
                const i64 *t_edge, i64 e_s, double tol, i64 *T, double *j0, double *j1)

@@ -531,24 +531,23 @@ def _fewest_unbounded(blocks, n) -> int | None:
     return None
 
 
-def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width,
-                       S: ResolvedSet | None = None, T: ResolvedSet | None = None,
-                       clearance: float = 0.0) -> str:
+def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width, S: ResolvedSet,
+                       T: ResolvedSet, clearance: float) -> str:
     if _fewest_unbounded(blocks_all, n) is None:
         SN, GN = n - 2, n - 1
+
+        def span(R: ResolvedSet, more: str = "") -> str:
+            return f" ({len(R.segments)} segments of P'{more})" if len(R.segments) > 1 else ""
         # A set is one piece: a stage from S must land on one segment from every point of S,
         # and the last must land inside T from a whole segment. Say which end fails.
         if not any(b.offsets[SN + 1] > b.offsets[SN] for b in blocks_all):
-            span = (f" ({len(S.segments)} segments of P'; a part of it may have one)"
-                    if S is not None and len(S.segments) > 1 else "")
-            return f"no strategy: no action is safe from all of S{span}"
+            return ("no strategy: no action is safe from all of S"
+                    + span(S, "; a part of it may have one"))
         if not any((b.v == GN).any() for b in blocks_all):
-            if T is not None and clearance > 0 and T.piece.length <= 2 * clearance:
+            if clearance > 0 and T.piece.length <= 2 * clearance:
                 return (f"no strategy: G is {T.piece.length:g} long, not longer than twice "
                         f"the clearance {clearance:g}: no beam lands that far inside it")
-            span = (f" ({len(T.segments)} segments of P')" if T is not None
-                    and len(T.segments) > 1 else "")
-            return f"no strategy: no safe stage from a whole segment lands inside G{span}"
+            return "no strategy: no safe stage from a whole segment lands inside G" + span(T)
         return "no strategy: goal not reachable by safe arcs from S"
     L = _fewest_unbounded(blocks_w, n)
     if L is None:
