@@ -608,10 +608,28 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, 
  * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
  * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
  * Returns 0, or -1 when out of memory. */
+static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
+                      const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
+                      const double *A, const double *B, const i64 *own_,
+                      const uint8_t *allowed_, double tol, double band, i64 nb,
+                      uint8_t *blocked, uint8_t *touched);
+
 int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
           const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
           const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
           uint8_t *touched)
+{
+    return sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band, nb,
+                      blocked, touched);
+}
+
+/* sides() on the rows ``rows`` (NULL: 0 .. k - 1) of the per-row inputs: answers by place in
+ * ``rows`` (the bins depend on the foot alone, so a row's answer is the same in any subset). */
+static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
+                      const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
+                      const double *A, const double *B, const i64 *own_,
+                      const uint8_t *allowed_, double tol, double band, i64 nb,
+                      uint8_t *blocked, uint8_t *touched)
 {
     Bins bn;
     if (alloc_bins(&bn, ne, nb, 1))
@@ -621,8 +639,12 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
     int have = 0;
     for (i64 s = 0; s < n_sides; s++) {
         i64 r = s < k ? s : s - k;
-        double P = s < k ? x_lo[r] : x_hi[r];
-        const double *Q = s < k ? j1 + 2 * r : j0 + 2 * r;
+        i64 g = rows ? rows[r] : r;          /* the row's place in the per-row inputs */
+        const double *x_lo = x_lo_ + g, *x_hi = x_hi_ + g, *j0 = j0_ + 2 * g, *j1 = j1_ + 2 * g;
+        const i64 *own = own_ + g;
+        const uint8_t *allowed = allowed_ ? allowed_ + g * ne : NULL;
+        double P = s < k ? x_lo[0] : x_hi[0];
+        const double *Q = s < k ? j1 : j0;
         double qx = Q[0], qy = Q[1];
         if (!have || P != fx_cur) {
             if (make_bins(&bn, P, ne, A, B, nb, band, 0.0)) {
@@ -638,7 +660,7 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
         /* An edge farther from the foot than the side is long, by a margin far above the
          * rounding of the crossing tests, cannot cross it: not tested. */
         double reach = hypot(qx - P, qy) * (1 + 1e-9) + 16 * tol;
-        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL, reach);
+        i64 n = near_edges(&bn, phi, nb, own[0], allowed, reach);
         for (i64 t = 0; t < n; t++) {
             i64 e = bn.near[t];
             double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
@@ -650,7 +672,7 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
                 if (st)
                     blocked[r] = 1;
             } else if (st) {
-                side_edge(x_hi[r], j0[2 * r], j0[2 * r + 1], ax, ay, bx, by, tol, &pr, &st);
+                side_edge(x_hi[0], j0[0], j0[1], ax, ay, bx, by, tol, &pr, &st);
                 if (st) {
                     blocked[r] = 1;
                     break;
@@ -667,10 +689,28 @@ int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double 
  * the edges its foot's bins hold for its direction (band ``band``, and every edge passing
  * within ``near`` of the foot), less the target's own edge and those ``allowed`` masks: sure[r]
  * when each passes it by more than M (one of the sufficient tests). Returns 0 or -1. */
+static int sightline_rows(i64 k, const i64 *rows, const double *px, const double *qx,
+                          const double *qy, const double *L, const double *ux,
+                          const double *uy, i64 ne, const double *A, const double *B,
+                          const i64 *own, const uint8_t *allowed, double M, double band,
+                          double near, i64 nb, uint8_t *sure);
+
 int sightline(i64 k, const double *px, const double *qx, const double *qy, const double *L,
               const double *ux, const double *uy, i64 ne, const double *A, const double *B,
               const i64 *own, const uint8_t *allowed, double M, double band, double near,
               i64 nb, uint8_t *sure)
+{
+    return sightline_rows(k, NULL, px, qx, qy, L, ux, uy, ne, A, B, own, allowed, M, band,
+                          near, nb, sure);
+}
+
+/* sightline() with the sightlines per place r and the rows' own edges and masks at
+ * ``rows[r]`` of ``own`` and ``allowed`` (rows NULL: at r). */
+static int sightline_rows(i64 k, const i64 *rows, const double *px, const double *qx,
+                          const double *qy, const double *L, const double *ux,
+                          const double *uy, i64 ne, const double *A, const double *B,
+                          const i64 *own, const uint8_t *allowed, double M, double band,
+                          double near, i64 nb, uint8_t *sure)
 {
     Bins bn;
     if (alloc_bins(&bn, ne, nb, 0))
@@ -688,7 +728,8 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
             have = 1;
         }
         double phi = py_mod_pi(atan2(qy[r], qx[r] - P));
-        i64 n = near_edges(&bn, phi, nb, own[r], allowed ? allowed + r * ne : NULL, 0.0);
+        i64 g = rows ? rows[r] : r;
+        i64 n = near_edges(&bn, phi, nb, own[g], allowed ? allowed + g * ne : NULL, 0.0);
         double u = ux[r], v = uy[r], Lm = L[r] + M;
         uint8_t ok_row = 1;
         for (i64 t = 0; t < n && ok_row; t++) {
@@ -710,6 +751,112 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
     }
     free_bins(&bn);
     return 0;
+}
+
+/* synth.visibility.visible_targets up to its sampling, in one call: the rows without a pair
+ * in ``pair_rows`` (no vertex in the hull) by _sides_crossed (sides mode 0: untouched is seen
+ * and clear, blocked is hidden), then the others and the touched ones by each sightline
+ * (f, g) of ``sight_f``, ``sight_g`` in turn (_sightline_clear: sure is seen), then, when
+ * ``separate``, by _separated (sides mode 1 and the convexity mask: cut is hidden). Every
+ * step reads the rows it tests through their indices, with the expressions of the numpy
+ * steps on their gathered copies, so the answers are theirs. seen and clear (k, zeroed) are
+ * filled; the rows left for the sampled test go to ``rest`` (ascending); returns how many,
+ * or -1 when out of memory. */
+i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0,
+                 const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
+                 const uint8_t *allowed, i64 n_pairs, const i64 *pair_rows, double tol,
+                 double side_band, i64 nb, i64 n_sight, const double *sight_f,
+                 const double *sight_g, double M, double sight_band, double near,
+                 int separate, uint8_t *seen, uint8_t *clear, i64 *rest)
+{
+    uint8_t *todo = malloc(k > 0 ? k : 1), *b1 = calloc(k > 0 ? k : 1, 1),
+            *b2 = calloc(k > 0 ? k : 1, 1);
+    double *sl = malloc(6 * (k > 0 ? k : 1) * sizeof(double));
+    i64 n = -1;
+    if (!todo || !b1 || !b2 || !sl)
+        goto done;
+    /* b1: whether a row has a vertex in its hull. */
+    for (i64 p = 0; p < n_pairs; p++)
+        b1[pair_rows[p]] = 1;
+    n = 0;
+    for (i64 r = 0; r < k; r++) {
+        todo[r] = 1;
+        if (!b1[r])
+            rest[n++] = r;
+    }
+    if (n > 0) {
+        memset(b1, 0, (size_t)n);
+        if (sides_rows(0, n, rest, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, side_band,
+                       nb, b1, b2)) {
+            n = -1;
+            goto done;
+        }
+        for (i64 q = 0; q < n; q++) {
+            i64 r = rest[q];
+            if (!b2[q])
+                clear[r] = seen[r] = 1;
+            if (!b2[q] || b1[q])
+                todo[r] = 0;
+        }
+    }
+    n = 0;
+    for (i64 r = 0; r < k; r++)
+        if (todo[r])
+            rest[n++] = r;
+    for (i64 s = 0; s < n_sight && n > 0; s++) {
+        double f = sight_f[s], g = sight_g[s];
+        double *px = sl, *qx = sl + n, *qy = sl + 2 * n, *L = sl + 3 * n, *ux = sl + 4 * n,
+               *uy = sl + 5 * n;
+        for (i64 q = 0; q < n; q++) {
+            i64 r = rest[q];
+            px[q] = x_lo[r] + f * (x_hi[r] - x_lo[r]);
+            qx[q] = j0[2 * r] + g * (j1[2 * r] - j0[2 * r]);
+            qy[q] = j0[2 * r + 1] + g * (j1[2 * r + 1] - j0[2 * r + 1]);
+            L[q] = hypot(qx[q] - px[q], qy[q]);
+            ux[q] = (qx[q] - px[q]) / L[q];
+            uy[q] = qy[q] / L[q];
+        }
+        memset(b1, 1, (size_t)n);
+        if (ne > 0 && sightline_rows(n, rest, px, qx, qy, L, ux, uy, ne, A, B, own, allowed, M,
+                                     sight_band, near, nb, b1)) {
+            n = -1;
+            goto done;
+        }
+        i64 m = 0;
+        for (i64 q = 0; q < n; q++) {
+            if (b1[q])
+                seen[rest[q]] = 1;
+            else
+                rest[m++] = rest[q];
+        }
+        n = m;
+    }
+    if (separate && n > 0 && ne > 0) {
+        memset(b1, 0, (size_t)n);
+        memset(b2, 0, (size_t)n);
+        if (sides_rows(1, n, rest, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, side_band,
+                       nb, b1, b2)) {
+            n = -1;
+            goto done;
+        }
+        i64 m = 0;
+        for (i64 q = 0; q < n; q++) {
+            i64 r = rest[q];
+            double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+            double w = x_hi[r] - x_lo[r];
+            int convex = (w * b > 0) && ((a - x_hi[r]) * d - b * (c - x_hi[r]) > 0)
+                         && ((c - a) * (0.0 - b) - (d - b) * (x_lo[r] - a) > 0) && (d * w > 0);
+            if (!(b1[q] && convex))
+                rest[m++] = r;
+        }
+        n = m;
+    }
+done:
+    free(todo);
+    free(b1);
+    free(b2);
+    free(sl);
+    return n;
 }
 
 /* synth.visibility._relevant_edges' mask: keep[r, e] unless edge e lies on or below the source's

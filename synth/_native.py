@@ -137,6 +137,11 @@ if _LIB is not None:
     _LIB.near_groups.argtypes = [_I] + [_P] * 5 + [_I] + [_P] * 4 + [_I, _D, _P, _P]
     _LIB.fill_allowed.restype = None
     _LIB.fill_allowed.argtypes = [_I, _P, _I, _P, _I, _P, _P]
+    _LIB.visible_rows.restype = _I
+    _LIB.visible_rows.argtypes = ([_I] + [_P] * 4 + [_I] + [_P] * 4 + [_I, _P, _D, _D, _I, _I,
+                                                                      _P, _P, _D, _D, _D,
+                                                                      ctypes.c_int]
+                                  + [_P] * 3)
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -241,6 +246,31 @@ def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: f
     if rc != 0:
         raise MemoryError("synth._kernels.sides: out of memory")
     return blocked, touched
+
+
+def visible_rows(x_lo, x_hi, j0, j1, A, B, own, allowed, pair_rows, tol: float,
+                 side_band: float, nbins: int, sightlines, M: float, sight_band: float,
+                 near: float, separate: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`synth.visibility.visible_targets` but its sampled test, in one loop: (seen,
+    clear, the rows left for the sampled test), given the rows of its (row, vertex) pairs,
+    the sightlines (f, g) to try and :func:`synth.visibility._sightline_clear`'s margin,
+    band and near distance."""
+    k = len(j0)
+    seen, clear = np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
+    rest = np.empty(max(k, 1), dtype=np.int64)
+    if k == 0:
+        return seen, clear, rest[:0]
+    xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
+    A, B, own, pr = _f(A), _f(B), _i(own), _i(pair_rows)
+    al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
+    fs = _f([f for f, _g in sightlines] or [0.0])
+    gs = _f([g for _f0, g in sightlines] or [0.0])
+    n = _LIB.visible_rows(*_pointers(k, xl, xh, a, b, len(A), A, B, own, al, len(pr), pr, tol,
+                                     side_band, nbins, len(sightlines), fs, gs, M, sight_band,
+                                     near, int(bool(separate)), seen, clear, rest))
+    if n < 0:
+        raise MemoryError("synth._kernels.visible_rows: out of memory")
+    return seen, clear, rest[:n]
 
 
 def facing_upper(indptr, indices, ax, ay, bx, by, dx, dy, tl, edge

@@ -83,6 +83,35 @@ def test_bins_equal_the_dense_test_on_degenerate_configurations(grid):
     assert crossings > 100 and clear > 100 and touched_only > 5
 
 
+@pytest.mark.skipif(not V._native.AVAILABLE, reason="synth._kernels not built")
+@pytest.mark.parametrize("grid", [True, False])
+def test_fused_visibility_equals_its_steps_on_degenerate_configurations(grid, monkeypatch):
+    """visible_rows on the degenerate configurations, with vertices in some hulls (rows
+    for the sightlines, the separation and the sampling) and allowed masks: the answers of
+    the steps one call each."""
+    rng = np.random.default_rng(17 if grid else 18)
+    tol = 1e-9
+    counts = np.zeros(3, dtype=np.int64)
+    for _ in range(200):
+        A, B, own, x_lo, x_hi, j0, j1, allowed = _degenerate_case(rng, 40, 8, grid)
+        W = np.vstack([A, B])
+        W = W[W[:, 1] > tol]
+        inh = S._blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            got = V.visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inh, tol,
+                                    allowed=allowed)
+            monkeypatch.setattr(V, "_FUSED", False)
+            want = V.visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inh, tol,
+                                     allowed=allowed)
+            monkeypatch.setattr(V, "_FUSED", True)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        has = np.zeros(40, dtype=bool)
+        has[inh[0]] = True
+        counts += [int((want[0] & has).sum()), int((~want[0] & has).sum()), int(want[1].sum())]
+    # Rows with vertices in their hulls both seen and hidden, and entirely visible ones.
+    assert (counts > 200).all(), counts
+
+
 def _sight_both(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=None):
     old = V._SIDE_DENSE_MAX
     V._SIDE_DENSE_MAX = -1
@@ -203,6 +232,7 @@ def _checked(monkeypatch):
         return want
 
     seen["blockers"] = seen["sightlines"] = seen["candidates"] = 0
+    monkeypatch.setattr(V, "_FUSED", False)          # each step on its own, checked
     monkeypatch.setattr(S, "_candidates", candidates)
     monkeypatch.setattr(V, "_sightline_clear", sightline)
     monkeypatch.setattr(V, "_sides_crossed", both)
@@ -224,6 +254,49 @@ def test_bins_equal_the_dense_test_on_corpus_graphs(reference_dir, monkeypatch):
         bounce_graph(load_environment(path), workers=1, max_arcs=None)
     assert seen["calls"] > 20 and seen["blockers"] > 20 and seen["sightlines"] > 20
     assert seen["candidates"] > 1000
+
+
+def _fused_checked(monkeypatch):
+    """Every visible_targets call of a build also run step by step (each step's own call, as
+    without the compiled visible_rows), the answers compared."""
+    seen = {"calls": 0, "seen": 0, "hidden": 0, "clear": 0}
+    real = V.visible_targets
+
+    def both(*args, **kwargs):
+        got = real(*args, **kwargs)
+        monkeypatch.setattr(V, "_FUSED", False)
+        try:
+            want = real(*args, **kwargs)
+        finally:
+            monkeypatch.setattr(V, "_FUSED", True)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        seen["calls"] += 1
+        seen["seen"] += int(want[0].sum())
+        seen["hidden"] += int((~want[0]).sum())
+        seen["clear"] += int(want[1].sum())
+        return got
+
+    monkeypatch.setattr(S, "visible_targets", both)
+    return seen
+
+
+@pytest.mark.skipif(not V._native.AVAILABLE, reason="synth._kernels not built")
+def test_fused_visibility_equals_its_steps_inside_every_model_graph(monkeypatch):
+    """visible_rows (the steps before the sampling in one compiled call) answers what the
+    steps answer one call each, on every call of every model's graph build."""
+    seen = _fused_checked(monkeypatch)
+    for name in model_names():
+        bounce_graph(load_environment(name), workers=1)
+    assert seen["calls"] > 100 and seen["hidden"] > 1000
+    assert 1000 < seen["clear"] < seen["seen"]      # entirely and partly visible targets
+
+
+@pytest.mark.skipif(not V._native.AVAILABLE, reason="synth._kernels not built")
+def test_fused_visibility_equals_its_steps_on_corpus_graphs(reference_dir, monkeypatch):
+    seen = _fused_checked(monkeypatch)
+    for path in sorted((reference_dir / "models").glob("*.json"))[::9]:
+        bounce_graph(load_environment(path), workers=1, max_arcs=None)
+    assert seen["calls"] > 100 and 1000 < seen["clear"] < seen["seen"]
 
 
 WAREHOUSE = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "warehouse.yaml"

@@ -527,6 +527,7 @@ def _shortcut_checked(monkeypatch):
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
         return got
 
+    monkeypatch.setattr(vis, "_FUSED", False)        # the steps one call each: counted
     monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
     monkeypatch.setattr(saf, "visible_targets", visible_targets)
     return seen
@@ -839,6 +840,7 @@ def _separations_counted(monkeypatch):
         seen["sure"] += int(cut.sum())
         return cut
 
+    monkeypatch.setattr(vis, "_FUSED", False)        # the steps one call each: counted
     monkeypatch.setattr(vis, "_separated", separated)
     return seen
 
