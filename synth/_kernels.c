@@ -608,35 +608,89 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, 
  * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
  * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
  * Returns 0, or -1 when out of memory. */
+/* The bins of the last few feet (of one edge set and band), kept for reuse: the calls of one
+ * visible_rows share them, and a batch's sources often share a foot (one's end is the next
+ * one's start). A foot is its value's bits (a -0.0 foot is not a 0.0 one). */
+#define FEET_KEPT 4
+typedef struct {
+    Bins bins[FEET_KEPT];
+    double foot[FEET_KEPT];
+    int made, next, used;
+} Feet;
+
+static void feet_free(Feet *f)
+{
+    for (int i = 0; i < f->made; i++)
+        free_bins(&f->bins[i]);
+    f->made = 0;
+}
+
+static int feet_init(Feet *f, i64 ne, i64 nb)
+{
+    (void)ne;
+    (void)nb;
+    f->made = f->next = f->used = 0;
+    return 0;
+}
+
+static int same_bits(double a, double b) { return a == b && signbit(a) == signbit(b); }
+
+/* The bins of foot (P, 0): kept ones, or made in the oldest slot; NULL when out of memory. */
+static Bins *foot_bins(Feet *f, double P, i64 ne, const double *A, const double *B, i64 nb,
+                       double band)
+{
+    for (int i = 0; i < f->used; i++)
+        if (same_bits(f->foot[i], P))
+            return &f->bins[i];
+    int i = f->next;
+    if (i >= f->made) {   /* slots are allocated as they are first needed */
+        if (alloc_bins(&f->bins[i], ne, nb, 1))
+            return NULL;
+        f->made++;
+    }
+    f->next = (f->next + 1) % FEET_KEPT;
+    if (f->used < FEET_KEPT)
+        f->used++;
+    if (make_bins(&f->bins[i], P, ne, A, B, nb, band, 0.0)) {
+        f->used = 0;   /* the slot's buffers may be part grown: keep none */
+        return NULL;
+    }
+    f->foot[i] = P;
+    return &f->bins[i];
+}
+
 static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
                       const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
                       const double *A, const double *B, const i64 *own_,
                       const uint8_t *allowed_, double tol, double band, i64 nb,
-                      uint8_t *blocked, uint8_t *touched);
+                      uint8_t *blocked, uint8_t *touched, Feet *feet);
 
 int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
           const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
           const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
           uint8_t *touched)
 {
-    return sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band, nb,
-                      blocked, touched);
+    Feet feet;
+    if (feet_init(&feet, ne, nb))
+        return -1;
+    int rc = sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band,
+                        nb, blocked, touched, &feet);
+    feet_free(&feet);
+    return rc;
 }
 
 /* sides() on the rows ``rows`` (NULL: 0 .. k - 1) of the per-row inputs: answers by place in
- * ``rows`` (the bins depend on the foot alone, so a row's answer is the same in any subset). */
+ * ``rows`` (the bins depend on the foot alone, so a row's answer is the same in any subset),
+ * with the feet's bins from ``feet`` (for these edges and band). */
 static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
                       const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
                       const double *A, const double *B, const i64 *own_,
                       const uint8_t *allowed_, double tol, double band, i64 nb,
-                      uint8_t *blocked, uint8_t *touched)
+                      uint8_t *blocked, uint8_t *touched, Feet *feet)
 {
-    Bins bn;
-    if (alloc_bins(&bn, ne, nb, 1))
-        return -1;
+    Bins *bp = NULL;
     i64 n_sides = mode == 0 ? 2 * k : k;
     double fx_cur = 0.0;
-    int have = 0;
     for (i64 s = 0; s < n_sides; s++) {
         i64 r = s < k ? s : s - k;
         i64 g = rows ? rows[r] : r;          /* the row's place in the per-row inputs */
@@ -646,13 +700,10 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
         double P = s < k ? x_lo[0] : x_hi[0];
         const double *Q = s < k ? j1 : j0;
         double qx = Q[0], qy = Q[1];
-        if (!have || P != fx_cur) {
-            if (make_bins(&bn, P, ne, A, B, nb, band, 0.0)) {
-                free_bins(&bn);
+        if (!bp || !same_bits(P, fx_cur)) {
+            if (!(bp = foot_bins(feet, P, ne, A, B, nb, band)))
                 return -1;
-            }
             fx_cur = P;
-            have = 1;
         }
         if (mode == 0 && blocked[r] && touched[r])
             continue;   /* nothing more to learn about this target */
@@ -660,9 +711,9 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
         /* An edge farther from the foot than the side is long, by a margin far above the
          * rounding of the crossing tests, cannot cross it: not tested. */
         double reach = hypot(qx - P, qy) * (1 + 1e-9) + 16 * tol;
-        i64 n = near_edges(&bn, phi, nb, own[0], allowed, reach);
+        i64 n = near_edges(bp, phi, nb, own[0], allowed, reach);
         for (i64 t = 0; t < n; t++) {
-            i64 e = bn.near[t];
+            i64 e = bp->near[t];
             double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
             int pr, st;
             side_edge(P, qx, qy, ax, ay, bx, by, tol, &pr, &st);
@@ -680,7 +731,6 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
             }
         }
     }
-    free_bins(&bn);
     return 0;
 }
 
@@ -772,8 +822,10 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
     uint8_t *todo = malloc(k > 0 ? k : 1), *b1 = calloc(k > 0 ? k : 1, 1),
             *b2 = calloc(k > 0 ? k : 1, 1);
     double *sl = malloc(6 * (k > 0 ? k : 1) * sizeof(double));
+    Feet feet;
+    int have_feet = feet_init(&feet, ne, nb) == 0;
     i64 n = -1;
-    if (!todo || !b1 || !b2 || !sl)
+    if (!todo || !b1 || !b2 || !sl || !have_feet)
         goto done;
     /* b1: whether a row has a vertex in its hull. */
     for (i64 p = 0; p < n_pairs; p++)
@@ -787,7 +839,7 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
     if (n > 0) {
         memset(b1, 0, (size_t)n);
         if (sides_rows(0, n, rest, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, side_band,
-                       nb, b1, b2)) {
+                       nb, b1, b2, &feet)) {
             n = -1;
             goto done;
         }
@@ -835,7 +887,7 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
         memset(b1, 0, (size_t)n);
         memset(b2, 0, (size_t)n);
         if (sides_rows(1, n, rest, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, side_band,
-                       nb, b1, b2)) {
+                       nb, b1, b2, &feet)) {
             n = -1;
             goto done;
         }
@@ -852,6 +904,8 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
         n = m;
     }
 done:
+    if (have_feet)
+        feet_free(&feet);
     free(todo);
     free(b1);
     free(b2);
