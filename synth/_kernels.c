@@ -339,6 +339,28 @@ static void sort_rl_desc(RL *v, i64 n)
  * largest r first, c_hi the largest l of the free blockers with smaller r), each kept when
  * c_lo > c_hi; the rows' own candidates first, as synth.safety._gather orders them. ct, clo,
  * chi hold k + np_; rl and suf are scratch of np_. Returns how many candidates. */
+/* synth.safety._sides_of for (target, vertex) pairs, as candidates() reads it: side[p] is 0
+ * (right), 1 (left) or 2 (free) for pair p of row pr[p] (target edge tedge[pr[p]]) and vertex
+ * vsel[pc[p]], the source on edge src_edge; ring[e] is edge (and vertex) e's ring, off the
+ * rings' first edges (numpy's integer remainder: the ring sizes are positive). */
+void pair_sides(i64 np_, const i64 *pr, const i64 *pc, const i64 *tedge, const i64 *vsel,
+                const i64 *ring, const i64 *off, i64 src_edge, int8_t *side)
+{
+    i64 ring_i = ring[src_edge], es = src_edge - off[ring_i];
+    for (i64 p = 0; p < np_; p++) {
+        i64 v = vsel[pc[p]], dj = tedge[pr[p]];
+        i64 vr = ring[v];
+        if (!(ring[dj] == ring_i && vr == ring_i)) {
+            side[p] = 2;
+            continue;
+        }
+        i64 N = off[vr + 1] - off[vr];
+        i64 dw = ((v - off[vr] - es) % N + N) % N;
+        i64 dj_ = ((dj - off[ring[dj]] - es) % N + N) % N;
+        side[p] = (dw > 0 && dw <= dj_) ? 0 : 1;
+    }
+}
+
 i64 candidates(i64 k, const double *x_lo, const double *x_hi, const double *j0,
                const double *j1, double tol, i64 np_, const i64 *pr, const i64 *pc,
                const int8_t *side, const double *W, i64 *ct, double *clo, double *chi,

@@ -142,6 +142,8 @@ if _LIB is not None:
                                                                       _P, _P, _D, _D, _D,
                                                                       ctypes.c_int]
                                   + [_P] * 3)
+    _LIB.pair_sides.restype = None
+    _LIB.pair_sides.argtypes = [_I] + [_P] * 6 + [_I, _P]
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -226,6 +228,17 @@ def candidates(x_lo, x_hi, j0, j1, tol: float, r, c, side, W
     cnt = _LIB.candidates(*_pointers(k, xl, xh, a, b, tol, n, r, c, side, W, ct, clo, chi, rl,
                                      suf))
     return ct[:cnt], clo[:cnt], chi[:cnt]
+
+
+def pair_sides(pairs, tedge, vsel, ring, off, src_edge: int) -> np.ndarray:
+    """:func:`synth.safety._sides_of` of (row, vertex) pairs as :func:`candidates` takes them
+    (int8: 0 right, 1 left, 2 free), given each row's target edge, the vertex ids, the edges'
+    rings and the rings' first edges."""
+    pr, pc = _i(pairs[0]), _i(pairs[1])
+    side = np.empty(len(pr), dtype=np.int8)
+    _LIB.pair_sides(*_pointers(len(pr), pr, pc, _i(tedge), _i(vsel), _i(ring), _i(off),
+                               int(src_edge), side))
+    return side
 
 
 def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: float,

@@ -633,11 +633,12 @@ def _candidates(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol):
     k = len(T)
     inf = np.inf
     r, c = inh
-    right, left, free = _sides_of(env, e_s, t_edge[T][r], vsel[c])
     if _native.AVAILABLE:
-        # The same expressions, row by row, as one compiled loop.
-        side = np.where(right, 0, np.where(left, 1, 2)).astype(np.int8)
+        # The same expressions, row by row, as compiled loops.
+        side = _native.pair_sides(inh, t_edge.take(T), vsel, env.edge_ring, env.ring_offsets,
+                                  e_s)
         return _native.candidates(x_lo, x_hi, j0, j1, tol, r, c, side, W)
+    right, left, free = _sides_of(env, e_s, t_edge[T][r], vsel[c])
     wy = W[c, 1]                                     # blockers lie above the line (> tol)
     xh = x_hi[r] if np.ndim(x_hi) else x_hi
     xl = x_lo[r] if np.ndim(x_lo) else x_lo

@@ -170,6 +170,28 @@ def test_front_rows_match_the_numpy_steps(seed, axis_aligned):
 
 
 @needs_native
+@pytest.mark.parametrize("name", ["two_holes", "office"])
+def test_pair_sides_match_the_ring_arithmetic(name):
+    """The compiled sides of (target, vertex) pairs are safety._sides_of's, for sources on
+    every ring and pairs within and across rings (both sides and free ones occur)."""
+    env = load_environment(name)
+    rng = np.random.default_rng(5)
+    got_kinds = set()
+    for e_s in rng.choice(env.n_edges, min(12, env.n_edges), replace=False).tolist():
+        k, n = 30, 200
+        tedge = rng.integers(0, env.n_edges, k)
+        vsel = rng.permutation(len(env.vertices))[:50]
+        r = np.sort(rng.integers(0, k, n))
+        c = rng.integers(0, len(vsel), n)
+        right, left, free = saf._sides_of(env, e_s, tedge[r], vsel[c])
+        want = np.where(right, 0, np.where(left, 1, 2))
+        got = _native.pair_sides((r, c), tedge, vsel, env.edge_ring, env.ring_offsets, e_s)
+        assert got.dtype == np.int8 and np.array_equal(got, want)
+        got_kinds |= set(want.tolist())
+    assert got_kinds == ({0, 1, 2} if len(env.ring_offsets) > 2 else {0, 1})
+
+
+@needs_native
 @pytest.mark.parametrize("seed, sizes", [(0, [5]), (1, [3, 0, 7, 1]), (2, [40, 2, 0, 0, 9])])
 def test_near_edges_match_the_numpy_boxes(seed, sizes):
     """The edges that may block each source's tested rows, compiled and in numpy: the same
