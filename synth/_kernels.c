@@ -1256,6 +1256,46 @@ static int edge_crosses(double ax, double ay, double bx, double by, const double
  * edge; deg[2 r ..] = degenerate right and left corners. Vertices by x: vx_sorted, vorder.
  * Edges: ncls classes, class c's edges eorder[cptr[c] : cptr[c + 1]] sorted by low x
  * (ekeys), of width at most cw[c]; ebox[4 e ..] = x0 x1 y0 y1. S, E: the edges' ends. */
+/* synth.transition._beam_boxes from beam_blockers' geometry rows (18 numbers a row: the
+ * quadrilateral's four corners, j0, tj, the frame's origin, tangent and normal): per row the
+ * world box (x0, x1, y0, y1), by the same expressions (np.minimum's NaN propagation, np.clip,
+ * the corners reduced pairwise as _corners does). */
+void beam_boxes(i64 L, const double *geo, double tol, double min_side, double min_half_sine,
+                double *box)
+{
+    for (i64 r = 0; r < L; r++) {
+        const double *q = geo + 18 * r, *o = q + 12, *t = q + 14, *n = q + 16;
+        double hsv[4], side[4], gx[4], gy[4];
+        int convex = 1;
+        for (int c = 0; c < 4; c++) {
+            const double *p = q + 2 * c, *nx = q + 2 * ((c + 1) % 4), *pv = q + 2 * ((c + 3) % 4);
+            double ux = nx[0] - p[0], uy = nx[1] - p[1], wx = pv[0] - p[0], wy = pv[1] - p[1];
+            double lu = hypot(ux, uy), lw = hypot(wx, wy);
+            double crs = ux * wy - uy * wx, dot = ux * wx + uy * wy;
+            double cos_a = dot / (lu * lw);
+            if (cos_a < -1.0)   /* np.clip: NaN stays NaN */
+                cos_a = -1.0;
+            else if (cos_a > 1.0)
+                cos_a = 1.0;
+            hsv[c] = sqrt(0.5 * (1.0 - cos_a));
+            side[c] = np_min(lu, lw);
+            convex = convex && crs > 0;
+            gx[c] = o[0] + p[0] * t[0] + p[1] * n[0];
+            gy[c] = o[1] + p[0] * t[1] + p[1] * n[1];
+        }
+        double hs = np_min(np_min(hsv[0], hsv[1]), np_min(hsv[2], hsv[3]));
+        double margin = 2.0 * tol / hs + 10.0 * tol;
+        int prunable = convex && np_min(np_min(side[0], side[1]), np_min(side[2], side[3]))
+                                     > min_side * tol
+                       && hs > min_half_sine;
+        double inf = prunable ? margin : INFINITY;
+        box[4 * r] = np_min(np_min(gx[0], gx[1]), np_min(gx[2], gx[3])) - inf;
+        box[4 * r + 1] = np_max(np_max(gx[0], gx[1]), np_max(gx[2], gx[3])) + inf;
+        box[4 * r + 2] = np_min(np_min(gy[0], gy[1]), np_min(gy[2], gy[3])) - inf;
+        box[4 * r + 3] = np_max(np_max(gy[0], gy[1]), np_max(gy[2], gy[3])) + inf;
+    }
+}
+
 void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                    const uint8_t *deg, i64 nv, const double *V, const double *vx_sorted,
                    const i64 *vorder, i64 ncls, const i64 *cptr, const i64 *eorder,

@@ -142,6 +142,8 @@ if _LIB is not None:
                                                                       _P, _P, _D, _D, _D,
                                                                       ctypes.c_int]
                                   + [_P] * 3)
+    _LIB.beam_boxes.restype = None
+    _LIB.beam_boxes.argtypes = [_I, _P, _D, _D, _D, _P]
     _LIB.pair_sides.restype = None
     _LIB.pair_sides.argtypes = [_I] + [_P] * 6 + [_I, _P]
     _LIB.sides.restype = ctypes.c_int
@@ -343,6 +345,15 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed,
         if n <= cap:
             return ptr, ids[:n]
         cap = n
+
+
+def beam_boxes(geo, tol: float, min_side_tols: float, min_half_sine: float) -> np.ndarray:
+    """:func:`synth.transition._beam_boxes` (as one (L, 4) array: x0, x1, y0, y1) from
+    :func:`beam_blockers`' geometry rows."""
+    geo = _f(geo)
+    box = np.empty((len(geo), 4))
+    _LIB.beam_boxes(*_pointers(len(geo), geo, tol, min_side_tols, min_half_sine, box))
+    return box
 
 
 def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.ndarray:

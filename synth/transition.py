@@ -367,16 +367,18 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
     ok = np.ones(K, dtype=bool)
     if len(live) == 0:
         return ok
-    x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
     if _native.AVAILABLE:
         geo = np.concatenate([quad[live].reshape(-1, 8), j0[live], tj[live], f.origin[live],
                               f.tangent[live], f.normal[live]], axis=1)
         w = np.ascontiguousarray(witness[live])
+        # The boxes of _beam_boxes, by its expressions, from the same rows.
+        box = _native.beam_boxes(geo, tol, _MIN_SIDE_TOLS, _MIN_HALF_SINE)
         ok[live] = _native.beam_blockers(
-            np.column_stack([x0, x1, y0, y1]), geo, np.column_stack([i[live], j[live]]),
+            box, geo, np.column_stack([i[live], j[live]]),
             np.column_stack([deg_r[live], deg_l[live]]), _edge_classes(env), tol, w)
         witness[live] = w
         return ok
+    x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
     V, S, E = env.vertices, env.edge_start, env.edge_end
     nv = len(V)
     ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])

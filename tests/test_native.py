@@ -170,6 +170,32 @@ def test_front_rows_match_the_numpy_steps(seed, axis_aligned):
 
 
 @needs_native
+def test_beam_boxes_match_the_numpy_boxes():
+    """The compiled beam boxes are transition._beam_boxes' bit for bit, on random beams with
+    repeated corners (zero sides), reflex and straight corners and thin ones (pruned and
+    unpruned boxes both occur)."""
+    from synth.transition import _MIN_HALF_SINE, _MIN_SIDE_TOLS, Frame, _beam_boxes
+
+    rng = np.random.default_rng(9)
+    K, tol = 4000, 1e-9
+    quad = rng.uniform(-5, 5, (K, 4, 2))
+    quad[::7, 1] = quad[::7, 0]                                  # a zero side
+    quad[1::7, 2] = 0.5 * (quad[1::7, 1] + quad[1::7, 3])        # a straight corner
+    quad[2::7, 3] = quad[2::7, 0] + 1e-12                        # a tiny side
+    ang = rng.uniform(0, 2 * np.pi, K)
+    t = np.stack([np.cos(ang), np.sin(ang)], 1)
+    f = Frame(rng.uniform(-50, 50, (K, 2)), t, np.stack([-t[:, 1], t[:, 0]], 1))
+    live = np.flatnonzero(rng.random(K) < 0.8)
+    want = np.hstack(_beam_boxes(f, quad, live, tol))
+    geo = np.concatenate([quad[live].reshape(-1, 8), np.zeros((len(live), 4)),
+                          f.origin[live], f.tangent[live], f.normal[live]], axis=1)
+    got = _native.beam_boxes(geo, tol, _MIN_SIDE_TOLS, _MIN_HALF_SINE)
+    assert np.array_equal(got, want)
+    finite = np.isfinite(want[:, 0])
+    assert 100 < finite.sum() < len(live) - 100                  # pruned and unpruned
+
+
+@needs_native
 @pytest.mark.parametrize("name", ["two_holes", "office"])
 def test_pair_sides_match_the_ring_arithmetic(name):
     """The compiled sides of (target, vertex) pairs are safety._sides_of's, for sources on
