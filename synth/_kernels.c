@@ -217,6 +217,42 @@ static i64 lower_bound(const double *x, i64 n, double v)
     return lo;
 }
 
+/* A band's buckets for bucket_lower_bound: its x values s[0:n] (sorted, n > 0) cut into
+ * BUCKETS equal spans; bk[0] = s[0], bk[1] = BUCKETS / the width (0 for a point), then per
+ * bucket b the first index with s >= its left end (stored as a double). */
+#define BUCKETS 16
+static void band_buckets(const double *s, i64 n, double *bk)
+{
+    if (n <= 0) {
+        bk[0] = bk[1] = 0.0;
+        return;
+    }
+    double w = s[n - 1] - s[0];
+    bk[0] = s[0];
+    bk[1] = w > 0 ? BUCKETS / w : 0.0;
+    for (i64 b = 0; b < BUCKETS; b++)
+        bk[2 + b] = (double)lower_bound(s, n, s[0] + w * b / BUCKETS);
+}
+
+/* lower_bound(s, n, v) for n > 0: the bucket's first index is only a start, corrected by
+ * scans (the answer is exact whatever the table holds; the table keeps the scans short). It
+ * replaces a bisection per band and row, whose unpredictable branches were much of the
+ * blocker cull's cost (a third of the mispredictions on captured warehouse calls, in
+ * cachegrind's model; 0.7-0.85x the kernel's time in most alternating runs). */
+static i64 bucket_lower_bound(const double *s, i64 n, double v, const double *bk)
+{
+    if (!(v > s[0]))
+        return 0;
+    double f = (v - bk[0]) * bk[1];
+    i64 b = f < BUCKETS ? (f > 0 ? (i64)f : 0) : BUCKETS - 1;
+    i64 t = (i64)bk[2 + b];
+    while (t > 0 && s[t - 1] >= v)
+        t--;
+    while (t < n && s[t] < v)
+        t++;
+    return t;
+}
+
 static int cmp_i64(const void *a, const void *b)
 {
     i64 x = *(const i64 *)a, y = *(const i64 *)b;
@@ -241,10 +277,10 @@ static void sort_ids(i64 *v, i64 n)
 }
 
 /* synth.safety._blocker_pairs after its bands are made: per target row, the vertices of each
- * band inside the row's box and wedge (bisection in the band's x order), tested exactly.
- * The (row, vertex) pairs that block go to pr, pc in row-major order (rows ascending, each
- * row's vertices ascending), at most cap of them; returns how many there are (more than cap:
- * the caller retries with room for them all). */
+ * band inside the row's box and wedge (the band's x order, entered by its buckets), tested
+ * exactly. The (row, vertex) pairs that block go to pr, pc in row-major order (rows
+ * ascending, each row's vertices ascending), at most cap of them; returns how many there are
+ * (more than cap: the caller retries with room for them all), -1 when out of memory. */
 i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
                    const double *j1, double tol, double m, double far,
                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
@@ -252,6 +288,11 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
                    i64 cap, i64 *pr, i64 *pc)
 {
     i64 n_out = 0;
+    double *bk = malloc((size_t)(nb > 0 ? nb : 1) * (BUCKETS + 2) * sizeof(double));
+    if (!bk)
+        return -1;
+    for (i64 q = 0; q < nb; q++)
+        band_buckets(sx + band_ptr[q], band_ptr[q + 1] - band_ptr[q], bk + q * (BUCKETS + 2));
     for (i64 r = 0; r < k; r++) {
         double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
         double xl = x_lo[r], xh = x_hi[r];
@@ -284,8 +325,12 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
             }
             i64 p0 = band_ptr[q], n = band_ptr[q + 1] - p0;
             const double *s = sx + p0;
-            /* The run of x in [lo, hi]: one bisection, then the scan stops past hi. */
-            for (i64 t = lower_bound(s, n, lo); t < n && s[t] <= hi; t++) {
+            if (n == 0 || hi < s[0] || lo > s[n - 1])
+                continue;   /* the band's vertices all lie left or right of the run */
+            /* The run of x in [lo, hi]: its start from the band's buckets, then the scan
+             * stops past hi. */
+            for (i64 t = bucket_lower_bound(s, n, lo, bk + q * (BUCKETS + 2));
+                 t < n && s[t] <= hi; t++) {
                 i64 v = order[p0 + t];
                 if (wy[v] <= hi_y
                     && blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, lj, tol)) {
@@ -300,6 +345,7 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
         if (n_out <= cap)   /* each vertex is in one band: the row's ids are distinct */
             sort_ids(pc + row0, n_out - row0);
     }
+    free(bk);
     return n_out;
 }
 

@@ -209,6 +209,8 @@ def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy,
         pc = np.empty(cap, dtype=np.int64)
         n = _LIB.blockers_boxed(*_pointers(k, xl, xh, a, b, tol, m, far, wx, wy, len(ya), band_ptr,
                                            order, sx, ya, yb, cap, pr, pc))
+        if n < 0:
+            raise MemoryError("synth._kernels.blockers_boxed: out of memory")
         if n <= cap:
             return pr[:n], pc[:n]
         cap = n

@@ -193,12 +193,14 @@ def _per_source(T, ct, clo, chi, clear, lens):
     ``lens[q]`` long, in order), its visible rows, its candidates (indices into those rows)
     and its clear mask, as one call per source returns them."""
     off = np.concatenate([[0], np.cumsum(lens)])
-    tb = np.searchsorted(T, off)
-    owner = np.searchsorted(off, T[ct], side="right") - 1
+    tb = np.searchsorted(T, off).tolist()
+    # The candidates come source by source, each source's rows within its range of T (in
+    # no order inside it), so "ct >= tb[q]" is false and then true along ct: bisection
+    # finds each source's run, where a mask a source cost a pass over all of them.
+    cb = np.searchsorted(ct, tb).tolist()
     for q in range(len(lens)):
-        a, z = int(tb[q]), int(tb[q + 1])
-        sel = owner == q
-        yield T[a:z] - off[q], (ct[sel] - a, clo[sel], chi[sel]), clear[a:z]
+        a, z, c0, c1 = tb[q], tb[q + 1], cb[q], cb[q + 1]
+        yield T[a:z] - off[q], (ct[c0:c1] - a, clo[c0:c1], chi[c0:c1]), clear[a:z]
 
 
 def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
