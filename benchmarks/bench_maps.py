@@ -499,7 +499,7 @@ def main() -> None:
                          "import's, 4.5 pixels)")
     ap.add_argument("--workers", type=int, default=None,
                     help="--whole: processes per graph build (default: synth's, SYNTH_WORKERS "
-                         "or one per core from 2,500 segments on, as users get; peak RSS is "
+                         "or one per core from 3,500 segments on, as users get; peak RSS is "
                          "the parent's)")
     ap.add_argument("--robots", type=int, default=50,
                     help="--whole: robots flown per plan (default 50)")

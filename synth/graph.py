@@ -70,10 +70,11 @@ SIDE, PSI, INTERVALS, INTERVAL, WIDTH = "side", "psi", "intervals", "interval", 
 #: parent never touches it, so concurrent builds in one process cannot interfere).
 _WORKER_CTX = None
 #: Graphs with fewer segments are built in one process: the one-worker sweep does both
-#: directions of a pair in one call, so two workers pay only on large graphs
-#: (benchmarks/bench_graph.py: 0.93-0.97x of one worker at 558 and 1,306 segments on the harder
-#: polygons, though 1.1-1.24x on stars from 603 segments on).
-PARALLEL_MIN_SEGMENTS = 2500
+#: directions of a pair in one call, so two workers pay only on large graphs (on the
+#: 2-core machines we target: 0.75-0.96x of one worker at 2,913 segments, star n = 320, in
+#: three alternating pairs, 0.91x in benchmarks/bench_graph.py's run; 0.88-1.52x, five
+#: pairs of six above 1, at 4,003, the coarse warehouse import).
+PARALLEL_MIN_SEGMENTS = 3500
 #: Candidate intervals are certified in the worker processes (contiguous runs of rows, each
 #: decided on its own) when there are at least this many; fewer do not pay for the fork.
 PARALLEL_MIN_CANDIDATES = 200_000
@@ -1043,10 +1044,12 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
         safe_rows = (z, z, np.zeros(0), np.zeros(0))
     G = BounceGraph(partition=part, environment=part.env)
     G._safe_rows = safe_rows
-    for s in range(m):
-        G.add_node(s, start=tuple(part.seg_start[s]), end=tuple(part.seg_end[s]),
-                   length=float(part.seg_length[s]), edge=int(part.seg_edge[s]),
-                   ring=int(part.seg_ring[s]))
+    # The nodes' attributes from whole columns (a call per node cost twice as much).
+    starts, ends = list(map(tuple, part.seg_start)), list(map(tuple, part.seg_end))
+    lengths, edges = part.seg_length.astype(float).tolist(), part.seg_edge.tolist()
+    rings = part.seg_ring.tolist()
+    G.add_nodes_from((s, {"start": starts[s], "end": ends[s], "length": lengths[s],
+                          "edge": int(edges[s]), "ring": int(rings[s])}) for s in range(m))
     # Set last: adding the nodes above filled their (empty) adjacency dicts.
     G.__dict__["_pending"] = _Pending(part=part, ai=ai, aj=aj, one=one_iv, multi=multi)
     return G
