@@ -17,6 +17,19 @@ REFUSAL = "synth resolves no feature smaller than"
 TURN_REFUSAL = "synth resolves no turn smaller than"
 
 
+def switched_off(monkeypatch, module, name: str, fn, *args, **kwargs) -> tuple:
+    """``fn``'s answer as synth stands, then with the switch ``module.name`` set to False for
+    one more call (restored after it): a fast path and the path it stands in for."""
+    got = fn(*args, **kwargs)
+    old = getattr(module, name)
+    monkeypatch.setattr(module, name, False)
+    try:
+        want = fn(*args, **kwargs)
+    finally:
+        monkeypatch.setattr(module, name, old)
+    return got, want
+
+
 def smallest_feature(env) -> float:
     """Brute force, O(n^2): min over edge lengths and vertex-to-non-incident-edge distances."""
     a, b = env.edge_start, env.edge_end

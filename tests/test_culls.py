@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles import switched_off
 
 import synth.safety as S
 import synth.visibility as V
@@ -98,12 +99,8 @@ def test_fused_visibility_equals_its_steps_on_degenerate_configurations(grid, mo
         W = W[W[:, 1] > tol]
         inh = S._blocker_pairs(W, x_lo, x_hi, j0, j1, tol)
         with np.errstate(invalid="ignore", divide="ignore"):
-            got = V.visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inh, tol,
-                                    allowed=allowed)
-            monkeypatch.setattr(V, "_FUSED", False)
-            want = V.visible_targets(x_lo, x_hi, j0, j1, A, B, own, W, inh, tol,
-                                     allowed=allowed)
-            monkeypatch.setattr(V, "_FUSED", True)
+            got, want = switched_off(monkeypatch, V, "_FUSED", V.visible_targets, x_lo, x_hi,
+                                     j0, j1, A, B, own, W, inh, tol, allowed=allowed)
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
         has = np.zeros(40, dtype=bool)
         has[inh[0]] = True
@@ -263,12 +260,7 @@ def _fused_checked(monkeypatch):
     real = V.visible_targets
 
     def both(*args, **kwargs):
-        got = real(*args, **kwargs)
-        monkeypatch.setattr(V, "_FUSED", False)
-        try:
-            want = real(*args, **kwargs)
-        finally:
-            monkeypatch.setattr(V, "_FUSED", True)
+        got, want = switched_off(monkeypatch, V, "_FUSED", real, *args, **kwargs)
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
         seen["calls"] += 1
         seen["seen"] += int(want[0].sum())

@@ -11,6 +11,7 @@ import multiprocessing as mp
 
 import numpy as np
 import pytest
+from oracles import switched_off
 
 from synth import safety as saf
 from synth.generate import random_star
@@ -518,12 +519,7 @@ def _shortcut_checked(monkeypatch):
         return sure
 
     def visible_targets(*args, **kw):
-        got = orig_vt(*args, **kw)
-        monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", False)
-        try:
-            want = orig_vt(*args, **kw)
-        finally:
-            monkeypatch.setattr(vis, "_SIGHTLINE_FIRST", True)
+        got, want = switched_off(monkeypatch, vis, "_SIGHTLINE_FIRST", orig_vt, *args, **kw)
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
         return got
 

@@ -13,6 +13,7 @@ import shutil
 
 import numpy as np
 import pytest
+from oracles import switched_off
 
 from synth import _native
 from synth import safety as saf
@@ -113,13 +114,7 @@ SCENES = [(s, k, e, snap) for s, (k, e, snap) in enumerate(
 
 def _both(monkeypatch, fn, *args, **kw):
     """fn's answer with the compiled loops, then without them."""
-    got = fn(*args, **kw)
-    monkeypatch.setattr(_native, "AVAILABLE", False)
-    try:
-        want = fn(*args, **kw)
-    finally:
-        monkeypatch.setattr(_native, "AVAILABLE", True)
-    return got, want
+    return switched_off(monkeypatch, _native, "AVAILABLE", fn, *args, **kw)
 
 
 def _bits(a: np.ndarray) -> np.ndarray:
