@@ -379,12 +379,6 @@ static void sort_rl_desc(RL *v, i64 n)
     }
 }
 
-/* synth.safety._candidates once its pairs' sides are known (side 0 right, 1 left, 2 free),
- * on its pairs (pr ascending: rows in order): per target row the (R, hi0) candidate, then
- * per row the free blockers' (synth.safety._free_candidates: one per distinct r below R,
- * largest r first, c_hi the largest l of the free blockers with smaller r), each kept when
- * c_lo > c_hi; the rows' own candidates first, as synth.safety._gather orders them. ct, clo,
- * chi hold k + np_; rl and suf are scratch of np_. Returns how many candidates. */
 /* synth.safety._sides_of for (target, vertex) pairs, as candidates() reads it: side[p] is 0
  * (right), 1 (left) or 2 (free) for pair p of row pr[p] (target edge tedge[pr[p]]) and vertex
  * vsel[pc[p]], the source on edge src_edge; ring[e] is edge (and vertex) e's ring, off the
@@ -407,6 +401,12 @@ void pair_sides(i64 np_, const i64 *pr, const i64 *pc, const i64 *tedge, const i
     }
 }
 
+/* synth.safety._candidates once its pairs' sides are known (side 0 right, 1 left, 2 free),
+ * on its pairs (pr ascending: rows in order): per target row the (R, hi0) candidate, then
+ * per row the free blockers' (synth.safety._free_candidates: one per distinct r below R,
+ * largest r first, c_hi the largest l of the free blockers with smaller r), each kept when
+ * c_lo > c_hi; the rows' own candidates first, as synth.safety._gather orders them. ct, clo,
+ * chi hold k + np_; rl and suf are scratch of np_. Returns how many candidates. */
 i64 candidates(i64 k, const double *x_lo, const double *x_hi, const double *j0,
                const double *j1, double tol, i64 np_, const i64 *pr, const i64 *pc,
                const int8_t *side, const double *W, i64 *ct, double *clo, double *chi,
@@ -666,16 +666,6 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, 
     return n;
 }
 
-/* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
- *
- * Side row s < k runs from (x_lo[s], 0) to j1[s], side row k + s from (x_hi[s], 0) to j0[s].
- * Each side is tested against the edges its foot's angular bins hold for its direction (the
- * pairs of _band_pairs, band ``band``), less its target's own edge and those ``allowed``
- * (k, ne; NULL: all) masks. Mode 0: blocked[r] (some edge crosses a side of target r beyond
- * tol) and touched[r] (some edge crosses one). Mode 1: blocked[r] when some edge crosses side
- * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
- * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
- * Returns 0, or -1 when out of memory. */
 /* The bins of the last few feet (of one edge set and band), kept for reuse: the calls of one
  * visible_rows share them, and a batch's sources often share a foot (one's end is the next
  * one's start). A foot is its value's bits (a -0.0 foot is not a 0.0 one). */
@@ -691,14 +681,6 @@ static void feet_free(Feet *f)
     for (int i = 0; i < f->made; i++)
         free_bins(&f->bins[i]);
     f->made = 0;
-}
-
-static int feet_init(Feet *f, i64 ne, i64 nb)
-{
-    (void)ne;
-    (void)nb;
-    f->made = f->next = f->used = 0;
-    return 0;
 }
 
 static int same_bits(double a, double b) { return a == b && signbit(a) == signbit(b); }
@@ -733,14 +715,22 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
                       const uint8_t *allowed_, double tol, double band, i64 nb,
                       uint8_t *blocked, uint8_t *touched, Feet *feet);
 
+/* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
+ *
+ * Side row s < k runs from (x_lo[s], 0) to j1[s], side row k + s from (x_hi[s], 0) to j0[s].
+ * Each side is tested against the edges its foot's angular bins hold for its direction (the
+ * pairs of _band_pairs, band ``band``), less its target's own edge and those ``allowed``
+ * (k, ne; NULL: all) masks. Mode 0: blocked[r] (some edge crosses a side of target r beyond
+ * tol) and touched[r] (some edge crosses one). Mode 1: blocked[r] when some edge crosses side
+ * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
+ * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
+ * Returns 0, or -1 when out of memory. */
 int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
           const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
           const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
           uint8_t *touched)
 {
-    Feet feet;
-    if (feet_init(&feet, ne, nb))
-        return -1;
+    Feet feet = {.made = 0};   /* slots are made as first needed */
     int rc = sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band,
                         nb, blocked, touched, &feet);
     feet_free(&feet);
@@ -890,10 +880,9 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
     uint8_t *todo = malloc(k > 0 ? k : 1), *b1 = calloc(k > 0 ? k : 1, 1),
             *b2 = calloc(k > 0 ? k : 1, 1);
     double *sl = malloc(6 * (k > 0 ? k : 1) * sizeof(double));
-    Feet feet;
-    int have_feet = feet_init(&feet, ne, nb) == 0;
+    Feet feet = {.made = 0};
     i64 n = -1;
-    if (!todo || !b1 || !b2 || !sl || !have_feet)
+    if (!todo || !b1 || !b2 || !sl)
         goto done;
     /* b1: whether a row has a vertex in its hull. */
     for (i64 p = 0; p < n_pairs; p++)
@@ -972,8 +961,7 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
         n = m;
     }
 done:
-    if (have_feet)
-        feet_free(&feet);
+    feet_free(&feet);
     free(todo);
     free(b1);
     free(b2);
@@ -1290,18 +1278,6 @@ static int edge_crosses(double ax, double ay, double bx, double by, const double
     return (d3 * d4 < 0) && (fabs(d3) > tol) && (fabs(d4) > tol);
 }
 
-/* synth.transition._blockers_pass on its rows: ok[r] = 0 where a vertex of the map lies in
- * row r's beam quadrilateral or an edge crosses one of its two sides (that side's corner not
- * degenerate; the row's own source and target edges excepted), among the vertices and
- * edges whose boxes meet the row's box. The same pairs and the same expressions, so the
- * same answers; a row stops at its first failing pair, which becomes its witness (tried
- * first when it comes in as one: any failing pair decides a row).
- *
- * Row r: box[4 r ..] = x0 x1 y0 y1 (world), geo[18 r ..] = the quadrilateral a b h_r h_l
- * (frame), j0, tj, the frame's origin, tangent and normal; ij[2 r ..] = source and target
- * edge; deg[2 r ..] = degenerate right and left corners. Vertices by x: vx_sorted, vorder.
- * Edges: ncls classes, class c's edges eorder[cptr[c] : cptr[c + 1]] sorted by low x
- * (ekeys), of width at most cw[c]; ebox[4 e ..] = x0 x1 y0 y1. S, E: the edges' ends. */
 /* synth.transition._beam_boxes from beam_blockers' geometry rows (18 numbers a row: the
  * quadrilateral's four corners, j0, tj, the frame's origin, tangent and normal): per row the
  * world box (x0, x1, y0, y1), by the same expressions (np.minimum's NaN propagation, np.clip,
@@ -1342,6 +1318,18 @@ void beam_boxes(i64 L, const double *geo, double tol, double min_side, double mi
     }
 }
 
+/* synth.transition._blockers_pass on its rows: ok[r] = 0 where a vertex of the map lies in
+ * row r's beam quadrilateral or an edge crosses one of its two sides (that side's corner not
+ * degenerate; the row's own source and target edges excepted), among the vertices and
+ * edges whose boxes meet the row's box. The same pairs and the same expressions, so the
+ * same answers; a row stops at its first failing pair, which becomes its witness (tried
+ * first when it comes in as one: any failing pair decides a row).
+ *
+ * Row r: box[4 r ..] = x0 x1 y0 y1 (world), geo[18 r ..] = the quadrilateral a b h_r h_l
+ * (frame), j0, tj, the frame's origin, tangent and normal; ij[2 r ..] = source and target
+ * edge; deg[2 r ..] = degenerate right and left corners. Vertices by x: vx_sorted, vorder.
+ * Edges: ncls classes, class c's edges eorder[cptr[c] : cptr[c + 1]] sorted by low x
+ * (ekeys), of width at most cw[c]; ebox[4 e ..] = x0 x1 y0 y1. S, E: the edges' ends. */
 void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                    const uint8_t *deg, i64 nv, const double *V, const double *vx_sorted,
                    const i64 *vorder, i64 ncls, const i64 *cptr, const i64 *eorder,

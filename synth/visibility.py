@@ -60,8 +60,9 @@ _SIGHTLINES = ((0.5, 0.5),)
 #: its hull (:func:`_separated`; private: the tests turn it off to compare with sampling).
 _SEPARATION_FIRST = True
 #: With :mod:`synth._native`'s loops, :func:`visible_targets` runs its steps before the
-#: sampling as one compiled call (``visible_rows``); private: the tests turn it off to check
-#: each step against its dense form, and compare the two.
+#: sampling as one compiled call (``visible_rows``), not one call each
+#: (:func:`_before_sampling`); private: the tests turn it off to check each step against its
+#: dense form, and compare the two.
 _FUSED = True
 #: Points whose vertex directions one sort handles: (k, n) temporaries this small stay in
 #: cache (4096 points of the 1,062-vertex warehouse took ten times longer, in page faults).
@@ -141,25 +142,34 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
     inh = inside if isinstance(inside, tuple) else np.nonzero(inside)
     k = len(j0)
     x_lo, x_hi = per_row(x_lo, k), per_row(x_hi, k)
-
-    def al(r):  # the allowed edges of rows r
-        return None if allowed is None else allowed.take(r, axis=0)
-
-    def rows_of(P, r):  # P[r] for (k, 2) P: take is ten times faster
-        return P.take(r, axis=0)
     if _native.AVAILABLE and _FUSED:
-        # The steps below but the sampling as one compiled loop, reading each step's rows
+        # The steps before the sampling as one compiled loop, reading each step's rows
         # through their indices instead of copies of them.
         M = _SIGHT_MARGIN * tol
         seen, clear, rows = _native.visible_rows(
             x_lo, x_hi, j0, j1, A, B, own, allowed, inh[0], tol, _SIDE_BAND, _SIDE_BINS,
             _SIGHTLINES if _SIGHTLINE_FIRST else (), M, _SIGHT_BAND,
             4 * M / np.sin(_SIGHT_BAND), _SEPARATION_FIRST)
-        if len(rows):
-            seen[rows] = _visibility_sampled(W, A, B, own[rows], rows_of(j0, rows),
-                                             rows_of(j1, rows), _pair_rows(inh, rows, k),
-                                             x_lo[rows], x_hi[rows], tol, al(rows))
-        return seen, clear
+    else:
+        seen, clear, rows = _before_sampling(x_lo, x_hi, j0, j1, A, B, own, inh, tol, allowed)
+    if len(rows):
+        seen[rows] = _visibility_sampled(W, A, B, own[rows], j0.take(rows, axis=0),
+                                         j1.take(rows, axis=0), _pair_rows(inh, rows, k),
+                                         x_lo[rows], x_hi[rows], tol,
+                                         None if allowed is None else allowed.take(rows, axis=0))
+    return seen, clear
+
+
+def _before_sampling(x_lo, x_hi, j0, j1, A, B, own, inh, tol, allowed):
+    """:func:`visible_targets`' steps before its sampled test, one call each: (seen, clear,
+    the rows left for the sampled test). ``synth._native.visible_rows`` is their loop."""
+    k = len(j0)
+
+    def al(r):  # the allowed edges of rows r
+        return None if allowed is None else allowed.take(r, axis=0)
+
+    def rows_of(P, r):  # P[r] for (k, 2) P: take is ten times faster
+        return P.take(r, axis=0)
     seen = np.zeros(k, dtype=bool)
     clear = np.zeros(k, dtype=bool)
     todo = np.ones(k, dtype=bool)
@@ -188,12 +198,7 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
         cut = _separated(A, B, own[rows], x_lo[rows], x_hi[rows], rows_of(j0, rows),
                          rows_of(j1, rows), tol, al(rows))
         rows = rows[~cut]
-    if len(rows):
-        seen[rows] = _visibility_sampled(W, A, B, own[rows], rows_of(j0, rows),
-                                         rows_of(j1, rows),
-                                         _pair_rows(inh, rows, k), x_lo[rows], x_hi[rows],
-                                         tol, al(rows))
-    return seen, clear
+    return seen, clear, rows
 
 
 def angular_knots(vertices: np.ndarray, origins: np.ndarray, tangents: np.ndarray,
