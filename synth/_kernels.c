@@ -709,37 +709,9 @@ static Bins *foot_bins(Feet *f, double P, i64 ne, const double *A, const double 
     return &f->bins[i];
 }
 
-static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
-                      const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
-                      const double *A, const double *B, const i64 *own_,
-                      const uint8_t *allowed_, double tol, double band, i64 nb,
-                      uint8_t *blocked, uint8_t *touched, Feet *feet);
-
-/* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
- *
- * Side row s < k runs from (x_lo[s], 0) to j1[s], side row k + s from (x_hi[s], 0) to j0[s].
- * Each side is tested against the edges its foot's angular bins hold for its direction (the
- * pairs of _band_pairs, band ``band``), less its target's own edge and those ``allowed``
- * (k, ne; NULL: all) masks. Mode 0: blocked[r] (some edge crosses a side of target r beyond
- * tol) and touched[r] (some edge crosses one). Mode 1: blocked[r] when some edge crosses side
- * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
- * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
- * Returns 0, or -1 when out of memory. */
-int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
-          const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
-          const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
-          uint8_t *touched)
-{
-    Feet feet = {.made = 0};   /* slots are made as first needed */
-    int rc = sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band,
-                        nb, blocked, touched, &feet);
-    feet_free(&feet);
-    return rc;
-}
-
-/* sides() on the rows ``rows`` (NULL: 0 .. k - 1) of the per-row inputs: answers by place in
- * ``rows`` (the bins depend on the foot alone, so a row's answer is the same in any subset),
- * with the feet's bins from ``feet`` (for these edges and band). */
+/* sides() (below) on the rows ``rows`` (NULL: 0 .. k - 1) of the per-row inputs: answers by
+ * place in ``rows`` (the bins depend on the foot alone, so a row's answer is the same in any
+ * subset), with the feet's bins from ``feet`` (for these edges and band). */
 static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
                       const double *x_hi_, const double *j0_, const double *j1_, i64 ne,
                       const double *A, const double *B, const i64 *own_,
@@ -792,27 +764,29 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
     return 0;
 }
 
-/* synth.visibility._sightline_clear after its sightlines are made: row r's sightline from
- * (px[r], 0) to (qx[r], qy[r]), of length L[r] and direction (ux[r], uy[r]), is tested against
- * the edges its foot's bins hold for its direction (band ``band``, and every edge passing
- * within ``near`` of the foot), less the target's own edge and those ``allowed`` masks: sure[r]
- * when each passes it by more than M (one of the sufficient tests). Returns 0 or -1. */
-static int sightline_rows(i64 k, const i64 *rows, const double *px, const double *qx,
-                          const double *qy, const double *L, const double *ux,
-                          const double *uy, i64 ne, const double *A, const double *B,
-                          const i64 *own, const uint8_t *allowed, double M, double band,
-                          double near, i64 nb, uint8_t *sure);
-
-int sightline(i64 k, const double *px, const double *qx, const double *qy, const double *L,
-              const double *ux, const double *uy, i64 ne, const double *A, const double *B,
-              const i64 *own, const uint8_t *allowed, double M, double band, double near,
-              i64 nb, uint8_t *sure)
+/* synth.visibility._sides_crossed (mode 0) and _separated before its convexity mask (mode 1).
+ *
+ * Side row s < k runs from (x_lo[s], 0) to j1[s], side row k + s from (x_hi[s], 0) to j0[s].
+ * Each side is tested against the edges its foot's angular bins hold for its direction (the
+ * pairs of _band_pairs, band ``band``), less its target's own edge and those ``allowed``
+ * (k, ne; NULL: all) masks. Mode 0: blocked[r] (some edge crosses a side of target r beyond
+ * tol) and touched[r] (some edge crosses one). Mode 1: blocked[r] when some edge crosses side
+ * r beyond tol and also side k + r (tested directly: such an edge is in that side's bins too).
+ * Feet are grouped in runs of equal value, in side-row order, as _band_pairs groups them.
+ * Returns 0, or -1 when out of memory. */
+int sides(int mode, i64 k, const double *x_lo, const double *x_hi, const double *j0,
+          const double *j1, i64 ne, const double *A, const double *B, const i64 *own,
+          const uint8_t *allowed, double tol, double band, i64 nb, uint8_t *blocked,
+          uint8_t *touched)
 {
-    return sightline_rows(k, NULL, px, qx, qy, L, ux, uy, ne, A, B, own, allowed, M, band,
-                          near, nb, sure);
+    Feet feet = {.made = 0};   /* slots are made as first needed */
+    int rc = sides_rows(mode, k, NULL, x_lo, x_hi, j0, j1, ne, A, B, own, allowed, tol, band,
+                        nb, blocked, touched, &feet);
+    feet_free(&feet);
+    return rc;
 }
 
-/* sightline() with the sightlines per place r and the rows' own edges and masks at
+/* sightline() (below) with the sightlines per place r and the rows' own edges and masks at
  * ``rows[r]`` of ``own`` and ``allowed`` (rows NULL: at r). */
 static int sightline_rows(i64 k, const i64 *rows, const double *px, const double *qx,
                           const double *qy, const double *L, const double *ux,
@@ -859,6 +833,20 @@ static int sightline_rows(i64 k, const i64 *rows, const double *px, const double
     }
     free_bins(&bn);
     return 0;
+}
+
+/* synth.visibility._sightline_clear after its sightlines are made: row r's sightline from
+ * (px[r], 0) to (qx[r], qy[r]), of length L[r] and direction (ux[r], uy[r]), is tested against
+ * the edges its foot's bins hold for its direction (band ``band``, and every edge passing
+ * within ``near`` of the foot), less the target's own edge and those ``allowed`` masks: sure[r]
+ * when each passes it by more than M (one of the sufficient tests). Returns 0 or -1. */
+int sightline(i64 k, const double *px, const double *qx, const double *qy, const double *L,
+              const double *ux, const double *uy, i64 ne, const double *A, const double *B,
+              const i64 *own, const uint8_t *allowed, double M, double band, double near,
+              i64 nb, uint8_t *sure)
+{
+    return sightline_rows(k, NULL, px, qx, qy, L, ux, uy, ne, A, B, own, allowed, M, band,
+                          near, nb, sure);
 }
 
 /* synth.visibility.visible_targets up to its sampling, in one call: the rows without a pair

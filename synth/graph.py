@@ -72,7 +72,7 @@ _WORKER_CTX = None
 #: Graphs with fewer segments are built in one process: the one-worker sweep does both
 #: directions of a pair in one call, so two workers pay only on large graphs (on the
 #: 2-core machines we target: 0.75-0.96x of one worker at 2,913 segments, star n = 320, in
-#: three alternating pairs, 0.91x in benchmarks/bench_graph.py's run; 0.88-1.52x, five
+#: three alternating pairs, 0.90-0.91x in benchmarks/bench_graph.py's runs; 0.88-1.52x, five
 #: pairs of six above 1, at 4,003, the coarse warehouse import).
 PARALLEL_MIN_SEGMENTS = 3500
 #: Candidate intervals are certified in the worker processes (contiguous runs of rows, each
