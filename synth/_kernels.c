@@ -957,22 +957,33 @@ done:
     return n;
 }
 
+/* synth.visibility._convex of one row at height 0: s0 s1 j0 j1 turns left or goes straight at
+ * every corner (its cross products, operand for operand, the zero heights included). */
+static int convex_row(double xl, double xh, double a, double b, double c, double d)
+{
+    double zy = 0.0;
+#define CROSS(ox, oy, px, py, qx, qy) (((px) - (ox)) * ((qy) - (oy)) - ((py) - (oy)) * ((qx) - (ox)))
+    int ok = (CROSS(xl, zy, xh, zy, a, b) >= 0) && (CROSS(xh, zy, a, b, c, d) >= 0)
+             && (CROSS(a, b, c, d, xl, zy) >= 0) && (CROSS(c, d, xl, zy, xh, zy) >= 0);
+#undef CROSS
+    return ok;
+}
+
 /* synth.visibility._relevant_edges' mask: keep[r, e] unless edge e lies on or below the source's
- * line (both ends within tol), or strictly beyond j's line, or (convex[r]) strictly outside one
- * of the connecting sides s1 -> j0, j1 -> s0; never the row's own edge, nor one ``allowed``
+ * line (both ends within tol), or strictly beyond j's line, or (a convex row) strictly outside
+ * one of the connecting sides s1 -> j0, j1 -> s0; never the row's own edge, nor one ``allowed``
  * (k, ne; NULL: all) masks. The cross products are that function's ``side`` expressions. */
 #define SIDE(px, py, qx, qy, wx, wy) (((qx) - (px)) * ((wy) - (py)) - ((qy) - (py)) * ((wx) - (px)))
 /* Whether row r keeps edge e (relevant_edges' test). */
 static int relevant_one(i64 r, i64 e, i64 ne, const double *A, const double *B, const i64 *own,
                         const double *x_lo, const double *x_hi, const double *j0,
-                        const double *j1, const uint8_t *convex, double tol,
-                        const uint8_t *allowed)
+                        const double *j1, int convex, double tol, const uint8_t *allowed)
 {
     double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
     double ax = A[2 * e], ay = A[2 * e + 1], bx = B[2 * e], by = B[2 * e + 1];
     int drop = (ay <= tol) && (by <= tol);
     drop = drop || ((SIDE(a, b, c, d, ax, ay) < 0) && (SIDE(a, b, c, d, bx, by) < 0));
-    if (!drop && convex[r]) {
+    if (!drop && convex) {
         double xl = x_lo[r], xh = x_hi[r];
         int right = (SIDE(xh, 0.0, a, b, ax, ay) < 0) && (SIDE(xh, 0.0, a, b, bx, by) < 0);
         int left = (SIDE(c, d, xl, 0.0, ax, ay) < 0) && (SIDE(c, d, xl, 0.0, bx, by) < 0);
@@ -984,8 +995,9 @@ static int relevant_one(i64 r, i64 e, i64 ne, const double *A, const double *B, 
 
 /* synth.visibility._relevant_edges' mask of kept edges: keep (k, ne), or, when keep is NULL,
  * its rows' kept edges as CSR (ptr, k + 1; ids, in edge order: np.nonzero's order) when they
- * number at most cap. Returns how many are kept (CSR: more than cap means nothing written
- * past cap; call again with that capacity). */
+ * number at most cap. ``convex`` is per row (NULL: each row's from convex_row, as
+ * synth.visibility._relevant_mask's _convex). Returns how many are kept (CSR: more than cap
+ * means nothing written past cap; call again with that capacity). */
 i64 relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
                    const double *x_lo, const double *x_hi, const double *j0, const double *j1,
                    const uint8_t *convex, double tol, const uint8_t *allowed, uint8_t *keep,
@@ -995,9 +1007,11 @@ i64 relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *o
     if (!keep)
         ptr[0] = 0;
     for (i64 r = 0; r < k; r++) {
+        int cv = convex ? convex[r]
+                        : convex_row(x_lo[r], x_hi[r], j0[2 * r], j0[2 * r + 1], j1[2 * r],
+                                     j1[2 * r + 1]);
         for (i64 e = 0; e < ne; e++) {
-            int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, convex, tol,
-                                    allowed);
+            int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, cv, tol, allowed);
             if (keep) {
                 keep[r * ne + e] = (uint8_t)kept;
             } else if (kept) {
@@ -1040,6 +1054,31 @@ static void sort_doubles(double *v, i64 n)
         }
         v[j + 1] = x;
     }
+}
+
+/* synth.visibility._pair_rows: of the pairs (r[p], c[p]) (rows in [0, n)), those whose row
+ * is one of ``rows`` (nrows, ascending, distinct), renumbered by place in rows, in their
+ * order, into out_r, out_c. Returns how many, or -1 when out of memory. */
+i64 pair_rows(i64 np_, const i64 *r, const i64 *c, i64 nrows, const i64 *rows, i64 n,
+              i64 *out_r, i64 *out_c)
+{
+    i64 *place = malloc((size_t)(n > 0 ? n : 1) * sizeof(i64));
+    if (!place)
+        return -1;
+    for (i64 q = 0; q < n; q++)
+        place[q] = -1;
+    for (i64 q = 0; q < nrows; q++)
+        place[rows[q]] = q;
+    i64 k = 0;
+    for (i64 p = 0; p < np_; p++) {
+        i64 q = place[r[p]];
+        if (q >= 0) {
+            out_r[k] = q;
+            out_c[k++] = c[p];
+        }
+    }
+    free(place);
+    return k;
 }
 
 /* synth.visibility._visibility_sampled's sample points: per target row, the events (where
@@ -1207,6 +1246,38 @@ i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double 
     }
 #undef LEFT
     return n;
+}
+
+/* synth.graph._LowerSources' slots: the transpose of the m x m CSR pattern (indptr,
+ * indices) as columns, ptr (m + 1) and src (each slot's row; increasing in each column, as
+ * the rows are walked in order), and slot, each CSR entry's place among them: a counting
+ * sort, where a scipy CSR to CSC conversion and a scatter took two passes more. Returns 0,
+ * -1 for a column out of range (nothing written then but ptr), -2 when out of memory. */
+int lower_slots(i64 m, const i64 *indptr, const int32_t *indices, i64 *ptr, i64 *src,
+                i64 *slot)
+{
+    memset(ptr, 0, (size_t)(m + 1) * sizeof(i64));
+    i64 nnz = indptr[m];
+    for (i64 t = 0; t < nnz; t++) {
+        i64 c = indices[t];
+        if (c < 0 || c >= m)
+            return -1;
+        ptr[c + 1]++;
+    }
+    for (i64 q = 0; q < m; q++)
+        ptr[q + 1] += ptr[q];
+    i64 *cur = malloc((size_t)(m > 0 ? m : 1) * sizeof(i64));
+    if (!cur)
+        return -2;
+    memcpy(cur, ptr, (size_t)m * sizeof(i64));
+    for (i64 r = 0; r < m; r++)
+        for (i64 t = indptr[r]; t < indptr[r + 1]; t++) {
+            i64 pos = cur[indices[t]]++;
+            src[pos] = r;
+            slot[t] = pos;
+        }
+    free(cur);
+    return 0;
 }
 
 /* ------------------------------------------------------------------ beam blockers ------- */
@@ -1825,6 +1896,135 @@ i64 ray_walk(i64 n, const void *const *ray, const void *const *grid, const void 
 }
 
 /* ------------------------------------------------------------------ midpoint sweep ------- */
+
+/* synth.visibility._sweep_rows (order=True), in two steps around numpy's arctan2 (whose bits
+ * libm's need not have). sweep_left: per point p (o, t: (P, 2)), each vertex's (x, y) in the
+ * point's frame, the expressions of _sweep_rows; the vertices strictly left of it (y > tol)
+ * into Y, X, ids (room for P nv; point after point, vertices in increasing order) and their
+ * number into cnt; rho[p], the nearest vertex's distance (numpy's min: NaN if any is). Returns
+ * the number of left vertices. */
+i64 sweep_left(i64 P, i64 nv, const double *V, const double *o, const double *t, double tol,
+               double *Y, double *X, i64 *ids, i64 *cnt, double *rho)
+{
+    i64 n = 0;
+    for (i64 p = 0; p < P; p++) {
+        double ox = o[2 * p], oy = o[2 * p + 1], tx = t[2 * p], ty = t[2 * p + 1];
+        double best = INFINITY;
+        int nan = 0;
+        i64 n0 = n;
+        for (i64 v = 0; v < nv; v++) {
+            double r0 = V[2 * v] - ox, r1 = V[2 * v + 1] - oy;
+            double x = r0 * tx + r1 * ty;
+            double y = r1 * tx - r0 * ty;
+            double d = x * x + y * y;
+            if (d != d)
+                nan = 1;
+            else if (d < best)
+                best = d;
+            if (y > tol) {
+                Y[n] = y;
+                X[n] = x;
+                ids[n++] = v;
+            }
+        }
+        cnt[p] = n - n0;
+        rho[p] = nan ? NAN : sqrt(best);
+    }
+    return n;
+}
+
+/* numpy's sort order of doubles: NaN after everything. */
+static int np_less(double a, double b) { return a < b || (b != b && a == a); }
+
+/* Sort (key, id) pairs by key, stably (a bottom-up merge sort through buffers kb, ib). */
+static void merge_sort_ids(double *key, i64 *id, i64 n, double *kb, i64 *ib)
+{
+    double *ks = key, *kd = kb;
+    i64 *is = id, *id_ = ib;
+    for (i64 w = 1; w < n; w *= 2) {
+        for (i64 lo = 0; lo < n; lo += 2 * w) {
+            i64 mid = lo + w < n ? lo + w : n, hi = lo + 2 * w < n ? lo + 2 * w : n;
+            i64 a = lo, b = mid, q = lo;
+            while (a < mid && b < hi) {
+                if (np_less(ks[b], ks[a])) {
+                    kd[q] = ks[b];
+                    id_[q++] = is[b++];
+                } else {
+                    kd[q] = ks[a];
+                    id_[q++] = is[a++];
+                }
+            }
+            while (a < mid) {
+                kd[q] = ks[a];
+                id_[q++] = is[a++];
+            }
+            while (b < hi) {
+                kd[q] = ks[b];
+                id_[q++] = is[b++];
+            }
+        }
+        double *kt = ks; ks = kd; kd = kt;
+        i64 *it = is; is = id_; id_ = it;
+    }
+    if (ks != key) {
+        memcpy(key, ks, (size_t)n * sizeof(double));
+        memcpy(id, is, (size_t)n * sizeof(i64));
+    }
+}
+
+/* sweep_left's second step: from ang (numpy's arctan2 of Y, X) and ids, cnt, each point's
+ * knots (P, nv + 2): 0, its left vertices' angles sorted, π for every other vertex, π (the
+ * values of _sweep_rows' sorted row: NaN angles, which numpy sorts last, after the π); and
+ * order (P, nv): the vertex behind each knot, the left ones by angle (ties in increasing
+ * vertex, where numpy's argsort leaves them in no set order: _sweep_block's rules hold for
+ * any), then the others in increasing order. Returns 0, or -1 when out of memory. */
+int sweep_order(i64 P, i64 nv, double *ang, i64 *ids, const i64 *cnt, double *knots,
+                i64 *order)
+{
+    double *kb = malloc((size_t)(nv > 0 ? nv : 1) * sizeof(double));
+    i64 *ib = malloc((size_t)(nv > 0 ? nv : 1) * sizeof(i64));
+    uint8_t *left = malloc((size_t)(nv > 0 ? nv : 1));
+    if (!kb || !ib || !left) {
+        free(kb);
+        free(ib);
+        free(left);
+        return -1;
+    }
+    i64 at = 0;
+    for (i64 p = 0; p < P; p++) {
+        i64 n = cnt[p];
+        double *a = ang + at, *kn = knots + p * (nv + 2);
+        i64 *id = ids + at, *od = order + p * nv;
+        at += n;
+        merge_sort_ids(a, id, n, kb, ib);
+        i64 nn = 0;   /* NaN angles, last after the sort */
+        while (nn < n && a[n - 1 - nn] != a[n - 1 - nn])
+            nn++;
+        memset(left, 0, (size_t)nv);
+        kn[0] = 0.0;
+        for (i64 q = 0; q < n; q++)
+            left[id[q]] = 1;
+        for (i64 q = 0; q < n - nn; q++) {
+            kn[1 + q] = a[q];
+            od[q] = id[q];
+        }
+        i64 w = n - nn;
+        for (i64 v = 0; v < nv; v++)
+            if (!left[v]) {
+                kn[1 + w] = M_PI;
+                od[w++] = v;
+            }
+        for (i64 q = n - nn; q < n; q++) {
+            kn[1 + w] = a[q];
+            od[w++] = id[q];
+        }
+        kn[nv + 1] = M_PI;
+    }
+    free(kb);
+    free(ib);
+    free(left);
+    return 0;
+}
 
 /* synth.visibility._sweep_block's gaps, decided one point after the other, gap after gap:
  * from the gap before (when its ray met an edge's interior and it leads), by rule 1 (the

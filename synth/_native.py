@@ -146,6 +146,14 @@ if _LIB is not None:
     _LIB.beam_boxes.argtypes = [_I, _P, _D, _D, _D, _P]
     _LIB.pair_sides.restype = None
     _LIB.pair_sides.argtypes = [_I] + [_P] * 6 + [_I, _P]
+    _LIB.lower_slots.restype = ctypes.c_int
+    _LIB.lower_slots.argtypes = [_I] + [_P] * 5
+    _LIB.pair_rows.restype = _I
+    _LIB.pair_rows.argtypes = [_I, _P, _P, _I, _P, _I, _P, _P]
+    _LIB.sweep_left.restype = _I
+    _LIB.sweep_left.argtypes = [_I, _I, _P, _P, _P, _D] + [_P] * 5
+    _LIB.sweep_order.restype = ctypes.c_int
+    _LIB.sweep_order.argtypes = [_I, _I] + [_P] * 5
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -324,15 +332,16 @@ def sightline(px, qx, qy, L, ux, uy, A, B, own, allowed, M: float, band: float, 
 def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed,
                    csr: bool = False):
     """:func:`synth.visibility._relevant_edges`' (k, e) mask of the edges kept per target,
-    given its per-target convexity; with ``csr``, each row's kept edges instead (ptr, ids:
-    what ``np.nonzero`` of the mask gives, without the mask)."""
+    given its per-target convexity (None: :func:`synth.visibility._convex`'s at height 0,
+    computed in the loop); with ``csr``, each row's kept edges instead (ptr, ids: what
+    ``np.nonzero`` of the mask gives, without the mask)."""
     k, ne = len(j0), len(A)
     if k == 0 or ne == 0:
         return ((np.zeros(k + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)) if csr
                 else np.zeros((k, ne), dtype=bool))
     A, B, own = _f(A), _f(B), _i(own)
     v = [_f(x) for x in (x_lo, x_hi, j0, j1)]
-    cv = np.ascontiguousarray(convex, dtype=bool)
+    cv = None if convex is None else np.ascontiguousarray(convex, dtype=bool)
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
     if not csr:
         keep = np.empty((k, ne), dtype=bool)
@@ -347,6 +356,56 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed,
         if n <= cap:
             return ptr, ids[:n]
         cap = n
+
+
+def lower_slots(indptr, indices) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:class:`synth.graph._LowerSources`' columns of a square CSR pattern: (ptr, src, slot),
+    the transpose's indptr and indices (rows increasing in each column) and each entry's
+    place in them, by one counting sort (see ``_kernels.c``)."""
+    m = len(indptr) - 1
+    indptr, indices = _i(indptr), np.ascontiguousarray(indices, dtype=np.int32)
+    ptr = np.empty(m + 1, dtype=np.int64)
+    src = np.empty(int(indptr[-1]), dtype=np.int64)
+    slot = np.empty(int(indptr[-1]), dtype=np.int64)
+    rc = _LIB.lower_slots(*_pointers(m, indptr, indices, ptr, src, slot))
+    if rc == -1:
+        raise ValueError(f"lower_slots: a column outside [0, {m})")
+    if rc != 0:
+        raise MemoryError("synth._kernels.lower_slots: out of memory")
+    return ptr, src, slot
+
+
+def pair_rows(pairs, rows, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`synth.visibility._pair_rows` (the pairs of ``rows`` of an n-row table,
+    renumbered) in one loop."""
+    r, c = _i(pairs[0]), _i(pairs[1])
+    rows = _i(rows)
+    out_r, out_c = np.empty(len(r), dtype=np.int64), np.empty(len(r), dtype=np.int64)
+    k = _LIB.pair_rows(*_pointers(len(r), r, c, len(rows), rows, int(n), out_r, out_c))
+    if k < 0:
+        raise MemoryError("synth._kernels.pair_rows: out of memory")
+    return out_r[:k], out_c[:k]
+
+
+def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`synth.visibility._sweep_rows`' (knots, order, rho) with ``order=True`` for all
+    points at once: the frames and the sort compiled, the angles numpy's arctan2 of the
+    vertices left of each point only (``_kernels.c``: ``sweep_left``, ``sweep_order``).
+    The knots and rho are the same bits; order is a valid argsort of the angles, ties in
+    increasing vertex."""
+    V, o, t = _f(V), _f(o), _f(t)
+    P, nv = len(o), len(V)
+    Y, X = np.empty(P * nv), np.empty(P * nv)
+    ids = np.empty(P * nv, dtype=np.int64)
+    cnt = np.empty(P, dtype=np.int64)
+    rho = np.empty(P)
+    n = _LIB.sweep_left(*_pointers(P, nv, V, o, t, float(tol), Y, X, ids, cnt, rho))
+    ang = np.arctan2(Y[:n], X[:n])
+    knots = np.empty((P, nv + 2))
+    order = np.empty((P, nv), dtype=np.int64)
+    if _LIB.sweep_order(*_pointers(P, nv, ang, ids, cnt, knots, order)):
+        raise MemoryError("synth._kernels.sweep_order: out of memory")
+    return knots, order, rho
 
 
 def beam_boxes(geo, tol: float, min_side_tols: float, min_half_sine: float) -> np.ndarray:

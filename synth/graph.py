@@ -295,13 +295,17 @@ class _LowerSources:
             self._list_clear: list[list[bool]] = [[] for _ in range(m)]
             return
         nnz = up.nnz
-        idx_t = np.int32 if nnz < np.iinfo(np.int32).max else np.int64
-        col = sparse.csr_matrix((np.arange(nnz, dtype=idx_t), up.indices.astype(idx_t),
-                                 up.indptr.astype(idx_t)), shape=(m, m)).tocsc()
-        self._ptr = col.indptr.astype(np.int64)
-        self._src = col.indices.astype(np.int64)
-        self._slot = np.empty(nnz, dtype=np.int64)     # CSR entry -> its column slot
-        self._slot[col.data] = np.arange(nnz)
+        if _native.AVAILABLE and m < 2**31:
+            # One counting sort gives the columns and each entry's slot.
+            self._ptr, self._src, self._slot = _native.lower_slots(up.indptr, up.indices)
+        else:
+            idx_t = np.int32 if nnz < np.iinfo(np.int32).max else np.int64
+            col = sparse.csr_matrix((np.arange(nnz, dtype=idx_t), up.indices.astype(idx_t),
+                                     up.indptr.astype(idx_t)), shape=(m, m)).tocsc()
+            self._ptr = col.indptr.astype(np.int64)
+            self._src = col.indices.astype(np.int64)
+            self._slot = np.empty(nnz, dtype=np.int64)     # CSR entry -> its column slot
+            self._slot[col.data] = np.arange(nnz)
         self._row0 = up.indptr.astype(np.int64)
         self._seen = np.zeros(nnz, dtype=bool)
         self._clear = np.zeros(nnz, dtype=bool)

@@ -383,9 +383,12 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     empty = np.zeros(0, dtype=np.int64)
     if P == 0:
         return (empty, empty, {}) if detail else (empty, empty)
-    parts = [_sweep_rows(V, o[c0 : c0 + _SWEEP_ROWS], t[c0 : c0 + _SWEEP_ROWS], tol,
-                         order=True) for c0 in range(0, P, _SWEEP_ROWS)]
-    knots, order, rho = (np.concatenate(z) for z in zip(*parts, strict=True))
+    if _native.AVAILABLE:
+        knots, order, rho = _native.sweep_knots(V, o, t, tol)
+    else:
+        parts = [_sweep_rows(V, o[c0 : c0 + _SWEEP_ROWS], t[c0 : c0 + _SWEEP_ROWS], tol,
+                             order=True) for c0 in range(0, P, _SWEEP_ROWS)]
+        knots, order, rho = (np.concatenate(z) for z in zip(*parts, strict=True))
     gap = (knots[:, 1:] - knots[:, :-1]) > 1e-13
     f = np.flatnonzero(gap)
     r = f // (nv + 1)
@@ -1058,6 +1061,8 @@ def _sightline_clear_dense(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, all
 def _pair_rows(pairs, rows, n: int):
     """The (row, column) pairs of ``rows`` (ascending) of an n-row table, the rows numbered
     0, 1, ... in that order (row-major order kept)."""
+    if _native.AVAILABLE:
+        return _native.pair_rows(pairs, rows, n)
     r, c = pairs
     new = np.full(n, -1, dtype=np.int64)
     new[rows] = np.arange(len(rows))
@@ -1161,9 +1166,9 @@ def _relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed=None):
 
 def _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed, csr: bool = False):
     """:func:`_relevant_edges`' (k, e) mask of kept edges, by the compiled loop; with ``csr``
-    each row's kept edges instead (ptr, ids: the mask's nonzeros, without the mask)."""
-    convex = _convex(x_lo, x_hi, np.zeros(len(j0)), j0, j1)[:, 0]
-    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, convex, tol, allowed,
+    each row's kept edges instead (ptr, ids: the mask's nonzeros, without the mask). The
+    loop computes each row's convexity (:func:`_convex`'s expressions at height 0)."""
+    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, None, tol, allowed,
                                   csr=csr)
 
 

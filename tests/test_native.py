@@ -339,6 +339,10 @@ def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap
                                           csr=True)
         assert np.array_equal(ids, c)
         assert np.array_equal(ptr, np.concatenate([[0], np.cumsum(mask.sum(axis=1))]))
+        # Without a convexity the loop computes _convex's (the sampled test's call).
+        assert np.array_equal(mask, _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, None,
+                                                           1e-9, al))
+    assert 0 < convex.sum() < k                         # both kinds of rows
 
 
 @needs_native
@@ -605,6 +609,80 @@ def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
     assert (vis.seen_edges(env, o, t, exclude=ex) != want).nnz == 0
     if which != "lattice":                            # (none come up on the lattice)
         assert sum(s[2] for s in seen) > 0
+
+
+@needs_native
+@pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
+def test_sweep_knots_are_the_numpy_rows(which):
+    env = (load_environment(which) if which in ("office", "two_holes")
+           else _lattice_rooms()[which == "rooms"])
+    o, t, _ = _sweep_inputs(env)
+    V, tol = env.vertices, env.tolerance
+    knots, order, rho = _native.sweep_knots(V, o, t, tol)
+    want, _, w_rho = vis._sweep_rows(V, o, t, tol, order=True)
+    assert np.array_equal(_bits(knots), _bits(want)) and np.array_equal(_bits(rho), _bits(w_rho))
+    # order: each row a permutation of the vertices putting their angles in knot order, the
+    # ties (the lattice's collinear vertices) in increasing vertex where numpy's argsort
+    # leaves them as it likes.
+    rel = V[None] - o[:, None]
+    y = rel[..., 1] * t[:, None, 0] - rel[..., 0] * t[:, None, 1]
+    ang = np.where(y > tol, np.arctan2(y, rel[..., 0] * t[:, None, 0]
+                                       + rel[..., 1] * t[:, None, 1]), np.pi)
+    assert np.array_equal(np.sort(order, axis=1), np.broadcast_to(np.arange(len(V)), order.shape))
+    assert np.array_equal(np.take_along_axis(ang, order, axis=1), want[:, 1:-1])
+    kv = np.take_along_axis(ang, order, axis=1)
+    tie = kv[:, 1:] == kv[:, :-1]
+    assert (order[:, 1:][tie] > order[:, :-1][tie]).all()
+    if which == "lattice":
+        assert tie.sum() > len(o)                     # ties do come up
+
+
+@needs_native
+def test_sweep_knots_keep_numpy_s_nan_order():
+    # An infinite vertex (no environment has one) left of a point with a NaN angle
+    # (arctan2(inf, inf - inf)): numpy sorts it after the pi's.
+    V = np.array([[1.0, 1.0], [np.inf, np.inf], [-1.0, 1.0], [2.0, -1.0]])
+    o, t = np.zeros((2, 2)), np.array([[0.6, -0.8], [0.0, 1.0]])
+    with np.errstate(invalid="ignore"):
+        knots, order, rho = _native.sweep_knots(V, o, t, 1e-9)
+        want, _, w_rho = vis._sweep_rows(V, o, t, 1e-9, order=True)
+    assert np.array_equal(knots, want, equal_nan=True)
+    assert np.isnan(knots).any() and np.isnan(rho).all() and np.isnan(w_rho).all()
+
+
+@needs_native
+def test_lower_slots_are_the_csc_transpose():
+    from scipy import sparse
+
+    rng = np.random.default_rng(5)
+    for m, p in ((1, 0.0), (7, 0.5), (300, 0.05), (2000, 0.003)):
+        up = sparse.random(m, m, density=p, format="csr", random_state=rng, dtype=bool)
+        up.sort_indices()
+        ptr, src, slot = _native.lower_slots(up.indptr, up.indices)
+        csc = up.tocsc()
+        csc.sort_indices()
+        assert np.array_equal(ptr, csc.indptr) and np.array_equal(src, csc.indices)
+        rows = np.repeat(np.arange(m), np.diff(up.indptr))
+        assert np.array_equal(np.sort(slot), np.arange(up.nnz))      # a permutation
+        assert np.array_equal(src[slot], rows)                       # into its row's place
+        col_of = np.repeat(np.arange(m), np.diff(ptr))
+        assert np.array_equal(col_of[slot], up.indices)              # in its column
+    with pytest.raises(ValueError, match="outside"):
+        _native.lower_slots(np.array([0, 1]), np.array([3], dtype=np.int32))
+
+
+@needs_native
+def test_pair_rows_match_the_numpy_renumbering(monkeypatch):
+    rng = np.random.default_rng(9)
+    for n, npairs in ((0, 0), (5, 0), (40, 300), (3000, 20000)):
+        r = np.sort(rng.integers(0, max(n, 1), npairs))
+        c = rng.integers(0, 50, npairs)
+        for frac in (0.0, 0.3, 1.0):
+            rows = np.flatnonzero(rng.random(n) < frac)
+            got, want = _both(monkeypatch, vis._pair_rows, (r, c), rows, n)
+            assert all(np.array_equal(g, w) and g.dtype == w.dtype
+                       for g, w in zip(got, want, strict=True))
+            assert frac == 0.0 or npairs == 0 or len(got[0]) > 0
 
 
 @needs_native
