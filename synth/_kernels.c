@@ -33,18 +33,41 @@ static double py_mod(double a, double b)
     return m;
 }
 
-/* py_mod(a, M_PI) without fmod where the answer is plain: for |a| < pi fmod(a, pi) is a
- * itself, so the remainder is a (a >= 0; +0.0 for a zero) or a + pi (a < 0), the very
- * operations py_mod does then. The angular bins call it hundreds of millions of times. */
-static double py_mod_pi(double a)
+/* A pseudo-angle of the direction (x, y): in (-2, 2], increasing with atan2(y, x) (-2, 0, 2 at
+ * -pi, 0, pi), plus 2 (mod 4) for the opposite direction, so line directions are it mod 2. Its
+ * derivative in the angle lies in [1/2, 1] (1 / (|cos| + |sin|)^2), so directions more than
+ * d apart in it are more than d apart in angle: the angular bins below (band widths and
+ * the wide-arc threshold as in radians) keep every pair that bins in radians would, for a
+ * division in place of an arctangent. (0, 0) is 0. */
+static double pseudo_angle(double y, double x)
 {
-    if (a > 0 && a < M_PI)
+    double s = fabs(x) + fabs(y);
+    if (!(s > 0))
+        return 0.0;
+    double p = y / s;
+    return x >= 0 ? p : (y >= 0 ? 2.0 - p : -2.0 - p);
+}
+
+/* py_mod(a, 2.0) without fmod where the answer is plain: for |a| < 2 fmod(a, 2) is a itself,
+ * so the remainder is a (a >= 0; +0.0 for a zero) or a + 2 (a < 0), the very operations
+ * py_mod does then. The angular bins call it hundreds of millions of times. */
+static double py_mod_2(double a)
+{
+    if (a > 0 && a < 2.0)
         return a;
-    if (a < 0 && a > -M_PI)
-        return a + M_PI;
+    if (a < 0 && a > -2.0)
+        return a + 2.0;
     if (a == 0)
         return 0.0;
-    return py_mod(a, M_PI);
+    return py_mod(a, 2.0);
+}
+
+/* |(x, y)| for the culls by distance (their margins are 1e-9 relative, far above this
+ * form's few ulps), hypot's only where the squares overflow or underflow. */
+static double cull_norm(double x, double y)
+{
+    double d = sqrt(x * x + y * y);
+    return (d < 1e150 && d > 1e-150) ? d : hypot(x, y);
 }
 
 static double dmin(double a, double b) { return a < b ? a : b; }
@@ -512,9 +535,11 @@ static void side_edge(double P, double qx, double qy, double ax, double ay, doub
     proper_strict(d1, d2, ax, ay, bx, by, P, qx, qy, tol, proper, strict);
 }
 
-/* The angular bins of synth.visibility._band_pairs for one foot (fx, 0): per edge its arc of
- * line directions (lo, span, wide), and the edges of each bin (CSR in ptr / ids; bin nb holds
- * the wide edges), and each edge's distance from the foot when bn->dist is allocated.
+/* The angular bins of synth.visibility._band_pairs for one foot (fx, 0), over pseudo-angles
+ * (pseudo_angle: every pair that the radians of _band_pairs keep is kept, a few more with
+ * them, which the exact tests then clear): per edge its arc of line directions (lo, span,
+ * wide), and the edges of each bin (CSR in ptr / ids; bin nb holds the wide edges), and each
+ * edge's distance from the foot when bn->dist is allocated.
  * Buffers are the caller's: lo, span (ne), wide (ne), ptr (nb + 2), ids (grown by the caller
  * as *cap says). Returns 0, or -1 when out of memory. */
 typedef struct {
@@ -531,7 +556,7 @@ typedef struct {
 static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double *B, i64 nb,
                      double band, double near)
 {
-    double w = M_PI / nb;
+    double w = 2.0 / nb;   /* bins over the pseudo-angles of line directions, [0, 2) */
     i64 total = 0;
     memset(bn->ptr, 0, (nb + 2) * sizeof(i64));
     double thb_prev = 0.0;
@@ -540,22 +565,22 @@ static int make_bins(Bins *bn, double fx, i64 ne, const double *A, const double 
         /* Edges of a chain come in order: an edge's start is the last one's end, whose
          * direction is known (the same inputs, the same bits). */
         double tha = (e > 0 && ax == B[2 * e - 2] && ay == B[2 * e - 1]) ? thb_prev
-                                                                      : atan2(ay, ax - fx);
-        double thb = atan2(by, bx - fx);
+                                                                  : pseudo_angle(ay, ax - fx);
+        double thb = pseudo_angle(by, bx - fx);
         thb_prev = thb;
         double dl = thb - tha;
-        dl = dl > M_PI ? dl - 2 * M_PI : (dl < -M_PI ? dl + 2 * M_PI : dl);
-        double lo = py_mod_pi(dl >= 0 ? tha : thb) - band;
+        dl = dl > 2.0 ? dl - 4.0 : (dl < -2.0 ? dl + 4.0 : dl);
+        double lo = py_mod_2(dl >= 0 ? tha : thb) - band;
         double span = fabs(dl) + 2 * band;
         i64 b0 = (i64)floor(lo / w);
         i64 nbin = (i64)floor((lo + span) / w) - b0 + 1;
-        int wide = (fabs(dl) > M_PI - 1e-6) || (nbin > nb / 4);
+        int wide = (fabs(dl) > 2.0 - 1e-6) || (nbin > nb / 4);
         if ((near > 0 && !wide) || bn->dist) {
             double ex = bx - ax, ey = by - ay;
             double ll = dmax(ex * ex + ey * ey, 1e-300);
             double t = ((fx - ax) * ex + (0.0 - ay) * ey) / ll;
             t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
-            double d = hypot(ax + t * ex - fx, ay + t * ey);
+            double d = cull_norm(ax + t * ex - fx, ay + t * ey);
             if (near > 0 && !wide)   /* an edge passing near the foot goes to every row */
                 wide = d < near;
             if (bn->dist)
@@ -642,21 +667,22 @@ static int alloc_bins(Bins *bn, i64 ne, i64 nb, int with_dist)
     return 0;
 }
 
-/* The edges the bins hold for line direction phi, as _band_pairs pairs them (phi's own bin,
- * then the wide ones, each kept where its arc of directions holds phi), less the row's own
+/* The edges the bins hold for line direction phi (a pseudo-angle mod 2), as _band_pairs pairs
+ * them (phi's own bin, then the wide ones, each kept where its arc of directions holds phi;
+ * the pairs of _band_pairs' radians among them), less the row's own
  * edge, those ``al`` masks (NULL: none) and, when the bins have their edges' distances from
  * the foot, those farther than ``reach``, into bn->near; returns how many. An edge is in a
  * bin once at most, and the wide ones in no other bin, so there are at most ne. */
 static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, double reach)
 {
-    i64 own_bin = ((i64)(phi / (M_PI / nb))) % nb, n = 0;
+    i64 own_bin = ((i64)(phi / (2.0 / nb))) % nb, n = 0;
     for (int part = 0; part < 2; part++) {
         i64 q = part == 0 ? own_bin : nb;
         for (i64 t = bn->ptr[q]; t < bn->ptr[q + 1]; t++) {
             i64 e = bn->ids[t];
             if (bn->dist && bn->dist[e] > reach)
                 continue;
-            if (!(py_mod_pi(phi - bn->lo[e]) <= bn->span[e] || bn->wide[e]))
+            if (!(py_mod_2(phi - bn->lo[e]) <= bn->span[e] || bn->wide[e]))
                 continue;
             if (own == e || (al && !al[e]))
                 continue;
@@ -737,10 +763,10 @@ static int sides_rows(int mode, i64 k, const i64 *rows, const double *x_lo_,
         }
         if (mode == 0 && blocked[r] && touched[r])
             continue;   /* nothing more to learn about this target */
-        double phi = py_mod_pi(atan2(qy, qx - P));
+        double phi = py_mod_2(pseudo_angle(qy, qx - P));
         /* An edge farther from the foot than the side is long, by a margin far above the
          * rounding of the crossing tests, cannot cross it: not tested. */
-        double reach = hypot(qx - P, qy) * (1 + 1e-9) + 16 * tol;
+        double reach = cull_norm(qx - P, qy) * (1 + 1e-9) + 16 * tol;
         i64 n = near_edges(bp, phi, nb, own[0], allowed, reach);
         for (i64 t = 0; t < n; t++) {
             i64 e = bp->near[t];
@@ -809,7 +835,7 @@ static int sightline_rows(i64 k, const i64 *rows, const double *px, const double
             fx_cur = P;
             have = 1;
         }
-        double phi = py_mod_pi(atan2(qy[r], qx[r] - P));
+        double phi = py_mod_2(pseudo_angle(qy[r], qx[r] - P));
         i64 g = rows ? rows[r] : r;
         i64 n = near_edges(&bn, phi, nb, own[g], allowed ? allowed + g * ne : NULL, 0.0);
         double u = ux[r], v = uy[r], Lm = L[r] + M;
