@@ -249,10 +249,11 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
         sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
         x0, x1 = u0[srcs][sid], u1[srcs][sid]
-        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), x0, x1, e[rows], u0[rows], u1[rows],
+        # The targets' pieces only where the clearance asks (their ends are given).
+        live = _live(env, u0[rows], u1[rows], (x0, x1)) if env.clearance > 0 else None
+        T, (ct, clo, chi) = _arcs_from(env, int(e[j]), x0, x1, e[rows], None, None,
                                        known=known, known_clear=kc, clear_out=clr,
-                                       src=sid if len(srcs) > 1 else None,
-                                       live=_live(env, u0[rows], u1[rows], (x0, x1)),
+                                       src=sid if len(srcs) > 1 else None, live=live,
                                        ends=(P0.take(rows, axis=0), P1.take(rows, axis=0)))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
         for (src, P, Pc, rest), (Tq, (cq, lq, hq), clq) in zip(

@@ -470,7 +470,8 @@ def _near_edges(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, e_s: int, m: float):
 
 
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
-               t_u0: np.ndarray, t_u1: np.ndarray, *, assume_visible: bool = False,
+               t_u0: np.ndarray | None, t_u1: np.ndarray | None, *,
+               assume_visible: bool = False,
                candidates: bool = True, clear_out: list | None = None,
                known_clear: np.ndarray | None = None, known: np.ndarray | None = None,
                src: np.ndarray | None = None, live: np.ndarray | None = None,
@@ -502,7 +503,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     candidates are what they are without it, in the same order.
 
     ``ends``: the targets' world end points, :func:`_piece_ends` of the target rows, when
-    the caller has them (the graph's passes make them once per segment).
+    the caller has them (the graph's passes make them once per segment); ``t_u0`` and
+    ``t_u1`` may then be None.
     """
     tol = env.tolerance
     n = len(t_edge)
@@ -558,50 +560,62 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
         test = np.arange(len(T))
     else:
         test = np.nonzero(~known[T])[0]
+    seen = None                                     # every row of T is visible
     if len(test):
         tj0, tj1 = j0.take(test, axis=0), j1.take(test, axis=0)
+        txl, txh = xl[test], xh[test]
         # Only edges near some tested hull of the same source can block (_near_edges).
         A, B, up, ex0, ex1, ey0 = edges_up
         tt = np.searchsorted(test, tb)
         esel, allowed = (_native.near_groups if _native.AVAILABLE else _near_edges)(
-            tt, tj0, tj1, xl[test], xh[test], up, ex0, ex1, ey0, e_s, _BOX_MARGIN * tol)
+            tt, tj0, tj1, txl, txh, up, ex0, ex1, ey0, e_s, _BOX_MARGIN * tol)
         A, B = A.take(esel, axis=0), B.take(esel, axis=0)
         emap = np.full(env.n_edges, -1)
         emap[esel] = np.arange(len(esel))
-        seen_t, clear_t = visible_targets(xl[test], xh[test], tj0, tj1, A, B,
+        seen_t, clear_t = visible_targets(txl, txh, tj0, tj1, A, B,
                                           emap[t_edge[T[test]]], W,
                                           _pair_rows(inh, test, len(T)), tol,
                                           allowed=allowed)
         seen = np.ones(len(T), dtype=bool)
         seen[test] = seen_t
-        clear = np.zeros(len(T), dtype=bool)
-        clear[test] = clear_t
-        kept = np.cumsum(np.concatenate([[0], seen]))[tb]      # new source ranges of T
-        inh = _pair_rows(inh, np.flatnonzero(seen), len(T))
-        T, xl, xh = T[seen], xl[seen], xh[seen]
-        j0, j1 = j0.compress(seen, axis=0), j1.compress(seen, axis=0)
-        tb = kept
         if clear_out is not None:
+            clear = np.zeros(len(T), dtype=bool)
+            clear[test] = clear_t
             clear_out.append(clear[seen])
     elif clear_out is not None and not assume_visible:
         clear_out.append(np.zeros(len(T), dtype=bool))
-    if len(T) == 0 or not candidates:
-        return T, empty
     if used_src is None:
         # Every source's rows in one compiled call: each row's candidates are its own, and
         # a stable sort by source restores the per-source order (each source's rows' first
-        # candidates, then those its free blockers add).
-        rk = np.arange(len(T)) if live is None else np.flatnonzero(live[T])
+        # candidates, then those its free blockers add). The rows are read from T's rows
+        # before the hidden ones are dropped (a row's values are the same either way).
+        T_all = T
+        if seen is not None:
+            T = T[seen]
+        if len(T) == 0 or not candidates:
+            return T, empty
+        keep = seen if live is None else (live[T_all] if seen is None else seen & live[T_all])
+        rk = np.arange(len(T_all)) if keep is None else np.flatnonzero(keep)
         if not len(rk):
             return T, empty
-        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T[rk], W, vsel,
+        ct, clo, chi = _candidates(env, e_s, xl[rk], xh[rk], t_edge, T_all[rk], W, vsel,
                                    j0.take(rk, axis=0), j1.take(rk, axis=0),
-                                   _pair_rows(inh, rk, len(T)), tol)
-        ct = rk[ct]
+                                   _pair_rows(inh, rk, len(T_all)), tol)
+        # The candidates' rows among the visible ones (T's rows after the drop).
+        ct = rk[ct] if seen is None else (np.cumsum(seen) - 1)[rk[ct]]
         if len(tb) > 2:
+            if seen is not None:
+                tb = np.cumsum(np.concatenate([[0], seen]))[tb]   # new source ranges of T
             by = np.argsort(np.searchsorted(tb, ct, side="right"), kind="stable")
             ct, clo, chi = ct[by], clo[by], chi[by]
         return T, (ct, clo, chi)
+    if seen is not None:
+        tb = np.cumsum(np.concatenate([[0], seen]))[tb]           # new source ranges of T
+        inh = _pair_rows(inh, np.flatnonzero(seen), len(T))
+        T, xl, xh = T[seen], xl[seen], xh[seen]
+        j0, j1 = j0.compress(seen, axis=0), j1.compress(seen, axis=0)
+    if len(T) == 0 or not candidates:
+        return T, empty
     # The rows that want candidates, per source (a row's candidates depend only on its own
     # row and its source's columns of W, which stay those of all its rows).
     parts = []
