@@ -7,7 +7,9 @@
  * operand for operand, so the answers are the same bits (built with -ffp-contract=off: no
  * fused multiply-adds but front_rows' explicit ones, which are BLAS's). They are reached
  * through ctypes (synth._native), which falls back to the numpy code when this library was
- * not built; the tests compare the two.
+ * not built; the tests compare the two. One exception to "the same expressions": the angular
+ * bins of the side and sightline culls are over pseudo-angles (pseudo_angle) where numpy's
+ * are in radians; they keep every pair that numpy's keep, so the answers are the same.
  *
  * Arrays are C-contiguous: points (n, 2) as x0 y0 x1 y1 ..., masks as one byte each.
  */
