@@ -883,7 +883,9 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
  * (f, g) of ``sight_f``, ``sight_g`` in turn (_sightline_clear: sure is seen), then, when
  * ``separate``, by _separated (sides mode 1 and the convexity mask: cut is hidden). Every
  * step reads the rows it tests through their indices, with the expressions of the numpy
- * steps on their gathered copies, so the answers are theirs. seen and clear (k, zeroed) are
+ * steps on their gathered copies, so the answers are theirs (the sightlines' bins number
+ * nb_sight: few rows share a sightline's foot, so its bins are made for few queries, and
+ * fewer, wider bins cost less to fill than they add to the scans). seen and clear (k, zeroed) are
  * filled; the rows left for the sampled test go to ``rest`` (ascending); returns how many,
  * or -1 when out of memory. */
 i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0,
@@ -891,7 +893,7 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
                  const uint8_t *allowed, i64 n_pairs, const i64 *pair_rows, double tol,
                  double side_band, i64 nb, i64 n_sight, const double *sight_f,
                  const double *sight_g, double M, double sight_band, double near,
-                 int separate, uint8_t *seen, uint8_t *clear, i64 *rest)
+                 i64 nb_sight, int separate, uint8_t *seen, uint8_t *clear, i64 *rest)
 {
     uint8_t *todo = malloc(k > 0 ? k : 1), *b1 = calloc(k > 0 ? k : 1, 1),
             *b2 = calloc(k > 0 ? k : 1, 1);
@@ -943,7 +945,7 @@ i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0
         }
         memset(b1, 1, (size_t)n);
         if (ne > 0 && sightline_rows(n, rest, px, qx, qy, L, ux, uy, ne, A, B, own, allowed, M,
-                                     sight_band, near, nb, b1)) {
+                                     sight_band, near, nb_sight, b1)) {
             n = -1;
             goto done;
         }

@@ -140,7 +140,7 @@ if _LIB is not None:
     _LIB.visible_rows.restype = _I
     _LIB.visible_rows.argtypes = ([_I] + [_P] * 4 + [_I] + [_P] * 4 + [_I, _P, _D, _D, _I, _I,
                                                                       _P, _P, _D, _D, _D,
-                                                                      ctypes.c_int]
+                                                                      _I, ctypes.c_int]
                                   + [_P] * 3)
     _LIB.beam_boxes.restype = None
     _LIB.beam_boxes.argtypes = [_I, _P, _D, _D, _D, _P]
@@ -275,11 +275,12 @@ def sides(mode: int, x_lo, x_hi, j0, j1, A, B, own, allowed, tol: float, band: f
 
 def visible_rows(x_lo, x_hi, j0, j1, A, B, own, allowed, pair_rows, tol: float,
                  side_band: float, nbins: int, sightlines, M: float, sight_band: float,
-                 near: float, separate: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 near: float, sight_bins: int, separate: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`synth.visibility.visible_targets` but its sampled test, in one loop: (seen,
     clear, the rows left for the sampled test), given the rows of its (row, vertex) pairs,
     the sightlines (f, g) to try and :func:`synth.visibility._sightline_clear`'s margin,
-    band and near distance."""
+    band, near distance and bins."""
     k = len(j0)
     seen, clear = np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
     rest = np.empty(max(k, 1), dtype=np.int64)
@@ -292,7 +293,8 @@ def visible_rows(x_lo, x_hi, j0, j1, A, B, own, allowed, pair_rows, tol: float,
     gs = _f([g for _f0, g in sightlines] or [0.0])
     n = _LIB.visible_rows(*_pointers(k, xl, xh, a, b, len(A), A, B, own, al, len(pr), pr, tol,
                                      side_band, nbins, len(sightlines), fs, gs, M, sight_band,
-                                     near, int(bool(separate)), seen, clear, rest))
+                                     near, int(sight_bins), int(bool(separate)), seen, clear,
+                                     rest))
     if n < 0:
         raise MemoryError("synth._kernels.visible_rows: out of memory")
     return seen, clear, rest[:n]

@@ -149,7 +149,7 @@ def visible_targets(x_lo: float | np.ndarray, x_hi: float | np.ndarray, j0: np.n
         seen, clear, rows = _native.visible_rows(
             x_lo, x_hi, j0, j1, A, B, own, allowed, inh[0], tol, _SIDE_BAND, _SIDE_BINS,
             _SIGHTLINES if _SIGHTLINE_FIRST else (), M, _SIGHT_BAND,
-            4 * M / np.sin(_SIGHT_BAND), _SEPARATION_FIRST)
+            4 * M / np.sin(_SIGHT_BAND), _SIGHT_BINS, _SEPARATION_FIRST)
     else:
         seen, clear, rows = _before_sampling(x_lo, x_hi, j0, j1, A, B, own, inh, tol, allowed)
     if len(rows):
@@ -762,6 +762,11 @@ _SIDE_BAND = 1e-8
 _SIDE_BINS = 256
 #: The band of :func:`_sightline_clear`'s cull (radians): wide, as its margin is a distance.
 _SIGHT_BAND = 1 / 32
+#: The compiled sightline cull's bins per foot (any number gives the same answers): a
+#: sightline's foot serves few rows, and with its wide band fewer bins cost less to fill
+#: than they add to the scans (cachegrind, captured warehouse calls: 4.5 % fewer
+#: instructions in visible_rows at 64 than at 256).
+_SIGHT_BINS = 64
 #: Below this many (side, target, edge) triples the dense tests are cheaper than the bins.
 _SIDE_DENSE_MAX = 1 << 15
 
@@ -999,7 +1004,7 @@ def _sightline_clear(A, B, own, x_lo, x_hi, j0, j1, tol, f=0.5, g=0.5, allowed=N
     if _native.AVAILABLE:
         L = np.hypot(qx - px, qy)
         return _native.sightline(px, qx, qy, L, (qx - px) / L, qy / L, A, B, own, allowed, M,
-                                 _SIGHT_BAND, 4 * M / np.sin(_SIGHT_BAND), _SIDE_BINS)
+                                 _SIGHT_BAND, 4 * M / np.sin(_SIGHT_BAND), _SIGHT_BINS)
     # An edge outside the band and farther than `near` from the foot has both ends more
     # than 4 M from the sightline's line, on one side.
     r, e = _band_pairs(A, B, px, qx, qy, _SIGHT_BAND, near=4 * M / np.sin(_SIGHT_BAND))
