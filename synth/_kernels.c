@@ -884,8 +884,8 @@ int sightline(i64 k, const double *px, const double *qx, const double *qy, const
  * ``separate``, by _separated (sides mode 1 and the convexity mask: cut is hidden). Every
  * step reads the rows it tests through their indices, with the expressions of the numpy
  * steps on their gathered copies, so the answers are theirs (the sightlines' bins number
- * nb_sight: few rows share a sightline's foot, so its bins are made for few queries, and
- * fewer, wider bins cost less to fill than they add to the scans). seen and clear (k, zeroed) are
+ * nb_sight: few rows share a sightline's foot, so its bins serve few queries, and fewer,
+ * wider bins cost less to fill than they add to the scans). seen and clear (k, zeroed) are
  * filled; the rows left for the sampled test go to ``rest`` (ascending); returns how many,
  * or -1 when out of memory. */
 i64 visible_rows(i64 k, const double *x_lo, const double *x_hi, const double *j0,
@@ -992,7 +992,8 @@ done:
 static int convex_row(double xl, double xh, double a, double b, double c, double d)
 {
     double zy = 0.0;
-#define CROSS(ox, oy, px, py, qx, qy) (((px) - (ox)) * ((qy) - (oy)) - ((py) - (oy)) * ((qx) - (ox)))
+#define CROSS(ox, oy, px, py, qx, qy) \
+    (((px) - (ox)) * ((qy) - (oy)) - ((py) - (oy)) * ((qx) - (ox)))
     int ok = (CROSS(xl, zy, xh, zy, a, b) >= 0) && (CROSS(xh, zy, a, b, c, d) >= 0)
              && (CROSS(a, b, c, d, xl, zy) >= 0) && (CROSS(c, d, xl, zy, xh, zy) >= 0);
 #undef CROSS
