@@ -533,15 +533,13 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                             j1.take(rows, axis=0), tol, bands)
     br = rows[br]
     # A vertex that blocks no target plays no further part (every later use of W is through
-    # inh): dropping it here narrows every (targets x vertices) table that follows.
-    # Per source (numpy's candidates only): their sort must see the columns a lone call
-    # would. The compiled candidates decide each row from its own pairs' values, whatever
-    # the columns' numbers, so all sources' rows go in one call.
-    if _native.AVAILABLE:
-        used = np.zeros(len(W), dtype=bool)
-        used[bc] = True
-        used_src = None
-    else:
+    # inh): numpy's steps drop it here, which narrows every (targets x vertices) table that
+    # follows, and per source: their candidates' sort must see the columns a lone call
+    # would. The compiled steps read the pairs' own vertices (no tables) and decide each row
+    # from its own pairs' values, whatever the columns' numbers: W stays whole, and all
+    # sources' rows go in one candidates call.
+    used_src = None
+    if not _native.AVAILABLE:
         pb = np.searchsorted(br, tb)
         used_src = []
         for a, b in zip(pb[:-1].tolist(), pb[1:].tolist(), strict=True):
@@ -549,9 +547,8 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
             u[bc[a:b]] = True
             used_src.append(u)
         used = np.logical_or.reduce(used_src) if len(used_src) > 1 else used_src[0]
-    if not used.all():
-        W, vsel, bc = W.compress(used, axis=0), vsel[used], (np.cumsum(used) - 1)[bc]
-        if used_src is not None:
+        if not used.all():
+            W, vsel, bc = W.compress(used, axis=0), vsel[used], (np.cumsum(used) - 1)[bc]
             used_src = [u[used] for u in used_src]
     inh = (br, bc)
     if assume_visible:
