@@ -469,6 +469,21 @@ def _near_edges(tt, tj0, tj1, xl, xh, up, ex0, ex1, ey0, e_s: int, m: float):
     return esel, per[np.repeat(np.arange(len(nears)), np.diff(tt))]
 
 
+def _source_bounds(src: np.ndarray) -> np.ndarray:
+    """The row ranges of the sources that have rows, from a non-decreasing numbering of the
+    rows by source: 0, where each such source but the first starts, and the row count (a
+    bisection per source number, where a difference of all rows cost a pass over them).
+
+    >>> _source_bounds(np.array([0, 0, 2, 2, 2, 5])).tolist()
+    [0, 2, 5, 6]
+    """
+    n = len(src)
+    if n == 0:
+        return np.array([0, 0])
+    starts = np.searchsorted(src, np.arange(int(src[0]) + 1, int(src[-1]) + 1))
+    return np.concatenate([[0], np.unique(starts), [n]])
+
+
 def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
                t_u0: np.ndarray | None, t_u1: np.ndarray | None, *,
                assume_visible: bool = False,
@@ -510,10 +525,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     n = len(t_edge)
     x_lo, x_hi = per_row(x_lo, n), per_row(x_hi, n)
     # Row ranges of the sources (one range when src is None).
-    if src is None:
-        bounds = np.array([0, n])
-    else:
-        bounds = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
+    bounds = np.array([0, n]) if src is None else _source_bounds(src)
     o, t, nrm, vsel, W, bands, edges_up = _edge_frame(env, e_s)
     P0, P1 = _piece_ends(env, t_edge, t_u0, t_u1) if ends is None else ends
     if _native.AVAILABLE:

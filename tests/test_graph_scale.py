@@ -593,6 +593,20 @@ def test_sources_of_one_edge_batched_equal_one_call_each(batch_rows):
     _same_passes(got, want)
 
 
+def test_source_bounds_are_where_the_numbering_changes():
+    # Numberings with sources that have no rows (numbers skipped), at the start too.
+    rng = np.random.default_rng(3)
+    gaps = 0
+    for _ in range(2000):
+        n = int(rng.integers(0, 30))
+        src = np.sort(rng.integers(0, rng.integers(1, 8), n)) + rng.integers(0, 3)
+        want = np.concatenate([[0], np.flatnonzero(np.diff(src)) + 1, [n]])
+        got = saf._source_bounds(src)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        gaps += n > 0 and len(np.unique(src)) < int(src[-1]) + 1
+    assert gaps > 100
+
+
 def test_assembled_safe_rows_equal_a_walk_over_the_arcs():
     """The safe-arc rows the assembly gathers for arc_table equal, row for row and bit for
     bit, the rows found by walking every arc's intervals (graphs with several intervals on
