@@ -240,15 +240,15 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
             b += 1
         srcs = list(range(j, b))
         rows = np.concatenate([x for P, rest in zip(Ps, rests, strict=True) for x in (P, rest)])
-        known = np.concatenate([x for P, rest in zip(Ps, rests, strict=True)
-                                for x in (np.ones(len(P), dtype=bool),
-                                          np.zeros(len(rest), dtype=bool))])
-        kc = np.concatenate([x for Pc, rest in zip(Pcs, rests, strict=True)
-                             for x in (Pc, np.zeros(len(rest), dtype=bool))])
-        lens = np.array([len(P) + len(rest) for P, rest in zip(Ps, rests, strict=True)])
+        # Per source its known rows (P), then its rest: runs of True and False.
+        runs = np.array([(len(P), len(rest)) for P, rest in zip(Ps, rests, strict=True)])
+        known = np.repeat(np.tile([True, False], len(Ps)), runs.ravel())
+        kc = np.zeros(rows_n, dtype=bool)
+        kc[known] = np.concatenate(Pcs)
+        lens = runs.sum(axis=1)
         sid = np.repeat(np.arange(len(srcs)), lens)
         clr: list = []
-        x0, x1 = u0[srcs][sid], u1[srcs][sid]
+        x0, x1 = np.repeat(u0[srcs], lens), np.repeat(u1[srcs], lens)
         # The targets' pieces only where the clearance asks (their ends are given).
         live = _live(env, u0[rows], u1[rows], (x0, x1)) if env.clearance > 0 else None
         T, (ct, clo, chi) = _arcs_from(env, int(e[j]), x0, x1, e[rows], None, None,
