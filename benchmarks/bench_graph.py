@@ -27,7 +27,12 @@ each case (partition and graph, one worker, one fresh process per case) with the
 package found under PATH (e.g. a checkout of the main branch): the same run's before/after.
 
 Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-segments 2000]
-[--before /work/main] [--numpy] [--no-memory] [--no-warehouse] [--no-coarse-build] [--only TEXT]``
+[--before /work/main] [--pairs N] [--numpy] [--no-memory] [--no-warehouse] [--no-coarse-build]
+[--only TEXT]``
+
+``--pairs N`` (with ``--before``) also times each target case N times with each synth, in
+fresh processes, alternately: on machines whose speed drifts within minutes, the mean of such
+pairs says more than one before and one after timed minutes apart.
 
 ``--numpy`` also times each target case with the compiled loops off (``SYNTH_NATIVE=0``). The
 first lines print whether the loops are on, the first-touch cost of fresh memory after a
@@ -329,6 +334,10 @@ def main() -> None:
                     help="run only the cases whose name contains this text (default: all)")
     ap.add_argument("--before", default=None,
                     help="a directory holding another synth package to time beside this one")
+    ap.add_argument("--pairs", type=int, default=0,
+                    help="with --before: also time the target cases this many times each in "
+                         "fresh processes, the other synth and this one alternately (a before "
+                         "and an after a minute apart, where a machine's speed drifts)")
     ap.add_argument("--numpy", action="store_true",
                     help="also time the target cases with SYNTH_NATIVE=0 (numpy code instead "
                          "of the compiled loops; same answers)")
@@ -367,6 +376,14 @@ def main() -> None:
         b, b_refused = (before(args.before, spec) if name in TARGETS or name.startswith("bigpoly")
                         else (None, False))
         bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
+        if args.pairs and args.before and (name in TARGETS or name.startswith("bigpoly")):
+            pairs = [(before(args.before, spec)[0], before(REPO, spec)[0])
+                     for _ in range(args.pairs)]
+            bs, ts = (np.array(z) for z in zip(*pairs, strict=True))
+            print(f"# {name}: {args.pairs} alternating fresh processes, before / this code: "
+                  + ", ".join(f"{x:.2f} / {y:.2f}" for x, y in pairs)
+                  + f" s; means {bs.mean():.2f} / {ts.mean():.2f} s ({ts.mean() / bs.mean():.2f}x)",
+                  flush=True)
         if args.numpy and (name in TARGETS or name.startswith("bigpoly")):
             t_np, _ = before(REPO, spec, native=False)
             t_c, _ = before(REPO, spec)
