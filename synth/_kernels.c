@@ -1279,6 +1279,28 @@ i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double 
     return n;
 }
 
+/* The counting sorts' first steps, for n keys in [0, nb) (int32 when narrow, else int64):
+ * at (nb + 1) each key's start in the sorted order, and in *cur a copy of them (nb), the
+ * cursor each key's places are filled with (the caller frees it). Returns 0, -1 for a key out
+ * of range (nothing written then but at), -2 when out of memory. */
+static int count_starts(i64 n, const void *keys, int narrow, i64 nb, i64 *at, i64 **cur)
+{
+    memset(at, 0, (size_t)(nb + 1) * sizeof(i64));
+    for (i64 t = 0; t < n; t++) {
+        i64 k = narrow ? ((const int32_t *)keys)[t] : ((const i64 *)keys)[t];
+        if (k < 0 || k >= nb)
+            return -1;
+        at[k + 1]++;
+    }
+    for (i64 q = 0; q < nb; q++)
+        at[q + 1] += at[q];
+    *cur = malloc((size_t)(nb > 0 ? nb : 1) * sizeof(i64));
+    if (!*cur)
+        return -2;
+    memcpy(*cur, at, (size_t)nb * sizeof(i64));
+    return 0;
+}
+
 /* synth.graph._LowerSources' slots: the transpose of the m x m CSR pattern (indptr,
  * indices) as columns, ptr (m + 1) and src (each slot's row; increasing in each column, as
  * the rows are walked in order), and slot, each CSR entry's place among them: a counting
@@ -1287,20 +1309,10 @@ i64 facing_upper(i64 m, const i64 *indptr, const int32_t *indices, const double 
 int lower_slots(i64 m, const i64 *indptr, const int32_t *indices, i64 *ptr, i64 *src,
                 i64 *slot)
 {
-    memset(ptr, 0, (size_t)(m + 1) * sizeof(i64));
-    i64 nnz = indptr[m];
-    for (i64 t = 0; t < nnz; t++) {
-        i64 c = indices[t];
-        if (c < 0 || c >= m)
-            return -1;
-        ptr[c + 1]++;
-    }
-    for (i64 q = 0; q < m; q++)
-        ptr[q + 1] += ptr[q];
-    i64 *cur = malloc((size_t)(m > 0 ? m : 1) * sizeof(i64));
-    if (!cur)
-        return -2;
-    memcpy(cur, ptr, (size_t)m * sizeof(i64));
+    i64 *cur;
+    int rc = count_starts(indptr[m], indices, 1, m, ptr, &cur);
+    if (rc)
+        return rc;
     for (i64 r = 0; r < m; r++)
         for (i64 t = indptr[r]; t < indptr[r + 1]; t++) {
             i64 pos = cur[indices[t]]++;
@@ -1632,19 +1644,10 @@ i64 clip_block(i64 n, const i64 *u, const i64 *v, const double *lo, const double
  * but at); -2 when out of memory. */
 int counting_order(i64 n, const i64 *key, i64 nb, void *order_out, int wide, i64 *at)
 {
-    memset(at, 0, (size_t)(nb + 1) * sizeof(i64));
-    for (i64 t = 0; t < n; t++) {
-        i64 k = key[t];
-        if (k < 0 || k >= nb)
-            return -1;
-        at[k + 1]++;
-    }
-    for (i64 q = 0; q < nb; q++)
-        at[q + 1] += at[q];
-    i64 *cur = malloc((size_t)(nb > 0 ? nb : 1) * sizeof(i64));
-    if (!cur)
-        return -2;
-    memcpy(cur, at, (size_t)nb * sizeof(i64));
+    i64 *cur;
+    int rc = count_starts(n, key, 0, nb, at, &cur);
+    if (rc)
+        return rc;
     if (wide) {
         i64 *order = order_out;
         for (i64 t = 0; t < n; t++)
