@@ -1026,21 +1026,20 @@ static int relevant_one(i64 r, i64 e, i64 ne, const double *A, const double *B, 
 
 /* synth.visibility._relevant_edges' mask of kept edges: keep (k, ne), or, when keep is NULL,
  * its rows' kept edges as CSR (ptr, k + 1; ids, in edge order: np.nonzero's order) when they
- * number at most cap. ``convex`` is per row (NULL: each row's from convex_row, as
- * synth.visibility._relevant_mask's _convex). Returns how many are kept (CSR: more than cap
- * means nothing written past cap; call again with that capacity). */
+ * number at most cap. Each row's convexity is convex_row's (_convex's expressions). Returns
+ * how many are kept (CSR: more than cap means nothing written past cap; call again with that
+ * capacity). */
 i64 relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
                    const double *x_lo, const double *x_hi, const double *j0, const double *j1,
-                   const uint8_t *convex, double tol, const uint8_t *allowed, uint8_t *keep,
-                   i64 cap, i64 *ptr, i64 *ids)
+                   double tol, const uint8_t *allowed, uint8_t *keep, i64 cap, i64 *ptr,
+                   i64 *ids)
 {
     i64 n = 0;
     if (!keep)
         ptr[0] = 0;
     for (i64 r = 0; r < k; r++) {
-        int cv = convex ? convex[r]
-                        : convex_row(x_lo[r], x_hi[r], j0[2 * r], j0[2 * r + 1], j1[2 * r],
-                                     j1[2 * r + 1]);
+        int cv = convex_row(x_lo[r], x_hi[r], j0[2 * r], j0[2 * r + 1], j1[2 * r],
+                            j1[2 * r + 1]);
         for (i64 e = 0; e < ne; e++) {
             int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, cv, tol, allowed);
             if (keep) {

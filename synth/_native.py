@@ -103,7 +103,7 @@ if _LIB is not None:
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
     _LIB.relevant_edges.restype = _I
-    _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 8 + [_D, _P, _P, _I, _P, _P]
+    _LIB.relevant_edges.argtypes = [_I, _I] + [_P] * 7 + [_D, _P, _P, _I, _P, _P]
     _LIB.facing_upper.restype = _I
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
     _LIB.candidates.restype = _I
@@ -331,29 +331,27 @@ def sightline(px, qx, qy, L, ux, uy, A, B, own, allowed, M: float, band: float, 
     return sure
 
 
-def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, tol: float, allowed,
-                   csr: bool = False):
-    """:func:`synth.visibility._relevant_edges`' (k, e) mask of the edges kept per target,
-    given its per-target convexity (None: :func:`synth.visibility._convex`'s at height 0,
-    computed in the loop); with ``csr``, each row's kept edges instead (ptr, ids: what
-    ``np.nonzero`` of the mask gives, without the mask)."""
+def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol: float, allowed, csr: bool = False):
+    """:func:`synth.visibility._relevant_edges`' (k, e) mask of the edges kept per target
+    (each row's convexity :func:`synth.visibility._convex`'s at height 0, computed in the
+    loop); with ``csr``, each row's kept edges instead (ptr, ids: what ``np.nonzero`` of the
+    mask gives, without the mask)."""
     k, ne = len(j0), len(A)
     if k == 0 or ne == 0:
         return ((np.zeros(k + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)) if csr
                 else np.zeros((k, ne), dtype=bool))
     A, B, own = _f(A), _f(B), _i(own)
     v = [_f(x) for x in (x_lo, x_hi, j0, j1)]
-    cv = None if convex is None else np.ascontiguousarray(convex, dtype=bool)
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
     if not csr:
         keep = np.empty((k, ne), dtype=bool)
-        _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, cv, tol, al, keep, 0, None, None))
+        _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, tol, al, keep, 0, None, None))
         return keep
     ptr = np.empty(k + 1, dtype=np.int64)
     cap = 16 * k + 1024                     # a few edges a row; retried when there are more
     while True:
         ids = np.empty(cap, dtype=np.int64)
-        n = _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, cv, tol, al, None, cap, ptr,
+        n = _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, tol, al, None, cap, ptr,
                                            ids))
         if n <= cap:
             return ptr, ids[:n]

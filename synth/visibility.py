@@ -1173,8 +1173,7 @@ def _relevant_mask(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed, csr: bool = Fa
     """:func:`_relevant_edges`' (k, e) mask of kept edges, by the compiled loop; with ``csr``
     each row's kept edges instead (ptr, ids: the mask's nonzeros, without the mask). The
     loop computes each row's convexity (:func:`_convex`'s expressions at height 0)."""
-    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, None, tol, allowed,
-                                  csr=csr)
+    return _native.relevant_edges(A, B, jedge, x_lo, x_hi, j0, j1, tol, allowed, csr=csr)
 
 
 def _convex(zx0, zx1, zy, j0, j1):

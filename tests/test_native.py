@@ -331,18 +331,14 @@ def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap
     assert ok.any() and (ok.sum(axis=1) < n_edges).all()   # some kept, some dropped per row
     # The rows' kept edges as CSR (the sampled test's form) are the mask's nonzeros, also
     # when they outnumber the first guess at their count (a retry).
-    convex = vis._convex(x_lo, x_hi, np.zeros(k), j0, j1)[:, 0]
     for al in (None, allowed):
-        mask = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, 1e-9, al)
+        mask = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, 1e-9, al)
         r, c = np.nonzero(mask)
-        ptr, ids = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, convex, 1e-9, al,
-                                          csr=True)
+        ptr, ids = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, 1e-9, al, csr=True)
         assert np.array_equal(ids, c)
         assert np.array_equal(ptr, np.concatenate([[0], np.cumsum(mask.sum(axis=1))]))
-        # Without a convexity the loop computes _convex's (the sampled test's call).
-        assert np.array_equal(mask, _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, None,
-                                                           1e-9, al))
-    assert 0 < convex.sum() < k                         # both kinds of rows
+    # Both kinds of rows (the loop computes each row's convexity; numpy's _convex above).
+    assert 0 < vis._convex(x_lo, x_hi, np.zeros(k), j0, j1).sum() < k
 
 
 @needs_native
@@ -353,9 +349,9 @@ def test_relevant_edges_as_csr_past_the_first_capacity():
     A = np.column_stack([rng.uniform(0.5, 3.5, 2000), rng.uniform(1.0, 4.0, 2000)])
     B = A + [0.01, 0.0]
     one = (np.array([0.0]), np.array([4.0]), np.array([[4.0, 5.0]]), np.array([[0.0, 5.0]]))
-    own, convex = np.array([-1]), np.array([True])
-    mask = _native.relevant_edges(A, B, own, *one, convex, 1e-9, None)
-    ptr, ids = _native.relevant_edges(A, B, own, *one, convex, 1e-9, None, csr=True)
+    own = np.array([-1])
+    mask = _native.relevant_edges(A, B, own, *one, 1e-9, None)
+    ptr, ids = _native.relevant_edges(A, B, own, *one, 1e-9, None, csr=True)
     assert mask.sum() == 2000 and np.array_equal(ptr, [0, 2000])
     assert np.array_equal(ids, np.arange(2000))
 
