@@ -1324,14 +1324,6 @@ int lower_slots(i64 m, const i64 *indptr, const int32_t *indices, i64 *ptr, i64 
 
 /* ------------------------------------------------------------------ beam blockers ------- */
 
-/* One box class of synth.transition._box_pairs' kind: boxes sorted by their low x end, of
- * width at most w; those meeting [x0, x1] have their low end in [x0 - w (widened), x1]. */
-static i64 class_start(const double *keys, i64 n, double x0, double w)
-{
-    double lo = w == 0 ? x0 : x0 - w * (1 + 1e-6) - 1e-9 * fabs(x0) - 1e-300;
-    return lower_bound(keys, n, lo);
-}
-
 /* synth.transition._vertex_fails for vertex (px, py) of the map and one beam row. */
 static int vertex_fails(double px, double py, const double *o, const double *t,
                         const double *nr, const double *q, const double *thr, const double *j0,
@@ -1419,28 +1411,50 @@ void beam_boxes(i64 L, const double *geo, double tol, double min_side, double mi
     }
 }
 
+/* A grid cell's index on one axis: floor((x - x0) * inv), clamped to [0, n - 1] (NaN: 0);
+ * synth.transition._beam_grid files every vertex and edge box by the same expression, which
+ * is monotone in x, so the cells of [a, b] hold every point with a <= x <= b. */
+static i64 grid_cell(double x, double x0, double inv, i64 n)
+{
+    double f = floor((x - x0) * inv);
+    if (!(f >= 0))
+        return 0;
+    return f > (double)(n - 1) ? n - 1 : (i64)f;
+}
+
 /* synth.transition._blockers_pass on its rows: ok[r] = 0 where a vertex of the map lies in
  * row r's beam quadrilateral or an edge crosses one of its two sides (that side's corner not
  * degenerate; the row's own source and target edges excepted), among the vertices and
  * edges whose boxes meet the row's box. The same pairs and the same expressions, so the
  * same answers; a row stops at its first failing pair, which becomes its witness (tried
- * first when it comes in as one: any failing pair decides a row).
+ * first when it comes in as one: any failing pair decides a row, so the order in which the
+ * pairs are tried changes no answer).
  *
  * Row r: box[4 r ..] = x0 x1 y0 y1 (world), geo[18 r ..] = the quadrilateral a b h_r h_l
  * (frame), j0, tj, the frame's origin, tangent and normal; ij[2 r ..] = source and target
- * edge; deg[2 r ..] = degenerate right and left corners. Vertices by x: vx_sorted, vorder.
- * Edges: ncls classes, class c's edges eorder[cptr[c] : cptr[c + 1]] sorted by low x
- * (ekeys), of width at most cw[c]; ebox[4 e ..] = x0 x1 y0 y1. S, E: the edges' ends. */
-void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
-                   const uint8_t *deg, i64 nv, const double *V, const double *vx_sorted,
-                   const i64 *vorder, i64 ncls, const i64 *cptr, const i64 *eorder,
-                   const double *ekeys, const double *cw, const double *ebox, const double *S,
-                   const double *E, double tol, i64 *witness, uint8_t *ok)
+ * edge; deg[2 r ..] = degenerate right and left corners. The map's vertices V and edges
+ * (ends S, E, boxes ebox[4 e ..] = x0 x1 y0 y1) are found through a uniform grid (gx by gy
+ * cells from (g[0], g[1]), inverse cell sizes g[2], g[3]: synth.transition._beam_grid):
+ * each cell's vertices (vptr, vids) and the edges whose boxes meet it (eptr, eids), less
+ * the edges whose boxes span many cells, which every row tries (big). A row visits only
+ * the cells of its box: a beam's box is a small part of the map, which the x range the
+ * pairs were first found by was not (a fifth of the vertices a row, of which a fifth lie
+ * in the box, on the warehouse). Returns 0, or -1 when out of memory. */
+int beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
+                  const uint8_t *deg, i64 nv, const double *V, i64 ne, const double *S,
+                  const double *E, const double *ebox, i64 gx, i64 gy, const double *g,
+                  const i64 *vptr, const i64 *vids, const i64 *eptr, const i64 *eids,
+                  i64 nbig, const i64 *big, double tol, i64 *witness, uint8_t *ok)
 {
+    i64 *stamp = calloc((size_t)(ne > 0 ? ne : 1), sizeof(i64));
+    if (!stamp)
+        return -1;
+    double vmax = 0.0;   /* the map's largest coordinate: a bound on every edge end's */
+    for (i64 v = 0; v < 2 * nv; v++)
+        vmax = dmax(vmax, fabs(V[v]));
     for (i64 r = 0; r < k; r++) {
-        const double *b = box + 4 * r, *g = geo + 18 * r;
-        const double *q = g, *j0 = g + 8, *tj = g + 10, *o = g + 12, *t = g + 14,
-                     *nr = g + 16;
+        const double *b = box + 4 * r, *q = geo + 18 * r;
+        const double *j0 = q + 8, *tj = q + 10, *o = q + 12, *t = q + 14, *nr = q + 16;
         double x0 = b[0], x1 = b[1], y0 = b[2], y1 = b[3];
         i64 si = ij[2 * r], sj = ij[2 * r + 1];
         int dr = deg[2 * r], dl = deg[2 * r + 1];
@@ -1476,32 +1490,22 @@ void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                 continue;
             }
         }
-        /* Vertices in the box (an exact range of x, then y). */
-        for (i64 p = lower_bound(vx_sorted, nv, x0); p < nv && vx_sorted[p] <= x1; p++) {
-            i64 v = vorder[p];
-            double px = V[2 * v], py = V[2 * v + 1];
-            if (py >= y0 && py <= y1 && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
-                ok[r] = 0;
-                witness[r] = v;
-                break;
-            }
-        }
-        if (!ok[r] || (dr && dl))
+        /* A box with a NaN meets nothing (every comparison with it is false). */
+        if (!(x0 <= x1 && y0 <= y1))
             continue;
-        for (i64 c0 = 0; c0 < ncls && ok[r]; c0++) {
-            i64 a = cptr[c0], n = cptr[c0 + 1] - a;
-            for (i64 p = class_start(ekeys + a, n, x0, cw[c0]); p < n && ekeys[a + p] <= x1;
-                 p++) {
-                i64 c = eorder[a + p];
-                const double *eb = ebox + 4 * c;
-                if (!(eb[1] >= x0 && eb[3] >= y0 && eb[2] <= y1) || c == si || c == sj)
-                    continue;
-                for (int s = 0; s < 2; s++) {
-                    if (!sdeg[s] && edge_crosses(S[2 * c], S[2 * c + 1], E[2 * c],
-                                                 E[2 * c + 1], o, t, nr, sp[s], sq[s],
-                                                 slen[s], tol)) {
+        i64 cx0 = grid_cell(x0, g[0], g[2], gx), cx1 = grid_cell(x1, g[0], g[2], gx);
+        i64 cy0 = grid_cell(y0, g[1], g[3], gy), cy1 = grid_cell(y1, g[1], g[3], gy);
+        /* Vertices in the box (each in one cell). */
+        for (i64 cy = cy0; cy <= cy1 && ok[r]; cy++) {
+            for (i64 cx = cx0; cx <= cx1; cx++) {
+                i64 cell = cy * gx + cx, p;
+                for (p = vptr[cell]; p < vptr[cell + 1]; p++) {
+                    i64 v = vids[p];
+                    double px = V[2 * v], py = V[2 * v + 1];
+                    if (px >= x0 && px <= x1 && py >= y0 && py <= y1
+                        && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
                         ok[r] = 0;
-                        witness[r] = nv + 2 * c + s;
+                        witness[r] = v;
                         break;
                     }
                 }
@@ -1509,7 +1513,65 @@ void beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                     break;
             }
         }
+        if (!ok[r] || (dr && dl))
+            continue;
+        /* Each side in the world: a foot, a direction and the margin beyond which an edge
+         * end's cross product with it keeps its sign in edge_crosses' frame (its rounding
+         * is a few ulps of these coordinates; the margin is 1e-9 of them). */
+        double wp[2][2], wd[2][2], wm[2];
+        for (int s = 0; s < 2; s++) {
+            const double *u = sp[s], *v = sq[s];
+            wp[s][0] = o[0] + u[0] * t[0] + u[1] * nr[0];
+            wp[s][1] = o[1] + u[0] * t[1] + u[1] * nr[1];
+            double dx = v[0] - u[0], dy = v[1] - u[1];
+            wd[s][0] = dx * t[0] + dy * nr[0];
+            wd[s][1] = dx * t[1] + dy * nr[1];
+            double sc = fabs(wp[s][0]) + fabs(wp[s][1]) + fabs(o[0]) + fabs(o[1]) + fabs(u[0])
+                        + fabs(u[1]) + fabs(v[0]) + fabs(v[1]) + vmax;
+            wm[s] = 1e-9 * sc * (fabs(wd[s][0]) + fabs(wd[s][1]));
+        }
+        /* Edges whose boxes meet the row's (an edge in several cells is tried once). */
+        i64 mark = r + 1;
+        for (i64 cy = cy0; cy <= cy1 + 1 && ok[r]; cy++) {
+            /* the last pass (cy1 + 1) is the big edges */
+            i64 cxa = cy <= cy1 ? cx0 : 0, cxb = cy <= cy1 ? cx1 : 0;
+            for (i64 cx = cxa; cx <= cxb && ok[r]; cx++) {
+                const i64 *ids = cy <= cy1 ? eids + eptr[cy * gx + cx] : big;
+                i64 n = cy <= cy1 ? eptr[cy * gx + cx + 1] - eptr[cy * gx + cx] : nbig;
+                for (i64 p = 0; p < n; p++) {
+                    i64 c = ids[p];
+                    if (stamp[c] == mark)
+                        continue;
+                    stamp[c] = mark;
+                    const double *eb = ebox + 4 * c;
+                    if (!(eb[1] >= x0 && eb[0] <= x1 && eb[3] >= y0 && eb[2] <= y1) || c == si
+                        || c == sj)
+                        continue;
+                    double ax = S[2 * c], ay = S[2 * c + 1], bx = E[2 * c], by = E[2 * c + 1];
+                    for (int s = 0; s < 2; s++) {
+                        if (sdeg[s])
+                            continue;
+                        /* Both ends well on one side of the side's line (in the world):
+                         * the frame's d1 and d2 have that sign too. */
+                        double ca = wd[s][0] * (ay - wp[s][1]) - wd[s][1] * (ax - wp[s][0]);
+                        double cb = wd[s][0] * (by - wp[s][1]) - wd[s][1] * (bx - wp[s][0]);
+                        if ((ca > wm[s] && cb > wm[s]) || (ca < -wm[s] && cb < -wm[s]))
+                            continue;
+                        if (edge_crosses(ax, ay, bx, by, o, t, nr, sp[s], sq[s], slen[s],
+                                         tol)) {
+                            ok[r] = 0;
+                            witness[r] = nv + 2 * c + s;
+                            break;
+                        }
+                    }
+                    if (!ok[r])
+                        break;
+                }
+            }
+        }
     }
+    free(stamp);
+    return 0;
 }
 
 /* ------------------------------------------------------------------ beam corners -------- */

@@ -108,9 +108,9 @@ if _LIB is not None:
     _LIB.facing_upper.argtypes = [_I] + [_P] * 12
     _LIB.candidates.restype = _I
     _LIB.candidates.argtypes = [_I, _P, _P, _P, _P, _D, _I] + [_P] * 9
-    _LIB.beam_blockers.restype = None
-    _LIB.beam_blockers.argtypes = ([_I] + [_P] * 4 + [_I] + [_P] * 3 + [_I] + [_P] * 7
-                                   + [_D, _P, _P])
+    _LIB.beam_blockers.restype = ctypes.c_int
+    _LIB.beam_blockers.argtypes = ([_I] + [_P] * 4 + [_I, _P, _I] + [_P] * 3 + [_I, _I]
+                                   + [_P] * 5 + [_I, _P, _D, _P, _P])
     _LIB.sample_points.restype = _I
     _LIB.sample_points.argtypes = [_I, _I] + [_P] * 7 + [_D] + [_P] * 3
     _LIB.sample_clip.restype = _I
@@ -421,7 +421,7 @@ def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.nd
     """:func:`synth.transition._blockers_pass`' answers on its live rows (bool), given each
     row's box (x0 x1 y0 y1), geometry (the quadrilateral, j0, tj, the frame's origin,
     tangent and normal: 18 numbers), source and target edges and degenerate corners, and
-    the map's sorted vertices and edge classes (:func:`synth.transition._edge_classes`).
+    the map's vertices and edges with their grid (:func:`synth.transition._blocker_tables`).
     ``witness`` (int64, contiguous) is read and updated in place."""
     k = len(box)
     ok = np.ones(k, dtype=bool)
@@ -429,12 +429,16 @@ def beam_blockers(box, geo, ij, deg, tables: dict, tol: float, witness) -> np.nd
         return ok
     box, geo, ij = _f(box), _f(geo), _i(ij)
     deg = np.ascontiguousarray(deg, dtype=bool)
-    V, vx, S, E, ebox, ekeys, cw = (_f(tables[n]) for n in ("V", "vx", "S", "E", "ebox",
-                                                            "ekeys", "cw"))
-    vorder, cptr, eorder = (_i(tables[n]) for n in ("vorder", "cptr", "eorder"))
+    V, S, E, ebox, g = (_f(tables[n]) for n in ("V", "S", "E", "ebox", "grid"))
+    vptr, vids, eptr, eids, big = (_i(tables[n]) for n in ("vptr", "vids", "eptr", "eids",
+                                                           "big"))
+    gx, gy = tables["shape"]
     assert witness.dtype == np.int64 and witness.flags.c_contiguous
-    _LIB.beam_blockers(*_pointers(k, box, geo, ij, deg, len(V), V, vx, vorder, len(cw), cptr,
-                                  eorder, ekeys, cw, ebox, S, E, tol, witness, ok))
+    rc = _LIB.beam_blockers(*_pointers(k, box, geo, ij, deg, len(V), V, len(S), S, E, ebox,
+                                       int(gx), int(gy), g, vptr, vids, eptr, eids, len(big),
+                                       big, tol, witness, ok))
+    if rc != 0:
+        raise MemoryError("synth._kernels.beam_blockers: out of memory")
     return ok
 
 

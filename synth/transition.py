@@ -375,7 +375,7 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
         box = _native.beam_boxes(geo, tol, _MIN_SIDE_TOLS, _MIN_HALF_SINE)
         ok[live] = _native.beam_blockers(
             box, geo, np.column_stack([i[live], j[live]]),
-            np.column_stack([deg_r[live], deg_l[live]]), _edge_classes(env), tol, w)
+            np.column_stack([deg_r[live], deg_l[live]]), _blocker_tables(env), tol, w)
         witness[live] = w
         return ok
     x0, x1, y0, y1 = (v[:, 0] for v in _beam_boxes(f, quad, live, tol))
@@ -428,30 +428,76 @@ def _blockers_pass(env, f, i, j, quad, j0, tj, deg_r, deg_l, live, tol,
     return ok
 
 
-#: :func:`_edge_classes`' last answer, (environment, classes), read and replaced whole.
-_LAST_CLASSES: list = [None]
+#: :func:`_blocker_tables`' last answer, (environment, tables), read and replaced whole.
+_LAST_TABLES: list = [None]
 
 
-def _edge_classes(env) -> dict:
-    """The environment's vertices sorted by x and its edges' boxes in :func:`_box_pairs`'
-    width classes on x, as :func:`synth._native.beam_blockers` reads them (kept for the
+def _blocker_tables(env) -> dict:
+    """The environment's vertices and edge boxes filed in a uniform grid
+    (:func:`_beam_grid`), as :func:`synth._native.beam_blockers` reads them (kept for the
     last environment asked: certification calls the pass batch by batch)."""
-    last = _LAST_CLASSES[0]
+    last = _LAST_TABLES[0]
     if last is not None and last[0] is env:
         return last[1]
     V, S, E = env.vertices, env.edge_start, env.edge_end
-    vorder = np.argsort(V[:, 0], kind="stable")
-    ex0, ex1 = np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0])
-    ey0, ey1 = np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])
-    classes = _width_classes(ex0, ex1)
-    eorder = np.concatenate([o for _W, o in classes])
-    tables = {"V": V, "vorder": vorder, "vx": V[vorder, 0], "S": S, "E": E,
-              "ebox": np.column_stack([ex0, ex1, ey0, ey1]),
-              "cptr": np.concatenate([[0], np.cumsum([len(o) for _W, o in classes])]),
-              "eorder": eorder, "ekeys": ex0[eorder],
-              "cw": np.array([W for W, _o in classes], dtype=float)}
-    _LAST_CLASSES[0] = (env, tables)
+    ebox = np.column_stack([np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0]),
+                            np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])])
+    tables = {"V": V, "S": S, "E": E, "ebox": ebox, **_beam_grid(V, ebox)}
+    _LAST_TABLES[0] = (env, tables)
     return tables
+
+
+#: :func:`_beam_grid`'s cells: about this many vertices a cell.
+_GRID_VERTICES = 2
+#: An edge whose box spans more than this many cells is filed once, in a list every beam
+#: row tries, not in each cell (a long diagonal wall would fill the grid).
+_GRID_BIG_CELLS = 64
+
+
+def _beam_grid(V: np.ndarray, ebox: np.ndarray) -> dict:
+    """A uniform grid over the vertices' box for the compiled blocker pass: the grid's
+    origin and inverse cell sizes (``grid``: x0, y0, 1/w, 1/h) and ``shape`` (gx, gy); each
+    cell's vertices (``vptr``, ``vids``, cell ``cy * gx + cx``) and the edges whose boxes
+    meet it (``eptr``, ``eids``), less those spanning over ``_GRID_BIG_CELLS`` cells
+    (``big``). A point's cell on each axis is floor((x - x0) / w) clamped to the grid, the
+    expression the compiled pass finds a box's cells by (monotone in x: the cells of a box
+    hold every vertex and edge box that meets it).
+
+    >>> g = _beam_grid(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]),
+    ...                np.array([[0.0, 4.0, 0.0, 0.0]]))
+    >>> g["shape"], int(g["vptr"][-1]), int(g["eptr"][-1]) + len(g["big"])
+    ((2, 2), 4, 2)
+    """
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    span = np.maximum(hi - lo, 1e-300)
+    n_cells = max(1, len(V) // _GRID_VERTICES)
+    side = float(np.sqrt(span[0] * span[1] / n_cells)) if (hi - lo).min() > 0 else \
+        float(span.max() / n_cells)
+    shape = tuple(int(min(1024, max(1, np.ceil(s / side)))) for s in span)
+    inv = np.array(shape, dtype=float) / span
+    grid = np.array([lo[0], lo[1], inv[0], inv[1]])
+
+    def cell(x, axis):
+        f = np.floor((x - lo[axis]) * inv[axis])
+        return np.clip(f, 0, shape[axis] - 1).astype(np.int64)
+
+    gx, gy = shape
+    vc = cell(V[:, 1], 1) * gx + cell(V[:, 0], 0)
+    vids = np.argsort(vc, kind="stable")
+    vptr = np.concatenate([[0], np.cumsum(np.bincount(vc, minlength=gx * gy))])
+    cx0, cx1 = cell(ebox[:, 0], 0), cell(ebox[:, 1], 0)
+    cy0, cy1 = cell(ebox[:, 2], 1), cell(ebox[:, 3], 1)
+    nx, ny = cx1 - cx0 + 1, cy1 - cy0 + 1
+    is_big = nx * ny > _GRID_BIG_CELLS
+    small = np.flatnonzero(~is_big)
+    cnt = (nx * ny)[small]
+    e = np.repeat(small, cnt)
+    k = np.arange(len(e)) - np.repeat(np.cumsum(cnt) - cnt, cnt)   # place in its edge's cells
+    ec = (cy0[e] + k // nx[e]) * gx + cx0[e] + k % nx[e]
+    srt = np.argsort(ec, kind="stable")
+    eptr = np.concatenate([[0], np.cumsum(np.bincount(ec, minlength=gx * gy))])
+    return {"grid": grid, "shape": shape, "vptr": vptr, "vids": vids, "eptr": eptr,
+            "eids": e[srt], "big": np.flatnonzero(is_big)}
 
 
 def _vertex_fails(f, i, live, quad, j0, tj, rv, cv, V, tol, cache=None) -> np.ndarray:

@@ -460,6 +460,73 @@ def test_beam_blockers_match_the_numpy_pass(monkeypatch, name):
     assert (back[failed] >= 0).all() and (back_np[failed] >= 0).all()
 
 
+def test_beam_grid_cells_hold_every_box_they_meet():
+    """The blocker pass's grid (:func:`synth.transition._beam_grid`): for random boxes, the
+    vertices and edges filed in the cells the compiled pass visits (the same clamped floor
+    expression, here in numpy) include every vertex inside the box and every edge whose box
+    meets it, for coarse and fine grids and with long edges filed as big."""
+    from synth import transition as tr
+
+    env = _grid_of_pillars()
+    V = env.vertices
+    S, E = env.edge_start, env.edge_end
+    ebox = np.column_stack([np.minimum(S[:, 0], E[:, 0]), np.maximum(S[:, 0], E[:, 0]),
+                            np.minimum(S[:, 1], E[:, 1]), np.maximum(S[:, 1], E[:, 1])])
+    rng = np.random.default_rng(11)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    for per, big in ((0.3, 64), (2, 64), (50, 64), (0.5, 1)):
+        old = tr._GRID_VERTICES, tr._GRID_BIG_CELLS
+        tr._GRID_VERTICES, tr._GRID_BIG_CELLS = per, big
+        try:
+            g = tr._beam_grid(V, ebox)
+        finally:
+            tr._GRID_VERTICES, tr._GRID_BIG_CELLS = old
+        (x0g, y0g, ix, iy), (gx, gy) = g["grid"], g["shape"]
+        assert (np.diff(g["vptr"]) >= 0).all() and g["vptr"][-1] == len(V)
+        if big == 1:
+            assert len(g["big"]) > 0
+        for _ in range(300):
+            a = rng.uniform(lo - 1, hi + 1, size=(2, 2))
+            if rng.random() < 0.2:                       # boxes on vertices' coordinates
+                a[0] = V[rng.integers(len(V))]
+            bx0, bx1 = np.sort(a[:, 0])
+            by0, by1 = np.sort(a[:, 1])
+            cx = np.clip(np.floor((np.array([bx0, bx1]) - x0g) * ix), 0, gx - 1).astype(int)
+            cy = np.clip(np.floor((np.array([by0, by1]) - y0g) * iy), 0, gy - 1).astype(int)
+            cells = [y * gx + x for y in range(cy[0], cy[1] + 1)
+                     for x in range(cx[0], cx[1] + 1)]
+            vs = {int(v) for c in cells for v in g["vids"][g["vptr"][c]:g["vptr"][c + 1]]}
+            es = {int(e) for c in cells for e in g["eids"][g["eptr"][c]:g["eptr"][c + 1]]}
+            es |= set(g["big"].tolist())
+            inside = np.flatnonzero((V[:, 0] >= bx0) & (V[:, 0] <= bx1) & (V[:, 1] >= by0)
+                                    & (V[:, 1] <= by1))
+            meets = np.flatnonzero((ebox[:, 1] >= bx0) & (ebox[:, 0] <= bx1)
+                                   & (ebox[:, 3] >= by0) & (ebox[:, 2] <= by1))
+            assert set(inside.tolist()) <= vs and set(meets.tolist()) <= es
+
+
+@needs_native
+@pytest.mark.parametrize("per, big", [(0.3, 64), (50, 64), (0.5, 1)])
+def test_beam_blockers_answers_do_not_depend_on_the_grid(monkeypatch, per, big):
+    """The compiled blocker pass on grids from very fine to one cell, and with every edge
+    that spans two cells filed as big, gives the numpy pass's answers."""
+    from test_certify_batched import _random_beams, _random_witnesses
+
+    from synth import transition as tr
+
+    env = _grid_of_pillars()
+    rng = np.random.default_rng(5)
+    src, dst, lo, hi = _random_beams(env, rng, 20000)
+    wit = _random_witnesses(env, rng, dst)
+    monkeypatch.setattr(tr, "_GRID_VERTICES", per)
+    monkeypatch.setattr(tr, "_GRID_BIG_CELLS", big)
+    monkeypatch.setattr(tr, "_LAST_TABLES", [None])
+    (got, _b), (want, _w) = _both(monkeypatch, tr._beam_test, env, src, dst, lo, hi,
+                                  witness=wit)
+    assert np.array_equal(got, want)
+    assert want.sum() > 50 and (~want).sum() > 50
+
+
 @needs_native
 @pytest.mark.parametrize("objective", ["bottleneck", "sum"])
 def test_plan_layers_match_the_numpy_layers(monkeypatch, objective):
