@@ -73,6 +73,8 @@ static double cull_norm(double x, double y)
 }
 
 static double dmin(double a, double b) { return a < b ? a : b; }
+/* The same double, bit for bit (a -0.0 is not a 0.0). */
+static int same_bits(double a, double b) { return a == b && signbit(a) == signbit(b); }
 static double dmax(double a, double b) { return a > b ? a : b; }
 
 /* ------------------------------------------------------------- front rows ------------ */
@@ -301,64 +303,152 @@ static void sort_ids(i64 *v, i64 n)
     }
 }
 
+/* One target row's cull of blockers_boxed: its box (lo_x, hi_x, hi_y) and, where the hull is
+ * well conditioned, its wedge (cots c0, c1 from the source's ends); lj is the target's length. */
+typedef struct {
+    double lo_x, hi_x, hi_y, lj, c0, c1;
+    int wedge;
+} RowCull;
+
+static void row_cull(double xl, double xh, const double *j0, const double *j1, double m,
+                     double far, RowCull *rc)
+{
+    double a = j0[0], b = j0[1], c = j1[0], d = j1[1];
+    rc->lo_x = dmin(dmin(a, c), xl) - m;
+    rc->hi_x = dmax(dmax(a, c), xh) + m;
+    rc->hi_y = dmax(b, d) + m;
+    rc->lj = hypot(c - a, d - b);
+    /* The wedge where it is well conditioned: the distances beyond far, tested on squares
+     * with a relative margin far above their rounding, so it is used only where hypot > far
+     * holds too (skipping it keeps more pairs, each tested exactly). */
+    double f2 = far * far * (1 + 1e-9);
+#define FAR(x, y) ((x) * (x) + (y) * (y) > f2)
+    rc->wedge = (dmin(b, d) > far) && (rc->lj > far) && FAR(a - xh, b) && FAR(a - xl, b)
+                && FAR(c - xl, d) && FAR(c - xh, d);
+#undef FAR
+    rc->c0 = rc->c1 = 0.0;
+    if (rc->wedge) {
+        rc->c0 = dmin((a - xl) / b, (c - xl) / d);
+        rc->c1 = dmax((a - xh) / b, (c - xh) / d);
+    }
+}
+
+/* A row's x run in a band (y range ya, yb): its box, narrowed by its wedge. */
+static void band_run(const RowCull *rc, double xl, double xh, double ya, double yb, double m,
+                     double *lo, double *hi)
+{
+    *lo = rc->lo_x;
+    *hi = rc->hi_x;
+    if (rc->wedge) {
+        *lo = dmax(*lo, xl + dmin(rc->c0 * ya, rc->c0 * yb) - m);
+        *hi = dmin(*hi, xh + dmax(rc->c1 * ya, rc->c1 * yb) + m);
+    }
+}
+
+/* Rows of one blockers_boxed group at most. */
+#ifndef GROUP_ROWS
+#define GROUP_ROWS 8
+#endif
+
 /* synth.safety._blocker_pairs after its bands are made: per target row, the vertices of each
  * band inside the row's box and wedge (the band's x order, entered by its buckets), tested
  * exactly. The (row, vertex) pairs that block go to pr, pc in row-major order (rows
  * ascending, each row's vertices ascending), at most cap of them; returns how many there are
- * (more than cap: the caller retries with room for them all), -1 when out of memory. */
+ * (more than cap: the caller retries with room for them all), -1 when out of memory.
+ *
+ * Consecutive rows of one source (x_lo, x_hi the same bits) and one group key (``key``, the
+ * target's original edge; NULL: one key) share the band walk, GROUP_ROWS at most: per band
+ * the walk takes the union of the rows' runs (each row's own run lies inside it), and each
+ * row then reads the vertices collected with its own walk's tests (band reached, x in its
+ * run there, y under its box) before the exact test. So every row tests the vertices its
+ * own walk would, and the pairs are the same; pieces of one wall seen from one source have
+ * nearly the same hull, and one bucket entry per band where there were several was most of
+ * the cost. */
 i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
-                   const double *j1, double tol, double m, double far,
+                   const double *j1, const i64 *key, double tol, double m, double far,
                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
                    const i64 *order, const double *sx, const double *ya, const double *yb,
-                   i64 cap, i64 *pr, i64 *pc)
+                   i64 nw, i64 cap, i64 *pr, i64 *pc)
 {
     i64 n_out = 0;
     double *bk = malloc((size_t)(nb > 0 ? nb : 1) * (BUCKETS + 2) * sizeof(double));
-    if (!bk)
+    i64 *band_of = malloc((size_t)(nw > 0 ? nw : 1) * sizeof(i64));
+    i64 *cand = malloc((size_t)(nw > 0 ? nw : 1) * sizeof(i64));
+    /* Per band and group row, the row's run (lo, hi) there. */
+    double *runs = malloc((size_t)(nb > 0 ? nb : 1) * GROUP_ROWS * 2 * sizeof(double));
+    if (!bk || !band_of || !cand || !runs) {
+        free(bk);
+        free(band_of);
+        free(cand);
+        free(runs);
         return -1;
-    for (i64 q = 0; q < nb; q++)
+    }
+    for (i64 q = 0; q < nb; q++) {
         band_buckets(sx + band_ptr[q], band_ptr[q + 1] - band_ptr[q], bk + q * (BUCKETS + 2));
-    for (i64 r = 0; r < k; r++) {
-        double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
-        double xl = x_lo[r], xh = x_hi[r];
-        double lo_x = dmin(dmin(a, c), xl) - m;
-        double hi_x = dmax(dmax(a, c), xh) + m;
-        double hi_y = dmax(b, d) + m;
-        double lj = hypot(c - a, d - b);
-        /* The wedge where it is well conditioned: the distances beyond far, tested on
-         * squares with a relative margin far above their rounding, so it is used only where
-         * hypot > far holds too (skipping it keeps more pairs, each tested exactly). */
-        double f2 = far * far * (1 + 1e-9);
-#define FAR(x, y) ((x) * (x) + (y) * (y) > f2)
-        int wedge = (dmin(b, d) > far) && (lj > far) && FAR(a - xh, b) && FAR(a - xl, b)
-                    && FAR(c - xl, d) && FAR(c - xh, d);
-#undef FAR
-        double c0 = 0.0, c1 = 0.0;
-        if (wedge) {
-            c0 = dmin((a - xl) / b, (c - xl) / d);
-            c1 = dmax((a - xh) / b, (c - xh) / d);
+        for (i64 t = band_ptr[q]; t < band_ptr[q + 1]; t++)
+            band_of[order[t]] = q;
+    }
+    RowCull rcs[GROUP_ROWS];
+    for (i64 r0 = 0; r0 < k;) {
+        double xl = x_lo[r0], xh = x_hi[r0];
+        i64 r1 = r0 + 1;
+        while (r1 < k && r1 - r0 < GROUP_ROWS && same_bits(x_lo[r1], xl)
+               && same_bits(x_hi[r1], xh) && (!key || key[r1] == key[r0]))
+            r1++;
+        double g_hi_y = -INFINITY;
+        for (i64 r = r0; r < r1; r++) {
+            RowCull *rc = &rcs[r - r0];
+            row_cull(xl, xh, j0 + 2 * r, j1 + 2 * r, m, far, rc);
+            g_hi_y = dmax(g_hi_y, rc->hi_y);
         }
-        i64 row0 = n_out;
+        /* The group's walk: per band the union of its rows' runs there (the same values,
+         * so each row's run lies inside it), collecting every vertex any row's walk reaches. */
+        i64 nc = 0;
         for (i64 q = 0; q < nb; q++) {
-            double y_a = ya[q], y_b = yb[q];
-            if (!(hi_y >= y_a))
+            if (!(g_hi_y >= ya[q]))
                 break;  /* the bands are by height: the rest start higher still */
-            double lo = lo_x, hi = hi_x;
-            if (wedge) {
-                lo = dmax(lo, xl + dmin(c0 * y_a, c0 * y_b) - m);
-                hi = dmin(hi, xh + dmax(c1 * y_a, c1 * y_b) + m);
+            double lo = INFINITY, hi = -INFINITY;
+            for (i64 r = r0; r < r1; r++) {
+                const RowCull *rc = &rcs[r - r0];
+                /* Each row's run here, kept for its reading below: a row whose walk
+                 * stopped below this band, or whose run is empty (nothing is <= NaN),
+                 * gets the empty run [inf, -inf]; a NaN start is the band's first vertex. */
+                double l = INFINITY, h = -INFINITY;
+                if (rc->hi_y >= ya[q]) {
+                    band_run(rc, xl, xh, ya[q], yb[q], m, &l, &h);
+                    if (h != h)
+                        l = INFINITY, h = -INFINITY;
+                    else if (l != l)
+                        l = -INFINITY;
+                }
+                runs[2 * (q * GROUP_ROWS + r - r0)] = l;
+                runs[2 * (q * GROUP_ROWS + r - r0) + 1] = h;
+                lo = dmin(lo, l);
+                hi = dmax(hi, h);
             }
             i64 p0 = band_ptr[q], n = band_ptr[q + 1] - p0;
             const double *s = sx + p0;
             if (n == 0 || hi < s[0] || lo > s[n - 1])
-                continue;   /* the band's vertices all lie left or right of the run */
-            /* The run of x in [lo, hi]: its start from the band's buckets, then the scan
-             * stops past hi. */
+                continue;   /* the band's vertices all lie left or right of every run */
             for (i64 t = bucket_lower_bound(s, n, lo, bk + q * (BUCKETS + 2));
                  t < n && s[t] <= hi; t++) {
                 i64 v = order[p0 + t];
-                if (wy[v] <= hi_y
-                    && blocker_pair(wx[v], wy[v], xl, xh, a, b, c, d, lj, tol)) {
+                if (wy[v] <= g_hi_y)
+                    cand[nc++] = v;
+            }
+        }
+        for (i64 r = r0; r < r1; r++) {
+            const RowCull *rc = &rcs[r - r0];
+            double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+            i64 row0 = n_out;
+            for (i64 u = 0; u < nc; u++) {
+                i64 v = cand[u];
+                /* The row's own walk reaches v: its run in v's band, and its height. */
+                const double *run = runs + 2 * (band_of[v] * GROUP_ROWS + r - r0);
+                double x = wx[v];
+                if (!(x >= run[0] && x <= run[1] && wy[v] <= rc->hi_y))
+                    continue;
+                if (blocker_pair(x, wy[v], xl, xh, a, b, c, d, rc->lj, tol)) {
                     if (n_out < cap) {
                         pr[n_out] = r;
                         pc[n_out] = v;
@@ -366,11 +456,15 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
                     n_out++;
                 }
             }
+            if (n_out <= cap)   /* each vertex is in one band: the row's ids are distinct */
+                sort_ids(pc + row0, n_out - row0);
         }
-        if (n_out <= cap)   /* each vertex is in one band: the row's ids are distinct */
-            sort_ids(pc + row0, n_out - row0);
+        r0 = r1;
     }
     free(bk);
+    free(band_of);
+    free(cand);
+    free(runs);
     return n_out;
 }
 
@@ -711,7 +805,6 @@ static void feet_free(Feet *f)
     f->made = 0;
 }
 
-static int same_bits(double a, double b) { return a == b && signbit(a) == signbit(b); }
 
 /* The bins of foot (P, 0): kept ones, or made in the oldest slot; NULL when out of memory. */
 static Bins *foot_bins(Feet *f, double P, i64 ne, const double *A, const double *B, i64 nb,

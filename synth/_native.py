@@ -98,8 +98,8 @@ def cached_memory():
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 if _LIB is not None:
     _LIB.blockers_boxed.restype = _I
-    _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _D, _D, _D, _P, _P, _I, _P, _P,
-                                    _P, _P, _P, _I, _P, _P]
+    _LIB.blockers_boxed.argtypes = [_I, _P, _P, _P, _P, _P, _D, _D, _D, _P, _P, _I, _P, _P,
+                                    _P, _P, _P, _I, _I, _P, _P]
     _LIB.sightline.restype = ctypes.c_int
     _LIB.sightline.argtypes = [_I] + [_P] * 6 + [_I] + [_P] * 4 + [_D, _D, _D, _I, _P]
     _LIB.relevant_edges.restype = _I
@@ -203,20 +203,23 @@ def front_rows(P0, P1, o, t, nrm, x_lo, x_hi, t_edge, e_s: int, tol: float
 
 
 def blockers_boxed(x_lo, x_hi, j0, j1, tol: float, m: float, far: float, wx, wy, band_ptr,
-                   order, sx, ya, yb) -> tuple[np.ndarray, np.ndarray]:
+                   order, sx, ya, yb, key=None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`synth.safety._blocker_pairs`' answers, the (row, vertex) pairs in row-major
     order, given its bands (``band_ptr`` into ``order``, the vertices of each band by x, with
-    their x values ``sx`` and the band's widened y range ``ya``, ``yb``)."""
+    their x values ``sx`` and the band's widened y range ``ya``, ``yb``). ``key`` (per row,
+    optional: the target's original edge) keeps the rows that share a band walk to one key
+    (the answers are the same for any key; a key keeps the shared walks narrow)."""
     k = len(j0)
     xl, xh, a, b = _f(x_lo), _f(x_hi), _f(j0), _f(j1)
     wx, wy, sx, ya, yb = _f(wx), _f(wy), _f(sx), _f(ya), _f(yb)
     band_ptr, order = _i(band_ptr), _i(order)
+    key = None if key is None else _i(key)
     cap = 4 * k + 1024                     # a few blockers a row; retried when there are more
     while True:
         pr = np.empty(cap, dtype=np.int64)
         pc = np.empty(cap, dtype=np.int64)
-        n = _LIB.blockers_boxed(*_pointers(k, xl, xh, a, b, tol, m, far, wx, wy, len(ya), band_ptr,
-                                           order, sx, ya, yb, cap, pr, pc))
+        n = _LIB.blockers_boxed(*_pointers(k, xl, xh, a, b, key, tol, m, far, wx, wy, len(ya),
+                                           band_ptr, order, sx, ya, yb, len(wx), cap, pr, pc))
         if n < 0:
             raise MemoryError("synth._kernels.blockers_boxed: out of memory")
         if n <= cap:

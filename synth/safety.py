@@ -221,7 +221,7 @@ def _bands(W, tol):
     return orders, list(zip(ya.tolist(), yb.tolist(), strict=True)), order, ptr, ya, yb
 
 
-def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
+def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
     """The True entries (rows, vertices) of :func:`blockers`' table in row-major order,
     evaluated only on the (target, vertex) pairs whose vertex may lie in the target's hull.
 
@@ -236,6 +236,8 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
     the build first kept them, cost more than the test itself on the warehouse map (a few
     blockers a row, hundreds of vertices above the line): its one-worker pass took 37 s with
     tables, 27 s with pairs. ``bands``: :func:`_bands` of ``W``, when the caller has them.
+    ``key`` (per row, optional): the rows' target edges, which let the compiled loop share
+    one band walk among consecutive rows of one source and edge (no answer changes).
     """
     k = len(j0)
     x_lo, x_hi = per_row(x_lo, k), per_row(x_hi, k)
@@ -251,7 +253,7 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
     if _native.AVAILABLE:
         # The same boxes, wedges and exact test below, as one compiled loop over rows.
         return _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
-                                      wx[order], ya, yb)
+                                      wx[order], ya, yb, key=key)
     lo_x = np.minimum(np.minimum(j0[:, 0], j1[:, 0]), x_lo) - m
     hi_x = np.maximum(np.maximum(j0[:, 0], j1[:, 0]), x_hi) + m
     hi_y = np.maximum(j0[:, 1], j1[:, 1]) + m
@@ -542,7 +544,7 @@ def _arcs_from(env: Environment, e_s: int, x_lo, x_hi, t_edge: np.ndarray,
     # The blockers as (row, vertex) pairs in row-major order: ``inh``.
     rows = np.arange(len(T)) if known_clear is None else np.nonzero(~known_clear[T])[0]
     br, bc = _blocker_pairs(W, xl[rows], xh[rows], j0.take(rows, axis=0),
-                            j1.take(rows, axis=0), tol, bands)
+                            j1.take(rows, axis=0), tol, bands, key=t_edge.take(T.take(rows)))
     br = rows[br]
     # A vertex that blocks no target plays no further part (every later use of W is through
     # inh): numpy's steps drop it here, which narrows every (targets x vertices) table that

@@ -198,8 +198,8 @@ def _checked(monkeypatch):
         seen["calls"] += 1
         return want
 
-    def pairs(W, x_lo, x_hi, j0, j1, tol, bands=None):
-        got_pairs = _PAIRS(W, x_lo, x_hi, j0, j1, tol, bands)
+    def pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
+        got_pairs = _PAIRS(W, x_lo, x_hi, j0, j1, tol, bands, key=key)
         got = np.zeros((len(j0), len(W)), dtype=bool)
         got[got_pairs] = True
         assert np.array_equal(np.nonzero(got), got_pairs)          # row-major, no repeats

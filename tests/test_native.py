@@ -266,6 +266,44 @@ def test_blockers_match_the_numpy_cull_and_the_dense_rule(monkeypatch, seed, k, 
 
 
 @needs_native
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_blockers_of_wall_pieces_share_walks_with_the_same_answers(seed):
+    """Rows as the graph's passes make them: per source piece, runs of consecutive pieces of
+    one wall (sharing ends, some clipped at the source's line), among vertices scattered and
+    on the walls. The compiled cull's shared band walks (rows of one source and key) give the
+    dense rule's pairs whatever the keys: the walls' ids, none, a key per row, random ones."""
+    rng = np.random.default_rng(seed)
+    W = np.column_stack([rng.uniform(-3, 7, 400), rng.uniform(0.0, 6.0, 400)])
+    rows = []
+    for x_lo, x_hi in ((0.0, 0.5), (0.5, 1.75), (1.75, 2.0)):
+        for wall in range(12):
+            a = rng.uniform([-3, -0.5], [7, 6])
+            b = a + rng.normal(0.0, 3.0, 2)
+            cuts = np.sort(np.concatenate([[0.0, 1.0], rng.random(rng.integers(1, 30))]))
+            for u, v in zip(cuts[:-1], cuts[1:], strict=True):
+                p, q = a + u * (b - a), a + v * (b - a)
+                if max(p[1], q[1]) <= 0.01:
+                    continue
+                if min(p[1], q[1]) < 0.01:            # clipped at the source's line
+                    w = (0.01 - p[1]) / (q[1] - p[1])
+                    p, q = (p + w * (q - p), q) if p[1] < q[1] else (p, q + w * (p - q))
+                rows.append((x_lo, x_hi, p, q, wall))
+    x_lo, x_hi = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    j0, j1 = np.array([r[2] for r in rows]), np.array([r[3] for r in rows])
+    walls = np.array([r[4] for r in rows])
+    W = np.vstack([W, j0[::7] + 1e-3 * rng.normal(size=(len(j0[::7]), 2))])  # on the walls
+    tol = 1e-9
+    dense = np.vstack([saf.blockers(W, x_lo[r], x_hi[r], j0[r:r + 1], j1[r:r + 1], tol)
+                       for r in range(len(rows))])
+    want = np.nonzero(dense)
+    bands = saf._bands(W, tol)
+    for key in (walls, None, np.arange(len(rows)), rng.integers(0, 3, len(rows))):
+        got = saf._blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands, key=key)
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+    assert len(rows) > 300 and 100 < len(want[0]) < dense.size // 4
+
+
+@needs_native
 @pytest.mark.parametrize("seed, k, n_edges, snap", SCENES)
 @pytest.mark.parametrize("masked", [False, True])
 def test_sides_crossed_match_the_bins_and_the_dense_test(monkeypatch, seed, k, n_edges, snap,
