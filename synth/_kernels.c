@@ -346,9 +346,7 @@ static void band_run(const RowCull *rc, double xl, double xh, double ya, double 
 }
 
 /* Rows of one blockers_boxed group at most. */
-#ifndef GROUP_ROWS
 #define GROUP_ROWS 8
-#endif
 
 /* synth.safety._blocker_pairs after its bands are made: per target row, the vertices of each
  * band inside the row's box and wedge (the band's x order, entered by its buckets), tested
@@ -1117,35 +1115,88 @@ static int relevant_one(i64 r, i64 e, i64 ne, const double *A, const double *B, 
 }
 #undef SIDE
 
+/* Whether every point of box cb (x0 x1 y0 y1, then a bound on its coordinates' magnitudes)
+ * has SIDE(p, q, w) < 0 as computed: the box's corner where the (affine) cross product is
+ * largest lies below minus a margin of 1e-12 of its terms' size, where the rounding of either
+ * evaluation is a few ulps of them. */
+static int box_outside(double px, double py, double qx, double qy, const double *cb)
+{
+    double dx = qx - px, dy = qy - py;
+    double wx = dy < 0 ? cb[1] : cb[0];   /* w's x enters with the factor -dy */
+    double wy = dx > 0 ? cb[3] : cb[2];
+    double side = dx * (wy - py) - dy * (wx - px);
+    return side < -1e-12 * (fabs(dx) + fabs(dy)) * (cb[4] + fabs(px) + fabs(py));
+}
+
+/* Edges per box of relevant_edges' cull (consecutive edges: a ring's chains keep them near). */
+#define REL_RUN 16
+
 /* synth.visibility._relevant_edges' mask of kept edges: keep (k, ne), or, when keep is NULL,
  * its rows' kept edges as CSR (ptr, k + 1; ids, in edge order: np.nonzero's order) when they
  * number at most cap. Each row's convexity is convex_row's (_convex's expressions). Returns
  * how many are kept (CSR: more than cap means nothing written past cap; call again with that
- * capacity). */
+ * capacity), -1 when out of memory. A run of REL_RUN consecutive edges whose box lies
+ * strictly beyond j's line, or (a convex row) outside a connecting side, is dropped without
+ * its edges' tests, each of which would drop it on that line (a row keeps a few of hundreds
+ * of edges on the warehouse). */
 i64 relevant_edges(i64 k, i64 ne, const double *A, const double *B, const i64 *own,
                    const double *x_lo, const double *x_hi, const double *j0, const double *j1,
                    double tol, const uint8_t *allowed, uint8_t *keep, i64 cap, i64 *ptr,
                    i64 *ids)
 {
+    i64 nr = (ne + REL_RUN - 1) / REL_RUN;
+    double *cb = malloc((size_t)(nr > 0 ? nr : 1) * 5 * sizeof(double));
+    if (!cb)
+        return -1;
+    for (i64 q = 0; q < nr; q++) {
+        double *bx = cb + 5 * q;
+        bx[0] = bx[2] = INFINITY;
+        bx[1] = bx[3] = -INFINITY;
+        int finite = 1;
+        for (i64 e = q * REL_RUN; e < ne && e < (q + 1) * REL_RUN; e++) {
+            finite = finite && isfinite(A[2 * e]) && isfinite(A[2 * e + 1])
+                     && isfinite(B[2 * e]) && isfinite(B[2 * e + 1]);
+            bx[0] = dmin(bx[0], dmin(A[2 * e], B[2 * e]));
+            bx[1] = dmax(bx[1], dmax(A[2 * e], B[2 * e]));
+            bx[2] = dmin(bx[2], dmin(A[2 * e + 1], B[2 * e + 1]));
+            bx[3] = dmax(bx[3], dmax(A[2 * e + 1], B[2 * e + 1]));
+        }
+        bx[4] = dmax(dmax(fabs(bx[0]), fabs(bx[1])), dmax(fabs(bx[2]), fabs(bx[3])));
+        if (!finite)   /* a run with a NaN or infinite end is never dropped whole */
+            bx[0] = bx[2] = -INFINITY, bx[1] = bx[3] = bx[4] = INFINITY;
+    }
     i64 n = 0;
     if (!keep)
         ptr[0] = 0;
     for (i64 r = 0; r < k; r++) {
-        int cv = convex_row(x_lo[r], x_hi[r], j0[2 * r], j0[2 * r + 1], j1[2 * r],
-                            j1[2 * r + 1]);
-        for (i64 e = 0; e < ne; e++) {
-            int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, cv, tol, allowed);
-            if (keep) {
-                keep[r * ne + e] = (uint8_t)kept;
-            } else if (kept) {
-                if (n < cap)
-                    ids[n] = e;
+        double a = j0[2 * r], b = j0[2 * r + 1], c = j1[2 * r], d = j1[2 * r + 1];
+        int cv = convex_row(x_lo[r], x_hi[r], a, b, c, d);
+        for (i64 q = 0; q < nr; q++) {
+            i64 e0 = q * REL_RUN, e1 = e0 + REL_RUN < ne ? e0 + REL_RUN : ne;
+            const double *bx = cb + 5 * q;
+            if (box_outside(a, b, c, d, bx)
+                || (cv && (box_outside(x_hi[r], 0.0, a, b, bx)
+                           || box_outside(c, d, x_lo[r], 0.0, bx)))) {
+                if (keep)
+                    memset(keep + r * ne + e0, 0, (size_t)(e1 - e0));
+                continue;
             }
-            n += kept;
+            for (i64 e = e0; e < e1; e++) {
+                int kept = relevant_one(r, e, ne, A, B, own, x_lo, x_hi, j0, j1, cv, tol,
+                                        allowed);
+                if (keep) {
+                    keep[r * ne + e] = (uint8_t)kept;
+                } else if (kept) {
+                    if (n < cap)
+                        ids[n] = e;
+                }
+                n += kept;
+            }
         }
         if (!keep)
             ptr[r + 1] = n;
     }
+    free(cb);
     return n;
 }
 

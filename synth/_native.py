@@ -348,7 +348,9 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol: float, allowed, csr: bool
     al = None if allowed is None else np.ascontiguousarray(allowed, dtype=bool)
     if not csr:
         keep = np.empty((k, ne), dtype=bool)
-        _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, tol, al, keep, 0, None, None))
+        if _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, tol, al, keep, 0, None,
+                                          None)) < 0:
+            raise MemoryError("synth._kernels.relevant_edges: out of memory")
         return keep
     ptr = np.empty(k + 1, dtype=np.int64)
     cap = 16 * k + 1024                     # a few edges a row; retried when there are more
@@ -356,6 +358,8 @@ def relevant_edges(A, B, own, x_lo, x_hi, j0, j1, tol: float, allowed, csr: bool
         ids = np.empty(cap, dtype=np.int64)
         n = _LIB.relevant_edges(*_pointers(k, ne, A, B, own, *v, tol, al, None, cap, ptr,
                                            ids))
+        if n < 0:
+            raise MemoryError("synth._kernels.relevant_edges: out of memory")
         if n <= cap:
             return ptr, ids[:n]
         cap = n

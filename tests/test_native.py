@@ -380,6 +380,38 @@ def test_relevant_edges_match_the_numpy_mask(monkeypatch, seed, k, n_edges, snap
 
 
 @needs_native
+@pytest.mark.parametrize("seed", [0, 1])
+def test_relevant_edges_of_wall_chains_match_the_numpy_mask(monkeypatch, seed):
+    """Walls as maps have them: long chains of short edges (the compiled loop drops whole
+    runs of consecutive edges lying beyond one line of a row), with targets and sources
+    through the chains' own vertices, so that edge ends lie on the lines: numpy's mask."""
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(0.0, 0.15, (600, 2)) + [0.05, 0.0]
+    P = np.cumsum(steps, axis=0) + [-4.0, 0.3]
+    P[:, 1] = np.abs(P[:, 1] - 0.3) + 0.3          # above the source's line
+    A, B = P[:-1], P[1:]
+    k = 400
+    first = rng.integers(0, len(P) - 1, k)
+    pick = np.column_stack([first, np.minimum(first + rng.integers(1, 20, k), len(P) - 1)])
+    j0, j1 = P[pick[:, 0]], P[pick[:, 1]]                # pieces of the chain, short or long
+    x_lo = np.round((j0[:, 0] + rng.normal(0.0, 2.0, k)) / 0.5) * 0.5
+    x_hi = x_lo + rng.choice([0.25, 0.5, 1.0], k)
+    on_line = rng.random(k) < 0.2                  # sources under a chain vertex
+    x_lo[on_line] = P[pick[on_line, 0], 0]
+    own = np.where(rng.random(k) < 0.5, np.minimum(pick[:, 0], len(A) - 1), -1)
+    for al in (None, rng.random((k, len(A))) < 0.9):
+        got, want = _both(monkeypatch, vis._relevant_edges, A, B, own, x_lo, x_hi, j0, j1,
+                          1e-9, al)
+        for g, w in zip(got, want, strict=True):
+            assert g.shape == w.shape and np.array_equal(g, w)
+        mask = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, 1e-9, al)
+        ptr, ids = _native.relevant_edges(A, B, own, x_lo, x_hi, j0, j1, 1e-9, al, csr=True)
+        assert np.array_equal(ids, np.nonzero(mask)[1])
+        kept = mask.sum(axis=1)
+        assert (kept > 0).mean() > 0.5 and (kept < len(A) / 10).mean() > 0.2
+
+
+@needs_native
 def test_relevant_edges_as_csr_past_the_first_capacity():
     # One row (source [0, 4] under target (4, 5) -> (0, 5)) and 2,000 walls inside their
     # hull: more kept edges than the first guess (16 a row + 1024), so the call is retried.
