@@ -457,6 +457,10 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
                 double x = wx[v];
                 if (!(x >= run[0] && x <= run[1] && wy[v] <= rc->hi_y))
                     continue;
+                /* The wedge at v's own height (inside the band's, which is at its ends'): a
+                 * vertex outside it is outside the hull by more than the margin. */
+                if (rc->wedge && (x < xl + rc->c0 * wy[v] - m || x > xh + rc->c1 * wy[v] + m))
+                    continue;
                 if (blocker_pair(x, wy[v], xl, xh, a, b, c, d, rc->lj, tol)) {
                     if (n_out < cap) {
                         pr[n_out] = r;
