@@ -1599,8 +1599,8 @@ static i64 grid_cell(double x, double x0, double inv, i64 n)
  * each cell's vertices (vptr, vids) and the edges whose boxes meet it (eptr, eids), less
  * the edges whose boxes span many cells, which every row tries (big). A row visits only
  * the cells of its box: a beam's box is a small part of the map, which the x range the
- * pairs were first found by was not (a fifth of the vertices a row, of which a fifth lie
- * in the box, on the warehouse). Returns 0, or -1 when out of memory. */
+ * pairs were first found by was not (on the warehouse's certification, 335 of its 1,062
+ * vertices a row lay in that range, 73 in the box). Returns 0, or -1 when out of memory. */
 int beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                   const uint8_t *deg, i64 nv, const double *V, i64 ne, const double *S,
                   const double *E, const double *ebox, i64 gx, i64 gy, const double *g,

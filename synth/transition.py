@@ -471,8 +471,10 @@ def _beam_grid(V: np.ndarray, ebox: np.ndarray) -> dict:
     lo, hi = V.min(axis=0), V.max(axis=0)
     span = np.maximum(hi - lo, 1e-300)
     n_cells = max(1, len(V) // _GRID_VERTICES)
-    side = float(np.sqrt(span[0] * span[1] / n_cells)) if (hi - lo).min() > 0 else \
-        float(span.max() / n_cells)
+    if (hi - lo).min() > 0:
+        side = float(np.sqrt(span[0] * span[1] / n_cells))
+    else:                                   # the vertices on a line: cells along it
+        side = float(span.max() / n_cells)
     shape = tuple(int(min(1024, max(1, np.ceil(s / side)))) for s in span)
     inv = np.array(shape, dtype=float) / span
     grid = np.array([lo[0], lo[1], inv[0], inv[1]])
