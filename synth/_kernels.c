@@ -1601,6 +1601,98 @@ static i64 grid_cell(double x, double x0, double inv, i64 n)
  * the cells of its box: a beam's box is a small part of the map, which the x range the
  * pairs were first found by was not (on the warehouse's certification, 335 of its 1,062
  * vertices a row lay in that range, 73 in the box). Returns 0, or -1 when out of memory. */
+/* One beam row's geometry for beam_blockers' tests: its box, quadrilateral q (frame), j0, tj,
+ * frame (o, t, nr), side thresholds, own edges, and its two sides: right b -> h_r (corners 1,
+ * 2), left a -> h_l (corners 0, 3), each with its length, whether its corner is degenerate,
+ * and in the world a foot wp, a direction wd and the margin wm beyond which an edge end's
+ * cross product with it keeps its sign in edge_crosses' frame (its rounding is a few ulps of
+ * these coordinates; the margin is 1e-9 of them). */
+typedef struct {
+    double x0, x1, y0, y1, thr[4], slen[2], wp[2][2], wd[2][2], wm[2], tol;
+    const double *q, *j0, *tj, *o, *t, *nr, *sp[2], *sq[2];
+    i64 si, sj;
+    int sdeg[2];
+} BeamRow;
+
+static void beam_row(BeamRow *br, const double *box, const double *q, const i64 *ij,
+                     const uint8_t *deg, double vmax, double tol)
+{
+    br->x0 = box[0], br->x1 = box[1], br->y0 = box[2], br->y1 = box[3];
+    br->q = q, br->j0 = q + 8, br->tj = q + 10, br->o = q + 12, br->t = q + 14, br->nr = q + 16;
+    br->si = ij[0], br->sj = ij[1], br->tol = tol;
+    for (int e = 0; e < 4; e++) {
+        int f = (e + 1) % 4;
+        br->thr[e] = -tol * hypot(q[2 * f] - q[2 * e], q[2 * f + 1] - q[2 * e + 1]);
+    }
+    const double *o = br->o, *t = br->t, *nr = br->nr;
+    for (int s = 0; s < 2; s++) {
+        const double *u = s == 0 ? q + 2 : q + 0, *v = s == 0 ? q + 4 : q + 6;
+        br->sp[s] = u, br->sq[s] = v, br->sdeg[s] = deg[s];
+        br->slen[s] = hypot(v[0] - u[0], v[1] - u[1]);
+        br->wp[s][0] = o[0] + u[0] * t[0] + u[1] * nr[0];
+        br->wp[s][1] = o[1] + u[0] * t[1] + u[1] * nr[1];
+        double dx = v[0] - u[0], dy = v[1] - u[1];
+        br->wd[s][0] = dx * t[0] + dy * nr[0];
+        br->wd[s][1] = dx * t[1] + dy * nr[1];
+        double sc = fabs(br->wp[s][0]) + fabs(br->wp[s][1]) + fabs(o[0]) + fabs(o[1])
+                    + fabs(u[0]) + fabs(u[1]) + fabs(v[0]) + fabs(v[1]) + vmax;
+        br->wm[s] = 1e-9 * sc * (fabs(br->wd[s][0]) + fabs(br->wd[s][1]));
+    }
+}
+
+/* Vertex (px, py) in the row's box and its quadrilateral. */
+static int beam_vertex_fails(const BeamRow *br, double px, double py)
+{
+    return px >= br->x0 && px <= br->x1 && py >= br->y0 && py <= br->y1
+           && vertex_fails(px, py, br->o, br->t, br->nr, br->q, br->thr, br->j0, br->tj,
+                           br->tol);
+}
+
+/* The edge from (ax, ay) to (bx, by) crossing the row's side s (0 right, 1 left; a degenerate
+ * corner's side is never crossed). */
+static int beam_side_crossed(const BeamRow *br, int s, double ax, double ay, double bx,
+                             double by)
+{
+    if (br->sdeg[s])
+        return 0;
+    /* Both ends well on one side of the side's line in the world: d1 and d2 have that
+     * sign in the frame too. */
+    const double *wp = br->wp[s], *wd = br->wd[s];
+    double ca = wd[0] * (ay - wp[1]) - wd[1] * (ax - wp[0]);
+    double cb = wd[0] * (by - wp[1]) - wd[1] * (bx - wp[0]);
+    if ((ca > br->wm[s] && cb > br->wm[s]) || (ca < -br->wm[s] && cb < -br->wm[s]))
+        return 0;
+    return edge_crosses(ax, ay, bx, by, br->o, br->t, br->nr, br->sp[s], br->sq[s],
+                        br->slen[s], br->tol);
+}
+
+/* Edge c (box eb) may cross the row's sides: its box meets the row's, and it is not the
+ * row's own source or target edge. */
+static int beam_edge_near(const BeamRow *br, i64 c, const double *eb)
+{
+    return eb[1] >= br->x0 && eb[0] <= br->x1 && eb[3] >= br->y0 && eb[2] <= br->y1
+           && c != br->si && c != br->sj;
+}
+
+/* The first of edges ids[0:n] (each tried once a row: stamp) near the row that crosses one
+ * of its sides, as a witness (nv + 2 c + side), or -1. */
+static i64 beam_edges_fail(const BeamRow *br, const i64 *ids, i64 n, i64 *stamp, i64 mark,
+                           const double *ebox, const double *S, const double *E, i64 nv)
+{
+    for (i64 p = 0; p < n; p++) {
+        i64 c = ids[p];
+        if (stamp[c] == mark)
+            continue;
+        stamp[c] = mark;
+        if (!beam_edge_near(br, c, ebox + 4 * c))
+            continue;
+        for (int s = 0; s < 2; s++)
+            if (beam_side_crossed(br, s, S[2 * c], S[2 * c + 1], E[2 * c], E[2 * c + 1]))
+                return nv + 2 * c + s;
+    }
+    return -1;
+}
+
 int beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
                   const uint8_t *deg, i64 nv, const double *V, i64 ne, const double *S,
                   const double *E, const double *ebox, i64 gx, i64 gy, const double *g,
@@ -1613,122 +1705,50 @@ int beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
     double vmax = 0.0;   /* the map's largest coordinate: a bound on every edge end's */
     for (i64 v = 0; v < 2 * nv; v++)
         vmax = dmax(vmax, fabs(V[v]));
+    BeamRow br;
     for (i64 r = 0; r < k; r++) {
-        const double *b = box + 4 * r, *q = geo + 18 * r;
-        const double *j0 = q + 8, *tj = q + 10, *o = q + 12, *t = q + 14, *nr = q + 16;
-        double x0 = b[0], x1 = b[1], y0 = b[2], y1 = b[3];
-        i64 si = ij[2 * r], sj = ij[2 * r + 1];
-        int dr = deg[2 * r], dl = deg[2 * r + 1];
-        double thr[4];
-        for (int e = 0; e < 4; e++) {
-            int f = (e + 1) % 4;
-            thr[e] = -tol * hypot(q[2 * f] - q[2 * e], q[2 * f + 1] - q[2 * e + 1]);
-        }
-        /* The two sides: right b -> h_r (corners 1, 2), left a -> h_l (corners 0, 3). */
-        const double *sp[2] = {q + 2, q + 0}, *sq[2] = {q + 4, q + 6};
-        int sdeg[2] = {dr, dl};
-        double slen[2];
-        for (int s = 0; s < 2; s++)
-            slen[s] = hypot(sq[s][0] - sp[s][0], sq[s][1] - sp[s][1]);
+        beam_row(&br, box + 4 * r, geo + 18 * r, ij + 2 * r, deg + 2 * r, vmax, tol);
         ok[r] = 1;
+        /* The witness first: a pair that fails decides the row. */
         i64 w = witness[r];
-        if (w >= 0 && w < nv) {
-            double px = V[2 * w], py = V[2 * w + 1];
-            if (px >= x0 && px <= x1 && py >= y0 && py <= y1
-                && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
-                ok[r] = 0;
-                continue;
-            }
-        } else if (w >= nv) {
-            i64 c = (w - nv) / 2;
-            int s = (int)((w - nv) % 2);
-            const double *eb = ebox + 4 * c;
-            if (eb[1] >= x0 && eb[0] <= x1 && eb[3] >= y0 && eb[2] <= y1 && c != si
-                && c != sj && !sdeg[s]
-                && edge_crosses(S[2 * c], S[2 * c + 1], E[2 * c], E[2 * c + 1], o, t, nr,
-                                sp[s], sq[s], slen[s], tol)) {
-                ok[r] = 0;
-                continue;
-            }
+        if (w >= 0 && w < nv && beam_vertex_fails(&br, V[2 * w], V[2 * w + 1])) {
+            ok[r] = 0;
+            continue;
+        }
+        i64 c = (w - nv) / 2;
+        if (w >= nv && beam_edge_near(&br, c, ebox + 4 * c)
+            && beam_side_crossed(&br, (int)((w - nv) % 2), S[2 * c], S[2 * c + 1], E[2 * c],
+                                 E[2 * c + 1])) {
+            ok[r] = 0;
+            continue;
         }
         /* A box with a NaN meets nothing (every comparison with it is false). */
-        if (!(x0 <= x1 && y0 <= y1))
+        if (!(br.x0 <= br.x1 && br.y0 <= br.y1))
             continue;
-        i64 cx0 = grid_cell(x0, g[0], g[2], gx), cx1 = grid_cell(x1, g[0], g[2], gx);
-        i64 cy0 = grid_cell(y0, g[1], g[3], gy), cy1 = grid_cell(y1, g[1], g[3], gy);
+        i64 cx0 = grid_cell(br.x0, g[0], g[2], gx), cx1 = grid_cell(br.x1, g[0], g[2], gx);
+        i64 cy0 = grid_cell(br.y0, g[1], g[3], gy), cy1 = grid_cell(br.y1, g[1], g[3], gy);
+        i64 hit = -1;
         /* Vertices in the box (each in one cell). */
-        for (i64 cy = cy0; cy <= cy1 && ok[r]; cy++) {
-            for (i64 cx = cx0; cx <= cx1; cx++) {
-                i64 cell = cy * gx + cx, p;
-                for (p = vptr[cell]; p < vptr[cell + 1]; p++) {
-                    i64 v = vids[p];
-                    double px = V[2 * v], py = V[2 * v + 1];
-                    if (px >= x0 && px <= x1 && py >= y0 && py <= y1
-                        && vertex_fails(px, py, o, t, nr, q, thr, j0, tj, tol)) {
-                        ok[r] = 0;
-                        witness[r] = v;
-                        break;
-                    }
+        for (i64 cy = cy0; cy <= cy1 && hit < 0; cy++)
+            for (i64 cx = cx0; cx <= cx1 && hit < 0; cx++)
+                for (i64 p = vptr[cy * gx + cx]; p < vptr[cy * gx + cx + 1] && hit < 0; p++)
+                    if (beam_vertex_fails(&br, V[2 * vids[p]], V[2 * vids[p] + 1]))
+                        hit = vids[p];
+        /* Edges whose boxes meet the row's, by cell, then the big ones (an edge in several
+         * cells is tried once a row). */
+        if (hit < 0 && !(br.sdeg[0] && br.sdeg[1])) {
+            for (i64 cy = cy0; cy <= cy1 && hit < 0; cy++)
+                for (i64 cx = cx0; cx <= cx1 && hit < 0; cx++) {
+                    i64 cell = cy * gx + cx;
+                    hit = beam_edges_fail(&br, eids + eptr[cell], eptr[cell + 1] - eptr[cell],
+                                          stamp, r + 1, ebox, S, E, nv);
                 }
-                if (!ok[r])
-                    break;
-            }
+            if (hit < 0)
+                hit = beam_edges_fail(&br, big, nbig, stamp, r + 1, ebox, S, E, nv);
         }
-        if (!ok[r] || (dr && dl))
-            continue;
-        /* Each side in the world: a foot, a direction and the margin beyond which an edge
-         * end's cross product with it keeps its sign in edge_crosses' frame (its rounding
-         * is a few ulps of these coordinates; the margin is 1e-9 of them). */
-        double wp[2][2], wd[2][2], wm[2];
-        for (int s = 0; s < 2; s++) {
-            const double *u = sp[s], *v = sq[s];
-            wp[s][0] = o[0] + u[0] * t[0] + u[1] * nr[0];
-            wp[s][1] = o[1] + u[0] * t[1] + u[1] * nr[1];
-            double dx = v[0] - u[0], dy = v[1] - u[1];
-            wd[s][0] = dx * t[0] + dy * nr[0];
-            wd[s][1] = dx * t[1] + dy * nr[1];
-            double sc = fabs(wp[s][0]) + fabs(wp[s][1]) + fabs(o[0]) + fabs(o[1]) + fabs(u[0])
-                        + fabs(u[1]) + fabs(v[0]) + fabs(v[1]) + vmax;
-            wm[s] = 1e-9 * sc * (fabs(wd[s][0]) + fabs(wd[s][1]));
-        }
-        /* Edges whose boxes meet the row's (an edge in several cells is tried once). */
-        i64 mark = r + 1;
-        for (i64 cy = cy0; cy <= cy1 + 1 && ok[r]; cy++) {
-            /* the last pass (cy1 + 1) is the big edges */
-            i64 cxa = cy <= cy1 ? cx0 : 0, cxb = cy <= cy1 ? cx1 : 0;
-            for (i64 cx = cxa; cx <= cxb && ok[r]; cx++) {
-                const i64 *ids = cy <= cy1 ? eids + eptr[cy * gx + cx] : big;
-                i64 n = cy <= cy1 ? eptr[cy * gx + cx + 1] - eptr[cy * gx + cx] : nbig;
-                for (i64 p = 0; p < n; p++) {
-                    i64 c = ids[p];
-                    if (stamp[c] == mark)
-                        continue;
-                    stamp[c] = mark;
-                    const double *eb = ebox + 4 * c;
-                    if (!(eb[1] >= x0 && eb[0] <= x1 && eb[3] >= y0 && eb[2] <= y1) || c == si
-                        || c == sj)
-                        continue;
-                    double ax = S[2 * c], ay = S[2 * c + 1], bx = E[2 * c], by = E[2 * c + 1];
-                    for (int s = 0; s < 2; s++) {
-                        if (sdeg[s])
-                            continue;
-                        /* Both ends well on one side of the side's line (in the world):
-                         * the frame's d1 and d2 have that sign too. */
-                        double ca = wd[s][0] * (ay - wp[s][1]) - wd[s][1] * (ax - wp[s][0]);
-                        double cb = wd[s][0] * (by - wp[s][1]) - wd[s][1] * (bx - wp[s][0]);
-                        if ((ca > wm[s] && cb > wm[s]) || (ca < -wm[s] && cb < -wm[s]))
-                            continue;
-                        if (edge_crosses(ax, ay, bx, by, o, t, nr, sp[s], sq[s], slen[s],
-                                         tol)) {
-                            ok[r] = 0;
-                            witness[r] = nv + 2 * c + s;
-                            break;
-                        }
-                    }
-                    if (!ok[r])
-                        break;
-                }
-            }
+        if (hit >= 0) {
+            ok[r] = 0;
+            witness[r] = hit;
         }
     }
     free(stamp);
