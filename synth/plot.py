@@ -8,6 +8,7 @@ module selects no backend, so a notebook's own ``plt.show()`` keeps working.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -305,14 +306,75 @@ def plot_analysis(G) -> Axes:
     return a
 
 
+def _patrol_walls(env: Environment, query) -> str:
+    """A patrol query's walls as the user named them (segments of P' or edges eK)."""
+    return (f"segments {', '.join(map(str, query.sequence))}" if query.by_segment else
+            f"edges {', '.join(env.edge_name(int(e)) for e in query.sequence)}")
+
+
+def plot_no_patrol(part, query, reason: str = "", *, ax: Axes | None = None) -> Axes:
+    """An unanswered patrol request: the environment with the requested walls drawn thick,
+    titled "no strategy" and the reason (shortened to a line).
+
+    Parameters
+    ----------
+    part : synth.partitioning.Partition
+    query : synth.patrol_query.PatrolQuery
+        The request: its walls are segments of P' or the user's edges.
+    reason : str
+        Why there is no patrol (the result's ``reason``).
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure by default.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> from synth.partitioning import partition
+    >>> from synth.patrol_query import PatrolQuery
+    >>> ax = plot_no_patrol(partition(load_environment("square")), PatrolQuery(edges=[0, 2]))
+    >>> ax.get_title(), ax.get_legend().get_texts()[-1].get_text()
+    ('square: patrol of edges e0, e2: no strategy', 'requested walls')
+    """
+    env = part.env
+    ax = plot_environment(env, partition=part, ax=ax,
+                          labels="segments" if query.by_segment else "edges")
+    segs = (query.sequence if query.by_segment else
+            np.flatnonzero(np.isin(part.seg_edge, query.sequence)))
+    for k, s in enumerate(segs):
+        a, b = part.seg_start[s], part.seg_end[s]
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="#e63946", lw=4, alpha=0.7,
+                solid_capstyle="butt", label="requested walls" if k == 0 else None)
+    ax.legend(loc="best", fontsize=7)
+    why = textwrap.shorten(reason or "", 90, placeholder=" ...")
+    ax.set_title(f"{env.name}: patrol of {_patrol_walls(env, query)}: no strategy"
+                 + (f"\n{why}" if why else ""), fontsize="medium")
+    return ax
+
+
 def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) -> Axes:
     """A patrol: robots simulated from random starts on the first segment, with random
-    actions inside the stage intervals, converging to the predicted cycle (as Fig. 9)."""
+    actions inside the stage intervals, converging to the predicted cycle (as Fig. 9).
+
+    Without a cycle (an infeasible request) the panel is the environment with the requested
+    walls drawn thick, titled "no strategy" and the reason.
+
+    Examples
+    --------
+    >>> from synth.graph import bounce_graph
+    >>> from synth.model_files import load_environment
+    >>> from synth.patrol import plan_patrol
+    >>> G = bounce_graph(load_environment("square"))
+    >>> ax = plot_patrol(G, plan_patrol(G, edges=[0, 2]))
+    >>> ax.get_title().splitlines()[0]
+    'square: patrol of edges e0, e2: no strategy'
+    """
     from synth.simulate import run_schedule
 
     part = G.graph["partition"]
     env = part.env
     cyc = result.cycle
+    if cyc is None:
+        return plot_no_patrol(part, result.query, result.reason)
     s0 = int(result.segments[0])
     lo = float(part.seg_offset[s0])
     hi = lo + float(part.seg_length[s0])
@@ -328,10 +390,7 @@ def plot_patrol(G, result, *, robots: int = 60, laps: int = 6, seed: int = 0) ->
     ax.plot(*closed.T, "-", color="#264653", lw=1.2, label="predicted limit cycle")
     ax.plot(*pts.T, "o", mfc="#f4d35e", mec="#264653", ms=8, label="predicted contacts")
     ax.legend(loc="best", fontsize=7)
-    q = result.query
-    walls = (f"segments {', '.join(map(str, q.sequence))}" if q.by_segment else
-             f"edges {', '.join(env.edge_name(int(e)) for e in q.sequence)}")
-    ax.set_title(f"{env.name}: patrol of {walls}, "
+    ax.set_title(f"{env.name}: patrol of {_patrol_walls(env, result.query)}, "
                  f"eps = {result.required_accuracy:.4f} rad, C = {cyc.contraction:.3g}/lap")
     return ax
 
@@ -342,7 +401,7 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
 
     A feasible plan's panel shows ``robots`` rollouts of :func:`synth.certify.simulate_plan`
     and is titled with its path and required accuracy; an infeasible plan's panel shows the
-    environment alone.
+    environment with the start and goal sets, titled "no strategy" and the reason.
 
     Parameters
     ----------
@@ -391,7 +450,10 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
         else:
             plot_environment(plan.environment, partition=partition, ax=ax, labels=labels,
                              start=plan.start, goal=plan.goal)
-            ax.set_title(f"{plan.objective}: {query} infeasible")
+            # The answer is "no strategy", and why: the reason the table prints, wrapped.
+            why = textwrap.shorten(plan.reason or "", 90, placeholder=" ...")
+            ax.set_title(f"{plan.objective}: {query}: no strategy"
+                         + (f"\n{why}" if why else ""), fontsize="medium")
     return axes[0]
 
 
@@ -455,6 +517,16 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
         t = (env.edge_end[e] - env.edge_start[e]) / env.edge_length[e]
         p, q = env.edge_start[e] + t * a, env.edge_start[e] + t * b
         ax.plot([p[0], q[0]], [p[1], q[1]], color="crimson", lw=4)
+    loc = localization
+    if loc.found:
+        ax.set_title(f"{env.name}: localised to {len(loc.final)} piece(s) of at most "
+                     f"{loc.epsilon:g} after {loc.bounces} bounces", fontsize="medium")
+    else:  # the pieces drawn are where the search stopped, not a guarantee
+        why = textwrap.shorten(loc.reason or "", 90, placeholder=" ...")
+        n = len(loc.final)
+        ax.set_title(f"{env.name}: localisation to {loc.epsilon:g}: no strategy ({loc.status})"
+                     + (f"; {n} piece(s) drawn where it stopped" if n else "")
+                     + (f"\n{why}" if why else ""), fontsize="medium")
     return ax
 
 

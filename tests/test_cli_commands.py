@@ -170,6 +170,49 @@ def test_plan_and_localize_plots(tmp_path, capsys):
     assert rc == 0 and f"wrote {fig}" in text and b"<svg" in fig.read_bytes()[:2000]
 
 
+@pytest.mark.parametrize("rule", ["fixed", "specular"])
+def test_an_infeasible_patrol_still_writes_its_figure(tmp_path, capsys, rule):
+    # --plot on a request with no answer draws the request and says "no strategy" (it used
+    # to write nothing and say nothing).
+    fig = tmp_path / "patrol.png"
+    rc, text, _ = _run(capsys, "patrol", "two_rooms", "--edges", "0,6", "--rule", rule,
+                       "--plot", str(fig))
+    assert rc == 1 and f"wrote {fig}" in text and fig.stat().st_size > 10_000
+
+
+def test_figures_of_unanswered_queries_say_no_strategy_and_why():
+    import matplotlib.pyplot as plt
+
+    from synth.graph import bounce_graph
+    from synth.localization import localize
+    from synth.model_files import load_environment
+    from synth.navigate import plan_navigation
+    from synth.patrol import plan_patrol
+    from synth.plot import plot_localization, plot_patrol, plot_plans
+
+    env = load_environment("two_rooms")
+    G = bounce_graph(env)
+    res = plan_patrol(G, edges=[0, 6])
+    assert not res.found
+    title = plot_patrol(G, res).get_title()
+    assert title.startswith("two_rooms: patrol of edges e0, e6: no strategy\n")
+    assert "no safe bounce from edge 0 to edge 6" in res.reason
+    assert title.splitlines()[1] == res.reason[:len(title.splitlines()[1]) - 4] + " ..."
+    plan = plan_navigation(G, 0, 16, objective="fewest", max_bounces=1)
+    assert not plan.found
+    title = plot_plans([plan]).get_title()
+    assert title == f"fewest: 0 -> 16: no strategy\n{plan.reason}"
+    square = load_environment("square")
+    loc = localize(square, [(0, 0.0, 100.0)], epsilon=1.0, max_bounces=1)
+    assert not loc.found and plot_localization(square, loc).get_title().startswith(
+        "square: localisation to 1: no strategy (infeasible)\nnot a proof: ")
+    loc = localize(square, [(0, 0.0, 100.0)], epsilon=1.0)
+    assert plot_localization(loc.environment, loc).get_title() == (
+        f"square: localised to {len(loc.final)} piece(s) of at most 1 after "
+        f"{loc.bounces} bounces")
+    plt.close("all")
+
+
 def test_plan_objectives_come_from_the_library():
     from synth.cli.plan import FUNNEL_ALIASES, PLAN_OBJECTIVES
     from synth.funnel import FUNNEL_OBJECTIVES

@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
 
         sim = simulate_plan(entered, robots=100, seed=0, laps=3)
         save_plot(args.plot, "plot_plan_simulation", entered, sim)
-    elif args.plot and result.cycle is not None:
+    elif args.plot:  # without a cycle: the requested walls, titled "no strategy"
         save_plot(args.plot, "plot_patrol", G, result)
     if entered is not None and not entered.found:
         return 1
@@ -181,4 +181,6 @@ def _run_rule(G, query: PatrolQuery, args: argparse.Namespace) -> int:
     if args.plot and plan.found:  # one lap of robots running the rule (synth.certify)
         save_plot(args.plot, "plot_plans", [plan], partition=G.graph["partition"],
                   robots=100, seed=0)
+    elif args.plot:
+        save_plot(args.plot, "plot_no_patrol", G.graph["partition"], query, plan.reason)
     return 0 if plan.found else 1
