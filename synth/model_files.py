@@ -114,6 +114,7 @@ def environment_from_dict(data: dict, *, where: str = "model", name: str = "") -
         raise ModelFileError(f"{where}: unsupported GeoJSON type {kind!r} (need a Polygon)")
     if "outer" not in data:
         raise ModelFileError(f"{where}: missing key 'outer' (list of [x, y] vertices)")
+    _check_keys(data, where)
     holes = data.get("holes") or []
     if not isinstance(holes, list):
         raise ModelFileError(f"{where}: 'holes' must be a list of rings")
@@ -133,6 +134,38 @@ def environment_from_dict(data: dict, *, where: str = "model", name: str = "") -
                        source=str(data.get("source", "")), tolerances=tolerances,
                        units=str(data.get("units") or DEFAULT_UNITS), numbering=numbering,
                        clearance=clearance)
+
+
+#: The keys of a JSON model file (Environment.to_dict writes them; GeoJSON's free-form
+#: ``properties`` are not checked).
+MODEL_KEYS = ("name", "description", "source", "units", "outer", "holes", "tolerances",
+              "numbering", "clearance")
+#: What else synth writes into a model file and does not read back: the stamp of every file
+#: (synth.cli.common.stamp), ``synth import``'s provenance and ``synth show --json``'s table.
+WRITTEN_KEYS = ("kind", "synth_version", "angles", "import", "edges")
+
+
+def _check_keys(data: dict, where: str) -> None:
+    """Refuse a key synth does not read: a misspelt ``"hole"`` would otherwise be dropped
+    in silence, and every answer computed on a room without its obstacles.
+
+    >>> try:
+    ...     _check_keys({"outer": [], "hole": []}, "room.json")
+    ... except ModelFileError as exc:
+    ...     print(str(exc)[:58])
+    room.json: unknown key 'hole' (did you mean 'holes'?); a m
+    """
+    import difflib
+
+    unknown = [k for k in data if k not in MODEL_KEYS and k not in WRITTEN_KEYS]
+    if not unknown:
+        return
+    k = unknown[0]
+    near = difflib.get_close_matches(str(k), MODEL_KEYS, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    more = f" and {len(unknown) - 1} more" if len(unknown) > 1 else ""
+    raise ModelFileError(f"{where}: unknown key {k!r}{hint}{more}; a model file has "
+                         f"{', '.join(MODEL_KEYS)} (notes go in 'description')")
 
 
 def _from_geojson_polygon(geom: dict, where: str, props: dict, name: str) -> Environment:

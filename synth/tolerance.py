@@ -153,12 +153,27 @@ class Tolerances:
 
     @classmethod
     def from_dict(cls, d: dict, *, scale: float) -> Tolerances:
-        """The record of :meth:`to_dict` (relative values) at ``scale``; unknown keys ignored.
+        """The record of :meth:`to_dict` (relative values) at ``scale``. The values
+        :meth:`to_dict` derives (the scale and the absolute tolerances) are not read back;
+        any other key is refused (ValueError), so a misspelt tolerance is not dropped in
+        silence.
 
         >>> Tolerances.from_dict(Tolerances(rounding=1e-5).to_dict(), scale=2.0).rounding
         1e-05
+        >>> Tolerances.from_dict({"rouding": 1e-5}, scale=1.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: unknown tolerance 'rouding' (did you mean 'rounding'?)
         """
         names = {f for f in asdict(cls()) if f != "scale"}
+        derived = set(cls().to_dict()) - names
+        unknown = [k for k in d if k not in names and k not in derived]
+        if unknown:
+            import difflib
+
+            near = difflib.get_close_matches(str(unknown[0]), sorted(names), n=1)
+            raise ValueError(f"unknown tolerance {unknown[0]!r}"
+                             + (f" (did you mean {near[0]!r}?)" if near else ""))
         return cls(scale=scale, **{k: float(v) for k, v in d.items() if k in names})
 
     def to_dict(self) -> dict:

@@ -196,6 +196,13 @@ def test_wkt_file_read(tmp_path):
         ("line.wkt", "LINESTRING (0 0, 1 1)", ["POLYGON", "LineString"]),
         ("holes.json", '{"outer": [[0, 0], [1, 0], [0, 1]], "holes": 3}', ["'holes'"]),
         ("binary.json", b"\xff\xfe\x00 not text", ["cannot read"]),
+        # A misspelt key used to be dropped in silence: a room without its obstacles.
+        ("hole.json", '{"outer": [[0, 0], [9, 0], [0, 9]], "hole": [[[1, 1], [2, 1], [1, 2]]]}',
+         ["unknown key 'hole' (did you mean 'holes'?)", "outer, holes,"]),
+        ("extra.json", '{"outer": [[0, 0], [9, 0], [0, 9]], "author": "me", "colour": 1}',
+         ["unknown key 'author' and 1 more", "notes go in 'description'"]),
+        ("tol.json", '{"outer": [[0, 0], [9, 0], [0, 9]], "tolerances": {"rouding": 1e-6}}',
+         ["tolerances: unknown tolerance 'rouding' (did you mean 'rounding'?)"]),
     ],
 )
 def test_bad_files_raise_model_file_error_naming_the_file(tmp_path, name, content, words):
@@ -277,3 +284,28 @@ def test_reference_corpus_loads_unchanged(reference_dir):
         assert len(env.holes) == len(data.get("holes") or [])
         for h, given in zip(env.holes, data.get("holes") or [], strict=True):
             np.testing.assert_array_equal(h, np.asarray(given, float), err_msg=path.name)
+
+
+def test_every_file_synth_writes_reads_back_as_a_model(tmp_path, capsys):
+    # The key check refuses what synth does not read; what synth itself writes into model
+    # files (the stamp, the map import's provenance, show's edge table, a plan's
+    # environment) must still load, and give the same environment.
+    from synth.cli import main
+    from synth.graph import bounce_graph
+    from synth.navigate import plan_navigation
+
+    env = load_environment("two_holes")
+    outs = {}
+    for cmd in (["generate", "star", "--n", "12"], ["show", "two_holes", "--json"]):
+        outs[cmd[1]] = tmp_path / f"{cmd[1]}.json"
+        assert main([*cmd, *(["--out"] if cmd[0] == "generate" else []),
+                     str(outs[cmd[1]])]) == 0
+    shown = json.loads(outs["two_holes"].read_text())
+    assert {"kind", "synth_version", "angles", "edges"} <= set(shown)
+    back = load_environment(outs["two_holes"])
+    assert np.array_equal(back.outer, env.outer) and len(back.holes) == len(env.holes)
+    assert load_environment(outs["star"]).n_edges == 12
+    plan = plan_navigation(bounce_graph(env), 0, 5, objective="fewest")
+    d = json.loads(json.dumps(plan.to_dict()))
+    assert np.array_equal(environment_from_dict(d["environment"]).outer, env.outer)
+    capsys.readouterr()
