@@ -210,10 +210,12 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
     Taken in increasing order, source j already knows every lower i that sees it (pass 1 of
     i ran before), so j's reverse arcs (pass 2) and its own pass-1 targets go through one
     :func:`synth.safety._arcs_from` call: half the per-source calls, each target decided on
-    its own row, so the answers are those of the two passes, returned in their order.
+    its own row, so the answers are those of the two passes, in their order.
     Consecutive sources on one original edge share that call too (a segment never sees
     another of its own edge, so none of them is a lower source of another): on small graphs
-    the per-call overhead, not the arithmetic, is most of the cost.
+    the per-call overhead, not the arithmetic, is most of the cost. Each call's answer stays
+    one entry a pass (its sources as ``(ids, arcs of each)``, :func:`_arc_arrays`), not split
+    into one slice per source.
     """
     _part, env, e, u0, u1, up = ctx
     lower = _LowerSources(up, m)
@@ -256,24 +258,31 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
                                        src=sid if len(srcs) > 1 else None, live=live,
                                        ends=(P0.take(rows, axis=0), P1.take(rows, axis=0)))
         clear = clr[0] if clr else np.zeros(len(T), dtype=bool)
-        for (src, P, Pc, rest), (Tq, (cq, lq, hq), clq) in zip(
-                zip(srcs, Ps, Pcs, rests, strict=True),
-                _per_source(T, ct, clo, chi, clear, lens), strict=True):
-            n2 = len(P)
-            k2 = int(np.searchsorted(Tq, n2))       # Tq ascending: the known rows come first
-            if n2:
-                c2 = cq < k2
-                res2.append((src, P[Tq[:k2]], (cq[c2], lq[c2], hq[c2]), Pc[Tq[:k2]]))
-            if src < m - 1:
-                c1 = cq >= k2
-                at = Tq[k2:] - n2
-                T1 = rest[at]
-                clear1 = clq[k2:]
-                res1.append((src, T1, (cq[c1] - k2, lq[c1], hq[c1]), clear1))
-                lower.add(src, at, T1, clear1)
-            done += 1
-            if progress is not None and (done % step == 0 or done == m):
-                progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
+        # The batch's answers as two entries (its pass-2 arcs, its pass-1 arcs), each with
+        # its sources and their arcs' counts: in source order, as the per-source entries
+        # they replace, so _build's arrays are the same (a source's entries were one run).
+        kT = known[T]
+        sT = sid[T]
+        r2 = np.cumsum(kT) - 1                      # each visible row's place in its part
+        r1 = np.arange(len(T)) - r2 - 1
+        i2, i1 = np.flatnonzero(kT), np.flatnonzero(~kT)
+        kc_ct = kT[ct]
+        c2, c1 = np.flatnonzero(kc_ct), np.flatnonzero(~kc_ct)
+        ids = np.arange(j, b)
+        if len(i2):
+            res2.append(((ids, np.bincount(sT[i2], minlength=len(ids))), rows[T[i2]],
+                         (r2[ct[c2]], clo[c2], chi[c2]), kc[T[i2]]))
+        if len(i1):
+            T1, clear1 = rows[T[i1]], clear[i1]
+            res1.append(((ids, np.bincount(sT[i1], minlength=len(ids))), T1,
+                         (r1[ct[c1]], clo[c1], chi[c1]), clear1))
+            # Each arc's place in its source's row of ``up`` (its rest): rows are laid out
+            # per source as its known rows, then its rest.
+            rest0 = np.concatenate([[0], np.cumsum(lens)[:-1]]) + runs[:, 0]
+            lower.add(j + sT[i1], T[i1] - rest0[sT[i1]], T1, clear1)
+        prev, done = done, done + len(srcs)
+        if progress is not None and (done // step > prev // step or done == m):
+            progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
         j = b
     return res1, res2
 
@@ -311,11 +320,13 @@ class _LowerSources:
         self._seen = np.zeros(nnz, dtype=bool)
         self._clear = np.zeros(nnz, dtype=bool)
 
-    def add(self, src: int, at: np.ndarray, targets: np.ndarray, clear: np.ndarray) -> None:
-        """Source ``src`` sees ``targets`` (its row of ``up`` at places ``at``)."""
+    def add(self, src: np.ndarray, at: np.ndarray, targets: np.ndarray,
+            clear: np.ndarray) -> None:
+        """Sources see targets: row k says source ``src[k]`` sees ``targets[k]`` (its row
+        of ``up`` at place ``at[k]``) and whether entirely; rows in increasing source."""
         if self._up is None:
-            for i, c in zip(targets.tolist(), clear.tolist(), strict=True):
-                self._lists[i].append(src)
+            for s, i, c in zip(src.tolist(), targets.tolist(), clear.tolist(), strict=True):
+                self._lists[i].append(s)
                 self._list_clear[i].append(c)
             return
         k = self._slot[self._row0[src] + at]
@@ -744,24 +755,8 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
     # the build's peak memory is time on machines where fresh memory is slow to fault in.
     res = res1 + res2
     del res1, res2
-    src = np.array([r[0] for r in res], dtype=np.int64)
-    n_arcs = [len(r[1]) for r in res]
-    ai = np.repeat(src, n_arcs)
-    aj = (np.concatenate([r[1] for r in res]) if res else np.zeros(0)).astype(np.int64,
-                                                                              copy=False)
-    ci = np.repeat(src, [len(r[2][0]) for r in res])
-    cj = np.concatenate([r[1][r[2][0]] for r in res] or [np.zeros(0, dtype=np.int64)])
-    # Each candidate's arc: its row of its answer's targets, placed as ai/aj place them.
-    first = np.concatenate([[0], np.cumsum(n_arcs)]).tolist()
-    arc_of = np.concatenate([f + r[2][0] for f, r in zip(first[:-1], res, strict=True)]
-                            or [np.zeros(0, dtype=np.int64)]).astype(np.int64, copy=False)
-    clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
-    chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
-    # Each candidate's pair entirely visible (pass 1's flag, which pass 2 carries along for
-    # its known rows): such beams need only the corner test.
-    corners_only = np.concatenate([clear[c[0]] for _i, _T, c, clear in res]
-                                  or [np.zeros(0, dtype=bool)]).astype(bool, copy=False)
-    del res
+    ai, aj, clear, arc_of, ci, cj, clo, chi, corners_only = _arc_arrays(res)
+    del res, clear
     t2 = time.perf_counter()
     if len(ci):
         todo = ((e_all, u0_all, u1_all), ci, cj, clo, chi, corners_only)
@@ -782,6 +777,45 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
     return G
+
+
+def _arc_arrays(res: list) -> tuple:
+    """The passes' answers as flat arrays: per arc its source, its target and pass 1's clear
+    flag (``ai``, ``aj``, ``clear``); per candidate its arc (``arc_of``, into those), its
+    pair (``ci``, ``cj``), its interval (``clo``, ``chi``, cot coordinates) and its arc's
+    flag (``corners_only``: the pair is entirely visible, so its beam needs only the corner
+    test). An entry is one source's answer ``(id, targets, (rows, lo, hi), flags)``, or a
+    batch's, with ``(ids, arcs of each)`` for the id; entries and their arcs keep their
+    order.
+
+    >>> one = (3, np.array([5, 7]), (np.array([1]), np.array([0.5]), np.array([0.9])),
+    ...        np.array([True, False]))
+    >>> batch = ((np.array([4, 5]), np.array([1, 1])), np.array([8, 9]),
+    ...          (np.array([0, 1]), np.array([0.1, 0.2]), np.array([0.3, 0.4])),
+    ...          np.array([False, True]))
+    >>> ai, aj, clear, arc_of, ci, cj, clo, chi, corners = _arc_arrays([one, batch])
+    >>> ai.tolist(), aj.tolist(), arc_of.tolist(), ci.tolist(), cj.tolist()
+    ([3, 3, 4, 5], [5, 7, 8, 9], [1, 2, 3], [3, 4, 5], [7, 8, 9])
+    >>> corners.tolist()
+    [False, False, True]
+    """
+    zi = np.zeros(0, dtype=np.int64)
+    n_arcs = [len(r[1]) for r in res]
+    runs = [r[0] if isinstance(r[0], tuple) else ((r[0],), (n,))
+            for r, n in zip(res, n_arcs, strict=True)]
+    ai = np.repeat(np.concatenate([np.asarray(i, dtype=np.int64) for i, _n in runs] or [zi]),
+                   np.concatenate([np.asarray(n, dtype=np.int64) for _i, n in runs] or [zi]))
+    del runs
+    aj = np.concatenate([r[1] for r in res] or [zi]).astype(np.int64, copy=False)
+    clear = np.concatenate([r[3] for r in res]
+                           or [np.zeros(0, dtype=bool)]).astype(bool, copy=False)
+    # Each candidate's arc: its row of its answer's targets, placed as ai/aj place them.
+    first = np.concatenate([[0], np.cumsum(n_arcs)]).tolist()
+    arc_of = np.concatenate([f + r[2][0] for f, r in zip(first[:-1], res, strict=True)]
+                            or [zi]).astype(np.int64, copy=False)
+    clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
+    chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
+    return ai, aj, clear, arc_of, ai[arc_of], aj[arc_of], clo, chi, clear[arc_of]
 
 
 def _compress_in_place(arrays, keep: np.ndarray, chunk: int = 1 << 20) -> list:

@@ -396,12 +396,15 @@ def test_culled_beam_test_equals_the_dense_test(name):
 
 
 def _same_passes(got, want):
+    """Both passes' answers are the same arrays (arcs, their flags, candidates and where
+    each candidate's arc is), bit for bit, whether their entries are per source or per
+    batch of sources (graph._arc_arrays reads both)."""
+    from synth.graph import _arc_arrays
+
     for res_got, res_want in zip(got, want, strict=True):
-        assert len(res_got) == len(res_want)
-        for (i, T, c, clr), (i2, T2, c2, clr2) in zip(res_got, res_want, strict=True):
-            assert i == i2 and np.array_equal(T, T2)
-            assert all(np.array_equal(x, y) for x, y in zip(c, c2, strict=True))
-            assert (clr is None and clr2 is None) or np.array_equal(clr, clr2)
+        a, b = _arc_arrays(res_got), _arc_arrays(res_want)
+        assert all(x.dtype == y.dtype and np.array_equal(x, y)
+                   for x, y in zip(a, b, strict=True))
 
 
 @pytest.mark.parametrize("name,workers", [("office", 1), ("office", 2), ("two_rooms", 2),
@@ -760,7 +763,7 @@ def test_pass_two_carries_pass_one_clear_flags(name):
     equals the membership of its pair among pass 1's entirely visible pairs, on the
     one-worker sweep and on the two passes."""
     from synth.generate import random_star
-    from synth.graph import _facing_upper, _one_pass, _two_passes
+    from synth.graph import _arc_arrays, _facing_upper, _one_pass, _two_passes
     from synth.partitioning import partition
     from synth.visibility import candidate_pairs
 
@@ -771,11 +774,13 @@ def test_pass_two_carries_pass_one_clear_flags(name):
     up = _facing_upper(part, candidate_pairs(part), part.env.tolerance)
     ctx = (part, part.env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length, up)
     for res1, res2 in (_one_pass(ctx, m), _two_passes(ctx, m, 1, batched=False)):
-        clear_pairs = np.concatenate([i * m + T[c] for i, T, _c, c in res1])
-        for i, T, _c, flags in res1 + res2:
-            pairs = np.minimum(i, T) * m + np.maximum(i, T)
+        ai, aj, flags = _arc_arrays(res1)[:3]
+        clear_pairs = ai[flags] * m + aj[flags]
+        assert np.all(ai < aj) and 0 < len(clear_pairs) < len(ai)
+        for res in (res1, res2):
+            ai, aj, flags = _arc_arrays(res)[:3]
+            pairs = np.minimum(ai, aj) * m + np.maximum(ai, aj)
             assert np.array_equal(flags, np.isin(pairs, clear_pairs))
-        assert 0 < len(clear_pairs) < sum(len(T) for _i, T, _c, _f in res1)
 
 
 @pytest.mark.parametrize("name, clearance", [("two_rooms", 10.0), ("office", 1.0),
