@@ -23,9 +23,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``sweep`` to an argparse subparsers object; returns its parser."""
     p = subparsers.add_parser(
         "sweep", help="graph figures and best accuracies over many environments",
-        description="SPEC: a folder, glob or file of environments, or a grid such as "
-                    "star:convention=paper:n=20:irregularity=0.1..0.4/5:spikiness=0.1..0.5/5:"
-                    "seeds=0..99 or rooms:rooms=2,3:vertices=8:seeds=0..9")
+        # The grids are long tokens that argparse's wrapping would cut mid-word.
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="SPEC: a folder, glob or file of environments, or a grid such as\n"
+                    "  star:convention=paper:n=20:irregularity=0.1..0.4/5:"
+                    "spikiness=0.1..0.5/5:seeds=0..99\n"
+                    "or\n  rooms:rooms=2,3:vertices=8:seeds=0..9")
     p.add_argument("spec", metavar="SPEC")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--queries", default="none", metavar="Q",
