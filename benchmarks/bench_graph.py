@@ -132,6 +132,39 @@ except Exception as exc:
 """
 
 
+#: Run in a fresh process with a synth on its path: the warehouse as ``synth plan MAP.yaml``
+#: builds it, at the map's default clearance (its recorded approximation error); prints the
+#: clearance, partition + graph seconds on one worker, arcs and safe arcs.
+_AT_CLEARANCE = """
+import argparse, sys, time
+sys.path.insert(0, sys.argv[1])
+import synth
+assert synth.__file__.startswith(sys.argv[1]), synth.__file__
+from synth.cli.robot_options import robot_for
+import numpy as np
+from synth.graph import bounce_graph
+from synth.model_files import load_environment
+from synth.partitioning import partition
+env = load_environment(sys.argv[2])
+env = robot_for(sys.argv[2], env, argparse.Namespace(radius=0.0, clearance=None)).env
+t0 = time.perf_counter()
+part = partition(env)
+G = bounce_graph(part, workers=1)
+t = time.perf_counter() - t0
+u, v = G._safe_rows[:2]   # from the arrays: the arcs' dicts are not made
+print(env.clearance, t, G.number_of_edges(), len(np.unique(u * part.n_segments + v)))
+"""
+
+
+def at_clearance(path, wh) -> tuple[float, float, int, int]:
+    """:data:`_AT_CLEARANCE` with the synth under ``path``: (clearance, seconds, arcs, safe
+    arcs)."""
+    out = subprocess.run([sys.executable, "-c", _AT_CLEARANCE, str(path), str(wh)], check=True,
+                         capture_output=True, text=True,
+                         env={**os.environ, "SYNTH_WORKERS": "1"}).stdout.split()
+    return float(out[0]), float(out[1]), int(out[2]), int(out[3])
+
+
 def before(path, spec, native: bool = True):
     """Seconds of partition + graph with the synth under ``path`` (None: no such run), and
     whether that synth refused the graph. ``native=False``: with ``SYNTH_NATIVE=0`` (its
@@ -404,6 +437,17 @@ def main() -> None:
                 print(f"# {name}: {r['refused']}", flush=True)
                 print(f"# {name}: {r['sampled']}", flush=True)
                 continue
+            # What a user gets: synth plan MAP.yaml builds at the map's default clearance.
+            pairs = [(at_clearance(args.before, wh) if args.before else None,
+                      at_clearance(REPO, wh)) for _ in range(max(1, args.pairs))]
+            d, _t, arcs, safe = pairs[0][1]
+            ts = np.array([p[1][1] for p in pairs])
+            bs = (np.array([p[0][1] for p in pairs]) if args.before else None)
+            print(f"# {name} at the map's default clearance {d:.3g} m (as synth plan builds it): "
+                  f"{arcs:,} arcs, {safe:,} safe; partition + graph, one worker, fresh "
+                  f"processes: " + ", ".join(f"{t:.2f}" for t in ts) + f" s (mean {ts.mean():.2f})"
+                  + ("" if bs is None else "; before: " + ", ".join(f"{t:.2f}" for t in bs)
+                     + f" s (mean {bs.mean():.2f}, {ts.mean() / bs.mean():.2f}x)"), flush=True)
         elif name == "warehouse coarse":
             c = measure_coarse(wh, not args.no_coarse_build)
             print(f"{name:>20} {c['n']:>5} {c['segments']:>6} "
