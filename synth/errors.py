@@ -22,3 +22,15 @@ class ModelFileError(SynthError, ValueError):
 
 class InvalidQueryError(SynthError, ValueError):
     """A query names something that does not exist or is out of range."""
+
+
+def did_you_mean(word: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the known name closest to a misspelt one, or "".
+
+    >>> did_you_mean("hole", ["outer", "holes"]), did_you_mean("zzz", ["outer"])
+    (" (did you mean 'holes'?)", '')
+    """
+    import difflib
+
+    near = difflib.get_close_matches(str(word), list(known), n=1)
+    return f" (did you mean {near[0]!r}?)" if near else ""

@@ -16,7 +16,12 @@ import numpy as np
 import shapely
 
 from synth.environment import DEFAULT_UNITS, Environment
-from synth.errors import InvalidEnvironmentError, InvalidQueryError, ModelFileError
+from synth.errors import (
+    InvalidEnvironmentError,
+    InvalidQueryError,
+    ModelFileError,
+    did_you_mean,
+)
 from synth.rings import EdgeNumbering
 from synth.tolerance import Tolerances
 
@@ -155,17 +160,13 @@ def _check_keys(data: dict, where: str) -> None:
     ...     print(str(exc)[:58])
     room.json: unknown key 'hole' (did you mean 'holes'?); a m
     """
-    import difflib
-
     unknown = [k for k in data if k not in MODEL_KEYS and k not in WRITTEN_KEYS]
     if not unknown:
         return
     k = unknown[0]
-    near = difflib.get_close_matches(str(k), MODEL_KEYS, n=1)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
     more = f" and {len(unknown) - 1} more" if len(unknown) > 1 else ""
-    raise ModelFileError(f"{where}: unknown key {k!r}{hint}{more}; a model file has "
-                         f"{', '.join(MODEL_KEYS)} (notes go in 'description')")
+    raise ModelFileError(f"{where}: unknown key {k!r}{did_you_mean(k, MODEL_KEYS)}{more}; a "
+                         f"model file has {', '.join(MODEL_KEYS)} (notes go in 'description')")
 
 
 def _from_geojson_polygon(geom: dict, where: str, props: dict, name: str) -> Environment:

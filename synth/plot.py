@@ -306,6 +306,13 @@ def plot_analysis(G) -> Axes:
     return a
 
 
+def _no_strategy_title(head: str, reason: str) -> str:
+    """A figure title for a query without an answer: ``head`` (which ends in "no strategy"),
+    then the reason the printed table gives, shortened to one line."""
+    why = textwrap.shorten(reason or "", 90, placeholder=" ...")
+    return head + (f"\n{why}" if why else "")
+
+
 def _patrol_walls(env: Environment, query) -> str:
     """A patrol query's walls as the user named them (segments of P' or edges eK)."""
     return (f"segments {', '.join(map(str, query.sequence))}" if query.by_segment else
@@ -345,9 +352,9 @@ def plot_no_patrol(part, query, reason: str = "", *, ax: Axes | None = None) -> 
         ax.plot([a[0], b[0]], [a[1], b[1]], color="#e63946", lw=4, alpha=0.7,
                 solid_capstyle="butt", label="requested walls" if k == 0 else None)
     ax.legend(loc="best", fontsize=7)
-    why = textwrap.shorten(reason or "", 90, placeholder=" ...")
-    ax.set_title(f"{env.name}: patrol of {_patrol_walls(env, query)}: no strategy"
-                 + (f"\n{why}" if why else ""), fontsize="medium")
+    ax.set_title(_no_strategy_title(
+        f"{env.name}: patrol of {_patrol_walls(env, query)}: no strategy", reason),
+        fontsize="medium")
     return ax
 
 
@@ -450,10 +457,8 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
         else:
             plot_environment(plan.environment, partition=partition, ax=ax, labels=labels,
                              start=plan.start, goal=plan.goal)
-            # The answer is "no strategy", and why: the reason the table prints, wrapped.
-            why = textwrap.shorten(plan.reason or "", 90, placeholder=" ...")
-            ax.set_title(f"{plan.objective}: {query}: no strategy"
-                         + (f"\n{why}" if why else ""), fontsize="medium")
+            ax.set_title(_no_strategy_title(f"{plan.objective}: {query}: no strategy",
+                                            plan.reason), fontsize="medium")
     return axes[0]
 
 
@@ -522,11 +527,11 @@ def plot_localization(env: Environment, localization, *, ax: Axes | None = None)
         ax.set_title(f"{env.name}: localised to {len(loc.final)} piece(s) of at most "
                      f"{loc.epsilon:g} after {loc.bounces} bounces", fontsize="medium")
     else:  # the pieces drawn are where the search stopped, not a guarantee
-        why = textwrap.shorten(loc.reason or "", 90, placeholder=" ...")
         n = len(loc.final)
-        ax.set_title(f"{env.name}: localisation to {loc.epsilon:g}: no strategy ({loc.status})"
-                     + (f"; {n} piece(s) drawn where it stopped" if n else "")
-                     + (f"\n{why}" if why else ""), fontsize="medium")
+        ax.set_title(_no_strategy_title(
+            f"{env.name}: localisation to {loc.epsilon:g}: no strategy ({loc.status})"
+            + (f"; {n} piece(s) drawn where it stopped" if n else ""), loc.reason),
+            fontsize="medium")
     return ax
 
 

@@ -37,6 +37,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from synth.errors import did_you_mean
+
 __all__ = ["MIN_INCIDENCE", "Tolerances"]
 
 #: The default grazing margin (radians) of every planner (navigation, funnel, patrol): no stage
@@ -169,11 +171,8 @@ class Tolerances:
         derived = set(cls().to_dict()) - names
         unknown = [k for k in d if k not in names and k not in derived]
         if unknown:
-            import difflib
-
-            near = difflib.get_close_matches(str(unknown[0]), sorted(names), n=1)
             raise ValueError(f"unknown tolerance {unknown[0]!r}"
-                             + (f" (did you mean {near[0]!r}?)" if near else ""))
+                             f"{did_you_mean(unknown[0], sorted(names))}")
         return cls(scale=scale, **{k: float(v) for k, v in d.items() if k in names})
 
     def to_dict(self) -> dict:
