@@ -308,8 +308,13 @@ def plot_analysis(G) -> Axes:
 
 def _no_strategy_title(head: str, reason: str) -> str:
     """A figure title for a query without an answer: ``head`` (which ends in "no strategy"),
-    then the reason the printed table gives, shortened to one line."""
-    why = textwrap.shorten(reason or "", 90, placeholder=" ...")
+    then the reason the printed table gives, shortened to one line (without the "no
+    strategy: " that navigation's reasons start with: the head says it).
+
+    >>> _no_strategy_title("fewest: 0 -> 2: no strategy", "no strategy: goal not within 1")
+    'fewest: 0 -> 2: no strategy\\ngoal not within 1'
+    """
+    why = textwrap.shorten((reason or "").removeprefix("no strategy: "), 90, placeholder=" ...")
     return head + (f"\n{why}" if why else "")
 
 

@@ -201,7 +201,8 @@ def test_figures_of_unanswered_queries_say_no_strategy_and_why():
     plan = plan_navigation(G, 0, 16, objective="fewest", max_bounces=1)
     assert not plan.found
     title = plot_plans([plan]).get_title()
-    assert title == f"fewest: 0 -> 16: no strategy\n{plan.reason}"
+    assert plan.reason.startswith("no strategy: goal not within 1 bounces")
+    assert title == f"fewest: 0 -> 16: no strategy\n{plan.reason[len('no strategy: '):]}"
     square = load_environment("square")
     loc = localize(square, [(0, 0.0, 100.0)], epsilon=1.0, max_bounces=1)
     assert not loc.found and plot_localization(square, loc).get_title().startswith(
