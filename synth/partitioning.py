@@ -18,6 +18,7 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from synth.environment import Environment, Piece, raise_position
 from synth.errors import InvalidQueryError
@@ -260,29 +261,35 @@ def _blocked_near(env: Environment, r: np.ndarray, v: np.ndarray) -> np.ndarray:
     P = env.vertices
     a, b = P[r], P[v]
     E0, E1 = env.edge_start, env.edge_end
-    elo, ehi = np.minimum(E0, E1), np.maximum(E0, E1)
-    slo, shi = np.minimum(a, b), np.maximum(a, b)
     blocked = np.zeros(len(r), dtype=bool)
-    n = env.n_edges
-    chunk = max(1, int(4e6 // n))
+    # The (pair, edge) couples whose closed bounding boxes meet, from a tree of the edges'
+    # boxes (GEOS compares the coordinates themselves, as a dense box test does; that test
+    # costs pairs x edges). Each pair's couples come in one chunk, and every test below is
+    # per couple.
+    tree = shapely.STRtree(shapely.linestrings(np.stack([E0, E1], axis=1)))
+    chunk = 1 << 16
     for c0 in range(0, len(r), chunk):
         sl = slice(c0, c0 + chunk)
-        meet = ((elo[None, :, 0] <= shi[sl, None, 0]) & (ehi[None, :, 0] >= slo[sl, None, 0])
-                & (elo[None, :, 1] <= shi[sl, None, 1]) & (ehi[None, :, 1] >= slo[sl, None, 1]))
-        kk, ee = np.nonzero(meet)
+        kk, ee = tree.query(shapely.linestrings(np.stack([a[sl], b[sl]], axis=1)))
         kk = kk + c0
         A, B = a[kk], b[kk]
         o1 = orient(A, B, E0[ee])
         o2 = orient(A, B, E1[ee])
-        proper = (o1 * o2 < 0) & (orient(E0[ee], E1[ee], A) * orient(E0[ee], E1[ee], B) < 0)
-        np.logical_or.at(blocked, kk[proper], True)
+        # A proper crossing needs the edge's ends strictly on both sides of the pair's line:
+        # the edge's two signs only where they are (most couples of a long diagonal are not).
+        x = np.flatnonzero(o1 * o2 < 0)
+        ex = ee[x]
+        proper = orient(E0[ex], E1[ex], A[x]) * orient(E0[ex], E1[ex], B[x]) < 0
+        np.logical_or.at(blocked, kk[x[proper]], True)
         # Vertex ee (edge ee starts there) on the open segment: it must stay inside there.
-        d = B - A
-        w = E0[ee] - A
+        z = np.flatnonzero((o1 == 0) & (ee != r[kk]) & (ee != v[kk]))
+        kz, ez = kk[z], ee[z]
+        d = B[z] - A[z]
+        w = E0[ez] - A[z]
         t = (w[:, 0] * d[:, 0] + w[:, 1] * d[:, 1]) / (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-        on = (o1 == 0) & (t > 0) & (t < 1) & (ee != r[kk]) & (ee != v[kk]) & ~blocked[kk]
+        on = (t > 0) & (t < 1) & ~blocked[kz]
         if on.any():
-            ko, wo = kk[on], ee[on]
+            ko, wo = kz[on], ez[on]
             fwd = inside_wedge(env, wo, b[ko], strict=False)
             back = inside_wedge(env, wo, a[ko], strict=False)
             np.logical_or.at(blocked, ko, ~(fwd & back))

@@ -197,6 +197,27 @@ def test_vertex_visibility_equals_all_pairs_oracle(any_model):
     assert np.array_equal(_visible_pairs(env, r, v), _visible_pairs_all(env, r, v))
 
 
+def test_exact_blocking_test_equals_the_oracle_on_every_open_pair(any_model):
+    """_blocked_near alone, on every vertex pair whose end wedges are open (not only the
+    few the ray leaves to it, which are almost never blocked): blocked exactly where
+    every pair against every edge says not visible. Its crossing test decides most of
+    these pairs, so a crossing it missed would show here."""
+    from synth.partitioning import _blocked_near, _visible_pairs_all, inside_wedge
+
+    env = any_model
+    n = env.n_edges
+    r, v = np.repeat(np.arange(n), n), np.tile(np.arange(n), n)
+    keep = r != v
+    r, v = r[keep], v[keep]
+    P = env.vertices
+    open_ = (inside_wedge(env, r, P[v], strict=False)
+             & inside_wedge(env, v, P[r], strict=False))
+    r, v = r[open_], v[open_]
+    want = ~_visible_pairs_all(env, r, v)
+    assert np.array_equal(_blocked_near(env, r, v), want)
+    assert want.any() or not env.holes      # a hole blocks some pair: the test is not idle
+
+
 def test_partition_equals_all_pairs_oracle_on_corpus(reference_dir):
     paths = sorted((reference_dir / "models").glob("*.json"))
     assert paths
