@@ -352,9 +352,11 @@ def plot_no_patrol(part, query, reason: str = "", *, ax: Axes | None = None) -> 
                           labels="segments" if query.by_segment else "edges")
     segs = (query.sequence if query.by_segment else
             np.flatnonzero(np.isin(part.seg_edge, query.sequence)))
+    # Above the inserted-vertex markers and in a colour of its own: on a map those markers
+    # cover the walls.
     for k, s in enumerate(segs):
         a, b = part.seg_start[s], part.seg_end[s]
-        ax.plot([a[0], b[0]], [a[1], b[1]], color="#e63946", lw=4, alpha=0.7,
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="#7b2cbf", lw=4, alpha=0.85, zorder=5,
                 solid_capstyle="butt", label="requested walls" if k == 0 else None)
     ax.legend(loc="best", fontsize=7)
     ax.set_title(_no_strategy_title(
