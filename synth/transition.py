@@ -713,28 +713,30 @@ def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: floa
     """Test 2. of :mod:`synth.clearance` (:func:`synth.clearance.vertex_clearance_ok`) on
     rows ``rows``: (len(rows),) bool, the dense test's answers.
 
-    A vertex less than D from a corner ray lies in the bounding box of the beam's corners
-    widened by D (and a margin of 1e-6 of the environment's size, far above the rounding
-    between the frames): only the (row, vertex) pairs in that box are tested, found as a run
-    of the vertices sorted by x and then cut by y, with the dense test's arithmetic pair by
-    pair."""
+    A vertex less than D from a corner ray lies less than D plus a margin of 1e-6 of the
+    environment's size (far above the rounding between the frames) from that ray's segment
+    in world coordinates: only those (row, vertex) pairs are tested
+    (:class:`_VertexColumns`, a thin band along each ray, where the beam's box held every
+    vertex between the corners: thousands on a beam across a real map), with the dense
+    test's arithmetic pair by pair."""
     out = np.ones(len(rows), dtype=bool)
     if not len(rows):
         return out
     rad = D + 1e-6 * env.scale
     o, t, n = f.origin[rows], f.tangent[rows], f.normal[rows]
-    corners = [p[rows] for p in (a, b, h_r, h_l)]
-    wx = np.stack([o[:, 0] + p[:, 0] * t[:, 0] + p[:, 1] * n[:, 0] for p in corners], 1)
-    wy = np.stack([o[:, 1] + p[:, 0] * t[:, 1] + p[:, 1] * n[:, 1] for p in corners], 1)
+
+    def world(p):
+        p = p[rows]
+        return np.stack([o[:, 0] + p[:, 0] * t[:, 0] + p[:, 1] * n[:, 0],
+                         o[:, 1] + p[:, 0] * t[:, 1] + p[:, 1] * n[:, 1]], 1)
     V = env.vertices
-    order = np.argsort(V[:, 0], kind="stable")
-    xs = V[order, 0]
-    first = np.searchsorted(xs, wx.min(axis=1) - rad, side="left")
-    cnt = np.maximum(np.searchsorted(xs, wx.max(axis=1) + rad, side="right") - first, 0)
-    r = np.repeat(np.arange(len(rows)), cnt)
-    v = order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
-    in_y = (V[v, 1] >= wy.min(axis=1)[r] - rad) & (V[v, 1] <= wy.max(axis=1)[r] + rad)
-    r, v = r[in_y], v[in_y]
+    cols = _VertexColumns(V, rad)
+    k = len(rows)
+    # The two corner rays of every row: from the source's right end to the right hit, and
+    # from its left end to the left hit.
+    r, v = cols.pairs(np.concatenate([world(b), world(a)]),
+                      np.concatenate([world(h_r), world(h_l)]))
+    r = np.where(r < k, r, r - k)
     q = rows[r]
     x, y = _pair_frames(f, q, V[v])
     # synth.clearance._considered and vertex_clearance_ok, element by element.
@@ -746,6 +748,68 @@ def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: floa
     d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
     out[r[d < _limit(D, tol)]] = False
     return out
+
+
+class _VertexColumns:
+    """Points binned in columns of width ``c`` (by x) and, inside a column, in cells of
+    height ``c`` (by y), sorted by (column, cell): a run of cells of one column is one slice.
+
+    :meth:`pairs` gives, for segments, every point that may lie less than ``rad`` from them:
+    per column the segment crosses (widened by ``rad``), the cells between the lowest and the
+    highest y of the segment's part within ``rad`` of the column, widened by ``rad``. The
+    cells and columns are those of ``floor``, which rounds monotonically, so a point inside
+    the band is in one of its cells whatever the rounding of the point's own cell.
+    """
+
+    def __init__(self, pts: np.ndarray, rad: float):
+        self.rad = rad
+        self.pts = pts
+        self.x0 = pts.min(axis=0) - rad
+        span = float((pts.max(axis=0) + rad - self.x0).max())
+        # Wider columns mean fewer slices a segment and more points a slice: a 128th of the
+        # span was the fastest of 32nd to 512th on the warehouse map's goal-set queries.
+        self.c = max(4.0 * rad, span / 128)
+        cell = np.floor((pts - self.x0) / self.c).astype(np.int64)
+        self.n = cell.max(axis=0) + 1
+        key = cell[:, 0] * self.n[1] + cell[:, 1]
+        self.order = np.argsort(key, kind="stable")
+        self.keys = key[self.order]
+        self.slack = 1e-9 * span
+
+    def pairs(self, P: np.ndarray, Q: np.ndarray):
+        """(segment, point) index arrays: a superset of the points less than ``rad`` from
+        segment ``P[s] Q[s]``."""
+        rad, c = self.rad, self.c
+        xa, xb = np.minimum(P[:, 0], Q[:, 0]), np.maximum(P[:, 0], Q[:, 0])
+        ya, yb = np.minimum(P[:, 1], Q[:, 1]), np.maximum(P[:, 1], Q[:, 1])
+        c0 = np.floor((xa - rad - self.x0[0]) / c).astype(np.int64)
+        c1 = np.floor((xb + rad - self.x0[0]) / c).astype(np.int64)
+        c0, c1 = np.maximum(c0, 0), np.minimum(c1, self.n[0] - 1)
+        cnt = np.maximum(c1 - c0 + 1, 0)
+        s = np.repeat(np.arange(len(P)), cnt)
+        col = c0[s] + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        # The segment's part whose x is within rad of the column (clipped to the segment).
+        X0 = self.x0[0] + col * c
+        u0 = np.maximum(xa[s], X0 - rad - self.slack)
+        u1 = np.minimum(xb[s], X0 + c + rad + self.slack)
+        dx = Q[s, 0] - P[s, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = (Q[s, 1] - P[s, 1]) / dx
+            y0 = P[s, 1] + (u0 - P[s, 0]) * slope
+            y1 = P[s, 1] + (u1 - P[s, 0]) * slope
+        steep = ~(np.abs(dx) > 0) | ~np.isfinite(y0) | ~np.isfinite(y1)
+        lo = np.where(steep, ya[s], np.clip(np.minimum(y0, y1), ya[s], yb[s])) - rad
+        hi = np.where(steep, yb[s], np.clip(np.maximum(y0, y1), ya[s], yb[s])) + rad
+        lo_c = np.maximum(np.floor((lo - self.slack - self.x0[1]) / c).astype(np.int64), 0)
+        hi_c = np.minimum(np.floor((hi + self.slack - self.x0[1]) / c).astype(np.int64),
+                          self.n[1] - 1)
+        ok = lo_c <= hi_c
+        s, col, lo_c, hi_c = s[ok], col[ok], lo_c[ok], hi_c[ok]
+        first = np.searchsorted(self.keys, col * self.n[1] + lo_c, side="left")
+        last = np.searchsorted(self.keys, col * self.n[1] + hi_c, side="right")
+        m = last - first
+        at = np.repeat(first - np.cumsum(m) + m, m) + np.arange(int(m.sum()))
+        return np.repeat(s, m), self.order[at]
 
 
 def _hit_clearance_pairs(env, f: Frame, rows, h_r, h_l, i, j, D: float, tol: float):

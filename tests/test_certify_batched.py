@@ -315,16 +315,18 @@ def test_hit_clearance_on_near_pairs_equals_every_edge(name):
 
 
 @pytest.mark.parametrize("name", ["office", "two_holes", "comb"])
-def test_vertex_clearance_on_near_pairs_equals_every_vertex(name):
-    """Test 2 of synth.clearance on the (row, vertex) pairs in each beam's widened box only
-    gives the dense test's answers: corner rays aimed at points around the vertices (some
-    passing them within D, some not), from random pieces of random source edges."""
+@pytest.mark.parametrize("dfrac", [0.01, 0.0005])
+def test_vertex_clearance_on_near_pairs_equals_every_vertex(name, dfrac):
+    """Test 2 of synth.clearance on the (row, vertex) pairs near each corner ray only gives
+    the dense test's answers: corner rays aimed at points around the vertices (some passing
+    them within D, some not), from random pieces of random source edges; with the larger D
+    the band's columns are four bands wide, with the smaller a 128th of the model."""
     from synth.clearance import vertex_clearance_ok
     from synth.transition import _to_frames, _vertex_clearance_pairs, segment_frames
 
     env = load_environment(name)
     rng = np.random.default_rng(12)
-    K, D, tol = 3000, 0.01 * env.scale, env.tolerances.certify
+    K, D, tol = 3000, dfrac * env.scale, env.tolerances.certify
     i = rng.integers(0, env.n_edges, K)
     f = segment_frames(env.edge_start[i], env.edge_end[i])
     L = env.edge_length[i]
@@ -348,6 +350,40 @@ def test_vertex_clearance_on_near_pairs_equals_every_vertex(name):
     sub = rows[::5]
     assert np.array_equal(_vertex_clearance_pairs(env, f, sub, a, b, h_r, h_l, h_r, nj, D, tol),
                           want[sub])
+
+
+def test_vertex_columns_hold_every_point_near_a_segment():
+    """synth.transition._VertexColumns.pairs keeps every point less than rad from each
+    segment (brute force over all pairs): segments of every slope, axis-parallel ones, points
+    and segments that leave the points' box, and points exactly rad off a segment's line."""
+    from synth.clearance import segment_distance
+    from synth.transition import _VertexColumns
+
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform(0, 50, (1500, 2)),
+                          np.repeat(rng.uniform(0, 50, (40, 1)), 10, axis=0)
+                          * [1, 0] + rng.uniform(0, 50, (400, 1)) * [0, 1]])
+    for rad in (0.03, 0.5, 3.0):
+        P = rng.uniform(-5, 55, (600, 2))
+        Q = P + rng.normal(0, 20, (600, 2)) * rng.choice([0.0, 0.01, 1.0], (600, 1))
+        Q[:100, 0] = P[:100, 0]                          # vertical
+        Q[100:200, 1] = P[100:200, 1]                    # horizontal
+        P[200:240] = pts[:40] + [0.0, rad]               # a point exactly rad above
+        Q[200:240] = P[200:240] + [7.0, 0.0]
+        s, v = _VertexColumns(pts, rad).pairs(P, Q)
+        got = np.zeros((len(P), len(pts)), dtype=bool)
+        got[s, v] = True
+        near = segment_distance(pts[None], P[:, None], Q[:, None]) < rad
+        assert near.sum() > 100
+        assert not (near & ~got).any()
+        if rad > 1:
+            continue  # columns 12 wide: no thinner than the boxes
+        # and a band, not the segments' boxes, on the long diagonal ones
+        d = np.abs(Q - P)
+        long = np.flatnonzero((d > 10).all(axis=1))
+        box = (np.abs(pts[None] - 0.5 * (P + Q)[long, None]) <= 0.5 * d[long, None]
+               + rad).all(-1)
+        assert len(long) > 30 and got[long].sum() < 0.3 * box.sum()
 
 
 def test_frames_one_point_a_row_equal_the_summed_products():
