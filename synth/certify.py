@@ -312,6 +312,9 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     Dd = D - Fraction(env.tolerances.certify)
     D2 = Dd * Dd
     near = float(D) * (1 + 1e-9) + env.tolerance
+    # The float test's margin beyond the source piece, in the units of ``along`` below (arc
+    # length times the edge's length).
+    slack_al = Fraction(env.tolerances.certify) * Fraction(ls)
     fl = np.array([[float(v) for v in p] for p in (A, B, H_r, H_l)])
     verts = env.vertices
     dv = np.minimum(segment_distance(verts, fl[1], fl[2]), segment_distance(verts, fl[0], fl[3]))
@@ -324,11 +327,13 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
             ls2 = (s1[0] - s0[0]) ** 2 + (s1[1] - s0[1]) ** 2
             if side * side >= D2 * ls2:
                 continue  # at least D below the source's line
-            # On or just below it: only beyond the source piece (not under the robot).
+            # On or just below it: only beyond the source piece (not under the robot), by
+            # more than the certificate tolerance, as in the float test: a start set ending
+            # at a corner holds that corner, whatever the rounding of its arc length.
             along = (q[0] - s0[0]) * (s1[0] - s0[0]) + (q[1] - s0[1]) * (s1[1] - s0[1])
             a_al = (A[0] - s0[0]) * (s1[0] - s0[0]) + (A[1] - s0[1]) * (s1[1] - s0[1])
             b_al = (B[0] - s0[0]) * (s1[0] - s0[0]) + (B[1] - s0[1]) * (s1[1] - s0[1])
-            if a_al <= along <= b_al:
+            if a_al - slack_al <= along <= b_al + slack_al:
                 continue
         if min(_dist2_segment(q, B, H_r), _dist2_segment(q, A, H_l)) < D2:
             return f"vertex {k} is closer than {float(D):g} to the beam"

@@ -44,6 +44,7 @@ import numpy as np
 
 from synth import _native
 from synth.certify import certify_plan
+from synth.clearance import inset
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.graph import INTERVALS, small_pages
@@ -181,11 +182,66 @@ class _Block:
                       self.ids[keep], np.searchsorted(u, np.arange(n_nodes + 1)))
 
 
+#: Prune and mark the first and last stages' candidates from the graph (:func:`_covered`);
+#: False: every successor of a start segment (predecessor of a goal segment) is a candidate
+#: and its visibility is tested (the tests' reference).
+_PRUNE = True
+
+
+def _landable(part: Partition, ids: list[int]) -> list[int]:
+    """The segments of ``ids`` that a stage can land in: all without a clearance; with a
+    clearance D those longer than 2 D (every stage lands at least D inside its target:
+    :func:`synth.clearance.inset`, as the beam test and the graph's cull use it)."""
+    D = part.env.clearance
+    if D <= 0 or not ids:
+        return ids
+    seg = part.piece(np.asarray(ids, dtype=np.int64))
+    a, b = inset(seg.lo, seg.hi, D)
+    return np.asarray(ids)[a < b].tolist()
+
+
+def _leaving(part: Partition, i: int):
+    """Where a stage after the first leaves segment i from: the segment, less the clearance
+    D at both ends (the last stage, as the graph's arcs and :func:`synth.certify.certify_plan`
+    take it; the beam test is not monotone in its source at a clearance, since the source's
+    own end vertices are not obstacles to it: a whole segment can pass where the part a
+    robot can be in fails)."""
+    e, lo, hi = part.piece(i)
+    D = part.env.clearance
+    return (e, lo, hi) if D <= 0 else (e, *inset(lo, hi, D))
+
+
+def _covered(part: Partition, R: ResolvedSet) -> tuple[list[int], list[int]]:
+    """The segments of set R that R overlaps by more than the length tolerance, and those it
+    holds whole (up to the tolerance)."""
+    seg = part.piece(np.asarray(R.segments, dtype=np.int64))
+    _e, a, b = R.piece
+    tol = part.env.tolerance
+    over = np.minimum(seg.hi, b) - np.maximum(seg.lo, a)
+    whole = (seg.lo >= a - tol) & (seg.hi <= b + tol)
+    ids = np.asarray(R.segments)
+    return ids[over > tol].tolist(), ids[whole].tolist()
+
+
 def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
     """First-stage, last-stage and direct rows for sets that are not whole segments.
 
     Returns a list of (u, v, lo, hi) with S = m and G = m + 1 as virtual nodes. Rows that the
     graph holds (whole-segment sets) are taken from the arc table, not recomputed.
+
+    The graph narrows the first and last stages' candidates (``_PRUNE``). An action safe
+    from all of S lands every point of S on the target j, so every segment that S overlaps
+    by a positive length sees j (Def. 5): the candidates are the targets every such segment
+    has an arc to, not those any has. And a target seen from a segment that S holds whole is
+    seen from S: its visibility test is skipped (:func:`synth.safety.safe_interval_table`'s
+    ``visible``), as is the last stage's from a source with an arc to a segment that T holds
+    whole. The candidates' intervals are computed and certified as before.
+
+    With a clearance D the first stage's targets and the last stage's sources are the
+    segments a stage can land in (:func:`_landable`): no other target has a safe interval,
+    and no plan reaches another source (a start set is never a whole segment then:
+    :func:`synth.sets.resolve_set`); the last stage leaves from D inside its segment
+    (:func:`_leaving`), where the stage before it landed.
     """
     table = arc_table(G)
     m = table.m
@@ -200,8 +256,16 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
                     zip(table.v[a:b], table.lo[a:b], table.hi[a:b], strict=True)]
         key = ("first", *S.piece)
         if key not in cache:
-            cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
-            ivs = safe_interval_table(env, [S.piece] * len(cand), [part.piece(j) for j in cand])
+            inner, whole = _covered(part, S) if _PRUNE else ([], [])
+            if inner:
+                cand = sorted(set.intersection(*(set(map(int, G.successors(s)))
+                                                 for s in inner)))
+            else:
+                cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
+            cand = _landable(part, cand)
+            seen = {int(j) for s in whole for j in G.successors(s)}
+            ivs = safe_interval_table(env, [S.piece] * len(cand), [part.piece(j) for j in cand],
+                                      visible=[j in seen for j in cand])
             _store(cache, key, [(j, lo, hi) for j, iv in zip(cand, ivs, strict=True)
                                 for lo, hi in iv])
         return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
@@ -212,8 +276,12 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
             return [(int(table.u[r]), GN, float(table.lo[r]), float(table.hi[r])) for r in sel]
         key = ("last", *T.piece)
         if key not in cache:
-            cand = sorted({int(i) for t in T.segments for i in G.predecessors(t)})
-            ivs = safe_interval_table(env, [part.piece(i) for i in cand], [T.piece] * len(cand))
+            cand = _landable(part, sorted({int(i) for t in T.segments
+                                           for i in G.predecessors(t)}))
+            whole = _covered(part, T)[1] if _PRUNE else []
+            seen = {int(i) for t in whole for i in G.predecessors(t)}
+            ivs = safe_interval_table(env, [_leaving(part, i) for i in cand],
+                                      [T.piece] * len(cand), visible=[i in seen for i in cand])
             _store(cache, key, [(i, lo, hi) for i, iv in zip(cand, ivs, strict=True)
                                 for lo, hi in iv])
         return [(i, GN, lo, hi) for i, lo, hi in cache[key]]

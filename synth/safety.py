@@ -877,7 +877,7 @@ def safe_intervals(env: Environment, source: Piece, target: Piece) -> tuple:
     return safe_interval_table(env, [source], [target])[0]
 
 
-def safe_interval_table(env: Environment, sources, targets) -> list[tuple]:
+def safe_interval_table(env: Environment, sources, targets, *, visible=None) -> list[tuple]:
     """:func:`safe_intervals` of many (source piece, target piece) pairs at once.
 
     The pairs whose sources lie on one original edge share one :func:`_arcs_from` call (as
@@ -888,6 +888,10 @@ def safe_interval_table(env: Environment, sources, targets) -> list[tuple]:
     ----------
     env : Environment
     sources, targets : sequences of (edge, lo, hi), the same length
+    visible : sequence of bool, optional
+        Per pair, whether the caller knows that some point of the source sees some point of
+        the target (from the bounce graph): those pairs skip the visibility test. Their
+        candidates are certified as any others, so a wrong True costs time, never safety.
 
     Returns
     -------
@@ -908,13 +912,15 @@ def safe_interval_table(env: Environment, sources, targets) -> list[tuple]:
     se = np.array([int(p[0]) for p in sources], dtype=np.int64)
     te = np.array([int(p[0]) for p in targets], dtype=np.int64)
     tu = np.array([[float(p[1]), float(p[2])] for p in targets]).reshape(n, 2)
+    known = None if visible is None else np.asarray(visible, dtype=bool).reshape(n)
     order = np.argsort(se, kind="stable")
     cuts = np.flatnonzero(np.diff(se[order])) + 1
     pair, clo, chi = [], [], []
     for idx in np.split(order, cuts) if n else []:
         T, (ct, lo, hi) = _arcs_from(env, int(se[idx[0]]), src[idx, 0], src[idx, 1], te[idx],
                                      tu[idx, 0], tu[idx, 1],
-                                     src=np.arange(len(idx)) if len(idx) > 1 else None)
+                                     src=np.arange(len(idx)) if len(idx) > 1 else None,
+                                     known=None if known is None else known[idx])
         pair.append(idx[T[ct]])
         clo.append(lo)
         chi.append(hi)

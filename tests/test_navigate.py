@@ -550,3 +550,141 @@ def test_min_incidence_keeps_every_stage_off_its_wall(G2):
     assert not none.found and "cut to [1.5" in none.reason
     with pytest.raises(InvalidQueryError, match="min_incidence"):
         plan_navigation(G2, 0, 16, min_incidence=2.0)
+
+
+# --------------------------------------------------------------------------- set stages
+def _query_sets(part, rng, n, points: bool):
+    """Start and goal sets of every kind: whole edges, parts of edges across several
+    segments (some from a segment's end), pieces of one segment, and (for starts) points,
+    some on the vertex between two segments."""
+    env = part.env
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(env.n_edges))
+        L = float(env.edge_length[k])
+        # the ends of edge k's segments, measured either way (the user's edge may run
+        # against synth's)
+        ends = part.seg_offset[part.seg_edge == env.edge_of_user(k)].tolist()[1:] or [0.0]
+        end = float(rng.choice(ends))
+        end = end if rng.random() < 0.5 else L - end
+        kind = rng.integers(6 if points else 4)
+        if kind == 0:
+            out.append(f"e{k}")
+        elif kind == 1:
+            a, b = np.sort(rng.uniform(0, L, 2)).tolist()
+            out.append(f"e{k}:{a!r}:{b!r}")
+        elif kind == 2:
+            a, b = sorted([end, float(rng.uniform(0, L))])
+            out.append(f"e{k}:{a!r}:{b!r}")
+        elif kind == 3:
+            s = int(rng.integers(part.n_segments))
+            ln = float(part.seg_length[s])
+            a, b = np.sort(rng.uniform(0, ln, 2)).tolist()
+            out.append(f"{s}:{a!r}:{b!r}")
+        elif kind == 4:
+            out.append(f"e{k}:{end!r}:{end!r}")
+        else:
+            s = int(rng.integers(part.n_segments))
+            x = float(part.seg_length[s]) * float(rng.integers(2) if rng.random() < 0.5
+                                                   else rng.random())
+            out.append(f"{s}:{x!r}:{x!r}")
+    return out
+
+
+@pytest.mark.parametrize("name,D", [("two_rooms", 0.0), ("office", 0.0), ("two_holes", 0.0),
+                                    ("comb", 0.0), ("two_rooms", 3.0), ("office", 0.5)])
+def test_set_stages_from_the_graph_equal_those_from_every_segment(name, D):
+    """The first and last stages of sets that are not whole segments (navigate.query_rows:
+    candidates narrowed by the graph, visibility taken from it) equal the safe intervals
+    computed from the set to every segment of P' and from every segment to the set, row for
+    row and bit for bit; with a clearance D, the last stage from D inside every segment longer
+    than 2 D (no stage lands in a shorter one, nor nearer than D to its ends)."""
+    from dataclasses import replace
+
+    from synth.clearance import inset
+    from synth.graph import bounce_graph
+    from synth.model_files import load_environment
+    from synth.navigate import _covered, query_rows
+    from synth.safety import safe_interval_table
+    from synth.sets import resolve_set
+
+    G = bounce_graph(replace(load_environment(name), clearance=D))
+    part = G.graph["partition"]
+    env = part.env
+    m = part.n_segments
+    segs = [part.piece(j) for j in range(m)]
+    rng = np.random.default_rng(31)
+    starts, goals = _query_sets(part, rng, 30, True), _query_sets(part, rng, 30, False)
+    narrowed = 0
+    for s_txt, g_txt in zip(starts, goals, strict=True):
+        S, T = resolve_set(part, s_txt, "start"), resolve_set(part, g_txt, "goal")
+        if S.whole_segment is not None or T.whole_segment is not None:
+            continue
+        rows = query_rows(G, part, S, T)
+        first = sorted((int(v), lo, hi) for u, v, lo, hi in rows if u == m and v < m)
+        last = sorted((int(u), lo, hi) for u, v, lo, hi in rows if v == m + 1 and u < m)
+        ivs = safe_interval_table(env, [S.piece] * m, segs)
+        want_first = sorted((j, lo, hi) for j in range(m) for lo, hi in ivs[j])
+        # the last stage leaves from D inside its segment, where the stage before landed
+        pc = part.piece(np.arange(m))
+        lo_in, hi_in = inset(pc.lo, pc.hi, D)
+        live = np.flatnonzero(lo_in < hi_in)
+        ivs = safe_interval_table(env, [(int(pc.edge[i]), lo_in[i], hi_in[i]) for i in live],
+                                  [T.piece] * len(live))
+        want_last = sorted((int(i), lo, hi) for i, iv in zip(live, ivs, strict=True)
+                           for lo, hi in iv)
+        assert first == want_first, (s_txt, g_txt)
+        assert last == want_last, (s_txt, g_txt)
+        inner = _covered(part, S)[0]
+        union = {j for s in S.segments for j in G.successors(s)}
+        narrowed += bool(inner) and len(set.intersection(*(set(G.successors(s))
+                                                           for s in inner))) < len(union)
+    assert narrowed  # start sets whose candidates were narrowed, and rows still complete
+
+
+@pytest.mark.parametrize("name,D,some_plan", [("two_rooms", 3.0, True), ("office", 0.5, True),
+                                              ("l_shape", 5.0, False), ("comb", 1.0, False)])
+def test_last_stages_at_a_clearance_are_safe_from_where_the_robot_is(name, D, some_plan):
+    """With a clearance D a stage lands at least D inside its target, so the last stage into
+    a goal set leaves from D inside its segment: every last-stage row is safe from there
+    (beam_is_safe), and every plan into such a goal set passes its certificate. (The rows
+    were computed from the whole segment, and the beam test is not monotone in its source at
+    a clearance: on these models 14 of 56, 99 of 661, 4 of 8 and 17 of 75 rows failed, and
+    plans into whole edges of the warehouse map ended in solver_error.) The plans from whole
+    edges also pass the exact clearance re-check, which took a start set's own end corner for
+    an obstacle when the set's arc length rounded below the edge's (two_rooms e2 -> e0)."""
+    from dataclasses import replace
+
+    from synth.environment import Piece
+    from synth.graph import bounce_graph
+    from synth.model_files import load_environment
+    from synth.navigate import query_rows
+    from synth.sets import resolve_set
+    from synth.transition import beam_is_safe
+
+    G = bounce_graph(replace(load_environment(name), clearance=D))
+    part = G.graph["partition"]
+    env = part.env
+    m = part.n_segments
+    rows_seen = plans = 0
+    for k in range(env.n_edges):
+        T = resolve_set(part, f"e{k}", "goal")
+        if T.whole_segment is not None:
+            continue
+        start = f"e{(k + 2) % env.n_edges}"
+        rows = [r for r in query_rows(G, part, resolve_set(part, start, "start"), T)
+                if r[1] == m + 1 and r[0] < m]
+        if rows:
+            pc = part.piece(np.array([r[0] for r in rows]))
+            n = len(rows)
+            ok = beam_is_safe(env, Piece(pc.edge, pc.lo + D, pc.hi - D),
+                              Piece(np.full(n, T.piece[0]), np.full(n, T.piece[1]),
+                                    np.full(n, T.piece[2])),
+                              np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))
+            assert ok.all(), (k, int((~ok).sum()), n)
+            rows_seen += n
+        for obj in ("fewest", "widest"):
+            p = plan_navigation(G, start, f"e{k}", objective=obj, max_bounces=6)
+            assert p.status != "solver_error", (start, k, obj, p.reason)
+            plans += p.found
+    assert rows_seen and (plans > 0) == some_plan
