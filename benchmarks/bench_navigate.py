@@ -9,6 +9,11 @@ Run: ``python benchmarks/bench_navigate.py [--quick]``.
 3. Robustness per built-in model: over all ordered pairs of original edges (whole-edge start
    and goal sets, k = 6), the fraction of pairs with any plan and, per objective, the best
    (largest) and median narrowest stage width over the pairs that have one.
+4. Set stages on a real map (``../shared/maps/warehouse.yaml`` at its default clearance, as
+   ``synth plan`` loads it; skipped when absent): the first and last stages of whole-edge
+   sets (:func:`synth.navigate.query_rows`) with the candidates narrowed by the graph,
+   against every successor (predecessor) tested, in the same run, alternating, with the rows
+   compared; then plans between seeded pairs of long edges, with how many were certified.
 
 Provenance (seed, versions, machine) is printed first.
 """
@@ -19,6 +24,7 @@ import argparse
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -30,6 +36,8 @@ from synth.model_files import load_environment, model_names
 from synth.navigate import OBJECTIVES, plan_navigation
 
 SEED = 0
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+WAREHOUSE = SHARED / "maps" / "warehouse.yaml"
 
 
 def provenance() -> str:
@@ -107,15 +115,74 @@ def robustness(models, k: int) -> None:
         print(row + f" {time.perf_counter() - t:8.1f}")
 
 
+def set_stages(reps: int, n_pairs: int) -> None:
+    if not WAREHOUSE.exists():
+        print(f"# {WAREHOUSE} not present: set stages on a real map not measured")
+        return
+    from synth import navigate
+    from synth.cache import cached_bounce_graph
+    from synth.cli.robot_options import robot_for
+    from synth.partitioning import partition
+    from synth.sets import resolve_set
+
+    # As `synth plan warehouse.yaml` loads it: a point robot at the map's default clearance.
+    env = robot_for(str(WAREHOUSE), load_environment(str(WAREHOUSE)),
+                    argparse.Namespace(radius=0.0, clearance=None)).env
+    t = time.perf_counter()
+    G = cached_bounce_graph(env)
+    part = partition(env)
+    print(f"warehouse map at its default clearance {env.clearance:g} m: {part.n_segments:,} "
+          f"segments, {G.number_of_edges():,} arcs (graph ready in "
+          f"{time.perf_counter() - t:.1f} s, from the cache when stored)")
+    navigate.arc_table(G)
+    cache = navigate._set_cache(G)
+    counts = np.bincount(part.seg_edge)
+    edges = [int(e) for e in np.argsort(-counts, kind="stable")[:4]]
+    queries = [(f"e{a}", f"e{b}") for a, b in zip(edges, edges[1:] + edges[:1], strict=True)]
+    print(f"first and last stages of whole-edge sets, {reps} alternating runs each: "
+          "narrowed by the graph / every successor and predecessor tested")
+    print(f"{'start':>6s} {'goal':>6s} {'S segs':>7s} {'T segs':>7s} {'rows':>6s} "
+          f"{'narrowed s':>11s} {'all s':>8s} {'speed-up':>9s} same rows")
+    for a, b in queries:
+        S, T = resolve_set(part, a, "start"), resolve_set(part, b, "goal")
+        times: dict = {True: [], False: []}
+        rows: dict = {}
+        for r in range(reps):
+            for prune in ((True, False) if r % 2 == 0 else (False, True)):
+                navigate._PRUNE = prune
+                cache.clear()
+                t = time.perf_counter()
+                rows[prune] = sorted(navigate.query_rows(G, part, S, T))
+                times[prune].append(time.perf_counter() - t)
+        navigate._PRUNE = True
+        fast, slow = statistics.mean(times[True]), statistics.mean(times[False])
+        print(f"{a:>6s} {b:>6s} {len(S.segments):7d} {len(T.segments):7d} {len(rows[True]):6d} "
+              f"{fast:11.2f} {slow:8.2f} {slow / fast:8.1f}x {rows[True] == rows[False]}")
+    rng = np.random.default_rng(SEED)
+    long = np.flatnonzero(env.edge_length > 1.0)
+    pairs = [tuple(int(x) for x in rng.choice(long, 2, replace=False)) for _ in range(n_pairs)]
+    status: dict = {}
+    t = time.perf_counter()
+    for a, b in pairs:
+        for obj in ("fewest", "widest"):
+            p = plan_navigation(G, f"e{a}", f"e{b}", objective=obj)
+            status[p.status] = status.get(p.status, 0) + 1
+    print(f"plans (fewest, widest) between {n_pairs} seeded pairs of edges longer than 1 m: "
+          f"{dict(sorted(status.items()))}, {time.perf_counter() - t:.1f} s in all")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, no office model")
+    ap.add_argument("--only-map", action="store_true", help="only section 4 (the real map)")
     args = ap.parse_args()
     print(provenance())
-    latency(20 if args.quick else 100)
-    paper_query()
-    models = [m for m in model_names() if m != "office"] if args.quick else model_names()
-    robustness(models, k=6)
+    if not args.only_map:
+        latency(20 if args.quick else 100)
+        paper_query()
+        models = [m for m in model_names() if m != "office"] if args.quick else model_names()
+        robustness(models, k=6)
+    set_stages(reps=2 if args.quick else 3, n_pairs=20 if args.quick else 60)
 
 
 if __name__ == "__main__":

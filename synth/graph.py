@@ -969,6 +969,40 @@ class _Pending:
         order, at = self._by(self.aj, "in")
         return self.ai[order[at[n] : at[n + 1]]].tolist()
 
+    def counts(self, nodes: np.ndarray, which: str) -> np.ndarray:
+        """Per segment, how many of ``nodes`` have it as a successor (``which`` is
+        "successors") or a predecessor: one gather over the index, not a list a node."""
+        key, other, name = ((self.ai, self.aj, "out") if which == "successors"
+                            else (self.aj, self.ai, "in"))
+        order, at = self._by(key, name)
+        a, b = at[nodes], at[nodes + 1]
+        n = b - a
+        idx = np.repeat(a - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        return np.bincount(other[order[idx]], minlength=self.part.n_segments)
+
+
+def neighbour_counts(G: nx.DiGraph, nodes, which: str = "successors") -> np.ndarray:
+    """Per node of the bounce graph, how many of ``nodes`` have it as a successor (``which``
+    "successors") or as a predecessor ("predecessors"); read from the arc arrays when the
+    arcs' dicts are not made yet (:class:`BounceGraph`), else from the adjacency.
+
+    Examples
+    --------
+    >>> from synth.model_files import load_environment
+    >>> G = bounce_graph(load_environment("square"))
+    >>> neighbour_counts(G, [0, 1]).tolist()
+    [1, 1, 2, 2]
+    """
+    nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+    p = G._arrays() if isinstance(G, BounceGraph) else None
+    if p is not None:
+        return p.counts(nodes, which)
+    out = np.zeros(G.number_of_nodes(), dtype=np.int64)
+    nb = G.successors if which == "successors" else G.predecessors
+    for n in nodes.tolist():
+        out[list(nb(n))] += 1
+    return out
+
 
 def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
     """The frozen graph from its arcs ``(ai, aj)`` and certified intervals ``(ci, cj, lo,

@@ -47,7 +47,7 @@ from synth.certify import certify_plan
 from synth.clearance import inset
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
-from synth.graph import INTERVALS, small_pages
+from synth.graph import INTERVALS, neighbour_counts, small_pages
 from synth.partitioning import Partition
 from synth.plan import Plan, Stage
 from synth.safety import safe_interval_table, safe_intervals
@@ -257,15 +257,14 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
         key = ("first", *S.piece)
         if key not in cache:
             inner, whole = _covered(part, S) if _PRUNE else ([], [])
-            if inner:
-                cand = sorted(set.intersection(*(set(map(int, G.successors(s)))
-                                                 for s in inner)))
+            if inner:   # the targets every segment S overlaps sees
+                cand = np.flatnonzero(neighbour_counts(G, inner) == len(inner))
             else:
-                cand = sorted({int(j) for s in S.segments for j in G.successors(s)})
-            cand = _landable(part, cand)
-            seen = {int(j) for s in whole for j in G.successors(s)}
+                cand = np.flatnonzero(neighbour_counts(G, S.segments) > 0)
+            cand = _landable(part, cand.tolist())
+            seen = neighbour_counts(G, whole) > 0
             ivs = safe_interval_table(env, [S.piece] * len(cand), [part.piece(j) for j in cand],
-                                      visible=[j in seen for j in cand])
+                                      visible=seen[cand])
             _store(cache, key, [(j, lo, hi) for j, iv in zip(cand, ivs, strict=True)
                                 for lo, hi in iv])
         return [(SN, j, lo, hi) for j, lo, hi in cache[key]]
@@ -276,12 +275,12 @@ def query_rows(G, part: Partition, S: ResolvedSet, T: ResolvedSet):
             return [(int(table.u[r]), GN, float(table.lo[r]), float(table.hi[r])) for r in sel]
         key = ("last", *T.piece)
         if key not in cache:
-            cand = _landable(part, sorted({int(i) for t in T.segments
-                                           for i in G.predecessors(t)}))
+            cand = _landable(part, np.flatnonzero(
+                neighbour_counts(G, T.segments, "predecessors") > 0).tolist())
             whole = _covered(part, T)[1] if _PRUNE else []
-            seen = {int(i) for t in whole for i in G.predecessors(t)}
+            seen = neighbour_counts(G, whole, "predecessors") > 0
             ivs = safe_interval_table(env, [_leaving(part, i) for i in cand],
-                                      [T.piece] * len(cand), visible=[i in seen for i in cand])
+                                      [T.piece] * len(cand), visible=seen[cand])
             _store(cache, key, [(i, lo, hi) for i, iv in zip(cand, ivs, strict=True)
                                 for lo, hi in iv])
         return [(i, GN, lo, hi) for i, lo, hi in cache[key]]
