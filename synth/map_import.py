@@ -413,8 +413,8 @@ def _erode(poly: Polygon, radius: float, bound: float, min_area: float, at, wher
         raise InvalidEnvironmentError(
             f"{where}: radius {radius:g} m splits the free region into {len(big)} pieces "
             f"(areas {', '.join(f'{a:.3g}' for a in areas[:4])}"
-            f"{', ...' if len(areas) > 4 else ''} m²); pass at=(x, y) inside one, or a "
-            "smaller radius")
+            f"{', ...' if len(areas) > 4 else ''} m²); give a point inside one (--at X,Y, or "
+            "at=(x, y) from Python), or a smaller radius")
     return big[0], q
 
 

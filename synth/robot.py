@@ -63,7 +63,8 @@ class RobotEnvironment:
 
 
 def robot_environment(env: Environment, *, radius: float = 0.0, clearance: float = 0.0,
-                      arc_bound: float | None = None, at=None) -> RobotEnvironment:
+                      arc_bound: float | None = None, at=None,
+                      min_area: float = 0.0) -> RobotEnvironment:
     """The environment a robot of ``radius`` plans in, with ``clearance``.
 
     Parameters
@@ -78,6 +79,9 @@ def robot_environment(env: Environment, *, radius: float = 0.0, clearance: float
         Chord-to-arc bound of the erosion; default :data:`DEFAULT_ARC_FRACTION` of the radius.
     at : (x, y), optional
         A point in the piece to keep when the erosion splits the free space.
+    min_area : float
+        Pieces of the erosion smaller than this (model units squared) are specks: dropped,
+        and no split without ``at`` (a map's import min area; default 0: every piece counts).
 
     Raises
     ------
@@ -104,7 +108,7 @@ def robot_environment(env: Environment, *, radius: float = 0.0, clearance: float
     bound = DEFAULT_ARC_FRACTION * radius if arc_bound is None else float(arc_bound)
     where = env.name or "environment"
     try:
-        poly, _ = _erode(env.polygon(), radius, bound, 0.0, at, where)
+        poly, _ = _erode(env.polygon(), radius, bound, float(min_area), at, where)
     except ValueError as exc:  # InvalidEnvironmentError: nothing left, or split
         raise InvalidQueryError(str(exc)) from None
     poly = shapely.set_precision(poly, 0.0)

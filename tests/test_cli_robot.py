@@ -116,3 +116,65 @@ def test_whole_edge_start_with_clearance_is_no_strategy(capsys, slanted):
     code, text, _ = _run(capsys, "plan", slanted, "--start", "e0", "--goal", "e2",
                          "--objective", "widest", "--quiet")
     assert code == 1 and "infeasible" in text
+
+
+def _rooms(tmp_path, pocket: bool):
+    """Two 3.0 x 3.3 m rooms (10 cm pixels) joined by a 0.4 m doorway; with ``pocket``, one
+    big room with a 0.7 m square alcove behind a 0.3 m neck in its top wall."""
+    cells = np.full((40, 80), OCCUPIED, np.uint8)
+    cells[2:38, 2:78] = FREE
+    if pocket:
+        cells[2:38, 40:43] = FREE
+        cells[0:2, 10:13] = FREE            # the neck, through the top wall ...
+        cells = np.vstack([np.full((8, 80), OCCUPIED, np.uint8), cells])
+        cells[8:10, 10:13] = FREE
+        cells[1:8, 8:15] = FREE             # ... into the alcove above it
+    else:
+        cells[5:35, 40:43] = OCCUPIED
+        cells[2:5, 40:43] = OCCUPIED
+        cells[35:38, 40:43] = OCCUPIED
+        cells[18:22, 40:43] = FREE          # the doorway
+    return write_map(tmp_path / ("pocket.yaml" if pocket else "rooms.yaml"), cells, 0.1,
+                     (0.0, 0.0, 0.0))
+
+
+def test_at_picks_the_piece_a_radius_leaves(capsys, tmp_path):
+    """A radius wider than the doorway splits the free space: the error names --at, and
+    --at X,Y plans in the piece holding that point (rc 0 or 1: an answer either way)."""
+    y = _rooms(tmp_path, pocket=False)
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--start", "e0", "--goal", "e2",
+                           "--quiet")
+    assert code == 2 and "splits the free region into 2 pieces" in err and "--at X,Y" in err
+    assert err.count("\n") == 1
+    out = tmp_path / "left.json"
+    code, _text, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "1.0,1.5", "--start",
+                            "e0", "--goal", "e2", "--objective", "widest", "--json", out,
+                            "--quiet")
+    assert code in (0, 1), err
+    xs = np.array(json.loads(out.read_text())["environment"]["outer"])[:, 0]
+    assert xs.max() < 4.0                    # the left room only
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "4.05,1.0", "--start",
+                           "e0", "--goal", "e2", "--quiet")
+    assert code == 2 and "within radius 0.3 m of a wall" in err
+    code, _out, err = _run(capsys, "plan", y, "--at", "1,x", "--quiet")
+    assert code == 2 and "is not X,Y" in err
+
+
+def test_a_speck_the_radius_leaves_does_not_split_a_map(capsys, tmp_path):
+    """An alcove behind a neck narrower than the disc leaves a speck of free space smaller
+    than the map's import min area: noise, as synth import drops it, not a second piece."""
+    from synth.cli.robot_options import robot_for
+    from synth.model_files import load_environment
+    from synth.robot import robot_environment
+
+    y = _rooms(tmp_path, pocket=True)
+    env = load_environment(str(y))
+    with pytest.raises(Exception, match="splits the free region into 2 pieces"):
+        robot_environment(env, radius=0.25)            # a model: every piece counts
+    import argparse
+
+    r = robot_for(str(y), env, argparse.Namespace(radius=0.25, clearance=None, at=None))
+    assert r.env.outer[:, 1].max() < 3.8               # the room, not the alcove above it
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.25, "--start", "e0", "--goal",
+                           "e2", "--quiet")
+    assert code in (0, 1), err

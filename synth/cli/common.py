@@ -100,6 +100,22 @@ def nonneg_float(text: str) -> float:
     return value
 
 
+def point(text: str) -> tuple[float, float]:
+    """argparse type: ``X,Y``, a point in model units (map metres for a map).
+
+    >>> point("1.5,-2")
+    (1.5, -2.0)
+    """
+    parts = text.split(",")
+    try:
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y (two numbers)") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite point")
+    return x, y
+
+
 def positive_float(text: str) -> float:
     """argparse type: a finite float > 0."""
     value = _number(text, float)

@@ -13,10 +13,9 @@ file written loads back with :func:`synth.load_environment`.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-from synth.cli.common import nonneg_float, save_plot, write_json
+from synth.cli.common import nonneg_float, point, save_plot, write_json
 from synth.errors import InvalidQueryError
 from synth.map_import import import_map
 from synth.model_files import environment_to_text
@@ -24,24 +23,6 @@ from synth.model_files import environment_to_text
 __all__ = ["add_parser", "run"]
 
 SUFFIXES = (".json", ".geojson", ".wkt")
-
-
-def _point(text: str) -> tuple[float, float]:
-    """argparse type: ``X,Y`` in map metres.
-
-    Examples
-    --------
-    >>> _point("1.5,-2")
-    (1.5, -2.0)
-    """
-    parts = text.split(",")
-    try:
-        x, y = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y (two numbers)") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite point")
-    return x, y
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -53,7 +34,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="model file to write (.json, .geojson or .wkt)")
     p.add_argument("--unknown", choices=("wall", "free"), default="wall",
                    help="how unknown pixels count (default: wall)")
-    p.add_argument("--at", type=_point, metavar="X,Y",
+    p.add_argument("--at", type=point, metavar="X,Y",
                    help="a free point (map metres) in the region to import (default: the "
                         "largest region enclosed by walls)")
     p.add_argument("--min-area", type=nonneg_float, metavar="A",

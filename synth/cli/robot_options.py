@@ -1,4 +1,5 @@
-"""The robot options shared by the planning commands: ``--radius``, ``--clearance``, ``--geojson``.
+"""The robot options shared by the planning commands: ``--radius``, ``--at``, ``--clearance``,
+``--geojson``.
 
 Kept in its own file so that ``plan``, ``patrol`` and ``localize`` each need a few one-line
 hunks: ``add_robot_options(parser)``, ``robot_for(model, env, args)`` (the environment the
@@ -16,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from synth.cli.common import nonneg_float
+from synth.cli.common import nonneg_float, point
 from synth.errors import InvalidQueryError, SynthError
 from synth.robot import RobotEnvironment, robot_environment, wall_contacts
 
@@ -30,6 +31,11 @@ def add_robot_options(p: argparse.ArgumentParser, *, geojson: bool = False) -> N
                    help="robot radius, model units (metres for a map): plan for the centre "
                         "in the free space eroded by R, and report where the disc touches "
                         "the real walls (default 0: a point robot)")
+    p.add_argument("--at", type=point, default=None, metavar="X,Y",
+                   help="with --radius: a point (model units) in the piece of the eroded "
+                        "free space to plan in, when the radius splits it (default: the "
+                        "only piece; for a map, the only one of at least its import's "
+                        "min area)")
     p.add_argument("--clearance", type=nonneg_float, default=None, metavar="D",
                    help="every beam passes every wall by D and lands D inside its target, "
                         "model units (metres for a map) (default: for a ROS map .yaml or a "
@@ -100,8 +106,12 @@ def robot_for(source: str | None, env, args: argparse.Namespace) -> RobotEnviron
             clearance = float(prov.get("hausdorff", 0.0)) + float(prov.get("arc_bound", 0.0))
             if radius > 0:
                 clearance += arc_bound if arc_bound is not None else 0.01 * radius
+    # A map's specks below its import's min area are noise there, and here too: a radius
+    # that leaves one beside the free space does not split it.
+    min_area = float(prov.get("min_area", 0.0)) if prov is not None else 0.0
     try:
-        return robot_environment(env, radius=radius, clearance=clearance, arc_bound=arc_bound)
+        return robot_environment(env, radius=radius, clearance=clearance, arc_bound=arc_bound,
+                                 at=getattr(args, "at", None), min_area=min_area)
     except SynthError as exc:
         raise InvalidQueryError(f"--radius {radius:g}: {exc}") from None
 
