@@ -138,7 +138,9 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     """Locate a boundary set (anything :meth:`BoundarySet.of` accepts) on the partition.
 
     A whole segment named as the ``"start"`` of an environment with a clearance D is the
-    segment less D at both ends (every graph arc leaves from there).
+    segment less D at both ends (every graph arc leaves from there); an edge (or a part of
+    one) covering exactly one segment is, as a start at a clearance, that piece with its
+    ends, not the graph's segment (``whole_segment`` None: its stages are computed from it).
 
     Raises
     ------
@@ -168,7 +170,10 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
             whole = Piece.whole(env, env.edge_of_user(bs.index))
             segs = tuple(int(s) for s in part.segments_of_edge(whole.edge))
             if bs.lo is None:
-                return ResolvedSet(segs, whole, segs[0] if len(segs) == 1 else None,
+                # With a clearance the graph's arcs leave from D inside their segment, and a
+                # start edge holds its corners: it is a whole segment only as a goal.
+                one = len(segs) == 1 and (env.clearance <= 0 or what != "start")
+                return ResolvedSet(segs, whole, segs[0] if one else None,
                                    PlanSet(segs, whole.edge, whole.endpoints(env),
                                            (0.0, whole.hi)))
             return _edge_part(part, bs, whole, segs, what)
@@ -224,6 +229,7 @@ def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) 
         s = mine[0]
         s0 = float(part.seg_offset[s])
         full = a <= s0 + env.tolerance and b >= s0 + float(part.seg_length[s]) - env.tolerance
+        full &= env.clearance <= 0 or what != "start"   # as a whole edge (resolve_set)
         ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
         return ResolvedSet(mine, piece, s if full else None,
                            PlanSet(mine, whole.edge, ends, (a - s0, b - s0)))

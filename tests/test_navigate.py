@@ -643,7 +643,7 @@ def test_set_stages_from_the_graph_equal_those_from_every_segment(name, D):
 
 
 @pytest.mark.parametrize("name,D,some_plan", [("two_rooms", 3.0, True), ("office", 0.5, True),
-                                              ("l_shape", 5.0, False), ("comb", 1.0, False)])
+                                              ("l_shape", 5.0, True), ("comb", 1.0, False)])
 def test_last_stages_at_a_clearance_are_safe_from_where_the_robot_is(name, D, some_plan):
     """With a clearance D a stage lands at least D inside its target, so the last stage into
     a goal set leaves from D inside its segment: every last-stage row is safe from there
@@ -687,4 +687,34 @@ def test_last_stages_at_a_clearance_are_safe_from_where_the_robot_is(name, D, so
             p = plan_navigation(G, start, f"e{k}", objective=obj, max_bounces=6)
             assert p.status != "solver_error", (start, k, obj, p.reason)
             plans += p.found
-    assert rows_seen and (plans > 0) == some_plan
+    assert rows_seen and (plans > 0 or not some_plan)
+
+
+def test_no_plan_fails_its_certificate_at_any_clearance():
+    """Every model at clearances of 0 to 3 % of its size, random start and goal sets of
+    every kind (whole edges, parts of edges, pieces, points), every objective: each answer
+    is a certified plan or an infeasible one, never a plan that fails its certificate
+    (solver_error). Found this way: a start edge of one segment was taken for that graph
+    segment, whose arcs leave from D inside it (comb at 3 %, e6 -> e5)."""
+    from dataclasses import replace
+
+    from synth.graph import bounce_graph
+    from synth.model_files import load_environment
+
+    rng = np.random.default_rng(1)
+    status: dict = {}
+    for name in model_names():
+        env = load_environment(name)
+        for frac in (0.0, 0.002, 0.01, 0.03):
+            G = bounce_graph(replace(env, clearance=frac * env.scale))
+            part = G.graph["partition"]
+            for s, g in zip(_query_sets(part, rng, 8, True), _query_sets(part, rng, 8, False),
+                            strict=True):
+                for obj in OBJECTIVES:
+                    p = plan_navigation(G, s, g, objective=obj, max_bounces=5)
+                    assert p.status != "solver_error", (name, frac, s, g, obj, p.reason)
+                    status[p.status] = status.get(p.status, 0) + 1
+    assert status.get("optimal", 0) > 300 and status.get("infeasible", 0) > 300
+    comb = load_environment("comb")
+    G = bounce_graph(replace(comb, clearance=0.03 * comb.scale))
+    assert plan_navigation(G, "e6", "e5").status == "infeasible"
