@@ -13,7 +13,11 @@ Run: ``python benchmarks/bench_navigate.py [--quick]``.
    ``synth plan`` loads it; skipped when absent): the first and last stages of whole-edge
    sets (:func:`synth.navigate.query_rows`) with the candidates narrowed by the graph,
    against every successor (predecessor) tested, in the same run, alternating, with the rows
-   compared; then plans between seeded pairs of long edges, with how many were certified.
+   compared; clearance test 2 on the calls of the slowest query's certification, by the
+   vertices near each corner ray (:func:`synth.transition._vertex_clearance_pairs`) against
+   every vertex in the beam's box (the code it replaced, kept here), on the same arguments,
+   with the answers compared; then plans between seeded pairs of long edges, with how many
+   were certified.
 
 Provenance (seed, versions, machine) is printed first.
 """
@@ -158,6 +162,7 @@ def set_stages(reps: int, n_pairs: int) -> None:
         fast, slow = statistics.mean(times[True]), statistics.mean(times[False])
         print(f"{a:>6s} {b:>6s} {len(S.segments):7d} {len(T.segments):7d} {len(rows[True]):6d} "
               f"{fast:11.2f} {slow:8.2f} {slow / fast:8.1f}x {rows[True] == rows[False]}")
+    band_against_box(G, part, queries, resolve_set, navigate)
     rng = np.random.default_rng(SEED)
     long = np.flatnonzero(env.edge_length > 1.0)
     pairs = [tuple(int(x) for x in rng.choice(long, 2, replace=False)) for _ in range(n_pairs)]
@@ -169,6 +174,78 @@ def set_stages(reps: int, n_pairs: int) -> None:
             status[p.status] = status.get(p.status, 0) + 1
     print(f"plans (fewest, widest) between {n_pairs} seeded pairs of edges longer than 1 m: "
           f"{dict(sorted(status.items()))}, {time.perf_counter() - t:.1f} s in all")
+
+
+def _box_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol):
+    """Clearance test 2 on every vertex in each beam's box widened by D (and 1e-6 of the
+    environment's size): synth.transition._vertex_clearance_pairs before the band."""
+    from synth.clearance import _limit, segment_distance
+    from synth.transition import _pair_frames
+
+    out = np.ones(len(rows), dtype=bool)
+    if not len(rows):
+        return out
+    rad = D + 1e-6 * env.scale
+    o, t, n = f.origin[rows], f.tangent[rows], f.normal[rows]
+    corners = [p[rows] for p in (a, b, h_r, h_l)]
+    wx = np.stack([o[:, 0] + p[:, 0] * t[:, 0] + p[:, 1] * n[:, 0] for p in corners], 1)
+    wy = np.stack([o[:, 1] + p[:, 0] * t[:, 1] + p[:, 1] * n[:, 1] for p in corners], 1)
+    V = env.vertices
+    order = np.argsort(V[:, 0], kind="stable")
+    xs = V[order, 0]
+    first = np.searchsorted(xs, wx.min(axis=1) - rad, side="left")
+    cnt = np.maximum(np.searchsorted(xs, wx.max(axis=1) + rad, side="right") - first, 0)
+    r = np.repeat(np.arange(len(rows)), cnt)
+    v = order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
+    in_y = (V[v, 1] >= wy.min(axis=1)[r] - rad) & (V[v, 1] <= wy.max(axis=1)[r] + rad)
+    r, v = r[in_y], v[in_y]
+    q = rows[r]
+    x, y = _pair_frames(f, q, V[v])
+    beyond = (y > -D) & ((x < a[q, 0] - tol) | (x > b[q, 0] + tol))
+    P = np.stack([x, y], -1)
+    front = np.sum((P - j0[q]) * nj[q], axis=-1) > tol
+    considered = ((y > tol) | beyond) & front
+    r, q, P = r[considered], q[considered], P[considered]
+    d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
+    out[r[d < _limit(D, tol)]] = False
+    return out
+
+
+def band_against_box(G, part, queries, resolve_set, navigate) -> None:
+    from synth import transition
+
+    calls = []
+    band = transition._vertex_clearance_pairs
+
+    def capture(*args):
+        calls.append(args)
+        return band(*args)
+    transition._vertex_clearance_pairs = capture
+    try:
+        for a, b in queries:
+            navigate._set_cache(G).clear()
+            navigate.query_rows(G, part, resolve_set(part, a, "start"),
+                                resolve_set(part, b, "goal"))
+    finally:
+        transition._vertex_clearance_pairs = band
+    times: dict = {"band": [], "box": []}
+    same = True
+    for r in range(3):
+        for name in (("band", "box") if r % 2 == 0 else ("box", "band")):
+            fn = band if name == "band" else _box_clearance_pairs
+            t = time.perf_counter()
+            got = [fn(*c) for c in calls]
+            times[name].append(time.perf_counter() - t)
+            if name == "box":
+                want = got
+            else:
+                mine = got
+        same &= all(np.array_equal(x, y) for x, y in zip(mine, want, strict=True))
+    rows = sum(len(c[2]) for c in calls)
+    tb, tx = statistics.mean(times["band"]), statistics.mean(times["box"])
+    print(f"clearance test 2 on the {len(calls)} calls of those stages' certification "
+          f"({rows:,} beams), 3 alternating runs: near each corner ray {tb:.2f} s, every vertex "
+          f"in the beam's box {tx:.2f} s ({tx / tb:.1f}x), same answers: {same}")
 
 
 def main() -> None:
