@@ -178,9 +178,9 @@ def set_stages(reps: int, n_pairs: int) -> None:
 
 def _box_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol):
     """Clearance test 2 on every vertex in each beam's box widened by D (and 1e-6 of the
-    environment's size): synth.transition._vertex_clearance_pairs before the band."""
-    from synth.clearance import _limit, segment_distance
-    from synth.transition import _pair_frames
+    environment's size): synth.transition._vertex_clearance_pairs before the band (the same
+    per-pair test, on more pairs)."""
+    from synth.transition import _vertex_clearance_fails
 
     out = np.ones(len(rows), dtype=bool)
     if not len(rows):
@@ -198,16 +198,8 @@ def _box_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol):
     r = np.repeat(np.arange(len(rows)), cnt)
     v = order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt), cnt)]
     in_y = (V[v, 1] >= wy.min(axis=1)[r] - rad) & (V[v, 1] <= wy.max(axis=1)[r] + rad)
-    r, v = r[in_y], v[in_y]
-    q = rows[r]
-    x, y = _pair_frames(f, q, V[v])
-    beyond = (y > -D) & ((x < a[q, 0] - tol) | (x > b[q, 0] + tol))
-    P = np.stack([x, y], -1)
-    front = np.sum((P - j0[q]) * nj[q], axis=-1) > tol
-    considered = ((y > tol) | beyond) & front
-    r, q, P = r[considered], q[considered], P[considered]
-    d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
-    out[r[d < _limit(D, tol)]] = False
+    out[_vertex_clearance_fails(env, f, rows, r[in_y], v[in_y], a, b, h_r, h_l, j0, nj, D,
+                                tol)] = False
     return out
 
 

@@ -737,8 +737,17 @@ def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: floa
     r, v = cols.pairs(np.concatenate([world(b), world(a)]),
                       np.concatenate([world(h_r), world(h_l)]))
     r = np.where(r < k, r, r - k)
+    out[_vertex_clearance_fails(env, f, rows, r, v, a, b, h_r, h_l, j0, nj, D, tol)] = False
+    return out
+
+
+def _vertex_clearance_fails(env, f: Frame, rows, r, v, a, b, h_r, h_l, j0, nj, D: float,
+                            tol: float) -> np.ndarray:
+    """Test 2. of :mod:`synth.clearance` on the (row, vertex) pairs ``(rows[r], v)``: the
+    entries of ``r`` whose vertex fails it (a superset of the pairs that can fail gives the
+    dense test's answers)."""
     q = rows[r]
-    x, y = _pair_frames(f, q, V[v])
+    x, y = _pair_frames(f, q, env.vertices[v])
     # synth.clearance._considered and vertex_clearance_ok, element by element.
     beyond = (y > -D) & ((x < a[q, 0] - tol) | (x > b[q, 0] + tol))
     P = np.stack([x, y], -1)
@@ -746,8 +755,7 @@ def _vertex_clearance_pairs(env, f: Frame, rows, a, b, h_r, h_l, j0, nj, D: floa
     considered = ((y > tol) | beyond) & front
     r, q, P = r[considered], q[considered], P[considered]
     d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
-    out[r[d < _limit(D, tol)]] = False
-    return out
+    return r[d < _limit(D, tol)]
 
 
 class _VertexColumns:
