@@ -158,6 +158,9 @@ def test_at_picks_the_piece_a_radius_leaves(capsys, tmp_path):
     assert code == 2 and "within radius 0.3 m of a wall" in err
     code, _out, err = _run(capsys, "plan", y, "--at", "1,x", "--quiet")
     assert code == 2 and "is not X,Y" in err
+    code, _out, err = _run(capsys, "plan", y, "--at", "1.0,1.5", "--start", "e0", "--goal",
+                           "e2", "--quiet")
+    assert code == 2 and "give --radius R too" in err and err.count("\n") == 1
 
 
 def test_a_speck_the_radius_leaves_does_not_split_a_map(capsys, tmp_path):

@@ -94,6 +94,9 @@ def map_provenance(source: str | None) -> dict | None:
 def robot_for(source: str | None, env, args: argparse.Namespace) -> RobotEnvironment:
     """The robot the options describe, for the model ``source`` loaded as ``env``."""
     radius = float(getattr(args, "radius", 0.0) or 0.0)
+    if getattr(args, "at", None) is not None and radius <= 0:
+        raise InvalidQueryError("--at X,Y picks a piece of the free space that --radius "
+                                "erodes: give --radius R too")
     clearance = getattr(args, "clearance", None)
     prov = map_provenance(source) if (clearance is None or radius > 0) else None
     arc_bound = None
