@@ -24,7 +24,8 @@ from synth.map_import import MapImport
 
 __all__ = ["plot_environment", "plot_trajectory", "plot_rollouts", "plot_safe_graph",
            "plot_analysis", "plot_patrol", "plot_plans", "plot_plan_simulation",
-           "plot_localization", "plot_map_import", "save_figure", "png_bytes",
+           "plot_localization", "plot_map_import", "plot_plan_on_map", "plot_plans_on_map",
+           "save_figure", "png_bytes",
            "environment_png", "plan_png"]
 
 _SUFFIXES = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
@@ -650,6 +651,45 @@ def plot_map_import(imp: MapImport, *, ax=None, title: str | None = None):
     ax.set_title(title or (f"{imp.env.name}: {imp.env.n_edges} vertices, "
                            f"{len(imp.env.holes)} holes, Hausdorff {imp.hausdorff:.3g} m"))
     return ax
+
+
+def plot_plans_on_map(imp: MapImport, plans) -> Axes:
+    """Navigation plans over their map image side by side, one panel each
+    (:func:`plot_plan_on_map`), titled as :func:`plot_plans` titles them: the objective, the
+    query in its own notation, and the bounces and required accuracy, or "no strategy" and
+    the reason.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from synth.graph import bounce_graph
+    >>> from synth.map_import import import_map
+    >>> from synth.navigate import plan_navigation
+    >>> from synth.occupancy import write_map
+    >>> cells = np.ones((8, 8), np.uint8); cells[1:-1, 1:-1] = 0
+    >>> imp = import_map(write_map(Path(tempfile.mkdtemp()) / "box.yaml", cells, 0.5))
+    >>> G = bounce_graph(imp.env)
+    >>> ax = plot_plans_on_map(imp, [plan_navigation(G, "e0", "e2"),
+    ...                              plan_navigation(G, "e0", "e0", max_bounces=1)])
+    >>> len(ax.figure.axes), [a.get_title().split(":")[0] for a in ax.figure.axes]
+    (2, ['fewest', 'fewest'])
+    """
+    from synth.sets import plan_set_text
+
+    h, w = imp.grid.shape
+    fig = Figure(figsize=(7 * len(plans), 7 * h / max(w, 1)))
+    axes = fig.subplots(1, len(plans), squeeze=False)[0]
+    for ax, plan in zip(axes, plans, strict=True):
+        query = f"{plan_set_text(plan, 'start')} -> {plan_set_text(plan, 'goal')}"
+        if plan.found:
+            title = (f"{plan.objective}: {query}, {plan.bounces} bounce(s), "
+                     f"eps = {plan.required_accuracy:.4f} rad")
+        else:
+            title = _no_strategy_title(f"{plan.objective}: {query}: no strategy", plan.reason)
+        plot_plan_on_map(imp, plan.to_dict(), ax=ax, title=title)
+        ax.title.set_fontsize("medium")
+    return axes[0]
 
 
 def plot_plan_on_map(imp: MapImport, plan: dict, *, run=None, ax=None,

@@ -181,3 +181,16 @@ def test_a_speck_the_radius_leaves_does_not_split_a_map(capsys, tmp_path):
     code, _out, err = _run(capsys, "plan", y, "--radius", 0.25, "--start", "e0", "--goal",
                            "e2", "--quiet")
     assert code in (0, 1), err
+
+
+def test_plot_on_a_map_draws_every_objective(capsys, tmp_path, slanted):
+    """On a map, --plot draws each objective's plan over the map image, one panel each (it
+    drew the first objective's only), titled with the objective."""
+    from PIL import Image
+
+    png = tmp_path / "p.png"
+    code, _text, err = _run(capsys, "plan", slanted, "--start", "0:0.3:0.6", "--goal", "e2",
+                            "--plot", png, "--quiet")
+    assert code in (0, 1), err
+    w, h = Image.open(png).size
+    assert w > 2.5 * h  # two map panels side by side (one is about 1.5 wide a height)

@@ -303,7 +303,7 @@ def run(args: argparse.Namespace) -> int:
             write_json(path, plan_geojson(d, contacts=contacts))
     imp = map_import_of(args.model) if args.plot else None
     if args.plot and imp is not None and imp.grid.origin[2] == 0.0:  # over the map image
-        save_plot(args.plot, "plot_plan_on_map", imp, plans[0].to_dict())
+        save_plot(args.plot, "plot_plans_on_map", imp, plans)
     elif args.plot:
         save_plot(args.plot, "plot_plans", plans, partition=G.graph["partition"], robots=100,
                   seed=0)
