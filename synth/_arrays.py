@@ -17,3 +17,13 @@ def per_row(x, n: int) -> np.ndarray:
     if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (n,):
         return x
     return np.broadcast_to(np.asarray(x, dtype=float), (n,))
+
+
+def runs(first: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The indices ``first[k], first[k] + 1, ..., first[k] + counts[k] - 1`` of every run k,
+    concatenated: the gather of a CSR-like index's slices (counts >= 0).
+
+    >>> runs(np.array([5, 0, 2]), np.array([2, 0, 3])).tolist()
+    [5, 6, 2, 3, 4]
+    """
+    return np.repeat(first - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))

@@ -39,6 +39,7 @@ import numpy as np
 from scipy import sparse
 
 from synth import _native
+from synth._arrays import runs
 from synth.clearance import inset
 from synth.environment import Environment
 from synth.errors import InvalidQueryError
@@ -976,9 +977,7 @@ class _Pending:
                             else (self.aj, self.ai, "in"))
         order, at = self._by(key, name)
         a, b = at[nodes], at[nodes + 1]
-        n = b - a
-        idx = np.repeat(a - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
-        return np.bincount(other[order[idx]], minlength=self.part.n_segments)
+        return np.bincount(other[order[runs(a, b - a)]], minlength=self.part.n_segments)
 
 
 def neighbour_counts(G: nx.DiGraph, nodes, which: str = "successors") -> np.ndarray:

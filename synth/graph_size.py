@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth._arrays import runs
 from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
 from synth.raycast import ray_shoot
@@ -190,7 +191,7 @@ def point_seen_segments(part: Partition, sources: np.ndarray) -> list[np.ndarray
     i1 = np.clip(np.searchsorted(g0, cum[e] + phi, side="left"), first[e], first[e + 1])
     n = np.maximum(i1 - i0, 0)
     rows = np.repeat(r, n)
-    idx = np.repeat(i0 - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+    idx = runs(i0, n)
     m = part.n_segments
     segs = srt[idx]
     # A segment is usually seen over several gaps: a (sources x segments) mask, some rows

@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from synth import _native
-from synth._arrays import per_row
+from synth._arrays import per_row, runs
 from synth.clearance import clearance_bounds, inset
 from synth.environment import Environment, Piece
 from synth.raycast import ray_shoot
@@ -284,8 +284,7 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
         first = np.searchsorted(sx, lo, side="left")          # sx >= lo from here
         cnt = np.maximum(np.searchsorted(sx, hi, side="right") - first, 0)  # ... to <= hi
         rs.append(np.repeat(on, cnt))
-        cs.append(order[np.arange(int(cnt.sum())) + np.repeat(first - (np.cumsum(cnt) - cnt),
-                                                                cnt)])
+        cs.append(order[runs(first, cnt)])
     if not rs:
         return none
     r, c = np.concatenate(rs), np.concatenate(cs)

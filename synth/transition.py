@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth import _native
-from synth._arrays import per_row
+from synth._arrays import per_row, runs
 from synth.clearance import _limit, clearance_ok, inset, segment_distance
 
 __all__ = [
@@ -771,7 +771,6 @@ class _VertexColumns:
 
     def __init__(self, pts: np.ndarray, rad: float):
         self.rad = rad
-        self.pts = pts
         self.x0 = pts.min(axis=0) - rad
         span = float((pts.max(axis=0) + rad - self.x0).max())
         # Wider columns mean fewer slices a segment and more points a slice: a 128th of the
@@ -795,7 +794,7 @@ class _VertexColumns:
         c0, c1 = np.maximum(c0, 0), np.minimum(c1, self.n[0] - 1)
         cnt = np.maximum(c1 - c0 + 1, 0)
         s = np.repeat(np.arange(len(P)), cnt)
-        col = c0[s] + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        col = runs(c0, cnt)
         # The segment's part whose x is within rad of the column (clipped to the segment).
         X0 = self.x0[0] + col * c
         u0 = np.maximum(xa[s], X0 - rad - self.slack)
@@ -816,8 +815,7 @@ class _VertexColumns:
         first = np.searchsorted(self.keys, col * self.n[1] + lo_c, side="left")
         last = np.searchsorted(self.keys, col * self.n[1] + hi_c, side="right")
         m = last - first
-        at = np.repeat(first - np.cumsum(m) + m, m) + np.arange(int(m.sum()))
-        return np.repeat(s, m), self.order[at]
+        return np.repeat(s, m), self.order[runs(first, m)]
 
 
 def _hit_clearance_pairs(env, f: Frame, rows, h_r, h_l, i, j, D: float, tol: float):
@@ -879,8 +877,7 @@ class _EdgeCells:
         p = np.flatnonzero(inside)
         key = c[p, 0] * self.n[1] + c[p, 1]
         cnt = self.start[key + 1] - self.start[key]
-        at = np.repeat(self.start[key] - np.cumsum(cnt) + cnt, cnt) + np.arange(int(cnt.sum()))
-        return np.repeat(p, cnt), self.edges[at]
+        return np.repeat(p, cnt), self.edges[runs(self.start[key], cnt)]
 
 
 def _pair_frames(f: Frame, rows: np.ndarray, pts: np.ndarray):

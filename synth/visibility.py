@@ -34,7 +34,7 @@ import shapely
 from scipy import sparse
 
 from synth import _native
-from synth._arrays import per_row
+from synth._arrays import per_row, runs
 from synth.geometry import _ERR, _TINY
 from synth.raycast import _prepared, ray_shoot
 
@@ -824,9 +824,8 @@ def _band_pairs(A, B, px, qx, qy, band: float, near: float = 0.0):
     rows_all, edges_all = [], []
     for key in (g_of * (nb + 1) + own_bin, g_of * (nb + 1) + nb):
         c = start[key + 1] - start[key]
-        at = np.repeat(start[key] - np.cumsum(c) + c, c) + np.arange(int(c.sum()))
         rows_all.append(np.repeat(np.arange(len(px)), c))
-        edges_all.append(vals[at])
+        edges_all.append(vals[runs(start[key], c)])
     rr, e = np.concatenate(rows_all), np.concatenate(edges_all)
     gr = g_of[rr]
     inside = (np.mod(phi[rr] - lo[gr, e], np.pi) <= span[gr, e]) | wide[gr, e]
