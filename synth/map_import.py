@@ -404,8 +404,9 @@ def _erode(poly: Polygon, radius: float, bound: float, min_area: float, at, wher
     if at is not None:
         mine = [g for g in pieces if g.covers(shapely.Point(at))]
         if not mine:
-            raise InvalidEnvironmentError(
-                f"{where}: at ({at[0]:g}, {at[1]:g}) is within radius {radius:g} m of a wall")
+            why = (f"is within radius {radius:g} m of a wall" if poly.covers(shapely.Point(at))
+                   else "is not in the free region")
+            raise InvalidEnvironmentError(f"{where}: at ({at[0]:g}, {at[1]:g}) {why}")
         return mine[0], q
     big = [g for g in pieces if g.area >= min_area] or pieces
     if len(big) > 1:

@@ -156,6 +156,9 @@ def test_at_picks_the_piece_a_radius_leaves(capsys, tmp_path):
     code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "4.05,1.0", "--start",
                            "e0", "--goal", "e2", "--quiet")
     assert code == 2 and "within radius 0.3 m of a wall" in err
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "100,100", "--start",
+                           "e0", "--goal", "e2", "--quiet")
+    assert code == 2 and "at (100, 100) is not in the free region" in err
     code, _out, err = _run(capsys, "plan", y, "--at", "1,x", "--quiet")
     assert code == 2 and "is not X,Y" in err
     code, _out, err = _run(capsys, "plan", y, "--at", "1.0,1.5", "--start", "e0", "--goal",
