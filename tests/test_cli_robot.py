@@ -153,9 +153,12 @@ def test_at_picks_the_piece_a_radius_leaves(capsys, tmp_path):
     assert code in (0, 1), err
     xs = np.array(json.loads(out.read_text())["environment"]["outer"])[:, 0]
     assert xs.max() < 4.0                    # the left room only
-    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "4.05,1.0", "--start",
-                           "e0", "--goal", "e2", "--quiet")
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "0.3,1.5", "--start",
+                           "e0", "--goal", "e2", "--quiet")      # free, 0.1 m off the wall
     assert code == 2 and "within radius 0.3 m of a wall" in err
+    code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "4.05,1.0", "--start",
+                           "e0", "--goal", "e2", "--quiet")      # in the wall between rooms
+    assert code == 2 and "at (4.05, 1) is not in the free region" in err
     code, _out, err = _run(capsys, "plan", y, "--radius", 0.3, "--at", "100,100", "--start",
                            "e0", "--goal", "e2", "--quiet")
     assert code == 2 and "at (100, 100) is not in the free region" in err
