@@ -80,8 +80,18 @@ def edge_piece(env: Environment, endpoints, interval) -> tuple[int, float, float
     e = int(np.argmin(np.where(ok, off.sum(axis=0), np.inf)))
     length = math.hypot(*(p[1] - p[0]))
     lo, hi = (float(v) for v in interval)
-    scale = (t[1, e] - t[0, e]) / length
-    return e, float(t[0, e] + lo * scale), float(t[0, e] + hi * scale)
+    # An end of the segment that is the edge's vertex is at 0 or the edge's length exactly
+    # (the projection rounds), and so is a piece's end within rounding of that end (the
+    # segment's length was computed another way): a point start at a corner must be that
+    # corner, not a point an ulp off it (beyond it, or outside the polygon).
+    t0 = 0.0 if (p[0] == env.edge_start[e]).all() else float(t[0, e])
+    t1 = float(ln[e]) if (p[1] == env.edge_end[e]).all() else float(t[1, e])
+    scale = (t1 - t0) / length
+    ulps = 16 * np.spacing(max(length, float(ln[e])))
+
+    def at(v):
+        return t0 if abs(v) <= ulps else t1 if abs(v - length) <= ulps else t0 + v * scale
+    return e, at(lo), at(hi)
 
 
 def _as_dict(plan) -> dict:

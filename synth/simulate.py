@@ -129,7 +129,12 @@ def _simulate(
 
     cur_edge = np.full(m, edge, dtype=np.int64)
     cur_pos = pos.copy()
-    cur_pt = env.edge_start[edge] + tangents[edge] * pos[:, None]
+    # A start at an end of the edge is that vertex, exactly: start + t * L rounds off it, and
+    # a ray from just outside the corner touches the neighbouring edge at once.
+    at_end = pos[:, None] >= env.edge_length[edge]
+    cur_pt = np.where(at_end, env.edge_end[edge],
+                      np.where(pos[:, None] <= 0.0, env.edge_start[edge],
+                               env.edge_start[edge] + tangents[edge] * pos[:, None]))
     u = np.asarray(first, dtype=float)
     points[:, 0], edges[:, 0], positions[:, 0], headings[:, 0] = cur_pt, cur_edge, cur_pos, u
     t0 = time.perf_counter()

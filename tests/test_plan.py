@@ -176,6 +176,48 @@ def test_edge_piece_maps_to_original_edges(G2):
         edge_piece(env, (part.seg_end[0], part.seg_start[0]), (0.0, 1.0))   # reversed
 
 
+def test_edge_piece_ends_at_a_vertex_exactly():
+    # A segment ending at its edge's end vertex, and a piece ending there: the piece's end
+    # is the edge's length itself, not the projection's rounding of it (an ulp short put a
+    # simulated robot beside the corner instead of in it).
+    for name in ("pentagon", "simple_bit", "two_rooms"):
+        env = load_environment(name)
+        part = bounce_graph(env).graph["partition"]
+        for s in range(part.n_segments):
+            a, b, ln = part.seg_start[s], part.seg_end[s], float(part.seg_length[s])
+            e = int(part.seg_edge[s])
+            _, lo, hi = edge_piece(env, (a, b), (0.0, ln))
+            if (b == env.edge_end[e]).all():
+                assert hi == env.edge_length[e]
+            if (a == env.edge_start[e]).all():
+                assert lo == 0.0
+            assert lo == pytest.approx(part.seg_offset[s], abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["pentagon", "simple_bit", "two_rooms"])
+def test_plans_from_a_corner_simulate_from_the_corner(name):
+    # A start point at an edge's end is a corner of the polygon; the robots start in it,
+    # leave into the free wedge and reach the goal. Before the corner was placed exactly,
+    # some robots started an ulp outside it and touched the next edge at once (4 of 40
+    # plans on the pentagon, 3 of 50 on simple_bit, 2 of 210 on two_rooms failed).
+    env = load_environment(name)
+    G = bounce_graph(env)
+    found = 0
+    for k in range(env.n_edges):
+        L = float(env.edge_length[k])
+        for pos in (0.0, L):
+            for g in range(env.n_edges):
+                if g == k:
+                    continue
+                plan = plan_navigation(G, f"e{k}:{pos!r}:{pos!r}", f"e{g}", max_bounces=4)
+                if not plan.found:
+                    continue
+                found += 1
+                sim = simulate_plan(plan, robots=20, seed=0)
+                assert sim.failures == 0, (k, pos, g, plan.intervals)
+    assert found >= 40
+
+
 def test_load_plan_errors(tmp_path, plans):
     with pytest.raises(ModelFileError, match="cannot read plan"):
         load_plan(tmp_path / "missing.json")
