@@ -41,6 +41,10 @@ __all__ = ["cached_bounce_graph", "cache_dir", "graph_key"]
 log = logging.getLogger(__name__)
 
 FORMAT = 2   # 2: the partition's cuts stored
+#: Revision of the clearance-aware interval search, in the keys of graphs at a clearance
+#: only (the version string does not change with it): 2 found the intervals that revision 1
+#: missed (a vertex exactly D away, mirrored corner hits, the source's own edge).
+CLEARANCE_REV = 2
 _ARRAYS = ("ai", "aj", "ci", "cj", "lo", "hi")
 
 
@@ -66,6 +70,7 @@ def graph_key(env: Environment) -> str:
            "tolerance": float(env.tolerance)}
     if env.clearance > 0:  # a clearance-aware graph is another graph; 0 keeps today's keys
         key["clearance"] = float(env.clearance)
+        key["clearance_rev"] = CLEARANCE_REV
     blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -167,53 +167,87 @@ def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:
     [[-10.0, 10.0], [90.0, 110.0]]
     """
     out: dict[int, np.ndarray] = {}
-    S, T = env.edge_start, env.edge_end
     for e in np.unique(np.asarray(edges, dtype=np.int64)).tolist():
-        p0 = S[e]
-        t = (T[e] - p0) / env.edge_length[e]
-        others = np.array([g for g in range(env.n_edges) if g != e], dtype=np.int64)
-        e0, e1 = S[others], T[others]
-        L = env.edge_length[others]
-        u = (e1 - e0) / L[:, None]
-        n = np.stack([-u[:, 1], u[:, 0]], axis=1)
-        lo = np.full(len(others), np.inf)
-        hi = np.full(len(others), -np.inf)
-        # Strip: 0 <= (P - e0).u <= L and |(P - e0).n| < D, with P = p0 + s t (linear in s).
-        al, be = np.sum((p0 - e0) * u, 1), u @ t
-        ga, de = np.sum((p0 - e0) * n, 1), n @ t
-        s_lo = np.full(len(others), -np.inf)
-        s_hi = np.full(len(others), np.inf)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for c0, c1, v0, v1 in ((al, be, 0.0, L), (ga, de, -D, D)):
-                # v0 <= c0 + s c1 <= v1
-                par = np.abs(c1) < 1e-15
-                ra, rb = (v0 - c0) / c1, (v1 - c0) / c1
-                s_lo = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_lo, np.inf),
-                                np.maximum(s_lo, np.minimum(ra, rb)))
-                s_hi = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_hi, -np.inf),
-                                np.minimum(s_hi, np.maximum(ra, rb)))
-        strip = s_lo < s_hi
-        lo = np.where(strip, np.minimum(lo, s_lo), lo)
-        hi = np.where(strip, np.maximum(hi, s_hi), hi)
-        for c in (e0, e1):  # |p0 + s t - c|^2 < D^2
-            q = p0 - c
-            bq = q @ t
-            disc = bq * bq - (np.sum(q * q, 1) - D * D)
-            has = disc > 0
-            r = np.sqrt(np.where(has, disc, 0.0))
-            lo = np.where(has, np.minimum(lo, -bq - r), lo)
-            hi = np.where(has, np.maximum(hi, -bq + r), hi)
-        keep = lo < hi
-        iv = np.stack([lo[keep], hi[keep]], axis=1)
-        iv = iv[np.argsort(iv[:, 0])] if len(iv) else iv.reshape(0, 2)
-        merged: list[list[float]] = []
-        for x, y in iv.tolist():
-            if merged and x <= merged[-1][1]:
-                merged[-1][1] = max(merged[-1][1], y)
-            else:
-                merged.append([x, y])
-        out[e] = np.array(merged, dtype=float).reshape(-1, 2)
+        _g, iv = _stretches(env, e, D)
+        out[e] = _merged(iv)
     return out
+
+
+def _stretches(env, e: int, D: float):
+    """Per other edge g, the open interval of edge ``e``'s line (arc length from its start)
+    within D of g: (the edges g, (k, 2) intervals), only the non-empty ones."""
+    S, T = env.edge_start, env.edge_end
+    p0 = S[e]
+    t = (T[e] - p0) / env.edge_length[e]
+    others = np.array([g for g in range(env.n_edges) if g != e], dtype=np.int64)
+    e0, e1 = S[others], T[others]
+    L = env.edge_length[others]
+    u = (e1 - e0) / L[:, None]
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    lo = np.full(len(others), np.inf)
+    hi = np.full(len(others), -np.inf)
+    # Strip: 0 <= (P - e0).u <= L and |(P - e0).n| < D, with P = p0 + s t (linear in s).
+    al, be = np.sum((p0 - e0) * u, 1), u @ t
+    ga, de = np.sum((p0 - e0) * n, 1), n @ t
+    s_lo = np.full(len(others), -np.inf)
+    s_hi = np.full(len(others), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for c0, c1, v0, v1 in ((al, be, 0.0, L), (ga, de, -D, D)):
+            # v0 <= c0 + s c1 <= v1
+            par = np.abs(c1) < 1e-15
+            ra, rb = (v0 - c0) / c1, (v1 - c0) / c1
+            s_lo = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_lo, np.inf),
+                            np.maximum(s_lo, np.minimum(ra, rb)))
+            s_hi = np.where(par, np.where((c0 >= v0) & (c0 <= v1), s_hi, -np.inf),
+                            np.minimum(s_hi, np.maximum(ra, rb)))
+    strip = s_lo < s_hi
+    lo = np.where(strip, np.minimum(lo, s_lo), lo)
+    hi = np.where(strip, np.maximum(hi, s_hi), hi)
+    for c in (e0, e1):  # |p0 + s t - c|^2 < D^2
+        q = p0 - c
+        bq = q @ t
+        disc = bq * bq - (np.sum(q * q, 1) - D * D)
+        has = disc > 0
+        r = np.sqrt(np.where(has, disc, 0.0))
+        lo = np.where(has, np.minimum(lo, -bq - r), lo)
+        hi = np.where(has, np.maximum(hi, -bq + r), hi)
+    keep = lo < hi
+    return others[keep], np.stack([lo[keep], hi[keep]], axis=1)
+
+
+def _merged(iv: np.ndarray) -> np.ndarray:
+    """Open intervals (k, 2) as sorted disjoint ones (their union)."""
+    iv = iv[np.argsort(iv[:, 0])] if len(iv) else iv.reshape(0, 2)
+    merged: list[list[float]] = []
+    for x, y in iv.tolist():
+        if merged and x <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], y)
+        else:
+            merged.append([x, y])
+    return np.array(merged, dtype=float).reshape(-1, 2)
+
+
+def _exclusion_keys(env, se, te, D: float):
+    """Test 3's stretches for rows (source edge ``se``, target edge ``te``): a dict of
+    stretch tables and each row's key in it.
+
+    Test 3 holds the corner hits to D from every edge but the source's and the target's,
+    so a row whose source edge comes within D of its target's line has stretches of its
+    own: the union over the other edges (key ``n_edges + k``); every other row reads its
+    target's union over all edges but the target (key ``te``)."""
+    se, te = np.asarray(se, np.int64), np.asarray(te, np.int64)
+    key = te.copy()
+    excl: dict[int, np.ndarray] = {}
+    fresh = env.n_edges
+    for e in np.unique(te).tolist():
+        g, iv = _stretches(env, e, D)
+        excl[e] = _merged(iv)
+        rows = np.flatnonzero(te == e)
+        for s in np.intersect1d(se[rows], g).tolist():
+            excl[fresh] = _merged(iv[g != s])
+            key[rows[se[rows] == s]] = fresh
+            fresh += 1
+    return excl, key
 
 
 def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
@@ -245,7 +279,9 @@ def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
         ok = np.abs(den) >= 1e-300
         r0, r1 = J[:, 0] - px, J[:, 1]
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = (d0 * r1 - d1 * r0) / den         # arc on the target edge's line
+            # The arc on the target edge's line: (px, 0) + s d = J + u tdl, by Cramer's rule
+            # (the determinant of [d, -tdl] is -den).
+            u = (d1 * r0 - d0 * r1) / den
         ur = u[row]
         hit = ok[row] & (ex[:, 0] < ur) & (ur < ex[:, 1])
         got = np.full(n, -1, dtype=np.int64)
@@ -337,19 +373,25 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
     return low, high
 
 
-def _bound_rays(out, rows, ray, yc, yy, ddx, sign: float, D: float) -> None:
+def _bound_rays(out, rows, ray, yc, yy, ddx, sign: float, D: float, tol: float) -> None:
     """Raise (``sign`` > 0, the right corner ray) or lower (the left one) each row's bound in
     ``out`` to the heading that passes the vertex at (``ddx``, ``yy``) from the ray's foot by
-    D, for the vertices the ray ``ray`` (per pair) does not already pass on their far side."""
+    D, for the vertices the ray ``ray`` (per pair) does not already pass on their far side.
+
+    A vertex within ``tol`` of D from the foot is passed at D (as :func:`_limit` has it for
+    the beam test): the graph's sources start exactly D from the corner at their segment's
+    end, and every ray that turns away from that corner passes it by D (the bound is
+    θ_w ∓ π/2). Only a vertex nearer than that allows no heading."""
     th = np.arctan2(yc, ddx)
     r = np.hypot(yy, ddx)
+    lim = _limit(D, tol)
     with np.errstate(invalid="ignore", divide="ignore"):
         if sign > 0:
             ok = th <= ray + 1e-12
-            need = np.where(r > D, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
+            need = np.where(r >= lim, th + np.arcsin(np.minimum(1.0, D / r)), math.pi)
         else:
             ok = th >= ray - 1e-12
-            need = np.where(r > D, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
+            need = np.where(r >= lim, th - np.arcsin(np.minimum(1.0, D / r)), 0.0)
     (np.maximum if sign > 0 else np.minimum).at(out, rows[ok], need[ok])
 
 
@@ -382,7 +424,7 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -
         ddx = dx[row, col]
         yc = Yc[0, c] if c is not None else Yc[row, col]
         yy = Y[0, c] if c is not None else Y[row, col]
-        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D)
+        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D, tol)
 
 
 def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
@@ -446,7 +488,7 @@ def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
         keep = (((Yp > tol) | beyond) & front & (side < _STRIP * D + tol)
                 & (side > -1e-9 * (np.abs(ddx) + Ycp) - tol))
         row, ddx, yc, yy = row[keep], ddx[keep], Ycp[keep], Yp[keep]
-        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D)
+        _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D, tol)
 
 
 def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
@@ -481,7 +523,8 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
     if D <= 0 or K == 0:
         return lo, hi
     tol = env.tolerance
-    excl = _exclusion_table(landing_exclusions(env, te, D))
+    excl, key = _exclusion_keys(env, se, te, D)
+    excl = _exclusion_table(excl)
     step = 8192  # rows are independent: the step only bounds the batch's memory
     for c0 in range(0, K, step):
         sl = slice(c0, min(K, c0 + step))
@@ -513,5 +556,5 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         high = np.minimum(high, hy)
         hi[sl] = np.minimum(hi[sl], high)
         # Test 3: move a corner hit out of any stretch of the target near another edge.
-        lo[sl], hi[sl] = _off_exclusions(lo[sl], hi[sl], x0, x1, J, tdl, j, excl)
+        lo[sl], hi[sl] = _off_exclusions(lo[sl], hi[sl], x0, x1, J, tdl, key[sl], excl)
     return lo, hi

@@ -52,7 +52,7 @@ def _off_exclusions_reference(lo, hi, x0, x1, J, tdl, j, excl):
         ok = np.abs(den) >= 1e-300
         r0, r1 = J[:, 0] - px, J[:, 1]
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = (d0 * r1 - d1 * r0) / den
+            u = (d1 * r0 - d0 * r1) / den
         ur = u[row]
         hit = ok[row] & (ex[:, 0] < ur) & (ur < ex[:, 1])
         got = np.full(n, -1, dtype=np.int64)

@@ -219,8 +219,8 @@ def _off_exclusions_loop(lo, hi, x0, x1, J, tdl, j, excl):
             den = d[0] * tdl[k, 1] - d[1] * tdl[k, 0]
             if abs(den) < 1e-300:
                 continue
-            rel = J[k] - np.array([px, 0.0])
-            u = (d[0] * rel[1] - d[1] * rel[0]) / den
+            # Where the ray (px, 0) + s d meets the target's line J + u tdl.
+            _s, u = np.linalg.solve(np.column_stack([d, -tdl[k]]), J[k] - np.array([px, 0.0]))
             inside = np.nonzero((ex[:, 0] < u) & (u < ex[:, 1]))[0]
             if not len(inside):
                 continue
@@ -364,3 +364,59 @@ def test_clearance_graph_with_the_strip_filter_equals_the_dense_one(monkeypatch,
         assert len(want["ci"]) > 50
         for key in want:
             assert np.array_equal(got[key], want[key]), (name, key)
+
+
+def _missed_headings(env0, frac: float):
+    """Narrow intervals [θ, θ + 0.004] (θ every 0.01 rad) that the beam test passes from a
+    segment less D at both ends (where the graph's arcs leave from) to another segment, and
+    that no interval of :func:`safe_intervals` holds: (count passed, list of the missed)."""
+    from synth.environment import Piece
+    from synth.transition import beam_is_safe
+
+    part = bounce_graph(env0).graph["partition"]
+    env = env0.with_clearance(frac * env0.scale)
+    D = env.clearance
+    th = np.arange(0.01, np.pi - 0.01, 0.01)
+    w, k = 0.004, len(th)
+    passed, missed = 0, []
+    for i in range(part.n_segments):
+        p = part.piece(i)
+        if p.hi - p.lo <= 2 * D:
+            continue
+        src = Piece(np.full(k, p.edge), np.full(k, p.lo + D), np.full(k, p.hi - D))
+        for j in range(part.n_segments):
+            t = part.piece(j)
+            if t.edge == p.edge:
+                continue
+            ok = beam_is_safe(env, src, Piece(np.full(k, t.edge), np.full(k, t.lo),
+                                              np.full(k, t.hi)), th, th + w)
+            if not ok.any():
+                continue
+            ivs = safe_intervals(env, Piece(p.edge, p.lo + D, p.hi - D), t)
+            for a in th[ok].tolist():
+                passed += 1
+                if not any(lo <= a + 1e-4 and a + w - 1e-4 <= hi for lo, hi in ivs):
+                    missed.append((i, j, a))
+    return passed, missed
+
+
+@pytest.mark.parametrize("name", ["two_rooms", "comb", "simple_bit", "two_holes"])
+@pytest.mark.parametrize("frac", [0.0005, 0.01, 0.03])
+def test_safe_intervals_hold_every_heading_the_beam_test_passes(load_model, name, frac):
+    """At a clearance the interval search misses no heading the beam test accepts (brute
+    force over headings, every segment pair). Three bugs made it miss some: a vertex
+    exactly D from the source's end (the corner every first and last segment of an edge
+    starts D from) allowed no heading at all; test 3 took each corner hit at its mirror
+    image on the target's line; and it held the hits to D from the source's own edge,
+    which the beam test skips. Before the fixes two_rooms missed 829 of 3,133 headings at
+    0.2 %, and office 14,557 of 28,618 at 0.3 %."""
+    passed, missed = _missed_headings(load_model(name), frac)
+    assert passed > 500
+    assert missed == []
+
+
+@pytest.mark.slow
+def test_safe_intervals_hold_every_heading_the_beam_test_passes_on_the_office(load_model):
+    passed, missed = _missed_headings(load_model("office"), 0.003)
+    assert passed > 20000
+    assert missed == []
