@@ -502,8 +502,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
             g = edge_piece(env, goal["endpoints"], goal["interval"])
         except (InvalidQueryError, KeyError, TypeError, ValueError) as exc:
             return fail + [f"goal: {exc}"]
+        # The lap lands at least D inside the goal (as each stage inside the next's piece).
         e1, a1, b1 = src[first]
-        if g[0] != e1 or a1 > g[1] + slack or b1 < g[2] - slack:
+        if g[0] != e1 or a1 > g[1] + D + slack or b1 < g[2] - D - slack:
             fail.append(f"the cycle (stage {first} on) is not certified from its whole "
                         "goal set: its laps are not shown invariant")
     if rule != "fixed" and not rule_fail:

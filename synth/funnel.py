@@ -453,13 +453,22 @@ def _edge_endpoints(env, e, lo, hi):
 def _plan(part, S: ResolvedSet, T: ResolvedSet, path, acts, ps: PathSets, *, objective, value,
           reason, max_bounces, min_width, times, candidates, min_incidence) -> Plan:
     env = part.env
+    D = env.clearance
+
+    def piece(k):
+        # A tracked set as the plan records it: widened by the clearance, within its
+        # segment (each stage lands D inside the recorded piece, the next leaves from it
+        # less D: synth.certify.certify_plan; without a clearance the set itself).
+        e, lo, hi = ps.sets[k]
+        seg = part.piece(path[k])
+        return _edge_endpoints(env, e, max(seg.lo, lo - D), min(seg.hi, hi + D))
     stages = []
     K = len(acts)
     for k in range(K):
         src = S.record.segments if k == 0 else (path[k],)
         dst = T.record.segments if k == K - 1 else (path[k + 1],)
-        se = S.record.endpoints if k == 0 else _edge_endpoints(env, *ps.sets[k])
-        de = T.record.endpoints if k == K - 1 else _edge_endpoints(env, *ps.sets[k + 1])
+        se = S.record.endpoints if k == 0 else piece(k)
+        de = T.record.endpoints if k == K - 1 else piece(k + 1)
         stages.append(Stage(src, dst, se, de, (float(acts[k][0]), float(acts[k][1]))))
     # A local NLP optimum over a finite set of candidate paths: a certified strategy, not a
     # proven optimum, hence "feasible" (the reason says what was searched).

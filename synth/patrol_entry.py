@@ -34,7 +34,7 @@ from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.funnel import plan_funnel
 from synth.partitioning import Partition
-from synth.patrol import PatrolResult, _cycle_stages, _edge_points, _first_set
+from synth.patrol import PatrolResult, _cycle_stages, _edge_points, _first_set, _widened
 from synth.plan import Plan, Stage
 from synth.sets import resolve_set
 from synth.status import Status, timings
@@ -97,7 +97,10 @@ def enter_patrol(G: nx.DiGraph, result: PatrolResult, start, *, max_bounces: int
     times = timings(patrol=float(result.timings.get("total", 0.0)),
                     entry=float(fun.timings.get("total", 0.0)),
                     total=float(result.timings.get("total", 0.0)) + time.perf_counter() - t0)
-    goal_set = _first_set(part, s0, first)
+    # The goal as the plan records it: the first set widened by the clearance (the entry
+    # lands D inside it, as the funnel to ``goal`` does), which the lap lands D inside too.
+    ring = _widened(part, s0, first)
+    goal_set = _first_set(part, s0, ring)
     if not fun.found or not fun.certified:
         return replace(base, start=S.record, goal=goal_set, stages=(), value=None,
                        status=Status.INFEASIBLE, certified=False, timings=times,
@@ -106,15 +109,16 @@ def enter_patrol(G: nx.DiGraph, result: PatrolResult, start, *, max_bounces: int
                               f"set: {fun.reason}",
                        extra={**base.extra, "entry": {**entry, "stages": 0}})
     enter = list(fun.stages)
-    # The entry's last stage ends on the invariant set's own line piece (not the goal's
-    # segment with an interval): inside the combined plan it is not the last stage.
+    # The entry's last stage ends on the invariant set's own line piece, widened by the
+    # clearance (not the goal's segment with an interval): inside the combined plan it is
+    # not the last stage.
     last = enter[-1]
     enter[-1] = Stage(last.source, last.target, last.source_endpoints,
-                      _edge_points(part, s0, *first), last.actions, last.nominal)
+                      _edge_points(part, s0, *ring), last.actions, last.nominal)
     sets = result.sets if result.invariant else None
     cyc = list(_cycle_stages(part, segs, result.intervals, result.nominal, sets))
     c0 = cyc[0]
-    cyc[0] = Stage(c0.source, c0.target, _edge_points(part, s0, *first), c0.target_endpoints,
+    cyc[0] = Stage(c0.source, c0.target, _edge_points(part, s0, *ring), c0.target_endpoints,
                    c0.actions, c0.nominal)
     status = Status.FEASIBLE
     reason = ("entry: " + fun.reason + "; cycle: " + (result.reason or str(result.status)))

@@ -224,3 +224,15 @@ def test_other_homotopy_class_around_a_pillar(monkeypatch):
     assert max(f.value for f in flipped if f.status == "optimal") >= plan.value - 1e-6
     assert plan.certified and certify_plan(plan.to_dict()) == []
     assert simulate_plan(plan, robots=3000, seed=8).failures == 0
+
+
+def test_funnel_at_a_clearance_records_its_sets_widened_by_it():
+    """A funnel's tracked sets at a clearance D are recorded widened by D (the next stage
+    leaves from the recorded piece less D): this plan came back as 'certificate failed'
+    when they were recorded as they are."""
+    env = load_environment("two_rooms")
+    G = bounce_graph(env.with_clearance(1e-4 * env.scale))
+    plan = plan_funnel(G, 1, 16, max_bounces=4)
+    assert plan.found and plan.certified and len(plan.stages) >= 2
+    assert certify_plan(plan) == []
+    assert simulate_plan(plan, robots=200).failures == 0

@@ -490,3 +490,25 @@ def test_degenerate_answers_are_named(graphs):
     assert "warning: the limit cycle collapses" in patrol_report(corner)
     lap = plan_patrol(graphs("square"), edges=(0, 1, 2, 3))
     assert lap.found and lap.warnings == ()
+
+
+@pytest.mark.parametrize("name, request_", [
+    ("square", {"edges": (0, 1, 2, 3)}), ("pentagon", {"edges": (0, 1, 2, 3, 4)}),
+    ("heptagon", {"edges": (0, 2, 4)}), ("two_rooms", {"segments": (5, 6, 12, 16)})])
+@pytest.mark.parametrize("frac", [0.001, 0.01])
+def test_patrols_at_a_clearance_pass_their_certificate_and_simulation(name, request_, frac):
+    """At a clearance D every stage lands D inside the piece the plan records and the next
+    leaves from that piece less D, so a tracked set is recorded widened by D and the lap
+    lands D inside the goal. The patrols were found but recorded as the sets themselves,
+    and every one of these failed its certificate ("stage 0: the beam is not safe")."""
+    from synth.certify import certify_plan, simulate_plan
+
+    env = load_environment(name)
+    G = bounce_graph(env.with_clearance(frac * env.scale))
+    r = plan_patrol(G, **request_)
+    assert r.found
+    plan = r.to_plan()
+    assert certify_plan(plan) == []
+    assert plan.certified
+    sim = simulate_plan(plan, robots=100, laps=3)
+    assert sim.failures == 0 and sim.on_plan.all()
