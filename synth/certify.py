@@ -426,7 +426,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         if not _close(stages[k]["to_endpoints"], stages[k + 1]["from_endpoints"], tol):
             fail.append(f"stage {k} ends where stage {k + 1} does not start")
     acts = np.array([s["actions"] for s in stages], dtype=float)
-    bad = ~((acts[:, 0] > 0) & (acts[:, 1] < math.pi) & (acts[:, 0] < acts[:, 1]))
+    # A closed interval, one heading at least: a zero-width patrol (the contraction objective
+    # without a width) is a strategy, degenerate by its warning, not an invalid record.
+    bad = ~((acts[:, 0] > 0) & (acts[:, 1] < math.pi) & (acts[:, 0] <= acts[:, 1]))
     for k in np.nonzero(bad)[0]:
         fail.append(f"stage {k}: actions {acts[k].tolist()} are not an interval inside (0, pi)")
     rule, commands, rule_fail = _rule_commands(d, len(stages))

@@ -560,12 +560,23 @@ def plan_patrol(G: nx.DiGraph, query: PatrolQuery | None = None, *, progress=Non
     if warn:
         reason = ("degenerate (no non-degenerate cycle found): " + warn[0]
                   + (f"; {reason}" if reason else ""))
-    return PatrolResult(
+    return _certified(PatrolResult(
         status, reason, segments=cyc,
         edges=tuple(int(part.seg_edge[s]) for s in cyc), intervals=best.intervals,
         nominal=best.nominal, value=float(value), width=float(best.width), cycle=data,
         curve=readonly(curve), candidates_tried=tried, solves=solves, verified=True,
-        timings=_times(t0, t1, t2, t3), sets=readonly(sets), **base)
+        timings=_times(t0, t1, t2, t3), sets=readonly(sets), **base))
+
+
+def _certified(result: PatrolResult) -> PatrolResult:
+    """The planner does not vouch for itself: a found patrol whose plan record fails
+    :func:`synth.certify.certify_plan` is a solver error (its reason says why), as a
+    navigation plan's or a funnel's is."""
+    fails = certify_plan(result.to_plan(certify=False)) if result.found else []
+    if not fails:
+        return result
+    return replace(result, status=Status.SOLVER_ERROR,
+                   reason="certificate failed: " + "; ".join(fails))
 
 
 def _invariant_result(part, query, inv: InvariantCycle, icands, cands, tried, solves, t0, t1):
@@ -580,13 +591,13 @@ def _invariant_result(part, query, inv: InvariantCycle, icands, cands, tried, so
     # The re-check: the recorded sets carried round the lap land back inside the first one.
     sets = inv.sets
     verified = _verify_sets(part, inv.segments, inv.intervals, sets)
-    return PatrolResult(
+    return _certified(PatrolResult(
         Status.FEASIBLE, reason, query=query, segments=inv.segments,
         edges=tuple(int(part.seg_edge[s]) for s in inv.segments), intervals=inv.intervals,
         nominal=inv.nominal, value=float(value), width=float(inv.width), cycle=inv.cycle,
         candidates=icands.count, cap=icands.cap, truncated=icands.truncated,
         candidates_tried=tried + icands.count, solves=solves, verified=verified,
-        timings=_times(t0, t1, t2, t2), partition=part, sets=sets, invariant=True)
+        timings=_times(t0, t1, t2, t2), partition=part, sets=sets, invariant=True))
 
 
 def _verify_sets(part: Partition, cycle, intervals, sets) -> bool:

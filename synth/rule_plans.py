@@ -1172,8 +1172,11 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
         return tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s]))
 
     cyc = best_cycle
-    start = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]),
-                    (0.0, float(part.seg_length[cyc[0]])))
+    # The first stage leaves from the whole segment (less D at a clearance D, where the
+    # graph's arcs leave from); the lap lands D inside the whole segment, its goal.
+    ln0, D = float(part.seg_length[cyc[0]]), part.env.clearance
+    start = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]), (D, ln0 - D))
+    goal = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]), (0.0, ln0))
     stages = tuple(Stage((int(u),), (int(v),), ends(u), ends(v), (float(e[0]), float(e[1])))
                    for (u, v), e in zip(zip(cyc, cyc[1:] + cyc[:1], strict=True),
                                         best.effective, strict=True))
@@ -1190,7 +1193,7 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
                       "period_laps": len(first),
                       "first_segment_headings": [[float(a), float(b)] for a, b in first]}
     status = Status.FEASIBLE if cands.truncated else Status.OPTIMAL
-    plan = Plan(start=start, goal=start, stages=stages, value=float(best.value),
+    plan = Plan(start=start, goal=goal, stages=stages, value=float(best.value),
                 status=status, reason="" if status == Status.OPTIMAL else
                 f"best of the first {len(cycles)} candidate cycles", extra=extra, **common)
     failures = certify_plan(plan)

@@ -451,3 +451,23 @@ def test_relative_constant_plan_with_second_turns(two_rooms):
     assert not plan_navigation(two_rooms, "e0", "e2", objective="constant",
                                max_bounces=10).found
     assert simulate_plan(rel, robots=10_000, seed=19).failures == 0
+
+
+def test_rule_patrol_at_a_clearance_starts_d_inside_its_segment():
+    """A rule patrol's first stage leaves from its whole first segment less D at a clearance
+    D (where the graph's arcs leave from) and the lap lands D inside the segment. Its start
+    set was the whole segment, corners included, and this fuzz-found patrol came back as
+    'certificate failed'."""
+    from pathlib import Path
+
+    from synth.patrol_query import PatrolQuery
+    from synth.rule_plans import plan_rule_patrol
+
+    env = load_environment(Path(__file__).parent / "data" / "fuzz" / "rule_patrol_clearance.json")
+    G = bounce_graph(env.with_clearance(0.01 * env.scale))
+    plan = plan_rule_patrol(G, PatrolQuery(edges=(1, 2, 0)), rule="monotonic")
+    assert plan.found and plan.certified, plan.reason
+    assert certify_plan(plan) == []
+    D = G.graph["environment"].clearance
+    assert plan.start.interval[0] == pytest.approx(D)
+    assert simulate_plan(plan, robots=100).failures == 0
