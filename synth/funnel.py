@@ -432,7 +432,9 @@ def _round_in(actions, r):
 
 
 def _check(env, S: ResolvedSet, targets, actions):
-    """Re-check by set propagation with inward rounding: the tracked sets, or None."""
+    """Re-check by set propagation with inward rounding: the tracked sets, or None. At a
+    clearance the NLP's answer (which models the geometry without it) is then clipped to
+    the clearance's safe intervals, stage by stage (:func:`_clip_to_clearance`)."""
     for r in env.tolerances.margins[:3]:
         acts = _round_in(actions, r)
         if any(hi <= lo for lo, hi in acts):
@@ -440,7 +442,35 @@ def _check(env, S: ResolvedSet, targets, actions):
         ps = propagate_path(env, S.piece, targets, acts)
         if ps.safe:
             return acts, ps
+    if env.clearance > 0:
+        return _clip_to_clearance(env, S, targets, actions)
     return None
+
+
+def _clip_to_clearance(env, S: ResolvedSet, targets, actions):
+    """Each stage's NLP interval cut to the safe interval (at the clearance) from its
+    tracked set that overlaps it most, the sets carried forward: (actions, sets) when every
+    stage keeps a part, else None.
+
+    The NLP's optimum touches its constraints (a blocker grazed, a landing at the target's
+    end), where a beam cannot pass by D; the certified intervals from the tracked sets can.
+    """
+    cur = S.piece
+    acts = []
+    for (lo, hi), tgt in zip(actions, targets, strict=True):
+        ivs = _safe_from(env, cur, tgt)
+        cut = [(max(lo, a), min(hi, b)) for a, b in ivs]
+        cut = [c for c in cut if c[1] > c[0]]
+        if not cut:
+            return None
+        a, b = max(cut, key=lambda c: c[1] - c[0])
+        acts.append((float(a), float(b)))
+        ok, x0, x1 = propagate_sets(env, Piece(*cur), Piece(*tgt), a, b, pad=env.tolerances.pad)
+        if not ok[0]:
+            return None
+        cur = Piece(int(tgt[0]), float(x0[0]), float(x1[0]))
+    ps = propagate_path(env, S.piece, targets, acts)
+    return (acts, ps) if ps.safe else None
 
 
 def _edge_endpoints(env, e, lo, hi):

@@ -236,3 +236,17 @@ def test_funnel_at_a_clearance_records_its_sets_widened_by_it():
     assert plan.found and plan.certified and len(plan.stages) >= 2
     assert certify_plan(plan) == []
     assert simulate_plan(plan, robots=200).failures == 0
+
+
+@pytest.mark.parametrize("start", [0, "e0:100:300"])
+def test_funnel_at_a_clearance_clips_the_nlp_answer_to_the_clearance(start):
+    """The funnel NLP models the geometry without the clearance, and its optimum grazes its
+    constraints, where no beam passes by D: at a clearance its intervals are cut to the
+    certified ones from the tracked sets. These funnels were 'no certified funnel over 40
+    candidate paths' before."""
+    env = load_environment("two_rooms")
+    G = bounce_graph(env.with_clearance(1e-3 * env.scale))
+    plan = plan_funnel(G, start, 16, max_bounces=4)
+    assert plan.found and plan.certified, plan.reason
+    assert certify_plan(plan) == []
+    assert simulate_plan(plan, robots=200).failures == 0

@@ -512,3 +512,20 @@ def test_patrols_at_a_clearance_pass_their_certificate_and_simulation(name, requ
     assert plan.certified
     sim = simulate_plan(plan, robots=100, laps=3)
     assert sim.failures == 0 and sim.on_plan.all()
+
+
+@pytest.mark.parametrize("name, edges", [("square", (0, 1, 2, 3)), ("pentagon", (0, 1, 2, 3, 4))])
+def test_entering_a_patrol_at_a_clearance(name, edges):
+    """A funnel into an invariant patrol at a clearance of 1 %: certified, and robots flown
+    from the start set through two laps stay on the plan (every entry here was infeasible
+    when the funnel kept the NLP's intervals, which no beam passes by D)."""
+    from synth.certify import certify_plan, simulate_plan
+    from synth.patrol_entry import enter_patrol
+
+    env = load_environment(name)
+    G = bounce_graph(env.with_clearance(0.01 * env.scale))
+    plan = enter_patrol(G, plan_patrol(G, edges=edges), "e2:10:30")
+    assert plan.found and plan.certified, plan.reason
+    assert certify_plan(plan) == []
+    sim = simulate_plan(plan, robots=100, laps=2)
+    assert sim.failures == 0 and sim.on_plan.all()
