@@ -507,8 +507,9 @@ def certify_plan(plan: Plan | dict) -> list[str]:
         # The lap lands at least D inside the goal (as each stage inside the next's piece).
         e1, a1, b1 = src[first]
         if g[0] != e1 or a1 > g[1] + D + slack or b1 < g[2] - D - slack:
+            less = " less the clearance" if D > 0 else ""
             fail.append(f"the cycle (stage {first} on) is not certified from its whole "
-                        "goal set: its laps are not shown invariant")
+                        f"goal set{less}: its laps are not shown invariant")
     if rule != "fixed" and not rule_fail:
         fail += _rule_failures(env, rule, commands, stages, acts, src, dst,
                                patrol=d.get("kind") == "patrol")
