@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "inset", "landing_exclusions",
+__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "inset",
            "segment_distance", "vertex_clearance_ok"]
 
 
@@ -150,32 +150,12 @@ def _limit(D: float, tol: float) -> float:
     return D - tol
 
 
-def landing_exclusions(env, edges, D: float) -> dict[int, np.ndarray]:
-    """Where on each edge a landing point is within D of another edge (test 3.).
-
-    Returns, per edge id of ``edges``, a sorted (k, 2) array of disjoint open intervals of arc
-    length (from the edge's start) whose points lie closer than D to some other edge. The
-    set of points of a line within D of a segment is an interval (the line meets a convex
-    stadium), the union of a strip part and two discs solved in closed form.
-
-    Examples
-    --------
-    The square's bottom edge: within 10 of its two neighbours near both corners.
-
-    >>> from synth.model_files import load_environment
-    >>> landing_exclusions(load_environment("square"), [0], 10.0)[0].round(6).tolist()
-    [[-10.0, 10.0], [90.0, 110.0]]
-    """
-    out: dict[int, np.ndarray] = {}
-    for e in np.unique(np.asarray(edges, dtype=np.int64)).tolist():
-        _g, iv = _stretches(env, e, D)
-        out[e] = _merged(iv)
-    return out
-
-
 def _stretches(env, e: int, D: float):
-    """Per other edge g, the open interval of edge ``e``'s line (arc length from its start)
-    within D of g: (the edges g, (k, 2) intervals), only the non-empty ones."""
+    """Where on edge ``e``'s line a landing point is within D of another edge (test 3.): per
+    other edge g, the open interval of arc length (from e's start) within D of g, as (the
+    edges g, (k, 2) intervals), only the non-empty ones. The points of a line within D of a
+    segment are an interval (the line meets a convex stadium): the union of a strip part and
+    two discs, solved in closed form."""
     S, T = env.edge_start, env.edge_end
     p0 = S[e]
     t = (T[e] - p0) / env.edge_length[e]
@@ -234,7 +214,18 @@ def _exclusion_keys(env, se, te, D: float):
     Test 3 holds the corner hits to D from every edge but the source's and the target's,
     so a row whose source edge comes within D of its target's line has stretches of its
     own: the union over the other edges (key ``n_edges + k``); every other row reads its
-    target's union over all edges but the target (key ``te``)."""
+    target's union over all edges but the target (key ``te``).
+
+    Examples
+    --------
+    The square's bottom edge 0 is within 10 of its two neighbours near both corners; a
+    stage from edge 1 (a neighbour) is not held to edge 1:
+
+    >>> from synth.model_files import load_environment
+    >>> excl, key = _exclusion_keys(load_environment("square"), [2, 1], [0, 0], 10.0)
+    >>> [excl[int(k)].round(6).tolist() for k in key]
+    [[[-10.0, 10.0], [90.0, 110.0]], [[-10.0, 10.0]]]
+    """
     se, te = np.asarray(se, np.int64), np.asarray(te, np.int64)
     key = te.copy()
     excl: dict[int, np.ndarray] = {}
@@ -253,11 +244,11 @@ def _exclusion_keys(env, se, te, D: float):
 def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
     """Test 3 for a batch of rows: the right corner ray (from x1 at heading lo) and the left
     one (from x0 at hi) meet the target edge's line at arc u; when u lies in an exclusion
-    stretch of the target (:func:`landing_exclusions`), the bound moves to the heading of
+    stretch of the target (:func:`_exclusion_keys`), the bound moves to the heading of
     the stretch's far end (the right one beyond it, the left one before it); an unbounded
     stretch leaves nothing. Rows, corners and stretches in one pass: (row, stretch) pairs of
     the row's target edge, at most one stretch holding u (they are disjoint). ``excl`` is
-    :func:`landing_exclusions`' dict or its :func:`_exclusion_table`."""
+    :func:`_exclusion_keys`' dict or its :func:`_exclusion_table`."""
     lo, hi = lo.copy(), hi.copy()
     n = len(lo)
     cnt, first, flat = _exclusion_table(excl) if isinstance(excl, dict) else excl
@@ -304,7 +295,7 @@ def _off_exclusions(lo, hi, x0, x1, J, tdl, j, excl):
 
 
 def _exclusion_table(excl: dict):
-    """:func:`landing_exclusions`' dict as arrays indexed by edge id: stretch count, index of
+    """:func:`_exclusion_keys`' dict as arrays indexed by key: stretch count, index of
     the first stretch in ``flat``, and ``flat`` (k, 2), every edge's stretches in order."""
     size = max(excl, default=-1) + 1
     cnt = np.zeros(size, dtype=np.int64)

@@ -66,7 +66,8 @@ from synth.patrol_query import (
     candidate_cycles,
     cycle_stages,
 )
-from synth.plan import Plan, PlanSet, Stage
+from synth.plan import Plan, Stage
+from synth.sets import cycle_ends, widened
 from synth.status import Outcome, Status, accuracy_warnings, timings
 from synth.transition import beam_is_safe, hit_affine
 
@@ -214,7 +215,7 @@ class PatrolResult(Outcome):
         if self.found:
             stages = _cycle_stages(part, self.segments, self.intervals, self.nominal,
                                    self.sets if self.invariant else None)
-            start, goal = _cycle_ends(part, self.segments[0],
+            start, goal = cycle_ends(part, self.segments[0],
                                       self.sets[0] if self.invariant else None)
             extra["cycle"] = self.cycle.to_dict()
             extra["invariant"] = bool(self.invariant)
@@ -257,48 +258,20 @@ def _edge_points(part: Partition, s: int, lo: float, hi: float) -> tuple:
     return (float(p[0]), float(p[1])), (float(q[0]), float(q[1]))
 
 
-def _first_set(part: Partition, s0: int, first) -> PlanSet:
-    ln = float(part.seg_length[s0])
-    iv = (0.0, ln) if first is None else (float(first[0]), float(first[1]))
-    return PlanSet((s0,), int(part.seg_edge[s0]), _ends(part, s0), iv)
-
-
-def _widened(part: Partition, s: int, iv) -> tuple[float, float]:
-    """A tracked set as a plan file records it at the clearance D: widened by D, within its
-    segment. Every stage lands at least D inside the piece it records and the next leaves
-    from that piece less D (:func:`synth.certify.certify_plan`), so the piece less D is the
-    set itself; a whole segment stays whole."""
-    D = part.env.clearance
-    return max(0.0, float(iv[0]) - D), min(float(part.seg_length[s]), float(iv[1]) + D)
-
-
-def _cycle_ends(part: Partition, s0: int, first) -> tuple[PlanSet, PlanSet]:
-    """A patrol's start and goal sets on its first segment ``s0``: the set the first stage
-    is certified from (``first``, or the whole segment: less D at a clearance D, where the
-    graph's arcs leave from) and the set the lap lands in, at least D inside (``first``
-    widened by D; the segment). They are one set without a clearance."""
-    D = part.env.clearance
-    ln = float(part.seg_length[s0])
-    whole = (0.0, ln)
-    start = (D, ln - D) if first is None else first
-    goal = whole if first is None else _widened(part, s0, first)
-    return _first_set(part, s0, start), _first_set(part, s0, goal)
-
-
 def _cycle_stages(part: Partition, segs, intervals, nominal, sets) -> tuple[Stage, ...]:
     """The lap's stages. With invariant ``sets`` every stage but the first starts from its
     set's line piece and every stage but the last ends on the next one's (DESIGN §1 funnel
     reading: the first source and last target are the start set on its segment); at a
-    clearance the pieces are the sets widened by it (:func:`_widened`)."""
+    clearance the pieces are the sets widened by it (:func:`synth.sets.widened`)."""
     L = len(segs)
     out = []
     for k, (a, b) in enumerate(zip(segs, segs[1:] + segs[:1], strict=True)):
         if sets is None:
             fe, te = _ends(part, a), _ends(part, b)
         else:
-            fe = _ends(part, a) if k == 0 else _edge_points(part, a, *_widened(part, a, sets[k]))
+            fe = _ends(part, a) if k == 0 else _edge_points(part, a, *widened(part, a, sets[k]))
             te = (_ends(part, b) if k == L - 1
-                  else _edge_points(part, b, *_widened(part, b, sets[k + 1])))
+                  else _edge_points(part, b, *widened(part, b, sets[k + 1])))
         out.append(Stage((int(a),), (int(b),), fe, te,
                          (float(intervals[k][0]), float(intervals[k][1])), float(nominal[k])))
     return tuple(out)

@@ -34,9 +34,9 @@ from synth.certify import certify_plan
 from synth.errors import InvalidQueryError
 from synth.funnel import plan_funnel
 from synth.partitioning import Partition
-from synth.patrol import PatrolResult, _cycle_stages, _edge_points, _first_set, _widened
+from synth.patrol import PatrolResult, _cycle_stages, _edge_points
 from synth.plan import Plan, Stage
-from synth.sets import resolve_set
+from synth.sets import resolve_set, segment_set, widened
 from synth.status import Status, timings
 
 __all__ = ["enter_patrol"]
@@ -99,8 +99,8 @@ def enter_patrol(G: nx.DiGraph, result: PatrolResult, start, *, max_bounces: int
                     total=float(result.timings.get("total", 0.0)) + time.perf_counter() - t0)
     # The goal as the plan records it: the first set widened by the clearance (the entry
     # lands D inside it, as the funnel to ``goal`` does), which the lap lands D inside too.
-    ring = _widened(part, s0, first)
-    goal_set = _first_set(part, s0, ring)
+    ring = widened(part, s0, first)
+    goal_set = segment_set(part, s0, ring)
     if not fun.found or not fun.certified:
         return replace(base, start=S.record, goal=goal_set, stages=(), value=None,
                        status=Status.INFEASIBLE, certified=False, timings=times,

@@ -64,7 +64,7 @@ from synth.errors import InvalidQueryError
 from synth.graph import INTERVALS
 from synth.navigate import arc_table, check_options, plan_navigation, query_rows, query_stage
 from synth.partitioning import Partition
-from synth.plan import Plan, PlanSet, Stage
+from synth.plan import Plan, Stage
 from synth.rules import (
     LAP_TOL,
     RULE_KINDS,
@@ -72,7 +72,7 @@ from synth.rules import (
     monotonic_breaks,
     monotonic_flips,
 )
-from synth.sets import resolve_set
+from synth.sets import cycle_ends, resolve_set
 from synth.status import Status, timings
 from synth.tolerance import MIN_INCIDENCE
 
@@ -1172,11 +1172,7 @@ def plan_rule_patrol(G: nx.DiGraph, query: PatrolQuery, *, rule: str = "fixed") 
         return tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s]))
 
     cyc = best_cycle
-    # The first stage leaves from the whole segment (less D at a clearance D, where the
-    # graph's arcs leave from); the lap lands D inside the whole segment, its goal.
-    ln0, D = float(part.seg_length[cyc[0]]), part.env.clearance
-    start = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]), (D, ln0 - D))
-    goal = PlanSet((cyc[0],), int(part.seg_edge[cyc[0]]), ends(cyc[0]), (0.0, ln0))
+    start, goal = cycle_ends(part, cyc[0])   # from the whole segment (less D at a clearance)
     stages = tuple(Stage((int(u),), (int(v),), ends(u), ends(v), (float(e[0]), float(e[1])))
                    for (u, v), e in zip(zip(cyc, cyc[1:] + cyc[:1], strict=True),
                                         best.effective, strict=True))

@@ -207,6 +207,51 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
                        PlanSet((s,), seg.edge, ends, (lo, hi)))
 
 
+def segment_set(part: Partition, s: int, iv=None) -> PlanSet:
+    """Arc lengths ``iv`` (default the whole) of segment ``s`` as a plan file's set."""
+    ln = float(part.seg_length[s])
+    lo, hi = (0.0, ln) if iv is None else (float(iv[0]), float(iv[1]))
+    ends = (tuple(map(float, part.seg_start[s])), tuple(map(float, part.seg_end[s])))
+    return PlanSet((int(s),), int(part.seg_edge[s]), ends, (lo, hi))
+
+
+def widened(part: Partition, s: int, iv) -> tuple[float, float]:
+    """A tracked set (arc lengths along segment ``s``) as a plan file records it at the
+    clearance D: widened by D, within its segment.
+
+    Every stage lands at least D inside the piece it records and the next leaves from that
+    piece less D (:func:`synth.certify.certify_plan`), so the piece less D is the set itself;
+    a whole segment stays whole.
+
+    >>> from synth.model_files import load_environment
+    >>> from synth.partitioning import partition
+    >>> part = partition(load_environment("square").with_clearance(2.0))
+    >>> widened(part, 0, (1.0, 50.0)), widened(part, 0, (0.0, 100.0))
+    ((0.0, 52.0), (0.0, 100.0))
+    """
+    D = part.env.clearance
+    return max(0.0, float(iv[0]) - D), min(float(part.seg_length[s]), float(iv[1]) + D)
+
+
+def cycle_ends(part: Partition, s0: int, first=None) -> tuple[PlanSet, PlanSet]:
+    """A patrol's start and goal sets on its first segment ``s0``: the set the first stage
+    is certified from (``first``, or the whole segment: less D at a clearance D, where the
+    graph's arcs leave from) and the set the lap lands in, at least D inside (``first``
+    widened by D; the segment). They are one set without a clearance.
+
+    >>> from synth.model_files import load_environment
+    >>> from synth.partitioning import partition
+    >>> part = partition(load_environment("square").with_clearance(2.0))
+    >>> [s.interval for s in cycle_ends(part, 0)]
+    [(2.0, 98.0), (0.0, 100.0)]
+    """
+    D = part.env.clearance
+    ln = float(part.seg_length[s0])
+    start = (D, ln - D) if first is None else first
+    goal = None if first is None else widened(part, s0, first)
+    return segment_set(part, s0, start), segment_set(part, s0, goal)
+
+
 def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) -> ResolvedSet:
     """``eK:LO:HI``: the part of the user's edge K from LO to HI (measured from vertex K)."""
     env = part.env
