@@ -525,6 +525,25 @@ def small_pages():
         _SET_HUGEPAGE(was)
 
 
+@contextlib.contextmanager
+def _no_collector():
+    """Within this block Python's cyclic garbage collector does not run (its state is
+    restored on exit).
+
+    A build makes no reference cycles: its arrays go as their last reference does. But
+    the passes keep tens of thousands of answers (tuples of arrays) alive, and every few
+    hundred allocations of containers the collector walked them all: 0.35 s of the
+    warehouse's one-worker build (py-spy), for nothing to collect.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def check_fill(part: Partition, est=None) -> None:
     """Refuse (one line) a graph too big for its arcs' networkx dicts, before building it.
 
@@ -711,8 +730,9 @@ def _bounce_graph(env, *, timings, workers, sweep: bool, max_arcs=None,
     """:func:`bounce_graph`; ``sweep=False`` tests every facing pair (the pre-issue-12 path,
     kept for the tests' and the benchmark's comparison). Every build runs without numpy's
     huge pages and with the allocator cache (:func:`small_pages`,
-    :func:`synth._native.cached_memory`), whoever calls it (the graph cache does)."""
-    with small_pages(), _native.cached_memory():
+    :func:`synth._native.cached_memory`), whoever calls it (the graph cache does), and
+    without the cyclic garbage collector (:func:`_no_collector`)."""
+    with small_pages(), _native.cached_memory(), _no_collector():
         return _build(env, timings=timings, workers=workers, sweep=sweep, max_arcs=max_arcs,
                       progress=progress, arrays_out=arrays_out, needs_fill=needs_fill)
 
@@ -816,7 +836,8 @@ def _arc_arrays(res: list) -> tuple:
                             or [zi]).astype(np.int64, copy=False)
     clo = np.concatenate([r[2][1] for r in res] or [np.zeros(0)])
     chi = np.concatenate([r[2][2] for r in res] or [np.zeros(0)])
-    return ai, aj, clear, arc_of, ai[arc_of], aj[arc_of], clo, chi, clear[arc_of]
+    # take, not fancy indexing: the same elements, 30 % faster on these 8M-row gathers.
+    return ai, aj, clear, arc_of, ai.take(arc_of), aj.take(arc_of), clo, chi, clear.take(arc_of)
 
 
 def _compress_in_place(arrays, keep: np.ndarray, chunk: int = 1 << 20) -> list:
@@ -1068,13 +1089,13 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
         starts = np.flatnonzero(new)
         del new
         size = np.diff(starts, append=len(ck))
-        idx = order[starts]
+        idx = order.take(starts)
         # Arc keys are distinct, so each interval group belongs to one arc (an interval on a
         # pair that is not an arc is dropped, as the dict lookup did).
         if arc_of is None:
             pos = _positions(ai * m + aj, ck[starts].astype(np.int64))
         else:
-            pos = np.asarray(arc_of, dtype=np.int64)[idx]
+            pos = np.asarray(arc_of, dtype=np.int64).take(idx)
         del ck
         hit = pos >= 0
         if not hit.all():
@@ -1083,8 +1104,8 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
         many = np.flatnonzero(size > 1)         # most arcs: one interval, nothing to sort
         k0s, k1s = starts[many], starts[many] + size[many]
         del starts, size, pos, hit
-        lo_1, hi_1 = lo[idx], hi[idx]           # each arc's first (its only, for most)
-        ri, rj = ci[idx], cj[idx]
+        lo_1, hi_1 = lo.take(idx), hi.take(idx)  # each arc's first (its only, for most)
+        ri, rj = ci.take(idx), cj.take(idx)
         del idx
         one_iv = (arc, lo_1, hi_1)              # the arcs in multi take their tuples instead
         for a, k0, k1 in zip(arc[many].tolist(), k0s.tolist(), k1s.tolist(), strict=True):
