@@ -468,6 +468,24 @@ def test_small_pages_restores_numpy_setting():
         _set_madvise_hugepage(before)
 
 
+def test_builds_pause_the_garbage_collector_and_restore_it():
+    import gc
+
+    from synth.graph import _no_collector
+    env = load_environment("two_rooms")
+    was = gc.isenabled()
+    try:
+        for state in (True, False):
+            (gc.enable if state else gc.disable)()
+            with _no_collector():
+                assert not gc.isenabled()
+            assert gc.isenabled() is state
+            G = _bounce_graph(env, timings=None, workers=1, sweep=True)   # the build's block
+            assert gc.isenabled() is state and G.number_of_edges() > 0
+    finally:
+        (gc.enable if was else gc.disable)()
+
+
 def _grid_of_pillars() -> Environment:
     """A 12 x 12 room, notched from above, with nine square pillars on a grid: many vertices
     in line with each other (equal r among free blockers, as on pixel maps), blockers of
