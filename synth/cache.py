@@ -43,8 +43,9 @@ log = logging.getLogger(__name__)
 FORMAT = 2   # 2: the partition's cuts stored
 #: Revision of the clearance-aware interval search, in the keys of graphs at a clearance
 #: only (the version string does not change with it): 2 found the intervals that revision 1
-#: missed (a vertex exactly D away, mirrored corner hits, the source's own edge).
-CLEARANCE_REV = 2
+#: missed (a vertex exactly D away, mirrored corner hits, the source's own edge); 3 holds
+#: the target's own corners (vertices on its line) to D where a beam passes them.
+CLEARANCE_REV = 3
 _ARRAYS = ("ai", "aj", "ci", "cj", "lo", "hi")
 
 

@@ -272,7 +272,10 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     least ``clearance`` inside the target piece (squared arc lengths against the squared
     bound), every vertex strictly left of the source's line (or less than the clearance below
     it, outside the source piece) and strictly on the source's side of the target's line at
-    squared distance >= clearance² from both side segments, and both corner hits at
+    squared distance >= clearance² from both side segments (a vertex on the target's line
+    above the source's, the target's own corner, too; and a corner under an end of
+    the piece where the wall turns away not headed towards by that end's corner ray, as
+    :func:`synth.clearance.end_vertex_ok` has it), and both corner hits at
     squared distance >= clearance² from every edge but the source's and the target's. A
     float filter leaves out what is certainly farther than the clearance.
 
@@ -325,14 +328,19 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     # The float test's margin beyond the source piece, in the units of ``along`` below (arc
     # length times the edge's length).
     slack_al = Fraction(env.tolerances.certify) * Fraction(ls)
+    tol2 = Fraction(env.tolerances.certify) ** 2
     fl = np.array([[float(v) for v in p] for p in (A, B, H_r, H_l)])
     verts = env.vertices
     dv = np.minimum(segment_distance(verts, fl[1], fl[2]), segment_distance(verts, fl[0], fl[3]))
     for k in np.flatnonzero(dv < near).tolist():
         q = _q(verts[k])
         side = _cross(s0, s1, q)
-        if _cross(t0, t1, q) <= 0:
-            continue  # on or beyond the target's line
+        ct = _cross(t0, t1, q)
+        # Beyond the target's line, or on it and not above the source's (on it and above:
+        # the target's own corner, which a slanting beam passes before it lands; the float
+        # test's synth.clearance._held, with the certificate tolerance).
+        if ct <= 0 and not (ct * ct <= tol2 * L2 and side > slack_al):
+            continue
         if side <= 0:
             ls2 = (s1[0] - s0[0]) ** 2 + (s1[1] - s0[1]) ** 2
             if side * side >= D2 * ls2:
@@ -344,6 +352,19 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
             a_al = (A[0] - s0[0]) * (s1[0] - s0[0]) + (A[1] - s0[1]) * (s1[1] - s0[1])
             b_al = (B[0] - s0[0]) * (s1[0] - s0[0]) + (B[1] - s0[1]) * (s1[1] - s0[1])
             if a_al - slack_al <= along <= b_al + slack_al:
+                # Under the robot, so not held to D; but a corner under an end of the piece
+                # where the wall turns away must not be headed towards (synth.clearance.
+                # end_corners, end_vertex_ok): that end's corner ray leans away from it.
+                if side * side <= slack_al * slack_al:
+                    tx, ty = s1[0] - s0[0], s1[1] - s0[1]
+                    for at, far, P, H, sgn in (
+                            (b_al, env.edge_end[env.edge_next[es]], B, H_r, 1),
+                            (a_al, env.edge_start[env.edge_prev[es]], A, H_l, -1)):
+                        if abs(along - at) <= slack_al \
+                                and _cross(s0, s1, _q(far)) <= slack_al \
+                                and sgn * ((H[0] - P[0]) * tx + (H[1] - P[1]) * ty) > slack_al:
+                            return (f"the beam heads towards vertex {k}, a corner under an "
+                                    "end of the start piece")
                 continue
         if min(_dist2_segment(q, B, H_r), _dist2_segment(q, A, H_l)) < D2:
             return f"vertex {k} is closer than {float(D):g} to the beam"

@@ -15,7 +15,13 @@ Issue 11's definition, for a stage from a source piece to a target piece with ac
    target's: with 2., this bounds the distance from every such edge to the beam's far end
    (the nearest points of a segment and a convex polygon include a vertex of one of them).
 
-The beam's start on the source wall is not held to D: the robot stands on that wall.
+The beam's start on the source wall is not held to D: the robot stands on that wall. But a corner
+under an end of the source piece where the wall turns away (reflex, or straight), on the
+source's side of the target's line, is passed no closer than the robot stood: no ray of the
+beam heads towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at its start;
+:func:`end_corners`, :func:`end_vertex_ok`). Without this a start set ending at such a
+corner let the robots near it skim past it, less than D away (fuzzing found localisations
+doing so); a piece ending short of the corner holds the corner to D (test 2, "beyond").
 When D is 0 every test passes, so a clearance-free environment gives exactly today's answers.
 
 :func:`clearance_ok` is the float test :func:`synth.transition.beam_is_safe` runs when the
@@ -35,8 +41,8 @@ import math
 
 import numpy as np
 
-__all__ = ["clearance_ok", "clearance_bounds", "hit_clearance_ok", "inset",
-           "segment_distance", "vertex_clearance_ok"]
+__all__ = ["clearance_ok", "clearance_bounds", "end_corners", "end_vertex_ok",
+           "hit_clearance_ok", "inset", "segment_distance", "vertex_clearance_ok"]
 
 
 def inset(u0, u1, D: float):
@@ -79,11 +85,22 @@ def _considered(verts, x_lo, x_hi, j0, nj, tol, D):
     y = verts[..., 1]
     x = verts[..., 0]
     beyond = (y > -D) & ((x < x_lo[:, None] - tol) | (x > x_hi[:, None] + tol))
-    front = np.sum((verts - j0[:, None, :]) * nj[:, None, :], axis=-1) > tol
-    return ((y > tol) | beyond) & front
+    return _held(y, np.sum((verts - j0[:, None, :]) * nj[:, None, :], axis=-1), beyond, tol)
 
 
-def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: float):
+def _held(y, s, beyond, tol):
+    """Test 2's vertex rule from a vertex's height ``y`` above the source's line, its signed
+    distance ``s`` from the target's line (positive on the source's side) and whether it
+    lies just below the source's line beyond the source piece (``beyond``). A vertex above
+    the source's line is held when it lies on the target's line too: the target's own
+    corner, which a beam landing just past it at a slant passes closer than it lands (the
+    target's corner shared with the source stays free: it lies on the source's line)."""
+    front = s > tol
+    return ((y > tol) & (front | (s >= -tol))) | (beyond & front)
+
+
+def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: float,
+                 ends=None):
     """Tests 2. and 3. of the module doc for K beams, in their sources' frames.
 
     Parameters
@@ -104,6 +121,9 @@ def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: flo
         The clearance.
     tol : float
         Length tolerance: a vertex within it of the source's or the target's line is on it.
+    ends : ((K,) bool, (K,) bool), optional
+        :func:`end_corners` of the rows: the piece ends, or starts, at a corner where the
+        wall turns away (default: none does).
 
     Returns
     -------
@@ -122,16 +142,82 @@ def clearance_ok(verts, E0, E1, a, b, h_r, h_l, j0, nj, skip, D: float, tol: flo
     """
     if D <= 0:
         return np.ones(len(a), dtype=bool)
-    return (vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D, tol)
+    return (vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D, tol, ends)
             & hit_clearance_ok(E0, E1, h_r, h_l, skip, D, tol))
 
 
-def vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D: float, tol: float) -> np.ndarray:
-    """Test 2. of :func:`clearance_ok` alone (the same arguments): (K,) bool."""
+def vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D: float, tol: float,
+                        ends=None) -> np.ndarray:
+    """Test 2. of :func:`clearance_ok` alone (the same arguments): (K,) bool. ``ends``:
+    :func:`end_corners` of the rows (None: no piece ends at a corner that turns away)."""
     considered = _considered(verts, a[:, 0], b[:, 0], j0, nj, tol, D)
     d_r = segment_distance(verts, b[:, None, :], h_r[:, None, :])
     d_l = segment_distance(verts, a[:, None, :], h_l[:, None, :])
-    return ~(considered & (np.minimum(d_r, d_l) < _limit(D, tol))).any(axis=1)
+    ok = ~(considered & (np.minimum(d_r, d_l) < _limit(D, tol))).any(axis=1)
+    return ok if ends is None else ok & end_vertex_ok(*ends, a, b, h_r, h_l, tol)
+
+
+def end_corners(env, i, x_lo, x_hi, j0, nj, tol: float):
+    """Per row (source edge ``i``, piece [x_lo, x_hi], the target's line through ``j0`` with
+    unit normal ``nj`` towards the source, in the source's frame): whether the piece ends
+    (``at_b``) or starts (``at_a``) within ``tol`` of its edge's corner, where the wall turns
+    away (the neighbouring edge's far end lies on or below the source's line: a reflex or a
+    straight corner), strictly on the source's side of the target's line. These are the
+    corners :func:`end_vertex_ok` rules on (module doc). A convex corner is not: its wall
+    rises from the source's line, and a beam that clears it moves away from it.
+
+    Examples
+    --------
+    The step's upper floor (edge 0, from (0, 2) to (4, 2)) ends where the wall drops, and
+    starts where the left wall rises; towards the right wall (x = 10):
+
+    >>> from synth.environment import Environment
+    >>> step = Environment([[0, 2], [4, 2], [4, 0], [10, 0], [10, 10], [0, 10]])
+    >>> one = lambda *r: np.array([r], float)
+    >>> at_b, at_a = end_corners(step, [0], [0.0], [4.0], one(10, -2), one(-1, 0), 1e-9)
+    >>> bool(at_b[0]), bool(at_a[0])
+    (True, False)
+    """
+    i = np.asarray(i, dtype=np.int64)
+    x_lo, x_hi = np.asarray(x_lo, float), np.asarray(x_hi, float)
+    o = env.edge_start[i]
+    t = (env.edge_end[i] - o) / env.edge_length[i][:, None]
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+
+    def frame(p):
+        rel = p - o
+        return np.stack([np.sum(rel * t, 1), np.sum(rel * nrm, 1)], 1)
+    out = []
+    # The far end: the edge's end vertex, the next edge's far end; the start: the edge's
+    # start vertex (the frame's origin), the previous edge's far end.
+    for corner, far, px in ((env.edge_end[i], env.edge_end[env.edge_next[i]], x_hi),
+                            (o, env.edge_start[env.edge_prev[i]], x_lo)):
+        C, F = frame(corner), frame(far)
+        front = np.sum((C - j0) * nj, axis=1) > tol
+        out.append((np.abs(C[:, 0] - px) <= tol) & (np.abs(C[:, 1]) <= tol)
+                   & (F[:, 1] <= tol) & front)
+    return out[0], out[1]
+
+
+def end_vertex_ok(at_b, at_a, a, b, h_r, h_l, tol: float) -> np.ndarray:
+    """The rule for a corner under an end of the source piece (module doc,
+    :func:`end_corners`): where ``at_b`` (the corner at the far end b), the right corner ray
+    (b to h_r) must not head towards +x (beyond ``tol``); where ``at_a``, the left one (a to
+    h_l) not towards -x. Every other ray of the beam turns further away. Frames as
+    :func:`clearance_ok`'s; (K,) bool.
+
+    Examples
+    --------
+    From [0, 1] ending at a corner, a beam leaning towards it fails, one leaning away passes:
+
+    >>> one = lambda *r: np.array([r], float)
+    >>> yes = np.array([True])
+    >>> bool(end_vertex_ok(yes, ~yes, one(0, 0), one(1, 0), one(1.5, 2), one(0, 2), 1e-9)[0])
+    False
+    >>> bool(end_vertex_ok(yes, ~yes, one(0, 0), one(1, 0), one(0.9, 2), one(0, 2), 1e-9)[0])
+    True
+    """
+    return ~((at_b & (h_r[:, 0] - b[:, 0] > tol)) | (at_a & (a[:, 0] - h_l[:, 0] > tol)))
 
 
 def hit_clearance_ok(E0, E1, h_r, h_l, skip, D: float, tol: float) -> np.ndarray:
@@ -325,7 +411,8 @@ _MATRIX_STRIP = False
 _STRIP = 1.01
 
 
-def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False):
+def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False,
+                   mid=None):
     """Test 2 for a batch of rows: the lowest right heading and the highest left heading the
     vertices allow (-inf / +inf where none binds).
 
@@ -340,6 +427,9 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
     edge (``frame``) share its frame: the vertices are moved into it once, and only those
     less than D below its line (the only ones test 2 considers) enter the row tests.
     ``dense``: every (row, vertex) pair, each row in its own frame (the reference).
+    ``mid`` (per row, the target piece's middle as arc length on the target's line from
+    ``J``): vertices on the target's line bind where a corner ray passes them before it
+    lands (:func:`_passed_first`); None: they do not.
     """
     K = len(x0)
     low, high = np.full(K, -np.inf), np.full(K, np.inf)
@@ -348,7 +438,8 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
         vy = verts[None, :, 1] - o[:, 1, None]
         X = vx * t[:, 0, None] + vy * t[:, 1, None]           # vertices in each row's frame
         Y = vx * nrm[:, 0, None] + vy * nrm[:, 1, None]
-        _bind(np.arange(K), X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip=False)
+        _bind(np.arange(K), X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip=False,
+              mid=mid)
         return low, high
     for f in np.unique(frame):
         rows = np.flatnonzero(frame == f)
@@ -360,7 +451,7 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
         cols = np.flatnonzero(Y > -D)
         if len(cols):
             _bind(rows, X[None, cols], Y[None, cols], x0, x1, J, nj, lo0, hi0, tol, D, low,
-                  high, strip=True)
+                  high, strip=True, mid=mid)
     return low, high
 
 
@@ -386,18 +477,39 @@ def _bound_rays(out, rows, ray, yc, yy, ddx, sign: float, D: float, tol: float) 
     (np.maximum if sign > 0 else np.minimum).at(out, rows[ok], need[ok])
 
 
-def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -> None:
+def _passed_first(ddx, yy, px, ray, J, nj, s, mid, tol):
+    """For test 2's bounds: whether a corner ray from (px, 0) at heading ``ray`` may pass
+    the vertex at (px + ddx, yy) before it lands, per pair. Always, unless the vertex lies
+    on the target's line (``s``, its signed distance from it, within ``tol``): then only
+    when the ray runs along the line away from it (the vertex on the side of ``mid``, the
+    target piece's middle as arc length from ``J``, that the ray comes from). Otherwise
+    the vertex lies beyond the landing, the nearest point of the ray's segment is the
+    landing point, which the landing bound holds, and the asin bound of the endless ray
+    would hold it to D across where the segment stops short. ``mid`` None: no vertex on
+    the target's line binds."""
+    on = np.abs(s) <= tol
+    if mid is None:
+        return ~on
+    tx, ty = nj[:, 1], -nj[:, 0]                     # the target's direction
+    along = (ddx + px - J[:, 0]) * tx + (yy - J[:, 1]) * ty
+    dt = np.cos(ray) * tx + np.sin(ray) * ty
+    return ~on | ((along < mid) & (dt > 0)) | ((along > mid) & (dt < 0))
+
+
+def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool,
+          mid=None) -> None:
     """:func:`_vertex_bounds` on ``rows`` with the vertices ``X``, ``Y`` in their frame
     (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated.
     ``strip`` (one row of vertices): :func:`_bind_pairs` on the (row, vertex) pairs that
     :func:`_strip_pairs` keeps, instead of the (rows x vertices) matrices."""
     if strip and X.shape[0] == 1 and not _MATRIX_STRIP:
-        _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, tol, D, low, high)
+        _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, tol, D, low, high, mid)
         return
     x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
+    mid = None if mid is None else mid[rows]
     beyond = (Y > -D) & ((X < x0[:, None] - tol) | (X > x1[:, None] + tol))
-    front = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None] > tol
-    considered = ((Y > tol) | beyond) & front
+    S = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None]
+    considered = _held(Y, S, beyond, tol)
     Yc = np.maximum(Y, 0.0)  # a vertex on the source's line: heading 0 or pi
     for px, ray, sign, out in ((x1, lo0, 1.0, low), (x0, hi0, -1.0, high)):
         dx = X - px[:, None]
@@ -411,10 +523,12 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool) -
             keep = considered & (side < _STRIP * D + tol) & (
                 side > -1e-9 * (np.abs(dx) + Yc) - tol)
         row, col = np.nonzero(keep)
-        c = col if X.shape[0] == 1 else None
         ddx = dx[row, col]
-        yc = Yc[0, c] if c is not None else Yc[row, col]
-        yy = Y[0, c] if c is not None else Y[row, col]
+        yy = Y[0, col] if X.shape[0] == 1 else Y[row, col]
+        first = _passed_first(ddx, yy, px[row], ray[row], J[row], nj[row], S[row, col],
+                              None if mid is None else mid[row], tol)
+        row, col, ddx, yy = row[first], col[first], ddx[first], yy[first]
+        yc = Yc[0, col] if X.shape[0] == 1 else Yc[row, col]
         _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D, tol)
 
 
@@ -457,12 +571,13 @@ def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
     return np.concatenate(rows), np.concatenate(cols)
 
 
-def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
+def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, mid=None) -> None:
     """:func:`_bind` with ``strip`` for vertices ``X``, ``Y`` (n,) shared by all ``rows``:
     the same tests and bounds, value for value, on the pairs :func:`_strip_pairs` keeps
     (a superset of those the strip test keeps); the others cannot pass the strip test, and
     the maximum (minimum) over the kept pairs is the same whatever their order."""
     x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
+    mid = None if mid is None else mid[rows]
     Yc = np.maximum(Y, 0.0)
     # The strip test's lower limit -1e-9 (|dx| + Yc) - tol is at least this (|dx| is at
     # most (|X| + |px|)(1 + 2^-52)).
@@ -475,8 +590,11 @@ def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high) -> None:
         ddx = Xp - px[row]
         side = sign * (ddx * sn[row] - Ycp * cs[row])
         beyond = (Yp > -D) & ((Xp < x0[row] - tol) | (Xp > x1[row] + tol))
-        front = (Xp - J[row, 0]) * nj[row, 0] + (Yp - J[row, 1]) * nj[row, 1] > tol
-        keep = (((Yp > tol) | beyond) & front & (side < _STRIP * D + tol)
+        Sp = (Xp - J[row, 0]) * nj[row, 0] + (Yp - J[row, 1]) * nj[row, 1]
+        held = _held(Yp, Sp, beyond, tol) & _passed_first(
+            ddx, Yp, px[row], ray[row], J[row], nj[row], Sp, None if mid is None else mid[row],
+            tol)
+        keep = (held & (side < _STRIP * D + tol)
                 & (side > -1e-9 * (np.abs(ddx) + Ycp) - tol))
         row, ddx, yc, yy = row[keep], ddx[keep], Ycp[keep], Yp[keep]
         _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D, tol)
@@ -532,7 +650,12 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
         x0, x1 = sx0[sl], sx1[sl]
         low, high = _vertex_bounds(env.vertices, i, o, t, nrm, x0, x1, J, nj, lo0[sl], hi0[sl],
-                                   tol, D, dense=_DENSE_VERTEX_BOUNDS)
+                                   tol, D, dense=_DENSE_VERTEX_BOUNDS,
+                                   mid=0.5 * (tu0[sl] + tu1[sl]))
+        # A piece ending at a corner where the wall turns away: no ray may head towards it.
+        at_b, at_a = end_corners(env, i, x0, x1, J, nj, tol)
+        low[at_b] = np.maximum(low[at_b], 0.5 * math.pi)
+        high[at_a] = np.minimum(high[at_a], 0.5 * math.pi)
         # A landing limit below the source's line bounds nothing when the target rises
         # through the line there (every reachable point lies beyond it) and leaves nothing
         # when the target descends (every reachable point lies before it).

@@ -24,7 +24,15 @@ import numpy as np
 
 from synth import _native
 from synth._arrays import per_row, runs
-from synth.clearance import _limit, clearance_ok, inset, segment_distance
+from synth.clearance import (
+    _held,
+    _limit,
+    clearance_ok,
+    end_corners,
+    end_vertex_ok,
+    inset,
+    segment_distance,
+)
 
 __all__ = [
     "Frame",
@@ -278,15 +286,20 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
         skip = np.zeros((K, env.n_edges), dtype=bool)
         skip[np.arange(K), i] = True
         skip[np.arange(K), j] = True
+        nj = np.stack([-tj[:, 1], tj[:, 0]], -1)
         ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
-                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0,
-                           np.stack([-tj[:, 1], tj[:, 0]], -1), skip, D, tol)
+                           _to_frames(f, env.edge_end), a, b, h_r, h_l, j0, nj, skip, D, tol,
+                           end_corners(env, i, x_lo, x_hi, j0, nj, tol))
     elif D > 0:  # the same tests whatever ``blockers`` says, on the pairs near each beam
         # Only on the rows still safe (the others fail whatever these say; rows are
         # independent, frames and distances element by element).
         rows = np.flatnonzero(ok)
         nj = np.stack([-tj[:, 1], tj[:, 0]], -1)
         ok[rows] = _vertex_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol)
+        # ... and no ray heads towards a corner that turns away under an end of the piece.
+        rows = np.flatnonzero(ok)
+        ends = end_corners(env, i[rows], x_lo[rows], x_hi[rows], j0[rows], nj[rows], tol)
+        ok[rows] = end_vertex_ok(*ends, a[rows], b[rows], h_r[rows], h_l[rows], tol)
         rows = np.flatnonzero(ok)
         ok[rows] = _hit_clearance_pairs(env, f, rows, h_r, h_l, i, j, D, tol)
     if not blockers:
@@ -751,8 +764,7 @@ def _vertex_clearance_fails(env, f: Frame, rows, r, v, a, b, h_r, h_l, j0, nj, D
     # synth.clearance._considered and vertex_clearance_ok, element by element.
     beyond = (y > -D) & ((x < a[q, 0] - tol) | (x > b[q, 0] + tol))
     P = np.stack([x, y], -1)
-    front = np.sum((P - j0[q]) * nj[q], axis=-1) > tol
-    considered = ((y > tol) | beyond) & front
+    considered = _held(y, np.sum((P - j0[q]) * nj[q], axis=-1), beyond, tol)
     r, q, P = r[considered], q[considered], P[considered]
     d = np.minimum(segment_distance(P, b[q], h_r[q]), segment_distance(P, a[q], h_l[q]))
     return r[d < _limit(D, tol)]

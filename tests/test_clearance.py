@@ -19,6 +19,7 @@ from synth.environment import Environment
 from synth.graph import bounce_graph
 from synth.navigate import plan_navigation
 from synth.safety import safe_intervals
+from synth.transition import beam_is_safe
 
 #: A 10 x 10 room with one 1 x 1 block at [7, 8] x [4, 5] (edge 0 the floor, edge 2 the
 #: ceiling, running from (10, 10) to (0, 10)).
@@ -63,7 +64,10 @@ def brute_clearance(env, seg_s, x_lo, x_hi, seg_t, lo, hi, D, n=9):
     walls = [LineString([env.edge_start[k], env.edge_end[k]]) for k in range(env.n_edges)]
     verts = [Point(v) for v in env.vertices]
     above = (env.vertices - s0) @ nrm > 1e-9 * env.scale
-    near_side = (env.vertices - t0) @ tn > 1e-9 * env.scale
+    # On the source's side of the target's line, or on that line above the source's (the
+    # target's own corners, which a slanting ray passes before it lands).
+    near_side = ((env.vertices - t0) @ tn > 1e-9 * env.scale) | (
+        (np.abs((env.vertices - t0) @ tn) <= 1e-9 * env.scale) & above)
     for x in np.linspace(x_lo, x_hi, n):
         p = s0 + tan * x
         for th in np.linspace(lo, hi, n):
@@ -199,6 +203,87 @@ def test_reflex_corner_at_the_source_end_is_passed_by_the_clearance():
     assert beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo, hi, D) is None
     why = beam_clearance_exact(env, (0, 1.0, 3.0), (3, 0.0, 10.0), lo - 1e-3, hi, D)
     assert why is not None and "vertex 1" in why
+
+
+def _closest_pass(p, hit, w) -> float:
+    """Distance from point w to the segment p -> hit (shapely: none of synth's geometry)."""
+    return LineString([p, hit]).distance(Point(w))
+
+
+def test_corner_that_turns_away_under_the_piece_end_is_not_headed_towards():
+    """From [1, 4] of the step's upper floor, which ends at the corner (4, 2) where the wall
+    drops: a robot at x heading towards the corner at theta passes it at (4 - x) sin theta,
+    closer than it stood and than D once x nears 4. No interval to the right wall is safe at
+    D (all of its rays head that way); before the fix [1e-6, 0.708] was returned, and a
+    robot 0.1 from the corner passed it at 0.002. Towards the ceiling the interval starts at
+    pi / 2, and every sampled robot passes the corner no closer than min(D, where it stood).
+    """
+    D = 0.3
+    env = STEP.with_clearance(D)
+    corner = np.array([4.0, 2.0])
+    assert safe_intervals(env, (0, 1.0, 4.0), (3, 0.0, 10.0)) == ()
+    assert safe_intervals(STEP, (0, 1.0, 4.0), (3, 0.0, 10.0))      # without D: one
+    # The beam test and the exact certificate refuse a leaning beam, and say why.
+    assert not beam_is_safe(env, (0, 1.0, 4.0), (3, 0.0, 10.0), 0.2, 0.3)[0]
+    why = beam_clearance_exact(env, (0, 1.0, 4.0), (3, 0.0, 10.0), 0.2, 0.3, D)
+    assert why is not None and "vertex 1" in why and "end of the start piece" in why
+    p = np.array([3.9, 2.0])                                         # such a robot, by shapely
+    hit, e = _first_hit(STEP, p, np.array([math.cos(0.02), math.sin(0.02)]))
+    assert e == 3 and _closest_pass(p, hit, corner) < 0.01
+    (lo, hi), = safe_intervals(env, (0, 1.0, 4.0), (4, 0.0, 10.0))
+    assert lo == pytest.approx(math.pi / 2, abs=2e-6) and lo >= math.pi / 2
+    assert beam_clearance_exact(env, (0, 1.0, 4.0), (4, 0.0, 10.0), lo, hi, D) is None
+    for x in np.linspace(1.0, 4.0, 13):
+        p = np.array([x, 2.0])
+        for th in np.linspace(lo, hi, 7):
+            hit, e = _first_hit(STEP, p, np.array([math.cos(th), math.sin(th)]))
+            assert e == 4
+            assert _closest_pass(p, hit, corner) >= min(D, 4.0 - x) - 1e-9
+
+
+def test_convex_corner_under_the_piece_end_may_be_headed_towards():
+    """The wall rising from a convex corner is moved away from by any beam that clears it:
+    from [5, 10] of the floor, which ends where the wall rises at 56 degrees, beams to the top
+    lean towards the corner (lo < pi / 2) at a clearance as without one."""
+    env = Environment([[0, 0], [10, 0], [14, 6], [0, 10]], name="kite")
+    D, top = 0.2, (2, 0.0, float(env.edge_length[2]))
+    got = safe_intervals(env.with_clearance(D), (0, 5.0, 10.0), top)
+    assert got and got[0][0] < math.pi / 2 - 0.1
+    assert beam_clearance_exact(env.with_clearance(D), (0, 5.0, 10.0), top, *got[0], D) is None
+
+
+#: A 12 x 10 room whose right wall has a ledge: edge 1 runs up from (10, 0) to the reflex
+#: corner (10, 4), edge 2 out to (12, 4); edge 5 is the left wall, from (0, 10) down.
+LEDGE = Environment([[0, 0], [10, 0], [10, 4], [12, 4], [12, 10], [0, 10]], name="ledge")
+
+
+def test_target_corner_a_beam_passes_before_landing_is_held_to_the_clearance():
+    """From [2, 4] of the left wall (y 8 to 6) down to the wall under the ledge: the widest
+    ray, from (0, 8), lands below the ledge's corner (10, 4) after passing it, at
+    10 cos(hi) - 4 sin(hi) from it. So hi <= acos(D / sqrt(116)) - atan(0.4), below the
+    landing limit atan(10 / 4.5) (D inside the wall's top), which alone bounded hi before:
+    its ray passed the corner at 0.456 < D. The corner at the wall's foot, beyond the
+    narrowest ray's landing, binds nothing: lo is the landing limit atan(10 / 5.5)."""
+    D = 0.5
+    env = LEDGE.with_clearance(D)
+    (lo, hi), = safe_intervals(env, (5, 2.0, 4.0), (1, 0.0, 4.0))
+    closed = math.acos(D / math.hypot(10, 4)) - math.atan2(4, 10)
+    assert hi == pytest.approx(closed, abs=2e-6) and hi <= closed
+    assert lo == pytest.approx(math.atan2(10, 5.5), abs=2e-6) and lo >= math.atan2(10, 5.5)
+    corner = Point(10.0, 4.0)
+    old = math.atan2(10, 4.5)
+    hit, e = _first_hit(LEDGE, np.array([0.0, 8.0]), np.array([math.sin(old), -math.cos(old)]))
+    assert e == 1 and LineString([[0.0, 8.0], hit]).distance(corner) < D - 0.04
+    for y in np.linspace(6.0, 8.0, 9):                       # shapely rays of the interval
+        p = np.array([0.0, y])
+        for th in np.linspace(lo, hi, 9):
+            hit, e = _first_hit(LEDGE, p, np.array([math.sin(th), -math.cos(th)]))
+            assert e == 1 and LineString([p, hit]).distance(corner) >= D - 1e-9
+    assert brute_clearance(LEDGE, (5,), 2.0, 4.0, (1, 0.0, 4.0), lo, hi, D) <= 1e-9
+    assert beam_clearance_exact(env, (5, 2.0, 4.0), (1, 0.0, 4.0), lo, hi, D) is None
+    why = beam_clearance_exact(env, (5, 2.0, 4.0), (1, 0.0, 4.0), lo, hi + 2e-3, D)
+    assert why is not None and "vertex 2" in why
+    assert not beam_is_safe(env, (5, 2.0, 4.0), (1, 0.0, 4.0), lo, hi + 2e-3)[0]
 
 
 def _off_exclusions_loop(lo, hi, x0, x1, J, tdl, j, excl):

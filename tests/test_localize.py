@@ -367,3 +367,35 @@ def test_corpus_case_the_coarse_grid_missed(reference_dir):
 @pytest.mark.parametrize("name", COARSE_FAILS)
 def test_every_corpus_case_the_coarse_grid_missed(reference_dir, name):
     _corpus_case(reference_dir, name, sequenced=True)
+
+
+def test_localisation_from_a_piece_ending_at_a_reflex_corner_keeps_its_clearance():
+    """The fuzz case of tests/data/fuzz/localize_reflex_end.json: the start piece ends at the
+    corner (-70, 20), where the wall turns away. Before the fix the strategy's first beams
+    ran at 0.05 rad along the wall past that corner, every robot within 0.9 of it. Now every
+    flown robot (shapely distances, nothing of synth's geometry) passes the corner no closer
+    than the clearance or than it stood, and ends in a final piece."""
+    from pathlib import Path
+
+    from shapely.geometry import LineString, Point
+    path = Path(__file__).parent / "data" / "fuzz" / "localize_reflex_end.json"
+    D = 0.9
+    env = load_environment(path).with_clearance(D)
+    start = (2, 21.575006155470145, float(env.edge_length[2]))
+    loc = localize(env, [start], epsilon=3.6, max_bounces=60, refine=False)
+    assert loc.found, loc.reason
+    d = loc.to_dict()
+    assert certify_localization(d) == []
+    corner = Point(env.edge_end[2])
+    assert corner.distance(Point(-70.0, 20.0)) < 1e-9
+    r = run_schedule(env, start_edge=2, start_positions=start[1:],
+                     intervals=[tuple(iv) for iv in d["schedule"]], robots=200, seed=3)
+    assert r.alive.all()
+    for k in range(1, r.points.shape[1]):
+        for p, q in zip(r.points[:, k - 1], r.points[:, k], strict=True):
+            stood = corner.distance(Point(p))
+            assert LineString([p, q]).distance(corner) >= min(D, stood) - 1e-9
+    final = [(f["edge"], *f["interval"]) for f in d["final"]]
+    tol = 1e-6 * env.scale
+    assert all(any(e == fe and a - tol <= u <= b + tol for fe, a, b in final)
+               for e, u in zip(r.edges[:, -1], r.positions[:, -1], strict=True))

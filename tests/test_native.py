@@ -935,4 +935,6 @@ def test_beam_corners_match_the_numpy_corners(monkeypatch, name):
                 (got, _), (want, _) = _both(monkeypatch, _beam_test, e, src, dst, lo, hi,
                                             blockers=blockers)
             assert got.tobytes() == want.tobytes()
-            assert 10 < want.sum() < len(want) - 10
+            # Some beams of each kind (at 1 % clearance on the office only 10 with the
+            # blockers: whole-edge sources send no beam into a reflex corner at their ends).
+            assert 5 < want.sum() < len(want) - 10

@@ -651,8 +651,9 @@ def test_last_stages_at_a_clearance_are_safe_from_where_the_robot_is(name, D, so
     were computed from the whole segment, and the beam test is not monotone in its source at
     a clearance: on these models 14 of 56, 99 of 661, 4 of 8 and 17 of 75 rows failed, and
     plans into whole edges of the warehouse map ended in solver_error.) The plans from whole
-    edges also pass the exact clearance re-check, which took a start set's own end corner for
-    an obstacle when the set's arc length rounded below the edge's (two_rooms e2 -> e0)."""
+    edges (and from their middle halves) also pass the exact clearance re-check, which took
+    a start set's own end corner for an obstacle when the set's arc length rounded below the
+    edge's (two_rooms e2 -> e0)."""
     from dataclasses import replace
 
     from synth.environment import Piece
@@ -683,10 +684,16 @@ def test_last_stages_at_a_clearance_are_safe_from_where_the_robot_is(name, D, so
                               np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))
             assert ok.all(), (k, int((~ok).sum()), n)
             rows_seen += n
-        for obj in ("fewest", "widest"):
-            p = plan_navigation(G, start, f"e{k}", objective=obj, max_bounces=6)
-            assert p.status != "solver_error", (start, k, obj, p.reason)
-            plans += p.found
+        # Whole start edges, and their middle halves: a whole edge that ends at a reflex
+        # corner sends no beam towards it (robots at the corner would skim past it), so on
+        # these models whole edges into whole edges find no plan at these clearances.
+        j = (k + 2) % env.n_edges
+        half = f"e{j}:{env.edge_length[j] / 4}:{3 * env.edge_length[j] / 4}"
+        for st in (start, half):
+            for obj in ("fewest", "widest"):
+                p = plan_navigation(G, st, f"e{k}", objective=obj, max_bounces=6)
+                assert p.status != "solver_error", (st, k, obj, p.reason)
+                plans += p.found
     assert rows_seen and (plans > 0 or not some_plan)
 
 
@@ -718,3 +725,4 @@ def test_no_plan_fails_its_certificate_at_any_clearance():
     comb = load_environment("comb")
     G = bounce_graph(replace(comb, clearance=0.03 * comb.scale))
     assert plan_navigation(G, "e6", "e5").status == "infeasible"
+
