@@ -598,8 +598,29 @@ def _fewest_unbounded(blocks, n) -> int | None:
     return None
 
 
+def _turning_corners(env, piece) -> str:
+    """At a clearance: the corners under the ends of a start piece where the wall turns
+    away, which no beam from it may head towards (:func:`synth.clearance.end_corners`), as a
+    clause of the infeasible reason ("" when there are none)."""
+    e, lo, hi = int(piece[0]), float(piece[1]), float(piece[2])
+    tol = env.tolerance
+    S, E = env.edge_start[e], env.edge_end[e]
+    t = (E - S) / env.edge_length[e]
+    ends = []
+    for at, corner, far in ((hi >= env.edge_length[e] - tol, E, env.edge_end[env.edge_next[e]]),
+                            (lo <= tol, S, env.edge_start[env.edge_prev[e]])):
+        rel = far - corner
+        if at and t[0] * rel[1] - t[1] * rel[0] <= tol:   # the far end on or below the line
+            ends.append(f"({corner[0]:g}, {corner[1]:g})")
+    if not ends:
+        return ""
+    return (f"; at the clearance {env.clearance:g} no beam from S heads towards its corner"
+            f"{'s' if len(ends) > 1 else ''} at {' and '.join(ends)}, where the wall turns "
+            "away (robots there would skim past it)")
+
+
 def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width, S: ResolvedSet,
-                       T: ResolvedSet, clearance: float) -> str:
+                       T: ResolvedSet, clearance: float, env) -> str:
     if _fewest_unbounded(blocks_all, n) is None:
         SN, GN = n - 2, n - 1
 
@@ -609,7 +630,8 @@ def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width, S: Reso
         # and the last must land inside T from a whole segment. Say which end fails.
         if not any(b.offsets[SN + 1] > b.offsets[SN] for b in blocks_all):
             return ("no strategy: no action is safe from all of S"
-                    + span(S, "; a part of it may have one"))
+                    + span(S, "; a part of it may have one")
+                    + (_turning_corners(env, S.piece) if clearance > 0 else ""))
         if not any((b.v == GN).any() for b in blocks_all):
             if clearance > 0 and T.piece.length <= 2 * clearance:
                 return (f"no strategy: G is {T.piece.length:g} long, not longer than twice "
@@ -744,7 +766,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                   min_incidence=float(min_incidence))
     if found is None:
         reason = _infeasible_reason(blocks_all, _wide(blocks_all, n, min_width), n, objective,
-                                    k, min_width, S, T, part.env.clearance)
+                                    k, min_width, S, T, part.env.clearance, part.env)
         if min_incidence > 0 and _search(uncut, n, objective, k, min_width, simple) is not None:
             # Only worth saying when the cut is what made it infeasible.
             reason += (f" with every interval cut to [{min_incidence:g}, pi - "

@@ -726,3 +726,19 @@ def test_no_plan_fails_its_certificate_at_any_clearance():
     G = bounce_graph(replace(comb, clearance=0.03 * comb.scale))
     assert plan_navigation(G, "e6", "e5").status == "infeasible"
 
+
+def test_infeasible_start_at_a_turning_corner_names_the_corner():
+    """two_rooms' e2 (the corridor's lower wall) runs between two reflex corners, (800, 200)
+    and (1700, 300): at a clearance no beam from the whole wall may head towards either (a
+    robot at a corner would skim past it), so none leaves it; the reason names both. Its
+    middle has plans, and without a clearance the reason has no such clause."""
+    from synth.graph import bounce_graph
+    from synth.model_files import load_environment
+    env = load_environment("two_rooms")
+    G = bounce_graph(env.with_clearance(3.0))
+    r = plan_navigation(G, "e2", "e0").reason
+    assert "no action is safe from all of S" in r
+    assert "corners at (1700, 300) and (800, 200), where the wall turns away" in r
+    assert plan_navigation(G, "e2:300:600", "e0").found
+    r0 = plan_navigation(bounce_graph(env), "e2", "e4", min_incidence=1.5).reason
+    assert r0.startswith("no strategy: no action is safe from all of S") and "turns" not in r0
