@@ -5,23 +5,27 @@ Issue 11's definition, for a stage from a source piece to a target piece with ac
 
 1. both corner rays land at least D inside the target piece (so every ray does: the beam
    lands between them, DESIGN §3);
-2. every vertex of P above the source's line (or less than D below it beyond the source
-   piece: the corner at the source's end, a wall turning away by a little, that the beam
-   passes) and on the source's side of the target's line is at distance >= D from the beam
-   quadrilateral Q; for such a vertex outside Q the nearest
-   point of Q lies on one of Q's two side segments (the corner rays), so the test is its
-   distance to those two segments;
+2. every vertex of P above the source's line and on the source's side of the target's
+   line or on that line (the target's own corners, which a beam landing just past one at a
+   slant passes closer than it lands), or less than D below the source's line beyond the
+   source piece (the corner at the source's end, a wall turning away by a little, that the
+   beam passes) and on the source's side of the target's line, is at distance >= D from
+   the beam quadrilateral Q; for such a vertex outside Q the nearest point of Q lies on one
+   of Q's two side segments (the corner rays), so the test is its distance to those two
+   segments;
 3. both corner hits are at distance >= D from every edge other than the source's and the
    target's: with 2., this bounds the distance from every such edge to the beam's far end
    (the nearest points of a segment and a convex polygon include a vertex of one of them).
 
-The beam's start on the source wall is not held to D: the robot stands on that wall. But a corner
-under an end of the source piece where the wall turns away (reflex, or straight), on the
-source's side of the target's line, is passed no closer than the robot stood: no ray of the
-beam heads towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at its start;
-:func:`end_corners`, :func:`end_vertex_ok`). Without this a start set ending at such a
-corner let the robots near it skim past it, less than D away (fuzzing found localisations
-doing so); a piece ending short of the corner holds the corner to D (test 2, "beyond").
+The beam's start on the source wall is not held to D: the robot stands on that wall. But
+a corner under an end of the source piece where the wall turns away (reflex, or straight),
+on the source's side of the target's line, is passed no closer than the robot stood: no
+ray of the beam heads towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at
+its start; :func:`end_corners`, :func:`end_vertex_ok`). Without this a start set ending at
+such a corner let the robots near it skim past it, less than D away (fuzzing found
+localisations doing so); a piece ending short of the corner holds the corner to D (test 2,
+"beyond"). A convex corner under the piece's end is not held: robots standing within D of
+it may pass it a little closer than they stood while they move away from both its walls.
 When D is 0 every test passes, so a clearance-free environment gives exactly today's answers.
 
 :func:`clearance_ok` is the float test :func:`synth.transition.beam_is_safe` runs when the
