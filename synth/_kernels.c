@@ -88,6 +88,46 @@ static double dmin(double a, double b) { return a < b ? a : b; }
 static int same_bits(double a, double b) { return a == b && signbit(a) == signbit(b); }
 static double dmax(double a, double b) { return a > b ? a : b; }
 
+/* Comparisons with hypot(a, b) that call it only when its bounds do not settle them: libm's
+ * hypot is faithfully rounded, so m = max(|a|, |b|) <= hypot(a, b) <= sqrt(2) m < fl(1.5 m)
+ * (m finite), and rounding is monotone, so every answer is the one the full call gives, bit
+ * for bit; glibc's hypot took a twelfth of the warehouse's one-worker build (py-spy), almost
+ * all of it in comparisons far from their threshold. */
+/* max(|a|, |b|), or -1 where the bounds do not hold (a NaN, or beyond 1e300, where 1.5 m
+ * could overflow): the callers then call hypot. */
+static double hypot_floor(double a, double b)
+{
+    double x = fabs(a), y = fabs(b);
+    if (!(x <= 1e300 && y <= 1e300))
+        return -1.0;
+    return x > y ? x : y;
+}
+
+/* x > tol * hypot(a, b), as that expression computes it (tol > 0). */
+static inline int gt_tol_hypot(double x, double tol, double a, double b)
+{
+    double m = hypot_floor(a, b);
+    if (m >= 0) {
+        if (x > tol * (1.5 * m))
+            return 1;
+        if (x <= tol * m)
+            return 0;
+    }
+    return x > tol * hypot(a, b);
+}
+
+/* hypot(a, b) > tol, as that expression computes it. */
+static inline int hypot_gt(double a, double b, double tol)
+{
+    return hypot_floor(a, b) > tol ? 1 : hypot(a, b) > tol;
+}
+
+/* hypot(a, b) <= tol, as that expression computes it. */
+static inline int hypot_le(double a, double b, double tol)
+{
+    return hypot_floor(a, b) > tol ? 0 : hypot(a, b) <= tol;
+}
+
 /* ------------------------------------------------------------- front rows ------------ */
 
 /* synth.safety._arcs_from's first steps, row by row (its numpy form is _front_numpy): the
@@ -126,12 +166,12 @@ i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, 
         if (!(a1 > tol || b1 > tol))
             continue;
         double djx = b0 - a0, djy = b1 - a1;
-        double lj = hypot(djx, djy);
         double gs0 = djx * (0.0 - a1) - djy * (x_lo[r] - a0);
         double gs1 = djx * (0.0 - a1) - djy * (x_hi[r] - a0);
         /* np.maximum propagates a NaN, which then compares False */
         double g = (gs0 != gs0 || gs1 != gs1) ? NAN : dmax(gs0, gs1);
-        if (!(g > tol * lj) || !(lj > tol))
+        /* g > tol * lj and lj > tol, lj = hypot(djx, djy) */
+        if (!gt_tol_hypot(g, tol, djx, djy) || !hypot_gt(djx, djy, tol))
             continue;
         T[cnt] = r;
         j0[2 * cnt] = a0;
@@ -625,9 +665,9 @@ static void proper_strict(double d1, double d2, double ax, double ay, double bx,
         *strict = 0;
         return;
     }
-    double lq = hypot(qx - P, qy);
-    double le = hypot(bx - ax, by - ay);
-    *strict = (dmin(fabs(d1), fabs(d2)) > tol * lq) && (dmin(fabs(d3), fabs(d4)) > tol * le);
+    /* > tol * hypot(qx - P, qy) and > tol * hypot(bx - ax, by - ay) */
+    *strict = gt_tol_hypot(dmin(fabs(d1), fabs(d2)), tol, qx - P, qy)
+              && gt_tol_hypot(dmin(fabs(d3), fabs(d4)), tol, bx - ax, by - ay);
 }
 
 /* One (side, edge) pair: straddle, crossing and strict crossing (0 when it does not straddle).
@@ -1810,8 +1850,8 @@ void beam_corners(i64 K, const double *x_lo, const double *x_hi, const double *l
         double cr = 1.0 / tl[r], cl = 1.0 / th[r];
         double ur = ((x_hi[r] + cr * jy) - jx) / (cp[r] - cr * sp[r]);
         double ul = ((x_lo[r] + cl * jy) - jx) / (cp[r] - cl * sp[r]);
-        int dr = hypot(jx - x_hi[r], jy) <= tol;
-        int dl = hypot(j1[2 * r] - x_lo[r], j1[2 * r + 1]) <= tol;
+        int dr = hypot_le(jx - x_hi[r], jy, tol);
+        int dl = hypot_le(j1[2 * r] - x_lo[r], j1[2 * r + 1], tol);
         double l = lj[r];
         ur = dr ? 0.0 : ur;
         ul = dl ? l : ul;
