@@ -332,9 +332,24 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     fl = np.array([[float(v) for v in p] for p in (A, B, H_r, H_l)])
     verts = env.vertices
     dv = np.minimum(segment_distance(verts, fl[1], fl[2]), segment_distance(verts, fl[0], fl[3]))
+    tx, ty = s1[0] - s0[0], s1[1] - s0[1]
+    a_al = (A[0] - s0[0]) * tx + (A[1] - s0[1]) * ty
+    b_al = (B[0] - s0[0]) * tx + (B[1] - s0[1]) * ty
+    ls2 = tx * tx + ty * ty
     for k in np.flatnonzero(dv < near).tolist():
         q = _q(verts[k])
         side = _cross(s0, s1, q)
+        along = (q[0] - s0[0]) * tx + (q[1] - s0[1]) * ty
+        if side * side <= slack_al * slack_al:
+            # On the source's line: a corner under an end of the piece where the wall turns
+            # away must not be headed towards, whatever the target (synth.clearance.
+            # end_corners, end_vertex_ok): that end's corner ray leans away from it.
+            for at, far, P, H, sgn in ((b_al, env.edge_end[env.edge_next[es]], B, H_r, 1),
+                                       (a_al, env.edge_start[env.edge_prev[es]], A, H_l, -1)):
+                if abs(along - at) <= slack_al and _cross(s0, s1, _q(far)) <= slack_al \
+                        and sgn * ((H[0] - P[0]) * tx + (H[1] - P[1]) * ty) > slack_al:
+                    return (f"the beam heads towards vertex {k}, a corner under an end of "
+                            "the start piece")
         ct = _cross(t0, t1, q)
         # Beyond the target's line, or on it and not above the source's (on it and above:
         # the target's own corner, which a slanting beam passes before it lands; the float
@@ -342,29 +357,13 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
         if ct <= 0 and not (ct * ct <= tol2 * L2 and side > slack_al):
             continue
         if side <= 0:
-            ls2 = (s1[0] - s0[0]) ** 2 + (s1[1] - s0[1]) ** 2
             if side * side >= D2 * ls2:
                 continue  # at least D below the source's line
             # On or just below it: only beyond the source piece (not under the robot), by
             # more than the certificate tolerance, as in the float test: a start set ending
-            # at a corner holds that corner, whatever the rounding of its arc length.
-            along = (q[0] - s0[0]) * (s1[0] - s0[0]) + (q[1] - s0[1]) * (s1[1] - s0[1])
-            a_al = (A[0] - s0[0]) * (s1[0] - s0[0]) + (A[1] - s0[1]) * (s1[1] - s0[1])
-            b_al = (B[0] - s0[0]) * (s1[0] - s0[0]) + (B[1] - s0[1]) * (s1[1] - s0[1])
+            # at a corner holds that corner, whatever the rounding of its arc length (its
+            # end corners were ruled on above).
             if a_al - slack_al <= along <= b_al + slack_al:
-                # Under the robot, so not held to D; but a corner under an end of the piece
-                # where the wall turns away must not be headed towards (synth.clearance.
-                # end_corners, end_vertex_ok): that end's corner ray leans away from it.
-                if side * side <= slack_al * slack_al:
-                    tx, ty = s1[0] - s0[0], s1[1] - s0[1]
-                    for at, far, P, H, sgn in (
-                            (b_al, env.edge_end[env.edge_next[es]], B, H_r, 1),
-                            (a_al, env.edge_start[env.edge_prev[es]], A, H_l, -1)):
-                        if abs(along - at) <= slack_al \
-                                and _cross(s0, s1, _q(far)) <= slack_al \
-                                and sgn * ((H[0] - P[0]) * tx + (H[1] - P[1]) * ty) > slack_al:
-                            return (f"the beam heads towards vertex {k}, a corner under an "
-                                    "end of the start piece")
                 continue
         if min(_dist2_segment(q, B, H_r), _dist2_segment(q, A, H_l)) < D2:
             return f"vertex {k} is closer than {float(D):g} to the beam"

@@ -18,9 +18,9 @@ Issue 11's definition, for a stage from a source piece to a target piece with ac
    (the nearest points of a segment and a convex polygon include a vertex of one of them).
 
 The beam's start on the source wall is not held to D: the robot stands on that wall. But
-a corner under an end of the source piece where the wall turns away (reflex, or straight),
-on the source's side of the target's line, is passed no closer than the robot stood: no
-ray of the beam heads towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at
+a corner under an end of the source piece where the wall turns away (reflex, or straight)
+is passed no closer than the robot stood, whatever the target: no ray of the beam heads
+towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at
 its start; :func:`end_corners`, :func:`end_vertex_ok`). Without this a start set ending at
 such a corner let the robots near it skim past it, less than D away (fuzzing found
 localisations doing so); a piece ending short of the corner holds the corner to D (test 2,
@@ -161,24 +161,23 @@ def vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D: float, tol: float,
     return ok if ends is None else ok & end_vertex_ok(*ends, a, b, h_r, h_l, tol)
 
 
-def end_corners(env, i, x_lo, x_hi, j0, nj, tol: float):
-    """Per row (source edge ``i``, piece [x_lo, x_hi], the target's line through ``j0`` with
-    unit normal ``nj`` towards the source, in the source's frame): whether the piece ends
-    (``at_b``) or starts (``at_a``) within ``tol`` of its edge's corner, where the wall turns
-    away (the neighbouring edge's far end lies on or below the source's line: a reflex or a
-    straight corner), strictly on the source's side of the target's line. These are the
-    corners :func:`end_vertex_ok` rules on (module doc). A convex corner is not: its wall
-    rises from the source's line, and a beam that clears it moves away from it.
+def end_corners(env, i, x_lo, x_hi, tol: float):
+    """Per row (source edge ``i``, piece [x_lo, x_hi]): whether the piece ends (``at_b``) or
+    starts (``at_a``) within ``tol`` of its edge's corner where the wall turns away (the
+    neighbouring edge's far end lies on or below the source's line: a reflex or a straight
+    corner). These are the corners :func:`end_vertex_ok` rules on (module doc), whatever the
+    target: one whose line runs through the corner at a slant is reached by beams that pass
+    the corner as closely as any. A convex corner is not: its wall rises from the source's
+    line, and a beam that clears it moves away from it.
 
     Examples
     --------
     The step's upper floor (edge 0, from (0, 2) to (4, 2)) ends where the wall drops, and
-    starts where the left wall rises; towards the right wall (x = 10):
+    starts where the left wall rises:
 
     >>> from synth.environment import Environment
     >>> step = Environment([[0, 2], [4, 2], [4, 0], [10, 0], [10, 10], [0, 10]])
-    >>> one = lambda *r: np.array([r], float)
-    >>> at_b, at_a = end_corners(step, [0], [0.0], [4.0], one(10, -2), one(-1, 0), 1e-9)
+    >>> at_b, at_a = end_corners(step, [0], [0.0], [4.0], 1e-9)
     >>> bool(at_b[0]), bool(at_a[0])
     (True, False)
     """
@@ -197,9 +196,7 @@ def end_corners(env, i, x_lo, x_hi, j0, nj, tol: float):
     for corner, far, px in ((env.edge_end[i], env.edge_end[env.edge_next[i]], x_hi),
                             (o, env.edge_start[env.edge_prev[i]], x_lo)):
         C, F = frame(corner), frame(far)
-        front = np.sum((C - j0) * nj, axis=1) > tol
-        out.append((np.abs(C[:, 0] - px) <= tol) & (np.abs(C[:, 1]) <= tol)
-                   & (F[:, 1] <= tol) & front)
+        out.append((np.abs(C[:, 0] - px) <= tol) & (np.abs(C[:, 1]) <= tol) & (F[:, 1] <= tol))
     return out[0], out[1]
 
 
@@ -657,7 +654,7 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
                                    tol, D, dense=_DENSE_VERTEX_BOUNDS,
                                    mid=0.5 * (tu0[sl] + tu1[sl]))
         # A piece ending at a corner where the wall turns away: no ray may head towards it.
-        at_b, at_a = end_corners(env, i, x0, x1, J, nj, tol)
+        at_b, at_a = end_corners(env, i, x0, x1, tol)
         low[at_b] = np.maximum(low[at_b], 0.5 * math.pi)
         high[at_a] = np.minimum(high[at_a], 0.5 * math.pi)
         # A landing limit below the source's line bounds nothing when the target rises

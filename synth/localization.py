@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from synth.certify import certify_localization, propagate_localization
+from synth.clearance import end_corners
 from synth.environment import Environment, Piece
 from synth.errors import InvalidQueryError, ModelFileError
 from synth.model_files import environment_from_dict
@@ -583,6 +584,10 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
                             tuple(widths), status, reason=reason,
                             timings=timings(search=dt, total=dt), **kw)
 
+    if env.clearance > 0:
+        stuck = _turning_corners(env, pieces)
+        if stuck is not None:
+            return done(Status.INFEASIBLE, stuck)
     if not constant:
         sym = [(a, p) for a, p in rotations(env) if _invariant(env, pieces, p)]
         if sym:
@@ -648,6 +653,32 @@ def localize(env: Environment, start=None, *, epsilon: float, constant: bool = F
     return done(Status.LIMIT, f"the merge search stopped at {len(cur)} pieces after "
                 f"{len(sched)} bounces (bounce budget {max_bounces}); {searched_text}; "
                 "constant=True / --constant gives one piece per edge of a limit cycle")
+
+
+def _turning_corners(env, pieces) -> str | None:
+    """At a clearance, a proof that no action interval of positive width is safe from all
+    of the start set, or None. A corner where the wall turns away under a piece's far end
+    allows no heading below pi/2 from that piece, and one under a piece's start none above
+    (:func:`synth.clearance.end_corners`); headings are measured from each contact wall, so
+    a start set holding one of each (a whole edge between two reflex corners; both walls
+    of any reflex corner) leaves every first interval with an unsafe end. Every strategy's
+    first bounce is such an interval."""
+    e = np.array([p[0] for p in pieces], dtype=np.int64)
+    lo = np.array([p[1] for p in pieces], dtype=float)
+    hi = np.array([p[2] for p in pieces], dtype=float)
+    at_b, at_a = end_corners(env, e, lo, hi, env.tolerance)
+    if not (at_b.any() and at_a.any()):
+        return None
+    kb, ka = int(np.flatnonzero(at_b)[0]), int(np.flatnonzero(at_a)[0])
+    cb, ca = (tuple(float(v) for v in c) for c in (env.edge_end[e[kb]], env.edge_start[e[ka]]))
+    nb, na = env.edge_name(e[kb]), env.edge_name(e[ka])
+    corners = (f"the corner ({cb[0]:g}, {cb[1]:g}) of {nb} and {na}" if cb == ca else
+               f"the corners ({cb[0]:g}, {cb[1]:g}) of {nb} and ({ca[0]:g}, {ca[1]:g}) of {na}")
+    return (f"proof: at the clearance {env.clearance:g} the start set holds {corners}, where "
+            "the walls turn away; no beam may head towards such a corner from a wall it ends "
+            "(robots there would skim past it), and headings are measured from each wall: "
+            "here the two ask for first actions on opposite sides of pi/2 (the wall's normal), "
+            "so no action interval of positive width is safe")
 
 
 def _widths_along(env, pieces, sched, within):

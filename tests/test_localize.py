@@ -399,3 +399,25 @@ def test_localisation_from_a_piece_ending_at_a_reflex_corner_keeps_its_clearance
     tol = 1e-6 * env.scale
     assert all(any(e == fe and a - tol <= u <= b + tol for fe, a, b in final)
                for e, u in zip(r.edges[:, -1], r.positions[:, -1], strict=True))
+
+
+def test_start_holding_two_turning_corners_is_proved_infeasible_at_a_clearance():
+    """two_rooms' e2 runs between two reflex corners: at a clearance no beam may head
+    towards either from e2, one forbids headings below pi/2, the other above, so no interval
+    of positive width is safe from all of e2: a proof, named. Brute force: no interval
+    [theta, theta + 0.01] over (0, pi) propagates e2 safely. Half of e2 (one corner) is
+    localised; the office's whole boundary (its reflex corners) is refused at once."""
+    env = load_environment("two_rooms").with_clearance(3.0)
+    e2 = (2, 0.0, float(env.edge_length[2]))
+    loc = localize(env, [e2], epsilon=20.0)
+    assert loc.status == "infeasible" and loc.reason.startswith("proof:")
+    assert "(1700, 300)" in loc.reason and "(800, 200)" in loc.reason
+    for th in np.arange(0.02, math.pi - 0.02, 0.05):
+        assert propagate_localization(env, [e2], th, th + 0.01) is None, th
+    assert localize(env, [(2, 0.0, 300.0)], epsilon=20.0).found
+    office = localize(load_environment("office").with_clearance(0.5), epsilon=1.0)
+    assert office.status == "infeasible" and office.reason.startswith("proof:")
+    assert "turn away" in office.reason
+    free = localize(load_environment("two_rooms"), [e2], epsilon=20.0, max_bounces=20,
+                    refine=False)
+    assert "turn away" not in free.reason
