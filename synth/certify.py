@@ -340,17 +340,20 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
         q = _q(verts[k])
         side = _cross(s0, s1, q)
         along = (q[0] - s0[0]) * tx + (q[1] - s0[1]) * ty
+        ct = _cross(t0, t1, q)
         if side * side <= slack_al * slack_al:
             # On the source's line: a corner under an end of the piece where the wall turns
-            # away must not be headed towards, whatever the target (synth.clearance.
-            # end_corners, end_vertex_ok): that end's corner ray leans away from it.
+            # away (whatever the target), or a convex one strictly on the source's side of
+            # the target's line, must not be headed towards (synth.clearance.end_corners,
+            # end_vertex_ok): that end's corner ray leans away from it.
+            front = ct > 0 and ct * ct > tol2 * L2
             for at, far, P, H, sgn in ((b_al, env.edge_end[env.edge_next[es]], B, H_r, 1),
                                        (a_al, env.edge_start[env.edge_prev[es]], A, H_l, -1)):
-                if abs(along - at) <= slack_al and _cross(s0, s1, _q(far)) <= slack_al \
+                if abs(along - at) <= slack_al \
+                        and (front or _cross(s0, s1, _q(far)) <= slack_al) \
                         and sgn * ((H[0] - P[0]) * tx + (H[1] - P[1]) * ty) > slack_al:
                     return (f"the beam heads towards vertex {k}, a corner under an end of "
                             "the start piece")
-        ct = _cross(t0, t1, q)
         # Beyond the target's line, or on it and not above the source's (on it and above:
         # the target's own corner, which a slanting beam passes before it lands; the float
         # test's synth.clearance._held, with the certificate tolerance).

@@ -24,8 +24,8 @@ towards it (``lo >= π/2`` at the piece's far end, ``hi <= π/2`` at
 its start; :func:`end_corners`, :func:`end_vertex_ok`). Without this a start set ending at
 such a corner let the robots near it skim past it, less than D away (fuzzing found
 localisations doing so); a piece ending short of the corner holds the corner to D (test 2,
-"beyond"). A convex corner under the piece's end is not held: robots standing within D of
-it may pass it a little closer than they stood while they move away from both its walls.
+"beyond"). A convex corner under the piece's end is held so too, towards every target but
+the wall beyond it (whose line runs through it): a beam leaning towards it skims that wall.
 When D is 0 every test passes, so a clearance-free environment gives exactly today's answers.
 
 :func:`clearance_ok` is the float test :func:`synth.transition.beam_is_safe` runs when the
@@ -161,25 +161,31 @@ def vertex_clearance_ok(verts, a, b, h_r, h_l, j0, nj, D: float, tol: float,
     return ok if ends is None else ok & end_vertex_ok(*ends, a, b, h_r, h_l, tol)
 
 
-def end_corners(env, i, x_lo, x_hi, tol: float):
+def end_corners(env, i, x_lo, x_hi, tol: float, j0=None, nj=None):
     """Per row (source edge ``i``, piece [x_lo, x_hi]): whether the piece ends (``at_b``) or
-    starts (``at_a``) within ``tol`` of its edge's corner where the wall turns away (the
-    neighbouring edge's far end lies on or below the source's line: a reflex or a straight
-    corner). These are the corners :func:`end_vertex_ok` rules on (module doc), whatever the
-    target: one whose line runs through the corner at a slant is reached by beams that pass
-    the corner as closely as any. A convex corner is not: its wall rises from the source's
-    line, and a beam that clears it moves away from it.
+    starts (``at_a``) within ``tol`` of a corner of its edge that :func:`end_vertex_ok`
+    rules on (module doc): one where the wall turns away (the neighbouring edge's far end
+    lies on or below the source's line: a reflex or a straight corner), whatever the target
+    (one whose line runs through such a corner is never reached from it); and, given the
+    target's line through ``j0`` with unit normal ``nj`` towards the source (source frame,
+    per row), a convex corner strictly on the source's side of that line. A beam that
+    leans towards a convex corner (of a wall rising at more than a right angle) skims the
+    wall beyond it; one into that wall, the target, lies on the corner's line and is free.
 
     Examples
     --------
     The step's upper floor (edge 0, from (0, 2) to (4, 2)) ends where the wall drops, and
-    starts where the left wall rises:
+    starts where the left wall rises (convex: held towards the right wall only):
 
     >>> from synth.environment import Environment
     >>> step = Environment([[0, 2], [4, 2], [4, 0], [10, 0], [10, 10], [0, 10]])
     >>> at_b, at_a = end_corners(step, [0], [0.0], [4.0], 1e-9)
     >>> bool(at_b[0]), bool(at_a[0])
     (True, False)
+    >>> one = lambda *r: np.array([r], float)
+    >>> [bool(v[0]) for v in end_corners(step, [0], [0.0], [4.0], 1e-9, one(10, -2),
+    ...                                  one(-1, 0))]
+    [True, True]
     """
     i = np.asarray(i, dtype=np.int64)
     x_lo, x_hi = np.asarray(x_lo, float), np.asarray(x_hi, float)
@@ -196,7 +202,10 @@ def end_corners(env, i, x_lo, x_hi, tol: float):
     for corner, far, px in ((env.edge_end[i], env.edge_end[env.edge_next[i]], x_hi),
                             (o, env.edge_start[env.edge_prev[i]], x_lo)):
         C, F = frame(corner), frame(far)
-        out.append((np.abs(C[:, 0] - px) <= tol) & (np.abs(C[:, 1]) <= tol) & (F[:, 1] <= tol))
+        held = F[:, 1] <= tol
+        if j0 is not None:
+            held = held | (np.sum((C - j0) * nj, axis=1) > tol)
+        out.append((np.abs(C[:, 0] - px) <= tol) & (np.abs(C[:, 1]) <= tol) & held)
     return out[0], out[1]
 
 
@@ -654,7 +663,7 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
                                    tol, D, dense=_DENSE_VERTEX_BOUNDS,
                                    mid=0.5 * (tu0[sl] + tu1[sl]))
         # A piece ending at a corner where the wall turns away: no ray may head towards it.
-        at_b, at_a = end_corners(env, i, x0, x1, tol)
+        at_b, at_a = end_corners(env, i, x0, x1, tol, J, nj)
         low[at_b] = np.maximum(low[at_b], 0.5 * math.pi)
         high[at_a] = np.minimum(high[at_a], 0.5 * math.pi)
         # A landing limit below the source's line bounds nothing when the target rises

@@ -289,7 +289,7 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
         nj = np.stack([-tj[:, 1], tj[:, 0]], -1)
         ok &= clearance_ok(_to_frames(f, env.vertices), _to_frames(f, env.edge_start),
                            _to_frames(f, env.edge_end), a, b, h_r, h_l, j0, nj, skip, D, tol,
-                           end_corners(env, i, x_lo, x_hi, tol))
+                           end_corners(env, i, x_lo, x_hi, tol, j0, nj))
     elif D > 0:  # the same tests whatever ``blockers`` says, on the pairs near each beam
         # Only on the rows still safe (the others fail whatever these say; rows are
         # independent, frames and distances element by element).
@@ -298,7 +298,7 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
         ok[rows] = _vertex_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol)
         # ... and no ray heads towards a corner that turns away under an end of the piece.
         rows = np.flatnonzero(ok)
-        ends = end_corners(env, i[rows], x_lo[rows], x_hi[rows], tol)
+        ends = end_corners(env, i[rows], x_lo[rows], x_hi[rows], tol, j0[rows], nj[rows])
         ok[rows] = end_vertex_ok(*ends, a[rows], b[rows], h_r[rows], h_l[rows], tol)
         rows = np.flatnonzero(ok)
         ok[rows] = _hit_clearance_pairs(env, f, rows, h_r, h_l, i, j, D, tol)

@@ -241,15 +241,32 @@ def test_corner_that_turns_away_under_the_piece_end_is_not_headed_towards():
             assert _closest_pass(p, hit, corner) >= min(D, 4.0 - x) - 1e-9
 
 
-def test_convex_corner_under_the_piece_end_may_be_headed_towards():
-    """The wall rising from a convex corner is moved away from by any beam that clears it:
-    from [5, 10] of the floor, which ends where the wall rises at 56 degrees, beams to the top
-    lean towards the corner (lo < pi / 2) at a clearance as without one."""
+def test_convex_corner_under_the_piece_end_is_not_headed_towards_past_its_wall():
+    """The kite's floor [5, 10] ends where its wall rises at 56 degrees (a convex corner).
+    Beams to the top that lean towards the corner (lo < pi / 2, as without a clearance)
+    skim that wall: a robot 0.1 from the corner at the old lo passes the corner at 0.08 and
+    runs within D of the wall for a while (shapely). At a clearance the interval starts at
+    pi / 2; from [5, 9], which ends 1 before the corner, beams lean towards it and pass it
+    by D (test 2's "beyond")."""
     env = Environment([[0, 0], [10, 0], [14, 6], [0, 10]], name="kite")
     D, top = 0.2, (2, 0.0, float(env.edge_length[2]))
-    got = safe_intervals(env.with_clearance(D), (0, 5.0, 10.0), top)
-    assert got and got[0][0] < math.pi / 2 - 0.1
-    assert beam_clearance_exact(env.with_clearance(D), (0, 5.0, 10.0), top, *got[0], D) is None
+    (lo0, _), = safe_intervals(env, (0, 5.0, 10.0), top)
+    assert lo0 < math.pi / 2 - 0.5
+    wall = LineString([env.edge_start[1], env.edge_end[1]])
+    p = np.array([9.9, 0.0])
+    hit, e = _first_hit(env, p, np.array([math.cos(lo0 + 0.01), math.sin(lo0 + 0.01)]))
+    path = LineString([p, hit])
+    assert e == 2 and path.distance(Point(10.0, 0.0)) < 0.09
+    assert path.intersection(wall.buffer(D)).length > 1.0
+    (lo, hi), = safe_intervals(env.with_clearance(D), (0, 5.0, 10.0), top)
+    assert lo == pytest.approx(math.pi / 2, abs=2e-6) and lo >= math.pi / 2
+    assert beam_clearance_exact(env.with_clearance(D), (0, 5.0, 10.0), top, lo, hi, D) is None
+    why = beam_clearance_exact(env.with_clearance(D), (0, 5.0, 10.0), top, 1.3, 1.4, D)
+    assert why is not None and "end of the start piece" in why
+    (lo9, _), = safe_intervals(env.with_clearance(D), (0, 5.0, 9.0), top)
+    assert lo9 < math.pi / 2 - 0.5                      # it leans, and passes the corner by D
+    hit, e = _first_hit(env, np.array([9.0, 0.0]), np.array([math.cos(lo9), math.sin(lo9)]))
+    assert e == 2 and LineString([[9.0, 0.0], hit]).distance(Point(10.0, 0.0)) >= D - 1e-9
 
 
 #: A 12 x 10 room whose right wall has a ledge: edge 1 runs up from (10, 0) to the reflex
