@@ -310,10 +310,16 @@ def _degeneracy(part: Partition, segs, intervals, cycle, sets) -> tuple[str, ...
 
 # --------------------------------------------------------------------------- planner
 def _verify(part: Partition, cycle, intervals) -> bool:
+    """Every stage of a whole-segment cycle safe, each from its segment, less the clearance
+    D at both ends where there is one (where the stage before it lands, and the graph's
+    arcs leave from: a whole segment at a corner would hold the corner's rule)."""
     src = np.array(cycle)
     dst = np.roll(src, -1)
     iv = np.asarray(intervals)
-    ok = beam_is_safe(part.env, part.piece(src), part.piece(dst), iv[:, 0], iv[:, 1])
+    s = part.piece(src)
+    D = part.env.clearance
+    ok = beam_is_safe(part.env, Piece(s.edge, s.lo + D, s.hi - D), part.piece(dst),
+                      iv[:, 0], iv[:, 1])
     return bool(np.all(ok))
 
 

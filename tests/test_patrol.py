@@ -529,3 +529,23 @@ def test_entering_a_patrol_at_a_clearance(name, edges):
     assert certify_plan(plan) == []
     sim = simulate_plan(plan, robots=100, laps=2)
     assert sim.failures == 0 and sim.on_plan.all()
+
+
+def test_whole_segment_patrol_at_a_clearance_is_checked_from_the_segment_less_d(caplog):
+    """two_rooms' patrol of walls 0, 9, 10 at a clearance of 1 %: its whole-segment cycles
+    leave each segment from D inside it (where the stage before lands, and the graph's arcs
+    leave from). The re-check took them from the whole segment, corners included, which a
+    corner's rule fails: every candidate was dropped with a warning and only an invariant
+    patrol was found. Now the whole-segment patrol is found, certified and flown."""
+    import logging
+
+    from synth.certify import certify_plan, simulate_plan
+    env = load_environment("two_rooms")
+    G = bounce_graph(env.with_clearance(0.01 * env.scale))
+    with caplog.at_level(logging.WARNING, logger="synth"):
+        r = plan_patrol(G, PatrolQuery(edges=(0, 9, 10)))
+    assert not [m for m in caplog.messages if "failed beam_is_safe" in m]
+    assert r.status == "optimal" and "invariant" not in (r.reason or "")
+    plan = r.to_plan()
+    assert certify_plan(plan) == []
+    assert simulate_plan(plan, robots=200, laps=3).failures == 0
