@@ -274,8 +274,9 @@ def beam_clearance_exact(env: Environment, src: tuple[int, float, float],
     it, outside the source piece) and strictly on the source's side of the target's line at
     squared distance >= clearance² from both side segments (a vertex on the target's line
     above the source's, the target's own corner, too; and a corner under an end of
-    the piece where the wall turns away not headed towards by that end's corner ray, as
-    :func:`synth.clearance.end_vertex_ok` has it), and both corner hits at
+    the piece not headed towards by that end's corner ray, as
+    :func:`synth.clearance.end_corners` and :func:`~synth.clearance.end_vertex_ok` have
+    it), and both corner hits at
     squared distance >= clearance² from every edge but the source's and the target's. A
     float filter leaves out what is certainly farther than the clearance.
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from synth import _native
 from synth.certify import certify_plan
-from synth.clearance import inset
+from synth.clearance import end_corners, inset
 from synth.errors import InvalidQueryError
 from synth.geometry import readonly
 from synth.graph import INTERVALS, neighbour_counts, small_pages
@@ -598,20 +598,14 @@ def _fewest_unbounded(blocks, n) -> int | None:
     return None
 
 
-def _turning_corners(env, piece) -> str:
+def _corner_clause(env, piece) -> str:
     """At a clearance: the corners under the ends of a start piece where the wall turns
     away, which no beam from it may head towards (:func:`synth.clearance.end_corners`), as a
     clause of the infeasible reason ("" when there are none)."""
-    e, lo, hi = int(piece[0]), float(piece[1]), float(piece[2])
-    tol = env.tolerance
-    S, E = env.edge_start[e], env.edge_end[e]
-    t = (E - S) / env.edge_length[e]
-    ends = []
-    for at, corner, far in ((hi >= env.edge_length[e] - tol, E, env.edge_end[env.edge_next[e]]),
-                            (lo <= tol, S, env.edge_start[env.edge_prev[e]])):
-        rel = far - corner
-        if at and t[0] * rel[1] - t[1] * rel[0] <= tol:   # the far end on or below the line
-            ends.append(f"({corner[0]:g}, {corner[1]:g})")
+    e = int(piece[0])
+    at_b, at_a = end_corners(env, [e], [float(piece[1])], [float(piece[2])], env.tolerance)
+    ends = [f"({c[0]:g}, {c[1]:g})" for at, c in ((at_b[0], env.edge_end[e]),
+                                                   (at_a[0], env.edge_start[e])) if at]
     if not ends:
         return ""
     return (f"; at the clearance {env.clearance:g} no beam from S heads towards its corner"
@@ -631,7 +625,7 @@ def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width, S: Reso
         if not any(b.offsets[SN + 1] > b.offsets[SN] for b in blocks_all):
             return ("no strategy: no action is safe from all of S"
                     + span(S, "; a part of it may have one")
-                    + (_turning_corners(env, S.piece) if clearance > 0 else ""))
+                    + (_corner_clause(env, S.piece) if clearance > 0 else ""))
         if not any((b.v == GN).any() for b in blocks_all):
             if clearance > 0 and T.piece.length <= 2 * clearance:
                 return (f"no strategy: G is {T.piece.length:g} long, not longer than twice "

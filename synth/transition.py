@@ -296,7 +296,7 @@ def _beam_test(env, source, target, lo, hi, *, tol=None, blockers: bool = True,
         rows = np.flatnonzero(ok)
         nj = np.stack([-tj[:, 1], tj[:, 0]], -1)
         ok[rows] = _vertex_clearance_pairs(env, f, rows, a, b, h_r, h_l, j0, nj, D, tol)
-        # ... and no ray heads towards a corner that turns away under an end of the piece.
+        # ... and no ray heads towards a corner under an end of the piece (end_corners).
         rows = np.flatnonzero(ok)
         ends = end_corners(env, i[rows], x_lo[rows], x_hi[rows], tol, j0[rows], nj[rows])
         ok[rows] = end_vertex_ok(*ends, a[rows], b[rows], h_r[rows], h_l[rows], tol)
