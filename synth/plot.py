@@ -459,9 +459,10 @@ def plot_plans(plans, *, partition=None, robots: int = 100, seed: int = 0,
             sim = simulate_plan(plan, robots=robots, seed=seed)
             plot_rollouts(plan.environment, sim.rollout, ax=ax, partition=partition,
                           labels=labels, start=plan.start, goal=plan.goal)
-            ax.set_title(f"{plan.objective}: {query} via segments "
+            # Two lines: side by side, one line per panel ran into its neighbour's.
+            ax.set_title(f"{plan.objective}: {query}\nvia segments "
                          f"{' -> '.join(map(str, plan.path))}, "
-                         f"eps = {plan.required_accuracy:.4f} rad")
+                         f"eps = {plan.required_accuracy:.4f} rad", fontsize="medium")
         else:
             plot_environment(plan.environment, partition=partition, ax=ax, labels=labels,
                              start=plan.start, goal=plan.goal)
