@@ -421,8 +421,8 @@ _MATRIX_STRIP = False
 _STRIP = 1.01
 
 
-def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, dense=False,
-                   mid=None):
+def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, mid,
+                   dense=False):
     """Test 2 for a batch of rows: the lowest right heading and the highest left heading the
     vertices allow (-inf / +inf where none binds).
 
@@ -439,7 +439,7 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
     ``dense``: every (row, vertex) pair, each row in its own frame (the reference).
     ``mid`` (per row, the target piece's middle as arc length on the target's line from
     ``J``): vertices on the target's line bind where a corner ray passes them before it
-    lands (:func:`_passed_first`); None: they do not.
+    lands (:func:`_passed_first`).
     """
     K = len(x0)
     low, high = np.full(K, -np.inf), np.full(K, np.inf)
@@ -448,8 +448,8 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
         vy = verts[None, :, 1] - o[:, 1, None]
         X = vx * t[:, 0, None] + vy * t[:, 1, None]           # vertices in each row's frame
         Y = vx * nrm[:, 0, None] + vy * nrm[:, 1, None]
-        _bind(np.arange(K), X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip=False,
-              mid=mid)
+        _bind(np.arange(K), X, Y, x0, x1, J, nj, lo0, hi0, mid, tol, D, low, high,
+              strip=False)
         return low, high
     for f in np.unique(frame):
         rows = np.flatnonzero(frame == f)
@@ -460,8 +460,8 @@ def _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D, den
         Y = vx * nrm[q, 0] + vy * nrm[q, 1]
         cols = np.flatnonzero(Y > -D)
         if len(cols):
-            _bind(rows, X[None, cols], Y[None, cols], x0, x1, J, nj, lo0, hi0, tol, D, low,
-                  high, strip=True, mid=mid)
+            _bind(rows, X[None, cols], Y[None, cols], x0, x1, J, nj, lo0, hi0, mid, tol, D,
+                  low, high, strip=True)
     return low, high
 
 
@@ -495,28 +495,23 @@ def _passed_first(ddx, yy, px, ray, J, nj, s, mid, tol):
     target piece's middle as arc length from ``J``, that the ray comes from). Otherwise
     the vertex lies beyond the landing, the nearest point of the ray's segment is the
     landing point, which the landing bound holds, and the asin bound of the endless ray
-    would hold it to D across where the segment stops short. ``mid`` None: no vertex on
-    the target's line binds."""
+    would hold it to D across where the segment stops short."""
     on = np.abs(s) <= tol
-    if mid is None:
-        return ~on
     tx, ty = nj[:, 1], -nj[:, 0]                     # the target's direction
     along = (ddx + px - J[:, 0]) * tx + (yy - J[:, 1]) * ty
     dt = np.cos(ray) * tx + np.sin(ray) * ty
     return ~on | ((along < mid) & (dt > 0)) | ((along > mid) & (dt < 0))
 
 
-def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool,
-          mid=None) -> None:
+def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, mid, tol, D, low, high, strip: bool) -> None:
     """:func:`_vertex_bounds` on ``rows`` with the vertices ``X``, ``Y`` in their frame
     (one row of them broadcast to every row, or one per row): ``low``, ``high`` updated.
     ``strip`` (one row of vertices): :func:`_bind_pairs` on the (row, vertex) pairs that
     :func:`_strip_pairs` keeps, instead of the (rows x vertices) matrices."""
     if strip and X.shape[0] == 1 and not _MATRIX_STRIP:
-        _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, tol, D, low, high, mid)
+        _bind_pairs(rows, X[0], Y[0], x0, x1, J, nj, lo0, hi0, mid, tol, D, low, high)
         return
-    x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
-    mid = None if mid is None else mid[rows]
+    x0, x1, J, nj, lo0, hi0, mid = (v[rows] for v in (x0, x1, J, nj, lo0, hi0, mid))
     beyond = (Y > -D) & ((X < x0[:, None] - tol) | (X > x1[:, None] + tol))
     S = (X - J[:, 0, None]) * nj[:, 0, None] + (Y - J[:, 1, None]) * nj[:, 1, None]
     considered = _held(Y, S, beyond, tol)
@@ -536,7 +531,7 @@ def _bind(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, strip: bool,
         ddx = dx[row, col]
         yy = Y[0, col] if X.shape[0] == 1 else Y[row, col]
         first = _passed_first(ddx, yy, px[row], ray[row], J[row], nj[row], S[row, col],
-                              None if mid is None else mid[row], tol)
+                              mid[row], tol)
         row, col, ddx, yy = row[first], col[first], ddx[first], yy[first]
         yc = Yc[0, col] if X.shape[0] == 1 else Yc[row, col]
         _bound_rays(out, rows[row], ray[row], yc, yy, ddx, sign, D, tol)
@@ -581,13 +576,12 @@ def _strip_pairs(X, Yc, px, sn, cs, sign: float, lo_b: float, hi_b: float):
     return np.concatenate(rows), np.concatenate(cols)
 
 
-def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, mid=None) -> None:
+def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, mid, tol, D, low, high) -> None:
     """:func:`_bind` with ``strip`` for vertices ``X``, ``Y`` (n,) shared by all ``rows``:
     the same tests and bounds, value for value, on the pairs :func:`_strip_pairs` keeps
     (a superset of those the strip test keeps); the others cannot pass the strip test, and
     the maximum (minimum) over the kept pairs is the same whatever their order."""
-    x0, x1, J, nj, lo0, hi0 = x0[rows], x1[rows], J[rows], nj[rows], lo0[rows], hi0[rows]
-    mid = None if mid is None else mid[rows]
+    x0, x1, J, nj, lo0, hi0, mid = (v[rows] for v in (x0, x1, J, nj, lo0, hi0, mid))
     Yc = np.maximum(Y, 0.0)
     # The strip test's lower limit -1e-9 (|dx| + Yc) - tol is at least this (|dx| is at
     # most (|X| + |px|)(1 + 2^-52)).
@@ -601,9 +595,8 @@ def _bind_pairs(rows, X, Y, x0, x1, J, nj, lo0, hi0, tol, D, low, high, mid=None
         side = sign * (ddx * sn[row] - Ycp * cs[row])
         beyond = (Yp > -D) & ((Xp < x0[row] - tol) | (Xp > x1[row] + tol))
         Sp = (Xp - J[row, 0]) * nj[row, 0] + (Yp - J[row, 1]) * nj[row, 1]
-        held = _held(Yp, Sp, beyond, tol) & _passed_first(
-            ddx, Yp, px[row], ray[row], J[row], nj[row], Sp, None if mid is None else mid[row],
-            tol)
+        held = _held(Yp, Sp, beyond, tol) & _passed_first(ddx, Yp, px[row], ray[row], J[row],
+                                                          nj[row], Sp, mid[row], tol)
         keep = (held & (side < _STRIP * D + tol)
                 & (side > -1e-9 * (np.abs(ddx) + Ycp) - tol))
         row, ddx, yc, yy = row[keep], ddx[keep], Ycp[keep], Yp[keep]
@@ -660,9 +653,9 @@ def clearance_bounds(env, se, sx0, sx1, te, tu0, tu1, lo0, hi0, D: float):
         nj = np.stack([-tdl[:, 1], tdl[:, 0]], 1)
         x0, x1 = sx0[sl], sx1[sl]
         low, high = _vertex_bounds(env.vertices, i, o, t, nrm, x0, x1, J, nj, lo0[sl], hi0[sl],
-                                   tol, D, dense=_DENSE_VERTEX_BOUNDS,
-                                   mid=0.5 * (tu0[sl] + tu1[sl]))
-        # A piece ending at a corner where the wall turns away: no ray may head towards it.
+                                   tol, D, 0.5 * (tu0[sl] + tu1[sl]),
+                                   dense=_DENSE_VERTEX_BOUNDS)
+        # A piece ending at a corner that end_corners holds: no ray may head towards it.
         at_b, at_a = end_corners(env, i, x0, x1, tol, J, nj)
         low[at_b] = np.maximum(low[at_b], 0.5 * math.pi)
         high[at_a] = np.minimum(high[at_a], 0.5 * math.pi)

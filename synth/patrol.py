@@ -45,6 +45,7 @@ import networkx as nx
 import numpy as np
 
 from synth.certify import certify_plan
+from synth.clearance import inset
 from synth.cycles import CycleData, convex_ring, cycle_data
 from synth.environment import Piece
 from synth.errors import InvalidQueryError
@@ -317,9 +318,8 @@ def _verify(part: Partition, cycle, intervals) -> bool:
     dst = np.roll(src, -1)
     iv = np.asarray(intervals)
     s = part.piece(src)
-    D = part.env.clearance
-    ok = beam_is_safe(part.env, Piece(s.edge, s.lo + D, s.hi - D), part.piece(dst),
-                      iv[:, 0], iv[:, 1])
+    ok = beam_is_safe(part.env, Piece(s.edge, *inset(s.lo, s.hi, part.env.clearance)),
+                      part.piece(dst), iv[:, 0], iv[:, 1])
     return bool(np.all(ok))
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth.clearance import inset
 from synth.environment import Piece
 from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
@@ -190,7 +191,7 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
         if ln <= 2 * D:
             raise InvalidQueryError(f"{what} {bs}: segment {s} is {ln:g} long, not longer "
                                     f"than twice the clearance {D:g}")
-        lo, hi = D, ln - D
+        lo, hi = inset(0.0, ln, D)
     ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
           and hi <= ln + env.tolerance)
     ok &= (lo <= hi) if what == "start" else (lo < hi)
@@ -245,9 +246,8 @@ def cycle_ends(part: Partition, s0: int, first=None) -> tuple[PlanSet, PlanSet]:
     >>> [s.interval for s in cycle_ends(part, 0)]
     [(2.0, 98.0), (0.0, 100.0)]
     """
-    D = part.env.clearance
-    ln = float(part.seg_length[s0])
-    start = (D, ln - D) if first is None else first
+    start = inset(0.0, float(part.seg_length[s0]), part.env.clearance) if first is None \
+        else first
     goal = None if first is None else widened(part, s0, first)
     return segment_set(part, s0, start), segment_set(part, s0, goal)
 

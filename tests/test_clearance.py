@@ -408,7 +408,7 @@ def test_strip_filtered_vertex_bounds_equal_the_dense_evaluation():
     the dense evaluation over every (row, vertex) pair bit for bit (rows grouped by their
     source edge's frame there, each row on its own here), on random rows whose
     vertices crowd the corner rays' strips (beside, inside, below the source's line, within
-    D of a corner) as well as lie far off."""
+    D of a corner, on the target's line beside a corner hit) as well as lie far off."""
     from synth.clearance import _vertex_bounds
 
     rng = np.random.default_rng(11)
@@ -435,14 +435,21 @@ def test_strip_filtered_vertex_bounds_equal_the_dense_evaluation():
         ray, px = (lo0[r0[q]], x1[r0[q]]) if q % 2 else (hi0[r0[q]], x0[r0[q]])
         d = np.array([np.cos(ray), np.sin(ray)])
         local.append(np.array([px, 0.0]) + u[q] * d + off[q] * np.array([d[1], -d[0]]))
+        if k // 8 <= q < k // 2:            # on the row's target line, beside the ray's hit
+            tdl = np.array([nj[r0[q], 1], -nj[r0[q], 0]])
+            p0 = np.array([px, 0.0])
+            hit = p0 + d * ((J[r0[q]] - p0) @ nj[r0[q]]) / (d @ nj[r0[q]])
+            local[-1] = hit + rng.uniform(-2 * D, 2 * D) * tdl
     local = np.array(local)
     local[: k // 8, 1] = rng.uniform(-D, 0, k // 8)                    # just below the line
     local = np.vstack([local, rng.uniform(-30, 30, (200, 2))])        # far off
     verts = np.array([o[r0[q % k]] + L[0] * t[r0[q % k]] + L[1] * nrm[r0[q % k]]
                       for q, L in enumerate(local)])
-    low_f, high_f = _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D)
+    mid = rng.uniform(-10, 10, n)           # the target piece's middle on its line
+    low_f, high_f = _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D,
+                                   mid)
     low_d, high_d = _vertex_bounds(verts, frame, o, t, nrm, x0, x1, J, nj, lo0, hi0, tol, D,
-                                   dense=True)
+                                   mid, dense=True)
     assert (low_d > lo0).sum() > 50 and (high_d < hi0).sum() > 50   # the bounds bind
     bind_l, bind_h = low_d > lo0, high_d < hi0
     assert np.array_equal(low_f[bind_l], low_d[bind_l])
