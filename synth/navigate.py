@@ -614,7 +614,8 @@ def _corner_clause(env, piece) -> str:
 
 
 def _infeasible_reason(blocks_all, blocks_w, n, objective, k, min_width, S: ResolvedSet,
-                       T: ResolvedSet, clearance: float, env) -> str:
+                       T: ResolvedSet, env) -> str:
+    clearance = env.clearance
     if _fewest_unbounded(blocks_all, n) is None:
         SN, GN = n - 2, n - 1
 
@@ -760,7 +761,7 @@ def plan_navigation(G: nx.DiGraph, start, goal, *, objective: str = "fewest",
                   min_incidence=float(min_incidence))
     if found is None:
         reason = _infeasible_reason(blocks_all, _wide(blocks_all, n, min_width), n, objective,
-                                    k, min_width, S, T, part.env.clearance, part.env)
+                                    k, min_width, S, T, part.env)
         if min_incidence > 0 and _search(uncut, n, objective, k, min_width, simple) is not None:
             # Only worth saying when the cut is what made it infeasible.
             reason += (f" with every interval cut to [{min_incidence:g}, pi - "
