@@ -138,46 +138,62 @@ static inline int hypot_le(double a, double b, double tol)
  * x86-64 with FMA: a sum from +0.0, so an exact zero is +0.0) gives, bit for bit, which the
  * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows
  * (T, ascending) and their clipped ends (j0, j1: (count, 2)); returns how many. */
+/* One row of front_rows: the piece p0 -> p1 (world); writes its clipped ends to j (4) and
+ * returns whether it is kept (t_edge == e_s is tested by the callers). */
+static inline int front_row(const double *p0, const double *p1, double ox, double oy,
+                            double tx, double ty, double nx, double ny, double x_lo,
+                            double x_hi, double tol, double *j)
+{
+    double rx = p0[0] - ox, ry = p0[1] - oy;
+    double a0 = fma(rx, tx, ry * ty + 0.0), a1 = fma(rx, nx, ry * ny + 0.0);
+    rx = p1[0] - ox;
+    ry = p1[1] - oy;
+    double b0 = fma(rx, tx, ry * ty + 0.0), b1 = fma(rx, nx, ry * ny + 0.0);
+    /* Only the part above s's line can be reached: cut there, as the numpy form does
+     * (first the start, then the end: at most one of them is below). */
+    if (a1 < 0 && b1 > 0) {
+        double w = a1 / (a1 - b1);
+        a0 = a0 + w * (b0 - a0);
+        a1 = 0.0;
+    }
+    if (b1 < 0 && a1 > 0) {
+        double w = b1 / (b1 - a1);
+        b0 = b0 + w * (a0 - b0);
+        b1 = 0.0;
+    }
+    if (!(a1 > tol || b1 > tol))
+        return 0;
+    double djx = b0 - a0, djy = b1 - a1;
+    double gs0 = djx * (0.0 - a1) - djy * (x_lo - a0);
+    double gs1 = djx * (0.0 - a1) - djy * (x_hi - a0);
+    /* np.maximum propagates a NaN, which then compares False */
+    double g = (gs0 != gs0 || gs1 != gs1) ? NAN : dmax(gs0, gs1);
+    /* g > tol * lj and lj > tol, lj = hypot(djx, djy) */
+    if (!gt_tol_hypot(g, tol, djx, djy) || !hypot_gt(djx, djy, tol))
+        return 0;
+    j[0] = a0;
+    j[1] = a1;
+    j[2] = b0;
+    j[3] = b1;
+    return 1;
+}
+
 i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, double tx,
                double ty, double nx, double ny, const double *x_lo, const double *x_hi,
                const i64 *t_edge, i64 e_s, double tol, i64 *T, double *j0, double *j1)
 {
     i64 cnt = 0;
     for (i64 r = 0; r < n; r++) {
-        if (t_edge[r] == e_s)
-            continue;
-        double rx = P0[2 * r] - ox, ry = P0[2 * r + 1] - oy;
-        double a0 = fma(rx, tx, ry * ty + 0.0), a1 = fma(rx, nx, ry * ny + 0.0);
-        rx = P1[2 * r] - ox;
-        ry = P1[2 * r + 1] - oy;
-        double b0 = fma(rx, tx, ry * ty + 0.0), b1 = fma(rx, nx, ry * ny + 0.0);
-        /* Only the part above s's line can be reached: cut there, as the numpy form does
-         * (first the start, then the end: at most one of them is below). */
-        if (a1 < 0 && b1 > 0) {
-            double w = a1 / (a1 - b1);
-            a0 = a0 + w * (b0 - a0);
-            a1 = 0.0;
-        }
-        if (b1 < 0 && a1 > 0) {
-            double w = b1 / (b1 - a1);
-            b0 = b0 + w * (a0 - b0);
-            b1 = 0.0;
-        }
-        if (!(a1 > tol || b1 > tol))
-            continue;
-        double djx = b0 - a0, djy = b1 - a1;
-        double gs0 = djx * (0.0 - a1) - djy * (x_lo[r] - a0);
-        double gs1 = djx * (0.0 - a1) - djy * (x_hi[r] - a0);
-        /* np.maximum propagates a NaN, which then compares False */
-        double g = (gs0 != gs0 || gs1 != gs1) ? NAN : dmax(gs0, gs1);
-        /* g > tol * lj and lj > tol, lj = hypot(djx, djy) */
-        if (!gt_tol_hypot(g, tol, djx, djy) || !hypot_gt(djx, djy, tol))
+        double j[4];
+        if (t_edge[r] == e_s
+            || !front_row(P0 + 2 * r, P1 + 2 * r, ox, oy, tx, ty, nx, ny, x_lo[r], x_hi[r],
+                          tol, j))
             continue;
         T[cnt] = r;
-        j0[2 * cnt] = a0;
-        j0[2 * cnt + 1] = a1;
-        j1[2 * cnt] = b0;
-        j1[2 * cnt + 1] = b1;
+        j0[2 * cnt] = j[0];
+        j0[2 * cnt + 1] = j[1];
+        j1[2 * cnt] = j[2];
+        j1[2 * cnt + 1] = j[3];
         cnt++;
     }
     return cnt;
@@ -2497,6 +2513,545 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
     }
     *n_later = nl;
     return np_;
+}
+
+/* ------------------------------------------------------------ one pass, fused ----------- */
+
+/* synth.graph._one_pass's batches as two calls each (pass_front, then pass_finish once
+ * numpy has taken the sampled test's angles): the batch's rows from the facing pairs and
+ * the lower sources seen so far, then synth.safety._arcs_from's steps on them (front rows,
+ * blockers, near edges, visible_rows, the sampled test, candidates) by the loops above, on
+ * the same rows and values, so the answers are the same bits; then the batch's arcs and
+ * candidates appended to the two passes' flat arrays (synth.graph._arc_arrays' layout) and
+ * its pass-1 arcs recorded for their targets (synth.graph._LowerSources.add). The
+ * intermediate arrays live in a Pass (scratch reused from batch to batch).
+ *
+ * Tables: bt (the build) e, u0, u1, P0, P1, up_ptr, up_idx (int32), lo_ptr, lo_src, lo_slot,
+ * lo_seen (u8), lo_clear (u8), ring, ring_off, sight_f, sight_g; bp (doubles) m, tol,
+ * box margin, wedge minimum, clearance D, side band, side bins, sightlines, M, sight band,
+ * near, sight bins, separate, row budget, angle eps; ft (the source edge's frame) W (nw x 2),
+ * wx, wy, vsel, band_ptr, order, sx, ya, yb, A, B (ne x 2), up (u8), ex0, ex1, ey0; fp
+ * (doubles) e_s, ox, oy, tx, ty, nx, ny, nw, nb, ne. */
+
+enum {
+    B_ROWS, B_SID, B_KNOWN, B_KC, B_XL, B_XH, B_TE, B_REST0,
+    B_T, B_J0, B_J1, B_BROWS, B_BXL, B_BXH, B_BJ0, B_BJ1, B_BKEY, B_PR, B_PC,
+    B_TEST, B_TXL, B_TXH, B_TJ0, B_TJ1, B_TT, B_PER, B_ESEL, B_AL, B_AS, B_BS, B_OWN,
+    B_EMAP, B_PLACE, B_TPR, B_TPC, B_SEENT, B_CLEART, B_REST,
+    B_RXL, B_RXH, B_RJ0, B_RJ1, B_ROWN, B_RAL, B_RPR, B_RPC, B_SBUF, B_ST, B_XS, B_EPTR,
+    B_EID, B_CPTR,
+    B_VIS, B_WORK, B_SEEN, B_CLEAR, B_RK, B_CXL, B_CXH, B_CJ0, B_CJ1, B_CPR, B_CPC, B_SIDE,
+    B_CTE, B_CT, B_CLO, B_CHI, B_RL, B_SUF, B_ARC, B_BYS, B_CNT,
+    N_BUF
+};
+
+typedef struct {
+    void *p[N_BUF];
+    size_t cap[N_BUF];
+    i64 n_edges_map;     /* B_EMAP's length, every entry -1 between uses */
+    /* the batch between the two calls */
+    i64 j, b, n, nT, npairs, ntest, nsel, ngt, nrest, nrp, S, NP;
+} Pass;
+
+void *pass_new(void) { return calloc(1, sizeof(Pass)); }
+
+void pass_free(void *ps_)
+{
+    Pass *ps = ps_;
+    if (!ps)
+        return;
+    for (int q = 0; q < N_BUF; q++)
+        free(ps->p[q]);
+    free(ps);
+}
+
+/* Scratch buffer id with room for count items of size bytes (its old contents are not kept);
+ * NULL when out of memory. */
+static void *scratch(Pass *ps, int id, i64 count, size_t size)
+{
+    size_t bytes = (size_t)(count > 0 ? count : 1) * size;
+    if (ps->cap[id] < bytes) {
+        size_t want = bytes > 2 * ps->cap[id] ? bytes : 2 * ps->cap[id];
+        free(ps->p[id]);
+        ps->p[id] = malloc(want);
+        ps->cap[id] = ps->p[id] ? want : 0;
+    }
+    return ps->p[id];
+}
+
+#define NEED(var, id, count, type)                                                         \
+    type *var = scratch(ps, id, (count), sizeof(type));                                   \
+    if (!var)                                                                              \
+        return -1
+
+/* The first call: the batch from source j (on e[j], within the row budget, at least one
+ * source), its steps up to the sampled test's angles. The sampled test's clipped pairs go
+ * to clip (4 rows of clip_cap: y and x - sample x of each end), the samples' angle
+ * arguments to th (4 rows of th_cap); info gets (pairs, samples, rows, front rows, blocker
+ * pairs). Returns the batch's end b, -1 when out of memory, -2 when clip or th is too short
+ * (info says for what: call again with more). */
+i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, const double *fp,
+               i64 j, i64 *info, double *clip, i64 clip_cap, double *th, i64 th_cap)
+{
+    Pass *ps = ps_;
+    const i64 *e = bt[0];
+    const double *u0 = bt[1], *u1 = bt[2], *SP0 = bt[3], *SP1 = bt[4];
+    const i64 *up_ptr = bt[5];
+    const int32_t *up_idx = bt[6];
+    const i64 *lo_ptr = bt[7], *lo_src = bt[8];
+    const uint8_t *lo_seen = bt[10], *lo_clear = bt[11];
+    const double *sight_f = bt[14], *sight_g = bt[15];
+    i64 m = (i64)bp[0], budget = (i64)bp[13];
+    double tol = bp[1], mbox = bp[2], far = bp[3];
+    const double *W = ft[0], *wx = ft[1], *wy = ft[2];
+    const i64 *band_ptr = ft[4], *order = ft[5];
+    const double *sx = ft[6], *ya = ft[7], *yb = ft[8], *A = ft[9], *B = ft[10];
+    const uint8_t *eup = ft[11];
+    const double *ex0 = ft[12], *ex1 = ft[13], *ey0 = ft[14];
+    i64 e_s = (i64)fp[0], nw = (i64)fp[7], nb = (i64)fp[8], ne = (i64)fp[9];
+    double ox = fp[1], oy = fp[2], tx = fp[3], ty = fp[4], nx = fp[5], ny = fp[6];
+
+    /* The batch: per source its lower sources seen so far (known rows), then its facing
+     * pairs above it (the rest), as synth.graph._one_pass lays them out. */
+    i64 n = 0, b = j;
+    while (b < m && e[b] == e[j]) {
+        i64 nk = 0;
+        for (i64 q = lo_ptr[b]; q < lo_ptr[b + 1]; q++)
+            nk += lo_seen[q];
+        i64 nr = up_ptr[b + 1] - up_ptr[b];
+        if (b > j && n + nk + nr > budget)
+            break;
+        n += nk + nr;
+        b++;
+    }
+    i64 ns = b - j;
+    NEED(rows, B_ROWS, n, i64);
+    NEED(sid, B_SID, n, i64);
+    NEED(known, B_KNOWN, n, uint8_t);
+    NEED(kc, B_KC, n, uint8_t);
+    NEED(te, B_TE, n, i64);
+    NEED(rest0, B_REST0, ns, i64);
+    i64 r = 0;
+    for (i64 s = 0; s < ns; s++) {
+        i64 src = j + s;
+        for (i64 q = lo_ptr[src]; q < lo_ptr[src + 1]; q++)
+            if (lo_seen[q]) {
+                rows[r] = lo_src[q];
+                known[r] = 1;
+                kc[r] = lo_clear[q];
+                sid[r++] = s;
+            }
+        rest0[s] = r;
+        for (i64 q = up_ptr[src]; q < up_ptr[src + 1]; q++) {
+            rows[r] = up_idx[q];
+            known[r] = 0;
+            kc[r] = 0;
+            sid[r++] = s;
+        }
+    }
+    for (i64 q = 0; q < n; q++)
+        te[q] = e[rows[q]];
+
+    /* Front rows. */
+    NEED(T, B_T, n, i64);
+    NEED(j0, B_J0, 2 * n, double);
+    NEED(j1, B_J1, 2 * n, double);
+    NEED(xl, B_XL, n, double);
+    NEED(xh, B_XH, n, double);
+    i64 nT = 0;
+    for (i64 q = 0; q < n; q++) {
+        double jj[4], a = u0[j + sid[q]], z = u1[j + sid[q]];
+        if (te[q] == e_s
+            || !front_row(SP0 + 2 * rows[q], SP1 + 2 * rows[q], ox, oy, tx, ty, nx, ny, a, z,
+                          tol, jj))
+            continue;
+        T[nT] = q;
+        xl[nT] = a;
+        xh[nT] = z;
+        memcpy(j0 + 2 * nT, jj, 2 * sizeof(double));
+        memcpy(j1 + 2 * nT, jj + 2, 2 * sizeof(double));
+        nT++;
+    }
+
+    /* Blockers, on the rows not known to be entirely visible. */
+    i64 npairs = 0;
+    {
+        NEED(br, B_BROWS, nT, i64);
+        i64 k = 0;
+        for (i64 q = 0; q < nT; q++)
+            if (!kc[T[q]])
+                br[k++] = q;
+        if (k > 0 && nw > 0) {
+            NEED(bxl, B_BXL, k, double);
+            NEED(bxh, B_BXH, k, double);
+            NEED(bj0, B_BJ0, 2 * k, double);
+            NEED(bj1, B_BJ1, 2 * k, double);
+            NEED(bkey, B_BKEY, k, i64);
+            for (i64 q = 0; q < k; q++) {
+                i64 t = br[q];
+                bxl[q] = xl[t];
+                bxh[q] = xh[t];
+                memcpy(bj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
+                memcpy(bj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
+                bkey[q] = te[T[t]];
+            }
+            i64 cap = 4 * k + 1024;
+            for (;;) {
+                NEED(pr, B_PR, cap, i64);
+                NEED(pc, B_PC, cap, i64);
+                npairs = blockers_boxed(k, bxl, bxh, bj0, bj1, bkey, tol, mbox, far, wx, wy, nb,
+                                        band_ptr, order, sx, ya, yb, nw, cap, pr, pc);
+                if (npairs < 0)
+                    return -1;
+                if (npairs <= cap)
+                    break;
+                cap = npairs;
+            }
+            i64 *pr = ps->p[B_PR];
+            for (i64 p = 0; p < npairs; p++)
+                pr[p] = br[pr[p]];
+        }
+    }
+    i64 *pr = ps->p[B_PR], *pc = ps->p[B_PC];
+
+    /* The visibility test, on the rows not known to be visible. */
+    NEED(test, B_TEST, nT, i64);
+    i64 ntest = 0;
+    for (i64 q = 0; q < nT; q++)
+        if (!known[T[q]])
+            test[ntest++] = q;
+    ps->nsel = ps->ngt = ps->nrest = ps->nrp = ps->S = ps->NP = 0;
+    if (ntest > 0) {
+        NEED(txl, B_TXL, ntest, double);
+        NEED(txh, B_TXH, ntest, double);
+        NEED(tj0, B_TJ0, 2 * ntest, double);
+        NEED(tj1, B_TJ1, 2 * ntest, double);
+        NEED(tt, B_TT, ns + 1, i64);
+        i64 ngt = 0;
+        for (i64 q = 0; q < ntest; q++) {
+            i64 t = test[q];
+            txl[q] = xl[t];
+            txh[q] = xh[t];
+            memcpy(tj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
+            memcpy(tj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
+            /* the tested rows' sources that have some: _near_edges' groups (a source
+             * without tested rows adds no edge, and one group needs no masks) */
+            if (q == 0 || sid[T[t]] != sid[T[test[q - 1]]])
+                tt[ngt++] = q;
+        }
+        tt[ngt] = ntest;
+        NEED(per, B_PER, ngt * ne, uint8_t);
+        NEED(esel, B_ESEL, ne, i64);
+        i64 nsel = near_groups(ngt, tt, tj0, tj1, txl, txh, ne, eup, ex0, ex1, ey0, e_s, mbox,
+                               per, esel);
+        uint8_t *al = NULL;
+        if (ngt > 1) {
+            al = scratch(ps, B_AL, ntest * nsel, 1);
+            if (!al)
+                return -1;
+            fill_allowed(ngt, tt, ne, per, nsel, esel, al);
+        }
+        NEED(As, B_AS, 2 * nsel, double);
+        NEED(Bs, B_BS, 2 * nsel, double);
+        if (ps->n_edges_map < ne) {
+            i64 *em = scratch(ps, B_EMAP, ne, sizeof(i64));
+            if (!em)
+                return -1;
+            for (i64 q = 0; q < ne; q++)
+                em[q] = -1;
+            ps->n_edges_map = ne;
+        }
+        i64 *emap = ps->p[B_EMAP];
+        for (i64 q = 0; q < nsel; q++) {
+            memcpy(As + 2 * q, A + 2 * esel[q], 2 * sizeof(double));
+            memcpy(Bs + 2 * q, B + 2 * esel[q], 2 * sizeof(double));
+            emap[esel[q]] = q;
+        }
+        NEED(own, B_OWN, ntest, i64);
+        for (i64 q = 0; q < ntest; q++)
+            own[q] = emap[te[T[test[q]]]];
+        for (i64 q = 0; q < nsel; q++)
+            emap[esel[q]] = -1;
+        /* The pairs of the tested rows, by their place among them. */
+        NEED(place, B_PLACE, nT, i64);
+        for (i64 q = 0; q < nT; q++)
+            place[q] = -1;
+        for (i64 q = 0; q < ntest; q++)
+            place[test[q]] = q;
+        NEED(tpr, B_TPR, npairs, i64);
+        NEED(tpc, B_TPC, npairs, i64);
+        i64 ntp = 0;
+        for (i64 p = 0; p < npairs; p++)
+            if (place[pr[p]] >= 0) {
+                tpr[ntp] = place[pr[p]];
+                tpc[ntp++] = pc[p];
+            }
+        NEED(seen_t, B_SEENT, ntest, uint8_t);
+        NEED(clear_t, B_CLEART, ntest, uint8_t);
+        NEED(rest, B_REST, ntest, i64);
+        memset(seen_t, 0, (size_t)ntest);
+        memset(clear_t, 0, (size_t)ntest);
+        i64 nrest = visible_rows(ntest, txl, txh, tj0, tj1, nsel, As, Bs, own, al, ntp, tpr,
+                                 tol, bp[5], (i64)bp[6], (i64)bp[7], sight_f, sight_g, bp[8],
+                                 bp[9], bp[10], (i64)bp[11], (int)bp[12], seen_t, clear_t,
+                                 rest);
+        if (nrest < 0)
+            return -1;
+        ps->nsel = nsel;
+        ps->ngt = ngt;
+        ps->nrest = nrest;
+        if (nrest > 0) {
+            /* The sampled test's rows, gathered (synth.visibility.visible_targets). */
+            NEED(rxl, B_RXL, nrest, double);
+            NEED(rxh, B_RXH, nrest, double);
+            NEED(rj0, B_RJ0, 2 * nrest, double);
+            NEED(rj1, B_RJ1, 2 * nrest, double);
+            NEED(rown, B_ROWN, nrest, i64);
+            uint8_t *ral = NULL;
+            if (al) {
+                ral = scratch(ps, B_RAL, nrest * nsel, 1);
+                if (!ral)
+                    return -1;
+            }
+            for (i64 q = 0; q < ntest; q++)
+                place[q] = -1;
+            for (i64 q = 0; q < nrest; q++) {
+                i64 t = rest[q];
+                place[t] = q;
+                rxl[q] = txl[t];
+                rxh[q] = txh[t];
+                memcpy(rj0 + 2 * q, tj0 + 2 * t, 2 * sizeof(double));
+                memcpy(rj1 + 2 * q, tj1 + 2 * t, 2 * sizeof(double));
+                rown[q] = own[t];
+                if (ral)
+                    memcpy(ral + q * nsel, al + t * nsel, (size_t)nsel);
+            }
+            NEED(rpr, B_RPR, ntp, i64);
+            NEED(rpc, B_RPC, ntp, i64);
+            i64 nrp = 0;
+            for (i64 p = 0; p < ntp; p++)
+                if (place[tpr[p]] >= 0) {
+                    rpr[nrp] = place[tpr[p]];
+                    rpc[nrp++] = tpc[p];
+                }
+            NEED(sbuf, B_SBUF, 2 * nrp, double);
+            NEED(st, B_ST, 2 * nrp + nrest, i64);
+            NEED(xs, B_XS, 2 * nrp + nrest, double);
+            i64 S = sample_points(nrest, nrp, rpr, rpc, W, rj0, rj1, rxl, rxh, tol, sbuf, st,
+                                  xs);
+            NEED(eptr, B_EPTR, nrest + 1, i64);
+            i64 nid = 0;
+            if (nsel == 0) {
+                for (i64 q = 0; q <= nrest; q++)
+                    eptr[q] = 0;
+            } else {
+                i64 cap = 16 * nrest + 1024;
+                for (;;) {
+                    NEED(eid, B_EID, cap, i64);
+                    nid = relevant_edges(nrest, nsel, As, Bs, rown, rxl, rxh, rj0, rj1, tol,
+                                         ral, NULL, cap, eptr, eid);
+                    if (nid < 0)
+                        return -1;
+                    if (nid <= cap)
+                        break;
+                    cap = nid;
+                }
+            }
+            i64 *eid = scratch(ps, B_EID, nid, sizeof(i64));
+            if (!eid)
+                return -1;
+            i64 need = 0;
+            for (i64 s = 0; s < S; s++)
+                need += eptr[st[s] + 1] - eptr[st[s]];
+            NEED(cptr, B_CPTR, S + 1, i64);
+            ps->nrp = nrp;
+            ps->S = S;
+            info[0] = need;
+            info[1] = S;
+            if (need > clip_cap || S > th_cap)
+                return -2;
+            ps->NP = sample_clip(S, st, xs, rj0, rj1, eptr, eid, As, Bs, cptr, clip,
+                                 clip + clip_cap, clip + 2 * clip_cap, clip + 3 * clip_cap);
+            for (i64 s = 0; s < S; s++) {
+                i64 q = st[s];
+                th[s] = rj0[2 * q + 1];
+                th[th_cap + s] = rj0[2 * q] - xs[s];
+                th[2 * th_cap + s] = rj1[2 * q + 1];
+                th[3 * th_cap + s] = rj1[2 * q] - xs[s];
+            }
+        }
+    }
+    ps->j = j;
+    ps->b = b;
+    ps->n = n;
+    ps->nT = nT;
+    ps->npairs = npairs;
+    ps->ntest = ntest;
+    info[0] = ps->NP;
+    info[1] = ps->S;
+    info[2] = n;
+    info[3] = nT;
+    info[4] = npairs;
+    return b;
+}
+
+/* The second call: the sampled test's answers from its angles (angp: ta, tb in rows of
+ * clip_cap; angs: th_s, th_e in rows of th_cap), the candidates, and the batch's arcs and
+ * candidates appended: out holds per pass (1, then 2) its arcs' sources and targets, and
+ * its candidates' arcs, sources, targets, corner flags (u8), c_lo and c_hi; cnt (4) the
+ * passes' arc and candidate counts so far, updated (the caller made room: the batch's rows
+ * more arcs, its front rows plus blocker pairs more candidates). Pass-1 arcs are recorded
+ * in lo_seen and lo_clear for their targets. Returns 0, or -1 when out of memory. */
+int pass_finish(void *ps_, void *const *bt, const double *bp, void *const *ft,
+                const double *fp, const double *angp, i64 clip_cap, const double *angs,
+                i64 th_cap, void *const *out, i64 *cnt)
+{
+    Pass *ps = ps_;
+    const double *u0 = bt[1], *u1 = bt[2];
+    const i64 *up_ptr = bt[5], *lo_slot = bt[9];
+    uint8_t *lo_seen = bt[10], *lo_clear = bt[11];
+    const i64 *ring = bt[12], *ring_off = bt[13];
+    double tol = bp[1], D = bp[4], eps = bp[14];
+    const double *W = ft[0];
+    const i64 *vsel = ft[3];
+    i64 e_s = (i64)fp[0];
+    i64 j = ps->j, nT = ps->nT, npairs = ps->npairs, ntest = ps->ntest;
+    const i64 *rows = ps->p[B_ROWS], *sid = ps->p[B_SID], *T = ps->p[B_T];
+    const i64 *te = ps->p[B_TE], *rest0 = ps->p[B_REST0], *test = ps->p[B_TEST];
+    const uint8_t *known = ps->p[B_KNOWN], *kc = ps->p[B_KC];
+    const double *xl = ps->p[B_XL], *xh = ps->p[B_XH], *j0 = ps->p[B_J0], *j1 = ps->p[B_J1];
+    const i64 *pr = ps->p[B_PR], *pc = ps->p[B_PC];
+    if (nT == 0)
+        return 0;
+    uint8_t *seen_t = ps->p[B_SEENT], *clear_t = ps->p[B_CLEART];
+    if (ntest > 0 && ps->nrest > 0) {
+        i64 S = ps->S;
+        const i64 *cptr = ps->p[B_CPTR], *st = ps->p[B_ST], *rest = ps->p[B_REST];
+        i64 widest = 0;
+        for (i64 s = 0; s < S; s++)
+            if (cptr[s + 1] - cptr[s] > widest)
+                widest = cptr[s + 1] - cptr[s];
+        NEED(work, B_WORK, 2 * (widest > 0 ? widest : 1), double);
+        NEED(vis, B_VIS, S, uint8_t);
+        memset(vis, 0, (size_t)S);
+        sample_gaps(S, cptr, angp, angp + clip_cap, angs, angs + th_cap, eps, work, vis);
+        for (i64 q = 0; q < ps->nrest; q++)
+            seen_t[rest[q]] = 0;
+        for (i64 s = 0; s < S; s++)
+            if (vis[s])
+                seen_t[rest[st[s]]] = 1;
+    }
+    NEED(seen, B_SEEN, nT, uint8_t);
+    NEED(clear, B_CLEAR, nT, uint8_t);
+    memset(seen, 1, (size_t)nT);
+    memset(clear, 0, (size_t)nT);
+    for (i64 q = 0; q < ntest; q++) {
+        seen[test[q]] = seen_t[q];
+        clear[test[q]] = clear_t[q];
+    }
+
+    /* The batch's arcs, in row order, each pass's after its others. */
+    i64 *ai1 = out[0], *aj1 = out[1], *ai2 = out[8], *aj2 = out[9];
+    i64 na1 = cnt[0], na2 = cnt[2];
+    NEED(arc, B_ARC, nT, i64);
+    for (i64 q = 0; q < nT; q++) {
+        if (!seen[q])
+            continue;
+        i64 row = T[q], s = sid[row];
+        if (known[row]) {
+            ai2[na2] = j + s;
+            aj2[na2] = rows[row];
+            arc[q] = na2++;
+        } else {
+            ai1[na1] = j + s;
+            aj1[na1] = rows[row];
+            arc[q] = na1++;
+            i64 slot = lo_slot[up_ptr[j + s] + (row - rest0[s])];
+            lo_seen[slot] = 1;
+            lo_clear[slot] = clear[q];
+        }
+    }
+    cnt[0] = na1;
+    cnt[2] = na2;
+
+    /* The candidates of the visible rows whose pieces can carry an interval. */
+    NEED(rk, B_RK, nT, i64);
+    i64 nrk = 0;
+    for (i64 q = 0; q < nT; q++) {
+        if (!seen[q])
+            continue;
+        if (D > 0) {
+            i64 t = rows[T[q]];
+            if (!(u0[t] + D < u1[t] - D) || !(xl[q] + D < xh[q] - D))
+                continue;
+        }
+        rk[nrk++] = q;
+    }
+    if (nrk == 0)
+        return 0;
+    NEED(cxl, B_CXL, nrk, double);
+    NEED(cxh, B_CXH, nrk, double);
+    NEED(cj0, B_CJ0, 2 * nrk, double);
+    NEED(cj1, B_CJ1, 2 * nrk, double);
+    NEED(cte, B_CTE, nrk, i64);
+    NEED(place, B_PLACE, nT, i64);
+    for (i64 q = 0; q < nT; q++)
+        place[q] = -1;
+    for (i64 q = 0; q < nrk; q++) {
+        i64 t = rk[q];
+        place[t] = q;
+        cxl[q] = xl[t];
+        cxh[q] = xh[t];
+        memcpy(cj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
+        memcpy(cj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
+        cte[q] = te[T[t]];
+    }
+    NEED(cpr, B_CPR, npairs, i64);
+    NEED(cpc, B_CPC, npairs, i64);
+    i64 npc = 0;
+    for (i64 p = 0; p < npairs; p++)
+        if (place[pr[p]] >= 0) {
+            cpr[npc] = place[pr[p]];
+            cpc[npc++] = pc[p];
+        }
+    NEED(side, B_SIDE, npc, int8_t);
+    pair_sides(npc, cpr, cpc, cte, vsel, ring, ring_off, e_s, side);
+    NEED(ct, B_CT, nrk + npc, i64);
+    NEED(clo, B_CLO, nrk + npc, double);
+    NEED(chi, B_CHI, nrk + npc, double);
+    NEED(rl, B_RL, npc, RL);
+    NEED(suf, B_SUF, npc, double);
+    i64 nc = candidates(nrk, cxl, cxh, cj0, cj1, tol, npc, cpr, cpc, side, W, ct, clo, chi, rl,
+                        suf);
+    /* By source, stably (each source's rows' own candidates, then those its free blockers
+     * add: one call per source's order), by a counting sort. */
+    i64 ns = ps->b - j;
+    NEED(by, B_BYS, nc, i64);
+    NEED(at, B_CNT, ns + 1, i64);
+    for (i64 s = 0; s <= ns; s++)
+        at[s] = 0;
+    for (i64 c = 0; c < nc; c++)
+        at[sid[T[rk[ct[c]]]] + 1]++;
+    for (i64 s = 0; s < ns; s++)
+        at[s + 1] += at[s];
+    for (i64 c = 0; c < nc; c++)
+        by[at[sid[T[rk[ct[c]]]]]++] = c;
+    i64 nc1 = cnt[1], nc2 = cnt[3];
+    for (i64 u = 0; u < nc; u++) {
+        i64 c = by[u], q = rk[ct[c]], row = T[q];
+        int two = known[row];
+        i64 w = two ? nc2++ : nc1++;
+        void *const *o = out + (two ? 8 : 0);
+        ((i64 *)o[2])[w] = arc[q];
+        ((i64 *)o[3])[w] = j + sid[row];
+        ((i64 *)o[4])[w] = rows[row];
+        ((uint8_t *)o[5])[w] = two ? kc[row] : clear[q];
+        ((double *)o[6])[w] = clo[c];
+        ((double *)o[7])[w] = chi[c];
+    }
+    cnt[1] = nc1;
+    cnt[3] = nc2;
+    return 0;
 }
 
 /* ------------------------------------------------------------ a caching allocator ------- */

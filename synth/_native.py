@@ -148,6 +148,14 @@ if _LIB is not None:
     _LIB.pair_sides.argtypes = [_I] + [_P] * 6 + [_I, _P]
     _LIB.lower_slots.restype = ctypes.c_int
     _LIB.lower_slots.argtypes = [_I] + [_P] * 5
+    _LIB.pass_new.restype = _P
+    _LIB.pass_new.argtypes = []
+    _LIB.pass_free.restype = None
+    _LIB.pass_free.argtypes = [_P]
+    _LIB.pass_front.restype = _I
+    _LIB.pass_front.argtypes = [_P] * 5 + [_I, _P, _P, _I, _P, _I]
+    _LIB.pass_finish.restype = ctypes.c_int
+    _LIB.pass_finish.argtypes = [_P] * 6 + [_I, _P, _I, _P, _P]
     _LIB.pair_rows.restype = _I
     _LIB.pair_rows.argtypes = [_I, _P, _P, _I, _P, _I, _P, _P]
     _LIB.sweep_left.restype = _I
@@ -611,3 +619,72 @@ def beam_corners(x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th,
     h_r, h_l = np.empty((K, 2)), np.empty((K, 2))
     _LIB.beam_corners(*_pointers(K, *ins, tol, ok, h_r, h_l, deg_r, deg_l))
     return ok, h_r, h_l, deg_r, deg_l
+
+
+class FusedPass:
+    """``_kernels.c``'s one-pass batches (``pass_front``, ``pass_finish``): the driver of
+    :func:`synth.graph._one_pass_fused`. ``build`` is the table of the build's arrays and
+    ``params`` its scalars (see ``_kernels.c``); :meth:`frame` sets the source edge's,
+    :meth:`front` and :meth:`finish` run one batch. The arrays given are kept alive here
+    while the pass uses them."""
+
+    def __init__(self, build: list, params: np.ndarray, room: int = 1 << 14):
+        self._build = build
+        self._bt = _table(build)
+        self._bp = _f(params)
+        self._ps = _LIB.pass_new()
+        if not self._ps:
+            raise MemoryError("synth._kernels.pass_new: out of memory")
+        self.info = np.zeros(5, dtype=np.int64)
+        # The sampled test's pairs and samples (room grows as batches ask for more).
+        self._clip, self._angp, self._tmp = (np.empty((4, room)), np.empty((2, room)),
+                                             np.empty(room))
+        self._th, self._angs = np.empty((4, room)), np.empty((2, room))
+        self._frame = self._ft = self._fp = None
+
+    def close(self) -> None:
+        if self._ps:
+            _LIB.pass_free(self._ps)
+            self._ps = None
+
+    def frame(self, arrays: list, params: np.ndarray) -> None:
+        self._frame = arrays
+        self._ft = _table(arrays)
+        self._fp = _f(params)
+
+    def front(self, j: int) -> int:
+        """The batch from source j, up to the sampled test's angles (taken here, by numpy,
+        whose bits they are); returns the batch's end."""
+        while True:
+            b = _LIB.pass_front(*_pointers(self._ps, self._bt, self._bp, self._ft, self._fp, j,
+                                           self.info, self._clip, self._clip.shape[1],
+                                           self._th, self._th.shape[1]))
+            if b != -2:
+                break
+            need, S = int(self.info[0]), int(self.info[1])
+            if need > self._clip.shape[1]:
+                cap = max(need, 2 * self._clip.shape[1])
+                self._clip, self._angp, self._tmp = (np.empty((4, cap)), np.empty((2, cap)),
+                                                     np.empty(cap))
+            if S > self._th.shape[1]:
+                cap = max(S, 2 * self._th.shape[1])
+                self._th, self._angs = np.empty((4, cap)), np.empty((2, cap))
+        if b < 0:
+            raise MemoryError("synth._kernels.pass_front: out of memory")
+        NP, S = int(self.info[0]), int(self.info[1])
+        if S:
+            c, t, tmp = self._clip, self._th, self._tmp[:NP]
+            # synth.visibility._visibility_sampled_native's angles, expression for expression
+            np.arctan2(np.maximum(c[0, :NP], 0.0, out=tmp), c[1, :NP], out=self._angp[0, :NP])
+            np.arctan2(np.maximum(c[2, :NP], 0.0, out=tmp), c[3, :NP], out=self._angp[1, :NP])
+            np.arctan2(t[0, :S], t[1, :S], out=self._angs[0, :S])
+            np.arctan2(t[2, :S], t[3, :S], out=self._angs[1, :S])
+        return b
+
+    def finish(self, out_table: np.ndarray, counts: np.ndarray) -> None:
+        """The batch's arcs and candidates appended to the arrays of ``out_table``."""
+        rc = _LIB.pass_finish(*_pointers(self._ps, self._bt, self._bp, self._ft, self._fp,
+                                         self._angp, self._angp.shape[1], self._angs,
+                                         self._angs.shape[1], out_table, counts))
+        if rc != 0:
+            raise MemoryError("synth._kernels.pass_finish: out of memory")

@@ -188,6 +188,8 @@ def _rest(ctx, i: int) -> np.ndarray:
 #: :func:`synth.safety._arcs_from` call (they share its frame and never see each other) while
 #: their targets number at most this many (memory only).
 BATCH_ROWS = 4096
+#: Whether one worker's pass runs as the compiled batches (:func:`_one_pass_fused`).
+FUSED = True
 
 
 def _per_source(T, ct, clo, chi, clear, lens):
@@ -286,6 +288,110 @@ def _one_pass(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS):
             progress("arcs", done, m, done / max(time.perf_counter() - t0, 1e-9))
         j = b
     return res1, res2
+
+
+def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
+                    room: int | None = None) -> tuple:
+    """:func:`_one_pass` and :func:`_arc_arrays` by the compiled batches (``_kernels.c``'s
+    ``pass_front`` and ``pass_finish``): the same batches, each through the steps of
+    :func:`synth.safety._arcs_from` on the same rows (numpy takes the sampled test's
+    angles, as there), its arcs and candidates appended to the passes' flat arrays and its
+    pass-1 arcs recorded for their targets in :class:`_LowerSources`' slots. The same
+    arrays as ``_arc_arrays(res1 + res2)`` but the arcs' clear flags (only the candidates'
+    are read), bit for bit (tests/test_graph_fused.py); the Python steps between the loops
+    were a third of the warehouse's one-worker pass. Needs the compiled library and the
+    facing pairs ``up``. ``room``: the first room for candidates and sampled pairs (tests:
+    a small one makes every buffer grow)."""
+    from synth import safety
+    from synth import visibility as vis
+
+    _part, env, e, u0, u1, up = ctx
+    tol = env.tolerance
+    lower = _LowerSources(up, m)
+    P0, P1 = _piece_ends(env, e, u0, u1)
+    f, i = _native._f, _native._i
+    sights = vis._SIGHTLINES if vis._SIGHTLINE_FIRST else ()
+    M = vis._SIGHT_MARGIN * tol
+    build = [i(e), f(u0), f(u1), f(P0), f(P1), i(up.indptr),
+             np.ascontiguousarray(up.indices, dtype=np.int32), i(lower._ptr), i(lower._src),
+             i(lower._slot), lower._seen, lower._clear, i(env.edge_ring), i(env.ring_offsets),
+             f([a for a, _b in sights] or [0.0]), f([b for _a, b in sights] or [0.0])]
+    params = [m, tol, safety._BOX_MARGIN * tol, safety._WEDGE_MIN * tol, env.clearance,
+              vis._SIDE_BAND, vis._SIDE_BINS, len(sights), M, vis._SIGHT_BAND,
+              4 * M / np.sin(vis._SIGHT_BAND), vis._SIGHT_BINS, float(vis._SEPARATION_FIRST),
+              batch_rows, vis._ANG_EPS]
+    fp = _native.FusedPass(build, np.array(params, dtype=np.float64),
+                           *(() if room is None else (room,)))
+    # Per pass its arcs (sources, targets) and candidates (arc, source, target, corner
+    # flag, c_lo, c_hi). A pass has at most nnz(up) arcs (pass 2's are pass 1's reversed);
+    # pass 1's arrays have room for pass 2's after them (copied there at the end: pages
+    # never written cost nothing), the candidates' arrays grow.
+    cap_a = up.nnz + 1
+    cap_c = (up.nnz + 1024, up.nnz // 2 + 1024) if room is None else (room, room)
+    kinds = (np.int64, np.int64, np.int64, np.int64, np.int64, np.bool_, np.float64, np.float64)
+
+    def fresh(n_arcs: bool, cap: int, old=None, used: int = 0):
+        arrays = [np.empty(cap, dtype=t) for t in (kinds[:2] if n_arcs else kinds[2:])]
+        if old is not None:
+            for a, o in zip(arrays, old, strict=True):
+                a[:used] = o[:used]
+        return arrays
+
+    arcs = [fresh(True, 2 * cap_a), fresh(True, cap_a)]
+    cands = [fresh(False, cap_c[0]), fresh(False, cap_c[1])]
+    table = _native._table(arcs[0] + cands[0] + arcs[1] + cands[1])
+    counts = np.zeros(4, dtype=np.int64)
+    step = max(1, m // 50)
+    t0 = time.perf_counter()
+    cur = -1
+    j = 0
+    try:
+        while j < m:
+            if e[j] != cur:
+                cur = int(e[j])
+                o, t, nrm, vsel, W, bands, (A, B, up_e, ex0, ex1, ey0) = safety._edge_frame(
+                    env, cur)
+                if bands is None:
+                    ptr, order, ya, yb = np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), \
+                        np.zeros(0), np.zeros(0)
+                else:
+                    _orders, _ranges, order, ptr, ya, yb = bands
+                wx, wy = f(W[:, 0]), f(W[:, 1])
+                fp.frame([f(W), wx, wy, i(vsel), i(ptr), i(order), f(wx[order]), f(ya), f(yb),
+                          f(A), f(B), np.ascontiguousarray(up_e, dtype=bool), f(ex0), f(ex1),
+                          f(ey0)],
+                         np.array([cur, o[0], o[1], t[0], t[1], nrm[0], nrm[1], len(W),
+                                   len(ya), len(A)], dtype=np.float64))
+            b = fp.front(j)
+            nT, npairs = int(fp.info[3]), int(fp.info[4])
+            grown = False
+            for p in (0, 1):
+                need = int(counts[2 * p + 1]) + nT + npairs
+                if need > len(cands[p][0]):
+                    cands[p] = fresh(False, max(need, 2 * len(cands[p][0])), cands[p],
+                                     int(counts[2 * p + 1]))
+                    grown = True
+            if grown:
+                table = _native._table(arcs[0] + cands[0] + arcs[1] + cands[1])
+            fp.finish(table, counts)
+            if progress is not None and (b // step > j // step or b == m):
+                progress("arcs", b, m, b / max(time.perf_counter() - t0, 1e-9))
+            j = b
+    finally:
+        fp.close()
+    n1, c1, n2, c2 = (int(c) for c in counts)
+    (ai, aj), (ai2, aj2) = arcs
+    ai[n1 : n1 + n2], aj[n1 : n1 + n2] = ai2[:n2], aj2[:n2]
+    del arcs, ai2, aj2
+    if c1 + c2 > len(cands[0][0]):
+        cands[0] = fresh(False, c1 + c2, cands[0], c1)
+    for a, b in zip(*cands, strict=True):
+        a[c1 : c1 + c2] = b[:c2]
+    arc_of, ci, cj, corners, clo, chi = (a[: c1 + c2] for a in cands[0])
+    del cands
+    arc_of[c1:] += n1                       # pass 2's arcs follow pass 1's
+    ai, aj = ai[: n1 + n2], aj[: n1 + n2]
+    return ai, aj, arc_of, ci, cj, clo, chi, corners
 
 
 class _LowerSources:
@@ -767,17 +873,22 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
     up = _facing_upper(part, cand, env.tolerance) if cand is not None else None
     ctx = (part, env, e_all, u0_all, u1_all, up)
-    if n_workers == 1:
-        res1, res2 = _one_pass(ctx, m, progress)
+    if n_workers == 1 and _native.AVAILABLE and up is not None and FUSED:
+        ai, aj, arc_of, ci, cj, clo, chi, corners_only = _one_pass_fused(ctx, m, progress)
+        del ctx, up, cand
     else:
-        res1, res2 = _two_passes(ctx, m, n_workers, progress)
-    del ctx, up, cand
-    # The passes' answers as flat arrays, each made once, and freed as soon as they are read:
-    # the build's peak memory is time on machines where fresh memory is slow to fault in.
-    res = res1 + res2
-    del res1, res2
-    ai, aj, clear, arc_of, ci, cj, clo, chi, corners_only = _arc_arrays(res)
-    del res, clear
+        if n_workers == 1:
+            res1, res2 = _one_pass(ctx, m, progress)
+        else:
+            res1, res2 = _two_passes(ctx, m, n_workers, progress)
+        del ctx, up, cand
+        # The passes' answers as flat arrays, each made once, and freed as soon as they are
+        # read: the build's peak memory is time on machines where fresh memory is slow to
+        # fault in.
+        res = res1 + res2
+        del res1, res2
+        ai, aj, clear, arc_of, ci, cj, clo, chi, corners_only = _arc_arrays(res)
+        del res, clear
     t2 = time.perf_counter()
     if len(ci):
         todo = ((e_all, u0_all, u1_all), ci, cj, clo, chi, corners_only)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from oracles import switched_off
 
+import synth.graph as GR
 import synth.safety as S
 import synth.visibility as V
 from synth.graph import bounce_graph
@@ -230,6 +231,7 @@ def _checked(monkeypatch):
 
     seen["blockers"] = seen["sightlines"] = seen["candidates"] = 0
     monkeypatch.setattr(V, "_FUSED", False)          # each step on its own, checked
+    monkeypatch.setattr(GR, "FUSED", False)          # through the Python steps they patch
     monkeypatch.setattr(S, "_candidates", candidates)
     monkeypatch.setattr(V, "_sightline_clear", sightline)
     monkeypatch.setattr(V, "_sides_crossed", both)
@@ -269,6 +271,7 @@ def _fused_checked(monkeypatch):
         return got
 
     monkeypatch.setattr(S, "visible_targets", both)
+    monkeypatch.setattr(GR, "FUSED", False)          # through the Python steps it patches
     return seen
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from oracles import switched_off
 
+from synth import graph
 from synth import safety as saf
 from synth.generate import random_star
 from synth.graph import INTERVALS, PSI, SIDE, _bounce_graph, bounce_graph
@@ -527,6 +528,7 @@ def _shortcut_checked(monkeypatch):
         return got
 
     monkeypatch.setattr(vis, "_FUSED", False)        # the steps one call each: counted
+    monkeypatch.setattr(graph, "FUSED", False)       # through the Python steps patched here
     monkeypatch.setattr(vis, "_sightline_clear", sightline_clear)
     monkeypatch.setattr(saf, "visible_targets", visible_targets)
     return seen
@@ -856,6 +858,7 @@ def _separations_counted(monkeypatch):
         return cut
 
     monkeypatch.setattr(vis, "_FUSED", False)        # the steps one call each: counted
+    monkeypatch.setattr(graph, "FUSED", False)       # through the Python steps patched here
     monkeypatch.setattr(vis, "_separated", separated)
     return seen
 

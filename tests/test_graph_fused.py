@@ -1,0 +1,78 @@
+"""Issue 12: one worker's pass as compiled batches (graph._one_pass_fused) gives the arrays
+of the Python batches (graph._one_pass, then graph._arc_arrays), bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synth import _native
+from synth.generate import random_star
+from synth.graph import BATCH_ROWS, _arc_arrays, _facing_upper, _one_pass, _one_pass_fused
+from synth.model_files import load_environment, model_names
+from synth.partitioning import partition
+from synth.visibility import candidate_pairs
+
+pytestmark = pytest.mark.skipif(not _native.AVAILABLE, reason="synth._kernels not built")
+
+NAMES = ("ai", "aj", "arc_of", "ci", "cj", "clo", "chi", "corners")
+
+
+def _ctx(env):
+    part = partition(env)
+    up = _facing_upper(part, candidate_pairs(part), env.tolerance)
+    return (part, env, part.seg_edge, part.seg_offset, part.seg_offset + part.seg_length,
+            up), part.n_segments
+
+
+def _compare(env, batch_rows: int = BATCH_ROWS, room: int | None = None) -> dict:
+    """Both passes' arrays on ``env``, asserted equal; returns the Python one's."""
+    ctx, m = _ctx(env)
+    res1, res2 = _one_pass(ctx, m, None, batch_rows)
+    ai, aj, _clear, arc_of, ci, cj, clo, chi, corners = _arc_arrays(res1 + res2)
+    want = dict(zip(NAMES, (ai, aj, arc_of, ci, cj, clo, chi, corners), strict=True))
+    ctx, m = _ctx(env)                      # a fresh record of the lower sources
+    got = dict(zip(NAMES, _one_pass_fused(ctx, m, None, batch_rows, room=room), strict=True))
+    for k in NAMES:
+        assert got[k].dtype == want[k].dtype, k
+        # bit for bit: the intervals' -0.0, inf and NaN included
+        assert np.array_equal(got[k].view(np.uint8) if got[k].dtype == bool else got[k],
+                              want[k], equal_nan=got[k].dtype.kind == "f"), k
+        if got[k].dtype.kind == "f":
+            assert np.array_equal(np.signbit(got[k]), np.signbit(want[k])), k
+    return want
+
+
+@pytest.mark.parametrize("name", model_names())
+def test_compiled_batches_equal_the_python_batches_on_every_model(name):
+    want = _compare(load_environment(name))
+    assert len(want["ai"]) > 0 and len(want["clo"]) > 0
+
+
+@pytest.mark.parametrize("name, clearance", [("office", 0.5), ("two_rooms", 10.0),
+                                             ("two_rooms", 30.0)])
+def test_compiled_batches_equal_the_python_batches_at_a_clearance(name, clearance):
+    """At a clearance the candidates skip the pairs too short to carry an interval."""
+    env = load_environment(name).with_clearance(clearance)
+    full = _compare(load_environment(name))
+    want = _compare(env)
+    assert np.array_equal(want["ai"], full["ai"])   # the same arcs, fewer candidates
+    assert 0 < len(want["clo"]) < len(full["clo"])
+
+
+@pytest.mark.parametrize("batch_rows", [1, 40])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_compiled_batches_equal_the_python_batches_on_stars_in_small_rooms(batch_rows, seed):
+    """Stars of 80 vertices (several segments an edge, so batches of several sources at
+    budgets from one source a batch up), with every buffer started at one entry so that
+    each grows."""
+    env = random_star(80, irregularity=0.5, spikiness=0.4, seed=seed)
+    want = _compare(env, batch_rows=batch_rows, room=1)
+    assert len(np.unique(want["ai"])) > 100
+
+
+def test_compiled_batches_equal_the_python_batches_on_corpus_polygons(reference_dir):
+    paths = sorted((reference_dir / "models").glob("*.json"))[::7]
+    for path in paths:
+        _compare(load_environment(path))
+    assert len(paths) >= 10
