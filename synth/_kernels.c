@@ -861,8 +861,11 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, 
 
 /* The bins of the last few feet (of one edge set and band), kept for reuse: the calls of one
  * visible_rows share them, and a batch's sources often share a foot (one's end is the next
- * one's start). A foot is its value's bits (a -0.0 foot is not a 0.0 one). */
-#define FEET_KEPT 4
+ * one's start). A foot is its value's bits (a -0.0 foot is not a 0.0 one). Sixteen hold
+ * every foot of most batches (a few sources each), so that the separation test after the
+ * crossing test finds its feet's bins made (with four, a sixth fewer instructions in
+ * visible_rows on the coarse warehouse under callgrind: the bins were remade). */
+#define FEET_KEPT 16
 typedef struct {
     Bins bins[FEET_KEPT];
     double foot[FEET_KEPT];
