@@ -863,7 +863,7 @@ static i64 near_edges(Bins *bn, double phi, i64 nb, i64 own, const uint8_t *al, 
  * visible_rows share them, and a batch's sources often share a foot (one's end is the next
  * one's start). A foot is its value's bits (a -0.0 foot is not a 0.0 one). Sixteen hold
  * every foot of most batches (a few sources each), so that the separation test after the
- * crossing test finds its feet's bins made (with four, a sixth fewer instructions in
+ * crossing test finds its feet's bins made (with four, a tenth more instructions in
  * visible_rows on the coarse warehouse under callgrind: the bins were remade). */
 #define FEET_KEPT 16
 typedef struct {
@@ -1819,72 +1819,131 @@ int beam_blockers(i64 k, const double *box, const double *geo, const i64 *ij,
 /* synth.transition._beam_test's frames: per row, source edge i and target piece [u_lo, u_hi]
  * of edge j: the source's unit tangent t, the piece's ends j0, j1 in the source's frame
  * (Frame.to_local's bits), its length lj and unit direction tj (all (K, 2) but lj). */
+/* One row of beam_frames: source edge a, target edge b's piece [ulo, uhi]; writes t (2),
+ * j0 (2), j1 (2), lj, tj (2) to f. */
+static inline void beam_frame(i64 a, i64 b, double ulo, double uhi, const double *start,
+                              const double *end, const double *L, double *f)
+{
+    double ox = start[2 * a], oy = start[2 * a + 1];
+    double dx = end[2 * a] - ox, dy = end[2 * a + 1] - oy;
+    double h = hypot(dx, dy);
+    double tx = dx / h, ty = dy / h, nx = -ty, ny = tx;
+    double le = L[b];
+    double sx = start[2 * b], sy = start[2 * b + 1];
+    double tex = (end[2 * b] - sx) / le, tey = (end[2 * b + 1] - sy) / le;
+    double ends[2][2];
+    const double u[2] = {ulo, uhi};
+    for (int q = 0; q < 2; q++) {
+        double rx = (sx + tex * u[q]) - ox, ry = (sy + tey * u[q]) - oy;
+        ends[q][0] = (0.0 + rx * tx) + ry * ty;
+        ends[q][1] = (0.0 + rx * nx) + ry * ny;
+    }
+    double l = uhi - ulo;
+    f[0] = tx;
+    f[1] = ty;
+    f[2] = ends[0][0];
+    f[3] = ends[0][1];
+    f[4] = ends[1][0];
+    f[5] = ends[1][1];
+    f[6] = l;
+    f[7] = (ends[1][0] - ends[0][0]) / l;
+    f[8] = (ends[1][1] - ends[0][1]) / l;
+}
+
 void beam_frames(i64 K, const i64 *i, const i64 *j, const double *u_lo, const double *u_hi,
                  const double *start, const double *end, const double *L, double *t,
                  double *j0, double *j1, double *lj, double *tj)
 {
     for (i64 r = 0; r < K; r++) {
-        i64 a = i[r], b = j[r];
-        double ox = start[2 * a], oy = start[2 * a + 1];
-        double dx = end[2 * a] - ox, dy = end[2 * a + 1] - oy;
-        double h = hypot(dx, dy);
-        double tx = dx / h, ty = dy / h, nx = -ty, ny = tx;
-        double le = L[b];
-        double sx = start[2 * b], sy = start[2 * b + 1];
-        double tex = (end[2 * b] - sx) / le, tey = (end[2 * b + 1] - sy) / le;
-        double ends[2][2];
-        const double u[2] = {u_lo[r], u_hi[r]};
-        for (int q = 0; q < 2; q++) {
-            double rx = (sx + tex * u[q]) - ox, ry = (sy + tey * u[q]) - oy;
-            ends[q][0] = (0.0 + rx * tx) + ry * ty;
-            ends[q][1] = (0.0 + rx * nx) + ry * ny;
-        }
-        double l = u_hi[r] - u_lo[r];
-        t[2 * r] = tx;
-        t[2 * r + 1] = ty;
-        j0[2 * r] = ends[0][0];
-        j0[2 * r + 1] = ends[0][1];
-        j1[2 * r] = ends[1][0];
-        j1[2 * r + 1] = ends[1][1];
-        lj[r] = l;
-        tj[2 * r] = (ends[1][0] - ends[0][0]) / l;
-        tj[2 * r + 1] = (ends[1][1] - ends[0][1]) / l;
+        double f[9];
+        beam_frame(i[r], j[r], u_lo[r], u_hi[r], start, end, L, f);
+        t[2 * r] = f[0];
+        t[2 * r + 1] = f[1];
+        j0[2 * r] = f[2];
+        j0[2 * r + 1] = f[3];
+        j1[2 * r] = f[4];
+        j1[2 * r + 1] = f[5];
+        lj[r] = f[6];
+        tj[2 * r] = f[7];
+        tj[2 * r + 1] = f[8];
     }
 }
 
-/* synth.transition._beam_test's corner rays after beam_frames, given cos and sin of the
- * target's direction psi and tan of the headings lo, hi (numpy's, whose bits libm's need
- * not match): ok (the actions, pieces and both corner rays landing inside the target, ahead
- * of the source), the hits h_r, h_l (K, 2), and the degenerate corners deg_r, deg_l. */
+/* One row of beam_corners (j0, j1, lj, tj its frame's), its degenerate flags and corner
+ * hits written; returns ok. */
+static inline int beam_corner(double x_lo, double x_hi, double lo, double hi, double u_lo,
+                              double u_hi, const double *j0, const double *j1, double lj,
+                              const double *tj, double cp, double sp, double tl, double th,
+                              double tol, double *h_r, double *h_l, uint8_t *deg_r,
+                              uint8_t *deg_l)
+{
+    int good = lo > 0 && hi < M_PI && lo <= hi && x_lo <= x_hi && u_lo < u_hi;
+    double jx = j0[0], jy = j0[1];
+    double cr = 1.0 / tl, cl = 1.0 / th;
+    double ur = ((x_hi + cr * jy) - jx) / (cp - cr * sp);
+    double ul = ((x_lo + cl * jy) - jx) / (cp - cl * sp);
+    int dr = hypot_le(jx - x_hi, jy, tol);
+    int dl = hypot_le(j1[0] - x_lo, j1[1], tol);
+    double l = lj;
+    ur = dr ? 0.0 : ur;
+    ul = dl ? l : ul;
+    good = good && (ur > tol || dr) && ur < l - tol && ul > tol && (ul < l - tol || dl);
+    double hrx = jx + ur * tj[0], hry = jy + ur * tj[1];
+    double hlx = jx + ul * tj[0], hly = jy + ul * tj[1];
+    good = good && (hry > tol || dr) && (hly > tol || dl);
+    h_r[0] = hrx;
+    h_r[1] = hry;
+    h_l[0] = hlx;
+    h_l[1] = hly;
+    *deg_r = (uint8_t)dr;
+    *deg_l = (uint8_t)dl;
+    return good;
+}
+
 void beam_corners(i64 K, const double *x_lo, const double *x_hi, const double *lo,
                   const double *hi, const double *u_lo, const double *u_hi, const double *j0,
                   const double *j1, const double *lj, const double *tj, const double *cp,
                   const double *sp, const double *tl, const double *th, double tol,
                   uint8_t *ok, double *h_r, double *h_l, uint8_t *deg_r, uint8_t *deg_l)
 {
+    for (i64 r = 0; r < K; r++)
+        ok[r] = (uint8_t)beam_corner(x_lo[r], x_hi[r], lo[r], hi[r], u_lo[r], u_hi[r],
+                                     j0 + 2 * r, j1 + 2 * r, lj[r], tj + 2 * r, cp[r], sp[r],
+                                     tl[r], th[r], tol, h_r + 2 * r, h_l + 2 * r, deg_r + r,
+                                     deg_l + r);
+}
+
+/* synth.safety._certify's corner-only beams (synth.transition._beam_test without blockers
+ * and clearance) on its candidates sel[0:K], read through sel: first the frames (fr: 9 a
+ * row, beam_frame's) and tj (K x 2, for numpy's psi), then, given cos and sin of psi and
+ * tan of the rows' lo and hi (numpy's bits), the corner test, each row's answer written to
+ * cert[sel[r]]. */
+void light_frames(i64 K, const i64 *sel, const i64 *se, const i64 *te, const double *tu0,
+                  const double *tu1, const double *start, const double *end, const double *L,
+                  double *fr, double *tj)
+{
     for (i64 r = 0; r < K; r++) {
-        int good = lo[r] > 0 && hi[r] < M_PI && lo[r] <= hi[r] && x_lo[r] <= x_hi[r]
-                   && u_lo[r] < u_hi[r];
-        double jx = j0[2 * r], jy = j0[2 * r + 1];
-        double cr = 1.0 / tl[r], cl = 1.0 / th[r];
-        double ur = ((x_hi[r] + cr * jy) - jx) / (cp[r] - cr * sp[r]);
-        double ul = ((x_lo[r] + cl * jy) - jx) / (cp[r] - cl * sp[r]);
-        int dr = hypot_le(jx - x_hi[r], jy, tol);
-        int dl = hypot_le(j1[2 * r] - x_lo[r], j1[2 * r + 1], tol);
-        double l = lj[r];
-        ur = dr ? 0.0 : ur;
-        ul = dl ? l : ul;
-        good = good && (ur > tol || dr) && ur < l - tol && ul > tol && (ul < l - tol || dl);
-        double hrx = jx + ur * tj[2 * r], hry = jy + ur * tj[2 * r + 1];
-        double hlx = jx + ul * tj[2 * r], hly = jy + ul * tj[2 * r + 1];
-        good = good && (hry > tol || dr) && (hly > tol || dl);
-        ok[r] = (uint8_t)good;
-        h_r[2 * r] = hrx;
-        h_r[2 * r + 1] = hry;
-        h_l[2 * r] = hlx;
-        h_l[2 * r + 1] = hly;
-        deg_r[r] = (uint8_t)dr;
-        deg_l[r] = (uint8_t)dl;
+        i64 q = sel[r];
+        double *f = fr + 9 * r;
+        beam_frame(se[q], te[q], tu0[q], tu1[q], start, end, L, f);
+        tj[2 * r] = f[7];
+        tj[2 * r + 1] = f[8];
+    }
+}
+
+void light_corners(i64 K, const i64 *sel, const double *sx0, const double *sx1,
+                   const double *lo, const double *hi, const double *tu0, const double *tu1,
+                   const double *fr, const double *cp, const double *sp, const double *tl,
+                   const double *th, double tol, uint8_t *cert)
+{
+    for (i64 r = 0; r < K; r++) {
+        i64 q = sel[r];
+        const double *f = fr + 9 * r;
+        double h_r[2], h_l[2];
+        uint8_t dr, dl;
+        cert[q] = (uint8_t)beam_corner(sx0[q], sx1[q], lo[q], hi[q], tu0[q], tu1[q], f + 2,
+                                       f + 4, f[6], f + 7, cp[r], sp[r], tl[r], th[r], tol,
+                                       h_r, h_l, &dr, &dl);
     }
 }
 

@@ -148,6 +148,10 @@ if _LIB is not None:
     _LIB.pair_sides.argtypes = [_I] + [_P] * 6 + [_I, _P]
     _LIB.lower_slots.restype = ctypes.c_int
     _LIB.lower_slots.argtypes = [_I] + [_P] * 5
+    _LIB.light_frames.restype = None
+    _LIB.light_frames.argtypes = [_I] + [_P] * 10
+    _LIB.light_corners.restype = None
+    _LIB.light_corners.argtypes = [_I] + [_P] * 12 + [_D, _P]
     _LIB.pass_new.restype = _P
     _LIB.pass_new.argtypes = []
     _LIB.pass_free.restype = None
@@ -619,6 +623,24 @@ def beam_corners(x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th,
     h_r, h_l = np.empty((K, 2)), np.empty((K, 2))
     _LIB.beam_corners(*_pointers(K, *ins, tol, ok, h_r, h_l, deg_r, deg_l))
     return ok, h_r, h_l, deg_r, deg_l
+
+
+def light_certify(sel, se, sx0, sx1, te, tu0, tu1, lo, hi, start, end, length, tol: float,
+                  cert: np.ndarray) -> None:
+    """:func:`synth.safety._certify`'s corner-only beams (``_beam_test`` without blockers
+    at clearance 0) on its rows ``sel`` (indices into the other columns), each answer
+    written to ``cert[sel]``: the same frames and corner test as ``beam_frames`` and
+    ``beam_corners``, and the same trigonometry (numpy's) between them."""
+    assert cert.dtype == np.bool_ and cert.flags.c_contiguous
+    K = len(sel)
+    sel = _i(sel)
+    fr, tj = np.empty((K, 9)), np.empty((K, 2))
+    _LIB.light_frames(*_pointers(K, sel, se, te, tu0, tu1, start, end, length, fr, tj))
+    psi = np.arctan2(tj[:, 1], tj[:, 0])
+    cp, sp = np.cos(psi), np.sin(psi)
+    tl, th = np.tan(lo.take(sel)), np.tan(hi.take(sel))
+    _LIB.light_corners(*_pointers(K, sel, sx0, sx1, lo, hi, tu0, tu1, fr, cp, sp, tl, th, tol,
+                                  cert))
 
 
 class FusedPass:

@@ -767,6 +767,14 @@ def _candidates_dense(env, e_s, x_lo, x_hi, t_edge, T, W, vsel, j0, j1, inh, tol
     return _gather(R, hi0, fr_rows, rr[fr_rows], ll[fr_rows], L)
 
 
+#: The corner-only beams of :func:`_certify` are tested in runs of this many rows (memory
+#: only: each row is decided on its own).
+_LIGHT_ROWS = 1 << 16
+#: Whether they go through :func:`synth._native.light_certify` (off: through
+#: :func:`synth.transition._beam_test`, which the tests compare it with).
+_LIGHT_FUSED = True
+
+
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
              whole_segments: bool = False):
     """Angles from cot bounds, rounded inward, and the beam check of each candidate.
@@ -824,6 +832,9 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     # pair may be tried: the test checks that it is one of the row's pairs).
     recent = np.full(env.n_edges, -1, dtype=np.int64)
     light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
+    if _native.AVAILABLE:
+        columns = (_native._i(se), _native._f(sx0), _native._f(sx1), _native._i(te),
+                   _native._f(tu0), _native._f(tu1))
     for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
         lo[todo] = lo0[todo] + margin
@@ -833,6 +844,14 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
         for mask, full in ((light, False), (~light, True)):
             step = (2048 if D > 0 else 8192) // (8 if full else 1)
             sel = todo[mask[todo]]
+            if not full and D == 0 and _native.AVAILABLE and _LIGHT_FUSED:
+                # _beam_test's corner test, its rows read through their indices (the same
+                # frames, trigonometry and test: the same answers); no witnesses to keep.
+                for c0 in range(0, len(sel), _LIGHT_ROWS):
+                    _native.light_certify(sel[c0 : c0 + _LIGHT_ROWS], *columns, lo, hi,
+                                          env.edge_start, env.edge_end, env.edge_length,
+                                          tols.certify, cert)
+                continue
             for c0 in range(0, len(sel), step):
                 sl = sel[c0 : c0 + step]
                 w = witness[sl]

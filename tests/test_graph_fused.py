@@ -76,3 +76,37 @@ def test_compiled_batches_equal_the_python_batches_on_corpus_polygons(reference_
     for path in paths:
         _compare(load_environment(path))
     assert len(paths) >= 10
+
+
+def _certified(env, clo, chi, ci, cj, corners, fused: bool, monkeypatch):
+    from synth import safety
+
+    monkeypatch.setattr(safety, "_LIGHT_FUSED", fused)
+    e, u0 = env.partition.seg_edge, env.partition.seg_offset
+    u1 = u0 + env.partition.seg_length
+    return safety._certify(env.env, e[ci], u0[ci], u1[ci], e[cj], u0[cj], u1[cj], clo, chi,
+                           corners, whole_segments=True)
+
+
+@pytest.mark.parametrize("name", ["office", "two_rooms", "comb", "two_holes"])
+def test_compiled_corner_certificates_equal_the_beam_test(name, monkeypatch):
+    """The corner-only certificates of entirely visible pairs (native.light_certify) are
+    _beam_test's, on every candidate of a model and on the candidates widened beyond what
+    is safe (so that many fail)."""
+    from types import SimpleNamespace
+
+    env = load_environment(name)
+    ctx, m = _ctx(env)
+    ai, aj, arc_of, ci, cj, clo, chi, corners = _one_pass_fused(ctx, m)
+    both = SimpleNamespace(env=env, partition=ctx[0])
+    assert corners.sum() > 100
+    for widen in (0.0, 0.3):
+        lo_c, hi_c = clo + widen, chi - widen      # cot: lower angle, higher angle
+        got = _certified(both, lo_c, hi_c, ci, cj, corners, True, monkeypatch)
+        want = _certified(both, lo_c, hi_c, ci, cj, corners, False, monkeypatch)
+        for g, w in zip(got, want, strict=True):
+            assert np.array_equal(g, w)
+        fails = int((~want[2] & corners).sum())
+        # as computed, nearly all certify (a few do not: two_rooms 3 of 117); widened by 0.3
+        # in cot, most fail
+        assert (fails < 0.05 * corners.sum()) if widen == 0 else (fails > 0.5 * corners.sum())
