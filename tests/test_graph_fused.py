@@ -110,3 +110,21 @@ def test_compiled_corner_certificates_equal_the_beam_test(name, monkeypatch):
         # as computed, nearly all certify (a few do not: two_rooms 3 of 117); widened by 0.3
         # in cot, most fail
         assert (fails < 0.05 * corners.sum()) if widen == 0 else (fails > 0.5 * corners.sum())
+
+
+@pytest.mark.parametrize("rows", [1, 7, 1000])
+def test_certification_in_runs_equals_one_run(rows, monkeypatch):
+    """graph._certify_runs writes each run's answers into the whole arrays: the answers of
+    one run over all candidates, whatever the runs' length."""
+    from synth import graph
+
+    env = load_environment("office")
+    ctx, m = _ctx(env)
+    _ai, _aj, _arc_of, ci, cj, clo, chi, corners = _one_pass_fused(ctx, m)
+    cand = ((ctx[2], ctx[3], ctx[4]), ci, cj, clo, chi, corners)
+    want = graph._certify_span(env, cand, 0, len(ci))
+    monkeypatch.setattr(graph, "CERTIFY_ROWS", rows)
+    got = graph._certify_runs(env, cand, 0, len(ci))
+    assert len(ci) > 3 * rows and want[2].sum() > 1000
+    for g, w in zip(got, want, strict=True):
+        assert g.dtype == w.dtype and np.array_equal(g, w)
