@@ -3411,23 +3411,6 @@ static PyObject *py_restore_handler(PyObject *self, PyObject *args)
                          (Py_ssize_t)released);
 }
 
-/* cache_trim() -> bytes released: the cached blocks given back (the cache stays on). A
- * build's stage that frees large arrays no later stage reuses trims, so that the next
- * stage's blocks find room in the budget. */
-static PyObject *py_cache_trim(PyObject *self, PyObject *args)
-{
-    (void)self;
-    (void)args;
-    size_t held = 0;
-    if (cache_lock) {
-        PyThread_acquire_lock(cache_lock, WAIT_LOCK);
-        held = cache.held;
-        release_all();
-        PyThread_release_lock(cache_lock);
-    }
-    return PyLong_FromSize_t(held);
-}
-
 /* The field layout numpy's arrays have had since 1.7 (numpy/ndarraytypes.h,
  * PyArrayObject_fields): the data pointer follows the object header. */
 typedef struct {
@@ -3482,8 +3465,6 @@ static PyMethodDef kernels_methods[] = {
     {"use_cache", py_use_cache, METH_VARARGS,
      "use_cache(budget) -> old handler: numpy's arrays of 256 KB and more from a cache of "
      "freed blocks (at most budget bytes held)."},
-    {"cache_trim", py_cache_trim, METH_NOARGS,
-     "cache_trim() -> bytes: the cached blocks released (the cache stays on)."},
     {"restore_handler", py_restore_handler, METH_VARARGS,
      "restore_handler(old) -> (hits, misses, fresh, released): the handler back, the cache "
      "released."},
