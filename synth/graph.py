@@ -74,7 +74,9 @@ _WORKER_CTX = None
 #: directions of a pair in one call, so two workers pay only on large graphs (on the
 #: 2-core machines we target: 0.75-0.96x of one worker at 2,913 segments, star n = 320, in
 #: three alternating pairs, 0.90-0.91x in benchmarks/bench_graph.py's runs; 0.88-1.52x, five
-#: pairs of six above 1, at 4,003, the coarse warehouse import).
+#: pairs of six above 1, at 4,003, the coarse warehouse import). With the compiled loops the
+#: pass itself runs in one process whatever the workers (:func:`_one_pass_fused`); the
+#: workers split the visibility sweep and the certification.
 PARALLEL_MIN_SEGMENTS = 3500
 #: Candidate intervals are certified in the worker processes (contiguous runs of rows, each
 #: decided on its own) when there are at least this many; fewer do not pay for the fork.
@@ -879,7 +881,10 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
     up = _facing_upper(part, cand, env.tolerance) if cand is not None else None
     ctx = (part, env, e_all, u0_all, u1_all, up)
-    if n_workers == 1 and _native.AVAILABLE and up is not None and FUSED:
+    if _native.AVAILABLE and up is not None and FUSED:
+        # One process whatever the workers: the compiled batches take about what two
+        # workers' passes take (the warehouse: 9.3-13.1 s against 10.4-13.5 s, alternating
+        # fresh processes on a noisy machine); the sweep and certification still split.
         ai, aj, arc_of, ci, cj, clo, chi, corners_only = _one_pass_fused(ctx, m, progress)
         del ctx, up, cand
     else:

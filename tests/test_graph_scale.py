@@ -123,9 +123,14 @@ def test_max_arcs_refuses_with_the_estimate():
     assert bounce_graph(env, max_arcs=None).number_of_edges() == n
 
 
-@pytest.mark.parametrize("workers, expected", [(1, {"visibility", "arcs"}),
-                                               (2, {"visibility", "arcs", "reverse arcs"})])
-def test_progress_reports_every_stage_to_the_end(workers, expected):
+@pytest.mark.parametrize("fused", [True, False])
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_reports_every_stage_to_the_end(workers, fused, monkeypatch):
+    """One worker, or the compiled batches (one process whatever the workers): both
+    directions in one sweep; two workers' Python passes: a stage each."""
+    monkeypatch.setattr(graph, "FUSED", fused)
+    one = workers == 1 or (fused and graph._native.AVAILABLE)
+    expected = {"visibility", "arcs"} if one else {"visibility", "arcs", "reverse arcs"}
     seen = []
     bounce_graph(load_environment("two_rooms"), workers=workers,
                  progress=lambda stage, done, total, rate: seen.append((stage, done, total)))
