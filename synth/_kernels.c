@@ -130,14 +130,6 @@ static inline int hypot_le(double a, double b, double tol)
 
 /* ------------------------------------------------------------- front rows ------------ */
 
-/* synth.safety._arcs_from's first steps, row by row (its numpy form is _front_numpy): the
- * target piece P0[r] -> P1[r] (world) in the source's frame (origin o, axes t and nrm),
- * clipped to the part above s's line, kept when it rises above that line (beyond tol), s lies
- * on its free side, it is not on s's edge and not degenerate. The frame's coordinates are
- * fma(rx, tx, ry * ty + 0.0), explicitly fused: what numpy's ``rel @ t`` (OpenBLAS's dgemv on
- * x86-64 with FMA: a sum from +0.0, so an exact zero is +0.0) gives, bit for bit, which the
- * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows
- * (T, ascending) and their clipped ends (j0, j1: (count, 2)); returns how many. */
 /* One row of front_rows: the piece p0 -> p1 (world); writes its clipped ends to j (4) and
  * returns whether it is kept (t_edge == e_s is tested by the callers). */
 static inline int front_row(const double *p0, const double *p1, double ox, double oy,
@@ -178,6 +170,14 @@ static inline int front_row(const double *p0, const double *p1, double ox, doubl
     return 1;
 }
 
+/* synth.safety._arcs_from's first steps, row by row (its numpy form is _front_numpy): the
+ * target piece P0[r] -> P1[r] (world) in the source's frame (origin o, axes t and nrm),
+ * clipped to the part above s's line, kept when it rises above that line (beyond tol), s lies
+ * on its free side, it is not on s's edge and not degenerate. The frame's coordinates are
+ * fma(rx, tx, ry * ty + 0.0), explicitly fused: what numpy's ``rel @ t`` (OpenBLAS's dgemv on
+ * x86-64 with FMA: a sum from +0.0, so an exact zero is +0.0) gives, bit for bit, which the
+ * numpy form uses; every other expression is the numpy form's, unfused. Writes the kept rows
+ * (T, ascending) and their clipped ends (j0, j1: (count, 2)); returns how many. */
 i64 front_rows(i64 n, const double *P0, const double *P1, double ox, double oy, double tx,
                double ty, double nx, double ny, const double *x_lo, const double *x_hi,
                const i64 *t_edge, i64 e_s, double tol, i64 *T, double *j0, double *j1)
