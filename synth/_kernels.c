@@ -2646,6 +2646,35 @@ static void *scratch(Pass *ps, int id, i64 count, size_t size)
     if (!var)                                                                              \
         return -1
 
+/* Rows idx[0:k] of the per-row source pieces (xl, xh) and target ends (j0, j1), gathered. */
+static void gather_rows(i64 k, const i64 *idx, const double *xl, const double *xh,
+                        const double *j0, const double *j1, double *oxl, double *oxh,
+                        double *oj0, double *oj1)
+{
+    for (i64 q = 0; q < k; q++) {
+        i64 t = idx[q];
+        oxl[q] = xl[t];
+        oxh[q] = xh[t];
+        memcpy(oj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
+        memcpy(oj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
+    }
+}
+
+/* Of the (row, column) pairs pr, pc (rows ascending), those whose row has a place (place[r]
+ * >= 0), renumbered by it, into opr, opc; returns how many (pair_rows, with the caller's
+ * places). */
+static i64 placed_pairs(i64 np_, const i64 *pr, const i64 *pc, const i64 *place, i64 *opr,
+                        i64 *opc)
+{
+    i64 n = 0;
+    for (i64 p = 0; p < np_; p++)
+        if (place[pr[p]] >= 0) {
+            opr[n] = place[pr[p]];
+            opc[n++] = pc[p];
+        }
+    return n;
+}
+
 /* The first call: the batch from source j (on e[j], within the row budget, at least one
  * source), its steps up to the sampled test's angles. The sampled test's clipped pairs go
  * to clip (4 rows of clip_cap: y and x - sample x of each end), the samples' angle
@@ -2749,14 +2778,9 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
             NEED(bj0, B_BJ0, 2 * k, double);
             NEED(bj1, B_BJ1, 2 * k, double);
             NEED(bkey, B_BKEY, k, i64);
-            for (i64 q = 0; q < k; q++) {
-                i64 t = br[q];
-                bxl[q] = xl[t];
-                bxh[q] = xh[t];
-                memcpy(bj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
-                memcpy(bj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
-                bkey[q] = te[T[t]];
-            }
+            gather_rows(k, br, xl, xh, j0, j1, bxl, bxh, bj0, bj1);
+            for (i64 q = 0; q < k; q++)
+                bkey[q] = te[T[br[q]]];
             i64 cap = 4 * k + 1024;
             for (;;) {
                 NEED(pr, B_PR, cap, i64);
@@ -2789,18 +2813,13 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
         NEED(tj0, B_TJ0, 2 * ntest, double);
         NEED(tj1, B_TJ1, 2 * ntest, double);
         NEED(tt, B_TT, ns + 1, i64);
+        gather_rows(ntest, test, xl, xh, j0, j1, txl, txh, tj0, tj1);
         i64 ngt = 0;
-        for (i64 q = 0; q < ntest; q++) {
-            i64 t = test[q];
-            txl[q] = xl[t];
-            txh[q] = xh[t];
-            memcpy(tj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
-            memcpy(tj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
+        for (i64 q = 0; q < ntest; q++)
             /* the tested rows' sources that have some: _near_edges' groups (a source
              * without tested rows adds no edge, and one group needs no masks) */
-            if (q == 0 || sid[T[t]] != sid[T[test[q - 1]]])
+            if (q == 0 || sid[T[test[q]]] != sid[T[test[q - 1]]])
                 tt[ngt++] = q;
-        }
         tt[ngt] = ntest;
         NEED(per, B_PER, ngt * ne, uint8_t);
         NEED(esel, B_ESEL, ne, i64);
@@ -2842,12 +2861,7 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
             place[test[q]] = q;
         NEED(tpr, B_TPR, npairs, i64);
         NEED(tpc, B_TPC, npairs, i64);
-        i64 ntp = 0;
-        for (i64 p = 0; p < npairs; p++)
-            if (place[pr[p]] >= 0) {
-                tpr[ntp] = place[pr[p]];
-                tpc[ntp++] = pc[p];
-            }
+        i64 ntp = placed_pairs(npairs, pr, pc, place, tpr, tpc);
         NEED(seen_t, B_SEENT, ntest, uint8_t);
         NEED(clear_t, B_CLEART, ntest, uint8_t);
         NEED(rest, B_REST, ntest, i64);
@@ -2877,25 +2891,17 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
             }
             for (i64 q = 0; q < ntest; q++)
                 place[q] = -1;
+            gather_rows(nrest, rest, txl, txh, tj0, tj1, rxl, rxh, rj0, rj1);
             for (i64 q = 0; q < nrest; q++) {
                 i64 t = rest[q];
                 place[t] = q;
-                rxl[q] = txl[t];
-                rxh[q] = txh[t];
-                memcpy(rj0 + 2 * q, tj0 + 2 * t, 2 * sizeof(double));
-                memcpy(rj1 + 2 * q, tj1 + 2 * t, 2 * sizeof(double));
                 rown[q] = own[t];
                 if (ral)
                     memcpy(ral + q * nsel, al + t * nsel, (size_t)nsel);
             }
             NEED(rpr, B_RPR, ntp, i64);
             NEED(rpc, B_RPC, ntp, i64);
-            i64 nrp = 0;
-            for (i64 p = 0; p < ntp; p++)
-                if (place[tpr[p]] >= 0) {
-                    rpr[nrp] = place[tpr[p]];
-                    rpc[nrp++] = tpc[p];
-                }
+            i64 nrp = placed_pairs(ntp, tpr, tpc, place, rpr, rpc);
             NEED(sbuf, B_SBUF, 2 * nrp, double);
             NEED(st, B_ST, 2 * nrp + nrest, i64);
             NEED(xs, B_XS, 2 * nrp + nrest, double);
@@ -3059,23 +3065,14 @@ int pass_finish(void *ps_, void *const *bt, const double *bp, void *const *ft,
     NEED(place, B_PLACE, nT, i64);
     for (i64 q = 0; q < nT; q++)
         place[q] = -1;
+    gather_rows(nrk, rk, xl, xh, j0, j1, cxl, cxh, cj0, cj1);
     for (i64 q = 0; q < nrk; q++) {
-        i64 t = rk[q];
-        place[t] = q;
-        cxl[q] = xl[t];
-        cxh[q] = xh[t];
-        memcpy(cj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
-        memcpy(cj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
-        cte[q] = te[T[t]];
+        place[rk[q]] = q;
+        cte[q] = te[T[rk[q]]];
     }
     NEED(cpr, B_CPR, npairs, i64);
     NEED(cpc, B_CPC, npairs, i64);
-    i64 npc = 0;
-    for (i64 p = 0; p < npairs; p++)
-        if (place[pr[p]] >= 0) {
-            cpr[npc] = place[pr[p]];
-            cpc[npc++] = pc[p];
-        }
+    i64 npc = placed_pairs(npairs, pr, pc, place, cpr, cpc);
     NEED(side, B_SIDE, npc, int8_t);
     pair_sides(npc, cpr, cpc, cte, vsel, ring, ring_off, e_s, side);
     NEED(ct, B_CT, nrk + npc, i64);
