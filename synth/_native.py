@@ -633,7 +633,9 @@ def light_certify(sel, se, sx0, sx1, te, tu0, tu1, lo, hi, start, end, length, t
     ``beam_corners``, and the same trigonometry (numpy's) between them."""
     assert cert.dtype == np.bool_ and cert.flags.c_contiguous
     K = len(sel)
-    sel = _i(sel)
+    sel, se, te = _i(sel), _i(se), _i(te)
+    sx0, sx1, tu0, tu1, lo, hi = (_f(z) for z in (sx0, sx1, tu0, tu1, lo, hi))
+    start, end, length = _f(start), _f(end), _f(length)
     fr, tj = np.empty((K, 9)), np.empty((K, 2))
     _LIB.light_frames(*_pointers(K, sel, se, te, tu0, tu1, start, end, length, fr, tj))
     psi = np.arctan2(tj[:, 1], tj[:, 0])

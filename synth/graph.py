@@ -190,7 +190,8 @@ def _rest(ctx, i: int) -> np.ndarray:
 #: :func:`synth.safety._arcs_from` call (they share its frame and never see each other) while
 #: their targets number at most this many (memory only).
 BATCH_ROWS = 4096
-#: Whether one worker's pass runs as the compiled batches (:func:`_one_pass_fused`).
+#: Whether the pass runs as the compiled batches (:func:`_one_pass_fused`: one process,
+#: whatever the workers) where the library is built.
 FUSED = True
 
 

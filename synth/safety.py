@@ -832,9 +832,6 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     # pair may be tried: the test checks that it is one of the row's pairs).
     recent = np.full(env.n_edges, -1, dtype=np.int64)
     light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
-    if _native.AVAILABLE:
-        columns = (_native._i(se), _native._f(sx0), _native._f(sx1), _native._i(te),
-                   _native._f(tu0), _native._f(tu1))
     for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
         lo[todo] = lo0[todo] + margin
@@ -848,7 +845,8 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
                 # _beam_test's corner test, its rows read through their indices (the same
                 # frames, trigonometry and test: the same answers); no witnesses to keep.
                 for c0 in range(0, len(sel), _LIGHT_ROWS):
-                    _native.light_certify(sel[c0 : c0 + _LIGHT_ROWS], *columns, lo, hi,
+                    _native.light_certify(sel[c0 : c0 + _LIGHT_ROWS], se, sx0, sx1, te, tu0, tu1,
+                                          lo, hi,
                                           env.edge_start, env.edge_end, env.edge_length,
                                           tols.certify, cert)
                 continue
