@@ -1306,6 +1306,21 @@ static void sort_doubles(double *v, i64 n)
     }
 }
 
+/* Of the (row, column) pairs pr, pc (rows ascending), those whose row has a place (place[r]
+ * >= 0), renumbered by it, into opr, opc; returns how many (pair_rows' loop, for callers with
+ * their places). */
+static i64 placed_pairs(i64 np_, const i64 *pr, const i64 *pc, const i64 *place, i64 *opr,
+                        i64 *opc)
+{
+    i64 n = 0;
+    for (i64 p = 0; p < np_; p++)
+        if (place[pr[p]] >= 0) {
+            opr[n] = place[pr[p]];
+            opc[n++] = pc[p];
+        }
+    return n;
+}
+
 /* synth.visibility._pair_rows: of the pairs (r[p], c[p]) (rows in [0, n)), those whose row
  * is one of ``rows`` (nrows, ascending, distinct), renumbered by place in rows, in their
  * order, into out_r, out_c. Returns how many, or -1 when out of memory. */
@@ -1319,14 +1334,7 @@ i64 pair_rows(i64 np_, const i64 *r, const i64 *c, i64 nrows, const i64 *rows, i
         place[q] = -1;
     for (i64 q = 0; q < nrows; q++)
         place[rows[q]] = q;
-    i64 k = 0;
-    for (i64 p = 0; p < np_; p++) {
-        i64 q = place[r[p]];
-        if (q >= 0) {
-            out_r[k] = q;
-            out_c[k++] = c[p];
-        }
-    }
+    i64 k = placed_pairs(np_, r, c, place, out_r, out_c);
     free(place);
     return k;
 }
@@ -2612,7 +2620,7 @@ typedef struct {
     size_t cap[N_BUF];
     i64 n_edges_map;     /* B_EMAP's length, every entry -1 between uses */
     /* the batch between the two calls */
-    i64 j, b, n, nT, npairs, ntest, nsel, ngt, nrest, nrp, S, NP;
+    i64 j, b, nT, npairs, ntest, nrest, S, NP;
 } Pass;
 
 void *pass_new(void) { return calloc(1, sizeof(Pass)); }
@@ -2658,21 +2666,6 @@ static void gather_rows(i64 k, const i64 *idx, const double *xl, const double *x
         memcpy(oj0 + 2 * q, j0 + 2 * t, 2 * sizeof(double));
         memcpy(oj1 + 2 * q, j1 + 2 * t, 2 * sizeof(double));
     }
-}
-
-/* Of the (row, column) pairs pr, pc (rows ascending), those whose row has a place (place[r]
- * >= 0), renumbered by it, into opr, opc; returns how many (pair_rows, with the caller's
- * places). */
-static i64 placed_pairs(i64 np_, const i64 *pr, const i64 *pc, const i64 *place, i64 *opr,
-                        i64 *opc)
-{
-    i64 n = 0;
-    for (i64 p = 0; p < np_; p++)
-        if (place[pr[p]] >= 0) {
-            opr[n] = place[pr[p]];
-            opc[n++] = pc[p];
-        }
-    return n;
 }
 
 /* The first call: the batch from source j (on e[j], within the row budget, at least one
@@ -2806,7 +2799,7 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
     for (i64 q = 0; q < nT; q++)
         if (!known[T[q]])
             test[ntest++] = q;
-    ps->nsel = ps->ngt = ps->nrest = ps->nrp = ps->S = ps->NP = 0;
+    ps->nrest = ps->S = ps->NP = 0;
     if (ntest > 0) {
         NEED(txl, B_TXL, ntest, double);
         NEED(txh, B_TXH, ntest, double);
@@ -2873,8 +2866,6 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
                                  rest);
         if (nrest < 0)
             return -1;
-        ps->nsel = nsel;
-        ps->ngt = ngt;
         ps->nrest = nrest;
         if (nrest > 0) {
             /* The sampled test's rows, gathered (synth.visibility.visible_targets). */
@@ -2932,7 +2923,6 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
             for (i64 s = 0; s < S; s++)
                 need += eptr[st[s] + 1] - eptr[st[s]];
             NEED(cptr, B_CPTR, S + 1, i64);
-            ps->nrp = nrp;
             ps->S = S;
             info[0] = need;
             info[1] = S;
@@ -2951,7 +2941,6 @@ i64 pass_front(void *ps_, void *const *bt, const double *bp, void *const *ft, co
     }
     ps->j = j;
     ps->b = b;
-    ps->n = n;
     ps->nT = nT;
     ps->npairs = npairs;
     ps->ntest = ntest;

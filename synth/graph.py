@@ -333,8 +333,8 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
     cap_c = (up.nnz + 1024, up.nnz // 2 + 1024) if room is None else (room, room)
     kinds = (np.int64, np.int64, np.int64, np.int64, np.int64, np.bool_, np.float64, np.float64)
 
-    def fresh(n_arcs: bool, cap: int, old=None, used: int = 0):
-        arrays = [np.empty(cap, dtype=t) for t in (kinds[:2] if n_arcs else kinds[2:])]
+    def fresh(of_arcs: bool, cap: int, old=None, used: int = 0):
+        arrays = [np.empty(cap, dtype=t) for t in (kinds[:2] if of_arcs else kinds[2:])]
         if old is not None:
             for a, o in zip(arrays, old, strict=True):
                 a[:used] = o[:used]
