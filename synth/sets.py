@@ -27,7 +27,8 @@ from synth.errors import InvalidQueryError
 from synth.partitioning import Partition
 from synth.plan import PlanSet
 
-__all__ = ["BoundarySet", "ResolvedSet", "resolve_set", "plan_set_text", "edge_text"]
+__all__ = ["BoundarySet", "ResolvedSet", "resolve_set", "check_edge_set", "plan_set_text",
+           "edge_text"]
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,7 @@ def resolve_set(part: Partition, value, what: str = "set") -> ResolvedSet:
     env = part.env
     try:
         if bs.kind == "edge":
-            whole = Piece.whole(env, env.edge_of_user(bs.index))
+            whole = check_edge_set(env, bs, what)
             segs = tuple(int(s) for s in part.segments_of_edge(whole.edge))
             if bs.lo is None:
                 # With a clearance the graph's arcs leave from D inside their segment, and a
@@ -252,18 +253,41 @@ def cycle_ends(part: Partition, s0: int, first=None) -> tuple[PlanSet, PlanSet]:
     return segment_set(part, s0, start), segment_set(part, s0, goal)
 
 
-def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) -> ResolvedSet:
-    """``eK:LO:HI``: the part of the user's edge K from LO to HI (measured from vertex K)."""
-    env = part.env
+def check_edge_set(env, bs: BoundarySet, what: str) -> Piece | None:
+    """An edge set's checks that need no partition, so that a command can refuse a bad one
+    before it builds the graph: the user's edge exists, and ``eK:LO:HI`` lies inside it (a
+    ``"start"`` may be one point, another set not). Returns the whole edge (None for a set
+    of another kind); raises :class:`InvalidQueryError` without the ``what`` prefix, which
+    :func:`resolve_set` adds.
+
+    >>> from synth.model_files import load_environment
+    >>> check_edge_set(load_environment("square"), BoundarySet.parse("e1:0:200"), "goal")
+    Traceback (most recent call last):
+    ...
+    synth.errors.InvalidQueryError: [0, 200] is not an interval inside edge e1 (length 100)
+    """
+    if bs.kind != "edge":
+        return None
+    whole = Piece.whole(env, env.edge_of_user(bs.index))
+    if bs.lo is None:
+        return whole
     ln = float(whole.hi)
     lo, hi = float(bs.lo), float(bs.hi)
     ok = (math.isfinite(lo) and math.isfinite(hi) and -env.tolerance <= lo
           and hi <= ln + env.tolerance)
     ok &= (lo <= hi) if what == "start" else (lo < hi)
     if not ok:
-        # resolve_set prefixes "{what} {bs}: " (this runs inside its try)
         raise InvalidQueryError(f"[{lo:g}, {hi:g}] is not an interval inside edge "
                                 f"e{bs.index} (length {ln:g})")
+    return whole
+
+
+def _edge_part(part: Partition, bs: BoundarySet, whole: Piece, segs, what: str) -> ResolvedSet:
+    """``eK:LO:HI``: the part of the user's edge K from LO to HI (measured from vertex K),
+    already checked (:func:`check_edge_set`)."""
+    env = part.env
+    ln = float(whole.hi)
+    lo, hi = float(bs.lo), float(bs.hi)
     # The user measures from input vertex K; synth's edge may run the other way.
     a, b = env.user_interval(whole.edge, max(lo, 0.0), min(hi, ln))
     seg = part.piece(np.asarray(segs))

@@ -60,6 +60,35 @@ def test_unwritable_json_is_refused_before_the_graph_is_built(capsys, tmp_path, 
     _one_line(code, err, "cannot write: it is a folder")
 
 
+@pytest.mark.parametrize("start, goal, needle", [
+    ("e1:0:200", "2", "--start e1:0:200: [0, 200] is not an interval inside edge e1 (length 100)"),
+    ("0", "e2:50:50", "--goal e2:50:50: [50, 50] is not an interval inside edge e2"),
+    ("e9", "2", "--start e9: edge e9 does not exist"),
+])
+def test_bad_edge_sets_are_refused_before_the_graph_is_built(capsys, monkeypatch, start,
+                                                             goal, needle):
+    """An edge that does not exist, or an interval outside its edge (a goal of one point),
+    is refused from the environment alone: on a real map the graph takes seconds."""
+    import synth.cli.plan as plan_cli
+
+    called = []
+    monkeypatch.setattr(plan_cli, "graph_for", lambda env, args, **kw: called.append(1))
+    code, _, err = _run(capsys, "plan", "square", "--start", start, "--goal", goal)
+    _one_line(code, err, needle)
+    assert called == []
+
+
+def test_bad_patrol_start_edge_is_refused_before_the_graph_is_built(capsys, monkeypatch):
+    import synth.cli.patrol as patrol_cli
+
+    called = []
+    monkeypatch.setattr(patrol_cli, "graph_for", lambda env, args, **kw: called.append(1))
+    code, _, err = _run(capsys, "patrol", "square", "--edges", "0,1,2,3", "--start",
+                        "e0:-5:10")
+    _one_line(code, err, "--start e0:-5:10: [-5, 10] is not an interval inside edge e0")
+    assert called == []
+
+
 def test_huge_coordinates_are_refused_in_one_line(capsys, tmp_path, recwarn):
     p = tmp_path / "huge.json"
     p.write_text(json.dumps({"outer": [[0, 0], [1e300, 0], [1e300, 1e300], [0, 1e300]]}))

@@ -31,7 +31,7 @@ from synth.patrol import OBJECTIVES, PatrolQuery, plan_patrol
 from synth.report import patrol_report
 from synth.rule_plans import plan_rule_patrol
 from synth.rules import RULE_KINDS
-from synth.sets import BoundarySet, resolve_set
+from synth.sets import BoundarySet, check_edge_set, resolve_set
 
 __all__ = ["add_parser", "run"]
 
@@ -99,21 +99,26 @@ def run(args: argparse.Namespace) -> int:
         kw = {"edges": tuple(internal)}
     else:
         kw = {"segments": args.segments}
+    start = None
+    if args.start is not None:
+        if args.rule != "fixed":
+            raise InvalidQueryError(f"--start: entering a patrol needs the fixed rule, not "
+                                    f"--rule {args.rule}")
+        try:
+            start = BoundarySet.parse(args.start)
+        except (InvalidQueryError, ValueError) as exc:
+            raise InvalidQueryError(f"--start: {exc}") from None
+        try:  # the user's edge and its interval: before the graph
+            check_edge_set(env, start, "--start")
+        except InvalidQueryError as exc:
+            raise InvalidQueryError(f"--start {start}: {exc}") from None
     G = graph_for(env, args, needs_fill=True)  # cycle search reads the arcs' dicts
     query = PatrolQuery(**kw, objective=args.objective, rho=args.rho, constant=args.constant,
                         max_bounces=args.max_bounces, epsilon=args.epsilon,
                         margin=args.min_incidence)
     if args.rule != "fixed":
-        if args.start is not None:
-            raise InvalidQueryError(f"--start: entering a patrol needs the fixed rule, not "
-                                    f"--rule {args.rule}")
         return _run_rule(G, query, args)
-    start = None
-    if args.start is not None:
-        try:
-            start = BoundarySet.parse(args.start)
-        except (InvalidQueryError, ValueError) as exc:
-            raise InvalidQueryError(f"--start: {exc}") from None
+    if start is not None:
         resolve_set(G.graph["partition"], start, "--start")  # refuse before planning
     cb, stop = progress_for(args)
     try:

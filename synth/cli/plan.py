@@ -42,7 +42,7 @@ from synth.plan import Plan
 from synth.robot import plan_geojson, wall_contacts
 from synth.rule_plans import DEFAULT_MAX_CANDIDATES, RULE_OBJECTIVES, plan_rule_navigation
 from synth.rules import RULE_KINDS
-from synth.sets import BoundarySet, edge_text, plan_set_text
+from synth.sets import BoundarySet, check_edge_set, edge_text, plan_set_text
 from synth.tolerance import MIN_INCIDENCE
 
 __all__ = ["add_parser", "run", "format_plan_table", "format_side_by_side", "funnel_plan",
@@ -277,12 +277,11 @@ def run(args: argparse.Namespace) -> int:
     env = load_model(args.model or DEFAULT_MODEL)
     robot = robot_for(args.model, env, args)
     env = robot.env
-    for flag, bs in sets.items():  # the user's edge ids exist: checked before the graph
-        if bs.kind == "edge":
-            try:
-                env.edge_of_user(bs.index)
-            except InvalidQueryError as exc:
-                raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
+    for flag, bs in sets.items():  # the user's edges and their intervals: before the graph
+        try:
+            check_edge_set(env, bs, flag.lstrip("-"))
+        except InvalidQueryError as exc:
+            raise InvalidQueryError(f"{flag} {bs}: {exc}") from None
     # The funnel planner reads the arcs' dicts; the graph searches read the arc table.
     G = graph_for(env, args, needs_fill=any(name in FUNNEL_ALIASES for name in objectives))
     plans = [with_query(_plan_one(G, start, goal, name, args), start, goal)
