@@ -3109,12 +3109,13 @@ int pass_finish(void *ps_, void *const *bt, const double *bp, void *const *ft,
  * instead of giving them back to the kernel. On the virtual machines we build on, memory
  * given back returns to the host, and faulting it in again is the kernel zeroing each page
  * behind a host fault: a graph build frees and allocates gigabytes, and that was a sixth of
- * its time. Blocks are sized in classes of eight to an octave (at most 12.5 % more), each
- * with a 32-byte header (its class, the size asked for, the next free block, a mark). A
- * request takes a cached block of its class or of the next eight (at most twice its size);
- * else a fresh block, paid for by releasing cached blocks of other classes worth as much
- * (so the resident memory stays near the live peak: past it, faults cost more again). The
- * cache holds at most `budget` bytes. */
+ * its time. Blocks under a MB are sized in classes of eight to an octave (at most 12.5 %
+ * more), each with a 64-byte header (its class, the size asked for, the next free block, a
+ * mark). A request takes a cached block of its class or of the next eight (at most twice its
+ * size); else a fresh block, paid for by releasing cached blocks of other classes worth as
+ * much (so the resident memory stays near the live peak: past it, faults cost more again).
+ * Blocks of a MB and more are kept as pages (the mapped blocks below). The cache holds at
+ * most `budget` bytes. */
 typedef struct {
     void *ctx;
     void *(*malloc)(void *ctx, size_t size);
@@ -3129,10 +3130,15 @@ typedef struct {
     NpAllocator allocator;
 } NpHandler;
 
+/* A block's header: 64 bytes before the data numpy sees (so the data keeps 16-byte
+ * alignment from malloc and 64-byte alignment in a mapping). */
 typedef struct Block {
     size_t cls, req;
     struct Block *next;
     uint64_t mark;
+    struct Piece *pieces;   /* a mapped block of several pieces: them (else NULL) */
+    size_t npieces;
+    size_t pad[2];
 } Block;
 
 #define CACHE_MIN ((size_t)1 << 16)
@@ -3165,6 +3171,223 @@ static int class_of(size_t size, size_t *bytes)
     return 1 + (oct - 1) * 8 + (int)(k - 1);
 }
 
+/* ---- Mapped blocks (Linux): blocks of MAP_MIN and more are mappings of their own, and
+ * freed ones are kept as pages, not as blocks. A request of a MB or more is served from the
+ * cached pages first: the smallest cached piece that is enough (cut to size, its rest kept),
+ * else the largest pieces moved side by side into a fresh mapping with mremap, which moves
+ * page-table entries and neither copies nor faults; only the pages no cached piece covers
+ * are faulted in. (Under MAP_FRESH a request the cached pages cannot cover goes to the class
+ * cache and malloc instead: glibc's heap may hold pages faulted in already.) The class cache
+ * cannot reshape blocks: a freed block served only requests of its class or the next eight,
+ * so a build whose arrays change size from stage to stage released cached blocks and faulted
+ * fresh ones in (the warehouse: 3.7 GB fresh, 2.2 GB released, for a peak of 1.5 GB; with
+ * the pages kept, its faults went from 541k to 384k). A piece is a range inside one kernel
+ * mapping (mremap moves no range that spans two), so a block assembled from several keeps
+ * their list. */
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
+#define MAPPED 1
+#else
+#define MAPPED 0
+#endif
+
+typedef struct Piece {
+    char *at;
+    size_t len;
+} Piece;
+
+#define MAP_MIN ((size_t)1 << 20)
+#define MAP_FRESH ((size_t)1 << 25)
+#define MAP_MARK 0x73796e74686d6170ULL
+#define MAX_PIECES 64
+
+static struct {
+    Piece *at;
+    size_t n, cap, bytes;
+} pool;   /* cached pieces, under cache_lock */
+
+#if MAPPED
+static size_t page_bytes(void)
+{
+    static size_t p = 0;
+    if (!p) {
+        long s = sysconf(_SC_PAGESIZE);
+        p = s > 0 ? (size_t)s : 4096;
+    }
+    return p;
+}
+
+/* Keep a piece (under the lock): 1, or 0 when the budget or the list has no room for it
+ * (the caller unmaps it). */
+static int pool_keep(Piece p)
+{
+    if (!cache.on || cache.held + p.len > cache.budget)
+        return 0;
+    if (pool.n == pool.cap) {
+        size_t cap = pool.cap ? 2 * pool.cap : 256;
+        Piece *a = realloc(pool.at, cap * sizeof(Piece));
+        if (!a)
+            return 0;
+        pool.at = a;
+        pool.cap = cap;
+    }
+    pool.at[pool.n++] = p;
+    pool.bytes += p.len;
+    cache.held += p.len;
+    return 1;
+}
+
+static Piece pool_take(size_t k)
+{
+    Piece p = pool.at[k];
+    pool.at[k] = pool.at[--pool.n];
+    pool.bytes -= p.len;
+    cache.held -= p.len;
+    return p;
+}
+
+/* Up to `n` pieces to unmap once the lock is released. */
+typedef struct {
+    Piece p[2 * MAX_PIECES + 2];
+    int n;
+} Unmap;
+
+/* Cut a piece to `len` bytes, keeping the rest (unless `whole` and the rest is under a
+ * quarter of `len`: the block then keeps it, as a class block keeps its rounding, so that
+ * requests of wandering sizes reuse one piece without a system call). */
+static void cut_to(Piece *p, size_t len, int whole, Unmap *u)
+{
+    if (p->len > len && !(whole && p->len - len < len / 4)) {
+        Piece rest = {p->at + len, p->len - len};
+        if (rest.len < CACHE_MIN || !pool_keep(rest))
+            u->p[u->n++] = rest;
+        p->len = len;
+    }
+}
+
+/* A block from the cached pieces and, if `fresh` or they are not enough, fresh pages; NULL
+ * when they are not enough and not `fresh`. */
+static void *map_get(size_t size, int zero, int fresh)
+{
+    size_t pg = page_bytes();
+    if (size > SIZE_MAX - sizeof(Block) - pg)
+        return NULL;
+    size_t need = (sizeof(Block) + size + pg - 1) / pg * pg;
+    Piece got[MAX_PIECES];
+    int ng = 0;
+    size_t have = 0;
+    Unmap u = {.n = 0};
+    PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+    if (!fresh && pool.bytes < need) {
+        PyThread_release_lock(cache_lock);
+        return NULL;
+    }
+    size_t best = pool.n;
+    for (size_t k = 0; k < pool.n; k++)
+        if (pool.at[k].len >= need && (best == pool.n || pool.at[k].len < pool.at[best].len))
+            best = k;
+    if (best < pool.n) {   /* one piece is enough */
+        got[ng] = pool_take(best);
+        cut_to(&got[ng], need, 1, &u);
+        have = got[ng++].len;
+    } else {               /* the largest pieces first */
+        while (have < need && pool.n && ng < MAX_PIECES - 1) {
+            size_t big = 0;
+            for (size_t k = 1; k < pool.n; k++)
+                if (pool.at[k].len > pool.at[big].len)
+                    big = k;
+            got[ng] = pool_take(big);
+            cut_to(&got[ng], need - have, 0, &u);
+            have += got[ng++].len;
+        }
+    }
+    if (have)
+        cache.hits++;
+    else
+        cache.misses++;
+    cache.fresh += have < need ? need - have : 0;
+    PyThread_release_lock(cache_lock);
+    for (int k = 0; k < u.n; k++)
+        munmap(u.p[k].at, u.p[k].len);
+
+    char *base;
+    Piece list[MAX_PIECES];
+    int nl = 0;
+    if (ng == 1 && have >= need) {
+        base = got[0].at;
+        need = have;
+        list[nl++] = got[0];
+    } else {
+        base = mmap(NULL, need, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (base == MAP_FAILED) {
+            for (int k = 0; k < ng; k++)
+                munmap(got[k].at, got[k].len);
+            return NULL;
+        }
+        size_t off = 0;
+        for (int k = 0; k < ng; k++) {
+            void *to = mremap(got[k].at, got[k].len, got[k].len, MREMAP_MAYMOVE | MREMAP_FIXED,
+                              base + off);
+            if (to == MAP_FAILED)   /* the fresh pages stay where they are: zeros */
+                munmap(got[k].at, got[k].len);
+            list[nl++] = (Piece){base + off, got[k].len};
+            off += got[k].len;
+        }
+        if (off < need)
+            list[nl++] = (Piece){base + off, need - off};
+    }
+    Block *b = (Block *)base;
+    if (zero && have > sizeof(Block)) {   /* the reused pages hold old data; fresh are zero */
+        size_t dirty = have - sizeof(Block);
+        memset(b + 1, 0, dirty < size ? dirty : size);
+    }
+    b->cls = need;
+    b->req = size;
+    b->next = NULL;
+    b->mark = MAP_MARK;
+    b->pieces = NULL;
+    b->npieces = (size_t)nl;
+    if (nl > 1) {
+        b->pieces = malloc((size_t)nl * sizeof(Piece));
+        if (!b->pieces) {   /* no list: the block cannot be given back piece by piece */
+            for (int k = 0; k < nl; k++)
+                munmap(list[k].at, list[k].len);
+            return NULL;
+        }
+        memcpy(b->pieces, list, (size_t)nl * sizeof(Piece));
+    }
+    return b + 1;
+}
+
+static void map_put(Block *b)
+{
+    Piece one = {(char *)b, b->cls}, *list = b->pieces ? b->pieces : &one;
+    size_t n = b->npieces;
+    Piece *drop = b->pieces;   /* the list outlives the header (unmapped below, maybe) */
+    Piece lost[MAX_PIECES];
+    int nl = 0;
+    PyThread_acquire_lock(cache_lock, WAIT_LOCK);
+    for (size_t k = 0; k < n; k++)
+        if (!pool_keep(list[k]))
+            lost[nl++] = list[k];
+    PyThread_release_lock(cache_lock);
+    for (int k = 0; k < nl; k++)
+        munmap(lost[k].at, lost[k].len);
+    free(drop);
+}
+
+static void pool_release(void)   /* under the lock */
+{
+    for (size_t k = 0; k < pool.n; k++) {
+        munmap(pool.at[k].at, pool.at[k].len);
+        cache.held -= pool.at[k].len;
+    }
+    pool.n = 0;
+    pool.bytes = 0;
+}
+#endif
+
 static void release_all(void)
 {
     for (int c = 0; c < N_CLASSES; c++) {
@@ -3175,6 +3398,9 @@ static void release_all(void)
             free(b);
         }
     }
+#if MAPPED
+    pool_release();
+#endif
 }
 
 /* Release cached blocks of other classes worth `want` bytes: one block of the smallest class
@@ -3208,6 +3434,18 @@ static void release_other(int keep, size_t want)
 
 static void *cache_get(size_t size, int zero)
 {
+#if MAPPED
+    /* Past glibc's largest mmap threshold a block is a fresh mapping anyway; below it, a
+     * block the cached pieces cannot cover comes from malloc, whose heap may hold pages
+     * faulted in already. */
+    if (size >= MAP_FRESH - sizeof(Block))
+        return map_get(size, zero, 1);
+    if (size >= MAP_MIN - sizeof(Block)) {
+        void *p = map_get(size, zero, 0);
+        if (p)
+            return p;
+    }
+#endif
     size_t bytes = size;
     Block *b = NULL;
     if (size >= CACHE_MIN) {
@@ -3249,11 +3487,19 @@ static void *cache_get(size_t size, int zero)
     b->req = size;
     b->next = NULL;
     b->mark = CACHE_MARK;
+    b->pieces = NULL;
+    b->npieces = 0;
     return b + 1;
 }
 
 static void cache_put(Block *b)
 {
+#if MAPPED
+    if (b->mark == MAP_MARK) {
+        map_put(b);
+        return;
+    }
+#endif
     if (b->cls >= CACHE_MIN) {
         size_t bytes;
         int c = class_of(b->cls, &bytes);
@@ -3294,7 +3540,8 @@ static void *h_realloc(void *ctx, void *ptr, size_t new_size)
     if (!ptr)
         return cache_get(new_size, 0);
     Block *b = (Block *)ptr - 1;
-    if (new_size <= b->cls && (b->cls < CACHE_MIN || new_size >= b->cls / 2)) {
+    size_t room = b->mark == MAP_MARK ? b->cls - sizeof(Block) : b->cls;
+    if (new_size <= room && (room < CACHE_MIN || new_size >= room / 2)) {
         b->req = new_size;
         return ptr;
     }
@@ -3449,7 +3696,7 @@ static PyMethodDef kernels_methods[] = {
     {"pointers", (PyCFunction)(void (*)(void))py_pointers, METH_FASTCALL,
      "pointers(*args) -> args, each numpy array (C-contiguous) replaced by its address."},
     {"use_cache", py_use_cache, METH_VARARGS,
-     "use_cache(budget) -> old handler: numpy's arrays of 256 KB and more from a cache of "
+     "use_cache(budget) -> old handler: numpy's arrays of 64 KB and more from a cache of "
      "freed blocks (at most budget bytes held)."},
     {"restore_handler", py_restore_handler, METH_VARARGS,
      "restore_handler(old) -> (hits, misses, fresh, released): the handler back, the cache "

@@ -870,6 +870,52 @@ def test_cached_memory_gives_sound_arrays():
 
 
 @needs_native
+def test_cached_pages_serve_blocks_of_any_size():
+    """Blocks of 1 MB and more are kept as pages: a freed block's pages serve a larger
+    request (several freed blocks moved side by side) or a smaller one (a piece of one),
+    and each live array keeps its own memory and contents. Zeros are zero on reused pages,
+    resizing keeps the contents, and the bytes faulted in fresh stay near the live peak,
+    not the bytes asked for."""
+    mb = 1 << 17                                      # float64 elements in a MB
+    live: list = []
+
+    def check_apart():                                # no two live arrays share a byte
+        spans = sorted((a.ctypes.data, a.ctypes.data + a.nbytes) for a, _v in live)
+        assert all(e0 <= s1 for (_s0, e0), (s1, _e1) in zip(spans, spans[1:], strict=False))
+        for a, v in live:
+            assert (a == v).all()
+
+    with _native.cached_memory() as stats:
+        big = [np.full(40 * mb, float(k)) for k in range(3)]     # fresh mappings
+        del big
+        z = np.zeros(100 * mb)                        # three freed blocks' pages and fresh ones
+        assert not z.any()
+        live.append((z, 0.0))
+        z[:] = 7.0
+        live[-1] = (z, 7.0)
+        for k in range(6):                            # pieces of one freed block
+            a = np.full((k % 3 + 1) * 3 * mb, 10.0 + k)
+            live.append((a, 10.0 + k))
+        check_apart()
+        del z, live[0]
+        for k in range(4):                            # medium and large, reused pages
+            a = np.zeros((5 + 20 * k) * mb)
+            assert not a.any()
+            a += 20.0 + k
+            live.append((a, 20.0 + k))
+        check_apart()
+        c = np.arange(48 * mb, dtype=np.float64)
+        c.resize(80 * mb, refcheck=False)             # realloc of a mapped block
+        assert (c[: 48 * mb] == np.arange(48 * mb)).all() and not c[48 * mb :].any()
+        del c
+        asked = 3 * 40 + 100 + 36 + sum(5 + 20 * k for k in range(4)) + 48 + 80   # MB
+        check_apart()
+    assert stats["fresh"] < 0.75 * (asked << 20)
+    check_apart()                                     # arrays outlive the cache
+    live.clear()                                      # freed after the cache is gone
+
+
+@needs_native
 def test_graphs_are_the_same_with_the_allocator_cache(monkeypatch):
     env = load_environment("office")
 
