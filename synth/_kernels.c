@@ -3102,6 +3102,32 @@ int pass_finish(void *ps_, void *const *bt, const double *bp, void *const *ft,
     return 0;
 }
 
+/* synth.geometry.orient's float filter on n rows of points (x, y): out[k] the sign of
+ * cross(b - a, c - a) where Shewchuk's bound certifies it (the same products, bound and
+ * rules as the numpy code: a zero factor in both products, or c equal to b, is an exact 0),
+ * 2 where it does not (the caller decides those exactly). A non-finite product is never
+ * certified. */
+void orient_filter(i64 n, const double *a, const double *b, const double *c, double err,
+                   double tiny, int8_t *out)
+{
+    for (i64 k = 0; k < n; k++) {
+        double ax = a[2 * k], ay = a[2 * k + 1], bx = b[2 * k], by = b[2 * k + 1];
+        double cx = c[2 * k], cy = c[2 * k + 1];
+        double ux = bx - ax, uy = by - ay, vx = cx - ax, vy = cy - ay;
+        double left = ux * vy, right = uy * vx, det = left - right;
+        double bound = err * (fabs(left) + fabs(right)) + tiny;
+        int8_t s = (int8_t)((det > 0) - (det < 0));
+        if (fabs(det) > bound)
+            out[k] = s;
+        else if (((ux == 0) | (vy == 0)) & ((uy == 0) | (vx == 0)) && isfinite(det))
+            out[k] = 0;
+        else if (bx == cx && by == cy)
+            out[k] = 0;
+        else
+            out[k] = 2;
+    }
+}
+
 /* ------------------------------------------------------------ a caching allocator ------- */
 
 /* numpy's data allocator (PyDataMem_Handler, numpy >= 1.22; the layout of

@@ -111,6 +111,8 @@ if _LIB is not None:
     _LIB.beam_blockers.restype = ctypes.c_int
     _LIB.beam_blockers.argtypes = ([_I] + [_P] * 4 + [_I, _P, _I] + [_P] * 3 + [_I, _I]
                                    + [_P] * 5 + [_I, _P, _D, _P, _P])
+    _LIB.orient_filter.restype = None
+    _LIB.orient_filter.argtypes = [_I, _P, _P, _P, _D, _D, _P]
     _LIB.sample_points.restype = _I
     _LIB.sample_points.argtypes = [_I, _I] + [_P] * 7 + [_D] + [_P] * 3
     _LIB.sample_clip.restype = _I
@@ -602,6 +604,15 @@ def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: fl
     n = _LIB.sweep_gaps(*_pointers(G, *gp, nv, order_f, pts, excl, *tabs, int(gx), int(gy),
                                    len(bound.starts), par, rows, cols, ge, shot, later, n_later))
     return rows[:n], cols[:n], ge, shot, later[:int(n_later[0])]
+
+
+def orient_filter(a, b, c, err: float, tiny: float) -> np.ndarray:
+    """:func:`synth.geometry.orient`'s float filter on rows of points, shape (n, 2) each:
+    int8 signs, 2 where the bound does not certify the sign (see ``_kernels.c``)."""
+    a, b, c = _f(a), _f(b), _f(c)
+    out = np.empty(len(a), dtype=np.int8)
+    _LIB.orient_filter(*_pointers(len(a), a, b, c, float(err), float(tiny), out))
+    return out
 
 
 def beam_frames(i, j, u_lo, u_hi, start, end, length):

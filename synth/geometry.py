@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from synth import _native
 from synth.errors import InvalidQueryError
 
 __all__ = ["orient", "on_segment", "readonly"]
@@ -29,6 +30,8 @@ _ERR = (3.0 + 16.0 * _EPS) * _EPS
 # Absolute slack for products that underflow into the subnormal range, where the relative
 # bound above no longer holds; generous, it only sends microscopic values to the exact path.
 _TINY = 2.0**-1000
+#: Rows from which orient runs the compiled filter (below, numpy's is as fast).
+_NATIVE_MIN = 256
 
 
 
@@ -140,6 +143,19 @@ def orient(a, b, c) -> np.ndarray:
     a, b, c = np.broadcast_arrays(a, b, c)
     if a.shape[-1:] != (2,):
         raise InvalidQueryError(f"orient: points must have shape (..., 2), got {a.shape}")
+    if a.size >= 2 * _NATIVE_MIN and _native.AVAILABLE and all(
+            p.flags.c_contiguous for p in (a, b, c)):
+        # The compiled filter (the same products and bound; signs are exact either way):
+        # a tenth of numpy's temporaries' time on the partition's long rows.
+        out = _native.orient_filter(a.reshape(-1, 2), b.reshape(-1, 2), c.reshape(-1, 2),
+                                    _ERR, _TINY).reshape(a.shape[:-1])
+        unsure = out == 2
+        if unsure.any():
+            fa, fb, fc = (p.reshape(-1, 2) for p in (a, b, c))
+            for k in np.flatnonzero(unsure).tolist():
+                out.flat[k] = _exact_cross_sign(fb[k, 0], fb[k, 1], fa[k, 0], fa[k, 1],
+                                                fc[k, 0], fc[k, 1], fa[k, 0], fa[k, 1])
+        return out
     ux, uy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     vx, vy = c[..., 0] - a[..., 0], c[..., 1] - a[..., 1]
     left = ux * vy

@@ -212,6 +212,49 @@ def test_orient_axis_aligned_and_underflow():
     assert int(orient(*tiny)) == 1 == exact_orient(*tiny)
 
 
+def test_orient_compiled_filter_matches_fraction_brute_force(monkeypatch):
+    """Long rows go through the compiled filter (synth._kernels): on near-collinear rows one
+    to three ulps off a line, the tenths, Shewchuk's grid, axis-aligned rows, repeated
+    points and underflowing products, its signs are the exact ones and numpy's path's."""
+    from synth import _native, geometry
+
+    if not _native.AVAILABLE:
+        pytest.skip("synth._kernels not built")
+    rng = np.random.default_rng(12)
+    k = 3000
+    a = rng.uniform(-1e3, 1e3, (k, 2))
+    b = rng.uniform(-1e3, 1e3, (k, 2))
+    c = a + rng.uniform(-4, 4, (k, 1)) * (b - a)
+    steps = rng.integers(-3, 4, (k, 2))
+    for s in (1, 2, 3):                                # nudge c by s ulps, either way
+        c = np.where(np.abs(steps) >= s, np.nextafter(c, np.where(steps > 0, np.inf, -np.inf)), c)
+    pts = np.array([(0.1 * q, 0.3 * q) for q in range(1, 25)])
+    tri = [(p, q, r) for p in range(24) for q in range(p + 1, 24) for r in range(q + 1, 24)]
+    ta, tb, tc = (pts[list(z)] for z in zip(*tri, strict=True))
+    ulp = np.spacing(0.5)
+    gi, gj = np.meshgrid(np.arange(64), np.arange(64), indexing="ij")
+    ga = np.stack([0.5 + gi * ulp, 0.5 + gj * ulp], axis=-1).reshape(-1, 2)
+    gb, gc = np.full_like(ga, 12.0), np.full_like(ga, 24.0)
+    x = np.arange(-50, 50) * 0.1
+    ax_ = np.column_stack([x, np.full_like(x, 0.7)])
+    tiny = np.array([[0.0, 0.0], [1e-200, 1e-200], [1e-200, 2e-200]] * 100)
+    A = np.concatenate([a, ta, ga, ax_, ax_, a, tiny[0::3]])
+    B = np.concatenate([b, tb, gb, ax_ + [1.0, 0.0], ax_ + [1.0, 0.0], b, tiny[1::3]])
+    C = np.concatenate([c, tc, gc, ax_ + [2.5, 0.0], ax_ + [0.3, 1e-300], b, tiny[2::3]])
+    assert len(A) >= 2 * geometry._NATIVE_MIN
+    want = np.array([exact_orient(*t) for t in zip(A, B, C, strict=True)])
+    calls = []
+    real = _native.orient_filter
+    monkeypatch.setattr(_native, "orient_filter", lambda *z: calls.append(1) or real(*z))
+    got = orient(A, B, C)
+    assert calls                                       # the compiled filter decided them
+    np.testing.assert_array_equal(got, want)
+    assert (want == 0).sum() > 1000 and (want != 0).sum() > 3000
+    monkeypatch.setattr(_native, "AVAILABLE", False)   # numpy's filter: the same signs
+    np.testing.assert_array_equal(orient(A, B, C), want)
+    assert len(calls) == 1
+
+
 def test_orient_rejects_bad_shape():
     with pytest.raises(InvalidQueryError):
         orient([0, 0, 0], [1, 0, 0], [0, 1, 0])
