@@ -3218,6 +3218,8 @@ static int class_of(size_t size, size_t *bytes)
 #define MAPPED 0
 #endif
 
+static void release_other(int keep, size_t want);
+
 typedef struct Piece {
     char *at;
     size_t len;
@@ -3332,7 +3334,13 @@ static void *map_get(size_t size, int zero, int fresh)
         cache.hits++;
     else
         cache.misses++;
-    cache.fresh += have < need ? need - have : 0;
+    if (have < need) {
+        /* Fresh pages: paid for by cached class blocks, as a class block's are (this
+         * cache's pages are all in use by now). */
+        cache.fresh += need - have;
+        if (cache.held >= need - have)
+            release_other(-1, need - have);
+    }
     PyThread_release_lock(cache_lock);
     for (int k = 0; k < u.n; k++)
         munmap(u.p[k].at, u.p[k].len);
