@@ -834,8 +834,9 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
     light = np.zeros(len(lo), dtype=bool) if corners_only is None else corners_only
     for margin in tols.margins:
         todo = np.nonzero(~cert & (hi0 - lo0 > 2 * margin))[0]
-        lo[todo] = lo0[todo] + margin
-        hi[todo] = hi0[todo] - margin
+        if margin != tols.rounding:  # at the rounding, lo and hi are these bits already
+            lo[todo] = lo0[todo] + margin
+            hi[todo] = hi0[todo] - margin
         # Rows are independent: the step only bounds a batch's memory, which the clearance
         # test's (rows x vertices) matrices make large.
         for mask, full in ((light, False), (~light, True)):
