@@ -401,11 +401,14 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     mid = 0.5 * (lo + hi)
     txy, oxy = np.ascontiguousarray(t.T), np.ascontiguousarray(o.T)
 
-    def rays(j):  # origins and the reference's directions (operation for operation)
-        rj, mj = r.take(j), mid.take(j)
+    def directions(rj, mj):  # the reference's directions (operation for operation)
         cs, sn = np.cos(mj), np.sin(mj)
         tx, ty = txy[0].take(rj), txy[1].take(rj)
-        return oxy[0].take(rj), oxy[1].take(rj), cs * tx + sn * -ty, cs * ty + sn * tx
+        return cs * tx + sn * -ty, cs * ty + sn * tx
+
+    def rays(j):  # origins and directions of gaps j
+        rj = r.take(j)
+        return oxy[0].take(rj), oxy[1].take(rj), *directions(rj, mid.take(j))
 
     # rho sin(mid) > 8 tol and rho sin(half) > 3 tol, as angle thresholds per point (a
     # little above the arcsine, so rounding only refuses more).
@@ -456,7 +459,7 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     nxt, prv = env.edge_next, env.edge_prev
     if _native.AVAILABLE and tol > 0:
         out = _sweep_gaps_native(env, o, t, excl, (r, c, mid, lead, wide, ncl, wv), order_f,
-                                 rays)
+                                 directions)
         if detail:
             return out[0], out[1], {"r": r, "c": c, "edge": out[2], "shot": out[3],
                                     "rounds": 1}
@@ -597,11 +600,12 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     return rows, cols
 
 
-def _sweep_gaps_native(env, o, t, excl, gaps, order_f, rays):
+def _sweep_gaps_native(env, o, t, excl, gaps, order_f, directions):
     """_sweep_block's decisions by the compiled gap loop (``_kernels.c: sweep_gaps``): one
     point after the other, each gap from the one before by the same rules, else shot; the
     few shots that need exact side decisions are shot here. Returns (rows, cols, the edge
-    of every gap, whether it was shot)."""
+    of every gap, whether it was shot). ``directions(points, angles)``: _sweep_block's
+    rays' directions."""
     tol = env.tolerance
     G = len(gaps[0])
     # Every gap's ray, a cache-sized piece at a time: at once, its (G,) temporaries are
@@ -609,7 +613,7 @@ def _sweep_gaps_native(env, o, t, excl, gaps, order_f, rays):
     dx, dy = np.empty(G), np.empty(G)
     for k0 in range(0, G, 1 << 15):
         k1 = min(G, k0 + (1 << 15))
-        _, _, dx[k0:k1], dy[k0:k1] = rays(np.arange(k0, k1))
+        dx[k0:k1], dy[k0:k1] = directions(gaps[0][k0:k1], gaps[2][k0:k1])
     nxt = np.ascontiguousarray(env.edge_next, dtype=np.int64)
     b, g = _prepared(env.edge_start.tobytes(), env.edge_end.tobytes(), nxt.tobytes(),
                      float(tol), None)
