@@ -168,6 +168,8 @@ if _LIB is not None:
     _LIB.sweep_left.argtypes = [_I, _I, _P, _P, _P, _D] + [_P] * 5
     _LIB.sweep_order.restype = ctypes.c_int
     _LIB.sweep_order.argtypes = [_I, _I] + [_P] * 5
+    _LIB.sweep_order_gaps.restype = _I
+    _LIB.sweep_order_gaps.argtypes = [_I, _I] + [_P] * 8
     _LIB.sides.restype = ctypes.c_int
     _LIB.sides.argtypes = [ctypes.c_int, _I, _P, _P, _P, _P, _I, _P, _P, _P, _P, _D, _D, _I,
                            _P, _P]
@@ -427,6 +429,28 @@ def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if _LIB.sweep_order(*_pointers(P, nv, ang, ids, cnt, knots, order)):
         raise MemoryError("synth._kernels.sweep_order: out of memory")
     return knots, order, rho
+
+
+def sweep_gaps_of(V, o, t, tol: float) -> tuple:
+    """:func:`sweep_knots`' order and rho, and the gaps :func:`synth.visibility._sweep_block`
+    finds in its knots (``knots[:, 1:] - knots[:, :-1] > 1e-13``, row-major), without the
+    knots: (r, c, lo, hi, order, rho), lo and hi the knots either side of gap (r, c)."""
+    V, o, t = _f(V), _f(o), _f(t)
+    P, nv = len(o), len(V)
+    Y, X = np.empty(P * nv), np.empty(P * nv)
+    ids = np.empty(P * nv, dtype=np.int64)
+    cnt = np.empty(P, dtype=np.int64)
+    rho = np.empty(P)
+    n = _LIB.sweep_left(*_pointers(P, nv, V, o, t, float(tol), Y, X, ids, cnt, rho))
+    ang = np.arctan2(Y[:n], X[:n])
+    order = np.empty((P, nv), dtype=np.int64)
+    cap = max(1, P * (nv + 1))            # pages past the gaps found are never touched
+    r, c = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
+    lo, hi = np.empty(cap), np.empty(cap)
+    G = _LIB.sweep_order_gaps(*_pointers(P, nv, ang, ids, cnt, order, r, c, lo, hi))
+    if G < 0:
+        raise MemoryError("synth._kernels.sweep_order_gaps: out of memory")
+    return r[:G], c[:G], lo[:G], hi[:G], order, rho
 
 
 def beam_boxes(geo, tol: float, min_side_tols: float, min_half_sine: float) -> np.ndarray:

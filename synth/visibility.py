@@ -383,21 +383,21 @@ def _sweep_block(env, o, t, excl, may_infer, *, detail=False):
     empty = np.zeros(0, dtype=np.int64)
     if P == 0:
         return (empty, empty, {}) if detail else (empty, empty)
-    if _native.AVAILABLE:
-        knots, order, rho = _native.sweep_knots(V, o, t, tol)
+    if _native.AVAILABLE:  # the gaps as the compiled sort finds them, without the knots
+        r, c, lo, hi, order, rho = _native.sweep_gaps_of(V, o, t, tol)
     else:
         parts = [_sweep_rows(V, o[c0 : c0 + _SWEEP_ROWS], t[c0 : c0 + _SWEEP_ROWS], tol,
                              order=True) for c0 in range(0, P, _SWEEP_ROWS)]
         knots, order, rho = (np.concatenate(z) for z in zip(*parts, strict=True))
-    gap = (knots[:, 1:] - knots[:, :-1]) > 1e-13
-    f = np.flatnonzero(gap)
-    r = f // (nv + 1)
-    c = f - r * (nv + 1)
+        gap = (knots[:, 1:] - knots[:, :-1]) > 1e-13
+        f = np.flatnonzero(gap)
+        r = f // (nv + 1)
+        c = f - r * (nv + 1)
+        kf = knots.ravel()
+        lo, hi = kf.take(f + r), kf.take(f + r + 1)
     G = len(r)
     if G == 0:
         return (empty, empty, {}) if detail else (empty, empty)
-    kf = knots.ravel()
-    lo, hi = kf.take(f + r), kf.take(f + r + 1)
     mid = 0.5 * (lo + hi)
     txy, oxy = np.ascontiguousarray(t.T), np.ascontiguousarray(o.T)
 

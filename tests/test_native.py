@@ -789,6 +789,27 @@ def test_sweep_knots_are_the_numpy_rows(which):
 
 
 @needs_native
+@pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
+def test_sweep_gaps_are_those_of_the_numpy_knots(which):
+    """sweep_gaps_of: the gaps _sweep_block found in the knots (numpy's mask, row-major),
+    their two knots' bits, and sweep_knots' order and rho, without the knots."""
+    env = (load_environment(which) if which in ("office", "two_holes")
+           else _lattice_rooms()[which == "rooms"])
+    o, t, _ = _sweep_inputs(env)
+    V, tol = env.vertices, env.tolerance
+    want, _, w_rho = vis._sweep_rows(V, o, t, tol, order=True)
+    f = np.flatnonzero((want[:, 1:] - want[:, :-1]) > 1e-13)
+    w_r, w_c = f // (len(V) + 1), f % (len(V) + 1)
+    r, c, lo, hi, order, rho = _native.sweep_gaps_of(V, o, t, tol)
+    assert r.dtype == c.dtype == np.int64 and len(r) == len(f) > len(o)
+    assert np.array_equal(r, w_r) and np.array_equal(c, w_c)
+    assert np.array_equal(_bits(lo), _bits(want[w_r, w_c]))
+    assert np.array_equal(_bits(hi), _bits(want[w_r, w_c + 1]))
+    _, k_order, _ = _native.sweep_knots(V, o, t, tol)
+    assert np.array_equal(order, k_order) and np.array_equal(_bits(rho), _bits(w_rho))
+
+
+@needs_native
 def test_sweep_knots_keep_numpy_s_nan_order():
     # An infinite vertex (no environment has one) left of a point with a NaN angle
     # (arctan2(inf, inf - inf)): numpy sorts it after the pi's.
