@@ -410,12 +410,10 @@ def pair_rows(pairs, rows, n: int) -> tuple[np.ndarray, np.ndarray]:
     return out_r[:k], out_c[:k]
 
 
-def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`synth.visibility._sweep_rows`' (knots, order, rho) with ``order=True`` for all
-    points at once: the frames and the sort compiled, the angles numpy's arctan2 of the
-    vertices left of each point only (``_kernels.c``: ``sweep_left``, ``sweep_order``).
-    The knots and rho are the same bits; order is a valid argsort of the angles, ties in
-    increasing vertex."""
+def _sweep_left(V, o, t, tol: float) -> tuple:
+    """The sweep's first step (``_kernels.c``: ``sweep_left``): per point its frame's
+    vertices left of it, with numpy's arctan2 of them: (P, nv, angles, vertex ids, counts
+    per point, rho)."""
     V, o, t = _f(V), _f(o), _f(t)
     P, nv = len(o), len(V)
     Y, X = np.empty(P * nv), np.empty(P * nv)
@@ -423,7 +421,16 @@ def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     cnt = np.empty(P, dtype=np.int64)
     rho = np.empty(P)
     n = _LIB.sweep_left(*_pointers(P, nv, V, o, t, float(tol), Y, X, ids, cnt, rho))
-    ang = np.arctan2(Y[:n], X[:n])
+    return P, nv, np.arctan2(Y[:n], X[:n]), ids, cnt, rho
+
+
+def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`synth.visibility._sweep_rows`' (knots, order, rho) with ``order=True`` for all
+    points at once: the frames and the sort compiled, the angles numpy's arctan2 of the
+    vertices left of each point only (``_kernels.c``: ``sweep_left``, ``sweep_order``).
+    The knots and rho are the same bits; order is a valid argsort of the angles, ties in
+    increasing vertex."""
+    P, nv, ang, ids, cnt, rho = _sweep_left(V, o, t, tol)
     knots = np.empty((P, nv + 2))
     order = np.empty((P, nv), dtype=np.int64)
     if _LIB.sweep_order(*_pointers(P, nv, ang, ids, cnt, knots, order)):
@@ -435,14 +442,7 @@ def sweep_gaps_of(V, o, t, tol: float) -> tuple:
     """:func:`sweep_knots`' order and rho, and the gaps :func:`synth.visibility._sweep_block`
     finds in its knots (``knots[:, 1:] - knots[:, :-1] > 1e-13``, row-major), without the
     knots: (r, c, lo, hi, order, rho), lo and hi the knots either side of gap (r, c)."""
-    V, o, t = _f(V), _f(o), _f(t)
-    P, nv = len(o), len(V)
-    Y, X = np.empty(P * nv), np.empty(P * nv)
-    ids = np.empty(P * nv, dtype=np.int64)
-    cnt = np.empty(P, dtype=np.int64)
-    rho = np.empty(P)
-    n = _LIB.sweep_left(*_pointers(P, nv, V, o, t, float(tol), Y, X, ids, cnt, rho))
-    ang = np.arctan2(Y[:n], X[:n])
+    P, nv, ang, ids, cnt, rho = _sweep_left(V, o, t, tol)
     order = np.empty((P, nv), dtype=np.int64)
     cap = max(1, P * (nv + 1))            # pages past the gaps found are never touched
     r, c = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)

@@ -149,13 +149,7 @@ def orient(a, b, c) -> np.ndarray:
         # a tenth of numpy's temporaries' time on the partition's long rows.
         out = _native.orient_filter(a.reshape(-1, 2), b.reshape(-1, 2), c.reshape(-1, 2),
                                     _ERR, _TINY).reshape(a.shape[:-1])
-        unsure = out == 2
-        if unsure.any():
-            fa, fb, fc = (p.reshape(-1, 2) for p in (a, b, c))
-            for k in np.flatnonzero(unsure).tolist():
-                out.flat[k] = _exact_cross_sign(fb[k, 0], fb[k, 1], fa[k, 0], fa[k, 1],
-                                                fc[k, 0], fc[k, 1], fa[k, 0], fa[k, 1])
-        return out
+        return _decided_exactly(out, out == 2, a, b, c)
     ux, uy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     vx, vy = c[..., 0] - a[..., 0], c[..., 1] - a[..., 1]
     left = ux * vy
@@ -173,11 +167,17 @@ def orient(a, b, c) -> np.ndarray:
         same = (b[..., 0] == c[..., 0]) & (b[..., 1] == c[..., 1])
         out[unsure & same] = 0
         unsure &= ~same
+    return _decided_exactly(out, unsure, a, b, c)
+
+
+def _decided_exactly(out: np.ndarray, unsure: np.ndarray, a, b, c) -> np.ndarray:
+    """``out`` with its ``unsure`` entries set to orient's exact signs (integer arithmetic
+    on the float inputs: the few the float filter cannot certify)."""
     if unsure.any():
         fa, fb, fc = (p.reshape(-1, 2) for p in (a, b, c))
         for k in np.flatnonzero(unsure).tolist():
             out.flat[k] = _exact_cross_sign(fb[k, 0], fb[k, 1], fa[k, 0], fa[k, 1],
-                                        fc[k, 0], fc[k, 1], fa[k, 0], fa[k, 1])
+                                            fc[k, 0], fc[k, 1], fa[k, 0], fa[k, 1])
     return out
 
 
