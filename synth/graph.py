@@ -881,19 +881,20 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
             f"the bounce graph would have up to {estimate:,} arcs ({m:,} segments), over "
             f"max_arcs={max_arcs:,}: simplify the map or raise the limit (--max-arcs)")
     up = _facing_upper(part, cand, env.tolerance) if cand is not None else None
+    del cand   # (105 MB on the warehouse) its pages serve the passes' arrays instead
     ctx = (part, env, e_all, u0_all, u1_all, up)
     if _native.AVAILABLE and up is not None and FUSED:
         # One process whatever the workers: the compiled batches take about what two
         # workers' passes take (the warehouse: 9.3-13.1 s against 10.4-13.5 s, alternating
         # fresh processes on a noisy machine); the sweep and certification still split.
         ai, aj, arc_of, ci, cj, clo, chi, corners_only = _one_pass_fused(ctx, m, progress)
-        del ctx, up, cand
+        del ctx, up
     else:
         if n_workers == 1:
             res1, res2 = _one_pass(ctx, m, progress)
         else:
             res1, res2 = _two_passes(ctx, m, n_workers, progress)
-        del ctx, up, cand
+        del ctx, up
         # The passes' answers as flat arrays, each made once, and freed as soon as they are
         # read: the build's peak memory is time on machines where fresh memory is slow to
         # fault in.
@@ -916,7 +917,12 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
     t3 = time.perf_counter()
     if arrays_out is not None:
         arrays_out.update(ai=ai, aj=aj, ci=ci, cj=cj, lo=lo, hi=hi)
-    G = graph_from_arrays(part, ai, aj, ci, cj, lo, hi, arc_of)
+    # The interval columns handed over (not kept here): the assembly frees each once read,
+    # and its own arrays reuse their pages (the build's peak memory is its page faults).
+    cols = [ci, cj, lo, hi, arc_of]
+    del ci, cj, lo, hi, arc_of
+    G = _assemble(part, ai, aj, cols)
+    nx.freeze(G)
     t4 = time.perf_counter()
     if timings is not None:
         timings.update(partition=t1 - t0, arcs=t2 - t1, certify=t3 - t2, graph=t4 - t3)
@@ -1152,7 +1158,7 @@ def graph_from_arrays(part: Partition, ai, aj, ci, cj, lo, hi, arc_of=None) -> n
     hi)``: what :func:`bounce_graph` assembles, and what a stored graph is rebuilt from.
     ``arc_of``, when the caller knows it: the place in ``ai``/``aj`` of each interval's arc
     (otherwise it is looked up by key)."""
-    G = _assemble(part, ai, aj, ci, cj, lo, hi, arc_of)
+    G = _assemble(part, ai, aj, [ci, cj, lo, hi, arc_of])
     # Built once, read by every query (DESIGN §2): a frozen graph refuses node and arc
     # changes, so no query can alter what the next one sees. G.graph stays a plain dict.
     nx.freeze(G)
@@ -1186,8 +1192,12 @@ def _positions(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
     return pos
 
 
-def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
-    """The networkx graph from arc and certified-interval arrays (its arcs' dicts pending)."""
+def _assemble(part, ai, aj, cols: list) -> nx.DiGraph:
+    """The networkx graph from arc and certified-interval arrays (its arcs' dicts pending).
+    ``cols`` is the list ``[ci, cj, lo, hi, arc_of]`` (arc_of may be None), emptied here: the
+    columns are freed as soon as they are read, unless the caller keeps them."""
+    ci, cj, lo, hi, arc_of = cols
+    cols.clear()
     m = part.n_segments
     # The intervals of each arc, found by sorting keys (not by a dict of tuple keys: building
     # those tuples cost as much as the arcs' own dicts). Candidates come in groups per arc, in
@@ -1229,13 +1239,13 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
         del starts, size, pos, hit
         lo_1, hi_1 = lo.take(idx), hi.take(idx)  # each arc's first (its only, for most)
         ri, rj = ci.take(idx), cj.take(idx)
-        del idx
+        del idx, ci, cj, arc_of
         one_iv = (arc, lo_1, hi_1)              # the arcs in multi take their tuples instead
         for a, k0, k1 in zip(arc[many].tolist(), k0s.tolist(), k1s.tolist(), strict=True):
             sel = order[k0:k1]
             pairs = list(zip(lo[sel].tolist(), hi[sel].tolist(), strict=True))
             multi[a] = tuple(sorted(_pareto(pairs), key=lambda v: v[0] - v[1]))
-        del order
+        del order, lo, hi
         # The safe arcs as rows (arc, interval), for synth.navigate.arc_table, sorted by arc:
         # the groups already are (their key is the arc's). One-interval arcs' rows are the
         # arrays above (shared with one_iv: nothing writes either); each arc with more puts
@@ -1243,18 +1253,25 @@ def _assemble(part, ai, aj, ci, cj, lo, hi, arc_of=None) -> nx.DiGraph:
         rlo, rhi = lo_1, hi_1
         if len(many):
             cuts = [0, *many.tolist(), len(arc)]
-            cols: list[list] = [[], [], [], []]
+            parts: list = [[], [], [], []]
             for q, (a0, g) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
                 b0 = a0 if q == 0 else a0 + 1
-                for col, x in zip(cols, (ri, rj, rlo, rhi), strict=True):
-                    col.append(x[b0:g])
+                for part_q, x in zip(parts, (ri, rj, rlo, rhi), strict=True):
+                    part_q.append(x[b0:g])
                 if g < len(arc):
                     ivs = multi[int(arc[g])]
-                    cols[0].append(np.full(len(ivs), ri[g]))
-                    cols[1].append(np.full(len(ivs), rj[g]))
-                    cols[2].append(np.array([iv[0] for iv in ivs], dtype=float))
-                    cols[3].append(np.array([iv[1] for iv in ivs], dtype=float))
-            ri, rj, rlo, rhi = (np.concatenate(col) for col in cols)
+                    parts[0].append(np.full(len(ivs), ri[g]))
+                    parts[1].append(np.full(len(ivs), rj[g]))
+                    parts[2].append(np.array([iv[0] for iv in ivs], dtype=float))
+                    parts[3].append(np.array([iv[1] for iv in ivs], dtype=float))
+            # A column at a time, each old one freed before the next is made (lo_1 and hi_1
+            # stay: one_iv holds them).
+            del ri, rj, x, part_q
+            made = []
+            for q in range(4):
+                made.append(np.concatenate(parts[q]))
+                parts[q] = None
+            ri, rj, rlo, rhi = made
         safe_rows = (ri, rj, rlo, rhi)
     else:
         safe_rows = (z, z, np.zeros(0), np.zeros(0))
