@@ -27,6 +27,7 @@ Attribute names are module constants (units: radians and model length units):
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import gc
 import logging
 import multiprocessing as mp
@@ -326,9 +327,11 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
     fp = _native.FusedPass(build, np.array(params, dtype=np.float64),
                            *(() if room is None else (room,)))
     # Per pass its arcs (sources, targets) and candidates (arc, source, target, corner
-    # flag, c_lo, c_hi). A pass has at most nnz(up) arcs (pass 2's are pass 1's reversed);
-    # pass 1's arrays have room for pass 2's after them (copied there at the end: pages
-    # never written cost nothing), the candidates' arrays grow.
+    # flag, c_lo, c_hi). A pass has at most nnz(up) arcs (pass 2's are pass 1's reversed):
+    # pass 2's go to the second half of pass 1's arrays and are moved down to follow pass
+    # 1's at the end (pages never written cost nothing; a separate pass-2 array and its
+    # copy cost 108 MB more at the build's peak on the warehouse). The candidates' arrays
+    # grow.
     cap_a = up.nnz + 1
     cap_c = (up.nnz + 1024, up.nnz // 2 + 1024) if room is None else (room, room)
     kinds = (np.int64, np.int64, np.int64, np.int64, np.int64, np.bool_, np.float64, np.float64)
@@ -340,7 +343,8 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
                 a[:used] = o[:used]
         return arrays
 
-    arcs = [fresh(True, 2 * cap_a), fresh(True, cap_a)]
+    whole = fresh(True, 2 * cap_a)
+    arcs = [whole, [a[cap_a:] for a in whole]]
     cands = [fresh(False, cap_c[0]), fresh(False, cap_c[1])]
     table = _native._table(arcs[0] + cands[0] + arcs[1] + cands[1])
     counts = np.zeros(4, dtype=np.int64)
@@ -383,9 +387,10 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
     finally:
         fp.close()
     n1, c1, n2, c2 = (int(c) for c in counts)
-    (ai, aj), (ai2, aj2) = arcs
-    ai[n1 : n1 + n2], aj[n1 : n1 + n2] = ai2[:n2], aj2[:n2]
-    del arcs, ai2, aj2
+    ai, aj = whole
+    for a in whole:                         # pass 2's arcs after pass 1's (they overlap)
+        ctypes.memmove(a[n1:].ctypes.data, a[cap_a:].ctypes.data, n2 * a.itemsize)
+    del arcs, whole
     if c1 + c2 > len(cands[0][0]):
         cands[0] = fresh(False, c1 + c2, cands[0], c1)
     for a, b in zip(*cands, strict=True):
@@ -1213,6 +1218,7 @@ def _assemble(part, ai, aj, cols: list) -> nx.DiGraph:
         # group's first candidate gathered once (idx), and no full sorted copies.
         kt = np.int32 if m * m < 2**31 else np.int64
         key = ci.astype(kt) * kt(m) + cj.astype(kt)
+        del ci, cj                              # an arc's rows are its own: ai, aj below
         order = np.argsort(key, kind="stable")
         ck = key[order]
         del key
@@ -1229,7 +1235,7 @@ def _assemble(part, ai, aj, cols: list) -> nx.DiGraph:
             pos = _positions(ai * m + aj, ck[starts].astype(np.int64))
         else:
             pos = np.asarray(arc_of, dtype=np.int64).take(idx)
-        del ck
+        del ck, arc_of
         hit = pos >= 0
         if not hit.all():
             pos, idx, starts, size = pos[hit], idx[hit], starts[hit], size[hit]
@@ -1238,8 +1244,11 @@ def _assemble(part, ai, aj, cols: list) -> nx.DiGraph:
         k0s, k1s = starts[many], starts[many] + size[many]
         del starts, size, pos, hit
         lo_1, hi_1 = lo.take(idx), hi.take(idx)  # each arc's first (its only, for most)
-        ri, rj = ci.take(idx), cj.take(idx)
-        del idx, ci, cj, arc_of
+        del idx
+        # The arcs' own ends: each interval group's (source, target) is its arc's, the key
+        # they matched on.
+        ri = np.asarray(ai).take(arc).astype(np.int64, copy=False)
+        rj = np.asarray(aj).take(arc).astype(np.int64, copy=False)
         one_iv = (arc, lo_1, hi_1)              # the arcs in multi take their tuples instead
         for a, k0, k1 in zip(arc[many].tolist(), k0s.tolist(), k1s.tolist(), strict=True):
             sel = order[k0:k1]
