@@ -330,22 +330,27 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
     # flag, c_lo, c_hi). A pass has at most nnz(up) arcs (pass 2's are pass 1's reversed):
     # pass 2's go to the second half of pass 1's arrays and are moved down to follow pass
     # 1's at the end (pages never written cost nothing; a separate pass-2 array and its
-    # copy cost 108 MB more at the build's peak on the warehouse). The candidates' arrays
-    # grow.
+    # copy cost 108 MB more at the build's peak on the warehouse). The candidates, whose
+    # count is known only at the end, share arrays the same way, pass 2's at an offset
+    # (both grow, together, when either outgrows its room): the move down then writes pages
+    # pass 2 had written (141 MB less at the warehouse's peak than two arrays and a copy).
     cap_a = up.nnz + 1
-    cap_c = (up.nnz + 1024, up.nnz // 2 + 1024) if room is None else (room, room)
+    cap_c = (up.nnz // 2 + 1024,) * 2 if room is None else (room, room)
     kinds = (np.int64, np.int64, np.int64, np.int64, np.int64, np.bool_, np.float64, np.float64)
-
-    def fresh(of_arcs: bool, cap: int, old=None, used: int = 0):
-        arrays = [np.empty(cap, dtype=t) for t in (kinds[:2] if of_arcs else kinds[2:])]
-        if old is not None:
-            for a, o in zip(arrays, old, strict=True):
-                a[:used] = o[:used]
-        return arrays
-
-    whole = fresh(True, 2 * cap_a)
+    whole = [np.empty(2 * cap_a, dtype=t) for t in kinds[:2]]
     arcs = [whole, [a[cap_a:] for a in whole]]
-    cands = [fresh(False, cap_c[0]), fresh(False, cap_c[1])]
+
+    def shared(caps, old=None, used=(0, 0)):
+        """Candidate arrays with room caps[0] for pass 1 and caps[1] for pass 2 after it,
+        the ``used`` rows of ``old`` (such a pair) copied in; returns the pair of views."""
+        buf = [np.empty(caps[0] + caps[1], dtype=t) for t in kinds[2:]]
+        if old is not None:
+            for b, o1, o2 in zip(buf, *old, strict=True):
+                b[: used[0]] = o1[: used[0]]
+                b[caps[0] : caps[0] + used[1]] = o2[: used[1]]
+        return [[b[: caps[0]] for b in buf], [b[caps[0] :] for b in buf]]
+
+    cands = shared(cap_c)
     table = _native._table(arcs[0] + cands[0] + arcs[1] + cands[1])
     counts = np.zeros(4, dtype=np.int64)
     step = max(1, m // 50)
@@ -371,14 +376,11 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
                                    len(ya), len(A)], dtype=np.float64))
             b = fp.front(j)
             nT, npairs = int(fp.info[3]), int(fp.info[4])
-            grown = False
-            for p in (0, 1):
-                need = int(counts[2 * p + 1]) + nT + npairs
-                if need > len(cands[p][0]):
-                    cands[p] = fresh(False, max(need, 2 * len(cands[p][0])), cands[p],
-                                     int(counts[2 * p + 1]))
-                    grown = True
-            if grown:
+            used = (int(counts[1]), int(counts[3]))
+            caps = tuple(max(u + nT + npairs, 2 * len(c[0])) if u + nT + npairs > len(c[0])
+                         else len(c[0]) for u, c in zip(used, cands, strict=True))
+            if caps != (len(cands[0][0]), len(cands[1][0])):
+                cands = shared(caps, cands, used)
                 table = _native._table(arcs[0] + cands[0] + arcs[1] + cands[1])
             fp.finish(table, counts)
             if progress is not None and (b // step > j // step or b == m):
@@ -391,12 +393,13 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
     for a in whole:                         # pass 2's arcs after pass 1's (they overlap)
         ctypes.memmove(a[n1:].ctypes.data, a[cap_a:].ctypes.data, n2 * a.itemsize)
     del arcs, whole
-    if c1 + c2 > len(cands[0][0]):
-        cands[0] = fresh(False, c1 + c2, cands[0], c1)
-    for a, b in zip(*cands, strict=True):
-        a[c1 : c1 + c2] = b[:c2]
-    arc_of, ci, cj, corners, clo, chi = (a[: c1 + c2] for a in cands[0])
+    cap1 = len(cands[0][0])
+    buf = [a.base if a.base is not None else a for a in cands[0]]
     del cands
+    for a in buf:                           # pass 2's candidates after pass 1's
+        ctypes.memmove(a[c1:].ctypes.data, a[cap1:].ctypes.data, c2 * a.itemsize)
+    arc_of, ci, cj, corners, clo, chi = (a[: c1 + c2] for a in buf)
+    del buf
     arc_of[c1:] += n1                       # pass 2's arcs follow pass 1's
     ai, aj = ai[: n1 + n2], aj[: n1 + n2]
     return ai, aj, arc_of, ci, cj, clo, chi, corners
