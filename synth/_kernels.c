@@ -2374,14 +2374,13 @@ static void merge_sort_ids(double *key, i64 *id, i64 n, double *kb, i64 *ib)
     }
 }
 
-/* sweep_left's second step: from ang (numpy's arctan2 of Y, X) and ids, cnt, each point's
- * knots (P, nv + 2): 0, its left vertices' angles sorted, π for every other vertex, π (the
- * values of _sweep_rows' sorted row: NaN angles, which numpy sorts last, after the π); and
- * order (P, nv): the vertex behind each knot, the left ones by angle (ties in increasing
- * vertex, where numpy's argsort leaves them in no set order: _sweep_block's rules hold for
- * any), then the others in increasing order. Returns 0, or -1 when out of memory. */
-/* One point's row of sweep_order: its n angles a and vertex ids id (sorted here, with the
- * scratch kb, ib, left), its knots kn (nv + 2) and order od (nv). */
+/* sweep_left's second step, one point's row: from its n angles a (numpy's arctan2 of Y, X)
+ * and vertex ids id (sorted here, with the scratch kb, ib, left), its knots kn (nv + 2): 0,
+ * its left vertices' angles sorted, π for every other vertex, π (the values of _sweep_rows'
+ * sorted row: NaN angles, which numpy sorts last, after the π); and its order od (nv): the
+ * vertex behind each knot, the left ones by angle (ties in increasing vertex, where numpy's
+ * argsort leaves them in no set order: _sweep_block's rules hold for any), then the others
+ * in increasing order. */
 static void order_row(i64 nv, i64 n, double *a, i64 *id, double *kn, i64 *od, double *kb,
                       i64 *ib, uint8_t *left)
 {
@@ -2410,57 +2409,39 @@ static void order_row(i64 nv, i64 n, double *a, i64 *id, double *kn, i64 *od, do
     kn[nv + 1] = M_PI;
 }
 
-/* sweep_order, and with gr non-NULL its knots' gaps instead of the knots: every (p, c) with
- * knots[p, c + 1] - knots[p, c] > 1e-13, in row-major order (numpy's flatnonzero of
- * _sweep_block's gap mask), as gr (p), gc (c), glo and ghi (the two knots); knots may then
- * be NULL. Returns the number of gaps (0 without gr), or -1 when out of memory. */
-static i64 order_rows(i64 P, i64 nv, double *ang, i64 *ids, const i64 *cnt, double *knots,
-                      i64 *order, i64 *gr, i64 *gc, double *glo, double *ghi)
-{
-    double *kb = malloc((size_t)(nv > 0 ? nv : 1) * sizeof(double));
-    i64 *ib = malloc((size_t)(nv > 0 ? nv : 1) * sizeof(i64));
-    uint8_t *left = malloc((size_t)(nv > 0 ? nv : 1));
-    double *row = gr ? malloc((size_t)(nv + 2) * sizeof(double)) : NULL;
-    if (!kb || !ib || !left || (gr && !row)) {
-        free(kb);
-        free(ib);
-        free(left);
-        free(row);
-        return -1;
-    }
-    i64 at = 0, G = 0;
-    for (i64 p = 0; p < P; p++) {
-        i64 n = cnt[p];
-        double *kn = gr ? row : knots + p * (nv + 2);
-        order_row(nv, n, ang + at, ids + at, kn, order + p * nv, kb, ib, left);
-        at += n;
-        if (gr)
-            for (i64 c = 0; c <= nv; c++)
-                if (kn[c + 1] - kn[c] > 1e-13) {
-                    gr[G] = p;
-                    gc[G] = c;
-                    glo[G] = kn[c];
-                    ghi[G++] = kn[c + 1];
-                }
-    }
-    free(kb);
-    free(ib);
-    free(left);
-    free(row);
-    return G;
-}
-
-int sweep_order(i64 P, i64 nv, double *ang, i64 *ids, const i64 *cnt, double *knots,
-                i64 *order)
-{
-    return order_rows(P, nv, ang, ids, cnt, knots, order, NULL, NULL, NULL, NULL) < 0 ? -1 : 0;
-}
-
-/* sweep_order's order and the gaps of its knots, without the knots (see order_rows). */
+/* sweep_order_gaps: per point its row (order_row) and then its knots' gaps, every c with
+ * kn[c + 1] - kn[c] > 1e-13 in row-major order (numpy's flatnonzero of _sweep_block's gap
+ * mask), as gr (the point), gc (c), glo and ghi (the two knots); the knots themselves are
+ * not kept. Returns the number of gaps, or -1 when out of memory. */
 i64 sweep_order_gaps(i64 P, i64 nv, double *ang, i64 *ids, const i64 *cnt, i64 *order,
                      i64 *gr, i64 *gc, double *glo, double *ghi)
 {
-    return order_rows(P, nv, ang, ids, cnt, NULL, order, gr, gc, glo, ghi);
+    size_t w = (size_t)(nv > 0 ? nv : 1);
+    double *kb = malloc(w * sizeof(double)), *kn = malloc((w + 2) * sizeof(double));
+    i64 *ib = malloc(w * sizeof(i64));
+    uint8_t *left = malloc(w);
+    i64 G = -1;
+    if (!kb || !kn || !ib || !left)
+        goto done;
+    i64 at = 0;
+    G = 0;
+    for (i64 p = 0; p < P; p++) {
+        order_row(nv, cnt[p], ang + at, ids + at, kn, order + p * nv, kb, ib, left);
+        at += cnt[p];
+        for (i64 c = 0; c <= nv; c++)
+            if (kn[c + 1] - kn[c] > 1e-13) {
+                gr[G] = p;
+                gc[G] = c;
+                glo[G] = kn[c];
+                ghi[G++] = kn[c + 1];
+            }
+    }
+done:
+    free(kb);
+    free(kn);
+    free(ib);
+    free(left);
+    return G;
 }
 
 /* synth.visibility._sweep_block's gaps, decided one point after the other, gap after gap:

@@ -166,8 +166,6 @@ if _LIB is not None:
     _LIB.pair_rows.argtypes = [_I, _P, _P, _I, _P, _I, _P, _P]
     _LIB.sweep_left.restype = _I
     _LIB.sweep_left.argtypes = [_I, _I, _P, _P, _P, _D] + [_P] * 5
-    _LIB.sweep_order.restype = ctypes.c_int
-    _LIB.sweep_order.argtypes = [_I, _I] + [_P] * 5
     _LIB.sweep_order_gaps.restype = _I
     _LIB.sweep_order_gaps.argtypes = [_I, _I] + [_P] * 8
     _LIB.sides.restype = ctypes.c_int
@@ -424,24 +422,14 @@ def _sweep_left(V, o, t, tol: float) -> tuple:
     return P, nv, np.arctan2(Y[:n], X[:n]), ids, cnt, rho
 
 
-def sweep_knots(V, o, t, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`synth.visibility._sweep_rows`' (knots, order, rho) with ``order=True`` for all
-    points at once: the frames and the sort compiled, the angles numpy's arctan2 of the
-    vertices left of each point only (``_kernels.c``: ``sweep_left``, ``sweep_order``).
-    The knots and rho are the same bits; order is a valid argsort of the angles, ties in
-    increasing vertex."""
-    P, nv, ang, ids, cnt, rho = _sweep_left(V, o, t, tol)
-    knots = np.empty((P, nv + 2))
-    order = np.empty((P, nv), dtype=np.int64)
-    if _LIB.sweep_order(*_pointers(P, nv, ang, ids, cnt, knots, order)):
-        raise MemoryError("synth._kernels.sweep_order: out of memory")
-    return knots, order, rho
-
-
 def sweep_gaps_of(V, o, t, tol: float) -> tuple:
-    """:func:`sweep_knots`' order and rho, and the gaps :func:`synth.visibility._sweep_block`
-    finds in its knots (``knots[:, 1:] - knots[:, :-1] > 1e-13``, row-major), without the
-    knots: (r, c, lo, hi, order, rho), lo and hi the knots either side of gap (r, c)."""
+    """:func:`synth.visibility._sweep_rows` with ``order=True`` for all points at once, as
+    the gaps :func:`synth.visibility._sweep_block` finds in its knots (``knots[:, 1:] -
+    knots[:, :-1] > 1e-13``, row-major), without the knots: (r, c, lo, hi, order, rho), lo
+    and hi the knots either side of gap (r, c). The frames and the sort are compiled, the
+    angles numpy's arctan2 of the vertices left of each point only (``_kernels.c``:
+    ``sweep_left``, ``sweep_order_gaps``). The gaps' knots and rho are the same bits; order
+    is a valid argsort of the angles, ties in increasing vertex."""
     P, nv, ang, ids, cnt, rho = _sweep_left(V, o, t, tol)
     order = np.empty((P, nv), dtype=np.int64)
     cap = max(1, P * (nv + 1))            # pages past the gaps found are never touched

@@ -762,16 +762,29 @@ def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
         assert sum(s[2] for s in seen) > 0
 
 
+def _numpy_gaps(knots: np.ndarray):
+    """_sweep_block's gaps in numpy's knots (row-major): rows, columns, the knots each side."""
+    f = np.flatnonzero((knots[:, 1:] - knots[:, :-1]) > 1e-13)
+    r, c = f // (knots.shape[1] - 1), f % (knots.shape[1] - 1)
+    return r, c, knots[r, c], knots[r, c + 1]
+
+
 @needs_native
 @pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
-def test_sweep_knots_are_the_numpy_rows(which):
+def test_sweep_gaps_are_those_of_the_numpy_knots(which):
+    """sweep_gaps_of: the gaps _sweep_block finds in _sweep_rows' knots (row-major), their
+    two knots' bits, rho's bits, and an order that sorts the angles as the knots do."""
     env = (load_environment(which) if which in ("office", "two_holes")
            else _lattice_rooms()[which == "rooms"])
     o, t, _ = _sweep_inputs(env)
     V, tol = env.vertices, env.tolerance
-    knots, order, rho = _native.sweep_knots(V, o, t, tol)
     want, _, w_rho = vis._sweep_rows(V, o, t, tol, order=True)
-    assert np.array_equal(_bits(knots), _bits(want)) and np.array_equal(_bits(rho), _bits(w_rho))
+    w_r, w_c, w_lo, w_hi = _numpy_gaps(want)
+    r, c, lo, hi, order, rho = _native.sweep_gaps_of(V, o, t, tol)
+    assert r.dtype == c.dtype == np.int64 and len(r) == len(w_r) > len(o)
+    assert np.array_equal(r, w_r) and np.array_equal(c, w_c)
+    assert np.array_equal(_bits(lo), _bits(w_lo)) and np.array_equal(_bits(hi), _bits(w_hi))
+    assert np.array_equal(_bits(rho), _bits(w_rho))
     # order: each row a permutation of the vertices putting their angles in knot order, the
     # ties (the lattice's collinear vertices) in increasing vertex where numpy's argsort
     # leaves them as it likes.
@@ -780,8 +793,8 @@ def test_sweep_knots_are_the_numpy_rows(which):
     ang = np.where(y > tol, np.arctan2(y, rel[..., 0] * t[:, None, 0]
                                        + rel[..., 1] * t[:, None, 1]), np.pi)
     assert np.array_equal(np.sort(order, axis=1), np.broadcast_to(np.arange(len(V)), order.shape))
-    assert np.array_equal(np.take_along_axis(ang, order, axis=1), want[:, 1:-1])
     kv = np.take_along_axis(ang, order, axis=1)
+    assert np.array_equal(_bits(kv), _bits(want[:, 1:-1]))
     tie = kv[:, 1:] == kv[:, :-1]
     assert (order[:, 1:][tie] > order[:, :-1][tie]).all()
     if which == "lattice":
@@ -789,37 +802,18 @@ def test_sweep_knots_are_the_numpy_rows(which):
 
 
 @needs_native
-@pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
-def test_sweep_gaps_are_those_of_the_numpy_knots(which):
-    """sweep_gaps_of: the gaps _sweep_block found in the knots (numpy's mask, row-major),
-    their two knots' bits, and sweep_knots' order and rho, without the knots."""
-    env = (load_environment(which) if which in ("office", "two_holes")
-           else _lattice_rooms()[which == "rooms"])
-    o, t, _ = _sweep_inputs(env)
-    V, tol = env.vertices, env.tolerance
-    want, _, w_rho = vis._sweep_rows(V, o, t, tol, order=True)
-    f = np.flatnonzero((want[:, 1:] - want[:, :-1]) > 1e-13)
-    w_r, w_c = f // (len(V) + 1), f % (len(V) + 1)
-    r, c, lo, hi, order, rho = _native.sweep_gaps_of(V, o, t, tol)
-    assert r.dtype == c.dtype == np.int64 and len(r) == len(f) > len(o)
-    assert np.array_equal(r, w_r) and np.array_equal(c, w_c)
-    assert np.array_equal(_bits(lo), _bits(want[w_r, w_c]))
-    assert np.array_equal(_bits(hi), _bits(want[w_r, w_c + 1]))
-    _, k_order, _ = _native.sweep_knots(V, o, t, tol)
-    assert np.array_equal(order, k_order) and np.array_equal(_bits(rho), _bits(w_rho))
-
-
-@needs_native
-def test_sweep_knots_keep_numpy_s_nan_order():
+def test_sweep_gaps_keep_numpy_s_nan_order():
     # An infinite vertex (no environment has one) left of a point with a NaN angle
-    # (arctan2(inf, inf - inf)): numpy sorts it after the pi's.
+    # (arctan2(inf, inf - inf)): numpy sorts it after the pi's, and no gap touches it.
     V = np.array([[1.0, 1.0], [np.inf, np.inf], [-1.0, 1.0], [2.0, -1.0]])
     o, t = np.zeros((2, 2)), np.array([[0.6, -0.8], [0.0, 1.0]])
     with np.errstate(invalid="ignore"):
-        knots, order, rho = _native.sweep_knots(V, o, t, 1e-9)
-        want, _, w_rho = vis._sweep_rows(V, o, t, 1e-9, order=True)
-    assert np.array_equal(knots, want, equal_nan=True)
-    assert np.isnan(knots).any() and np.isnan(rho).all() and np.isnan(w_rho).all()
+        r, c, lo, hi, order, rho = _native.sweep_gaps_of(V, o, t, 1e-9)
+        want, w_order, w_rho = vis._sweep_rows(V, o, t, 1e-9, order=True)
+    assert np.isnan(want[0, len(V)]) and order[0, -1] == 1 == w_order[0, -1]
+    for g, w in zip((r, c, lo, hi), _numpy_gaps(want), strict=True):
+        assert np.array_equal(g, w)
+    assert np.isnan(rho).all() and np.isnan(w_rho).all()
 
 
 @needs_native
