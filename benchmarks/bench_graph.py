@@ -32,7 +32,8 @@ Usage: ``python benchmarks/bench_graph.py [--max-n 320] [--reps 1] [--old-max-se
 
 ``--pairs N`` (with ``--before``) also times each target case N times with each synth, in
 fresh processes, alternately: on machines whose speed drifts within minutes, the mean of such
-pairs says more than one before and one after timed minutes apart.
+pairs says more than one before and one after timed minutes apart. Beside them it prints the
+same runs' page faults, kernel time and peak resident memory, which do not drift.
 
 ``--numpy`` also times each target case with the compiled loops off (``SYNTH_NATIVE=0``). The
 first lines print whether the loops are on, the first-touch cost of fresh memory after a
@@ -109,9 +110,11 @@ def measure(env, reps, old_max_segments, memory):
             "arcs": st.n_arcs, "safe_arcs": st.n_safe_arcs}
 
 
-#: Run in a fresh process with another synth on its path: prints partition + graph seconds.
+#: Run in a fresh process with another synth on its path: prints partition + graph seconds,
+#: then their page faults, kernel seconds (mostly faulting pages in) and the process's peak
+#: resident MB: on the VMs we measure on, wall times wander and these do not.
 _BEFORE = """
-import sys, time
+import resource, sys, time
 sys.path.insert(0, sys.argv[1])
 import synth
 assert synth.__file__.startswith(sys.argv[1]), synth.__file__
@@ -123,10 +126,13 @@ kind, arg = sys.argv[2], sys.argv[3]
 env = (random_star(int(arg), irregularity=0.4, spikiness=0.3, seed=0) if kind == "star"
        else worst_case(int(arg)) if kind == "worst" else load_environment(arg) if kind == "file"
        else rooms_and_corridors(19, seed=0, vertices_per_room=10))
+r0 = resource.getrusage(resource.RUSAGE_SELF)
 t0 = time.perf_counter()
 try:
     bounce_graph(partition(env), workers=1)
-    print(time.perf_counter() - t0)
+    t = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    print(t, r1.ru_minflt - r0.ru_minflt, r1.ru_stime - r0.ru_stime, r1.ru_maxrss / 1024)
 except Exception as exc:
     print(f"{time.perf_counter() - t0} refused: {exc}")
 """
@@ -166,17 +172,20 @@ def at_clearance(path, wh) -> tuple[float, float, int, int]:
 
 
 def before(path, spec, native: bool = True):
-    """Seconds of partition + graph with the synth under ``path`` (None: no such run), and
-    whether that synth refused the graph. ``native=False``: with ``SYNTH_NATIVE=0`` (its
-    numpy code instead of the compiled loops)."""
+    """Seconds of partition + graph with the synth under ``path`` (None: no such run),
+    whether that synth refused the graph, and (page faults, kernel seconds, peak resident MB)
+    of the run (None if refused). ``native=False``: with ``SYNTH_NATIVE=0`` (its numpy code
+    instead of the compiled loops)."""
     if path is None or spec is None:
-        return None, False
+        return None, False, None
     env = {**os.environ, "SYNTH_WORKERS": "1"}
     if not native:
         env["SYNTH_NATIVE"] = "0"
     out = subprocess.run([sys.executable, "-c", _BEFORE, str(path), *spec], check=True,
                          capture_output=True, text=True, env=env).stdout.split()
-    return float(out[0]), len(out) > 1 and out[1] == "refused:"
+    refused = len(out) > 1 and out[1] == "refused:"
+    counts = None if refused else (int(out[1]), float(out[2]), float(out[3]))
+    return float(out[0]), refused, counts
 
 
 #: Run in a fresh process, as a graph build does it: touch 2 GB, free it, and 2 s later time the
@@ -406,20 +415,25 @@ def main() -> None:
           f"{'before s':>8} {'x2 wrk':>6}", flush=True)
     rows = []
     for name, env, spec in cases:
-        b, b_refused = (before(args.before, spec) if name in TARGETS or name.startswith("bigpoly")
-                        else (None, False))
+        timed = name in TARGETS or name.startswith("bigpoly")
+        b, b_refused, _ = before(args.before, spec) if timed else (None, False, None)
         bef = f"{b:8.2f}" if b is not None else f"{'-':>8}"
         if args.pairs and args.before and (name in TARGETS or name.startswith("bigpoly")):
-            pairs = [(before(args.before, spec)[0], before(REPO, spec)[0])
-                     for _ in range(args.pairs)]
+            runs = [(before(args.before, spec), before(REPO, spec)) for _ in range(args.pairs)]
+            pairs = [(x[0], y[0]) for x, y in runs]
             bs, ts = (np.array(z) for z in zip(*pairs, strict=True))
             print(f"# {name}: {args.pairs} alternating fresh processes, before / this code: "
                   + ", ".join(f"{x:.2f} / {y:.2f}" for x, y in pairs)
                   + f" s; means {bs.mean():.2f} / {ts.mean():.2f} s ({ts.mean() / bs.mean():.2f}x)",
                   flush=True)
+            if all(x[2] and y[2] for x, y in runs):
+                cb, ct = (np.array([r[k][2] for r in runs]).mean(axis=0) for k in (0, 1))
+                print(f"# {name}: the same runs' means, before / this code: page faults "
+                      f"{cb[0]:,.0f} / {ct[0]:,.0f}, kernel time {cb[1]:.2f} / {ct[1]:.2f} s, "
+                      f"peak resident {cb[2]:,.0f} / {ct[2]:,.0f} MB", flush=True)
         if args.numpy and (name in TARGETS or name.startswith("bigpoly")):
-            t_np, _ = before(REPO, spec, native=False)
-            t_c, _ = before(REPO, spec)
+            t_np = before(REPO, spec, native=False)[0]
+            t_c = before(REPO, spec)[0]
             print(f"# {name}: partition + graph in a fresh process {t_c:.2f} s with the "
                   f"compiled loops, {t_np:.2f} s without (SYNTH_NATIVE=0)", flush=True)
         if name == "warehouse":
