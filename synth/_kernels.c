@@ -400,18 +400,6 @@ static void row_cull(double xl, double xh, const double *j0, const double *j1, d
     }
 }
 
-/* A row's x run in a band (y range ya, yb): its box, narrowed by its wedge. */
-static void band_run(const RowCull *rc, double xl, double xh, double ya, double yb, double m,
-                     double *lo, double *hi)
-{
-    *lo = rc->lo_x;
-    *hi = rc->hi_x;
-    if (rc->wedge) {
-        *lo = dmax(*lo, xl + dmin(rc->c0 * ya, rc->c0 * yb) - m);
-        *hi = dmin(*hi, xh + dmax(rc->c1 * ya, rc->c1 * yb) + m);
-    }
-}
-
 /* Rows of one blockers_boxed group at most. */
 #define GROUP_ROWS 8
 
@@ -421,14 +409,23 @@ static void band_run(const RowCull *rc, double xl, double xh, double ya, double 
  * ascending, each row's vertices ascending), at most cap of them; returns how many there are
  * (more than cap: the caller retries with room for them all), -1 when out of memory.
  *
+ * A row keeps a vertex (x, y) when it lies in its box (x in [lo_x, hi_x], y <= hi_y) and,
+ * where the row has a wedge, in the wedge at y (x in [xl + c0 y - m, xh + c1 y + m]); these
+ * are the rows' own tests, which imply the band run _blocker_pairs bisects for (its wedge at
+ * the band's ends [ya, yb], widened by the margin, holds the wedge at every y of the band:
+ * min(c ya, c yb) <= c y there, and rounding is monotone). For finite inputs the kept
+ * vertices, hence the pairs, are therefore the same.
+ *
  * Consecutive rows of one source (x_lo, x_hi the same bits) and one group key (``key``, the
  * target's original edge; NULL: one key) share the band walk, GROUP_ROWS at most: per band
- * the walk takes the union of the rows' runs (each row's own run lies inside it), and each
- * row then reads the vertices collected with its own walk's tests (band reached, x in its
- * run there, y under its box) before the exact test. So every row tests the vertices its
- * own walk would, and the pairs are the same; pieces of one wall seen from one source have
- * nearly the same hull, and one bucket entry per band where there were several was most of
- * the cost. */
+ * the walk takes a run that holds every row's blockers there, then each row tests the
+ * vertices collected. The run starts at the least box start of the rows without a wedge,
+ * or, if less, at the least box start of the wedge rows raised to the wedge of their least
+ * slope c0 at the band's ends (a blocker lies above the line, y > tol >= 0, where c0 y
+ * grows with c0, and min(c0 ya, c0 yb) <= c0 y in the band; rounding is monotone); the
+ * same for its end. The walk costs the same for a group as for one row: pieces of one wall
+ * seen from one source have nearly the same hull, and a run per row and band (for the rows'
+ * own readings) cost more than the walk saved (warehouse: 10.9M rows in 1.8M groups). */
 i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *j0,
                    const double *j1, const i64 *key, double tol, double m, double far,
                    const double *wx, const double *wy, i64 nb, const i64 *band_ptr,
@@ -437,22 +434,14 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
 {
     i64 n_out = 0;
     double *bk = malloc((size_t)(nb > 0 ? nb : 1) * (BUCKETS + 2) * sizeof(double));
-    i64 *band_of = malloc((size_t)(nw > 0 ? nw : 1) * sizeof(i64));
     i64 *cand = malloc((size_t)(nw > 0 ? nw : 1) * sizeof(i64));
-    /* Per band and group row, the row's run (lo, hi) there. */
-    double *runs = malloc((size_t)(nb > 0 ? nb : 1) * GROUP_ROWS * 2 * sizeof(double));
-    if (!bk || !band_of || !cand || !runs) {
+    if (!bk || !cand) {
         free(bk);
-        free(band_of);
         free(cand);
-        free(runs);
         return -1;
     }
-    for (i64 q = 0; q < nb; q++) {
+    for (i64 q = 0; q < nb; q++)
         band_buckets(sx + band_ptr[q], band_ptr[q + 1] - band_ptr[q], bk + q * (BUCKETS + 2));
-        for (i64 t = band_ptr[q]; t < band_ptr[q + 1]; t++)
-            band_of[order[t]] = q;
-    }
     RowCull rcs[GROUP_ROWS];
     for (i64 r0 = 0; r0 < k;) {
         double xl = x_lo[r0], xh = x_hi[r0];
@@ -460,41 +449,40 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
         while (r1 < k && r1 - r0 < GROUP_ROWS && same_bits(x_lo[r1], xl)
                && same_bits(x_hi[r1], xh) && (!key || key[r1] == key[r0]))
             r1++;
-        double g_hi_y = -INFINITY;
+        /* The group's bounds: box (least start, greatest end, greatest height), and for its
+         * wedge rows their least box start and slope c0, greatest box end and slope c1; the
+         * rows without a wedge keep their boxes (box_lo, box_hi). */
+        double g_hi_y = -INFINITY, w_lo = INFINITY, w_hi = -INFINITY, box_lo = INFINITY,
+               box_hi = -INFINITY, c0 = INFINITY, c1 = -INFINITY;
+        int any_wedge = 0;
         for (i64 r = r0; r < r1; r++) {
             RowCull *rc = &rcs[r - r0];
             row_cull(xl, xh, j0 + 2 * r, j1 + 2 * r, m, far, rc);
             g_hi_y = dmax(g_hi_y, rc->hi_y);
+            if (rc->wedge) {
+                any_wedge = 1;
+                w_lo = dmin(w_lo, rc->lo_x);
+                w_hi = dmax(w_hi, rc->hi_x);
+                c0 = dmin(c0, rc->c0);
+                c1 = dmax(c1, rc->c1);
+            } else {
+                box_lo = dmin(box_lo, rc->lo_x);
+                box_hi = dmax(box_hi, rc->hi_x);
+            }
         }
-        /* The group's walk: per band the union of its rows' runs there (the same values,
-         * so each row's run lies inside it), collecting every vertex any row's walk reaches. */
         i64 nc = 0;
         for (i64 q = 0; q < nb; q++) {
             if (!(g_hi_y >= ya[q]))
                 break;  /* the bands are by height: the rest start higher still */
-            double lo = INFINITY, hi = -INFINITY;
-            for (i64 r = r0; r < r1; r++) {
-                const RowCull *rc = &rcs[r - r0];
-                /* Each row's run here, kept for its reading below: a row whose walk
-                 * stopped below this band, or whose run is empty (nothing is <= NaN),
-                 * gets the empty run [inf, -inf]; a NaN start is the band's first vertex. */
-                double l = INFINITY, h = -INFINITY;
-                if (rc->hi_y >= ya[q]) {
-                    band_run(rc, xl, xh, ya[q], yb[q], m, &l, &h);
-                    if (h != h)
-                        l = INFINITY, h = -INFINITY;
-                    else if (l != l)
-                        l = -INFINITY;
-                }
-                runs[2 * (q * GROUP_ROWS + r - r0)] = l;
-                runs[2 * (q * GROUP_ROWS + r - r0) + 1] = h;
-                lo = dmin(lo, l);
-                hi = dmax(hi, h);
+            double lo = box_lo, hi = box_hi;
+            if (any_wedge) {
+                lo = dmin(lo, dmax(w_lo, xl + dmin(c0 * ya[q], c0 * yb[q]) - m));
+                hi = dmax(hi, dmin(w_hi, xh + dmax(c1 * ya[q], c1 * yb[q]) + m));
             }
             i64 p0 = band_ptr[q], n = band_ptr[q + 1] - p0;
             const double *s = sx + p0;
-            if (n == 0 || hi < s[0] || lo > s[n - 1])
-                continue;   /* the band's vertices all lie left or right of every run */
+            if (n == 0 || !(hi >= s[0]) || !(lo <= s[n - 1]))
+                continue;   /* the band's vertices all lie left or right of every row's box */
             for (i64 t = bucket_lower_bound(s, n, lo, bk + q * (BUCKETS + 2));
                  t < n && s[t] <= hi; t++) {
                 i64 v = order[p0 + t];
@@ -508,16 +496,14 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
             i64 row0 = n_out;
             for (i64 u = 0; u < nc; u++) {
                 i64 v = cand[u];
-                /* The row's own walk reaches v: its run in v's band, and its height. */
-                const double *run = runs + 2 * (band_of[v] * GROUP_ROWS + r - r0);
-                double x = wx[v];
-                if (!(x >= run[0] && x <= run[1] && wy[v] <= rc->hi_y))
+                double x = wx[v], y = wy[v];
+                if (!(x >= rc->lo_x && x <= rc->hi_x && y <= rc->hi_y))
                     continue;
-                /* The wedge at v's own height (inside the band's, which is at its ends'): a
-                 * vertex outside it is outside the hull by more than the margin. */
-                if (rc->wedge && (x < xl + rc->c0 * wy[v] - m || x > xh + rc->c1 * wy[v] + m))
+                /* The wedge at v's own height: a vertex outside it is outside the hull by
+                 * more than the margin. */
+                if (rc->wedge && (x < xl + rc->c0 * y - m || x > xh + rc->c1 * y + m))
                     continue;
-                if (blocker_pair(x, wy[v], xl, xh, a, b, c, d, rc->lj, tol)) {
+                if (blocker_pair(x, y, xl, xh, a, b, c, d, rc->lj, tol)) {
                     if (n_out < cap) {
                         pr[n_out] = r;
                         pc[n_out] = v;
@@ -531,9 +517,7 @@ i64 blockers_boxed(i64 k, const double *x_lo, const double *x_hi, const double *
         r0 = r1;
     }
     free(bk);
-    free(band_of);
     free(cand);
-    free(runs);
     return n_out;
 }
 
