@@ -878,7 +878,8 @@ def _build(env, *, timings, workers, sweep: bool, max_arcs, progress, arrays_out
     # worker they are one sweep (_one_pass), half the per-source calls for the same answers.
     n_workers = _workers(workers, m)
     if sweep:
-        est = check_size(part, max_arcs)  # a sampled lower bound refuses before the sweep
+        est = check_size(part, max_arcs,  # a sampled lower bound refuses before the sweep
+                         other_limit=FILL_MAX_ARCS if needs_fill else None)
         if needs_fill:
             check_fill(part, est)
     cand = candidate_pairs(part, _pool_map(n_workers, progress)) if sweep else None

@@ -317,8 +317,16 @@ def betting_lower_bound(x: np.ndarray, confidence: float) -> float:
     return lo
 
 
+#: :func:`check_size` first counts this many of its draws, and stops there when the graph is
+#: clearly within its limits (:data:`SETTLE_FACTOR`).
+FIRST_DRAWS = 100
+#: ... when this factor times the first draws' estimate is still under the least limit.
+SETTLE_FACTOR = 1.5
+
+
 def estimate_arcs(part: Partition, *, samples: int = 400, exact: int = 8, seed: int = 0,
-                  confidence: float = 0.999) -> ArcEstimate:
+                  confidence: float = 0.999, settle_below: float | None = None
+                  ) -> ArcEstimate:
     """Estimate the arcs of ``bounce_graph(part)`` from a sample of sources, without building.
 
     Parameters
@@ -334,6 +342,12 @@ def estimate_arcs(part: Partition, *, samples: int = 400, exact: int = 8, seed: 
         Of the sample.
     confidence : float
         Of the lower bound.
+    settle_below : float, optional
+        Stop after the first :data:`FIRST_DRAWS` draws when :data:`SETTLE_FACTOR` times
+        their estimate is under this (the caller only asks whether the arcs may exceed it:
+        a lower bound over it is then out of reach). The estimate is that of those draws
+        (fewer sources, a wider error); otherwise, and by default, that of all the draws,
+        the same as without it.
 
     Returns
     -------
@@ -355,14 +369,35 @@ def estimate_arcs(part: Partition, *, samples: int = 400, exact: int = 8, seed: 
         return ArcEstimate(m, float(total), total, 1.0, 0.0, m, m, time.perf_counter() - t0)
     rng = np.random.default_rng(seed)
     draw = rng.integers(0, m, samples)
+    counts: dict[int, float] = {}     # sweep counts per source (each source's own)
+    degrees: dict[int, float] = {}    # exact out-degrees
+    if settle_below is not None and FIRST_DRAWS < samples:
+        est = _from_draws(part, draw[:FIRST_DRAWS], exact, confidence, counts, degrees, t0)
+        if SETTLE_FACTOR * est.estimate < settle_below:
+            return est
+    return _from_draws(part, draw, exact, confidence, counts, degrees, t0)
+
+
+def _from_draws(part: Partition, draw: np.ndarray, exact: int, confidence: float,
+                counts: dict, degrees: dict, t0: float) -> ArcEstimate:
+    """:func:`estimate_arcs` of the draws ``draw``, counting the sources ``counts`` and
+    ``degrees`` do not hold yet (and adding them there)."""
+    m = part.n_segments
     uniq, inv = np.unique(draw, return_inverse=True)
-    ell_u = np.array([len(s) for s in point_seen_segments(part, uniq)], dtype=float)
+    new = [int(s) for s in uniq if int(s) not in counts]
+    for s, seen in zip(new, point_seen_segments(part, np.array(new, dtype=np.int64)),
+                       strict=True):
+        counts[s] = float(len(seen))
+    ell_u = np.array([counts[int(s)] for s in uniq], dtype=float)
     ell = ell_u[inv]
     # The exact counts go to the first distinct sources in drawing order: a uniform
     # sample of sources too, independent of their sweep counts.
     first = draw[np.sort(np.unique(inv, return_index=True)[1])][: max(0, exact)]
+    todo = [int(s) for s in first if int(s) not in degrees]
+    for s, x in zip(todo, out_degrees(part, np.array(todo, dtype=np.int64)), strict=True):
+        degrees[s] = float(x)
     pos = np.searchsorted(uniq, first)
-    x_e = out_degrees(part, first).astype(float)
+    x_e = np.array([degrees[int(s)] for s in first], dtype=float)
     l_e = ell_u[pos]
     mean_l = float(ell.mean())
     if len(first) and l_e.sum() > 0:
@@ -380,13 +415,18 @@ def estimate_arcs(part: Partition, *, samples: int = 400, exact: int = 8, seed: 
                        time.perf_counter() - t0)
 
 
-def check_size(part: Partition, max_arcs: int | None) -> ArcEstimate | None:
+def check_size(part: Partition, max_arcs: int | None, *, other_limit: int | None = None
+               ) -> ArcEstimate | None:
     """Refuse a graph that is certainly over ``max_arcs`` arcs, in about a second.
 
     Does nothing (returns None) when there is no limit or the partition has fewer than
     :data:`SAMPLE_MIN_SEGMENTS` segments (nothing is sampled: small builds pay nothing), and
     returns the estimate when its lower bound is within the limit (it cannot tell: the exact
-    check after the candidate sweep decides).
+    check after the candidate sweep decides). A graph clearly within ``max_arcs`` and
+    ``other_limit`` (the least limit the caller holds the estimate to next, if any) is told
+    from the first draws alone (``estimate_arcs(..., settle_below=...)``): a quarter of the
+    time, and no refusal the full sample would not make (it refuses only when the full
+    sample's bound is over the limit, as without them).
 
     Raises
     ------
@@ -404,7 +444,7 @@ def check_size(part: Partition, max_arcs: int | None) -> ArcEstimate | None:
     m = part.n_segments
     if max_arcs is None or m < SAMPLE_MIN_SEGMENTS:
         return None
-    est = estimate_arcs(part)
+    est = estimate_arcs(part, settle_below=min(max_arcs, other_limit or max_arcs))
     if est.lower > max_arcs:
         raise InvalidQueryError(
             f"the bounce graph would have {est}, over max_arcs={max_arcs:,}: simplify the "

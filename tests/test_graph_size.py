@@ -234,3 +234,26 @@ def test_the_build_refuses_in_one_line_before_the_sweep(monkeypatch, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2, err
     assert len(err.splitlines()) == 1 and "at least" in err and "max_arcs=1,000" in err
+
+
+def test_first_draws_settle_only_a_graph_clearly_within_its_limits(monkeypatch):
+    # The first FIRST_DRAWS draws answer "within the limit?" alone when 1.5 times their
+    # estimate is under it; otherwise the full sample decides, with the same estimate as
+    # without the shortcut (the first draws' counts are reused, source by source).
+    part, G = _star(80, 1)
+    exact, m = G.number_of_edges(), part.n_segments
+    assert m > 400                                     # the default 400 draws are sampled
+
+    def fields(est):
+        return {k: v for k, v in vars(est).items() if k != "seconds"}
+
+    full = estimate_arcs(part)
+    assert full.sources > graph_size.FIRST_DRAWS
+    assert fields(estimate_arcs(part, settle_below=exact)) == fields(full)
+    quick = estimate_arcs(part, settle_below=10 * exact)
+    assert quick.sources <= graph_size.FIRST_DRAWS and 0 < quick.lower <= exact
+    assert abs(quick.estimate - exact) <= 4 * quick.rel_stderr * quick.estimate
+    monkeypatch.setattr(graph_size, "SAMPLE_MIN_SEGMENTS", 0)
+    assert fields(check_size(part, 10 * exact)) == fields(quick)
+    # A second limit close to the graph (the arcs' dicts, say) brings the full sample back.
+    assert fields(check_size(part, 10 * exact, other_limit=exact)) == fields(full)
