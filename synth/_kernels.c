@@ -1939,6 +1939,160 @@ void light_corners(i64 K, const i64 *sel, const double *sx0, const double *sx1,
     }
 }
 
+/* light_quick's bounds: unit roundoff, and the error of numpy's trigonometry (arctan2, cos,
+ * sin, tan) taken as at most TRIG_ULPS units in the last place (libm's are within 1, SVML's
+ * within 4), and a factor on every bound for the terms it treats loosely. */
+#define U_ROUND 0x1p-53
+#define TRIG_ULPS 16.0
+#define BOUND_SLACK 4.0
+
+/* A comparison x > t of light_quick, x known within dx: 1 true, 0 false, -1 undecided. */
+static inline int surely_gt(double x, double dx, double t)
+{
+    if (x - dx > t)
+        return 1;
+    if (x + dx < t)
+        return 0;
+    return -1;
+}
+
+/* 1 / tan(x) for the angle x (a double, lo or hi of a row) as the exact path computes it
+ * (numpy's tan, then the reciprocal), within *err: from x itself where x or pi - x is under
+ * 1/1000 (cot x = 1/x - x/3 - x^3/45, the next term 2 x^5 / 945 below 1e-18 of the first;
+ * pi - x is (pi_d - x) + (pi - pi_d), the first exact by Sterbenz), and elsewhere from the
+ * candidate's cot bound c: x = fl(arctan2(1, c) + s m) (s = +1 for lo, -1 for hi; tm =
+ * tan(m) > 0), so x is within eta of theta = arctan2(1, c) + s m, whose cot is
+ * (c - s tm) / (1 + s c tm). *err is infinite where neither applies (|c tm| > 1/100). */
+static inline double quick_cot(double x, double c, double tm, double s, double *err)
+{
+    const double u = U_ROUND, k = TRIG_ULPS;
+    double q, e;
+    if (x > 0 && (x < 1e-3 || x > M_PI - 1e-3)) {
+        double d = x < 1e-3 ? x : (M_PI - x) + 1.2246467991473532e-16;
+        q = 1.0 / d - d / 3 - d * d * d / 45;
+        q = x < 1e-3 ? q : -q;
+        e = 6 * u * fabs(q) + (x < 1e-3 ? 0.0 : 2 * u / d);   /* the sum's, and d's rounding */
+    } else if (fabs(c * tm) <= 0.01) {
+        /* den >= 0.99: the rounding of num, den and the division (under 4 u |num| + 3 u |q|
+         * over den) and tm's (2 u tm, times the derivative (1 + c^2) / den^2) */
+        q = (c - s * tm) / (1.0 + s * c * tm);
+        double e_formula = 8 * u * (fabs(c) + tm + fabs(q)) + 4 * u * tm * (1 + c * c);
+        /* x differs from theta by eta (arctan2's k ulps of a value <= pi, and the sum's
+         * rounding); cot moves by at most eta / sin^2 over it, and 1 / sin^2 = 1 + cot^2
+         * there within a hundredth, as sin(theta) = 1 / sqrt(1 + cot^2) is a thousand eta
+         * or more */
+        double eta = (2 * k + 2) * u * M_PI;
+        if (!(eta * (fabs(q) + 1) <= 1e-3)) {
+            *err = INFINITY;
+            return 0.0;
+        }
+        e = e_formula + 1.01 * eta * (2 + q * q);
+    } else {
+        *err = INFINITY;
+        return 0.0;
+    }
+    /* the exact path's tan (k ulps) and reciprocal, relative to cot(x) */
+    *err = BOUND_SLACK * (e + (2 * k + 4) * u * (fabs(q) + e));
+    return q;
+}
+
+/* beam_corner's answer from cheap trigonometry where it is sure: psi's cos and sin are tj's
+ * own components (tj is a unit vector up to its rounding, which the bound takes), cot(lo)
+ * and cot(hi) from the candidate's cot bounds c_lo, c_hi and the margin (lo = arctan2(1,
+ * c_lo) + margin, hi = arctan2(1, c_hi) - margin: synth.safety._certify's), each with a
+ * bound on its distance from the exact path's values, carried through beam_corner's
+ * expressions (first order, with BOUND_SLACK over it). A row is decided when some test
+ * fails beyond its bound or all pass beyond theirs: the exact path (numpy's trigonometry,
+ * then light_corners) would answer the same. The others (their places r in sel) go to und;
+ * returns how many. The rows' frames are light_frames'. */
+i64 light_quick(i64 K, const i64 *sel, const double *sx0, const double *sx1, const double *lo,
+                const double *hi, const double *c_lo, const double *c_hi, double margin,
+                const double *tu0, const double *tu1, const double *fr, double tol,
+                uint8_t *cert, i64 *und)
+{
+    const double u = U_ROUND, k = TRIG_ULPS;
+    double tm = tan(margin);
+    /* cos and sin of numpy's arctan2 against the true ones: psi's error, theirs */
+    const double d_trig = (2 * k + 1) * u * M_PI + (2 * k + 4) * u;
+    i64 n = 0;
+    for (i64 r = 0; r < K; r++) {
+        i64 q = sel[r];
+        const double *f = fr + 9 * r;
+        double x_lo = sx0[q], x_hi = sx1[q], l = f[6];
+        if (!(lo[q] > 0 && hi[q] < M_PI && lo[q] <= hi[q] && x_lo <= x_hi && tu0[q] < tu1[q])) {
+            cert[q] = 0;   /* these tests take no trigonometry */
+            continue;
+        }
+        const double *j0 = f + 2, *j1 = f + 4, *tj = f + 7;
+        double jx = j0[0], jy = j0[1];
+        int dr = hypot_le(jx - x_hi, jy, tol);
+        int dl = hypot_le(j1[0] - x_lo, j1[1], tol);
+        /* |tj| = h: |tj_x - tj_x / h| <= 2 |h - 1| <= 2 (|h^2 - 1|) for h in [1/2, 2] */
+        double s2 = tj[0] * tj[0] + tj[1] * tj[1];
+        double dc = BOUND_SLACK * (d_trig + 2 * (fabs(s2 - 1.0) + 4 * u));
+        double cp = tj[0], sp = tj[1];
+        double ecr, ecl;
+        double cr = quick_cot(lo[q], c_lo[q], tm, 1.0, &ecr);
+        double cl = quick_cot(hi[q], c_hi[q], tm, -1.0, &ecl);
+        double uu[2], du[2];
+        const double x0s[2] = {x_hi, x_lo}, cs[2] = {cr, cl}, ecs[2] = {ecr, ecl};
+        for (int sd = 0; sd < 2; sd++) {
+            double x0 = x0s[sd], c = cs[sd], ec = ecs[sd];
+            double N = (x0 + c * jy) - jx, D = cp - c * sp;
+            double eN = fabs(jy) * ec + 4 * u * (fabs(x0) + fabs(c * jy) + fabs(jx) + fabs(N));
+            double eD = dc * (1 + fabs(c) + ec) + fabs(sp) * ec
+                        + 4 * u * (fabs(cp) + fabs(c * sp) + fabs(D));
+            double inv = 1.0 / D, v = N * inv, a = eD * fabs(inv);
+            /* |N/D - N'/D'| <= (eN + |v| eD) / |D'|, 1 / |D'| <= |inv| (1 + 2 a) for a <= 1/2 */
+            double ev = a <= 0.5 ? (eN + fabs(v) * eD) * fabs(inv) * (1 + 2 * a) + 4 * u * fabs(v)
+                                 : INFINITY;
+            uu[sd] = v;
+            du[sd] = BOUND_SLACK * ev;
+            if (!(du[sd] < INFINITY) || !(fabs(v) < INFINITY))   /* NaN too */
+                du[sd] = INFINITY;
+        }
+        if (dr) {
+            uu[0] = 0.0;
+            du[0] = 0.0;
+        }
+        if (dl) {
+            uu[1] = l;
+            du[1] = 0.0;
+        }
+        double t_hi = l - tol;
+        int tests[6];
+        int nt = 0;
+        if (!dr)
+            tests[nt++] = surely_gt(uu[0], du[0], tol);
+        tests[nt++] = surely_gt(t_hi, du[0], uu[0]);      /* ur < l - tol */
+        tests[nt++] = surely_gt(uu[1], du[1], tol);
+        if (!dl)
+            tests[nt++] = surely_gt(t_hi, du[1], uu[1]);  /* ul < l - tol */
+        for (int sd = 0; sd < 2; sd++) {
+            if (sd == 0 ? dr : dl)
+                continue;
+            double hy = jy + uu[sd] * tj[1];   /* the hit's height */
+            double eh = BOUND_SLACK * (fabs(tj[1]) * du[sd]
+                                       + 4 * u * (fabs(jy) + fabs(uu[sd] * tj[1]) + fabs(hy)));
+            tests[nt++] = surely_gt(hy, eh < INFINITY ? eh : INFINITY, tol);
+        }
+        int verdict = 1;   /* 1 every test surely passes, 0 one surely fails, -1 undecided */
+        for (int t = 0; t < nt; t++) {
+            if (tests[t] == 0) {
+                verdict = 0;
+                break;
+            }
+            if (tests[t] < 0)
+                verdict = -1;
+        }
+        if (verdict >= 0)
+            cert[q] = (uint8_t)verdict;
+        else
+            und[n++] = r;
+    }
+    return n;
+}
+
 /* ------------------------------------------------------------------ plan layers --------- */
 
 /* One layer of synth.navigate._layers on one block of arcs: arc t (u[t] -> v[t], width w[t],

@@ -154,6 +154,8 @@ if _LIB is not None:
     _LIB.light_frames.argtypes = [_I] + [_P] * 10
     _LIB.light_corners.restype = None
     _LIB.light_corners.argtypes = [_I] + [_P] * 12 + [_D, _P]
+    _LIB.light_quick.restype = _I
+    _LIB.light_quick.argtypes = [_I] + [_P] * 7 + [_D] + [_P] * 3 + [_D, _P, _P]
     _LIB.pass_new.restype = _P
     _LIB.pass_new.argtypes = []
     _LIB.pass_free.restype = None
@@ -649,11 +651,17 @@ def beam_corners(x_lo, x_hi, lo, hi, u_lo, u_hi, j0, j1, lj, tj, cp, sp, tl, th,
 
 
 def light_certify(sel, se, sx0, sx1, te, tu0, tu1, lo, hi, start, end, length, tol: float,
-                  cert: np.ndarray) -> None:
+                  cert: np.ndarray, quick=None) -> None:
     """:func:`synth.safety._certify`'s corner-only beams (``_beam_test`` without blockers
     at clearance 0) on its rows ``sel`` (indices into the other columns), each answer
     written to ``cert[sel]``: the same frames and corner test as ``beam_frames`` and
-    ``beam_corners``, and the same trigonometry (numpy's) between them."""
+    ``beam_corners``, and the same trigonometry (numpy's) between them.
+
+    ``quick`` = (c_lo, c_hi, margin), where ``lo = arctan2(1, c_lo) + margin`` and
+    ``hi = arctan2(1, c_hi) - margin`` (numpy's arctan2, as ``_certify`` makes them): the
+    rows the compiled ``light_quick`` is sure of, from trigonometry without trigonometric
+    functions and a bound on its distance from numpy's, are answered there, and only the
+    others take numpy's trigonometry (the same answers: tests/test_graph_fused.py)."""
     assert cert.dtype == np.bool_ and cert.flags.c_contiguous
     K = len(sel)
     sel, se, te = _i(sel), _i(se), _i(te)
@@ -661,6 +669,13 @@ def light_certify(sel, se, sx0, sx1, te, tu0, tu1, lo, hi, start, end, length, t
     start, end, length = _f(start), _f(end), _f(length)
     fr, tj = np.empty((K, 9)), np.empty((K, 2))
     _LIB.light_frames(*_pointers(K, sel, se, te, tu0, tu1, start, end, length, fr, tj))
+    if quick is not None:
+        c_lo, c_hi, margin = quick
+        und = np.empty(K, dtype=np.int64)
+        n = _LIB.light_quick(*_pointers(K, sel, sx0, sx1, lo, hi, _f(c_lo), _f(c_hi),
+                                        float(margin), tu0, tu1, fr, tol, cert, und))
+        und = und[:n]
+        K, sel, fr, tj = n, sel.take(und), fr.take(und, axis=0), tj.take(und, axis=0)
     psi = np.arctan2(tj[:, 1], tj[:, 0])
     cp, sp = np.cos(psi), np.sin(psi)
     tl, th = np.tan(lo.take(sel)), np.tan(hi.take(sel))

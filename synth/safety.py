@@ -773,6 +773,9 @@ _LIGHT_ROWS = 1 << 16
 #: Whether they go through :func:`synth._native.light_certify` (off: through
 #: :func:`synth.transition._beam_test`, which the tests compare it with).
 _LIGHT_FUSED = True
+#: Whether light_certify first answers the rows it is sure of without numpy's trigonometry
+#: (its ``quick``; off: every row takes it, which the tests compare with).
+_LIGHT_QUICK = True
 
 
 def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
@@ -849,7 +852,8 @@ def _certify(env, se, sx0, sx1, te, tu0, tu1, c_lo, c_hi, corners_only=None,
                     _native.light_certify(sel[c0 : c0 + _LIGHT_ROWS], se, sx0, sx1, te, tu0, tu1,
                                           lo, hi,
                                           env.edge_start, env.edge_end, env.edge_length,
-                                          tols.certify, cert)
+                                          tols.certify, cert,
+                                          quick=(c_lo, c_hi, margin) if _LIGHT_QUICK else None)
                 continue
             for c0 in range(0, len(sel), step):
                 sl = sel[c0 : c0 + step]

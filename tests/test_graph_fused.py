@@ -128,3 +128,70 @@ def test_certification_in_runs_equals_one_run(rows, monkeypatch):
     assert len(ci) > 3 * rows and want[2].sum() > 1000
     for g, w in zip(got, want, strict=True):
         assert g.dtype == w.dtype and np.array_equal(g, w)
+
+
+def _light(env, part, ci, cj, c_lo, c_hi, margin, quick: bool):
+    """native.light_certify's answers on candidates (ci -> cj, cot bounds c_lo, c_hi) at one
+    margin, the angles made as synth.safety._certify makes them."""
+    e, u0 = part.seg_edge, part.seg_offset
+    u1 = u0 + part.seg_length
+    lo = np.arctan2(1.0, c_lo) + margin
+    hi = np.arctan2(1.0, c_hi) - margin
+    cert = np.zeros(len(ci), dtype=bool)
+    _native.light_certify(np.arange(len(ci)), e[ci], u0[ci], u1[ci], e[cj], u0[cj], u1[cj],
+                          lo, hi, env.edge_start, env.edge_end, env.edge_length,
+                          env.tolerances.certify, cert,
+                          quick=(c_lo, c_hi, margin) if quick else None)
+    return cert
+
+
+@pytest.mark.parametrize("name", ["office", "comb", "two_holes"])
+def test_quick_corner_certificates_equal_numpys_trigonometry_at_their_flips(name, monkeypatch):
+    """light_certify's quick rows (cot and cos without trigonometric functions, decided only
+    beyond a bound on their distance from numpy's) answer as numpy's trigonometry does: on
+    every candidate widened (in cot) by amounts from none to most failing, and on rows put
+    at the very widening where their exact answer flips (found by bisection), and a few ulps
+    either side of it, where only the bound keeps the quick path from answering wrongly."""
+    env = load_environment(name)
+    ctx, m = _ctx(env)
+    part = ctx[0]
+    _ai, _aj, _arc_of, ci, cj, clo, chi, corners = _one_pass_fused(ctx, m)
+    ci, cj, clo, chi = ci[corners], cj[corners], clo[corners], chi[corners]
+    rng = np.random.default_rng(0)
+    seen = {"rows": 0, "undecided": 0}
+    quick = _native._LIB.light_quick
+
+    def counted(*args):
+        n = quick(*args)
+        seen["rows"] += args[0]
+        seen["undecided"] += n
+        return n
+
+    monkeypatch.setattr(_native._LIB, "light_quick", counted)
+    margin = env.tolerances.rounding
+    for widen in (0.0, 1e-12, 1e-9, 1e-6, 1e-3, 0.3):
+        w = widen * rng.random(len(ci))
+        for mg in (margin, 30 * margin):
+            got = _light(env, part, ci, cj, clo + w, chi - w, mg, True)
+            assert np.array_equal(got, _light(env, part, ci, cj, clo + w, chi - w, mg, False))
+            if widen == 0 and mg == margin:   # as the build asks: the quick path answers most
+                assert seen["undecided"] < 0.05 * seen["rows"], seen
+    # Per row, the widening in [0, 0.5] where the exact answer flips from safe to not.
+    ok0 = _light(env, part, ci, cj, clo, chi, margin, False)
+    k = np.flatnonzero(ok0)[:400]
+    a, b = np.zeros(len(k)), np.full(len(k), 0.5)
+    assert not _light(env, part, ci[k], cj[k], clo[k] + b, chi[k] - b, margin, False).any()
+    for _ in range(80):
+        mid = 0.5 * (a + b)
+        ok = _light(env, part, ci[k], cj[k], clo[k] + mid, chi[k] - mid, margin, False)
+        a, b = np.where(ok, mid, a), np.where(ok, b, mid)
+    seen["undecided"] = seen["rows"] = 0
+    flips = 0
+    for w in (a, b, *(np.nextafter(a, a + s * np.inf) for s in (-1, 1)),
+              *(a + s * 1e-15 * np.maximum(1.0, np.abs(np.nan_to_num(clo[k], posinf=1.0)))
+                for s in (-3, 3))):
+        got = _light(env, part, ci[k], cj[k], clo[k] + w, chi[k] - w, margin, True)
+        want = _light(env, part, ci[k], cj[k], clo[k] + w, chi[k] - w, margin, False)
+        assert np.array_equal(got, want)
+        flips += int(want.sum())
+    assert seen["undecided"] > 0.5 * seen["rows"] and 0 < flips < seen["rows"]
