@@ -568,7 +568,8 @@ def bounce_graph(env: Environment | Partition, *, timings: dict | None = None,
     max_arcs : int or None
         Refuse (``InvalidQueryError``, before the expensive passes) when the arcs exceed
         this: first when a sampled lower bound on them does
-        (:func:`synth.graph_size.check_size`, about a second on a 15,000-segment map), then
+        (:func:`synth.graph_size.check_size`: 0.1 s on a 15,000-segment map clearly within
+        the limit, 0.3 s when it is close), then
         when the sweep's candidate pairs (an upper bound) do; None: no limit. The default
         is sized for 24 GiB of memory.
     progress : callable, optional

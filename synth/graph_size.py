@@ -3,7 +3,7 @@
 :func:`synth.graph.bounce_graph`'s exact size check follows the candidate-pair sweep
 (:func:`synth.visibility.candidate_pairs`), which on a real map takes longer than users wait
 for a refusal (about 25 s on the 15,572-segment warehouse map). This module answers "is it
-certainly too big?" from a random sample of sources in about a second, and the build asks it
+certainly too big?" from a random sample of sources in well under a second, and the build asks it
 first (:func:`check_size`):
 
 - For every sampled source segment i, the segments seen from its midpoint (one angular
@@ -417,7 +417,7 @@ def _from_draws(part: Partition, draw: np.ndarray, exact: int, confidence: float
 
 def check_size(part: Partition, max_arcs: int | None, *, other_limit: int | None = None
                ) -> ArcEstimate | None:
-    """Refuse a graph that is certainly over ``max_arcs`` arcs, in about a second.
+    """Refuse a graph that is certainly over ``max_arcs`` arcs, in well under a second.
 
     Does nothing (returns None) when there is no limit or the partition has fewer than
     :data:`SAMPLE_MIN_SEGMENTS` segments (nothing is sampled: small builds pay nothing), and
