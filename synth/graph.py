@@ -367,7 +367,7 @@ def _one_pass_fused(ctx, m: int, progress=None, batch_rows: int = BATCH_ROWS, *,
                     ptr, order, ya, yb = np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), \
                         np.zeros(0), np.zeros(0)
                 else:
-                    _orders, _ranges, order, ptr, ya, yb = bands
+                    order, ptr, ya, yb = bands
                 wx, wy = f(W[:, 0]), f(W[:, 1])
                 fp.frame([f(W), wx, wy, i(vsel), i(ptr), i(order), f(wx[order]), f(ya), f(yb),
                           f(A), f(B), np.ascontiguousarray(up_e, dtype=bool), f(ex0), f(ex1),

@@ -202,8 +202,8 @@ _BAND_VERTICES = 32
 
 def _bands(W, tol):
     """:func:`_blocker_pairs`' bands of the vertices ``W``: by height, each band's by x, with
-    the band's y range widened by the margin; per band (orders, y ranges), then the same as
-    arrays (order, band pointers, lower and upper y)."""
+    the band's y range widened by the margin: (order, band pointers, lower and upper y),
+    band q's vertices ``order[ptr[q]:ptr[q + 1]]`` by x."""
     m = _BOX_MARGIN * tol
     wx, wy = W[:, 0], W[:, 1]
     n = len(W)
@@ -217,8 +217,7 @@ def _bands(W, tol):
     order = by_y[np.lexsort((wx[by_y], np.repeat(np.arange(nb), sizes)))]
     ys = wy[by_y]                            # ascending: a band's extremes are its ends
     ya, yb = ys[ptr[:-1]] - m, ys[ptr[1:] - 1] + m
-    orders = np.split(order, ptr[1:-1])
-    return orders, list(zip(ya.tolist(), yb.tolist(), strict=True)), order, ptr, ya, yb
+    return order, ptr, ya, yb
 
 
 def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
@@ -249,7 +248,7 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
     wx, wy = W[:, 0], W[:, 1]
     if bands is None:
         bands = _bands(W, tol)
-    orders, y_ranges, order, ptr, ya, yb = bands
+    order, ptr, ya, yb = bands
     if _native.AVAILABLE:
         # The same boxes, wedges and exact test below, as one compiled loop over rows.
         return _native.blockers_boxed(x_lo, x_hi, j0, j1, tol, m, far, wx, wy, ptr, order,
@@ -268,23 +267,24 @@ def _blocker_pairs(W, x_lo, x_hi, j0, j1, tol, bands=None, key=None):
     c0 = np.minimum((j0[:, 0] - x_lo) / y0, (j1[:, 0] - x_lo) / y1)
     c1 = np.maximum((j0[:, 0] - x_hi) / y0, (j1[:, 0] - x_hi) / y1)
     rs, cs = [], []
-    for order, (ya, yb) in zip(orders, y_ranges, strict=True):
+    for band, ya_q, yb_q in zip(np.split(order, ptr[1:-1]), ya.tolist(), yb.tolist(),
+                                strict=True):
         # Only the targets whose boxes reach the band (the others keep none of its vertices).
-        on = np.flatnonzero(hi_y >= ya)
+        on = np.flatnonzero(hi_y >= ya_q)
         if not len(on):
             continue
         lo, hi = lo_x[on], hi_x[on]
         wg = wedge[on]
         xa, xb, ca, cb = x_lo[on][wg], x_hi[on][wg], c0[on][wg], c1[on][wg]
-        lo[wg] = np.maximum(lo[wg], xa + np.minimum(ca * ya, ca * yb) - m)
-        hi[wg] = np.minimum(hi[wg], xb + np.maximum(cb * ya, cb * yb) + m)
+        lo[wg] = np.maximum(lo[wg], xa + np.minimum(ca * ya_q, ca * yb_q) - m)
+        hi[wg] = np.minimum(hi[wg], xb + np.maximum(cb * ya_q, cb * yb_q) + m)
         # The band's x range is a run of its vertices sorted by x (bisection, not a dense
         # targets x vertices test).
-        sx = wx[order]
+        sx = wx[band]
         first = np.searchsorted(sx, lo, side="left")          # sx >= lo from here
         cnt = np.maximum(np.searchsorted(sx, hi, side="right") - first, 0)  # ... to <= hi
         rs.append(np.repeat(on, cnt))
-        cs.append(order[runs(first, cnt)])
+        cs.append(band[runs(first, cnt)])
     if not rs:
         return none
     r, c = np.concatenate(rs), np.concatenate(cs)

@@ -307,13 +307,13 @@ def test_bands_are_each_bands_stable_sort(n, snap):
     nb = max(1, min(32, n // saf._BAND_VERTICES))
     bands = np.array_split(np.argsort(W[:, 1], kind="stable"), nb)
     want = [b[np.argsort(W[b, 0], kind="stable")] for b in bands]
-    orders, y_ranges, order, ptr, ya, yb = saf._bands(W, tol)
-    assert len(orders) == nb
-    assert all(np.array_equal(g, w) for g, w in zip(orders, want, strict=True))
+    order, ptr, ya, yb = saf._bands(W, tol)
+    assert len(ptr) == nb + 1
+    assert all(np.array_equal(order[ptr[q] : ptr[q + 1]], w) for q, w in enumerate(want))
     assert np.array_equal(order, np.concatenate(want))
     assert ptr.tolist() == [0, *np.cumsum([len(b) for b in bands]).tolist()]
-    assert y_ranges == [(float(W[b, 1].min()) - m, float(W[b, 1].max()) + m) for b in bands]
-    assert ya.tolist() == [a for a, _ in y_ranges] and yb.tolist() == [b for _, b in y_ranges]
+    assert ya.tolist() == [float(W[b, 1].min()) - m for b in bands]
+    assert yb.tolist() == [float(W[b, 1].max()) + m for b in bands]
 
 
 # ------------------------------------------------------------- culled per-pair tests (#12)
