@@ -2582,6 +2582,33 @@ done:
     return G;
 }
 
+/* The C library's cos and sin of x[0:n]: synth._native.libm_trig compares them with numpy's,
+ * which call these on many machines, to know whether the gap loop may make its rays' directions
+ * itself. */
+void libm_trig(i64 n, const double *x, double *c, double *s)
+{
+    for (i64 k = 0; k < n; k++) {
+        c[k] = cos(x[k]);
+        s[k] = sin(x[k]);
+    }
+}
+
+/* Gap j's ray direction: rdx, rdy's, or, where they are NULL, _sweep_block's directions()
+ * made here with its expressions (cos and sin then the libm's, which the caller made sure
+ * are numpy's bits): (cos m tx + sin m (-ty), cos m ty + sin m tx), m the gap's mid angle. */
+HOT_INLINE void gap_direction(const double *rdx, const double *rdy, const double *mid, i64 j,
+                              double tx, double ty, double *dx, double *dy)
+{
+    if (rdx) {
+        *dx = rdx[j];
+        *dy = rdy[j];
+        return;
+    }
+    double cs = cos(mid[j]), sn = sin(mid[j]);
+    *dx = cs * tx + sn * -ty;
+    *dy = cs * ty + sn * tx;
+}
+
 /* synth.visibility._sweep_block's gaps, decided one point after the other, gap after gap:
  * from the gap before (when its ray met an edge's interior and it leads), by rule 1 (the
  * knots between the two gaps lie beyond that edge's line: the same edge) or rule 2 (one knot
@@ -2589,7 +2616,8 @@ done:
  * ray. The rules and their margins are _sweep_block's (its docstring has the proofs), so the
  * answers are those of every gap's ray, whichever order decides them.
  *   per gap: r (point), c (gap column), mid, lead, wide, ncl (knots to the next gap), wv
- *     (the vertex of the first knot after the gap), rdx, rdy (the reference's ray);
+ *     (the vertex of the first knot after the gap), rdx, rdy (the reference's ray; NULL:
+ *     made as needed, gap_direction: most gaps are decided by the rules without it);
  *   per point: pt (ox, oy, tx, ty), excl;
  *   order_f: (P, nv) the vertex behind each knot;
  *   ed: env's edges ax, ay, bx, by, L (double), next, prev (i64), vertices vx, vy (double);
@@ -2660,7 +2688,8 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
                     fine = y > 2 * tol && ang > ang_round;
                 }
                 i64 cand[3] = {es, w, prv[w]};
-                double pdx = rdx[j], pdy = rdy[j], m3 = 3 * tol;
+                double pdx, pdy, m3 = 3 * tol;
+                gap_direction(rdx, rdy, mid, j, tx, ty, &pdx, &pdy);
                 int hit[3], allok = fine;
                 double key[3];
                 for (int q = 0; q < 3 && allok; q++) {
@@ -2706,7 +2735,9 @@ i64 sweep_gaps(i64 G, const i64 *r, const i64 *c, const double *mid, const uint8
         uint8_t risv;
         i64 rid;
         shot[j] = 1;
-        if (shoot_one(&sc, ox, oy, rdx[j], rdy[j], excl[p], &rkey, &risv, &rid, &ru) < 0) {
+        double sdx, sdy;
+        gap_direction(rdx, rdy, mid, j, tx, ty, &sdx, &sdy);
+        if (shoot_one(&sc, ox, oy, sdx, sdy, excl[p], &rkey, &risv, &rid, &ru) < 0) {
             later[nl++] = j;
             continue;
         }

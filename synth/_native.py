@@ -129,6 +129,8 @@ if _LIB is not None:
     _LIB.ray_walk.argtypes = [_I, _P, _P, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P]
     _LIB.sweep_gaps.restype = _I
     _LIB.sweep_gaps.argtypes = [_I] + [_P] * 9 + [_I] + [_P] * 6 + [_I, _I, _I] + [_P] * 7
+    _LIB.libm_trig.restype = None
+    _LIB.libm_trig.argtypes = [_I, _P, _P, _P]
     _LIB.beam_frames.restype = None
     _LIB.beam_frames.argtypes = [_I] + [_P] * 12
     _LIB.beam_corners.restype = None
@@ -593,16 +595,45 @@ def ray_walk(rays, grid, bound, tol: float, err_tiny, res_key, res_isv, res_id,
     return redo
 
 
+#: Whether numpy's float64 cos and sin are the C library's on this machine (None: not probed
+#: yet; :func:`libm_trig`).
+_LIBM_TRIG = None
+
+
+def libm_trig() -> bool:
+    """Whether numpy's float64 ``cos`` and ``sin`` give the C library's bits here, probed once
+    on 82,000 angles (most in [0, pi], as the sweep's are, some beyond, and special values).
+    numpy calls the C library's on many machines (x86-64 without AVX-512, for one) and its
+    own vector code on others; the compiled loops make angles themselves only where this
+    holds, and otherwise are given numpy's."""
+    global _LIBM_TRIG
+    if _LIBM_TRIG is None:
+        if _LIB is None:
+            _LIBM_TRIG = False
+            return False
+        rng = np.random.default_rng(20261218)
+        x = np.concatenate([rng.uniform(0.0, np.pi, 1 << 16), rng.uniform(-60.0, 60.0, 1 << 14),
+                            [0.0, -0.0, np.pi, np.pi / 2, np.nextafter(np.pi, 0.0), 1e-300,
+                             5e-324, 1e-8, 1e5, -np.pi]])
+        c, s = np.empty_like(x), np.empty_like(x)
+        _LIB.libm_trig(*_pointers(len(x), x, c, s))
+        _LIBM_TRIG = bool(np.array_equal(np.cos(x).view(np.uint64), c.view(np.uint64))
+                          and np.array_equal(np.sin(x).view(np.uint64), s.view(np.uint64)))
+    return _LIBM_TRIG
+
+
 def sweep_gaps(gaps, order_f, nv: int, points, excl, edges, grid, bound, tol: float,
                err_tiny, ang_round: float):
     """The gap loop of ``synth/_kernels.c``'s ``sweep_gaps`` (see there): ``gaps`` is
-    (r, c, mid, lead, wide, ncl, wv, dx, dy) per gap, ``points`` (P, 4) ox, oy, tx, ty,
+    (r, c, mid, lead, wide, ncl, wv, dx, dy) per gap (dx, dy None: made by the loop where it
+    needs them, which takes :func:`libm_trig`), ``points`` (P, 4) ox, oy, tx, ty,
     ``edges`` (ax, ay, bx, by, L, next, prev, vx, vy) of the environment. Returns
     (rows, cols, edge per gap, shot per gap, the gaps left to the exact shooter)."""
     r, c, mid, lead, wide, ncl, wv, dx, dy = gaps
     G = len(r)
     gp = [_i(r), _i(c), _f(mid), np.ascontiguousarray(lead, dtype=bool),
-          np.ascontiguousarray(wide, dtype=bool), _i(ncl), _i(wv), _f(dx), _f(dy)]
+          np.ascontiguousarray(wide, dtype=bool), _i(ncl), _i(wv),
+          None if dx is None else _f(dx), None if dy is None else _f(dy)]
     order_f, pts, excl = _i(order_f), _f(points), _i(excl)
     ed = [_f(z) for z in edges[:5]] + [_i(edges[5]), _i(edges[6])] + [_f(z) for z in edges[7:]]
     gr, bd = _shooter(grid, bound)

@@ -608,12 +608,17 @@ def _sweep_gaps_native(env, o, t, excl, gaps, order_f, directions):
     rays' directions."""
     tol = env.tolerance
     G = len(gaps[0])
-    # Every gap's ray, a cache-sized piece at a time: at once, its (G,) temporaries are
-    # fresh memory, and faulting that in cost eight times the arithmetic.
-    dx, dy = np.empty(G), np.empty(G)
-    for k0 in range(0, G, 1 << 15):
-        k1 = min(G, k0 + (1 << 15))
-        dx[k0:k1], dy[k0:k1] = directions(gaps[0][k0:k1], gaps[2][k0:k1])
+    if _native.libm_trig():
+        # The loop makes a gap's ray itself where it needs one (the same expressions and
+        # bits): most gaps (97 % on the warehouse) are decided by the rules without it.
+        dx = dy = None
+    else:
+        # Every gap's ray, a cache-sized piece at a time: at once, its (G,) temporaries are
+        # fresh memory, and faulting that in cost eight times the arithmetic.
+        dx, dy = np.empty(G), np.empty(G)
+        for k0 in range(0, G, 1 << 15):
+            k1 = min(G, k0 + (1 << 15))
+            dx[k0:k1], dy[k0:k1] = directions(gaps[0][k0:k1], gaps[2][k0:k1])
     nxt = np.ascontiguousarray(env.edge_next, dtype=np.int64)
     b, g = _prepared(env.edge_start.tobytes(), env.edge_end.tobytes(), nxt.tobytes(),
                      float(tol), None)
@@ -624,8 +629,11 @@ def _sweep_gaps_native(env, o, t, excl, gaps, order_f, directions):
         (*gaps, dx, dy), order_f, len(V), np.column_stack([o, t]), excl, edges, g, b, tol,
         (_ERR, _TINY), _ANG_ROUND)
     if len(later):
-        got, e, _, rs, cs = _shoot_gaps(env, o, excl, gaps[0].take(later),
-                                        np.column_stack([dx.take(later), dy.take(later)]))
+        if dx is None:
+            d = directions(gaps[0].take(later), gaps[2].take(later))
+        else:
+            d = dx.take(later), dy.take(later)
+        got, e, _, rs, cs = _shoot_gaps(env, o, excl, gaps[0].take(later), np.column_stack(d))
         ge[later[got]] = e
         rows, cols = np.concatenate([rows, *rs]), np.concatenate([cols, *cs])
     return rows, cols, ge, shot

@@ -735,8 +735,14 @@ def _lattice_rooms():
 
 
 @needs_native
+@pytest.mark.parametrize("lazy", [False, True])
 @pytest.mark.parametrize("which", ["office", "two_holes", "lattice", "rooms"])
-def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
+def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which, lazy):
+    """The compiled gap loop finds numpy's edges, its rays given by numpy (lazy False) or
+    made by the loop where it needs them (True: where libm's cos and sin are numpy's)."""
+    if lazy and not _native.libm_trig():
+        pytest.skip("numpy's cos and sin are not the C library's here")
+    monkeypatch.setattr(_native, "_LIBM_TRIG", lazy)
     env = (load_environment(which) if which in ("office", "two_holes")
            else _lattice_rooms()[which == "rooms"])
     o, t, ex = _sweep_inputs(env)
@@ -760,6 +766,29 @@ def test_sweep_gaps_match_the_numpy_sweep(monkeypatch, which):
     assert (vis.seen_edges(env, o, t, exclude=ex) != want).nnz == 0
     if which != "lattice":                            # (none come up on the lattice)
         assert sum(s[2] for s in seen) > 0
+
+
+@needs_native
+def test_trig_probe_tells_numpys_cos_and_sin_from_others(monkeypatch):
+    """libm_trig answers whether numpy's cos and sin are the C library's (then the gap loop
+    makes its rays itself); a cos or sin one ulp off on some angles is told apart."""
+    monkeypatch.setattr(_native, "_LIBM_TRIG", None)
+    here = _native.libm_trig()
+    assert isinstance(here, bool) and _native._LIBM_TRIG is here
+    if here:    # and on more angles than the probe's
+        x = np.random.default_rng(7).uniform(-4.0, 4.0, 1 << 17)
+        c, s = np.empty_like(x), np.empty_like(x)
+        _native._LIB.libm_trig(*_native._pointers(len(x), x, c, s))
+        assert np.array_equal(c, np.cos(x)) and np.array_equal(s, np.sin(x))
+    cos = np.cos
+
+    def off(x, *a, **k):                        # one ulp up on a few angles in [2, 2.001)
+        y = cos(x, *a, **k)
+        return np.where((x >= 2.0) & (x < 2.001), np.nextafter(y, np.inf), y)
+
+    monkeypatch.setattr(np, "cos", off)
+    monkeypatch.setattr(_native, "_LIBM_TRIG", None)
+    assert _native.libm_trig() is False
 
 
 def _numpy_gaps(knots: np.ndarray):
