@@ -47,17 +47,24 @@ def smallest_feature(env) -> float:
 def sampled_landings(env, part, arcs, nx: int = 11, nt: int = 7, clip: float = 1e-3):
     """Segments hit first by rays of each (i, lo, hi): (len(arcs), nx * nt) ints.
 
-    Exactly ``sample_rays`` of ``tests/test_graph.py`` (nx points across segment i, the
-    outermost ``clip`` of the length inside, nt headings across [lo, hi]), for many intervals
-    in one ray-shooting call."""
+    ``sample_rays`` of ``tests/test_graph.py`` (nx points across segment i, the outermost
+    ``clip`` of the length inside, nt headings across [lo, hi]), for many intervals in one
+    ray-shooting call; on a segment so short that ``clip`` of it is under the length
+    tolerance, the outermost points are that tolerance inside instead. (Nearer a corner the
+    model treats a point as the corner; a ray from 1e-9 of a 1 µm piece away from the
+    corner it shares with its target, a micro-radian off the wall, passes the shared
+    vertex within an ulp of the coordinates, where a shooter without tolerance may miss
+    both edges: the micro-edge fuzz's false alarms.)"""
     if not arcs:
         return np.zeros((0, nx * nt), dtype=np.int64)
     i = np.array([a[0] for a in arcs])
     lo = np.array([a[1] for a in arcs])
     hi = np.array([a[2] for a in arcs])
-    f = np.clip(np.linspace(0.0, 1.0, nx), clip, 1 - clip)
+    L = part.seg_length[i]
+    c = np.minimum(np.maximum(clip, env.tolerance / L), 0.5)[:, None, None]
+    f = np.clip(np.linspace(0.0, 1.0, nx)[None, None, :], c, 1 - c)
     s = np.linspace(0.0, 1.0, nt)
-    x = f[None, None, :] * part.seg_length[i][:, None, None]        # (K, 1, nx)
+    x = f * L[:, None, None]                                         # (K, 1, nx)
     th = (lo[:, None] + s[None, :] * (hi - lo)[:, None])[:, :, None]  # (K, nt, 1)
     x, th = np.broadcast_arrays(x, th)
     t = (part.seg_end[i] - part.seg_start[i]) / part.seg_length[i][:, None]

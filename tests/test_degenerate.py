@@ -215,3 +215,38 @@ def test_refusal_agrees_with_brute_force(seed, monkeypatch):
     small, lim = smallest_feature(env), env.tolerances.feature
     if abs(small - lim) > 1e-9 * lim:
         assert refused == (small < lim), (small, lim)
+
+
+#: Micro-edge fuzz findings (tests/test_fuzz.py, session 25): a segment of about a micrometre
+#: at the end of an edge, next to the micro edge it shares a vertex with, and an arc from it
+#: into that edge whose interval reaches to pi less the rounding margin.
+MICRO_EDGE_FINDINGS = [
+    [[46.48019470633264, 80.50605877706208], [-45.878346283070606, 79.50215536379207],
+     [-45.90045284808924, 79.50191642331018], [-64.7122026549368, 3.666295012940233e-14],
+     [-47.39329656854302, -82.08759759489614], [43.459831746019525, -75.27463667250078],
+     [60.0, -1.469576158976824e-14]],
+    [[41.60473508203455, 72.06151499752713], [-48.5147875938515, 84.03007703096308],
+     [-76.11793855243354, 4.31249141677591e-14], [-31.60227477512895, -54.736745545275596],
+     [30.691335553271266, -53.27850031060984], [30.759436484084212, -53.276906802621745],
+     [83.20947016406909, -2.038044225903488e-14]],
+    [[21.920461461983713, 55.85242491865225], [-54.03951452610498, 26.040330981365706],
+     [-54.05813207414514, 26.033024347053495], [-43.983112309789576, -40.81036426625517],
+     [21.920461461983674, -55.85242491865227], [60.0, -1.469576158976824e-14]],
+]
+
+
+@pytest.mark.parametrize("k", range(len(MICRO_EDGE_FINDINGS)))
+def test_micro_edge_findings_land_on_their_targets(k):
+    """The arcs the micro-edge fuzz flagged: every sampled ray at least a length tolerance
+    from the source's ends lands on the target (the oracle's rays from 1e-9 of a micrometre
+    piece away from the shared corner, a micro-radian off the wall, passed that vertex
+    within an ulp and missed both edges: false alarms, not unsafe arcs)."""
+    env = Environment(MICRO_EDGE_FINDINGS[k])
+    G = bounce_graph(env, workers=1)
+    part = G.graph["partition"]
+    grazing = [(i, j) for i, j, d in G.edges(data=True)
+               if part.seg_length[i] < 1e3 * env.tolerance
+               and any(hi > math.pi - 2 * env.tolerances.rounding for _, hi in d["intervals"])]
+    assert grazing                      # the kind of arc the fuzz flagged is there
+    checked, bad = unsafe_arcs(env, G)
+    assert checked > 10 and not bad
