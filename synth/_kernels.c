@@ -1863,13 +1863,20 @@ void beam_frames(i64 K, const i64 *i, const i64 *j, const double *u_lo, const do
 
 /* One row of beam_corners (j0, j1, lj, tj its frame's), its degenerate flags and corner
  * hits written; returns ok. */
+/* beam_corner's tests that take no trigonometry: a proper interval in (0, pi) and pieces. */
+static inline int beam_args_ok(double x_lo, double x_hi, double lo, double hi, double u_lo,
+                               double u_hi)
+{
+    return lo > 0 && hi < M_PI && lo <= hi && x_lo <= x_hi && u_lo < u_hi;
+}
+
 static inline int beam_corner(double x_lo, double x_hi, double lo, double hi, double u_lo,
                               double u_hi, const double *j0, const double *j1, double lj,
                               const double *tj, double cp, double sp, double tl, double th,
                               double tol, double *h_r, double *h_l, uint8_t *deg_r,
                               uint8_t *deg_l)
 {
-    int good = lo > 0 && hi < M_PI && lo <= hi && x_lo <= x_hi && u_lo < u_hi;
+    int good = beam_args_ok(x_lo, x_hi, lo, hi, u_lo, u_hi);
     double jx = j0[0], jy = j0[1];
     double cr = 1.0 / tl, cl = 1.0 / th;
     double ur = ((x_hi + cr * jy) - jx) / (cp - cr * sp);
@@ -1956,6 +1963,12 @@ static inline int surely_gt(double x, double dx, double t)
     return -1;
 }
 
+/* Two such answers joined by "and": false if either is, true if both are, else undecided. */
+static inline int both_sure(int a, int b)
+{
+    return (a == 0 || b == 0) ? 0 : (a < 0 || b < 0) ? -1 : 1;
+}
+
 /* 1 / tan(x) for the angle x (a double, lo or hi of a row) as the exact path computes it
  * (numpy's tan, then the reciprocal), within *err: from x itself where x or pi - x is under
  * 1/1000 (cot x = 1/x - x/3 - x^3/45, the next term 2 x^5 / 945 below 1e-18 of the first;
@@ -2019,15 +2032,16 @@ i64 light_quick(i64 K, const i64 *sel, const double *sx0, const double *sx1, con
         i64 q = sel[r];
         const double *f = fr + 9 * r;
         double x_lo = sx0[q], x_hi = sx1[q], l = f[6];
-        if (!(lo[q] > 0 && hi[q] < M_PI && lo[q] <= hi[q] && x_lo <= x_hi && tu0[q] < tu1[q])) {
-            cert[q] = 0;   /* these tests take no trigonometry */
+        if (!beam_args_ok(x_lo, x_hi, lo[q], hi[q], tu0[q], tu1[q])) {
+            cert[q] = 0;
             continue;
         }
         const double *j0 = f + 2, *j1 = f + 4, *tj = f + 7;
         double jx = j0[0], jy = j0[1];
         int dr = hypot_le(jx - x_hi, jy, tol);
         int dl = hypot_le(j1[0] - x_lo, j1[1], tol);
-        /* |tj| = h: |tj_x - tj_x / h| <= 2 |h - 1| <= 2 (|h^2 - 1|) for h in [1/2, 2] */
+        /* |tj| = h: |tj_x - tj_x / h| = |tj_x| |h - 1| / h <= |h - 1| <= |h^2 - 1| (h >= 0),
+         * and the computed h^2 is within 3 u of it (the factor 2 and 4 u: room over both) */
         double s2 = tj[0] * tj[0] + tj[1] * tj[1];
         double dc = BOUND_SLACK * (d_trig + 2 * (fabs(s2 - 1.0) + 4 * u));
         double cp = tj[0], sp = tj[1];
@@ -2059,31 +2073,24 @@ i64 light_quick(i64 K, const i64 *sel, const double *sx0, const double *sx1, con
             uu[1] = l;
             du[1] = 0.0;
         }
+        /* beam_corner's tests, each surely true, surely false or undecided; the row is
+         * decided when one surely fails or all surely pass */
         double t_hi = l - tol;
-        int tests[6];
-        int nt = 0;
+        int verdict = 1;
         if (!dr)
-            tests[nt++] = surely_gt(uu[0], du[0], tol);
-        tests[nt++] = surely_gt(t_hi, du[0], uu[0]);      /* ur < l - tol */
-        tests[nt++] = surely_gt(uu[1], du[1], tol);
+            verdict = both_sure(verdict, surely_gt(uu[0], du[0], tol));
+        verdict = both_sure(verdict, surely_gt(t_hi, du[0], uu[0]));      /* ur < l - tol */
+        verdict = both_sure(verdict, surely_gt(uu[1], du[1], tol));
         if (!dl)
-            tests[nt++] = surely_gt(t_hi, du[1], uu[1]);  /* ul < l - tol */
-        for (int sd = 0; sd < 2; sd++) {
+            verdict = both_sure(verdict, surely_gt(t_hi, du[1], uu[1]));  /* ul < l - tol */
+        for (int sd = 0; sd < 2 && verdict != 0; sd++) {
             if (sd == 0 ? dr : dl)
                 continue;
             double hy = jy + uu[sd] * tj[1];   /* the hit's height */
             double eh = BOUND_SLACK * (fabs(tj[1]) * du[sd]
                                        + 4 * u * (fabs(jy) + fabs(uu[sd] * tj[1]) + fabs(hy)));
-            tests[nt++] = surely_gt(hy, eh < INFINITY ? eh : INFINITY, tol);
-        }
-        int verdict = 1;   /* 1 every test surely passes, 0 one surely fails, -1 undecided */
-        for (int t = 0; t < nt; t++) {
-            if (tests[t] == 0) {
-                verdict = 0;
-                break;
-            }
-            if (tests[t] < 0)
-                verdict = -1;
+            /* a NaN bound is no bound */
+            verdict = both_sure(verdict, surely_gt(hy, eh < INFINITY ? eh : INFINITY, tol));
         }
         if (verdict >= 0)
             cert[q] = (uint8_t)verdict;
