@@ -61,7 +61,7 @@ import synth
 from synth import _native
 from synth.errors import InvalidQueryError
 from synth.generate import random_star, rooms_and_corridors, worst_case
-from synth.graph import _bounce_graph, bounce_graph, graph_stats
+from synth.graph import DEFAULT_MAX_ARCS, _bounce_graph, bounce_graph, graph_stats
 from synth.graph_size import check_size, estimate_arcs
 from synth.model_files import load_environment
 from synth.partitioning import _partition, _visible_pairs_all, partition
@@ -256,6 +256,11 @@ def measure_refusable(path):
         check_size(part, REFUSE_AT)
     except InvalidQueryError as exc:
         fast = {"fast_s": time.perf_counter() - t0, "fast": str(exc)}
+    # The check the build itself makes first, at the default limit (the graph fits it).
+    t1 = time.perf_counter()
+    est = check_size(part, DEFAULT_MAX_ARCS)
+    fast = {**(fast or {}), "check_s": time.perf_counter() - t1,
+            "check_sources": None if est is None else est.sources}
     t0 = time.perf_counter()
     stages: dict = {}
     try:
@@ -444,6 +449,9 @@ def main() -> None:
                   + (f"refused {r['fast_s']:.2f} s after the start (import + partition + "
                      f"estimate): {r['fast']}" if "fast" in r else "no fast refusal"),
                   flush=True)
+            print(f"# {name}: the build's own size check at the default max_arcs "
+                  f"{DEFAULT_MAX_ARCS:,}: passed in {r['check_s']:.2f} s from "
+                  f"{r['check_sources']} sampled sources", flush=True)
             if "refused" in r:
                 print(f"{name:>20} {env.n_edges:>5} {r['segments']:>6} refused at the default "
                       f"max_arcs after {r['partition_s']:.2f} s import + partition + "
